@@ -24,10 +24,12 @@ What it does, for each size ("paper" F=6 H=19 in=25 out=5, "large" H=64 in=100 o
 
 Output format: {"model": <model file, format "tipguard-lstm-autoencoder" v1>, "cases":
 [{"window": input_len x F raw floats, "forecast": output_len x F floats, normalised units}]}.
-Weights, normalisation and windows are written as the shortest decimal that round-trips to the
-float32 value: parse them into f32 (serde_json's f64 parse then `as f32` is exact for these; the
-script asserts it) and widen to f64 for the reference; parsing them straight into f64 gives the
-nearest double to the decimal, not the float32 PyTorch used (differences ~1e-8 relative).
+Weights, normalisation and windows are float32 values written as the shortest decimal of their
+exact float64 widening (e.g. 0.10000000149011612, not 0.1): parsed as f64 (the model file's
+`Vec<f64>`, the f64 reference) they are exactly the values PyTorch used, and `as f32` gives back
+the same float32 for the f32 kernel; the script asserts both. The shortest float32 decimal ("0.1")
+would be ~2x smaller but parse, as f64, to a different number (~1e-8 relative), which would cap
+the reference-vs-PyTorch agreement near 1e-7 instead of ~1e-15.
 Forecasts are Python's repr of the float64 result (round-trips exactly).
 
 Determinism: seeded numpy generators, torch single-threaded in float64, a fixed writer; rerunning
@@ -269,11 +271,12 @@ def torch_forward(model: dict, windows: list[np.ndarray]) -> list[np.ndarray]:
 
 
 def fmt_f32(v: float) -> str:
-    """Shortest decimal that round-trips to this float32 (numpy's Dragon4, unique mode)."""
-    s = str(np.float32(v))
-    # serde_json parses to f64 and casts to f32: make sure that lands on the same float32.
-    assert np.float32(float(s)) == np.float32(v), (v, s)
+    """A float32 value as the shortest decimal of its float64 widening: exact under both an f64
+    parse and serde_json's f32 parse (f64 parse, then `as f32`)."""
+    v = float(v)
     assert float(np.float32(v)) == v, f"{v!r} is not float32-representable"
+    s = repr(v)
+    assert float(s) == v and np.float32(float(s)) == np.float32(v), (v, s)
     return s
 
 
@@ -360,10 +363,10 @@ def check_round_trip(text: str, model: dict, windows: list, forecasts: list) -> 
     ]
     for part in ("encoder", "decoder", "dense", "normalisation"):
         for k, v in model[part].items():
-            assert np.array_equal(f32(m[part][k]), v), (part, k)
+            assert np.array_equal(np.array(m[part][k], np.float64), v), (part, k)
     assert m["architecture"] == model["architecture"]
     for case, w, y in zip(back["cases"], windows, forecasts):
-        assert np.array_equal(f32(case["window"]), w)
+        assert np.array_equal(np.array(case["window"], np.float64), w)
         assert np.array_equal(np.array(case["forecast"]), y)
 
 
