@@ -50,7 +50,11 @@ from onnx import TensorProto, helper, numpy_helper
 REPO_ROOT = Path(__file__).resolve().parents[2]
 FIXTURES = REPO_ROOT / "lstm_kernel" / "tests" / "fixtures"
 DEFAULT_MODELS = [FIXTURES / "golden_paper.json", FIXTURES / "golden_large.json"]
-RUST_EXAMPLE = REPO_ROOT / "lstm_kernel" / "examples" / "forecast_timing.rs"
+# Cargo finds an example as examples/<name>.rs or examples/<name>/main.rs.
+RUST_EXAMPLES = [
+    REPO_ROOT / "lstm_kernel" / "examples" / "forecast_timing.rs",
+    REPO_ROOT / "lstm_kernel" / "examples" / "forecast_timing" / "main.rs",
+]
 RUST_CMD = [
     "cargo", "run", "--release", "-q", "-p", "tipguard-lstm-kernel",
     "--example", "forecast_timing", "--",
@@ -280,9 +284,9 @@ def main() -> int:
     ap.add_argument("--keep-dir", type=Path, help="write the model and ONNX files here, kept")
     args = ap.parse_args()
 
-    if not args.no_rust and not RUST_EXAMPLE.exists():
+    if not args.no_rust and not any(p.exists() for p in RUST_EXAMPLES):
         print(
-            f"tipguard's timing example is missing ({RUST_EXAMPLE.relative_to(REPO_ROOT)}), so "
+            f"tipguard's timing example is missing ({RUST_EXAMPLES[0].relative_to(REPO_ROOT)}), so "
             "the Rust side cannot be timed yet; rerun with --no-rust to time ONNX Runtime only.",
             file=sys.stderr,
         )
