@@ -1,0 +1,600 @@
+//! The fast forward pass: an f32 LSTM autoencoder that owns every buffer it needs.
+//!
+//! # How it is fast
+//! - **Cached input projections.** At 100 Hz the window slides by one sample a tick, so
+//!   [`Forecaster::push`] projects only the new sample (`W_ih x + b_ih + b_hh`, 4H x F) into
+//!   a ring of `input_len` projections; a forecast then runs only the recurrent half of each
+//!   encoder step. For the paper's model that removes 25 x 76 x 6 multiply-adds a tick.
+//! - **Decoder input projected once.** The decoder's input is the encoder's last hidden state
+//!   at every step, so `W_ih h + b` is computed once per forecast (faer), not per step.
+//! - **Fused gates.** The four gate rows stay in PyTorch order in one padded vector; the
+//!   recurrent product for all four is one column-accumulated matrix-vector product
+//!   (`W_hh` stored column-major, two independent accumulator chains per vector so the FMA
+//!   latency is hidden), and one pass applies `a * tanh(z) + b` to all rows, where the
+//!   sigmoid rows had `x / 2` folded into their weights at construction.
+//! - **faer for the real matrix products**: the batched projection of a whole window
+//!   ([`Forecaster::forecast_window`]), the decoder input projection, and the dense layer
+//!   over all decoder steps at once.
+//! - **SIMD chosen once.** AVX-512, AVX2+FMA or scalar, picked at construction
+//!   ([`Forecaster::path`] says which); the same tests run every path.
+//!
+//! # Errors are results, not NaNs
+//! A forecast is refused (never computed from a half-filled window) until `input_len`
+//! samples were pushed, and while a non-finite sample is inside the window.
+
+use faer::linalg::matmul::matmul;
+use faer::{Accum, ColMut, ColRef, MatMut, MatRef, Par};
+use thiserror::Error;
+
+use crate::model::{GATES, LstmWeights, ModelError, ModelFile};
+use crate::simd::{AlignedBuf, Backend, Kernel, KernelPath, MAX_LANES, Simd, round_up, tanh};
+
+/// Building a [`Forecaster`] failed.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum BuildForecasterError {
+    /// The model is not valid.
+    #[error("invalid model: {0}")]
+    Model(#[from] ModelError),
+    /// The requested kernel path needs instructions this CPU does not have.
+    #[error("kernel path {0} is not supported by this CPU")]
+    PathUnsupported(KernelPath),
+}
+
+/// A sample handed to [`Forecaster::push`] has the wrong number of values.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Error)]
+#[error("sample holds {found} values, the model has {expected} features")]
+pub struct SampleLengthError {
+    /// The model's feature count.
+    pub expected: usize,
+    /// What was given.
+    pub found: usize,
+}
+
+/// Why [`Forecaster::forecast`] produced no forecast.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Error)]
+pub enum ForecastError {
+    /// Fewer than `input_len` samples were pushed since construction or the last reset.
+    #[error("window holds {have} of {need} samples")]
+    WindowFilling {
+        /// Samples in the window.
+        have: usize,
+        /// `input_len`.
+        need: usize,
+    },
+    /// A non-finite sample is inside the window; it leaves after `clean_in` more pushes.
+    #[error("window holds a non-finite sample for {clean_in} more pushes")]
+    NonFiniteInWindow {
+        /// Pushes until the window is clean.
+        clean_in: usize,
+    },
+    /// The window given to [`Forecaster::forecast_window`] has the wrong length.
+    #[error("window holds {found} values, the model needs {expected}")]
+    WindowLength {
+        /// `input_len * features`.
+        expected: usize,
+        /// What was given.
+        found: usize,
+    },
+}
+
+/// The model's weights, rearranged for the kernel (f32, padded, gate-scaled).
+#[derive(Clone)]
+struct Weights {
+    features: usize,
+    hidden: usize,
+    input_len: usize,
+    output_len: usize,
+    /// `4H` rounded up to [`MAX_LANES`].
+    rows: usize,
+    mean: Vec<f32>,
+    inv_std: Vec<f32>,
+    /// Encoder `W_ih`, column-major `rows x F`.
+    enc_ih: AlignedBuf,
+    /// Encoder `b_ih + b_hh`, `rows`.
+    enc_bias: AlignedBuf,
+    /// Encoder `W_hh`, column-major `rows x H`.
+    enc_hh: AlignedBuf,
+    dec_ih: AlignedBuf,
+    dec_bias: AlignedBuf,
+    dec_hh: AlignedBuf,
+    /// Per-row activation `a * tanh(z) + b`: `a`.
+    act_scale: AlignedBuf,
+    /// Per-row activation: `b`.
+    act_shift: AlignedBuf,
+    /// Dense weight, column-major `F x H`.
+    dense: Vec<f32>,
+    dense_bias: Vec<f32>,
+}
+
+/// Everything that changes from tick to tick; sized once.
+#[derive(Clone)]
+struct State {
+    /// `input_len` cached projections of `rows` each; slot `(head + k) % input_len` holds the
+    /// k-th oldest sample.
+    ring: AlignedBuf,
+    head: usize,
+    filled: usize,
+    /// Pushes until the last non-finite sample has left the window (0: clean).
+    dirty: usize,
+    /// The newest sample, normalised (F).
+    x: Vec<f32>,
+    /// Gate pre-activations, then activations; long enough for the unaligned gate loads.
+    gates: AlignedBuf,
+    /// Hidden and cell state, padded to whole vectors.
+    h: AlignedBuf,
+    c: AlignedBuf,
+    /// The encoder's last hidden state, the decoder's input (H).
+    h_enc: AlignedBuf,
+    /// Decoder input projection (rows).
+    dec_proj: AlignedBuf,
+    /// Decoder hidden states, column-major `H x output_len`.
+    dec_h: Vec<f32>,
+    /// The forecast, row-major `output_len x F` (= column-major `F x output_len`).
+    out: Vec<f32>,
+    /// A window handed to `forecast_window`, normalised, column-major `F x input_len`.
+    window_norm: Vec<f32>,
+}
+
+/// The allocation-free f32 forecaster. Build it once from a model; then per tick
+/// [`push`](Forecaster::push) the new raw sample and call [`forecast`](Forecaster::forecast).
+#[derive(Clone)]
+pub struct Forecaster {
+    w: Weights,
+    s: State,
+    backend: Backend,
+}
+
+impl std::fmt::Debug for Forecaster {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Forecaster")
+            .field("path", &self.backend.path())
+            .field("features", &self.w.features)
+            .field("hidden", &self.w.hidden)
+            .field("input_len", &self.w.input_len)
+            .field("output_len", &self.w.output_len)
+            .field("filled", &self.s.filled)
+            .finish_non_exhaustive()
+    }
+}
+
+impl Forecaster {
+    /// Validates the model and builds a forecaster on the widest path this CPU runs.
+    pub fn new(model: &ModelFile) -> Result<Forecaster, BuildForecasterError> {
+        Forecaster::with_path(model, KernelPath::detect())
+    }
+
+    /// Builds a forecaster on a given path (tests and benchmarks compare paths).
+    pub fn with_path(model: &ModelFile, path: KernelPath) -> Result<Forecaster, BuildForecasterError> {
+        model.validate()?;
+        let backend = Backend::new(path).ok_or(BuildForecasterError::PathUnsupported(path))?;
+        let w = Weights::new(model);
+        let s = State::new(&w);
+        Ok(Forecaster { w, s, backend })
+    }
+
+    /// The kernel path chosen at construction.
+    pub fn path(&self) -> KernelPath {
+        self.backend.path()
+    }
+
+    /// Features per sample.
+    pub fn features(&self) -> usize {
+        self.w.features
+    }
+
+    /// Samples per input window.
+    pub fn input_len(&self) -> usize {
+        self.w.input_len
+    }
+
+    /// Samples per forecast.
+    pub fn output_len(&self) -> usize {
+        self.w.output_len
+    }
+
+    /// Samples currently in the window (at most `input_len`).
+    pub fn filled(&self) -> usize {
+        self.s.filled
+    }
+
+    /// Empties the window (after a gap in the input, say); the next `input_len` pushes
+    /// refill it.
+    ///
+    /// # Real-time
+    /// Does not allocate, lock or block.
+    pub fn reset(&mut self) {
+        self.s.head = 0;
+        self.s.filled = 0;
+        self.s.dirty = 0;
+    }
+
+    /// Writes `raw` (sensor units) in the model's normalised units into `out`.
+    ///
+    /// # Real-time
+    /// Does not allocate, lock or block.
+    pub fn normalise(&self, raw: &[f32], out: &mut [f32]) -> Result<(), SampleLengthError> {
+        self.check_sample(raw)?;
+        self.check_sample(out)?;
+        normalise_into(&self.w, raw, out);
+        Ok(())
+    }
+
+    /// Adds one raw sample (sensor units, `features` values) to the window, dropping the
+    /// oldest once it is full, and caches its input projection.
+    ///
+    /// A sample with a NaN or infinite value is taken (so the window stays aligned with
+    /// the sample stream) but marks the window unusable until it has slid out.
+    ///
+    /// # Real-time
+    /// Does not allocate, lock or block: one `4H x F` matrix-vector product.
+    pub fn push(&mut self, raw: &[f32]) -> Result<(), SampleLengthError> {
+        self.check_sample(raw)?;
+        let (w, s) = (&self.w, &mut self.s);
+        let slot = if s.filled < w.input_len {
+            s.filled += 1;
+            (s.head + s.filled - 1) % w.input_len
+        } else {
+            let oldest = s.head;
+            s.head = (s.head + 1) % w.input_len;
+            oldest
+        };
+        s.dirty = s.dirty.saturating_sub(1);
+        if raw.iter().any(|v| !v.is_finite()) {
+            s.dirty = w.input_len;
+            s.x.fill(0.0);
+        } else {
+            normalise_into(w, raw, &mut s.x);
+        }
+        let dst = &mut s.ring[slot * w.rows..(slot + 1) * w.rows];
+        self.backend.run(ProjectSample {
+            dst,
+            bias: &w.enc_bias,
+            cols: &w.enc_ih,
+            x: &s.x,
+        });
+        Ok(())
+    }
+
+    /// Forecasts `output_len` samples from the current window; the result is row-major
+    /// `output_len x features`, in normalised units, valid until the next call.
+    ///
+    /// # Real-time
+    /// Does not allocate, lock or block. About `4H (H (input_len + output_len) + H) +
+    /// F H output_len` multiply-adds (45 k for the paper's model).
+    pub fn forecast(&mut self) -> Result<&[f32], ForecastError> {
+        if self.s.filled < self.w.input_len {
+            return Err(ForecastError::WindowFilling {
+                have: self.s.filled,
+                need: self.w.input_len,
+            });
+        }
+        if self.s.dirty > 0 {
+            return Err(ForecastError::NonFiniteInWindow { clean_in: self.s.dirty });
+        }
+        let (w, s) = (&self.w, &mut self.s);
+        self.backend.run(Encode { w, s: &mut *s });
+        // The decoder's input is the same vector at every step: project it once.
+        s.dec_proj.copy_from_slice(&w.dec_bias);
+        matmul(
+            ColMut::from_slice_mut(&mut s.dec_proj),
+            Accum::Add,
+            MatRef::from_column_major_slice(&w.dec_ih, w.rows, w.hidden),
+            ColRef::from_slice(&s.h_enc),
+            1.0f32,
+            Par::Seq,
+        );
+        self.backend.run(DecodeSteps { w, s: &mut *s });
+        // The dense layer for all decoder steps in one product.
+        for sample in s.out.chunks_exact_mut(w.features) {
+            sample.copy_from_slice(&w.dense_bias);
+        }
+        matmul(
+            MatMut::from_column_major_slice_mut(&mut s.out, w.features, w.output_len),
+            Accum::Add,
+            MatRef::from_column_major_slice(&w.dense, w.features, w.hidden),
+            MatRef::from_column_major_slice(&s.dec_h, w.hidden, w.output_len),
+            1.0f32,
+            Par::Seq,
+        );
+        Ok(&self.s.out)
+    }
+
+    /// Replaces the window with `window` (raw, row-major `input_len x features`, oldest
+    /// first), projecting all samples in one faer product, and forecasts. For offline use:
+    /// evaluation, training checks, the golden tests. The window is judged as if its samples
+    /// had been pushed: one with a non-finite value refuses the forecast.
+    ///
+    /// # Real-time
+    /// Does not allocate, lock or block.
+    pub fn forecast_window(&mut self, window: &[f32]) -> Result<&[f32], ForecastError> {
+        let (w, s) = (&self.w, &mut self.s);
+        let expected = w.input_len * w.features;
+        if window.len() != expected {
+            return Err(ForecastError::WindowLength {
+                expected,
+                found: window.len(),
+            });
+        }
+        s.head = 0;
+        s.filled = w.input_len;
+        // Pushed samples: the k-th oldest leaves the window after k + 1 more pushes.
+        s.dirty = window
+            .chunks_exact(w.features)
+            .rposition(|raw| raw.iter().any(|v| !v.is_finite()))
+            .map_or(0, |k| k + 1);
+        for (raw, norm) in window
+            .chunks_exact(w.features)
+            .zip(s.window_norm.chunks_exact_mut(w.features))
+        {
+            normalise_into(w, raw, norm);
+        }
+        for slot in s.ring.chunks_exact_mut(w.rows) {
+            slot.copy_from_slice(&w.enc_bias);
+        }
+        matmul(
+            MatMut::from_column_major_slice_mut(&mut s.ring, w.rows, w.input_len),
+            Accum::Add,
+            MatRef::from_column_major_slice(&w.enc_ih, w.rows, w.features),
+            MatRef::from_column_major_slice(&s.window_norm, w.features, w.input_len),
+            1.0f32,
+            Par::Seq,
+        );
+        self.forecast()
+    }
+
+    fn check_sample(&self, v: &[f32]) -> Result<(), SampleLengthError> {
+        if v.len() == self.w.features {
+            Ok(())
+        } else {
+            Err(SampleLengthError {
+                expected: self.w.features,
+                found: v.len(),
+            })
+        }
+    }
+}
+
+/// The sigmoid gates' activation `0.5 * tanh(z) + 0.5` with `z = x / 2` folded into the
+/// weights, and the cell gate's plain `tanh`: (pre-scale of the weights, a, b) per gate.
+fn gate_activation(gate: usize) -> (f64, f32, f32) {
+    const CELL_GATE: usize = 2; // i, f, g, o
+    if gate == CELL_GATE { (1.0, 1.0, 0.0) } else { (0.5, 0.5, 0.5) }
+}
+
+impl Weights {
+    fn new(model: &ModelFile) -> Weights {
+        let a = model.architecture;
+        let (features, hidden) = (a.features, a.hidden);
+        let rows = round_up(GATES * hidden, MAX_LANES);
+        let mut act_scale = AlignedBuf::zeroed(rows);
+        let mut act_shift = AlignedBuf::zeroed(rows);
+        for r in 0..GATES * hidden {
+            let (_, scale, shift) = gate_activation(r / hidden);
+            act_scale[r] = scale;
+            act_shift[r] = shift;
+        }
+        let (enc_ih, enc_hh, enc_bias) = lstm_columns(&model.encoder, rows, features, hidden);
+        let (dec_ih, dec_hh, dec_bias) = lstm_columns(&model.decoder, rows, hidden, hidden);
+        let mut dense = vec![0.0; features * hidden];
+        for (r, row) in model.dense.weight.iter().enumerate() {
+            for (j, &v) in row.iter().enumerate() {
+                dense[j * features + r] = v as f32;
+            }
+        }
+        let n = &model.normalisation;
+        Weights {
+            features,
+            hidden,
+            input_len: a.input_len,
+            output_len: a.output_len,
+            rows,
+            mean: n.mean.iter().map(|&m| m as f32).collect(),
+            inv_std: n.std.iter().map(|&s| (1.0 / s) as f32).collect(),
+            enc_ih,
+            enc_bias,
+            enc_hh,
+            dec_ih,
+            dec_bias,
+            dec_hh,
+            act_scale,
+            act_shift,
+            dense,
+            dense_bias: model.dense.bias.iter().map(|&b| b as f32).collect(),
+        }
+    }
+}
+
+/// An LSTM's `W_ih` and `W_hh` as padded column-major matrices and its summed bias, each
+/// row pre-scaled for its gate's activation.
+fn lstm_columns(w: &LstmWeights, rows: usize, input: usize, hidden: usize) -> (AlignedBuf, AlignedBuf, AlignedBuf) {
+    let columns = |m: &[Vec<f64>], cols: usize| {
+        let mut out = AlignedBuf::zeroed(rows * cols);
+        for (r, row) in m.iter().enumerate() {
+            let (pre, _, _) = gate_activation(r / hidden);
+            for (j, &v) in row.iter().enumerate() {
+                out[j * rows + r] = (v * pre) as f32;
+            }
+        }
+        out
+    };
+    let mut bias = AlignedBuf::zeroed(rows);
+    for (r, (bi, bh)) in w.bias_ih.iter().zip(&w.bias_hh).enumerate() {
+        let (pre, _, _) = gate_activation(r / hidden);
+        bias[r] = ((bi + bh) * pre) as f32;
+    }
+    (columns(&w.weight_ih, input), columns(&w.weight_hh, hidden), bias)
+}
+
+impl State {
+    fn new(w: &Weights) -> State {
+        let padded_hidden = round_up(w.hidden, MAX_LANES);
+        State {
+            ring: AlignedBuf::zeroed(w.rows * w.input_len),
+            head: 0,
+            filled: 0,
+            dirty: 0,
+            x: vec![0.0; w.features],
+            // The cell update loads each gate's units at offsets H, 2H, 3H, a whole vector
+            // at a time: the tail past `rows` stays zero and is never written.
+            gates: AlignedBuf::zeroed(w.rows.max(3 * w.hidden + padded_hidden)),
+            h: AlignedBuf::zeroed(padded_hidden),
+            c: AlignedBuf::zeroed(padded_hidden),
+            h_enc: AlignedBuf::zeroed(w.hidden),
+            dec_proj: AlignedBuf::zeroed(w.rows),
+            dec_h: vec![0.0; w.hidden * w.output_len],
+            out: vec![0.0; w.features * w.output_len],
+            window_norm: vec![0.0; w.features * w.input_len],
+        }
+    }
+}
+
+fn normalise_into(w: &Weights, raw: &[f32], out: &mut [f32]) {
+    for (((o, &x), &m), &k) in out.iter_mut().zip(raw).zip(&w.mean).zip(&w.inv_std) {
+        *o = (x - m) * k;
+    }
+}
+
+/// `dst = bias + W_ih x`: one new sample's input projection.
+struct ProjectSample<'a> {
+    dst: &'a mut [f32],
+    bias: &'a [f32],
+    cols: &'a [f32],
+    x: &'a [f32],
+}
+
+impl Kernel for ProjectSample<'_> {
+    #[inline(always)]
+    fn run<S: Simd>(self, s: S) {
+        matvec(s, self.dst, self.bias, self.cols, self.x);
+    }
+}
+
+/// The encoder's recurrence over the cached projections, oldest first, from a zero state;
+/// leaves the last hidden state in `h_enc`.
+struct Encode<'a> {
+    w: &'a Weights,
+    s: &'a mut State,
+}
+
+impl Kernel for Encode<'_> {
+    #[inline(always)]
+    fn run<S: Simd>(self, simd: S) {
+        let (w, s) = (self.w, self.s);
+        let rows = w.rows;
+        s.c.fill(0.0);
+        for k in 0..w.input_len {
+            let slot = (s.head + k) % w.input_len;
+            let proj = &s.ring[slot * rows..(slot + 1) * rows];
+            if k == 0 {
+                // h = 0: the recurrent product vanishes.
+                s.gates[..rows].copy_from_slice(proj);
+            } else {
+                matvec(simd, &mut s.gates[..rows], proj, &w.enc_hh, &s.h[..w.hidden]);
+            }
+            lstm_cell(simd, w, &mut s.gates, &mut s.c, &mut s.h);
+        }
+        s.h_enc.copy_from_slice(&s.h[..w.hidden]);
+    }
+}
+
+/// The decoder's recurrence on its projected input, from a zero state; stores every
+/// step's hidden state as a column of `dec_h`.
+struct DecodeSteps<'a> {
+    w: &'a Weights,
+    s: &'a mut State,
+}
+
+impl Kernel for DecodeSteps<'_> {
+    #[inline(always)]
+    fn run<S: Simd>(self, simd: S) {
+        let (w, s) = (self.w, self.s);
+        let (rows, hidden) = (w.rows, w.hidden);
+        s.c.fill(0.0);
+        for k in 0..w.output_len {
+            if k == 0 {
+                s.gates[..rows].copy_from_slice(&s.dec_proj);
+            } else {
+                matvec(simd, &mut s.gates[..rows], &s.dec_proj, &w.dec_hh, &s.h[..hidden]);
+            }
+            lstm_cell(simd, w, &mut s.gates, &mut s.c, &mut s.h);
+            s.dec_h[k * hidden..(k + 1) * hidden].copy_from_slice(&s.h[..hidden]);
+        }
+    }
+}
+
+/// Vectors accumulated at once by [`matvec`]: 4 vectors x 2 chains = 8 independent FMA
+/// chains, enough to cover the FMA latency on two ports, and 8 of 16 or 32 registers.
+const BLOCK: usize = 4;
+
+/// `y_out = y_in + A x` with `A` column-major, `y_out.len()` rows (a multiple of the
+/// vector width) by `x.len()` columns.
+#[inline(always)]
+fn matvec<S: Simd>(s: S, y_out: &mut [f32], y_in: &[f32], a: &[f32], x: &[f32]) {
+    let rows = y_out.len();
+    let mut off = 0;
+    while off < rows {
+        if rows - off >= BLOCK * S::LANES {
+            matvec_block::<S, BLOCK>(s, y_out, y_in, a, x, off);
+            off += BLOCK * S::LANES;
+        } else {
+            matvec_block::<S, 1>(s, y_out, y_in, a, x, off);
+            off += S::LANES;
+        }
+    }
+}
+
+/// Rows `off .. off + B * LANES` of [`matvec`], accumulating even and odd columns in
+/// separate registers.
+#[inline(always)]
+fn matvec_block<S: Simd, const B: usize>(s: S, y_out: &mut [f32], y_in: &[f32], a: &[f32], x: &[f32], off: usize) {
+    let rows = y_out.len();
+    let l = S::LANES;
+    let mut even = [s.splat(0.0); B];
+    let mut odd = [s.splat(0.0); B];
+    for (v, acc) in even.iter_mut().enumerate() {
+        *acc = s.load(&y_in[off + v * l..]);
+    }
+    let mut pairs = x.chunks_exact(2);
+    let mut col = off;
+    for p in &mut pairs {
+        let (x0, x1) = (s.splat(p[0]), s.splat(p[1]));
+        let (c0, c1) = (&a[col..], &a[col + rows..]);
+        for v in 0..B {
+            even[v] = s.mul_add(s.load(&c0[v * l..]), x0, even[v]);
+            odd[v] = s.mul_add(s.load(&c1[v * l..]), x1, odd[v]);
+        }
+        col += 2 * rows;
+    }
+    if let [last] = pairs.remainder() {
+        let x0 = s.splat(*last);
+        for (v, acc) in even.iter_mut().enumerate() {
+            *acc = s.mul_add(s.load(&a[col + v * l..]), x0, *acc);
+        }
+    }
+    for v in 0..B {
+        s.store(&mut y_out[off + v * l..], s.add(even[v], odd[v]));
+    }
+}
+
+/// Gate activations for all rows, then `c = f c + i g`, `h = o tanh(c)` for every unit.
+#[inline(always)]
+fn lstm_cell<S: Simd>(s: S, w: &Weights, gates: &mut [f32], c: &mut [f32], h: &mut [f32]) {
+    let l = S::LANES;
+    for off in (0..w.rows).step_by(l) {
+        let z = s.load(&gates[off..]);
+        let act = s.mul_add(s.load(&w.act_scale[off..]), tanh(s, z), s.load(&w.act_shift[off..]));
+        s.store(&mut gates[off..], act);
+    }
+    // Lanes past `hidden` compute on neighbouring gates' values: finite, and never read
+    // back as state (every consumer reads `h[..hidden]`).
+    let hid = w.hidden;
+    for u in (0..round_up(hid, l)).step_by(l) {
+        let i = s.load(&gates[u..]);
+        let f = s.load(&gates[hid + u..]);
+        let g = s.load(&gates[2 * hid + u..]);
+        let o = s.load(&gates[3 * hid + u..]);
+        let c_new = s.mul_add(f, s.load(&c[u..]), s.mul(i, g));
+        s.store(&mut c[u..], c_new);
+        s.store(&mut h[u..], s.mul(o, tanh(s, c_new)));
+    }
+}

@@ -1,0 +1,384 @@
+//! The model file: a versioned JSON document holding an LSTM autoencoder forecaster.
+//!
+//! The layout follows PyTorch so that weights trained there load as they are:
+//! `nn.LSTM` tensors `weight_ih_l0` (4H x F), `weight_hh_l0` (4H x H), `bias_ih_l0` and
+//! `bias_hh_l0` (4H), gates stacked in the order i, f, g, o; the dense layer is an
+//! `nn.Linear(H, F)` (weight F x H, bias F). Matrices are lists of rows (`tensor.tolist()`).
+//!
+//! ```json
+//! {
+//!   "format": "tipguard-lstm-autoencoder",
+//!   "version": 1,
+//!   "architecture": {"features": 6, "hidden": 19, "input_len": 25, "output_len": 5},
+//!   "normalisation": {"mean": [..6], "std": [..6]},
+//!   "encoder": {"weight_ih": [[..6] x 76], "weight_hh": [[..19] x 76], "bias_ih": [..76], "bias_hh": [..76]},
+//!   "decoder": {"weight_ih": [[..19] x 76], "weight_hh": [[..19] x 76], "bias_ih": [..76], "bias_hh": [..76]},
+//!   "dense": {"weight": [[..19] x 6], "bias": [..6]},
+//!   "thresholds": {"mse": [..6], "mae": [..6]}
+//! }
+//! ```
+//! `thresholds` is optional (a freshly trained model carries them; see the training crate).
+//! Unknown keys are rejected, so a misspelt key is an error rather than a silently ignored
+//! field. Every number must be finite; `std` must be positive.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+/// The value of the `format` key of every tipguard model file.
+pub const MODEL_FORMAT: &str = "tipguard-lstm-autoencoder";
+/// The model file version this build reads and writes.
+pub const MODEL_VERSION: u32 = 1;
+
+/// Number of gates of an LSTM cell (i, f, g, o), the factor in `4H`.
+pub const GATES: usize = 4;
+
+/// Sizes the loader accepts. They cover the paper's hyperparameter search space (4 to 64
+/// units, input 25 to 100 samples, output 5 to 25) with room on both sides; beyond them a
+/// 100 Hz supervisor could not keep its tick budget, so a larger file is refused as likely
+/// corrupt rather than run slowly.
+pub mod limits {
+    /// Features (IMU axes) per sample.
+    pub const FEATURES: (usize, usize) = (1, 32);
+    /// LSTM hidden units.
+    pub const HIDDEN: (usize, usize) = (1, 256);
+    /// Input window length, samples.
+    pub const INPUT_LEN: (usize, usize) = (1, 1000);
+    /// Forecast horizon, samples.
+    pub const OUTPUT_LEN: (usize, usize) = (1, 100);
+}
+
+/// A whole model file, as stored. Build a [`crate::Forecaster`] or call
+/// [`crate::reference::forecast`] on it after [`ModelFile::validate`] (the loaders validate).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModelFile {
+    /// Always [`MODEL_FORMAT`].
+    pub format: String,
+    /// Always [`MODEL_VERSION`] for this build.
+    pub version: u32,
+    /// Sizes of the network.
+    pub architecture: Architecture,
+    /// Per-axis normalisation fitted on the training split.
+    pub normalisation: Normalisation,
+    /// The encoder LSTM (input F, hidden H).
+    pub encoder: LstmWeights,
+    /// The decoder LSTM (input H: the encoder's last hidden state repeated; hidden H).
+    pub decoder: LstmWeights,
+    /// The dense layer applied to every decoder step (H -> F).
+    pub dense: DenseWeights,
+    /// Per-axis detection thresholds in normalised units, when calibrated.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub thresholds: Option<Thresholds>,
+}
+
+/// Sizes of the autoencoder.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Architecture {
+    /// Features per sample, F (6 for an IMU: accel x, y, z, gyro x, y, z).
+    pub features: usize,
+    /// Hidden units of each LSTM, H (the paper's best: 19).
+    pub hidden: usize,
+    /// Input window, samples (the paper's best: 25, that is 250 ms at 100 Hz).
+    pub input_len: usize,
+    /// Forecast horizon, samples (the paper's best: 5, that is 50 ms at 100 Hz).
+    pub output_len: usize,
+}
+
+/// Per-axis normalisation: `x_norm = (x_raw - mean) / std`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Normalisation {
+    /// Mean per axis, in the raw unit of the axis (m/s^2 or rad/s).
+    pub mean: Vec<f64>,
+    /// Standard deviation per axis, raw units, positive.
+    pub std: Vec<f64>,
+}
+
+/// One single-layer `nn.LSTM`, PyTorch layout and gate order (i, f, g, o).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LstmWeights {
+    /// Input weights, 4H rows of `input` columns.
+    pub weight_ih: Vec<Vec<f64>>,
+    /// Recurrent weights, 4H rows of H columns.
+    pub weight_hh: Vec<Vec<f64>>,
+    /// Input bias, 4H.
+    pub bias_ih: Vec<f64>,
+    /// Recurrent bias, 4H.
+    pub bias_hh: Vec<f64>,
+}
+
+/// An `nn.Linear(H, F)`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DenseWeights {
+    /// F rows of H columns.
+    pub weight: Vec<Vec<f64>>,
+    /// F.
+    pub bias: Vec<f64>,
+}
+
+/// Per-axis thresholds on the forecast error of one forecast, normalised units.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Thresholds {
+    /// Mean squared error over the horizon, per axis (paper: 0.04 0.04 0.04 0.02 0.05 0.04).
+    pub mse: Vec<f64>,
+    /// Mean absolute error over the horizon, per axis (paper: 0.25 on every axis).
+    pub mae: Vec<f64>,
+}
+
+/// What is wrong with a model document.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum ModelError {
+    /// The text is not JSON of the expected shape (a missing or unknown key, a wrong type).
+    #[error("not a valid model document at line {line}, column {column}: {message}")]
+    Json {
+        /// 1-based line of the problem.
+        line: usize,
+        /// 1-based column of the problem.
+        column: usize,
+        /// serde_json's description, naming the key.
+        message: String,
+    },
+    /// The `format` key names another kind of file.
+    #[error("`format` is {found:?}, expected {MODEL_FORMAT:?}")]
+    Format {
+        /// The value found.
+        found: String,
+    },
+    /// The file was written by a newer or older tipguard.
+    #[error("`version` is {found}, this build reads version {supported}")]
+    UnsupportedVersion {
+        /// The version found.
+        found: u32,
+        /// The version this build reads.
+        supported: u32,
+    },
+    /// An architecture size is outside what the loader accepts.
+    #[error("`architecture.{field}` is {value}, allowed {min} to {max}")]
+    Architecture {
+        /// The key.
+        field: &'static str,
+        /// The value found.
+        value: usize,
+        /// Smallest allowed.
+        min: usize,
+        /// Largest allowed.
+        max: usize,
+    },
+    /// A vector or matrix has the wrong size for the architecture.
+    #[error("`{field}` has shape {found}, the architecture needs {expected}")]
+    Shape {
+        /// Dotted key, with a row index where one row is wrong (`encoder.weight_hh[3]`).
+        field: String,
+        /// What the architecture needs, e.g. `76 x 19`.
+        expected: String,
+        /// What the file holds.
+        found: String,
+    },
+    /// A number is NaN or infinite (only reachable for models built in code: JSON has no
+    /// NaN, and overflowing literals are rejected by the parser).
+    #[error("`{field}[{index}]` is {value}, every weight must be finite")]
+    NonFinite {
+        /// Dotted key (with row for matrices).
+        field: String,
+        /// Index in the row.
+        index: usize,
+        /// The value found.
+        value: f64,
+    },
+    /// A normalisation standard deviation or a threshold is not positive.
+    #[error("`{field}[{index}]` is {value}, it must be positive")]
+    NotPositive {
+        /// Dotted key.
+        field: &'static str,
+        /// Axis.
+        index: usize,
+        /// The value found.
+        value: f64,
+    },
+}
+
+/// Loading a model file from disk failed.
+#[derive(Debug, Error)]
+pub enum LoadModelError {
+    /// The file could not be read.
+    #[error("cannot read model file {path}: {source}")]
+    Read {
+        /// The file.
+        path: PathBuf,
+        /// The operating system's reason.
+        source: std::io::Error,
+    },
+    /// The file was read but is not a usable model.
+    #[error("model file {path}: {source}")]
+    Invalid {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        source: ModelError,
+    },
+}
+
+/// Just the keys that decide how to read the rest, so that a file of another version is
+/// reported as such instead of as a list of unknown keys.
+#[derive(Deserialize)]
+struct Header {
+    format: Option<String>,
+    version: Option<u32>,
+}
+
+impl ModelFile {
+    /// Reads and validates a model file.
+    pub fn load(path: impl AsRef<Path>) -> Result<ModelFile, LoadModelError> {
+        let path = path.as_ref();
+        let text = std::fs::read_to_string(path).map_err(|source| LoadModelError::Read {
+            path: path.to_owned(),
+            source,
+        })?;
+        ModelFile::from_json_str(&text).map_err(|source| LoadModelError::Invalid {
+            path: path.to_owned(),
+            source,
+        })
+    }
+
+    /// Parses and validates a model document.
+    pub fn from_json_str(text: &str) -> Result<ModelFile, ModelError> {
+        let header: Header = serde_json::from_str(text).map_err(json_error)?;
+        match header.format {
+            Some(format) if format == MODEL_FORMAT => {}
+            Some(found) => return Err(ModelError::Format { found }),
+            None => {} // the full parse below names the missing key
+        }
+        if let Some(found) = header.version {
+            if found != MODEL_VERSION {
+                return Err(ModelError::UnsupportedVersion {
+                    found,
+                    supported: MODEL_VERSION,
+                });
+            }
+        }
+        let model: ModelFile = serde_json::from_str(text).map_err(json_error)?;
+        model.validate()?;
+        Ok(model)
+    }
+
+    /// The model as pretty JSON, the form [`ModelFile::from_json_str`] reads.
+    pub fn to_json_string(&self) -> String {
+        // Serialising plain structs of numbers and strings cannot fail.
+        serde_json::to_string_pretty(self).unwrap_or_default()
+    }
+
+    /// Checks every invariant the forward passes rely on: format, version, sizes within
+    /// [`limits`], every shape against the architecture, every number finite, `std` and
+    /// thresholds positive.
+    pub fn validate(&self) -> Result<(), ModelError> {
+        if self.format != MODEL_FORMAT {
+            return Err(ModelError::Format {
+                found: self.format.clone(),
+            });
+        }
+        if self.version != MODEL_VERSION {
+            return Err(ModelError::UnsupportedVersion {
+                found: self.version,
+                supported: MODEL_VERSION,
+            });
+        }
+        let a = &self.architecture;
+        check_size("features", a.features, limits::FEATURES)?;
+        check_size("hidden", a.hidden, limits::HIDDEN)?;
+        check_size("input_len", a.input_len, limits::INPUT_LEN)?;
+        check_size("output_len", a.output_len, limits::OUTPUT_LEN)?;
+        let (f, h) = (a.features, a.hidden);
+
+        check_vector("normalisation.mean", &self.normalisation.mean, f)?;
+        check_vector("normalisation.std", &self.normalisation.std, f)?;
+        check_positive("normalisation.std", &self.normalisation.std)?;
+
+        check_lstm("encoder", &self.encoder, f, h)?;
+        check_lstm("decoder", &self.decoder, h, h)?;
+        check_matrix("dense.weight", &self.dense.weight, f, h)?;
+        check_vector("dense.bias", &self.dense.bias, f)?;
+
+        if let Some(t) = &self.thresholds {
+            check_vector("thresholds.mse", &t.mse, f)?;
+            check_positive("thresholds.mse", &t.mse)?;
+            check_vector("thresholds.mae", &t.mae, f)?;
+            check_positive("thresholds.mae", &t.mae)?;
+        }
+        Ok(())
+    }
+}
+
+fn json_error(e: serde_json::Error) -> ModelError {
+    ModelError::Json {
+        line: e.line(),
+        column: e.column(),
+        message: e.to_string(),
+    }
+}
+
+fn check_size(field: &'static str, value: usize, (min, max): (usize, usize)) -> Result<(), ModelError> {
+    if (min..=max).contains(&value) {
+        Ok(())
+    } else {
+        Err(ModelError::Architecture {
+            field,
+            value,
+            min,
+            max,
+        })
+    }
+}
+
+fn check_lstm(name: &str, w: &LstmWeights, input: usize, hidden: usize) -> Result<(), ModelError> {
+    let rows = GATES * hidden;
+    check_matrix(&format!("{name}.weight_ih"), &w.weight_ih, rows, input)?;
+    check_matrix(&format!("{name}.weight_hh"), &w.weight_hh, rows, hidden)?;
+    check_vector(&format!("{name}.bias_ih"), &w.bias_ih, rows)?;
+    check_vector(&format!("{name}.bias_hh"), &w.bias_hh, rows)
+}
+
+fn check_matrix(field: &str, m: &[Vec<f64>], rows: usize, cols: usize) -> Result<(), ModelError> {
+    if m.len() != rows {
+        let found_cols = m.first().map_or(0, Vec::len);
+        return Err(ModelError::Shape {
+            field: field.to_owned(),
+            expected: format!("{rows} x {cols}"),
+            found: format!("{} x {found_cols}", m.len()),
+        });
+    }
+    for (r, row) in m.iter().enumerate() {
+        check_vector(&format!("{field}[{r}]"), row, cols)?;
+    }
+    Ok(())
+}
+
+fn check_vector(field: &str, v: &[f64], len: usize) -> Result<(), ModelError> {
+    if v.len() != len {
+        return Err(ModelError::Shape {
+            field: field.to_owned(),
+            expected: len.to_string(),
+            found: v.len().to_string(),
+        });
+    }
+    if let Some((index, &value)) = v.iter().enumerate().find(|(_, x)| !x.is_finite()) {
+        return Err(ModelError::NonFinite {
+            field: field.to_owned(),
+            index,
+            value,
+        });
+    }
+    Ok(())
+}
+
+fn check_positive(field: &'static str, v: &[f64]) -> Result<(), ModelError> {
+    match v.iter().enumerate().find(|(_, x)| **x <= 0.0) {
+        Some((index, &value)) => Err(ModelError::NotPositive { field, index, value }),
+        None => Ok(()),
+    }
+}

@@ -1,0 +1,96 @@
+//! Every forward pass against PyTorch's float64 outputs (the golden fixtures).
+
+mod common;
+
+use tipguard_lstm_kernel::baseline::NaiveForecaster;
+use tipguard_lstm_kernel::{Forecaster, KernelPath, reference};
+
+/// The fast kernel's stated accuracy, normalised units: f32 weights and arithmetic plus the
+/// fast activations, over 10 to 100 encoder steps. Measured maxima: 3.1e-7 (scalar, the
+/// 64-unit model) and 2.5e-7 (AVX-512).
+const FAST_TOLERANCE: f64 = 1e-6;
+
+fn supported_paths() -> Vec<KernelPath> {
+    KernelPath::ALL.into_iter().filter(|p| p.is_supported()).collect()
+}
+
+fn as_f32(v: &[f64]) -> Vec<f32> {
+    v.iter().map(|&x| x as f32).collect()
+}
+
+#[test]
+fn the_reference_matches_pytorch_to_1e_9() {
+    for g in common::all() {
+        for (k, case) in g.cases.iter().enumerate() {
+            let got = reference::forecast(&g.model, &case.window).unwrap();
+            let err = common::max_abs_diff(got, &case.forecast);
+            assert!(err <= 1e-9, "{} case {k}: max error {err:e}", g.name);
+        }
+    }
+}
+
+#[test]
+fn the_fast_kernel_matches_pytorch_on_every_path() {
+    for g in common::all() {
+        for path in supported_paths() {
+            let mut f = Forecaster::with_path(&g.model, path).unwrap();
+            assert_eq!(f.path(), path);
+            let mut worst = 0.0f64;
+            for (k, case) in g.cases.iter().enumerate() {
+                let got = f.forecast_window(&as_f32(&case.window)).unwrap();
+                let err = common::max_abs_diff(got.iter().map(|&x| x as f64), &case.forecast);
+                assert!(err <= FAST_TOLERANCE, "{} {path} case {k}: max error {err:e}", g.name);
+                worst = worst.max(err);
+            }
+            eprintln!("{} on {path}: max error against PyTorch {worst:e}", g.name);
+        }
+    }
+}
+
+#[test]
+fn pushing_samples_one_by_one_gives_the_same_forecast_as_the_whole_window() {
+    for g in common::all() {
+        for path in supported_paths() {
+            let mut streamed = Forecaster::with_path(&g.model, path).unwrap();
+            let mut batched = Forecaster::with_path(&g.model, path).unwrap();
+            let features = g.model.architecture.features;
+            // Stream all cases back to back: later windows slide over earlier samples, so
+            // the ring wraps many times.
+            let stream: Vec<f32> = g.cases.iter().flat_map(|c| as_f32(&c.window)).collect();
+            let input = features * g.model.architecture.input_len;
+            for (n, sample) in stream.chunks_exact(features).enumerate() {
+                streamed.push(sample).unwrap();
+                let end = (n + 1) * features;
+                if end < input {
+                    continue;
+                }
+                let a = streamed.forecast().unwrap().to_vec();
+                let b = batched.forecast_window(&stream[end - input..end]).unwrap();
+                let err = a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0f32, f32::max);
+                // Same arithmetic except the projection's summation order (faer vs the
+                // column-accumulating kernel).
+                assert!(err <= 2e-6, "{} {path} at sample {n}: {err:e}", g.name);
+            }
+        }
+    }
+}
+
+#[test]
+fn the_naive_baseline_matches_pytorch() {
+    for g in common::all() {
+        let mut naive = NaiveForecaster::new(&g.model);
+        for (k, case) in g.cases.iter().enumerate() {
+            let got = naive.forecast_window(&as_f32(&case.window)).unwrap();
+            let err = common::max_abs_diff(got.iter().map(|&x| x as f64), &case.forecast);
+            assert!(err <= FAST_TOLERANCE, "{} case {k}: max error {err:e}", g.name);
+        }
+    }
+}
+
+#[test]
+fn the_widest_supported_path_is_chosen_by_default() {
+    let g = common::load("paper");
+    let f = Forecaster::new(&g.model).unwrap();
+    assert_eq!(f.path(), KernelPath::detect());
+    assert_eq!(Some(&f.path()), supported_paths().first());
+}
