@@ -1,0 +1,950 @@
+//! The policy configuration: TOML through serde, validated once at construction.
+//!
+//! Every key, its unit, its default and the reason for the default are listed in the crate docs
+//! (the table there is the reference); `policy.default.toml` beside the crate's `Cargo.toml` is
+//! the same defaults as a file, and a test keeps the two equal.
+
+use serde::{Deserialize, Serialize};
+
+use crate::{AXES, Level};
+
+/// Nanoseconds per millisecond.
+pub(crate) const NS_PER_MS: f64 = 1.0e6;
+
+/// The paper's MSE thresholds per axis (accel x, y, z, gyro x, y, z), normalised units squared.
+pub const PAPER_MSE_THRESHOLD: [f64; AXES] = [0.04, 0.04, 0.04, 0.02, 0.05, 0.04];
+/// The paper's MAE thresholds per axis, normalised units.
+pub const PAPER_MAE_THRESHOLD: [f64; AXES] = [0.25; AXES];
+
+/// A configuration value outside its allowed range, or a file that does not parse.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ConfigError {
+    /// The TOML text does not parse, has an unknown key or a value of the wrong type; the message
+    /// names the line and the key.
+    #[error("cannot parse the policy TOML: {message}")]
+    Parse {
+        /// The parser's message (line, column, key).
+        message: String,
+    },
+    /// A key holds a value outside its allowed range.
+    #[error("policy config `{key}` = {value} is out of range: allowed {allowed}")]
+    OutOfRange {
+        /// The dotted key, e.g. `detector.warning.n_ticks` or `detector.mse_threshold[3]`.
+        key: String,
+        /// The value found.
+        value: f64,
+        /// The allowed range, in words and numbers.
+        allowed: String,
+    },
+}
+
+impl From<toml::de::Error> for ConfigError {
+    fn from(error: toml::de::Error) -> ConfigError {
+        ConfigError::Parse {
+            message: error.to_string(),
+        }
+    }
+}
+
+fn out_of_range(key: impl Into<String>, value: f64, allowed: impl Into<String>) -> ConfigError {
+    ConfigError::OutOfRange {
+        key: key.into(),
+        value,
+        allowed: allowed.into(),
+    }
+}
+
+/// `lo < value <= hi` (and finite).
+fn check_open_closed(key: &str, value: f64, lo: f64, hi: f64) -> Result<(), ConfigError> {
+    if value.is_finite() && value > lo && value <= hi {
+        Ok(())
+    } else {
+        Err(out_of_range(key, value, format!("{lo} < x <= {hi}")))
+    }
+}
+
+/// `lo <= value <= hi` (and finite).
+fn check_closed(key: &str, value: f64, lo: f64, hi: f64) -> Result<(), ConfigError> {
+    if value.is_finite() && value >= lo && value <= hi {
+        Ok(())
+    } else {
+        Err(out_of_range(key, value, format!("{lo} <= x <= {hi}")))
+    }
+}
+
+fn check_count(key: &str, value: u32, lo: u32, hi: u32) -> Result<(), ConfigError> {
+    if (lo..=hi).contains(&value) {
+        Ok(())
+    } else {
+        Err(out_of_range(key, f64::from(value), format!("{lo} to {hi}")))
+    }
+}
+
+/// A millisecond duration to nanoseconds (validated finite and non-negative before).
+pub(crate) fn ms_to_ns(ms: f64) -> u64 {
+    // Rounded, saturating: validated durations are at most an hour, far inside u64.
+    (ms * NS_PER_MS).round() as u64
+}
+
+/// The longest duration any `_ms` key accepts: one hour. Longer holds or deadlines are typos.
+const MAX_DURATION_MS: f64 = 3_600_000.0;
+
+/// The whole policy configuration. Every section and key has a default; a TOML file only needs
+/// the keys it changes. Unknown keys are refused, so a typo is an error and not a silent default.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PolicyConfig {
+    /// Sample guard and stale deadline (`[sample_guard]`).
+    pub sample_guard: SampleGuardConfig,
+    /// Residual detector and its debounce (`[detector]`).
+    pub detector: DetectorConfig,
+    /// Tilt guard (`[tilt]`).
+    pub tilt: TiltConfig,
+    /// Escalation holds and speed scale (`[escalation]`).
+    pub escalation: EscalationConfig,
+    /// Tick overrun levels (`[overrun]`).
+    pub overrun: OverrunConfig,
+}
+
+impl PolicyConfig {
+    /// Parse a TOML document and validate it.
+    ///
+    /// # Errors
+    /// [`ConfigError::Parse`] for malformed TOML, unknown keys or wrong types;
+    /// [`ConfigError::OutOfRange`] naming the first key whose value is out of range.
+    pub fn from_toml_str(text: &str) -> Result<PolicyConfig, ConfigError> {
+        let config: PolicyConfig = toml::from_str(text)?;
+        config.validate()?;
+        Ok(config)
+    }
+
+    /// The configuration as a TOML document (without comments; `policy.default.toml` is the
+    /// commented version of the defaults).
+    pub fn to_toml_string(&self) -> String {
+        // Serialising plain structs of numbers, bools and enums cannot fail.
+        toml::to_string(self).expect("a PolicyConfig always serialises to TOML")
+    }
+
+    /// Check every key against its allowed range.
+    ///
+    /// # Errors
+    /// [`ConfigError::OutOfRange`] naming the first offending key, its value and what is allowed.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        self.sample_guard.validate()?;
+        self.detector.validate()?;
+        self.tilt.validate()?;
+        self.escalation.validate()?;
+        self.overrun.validate()?;
+        Ok(())
+    }
+}
+
+/// `[sample_guard]`: what a sample must be to be fed to the detector, and how faults map to
+/// levels. Stale input is always an [`Level::EmergencyStop`] and is not configurable.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SampleGuardConfig {
+    /// No accepted sample for this long (ms, by the supervisor's clock) is stale input.
+    pub stale_after_ms: f64,
+    /// Sensor stamps further apart than this (ms) are a gap even with contiguous sequence numbers.
+    pub max_interval_ms: f64,
+    /// Accelerometer full-scale range (m/s^2, symmetric).
+    pub accel_range_mps2: f64,
+    /// Gyroscope full-scale range (rad/s, symmetric).
+    pub gyro_range_radps: f64,
+    /// A value at or beyond this fraction of full scale is saturated (dimensionless).
+    pub saturation_fraction: f64,
+    /// Non-finite samples in a row that make a fault (samples).
+    pub non_finite_fault_count: u32,
+    /// Level of the non-finite fault.
+    pub non_finite_level: Level,
+    /// Identical consecutive values on one axis that make it stuck (samples).
+    pub stuck_fault_count: u32,
+    /// Level of a stuck axis.
+    pub stuck_level: Level,
+    /// Level of a saturated sample.
+    pub saturated_level: Level,
+    /// Level of a sequence gap (the window refill adds `detector.refill_level`).
+    pub sequence_gap_level: Level,
+    /// Level of a sample rejected for going back in time or duplicating one.
+    pub time_order_level: Level,
+}
+
+impl Default for SampleGuardConfig {
+    fn default() -> SampleGuardConfig {
+        SampleGuardConfig {
+            stale_after_ms: 50.0,
+            max_interval_ms: 25.0,
+            accel_range_mps2: 156.9,
+            gyro_range_radps: 34.9,
+            saturation_fraction: 0.99,
+            non_finite_fault_count: 3,
+            non_finite_level: Level::EmergencyStop,
+            stuck_fault_count: 100,
+            stuck_level: Level::EmergencyStop,
+            saturated_level: Level::SlowDown,
+            sequence_gap_level: Level::Warning,
+            time_order_level: Level::Warning,
+        }
+    }
+}
+
+impl SampleGuardConfig {
+    fn validate(&self) -> Result<(), ConfigError> {
+        check_open_closed(
+            "sample_guard.stale_after_ms",
+            self.stale_after_ms,
+            0.0,
+            MAX_DURATION_MS,
+        )?;
+        check_open_closed(
+            "sample_guard.max_interval_ms",
+            self.max_interval_ms,
+            0.0,
+            MAX_DURATION_MS,
+        )?;
+        check_open_closed(
+            "sample_guard.accel_range_mps2",
+            self.accel_range_mps2,
+            0.0,
+            1.0e5,
+        )?;
+        check_open_closed(
+            "sample_guard.gyro_range_radps",
+            self.gyro_range_radps,
+            0.0,
+            1.0e4,
+        )?;
+        check_open_closed(
+            "sample_guard.saturation_fraction",
+            self.saturation_fraction,
+            0.0,
+            1.0,
+        )?;
+        check_count(
+            "sample_guard.non_finite_fault_count",
+            self.non_finite_fault_count,
+            1,
+            1_000_000,
+        )?;
+        check_count(
+            "sample_guard.stuck_fault_count",
+            self.stuck_fault_count,
+            2,
+            1_000_000,
+        )?;
+        Ok(())
+    }
+}
+
+/// How the per-axis MSE and MAE ratios combine into the one ratio an axis votes with.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DetectorMode {
+    /// MSE ratio only (the paper: catches abrupt motion and slip).
+    Mse,
+    /// MAE ratio only (the paper: fewer minor motions, still every tip-over risk).
+    Mae,
+    /// The larger of the two: an axis votes when either detector fires (the default).
+    Either,
+    /// The smaller of the two: an axis votes only when both fire.
+    Both,
+}
+
+impl DetectorMode {
+    /// The name used in TOML.
+    pub const fn name(self) -> &'static str {
+        match self {
+            DetectorMode::Mse => "mse",
+            DetectorMode::Mae => "mae",
+            DetectorMode::Either => "either",
+            DetectorMode::Both => "both",
+        }
+    }
+}
+
+/// `[detector.warning]`, `[detector.slow_down]`, `[detector.emergency_stop]`: the debounce of
+/// one level. The level is requested when at least `k_axes` axes vote on at least `n_ticks` of
+/// the last `m_ticks` judged forecasts; an axis votes when its ratio to threshold is at least
+/// `severity` (`severity * release_ratio` while the level is already requested: hysteresis).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DebounceConfig {
+    /// Whether the detector may request this level at all.
+    pub enabled: bool,
+    /// Axes that must vote on the same tick (1 to 6).
+    pub k_axes: u32,
+    /// Voting ticks needed in the window (1 to `m_ticks`).
+    pub n_ticks: u32,
+    /// Window length in judged forecasts (1 to 64).
+    pub m_ticks: u32,
+    /// Ratio to the per-axis threshold an axis needs to vote (dimensionless, > 0).
+    pub severity: f64,
+}
+
+impl Default for DebounceConfig {
+    fn default() -> DebounceConfig {
+        DetectorConfig::default().warning
+    }
+}
+
+impl DebounceConfig {
+    fn validate(&self, section: &str) -> Result<(), ConfigError> {
+        check_count(
+            &format!("detector.{section}.k_axes"),
+            self.k_axes,
+            1,
+            AXES as u32,
+        )?;
+        check_count(
+            &format!("detector.{section}.m_ticks"),
+            self.m_ticks,
+            1,
+            crate::debounce::MAX_WINDOW_TICKS,
+        )?;
+        check_count(
+            &format!("detector.{section}.n_ticks"),
+            self.n_ticks,
+            1,
+            self.m_ticks,
+        )?;
+        check_open_closed(
+            &format!("detector.{section}.severity"),
+            self.severity,
+            0.0,
+            1.0e6,
+        )?;
+        Ok(())
+    }
+}
+
+/// `[detector]`: thresholds, how the detectors combine, hysteresis, and the level while blind.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DetectorConfig {
+    /// How MSE and MAE ratios combine per axis.
+    pub mode: DetectorMode,
+    /// MSE threshold per axis (normalised units squared; accel x, y, z, gyro x, y, z).
+    pub mse_threshold: [f64; AXES],
+    /// MAE threshold per axis (normalised units).
+    pub mae_threshold: [f64; AXES],
+    /// While a level is requested its axes keep voting down to `severity * release_ratio`
+    /// (dimensionless, 0 < x <= 1; 1 is no hysteresis).
+    pub release_ratio: f64,
+    /// Level requested while the forecaster window refills and the detector cannot judge.
+    pub refill_level: Level,
+    /// Debounce of the Warning level.
+    #[serde(deserialize_with = "deserialize_warning")]
+    pub warning: DebounceConfig,
+    /// Debounce of the SlowDown level.
+    #[serde(deserialize_with = "deserialize_slow_down")]
+    pub slow_down: DebounceConfig,
+    /// Debounce of the EmergencyStop level.
+    #[serde(deserialize_with = "deserialize_emergency_stop")]
+    pub emergency_stop: DebounceConfig,
+}
+
+/// A `[detector.<level>]` table as written: each missing key takes *that level's* default
+/// (a plain `#[serde(default)]` would take one default for all three levels).
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct PartialDebounce {
+    enabled: Option<bool>,
+    k_axes: Option<u32>,
+    n_ticks: Option<u32>,
+    m_ticks: Option<u32>,
+    severity: Option<f64>,
+}
+
+impl PartialDebounce {
+    fn over(self, default: DebounceConfig) -> DebounceConfig {
+        DebounceConfig {
+            enabled: self.enabled.unwrap_or(default.enabled),
+            k_axes: self.k_axes.unwrap_or(default.k_axes),
+            n_ticks: self.n_ticks.unwrap_or(default.n_ticks),
+            m_ticks: self.m_ticks.unwrap_or(default.m_ticks),
+            severity: self.severity.unwrap_or(default.severity),
+        }
+    }
+}
+
+fn deserialize_warning<'de, D: serde::Deserializer<'de>>(
+    deserializer: D,
+) -> Result<DebounceConfig, D::Error> {
+    PartialDebounce::deserialize(deserializer).map(|p| p.over(DetectorConfig::default().warning))
+}
+
+fn deserialize_slow_down<'de, D: serde::Deserializer<'de>>(
+    deserializer: D,
+) -> Result<DebounceConfig, D::Error> {
+    PartialDebounce::deserialize(deserializer).map(|p| p.over(DetectorConfig::default().slow_down))
+}
+
+fn deserialize_emergency_stop<'de, D: serde::Deserializer<'de>>(
+    deserializer: D,
+) -> Result<DebounceConfig, D::Error> {
+    PartialDebounce::deserialize(deserializer)
+        .map(|p| p.over(DetectorConfig::default().emergency_stop))
+}
+
+impl Default for DetectorConfig {
+    fn default() -> DetectorConfig {
+        DetectorConfig {
+            mode: DetectorMode::Either,
+            mse_threshold: PAPER_MSE_THRESHOLD,
+            mae_threshold: PAPER_MAE_THRESHOLD,
+            release_ratio: 0.8,
+            refill_level: Level::Warning,
+            warning: DebounceConfig {
+                enabled: true,
+                k_axes: 1,
+                n_ticks: 2,
+                m_ticks: 3,
+                severity: 1.0,
+            },
+            slow_down: DebounceConfig {
+                enabled: true,
+                k_axes: 2,
+                n_ticks: 3,
+                m_ticks: 4,
+                severity: 1.0,
+            },
+            emergency_stop: DebounceConfig {
+                enabled: true,
+                k_axes: 3,
+                n_ticks: 3,
+                m_ticks: 5,
+                severity: 1.5,
+            },
+        }
+    }
+}
+
+impl DetectorConfig {
+    /// The debounce of `level` (`None` for `Nominal`).
+    pub fn debounce(&self, level: Level) -> Option<&DebounceConfig> {
+        match level {
+            Level::Nominal => None,
+            Level::Warning => Some(&self.warning),
+            Level::SlowDown => Some(&self.slow_down),
+            Level::EmergencyStop => Some(&self.emergency_stop),
+        }
+    }
+
+    fn validate(&self) -> Result<(), ConfigError> {
+        for (axis, value) in self.mse_threshold.iter().enumerate() {
+            check_open_closed(
+                &format!("detector.mse_threshold[{axis}]"),
+                *value,
+                0.0,
+                1.0e6,
+            )?;
+        }
+        for (axis, value) in self.mae_threshold.iter().enumerate() {
+            check_open_closed(
+                &format!("detector.mae_threshold[{axis}]"),
+                *value,
+                0.0,
+                1.0e6,
+            )?;
+        }
+        check_open_closed("detector.release_ratio", self.release_ratio, 0.0, 1.0)?;
+        self.warning.validate("warning")?;
+        self.slow_down.validate("slow_down")?;
+        self.emergency_stop.validate("emergency_stop")?;
+        Ok(())
+    }
+}
+
+/// `[tilt]`: the rover's static stability and the margins at which the tilt guard escalates.
+///
+/// The geometry defaults are placeholders for a rover of AsguardIV's size class (the paper gives
+/// no dimensions): set them for the real rover.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TiltConfig {
+    /// Whether the tilt guard may request levels at all.
+    pub enabled: bool,
+    /// Distance between the left and right wheel contact lines (m).
+    pub track_m: f64,
+    /// Distance between the front and rear axles (m).
+    pub wheelbase_m: f64,
+    /// Centre-of-mass height above the wheel contact plane (m).
+    pub com_height_m: f64,
+    /// Centre of mass ahead of the mid-point between the axles (m, + forward).
+    pub com_forward_m: f64,
+    /// Centre of mass left of the centre line (m, + left).
+    pub com_left_m: f64,
+    /// Time constant of the gravity-direction filter (ms).
+    pub filter_time_constant_ms: f64,
+    /// Propagate the gravity direction with the gyro between accelerometer corrections
+    /// (a complementary filter); `false` is a plain low-pass of the specific force.
+    pub use_gyro: bool,
+    /// Warning when the margin to the nearest static tip angle is at most this (degrees).
+    pub warning_margin_deg: f64,
+    /// SlowDown at this margin (degrees).
+    pub slow_down_margin_deg: f64,
+    /// EmergencyStop at this margin (degrees).
+    pub emergency_stop_margin_deg: f64,
+    /// A level clears only once the margin exceeds its entry margin by this much (degrees).
+    pub hysteresis_deg: f64,
+}
+
+impl Default for TiltConfig {
+    fn default() -> TiltConfig {
+        TiltConfig {
+            enabled: true,
+            track_m: 0.50,
+            wheelbase_m: 0.60,
+            com_height_m: 0.25,
+            com_forward_m: 0.0,
+            com_left_m: 0.0,
+            filter_time_constant_ms: 200.0,
+            use_gyro: true,
+            warning_margin_deg: 20.0,
+            slow_down_margin_deg: 14.0,
+            emergency_stop_margin_deg: 8.0,
+            hysteresis_deg: 2.0,
+        }
+    }
+}
+
+impl TiltConfig {
+    fn validate(&self) -> Result<(), ConfigError> {
+        check_open_closed("tilt.track_m", self.track_m, 0.0, 100.0)?;
+        check_open_closed("tilt.wheelbase_m", self.wheelbase_m, 0.0, 100.0)?;
+        check_open_closed("tilt.com_height_m", self.com_height_m, 0.0, 100.0)?;
+        let half_track = self.track_m / 2.0;
+        if !(self.com_left_m.is_finite() && self.com_left_m.abs() < half_track) {
+            return Err(out_of_range(
+                "tilt.com_left_m",
+                self.com_left_m,
+                format!("|x| < tilt.track_m / 2 = {half_track}"),
+            ));
+        }
+        let half_base = self.wheelbase_m / 2.0;
+        if !(self.com_forward_m.is_finite() && self.com_forward_m.abs() < half_base) {
+            return Err(out_of_range(
+                "tilt.com_forward_m",
+                self.com_forward_m,
+                format!("|x| < tilt.wheelbase_m / 2 = {half_base}"),
+            ));
+        }
+        check_open_closed(
+            "tilt.filter_time_constant_ms",
+            self.filter_time_constant_ms,
+            0.0,
+            60_000.0,
+        )?;
+        let min_tip_deg = crate::tilt::TipAngles::from_config(self)
+            .min_rad()
+            .to_degrees();
+        check_open_closed(
+            "tilt.warning_margin_deg",
+            self.warning_margin_deg,
+            0.0,
+            min_tip_deg,
+        )
+        .map_err(|_| {
+            out_of_range(
+                "tilt.warning_margin_deg",
+                self.warning_margin_deg,
+                format!("0 < x < the smallest static tip angle ({min_tip_deg:.2} deg)"),
+            )
+        })?;
+        if !(self.slow_down_margin_deg.is_finite()
+            && self.slow_down_margin_deg > 0.0
+            && self.slow_down_margin_deg <= self.warning_margin_deg)
+        {
+            return Err(out_of_range(
+                "tilt.slow_down_margin_deg",
+                self.slow_down_margin_deg,
+                format!(
+                    "0 < x <= tilt.warning_margin_deg ({})",
+                    self.warning_margin_deg
+                ),
+            ));
+        }
+        if !(self.emergency_stop_margin_deg.is_finite()
+            && self.emergency_stop_margin_deg >= 0.0
+            && self.emergency_stop_margin_deg <= self.slow_down_margin_deg)
+        {
+            return Err(out_of_range(
+                "tilt.emergency_stop_margin_deg",
+                self.emergency_stop_margin_deg,
+                format!(
+                    "0 <= x <= tilt.slow_down_margin_deg ({})",
+                    self.slow_down_margin_deg
+                ),
+            ));
+        }
+        check_closed("tilt.hysteresis_deg", self.hysteresis_deg, 0.0, 45.0)?;
+        Ok(())
+    }
+}
+
+/// `[escalation]`: how long a level holds before it steps down, and the slow-down speed.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct EscalationConfig {
+    /// Speed scale commanded at SlowDown (dimensionless, 0 to 1).
+    pub slow_down_speed_scale: f64,
+    /// Time the request must stay below Warning before Warning steps down to Nominal (ms).
+    pub warning_hold_ms: f64,
+    /// Time the request must stay below SlowDown before SlowDown steps down to Warning (ms).
+    pub slow_down_hold_ms: f64,
+}
+
+impl Default for EscalationConfig {
+    fn default() -> EscalationConfig {
+        EscalationConfig {
+            slow_down_speed_scale: 0.5,
+            warning_hold_ms: 1000.0,
+            slow_down_hold_ms: 2000.0,
+        }
+    }
+}
+
+impl EscalationConfig {
+    fn validate(&self) -> Result<(), ConfigError> {
+        check_closed(
+            "escalation.slow_down_speed_scale",
+            self.slow_down_speed_scale,
+            0.0,
+            1.0,
+        )?;
+        check_closed(
+            "escalation.warning_hold_ms",
+            self.warning_hold_ms,
+            0.0,
+            MAX_DURATION_MS,
+        )?;
+        check_closed(
+            "escalation.slow_down_hold_ms",
+            self.slow_down_hold_ms,
+            0.0,
+            MAX_DURATION_MS,
+        )?;
+        Ok(())
+    }
+}
+
+/// `[overrun]`: consecutive tick overruns (from the supervisor's budget accounting) at which
+/// each level is requested; 0 disables that level.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct OverrunConfig {
+    /// Consecutive overruns that request Warning (ticks; 0 = never).
+    pub warning_after: u32,
+    /// Consecutive overruns that request SlowDown (ticks; 0 = never).
+    pub slow_down_after: u32,
+    /// Consecutive overruns that request EmergencyStop (ticks; 0 = never).
+    pub emergency_stop_after: u32,
+}
+
+impl Default for OverrunConfig {
+    fn default() -> OverrunConfig {
+        OverrunConfig {
+            warning_after: 1,
+            slow_down_after: 3,
+            emergency_stop_after: 5,
+        }
+    }
+}
+
+impl OverrunConfig {
+    /// The level requested after `overruns` consecutive overruns.
+    ///
+    /// # Real-time
+    /// Does not allocate, lock or block.
+    #[inline]
+    pub fn level(&self, overruns: u32) -> Level {
+        let reached = |after: u32| after != 0 && overruns >= after;
+        if reached(self.emergency_stop_after) {
+            Level::EmergencyStop
+        } else if reached(self.slow_down_after) {
+            Level::SlowDown
+        } else if reached(self.warning_after) {
+            Level::Warning
+        } else {
+            Level::Nominal
+        }
+    }
+
+    fn validate(&self) -> Result<(), ConfigError> {
+        // Enabled thresholds must not decrease with severity, or a milder level would never show.
+        let mut previous: Option<(&str, u32)> = None;
+        for (key, after) in [
+            ("overrun.warning_after", self.warning_after),
+            ("overrun.slow_down_after", self.slow_down_after),
+            ("overrun.emergency_stop_after", self.emergency_stop_after),
+        ] {
+            if after == 0 {
+                continue;
+            }
+            if let Some((previous_key, previous_after)) = previous
+                && after < previous_after
+            {
+                return Err(out_of_range(
+                    key,
+                    f64::from(after),
+                    format!("0 (disabled) or >= {previous_key} ({previous_after})"),
+                ));
+            }
+            previous = Some((key, after));
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const DEFAULT_FILE: &str = include_str!("../policy.default.toml");
+
+    fn expect_out_of_range(text: &str, expected_key: &str) -> ConfigError {
+        match PolicyConfig::from_toml_str(text) {
+            Err(error @ ConfigError::OutOfRange { .. }) => {
+                let ConfigError::OutOfRange { ref key, .. } = error else {
+                    unreachable!()
+                };
+                assert_eq!(key, expected_key, "{error}");
+                error
+            }
+            other => panic!("expected {expected_key} out of range, got {other:?}"),
+        }
+    }
+
+    #[test]
+    fn defaults_validate() {
+        PolicyConfig::default().validate().unwrap();
+    }
+
+    #[test]
+    fn default_file_equals_defaults() {
+        let parsed = PolicyConfig::from_toml_str(DEFAULT_FILE).unwrap();
+        assert_eq!(parsed, PolicyConfig::default());
+    }
+
+    #[test]
+    fn serialised_defaults_round_trip() {
+        let text = PolicyConfig::default().to_toml_string();
+        assert_eq!(
+            PolicyConfig::from_toml_str(&text).unwrap(),
+            PolicyConfig::default()
+        );
+    }
+
+    #[test]
+    fn empty_file_is_defaults() {
+        assert_eq!(
+            PolicyConfig::from_toml_str("").unwrap(),
+            PolicyConfig::default()
+        );
+    }
+
+    #[test]
+    fn partial_file_keeps_other_defaults() {
+        let config = PolicyConfig::from_toml_str(
+            "[detector.emergency_stop]\nk_axes = 4\n[tilt]\ntrack_m = 0.8\n",
+        )
+        .unwrap();
+        assert_eq!(config.detector.emergency_stop.k_axes, 4);
+        assert_eq!(config.detector.emergency_stop.n_ticks, 3);
+        assert_eq!(config.detector.emergency_stop.m_ticks, 5);
+        assert_eq!(config.detector.emergency_stop.severity, 1.5);
+        assert_eq!(config.tilt.track_m, 0.8);
+        assert_eq!(config.tilt.wheelbase_m, TiltConfig::default().wheelbase_m);
+    }
+
+    #[test]
+    fn each_level_table_defaults_to_its_own_level() {
+        let config = PolicyConfig::from_toml_str(
+            "[detector.warning]\n[detector.slow_down]\nseverity = 1.2\n[detector.emergency_stop]\n",
+        )
+        .unwrap();
+        let defaults = DetectorConfig::default();
+        assert_eq!(config.detector.warning, defaults.warning);
+        assert_eq!(
+            config.detector.slow_down,
+            DebounceConfig {
+                severity: 1.2,
+                ..defaults.slow_down
+            }
+        );
+        assert_eq!(config.detector.emergency_stop, defaults.emergency_stop);
+        let error = PolicyConfig::from_toml_str("[detector.warning]\nk = 1\n").unwrap_err();
+        assert!(matches!(error, ConfigError::Parse { .. }), "{error}");
+    }
+
+    #[test]
+    fn unknown_key_is_refused() {
+        let error = PolicyConfig::from_toml_str("[tilt]\ntrack = 0.8\n").unwrap_err();
+        assert!(matches!(error, ConfigError::Parse { .. }), "{error}");
+        assert!(error.to_string().contains("track"), "{error}");
+    }
+
+    #[test]
+    fn wrong_type_and_bad_level_are_parse_errors() {
+        let error = PolicyConfig::from_toml_str("[escalation]\nwarning_hold_ms = \"x\"\n");
+        assert!(matches!(error, Err(ConfigError::Parse { .. })));
+        let error = PolicyConfig::from_toml_str("[sample_guard]\nstuck_level = \"panic\"\n");
+        assert!(matches!(error, Err(ConfigError::Parse { .. })));
+    }
+
+    #[test]
+    fn error_names_key_value_and_range() {
+        let error = expect_out_of_range(
+            "[detector.warning]\nn_ticks = 5\nm_ticks = 3\n",
+            "detector.warning.n_ticks",
+        );
+        assert_eq!(
+            error.to_string(),
+            "policy config `detector.warning.n_ticks` = 5 is out of range: allowed 1 to 3"
+        );
+    }
+
+    #[test]
+    fn each_range_is_checked() {
+        let cases: &[(&str, &str)] = &[
+            (
+                "[sample_guard]\nstale_after_ms = 0.0",
+                "sample_guard.stale_after_ms",
+            ),
+            (
+                "[sample_guard]\nmax_interval_ms = -1.0",
+                "sample_guard.max_interval_ms",
+            ),
+            (
+                "[sample_guard]\naccel_range_mps2 = nan",
+                "sample_guard.accel_range_mps2",
+            ),
+            (
+                "[sample_guard]\ngyro_range_radps = 0.0",
+                "sample_guard.gyro_range_radps",
+            ),
+            (
+                "[sample_guard]\nsaturation_fraction = 1.5",
+                "sample_guard.saturation_fraction",
+            ),
+            (
+                "[sample_guard]\nnon_finite_fault_count = 0",
+                "sample_guard.non_finite_fault_count",
+            ),
+            (
+                "[sample_guard]\nstuck_fault_count = 1",
+                "sample_guard.stuck_fault_count",
+            ),
+            (
+                "[detector]\nmse_threshold = [0.04, 0.04, 0.04, 0.0, 0.05, 0.04]",
+                "detector.mse_threshold[3]",
+            ),
+            (
+                "[detector]\nmae_threshold = [0.25, 0.25, 0.25, 0.25, 0.25, inf]",
+                "detector.mae_threshold[5]",
+            ),
+            ("[detector]\nrelease_ratio = 1.2", "detector.release_ratio"),
+            (
+                "[detector.slow_down]\nk_axes = 7",
+                "detector.slow_down.k_axes",
+            ),
+            (
+                "[detector.slow_down]\nk_axes = 0",
+                "detector.slow_down.k_axes",
+            ),
+            (
+                "[detector.emergency_stop]\nm_ticks = 65",
+                "detector.emergency_stop.m_ticks",
+            ),
+            (
+                "[detector.emergency_stop]\nn_ticks = 0",
+                "detector.emergency_stop.n_ticks",
+            ),
+            (
+                "[detector.warning]\nseverity = 0.0",
+                "detector.warning.severity",
+            ),
+            ("[tilt]\ntrack_m = 0.0", "tilt.track_m"),
+            ("[tilt]\nwheelbase_m = -0.6", "tilt.wheelbase_m"),
+            ("[tilt]\ncom_height_m = 0.0", "tilt.com_height_m"),
+            ("[tilt]\ncom_left_m = 0.25", "tilt.com_left_m"),
+            ("[tilt]\ncom_forward_m = -0.3", "tilt.com_forward_m"),
+            (
+                "[tilt]\nfilter_time_constant_ms = 0.0",
+                "tilt.filter_time_constant_ms",
+            ),
+            (
+                "[tilt]\nwarning_margin_deg = 50.0",
+                "tilt.warning_margin_deg",
+            ),
+            (
+                "[tilt]\nslow_down_margin_deg = 21.0",
+                "tilt.slow_down_margin_deg",
+            ),
+            (
+                "[tilt]\nemergency_stop_margin_deg = 15.0",
+                "tilt.emergency_stop_margin_deg",
+            ),
+            ("[tilt]\nhysteresis_deg = -1.0", "tilt.hysteresis_deg"),
+            (
+                "[escalation]\nslow_down_speed_scale = 1.1",
+                "escalation.slow_down_speed_scale",
+            ),
+            (
+                "[escalation]\nwarning_hold_ms = -5.0",
+                "escalation.warning_hold_ms",
+            ),
+            (
+                "[escalation]\nslow_down_hold_ms = 1e12",
+                "escalation.slow_down_hold_ms",
+            ),
+            (
+                "[overrun]\nslow_down_after = 0\nemergency_stop_after = 0\nwarning_after = 4\n[overrun.x]",
+                "",
+            ),
+            (
+                "[overrun]\nslow_down_after = 0\nemergency_stop_after = 1\nwarning_after = 2",
+                "overrun.emergency_stop_after",
+            ),
+            (
+                "[overrun]\nwarning_after = 3\nslow_down_after = 2",
+                "overrun.slow_down_after",
+            ),
+        ];
+        for (text, key) in cases {
+            if key.is_empty() {
+                // Unknown table: a parse error, not a range error.
+                assert!(matches!(
+                    PolicyConfig::from_toml_str(text),
+                    Err(ConfigError::Parse { .. })
+                ));
+                continue;
+            }
+            expect_out_of_range(text, key);
+        }
+    }
+
+    #[test]
+    fn overrun_levels_follow_counts() {
+        let overrun = OverrunConfig::default();
+        assert_eq!(overrun.level(0), Level::Nominal);
+        assert_eq!(overrun.level(1), Level::Warning);
+        assert_eq!(overrun.level(2), Level::Warning);
+        assert_eq!(overrun.level(3), Level::SlowDown);
+        assert_eq!(overrun.level(5), Level::EmergencyStop);
+        assert_eq!(overrun.level(u32::MAX), Level::EmergencyStop);
+        let disabled = OverrunConfig {
+            warning_after: 0,
+            slow_down_after: 0,
+            emergency_stop_after: 0,
+        };
+        assert_eq!(disabled.level(u32::MAX), Level::Nominal);
+    }
+
+    #[test]
+    fn durations_convert_to_nanoseconds() {
+        assert_eq!(ms_to_ns(50.0), 50_000_000);
+        assert_eq!(ms_to_ns(0.5), 500_000);
+    }
+}

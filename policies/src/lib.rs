@@ -1,0 +1,244 @@
+//! Pure, deterministic safety policies for the tipguard supervisor: they turn IMU samples and
+//! forecast residuals into a commanded [`Level`], a speed scale and a [`Cause`].
+//!
+//! No IPC, no clock, no files: time is passed in as `u64` nanoseconds, and the output is a
+//! function of the input sequence alone, so the supervisor, offline evaluation and replay run
+//! the very same code and agree bit for bit. Everything is allocated at construction; every
+//! per-tick function says so in a `# Real-time` section (does not allocate, lock or block).
+//!
+//! # The parts and how they fit
+//!
+//! - [`SampleGuard`] judges each raw [`ImuReading`] (non-finite, time order, gaps, saturation,
+//!   stuck axes) into a [`SampleVerdict`]: accept or reject, reset the window or not.
+//! - [`ResidualScorer`] keeps the forecasts still waiting for their horizon and yields a
+//!   [`Residual`] (per-axis MSE, MAE and their ratios to thresholds) when one completes.
+//! - [`TiltGuard`] estimates the gravity direction and compares roll and pitch with the static
+//!   [`TipAngles`] of the rover, independently of the learned model.
+//! - [`Policy`] fuses them: [`Detector`] (one [`Debouncer`] per level) for the residuals, the
+//!   guards' requests, overruns and stale input, escalated by [`Escalation`] into a
+//!   [`Decision`].
+//!
+//! One supervisor tick, with a stand-in forecaster (the real one is the LSTM kernel):
+//!
+//! ```
+//! use tipguard_policies::*;
+//!
+//! let config = PolicyConfig::default();
+//! let shape = ForecastShape::PAPER; // from the model file
+//! let mut guard = SampleGuard::new(&config.sample_guard);
+//! let mut scorer = ResidualScorer::from_config(&config.detector, shape.output_len).unwrap();
+//! let mut tilt = TiltGuard::new(&config.tilt);
+//! let mut policy = Policy::new(&config, shape).unwrap();
+//! // Stand-in forecaster: "the next samples equal the last one", once the window is full.
+//! let mut filled = 0;
+//! let mut forecast = vec![0.0f32; shape.output_len * AXES];
+//!
+//! let mut decision = None;
+//! for seq in 0..200u64 {
+//!     let now_ns = seq * 10_000_000;
+//!     let wobble = (seq % 5) as f32 * 1e-3;
+//!     let raw = ImuReading {
+//!         seq,
+//!         stamp_ns: now_ns,
+//!         values: [wobble, -wobble, 9.81 + wobble, 0.5 * wobble, wobble, -0.5 * wobble],
+//!     };
+//!     let verdict = guard.check(&raw);
+//!     if verdict.reset_window {
+//!         filled = 0; // forecaster.reset()
+//!         scorer.reset();
+//!     }
+//!     let (mut residual, mut tilt_reading) = (None, None);
+//!     if verdict.accepted {
+//!         let normalised = raw.values.map(|v| v / 10.0); // (v - mean) / std from the model file
+//!         filled += 1;
+//!         let issued = (filled >= shape.input_len).then(|| {
+//!             for row in forecast.chunks_exact_mut(AXES) {
+//!                 row.copy_from_slice(&normalised);
+//!             }
+//!             &forecast[..]
+//!         });
+//!         residual = scorer.push(seq, &normalised, issued).unwrap();
+//!         tilt_reading = Some(tilt.update(raw.stamp_ns, raw.accel_mps2(), raw.gyro_radps()));
+//!     }
+//!     decision = Some(policy.step(&PolicyInput {
+//!         now_ns,
+//!         seq,
+//!         verdict,
+//!         residual,
+//!         tilt: tilt_reading,
+//!         overruns: 0,
+//!     }));
+//! }
+//! let decision = decision.unwrap();
+//! // The window refilled after 30 samples, Warning (refill) held 1 s, then Nominal.
+//! assert_eq!(decision.level, Level::Nominal);
+//! assert_eq!(decision.speed_scale, 1.0);
+//! // With no sample for longer than the stale deadline (50 ms), the policy stops the rover.
+//! assert_eq!(policy.check_deadline(199 * 10_000_000 + 60_000_000).level, Level::EmergencyStop);
+//! ```
+//!
+//! # Behaviour
+//!
+//! 1. **Levels.** `Nominal < Warning < SlowDown < EmergencyStop`, speed scale 1.0, 1.0,
+//!    `escalation.slow_down_speed_scale`, 0.0. Each tick every source requests a level; the
+//!    most severe request wins and its sources' flags are the cause.
+//! 2. **Escalation** is immediate and may skip levels. **De-escalation** goes one level at a
+//!    time, each step after the request has stayed below the level for its hold
+//!    (`escalation.warning_hold_ms`, `escalation.slow_down_hold_ms`); the sources themselves
+//!    have value hysteresis (detector `release_ratio`, tilt `hysteresis_deg`).
+//! 3. **EmergencyStop latches** until [`Policy::reset`]; the reset is refused with
+//!    [`ResetError::CausePersists`] while any source (stale input included) still requests
+//!    EmergencyStop, and releases to SlowDown, from where the holds apply.
+//! 4. **Residuals.** A forecast issued at tick `t` (window ending at sample `t`) is scored
+//!    against samples `t+1 ..= t+output_len` when the last of them arrives: per-axis MSE and MAE
+//!    in normalised units, divided by the per-axis thresholds (paper: MSE 0.04 0.04 0.04 0.02
+//!    0.05 0.04, MAE 0.25). `detector.mode` combines the two ratios per axis. A non-finite
+//!    ratio (a diverged model) counts as over every threshold.
+//! 5. **Debounce across axes.** An axis votes for a level when its ratio is at least the level's
+//!    `severity`; a judged forecast counts when at least `k_axes` axes vote; the level is
+//!    requested while `n_ticks` of the last `m_ticks` judged forecasts counted. With the
+//!    defaults one axis alone reaches Warning at most.
+//! 6. **Window refill.** The first sample, a gap and a rejected non-finite sample invalidate the
+//!    forecaster window ([`SampleVerdict::reset_window`]); the detector forgets its votes and is
+//!    blind until a forecast from a wholly new window completes
+//!    ([`ForecastShape::samples_to_judge`] accepted samples), requesting
+//!    `detector.refill_level` with `WINDOW_REFILLING` meanwhile.
+//!    [`Decision::samples_until_judged`] counts down.
+//! 7. **Tilt guard.** The gravity direction from low-pass filtered specific force (with
+//!    `use_gyro`, a complementary filter with the body rates) gives roll and pitch; their margin
+//!    to the static tip angles `atan((track/2 -+ com_left)/com_height)` sideways and
+//!    `atan((wheelbase/2 -+ com_forward)/com_height)` fore/aft requests Warning, SlowDown and
+//!    EmergencyStop at the configured margins.
+//! 8. **Sample guard.** NaN or Inf rejects the sample, `non_finite_fault_count` in a row is a
+//!    fault; an axis with one value for `stuck_fault_count` samples is stuck; values at
+//!    `saturation_fraction` of full scale are saturated; a sequence or time gap (or a sequence
+//!    restart) resets the window; time going backwards or a duplicate is rejected. Each has its
+//!    own cause bit and configured level.
+//! 9. **Stale input.** No accepted sample for `sample_guard.stale_after_ms` (checked on every
+//!    step and by [`Policy::check_deadline`] when no sample arrives) is an EmergencyStop with
+//!    `STALE_INPUT`. Before any sample the deadline runs from the first call.
+//! 10. **Overruns.** The supervisor passes its count of consecutive tick overruns; the
+//!     `[overrun]` thresholds map it to a level with `OVERRUN`.
+//! 11. **Determinism.** No clock, randomness or allocation in a tick: the same inputs give the
+//!     same decisions (tested by property).
+//!
+//! # Cause bits
+//!
+//! A stable wire format (the ipc crate stores `Cause::bits()` as `u32`); reserved bits are zero.
+//!
+//! | bit | value         | flag               | meaning                                                |
+//! |-----|---------------|--------------------|--------------------------------------------------------|
+//! | 0   | `0x0000_0001` | `ACCEL_X`          | accel x residual voted                                 |
+//! | 1   | `0x0000_0002` | `ACCEL_Y`          | accel y residual voted                                 |
+//! | 2   | `0x0000_0004` | `ACCEL_Z`          | accel z residual voted                                 |
+//! | 3   | `0x0000_0008` | `GYRO_X`           | gyro x residual voted                                  |
+//! | 4   | `0x0000_0010` | `GYRO_Y`           | gyro y residual voted                                  |
+//! | 5   | `0x0000_0020` | `GYRO_Z`           | gyro z residual voted                                  |
+//! | 8   | `0x0000_0100` | `MSE`              | a voting axis was over its MSE threshold               |
+//! | 9   | `0x0000_0200` | `MAE`              | a voting axis was over its MAE threshold               |
+//! | 12  | `0x0000_1000` | `TILT`             | tilt margin within a configured margin                 |
+//! | 16  | `0x0001_0000` | `NON_FINITE`       | NaN/Inf sample rejected                                |
+//! | 17  | `0x0002_0000` | `STUCK_AXIS`       | an axis repeated one value too long                    |
+//! | 18  | `0x0004_0000` | `SATURATED`        | a value at the sensor's range                          |
+//! | 19  | `0x0008_0000` | `SEQUENCE_GAP`     | samples lost (sequence/time gap, restart)              |
+//! | 20  | `0x0010_0000` | `TIME_ORDER`       | time went back or duplicate sample (rejected)          |
+//! | 21  | `0x0020_0000` | `STALE_INPUT`      | no accepted sample within the stale deadline           |
+//! | 24  | `0x0100_0000` | `OVERRUN`          | consecutive tick overruns                              |
+//! | 25  | `0x0200_0000` | `WINDOW_REFILLING` | forecaster window refilling, detector blind            |
+//!
+//! [`Decision::cause`] holds the flags that raised (or joined) the current level;
+//! [`Decision::active`] every flag raised on the tick, including those mapped to Nominal and
+//! the axes over their plain threshold.
+//!
+//! # Configuration keys
+//!
+//! TOML via [`PolicyConfig::from_toml_str`]; every key is optional, unknown keys are refused,
+//! out-of-range values give [`ConfigError::OutOfRange`] naming the key, the value and the
+//! allowed range. `policy.default.toml` beside this crate's `Cargo.toml` is the commented
+//! defaults. *Re-tune* marks a default to be re-tuned from measured evaluation data (no trained
+//! model or evaluation set exists yet); *rover* marks a property of the rover to set.
+//!
+//! | key | unit | default | allowed | reason |
+//! |-----|------|---------|---------|--------|
+//! | `sample_guard.stale_after_ms` | ms | 50 | (0, 3.6e6] | 5 periods at 100 Hz. A loaded 2-core VM may need 200 for end-to-end tests; keep 50 on the rover |
+//! | `sample_guard.max_interval_ms` | ms | 25 | (0, 3.6e6] | 2.5 periods at 100 Hz: one sample lost inside the driver |
+//! | `sample_guard.accel_range_mps2` | m/s^2 | 156.9 | (0, 1e5] | +-16 g full scale (*rover*: the IMU's setting) |
+//! | `sample_guard.gyro_range_radps` | rad/s | 34.9 | (0, 1e4] | +-2000 deg/s full scale (*rover*) |
+//! | `sample_guard.saturation_fraction` | 1 | 0.99 | (0, 1] | clipped values sit at full scale |
+//! | `sample_guard.non_finite_fault_count` | samples | 3 | 1 to 1e6 | 30 ms of NaN/Inf is a dead sensor, not a glitch |
+//! | `sample_guard.non_finite_level` | level | `emergency_stop` | any | blind sensor |
+//! | `sample_guard.stuck_fault_count` | samples | 100 | 2 to 1e6 | 1 s: a live MEMS axis shows LSB noise even at rest (*re-tune* from logs) |
+//! | `sample_guard.stuck_level` | level | `emergency_stop` | any | a dead axis blinds detector and tilt guard |
+//! | `sample_guard.saturated_level` | level | `slow_down` | any | an impact beyond the sensor's range |
+//! | `sample_guard.sequence_gap_level` | level | `warning` | any | lost samples; the refill level applies too |
+//! | `sample_guard.time_order_level` | level | `warning` | any | the sample is only dropped |
+//! | `detector.mode` | - | `either` | `mse`, `mae`, `either`, `both` | conservative union of the paper's detectors (*re-tune*) |
+//! | `detector.mse_threshold` | (norm. units)^2, 6 axes | 0.04 0.04 0.04 0.02 0.05 0.04 | each (0, 1e6] | the paper's (*re-tune* with the trained model) |
+//! | `detector.mae_threshold` | norm. units, 6 axes | 0.25 x6 | each (0, 1e6] | the paper's (*re-tune*) |
+//! | `detector.release_ratio` | 1 | 0.8 | (0, 1] | hysteresis against chatter at threshold |
+//! | `detector.refill_level` | level | `warning` | any | blind for 300 ms; the tilt guard still guards (*re-tune*) |
+//! | `detector.warning.enabled` | bool | true | | |
+//! | `detector.warning.k_axes` | axes | 1 | 1 to 6 | any axis may warn |
+//! | `detector.warning.n_ticks` / `m_ticks` | forecasts | 2 / 3 | 1 to m / 1 to 64 | ignore single spikes, add <= 20 ms (*re-tune*) |
+//! | `detector.warning.severity` | 1 | 1.0 | (0, 1e6] | at the paper's threshold |
+//! | `detector.slow_down.enabled` | bool | true | | |
+//! | `detector.slow_down.k_axes` | axes | 2 | 1 to 6 | two axes agree |
+//! | `detector.slow_down.n_ticks` / `m_ticks` | forecasts | 3 / 4 | | adds <= 30 ms (*re-tune*) |
+//! | `detector.slow_down.severity` | 1 | 1.0 | (0, 1e6] | |
+//! | `detector.emergency_stop.enabled` | bool | true | | |
+//! | `detector.emergency_stop.k_axes` | axes | 3 | 1 to 6 | a tip-over moves rates and forces together; one noisy axis never stops |
+//! | `detector.emergency_stop.n_ticks` / `m_ticks` | forecasts | 3 / 5 | | (*re-tune*) |
+//! | `detector.emergency_stop.severity` | 1 | 1.5 | (0, 1e6] | clearly beyond the training tail (*re-tune*) |
+//! | `tilt.enabled` | bool | true | | |
+//! | `tilt.track_m` | m | 0.50 | (0, 100] | placeholder (*rover*) |
+//! | `tilt.wheelbase_m` | m | 0.60 | (0, 100] | placeholder (*rover*) |
+//! | `tilt.com_height_m` | m | 0.25 | (0, 100] | placeholder (*rover*): tip angles 45 deg sideways, 50.2 deg fore/aft |
+//! | `tilt.com_forward_m` | m | 0.0 | abs < wheelbase/2 | centred (*rover*) |
+//! | `tilt.com_left_m` | m | 0.0 | abs < track/2 | centred (*rover*) |
+//! | `tilt.filter_time_constant_ms` | ms | 200 | (0, 60000] | rejects jolts shorter than ~100 ms |
+//! | `tilt.use_gyro` | bool | true | | follows real rotation without the low-pass lag |
+//! | `tilt.warning_margin_deg` | deg | 20 | (0, smallest tip angle] | |
+//! | `tilt.slow_down_margin_deg` | deg | 14 | (0, warning] | |
+//! | `tilt.emergency_stop_margin_deg` | deg | 8 | [0, slow_down] | spoke undulation (a few deg) + 0.07 g lateral (4 deg) (*re-tune*) |
+//! | `tilt.hysteresis_deg` | deg | 2 | [0, 45] | above the undulation's noise after filtering |
+//! | `escalation.slow_down_speed_scale` | 1 | 0.5 | [0, 1] | a quarter of the kinetic energy |
+//! | `escalation.warning_hold_ms` | ms | 1000 | [0, 3.6e6] | no chatter between speeds (*re-tune*) |
+//! | `escalation.slow_down_hold_ms` | ms | 2000 | [0, 3.6e6] | (*re-tune*) |
+//! | `overrun.warning_after` | ticks | 1 | 0 (off) or more | |
+//! | `overrun.slow_down_after` | ticks | 3 | 0 or >= warning | |
+//! | `overrun.emergency_stop_after` | ticks | 5 | 0 or >= slow_down | 5 late ticks at 100 Hz are as old as the stale deadline |
+//!
+//! Stale input is always an EmergencyStop; that is not configurable.
+
+mod cause;
+mod config;
+mod debounce;
+mod detector;
+mod escalation;
+mod level;
+mod policy;
+mod residual;
+mod sample_guard;
+mod tilt;
+
+/// Axes per IMU sample: accel x, y, z, gyro x, y, z, in that order everywhere.
+pub const AXES: usize = 6;
+
+/// The axis names in sample order, as used in logs and error messages.
+pub const AXIS_NAMES: [&str; AXES] = [
+    "accel_x", "accel_y", "accel_z", "gyro_x", "gyro_y", "gyro_z",
+];
+
+pub use cause::Cause;
+pub use config::{
+    ConfigError, DebounceConfig, DetectorConfig, DetectorMode, EscalationConfig, OverrunConfig,
+    PAPER_MAE_THRESHOLD, PAPER_MSE_THRESHOLD, PolicyConfig, SampleGuardConfig, TiltConfig,
+};
+pub use debounce::{Debouncer, MAX_WINDOW_TICKS};
+pub use detector::Detector;
+pub use escalation::{Escalation, Request, ResetError};
+pub use level::{InvalidLevel, Level};
+pub use policy::{Decision, ForecastShape, Policy, PolicyInput};
+pub use residual::{Residual, ResidualScorer, ScoreError, ScorerBuildError};
+pub use sample_guard::{ImuReading, SampleGuard, SampleVerdict};
+pub use tilt::{STANDARD_GRAVITY_MPS2, TiltGuard, TiltReading, TipAngles};

@@ -1,0 +1,323 @@
+//! The top-level policy: every source's request fused into one escalated decision per tick.
+
+use crate::config::ms_to_ns;
+use crate::escalation::Request;
+use crate::{
+    AXES, Cause, ConfigError, Detector, Escalation, Level, OverrunConfig, PolicyConfig, ResetError,
+    Residual, SampleVerdict, TiltReading,
+};
+
+/// The forecaster's window and horizon, taken from the model file (the one source of truth for
+/// them); the policy needs them to know when a refilled window is judged again.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ForecastShape {
+    /// Samples in the forecaster's input window.
+    pub input_len: usize,
+    /// Samples each forecast predicts.
+    pub output_len: usize,
+}
+
+impl ForecastShape {
+    /// The paper's best model: input 25 samples (250 ms at 100 Hz), output 5 (50 ms).
+    pub const PAPER: ForecastShape = ForecastShape {
+        input_len: 25,
+        output_len: 5,
+    };
+
+    /// Accepted samples from an empty window to the first judged forecast:
+    /// `input_len` to fill it, then `output_len` for the first forecast's horizon.
+    pub const fn samples_to_judge(&self) -> usize {
+        self.input_len + self.output_len
+    }
+}
+
+/// Everything the policy learns on a tick with a sample. The supervisor fills it from the other
+/// stages of the tick, in this order:
+///
+/// 1. `verdict` = [`crate::SampleGuard::check`] of the raw sample;
+/// 2. if `verdict.reset_window`: clear the forecaster window and [`crate::ResidualScorer::reset`];
+/// 3. if `verdict.accepted`: normalise, push to the forecaster, forecast; `residual` =
+///    [`crate::ResidualScorer::push`] of the normalised sample and that forecast; `tilt` =
+///    [`crate::TiltGuard::update`] of the raw sample;
+/// 4. [`Policy::step`].
+///
+/// Offline evaluation and replay fill it the same way, with `now_ns` = the sample stamp.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PolicyInput {
+    /// Tick time (ns, the supervisor's monotonic clock; the sample stamp offline).
+    pub now_ns: u64,
+    /// Sequence number of this tick's sample.
+    pub seq: u64,
+    /// The sample guard's verdict on it.
+    pub verdict: SampleVerdict,
+    /// The residual completed at this tick, if any.
+    pub residual: Option<Residual<AXES>>,
+    /// The tilt guard's reading, if the sample was accepted.
+    pub tilt: Option<TiltReading>,
+    /// Consecutive tick overruns as counted by the supervisor's budget accounting (0 when the
+    /// last tick met its budget).
+    pub overruns: u32,
+}
+
+/// The policy's output, every tick: what to command and why.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Decision {
+    /// The commanded level.
+    pub level: Level,
+    /// Speed scale for the motion controllers: 1.0 at Nominal and Warning,
+    /// `escalation.slow_down_speed_scale` at SlowDown, 0.0 at EmergencyStop.
+    pub speed_scale: f32,
+    /// Why the current level holds: the causes that raised it (and joined it at that level).
+    /// Empty at Nominal.
+    pub cause: Cause,
+    /// Sequence number of the sample at which the current level was raised (at Nominal, the
+    /// last one seen).
+    pub cause_seq: u64,
+    /// Every flag raised on this tick, whatever level it maps to (for status and logs).
+    pub active: Cause,
+    /// The level requested on this tick before holds and the latch.
+    pub requested: Level,
+    /// The forecaster window was invalidated on this tick.
+    pub reset_window: bool,
+    /// Accepted samples until the detector judges again (0 while it judges).
+    pub samples_until_judged: u32,
+}
+
+/// The whole decision: sample-guard verdicts, the detector's debounce, the tilt guard's request,
+/// overruns and stale input, fused and escalated. Built once from a validated configuration
+/// (all allocation happens in [`Policy::new`]); every tick after that is [`Policy::step`] or
+/// [`Policy::check_deadline`], and the output is a function of the input sequence alone.
+#[derive(Debug, Clone)]
+pub struct Policy {
+    shape: ForecastShape,
+    stale_after_ns: u64,
+    slow_down_speed_scale: f32,
+    refill_level: Level,
+    overrun: OverrunConfig,
+    detector: Detector,
+    escalation: Escalation,
+
+    guard_level: Level,
+    guard_faults: Cause,
+    tilt_level: Level,
+    overruns: u32,
+
+    refilling: bool,
+    window_start_seq: Option<u64>,
+    accepted_since_reset: usize,
+
+    epoch_ns: Option<u64>,
+    last_accepted_ns: Option<u64>,
+    last_seq: u64,
+}
+
+impl Policy {
+    /// A policy from a configuration and the forecaster's shape.
+    ///
+    /// # Errors
+    /// [`ConfigError::OutOfRange`] for an invalid configuration or a zero `input_len` or
+    /// `output_len`.
+    pub fn new(config: &PolicyConfig, shape: ForecastShape) -> Result<Policy, ConfigError> {
+        config.validate()?;
+        for (key, value) in [
+            ("shape.input_len", shape.input_len),
+            ("shape.output_len", shape.output_len),
+        ] {
+            if value == 0 || value > 1_000_000 {
+                return Err(ConfigError::OutOfRange {
+                    key: key.to_owned(),
+                    value: value as f64,
+                    allowed: "1 to 1000000 samples".to_owned(),
+                });
+            }
+        }
+        Ok(Policy {
+            shape,
+            stale_after_ns: ms_to_ns(config.sample_guard.stale_after_ms),
+            slow_down_speed_scale: config.escalation.slow_down_speed_scale as f32,
+            refill_level: config.detector.refill_level,
+            overrun: config.overrun.clone(),
+            detector: Detector::new(&config.detector),
+            escalation: Escalation::new(&config.escalation),
+            guard_level: Level::Nominal,
+            guard_faults: Cause::NONE,
+            tilt_level: Level::Nominal,
+            overruns: 0,
+            refilling: true,
+            window_start_seq: None,
+            accepted_since_reset: 0,
+            epoch_ns: None,
+            last_accepted_ns: None,
+            last_seq: 0,
+        })
+    }
+
+    /// The forecaster shape the policy was built for.
+    pub fn shape(&self) -> ForecastShape {
+        self.shape
+    }
+
+    /// The current level.
+    pub fn level(&self) -> Level {
+        self.escalation.level()
+    }
+
+    /// The detector's state (debounce counts, votes), for status.
+    pub fn detector(&self) -> &Detector {
+        &self.detector
+    }
+
+    /// Whether the detector is blind while its window refills.
+    pub fn is_refilling(&self) -> bool {
+        self.refilling
+    }
+
+    /// One tick with a sample.
+    ///
+    /// A residual is only judged if its forecast was issued from a window that lies wholly
+    /// after the last window reset (`issued_seq >= first sample + input_len - 1`); an older one,
+    /// from a scorer that was not reset, is ignored.
+    ///
+    /// # Real-time
+    /// Does not allocate, lock or block.
+    pub fn step(&mut self, input: &PolicyInput) -> Decision {
+        self.epoch_ns.get_or_insert(input.now_ns);
+        self.last_seq = input.seq;
+        let verdict = &input.verdict;
+
+        if verdict.reset_window {
+            self.refilling = true;
+            self.window_start_seq = None;
+            self.accepted_since_reset = 0;
+            self.detector.reset();
+        }
+        if verdict.accepted {
+            self.last_accepted_ns = Some(input.now_ns);
+            self.window_start_seq.get_or_insert(input.seq);
+            self.accepted_since_reset = self.accepted_since_reset.saturating_add(1);
+            if let Some(tilt) = &input.tilt {
+                self.tilt_level = tilt.level;
+            }
+            if let (Some(residual), Some(start)) = (&input.residual, self.window_start_seq) {
+                let first_valid = start.saturating_add(self.shape.input_len as u64 - 1);
+                if residual.issued_seq >= first_valid && residual.issued_seq <= input.seq {
+                    self.refilling = false;
+                    self.detector.judge(residual);
+                }
+            }
+        }
+        self.guard_level = verdict.level;
+        self.guard_faults = verdict.faults;
+        self.overruns = input.overruns;
+
+        self.decide(input.now_ns, input.seq, verdict.reset_window)
+    }
+
+    /// A tick without a sample (the supervisor's wait timed out): checks the stale deadline and
+    /// lets holds run out, with every source as it was on the last sample.
+    ///
+    /// The deadline runs from the last accepted sample or, before any, from the first call to
+    /// this policy (so a supervisor whose IMU never starts stops).
+    ///
+    /// # Real-time
+    /// Does not allocate, lock or block.
+    pub fn check_deadline(&mut self, now_ns: u64) -> Decision {
+        self.epoch_ns.get_or_insert(now_ns);
+        self.decide(now_ns, self.last_seq, false)
+    }
+
+    /// Release a latched EmergencyStop (an operator's explicit reset) at `now_ns`. The policy
+    /// goes to SlowDown and steps down from there through the holds.
+    ///
+    /// # Errors
+    /// [`ResetError::NotLatched`] below EmergencyStop; [`ResetError::CausePersists`] naming the
+    /// causes while any source still requests EmergencyStop (stale input included, judged at
+    /// `now_ns`).
+    ///
+    /// # Real-time
+    /// Does not allocate, lock or block.
+    pub fn reset(&mut self, now_ns: u64) -> Result<Decision, ResetError> {
+        self.epoch_ns.get_or_insert(now_ns);
+        let (request, active) = self.request(now_ns);
+        self.escalation.reset(now_ns, request)?;
+        Ok(self.decision(request.level, active, false))
+    }
+
+    fn stale(&self, now_ns: u64) -> bool {
+        let since = self.last_accepted_ns.or(self.epoch_ns).unwrap_or(now_ns);
+        now_ns.saturating_sub(since) > self.stale_after_ns
+    }
+
+    /// The fused request of every source at `now_ns`, and every flag raised.
+    fn request(&self, now_ns: u64) -> (Request, Cause) {
+        let mut request = Request::default();
+        let mut active = Cause::NONE;
+        let mut offer = |level: Level, cause: Cause| {
+            active |= cause;
+            if level > request.level {
+                request = Request { level, cause };
+            } else if level == request.level && level > Level::Nominal {
+                request.cause |= cause;
+            }
+        };
+
+        offer(self.guard_level, self.guard_faults);
+        if self.refilling {
+            offer(self.refill_level, Cause::WINDOW_REFILLING);
+        }
+        offer(self.detector.requested(), self.detector.cause());
+        offer(Level::Nominal, self.detector.over_threshold());
+        let tilt_cause = if self.tilt_level > Level::Nominal {
+            Cause::TILT
+        } else {
+            Cause::NONE
+        };
+        offer(self.tilt_level, tilt_cause);
+        let overrun_cause = if self.overruns > 0 {
+            Cause::OVERRUN
+        } else {
+            Cause::NONE
+        };
+        offer(self.overrun.level(self.overruns), overrun_cause);
+        if self.stale(now_ns) {
+            offer(Level::EmergencyStop, Cause::STALE_INPUT);
+        }
+        (request, active)
+    }
+
+    fn decide(&mut self, now_ns: u64, seq: u64, reset_window: bool) -> Decision {
+        let (request, active) = self.request(now_ns);
+        self.escalation.update(now_ns, request, seq);
+        self.decision(request.level, active, reset_window)
+    }
+
+    fn decision(&self, requested: Level, active: Cause, reset_window: bool) -> Decision {
+        let level = self.escalation.level();
+        let samples_until_judged = if self.refilling {
+            self.shape
+                .samples_to_judge()
+                .saturating_sub(self.accepted_since_reset)
+                .max(1)
+        } else {
+            0
+        };
+        Decision {
+            level,
+            speed_scale: match level {
+                Level::Nominal | Level::Warning => 1.0,
+                Level::SlowDown => self.slow_down_speed_scale,
+                Level::EmergencyStop => 0.0,
+            },
+            cause: self.escalation.cause(),
+            cause_seq: if level == Level::Nominal {
+                self.last_seq
+            } else {
+                self.escalation.cause_seq()
+            },
+            active,
+            requested,
+            reset_window,
+            samples_until_judged: u32::try_from(samples_until_judged).unwrap_or(u32::MAX),
+        }
+    }
+}

@@ -1,0 +1,482 @@
+//! The tilt guard: gravity direction against the rover's static tip-over angles.
+
+use crate::config::ms_to_ns;
+use crate::{Cause, Level, TiltConfig};
+
+/// Standard gravity (m/s^2).
+pub const STANDARD_GRAVITY_MPS2: f64 = 9.806_65;
+
+/// The accelerometer corrects the gravity estimate only while `|f|` is within this band around
+/// 1 g: outside it the specific force is dominated by motion (impacts, free fall), not gravity,
+/// and the estimate is carried by the gyro (or held, without the gyro).
+const ACCEL_GATE_G: (f64, f64) = (0.5, 1.5);
+
+/// A stamp interval longer than this many filter time constants re-initialises the estimate
+/// from the accelerometer instead of integrating the gyro across the hole.
+const REINIT_AFTER_TIME_CONSTANTS: f64 = 5.0;
+
+/// The static tip-over angle in each direction (rad), from the rover's geometry: the tilt at
+/// which the gravity line through the centre of mass leaves the wheel contact rectangle.
+///
+/// Sideways `atan((track/2 -+ com_left) / com_height)`, fore/aft
+/// `atan((wheelbase/2 -+ com_forward) / com_height)`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TipAngles {
+    /// Rolling over the left wheels (rad).
+    pub left_rad: f64,
+    /// Rolling over the right wheels (rad).
+    pub right_rad: f64,
+    /// Pitching over the front axle, nose down (rad).
+    pub forward_rad: f64,
+    /// Pitching over the rear axle, nose up (rad).
+    pub backward_rad: f64,
+}
+
+impl TipAngles {
+    /// Tip angles of a rover with the given track, wheelbase and centre of mass (all m; CoM
+    /// offsets + forward and + left of the wheel rectangle's centre).
+    pub fn new(
+        track_m: f64,
+        wheelbase_m: f64,
+        com_height_m: f64,
+        com_forward_m: f64,
+        com_left_m: f64,
+    ) -> TipAngles {
+        let angle = |lever_m: f64| (lever_m / com_height_m).atan();
+        TipAngles {
+            left_rad: angle(track_m / 2.0 - com_left_m),
+            right_rad: angle(track_m / 2.0 + com_left_m),
+            forward_rad: angle(wheelbase_m / 2.0 - com_forward_m),
+            backward_rad: angle(wheelbase_m / 2.0 + com_forward_m),
+        }
+    }
+
+    /// Tip angles of the `[tilt]` geometry.
+    pub fn from_config(config: &TiltConfig) -> TipAngles {
+        TipAngles::new(
+            config.track_m,
+            config.wheelbase_m,
+            config.com_height_m,
+            config.com_forward_m,
+            config.com_left_m,
+        )
+    }
+
+    /// The smallest of the four (rad).
+    pub fn min_rad(&self) -> f64 {
+        self.left_rad
+            .min(self.right_rad)
+            .min(self.forward_rad)
+            .min(self.backward_rad)
+    }
+
+    /// Margin to the nearest tip angle (rad, negative past it) at `roll_rad` (+ right side down)
+    /// and `pitch_rad` (+ nose down).
+    ///
+    /// # Real-time
+    /// Does not allocate, lock or block.
+    #[inline]
+    pub fn margin_rad(&self, roll_rad: f64, pitch_rad: f64) -> f64 {
+        (self.right_rad - roll_rad)
+            .min(self.left_rad + roll_rad)
+            .min(self.forward_rad - pitch_rad)
+            .min(self.backward_rad + pitch_rad)
+    }
+}
+
+/// One tilt guard update.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TiltReading {
+    /// Tilt about x (rad, + right side down), `atan2(u_y, u_z)` of the filtered specific-force
+    /// direction `u`: the tilt in the body's y-z plane, which the left and right edges test.
+    pub roll_rad: f32,
+    /// Tilt about y (rad, + nose down), `atan2(-u_x, u_z)`: the tilt in the x-z plane.
+    pub pitch_rad: f32,
+    /// Margin to the nearest static tip angle (rad; negative once past it).
+    pub margin_rad: f32,
+    /// The level the tilt guard requests (with hysteresis).
+    pub level: Level,
+}
+
+impl TiltReading {
+    /// `TILT` when the guard requests a level, else nothing.
+    #[inline]
+    pub fn cause(&self) -> Cause {
+        if self.level > Level::Nominal {
+            Cause::TILT
+        } else {
+            Cause::NONE
+        }
+    }
+}
+
+/// Estimates the gravity direction in the body frame and compares it with the static tip angles;
+/// independent of the learned detector (defense in depth).
+///
+/// The estimate `u` is the unit direction of the specific force at rest (body up when level).
+/// With `use_gyro`, each sample first propagates `u` by the body rates (`du/dt = -w x u`, the
+/// motion of a world-fixed vector seen from the body) and then pulls it toward the measured
+/// direction with weight `dt / (tau + dt)`: a complementary filter, quick under rotation and
+/// immune to short accelerations. Without the gyro it is the same first-order low-pass on the
+/// accelerometer direction alone.
+///
+/// Levels: EmergencyStop at margin `<= emergency_stop_margin_deg`, SlowDown at
+/// `<= slow_down_margin_deg`, Warning at `<= warning_margin_deg`; a level is kept until the
+/// margin exceeds its entry margin by `hysteresis_deg`.
+#[derive(Debug, Clone)]
+pub struct TiltGuard {
+    enabled: bool,
+    tip: TipAngles,
+    time_constant_s: f64,
+    reinit_after_ns: u64,
+    use_gyro: bool,
+    /// Entry margins (rad) of Warning, SlowDown, EmergencyStop.
+    entry_margin_rad: [f64; 3],
+    hysteresis_rad: f64,
+    up: Option<[f64; 3]>,
+    last_stamp_ns: u64,
+    level: Level,
+}
+
+fn norm(v: [f64; 3]) -> f64 {
+    (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt()
+}
+
+fn scaled(v: [f64; 3], s: f64) -> [f64; 3] {
+    [v[0] * s, v[1] * s, v[2] * s]
+}
+
+impl TiltGuard {
+    /// A tilt guard from a validated configuration.
+    pub fn new(config: &TiltConfig) -> TiltGuard {
+        let time_constant_s = config.filter_time_constant_ms * 1.0e-3;
+        TiltGuard {
+            enabled: config.enabled,
+            tip: TipAngles::from_config(config),
+            time_constant_s,
+            reinit_after_ns: ms_to_ns(config.filter_time_constant_ms * REINIT_AFTER_TIME_CONSTANTS),
+            use_gyro: config.use_gyro,
+            entry_margin_rad: [
+                config.warning_margin_deg.to_radians(),
+                config.slow_down_margin_deg.to_radians(),
+                config.emergency_stop_margin_deg.to_radians(),
+            ],
+            hysteresis_rad: config.hysteresis_deg.to_radians(),
+            up: None,
+            last_stamp_ns: 0,
+            level: Level::Nominal,
+        }
+    }
+
+    /// The static tip angles in use.
+    pub fn tip_angles(&self) -> &TipAngles {
+        &self.tip
+    }
+
+    /// The level requested by the latest update.
+    pub fn level(&self) -> Level {
+        self.level
+    }
+
+    /// Forget the gravity estimate; the next sample initialises it from the accelerometer.
+    /// The requested level is kept (the next update re-evaluates it with hysteresis).
+    ///
+    /// # Real-time
+    /// Does not allocate, lock or block.
+    pub fn reset(&mut self) {
+        self.up = None;
+    }
+
+    fn level_for(&self, margin_rad: f64, extra_rad: f64) -> Level {
+        let [warning, slow_down, stop] = self.entry_margin_rad;
+        if margin_rad <= stop + extra_rad {
+            Level::EmergencyStop
+        } else if margin_rad <= slow_down + extra_rad {
+            Level::SlowDown
+        } else if margin_rad <= warning + extra_rad {
+            Level::Warning
+        } else {
+            Level::Nominal
+        }
+    }
+
+    /// Update with one accepted sample: specific force (m/s^2) and body rates (rad/s) at the
+    /// sensor stamp (ns). A non-finite input is ignored (the sample guard rejects those anyway)
+    /// and the previous reading's level is kept.
+    ///
+    /// # Real-time
+    /// Does not allocate, lock or block.
+    pub fn update(
+        &mut self,
+        stamp_ns: u64,
+        accel_mps2: [f32; 3],
+        gyro_radps: [f32; 3],
+    ) -> TiltReading {
+        let f = accel_mps2.map(f64::from);
+        let w = gyro_radps.map(f64::from);
+        let f_norm = norm(f);
+        let finite = f.iter().chain(w.iter()).all(|x| x.is_finite());
+        let measured = (finite && f_norm > 1.0e-6).then(|| scaled(f, 1.0 / f_norm));
+        let gated = (ACCEL_GATE_G.0 * STANDARD_GRAVITY_MPS2
+            ..=ACCEL_GATE_G.1 * STANDARD_GRAVITY_MPS2)
+            .contains(&f_norm);
+
+        let dt_ns = stamp_ns.saturating_sub(self.last_stamp_ns);
+        let fresh = self.up.is_none() || dt_ns > self.reinit_after_ns;
+        if finite {
+            self.up = match (self.up, measured) {
+                (Some(up), _) if !fresh => {
+                    let dt_s = dt_ns as f64 * 1.0e-9;
+                    let mut u = up;
+                    if self.use_gyro {
+                        // u <- u - dt (w x u)
+                        let cross = [
+                            w[1] * u[2] - w[2] * u[1],
+                            w[2] * u[0] - w[0] * u[2],
+                            w[0] * u[1] - w[1] * u[0],
+                        ];
+                        u = [
+                            u[0] - dt_s * cross[0],
+                            u[1] - dt_s * cross[1],
+                            u[2] - dt_s * cross[2],
+                        ];
+                    }
+                    if let (Some(m), true) = (measured, gated) {
+                        let alpha = dt_s / (self.time_constant_s + dt_s);
+                        u = [
+                            (1.0 - alpha) * u[0] + alpha * m[0],
+                            (1.0 - alpha) * u[1] + alpha * m[1],
+                            (1.0 - alpha) * u[2] + alpha * m[2],
+                        ];
+                    }
+                    let n = norm(u);
+                    if n > 1.0e-9 {
+                        Some(scaled(u, 1.0 / n))
+                    } else {
+                        measured
+                    }
+                }
+                (previous, measured) => measured.or(previous),
+            };
+            self.last_stamp_ns = stamp_ns;
+        }
+
+        let Some(u) = self.up else {
+            return TiltReading {
+                roll_rad: 0.0,
+                pitch_rad: 0.0,
+                margin_rad: self.tip.min_rad() as f32,
+                level: self.level,
+            };
+        };
+        let roll = u[1].atan2(u[2]);
+        let pitch = (-u[0]).atan2(u[2]);
+        let margin = self.tip.margin_rad(roll, pitch);
+        if self.enabled {
+            let entered = self.level_for(margin, 0.0);
+            let held = self.level_for(margin, self.hysteresis_rad).min(self.level);
+            self.level = entered.max(held);
+        }
+        TiltReading {
+            roll_rad: roll as f32,
+            pitch_rad: pitch as f32,
+            margin_rad: margin as f32,
+            level: self.level,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const G: f32 = 9.81;
+    const PERIOD_NS: u64 = 10_000_000;
+
+    /// Specific force at rest for a rover rolled by `roll` (+ right down) and pitched by
+    /// `pitch` (+ nose down), rad: world up seen from the body, times g.
+    fn at_rest(roll: f64, pitch: f64) -> [f32; 3] {
+        // Body = Rz(0) Ry(pitch) Rx(roll); world up in body = R^T e_z.
+        let (sr, cr) = roll.sin_cos();
+        let (sp, cp) = pitch.sin_cos();
+        [
+            (-sp * f64::from(G)) as f32,
+            (cp * sr * f64::from(G)) as f32,
+            (cp * cr * f64::from(G)) as f32,
+        ]
+    }
+
+    fn settle(guard: &mut TiltGuard, accel: [f32; 3], samples: u64, start: u64) -> TiltReading {
+        let mut reading = None;
+        for i in 0..samples {
+            reading = Some(guard.update((start + i) * PERIOD_NS, accel, [0.0; 3]));
+        }
+        reading.unwrap()
+    }
+
+    #[test]
+    fn static_tip_angles_from_geometry() {
+        let tip = TipAngles::new(0.5, 0.6, 0.25, 0.0, 0.0);
+        assert!((tip.left_rad - 45f64.to_radians()).abs() < 1e-12);
+        assert_eq!(tip.left_rad, tip.right_rad);
+        assert!((tip.forward_rad - (0.3f64 / 0.25).atan()).abs() < 1e-12);
+        assert_eq!(tip.forward_rad, tip.backward_rad);
+        // CoM left and forward: easier to tip left and forward.
+        let off = TipAngles::new(0.5, 0.6, 0.25, 0.1, 0.05);
+        assert!((off.left_rad - (0.2f64 / 0.25).atan()).abs() < 1e-12);
+        assert!((off.right_rad - (0.3f64 / 0.25).atan()).abs() < 1e-12);
+        assert!((off.forward_rad - (0.2f64 / 0.25).atan()).abs() < 1e-12);
+        assert!((off.backward_rad - (0.4f64 / 0.25).atan()).abs() < 1e-12);
+    }
+
+    #[test]
+    fn level_at_rest_is_nominal_with_full_margin() {
+        let mut g = TiltGuard::new(&TiltConfig::default());
+        let r = g.update(0, [0.0, 0.0, G], [0.0; 3]);
+        assert_eq!(r.level, Level::Nominal);
+        assert_eq!(r.roll_rad, 0.0);
+        assert_eq!(r.pitch_rad, 0.0);
+        assert!((f64::from(r.margin_rad) - 45f64.to_radians()).abs() < 1e-6);
+    }
+
+    #[test]
+    fn roll_and_pitch_signs_follow_rep103() {
+        let mut g = TiltGuard::new(&TiltConfig::default());
+        let r = g.update(0, at_rest(0.3, 0.0), [0.0; 3]);
+        assert!((r.roll_rad - 0.3).abs() < 1e-6, "{r:?}");
+        let mut g = TiltGuard::new(&TiltConfig::default());
+        let r = g.update(0, at_rest(0.0, 0.2), [0.0; 3]);
+        assert!((r.pitch_rad - 0.2).abs() < 1e-6, "{r:?}");
+        // Nose down: gravity pulls toward +x, the accelerometer reads -x.
+        assert!(at_rest(0.0, 0.2)[0] < 0.0);
+    }
+
+    #[test]
+    fn margins_escalate_with_tilt_in_every_direction() {
+        // Default tip angle sideways 45 deg: Warning at 25, SlowDown at 31, stop at 37.
+        for (roll_deg, pitch_deg, expected) in [
+            (24.0, 0.0, Level::Nominal),
+            (26.0, 0.0, Level::Warning),
+            (-32.0, 0.0, Level::SlowDown),
+            (38.0, 0.0, Level::EmergencyStop),
+            (0.0, 20.0, Level::Nominal),
+            (0.0, -36.0, Level::Warning),
+            (0.0, 45.0, Level::EmergencyStop),
+            (-120.0, 0.0, Level::EmergencyStop),
+        ] {
+            let mut g = TiltGuard::new(&TiltConfig::default());
+            let r = g.update(
+                0,
+                at_rest(f64::to_radians(roll_deg), f64::to_radians(pitch_deg)),
+                [0.0; 3],
+            );
+            assert_eq!(
+                r.level, expected,
+                "roll {roll_deg} pitch {pitch_deg}: {r:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn hysteresis_keeps_the_level_until_the_margin_clears() {
+        let mut g = TiltGuard::new(&TiltConfig {
+            filter_time_constant_ms: 1.0, // follow the input almost at once
+            ..TiltConfig::default()
+        });
+        let deg = f64::to_radians;
+        assert_eq!(
+            settle(&mut g, at_rest(deg(32.0), 0.0), 5, 0).level,
+            Level::SlowDown
+        );
+        // Back to 30 deg: margin 15, above 14 but within 14 + 2: still SlowDown.
+        assert_eq!(
+            settle(&mut g, at_rest(deg(30.0), 0.0), 5, 5).level,
+            Level::SlowDown
+        );
+        // 28 deg: margin 17 clears SlowDown, still within the Warning band.
+        assert_eq!(
+            settle(&mut g, at_rest(deg(28.0), 0.0), 5, 10).level,
+            Level::Warning
+        );
+        // 24 deg: margin 21 is within 20 + 2: Warning holds.
+        assert_eq!(
+            settle(&mut g, at_rest(deg(24.0), 0.0), 5, 15).level,
+            Level::Warning
+        );
+        assert_eq!(
+            settle(&mut g, at_rest(deg(22.0), 0.0), 5, 20).level,
+            Level::Nominal
+        );
+    }
+
+    #[test]
+    fn low_pass_rejects_a_short_lateral_jolt() {
+        let mut g = TiltGuard::new(&TiltConfig::default());
+        settle(&mut g, [0.0, 0.0, G], 50, 0);
+        // 30 ms of 0.9 g sideways (a rock strike): the raw direction reads 42 deg of roll.
+        let r = settle(&mut g, [0.0, 0.9 * G, G], 3, 50);
+        assert_eq!(r.level, Level::Nominal, "{r:?}");
+        // Sustained, it is a real tilt.
+        let r = settle(&mut g, [0.0, 0.9 * G, G], 300, 53);
+        assert!(r.level >= Level::SlowDown, "{r:?}");
+    }
+
+    #[test]
+    fn gyro_carries_the_estimate_through_an_impact() {
+        // Rolling right at 1 rad/s for 0.3 s while the accelerometer is saturated by an impact
+        // (outside the 1 g gate): only the gyro can follow the roll.
+        let config = TiltConfig {
+            filter_time_constant_ms: 500.0,
+            ..TiltConfig::default()
+        };
+        let mut with_gyro = TiltGuard::new(&config);
+        let mut without = TiltGuard::new(&TiltConfig {
+            use_gyro: false,
+            ..config
+        });
+        for guard in [&mut with_gyro, &mut without] {
+            settle(guard, [0.0, 0.0, G], 10, 0);
+        }
+        let mut r_gyro = None;
+        let mut r_plain = None;
+        for i in 0..30u64 {
+            let t = (10 + i) * PERIOD_NS;
+            let impact = [0.0, 0.0, 3.0 * G];
+            r_gyro = Some(with_gyro.update(t, impact, [1.0, 0.0, 0.0]));
+            r_plain = Some(without.update(t, impact, [1.0, 0.0, 0.0]));
+        }
+        let (r_gyro, r_plain) = (r_gyro.unwrap(), r_plain.unwrap());
+        assert!((r_gyro.roll_rad - 0.3).abs() < 0.01, "{r_gyro:?}");
+        assert_eq!(r_plain.roll_rad, 0.0, "held without the gyro");
+    }
+
+    #[test]
+    fn a_long_hole_reinitialises_from_the_accelerometer() {
+        let mut g = TiltGuard::new(&TiltConfig::default());
+        settle(&mut g, [0.0, 0.0, G], 10, 0);
+        let tilted = at_rest(0.5, 0.0);
+        let r = g.update(10 * PERIOD_NS + 2_000_000_000, tilted, [0.0; 3]);
+        assert!((r.roll_rad - 0.5).abs() < 1e-6, "{r:?}");
+    }
+
+    #[test]
+    fn disabled_guard_reports_angles_but_requests_nothing() {
+        let mut g = TiltGuard::new(&TiltConfig {
+            enabled: false,
+            ..TiltConfig::default()
+        });
+        let r = g.update(0, at_rest(1.2, 0.0), [0.0; 3]);
+        assert_eq!(r.level, Level::Nominal);
+        assert!(r.margin_rad < 0.0);
+        assert_eq!(r.cause(), Cause::NONE);
+    }
+
+    #[test]
+    fn non_finite_input_is_ignored() {
+        let mut g = TiltGuard::new(&TiltConfig::default());
+        g.update(0, at_rest(0.7, 0.0), [0.0; 3]);
+        let r = g.update(PERIOD_NS, [f32::NAN, 0.0, G], [0.0; 3]);
+        assert_eq!(r.level, Level::EmergencyStop);
+        assert!(r.roll_rad.is_finite());
+    }
+}
