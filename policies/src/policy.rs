@@ -321,3 +321,379 @@ impl Policy {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{DetectorConfig, SampleGuardConfig};
+
+    const PERIOD_NS: u64 = 10_000_000;
+    const MS: u64 = 1_000_000;
+    const SHAPE: ForecastShape = ForecastShape::PAPER;
+    const H: u64 = SHAPE.output_len as u64;
+    const WINDOW: u64 = SHAPE.input_len as u64;
+
+    fn policy() -> Policy {
+        Policy::new(&PolicyConfig::default(), SHAPE).unwrap()
+    }
+
+    fn accepted() -> SampleVerdict {
+        SampleVerdict {
+            accepted: true,
+            ..SampleVerdict::default()
+        }
+    }
+
+    fn residual(issued_seq: u64, ratios: [f32; AXES]) -> Residual {
+        Residual {
+            issued_seq,
+            completed_seq: issued_seq + H,
+            mse: [0.0; AXES],
+            mae: [0.0; AXES],
+            mse_ratio: ratios,
+            mae_ratio: [0.0; AXES],
+        }
+    }
+
+    fn tilt(level: Level) -> TiltReading {
+        TiltReading {
+            roll_rad: 0.0,
+            pitch_rad: 0.0,
+            margin_rad: 0.5,
+            level,
+        }
+    }
+
+    /// A clean tick `seq` of a stream that started at seq 0: accepted, tilt nominal, and once
+    /// the window is full a residual with `ratios`.
+    fn tick(seq: u64, ratios: [f32; AXES]) -> PolicyInput {
+        PolicyInput {
+            now_ns: seq * PERIOD_NS,
+            seq,
+            verdict: SampleVerdict {
+                reset_window: seq == 0,
+                ..accepted()
+            },
+            residual: (seq + 1 >= WINDOW + H).then(|| residual(seq - H, ratios)),
+            tilt: Some(tilt(Level::Nominal)),
+            overruns: 0,
+        }
+    }
+
+    /// Run clean quiet ticks `from..to`, returning the last decision.
+    fn run_quiet(p: &mut Policy, from: u64, to: u64) -> Decision {
+        let mut last = None;
+        for seq in from..to {
+            last = Some(p.step(&tick(seq, [0.1; AXES])));
+        }
+        last.unwrap()
+    }
+
+    fn over(axes: &[usize], ratio: f32) -> [f32; AXES] {
+        let mut r = [0.1; AXES];
+        for &axis in axes {
+            r[axis] = ratio;
+        }
+        r
+    }
+
+    #[test]
+    fn starts_blind_at_the_refill_level_and_counts_down() {
+        let mut p = policy();
+        let d = p.step(&tick(0, [0.1; AXES]));
+        assert_eq!(d.level, Level::Warning);
+        assert_eq!(d.cause, Cause::WINDOW_REFILLING);
+        assert!(d.reset_window);
+        assert_eq!(d.samples_until_judged, 29);
+        let d = run_quiet(&mut p, 1, WINDOW + H - 1);
+        assert_eq!(d.samples_until_judged, 1);
+        assert!(d.active.contains(Cause::WINDOW_REFILLING));
+        // Sample 29 completes the forecast issued at sample 24, the first full window.
+        let d = p.step(&tick(WINDOW + H - 1, [0.1; AXES]));
+        assert_eq!(d.samples_until_judged, 0);
+        assert!(!d.active.contains(Cause::WINDOW_REFILLING));
+        assert_eq!(d.requested, Level::Nominal);
+        assert!(!p.is_refilling());
+    }
+
+    #[test]
+    fn warning_clears_after_its_hold() {
+        let mut p = policy();
+        run_quiet(&mut p, 0, 30); // judged from sample 29 = 290 ms
+        let d = run_quiet(&mut p, 30, 129);
+        assert_eq!(d.level, Level::Warning, "hold of 1000 ms runs from 290 ms");
+        let d = p.step(&tick(129, [0.1; AXES]));
+        assert_eq!(d.level, Level::Nominal);
+        assert_eq!(d.cause, Cause::NONE);
+        assert_eq!(d.speed_scale, 1.0);
+    }
+
+    #[test]
+    fn detector_ladder_and_speed_scales() {
+        let mut p = policy();
+        run_quiet(&mut p, 0, 200);
+        // Three axes at twice the threshold: EmergencyStop after three forecasts, on the way
+        // through Warning (after 2, one axis suffices) ... all at once here since 3 >= 2.
+        let d = p.step(&tick(200, over(&[0, 1, 3], 2.0)));
+        assert_eq!((d.level, d.speed_scale), (Level::Nominal, 1.0));
+        let d = p.step(&tick(201, over(&[0, 1, 3], 2.0)));
+        assert_eq!((d.level, d.speed_scale), (Level::Warning, 1.0));
+        let d = p.step(&tick(202, over(&[0, 1, 3], 2.0)));
+        assert_eq!((d.level, d.speed_scale), (Level::EmergencyStop, 0.0));
+        assert_eq!(
+            d.cause,
+            Cause::ACCEL_X | Cause::ACCEL_Y | Cause::GYRO_X | Cause::MSE
+        );
+        assert_eq!(d.cause_seq, 202);
+    }
+
+    #[test]
+    fn slow_down_scales_speed() {
+        let mut p = policy();
+        run_quiet(&mut p, 0, 200);
+        for seq in 200..203 {
+            p.step(&tick(seq, over(&[2, 4], 1.1)));
+        }
+        let d = p.step(&tick(203, over(&[2, 4], 1.1)));
+        assert_eq!(d.level, Level::SlowDown);
+        assert_eq!(d.speed_scale, 0.5);
+    }
+
+    #[test]
+    fn residual_from_before_a_reset_is_ignored() {
+        let mut p = policy();
+        run_quiet(&mut p, 0, 200);
+        // A gap at 200: the window restarts there; a residual issued at 195 (a scorer that was
+        // not reset) must not be judged, however loud.
+        let mut input = tick(200, over(&[0, 1, 2, 3, 4, 5], 100.0));
+        input.verdict.reset_window = true;
+        input.verdict.faults = Cause::SEQUENCE_GAP;
+        let d = p.step(&input);
+        assert!(d.reset_window);
+        assert_eq!(d.requested, Level::Warning);
+        assert_eq!(d.samples_until_judged, 29);
+        for seq in 201..229 {
+            let d = p.step(&tick(seq, over(&[0, 1, 2, 3, 4, 5], 100.0)));
+            assert!(d.level < Level::EmergencyStop, "seq {seq}");
+            assert!(d.active.contains(Cause::WINDOW_REFILLING));
+        }
+        // Sample 229 completes the forecast issued at 224 = 200 + 25 - 1: judged again.
+        let d = p.step(&tick(229, [0.1; AXES]));
+        assert_eq!(d.samples_until_judged, 0);
+    }
+
+    #[test]
+    fn stale_input_is_an_emergency_stop() {
+        let mut p = policy();
+        run_quiet(&mut p, 0, 200);
+        let last_ns = 199 * PERIOD_NS;
+        assert_eq!(p.check_deadline(last_ns + 50 * MS).level, Level::Nominal);
+        let d = p.check_deadline(last_ns + 50 * MS + 1);
+        assert_eq!(d.level, Level::EmergencyStop);
+        assert_eq!(d.cause, Cause::STALE_INPUT);
+        assert_eq!(d.cause_seq, 199, "the last sample seen");
+    }
+
+    #[test]
+    fn without_any_sample_the_deadline_runs_from_the_first_call() {
+        let mut p = policy();
+        let t0 = 5_000 * MS;
+        let d = p.check_deadline(t0);
+        assert_eq!(d.level, Level::Warning, "blind, refilling");
+        assert_eq!(d.samples_until_judged, 30);
+        assert_eq!(p.check_deadline(t0 + 50 * MS).level, Level::Warning);
+        assert_eq!(p.check_deadline(t0 + 51 * MS).cause, Cause::STALE_INPUT);
+    }
+
+    #[test]
+    fn rejected_samples_do_not_refresh_the_deadline() {
+        let mut p = policy();
+        run_quiet(&mut p, 0, 200);
+        let mut d = None;
+        for i in 0..6u64 {
+            let seq = 200 + i;
+            d = Some(p.step(&PolicyInput {
+                now_ns: seq * PERIOD_NS,
+                seq,
+                verdict: SampleVerdict {
+                    faults: Cause::TIME_ORDER,
+                    level: Level::Warning,
+                    ..SampleVerdict::default()
+                },
+                residual: None,
+                tilt: None,
+                overruns: 0,
+            }));
+        }
+        let d = d.unwrap();
+        assert_eq!(d.level, Level::EmergencyStop);
+        assert!(d.cause.contains(Cause::STALE_INPUT));
+        assert!(d.active.contains(Cause::TIME_ORDER));
+    }
+
+    #[test]
+    fn reset_is_refused_while_stale_and_accepted_once_samples_flow() {
+        let mut p = policy();
+        run_quiet(&mut p, 0, 200);
+        let stale_ns = 199 * PERIOD_NS + 100 * MS;
+        p.check_deadline(stale_ns);
+        assert_eq!(
+            p.reset(stale_ns),
+            Err(ResetError::CausePersists {
+                cause: Cause::STALE_INPUT
+            })
+        );
+        // Samples come back (seq 210 after a gap): still latched, whatever they say.
+        let mut input = tick(210, [0.1; AXES]);
+        input.verdict.reset_window = true;
+        input.verdict.faults = Cause::SEQUENCE_GAP;
+        input.verdict.level = Level::Warning;
+        assert_eq!(p.step(&input).level, Level::EmergencyStop);
+        let d = p.reset(210 * PERIOD_NS + MS).unwrap();
+        assert_eq!(d.level, Level::SlowDown);
+        assert_eq!(d.speed_scale, 0.5);
+        assert_eq!(
+            p.reset(210 * PERIOD_NS + MS),
+            Err(ResetError::NotLatched {
+                level: Level::SlowDown
+            })
+        );
+    }
+
+    #[test]
+    fn reset_is_refused_while_the_detector_still_requests_a_stop() {
+        let mut p = policy();
+        run_quiet(&mut p, 0, 200);
+        let loud = over(&[0, 1, 2], 3.0);
+        for seq in 200..203 {
+            p.step(&tick(seq, loud));
+        }
+        assert_eq!(p.level(), Level::EmergencyStop);
+        let error = p.reset(203 * PERIOD_NS).unwrap_err();
+        assert_eq!(
+            error,
+            ResetError::CausePersists {
+                cause: Cause::ACCEL_X | Cause::ACCEL_Y | Cause::ACCEL_Z | Cause::MSE
+            }
+        );
+        // Quiet forecasts clear the stop request after the window of 5 has few enough votes.
+        run_quiet(&mut p, 203, 206);
+        assert_eq!(p.level(), Level::EmergencyStop, "latched while quiet");
+        p.reset(206 * PERIOD_NS).unwrap();
+        assert_eq!(p.level(), Level::SlowDown);
+    }
+
+    #[test]
+    fn sample_guard_levels_and_causes_pass_through() {
+        let mut p = policy();
+        run_quiet(&mut p, 0, 200);
+        let mut input = tick(200, [0.1; AXES]);
+        input.verdict.faults = Cause::SATURATED;
+        input.verdict.level = Level::SlowDown;
+        let d = p.step(&input);
+        assert_eq!(d.level, Level::SlowDown);
+        assert_eq!(d.cause, Cause::SATURATED);
+        assert_eq!(d.cause_seq, 200);
+        // A flag mapped to Nominal shows in `active` only.
+        let mut input = tick(201, [0.1; AXES]);
+        input.verdict.faults = Cause::TIME_ORDER;
+        let d = p.step(&input);
+        assert!(d.active.contains(Cause::TIME_ORDER));
+        assert_eq!(d.cause, Cause::SATURATED);
+    }
+
+    #[test]
+    fn tilt_requests_pass_through() {
+        let mut p = policy();
+        run_quiet(&mut p, 0, 200);
+        let mut input = tick(200, [0.1; AXES]);
+        input.tilt = Some(tilt(Level::EmergencyStop));
+        let d = p.step(&input);
+        assert_eq!(d.level, Level::EmergencyStop);
+        assert_eq!(d.cause, Cause::TILT);
+        assert_eq!(
+            p.reset(200 * PERIOD_NS),
+            Err(ResetError::CausePersists { cause: Cause::TILT })
+        );
+    }
+
+    #[test]
+    fn overruns_escalate_per_config() {
+        let mut p = policy();
+        run_quiet(&mut p, 0, 200);
+        for (i, (overruns, expected)) in [
+            (1, Level::Warning),
+            (2, Level::Warning),
+            (3, Level::SlowDown),
+            (4, Level::SlowDown),
+            (5, Level::EmergencyStop),
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            let mut input = tick(200 + i as u64, [0.1; AXES]);
+            input.overruns = overruns;
+            let d = p.step(&input);
+            assert_eq!(d.level, expected, "{overruns} overruns");
+            assert!(d.cause.contains(Cause::OVERRUN));
+        }
+    }
+
+    #[test]
+    fn one_noisy_axis_reaches_warning_at_most() {
+        let mut p = policy();
+        run_quiet(&mut p, 0, 200);
+        for seq in 200..400 {
+            let d = p.step(&tick(seq, over(&[5], f32::INFINITY)));
+            assert!(d.level <= Level::Warning, "seq {seq}");
+        }
+    }
+
+    #[test]
+    fn several_causes_at_the_top_level_are_all_named() {
+        let mut p = policy();
+        run_quiet(&mut p, 0, 200);
+        let mut input = tick(200, [0.1; AXES]);
+        input.tilt = Some(tilt(Level::SlowDown));
+        input.verdict.faults = Cause::SATURATED;
+        input.verdict.level = Level::SlowDown;
+        input.overruns = 1;
+        let d = p.step(&input);
+        assert_eq!(d.level, Level::SlowDown);
+        assert_eq!(d.cause, Cause::TILT | Cause::SATURATED);
+        assert!(d.active.contains(Cause::OVERRUN));
+    }
+
+    #[test]
+    fn construction_validates() {
+        let bad = PolicyConfig {
+            detector: DetectorConfig {
+                release_ratio: 0.0,
+                ..DetectorConfig::default()
+            },
+            ..PolicyConfig::default()
+        };
+        assert!(matches!(
+            Policy::new(&bad, SHAPE),
+            Err(ConfigError::OutOfRange { ref key, .. }) if key == "detector.release_ratio"
+        ));
+        let zero = ForecastShape {
+            input_len: 0,
+            output_len: 5,
+        };
+        assert!(matches!(
+            Policy::new(&PolicyConfig::default(), zero),
+            Err(ConfigError::OutOfRange { ref key, .. }) if key == "shape.input_len"
+        ));
+        let config = PolicyConfig {
+            sample_guard: SampleGuardConfig {
+                stale_after_ms: 200.0,
+                ..SampleGuardConfig::default()
+            },
+            ..PolicyConfig::default()
+        };
+        let mut p = Policy::new(&config, SHAPE).unwrap();
+        run_quiet(&mut p, 0, 200);
+        assert!(p.check_deadline(199 * PERIOD_NS + 150 * MS).level < Level::EmergencyStop);
+    }
+}
