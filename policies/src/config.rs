@@ -168,6 +168,9 @@ pub struct SampleGuardConfig {
     pub sequence_gap_level: Level,
     /// Level of a sample rejected for going back in time or duplicating one.
     pub time_order_level: Level,
+    /// Time-order rejections in a row, consistent among themselves, after which the guard
+    /// resynchronises to them (samples).
+    pub resync_after: u32,
 }
 
 impl Default for SampleGuardConfig {
@@ -185,6 +188,7 @@ impl Default for SampleGuardConfig {
             saturated_level: Level::SlowDown,
             sequence_gap_level: Level::Warning,
             time_order_level: Level::Warning,
+            resync_after: 10,
         }
     }
 }
@@ -227,6 +231,7 @@ impl SampleGuardConfig {
             1,
             1_000_000,
         )?;
+        check_count("sample_guard.resync_after", self.resync_after, 2, 1_000_000)?;
         check_count(
             "sample_guard.stuck_fault_count",
             self.stuck_fault_count,
@@ -835,6 +840,10 @@ mod tests {
             (
                 "[sample_guard]\nstuck_fault_count = 1",
                 "sample_guard.stuck_fault_count",
+            ),
+            (
+                "[sample_guard]\nresync_after = 1",
+                "sample_guard.resync_after",
             ),
             (
                 "[detector]\nmse_threshold = [0.04, 0.04, 0.04, 0.0, 0.05, 0.04]",

@@ -112,7 +112,8 @@
 //! 8. **Sample guard.** NaN or Inf rejects the sample, `non_finite_fault_count` in a row is a
 //!    fault; an axis with one value for `stuck_fault_count` samples is stuck; values at
 //!    `saturation_fraction` of full scale are saturated; a sequence or time gap (or a sequence
-//!    restart) resets the window; time going backwards or a duplicate is rejected. Each has its
+//!    restart) resets the window; time going backwards or a duplicate is rejected (until
+//!    `resync_after` self-consistent samples in a row re-synchronise the guard). Each has its
 //!    own cause bit and configured level.
 //! 9. **Stale input.** No accepted sample for `sample_guard.stale_after_ms` (checked on every
 //!    step and by [`Policy::check_deadline`] when no sample arrives) is an EmergencyStop with
@@ -172,6 +173,7 @@
 //! | `sample_guard.saturated_level` | level | `slow_down` | any | an impact beyond the sensor's range |
 //! | `sample_guard.sequence_gap_level` | level | `warning` | any | lost samples; the refill level applies too |
 //! | `sample_guard.time_order_level` | level | `warning` | any | the sample is only dropped |
+//! | `sample_guard.resync_after` | samples | 10 | 2 to 1e6 | a clock jump or one corrupted stamp must not reject the stream forever; by 100 ms the stale deadline has stopped the rover |
 //! | `detector.mode` | - | `either` | `mse`, `mae`, `either`, `both` | conservative union of the paper's detectors (*re-tune*) |
 //! | `detector.mse_threshold` | (norm. units)^2, 6 axes | 0.04 0.04 0.04 0.02 0.05 0.04 | each (0, 1e6] | the paper's (*re-tune* with the trained model) |
 //! | `detector.mae_threshold` | norm. units, 6 axes | 0.25 x6 | each (0, 1e6] | the paper's (*re-tune*) |

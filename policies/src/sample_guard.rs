@@ -57,6 +57,11 @@ pub struct SampleVerdict {
 ///   `non_finite_fault_count` in a row, `non_finite_level`.
 /// - A stamp not after the previous accepted or rejected one, or a repeated sequence number:
 ///   rejected, `TIME_ORDER` at `time_order_level`; the window stays valid (the sample is dropped).
+///   After `resync_after` such samples in a row that are consistent among themselves (each one's
+///   sequence number +1 and stamp later than the one before), the guard takes them as the new
+///   truth (a clock that jumped, a corrupted stamp, a driver restart with its own clock): that
+///   sample is accepted as a restart with `TIME_ORDER | SEQUENCE_GAP` and a window reset.
+///   Until then no sample is accepted, so the stale deadline has usually stopped the rover.
 /// - A sequence number that skips, a stamp interval over `max_interval_ms`, or a sequence number
 ///   that goes back while time goes forward (a driver restart): accepted, `SEQUENCE_GAP` at
 ///   `sequence_gap_level`, and the window must be reset.
@@ -74,6 +79,11 @@ pub struct SampleGuard {
     saturated_level: Level,
     sequence_gap_level: Level,
     time_order_level: Level,
+    resync_after: u32,
+    /// Consecutive time-order rejections that are consistent among themselves.
+    rejected_run: u32,
+    /// Sequence number and stamp of the last time-order rejection.
+    last_rejected: Option<(u64, u64)>,
     /// Sequence number and stamp of the last sample that passed the time-order check.
     last: Option<(u64, u64)>,
     last_values: [f32; AXES],
@@ -98,6 +108,9 @@ impl SampleGuard {
             saturated_level: config.saturated_level,
             sequence_gap_level: config.sequence_gap_level,
             time_order_level: config.time_order_level,
+            resync_after: config.resync_after,
+            rejected_run: 0,
+            last_rejected: None,
             last: None,
             last_values: [f32::NAN; AXES],
             repeats: [0; AXES],
@@ -118,22 +131,37 @@ impl SampleGuard {
     pub fn check(&mut self, reading: &ImuReading) -> SampleVerdict {
         let mut verdict = SampleVerdict::default();
 
+        let mut resynced = false;
         if let Some((last_seq, last_stamp)) = self.last
             && (reading.stamp_ns <= last_stamp || reading.seq == last_seq)
         {
+            let consistent = self.last_rejected.is_some_and(|(seq, stamp)| {
+                reading.seq == seq.wrapping_add(1) && reading.stamp_ns > stamp
+            });
+            self.rejected_run = if consistent {
+                self.rejected_run.saturating_add(1)
+            } else {
+                1
+            };
+            self.last_rejected = Some((reading.seq, reading.stamp_ns));
             verdict.faults = Cause::TIME_ORDER;
             verdict.level = self.time_order_level;
-            return verdict;
+            if self.rejected_run < self.resync_after {
+                return verdict;
+            }
+            resynced = true;
         }
+        self.rejected_run = 0;
+        self.last_rejected = None;
         let previous = self.last.replace((reading.seq, reading.stamp_ns));
 
         if reading.values.iter().any(|v| !v.is_finite()) {
             self.non_finite_run = self.non_finite_run.saturating_add(1);
             self.window_broken = true;
             verdict.reset_window = true;
-            verdict.faults = Cause::NON_FINITE;
+            verdict.faults |= Cause::NON_FINITE;
             if self.non_finite_run >= self.non_finite_fault_count {
-                verdict.level = self.non_finite_level;
+                verdict.level = verdict.level.max(self.non_finite_level);
             }
             return verdict;
         }
@@ -142,8 +170,8 @@ impl SampleGuard {
 
         if let Some((last_seq, last_stamp)) = previous {
             let seq_gap = reading.seq != last_seq.wrapping_add(1);
-            let time_gap = reading.stamp_ns - last_stamp > self.max_interval_ns;
-            if seq_gap || time_gap {
+            let time_gap = reading.stamp_ns.saturating_sub(last_stamp) > self.max_interval_ns;
+            if resynced || seq_gap || time_gap {
                 verdict.faults |= Cause::SEQUENCE_GAP;
                 verdict.level = verdict.level.max(self.sequence_gap_level);
                 self.window_broken = true;
@@ -293,6 +321,40 @@ mod tests {
         let next = g.check(&reading(2));
         assert!(next.accepted && !next.reset_window);
         assert_eq!(next.faults, Cause::NONE);
+    }
+
+    #[test]
+    fn a_corrupted_future_stamp_is_survived_by_resynchronising() {
+        let mut g = guard();
+        for seq in 0..10 {
+            g.check(&reading(seq));
+        }
+        let mut corrupt = reading(10);
+        corrupt.stamp_ns += 3_600_000_000_000; // an hour ahead
+        let v = g.check(&corrupt);
+        assert!(v.accepted, "a time gap, accepted");
+        // The honest stream continues behind it: rejected until ten agree with each other.
+        for seq in 11..20 {
+            let v = g.check(&reading(seq));
+            assert!(!v.accepted, "seq {seq}");
+            assert_eq!(v.faults, Cause::TIME_ORDER);
+        }
+        let v = g.check(&reading(20));
+        assert!(v.accepted && v.reset_window);
+        assert_eq!(v.faults, Cause::TIME_ORDER | Cause::SEQUENCE_GAP);
+        let v = g.check(&reading(21));
+        assert!(v.accepted && !v.reset_window && v.faults.is_empty());
+    }
+
+    #[test]
+    fn repeated_duplicates_never_resynchronise() {
+        let mut g = guard();
+        g.check(&reading(0));
+        g.check(&reading(1));
+        for _ in 0..100 {
+            assert!(!g.check(&reading(1)).accepted);
+            assert!(!g.check(&reading(0)).accepted);
+        }
     }
 
     #[test]

@@ -399,7 +399,11 @@ proptest! {
             if v.accepted {
                 prop_assert!(finite);
             }
-            prop_assert_eq!(v.faults.contains(Cause::NON_FINITE), !finite && !v.faults.contains(Cause::TIME_ORDER));
+            if finite {
+                prop_assert!(!v.faults.contains(Cause::NON_FINITE));
+            } else {
+                prop_assert!(v.faults.intersects(Cause::NON_FINITE | Cause::TIME_ORDER));
+            }
             prop_assert!(Cause::SAMPLE_FAULT_MASK.contains(v.faults));
         }
     }
@@ -432,4 +436,32 @@ proptest! {
         let text = config.to_toml_string();
         prop_assert_eq!(PolicyConfig::from_toml_str(&text).unwrap(), config);
     }
+}
+
+/// Guards the first property against passing vacuously: the generated paths do reach
+/// EmergencyStop (and a good share of them come back from it through a reset in the
+/// determinism property's generator).
+#[test]
+fn generated_paths_reach_emergency_stop_often() {
+    use proptest::strategy::ValueTree;
+    use proptest::test_runner::TestRunner;
+    let mut runner = TestRunner::deterministic();
+    let strategy = prop::collection::vec(event(false), 1..400);
+    let cases = 200;
+    let mut stopped = 0;
+    for _ in 0..cases {
+        let events = strategy.new_tree(&mut runner).unwrap().current();
+        let mut p = policy();
+        let outcomes = run(&mut p, &events);
+        if outcomes
+            .iter()
+            .any(|o| matches!(o, Outcome::Decision(d) if d.level == Level::EmergencyStop))
+        {
+            stopped += 1;
+        }
+    }
+    assert!(
+        stopped * 5 >= cases,
+        "only {stopped} of {cases} paths stopped"
+    );
 }
