@@ -544,19 +544,17 @@ impl TiltConfig {
         let min_tip_deg = crate::tilt::TipAngles::from_config(self)
             .min_rad()
             .to_degrees();
-        check_open_closed(
-            "tilt.warning_margin_deg",
-            self.warning_margin_deg,
-            0.0,
-            min_tip_deg,
-        )
-        .map_err(|_| {
-            out_of_range(
+        // Strictly below the tip angle: at equality a level rover would already warn.
+        if !(self.warning_margin_deg.is_finite()
+            && self.warning_margin_deg > 0.0
+            && self.warning_margin_deg < min_tip_deg)
+        {
+            return Err(out_of_range(
                 "tilt.warning_margin_deg",
                 self.warning_margin_deg,
                 format!("0 < x < the smallest static tip angle ({min_tip_deg:.2} deg)"),
-            )
-        })?;
+            ));
+        }
         if !(self.slow_down_margin_deg.is_finite()
             && self.slow_down_margin_deg > 0.0
             && self.slow_down_margin_deg <= self.warning_margin_deg)
@@ -884,7 +882,7 @@ mod tests {
                 "tilt.filter_time_constant_ms",
             ),
             (
-                "[tilt]\nwarning_margin_deg = 50.0",
+                "[tilt]\nwarning_margin_deg = 45.0",
                 "tilt.warning_margin_deg",
             ),
             (
