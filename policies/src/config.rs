@@ -730,6 +730,48 @@ mod tests {
         assert_eq!(parsed, PolicyConfig::default());
     }
 
+    /// Every key of the configuration, dotted (`tilt.track_m`), from its serialised form.
+    fn keys(table: &toml::Table, prefix: &str, out: &mut Vec<String>) {
+        for (key, value) in table {
+            let dotted = format!("{prefix}{key}");
+            match value {
+                toml::Value::Table(inner) => keys(inner, &format!("{dotted}."), out),
+                _ => out.push(dotted),
+            }
+        }
+    }
+
+    fn all_keys() -> Vec<String> {
+        let table: toml::Table = PolicyConfig::default().to_toml_string().parse().unwrap();
+        let mut out = Vec::new();
+        keys(&table, "", &mut out);
+        out
+    }
+
+    #[test]
+    fn default_file_spells_out_every_key() {
+        let table: toml::Table = DEFAULT_FILE.parse().unwrap();
+        let mut in_file = Vec::new();
+        keys(&table, "", &mut in_file);
+        let mut expected = all_keys();
+        in_file.sort();
+        expected.sort();
+        assert_eq!(in_file, expected);
+    }
+
+    #[test]
+    fn crate_docs_table_every_key() {
+        let docs = include_str!("lib.rs");
+        let keys = all_keys();
+        assert!(keys.len() > 40, "{keys:?}");
+        for key in keys {
+            assert!(
+                docs.contains(&format!("//! | `{key}` |")),
+                "the config table in lib.rs lacks `{key}`"
+            );
+        }
+    }
+
     #[test]
     fn serialised_defaults_round_trip() {
         let text = PolicyConfig::default().to_toml_string();

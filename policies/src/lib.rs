@@ -181,15 +181,18 @@
 //! | `detector.refill_level` | level | `warning` | any | blind for 300 ms; the tilt guard still guards (*re-tune*) |
 //! | `detector.warning.enabled` | bool | true | | |
 //! | `detector.warning.k_axes` | axes | 1 | 1 to 6 | any axis may warn |
-//! | `detector.warning.n_ticks` / `m_ticks` | forecasts | 2 / 3 | 1 to m / 1 to 64 | ignore single spikes, add <= 20 ms (*re-tune*) |
+//! | `detector.warning.n_ticks` | forecasts | 2 | 1 to `m_ticks` | ignore single spikes; adds <= 20 ms at 100 Hz (*re-tune*) |
+//! | `detector.warning.m_ticks` | forecasts | 3 | 1 to 64 | |
 //! | `detector.warning.severity` | 1 | 1.0 | (0, 1e6] | at the paper's threshold |
 //! | `detector.slow_down.enabled` | bool | true | | |
 //! | `detector.slow_down.k_axes` | axes | 2 | 1 to 6 | two axes agree |
-//! | `detector.slow_down.n_ticks` / `m_ticks` | forecasts | 3 / 4 | | adds <= 30 ms (*re-tune*) |
+//! | `detector.slow_down.n_ticks` | forecasts | 3 | 1 to `m_ticks` | adds <= 30 ms (*re-tune*) |
+//! | `detector.slow_down.m_ticks` | forecasts | 4 | 1 to 64 | |
 //! | `detector.slow_down.severity` | 1 | 1.0 | (0, 1e6] | |
 //! | `detector.emergency_stop.enabled` | bool | true | | |
 //! | `detector.emergency_stop.k_axes` | axes | 3 | 1 to 6 | a tip-over moves rates and forces together; one noisy axis never stops |
-//! | `detector.emergency_stop.n_ticks` / `m_ticks` | forecasts | 3 / 5 | | (*re-tune*) |
+//! | `detector.emergency_stop.n_ticks` | forecasts | 3 | 1 to `m_ticks` | adds <= 30 ms (*re-tune*) |
+//! | `detector.emergency_stop.m_ticks` | forecasts | 5 | 1 to 64 | |
 //! | `detector.emergency_stop.severity` | 1 | 1.5 | (0, 1e6] | clearly beyond the training tail (*re-tune*) |
 //! | `tilt.enabled` | bool | true | | |
 //! | `tilt.track_m` | m | 0.50 | (0, 100] | placeholder (*rover*) |

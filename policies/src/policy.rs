@@ -79,7 +79,8 @@ pub struct Decision {
     pub requested: Level,
     /// The forecaster window was invalidated on this tick.
     pub reset_window: bool,
-    /// Accepted samples until the detector judges again (0 while it judges).
+    /// Accepted samples until the detector judges again: 0 while it judges, at least 1 while
+    /// its window refills (a lower bound when the forecaster does not forecast every tick).
     pub samples_until_judged: u32,
 }
 
