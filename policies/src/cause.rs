@@ -3,6 +3,8 @@
 use core::fmt;
 use core::ops::{BitAnd, BitAndAssign, BitOr, BitOrAssign, Not};
 
+use serde::{Deserialize, Serialize};
+
 use crate::AXES;
 
 /// Bit flags naming what raised a level: which axes voted, which detector, the tilt guard, each
@@ -35,9 +37,33 @@ use crate::AXES;
 ///
 /// The axis bits follow the order of the IMU sample (accel x, y, z, gyro x, y, z): bit `i` is
 /// axis `i`, see [`Cause::axis`].
-#[derive(Clone, Copy, PartialEq, Eq, Hash, Default)]
+///
+/// Serialises as its `u32` bits; deserialising refuses reserved bits.
+#[derive(Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+#[serde(into = "u32", try_from = "u32")]
 #[repr(transparent)]
 pub struct Cause(u32);
+
+/// A `u32` with a reserved [`Cause`] bit set.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[error("cause bits {bits:#010x} set reserved bits {reserved:#010x}")]
+pub struct ReservedCauseBits {
+    /// The value read.
+    pub bits: u32,
+    /// Its bits outside the defined table.
+    pub reserved: u32,
+}
+
+impl TryFrom<u32> for Cause {
+    type Error = ReservedCauseBits;
+
+    fn try_from(bits: u32) -> Result<Cause, ReservedCauseBits> {
+        Cause::from_bits(bits).ok_or(ReservedCauseBits {
+            bits,
+            reserved: bits & !Cause::ALL.0,
+        })
+    }
+}
 
 impl Cause {
     /// No cause.

@@ -234,7 +234,7 @@ pub const AXIS_NAMES: [&str; AXES] = [
     "accel_x", "accel_y", "accel_z", "gyro_x", "gyro_y", "gyro_z",
 ];
 
-pub use cause::Cause;
+pub use cause::{Cause, ReservedCauseBits};
 pub use config::{
     ConfigError, DebounceConfig, DetectorConfig, DetectorMode, EscalationConfig, OverrunConfig,
     PAPER_MAE_THRESHOLD, PAPER_MSE_THRESHOLD, PolicyConfig, SampleGuardConfig, TiltConfig,

@@ -1,5 +1,7 @@
 //! The top-level policy: every source's request fused into one escalated decision per tick.
 
+use serde::{Deserialize, Serialize};
+
 use crate::config::ms_to_ns;
 use crate::escalation::Request;
 use crate::{
@@ -41,8 +43,10 @@ impl ForecastShape {
 ///    [`crate::TiltGuard::update`] of the raw sample;
 /// 4. [`Policy::step`].
 ///
-/// Offline evaluation and replay fill it the same way, with `now_ns` = the sample stamp.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// Offline evaluation and replay fill it the same way, with `now_ns` = the sample stamp. It is
+/// serde-serialisable so a run can be recorded and replayed (a format without NaN, such as
+/// JSON, cannot carry the NaN ratios of a diverged forecast: prefer a binary or TOML record).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct PolicyInput {
     /// Tick time (ns, the supervisor's monotonic clock; the sample stamp offline).
     pub now_ns: u64,
@@ -60,7 +64,7 @@ pub struct PolicyInput {
 }
 
 /// The policy's output, every tick: what to command and why.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Decision {
     /// The commanded level.
     pub level: Level,

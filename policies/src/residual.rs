@@ -1,5 +1,7 @@
 //! Scoring each completed forecast against the samples it predicted.
 
+use serde::{Deserialize, Serialize};
+
 use crate::{AXES, DetectorConfig};
 
 /// The residual of one completed forecast: per-axis MSE and MAE (normalised units) and their
@@ -7,7 +9,11 @@ use crate::{AXES, DetectorConfig};
 ///
 /// A forecast issued at tick `t` (from the window ending at sample `t`) predicts samples
 /// `t+1 ..= t+output_len`; its residual is complete when sample `t+output_len` arrives.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(bound(
+    serialize = "[f32; F]: Serialize",
+    deserialize = "[f32; F]: Deserialize<'de>"
+))]
 pub struct Residual<const F: usize = AXES> {
     /// Sequence number of the sample at which the forecast was issued (the window's last).
     pub issued_seq: u64,

@@ -1,10 +1,12 @@
 //! The first check of every raw IMU sample, before it reaches the forecaster.
 
+use serde::{Deserialize, Serialize};
+
 use crate::config::ms_to_ns;
 use crate::{AXES, Cause, Level, SampleGuardConfig};
 
 /// One raw IMU sample as the guard and the tilt guard see it (physical units, not normalised).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct ImuReading {
     /// Sequence number from the IMU driver, +1 per sample.
     pub seq: u64,
@@ -30,7 +32,7 @@ impl ImuReading {
 }
 
 /// What the guard decided about one sample.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 pub struct SampleVerdict {
     /// Feed the sample to the forecaster, the scorer and the tilt guard. Rejected samples
     /// (non-finite, time going back, duplicates) are fed to nothing.

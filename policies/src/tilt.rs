@@ -1,5 +1,7 @@
 //! The tilt guard: gravity direction against the rover's static tip-over angles.
 
+use serde::{Deserialize, Serialize};
+
 use crate::config::ms_to_ns;
 use crate::{Cause, Level, TiltConfig};
 
@@ -85,7 +87,7 @@ impl TipAngles {
 }
 
 /// One tilt guard update.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct TiltReading {
     /// Tilt about x (rad, + right side down), `atan2(u_y, u_z)` of the filtered specific-force
     /// direction `u`: the tilt in the body's y-z plane, which the left and right edges test.

@@ -366,3 +366,32 @@ fn silence_is_a_stop() {
     assert_eq!(d.cause, Cause::STALE_INPUT);
     assert_eq!(d.cause_seq, 299);
 }
+
+#[test]
+fn a_recorded_run_replays_from_its_serialised_inputs() {
+    let stream = drive(400);
+    let record = Pipeline::new(&PolicyConfig::default()).run(&stream, |i| {
+        if (200..210).contains(&i) {
+            [0.4, 0.0, 0.4, 0.0, 0.4, 0.0]
+        } else {
+            [0.0; AXES]
+        }
+    });
+    let lines: Vec<String> = record
+        .iter()
+        .map(|(input, _)| serde_json::to_string(input).unwrap())
+        .collect();
+    let mut replay = Policy::new(&PolicyConfig::default(), SHAPE).unwrap();
+    for (line, (_, decision)) in lines.iter().zip(&record) {
+        let input: PolicyInput = serde_json::from_str(line).unwrap();
+        assert_eq!(&replay.step(&input), decision);
+    }
+    let decision = serde_json::to_string(&record[205].1).unwrap();
+    assert_eq!(
+        serde_json::from_str::<Decision>(&decision).unwrap(),
+        record[205].1
+    );
+    // The cause travels as its stable u32 bits; reserved bits are refused.
+    assert_eq!(serde_json::to_string(&Cause::TILT).unwrap(), "4096");
+    assert!(serde_json::from_str::<Cause>("64").is_err());
+}
