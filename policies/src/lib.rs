@@ -125,7 +125,8 @@
 //!
 //! # Cause bits
 //!
-//! A stable wire format (the ipc crate stores `Cause::bits()` as `u32`); reserved bits are zero.
+//! A stable wire format (the ipc crate stores `Cause::bits()` as `u32`, serde writes the same
+//! `u32`); reserved bits are zero, and [`Cause::from_bits`] and deserialisation refuse them.
 //!
 //! | bit | value         | flag               | meaning                                                |
 //! |-----|---------------|--------------------|--------------------------------------------------------|
