@@ -41,7 +41,7 @@
 //! | `gx`, `gy`, `gz` | rad/s | yes | body rates |
 //! | `roll`, `pitch` | rad | all four or none | ZYX Euler angles of the body (roll about x, left side up positive; pitch about y, nose down positive) |
 //! | `stability_margin` | rad | all four or none | smallest angle between gravity through the centre of mass and the support polygon's tip-over axes; <= 0 means tipping |
-//! | `slip_ratio` | 1 | all four or none | longitudinal slip: 0 rolling, 1 spinning in place |
+//! | `slip_ratio` | 1 | all four or none | longitudinal slip in [-1, 1]: 0 rolling, 1 spinning in place, negative skidding |
 //! | `label` | - | no | `normal`, `slip`, `tip_over_risk` or `tipped_over` ([`Label`]) |
 //!
 //! Numbers are anything Rust parses as `f32` (`t` as `f64`) but NaN and infinities, which are

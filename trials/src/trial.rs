@@ -40,8 +40,9 @@ pub struct GroundTruth {
     /// axes of the support polygon, in rad; zero or negative means the rover is tipping.
     /// Typically 0.6 to 1.0 rad on flat ground for an AsguardIV-class rover.
     pub stability_margin_rad: f32,
-    /// Longitudinal slip ratio, dimensionless: 0 when the rover follows its wheels, 1 when
-    /// the wheels spin and the rover stands still.
+    /// Longitudinal slip ratio, dimensionless, in [-1, 1]: 0 when the rover follows its
+    /// wheels, 1 when the wheels spin and the rover stands still (or slides against them),
+    /// negative when the body outruns its wheels (skid).
     pub slip_ratio: f32,
 }
 

@@ -1,0 +1,97 @@
+//! tipguard-rover-sim: physics-based trials of an AsguardIV-class rover on rapier3d 0.36,
+//! with ground truth the paper's real logs never had.
+//!
+//! # Overview
+//! - [`RoverConfig`]: geometry, masses and drive limits (defaults: AsguardIV / Coyote III
+//!   class, 12 kg, 1.0 x 0.6 m footprint, four rimless 5-spoke wheels of 0.2 m, skid
+//!   steering). Its docs tabulate the centre-of-mass height, track, wheelbase and the static
+//!   tip angles they give; [`tilt_table_tip_angle`] measures them in simulation.
+//! - [`TerrainSpec`] / [`Terrain`]: crater-analog heightfield (ramps, craters with rims,
+//!   random bumps), rocks and boulders as sphere colliders, and friction patches applied per
+//!   contact through a rapier contact-modification hook.
+//! - [`Scenario`]: terrain, start, [`Drive`] (scripted [`Segment`]s or waypoint following),
+//!   duration, rover and [`ImuConfig`]. [`scenario`] looks one up by name in the catalogue
+//!   ([`SCENARIOS`]).
+//! - [`simulate`]`(&Scenario, seed) -> Trial`: physics at 400 Hz, IMU at 100 Hz, ground
+//!   truth and labels per sample; a `tipguard_trials::Trial` ready to write.
+//!
+//! ```no_run
+//! let s = tipguard_rover_sim::scenario("slip_loose_slope").unwrap();
+//! let trial = tipguard_rover_sim::simulate(&s, 7).unwrap();
+//! trial.write("slip_loose_slope_s7.csv").unwrap(); // and slip_loose_slope_s7.json
+//! ```
+//!
+//! # Physics
+//! World frame x east, y north, z up, gravity 9.80665 m/s^2 along -z. The heightfield is
+//! parry's (y up) turned +90 degrees about x. The rover is a dynamic chassis (box collider,
+//! mass and centre of mass set explicitly) and four wheels, each a compound of capsule spokes
+//! on a revolute joint with a force-based velocity motor (gain 100, 25 N m), because the
+//! default acceleration-based motor stalls spoked wheels. Chassis and wheels never collide
+//! with each other (collision groups). Contact softness is rapier's default; a softer
+//! contact made the rover sink without taming the spoke impacts.
+//!
+//! # IMU synthesis
+//! At every physics step the velocity of the IMU mount point is differenced, gravity removed
+//! (specific force a - g) and rotated into the body frame, together with the body rates.
+//! Both go through the mount model ([`MountFilter`]: a 15 Hz second-order low-pass standing
+//! for the isolator and the sensor's own filter; rigid spokes give several-g one-step
+//! impacts otherwise) and are averaged over each 10 ms output interval. Then the error model
+//! ([`ImuErrors`], defaults of a tactical MEMS IMU, documented on [`ImuConfig`]) adds
+//! turn-on bias, bias random walk and white noise, and saturates. Everything random comes
+//! from [`Rng`] streams of the seed, so a seed fixes the trial bit for bit.
+//!
+//! On flat ground at 0.3 m/s the accelerometer and gyro spectra peak at spokes x wheel
+//! revolutions per second (1.28 Hz), with az between about 6 and 18 m/s^2.
+//!
+//! # Ground truth and labels
+//! Per sample (state at the end of the interval): roll and pitch (ZYX) of the chassis; the
+//! stability margin ([`stability_margin`]: the smallest angle, over the four edges of the
+//! support polygon, by which gravity through the centre of mass must turn about the edge to
+//! bring the centre of mass over it, gravity only, capped by 90 deg - tilt); the slip ratio
+//! (wheel travel at the rolling radius against body travel along the body x axis, over the
+//! trailing window of one spoke stride of wheel travel, at most 5 s; positive = spin,
+//! negative = skid). Labels ([`label`]): `tipped_over` from the point of no return (start of
+//! the last run of margin <= 0 before the tilt reaches 80 deg), `tip_over_risk` while the
+//! margin is below [`RISK_MARGIN_RAD`] (10 deg; clears above 12 deg), `slip` while |slip
+//! ratio| is above [`SLIP_RATIO_LIMIT`] (0.3; clears below 0.2), `normal` otherwise; gaps
+//! shorter than [`MERGE_GAP_S`] inside a risk or slip episode are filled.
+//!
+//! # Catalogue
+//! `flat`, `ascent_15/25/35` (forward ascent then backward descent), `descent_15/25/35`,
+//! `cross_slope_25`, `turn_on_slope_20`, `boulder_climb`, `crater_rim` and
+//! `waypoints_rough` (autonomous), `slip_loose_slope` (paper's trial 2),
+//! `near_tip_over_descent` (trial 1) and `near_tip_over_rock_descent` (trial 3), which
+//! recover, and `tip_over_cross_slope` and `tip_over_rock_descent`, which tip. At the
+//! tested seed: near tip-overs give a risk onset and end normal; tip-overs give risk onset,
+//! point of no return and tipped, in that order; `ascent_35` and `descent_35` touch the risk
+//! limit too. The rock descent tip-over is chaotic: it tipped for 8 of the 9 seeds tried.
+//!
+//! # Not done yet
+//! - The default dataset (`default_dataset()`), its progress reporting and the
+//!   train / held-out split.
+//! - The PNG picture per trial (plotters).
+//! - Determinism is per build and platform (rapier without `enhanced-determinism`).
+//! - The margin ignores inertial forces (force-angle proper would include them) and uses the
+//!   four wheels' polygon even when a wheel is in the air.
+
+mod catalogue;
+mod imu;
+mod rng;
+mod rover;
+mod scenario;
+mod sim;
+mod terrain;
+mod tilt;
+
+pub use catalogue::{SCENARIOS, scenario};
+pub use imu::{ImuConfig, ImuErrors, MountFilter};
+pub use rng::Rng;
+pub use rover::RoverConfig;
+pub use scenario::{Drive, Scenario, Segment, Start};
+pub use sim::{
+    AFTER_TIP_S, GRAVITY_MPS2, MERGE_GAP_S, RISK_CLEAR_MARGIN_RAD, RISK_MARGIN_RAD,
+    SLIP_CLEAR_RATIO, SLIP_MAX_WINDOW_S, SLIP_RATIO_LIMIT, SimulateError, events, label, simulate,
+    stability_margin,
+};
+pub use terrain::{Crater, FrictionPatch, Ramp, Rock, Terrain, TerrainSpec};
+pub use tilt::{TiltDirection, tilt_table_tip_angle};

@@ -1,0 +1,94 @@
+//! Scenarios: terrain, start, driving, duration; each named, run with a seed.
+
+use serde::{Deserialize, Serialize};
+
+use crate::imu::ImuConfig;
+use crate::rover::RoverConfig;
+use crate::terrain::TerrainSpec;
+
+/// One leg of a scripted (manual) manoeuvre: hold a speed and a yaw rate for a while.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Segment {
+    /// How long, in s.
+    pub duration_s: f32,
+    /// Forward speed command, in m/s (negative drives backward; 0.1 to 0.5 in the paper).
+    pub speed_mps: f32,
+    /// Yaw-rate command, in rad/s (positive turns left), realised by skid steering.
+    pub yaw_rate_radps: f32,
+}
+
+/// How the rover is driven.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum Drive {
+    /// Scripted manual manoeuvre; after the last segment the rover stands still.
+    Script(Vec<Segment>),
+    /// Autonomous waypoint following (proportional heading control, slowing in turns);
+    /// after the last waypoint the rover stands still.
+    Waypoints {
+        /// Waypoints in the world x-y plane, in m.
+        points_m: Vec<[f32; 2]>,
+        /// Cruise speed, in m/s.
+        speed_mps: f32,
+        /// A waypoint counts as reached within this distance, in m.
+        reach_m: f32,
+    },
+}
+
+/// Where the rover starts: hub centre over this point, body x along the heading.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Start {
+    /// Position in the world x-y plane, in m.
+    pub at_m: [f32; 2],
+    /// Heading of the body x axis, in rad from world +x (counter-clockwise).
+    pub heading_rad: f32,
+}
+
+/// A complete description of one simulated trial; with a seed it fixes the trial exactly.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Scenario {
+    /// Catalogue name (`ascent_25`).
+    pub name: String,
+    /// One line for people.
+    pub description: String,
+    /// The ground.
+    pub terrain: TerrainSpec,
+    /// Start pose.
+    pub start: Start,
+    /// Driving.
+    pub drive: Drive,
+    /// Recorded duration, in s (a tipped rover ends the trial 3 s after it tipped).
+    pub duration_s: f32,
+    /// Unrecorded settling time at the start, wheels held, in s.
+    pub settle_s: f32,
+    /// Rover parameters.
+    pub rover: RoverConfig,
+    /// IMU error model.
+    pub imu: ImuConfig,
+    /// Physics rate, in Hz; a multiple of the IMU rate, at least 400.
+    pub physics_hz: u32,
+}
+
+impl Scenario {
+    /// A scenario with the default rover, IMU and physics rate, 1 s settling.
+    pub fn new(
+        name: &str,
+        description: &str,
+        terrain: TerrainSpec,
+        start: Start,
+        drive: Drive,
+        duration_s: f32,
+    ) -> Scenario {
+        Scenario {
+            name: name.to_owned(),
+            description: description.to_owned(),
+            terrain,
+            start,
+            drive,
+            duration_s,
+            settle_s: 1.0,
+            rover: RoverConfig::default(),
+            imu: ImuConfig::default(),
+            physics_hz: 400,
+        }
+    }
+}

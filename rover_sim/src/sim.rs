@@ -1,0 +1,438 @@
+//! Running a scenario: physics, driving, IMU synthesis, ground truth, labels.
+
+use rapier3d::prelude::*;
+use tipguard_trials::{
+    Events, GroundTruth, ImuVector, Label, TIPPED_TILT_RAD, Trial, TrialMeta, TrialSource,
+};
+
+use crate::imu::{ImuErrors, MountFilter};
+use crate::rover::{LEFT_WHEELS, RIGHT_WHEELS, Rover};
+use crate::scenario::{Drive, Scenario};
+use crate::terrain::{FrictionHooks, Terrain};
+
+/// Standard gravity, in m/s^2.
+pub const GRAVITY_MPS2: f32 = 9.80665;
+
+/// The rover is at tip-over risk while its stability margin is below this, in rad (10 deg).
+pub const RISK_MARGIN_RAD: f32 = 10.0 * std::f32::consts::PI / 180.0;
+/// A risk episode ends when the margin is back above this, in rad (12 deg): hysteresis, so
+/// the spoke gait does not chop one episode into many.
+pub const RISK_CLEAR_MARGIN_RAD: f32 = 12.0 * std::f32::consts::PI / 180.0;
+/// Slip while |slip ratio| is above this (0.3).
+pub const SLIP_RATIO_LIMIT: f32 = 0.3;
+/// A slip episode ends when |slip ratio| is back below this (0.2).
+pub const SLIP_CLEAR_RATIO: f32 = 0.2;
+/// The slip ratio compares wheel and body travel over the trailing window in which the
+/// wheels turned by one spoke stride (2 pi r_eff / spokes), so that the gait itself is not
+/// read as slip; the window is at most this long, in s.
+pub const SLIP_MAX_WINDOW_S: f32 = 5.0;
+/// Two risk (or slip) episodes less than this apart, in s, are one episode: the spoke gait
+/// rocks the margin by a few degrees every stride, and an annotator marks one interval.
+pub const MERGE_GAP_S: f32 = 1.5;
+/// A tipped rover's trial ends this long after it tipped, in s.
+pub const AFTER_TIP_S: f32 = 3.0;
+
+/// Why a scenario could not be simulated.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SimulateError {
+    /// The physics rate is not a multiple of the IMU rate or is below 400 Hz.
+    #[error(
+        "physics rate {physics_hz} Hz must be >= 400 and a multiple of the IMU rate {imu_hz} Hz"
+    )]
+    BadRates {
+        /// The scenario's physics rate.
+        physics_hz: u32,
+        /// The scenario's IMU rate.
+        imu_hz: u32,
+    },
+    /// The scenario's recorded duration is too short for two samples.
+    #[error("duration {duration_s} s gives fewer than two samples")]
+    TooShort {
+        /// The scenario's duration.
+        duration_s: f32,
+    },
+    /// The physics produced a non-finite state (the rover left the world or exploded).
+    #[error("physics diverged at t = {time_s} s")]
+    Diverged {
+        /// Simulated time of the failure, in s.
+        time_s: f32,
+    },
+    /// The trial could not be assembled (a bug: the simulator broke a trial invariant).
+    #[error("simulated trial is invalid: {0}")]
+    Trial(#[from] tipguard_trials::TrialError),
+}
+
+/// Per-sample state the labeller needs besides the trial's ground truth.
+struct Record {
+    stamps_ns: Vec<u64>,
+    samples: Vec<ImuVector>,
+    truth: Vec<GroundTruth>,
+    wheel_travel_m: Vec<f64>,
+    body_travel_m: Vec<f64>,
+}
+
+/// Simulates `scenario` with `seed` (terrain randomness, IMU noise) and returns the trial:
+/// IMU at the scenario's rate, ground truth and labels per sample, sidecar with scenario,
+/// seed, rover and terrain parameters. Same scenario and seed, same trial, bit for bit
+/// (on one build: rapier's single-threaded step is deterministic).
+pub fn simulate(scenario: &Scenario, seed: u64) -> Result<Trial, SimulateError> {
+    let imu_hz = scenario.imu.rate_hz;
+    if scenario.physics_hz < 400 || imu_hz == 0 || !scenario.physics_hz.is_multiple_of(imu_hz) {
+        return Err(SimulateError::BadRates {
+            physics_hz: scenario.physics_hz,
+            imu_hz,
+        });
+    }
+    let n_samples = (scenario.duration_s * imu_hz as f32).floor() as usize;
+    if n_samples < 2 {
+        return Err(SimulateError::TooShort {
+            duration_s: scenario.duration_s,
+        });
+    }
+    let substeps = (scenario.physics_hz / imu_hz) as usize;
+    let dt = 1.0 / scenario.physics_hz as f32;
+    let cfg = &scenario.rover;
+
+    let terrain = Terrain::generate(&scenario.terrain, seed);
+    let mut world = PhysicsWorld::new();
+    world.gravity = Vector::new(0.0, 0.0, -GRAVITY_MPS2);
+    world.integration_parameters.dt = dt;
+    terrain.insert(&mut world);
+    let hooks = FrictionHooks { terrain: &terrain };
+
+    // Start: body z along the ground normal, body x along the heading, spokes just clear.
+    let [sx, sy] = scenario.start.at_m;
+    let normal = terrain.normal_at(sx, sy);
+    let rotation = Rotation::from_rotation_arc(Vector::Z, normal)
+        * Rotation::from_rotation_z(scenario.start.heading_rad);
+    let hub = Vector::new(sx, sy, terrain.height_at(sx, sy)) + normal * (cfg.wheel_radius_m + 0.01);
+    let rover = Rover::insert(&mut world, cfg, Pose::from_parts(hub, rotation));
+
+    let settle_steps = (scenario.settle_s / dt).round() as usize;
+    for _ in 0..settle_steps {
+        world.step_with_events(&hooks, &());
+    }
+
+    let mut errors = ImuErrors::new(&scenario.imu, seed);
+    let mount = Vector::from(cfg.imu_mount_m);
+    let r_eff = f64::from(cfg.rolling_radius_m());
+    let mut driver = Driver::new(&scenario.drive);
+    let mut rec = Record {
+        stamps_ns: Vec::with_capacity(n_samples),
+        samples: Vec::with_capacity(n_samples),
+        truth: Vec::with_capacity(n_samples),
+        wheel_travel_m: Vec::with_capacity(n_samples),
+        body_travel_m: Vec::with_capacity(n_samples),
+    };
+    let imu_velocity = |world: &PhysicsWorld| {
+        let b = &world.bodies[rover.chassis];
+        b.velocity_at_point(b.position().transform_point(mount))
+    };
+    let mut v_prev = imu_velocity(&world);
+    let mut mount_filter = {
+        let chassis = &world.bodies[rover.chassis];
+        let inv = chassis.rotation().inverse();
+        let f0 = inv * -world.gravity;
+        let w0 = inv * chassis.angvel();
+        MountFilter::new(
+            scenario.imu.mount_cutoff_hz,
+            scenario.physics_hz as f32,
+            [f0.x, f0.y, f0.z, w0.x, w0.y, w0.z].map(f64::from),
+        )
+    };
+    let (mut wheel_travel, mut body_travel) = (0.0f64, 0.0f64);
+    let mut tipped_at: Option<usize> = None;
+    let sample_ns = 1_000_000_000 / u64::from(imu_hz);
+    for i in 0..n_samples {
+        let mut acc = [0.0f64; 6];
+        for s in 0..substeps {
+            let t = (i * substeps + s) as f32 * dt;
+            let (v_cmd, w_cmd) = driver.command(t, &world.bodies[rover.chassis]);
+            let left = (v_cmd - w_cmd * 0.5 * cfg.track_m) / r_eff as f32;
+            let right = (v_cmd + w_cmd * 0.5 * cfg.track_m) / r_eff as f32;
+            let mut speeds = [0.0; 4];
+            LEFT_WHEELS.iter().for_each(|&k| speeds[k] = left);
+            RIGHT_WHEELS.iter().for_each(|&k| speeds[k] = right);
+            rover.set_wheel_speeds(&mut world, cfg, speeds);
+
+            world.step_with_events(&hooks, &());
+
+            let chassis = &world.bodies[rover.chassis];
+            let inv = chassis.rotation().inverse();
+            let v = imu_velocity(&world);
+            let a = (v - v_prev) / dt;
+            v_prev = v;
+            let f_body = inv * (a - world.gravity);
+            let w_body = inv * chassis.angvel();
+            let mounted = mount_filter
+                .apply([f_body.x, f_body.y, f_body.z, w_body.x, w_body.y, w_body.z].map(f64::from));
+            for (a, m) in acc.iter_mut().zip(mounted) {
+                *a += m;
+            }
+            let axle = chassis.rotation() * Vector::Y;
+            let spin: f32 = rover
+                .wheels
+                .iter()
+                .map(|&h| (world.bodies[h].angvel() - chassis.angvel()).dot(axle))
+                .sum::<f32>()
+                / 4.0;
+            let forward = chassis.rotation() * Vector::X;
+            let dw = f64::from(spin * dt) * r_eff;
+            let db = f64::from(chassis.linvel().dot(forward) * dt);
+            // Travel counted in the direction the wheels turn, so reversing is not slip.
+            wheel_travel += dw.abs();
+            body_travel += db * dw.signum();
+        }
+        let ideal = acc.map(|x| x / substeps as f64);
+        if ideal.iter().any(|x| !x.is_finite()) {
+            return Err(SimulateError::Diverged {
+                time_s: i as f32 / imu_hz as f32,
+            });
+        }
+        let g = ground_truth(&world, &rover, cfg.wheel_radius_m);
+        if tipped_at.is_none() && g.tilt_rad() >= TIPPED_TILT_RAD {
+            tipped_at = Some(i);
+        }
+        rec.stamps_ns.push(i as u64 * sample_ns);
+        rec.samples.push(errors.measure(ideal));
+        rec.truth.push(g);
+        rec.wheel_travel_m.push(wheel_travel);
+        rec.body_travel_m.push(body_travel);
+        if let Some(k) = tipped_at
+            && (i - k) as f32 >= AFTER_TIP_S * imu_hz as f32
+        {
+            break;
+        }
+    }
+    let stride_m = std::f64::consts::TAU * r_eff / f64::from(cfg.spokes);
+    fill_slip(
+        &mut rec,
+        stride_m,
+        (SLIP_MAX_WINDOW_S * imu_hz as f32).round() as usize,
+    );
+    let labels = label(&rec.truth, (MERGE_GAP_S * imu_hz as f32).round() as usize);
+
+    let mut meta = TrialMeta::named(format!("{}_s{seed}", scenario.name));
+    meta.source = TrialSource::Simulated;
+    meta.scenario = Some(scenario.name.clone());
+    meta.seed = Some(seed);
+    meta.rover = serde_json::to_value(&scenario.rover).ok();
+    meta.terrain = serde_json::to_value(&scenario.terrain).ok();
+    meta.generator = Some(format!("tipguard-rover-sim {}", env!("CARGO_PKG_VERSION")));
+    meta.notes = Some(scenario.description.clone());
+    Ok(Trial::new(
+        meta,
+        rec.stamps_ns,
+        rec.samples,
+        Some(labels),
+        Some(rec.truth),
+    )?)
+}
+
+/// Roll, pitch and stability margin from the current state; the slip ratio is filled in
+/// later from the travel record.
+fn ground_truth(world: &PhysicsWorld, rover: &Rover, wheel_radius_m: f32) -> GroundTruth {
+    let chassis = &world.bodies[rover.chassis];
+    let up_body = chassis.rotation().inverse() * Vector::Z;
+    let roll_rad = up_body.y.atan2(up_body.z);
+    let pitch_rad = (-up_body.x).atan2((up_body.y * up_body.y + up_body.z * up_body.z).sqrt());
+    let mut mass = chassis.mass();
+    let mut com = chassis.center_of_mass() * mass;
+    // Each wheel touches the ground one radius below its hub along the body's -z (the body
+    // lies parallel to the ground it stands on): exact on a plane, for any slope.
+    let down = chassis.rotation() * -Vector::Z;
+    let mut contacts = [Vector::ZERO; 4];
+    for (k, &h) in rover.wheels.iter().enumerate() {
+        let w = &world.bodies[h];
+        mass += w.mass();
+        com += w.center_of_mass() * w.mass();
+        contacts[k] = w.translation() + down * wheel_radius_m;
+    }
+    let com = com / mass;
+    let tilt = up_body.z.clamp(-1.0, 1.0).acos();
+    GroundTruth {
+        roll_rad,
+        pitch_rad,
+        stability_margin_rad: stability_margin(com, &contacts)
+            .min(std::f32::consts::FRAC_PI_2 - tilt),
+        slip_ratio: 0.0,
+    }
+}
+
+/// Smallest angle, over the four edges of the support polygon (front-left, front-right,
+/// rear-left, rear-right contact points), by which gravity through the centre of mass must
+/// turn about that edge to bring the centre of mass over it; negative once it is beyond.
+///
+/// On flat ground this is the static tip angle: atan((T/2)/h) sideways, atan(l/h) fore and
+/// aft. Gravity only (no inertial forces): the label follows posture, not impacts.
+pub fn stability_margin(com: Vector, contacts: &[Vector; 4]) -> f32 {
+    // Edges around the polygon: left, front, right, rear (indices into FL, FR, RL, RR).
+    const EDGES: [(usize, usize); 4] = [(0, 2), (0, 1), (1, 3), (2, 3)];
+    let centroid = contacts.iter().copied().sum::<Vector>() / 4.0;
+    let mut margin = f32::INFINITY;
+    for (i, j) in EDGES {
+        let axis = (contacts[j] - contacts[i]).normalize_or_zero();
+        let up = Vector::Z - axis * axis.z;
+        if axis == Vector::ZERO || up.length() < 1e-6 {
+            return -std::f32::consts::FRAC_PI_2; // an edge standing vertical: on its side
+        }
+        let up = up.normalize();
+        let perp = |v: Vector| v - axis * v.dot(axis);
+        let mut inward = axis.cross(up);
+        if inward.dot(perp(centroid - contacts[i])) < 0.0 {
+            inward = -inward;
+        }
+        let lever = perp(com - contacts[i]);
+        margin = margin.min(lever.dot(inward).atan2(lever.dot(up)));
+    }
+    margin
+}
+
+fn fill_slip(rec: &mut Record, stride_m: f64, max_window: usize) {
+    let mut j = 0;
+    for i in 0..rec.truth.len() {
+        // Shortest trailing window holding one stride of wheel travel, at most max_window.
+        j = j.max(i.saturating_sub(max_window));
+        while j + 1 < i && rec.wheel_travel_m[i] - rec.wheel_travel_m[j + 1] >= stride_m {
+            j += 1;
+        }
+        let dw = rec.wheel_travel_m[i] - rec.wheel_travel_m[j];
+        let db = rec.body_travel_m[i] - rec.body_travel_m[j];
+        // Normalised by at least one stride, so that a standing rover rocking on its spokes
+        // reads about 0, while a rover sliding on locked wheels still reads 1.
+        let denom = dw.max(db.abs()).max(stride_m);
+        // Positive when the wheels outrun the body (spin), negative when the body outruns
+        // its wheels (skid); clamped to 1 when the body slides against its wheels.
+        rec.truth[i].slip_ratio = ((dw - db) / denom).clamp(-1.0, 1.0) as f32;
+    }
+}
+
+/// Labels from the ground truth: `tipped_over` from the point of no return (the start of the
+/// last run of margin <= 0 before the rover reaches the tipped tilt), `tip_over_risk` while
+/// the margin is low (with hysteresis), `slip` while |slip ratio| is high (with hysteresis),
+/// `normal` otherwise; in that order of precedence. Then gaps shorter than `merge_gap`
+/// samples between two risk episodes become risk, and likewise for slip.
+pub fn label(truth: &[GroundTruth], merge_gap: usize) -> Vec<Label> {
+    let tipped = truth.iter().position(|g| g.tilt_rad() >= TIPPED_TILT_RAD);
+    let pnr = tipped.map(|k| {
+        let mut p = k;
+        while p > 0 && truth[p - 1].stability_margin_rad <= 0.0 {
+            p -= 1;
+        }
+        p
+    });
+    let (mut at_risk, mut slipping) = (false, false);
+    let mut labels: Vec<Label> = truth
+        .iter()
+        .enumerate()
+        .map(|(i, g)| {
+            let m = g.stability_margin_rad;
+            at_risk = if at_risk {
+                m < RISK_CLEAR_MARGIN_RAD
+            } else {
+                m < RISK_MARGIN_RAD
+            };
+            let s = g.slip_ratio.abs();
+            slipping = if slipping {
+                s > SLIP_CLEAR_RATIO
+            } else {
+                s > SLIP_RATIO_LIMIT
+            };
+            if pnr.is_some_and(|p| i >= p) {
+                Label::TippedOver
+            } else if at_risk {
+                Label::TipOverRisk
+            } else if slipping {
+                Label::Slip
+            } else {
+                Label::Normal
+            }
+        })
+        .collect();
+    fill_gaps(&mut labels, Label::TipOverRisk, merge_gap);
+    fill_gaps(&mut labels, Label::Slip, merge_gap);
+    labels
+}
+
+/// Relabels runs of lower-severity labels shorter than `max_gap` that lie between two runs
+/// of `label` as `label`.
+fn fill_gaps(labels: &mut [Label], label: Label, max_gap: usize) {
+    let mut last_end: Option<usize> = None; // one past the last sample labelled `label`
+    for i in 0..labels.len() {
+        if labels[i] == label {
+            if let Some(e) = last_end
+                && i > e
+                && i - e < max_gap
+                && labels[e..i].iter().all(|&l| l < label)
+            {
+                labels[e..i].fill(label);
+            }
+            last_end = Some(i + 1);
+        }
+    }
+}
+
+/// Turns a [`Drive`] into (speed, yaw rate) commands over time.
+struct Driver<'a> {
+    drive: &'a Drive,
+    next_waypoint: usize,
+}
+
+impl<'a> Driver<'a> {
+    fn new(drive: &'a Drive) -> Self {
+        Driver {
+            drive,
+            next_waypoint: 0,
+        }
+    }
+
+    /// (forward speed in m/s, yaw rate in rad/s) at recorded time `t_s`.
+    fn command(&mut self, t_s: f32, chassis: &RigidBody) -> (f32, f32) {
+        match self.drive {
+            Drive::Script(segments) => {
+                let mut t0 = 0.0;
+                for s in segments {
+                    if t_s < t0 + s.duration_s {
+                        return (s.speed_mps, s.yaw_rate_radps);
+                    }
+                    t0 += s.duration_s;
+                }
+                (0.0, 0.0)
+            }
+            Drive::Waypoints {
+                points_m,
+                speed_mps,
+                reach_m,
+            } => {
+                let p = chassis.translation();
+                while let Some(w) = points_m.get(self.next_waypoint) {
+                    if (w[0] - p.x).hypot(w[1] - p.y) > *reach_m {
+                        break;
+                    }
+                    self.next_waypoint += 1;
+                }
+                let Some(w) = points_m.get(self.next_waypoint) else {
+                    return (0.0, 0.0);
+                };
+                let fwd = chassis.rotation() * Vector::X;
+                let heading = fwd.y.atan2(fwd.x);
+                let bearing = (w[1] - p.y).atan2(w[0] - p.x);
+                let err = wrap_pi(bearing - heading);
+                const HEADING_GAIN: f32 = 1.5; // 1/s
+                const MAX_YAW_RATE: f32 = 0.6; // rad/s
+                let w_cmd = (HEADING_GAIN * err).clamp(-MAX_YAW_RATE, MAX_YAW_RATE);
+                (speed_mps * err.cos().max(0.0), w_cmd)
+            }
+        }
+    }
+}
+
+fn wrap_pi(a: f32) -> f32 {
+    let tau = std::f32::consts::TAU;
+    (a + std::f32::consts::PI).rem_euclid(tau) - std::f32::consts::PI
+}
+
+/// Events of a simulated trial (a convenience over [`Events::from_trial`]).
+pub fn events(trial: &Trial) -> Events {
+    Events::from_trial(trial).expect("simulated trials are labelled")
+}
