@@ -22,7 +22,12 @@ impl Lstm {
         Lstm {
             w_ih: w.weight_ih.iter().flatten().map(|&v| v as f32).collect(),
             w_hh: w.weight_hh.iter().flatten().map(|&v| v as f32).collect(),
-            bias: w.bias_ih.iter().zip(&w.bias_hh).map(|(a, b)| (a + b) as f32).collect(),
+            bias: w
+                .bias_ih
+                .iter()
+                .zip(&w.bias_hh)
+                .map(|(a, b)| (a + b) as f32)
+                .collect(),
             input: w.weight_ih.first().map_or(0, Vec::len),
         }
     }
@@ -70,7 +75,13 @@ impl NaiveForecaster {
         NaiveForecaster {
             enc: Lstm::new(&model.encoder),
             dec: Lstm::new(&model.decoder),
-            dense: model.dense.weight.iter().flatten().map(|&v| v as f32).collect(),
+            dense: model
+                .dense
+                .weight
+                .iter()
+                .flatten()
+                .map(|&v| v as f32)
+                .collect(),
             dense_bias: model.dense.bias.iter().map(|&v| v as f32).collect(),
             mean: model.normalisation.mean.iter().map(|&v| v as f32).collect(),
             std: model.normalisation.std.iter().map(|&v| v as f32).collect(),
@@ -101,14 +112,16 @@ impl NaiveForecaster {
             for (k, x) in self.x.iter_mut().enumerate() {
                 *x = (raw[k] - self.mean[k]) / self.std[k];
             }
-            self.enc.step(&self.x, &mut self.h, &mut self.c, &mut self.gates);
+            self.enc
+                .step(&self.x, &mut self.h, &mut self.c, &mut self.gates);
         }
         self.h_enc.copy_from_slice(&self.h);
         self.h.fill(0.0);
         self.c.fill(0.0);
         let hidden = self.h.len();
         for sample in self.out.chunks_exact_mut(self.features) {
-            self.dec.step(&self.h_enc, &mut self.h, &mut self.c, &mut self.gates);
+            self.dec
+                .step(&self.h_enc, &mut self.h, &mut self.c, &mut self.gates);
             for (r, y) in sample.iter_mut().enumerate() {
                 *y = self.dense_bias[r] + dot(&self.dense[r * hidden..(r + 1) * hidden], &self.h);
             }

@@ -164,7 +164,10 @@ impl Forecaster {
     }
 
     /// Builds a forecaster on a given path (tests and benchmarks compare paths).
-    pub fn with_path(model: &ModelFile, path: KernelPath) -> Result<Forecaster, BuildForecasterError> {
+    pub fn with_path(
+        model: &ModelFile,
+        path: KernelPath,
+    ) -> Result<Forecaster, BuildForecasterError> {
         model.validate()?;
         let backend = Backend::new(path).ok_or(BuildForecasterError::PathUnsupported(path))?;
         let w = Weights::new(model);
@@ -269,7 +272,9 @@ impl Forecaster {
             });
         }
         if self.s.dirty > 0 {
-            return Err(ForecastError::NonFiniteInWindow { clean_in: self.s.dirty });
+            return Err(ForecastError::NonFiniteInWindow {
+                clean_in: self.s.dirty,
+            });
         }
         let (w, s) = (&self.w, &mut self.s);
         self.backend.run(Encode { w, s: &mut *s });
@@ -358,7 +363,11 @@ impl Forecaster {
 /// weights, and the cell gate's plain `tanh`: (pre-scale of the weights, a, b) per gate.
 fn gate_activation(gate: usize) -> (f64, f32, f32) {
     const CELL_GATE: usize = 2; // i, f, g, o
-    if gate == CELL_GATE { (1.0, 1.0, 0.0) } else { (0.5, 0.5, 0.5) }
+    if gate == CELL_GATE {
+        (1.0, 1.0, 0.0)
+    } else {
+        (0.5, 0.5, 0.5)
+    }
 }
 
 impl Weights {
@@ -406,7 +415,12 @@ impl Weights {
 
 /// An LSTM's `W_ih` and `W_hh` as padded column-major matrices and its summed bias, each
 /// row pre-scaled for its gate's activation.
-fn lstm_columns(w: &LstmWeights, rows: usize, input: usize, hidden: usize) -> (AlignedBuf, AlignedBuf, AlignedBuf) {
+fn lstm_columns(
+    w: &LstmWeights,
+    rows: usize,
+    input: usize,
+    hidden: usize,
+) -> (AlignedBuf, AlignedBuf, AlignedBuf) {
     let columns = |m: &[Vec<f64>], cols: usize| {
         let mut out = AlignedBuf::zeroed(rows * cols);
         for (r, row) in m.iter().enumerate() {
@@ -422,7 +436,11 @@ fn lstm_columns(w: &LstmWeights, rows: usize, input: usize, hidden: usize) -> (A
         let (pre, _, _) = gate_activation(r / hidden);
         bias[r] = ((bi + bh) * pre) as f32;
     }
-    (columns(&w.weight_ih, input), columns(&w.weight_hh, hidden), bias)
+    (
+        columns(&w.weight_ih, input),
+        columns(&w.weight_hh, hidden),
+        bias,
+    )
 }
 
 impl State {
@@ -482,14 +500,21 @@ impl Kernel for Encode<'_> {
         let (w, s) = (self.w, self.s);
         let rows = w.rows;
         s.c.fill(0.0);
+        let mut slot = s.head;
         for k in 0..w.input_len {
-            let slot = (s.head + k) % w.input_len;
             let proj = &s.ring[slot * rows..(slot + 1) * rows];
+            slot = if slot + 1 == w.input_len { 0 } else { slot + 1 };
             if k == 0 {
                 // h = 0: the recurrent product vanishes.
                 s.gates[..rows].copy_from_slice(proj);
             } else {
-                matvec(simd, &mut s.gates[..rows], proj, &w.enc_hh, &s.h[..w.hidden]);
+                matvec(
+                    simd,
+                    &mut s.gates[..rows],
+                    proj,
+                    &w.enc_hh,
+                    &s.h[..w.hidden],
+                );
             }
             lstm_cell(simd, w, &mut s.gates, &mut s.c, &mut s.h);
         }
@@ -514,7 +539,13 @@ impl Kernel for DecodeSteps<'_> {
             if k == 0 {
                 s.gates[..rows].copy_from_slice(&s.dec_proj);
             } else {
-                matvec(simd, &mut s.gates[..rows], &s.dec_proj, &w.dec_hh, &s.h[..hidden]);
+                matvec(
+                    simd,
+                    &mut s.gates[..rows],
+                    &s.dec_proj,
+                    &w.dec_hh,
+                    &s.h[..hidden],
+                );
             }
             lstm_cell(simd, w, &mut s.gates, &mut s.c, &mut s.h);
             s.dec_h[k * hidden..(k + 1) * hidden].copy_from_slice(&s.h[..hidden]);
@@ -546,7 +577,14 @@ fn matvec<S: Simd>(s: S, y_out: &mut [f32], y_in: &[f32], a: &[f32], x: &[f32]) 
 /// Rows `off .. off + B * LANES` of [`matvec`], accumulating even and odd columns in
 /// separate registers.
 #[inline(always)]
-fn matvec_block<S: Simd, const B: usize>(s: S, y_out: &mut [f32], y_in: &[f32], a: &[f32], x: &[f32], off: usize) {
+fn matvec_block<S: Simd, const B: usize>(
+    s: S,
+    y_out: &mut [f32],
+    y_in: &[f32],
+    a: &[f32],
+    x: &[f32],
+    off: usize,
+) {
     let rows = y_out.len();
     let l = S::LANES;
     let mut even = [s.splat(0.0); B];
@@ -582,7 +620,11 @@ fn lstm_cell<S: Simd>(s: S, w: &Weights, gates: &mut [f32], c: &mut [f32], h: &m
     let l = S::LANES;
     for off in (0..w.rows).step_by(l) {
         let z = s.load(&gates[off..]);
-        let act = s.mul_add(s.load(&w.act_scale[off..]), tanh(s, z), s.load(&w.act_shift[off..]));
+        let act = s.mul_add(
+            s.load(&w.act_scale[off..]),
+            tanh(s, z),
+            s.load(&w.act_shift[off..]),
+        );
         s.store(&mut gates[off..], act);
     }
     // Lanes past `hidden` compute on neighbouring gates' values: finite, and never read

@@ -254,13 +254,13 @@ impl ModelFile {
             Some(found) => return Err(ModelError::Format { found }),
             None => {} // the full parse below names the missing key
         }
-        if let Some(found) = header.version {
-            if found != MODEL_VERSION {
-                return Err(ModelError::UnsupportedVersion {
-                    found,
-                    supported: MODEL_VERSION,
-                });
-            }
+        if let Some(found) = header.version
+            && found != MODEL_VERSION
+        {
+            return Err(ModelError::UnsupportedVersion {
+                found,
+                supported: MODEL_VERSION,
+            });
         }
         let model: ModelFile = serde_json::from_str(text).map_err(json_error)?;
         model.validate()?;
@@ -322,7 +322,11 @@ fn json_error(e: serde_json::Error) -> ModelError {
     }
 }
 
-fn check_size(field: &'static str, value: usize, (min, max): (usize, usize)) -> Result<(), ModelError> {
+fn check_size(
+    field: &'static str,
+    value: usize,
+    (min, max): (usize, usize),
+) -> Result<(), ModelError> {
     if (min..=max).contains(&value) {
         Ok(())
     } else {
@@ -378,7 +382,11 @@ fn check_vector(field: &str, v: &[f64], len: usize) -> Result<(), ModelError> {
 
 fn check_positive(field: &'static str, v: &[f64]) -> Result<(), ModelError> {
     match v.iter().enumerate().find(|(_, x)| **x <= 0.0) {
-        Some((index, &value)) => Err(ModelError::NotPositive { field, index, value }),
+        Some((index, &value)) => Err(ModelError::NotPositive {
+            field,
+            index,
+            value,
+        }),
         None => Ok(()),
     }
 }

@@ -7,9 +7,9 @@
 //! [`crate::Forecaster`] is built.
 //!
 //! # Activations
-//! `tanh` is a rational approximation (odd degree-13 numerator over even degree-6
-//! denominator; the coefficients are Eigen's `generic_fast_tanh_float`) on inputs clamped to
-//! +-7.905, with the result clamped to [-1, 1]. `sigmoid(x) = 0.5 * tanh(x / 2) + 0.5`; the
+//! `tanh` is a rational approximation (`x P(x^2) / Q(x^2)`, both of degree 3, a minimax fit
+//! made by `scripts/fit_tanh.py`) on inputs clamped to +-7, with the result clamped to
+//! [-1, 1]: 17 vector operations, the division replaced by a refined reciprocal estimate. `sigmoid(x) = 0.5 * tanh(x / 2) + 0.5`; the
 //! kernel folds the `x / 2` into the gate weights at construction, so every gate costs one
 //! tanh and one fused multiply-add. The maximum absolute errors, measured against f64 by
 //! the tests in this module, are below [`TANH_MAX_ABS_ERROR`] for tanh and half of it for
@@ -20,9 +20,9 @@
 use std::ops::{Deref, DerefMut};
 
 /// Upper bound on `|tanh_fast(x) - tanh(x)|` over all f32 inputs, on every back end
-/// (asserted by this module's tests; measured maxima are 3.4e-7 with FMA and 4.3e-7 on the
-/// scalar path).
-pub const TANH_MAX_ABS_ERROR: f32 = 5e-7;
+/// (asserted by this module's tests; measured maxima are 1.16e-6 with AVX-512, 1.19e-6 on
+/// the AVX2 and scalar paths).
+pub const TANH_MAX_ABS_ERROR: f32 = 1.5e-6;
 
 /// Widest vector any back end uses, in f32 lanes. Every buffer of the kernel is padded to a
 /// multiple of it, whatever path runs, so the buffers do not depend on the path.
@@ -88,7 +88,9 @@ pub(crate) trait Simd: Copy {
     fn mul(self, a: Self::V, b: Self::V) -> Self::V;
     /// `a * b + c`, fused where the back end has FMA.
     fn mul_add(self, a: Self::V, b: Self::V, c: Self::V) -> Self::V;
-    fn div(self, a: Self::V, b: Self::V) -> Self::V;
+    /// `1 / x` to about an ulp: the hardware estimate refined by one Newton step where the
+    /// back end has one (a true division costs 4 to 8 times as much on AVX-512).
+    fn recip(self, x: Self::V) -> Self::V;
     /// `min(hi, max(lo, x))`, returning NaN where `x` is NaN.
     fn clamp(self, x: Self::V, lo: Self::V, hi: Self::V) -> Self::V;
 }
@@ -126,8 +128,8 @@ impl Simd for Scalar {
         a * b + c
     }
     #[inline(always)]
-    fn div(self, a: f32, b: f32) -> f32 {
-        a / b
+    fn recip(self, x: f32) -> f32 {
+        1.0 / x
     }
     #[inline(always)]
     fn clamp(self, x: f32, lo: f32, hi: f32) -> f32 {
@@ -258,7 +260,7 @@ unsafe fn run_avx512<K: Kernel>(t: Avx512, k: K) {
 #[cfg(target_arch = "x86_64")]
 macro_rules! x86_simd {
     ($token:ty, $lanes:expr, $v:ty, $loadu:ident, $storeu:ident, $set1:ident, $addf:ident,
-     $mulf:ident, $fmadd:ident, $divf:ident, $maxf:ident, $minf:ident) => {
+     $mulf:ident, $fmadd:ident, $fnmadd:ident, $rcp:ident, $maxf:ident, $minf:ident) => {
         impl Simd for $token {
             const LANES: usize = $lanes;
             type V = $v;
@@ -295,9 +297,15 @@ macro_rules! x86_simd {
                 unsafe { $fmadd(a, b, c) }
             }
             #[inline(always)]
-            fn div(self, a: $v, b: $v) -> $v {
+            fn recip(self, x: $v) -> $v {
                 // SAFETY: the token proves the CPU feature.
-                unsafe { $divf(a, b) }
+                unsafe {
+                    // r' = r (2 - x r): one Newton step squares the estimate's relative
+                    // error (2^-12 or 2^-14) below f32's 2^-24.
+                    let r = $rcp(x);
+                    let e = $fnmadd(x, r, $set1(2.0));
+                    $mulf(r, e)
+                }
             }
             #[inline(always)]
             fn clamp(self, x: $v, lo: $v, hi: $v) -> $v {
@@ -321,7 +329,8 @@ x86_simd!(
     _mm256_add_ps,
     _mm256_mul_ps,
     _mm256_fmadd_ps,
-    _mm256_div_ps,
+    _mm256_fnmadd_ps,
+    _mm256_rcp_ps,
     _mm256_max_ps,
     _mm256_min_ps
 );
@@ -337,40 +346,36 @@ x86_simd!(
     _mm512_add_ps,
     _mm512_mul_ps,
     _mm512_fmadd_ps,
-    _mm512_div_ps,
+    _mm512_fnmadd_ps,
+    _mm512_rcp14_ps,
     _mm512_max_ps,
     _mm512_min_ps
 );
 
-// Eigen's generic_fast_tanh_float coefficients.
-const TANH_CLAMP: f32 = 7.905_311;
-const ALPHA_1: f32 = 4.893_524_5e-3;
-const ALPHA_3: f32 = 6.372_619_3e-4;
-const ALPHA_5: f32 = 1.485_722_4e-5;
-const ALPHA_7: f32 = 5.122_297e-8;
-const ALPHA_9: f32 = -8.604_671_5e-11;
-const ALPHA_11: f32 = 2.000_188e-13;
-const ALPHA_13: f32 = -2.760_768_5e-16;
-const BETA_0: f32 = 4.893_525e-3;
-const BETA_2: f32 = 2.268_434_6e-3;
-const BETA_4: f32 = 1.185_347_1e-4;
-const BETA_6: f32 = 1.198_258_4e-6;
+// tanh(x) ~ x P(x^2) / Q(x^2) on [-TANH_CLAMP, TANH_CLAMP], a degree 3 over 3 minimax fit
+// made by scripts/fit_tanh.py (which explains the choice of degree).
+const TANH_CLAMP: f32 = 7.0;
+const P0: f32 = 0.999_995_7;
+const P1: f32 = 0.123_022_15;
+const P2: f32 = 2.277_017e-3;
+const P3: f32 = 3.930_146e-6;
+const Q1: f32 = 0.456_340_63;
+const Q2: f32 = 2.107_231_1e-2;
+const Q3: f32 = 1.423_539_2e-4;
 
 /// Fast tanh of every lane (see the module docs for its error and special values).
 #[inline(always)]
 pub(crate) fn tanh<S: Simd>(s: S, x: S::V) -> S::V {
-    let x = s.clamp(x, s.splat(-TANH_CLAMP), s.splat(TANH_CLAMP));
-    let x2 = s.mul(x, x);
-    let mut p = s.splat(ALPHA_13);
-    for a in [ALPHA_11, ALPHA_9, ALPHA_7, ALPHA_5, ALPHA_3, ALPHA_1] {
-        p = s.mul_add(p, x2, s.splat(a));
-    }
-    p = s.mul(p, x);
-    let mut q = s.splat(BETA_6);
-    for b in [BETA_4, BETA_2, BETA_0] {
-        q = s.mul_add(q, x2, s.splat(b));
-    }
-    s.clamp(s.div(p, q), s.splat(-1.0), s.splat(1.0))
+    let c = |v: f32| s.splat(v);
+    let x = s.clamp(x, c(-TANH_CLAMP), c(TANH_CLAMP));
+    // Estrin's scheme rather than Horner's: the recurrence waits on every activation, so the
+    // dependency chain (3 operations per polynomial instead of 3 in a row after y^2) counts.
+    let y = s.mul(x, x);
+    let y2 = s.mul(y, y);
+    let p = s.mul_add(s.mul_add(c(P3), y, c(P2)), y2, s.mul_add(c(P1), y, c(P0)));
+    let q = s.mul_add(s.mul_add(c(Q3), y, c(Q2)), y2, s.mul_add(c(Q1), y, c(1.0)));
+    // q >= 1 for every x: the reciprocal is always defined.
+    s.clamp(s.mul(s.mul(p, x), s.recip(q)), c(-1.0), c(1.0))
 }
 
 /// Applies the fast tanh in place with the given path, lane-wise; a tail shorter than the
@@ -393,7 +398,8 @@ pub fn tanh_in_place(path: KernelPath, xs: &mut [f32]) {
             }
         }
     }
-    let backend = Backend::new(path).unwrap_or_else(|| panic!("kernel path {path} is not supported by this CPU"));
+    let backend = Backend::new(path)
+        .unwrap_or_else(|| panic!("kernel path {path} is not supported by this CPU"));
     backend.run(TanhAll(xs));
 }
 
@@ -480,7 +486,10 @@ mod tests {
                 .map(|(&x, &y)| ((y as f64) - (x as f64).tanh()).abs())
                 .fold(0.0f64, f64::max);
             eprintln!("tanh max abs error on {path}: {worst:e}");
-            assert!(worst <= TANH_MAX_ABS_ERROR as f64, "{path}: max error {worst:e}");
+            assert!(
+                worst <= TANH_MAX_ABS_ERROR as f64,
+                "{path}: max error {worst:e}"
+            );
         }
     }
 
@@ -494,7 +503,10 @@ mod tests {
                 let exact = 1.0 / (1.0 + (-(x as f64)).exp());
                 let err = (y as f64 - exact).abs();
                 // Half the tanh bound, plus the rounding of the two scalings.
-                assert!(err <= TANH_MAX_ABS_ERROR as f64 / 2.0 + 1.2e-7, "{path}: sigmoid({x}) err {err:e}");
+                assert!(
+                    err <= TANH_MAX_ABS_ERROR as f64 / 2.0 + 1.2e-7,
+                    "{path}: sigmoid({x}) err {err:e}"
+                );
             }
         }
     }
@@ -522,15 +534,55 @@ mod tests {
     #[test]
     fn infinities_saturate_and_nan_propagates() {
         for path in paths() {
-            let mut v = [f32::INFINITY, f32::NEG_INFINITY, f32::NAN, 0.0, -0.0, 0.5, 0.5, 0.5, 0.5, 0.5, 0.5, 0.5, 0.5, 0.5, 0.5, 0.5];
+            let mut v = [
+                f32::INFINITY,
+                f32::NEG_INFINITY,
+                f32::NAN,
+                0.0,
+                -0.0,
+                0.5,
+                0.5,
+                0.5,
+                0.5,
+                0.5,
+                0.5,
+                0.5,
+                0.5,
+                0.5,
+                0.5,
+                0.5,
+            ];
             tanh_in_place(path, &mut v);
             // Saturated: the value of the approximation at the clamp point.
-            assert!((1.0 - v[0]) <= TANH_MAX_ABS_ERROR && v[1] == -v[0], "{path}: {v:?}");
+            assert!(
+                (1.0 - v[0]) <= TANH_MAX_ABS_ERROR && v[1] == -v[0],
+                "{path}: {v:?}"
+            );
             assert!(v[2].is_nan(), "{path}");
             assert_eq!(v[3], 0.0, "{path}");
-            let mut s = [f32::INFINITY, f32::NEG_INFINITY, f32::NAN, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+            let mut s = [
+                f32::INFINITY,
+                f32::NEG_INFINITY,
+                f32::NAN,
+                0.0,
+                0.0,
+                0.0,
+                0.0,
+                0.0,
+                0.0,
+                0.0,
+                0.0,
+                0.0,
+                0.0,
+                0.0,
+                0.0,
+                0.0,
+            ];
             sigmoid_in_place(path, &mut s);
-            assert!(1.0 - s[0] <= TANH_MAX_ABS_ERROR && s[1] <= TANH_MAX_ABS_ERROR, "{path}: {s:?}");
+            assert!(
+                1.0 - s[0] <= TANH_MAX_ABS_ERROR && s[1] <= TANH_MAX_ABS_ERROR,
+                "{path}: {s:?}"
+            );
             assert!(s[2].is_nan(), "{path}");
             assert_eq!(s[3], 0.5, "{path}");
         }
@@ -557,5 +609,5 @@ mod tests {
         assert_eq!(b.len(), 37);
         assert_eq!(b.as_ptr() as usize % 64, 0);
         assert!(b.iter().all(|&x| x == 0.0));
-        }
+    }
 }
