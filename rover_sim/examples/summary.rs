@@ -91,6 +91,8 @@ fn main() {
     );
     if let Some(out) = args.get(3) {
         trial.write(out).expect("write");
-        println!("  wrote {out}");
+        let png = std::path::Path::new(out).with_extension("png");
+        tipguard_rover_sim::plot_trial(&trial, &png, 1600, 1500).expect("plot");
+        println!("  wrote {out} and {}", png.display());
     }
 }

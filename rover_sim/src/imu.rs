@@ -14,7 +14,7 @@ use crate::rng::Rng;
 pub struct ImuConfig {
     /// Output rate, in Hz (100, as in the paper).
     pub rate_hz: u32,
-    /// Cut-off of the IMU mount, in Hz (15): the vibration isolator and the sensor's own
+    /// Cut-off of the IMU mount, in Hz (8): the vibration isolator and the sensor's own
     /// low-pass filter together, modelled as one second-order Butterworth low-pass on the
     /// specific force and rates at the physics rate. Rigid spokes hitting the ground give
     /// impacts of several g over one physics step; a real IMU on a rimless-wheel rover shows
@@ -42,7 +42,7 @@ impl Default for ImuConfig {
     fn default() -> Self {
         ImuConfig {
             rate_hz: 100,
-            mount_cutoff_hz: 15.0,
+            mount_cutoff_hz: 8.0,
             accel_noise_density: 6e-4,
             gyro_noise_density: 5e-5,
             accel_bias_random_walk: 1e-4,

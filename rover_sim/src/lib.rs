@@ -12,6 +12,10 @@
 //! - [`Scenario`]: terrain, start, [`Drive`] (scripted [`Segment`]s or waypoint following),
 //!   duration, rover and [`ImuConfig`]. [`scenario`] looks one up by name in the catalogue
 //!   ([`SCENARIOS`]).
+//! - [`default_dataset`] and [`write_dataset`]: a paper-like dataset (43 trials, 253,698
+//!   samples), train and held-out split, a `manifest.json` with every trial's events, on
+//!   worker threads with a progress callback (the CLI's progress bar hangs on it).
+//! - [`plot_trial`]: a PNG per trial like the paper's Figure 2.
 //! - [`simulate`]`(&Scenario, seed) -> Trial`: physics at 400 Hz, IMU at 100 Hz, ground
 //!   truth and labels per sample; a `tipguard_trials::Trial` ready to write.
 //!
@@ -33,7 +37,7 @@
 //! # IMU synthesis
 //! At every physics step the velocity of the IMU mount point is differenced, gravity removed
 //! (specific force a - g) and rotated into the body frame, together with the body rates.
-//! Both go through the mount model ([`MountFilter`]: a 15 Hz second-order low-pass standing
+//! Both go through the mount model ([`MountFilter`]: an 8 Hz second-order low-pass standing
 //! for the isolator and the sensor's own filter; rigid spokes give several-g one-step
 //! impacts otherwise) and are averaged over each 10 ms output interval. Then the error model
 //! ([`ImuErrors`], defaults of a tactical MEMS IMU, documented on [`ImuConfig`]) adds
@@ -41,7 +45,9 @@
 //! from [`Rng`] streams of the seed, so a seed fixes the trial bit for bit.
 //!
 //! On flat ground at 0.3 m/s the accelerometer and gyro spectra peak at spokes x wheel
-//! revolutions per second (1.28 Hz), with az between about 6 and 18 m/s^2.
+//! revolutions per second (1.28 Hz), with az between about 6.7 and 16 m/s^2 (sd 1.1): a
+//! pivot over each spoke, then the next spoke landing. At 0.15 m/s the landings stand out
+//! more as spikes between flat stretches; wheels of real rovers are less rigid.
 //!
 //! # Ground truth and labels
 //! Per sample (state at the end of the interval): roll and pitch (ZYX) of the chassis; the
@@ -66,16 +72,29 @@
 //! point of no return and tipped, in that order; `ascent_35` and `descent_35` touch the risk
 //! limit too. The rock descent tip-over is chaotic: it tipped for 8 of the 9 seeds tried.
 //!
+//! # Figures (2-core VM, release build)
+//! - Simulation speed: 30 to 57 times real time for one trial on one core (`summary` example).
+//! - `cargo run --release -p tipguard-rover-sim --example dataset -- OUT 2`: the default
+//!   dataset, 43 trials and 253,698 samples, in 48.6 s on 2 threads (32 MB of CSV).
+//! - Tilt table (`--example tilt`): sideways 42.2 deg (formula 39.8, +6 %: the spoke capsules'
+//!   radius widens the track by 2 x 0.02 m), fore and aft 46.0 deg (formula 45.0).
+//!
 //! # Not done yet
-//! - The default dataset (`default_dataset()`), its progress reporting and the
-//!   train / held-out split.
-//! - The PNG picture per trial (plotters).
+//! - The `tipguard simulate` command itself (the `cli` crate): this crate gives it
+//!   [`scenario`], [`simulate`], [`default_dataset`], [`write_dataset`] and [`plot_trial`];
+//!   the `dataset` and `summary` examples stand in for it until then.
 //! - Determinism is per build and platform (rapier without `enhanced-determinism`).
 //! - The margin ignores inertial forces (force-angle proper would include them) and uses the
 //!   four wheels' polygon even when a wheel is in the air.
+//! - Spokes are rigid; the IMU mount filter, not the wheel, softens their landings.
+//! - Held-out terrains differ from training ones by seed and by 25 % higher bumps and 50 %
+//!   denser rocks; slopes, craters and patches are the same shapes.
+//! - The picture needs a TrueType font on the machine (DejaVu Sans or `$TIPGUARD_FONT`).
 
 mod catalogue;
+mod dataset;
 mod imu;
+mod plot;
 mod rng;
 mod rover;
 mod scenario;
@@ -84,7 +103,12 @@ mod terrain;
 mod tilt;
 
 pub use catalogue::{SCENARIOS, scenario};
+pub use dataset::{
+    DatasetEntry, DatasetError, HELD_OUT_SEED_BASE, ManifestEntry, Progress, Split,
+    default_dataset, write_dataset,
+};
 pub use imu::{ImuConfig, ImuErrors, MountFilter};
+pub use plot::{FONT_PATHS, PlotError, plot_trial};
 pub use rng::Rng;
 pub use rover::RoverConfig;
 pub use scenario::{Drive, Scenario, Segment, Start};

@@ -198,3 +198,17 @@ fn a_simulated_trial_round_trips_through_its_files() {
     assert!(back.meta().rover.is_some());
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn a_trial_picture_is_a_png() {
+    let mut s = scenario("slip_loose_slope").unwrap();
+    s.duration_s = 3.0;
+    let trial = simulate(&s, 2).unwrap();
+    let dir = std::env::temp_dir().join(format!("tipguard-rover-sim-png-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let png = dir.join("slip.png");
+    tipguard_rover_sim::plot_trial(&trial, &png, 800, 700).unwrap();
+    let bytes = std::fs::read(&png).unwrap();
+    assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n");
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -1,0 +1,69 @@
+//! The default dataset's shape, and writing a dataset.
+
+use std::collections::HashSet;
+
+use tipguard_rover_sim::{
+    DatasetEntry, HELD_OUT_SEED_BASE, Split, default_dataset, scenario, write_dataset,
+};
+
+#[test]
+fn default_dataset_is_paper_like_and_held_out_by_construction() {
+    let d = default_dataset();
+    assert!(d.len() >= 10);
+    let planned_s: f32 = d.iter().map(|e| e.scenario.duration_s).sum();
+    assert!(planned_s >= 2500.0, "{planned_s} s planned");
+    let stems: HashSet<_> = d.iter().map(|e| (e.split, e.file_stem())).collect();
+    assert_eq!(stems.len(), d.len(), "file names are unique");
+    let train: Vec<&DatasetEntry> = d.iter().filter(|e| e.split == Split::Train).collect();
+    let test: Vec<&DatasetEntry> = d.iter().filter(|e| e.split == Split::Test).collect();
+    assert!(train.iter().all(|e| e.seed < HELD_OUT_SEED_BASE));
+    assert!(test.iter().all(|e| e.seed >= HELD_OUT_SEED_BASE));
+    // Held-out terrains differ from every training terrain of the same scenario.
+    for t in &test {
+        for r in train.iter().filter(|r| r.scenario.name == t.scenario.name) {
+            assert_ne!(
+                t.scenario.terrain, r.scenario.terrain,
+                "{}",
+                t.scenario.name
+            );
+        }
+    }
+    // The paper's three test trials are held out: two near tip-overs and a slip.
+    for name in [
+        "near_tip_over_descent",
+        "near_tip_over_rock_descent",
+        "slip_loose_slope",
+    ] {
+        assert!(test.iter().any(|e| e.scenario.name == name), "{name}");
+    }
+}
+
+#[test]
+fn write_dataset_writes_trials_and_a_manifest_independent_of_threads() {
+    let mut short = scenario("flat").unwrap();
+    short.duration_s = 1.5;
+    let entries: Vec<DatasetEntry> = [(1, Split::Train), (2, Split::Train), (1001, Split::Test)]
+        .into_iter()
+        .map(|(seed, split)| DatasetEntry {
+            scenario: short.clone(),
+            seed,
+            split,
+        })
+        .collect();
+    let base = std::env::temp_dir().join(format!("tipguard-dataset-{}", std::process::id()));
+    let (one, two) = (base.join("one"), base.join("two"));
+    let mut seen = Vec::new();
+    let m1 = write_dataset(&entries, &one, 1, |p| seen.push(p.done)).unwrap();
+    let m2 = write_dataset(&entries, &two, 2, |_| {}).unwrap();
+    assert_eq!(seen, vec![1, 2, 3]);
+    assert_eq!(m1, m2);
+    assert_eq!(m1.len(), 3);
+    for e in &entries {
+        let a = std::fs::read(e.csv_path(&one)).unwrap();
+        let b = std::fs::read(e.csv_path(&two)).unwrap();
+        assert!(a == b, "{}", e.file_stem());
+    }
+    assert!(one.join("test/flat_s1001.csv").exists());
+    assert!(one.join("manifest.json").exists());
+    let _ = std::fs::remove_dir_all(&base);
+}
