@@ -38,6 +38,9 @@ pub enum BuildForecasterError {
     /// The requested kernel path needs instructions this CPU does not have.
     #[error("kernel path {0} is not supported by this CPU")]
     PathUnsupported(KernelPath),
+    /// The warm-up forecast at construction failed (not expected for a valid model).
+    #[error("the warm-up forecast failed")]
+    WarmUp,
 }
 
 /// A sample handed to [`Forecaster::push`] has the wrong number of values.
@@ -172,7 +175,29 @@ impl Forecaster {
         let backend = Backend::new(path).ok_or(BuildForecasterError::PathUnsupported(path))?;
         let w = Weights::new(model);
         let s = State::new(&w);
-        Ok(Forecaster { w, s, backend })
+        let mut f = Forecaster { w, s, backend };
+        f.warm_up().map_err(|_| BuildForecasterError::WarmUp)?;
+        Ok(f)
+    }
+
+    /// Runs one forecast on a window at the normalisation mean and empties the window.
+    /// Construction does this on the constructing thread. Call it once more, at init, when
+    /// the ticks run on another thread: faer's matrix-product kernel (private-gemm-x86)
+    /// allocates a 4 MiB thread-local scratch buffer on its first use on each thread, and
+    /// that must not happen on the first tick. Allocates only that once per thread (and a
+    /// small temporary window).
+    pub fn warm_up(&mut self) -> Result<(), ForecastError> {
+        let mean: Vec<f32> = self
+            .w
+            .mean
+            .iter()
+            .copied()
+            .cycle()
+            .take(self.w.input_len * self.w.features)
+            .collect();
+        self.forecast_window(&mean)?;
+        self.reset();
+        Ok(())
     }
 
     /// The kernel path chosen at construction.

@@ -1,5 +1,8 @@
 //! Loading the golden fixtures made by `scripts/make_golden.py` (PyTorch, float64).
 
+// Each test binary uses a part of this module.
+#![allow(dead_code)]
+
 use std::path::PathBuf;
 
 use serde::Deserialize;
