@@ -14,6 +14,9 @@
 //! - Writing: [`Trial::write`] (CSV + sidecar), [`Trial::write_csv`]; same trial, same bytes.
 //! - [`SampleRate`]: the rate detected from the stamps (median interval, gaps).
 //! - [`Events`]: risk onsets, point of no return, tipped, slip intervals, from the labels.
+//! - [`WindowSpec`] / [`Trial::windows`]: (input, output) windows for forecasting, as in the
+//!   paper (input 25, output 5, step 10); [`AxisStats`]: per-axis mean and standard
+//!   deviation (of normal samples) for normalisation.
 //!
 //! ```no_run
 //! use tipguard_trials::{Events, Trial};
@@ -96,6 +99,7 @@ mod load;
 mod meta;
 mod rate;
 mod trial;
+mod window;
 mod write;
 
 pub use events::{Event, Events, Interval, TIPPED_TILT_RAD};
@@ -108,4 +112,5 @@ pub use rate::SampleRate;
 pub use trial::{
     AX, AY, AZ, GX, GY, GZ, GroundTruth, IMU_AXES, IMU_AXIS_NAMES, ImuVector, Trial, TrialError,
 };
+pub use window::{AxisStats, Window, WindowSpec};
 pub use write::WriteError;

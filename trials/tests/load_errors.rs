@@ -278,3 +278,49 @@ fn error_messages_name_file_line_and_column() {
     assert!(msg.contains("`gy`"), "{msg}");
     assert!(msg.contains("\"zz\""), "{msg}");
 }
+
+/// Regression guard for "no panics on bad input": thousands of corrupted files (bytes
+/// flipped, cut short, fields added or removed) all load or fail with an error.
+#[test]
+fn corrupted_files_never_panic() {
+    let good = "t,ax,ay,az,gx,gy,gz,roll,pitch,stability_margin,slip_ratio,label\n\
+                0.0,0.1,-0.2,9.8,0.01,0.02,0.03,0.0,0.1,0.6,0.0,normal\n\
+                0.01,0.1,-0.2,9.8,0.01,0.02,0.03,0.0,0.1,0.6,0.0,slip\n\
+                0.02,0.1,-0.2,9.8,0.01,0.02,0.03,0.0,0.1,0.6,0.0,tip_over_risk\n";
+    let alphabet = b"0123456789.,-+eEnaN\n\r \"x\xff";
+    let mut state: u64 = 0x9e37_79b9_7f4a_7c15;
+    let mut next = move || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        state
+    };
+    let (mut ok, mut err) = (0, 0);
+    for _ in 0..5000 {
+        let mut bytes = good.as_bytes().to_vec();
+        for _ in 0..1 + next() % 4 {
+            let at = (next() as usize) % bytes.len();
+            match next() % 3 {
+                0 => bytes[at] = alphabet[(next() as usize) % alphabet.len()],
+                1 => bytes.truncate(at.max(1)),
+                _ => bytes.insert(at, alphabet[(next() as usize) % alphabet.len()]),
+            }
+        }
+        match Trial::read_csv(
+            &bytes[..],
+            Path::new("fuzz.csv"),
+            None,
+            TrialMeta::named("f"),
+        ) {
+            Ok(t) => {
+                assert!(t.len() >= 2);
+                ok += 1;
+            }
+            Err(e) => {
+                assert!(!e.to_string().is_empty());
+                err += 1;
+            }
+        }
+    }
+    assert!(ok > 0 && err > 0, "ok {ok}, err {err}");
+}
