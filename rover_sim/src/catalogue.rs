@@ -156,6 +156,7 @@ pub fn scenario(name: &str) -> Option<Scenario> {
                 rim_width_m: 2.0,
             });
             t.random_rocks = (3.0, 0.08);
+            t.random_patches = (1.0, 2.0);
             Scenario::new(
                 name,
                 "waypoints over a crater rim, down to its floor, along the floor and out again",
@@ -173,9 +174,10 @@ pub fn scenario(name: &str) -> Option<Scenario> {
             let mut t = rough_flat(36.0);
             t.bumps = (8.0, 0.04, 0.8);
             t.random_rocks = (6.0, 0.1);
+            t.random_patches = (1.0, 2.5);
             Scenario::new(
                 name,
-                "autonomous waypoint following at 0.35 m/s on bumpy, rocky ground",
+                "autonomous waypoint following at 0.35 m/s on bumpy, rocky ground with loose patches",
                 t,
                 start(-12.0, -12.0, 45.0),
                 Drive::Waypoints {

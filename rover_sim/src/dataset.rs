@@ -74,7 +74,7 @@ fn held_out(mut s: Scenario) -> Scenario {
 /// for training, 7 held out (the paper's three test trials: near tip-over descent, slip,
 /// near tip-over on a rock; plus normal driving, a 35 degree ascent, which tips over
 /// backwards with its held-out seed, and two tip-overs). Labels over the whole set:
-/// 91.9 % normal, 1.8 % slip, 5.5 % tip-over risk, 0.7 % tipped over.
+/// 91.4 % normal, 2.4 % slip, 5.5 % tip-over risk, 0.7 % tipped over.
 pub fn default_dataset() -> Vec<DatasetEntry> {
     let train: &[(&str, &[u64])] = &[
         ("flat", &[1, 2, 3, 4, 5, 6]),

@@ -75,7 +75,8 @@
 //! # Figures (2-core VM, release build)
 //! - Simulation speed: 30 to 57 times real time for one trial on one core (`summary` example).
 //! - `cargo run --release -p tipguard-rover-sim --example dataset -- OUT 2`: the default
-//!   dataset, 43 trials and 253,698 samples, in 48.6 s on 2 threads (32 MB of CSV).
+//!   dataset, 43 trials and 253,698 samples, in 48.6 to 57.3 s on 2 threads (32 MB of CSV),
+//!   depending on what else the machine runs.
 //! - Tilt table (`--example tilt`): sideways 42.2 deg (formula 39.8, +6 %: the spoke capsules'
 //!   radius widens the track by 2 x 0.02 m), fore and aft 46.0 deg (formula 45.0).
 //!

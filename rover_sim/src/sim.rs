@@ -216,8 +216,8 @@ pub fn simulate(scenario: &Scenario, seed: u64) -> Result<Trial, SimulateError> 
     meta.source = TrialSource::Simulated;
     meta.scenario = Some(scenario.name.clone());
     meta.seed = Some(seed);
-    meta.rover = serde_json::to_value(&scenario.rover).ok();
-    meta.terrain = serde_json::to_value(&scenario.terrain).ok();
+    meta.rover = json_value(&scenario.rover);
+    meta.terrain = json_value(&scenario.terrain);
     meta.generator = Some(format!("tipguard-rover-sim {}", env!("CARGO_PKG_VERSION")));
     meta.notes = Some(scenario.description.clone());
     Ok(Trial::new(
@@ -227,6 +227,12 @@ pub fn simulate(scenario: &Scenario, seed: u64) -> Result<Trial, SimulateError> 
         Some(labels),
         Some(rec.truth),
     )?)
+}
+
+/// A JSON value that prints f32 fields as written (`0.7`, not `0.699999988079071`):
+/// serde_json's `to_value` widens f32 to f64 first, its text writer does not.
+fn json_value<T: serde::Serialize>(v: &T) -> Option<serde_json::Value> {
+    serde_json::from_str(&serde_json::to_string(v).ok()?).ok()
 }
 
 /// Roll, pitch and stability margin from the current state; the slip ratio is filled in

@@ -79,6 +79,9 @@ pub struct TerrainSpec {
     pub base_friction: f32,
     /// Friction patches; the last one containing a point wins.
     pub patches: Vec<FrictionPatch>,
+    /// Random loose-soil patches: (count per 100 m^2, largest radius in m); each has a
+    /// friction drawn from 0.3 to 0.5 and lies under the hand-placed patches.
+    pub random_patches: (f32, f32),
 }
 
 impl TerrainSpec {
@@ -94,6 +97,7 @@ impl TerrainSpec {
             rocks: Vec::new(),
             base_friction: 0.9,
             patches: Vec::new(),
+            random_patches: (0.0, 0.0),
         }
     }
 }
@@ -105,6 +109,7 @@ pub struct Terrain {
     n: usize,
     heights: Vec<f32>,
     rocks: Vec<Rock>,
+    patches: Vec<FrictionPatch>,
 }
 
 fn smooth_ramp(u: f32, b: f32) -> f32 {
@@ -183,11 +188,25 @@ impl Terrain {
                 protrusion_m: radius * rng.range(0.5, 1.0) as f32,
             });
         }
+        let (patch_density, max_patch_radius) = spec.random_patches;
+        let mut patches = Vec::new();
+        for _ in 0..(patch_density * area_100).round() as usize {
+            patches.push(FrictionPatch {
+                centre_m: [
+                    rng.range(-half as f64, half as f64) as f32,
+                    rng.range(-half as f64, half as f64) as f32,
+                ],
+                radius_m: rng.range(0.3 * max_patch_radius as f64, max_patch_radius as f64) as f32,
+                friction: rng.range(0.3, 0.5) as f32,
+            });
+        }
+        patches.extend(spec.patches.iter().cloned());
         Terrain {
             spec: spec.clone(),
             n,
             heights,
             rocks,
+            patches,
         }
     }
 
@@ -220,13 +239,18 @@ impl Terrain {
     /// Ground friction coefficient at a world point.
     pub fn friction_at(&self, x: f32, y: f32) -> f32 {
         let mut f = self.spec.base_friction;
-        for p in &self.spec.patches {
+        for p in &self.patches {
             let d2 = (x - p.centre_m[0]).powi(2) + (y - p.centre_m[1]).powi(2);
             if d2 <= p.radius_m * p.radius_m {
                 f = p.friction;
             }
         }
         f
+    }
+
+    /// Every friction patch, random ones first, then those placed by hand.
+    pub fn patches(&self) -> &[FrictionPatch] {
+        &self.patches
     }
 
     /// Every rock and boulder, placed by hand or at random.
@@ -320,14 +344,28 @@ mod tests {
     }
 
     #[test]
+    fn random_patches_are_loose_soil() {
+        let mut spec = TerrainSpec::flat(20.0);
+        spec.random_patches = (2.0, 1.5);
+        let t = Terrain::generate(&spec, 5);
+        assert_eq!(t.patches().len(), 8);
+        for p in t.patches() {
+            assert!((0.3..0.5).contains(&p.friction));
+            assert!(t.friction_at(p.centre_m[0], p.centre_m[1]) <= 0.5);
+        }
+    }
+
+    #[test]
     fn same_seed_same_terrain() {
         let mut spec = TerrainSpec::flat(10.0);
         spec.bumps = (5.0, 0.05, 0.5);
         spec.random_rocks = (2.0, 0.1);
+        spec.random_patches = (2.0, 1.0);
         let a = Terrain::generate(&spec, 3);
         let b = Terrain::generate(&spec, 3);
         assert_eq!(a.heights, b.heights);
         assert_eq!(a.rocks, b.rocks);
+        assert_eq!(a.patches, b.patches);
         assert_ne!(Terrain::generate(&spec, 4).heights, a.heights);
     }
 }
