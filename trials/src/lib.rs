@@ -10,7 +10,7 @@
 //!   lengths, finite values) hold for every `Trial` value.
 //! - Loading: [`Trial::load`] (project format + sidecar), [`Trial::load_borealtc`],
 //!   [`Trial::load_any`] (layout from the header), [`Trial::read_csv`] (any reader),
-//!   [`borealtc_files`]. Failures are [`LoadError`]s naming file, line and column.
+//!   [`Trial::load_folder`] (a dataset split folder), [`borealtc_files`], [`csv_files`]. Failures are [`LoadError`]s naming file, line and column.
 //! - Writing: [`Trial::write`] (CSV + sidecar), [`Trial::write_csv`]; same trial, same bytes.
 //! - [`SampleRate`]: the rate detected from the stamps (median interval, gaps).
 //! - [`Events`]: risk onsets, point of no return, tipped, slip intervals, from the labels.
@@ -105,7 +105,7 @@ mod write;
 pub use events::{Event, Events, Interval, TIPPED_TILT_RAD};
 pub use label::{Label, UnknownLabel};
 pub use load::{
-    Cell, LABEL_COLUMN, Layout, LoadError, TRUTH_COLUMNS, borealtc_files, sidecar_path,
+    Cell, LABEL_COLUMN, Layout, LoadError, TRUTH_COLUMNS, borealtc_files, csv_files, sidecar_path,
 };
 pub use meta::{FORMAT_TAG, TrialMeta, TrialSource};
 pub use rate::SampleRate;

@@ -93,6 +93,14 @@ impl fmt::Display for Cell {
 /// at fault, its line and column.
 #[derive(Debug, thiserror::Error)]
 pub enum LoadError {
+    /// A folder of trials could not be listed.
+    #[error("cannot list folder {}: {source}", path.display())]
+    ReadDir {
+        /// The folder.
+        path: PathBuf,
+        /// The operating system's reason.
+        source: io::Error,
+    },
     /// The CSV file could not be opened.
     #[error("cannot open trial file {}: {source}", path.display())]
     Open {
@@ -338,6 +346,33 @@ impl Trial {
         };
         let columns = Columns::find(&header, layout, path)?;
         parse_rows(reader, path, &header, &columns, meta)
+    }
+}
+
+/// Every `*.csv` file directly in `dir`, sorted by path (a dataset split folder such as
+/// `dataset/train`).
+pub fn csv_files(dir: impl AsRef<Path>) -> io::Result<Vec<PathBuf>> {
+    let mut files = Vec::new();
+    for f in std::fs::read_dir(dir)? {
+        let f = f?.path();
+        if f.is_file() && f.extension().is_some_and(|e| e == "csv") {
+            files.push(f);
+        }
+    }
+    files.sort();
+    Ok(files)
+}
+
+impl Trial {
+    /// Loads every trial in a folder ([`csv_files`]), each with [`Trial::load_any`], in path
+    /// order; the first failure stops the load.
+    pub fn load_folder(dir: impl AsRef<Path>) -> Result<Vec<Trial>, LoadError> {
+        let dir = dir.as_ref();
+        let files = csv_files(dir).map_err(|source| LoadError::ReadDir {
+            path: dir.to_owned(),
+            source,
+        })?;
+        files.iter().map(Trial::load_any).collect()
     }
 }
 

@@ -164,3 +164,18 @@ fn events_survive_the_round_trip() {
     assert_eq!(a.point_of_no_return.unwrap().index, 4);
     assert_eq!(a.slip_intervals.len(), 1);
 }
+
+#[test]
+fn a_folder_of_trials_loads_in_path_order() {
+    let dir = common::scratch("folder");
+    full_trial(10, 2).write(dir.join("b.csv")).unwrap();
+    full_trial(10, 1).write(dir.join("a.csv")).unwrap();
+    std::fs::write(dir.join("notes.txt"), "not a trial").unwrap();
+    let all = Trial::load_folder(&dir).unwrap();
+    assert_eq!(all, vec![full_trial(10, 1), full_trial(10, 2)]);
+    let e = Trial::load_folder(dir.join("missing")).unwrap_err();
+    assert!(
+        matches!(e, tipguard_trials::LoadError::ReadDir { .. }),
+        "{e}"
+    );
+}
