@@ -8,8 +8,8 @@
 //!
 //! # Activations
 //! `tanh` is a rational approximation (`x P(x^2) / Q(x^2)`, both of degree 3, a minimax fit
-//! made by `scripts/fit_tanh.py`) on inputs clamped to +-7, with the result clamped to
-//! [-1, 1]: 17 vector operations, the division replaced by a refined reciprocal estimate. `sigmoid(x) = 0.5 * tanh(x / 2) + 0.5`; the
+//! made by `scripts/fit_tanh.py`) on inputs clamped to +-7: 15 vector operations, the
+//! division replaced by a refined reciprocal estimate. `sigmoid(x) = 0.5 * tanh(x / 2) + 0.5`; the
 //! kernel folds the `x / 2` into the gate weights at construction, so every gate costs one
 //! tanh and one fused multiply-add. The maximum absolute errors, measured against f64 by
 //! the tests in this module, are below [`TANH_MAX_ABS_ERROR`] for tanh and half of it for
@@ -374,8 +374,10 @@ pub(crate) fn tanh<S: Simd>(s: S, x: S::V) -> S::V {
     let y2 = s.mul(y, y);
     let p = s.mul_add(s.mul_add(c(P3), y, c(P2)), y2, s.mul_add(c(P1), y, c(P0)));
     let q = s.mul_add(s.mul_add(c(Q3), y, c(Q2)), y2, s.mul_add(c(Q1), y, c(1.0)));
-    // q >= 1 for every x: the reciprocal is always defined.
-    s.clamp(s.mul(s.mul(p, x), s.recip(q)), c(-1.0), c(1.0))
+    // q >= 1 for every x: the reciprocal is always defined. No clamp of the result: on
+    // [-7, 7] |tanh| <= tanh(7) = 1 - 1.66e-6 and the error is below 1.2e-6, so the result
+    // stays inside (-1, 1) (the range test checks the whole f32 line).
+    s.mul(s.mul(p, x), s.recip(q))
 }
 
 /// Applies the fast tanh in place with the given path, lane-wise; a tail shorter than the
