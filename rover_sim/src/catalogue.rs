@@ -133,9 +133,9 @@ pub fn scenario(name: &str) -> Option<Scenario> {
         "boulder_climb" => {
             let mut t = rough_flat(30.0);
             t.rocks = vec![
-                boulder(-4.0, 0.25, 0.25, 0.14),
-                boulder(0.0, -0.25, 0.3, 0.16),
-                boulder(4.0, 0.25, 0.25, 0.12),
+                boulder(-4.0, 0.3, 0.2, 0.10),
+                boulder(0.0, -0.3, 0.22, 0.12),
+                boulder(4.0, 0.3, 0.2, 0.09),
             ];
             Scenario::new(
                 name,
@@ -254,12 +254,12 @@ pub fn scenario(name: &str) -> Option<Scenario> {
             )
         }
         "tip_over_rock_descent" => {
-            let mut t = ramp_terrain(31.0);
-            t.rocks.push(boulder(9.0, -0.25, 0.3, 0.2));
+            let mut t = ramp_terrain(30.0);
+            t.rocks.push(boulder(9.0, -0.25, 0.5, 0.3));
             Scenario::new(
                 name,
-                "forward descent of a 31 degree slope where the front-left wheel climbs a \
-                 larger rock: the rover pitches and rolls over its front-right wheel",
+                "forward descent of a 30 degree slope where the front-left wheel climbs a \
+                 boulder 0.3 m high: the rover pitches and rolls over its front-right wheel",
                 t,
                 start(13.0, 0.0, 180.0),
                 Drive::Script(vec![seg(40.0, 0.15, 0.0)]),

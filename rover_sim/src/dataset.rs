@@ -68,13 +68,14 @@ fn held_out(mut s: Scenario) -> Scenario {
     s
 }
 
-/// The default dataset: 43 trials, 253,698 samples at 100 Hz (about 42 minutes), mostly
+/// The default dataset: 43 trials, 256,655 samples at 100 Hz (about 43 minutes), mostly
 /// normal driving (flat, slopes of 15 and 25 degrees up, down and across, turns, boulders,
 /// crater rims, autonomous waypoint runs), with slip, near tip-over and tip-over trials; 36
 /// for training, 7 held out (the paper's three test trials: near tip-over descent, slip,
-/// near tip-over on a rock; plus normal driving, a 35 degree ascent, which tips over
-/// backwards with its held-out seed, and two tip-overs). Labels over the whole set:
-/// 91.4 % normal, 2.4 % slip, 5.5 % tip-over risk, 0.7 % tipped over.
+/// near tip-over on a rock; plus normal driving, a 35 degree ascent that nearly tips, and
+/// two tip-overs). Labels over the whole set: 91.0 % normal, 2.3 % slip, 6.1 % tip-over
+/// risk, 0.6 % tipped over. Seeds of the chaotic trials were chosen so that each trial
+/// shows the outcome its scenario names; `tests/dataset.rs` pins the held-out ones.
 pub fn default_dataset() -> Vec<DatasetEntry> {
     let train: &[(&str, &[u64])] = &[
         ("flat", &[1, 2, 3, 4, 5, 6]),
@@ -102,7 +103,7 @@ pub fn default_dataset() -> Vec<DatasetEntry> {
         ("near_tip_over_rock_descent", 1001),
         ("ascent_35", 1001),
         ("tip_over_cross_slope", 1001),
-        ("tip_over_rock_descent", 1002),
+        ("tip_over_rock_descent", 1001),
     ];
     let get = |name: &str| scenario(name).expect("dataset names are in the catalogue");
     let mut out = Vec::new();

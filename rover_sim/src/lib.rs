@@ -12,7 +12,7 @@
 //! - [`Scenario`]: terrain, start, [`Drive`] (scripted [`Segment`]s or waypoint following),
 //!   duration, rover and [`ImuConfig`]. [`scenario`] looks one up by name in the catalogue
 //!   ([`SCENARIOS`]).
-//! - [`default_dataset`] and [`write_dataset`]: a paper-like dataset (43 trials, 253,698
+//! - [`default_dataset`] and [`write_dataset`]: a paper-like dataset (43 trials, 256,655
 //!   samples), train and held-out split, a `manifest.json` with every trial's events, on
 //!   worker threads with a progress callback (the CLI's progress bar hangs on it).
 //! - [`plot_trial`]: a PNG per trial like the paper's Figure 2.
@@ -70,13 +70,19 @@
 //! recover, and `tip_over_cross_slope` and `tip_over_rock_descent`, which tip. At the
 //! tested seed: near tip-overs give a risk onset and end normal; tip-overs give risk onset,
 //! point of no return and tipped, in that order; `ascent_35` and `descent_35` touch the risk
-//! limit too. The rock descent tip-over is chaotic: it tipped for 8 of the 9 seeds tried.
+//! limit too. Seeds move the start by up to 0.1 m and 2 deg ([`StartJitter`]) besides the
+//! bumps and rocks, and some outcomes are chaotic: over the seeds tried,
+//! `tip_over_rock_descent` tipped for 10 of 11 on training terrain and 5 of 8 on held-out
+//! terrain; `ascent_35`, at the edge of the fore-aft tip angle, tips over backwards for 4 of
+//! 6 seeds on training terrain (not seed 1) and none of 8 on held-out terrain;
+//! `boulder_climb` gets a wheel stuck on its middle boulder for some seeds (labelled slip).
 //!
 //! # Figures (2-core VM, release build)
 //! - Simulation speed: 30 to 57 times real time for one trial on one core (`summary` example).
 //! - `cargo run --release -p tipguard-rover-sim --example dataset -- OUT 2`: the default
-//!   dataset, 43 trials and 253,698 samples, in 48.6 to 57.3 s on 2 threads (32 MB of CSV),
-//!   depending on what else the machine runs.
+//!   dataset, 43 trials and 256,655 samples, in 57.6 s on 2 threads (32 MB of CSV), with the
+//!   other engineers' builds running beside it (48.6 s for an earlier, similar set on a quiet
+//!   machine).
 //! - Tilt table (`--example tilt`): sideways 42.2 deg (formula 39.8, +6 %: the spoke capsules'
 //!   radius widens the track by 2 x 0.02 m), fore and aft 46.0 deg (formula 45.0).
 //!
@@ -112,7 +118,7 @@ pub use imu::{ImuConfig, ImuErrors, MountFilter};
 pub use plot::{FONT_PATHS, PlotError, plot_trial};
 pub use rng::Rng;
 pub use rover::RoverConfig;
-pub use scenario::{Drive, Scenario, Segment, Start};
+pub use scenario::{Drive, Scenario, Segment, Start, StartJitter};
 pub use sim::{
     AFTER_TIP_S, GRAVITY_MPS2, MERGE_GAP_S, RISK_CLEAR_MARGIN_RAD, RISK_MARGIN_RAD,
     SLIP_CLEAR_RATIO, SLIP_MAX_WINDOW_S, SLIP_RATIO_LIMIT, SimulateError, events, label, simulate,

@@ -43,6 +43,25 @@ pub struct Start {
     pub heading_rad: f32,
 }
 
+/// Seeded variation of the start, so that trials of one scenario differ by more than their
+/// bumps: the start moves by up to `position_m` in x and y and turns by up to `heading_deg`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct StartJitter {
+    /// Largest offset along each of x and y, in m (0.1).
+    pub position_m: f32,
+    /// Largest heading change, in degrees (2).
+    pub heading_deg: f32,
+}
+
+impl Default for StartJitter {
+    fn default() -> Self {
+        StartJitter {
+            position_m: 0.1,
+            heading_deg: 2.0,
+        }
+    }
+}
+
 /// A complete description of one simulated trial; with a seed it fixes the trial exactly.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Scenario {
@@ -54,6 +73,8 @@ pub struct Scenario {
     pub terrain: TerrainSpec,
     /// Start pose.
     pub start: Start,
+    /// Seeded variation of the start pose.
+    pub start_jitter: StartJitter,
     /// Driving.
     pub drive: Drive,
     /// Recorded duration, in s (a tipped rover ends the trial 3 s after it tipped).
@@ -83,6 +104,7 @@ impl Scenario {
             description: description.to_owned(),
             terrain,
             start,
+            start_jitter: StartJitter::default(),
             drive,
             duration_s,
             settle_s: 1.0,

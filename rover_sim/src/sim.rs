@@ -6,6 +6,7 @@ use tipguard_trials::{
 };
 
 use crate::imu::{ImuErrors, MountFilter};
+use crate::rng::Rng;
 use crate::rover::{LEFT_WHEELS, RIGHT_WHEELS, Rover};
 use crate::scenario::{Drive, Scenario};
 use crate::terrain::{FrictionHooks, Terrain};
@@ -101,10 +102,15 @@ pub fn simulate(scenario: &Scenario, seed: u64) -> Result<Trial, SimulateError> 
     let hooks = FrictionHooks { terrain: &terrain };
 
     // Start: body z along the ground normal, body x along the heading, spokes just clear.
-    let [sx, sy] = scenario.start.at_m;
+    let mut start_rng = Rng::new(seed, "start");
+    let jitter = scenario.start_jitter;
+    let mut wobble = |max: f32| (start_rng.range(-1.0, 1.0) as f32) * max;
+    let (dx, dy) = (wobble(jitter.position_m), wobble(jitter.position_m));
+    let heading = scenario.start.heading_rad + wobble(jitter.heading_deg).to_radians();
+    let [sx, sy] = [scenario.start.at_m[0] + dx, scenario.start.at_m[1] + dy];
     let normal = terrain.normal_at(sx, sy);
-    let rotation = Rotation::from_rotation_arc(Vector::Z, normal)
-        * Rotation::from_rotation_z(scenario.start.heading_rad);
+    let rotation =
+        Rotation::from_rotation_arc(Vector::Z, normal) * Rotation::from_rotation_z(heading);
     let hub = Vector::new(sx, sy, terrain.height_at(sx, sy)) + normal * (cfg.wheel_radius_m + 0.01);
     let rover = Rover::insert(&mut world, cfg, Pose::from_parts(hub, rotation));
 

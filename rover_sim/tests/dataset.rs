@@ -67,3 +67,39 @@ fn write_dataset_writes_trials_and_a_manifest_independent_of_threads() {
     assert!(one.join("manifest.json").exists());
     let _ = std::fs::remove_dir_all(&base);
 }
+
+/// The held-out trials show what their scenarios name (their seeds were chosen for it, as
+/// some outcomes are chaotic): this pins the dataset's description.
+#[test]
+fn held_out_trials_show_their_events() {
+    let test: Vec<DatasetEntry> = default_dataset()
+        .into_iter()
+        .filter(|e| e.split == Split::Test && e.scenario.name != "waypoints_rough")
+        .collect();
+    let results: Vec<(String, tipguard_trials::Events)> = std::thread::scope(|s| {
+        let handles: Vec<_> = test
+            .iter()
+            .map(|e| {
+                s.spawn(move || {
+                    let t = tipguard_rover_sim::simulate(&e.scenario, e.seed).unwrap();
+                    (e.file_stem(), tipguard_rover_sim::events(&t))
+                })
+            })
+            .collect();
+        handles.into_iter().map(|h| h.join().unwrap()).collect()
+    });
+    for (stem, e) in results {
+        if stem.starts_with("tip_over") {
+            assert!(
+                e.point_of_no_return.is_some(),
+                "{stem}: no point of no return"
+            );
+        } else if stem.starts_with("slip") {
+            assert!(!e.slip_intervals.is_empty(), "{stem}: no slip");
+            assert!(e.risk_onsets.is_empty(), "{stem}: risk");
+        } else {
+            assert!(!e.risk_onsets.is_empty(), "{stem}: no risk onset");
+            assert!(e.point_of_no_return.is_none(), "{stem}: tipped");
+        }
+    }
+}
