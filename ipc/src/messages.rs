@@ -1,0 +1,294 @@
+//! The three `#[repr(C)]` messages on the wire. Their layout is a stable contract with C, C++ and
+//! Python peers: `include/tipguard.h` mirrors it and `tests/layout.rs` checks every offset.
+
+use iceoryx2::prelude::ZeroCopySend;
+use tipguard_policies::{AXES, Cause, Decision, ImuReading, Level};
+
+/// Stages of one supervisor tick, in order, as timed in [`SupervisorStatus::stage_ns`].
+pub const STAGES: usize = 5;
+/// The stage names in [`SupervisorStatus::stage_ns`] order.
+pub const STAGE_NAMES: [&str; STAGES] = ["receive", "guard", "forecast", "policy", "publish"];
+
+/// `SupervisorStatus::residual_seq` when no residual was computed yet.
+pub const NO_RESIDUAL: u64 = u64::MAX;
+
+/// One IMU sample from the driver (or `tipguard replay`): 40 bytes, alignment 8.
+///
+/// | offset | size | field      | type       | unit / meaning                                   |
+/// |--------|------|------------|------------|--------------------------------------------------|
+/// | 0      | 8    | `seq`      | `u64`      | driver sequence number, +1 per sample            |
+/// | 8      | 8    | `stamp_ns` | `u64`      | sensor stamp, ns, monotonic                      |
+/// | 16     | 24   | `values`   | `[f32; 6]` | ax, ay, az (m/s^2, specific force), gx, gy, gz (rad/s) |
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("TipguardImuSample")]
+#[repr(C)]
+pub struct ImuSample {
+    /// Sequence number from the driver, +1 per sample.
+    pub seq: u64,
+    /// Sensor time stamp (ns, monotonic; CLOCK_MONOTONIC of the host for a local driver).
+    pub stamp_ns: u64,
+    /// accel x, y, z (m/s^2, specific force: +9.81 on z when level and at rest), then gyro x,
+    /// y, z (rad/s); body frame x forward, y left, z up. The project-wide axis order.
+    pub values: [f32; AXES],
+}
+
+impl ImuSample {
+    /// A sample from specific force (m/s^2) and body rates (rad/s).
+    pub fn new(seq: u64, stamp_ns: u64, accel_mps2: [f32; 3], gyro_radps: [f32; 3]) -> ImuSample {
+        let [ax, ay, az] = accel_mps2;
+        let [gx, gy, gz] = gyro_radps;
+        ImuSample {
+            seq,
+            stamp_ns,
+            values: [ax, ay, az, gx, gy, gz],
+        }
+    }
+
+    /// The sample as the policies see it.
+    #[inline]
+    pub fn reading(&self) -> ImuReading {
+        ImuReading {
+            seq: self.seq,
+            stamp_ns: self.stamp_ns,
+            values: self.values,
+        }
+    }
+}
+
+impl From<ImuReading> for ImuSample {
+    fn from(r: ImuReading) -> ImuSample {
+        ImuSample {
+            seq: r.seq,
+            stamp_ns: r.stamp_ns,
+            values: r.values,
+        }
+    }
+}
+
+/// Why a [`SafetyCommand`] was published, in [`SafetyCommand::kind`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[repr(u8)]
+pub enum CommandKind {
+    /// The tick of a received sample: the policy stepped on it.
+    Sample = 0,
+    /// No new sample within the heartbeat interval, the stale deadline not reached: the last
+    /// decision repeated (the policy was not stepped).
+    Heartbeat = 1,
+    /// No sample past the stale deadline: the policy's deadline check ran (EmergencyStop).
+    Deadline = 2,
+    /// No sample since start: EmergencyStop with `STALE_INPUT`, not latched.
+    AwaitingInput = 3,
+    /// The supervisor is shutting down: EmergencyStop, the last command it sends.
+    Shutdown = 4,
+}
+
+impl CommandKind {
+    /// The kind of a wire value.
+    pub const fn from_u8(value: u8) -> Option<CommandKind> {
+        match value {
+            0 => Some(CommandKind::Sample),
+            1 => Some(CommandKind::Heartbeat),
+            2 => Some(CommandKind::Deadline),
+            3 => Some(CommandKind::AwaitingInput),
+            4 => Some(CommandKind::Shutdown),
+            _ => None,
+        }
+    }
+}
+
+/// The supervisor's command to the motion controllers, every tick (also its heartbeat):
+/// 48 bytes, alignment 8.
+///
+/// | offset | size | field         | type  | unit / meaning                                        |
+/// |--------|------|---------------|-------|-------------------------------------------------------|
+/// | 0      | 8    | `seq`         | `u64` | command sequence number, +1 per command               |
+/// | 8      | 8    | `stamp_ns`    | `u64` | supervisor CLOCK_MONOTONIC at publish, ns             |
+/// | 16     | 8    | `sample_seq`  | `u64` | the last sample seen (this tick's for `Sample`)       |
+/// | 24     | 8    | `cause_seq`   | `u64` | the sample at which the current level was raised      |
+/// | 32     | 4    | `cause`       | `u32` | cause bits of the level (policies' `Cause`)           |
+/// | 36     | 4    | `active`      | `u32` | every cause bit raised on the tick                    |
+/// | 40     | 4    | `speed_scale` | `f32` | 1.0, slow-down factor, 0.0                            |
+/// | 44     | 1    | `level`       | `u8`  | 0 Nominal, 1 Warning, 2 SlowDown, 3 EmergencyStop     |
+/// | 45     | 1    | `requested`   | `u8`  | level requested before holds and latch                |
+/// | 46     | 1    | `kind`        | `u8`  | [`CommandKind`]                                       |
+/// | 47     | 1    | `reserved`    | `u8`  | 0                                                     |
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("TipguardSafetyCommand")]
+#[repr(C)]
+pub struct SafetyCommand {
+    /// Command sequence number, +1 per command; a controller sees lost commands by it.
+    pub seq: u64,
+    /// Supervisor monotonic clock at publish (ns).
+    pub stamp_ns: u64,
+    /// Sequence number of the last sample seen (this tick's on [`CommandKind::Sample`]).
+    pub sample_seq: u64,
+    /// Sequence number of the sample at which the current level was raised.
+    pub cause_seq: u64,
+    /// Cause bits of the current level (`tipguard_policies::Cause::bits`).
+    pub cause: u32,
+    /// Every cause bit raised on the tick, whatever level it maps to.
+    pub active: u32,
+    /// Speed scale for the drive: 1.0, the configured slow-down factor, 0.0.
+    pub speed_scale: f32,
+    /// Commanded [`Level`] as its stable `u8`.
+    pub level: u8,
+    /// Level requested on the tick before holds and the latch.
+    pub requested: u8,
+    /// [`CommandKind`] as `u8`.
+    pub kind: u8,
+    /// Zero.
+    pub reserved: u8,
+}
+
+impl SafetyCommand {
+    /// The command for a policy decision.
+    pub fn from_decision(
+        seq: u64,
+        stamp_ns: u64,
+        sample_seq: u64,
+        kind: CommandKind,
+        decision: &Decision,
+    ) -> SafetyCommand {
+        SafetyCommand {
+            seq,
+            stamp_ns,
+            sample_seq,
+            cause_seq: decision.cause_seq,
+            cause: decision.cause.bits(),
+            active: decision.active.bits(),
+            speed_scale: decision.speed_scale,
+            level: decision.level.as_u8(),
+            requested: decision.requested.as_u8(),
+            kind: kind as u8,
+            reserved: 0,
+        }
+    }
+
+    /// An EmergencyStop that no policy decided (awaiting input, shutdown).
+    pub fn stop(seq: u64, stamp_ns: u64, sample_seq: u64, kind: CommandKind, cause: Cause) -> Self {
+        SafetyCommand {
+            seq,
+            stamp_ns,
+            sample_seq,
+            cause_seq: sample_seq,
+            cause: cause.bits(),
+            active: cause.bits(),
+            speed_scale: 0.0,
+            level: Level::EmergencyStop.as_u8(),
+            requested: Level::EmergencyStop.as_u8(),
+            kind: kind as u8,
+            reserved: 0,
+        }
+    }
+
+    /// The commanded level; an unknown wire value is an EmergencyStop (fail safe).
+    pub fn level(&self) -> Level {
+        Level::from_u8(self.level).unwrap_or(Level::EmergencyStop)
+    }
+
+    /// The command kind, `None` for an unknown wire value.
+    pub fn kind(&self) -> Option<CommandKind> {
+        CommandKind::from_u8(self.kind)
+    }
+}
+
+/// What the supervisor reports every tick for monitors and logs: 256 bytes, alignment 8.
+/// Per-axis arrays are in the sample order ax, ay, az, gx, gy, gz; residual figures are in the
+/// model's normalised units. The offsets are in `include/tipguard.h`.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("TipguardSupervisorStatus")]
+#[repr(C)]
+pub struct SupervisorStatus {
+    /// Status sequence number, +1 per status (offset 0).
+    pub seq: u64,
+    /// Supervisor monotonic clock at publish, ns (8).
+    pub stamp_ns: u64,
+    /// Last sample seen (16).
+    pub sample_seq: u64,
+    /// Samples ticked since start (24).
+    pub ticks: u64,
+    /// Samples rejected by the sample guard since start (32).
+    pub samples_rejected: u64,
+    /// Ticks over the compute budget since start (40).
+    pub overruns_total: u64,
+    /// Heap allocations on the tick thread since the loop started; 0 in a healthy build (48).
+    pub heap_allocs: u64,
+    /// Allocations on the tick thread served from the supervisor's fixed preallocated pool (56):
+    /// iceoryx2 0.10 boxes a small shared state per loaned sample.
+    pub pool_allocs: u64,
+    /// Sample at which the last residual completed, [`NO_RESIDUAL`] before the first (64).
+    pub residual_seq: u64,
+    /// Last residual's MSE per axis, (normalised units)^2 (72).
+    pub mse: [f32; AXES],
+    /// Last residual's MAE per axis, normalised units (96).
+    pub mae: [f32; AXES],
+    /// MSE thresholds per axis (120).
+    pub mse_threshold: [f32; AXES],
+    /// MAE thresholds per axis (144).
+    pub mae_threshold: [f32; AXES],
+    /// Tilt guard's roll estimate, rad (168).
+    pub roll_rad: f32,
+    /// Tilt guard's pitch estimate, rad (172).
+    pub pitch_rad: f32,
+    /// Margin to the nearest static tip angle, rad (176).
+    pub tilt_margin_rad: f32,
+    /// Compute time of the last tick, receive to publish, ns (180).
+    pub tick_ns: u32,
+    /// Largest tick compute time since start, ns (184).
+    pub tick_max_ns: u32,
+    /// The per-tick compute budget, ns (188).
+    pub budget_ns: u32,
+    /// Last tick's time per stage ([`STAGE_NAMES`]), ns (192).
+    pub stage_ns: [u32; STAGES],
+    /// Largest time per stage since start, ns (212).
+    pub stage_max_ns: [u32; STAGES],
+    /// Consecutive overruns, as fed to the policy (232).
+    pub consecutive_overruns: u32,
+    /// Every cause bit raised on the last tick (236).
+    pub active: u32,
+    /// Sample-guard fault bits of the last sample (240).
+    pub faults: u32,
+    /// Accepted samples until the detector judges again, 0 while it judges (244).
+    pub samples_until_judged: u32,
+    /// Commanded level (248).
+    pub level: u8,
+    /// The wake-up mode: 0 WaitSet, 1 Listener, 2 busy poll (249).
+    pub wake_mode: u8,
+    /// Zero (250).
+    pub reserved: [u8; 6],
+}
+
+impl Default for SupervisorStatus {
+    fn default() -> Self {
+        SupervisorStatus {
+            seq: 0,
+            stamp_ns: 0,
+            sample_seq: 0,
+            ticks: 0,
+            samples_rejected: 0,
+            overruns_total: 0,
+            heap_allocs: 0,
+            pool_allocs: 0,
+            residual_seq: NO_RESIDUAL,
+            mse: [0.0; AXES],
+            mae: [0.0; AXES],
+            mse_threshold: [0.0; AXES],
+            mae_threshold: [0.0; AXES],
+            roll_rad: 0.0,
+            pitch_rad: 0.0,
+            tilt_margin_rad: 0.0,
+            tick_ns: 0,
+            tick_max_ns: 0,
+            budget_ns: 0,
+            stage_ns: [0; STAGES],
+            stage_max_ns: [0; STAGES],
+            consecutive_overruns: 0,
+            active: 0,
+            faults: 0,
+            samples_until_judged: 0,
+            level: Level::EmergencyStop.as_u8(),
+            wake_mode: 0,
+            reserved: [0; 6],
+        }
+    }
+}

@@ -1,0 +1,134 @@
+//! The wire layout of every message equals the C header `include/tipguard.h`: sizes, alignments
+//! and every field offset are read from the header text and compared with the Rust types.
+
+use core::mem::{align_of, offset_of, size_of};
+use std::collections::HashMap;
+
+use tipguard_ipc::{ImuSample, SafetyCommand, SupervisorStatus};
+
+/// Field name -> offset comment of one struct in the header; plus its size and alignment note.
+fn header_struct(name: &str) -> (HashMap<String, usize>, usize, usize) {
+    let header = include_str!("../include/tipguard.h");
+    let start = header
+        .find(&format!("typedef struct {name} {{"))
+        .unwrap_or_else(|| panic!("{name} not in the header"));
+    let before = &header[..start];
+    let note = before.lines().last().unwrap();
+    // "/* 40 bytes, alignment 8 */"
+    let words: Vec<&str> = note.split_whitespace().collect();
+    let size: usize = words[1].parse().unwrap();
+    let align: usize = words[4].parse().unwrap();
+    let body = &header[start..];
+    let body = &body[..body.find(&format!("}} {name};")).unwrap()];
+    let mut fields = HashMap::new();
+    for line in body.lines().skip(1) {
+        let Some((decl, comment)) = line.split_once("/*") else {
+            continue;
+        };
+        let decl = decl.trim().trim_end_matches(';');
+        let field = decl.split_whitespace().last().unwrap();
+        let field = field.split('[').next().unwrap().to_owned();
+        let offset: usize = comment
+            .trim()
+            .split(|c: char| !c.is_ascii_digit())
+            .next()
+            .unwrap()
+            .parse()
+            .unwrap();
+        fields.insert(field, offset);
+    }
+    (fields, size, align)
+}
+
+macro_rules! check {
+    ($ty:ty, $cname:literal, [$($field:ident),* $(,)?]) => {{
+        let (fields, size, align) = header_struct($cname);
+        assert_eq!(size_of::<$ty>(), size, "size of {}", $cname);
+        assert_eq!(align_of::<$ty>(), align, "alignment of {}", $cname);
+        let mut seen = 0;
+        $(
+            assert_eq!(
+                Some(&offset_of!($ty, $field)),
+                fields.get(stringify!($field)),
+                "offset of {}.{}", $cname, stringify!($field)
+            );
+            seen += 1;
+        )*
+        assert_eq!(seen, fields.len(), "{}: the header and the test name the same fields", $cname);
+    }};
+}
+
+#[test]
+fn imu_sample_matches_the_header() {
+    check!(ImuSample, "TipguardImuSample", [seq, stamp_ns, values]);
+}
+
+#[test]
+fn safety_command_matches_the_header() {
+    check!(
+        SafetyCommand,
+        "TipguardSafetyCommand",
+        [
+            seq,
+            stamp_ns,
+            sample_seq,
+            cause_seq,
+            cause,
+            active,
+            speed_scale,
+            level,
+            requested,
+            kind,
+            reserved
+        ]
+    );
+}
+
+#[test]
+fn supervisor_status_matches_the_header() {
+    check!(
+        SupervisorStatus,
+        "TipguardSupervisorStatus",
+        [
+            seq,
+            stamp_ns,
+            sample_seq,
+            ticks,
+            samples_rejected,
+            overruns_total,
+            heap_allocs,
+            pool_allocs,
+            residual_seq,
+            mse,
+            mae,
+            mse_threshold,
+            mae_threshold,
+            roll_rad,
+            pitch_rad,
+            tilt_margin_rad,
+            tick_ns,
+            tick_max_ns,
+            budget_ns,
+            stage_ns,
+            stage_max_ns,
+            consecutive_overruns,
+            active,
+            faults,
+            samples_until_judged,
+            level,
+            wake_mode,
+            reserved
+        ]
+    );
+}
+
+#[test]
+fn messages_have_no_implicit_padding() {
+    // Every byte is a named field: peers never read uninitialised padding.
+    assert_eq!(size_of::<ImuSample>(), 8 + 8 + 6 * 4);
+    assert_eq!(size_of::<SafetyCommand>(), 4 * 8 + 3 * 4 + 4);
+    assert_eq!(
+        size_of::<SupervisorStatus>(),
+        9 * 8 + 4 * 6 * 4 + 3 * 4 + 3 * 4 + 2 * 5 * 4 + 4 * 4 + 2 + 6
+    );
+}
