@@ -1,0 +1,39 @@
+//! `tipguard`: the project's command line.
+//!
+//! One module per subcommand, each owning its arguments (`Args`, a clap derive struct),
+//! its error enum and its `run`. To add a subcommand: a module beside `train`, one variant
+//! in [`Command`] and one arm in `main`.
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+mod train;
+
+/// tipguard: a real-time tip-over safety supervisor for rovers.
+#[derive(Debug, Parser)]
+#[command(name = "tipguard", version, about, long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Train the LSTM autoencoder on trial files and calibrate its thresholds.
+    Train(train::Args),
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Train(args) => train::run(args).map_err(|e| e.to_string()),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(message) => {
+            eprintln!("error: {message}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -1,0 +1,106 @@
+//! What can go wrong while preparing data and training, each variant naming what failed.
+
+use std::path::PathBuf;
+
+use tipguard_trials::LoadError;
+
+/// Why the training data could not be prepared.
+#[derive(Debug, thiserror::Error)]
+pub enum DataError {
+    /// A `--data` path does not exist or cannot be listed.
+    #[error("cannot read data folder {}: {source}", path.display())]
+    ReadDir {
+        /// The folder.
+        path: PathBuf,
+        /// The operating system's reason.
+        source: std::io::Error,
+    },
+    /// The given folders hold no trial CSV file.
+    #[error("no trial CSV files found under {dirs:?}")]
+    NoTrials {
+        /// The folders searched.
+        dirs: Vec<PathBuf>,
+    },
+    /// A trial file could not be loaded (the error names file, line and column).
+    #[error(transparent)]
+    Load(#[from] LoadError),
+    /// A trial is shorter than one window (input plus output).
+    #[error(
+        "{}: {samples} samples, fewer than one window of input_len + output_len = {needed}",
+        path.display()
+    )]
+    TooShort {
+        /// The trial file.
+        path: PathBuf,
+        /// Its samples.
+        samples: usize,
+        /// Samples one window spans.
+        needed: usize,
+    },
+    /// Too few trials to give every split (train, validation, test) one trial.
+    #[error(
+        "{found} trial file(s) cannot be split by trial into train, validation and test: need {needed}"
+    )]
+    TooFewTrials {
+        /// Trials found.
+        found: usize,
+        /// Trials needed.
+        needed: usize,
+    },
+    /// A split has no sample labelled normal (every window touches slip or tip-over).
+    #[error("the {split} split has no window of normal driving; its files: {files:?}")]
+    NoNormalWindows {
+        /// `train`, `validation` or `test`.
+        split: &'static str,
+        /// The split's trial files.
+        files: Vec<PathBuf>,
+    },
+    /// An IMU axis is constant over the normal training samples, so it cannot be
+    /// normalised (its standard deviation is zero).
+    #[error(
+        "axis {axis} is constant ({value}) over the normal training samples; cannot normalise it"
+    )]
+    ZeroSpread {
+        /// Axis name (`ax` .. `gz`).
+        axis: &'static str,
+        /// Its constant value, raw units.
+        value: f64,
+    },
+}
+
+/// Why a training run could not start or finish.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum TrainError {
+    /// A configuration value is outside its range.
+    #[error("training config: {field} = {value}, allowed {allowed}")]
+    Config {
+        /// The field.
+        field: &'static str,
+        /// The value given, as text.
+        value: String,
+        /// What is allowed.
+        allowed: &'static str,
+    },
+    /// The windows do not fit the architecture being trained.
+    #[error("windows are {found} but the model needs {expected}")]
+    WindowShape {
+        /// What the model needs (`input_len x output_len x features`).
+        expected: String,
+        /// What the window set holds.
+        found: String,
+    },
+    /// A set of windows that must not be empty is.
+    #[error("the {split} window set is empty")]
+    NoWindows {
+        /// `train` or `validation`.
+        split: &'static str,
+    },
+    /// The loss became NaN or infinite (learning rate too high for the data?).
+    #[error("training diverged at epoch {epoch}: loss {loss}")]
+    Diverged {
+        /// 1-based epoch.
+        epoch: usize,
+        /// The loss.
+        loss: f64,
+    },
+}

@@ -1,0 +1,130 @@
+//! The scalar type of training: f32 for speed, f64 for the gradient checks.
+
+use std::fmt::Debug;
+use std::ops::{Add, AddAssign, Div, Mul, MulAssign, Neg, Sub, SubAssign};
+use std::sync::OnceLock;
+
+use tipguard_lstm_kernel::KernelPath;
+
+/// A floating-point type the training code is generic over.
+///
+/// `f32` is what trains: its activations are the supervisor kernel's own fast tanh (and the
+/// sigmoid built from it, within [`tipguard_lstm_kernel::TANH_MAX_ABS_ERROR`]), so training
+/// sees the non-linearity the deployed model runs. `f64` uses exact `tanh` and `exp` and is
+/// what the finite-difference and PyTorch gradient checks run in.
+pub trait Real:
+    Copy
+    + Default
+    + Debug
+    + PartialOrd
+    + Send
+    + Sync
+    + 'static
+    + Add<Output = Self>
+    + Sub<Output = Self>
+    + Mul<Output = Self>
+    + Div<Output = Self>
+    + Neg<Output = Self>
+    + AddAssign
+    + SubAssign
+    + MulAssign
+{
+    /// 0.
+    const ZERO: Self;
+    /// 1.
+    const ONE: Self;
+    /// The nearest value of this type.
+    fn from_f64(x: f64) -> Self;
+    /// Widened to f64.
+    fn to_f64(self) -> f64;
+    /// Square root.
+    fn sqrt(self) -> Self;
+    /// `tanh` of every element, in place.
+    fn tanh_all(xs: &mut [Self]);
+    /// The LSTM gate activations on a `4H` pre-activation vector, in place: sigmoid on the
+    /// i, f and o blocks, tanh on the g block (PyTorch's order i, f, g, o).
+    fn activate_gates(z: &mut [Self], hidden: usize);
+}
+
+impl Real for f64 {
+    const ZERO: f64 = 0.0;
+    const ONE: f64 = 1.0;
+    fn from_f64(x: f64) -> f64 {
+        x
+    }
+    fn to_f64(self) -> f64 {
+        self
+    }
+    fn sqrt(self) -> f64 {
+        f64::sqrt(self)
+    }
+    fn tanh_all(xs: &mut [f64]) {
+        xs.iter_mut().for_each(|x| *x = x.tanh());
+    }
+    fn activate_gates(z: &mut [f64], hidden: usize) {
+        for (k, x) in z.iter_mut().enumerate() {
+            *x = if k / hidden == 2 {
+                x.tanh()
+            } else {
+                1.0 / (1.0 + (-*x).exp())
+            };
+        }
+    }
+}
+
+/// The kernel path, detected once per process.
+fn path() -> KernelPath {
+    static PATH: OnceLock<KernelPath> = OnceLock::new();
+    *PATH.get_or_init(KernelPath::detect)
+}
+
+impl Real for f32 {
+    const ZERO: f32 = 0.0;
+    const ONE: f32 = 1.0;
+    fn from_f64(x: f64) -> f32 {
+        x as f32
+    }
+    fn to_f64(self) -> f64 {
+        f64::from(self)
+    }
+    fn sqrt(self) -> f32 {
+        f32::sqrt(self)
+    }
+    fn tanh_all(xs: &mut [f32]) {
+        tipguard_lstm_kernel::tanh_in_place(path(), xs);
+    }
+    fn activate_gates(z: &mut [f32], hidden: usize) {
+        // sigmoid(x) = (tanh(x / 2) + 1) / 2, as the kernel computes it: one tanh pass over
+        // all four gates.
+        let (ifg, o) = z.split_at_mut(3 * hidden);
+        let (i_f, _) = ifg.split_at_mut(2 * hidden);
+        i_f.iter_mut().for_each(|x| *x *= 0.5);
+        o.iter_mut().for_each(|x| *x *= 0.5);
+        tipguard_lstm_kernel::tanh_in_place(path(), z);
+        let (ifg, o) = z.split_at_mut(3 * hidden);
+        let (i_f, _) = ifg.split_at_mut(2 * hidden);
+        i_f.iter_mut().for_each(|x| *x = 0.5 * *x + 0.5);
+        o.iter_mut().for_each(|x| *x = 0.5 * *x + 0.5);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn f32_gates_match_the_exact_f64_gates() {
+        let hidden = 5;
+        let z64: Vec<f64> = (0..4 * hidden).map(|k| (k as f64 - 9.5) * 0.7).collect();
+        let mut a = z64.clone();
+        f64::activate_gates(&mut a, hidden);
+        let mut b: Vec<f32> = z64.iter().map(|&x| x as f32).collect();
+        f32::activate_gates(&mut b, hidden);
+        for (k, (x, y)) in a.iter().zip(&b).enumerate() {
+            assert!((x - f64::from(*y)).abs() < 1e-5, "gate {k}: {x} vs {y}");
+            if k / hidden != 2 {
+                assert!((0.0..=1.0).contains(y), "sigmoid out of [0, 1]: {y}");
+            }
+        }
+    }
+}

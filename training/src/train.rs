@@ -1,0 +1,471 @@
+//! The training loop: shuffled mini-batches, BPTT on a fixed split of each batch across
+//! threads, Adam, validation after every epoch, early stopping.
+//!
+//! # Determinism
+//! Every batch is cut into [`PARTS`] fixed parts (the first `ceil(B / PARTS)` windows, then
+//! the rest). Each part's gradient is summed over its windows in order, then the parts are
+//! added in part order, whatever thread computed them. Shuffles and dropout masks come from
+//! streams of the seed keyed by epoch and window position. So a seed gives the same model
+//! bit for bit with one thread or two.
+
+use std::time::Instant;
+
+use tipguard_lstm_kernel::Architecture;
+
+use crate::adam::Adam;
+use crate::bptt::{Masks, Workspace, backward, forward, sum_squared_error};
+use crate::data::WindowSet;
+use crate::error::TrainError;
+use crate::metrics::{R2, r2_score};
+use crate::params::Params;
+use crate::real::Real;
+use crate::rng::SplitMix64;
+
+/// Parts each batch is split into; the reduction order of the gradient. Two, for the two
+/// cores this project runs on; the result does not depend on how many threads share them.
+pub const PARTS: usize = 2;
+
+/// Hyperparameters of one training run (the paper's are the defaults where it gives them).
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrainConfig {
+    /// LSTM hidden units, H (paper's best: 19).
+    pub hidden: usize,
+    /// Most epochs to run (the paper: 20 to 100).
+    pub max_epochs: usize,
+    /// Windows per mini-batch (paper: 16).
+    pub batch_size: usize,
+    /// Adam's learning rate (1e-3, Keras's and PyTorch's default).
+    pub learning_rate: f64,
+    /// Dropout probability on the repeated vector and on the decoder outputs (0 = off;
+    /// the paper tried 0.2).
+    pub dropout: f64,
+    /// Stop after this many epochs without a better validation loss (then restore the best).
+    pub patience: usize,
+    /// An improvement smaller than this (relative to the best loss) does not count.
+    pub min_rel_improvement: f64,
+    /// Seed of the initial weights, the shuffles and the dropout masks.
+    pub seed: u64,
+    /// Worker threads, 1 to [`PARTS`] (the result does not depend on it).
+    pub threads: usize,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        TrainConfig {
+            hidden: 19,
+            max_epochs: 100,
+            batch_size: 16,
+            learning_rate: 1e-3,
+            dropout: 0.0,
+            patience: 5,
+            min_rel_improvement: 1e-3,
+            seed: 1,
+            threads: PARTS,
+        }
+    }
+}
+
+impl TrainConfig {
+    fn check(&self) -> Result<(), TrainError> {
+        let bad = |field, value: String, allowed| {
+            Err(TrainError::Config {
+                field,
+                value,
+                allowed,
+            })
+        };
+        if !(1..=256).contains(&self.hidden) {
+            return bad("hidden", self.hidden.to_string(), "1 to 256");
+        }
+        if self.max_epochs == 0 {
+            return bad("max_epochs", "0".into(), "1 or more");
+        }
+        if self.batch_size == 0 {
+            return bad("batch_size", "0".into(), "1 or more");
+        }
+        if !(self.learning_rate > 0.0 && self.learning_rate.is_finite()) {
+            return bad(
+                "learning_rate",
+                self.learning_rate.to_string(),
+                "finite > 0",
+            );
+        }
+        if !(0.0..1.0).contains(&self.dropout) {
+            return bad("dropout", self.dropout.to_string(), "0 <= p < 1");
+        }
+        if !(1..=PARTS).contains(&self.threads) {
+            return bad("threads", self.threads.to_string(), "1 to 2");
+        }
+        Ok(())
+    }
+}
+
+/// What one epoch gave.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EpochStats {
+    /// 1-based.
+    pub epoch: usize,
+    /// Mean training loss (MSE, normalised units, dropout on) over the epoch's batches.
+    pub train_loss: f64,
+    /// Validation MSE after the epoch (no dropout).
+    pub val_loss: f64,
+    /// Validation R^2 after the epoch ([`r2_score`]).
+    pub val_r2: f64,
+    /// Wall time of the epoch's training pass (without validation), s.
+    pub train_seconds: f64,
+    /// Wall time including validation, s.
+    pub seconds: f64,
+    /// The validation loss is the best so far.
+    pub best: bool,
+}
+
+/// Progress of [`train`], for a progress bar.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Progress<'a> {
+    /// A batch is done.
+    Batch {
+        /// 1-based epoch.
+        epoch: usize,
+        /// Batches done in this epoch.
+        done: usize,
+        /// Batches per epoch.
+        total: usize,
+        /// Mean training loss of the epoch so far.
+        loss: f64,
+    },
+    /// An epoch is done.
+    Epoch(&'a EpochStats),
+}
+
+/// The result of [`train`].
+#[derive(Debug, Clone)]
+pub struct Trained<T> {
+    /// The parameters of the best epoch by validation loss.
+    pub params: Params<T>,
+    /// One entry per epoch run.
+    pub history: Vec<EpochStats>,
+    /// 1-based epoch whose parameters were kept.
+    pub best_epoch: usize,
+    /// True if early stopping ended the run before `max_epochs`.
+    pub stopped_early: bool,
+    /// Wall time of the whole run, s.
+    pub seconds: f64,
+}
+
+struct Part<T> {
+    ws: Workspace<T>,
+    grad: Vec<T>,
+    masks: Masks<T>,
+    sse: f64,
+}
+
+/// Runs `job(part_index, part)` on every part, on up to `threads` threads; part `p` on
+/// thread `p % threads` (the caller's thread is thread 0).
+fn run_parts<T: Real>(
+    parts: &mut [Part<T>],
+    threads: usize,
+    job: impl Fn(usize, &mut Part<T>) + Sync,
+) {
+    if threads <= 1 || parts.len() <= 1 {
+        for (p, s) in parts.iter_mut().enumerate() {
+            job(p, s);
+        }
+        return;
+    }
+    let mut groups: Vec<Vec<(usize, &mut Part<T>)>> = (0..threads).map(|_| Vec::new()).collect();
+    for (p, s) in parts.iter_mut().enumerate() {
+        groups[p % threads].push((p, s));
+    }
+    let job = &job;
+    std::thread::scope(|scope| {
+        let mut groups = groups.into_iter();
+        let mine = groups.next().unwrap_or_default();
+        for g in groups {
+            scope.spawn(move || {
+                for (p, s) in g {
+                    job(p, s);
+                }
+            });
+        }
+        for (p, s) in mine {
+            job(p, s);
+        }
+    });
+}
+
+fn check_windows(
+    arch: Architecture,
+    set: &WindowSet,
+    split: &'static str,
+) -> Result<(), TrainError> {
+    if set.spec.input_len != arch.input_len
+        || set.spec.output_len != arch.output_len
+        || set.features != arch.features
+    {
+        return Err(TrainError::WindowShape {
+            expected: format!(
+                "{} x {} x {}",
+                arch.input_len, arch.output_len, arch.features
+            ),
+            found: format!(
+                "{} x {} x {}",
+                set.spec.input_len, set.spec.output_len, set.features
+            ),
+        });
+    }
+    if set.is_empty() {
+        return Err(TrainError::NoWindows { split });
+    }
+    Ok(())
+}
+
+/// Trains a forecaster on `train`, early-stopping on `validation`. Starts from `init` when
+/// given (its architecture must match the windows and `cfg.hidden`), else from
+/// [`Params::init`] with `cfg.seed`.
+pub fn train<T: Real>(
+    cfg: &TrainConfig,
+    train: &WindowSet,
+    validation: &WindowSet,
+    init: Option<Params<T>>,
+    mut progress: impl FnMut(Progress<'_>),
+) -> Result<Trained<T>, TrainError> {
+    cfg.check()?;
+    let arch = Architecture {
+        features: train.features,
+        hidden: cfg.hidden,
+        input_len: train.spec.input_len,
+        output_len: train.spec.output_len,
+    };
+    check_windows(arch, train, "train")?;
+    check_windows(arch, validation, "validation")?;
+    let t0 = Instant::now();
+    let mut params = match init {
+        Some(p) if p.layout.arch == arch => p,
+        Some(p) => {
+            return Err(TrainError::WindowShape {
+                expected: format!("{arch:?}"),
+                found: format!("initial parameters for {:?}", p.layout.arch),
+            });
+        }
+        None => Params::init(arch, cfg.seed),
+    };
+    let layout = params.layout.clone();
+    let n_params = layout.len;
+    let mut adam = Adam::<T>::new(n_params, cfg.learning_rate);
+    let mut parts: Vec<Part<T>> = (0..PARTS)
+        .map(|_| Part {
+            ws: Workspace::new(&layout),
+            grad: vec![T::ZERO; n_params],
+            masks: Masks::new(&layout),
+            sse: 0.0,
+        })
+        .collect();
+    let mut grad = vec![T::ZERO; n_params];
+    let n = train.len();
+    let batches = n.div_ceil(cfg.batch_size);
+    let values_per_target = train.target_size();
+    let mut order: Vec<usize> = (0..n).collect();
+    let mut history = Vec::new();
+    let mut best: Option<(f64, usize, Vec<T>)> = None;
+    let mut since_best = 0;
+    let mut stopped_early = false;
+
+    for epoch in 1..=cfg.max_epochs {
+        let te = Instant::now();
+        // Stream (epoch, MAX) shuffles; (epoch, position) draws the masks of one window.
+        let mut rng = SplitMix64::stream(cfg.seed, epoch as u64, u64::MAX);
+        order.sort_unstable();
+        rng.shuffle(&mut order);
+        let mut epoch_sse = 0.0;
+        for b in 0..batches {
+            let batch = &order[b * cfg.batch_size..((b + 1) * cfg.batch_size).min(n)];
+            let per_part = batch.len().div_ceil(PARTS);
+            let scale = T::from_f64(1.0 / (batch.len() * values_per_target) as f64);
+            let params_now = &params.values;
+            let layout = &layout;
+            run_parts(&mut parts, cfg.threads, |p, part| {
+                part.grad.fill(T::ZERO);
+                part.sse = 0.0;
+                let lo = (p * per_part).min(batch.len());
+                let hi = ((p + 1) * per_part).min(batch.len());
+                for (k, &w) in batch[lo..hi].iter().enumerate() {
+                    let masks = if cfg.dropout > 0.0 {
+                        let pos = (b * cfg.batch_size + lo + k) as u64;
+                        let mut r = SplitMix64::stream(cfg.seed, epoch as u64, pos);
+                        part.masks.redraw(cfg.dropout, &mut r);
+                        Some(&part.masks)
+                    } else {
+                        None
+                    };
+                    forward(layout, params_now, train.input(w), masks, &mut part.ws);
+                    part.sse += backward(
+                        layout,
+                        params_now,
+                        train.target(w),
+                        scale,
+                        masks,
+                        &mut part.ws,
+                        &mut part.grad,
+                    );
+                }
+            });
+            grad.copy_from_slice(&parts[0].grad);
+            for part in &parts[1..] {
+                for (g, x) in grad.iter_mut().zip(&part.grad) {
+                    *g += *x;
+                }
+            }
+            epoch_sse += parts.iter().map(|p| p.sse).sum::<f64>();
+            adam.step(&mut params.values, &grad);
+            let done = (b + 1) * cfg.batch_size;
+            progress(Progress::Batch {
+                epoch,
+                done: b + 1,
+                total: batches,
+                loss: epoch_sse / (done.min(n) * values_per_target) as f64,
+            });
+        }
+        let train_loss = epoch_sse / (n * values_per_target) as f64;
+        let train_seconds = te.elapsed().as_secs_f64();
+        if !train_loss.is_finite() {
+            return Err(TrainError::Diverged {
+                epoch,
+                loss: train_loss,
+            });
+        }
+        let pred = predict(&params, validation, cfg.threads);
+        let val_loss = mse(&validation.targets, &pred);
+        let val_r2 = r2_score(&validation.targets, &pred, validation.features).overall;
+        let improved = best
+            .as_ref()
+            .is_none_or(|(b, _, _)| val_loss < b * (1.0 - cfg.min_rel_improvement));
+        if improved {
+            best = Some((val_loss, epoch, params.values.clone()));
+            since_best = 0;
+        } else {
+            since_best += 1;
+        }
+        let stats = EpochStats {
+            epoch,
+            train_loss,
+            val_loss,
+            val_r2,
+            train_seconds,
+            seconds: te.elapsed().as_secs_f64(),
+            best: improved,
+        };
+        progress(Progress::Epoch(&stats));
+        history.push(stats);
+        if since_best >= cfg.patience && epoch < cfg.max_epochs {
+            stopped_early = true;
+            break;
+        }
+    }
+    let (_, best_epoch, values) = best.expect("at least one epoch ran");
+    params.values = values;
+    Ok(Trained {
+        params,
+        history,
+        best_epoch,
+        stopped_early,
+        seconds: t0.elapsed().as_secs_f64(),
+    })
+}
+
+/// Mean squared error over all values.
+pub fn mse(y_true: &[f32], y_pred: &[f32]) -> f64 {
+    let s: f64 = y_true
+        .iter()
+        .zip(y_pred)
+        .map(|(a, b)| {
+            let e = f64::from(*a) - f64::from(*b);
+            e * e
+        })
+        .sum();
+    s / y_true.len().max(1) as f64
+}
+
+/// Forecasts of every window of `set` with the training forward pass (no dropout),
+/// `len x output_len x F` row-major, normalised units; `threads` (1 or 2) share the work.
+pub fn predict<T: Real>(params: &Params<T>, set: &WindowSet, threads: usize) -> Vec<f32> {
+    let layout = &params.layout;
+    let size = set.target_size();
+    let mut out = vec![0.0f32; set.len() * size];
+    let per = set.len().div_ceil(PARTS).max(1);
+    let mut chunks: Vec<(usize, &mut [f32])> = out.chunks_mut(per * size).enumerate().collect();
+    let job = |(c, chunk): &mut (usize, &mut [f32])| {
+        let mut ws = Workspace::<T>::new(layout);
+        for (k, y) in chunk.chunks_exact_mut(size).enumerate() {
+            forward(
+                layout,
+                &params.values,
+                set.input(*c * per + k),
+                None,
+                &mut ws,
+            );
+            for (d, s) in y.iter_mut().zip(ws.output()) {
+                *d = s.to_f64() as f32;
+            }
+        }
+    };
+    if threads <= 1 {
+        chunks.iter_mut().for_each(job);
+    } else {
+        std::thread::scope(|scope| {
+            let mut it = chunks.iter_mut();
+            let first = it.next();
+            for c in it {
+                scope.spawn(move || job(c));
+            }
+            if let Some(c) = first {
+                job(c);
+            }
+        });
+    }
+    out
+}
+
+/// Loss and gradient of the mean squared error over the given windows (no dropout), the
+/// quantity one training step descends: for the gradient checks.
+pub fn loss_and_gradient<T: Real>(
+    params: &Params<T>,
+    set: &WindowSet,
+    windows: &[usize],
+) -> (f64, Vec<T>) {
+    let layout = &params.layout;
+    let mut ws = Workspace::<T>::new(layout);
+    let mut grad = vec![T::ZERO; layout.len];
+    let denom = (windows.len() * set.target_size()) as f64;
+    let scale = T::from_f64(1.0 / denom);
+    let mut sse = 0.0;
+    for &w in windows {
+        forward(layout, &params.values, set.input(w), None, &mut ws);
+        sse += backward(
+            layout,
+            &params.values,
+            set.target(w),
+            scale,
+            None,
+            &mut ws,
+            &mut grad,
+        );
+    }
+    (sse / denom, grad)
+}
+
+/// The mean squared error over the given windows (no dropout).
+pub fn loss<T: Real>(params: &Params<T>, set: &WindowSet, windows: &[usize]) -> f64 {
+    let layout = &params.layout;
+    let mut ws = Workspace::<T>::new(layout);
+    let mut sse = 0.0;
+    for &w in windows {
+        forward(layout, &params.values, set.input(w), None, &mut ws);
+        sse += sum_squared_error(&ws, set.target(w));
+    }
+    sse / (windows.len() * set.target_size()) as f64
+}
+
+/// R^2 of a model on a window set, with the training forward pass.
+pub fn evaluate_r2<T: Real>(params: &Params<T>, set: &WindowSet, threads: usize) -> R2 {
+    r2_score(&set.targets, &predict(params, set, threads), set.features)
+}
