@@ -281,3 +281,42 @@ fn run_entry(e: &DatasetEntry, dir: &Path) -> Result<ManifestEntry, DatasetError
             .collect(),
     })
 }
+
+/// Why [`write_trial_files`] failed.
+#[derive(Debug, thiserror::Error)]
+pub enum TrialFilesError {
+    /// The folder could not be created.
+    #[error("cannot create folder {}: {source}", path.display())]
+    CreateDir {
+        /// The folder.
+        path: PathBuf,
+        /// The operating system's reason.
+        source: std::io::Error,
+    },
+    /// The CSV or its sidecar could not be written.
+    #[error(transparent)]
+    Write(#[from] WriteError),
+    /// The picture could not be drawn.
+    #[error(transparent)]
+    Plot(#[from] crate::plot::PlotError),
+}
+
+/// Writes a trial as `<dir>/<name>.csv`, `<dir>/<name>.json` and, if `picture`,
+/// `<dir>/<name>.png` (1600 x 1500), creating `dir`; returns the CSV path. What
+/// `tipguard simulate --scenario NAME --seed N --out DIR` does after [`simulate`].
+pub fn write_trial_files(
+    trial: &tipguard_trials::Trial,
+    dir: &Path,
+    picture: bool,
+) -> Result<PathBuf, TrialFilesError> {
+    std::fs::create_dir_all(dir).map_err(|source| TrialFilesError::CreateDir {
+        path: dir.to_owned(),
+        source,
+    })?;
+    let csv = dir.join(format!("{}.csv", trial.meta().name));
+    trial.write(&csv)?;
+    if picture {
+        crate::plot::plot_trial(trial, csv.with_extension("png"), 1600, 1500)?;
+    }
+    Ok(csv)
+}

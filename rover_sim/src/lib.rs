@@ -15,7 +15,8 @@
 //! - [`default_dataset`] and [`write_dataset`]: a paper-like dataset (43 trials, 256,655
 //!   samples), train and held-out split, a `manifest.json` with every trial's events, on
 //!   worker threads with a progress callback (the CLI's progress bar hangs on it).
-//! - [`plot_trial`]: a PNG per trial like the paper's Figure 2.
+//! - [`plot_trial`]: a PNG per trial like the paper's Figure 2; [`write_trial_files`]: CSV,
+//!   sidecar and PNG of one trial into a folder (the `simulate --scenario` command's body).
 //! - [`simulate`]`(&Scenario, seed) -> Trial`: physics at 400 Hz, IMU at 100 Hz, ground
 //!   truth and labels per sample; a `tipguard_trials::Trial` ready to write.
 //!
@@ -88,7 +89,8 @@
 //!
 //! # Not done yet
 //! - The `tipguard simulate` command itself (the `cli` crate): this crate gives it
-//!   [`scenario`], [`simulate`], [`default_dataset`], [`write_dataset`] and [`plot_trial`];
+//!   [`scenario`], [`simulate`], [`write_trial_files`], [`default_dataset`] and
+//!   [`write_dataset`];
 //!   the `dataset` and `summary` examples stand in for it until then.
 //! - Determinism is per build and platform (rapier without `enhanced-determinism`).
 //! - The margin ignores inertial forces (force-angle proper would include them) and uses the
@@ -112,7 +114,7 @@ mod tilt;
 pub use catalogue::{SCENARIOS, scenario};
 pub use dataset::{
     DatasetEntry, DatasetError, HELD_OUT_SEED_BASE, ManifestEntry, Progress, Split,
-    default_dataset, write_dataset,
+    TrialFilesError, default_dataset, write_dataset, write_trial_files,
 };
 pub use imu::{ImuConfig, ImuErrors, MountFilter};
 pub use plot::{FONT_PATHS, PlotError, plot_trial};

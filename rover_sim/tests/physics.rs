@@ -210,5 +210,8 @@ fn a_trial_picture_is_a_png() {
     tipguard_rover_sim::plot_trial(&trial, &png, 800, 700).unwrap();
     let bytes = std::fs::read(&png).unwrap();
     assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n");
+    let csv = tipguard_rover_sim::write_trial_files(&trial, &dir.join("out"), true).unwrap();
+    assert_eq!(csv, dir.join("out/slip_loose_slope_s2.csv"));
+    assert!(csv.with_extension("json").exists() && csv.with_extension("png").exists());
     let _ = std::fs::remove_dir_all(&dir);
 }
