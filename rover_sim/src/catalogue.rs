@@ -112,7 +112,7 @@ pub fn scenario(name: &str) -> Option<Scenario> {
         ),
         "cross_slope_25" => Scenario::new(
             name,
-            "traverse across a 25 degree slope at 0.3 m/s, left side uphill",
+            "traverse across a 25 degree slope at 0.3 m/s, right side uphill",
             ramp_terrain(25.0),
             start(6.0, -9.0, 90.0),
             Drive::Script(vec![seg(50.0, 0.3, 0.0)]),

@@ -215,3 +215,55 @@ fn a_trial_picture_is_a_png() {
     assert!(csv.with_extension("json").exists() && csv.with_extension("png").exists());
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// Frame conventions (REP 103 body frame, specific force): a rover parked nose-up on a
+/// 20 degree slope reads +g sin 20 on ax and has pitch -20 deg (nose down positive); parked
+/// across it with its left side downhill, it reads -g sin 20 on ay and has roll -20 deg.
+#[test]
+fn parked_on_a_slope_the_signs_follow_rep_103() {
+    let angle = 20.0f32;
+    let mut terrain = TerrainSpec::flat(16.0);
+    terrain.ramps.push(tipguard_rover_sim::Ramp {
+        angle_deg: angle,
+        azimuth_rad: 0.0,
+        start_m: -6.0,
+        length_m: 12.0,
+    });
+    let g = 9.80665f32;
+    let s = angle.to_radians().sin();
+    for (heading_deg, axis, expected_f, check) in
+        [(0.0f32, 0usize, g * s, "pitch"), (90.0, 1, -g * s, "roll")]
+    {
+        let mut sc = Scenario::new(
+            "parked",
+            "parked on a slope",
+            terrain.clone(),
+            Start {
+                at_m: [0.0, 0.0],
+                heading_rad: heading_deg.to_radians(),
+            },
+            Drive::Script(vec![]),
+            2.0,
+        );
+        sc.start_jitter.position_m = 0.0;
+        sc.start_jitter.heading_deg = 0.0;
+        let trial = simulate(&sc, 1).unwrap();
+        let n = trial.len() as f32;
+        let mean_f = trial.samples().iter().map(|v| v[axis]).sum::<f32>() / n;
+        assert!(
+            (mean_f - expected_f).abs() < 0.2,
+            "{check}: f = {mean_f}, expected {expected_f}"
+        );
+        let truth = trial.truth().unwrap()[150];
+        let angle_rad = if check == "pitch" {
+            truth.pitch_rad
+        } else {
+            truth.roll_rad
+        };
+        assert!(
+            (angle_rad.to_degrees() + angle).abs() < 1.0,
+            "{check} = {} deg",
+            angle_rad.to_degrees()
+        );
+    }
+}
