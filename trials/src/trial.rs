@@ -242,6 +242,27 @@ impl Trial {
         SampleRate::detect(&self.stamps_ns).expect("a trial has two strictly increasing stamps")
     }
 
+    /// The samples `range` of the trial as a trial of its own, same metadata, stamps kept as
+    /// they are (not shifted to 0). Fails if the range holds fewer than two samples or
+    /// reaches past the end.
+    pub fn slice(&self, range: std::ops::Range<usize>) -> Result<Trial, TrialError> {
+        let n = self.len();
+        if range.start > range.end || range.end > n {
+            return Err(TrialError::LengthMismatch {
+                what: "slice range",
+                expected: n,
+                found: range.end,
+            });
+        }
+        Trial::new(
+            self.meta.clone(),
+            self.stamps_ns[range.clone()].to_vec(),
+            self.samples[range.clone()].to_vec(),
+            self.labels.as_ref().map(|l| l[range.clone()].to_vec()),
+            self.truth.as_ref().map(|t| t[range].to_vec()),
+        )
+    }
+
     /// Takes the trial apart into (meta, stamps, samples, labels, truth).
     #[allow(clippy::type_complexity)] // a plain destructuring; a struct for it would add nothing
     pub fn into_parts(
@@ -344,6 +365,30 @@ mod tests {
                 field: "stability_margin",
                 ..
             }
+        ));
+    }
+
+    #[test]
+    fn slice_keeps_stamps_and_checks_its_range() {
+        let t = Trial::new(
+            meta(),
+            vec![0, 10, 20, 30],
+            vec![[1.0; 6], [2.0; 6], [3.0; 6], [4.0; 6]],
+            Some(vec![Label::Normal, Label::Slip, Label::Slip, Label::Normal]),
+            None,
+        )
+        .unwrap();
+        let s = t.slice(1..3).unwrap();
+        assert_eq!(s.stamps_ns(), &[10, 20]);
+        assert_eq!(s.samples()[1], [3.0; 6]);
+        assert_eq!(s.labels(), Some(&[Label::Slip, Label::Slip][..]));
+        assert!(matches!(
+            t.slice(2..3),
+            Err(TrialError::TooFewSamples { .. })
+        ));
+        assert!(matches!(
+            t.slice(2..9),
+            Err(TrialError::LengthMismatch { .. })
         ));
     }
 
