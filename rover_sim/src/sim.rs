@@ -222,7 +222,31 @@ pub fn simulate(scenario: &Scenario, seed: u64) -> Result<Trial, SimulateError> 
     meta.source = TrialSource::Simulated;
     meta.scenario = Some(scenario.name.clone());
     meta.seed = Some(seed);
-    meta.rover = json_value(&scenario.rover);
+    meta.rover = json_value(&scenario.rover).map(|mut v| {
+        // Derived figures beside the parameters, so that readers of the trial (a tilt guard,
+        // an evaluation) need not recompute them.
+        if let Some(map) = v.as_object_mut() {
+            let derived = [
+                ("derived_com_height_m", cfg.com_height_m()),
+                (
+                    "derived_static_tip_angle_side_rad",
+                    cfg.static_tip_angle_side_rad(),
+                ),
+                (
+                    "derived_static_tip_angle_fore_aft_rad",
+                    cfg.static_tip_angle_fore_aft_rad(),
+                ),
+                ("derived_rolling_radius_m", cfg.rolling_radius_m()),
+                ("derived_total_mass_kg", cfg.total_mass_kg()),
+            ];
+            for (k, x) in derived {
+                if let Some(n) = json_value(&x) {
+                    map.insert(k.to_owned(), n);
+                }
+            }
+        }
+        v
+    });
     meta.terrain = json_value(&scenario.terrain);
     meta.generator = Some(format!("tipguard-rover-sim {}", env!("CARGO_PKG_VERSION")));
     meta.notes = Some(scenario.description.clone());
@@ -444,7 +468,11 @@ fn wrap_pi(a: f32) -> f32 {
     (a + std::f32::consts::PI).rem_euclid(tau) - std::f32::consts::PI
 }
 
-/// Events of a simulated trial (a convenience over [`Events::from_trial`]).
+/// Events of a trial; an unlabelled trial (a BorealTC run) counts as normal throughout,
+/// so it has no events. A convenience over [`Events::from_trial`].
 pub fn events(trial: &Trial) -> Events {
-    Events::from_trial(trial).expect("simulated trials are labelled")
+    Events::from_trial(trial).unwrap_or_else(|| {
+        let normal = vec![Label::Normal; trial.len()];
+        Events::derive(trial.stamps_ns(), &normal, trial.truth(), TIPPED_TILT_RAD)
+    })
 }

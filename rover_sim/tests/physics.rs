@@ -195,7 +195,9 @@ fn a_simulated_trial_round_trips_through_its_files() {
     assert_eq!(back, trial);
     assert_eq!(back.meta().scenario.as_deref(), Some("flat"));
     assert_eq!(back.meta().seed, Some(9));
-    assert!(back.meta().rover.is_some());
+    let rover = back.meta().rover.as_ref().unwrap();
+    assert_eq!(rover["wheel_radius_m"], serde_json::json!(0.2));
+    assert!(rover["derived_static_tip_angle_side_rad"].as_f64().unwrap() > 0.69);
     let _ = std::fs::remove_dir_all(&dir);
 }
 
