@@ -23,7 +23,7 @@
 //! samples were pushed, and while a non-finite sample is inside the window.
 
 use faer::linalg::matmul::matmul;
-use faer::{Accum, ColMut, ColRef, MatMut, MatRef, Par};
+use faer::{Accum, MatMut, MatRef, Par};
 use thiserror::Error;
 
 use crate::model::{GATES, LstmWeights, ModelError, ModelFile};
@@ -304,28 +304,10 @@ impl Forecaster {
         let (w, s) = (&self.w, &mut self.s);
         self.backend.run(Encode { w, s: &mut *s });
         // The decoder's input is the same vector at every step: project it once.
-        s.dec_proj.copy_from_slice(&w.dec_bias);
-        matmul(
-            ColMut::from_slice_mut(&mut s.dec_proj),
-            Accum::Add,
-            MatRef::from_column_major_slice(&w.dec_ih, w.rows, w.hidden),
-            ColRef::from_slice(&s.h_enc),
-            1.0f32,
-            Par::Seq,
-        );
+        affine(&mut s.dec_proj, &w.dec_bias, &w.dec_ih, &s.h_enc, 1);
         self.backend.run(DecodeSteps { w, s: &mut *s });
         // The dense layer for all decoder steps in one product.
-        for sample in s.out.chunks_exact_mut(w.features) {
-            sample.copy_from_slice(&w.dense_bias);
-        }
-        matmul(
-            MatMut::from_column_major_slice_mut(&mut s.out, w.features, w.output_len),
-            Accum::Add,
-            MatRef::from_column_major_slice(&w.dense, w.features, w.hidden),
-            MatRef::from_column_major_slice(&s.dec_h, w.hidden, w.output_len),
-            1.0f32,
-            Par::Seq,
-        );
+        affine(&mut s.out, &w.dense_bias, &w.dense, &s.dec_h, w.output_len);
         Ok(&self.s.out)
     }
 
@@ -358,16 +340,12 @@ impl Forecaster {
         {
             normalise_into(w, raw, norm);
         }
-        for slot in s.ring.chunks_exact_mut(w.rows) {
-            slot.copy_from_slice(&w.enc_bias);
-        }
-        matmul(
-            MatMut::from_column_major_slice_mut(&mut s.ring, w.rows, w.input_len),
-            Accum::Add,
-            MatRef::from_column_major_slice(&w.enc_ih, w.rows, w.features),
-            MatRef::from_column_major_slice(&s.window_norm, w.features, w.input_len),
-            1.0f32,
-            Par::Seq,
+        affine(
+            &mut s.ring,
+            &w.enc_bias,
+            &w.enc_ih,
+            &s.window_norm,
+            w.input_len,
         );
         self.forecast()
     }
@@ -489,6 +467,26 @@ impl State {
             window_norm: vec![0.0; w.features * w.input_len],
         }
     }
+}
+
+/// `dst = bias + A X` for each of `n` columns, with faer: `A` column-major with
+/// `bias.len()` rows, `X` column-major with `A`'s column count as rows and `n` columns,
+/// `dst` column-major `bias.len() x n`. Allocation-free (faer's per-thread scratch aside,
+/// see [`Forecaster::warm_up`]).
+fn affine(dst: &mut [f32], bias: &[f32], a: &[f32], x: &[f32], n: usize) {
+    let rows = bias.len();
+    let k = x.len() / n;
+    for column in dst.chunks_exact_mut(rows) {
+        column.copy_from_slice(bias);
+    }
+    matmul(
+        MatMut::from_column_major_slice_mut(dst, rows, n),
+        Accum::Add,
+        MatRef::from_column_major_slice(a, rows, k),
+        MatRef::from_column_major_slice(x, k, n),
+        1.0f32,
+        Par::Seq,
+    );
 }
 
 fn normalise_into(w: &Weights, raw: &[f32], out: &mut [f32]) {

@@ -536,24 +536,8 @@ mod tests {
     #[test]
     fn infinities_saturate_and_nan_propagates() {
         for path in paths() {
-            let mut v = [
-                f32::INFINITY,
-                f32::NEG_INFINITY,
-                f32::NAN,
-                0.0,
-                -0.0,
-                0.5,
-                0.5,
-                0.5,
-                0.5,
-                0.5,
-                0.5,
-                0.5,
-                0.5,
-                0.5,
-                0.5,
-                0.5,
-            ];
+            let mut v = [0.5f32; MAX_LANES];
+            v[..5].copy_from_slice(&[f32::INFINITY, f32::NEG_INFINITY, f32::NAN, 0.0, -0.0]);
             tanh_in_place(path, &mut v);
             // Saturated: the value of the approximation at the clamp point.
             assert!(
@@ -562,24 +546,8 @@ mod tests {
             );
             assert!(v[2].is_nan(), "{path}");
             assert_eq!(v[3], 0.0, "{path}");
-            let mut s = [
-                f32::INFINITY,
-                f32::NEG_INFINITY,
-                f32::NAN,
-                0.0,
-                0.0,
-                0.0,
-                0.0,
-                0.0,
-                0.0,
-                0.0,
-                0.0,
-                0.0,
-                0.0,
-                0.0,
-                0.0,
-                0.0,
-            ];
+            let mut s = [0.0f32; MAX_LANES];
+            s[..3].copy_from_slice(&[f32::INFINITY, f32::NEG_INFINITY, f32::NAN]);
             sigmoid_in_place(path, &mut s);
             assert!(
                 1.0 - s[0] <= TANH_MAX_ABS_ERROR && s[1] <= TANH_MAX_ABS_ERROR,
