@@ -1,0 +1,32 @@
+//! Detection metrics for tipguard, and the baseline detectors they compare against.
+//!
+//! A detector run over a trial gives a [`Timeline`]: the commanded [`Level`] after each
+//! sample. [`score_trial`] sets it against the trial's ground-truth [`Events`]:
+//!
+//! - **Risk episodes.** Each risk onset starts an episode that lasts while the labels stay
+//!   `tip_over_risk` or `tipped_over`. Its *reference moment* is the point of no return when
+//!   the rover went past it, otherwise the closest approach (the sample of the smallest
+//!   stability margin in the episode, from the ground truth), otherwise the episode's end.
+//!   For each alarm level (Warning, SlowDown, EmergencyStop) the first sample at or above it
+//!   from `pre_onset_s` before the onset to the reference moment counts as the detection,
+//!   and the **lead time** is the reference moment minus that sample's stamp (positive:
+//!   early). The lead time before *tipped* is reported beside it when the rover tipped.
+//! - **False alarms.** An *alarm episode* of a level is a maximal run of samples at or above
+//!   it. One that starts in *normal time* is a false alarm. Normal time is every sample
+//!   outside the guarded zones: each risk episode from `pre_onset_s` before its onset to
+//!   `post_episode_s` after its end, and each slip interval to `post_episode_s` after its end.
+//!   Rates are episodes per hour of normal time. An unlabelled trial (such as a BorealTC run)
+//!   is all normal time.
+//! - **Slip.** The highest level commanded during slip intervals (plus `post_episode_s`).
+//!
+//! [`Summary`] adds trials up: detections per level, median and minimum lead time, false
+//! alarms per hour per level, and the highest level seen in slip.
+
+mod metrics;
+
+pub use metrics::{
+    ALARM_LEVELS, EvaluateError, LevelStats, Reference, ReferenceKind, RiskScore, ScoringConfig,
+    Summary, Timeline, TrialScore, score_trial,
+};
+pub use tipguard_policies::Level;
+pub use tipguard_trials::Events;
