@@ -1,1 +1,41 @@
 //! The tipguard supervisor: the pure tick and the real-time process around it.
+//!
+//! - [`Tick`] is the whole per-sample pipeline: the policies' [`SampleGuard`] ->
+//!   the LSTM [`Forecaster`] (push, forecast, reset on a window reset) -> [`ResidualScorer`]
+//!   -> [`TiltGuard`] -> [`Policy`], returning the [`Decision`] and the figures for the
+//!   status. No IPC, clock or file inside; time is passed in; allocation-free after
+//!   [`Tick::new`]. Offline evaluation and replay run the very same code ([`run_offline`]).
+//! - [`runner::run`] is the process: load and check model and policy ([`runner::InitError`]:
+//!   it refuses to start half-configured), allocate everything, then per IMU sample received
+//!   zero-copy: tick, publish a `SafetyCommand` (every tick: also the heartbeat) and a
+//!   `SupervisorStatus`, account the compute budget (consecutive overruns go to the policy).
+//!   Without samples it publishes heartbeats, and past the policy's stale deadline the
+//!   policy's EmergencyStop.
+//! - [`alloc::TickAllocator`] counts the tick thread's heap allocations (and serves
+//!   iceoryx2's per-loan boxes from a fixed pool); [`log`] keeps formatting off the tick
+//!   thread; [`rt`] pins, raises to SCHED_FIFO and locks memory.
+//!
+//! [`SampleGuard`]: tipguard_policies::SampleGuard
+//! [`ResidualScorer`]: tipguard_policies::ResidualScorer
+//! [`TiltGuard`]: tipguard_policies::TiltGuard
+//! [`Policy`]: tipguard_policies::Policy
+//! [`Decision`]: tipguard_policies::Decision
+//! [`Forecaster`]: tipguard_lstm_kernel::Forecaster
+//!
+//! # Time
+//! The tick time of a sample is its stamp (kept from going back). Between samples the process
+//! extends that clock by its own monotonic time since the last sample, and only steps the
+//! policy there once the stale deadline has passed; so a live run without overruns or stale
+//! input commands exactly what an offline run of the same samples decides, bit for bit.
+//! Before the first sample the process commands a non-latched EmergencyStop
+//! (`CommandKind::AwaitingInput`): starting the supervisor before the IMU is not a fault.
+
+pub mod alloc;
+pub mod log;
+pub mod rt;
+pub mod runner;
+mod tick;
+
+pub use tick::{
+    NoClock, Silence, Stage, StageClock, Tick, TickBuildError, TickOutput, run_offline,
+};

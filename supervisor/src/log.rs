@@ -1,0 +1,176 @@
+//! Logging off the hot path: the tick thread puts small `Copy` events into a bounded,
+//! preallocated crossbeam queue; a logger thread formats them with `tracing`.
+//!
+//! The logger polls the queue (every [`DRAIN_INTERVAL`]) instead of blocking on it, so a send
+//! never has a sleeping receiver to wake: `try_send` stays a few atomic operations, without a
+//! lock or a system call. When the queue is full the event is dropped and counted.
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::thread::JoinHandle;
+use std::time::Duration;
+
+use crossbeam_channel::{Receiver, Sender, TrySendError, bounded};
+use tipguard_ipc::PublishError;
+use tipguard_policies::{Cause, Level};
+
+/// Events queued by [`LogQueue::try_send`].
+pub const QUEUE_CAPACITY: usize = 1024;
+/// How often the logger thread drains the queue.
+pub const DRAIN_INTERVAL: Duration = Duration::from_millis(20);
+
+/// One thing worth a log line, from the tick thread.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum LogEvent {
+    /// The first sample arrived.
+    FirstSample {
+        /// Its sequence number.
+        seq: u64,
+    },
+    /// The commanded level changed.
+    Level {
+        /// Sample that caused it (the last one seen).
+        sample_seq: u64,
+        /// Previous level.
+        from: Level,
+        /// New level.
+        to: Level,
+        /// Cause bits of the new level.
+        cause: Cause,
+    },
+    /// A tick went over its compute budget.
+    Overrun {
+        /// The tick's sample.
+        sample_seq: u64,
+        /// Its compute time (ns).
+        tick_ns: u64,
+        /// Consecutive overruns so far.
+        consecutive: u32,
+    },
+    /// No sample for the stale deadline.
+    Stale {
+        /// Time since the last sample (ns).
+        since_ns: u64,
+    },
+    /// Publishing failed.
+    PublishFailed {
+        /// `command` or `status`.
+        what: &'static str,
+        /// Why.
+        error: PublishError,
+    },
+    /// Receiving or waiting failed.
+    InputFailed,
+}
+
+/// The tick thread's end of the log queue.
+#[derive(Debug)]
+pub struct LogQueue {
+    tx: Sender<LogEvent>,
+    dropped: u64,
+}
+
+impl LogQueue {
+    /// Queues `event`, or counts it as dropped when the queue is full.
+    ///
+    /// # Real-time
+    /// Does not allocate, lock or block.
+    pub fn try_send(&mut self, event: LogEvent) {
+        if let Err(TrySendError::Full(_) | TrySendError::Disconnected(_)) = self.tx.try_send(event)
+        {
+            self.dropped += 1;
+        }
+    }
+
+    /// Events dropped because the queue was full.
+    pub fn dropped(&self) -> u64 {
+        self.dropped
+    }
+}
+
+/// The logger thread.
+#[derive(Debug)]
+pub struct Logger {
+    stop: Arc<AtomicBool>,
+    thread: Option<JoinHandle<()>>,
+}
+
+impl Logger {
+    /// Starts the logger thread and returns it with the queue's sending end.
+    ///
+    /// # Panics
+    /// If the thread cannot be spawned (at init).
+    pub fn spawn() -> (Logger, LogQueue) {
+        let (tx, rx) = bounded(QUEUE_CAPACITY);
+        let stop = Arc::new(AtomicBool::new(false));
+        let thread_stop = Arc::clone(&stop);
+        let thread = std::thread::Builder::new()
+            .name("tipguard-log".to_owned())
+            .spawn(move || drain(&rx, &thread_stop))
+            .expect("spawn the logger thread");
+        (
+            Logger {
+                stop,
+                thread: Some(thread),
+            },
+            LogQueue { tx, dropped: 0 },
+        )
+    }
+
+    /// Drains what is left and joins the thread.
+    pub fn stop(mut self) {
+        self.stop.store(true, Ordering::Release);
+        if let Some(thread) = self.thread.take() {
+            let _ = thread.join();
+        }
+    }
+}
+
+fn drain(rx: &Receiver<LogEvent>, stop: &AtomicBool) {
+    loop {
+        let stopping = stop.load(Ordering::Acquire);
+        while let Ok(event) = rx.try_recv() {
+            write(&event);
+        }
+        if stopping {
+            return;
+        }
+        std::thread::sleep(DRAIN_INTERVAL);
+    }
+}
+
+fn write(event: &LogEvent) {
+    match *event {
+        LogEvent::FirstSample { seq } => tracing::info!(seq, "first IMU sample"),
+        LogEvent::Level {
+            sample_seq,
+            from,
+            to,
+            cause,
+        } => {
+            if to > from {
+                tracing::warn!(sample_seq, from = from.name(), to = to.name(), %cause, "level up");
+            } else {
+                tracing::info!(sample_seq, from = from.name(), to = to.name(), %cause, "level down");
+            }
+        }
+        LogEvent::Overrun {
+            sample_seq,
+            tick_ns,
+            consecutive,
+        } => tracing::warn!(
+            sample_seq,
+            tick_us = tick_ns / 1000,
+            consecutive,
+            "tick over budget"
+        ),
+        LogEvent::Stale { since_ns } => {
+            tracing::error!(
+                since_ms = since_ns / 1_000_000,
+                "IMU input stale: emergency stop"
+            )
+        }
+        LogEvent::PublishFailed { what, error } => tracing::error!(what, %error, "publish failed"),
+        LogEvent::InputFailed => tracing::error!("receiving IMU samples failed"),
+    }
+}

@@ -1,0 +1,158 @@
+//! `tipguard-supervisor`: the lean real-time supervisor process. See `--help`.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use tipguard_ipc::{ServiceNames, WakeMode};
+use tipguard_supervisor::alloc::TickAllocator;
+use tipguard_supervisor::runner::{self, Options};
+
+#[global_allocator]
+static ALLOCATOR: TickAllocator = TickAllocator;
+
+/// Set by SIGINT and SIGTERM.
+static SHUTDOWN: AtomicBool = AtomicBool::new(false);
+
+const USAGE: &str = "\
+tipguard-supervisor: watches the IMU, commands the motion controllers.
+
+USAGE: tipguard-supervisor --model FILE [OPTIONS]
+
+  --model FILE          model file (JSON), required
+  --policy FILE         policy file (TOML); default: the documented defaults
+  --prefix NAME         services NAME/imu, NAME/command, NAME/status (default: tipguard)
+  --imu-service NAME    override one service name (also --command-service, --status-service)
+  --budget-us N         per-tick compute budget, microseconds (default 1000)
+  --heartbeat-ms N      command interval without samples, ms (default 10)
+  --wake MODE           waitset (default), listener or busy-poll
+  --cpu N               pin the tick thread to CPU N
+  --fifo PRIO           SCHED_FIFO at priority PRIO (1-99)
+  --mlockall            lock all memory
+  --max-ticks N         exit after N sample ticks
+  -h, --help            this text
+
+Stops on SIGINT or SIGTERM, publishing a final EmergencyStop. Exit code 2: refused to start.";
+
+extern "C" fn on_signal(_: libc::c_int) {
+    SHUTDOWN.store(true, Ordering::Relaxed);
+}
+
+fn install_signal_handlers() {
+    for signal in [libc::SIGINT, libc::SIGTERM] {
+        // SAFETY: a zeroed sigaction is valid; the handler only stores to an atomic, which is
+        // async-signal-safe. No SA_RESTART, so a blocking wait returns on the signal.
+        unsafe {
+            let mut action: libc::sigaction = core::mem::zeroed();
+            action.sa_sigaction = on_signal as *const () as usize;
+            libc::sigemptyset(&mut action.sa_mask);
+            libc::sigaction(signal, &action, core::ptr::null_mut());
+        }
+    }
+}
+
+fn parse(args: &[String]) -> Result<Options, String> {
+    let mut model = None;
+    let mut options = Options::new(PathBuf::new());
+    let mut names = ServiceNames::default();
+    let mut overrides: [Option<String>; 3] = [None, None, None];
+    let mut it = args.iter();
+    while let Some(arg) = it.next() {
+        let mut value = |name: &str| {
+            it.next()
+                .cloned()
+                .ok_or_else(|| format!("{name} needs a value"))
+        };
+        let number = |name: &str, text: String| {
+            text.parse::<u64>()
+                .map_err(|_| format!("{name}: {text:?} is not a whole number"))
+        };
+        match arg.as_str() {
+            "-h" | "--help" => return Err(String::new()),
+            "--model" => model = Some(PathBuf::from(value("--model")?)),
+            "--policy" => options.policy = Some(PathBuf::from(value("--policy")?)),
+            "--prefix" => names = ServiceNames::with_prefix(&value("--prefix")?),
+            "--imu-service" => overrides[0] = Some(value("--imu-service")?),
+            "--command-service" => overrides[1] = Some(value("--command-service")?),
+            "--status-service" => overrides[2] = Some(value("--status-service")?),
+            "--budget-us" => {
+                options.budget_ns =
+                    number("--budget-us", value("--budget-us")?)?.saturating_mul(1000)
+            }
+            "--heartbeat-ms" => {
+                let ms = number("--heartbeat-ms", value("--heartbeat-ms")?)?;
+                if ms == 0 {
+                    return Err("--heartbeat-ms must be at least 1".to_owned());
+                }
+                options.heartbeat_ns = ms.saturating_mul(1_000_000);
+            }
+            "--wake" => {
+                let mode = value("--wake")?;
+                options.wake = WakeMode::parse(&mode).ok_or_else(|| {
+                    format!("--wake: {mode:?} is none of {}", WakeMode::NAMES.join(", "))
+                })?;
+            }
+            "--cpu" => options.cpu = Some(number("--cpu", value("--cpu")?)? as usize),
+            "--fifo" => {
+                let priority = number("--fifo", value("--fifo")?)?;
+                if !(1..=99).contains(&priority) {
+                    return Err(format!("--fifo: priority {priority} is not within 1 to 99"));
+                }
+                options.fifo_priority = Some(priority as i32);
+            }
+            "--mlockall" => options.lock_memory = true,
+            "--max-ticks" => {
+                options.max_ticks = Some(number("--max-ticks", value("--max-ticks")?)?)
+            }
+            other => return Err(format!("unknown argument {other:?}")),
+        }
+    }
+    let [imu, command, status] = overrides;
+    names.imu = imu.unwrap_or(names.imu);
+    names.command = command.unwrap_or(names.command);
+    names.status = status.unwrap_or(names.status);
+    options.services = names;
+    options.model = model.ok_or("--model FILE is required")?;
+    Ok(options)
+}
+
+fn main() -> ExitCode {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let options = match parse(&args) {
+        Ok(options) => options,
+        Err(message) if message.is_empty() => {
+            println!("{USAGE}");
+            return ExitCode::SUCCESS;
+        }
+        Err(message) => {
+            eprintln!("tipguard-supervisor: {message}\n\n{USAGE}");
+            return ExitCode::from(2);
+        }
+    };
+    tracing_subscriber::fmt()
+        .with_writer(std::io::stderr)
+        .with_target(false)
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
+        .init();
+    install_signal_handlers();
+    match runner::run(&options, &SHUTDOWN) {
+        Ok(summary) => {
+            println!(
+                "tipguard-supervisor: {} ticks, {} commands, last level {}, heap allocations on the tick thread {}, pool allocations {}, overruns {}, max tick {} us, log events dropped {}",
+                summary.ticks,
+                summary.commands,
+                summary.last_level.name(),
+                summary.heap_allocs,
+                summary.pool_allocs,
+                summary.overruns,
+                summary.tick_max_ns / 1000,
+                summary.log_dropped
+            );
+            ExitCode::SUCCESS
+        }
+        Err(error) => {
+            eprintln!("tipguard-supervisor: refusing to start: {error}");
+            ExitCode::from(2)
+        }
+    }
+}

@@ -1,0 +1,70 @@
+//! Real-time options of the process: core pinning, SCHED_FIFO and mlockall. Each returns the
+//! operating system's error with a hint; the supervisor warns and runs on without it.
+
+use std::io;
+
+/// Pins the calling thread to `cpu`.
+///
+/// # Errors
+/// The OS error (`EINVAL` for a CPU that does not exist or is not allowed).
+pub fn pin_to_cpu(cpu: usize) -> io::Result<()> {
+    if cpu >= libc::CPU_SETSIZE as usize {
+        return Err(io::Error::from_raw_os_error(libc::EINVAL));
+    }
+    // SAFETY: a zeroed cpu_set_t is a valid empty set; CPU_SET writes inside it (cpu checked).
+    let result = unsafe {
+        let mut set: libc::cpu_set_t = core::mem::zeroed();
+        libc::CPU_SET(cpu, &mut set);
+        libc::sched_setaffinity(0, core::mem::size_of::<libc::cpu_set_t>(), &set)
+    };
+    if result == 0 {
+        Ok(())
+    } else {
+        Err(io::Error::last_os_error())
+    }
+}
+
+/// Puts the calling thread under SCHED_FIFO at `priority` (1 to 99).
+///
+/// # Errors
+/// The OS error: `EPERM` without CAP_SYS_NICE or an `RLIMIT_RTPRIO` (`ulimit -r`) of at least
+/// `priority`; `EINVAL` for a priority out of range.
+pub fn set_fifo(priority: i32) -> io::Result<()> {
+    let param = libc::sched_param {
+        sched_priority: priority,
+    };
+    // SAFETY: pthread_self is always valid for the calling thread; param is a valid pointer.
+    let result =
+        unsafe { libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_FIFO, &param) };
+    if result == 0 {
+        Ok(())
+    } else {
+        Err(io::Error::from_raw_os_error(result))
+    }
+}
+
+/// Locks all current and future pages of the process in RAM (no page faults in the loop).
+///
+/// # Errors
+/// The OS error: `EPERM` without CAP_IPC_LOCK, `ENOMEM` over `RLIMIT_MEMLOCK` (`ulimit -l`).
+pub fn lock_memory() -> io::Result<()> {
+    // SAFETY: mlockall takes flags only.
+    let result = unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) };
+    if result == 0 {
+        Ok(())
+    } else {
+        Err(io::Error::last_os_error())
+    }
+}
+
+/// A person's hint for an error of one of these calls.
+pub fn hint(error: &io::Error) -> &'static str {
+    match error.raw_os_error() {
+        Some(libc::EPERM) => {
+            "not permitted: run with CAP_SYS_NICE / CAP_IPC_LOCK or raise ulimit -r / ulimit -l"
+        }
+        Some(libc::ENOMEM) => "over the memory-lock limit: raise ulimit -l",
+        Some(libc::EINVAL) => "invalid value for this machine",
+        _ => "see the OS error",
+    }
+}

@@ -1,0 +1,280 @@
+//! The pure supervisor tick: sample guard -> forecaster -> residual scorer -> tilt guard ->
+//! policy, with time passed in. The live process, offline evaluation and replay all run it.
+
+use thiserror::Error;
+use tipguard_lstm_kernel::{BuildForecasterError, Forecaster, ModelFile};
+use tipguard_policies::{
+    AXES, ConfigError, Decision, ForecastShape, ImuReading, Policy, PolicyConfig, PolicyInput,
+    Residual, ResidualScorer, SampleGuard, SampleVerdict, ScorerBuildError, TiltGuard, TiltReading,
+};
+
+/// The stages of a tick, in order; the index is the position in the status's stage timings.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(usize)]
+pub enum Stage {
+    /// Taking the sample from shared memory (the process's part).
+    Receive = 0,
+    /// The sample guard.
+    Guard = 1,
+    /// Normalise, push, forecast, score the completed residual.
+    Forecast = 2,
+    /// Tilt guard and policy step.
+    Policy = 3,
+    /// Publishing the command (the process's part).
+    Publish = 4,
+}
+
+/// Told the end of each stage; the live process reads its monotonic clock there, offline runs
+/// pass [`NoClock`]. It observes only: nothing it does can change a decision.
+pub trait StageClock {
+    /// `stage` has just ended.
+    ///
+    /// # Real-time
+    /// Implementations must not allocate, lock or block.
+    fn mark(&mut self, stage: Stage);
+}
+
+/// A [`StageClock`] that ignores every mark.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct NoClock;
+
+impl StageClock for NoClock {
+    #[inline]
+    fn mark(&mut self, _stage: Stage) {}
+}
+
+/// Building a [`Tick`] failed: the model and the policy do not make a working supervisor.
+#[derive(Debug, Error)]
+pub enum TickBuildError {
+    /// The model's feature count is not the IMU's six axes.
+    #[error("the model has {found} features per sample, the IMU gives {expected}")]
+    FeatureMismatch {
+        /// `AXES`.
+        expected: usize,
+        /// The model's.
+        found: usize,
+    },
+    /// The forecaster rejected the model.
+    #[error("cannot build the forecaster: {0}")]
+    Forecaster(#[from] BuildForecasterError),
+    /// The policy configuration is invalid for this model.
+    #[error("invalid policy configuration: {0}")]
+    Policy(#[from] ConfigError),
+    /// The residual scorer rejected the thresholds or the horizon.
+    #[error("cannot build the residual scorer: {0}")]
+    Scorer(#[from] ScorerBuildError),
+}
+
+/// Everything one sample tick decided and measured.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TickOutput {
+    /// Tick time handed to the policy (ns, the sample clock, never going back).
+    pub now_ns: u64,
+    /// The policy's decision.
+    pub decision: Decision,
+    /// The sample guard's verdict.
+    pub verdict: SampleVerdict,
+    /// The residual completed on this tick, if any.
+    pub residual: Option<Residual<AXES>>,
+    /// The tilt guard's reading, if the sample was accepted.
+    pub tilt: Option<TiltReading>,
+}
+
+/// What a tick without a sample gives ([`Tick::on_silence`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Silence {
+    /// No sample was ever ticked: the caller commands a (non-latched) stop.
+    AwaitingInput,
+    /// Up to the stale deadline: the last decision stands (the policy is not stepped, so a
+    /// live run and an offline run of the same samples step the policy identically).
+    Repeat(Decision),
+    /// Past the stale deadline: the policy's deadline check ran.
+    Deadline(Decision),
+}
+
+/// The whole per-sample pipeline, built once from a model and a policy configuration.
+///
+/// Time: the tick time of a sample is its stamp (never going back: a stamp before the previous
+/// tick time is ticked at the previous tick time, and the sample guard rejects it). Between
+/// samples the caller passes the time elapsed since the last sample was ticked, measured with
+/// its own monotonic clock, and the tick extends the sample clock by it. So the policy sees one
+/// time base, and an offline run of the same samples gives the same decisions bit for bit.
+#[derive(Debug, Clone)]
+pub struct Tick {
+    guard: SampleGuard,
+    forecaster: Forecaster,
+    scorer: ResidualScorer<AXES>,
+    tilt: TiltGuard,
+    policy: Policy,
+    stale_after_ns: u64,
+    mse_threshold: [f32; AXES],
+    mae_threshold: [f32; AXES],
+    normalised: [f32; AXES],
+    last_now_ns: Option<u64>,
+    last_decision: Option<Decision>,
+}
+
+impl Tick {
+    /// Builds every stage; all allocation happens here.
+    ///
+    /// # Errors
+    /// [`TickBuildError`] when the model is invalid, is not a six-axis IMU model, or the policy
+    /// configuration is invalid.
+    pub fn new(model: &ModelFile, config: &PolicyConfig) -> Result<Tick, TickBuildError> {
+        let found = model.architecture.features;
+        if found != AXES {
+            return Err(TickBuildError::FeatureMismatch {
+                expected: AXES,
+                found,
+            });
+        }
+        let forecaster = Forecaster::new(model)?;
+        let shape = ForecastShape {
+            input_len: forecaster.input_len(),
+            output_len: forecaster.output_len(),
+        };
+        Ok(Tick {
+            guard: SampleGuard::new(&config.sample_guard),
+            scorer: ResidualScorer::from_config(&config.detector, shape.output_len)?,
+            tilt: TiltGuard::new(&config.tilt),
+            policy: Policy::new(config, shape)?,
+            forecaster,
+            stale_after_ns: (config.sample_guard.stale_after_ms * 1.0e6).round() as u64,
+            mse_threshold: config.detector.mse_threshold.map(|x| x as f32),
+            mae_threshold: config.detector.mae_threshold.map(|x| x as f32),
+            normalised: [0.0; AXES],
+            last_now_ns: None,
+            last_decision: None,
+        })
+    }
+
+    /// Prepares the calling thread: faer allocates a per-thread scratch on its first product.
+    /// Call it on the thread that will tick, before the first tick.
+    pub fn warm_up(&mut self) {
+        // A valid model never fails its warm-up (construction ran one already).
+        let _ = self.forecaster.warm_up();
+    }
+
+    /// The forecaster's window and horizon.
+    pub fn shape(&self) -> ForecastShape {
+        self.policy.shape()
+    }
+
+    /// The stale deadline (ns).
+    pub fn stale_after_ns(&self) -> u64 {
+        self.stale_after_ns
+    }
+
+    /// The per-axis MSE and MAE thresholds in use (normalised units).
+    pub fn thresholds(&self) -> ([f32; AXES], [f32; AXES]) {
+        (self.mse_threshold, self.mae_threshold)
+    }
+
+    /// The kernel path the forecaster chose (for the start-up log).
+    pub fn kernel_path(&self) -> &'static str {
+        self.forecaster.path().name()
+    }
+
+    /// The last decision, `None` before the first sample.
+    pub fn last_decision(&self) -> Option<Decision> {
+        self.last_decision
+    }
+
+    /// One tick with a sample. `overruns` is the count of consecutive ticks over budget before
+    /// this one (0 offline unless replaying a recorded run).
+    ///
+    /// # Real-time
+    /// Does not allocate, lock or block: one forecast of the LSTM kernel and the policies'
+    /// constant-time updates.
+    pub fn on_sample(
+        &mut self,
+        sample: &ImuReading,
+        overruns: u32,
+        clock: &mut impl StageClock,
+    ) -> TickOutput {
+        let now_ns = match self.last_now_ns {
+            Some(last) => sample.stamp_ns.max(last),
+            None => sample.stamp_ns,
+        };
+        self.last_now_ns = Some(now_ns);
+
+        let verdict = self.guard.check(sample);
+        clock.mark(Stage::Guard);
+
+        if verdict.reset_window {
+            self.forecaster.reset();
+            self.scorer.reset();
+        }
+        let mut residual = None;
+        let mut tilt = None;
+        if verdict.accepted {
+            // Both calls only fail for a sample of the wrong length, impossible with AXES
+            // values and a model checked to have AXES features.
+            let _ = self.forecaster.push(&sample.values);
+            let _ = self
+                .forecaster
+                .normalise(&sample.values, &mut self.normalised);
+            let forecast = self.forecaster.forecast().ok();
+            // The scorer's horizon is the forecaster's: the length always matches.
+            residual = self
+                .scorer
+                .push(sample.seq, &self.normalised, forecast)
+                .unwrap_or(None);
+        }
+        clock.mark(Stage::Forecast);
+
+        if verdict.accepted {
+            tilt = Some(self.tilt.update(
+                sample.stamp_ns,
+                sample.accel_mps2(),
+                sample.gyro_radps(),
+            ));
+        }
+        let decision = self.policy.step(&PolicyInput {
+            now_ns,
+            seq: sample.seq,
+            verdict,
+            residual,
+            tilt,
+            overruns,
+        });
+        clock.mark(Stage::Policy);
+        self.last_decision = Some(decision);
+        TickOutput {
+            now_ns,
+            decision,
+            verdict,
+            residual,
+            tilt,
+        }
+    }
+
+    /// A tick without a sample, `since_last_sample_ns` after the last sample was ticked (the
+    /// caller's monotonic clock). Up to the stale deadline the last decision is repeated; past
+    /// it the policy's deadline check runs at the extended sample clock.
+    ///
+    /// # Real-time
+    /// Does not allocate, lock or block.
+    pub fn on_silence(&mut self, since_last_sample_ns: u64) -> Silence {
+        let (Some(last_now), Some(last)) = (self.last_now_ns, self.last_decision) else {
+            return Silence::AwaitingInput;
+        };
+        if since_last_sample_ns <= self.stale_after_ns {
+            return Silence::Repeat(last);
+        }
+        let decision = self
+            .policy
+            .check_deadline(last_now.saturating_add(since_last_sample_ns));
+        self.last_decision = Some(decision);
+        Silence::Deadline(decision)
+    }
+}
+
+/// Runs `samples` through a fresh tick offline (no overruns, no silences) and returns every
+/// decision: what the live supervisor commands for the same samples when none is late.
+pub fn run_offline(tick: &mut Tick, samples: &[ImuReading]) -> Vec<Decision> {
+    samples
+        .iter()
+        .map(|sample| tick.on_sample(sample, 0, &mut NoClock).decision)
+        .collect()
+}
