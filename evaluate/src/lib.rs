@@ -21,8 +21,16 @@
 //!
 //! [`Summary`] adds trials up: detections per level, median and minimum lead time, false
 //! alarms per hour per level, and the highest level seen in slip.
+//!
+//! The baselines ([`TiltLimit`], [`FixedThresholds`], [`Telemanom`]) implement [`Detector`]
+//! over the same per-tick inputs the supervisor's tick produces.
 
+mod baselines;
 mod metrics;
+
+pub use baselines::{
+    Detector, DetectorInput, ErrorKind, FixedThresholds, Telemanom, TiltLimit, dynamic_threshold,
+};
 
 pub use metrics::{
     ALARM_LEVELS, EvaluateError, LevelStats, Reference, ReferenceKind, RiskScore, ScoringConfig,
