@@ -55,6 +55,7 @@ fn boulder(x: f32, y: f32, radius_m: f32, protrusion_m: f32) -> Rock {
 /// Every scenario name in the catalogue, in a stable order.
 pub const SCENARIOS: &[&str] = &[
     "flat",
+    "flat_speed_sweep",
     "ascent_15",
     "ascent_25",
     "ascent_35",
@@ -76,7 +77,7 @@ pub const SCENARIOS: &[&str] = &[
 /// The scenario of that name (see [`SCENARIOS`]), or `None`.
 pub fn scenario(name: &str) -> Option<Scenario> {
     let angle_suffix = |prefix: &str| -> Option<f32> { name.strip_prefix(prefix)?.parse().ok() };
-    let s = match name {
+    let mut s = match name {
         "flat" => Scenario::new(
             name,
             "straight drive and gentle turns on firm, lightly bumpy ground at 0.3 m/s",
@@ -88,6 +89,21 @@ pub fn scenario(name: &str) -> Option<Scenario> {
                 seg(10.0, 0.3, -0.15),
             ]),
             40.0,
+        ),
+        "flat_speed_sweep" => Scenario::new(
+            name,
+            "straight drive on firm, lightly bumpy ground at 0.1, 0.2, 0.3, 0.4 and 0.5 m/s, \
+             12 s each: the paper's speed range, so the gait frequency spans 0.4 to 2.1 Hz",
+            rough_flat(40.0),
+            start(-15.0, 0.0, 0.0),
+            Drive::Script(vec![
+                seg(12.0, 0.1, 0.0),
+                seg(12.0, 0.2, 0.0),
+                seg(12.0, 0.3, 0.0),
+                seg(12.0, 0.4, 0.0),
+                seg(12.0, 0.5, 0.0),
+            ]),
+            60.0,
         ),
         "ascent_15" | "ascent_25" | "ascent_35" => Scenario::new(
             name,
@@ -268,5 +284,22 @@ pub fn scenario(name: &str) -> Option<Scenario> {
         }
         _ => return None,
     };
+    // Normal driving varies its speed with the seed; the risk, slip and tip-over scenarios
+    // keep theirs, as their outcomes were tuned at those speeds.
+    const NORMAL_DRIVING: &[&str] = &[
+        "flat",
+        "ascent_15",
+        "ascent_25",
+        "descent_15",
+        "descent_25",
+        "cross_slope_25",
+        "turn_on_slope_20",
+        "boulder_climb",
+        "crater_rim",
+        "waypoints_rough",
+    ];
+    if NORMAL_DRIVING.contains(&name) {
+        s.speed_jitter = 0.25;
+    }
     Some(s)
 }

@@ -68,17 +68,18 @@ fn held_out(mut s: Scenario) -> Scenario {
     s
 }
 
-/// The default dataset: 43 trials, 256,655 samples at 100 Hz (about 43 minutes), mostly
-/// normal driving (flat, slopes of 15 and 25 degrees up, down and across, turns, boulders,
-/// crater rims, autonomous waypoint runs), with slip, near tip-over and tip-over trials; 36
-/// for training, 7 held out (the paper's three test trials: near tip-over descent, slip,
+/// The default dataset: 45 trials, 268,655 samples at 100 Hz (about 45 minutes), mostly
+/// normal driving (flat at 0.1 to 0.5 m/s, slopes of 15 and 25 degrees up, down and across,
+/// turns, boulders, crater rims, autonomous waypoint runs), with slip, near tip-over and
+/// tip-over trials; 38 for training, 7 held out (the paper's three test trials: near tip-over descent, slip,
 /// near tip-over on a rock; plus normal driving, a 35 degree ascent that nearly tips, and
-/// two tip-overs). Labels over the whole set: 91.0 % normal, 2.3 % slip, 6.1 % tip-over
+/// two tip-overs). Labels over the whole set: 91.5 % normal, 2.1 % slip, 5.9 % tip-over
 /// risk, 0.6 % tipped over. Seeds of the chaotic trials were chosen so that each trial
 /// shows the outcome its scenario names; `tests/dataset.rs` pins the held-out ones.
 pub fn default_dataset() -> Vec<DatasetEntry> {
     let train: &[(&str, &[u64])] = &[
         ("flat", &[1, 2, 3, 4, 5, 6]),
+        ("flat_speed_sweep", &[1, 2]),
         ("ascent_15", &[1, 2]),
         ("ascent_25", &[1, 2]),
         ("descent_15", &[1, 2]),

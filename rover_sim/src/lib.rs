@@ -12,7 +12,7 @@
 //! - [`Scenario`]: terrain, start, [`Drive`] (scripted [`Segment`]s or waypoint following),
 //!   duration, rover and [`ImuConfig`]. [`scenario`] looks one up by name in the catalogue
 //!   ([`SCENARIOS`]).
-//! - [`default_dataset`] and [`write_dataset`]: a paper-like dataset (43 trials, 256,655
+//! - [`default_dataset`] and [`write_dataset`]: a paper-like dataset (45 trials, 268,655
 //!   samples), train and held-out split, a `manifest.json` with every trial's events, on
 //!   worker threads with a progress callback (the CLI's progress bar hangs on it).
 //! - [`plot_trial`]: a PNG per trial like the paper's Figure 2; [`write_trial_files`]: CSV,
@@ -64,7 +64,7 @@
 //! shorter than [`MERGE_GAP_S`] inside a risk or slip episode are filled.
 //!
 //! # Catalogue
-//! `flat`, `ascent_15/25/35` (forward ascent then backward descent), `descent_15/25/35`,
+//! `flat`, `flat_speed_sweep` (0.1 to 0.5 m/s), `ascent_15/25/35` (forward ascent then backward descent), `descent_15/25/35`,
 //! `cross_slope_25`, `turn_on_slope_20`, `boulder_climb`, `crater_rim` and
 //! `waypoints_rough` (autonomous), `slip_loose_slope` (paper's trial 2),
 //! `near_tip_over_descent` (trial 1) and `near_tip_over_rock_descent` (trial 3), which
@@ -72,7 +72,8 @@
 //! tested seed: near tip-overs give a risk onset and end normal; tip-overs give risk onset,
 //! point of no return and tipped, in that order; `ascent_35` and `descent_35` touch the risk
 //! limit too. Seeds move the start by up to 0.1 m and 2 deg ([`StartJitter`]) besides the
-//! bumps and rocks, and some outcomes are chaotic: over the seeds tried,
+//! bumps and rocks (and, for the normal-driving scenarios, scale the speed by up to 25 %:
+//! [`Scenario::speed_jitter`]), and some outcomes are chaotic: over the seeds tried,
 //! `tip_over_rock_descent` tipped for 10 of 11 on training terrain and 5 of 8 on held-out
 //! terrain; `ascent_35`, at the edge of the fore-aft tip angle, tips over backwards for 4 of
 //! 6 seeds on training terrain (not seed 1) and none of 8 on held-out terrain;
@@ -81,9 +82,8 @@
 //! # Figures (2-core VM, release build)
 //! - Simulation speed: 30 to 57 times real time for one trial on one core (`summary` example).
 //! - `cargo run --release -p tipguard-rover-sim --example dataset -- OUT 2`: the default
-//!   dataset, 43 trials and 256,655 samples, in 57.6 s on 2 threads (32 MB of CSV), with the
-//!   other engineers' builds running beside it (48.6 s for an earlier, similar set on a quiet
-//!   machine).
+//!   dataset, 45 trials and 268,655 samples, in 53.0 s on 2 threads (34 MB of CSV), with the
+//!   other engineers' builds running beside it.
 //! - Tilt table (`--example tilt`): sideways 42.2 deg (formula 39.8, +6 %: the spoke capsules'
 //!   radius widens the track by 2 x 0.02 m), fore and aft 46.0 deg (formula 45.0).
 //!

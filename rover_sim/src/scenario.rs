@@ -75,6 +75,10 @@ pub struct Scenario {
     pub start: Start,
     /// Seeded variation of the start pose.
     pub start_jitter: StartJitter,
+    /// Seeded variation of the driving speed: every speed and yaw-rate command is scaled by
+    /// one factor drawn from [1 - j, 1 + j] per seed (0: off; 0.25 for the normal-driving
+    /// scenarios of the catalogue, so training sees a range of gait frequencies).
+    pub speed_jitter: f32,
     /// Driving.
     pub drive: Drive,
     /// Recorded duration, in s (a tipped rover ends the trial 3 s after it tipped).
@@ -105,6 +109,7 @@ impl Scenario {
             terrain,
             start,
             start_jitter: StartJitter::default(),
+            speed_jitter: 0.0,
             drive,
             duration_s,
             settle_s: 1.0,

@@ -123,6 +123,7 @@ pub fn simulate(scenario: &Scenario, seed: u64) -> Result<Trial, SimulateError> 
     let mount = Vector::from(cfg.imu_mount_m);
     let r_eff = f64::from(cfg.rolling_radius_m());
     let mut driver = Driver::new(&scenario.drive);
+    let speed_scale = 1.0 + scenario.speed_jitter * Rng::new(seed, "speed").range(-1.0, 1.0) as f32;
     let mut rec = Record {
         stamps_ns: Vec::with_capacity(n_samples),
         samples: Vec::with_capacity(n_samples),
@@ -154,6 +155,7 @@ pub fn simulate(scenario: &Scenario, seed: u64) -> Result<Trial, SimulateError> 
         for s in 0..substeps {
             let t = (i * substeps + s) as f32 * dt;
             let (v_cmd, w_cmd) = driver.command(t, &world.bodies[rover.chassis]);
+            let (v_cmd, w_cmd) = (v_cmd * speed_scale, w_cmd * speed_scale);
             let left = (v_cmd - w_cmd * 0.5 * cfg.track_m) / r_eff as f32;
             let right = (v_cmd + w_cmd * 0.5 * cfg.track_m) / r_eff as f32;
             let mut speeds = [0.0; 4];
