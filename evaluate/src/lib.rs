@@ -27,6 +27,7 @@
 
 mod baselines;
 mod metrics;
+mod run;
 
 pub use baselines::{
     Detector, DetectorInput, ErrorKind, FixedThresholds, Telemanom, TiltLimit, dynamic_threshold,
@@ -35,6 +36,9 @@ pub use baselines::{
 pub use metrics::{
     ALARM_LEVELS, EvaluateError, LevelStats, Reference, ReferenceKind, RiskScore, ScoringConfig,
     Summary, Timeline, TrialScore, score_trial,
+};
+pub use run::{
+    DetectorTimeline, LEARNED_ALONE, RunError, SHIPPED, TILT_GUARD_ALONE, TickTrace, run_trial,
 };
 pub use tipguard_policies::Level;
 pub use tipguard_trials::Events;

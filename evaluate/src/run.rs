@@ -1,0 +1,141 @@
+//! Running every detector over one trial: the shipped supervisor tick, its two halves alone,
+//! and the baselines, all from one pass of the same tick code.
+
+use thiserror::Error;
+use tipguard_lstm_kernel::ModelFile;
+use tipguard_policies::{AXES, ImuReading, Level, PolicyConfig, Residual, TiltReading, TipAngles};
+use tipguard_supervisor::{NoClock, Tick, TickBuildError};
+use tipguard_trials::Trial;
+
+use crate::baselines::{Detector, DetectorInput, ErrorKind, FixedThresholds, Telemanom, TiltLimit};
+use crate::metrics::Timeline;
+
+/// The shipped combination: learned detector and tilt guard through the policy.
+pub const SHIPPED: &str = "tipguard";
+/// The shipped policy with the learned detector's levels disabled.
+pub const TILT_GUARD_ALONE: &str = "tilt_guard_alone";
+/// The shipped policy with the tilt guard disabled.
+pub const LEARNED_ALONE: &str = "learned_detector_alone";
+
+/// Building the ticks failed.
+#[derive(Debug, Error)]
+pub enum RunError {
+    /// The model and policy do not make a supervisor tick.
+    #[error("cannot build the supervisor tick for {variant}: {source}")]
+    Tick {
+        /// Which detector variant.
+        variant: &'static str,
+        /// Why.
+        source: TickBuildError,
+    },
+}
+
+/// One detector's timeline on one trial.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DetectorTimeline {
+    /// The detector's name.
+    pub detector: String,
+    /// Its level after each sample.
+    pub timeline: Timeline,
+}
+
+/// What the shipped tick produced per sample, beside its levels: the inputs of the
+/// baselines, and the residuals for the report.
+#[derive(Debug, Clone, Default)]
+pub struct TickTrace {
+    /// The residual completed at each sample, if any.
+    pub residuals: Vec<Option<Residual<AXES>>>,
+    /// The tilt reading at each sample, if the sample was accepted.
+    pub tilts: Vec<Option<TiltReading>>,
+}
+
+/// Runs every detector over `trial`; the first timeline is the shipped one.
+///
+/// The tilt baselines trip at the angle where the shipped tilt guard stops: the rover's
+/// smallest static tip angle less `tilt.emergency_stop_margin_deg` (PX4's and ArduRover's own
+/// defaults, 60 degrees and disabled, would never trip before this rover tips).
+pub fn run_trial(
+    model: &ModelFile,
+    config: &PolicyConfig,
+    trial: &Trial,
+) -> Result<(Vec<DetectorTimeline>, TickTrace), RunError> {
+    let readings: Vec<ImuReading> = trial
+        .stamps_ns()
+        .iter()
+        .zip(trial.samples())
+        .enumerate()
+        .map(|(seq, (&stamp_ns, &values))| ImuReading {
+            seq: seq as u64,
+            stamp_ns,
+            values,
+        })
+        .collect();
+    let stamps: Vec<u64> = trial.stamps_ns().to_vec();
+
+    let mut tilt_only = config.clone();
+    for level in [
+        &mut tilt_only.detector.warning,
+        &mut tilt_only.detector.slow_down,
+        &mut tilt_only.detector.emergency_stop,
+    ] {
+        level.enabled = false;
+    }
+    let mut learned_only = config.clone();
+    learned_only.tilt.enabled = false;
+
+    let mut trace = TickTrace::default();
+    let mut timelines = Vec::new();
+    for (variant, cfg) in [
+        (SHIPPED, config),
+        (TILT_GUARD_ALONE, &tilt_only),
+        (LEARNED_ALONE, &learned_only),
+    ] {
+        let mut tick =
+            Tick::new(model, cfg).map_err(|source| RunError::Tick { variant, source })?;
+        let mut levels = Vec::with_capacity(readings.len());
+        for r in &readings {
+            let out = tick.on_sample(r, 0, &mut NoClock);
+            levels.push(out.decision.level);
+            if variant == SHIPPED {
+                trace.residuals.push(out.residual);
+                trace.tilts.push(out.tilt);
+            }
+        }
+        timelines.push(DetectorTimeline {
+            detector: variant.to_owned(),
+            timeline: Timeline {
+                stamps_ns: stamps.clone(),
+                levels,
+            },
+        });
+    }
+
+    let stop_angle = (TipAngles::from_config(&config.tilt).min_rad()
+        - config.tilt.emergency_stop_margin_deg.to_radians()) as f32;
+    let mut baselines: Vec<Box<dyn Detector>> = vec![
+        Box::new(TiltLimit::px4(stop_angle)),
+        Box::new(TiltLimit::ardurover(stop_angle)),
+        Box::new(FixedThresholds::paper(ErrorKind::Mse)),
+        Box::new(FixedThresholds::paper(ErrorKind::Mae)),
+        Box::new(Telemanom::new()),
+    ];
+    for d in &mut baselines {
+        let levels: Vec<Level> = (0..readings.len())
+            .map(|i| {
+                d.step(&DetectorInput {
+                    stamp_ns: stamps[i],
+                    residual: trace.residuals[i].as_ref(),
+                    tilt: trace.tilts[i].as_ref(),
+                })
+            })
+            .collect();
+        timelines.push(DetectorTimeline {
+            detector: d.name(),
+            timeline: Timeline {
+                stamps_ns: stamps.clone(),
+                levels,
+            },
+        });
+    }
+    Ok((timelines, trace))
+}

@@ -1,0 +1,117 @@
+//! Every detector over one trial, through the supervisor's own tick.
+
+use tipguard_evaluate::{
+    LEARNED_ALONE, SHIPPED, ScoringConfig, TILT_GUARD_ALONE, run_trial, score_trial,
+};
+use tipguard_lstm_kernel::ModelFile;
+use tipguard_policies::{ImuReading, Level, PolicyConfig};
+use tipguard_supervisor::{Tick, run_offline};
+use tipguard_trials::{Events, Label, Trial, TrialMeta};
+
+const G: f32 = 9.80665;
+const DT_NS: u64 = 10_000_000;
+
+fn model() -> ModelFile {
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../lstm_kernel/tests/fixtures/golden_paper.json"
+    );
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+    ModelFile::from_json_str(&v["model"].to_string()).unwrap()
+}
+
+/// 10 s level and at rest, then the rover rolls at 5 deg/s onto its side: gravity turns in
+/// the body's y-z plane, and the gyro reads the roll rate. Labelled risk from 30 degrees,
+/// tipped over from 45 (the default policy's static tip angle). A little deterministic noise
+/// on every axis, as a real IMU has (the sample guard flags an axis stuck at one value).
+fn rolling_trial() -> Trial {
+    let n = 2_000;
+    let noise = |i: usize, axis: usize| ((i * 7919 + axis * 104_729) % 997) as f32 / 997.0 - 0.5;
+    let (mut stamps, mut samples, mut labels) = (Vec::new(), Vec::new(), Vec::new());
+    for i in 0..n {
+        let t = i as f32 * 0.01;
+        let (roll, rate) = if t < 10.0 {
+            (0.0f32, 0.0)
+        } else {
+            ((t - 10.0) * 5.0, 5f32.to_radians())
+        };
+        let r = roll.min(89.0).to_radians();
+        stamps.push(i as u64 * DT_NS);
+        let rate = if roll < 89.0 { rate } else { 0.0 };
+        let clean = [0.0, G * r.sin(), G * r.cos(), rate, 0.0, 0.0];
+        samples.push(std::array::from_fn(|a| {
+            clean[a] + noise(i, a) * if a < 3 { 0.02 } else { 0.002 }
+        }));
+        labels.push(if roll >= 45.0 {
+            Label::TippedOver
+        } else if roll >= 30.0 {
+            Label::TipOverRisk
+        } else {
+            Label::Normal
+        });
+    }
+    Trial::new(
+        TrialMeta::named("rolling"),
+        stamps,
+        samples,
+        Some(labels),
+        None,
+    )
+    .unwrap()
+}
+
+#[test]
+fn the_shipped_timeline_is_the_supervisors_offline_run() {
+    let (m, config, trial) = (model(), PolicyConfig::default(), rolling_trial());
+    let (timelines, trace) = run_trial(&m, &config, &trial).unwrap();
+    assert_eq!(timelines[0].detector, SHIPPED);
+    let readings: Vec<ImuReading> = trial
+        .stamps_ns()
+        .iter()
+        .zip(trial.samples())
+        .enumerate()
+        .map(|(seq, (&stamp_ns, &values))| ImuReading {
+            seq: seq as u64,
+            stamp_ns,
+            values,
+        })
+        .collect();
+    let offline = run_offline(&mut Tick::new(&m, &config).unwrap(), &readings);
+    let levels: Vec<Level> = offline.iter().map(|d| d.level).collect();
+    assert_eq!(timelines[0].timeline.levels, levels);
+    assert_eq!(trace.residuals.len(), trial.len());
+    assert!(trace.residuals.iter().flatten().count() > 1_900);
+}
+
+#[test]
+fn every_detector_gives_a_full_timeline_and_the_tilt_detectors_stop_before_tipping() {
+    let (m, config, trial) = (model(), PolicyConfig::default(), rolling_trial());
+    let (timelines, _) = run_trial(&m, &config, &trial).unwrap();
+    let names: Vec<&str> = timelines.iter().map(|t| t.detector.as_str()).collect();
+    assert_eq!(&names[..3], [SHIPPED, TILT_GUARD_ALONE, LEARNED_ALONE]);
+    assert_eq!(names.len(), 8, "{names:?}");
+    let events = Events::from_trial(&trial).unwrap();
+    for t in &timelines {
+        assert_eq!(t.timeline.levels.len(), trial.len());
+        let s = score_trial(
+            &t.timeline,
+            Some(&events),
+            trial.labels(),
+            trial.truth(),
+            &ScoringConfig::default(),
+        )
+        .unwrap();
+        assert_eq!(s.risks.len(), 1, "{}", t.detector);
+        if t.detector == TILT_GUARD_ALONE
+            || t.detector.contains("tilt")
+            || t.detector.contains("crash")
+        {
+            // The stop angle is 45 - 8 = 37 degrees, reached at 17.4 s; the point of no return
+            // (45 degrees) at 19 s. The gravity filter and the PX4 hold cost a little.
+            let lead =
+                s.risks[0].lead_s[2].unwrap_or_else(|| panic!("{} did not stop", t.detector));
+            assert!(lead > 1.0 && lead < 1.7, "{}: lead {lead}", t.detector);
+        }
+    }
+}
