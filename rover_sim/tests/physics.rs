@@ -44,29 +44,46 @@ fn same_seed_gives_identical_bytes_and_another_seed_does_not() {
     assert!(a != c, "seeds 5 and 6 gave the same trial");
 }
 
-/// Peak of the amplitude spectrum of `x` (sampled at `rate_hz`) between `lo` and `hi` Hz, by
-/// a plain DFT (n is small).
-fn spectral_peak_hz(x: &[f32], rate_hz: f64, lo: f64, hi: f64) -> f64 {
+/// DFT amplitudes of `x` (sampled at `rate_hz`) on a grid from `lo` to `hi` Hz in steps of
+/// 0.01 Hz (finer than the 1/duration bins, which matters for short records).
+fn spectrum(x: &[f32], rate_hz: f64, lo: f64, hi: f64) -> Vec<(f64, f64)> {
     let n = x.len();
     let mean = x.iter().map(|&v| f64::from(v)).sum::<f64>() / n as f64;
-    let mut best = (0.0, 0.0);
-    for k in 1..n / 2 {
-        let f = k as f64 * rate_hz / n as f64;
-        if f < lo || f > hi {
-            continue;
-        }
-        let (mut re, mut im) = (0.0, 0.0);
-        for (i, &v) in x.iter().enumerate() {
-            let ph = std::f64::consts::TAU * (k * i) as f64 / n as f64;
-            re += (f64::from(v) - mean) * ph.cos();
-            im += (f64::from(v) - mean) * ph.sin();
-        }
-        let p = re * re + im * im;
-        if p > best.0 {
-            best = (p, f);
-        }
-    }
-    best.1
+    let steps = ((hi - lo) / 0.01).round() as usize;
+    (0..=steps)
+        .map(|k| {
+            let f = lo + k as f64 * 0.01;
+            let w = std::f64::consts::TAU * f / rate_hz;
+            let (mut re, mut im) = (0.0, 0.0);
+            for (i, &v) in x.iter().enumerate() {
+                let ph = w * i as f64;
+                re += (f64::from(v) - mean) * ph.cos();
+                im += (f64::from(v) - mean) * ph.sin();
+            }
+            (f, (re * re + im * im).sqrt())
+        })
+        .collect()
+}
+
+/// Frequency of the largest amplitude.
+fn spectral_peak_hz(x: &[f32], rate_hz: f64, lo: f64, hi: f64) -> f64 {
+    spectrum(x, rate_hz, lo, hi)
+        .into_iter()
+        .fold(
+            (0.0, 0.0),
+            |best, (f, a)| if a > best.1 { (f, a) } else { best },
+        )
+        .0
+}
+
+/// Fundamental of a periodic signal whose harmonics may be as strong as it (the spoke
+/// landings at low speed): the lowest local maximum of at least half the largest amplitude.
+fn fundamental_hz(x: &[f32], rate_hz: f64, lo: f64, hi: f64) -> f64 {
+    let s = spectrum(x, rate_hz, lo, hi);
+    let max = s.iter().map(|p| p.1).fold(0.0, f64::max);
+    (1..s.len() - 1)
+        .find(|&i| s[i].1 >= 0.5 * max && s[i].1 >= s[i - 1].1 && s[i].1 >= s[i + 1].1)
+        .map_or(0.0, |i| s[i].0)
 }
 
 #[test]
@@ -83,6 +100,25 @@ fn flat_ground_undulation_peaks_at_spokes_times_wheel_revolutions() {
         assert!(
             (peak / expected - 1.0).abs() < 0.10,
             "axis {axis}: peak {peak:.3} Hz, expected {expected:.3} Hz"
+        );
+    }
+}
+
+#[test]
+fn the_gait_frequency_follows_the_speed_from_0_1_to_0_5_mps() {
+    let trial = simulate(&scenario("flat_speed_sweep").unwrap(), 1).unwrap();
+    let cfg = RoverConfig::default();
+    // Segments of 12 s at 0.1 .. 0.5 m/s; skip the first 3 s of each (speeding up).
+    for (k, speed) in [0.1f32, 0.3, 0.5].into_iter().enumerate() {
+        let seg = [0usize, 2, 4][k];
+        let (a, b) = (seg * 1200 + 300, (seg + 1) * 1200);
+        let x: Vec<f32> = trial.samples()[a..b].iter().map(|s| s[GY]).collect();
+        let expected =
+            f64::from(cfg.spokes as f32 * speed / cfg.rolling_radius_m()) / std::f64::consts::TAU;
+        let peak = fundamental_hz(&x, 100.0, 0.2, 3.0);
+        assert!(
+            (peak / expected - 1.0).abs() < 0.10,
+            "{speed} m/s: fundamental {peak:.2} Hz, expected {expected:.2} Hz"
         );
     }
 }
