@@ -76,7 +76,7 @@
 //!   "source": "simulated",
 //!   "scenario": "slip_loose_slope",
 //!   "seed": 7,
-//!   "rover": { "mass_kg": 12.0, "track_m": 0.6, "wheelbase_m": 0.5 },
+//!   "rover": { "track_m": 0.5, "wheelbase_m": 0.6, "derived_com_height_m": 0.3 },
 //!   "generator": "tipguard-rover-sim 0.1.0"
 //! }
 //! ```
