@@ -26,6 +26,7 @@
 //! over the same per-tick inputs the supervisor's tick produces.
 
 mod baselines;
+mod evaluation;
 mod metrics;
 mod run;
 
@@ -33,6 +34,9 @@ pub use baselines::{
     Detector, DetectorInput, ErrorKind, FixedThresholds, Telemanom, TiltLimit, dynamic_threshold,
 };
 
+pub use evaluation::{
+    DetectorScore, DetectorSummary, Evaluation, EvaluationError, TrialResult, evaluate,
+};
 pub use metrics::{
     ALARM_LEVELS, EvaluateError, LevelStats, Reference, ReferenceKind, RiskScore, ScoringConfig,
     Summary, Timeline, TrialScore, score_trial,

@@ -115,3 +115,41 @@ fn every_detector_gives_a_full_timeline_and_the_tilt_detectors_stop_before_tippi
         }
     }
 }
+
+/// A minute of level driving with noise, unlabelled (as a BorealTC run).
+fn quiet_trial(name: &str, seed: usize) -> Trial {
+    let n = 6_000;
+    let noise =
+        |i: usize, axis: usize| (((i + seed) * 7919 + axis * 104_729) % 997) as f32 / 997.0 - 0.5;
+    let stamps = (0..n as u64).map(|i| i * DT_NS).collect();
+    let samples = (0..n)
+        .map(|i| {
+            let clean = [0.0, 0.0, G, 0.0, 0.0, 0.0];
+            std::array::from_fn(|a| clean[a] + noise(i, a) * if a < 3 { 0.2 } else { 0.02 })
+        })
+        .collect();
+    Trial::new(TrialMeta::named(name), stamps, samples, None, None).unwrap()
+}
+
+#[test]
+fn an_evaluation_is_the_same_on_one_thread_and_on_two() {
+    let trials = [
+        rolling_trial(),
+        quiet_trial("quiet_a", 1),
+        quiet_trial("quiet_b", 2),
+    ];
+    let (m, config) = (model(), PolicyConfig::default());
+    let one =
+        tipguard_evaluate::evaluate(&m, &config, &trials, &ScoringConfig::default(), 1).unwrap();
+    let two =
+        tipguard_evaluate::evaluate(&m, &config, &trials, &ScoringConfig::default(), 2).unwrap();
+    assert_eq!(one, two);
+    assert_eq!(one.trials.len(), 3);
+    assert_eq!(one.trials[1].trial, "quiet_a");
+    assert!(!one.trials[1].labelled);
+    assert_eq!(one.detectors[0].detector, SHIPPED);
+    assert_eq!(one.detectors[0].summary.risk_episodes, 1);
+    // Two unlabelled minutes plus the rolling trial's normal time before its guard zone.
+    let hours = one.detectors[0].summary.normal_hours;
+    assert!(hours > 2.0 / 60.0 && hours < 2.3 / 60.0, "{hours}");
+}
