@@ -22,6 +22,14 @@ What it does, for each size ("paper" F=6 H=19 in=25 out=5, "large" H=64 in=100 o
   * computes the forecast with PyTorch nn.LSTM / nn.Linear in float64, and asserts that the
     float64 numpy re-implementation below (`numpy_forward`) agrees to 1e-12.
 
+Also, for the training crate (training/tests/fixtures):
+  * grad_<name>.json -- a gradient fixture: a model ("tiny" H=3 in=4 out=2, "odd" H=7 in=9 out=3;
+    identity normalisation; small, so the committed files stay small), a few normalised input windows and targets, and PyTorch
+    autograd's loss (MSE over every value) and its gradient with respect to every tensor, in
+    float64. The Rust BPTT must match it (training/tests/pytorch_gradient.rs).
+  * r2_sklearn.json -- scikit-learn's r2_score on a few matrices (a constant column included),
+    if scikit-learn is installed; skipped with a notice otherwise.
+
 Output format: {"model": <model file, format "tipguard-lstm-autoencoder" v1>, "cases":
 [{"window": input_len x F raw floats, "forecast": output_len x F floats, normalised units}]}.
 Weights, normalisation and windows are float32 values written as the shortest decimal of their
@@ -401,6 +409,137 @@ def build(name: str) -> tuple[str, str]:
     return text, summary
 
 
+# ---------------------------------------------------------------------------------------------
+# Training fixtures
+
+GRAD_DIR = REPO_ROOT / "training" / "tests" / "fixtures"
+# name -> (hidden, input_len, output_len, windows, seed)
+GRAD_SIZES = {
+    "tiny": (3, 4, 2, 3, 20240901),
+    "odd": (7, 9, 3, 2, 20240902),
+}
+
+
+def torch_loss_and_grad(model: dict, inputs: np.ndarray, targets: np.ndarray):
+    """MSE over every value of the batch and its gradient, PyTorch autograd in float64."""
+    import torch
+    from torch import nn
+
+    torch.set_num_threads(1)
+    torch.use_deterministic_algorithms(True)
+    arch = model["architecture"]
+    feats, hidden, output_len = arch["features"], arch["hidden"], arch["output_len"]
+
+    def lstm(n_in: int, p: dict) -> nn.LSTM:
+        m = nn.LSTM(n_in, hidden, num_layers=1, batch_first=True).double()
+        with torch.no_grad():
+            for name in ("weight_ih", "weight_hh", "bias_ih", "bias_hh"):
+                getattr(m, name + "_l0").copy_(torch.from_numpy(p[name]))
+        return m
+
+    enc = lstm(feats, model["encoder"])
+    dec = lstm(hidden, model["decoder"])
+    dense = nn.Linear(hidden, feats).double()
+    with torch.no_grad():
+        dense.weight.copy_(torch.from_numpy(model["dense"]["weight"]))
+        dense.bias.copy_(torch.from_numpy(model["dense"]["bias"]))
+    x = torch.from_numpy(inputs)
+    _, (h_n, _) = enc(x)
+    y, _ = dec(h_n[-1][:, None, :].repeat(1, output_len, 1))
+    loss = ((dense(y) - torch.from_numpy(targets)) ** 2).mean()
+    loss.backward()
+
+    def g(m, name):
+        return getattr(m, name).grad.numpy().astype(np.float64)
+
+    grads = {
+        part: {k: g(m, k + "_l0") for k in ("weight_ih", "weight_hh", "bias_ih", "bias_hh")}
+        for part, m in (("encoder", enc), ("decoder", dec))
+    }
+    grads["dense"] = {"weight": g(dense, "weight"), "bias": g(dense, "bias")}
+    return float(loss.item()), grads
+
+
+def build_grad(name: str) -> tuple[str, str]:
+    hidden, input_len, output_len, count, seed = GRAD_SIZES[name]
+    rng = np.random.default_rng(seed)
+    model = draw_model(rng, hidden, input_len, output_len)
+    model["normalisation"] = {"mean": np.zeros(FEATURES), "std": np.ones(FEATURES)}
+    inputs = f32(1.5 * rng.standard_normal((count, input_len, FEATURES)))
+    targets = f32(rng.standard_normal((count, output_len, FEATURES)))
+    loss, grads = torch_loss_and_grad(model, inputs, targets)
+
+    def tensors(part: dict, indent: str) -> str:
+        inner = indent + "  "
+        items = []
+        for k, v in part.items():
+            items.append(f'{inner}"{k}": ' + (mat(v, fmt_f64, inner) if v.ndim == 2 else vec(v, fmt_f64)))
+        return "{\n" + ",\n".join(items) + "\n" + indent + "}"
+
+    cases = ",\n".join(
+        "    {\n"
+        f'      "input": {mat(x, fmt_f32, "      ")},\n'
+        f'      "target": {mat(t, fmt_f32, "      ")}\n'
+        "    }"
+        for x, t in zip(inputs, targets)
+    )
+    grad_json = ",\n".join(f'    "{part}": {tensors(grads[part], "    ")}' for part in ("encoder", "decoder", "dense"))
+    text = (
+        "{\n"
+        f'  "model": {model_json(model, "  ")},\n'
+        f'  "windows": [\n{cases}\n  ],\n'
+        f'  "loss": {fmt_f64(loss)},\n'
+        f'  "grad": {{\n{grad_json}\n  }}\n'
+        "}\n"
+    )
+    back = json.loads(text)
+    assert back["loss"] == loss
+    for part in ("encoder", "decoder", "dense"):
+        for k, v in grads[part].items():
+            assert np.array_equal(np.array(back["grad"][part][k]), v), (part, k)
+    summary = (
+        f"grad_{name:5s} H={hidden:<3d} in={input_len:<3d} out={output_len:<2d} windows={count} "
+        f"loss={loss:.4f} {len(text.encode()) / 1024:7.1f} KiB"
+    )
+    return text, summary
+
+
+def build_r2() -> tuple[str, str] | None:
+    try:
+        from sklearn.metrics import r2_score
+    except ImportError:
+        return None
+    rng = np.random.default_rng(20240903)
+    cases = []
+    for rows, cols, noise in ((50, 6, 0.3), (7, 3, 1.0), (30, 4, 0.05)):
+        y = f32(rng.standard_normal((rows, cols)) * rng.uniform(0.5, 3.0, cols))
+        p = f32(y + noise * rng.standard_normal((rows, cols)))
+        if cols == 4:
+            y[:, 2] = f32(np.full(rows, 0.5))  # constant column, predicted badly: scores 0
+            p[:, 3] = y[:, 3]  # predicted exactly: scores 1
+        cases.append(
+            {
+                "y_true": y,
+                "y_pred": p,
+                "uniform": float(r2_score(y, p)),
+                "raw": [float(v) for v in r2_score(y, p, multioutput="raw_values")],
+            }
+        )
+    body = ",\n".join(
+        "    {\n"
+        f'      "y_true": {mat(c["y_true"], fmt_f32, "      ")},\n'
+        f'      "y_pred": {mat(c["y_pred"], fmt_f32, "      ")},\n'
+        f'      "uniform_average": {fmt_f64(c["uniform"])},\n'
+        f'      "raw_values": {vec(c["raw"], fmt_f64)}\n'
+        "    }"
+        for c in cases
+    )
+    import sklearn
+
+    text = "{\n" + f'  "sklearn": {json.dumps(sklearn.__version__)},\n' + f'  "cases": [\n{body}\n  ]\n' + "}\n"
+    return text, f"r2_sklearn cases={len(cases)} (scikit-learn {sklearn.__version__})"
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument(
@@ -416,6 +555,24 @@ def main() -> int:
     for name in SIZES:
         text, summary = build(name)
         path = args.out_dir / f"golden_{name}.json"
+        if args.check:
+            same = path.exists() and path.read_text() == text
+            if not same:
+                stale.append(path)
+            print(("ok     " if same else "STALE  ") + summary)
+        else:
+            path.write_text(text)
+            print("wrote  " + summary + f"  -> {path.relative_to(REPO_ROOT)}")
+    GRAD_DIR.mkdir(parents=True, exist_ok=True)
+    training = [(f"grad_{n}.json", lambda n=n: build_grad(n)) for n in GRAD_SIZES]
+    training.append(("r2_sklearn.json", build_r2))
+    for file_name, make in training:
+        built = make()
+        path = GRAD_DIR / file_name
+        if built is None:
+            print(f"skip   {file_name}: scikit-learn is not installed")
+            continue
+        text, summary = built
         if args.check:
             same = path.exists() and path.read_text() == text
             if not same:

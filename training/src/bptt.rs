@@ -22,6 +22,8 @@
 //! The decoder's input is the same vector at every step, so its input projection is
 //! computed once and its gradient is `(sum of dz over steps) r^T`.
 
+use std::sync::OnceLock;
+
 use crate::params::Layout;
 use crate::real::Real;
 use crate::rng::SplitMix64;
@@ -56,6 +58,58 @@ impl<T: Real> Masks<T> {
     }
 }
 
+/// The weights the backward pass multiplies transposed (`dh = W^T dz`), laid out `4H` rows
+/// of `H` so that product is a register-blocked [`gemv_acc`] like the forward ones.
+/// Rebuild it ([`Transposed::update`]) whenever the parameters change. Rows are padded with
+/// zeros to a multiple of 8 values, so the product runs in whole register blocks.
+#[derive(Debug, Clone)]
+pub struct Transposed<T> {
+    stride: usize,
+    enc_wh: Vec<T>,
+    dec_wh: Vec<T>,
+    dec_wx: Vec<T>,
+}
+
+impl<T: Real> Transposed<T> {
+    /// The transposed weights of `params`.
+    pub fn new(layout: &Layout, params: &[T]) -> Transposed<T> {
+        let stride = padded(layout.arch.hidden);
+        let n = 4 * layout.arch.hidden * stride;
+        let mut t = Transposed {
+            stride,
+            enc_wh: vec![T::ZERO; n],
+            dec_wh: vec![T::ZERO; n],
+            dec_wx: vec![T::ZERO; n],
+        };
+        t.update(layout, params);
+        t
+    }
+
+    /// Re-reads the weights from `params`.
+    pub fn update(&mut self, layout: &Layout, params: &[T]) {
+        let (f, h) = (layout.arch.features, layout.arch.hidden);
+        let g = 4 * h;
+        let hp = self.stride;
+        let transpose = |dst: &mut [T], src: &[T]| {
+            for j in 0..h {
+                for c in 0..g {
+                    dst[c * hp + j] = src[j * g + c];
+                }
+            }
+        };
+        let enc = &params[layout.enc_w.clone()];
+        transpose(&mut self.enc_wh, &enc[f * g..]);
+        let dec = &params[layout.dec_w.clone()];
+        transpose(&mut self.dec_wx, &dec[..h * g]);
+        transpose(&mut self.dec_wh, &dec[h * g..]);
+    }
+}
+
+/// `h` rounded up to a multiple of 8 (the padded length of `W^T dz` products).
+fn padded(h: usize) -> usize {
+    h.div_ceil(8) * 8
+}
+
 /// Every buffer one window's forward and backward pass needs, sized once.
 #[derive(Debug, Clone)]
 pub struct Workspace<T> {
@@ -73,6 +127,8 @@ pub struct Workspace<T> {
     dec_hd: Vec<T>,
     out: Vec<T>,
     dz: Vec<T>,
+    enc_dz: Vec<T>,
+    dec_dz: Vec<T>,
     dz_sum: Vec<T>,
     dh: Vec<T>,
     dh_next: Vec<T>,
@@ -101,9 +157,11 @@ impl<T: Real> Workspace<T> {
             dec_hd: z(o * h),
             out: z(o * f),
             dz: z(g),
+            enc_dz: z(l * g),
+            dec_dz: z(o * g),
             dz_sum: z(g),
-            dh: z(h),
-            dh_next: z(h),
+            dh: z(padded(h)),
+            dh_next: z(padded(h)),
             dc_next: z(h),
         }
     }
@@ -114,34 +172,126 @@ impl<T: Real> Workspace<T> {
     }
 }
 
-#[inline]
+#[inline(always)]
 fn axpy<T: Real>(y: &mut [T], a: T, x: &[T]) {
     for (y, &x) in y.iter_mut().zip(x) {
         *y += a * x;
     }
 }
 
-#[inline]
-fn dot<T: Real>(a: &[T], b: &[T]) -> T {
-    // Four partial sums: the order is fixed (so the result is), and the loop vectorises.
-    let mut s = [T::ZERO; 4];
-    let mut ca = a.chunks_exact(4);
-    let mut cb = b.chunks_exact(4);
-    for (x, y) in (&mut ca).zip(&mut cb) {
-        for k in 0..4 {
-            s[k] += x[k] * y[k];
+/// `z[c0..c0 + W] += sum_j a[j] * w[j * g + c0..]`, the block in registers across `j`.
+#[inline(always)]
+fn gemv_block<T: Real, const W: usize>(z: &mut [T], a: &[T], w: &[T], g: usize, c0: usize) {
+    let mut acc = [T::ZERO; W];
+    acc.copy_from_slice(&z[c0..c0 + W]);
+    for (j, &aj) in a.iter().enumerate() {
+        let row: &[T; W] = w[j * g + c0..j * g + c0 + W].try_into().expect("W values");
+        for k in 0..W {
+            acc[k] += aj * row[k];
         }
     }
-    let mut t = (s[0] + s[1]) + (s[2] + s[3]);
-    for (x, y) in ca.remainder().iter().zip(cb.remainder()) {
-        t += *x * *y;
+    z[c0..c0 + W].copy_from_slice(&acc);
+}
+
+/// `z[c] += sum_j a[j] * w[j * g + c]` for every column `c < g`, the sum over `j` in
+/// ascending order (the order a sequence of axpys would add in, so the same bits), with a
+/// block of columns held in registers across `j` rather than reloaded per row. Blocks of
+/// 16, 8, 4 and 1 columns, all of compile-time width, so no block needs masked loads.
+#[inline(always)]
+fn gemv_acc<T: Real>(z: &mut [T], a: &[T], w: &[T], g: usize) {
+    let mut c0 = 0;
+    while c0 + 16 <= g {
+        gemv_block::<T, 16>(z, a, w, g, c0);
+        c0 += 16;
     }
-    t
+    if c0 + 8 <= g {
+        gemv_block::<T, 8>(z, a, w, g, c0);
+        c0 += 8;
+    }
+    if c0 + 4 <= g {
+        gemv_block::<T, 4>(z, a, w, g, c0);
+        c0 += 4;
+    }
+    while c0 < g {
+        gemv_block::<T, 1>(z, a, w, g, c0);
+        c0 += 1;
+    }
+}
+
+/// `gw[j * g + c0..][..W] += sum_t ins[t * stride + j] * dzs[t * g + c0..]`, `t` descending.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)] // one block of `outer_acc`, its indices spelt out
+fn outer_block<T: Real, const W: usize>(
+    row: &mut [T],
+    ins: &[T],
+    stride: usize,
+    dzs: &[T],
+    j: usize,
+    g: usize,
+    steps: usize,
+    c0: usize,
+) {
+    let mut acc = [T::ZERO; W];
+    acc.copy_from_slice(&row[c0..c0 + W]);
+    for t in (0..steps).rev() {
+        let a = ins[t * stride + j];
+        let d: &[T; W] = dzs[t * g + c0..t * g + c0 + W]
+            .try_into()
+            .expect("W values");
+        for k in 0..W {
+            acc[k] += a * d[k];
+        }
+    }
+    row[c0..c0 + W].copy_from_slice(&acc);
+}
+
+/// Weight gradient of a whole sequence at once: `gw[j * g + c] += sum_t ins[t * stride + j] *
+/// dzs[t * g + c]` for `j < n`, `c < g`, the sum over steps `t` from the last to the
+/// first (the order backpropagation visits them), a block of a gradient row in registers.
+#[inline(always)]
+fn outer_acc<T: Real>(
+    gw: &mut [T],
+    ins: &[T],
+    stride: usize,
+    dzs: &[T],
+    n: usize,
+    g: usize,
+    steps: usize,
+) {
+    for j in 0..n {
+        let row = &mut gw[j * g..(j + 1) * g];
+        let mut c0 = 0;
+        while c0 + 16 <= g {
+            outer_block::<T, 16>(row, ins, stride, dzs, j, g, steps, c0);
+            c0 += 16;
+        }
+        if c0 + 8 <= g {
+            outer_block::<T, 8>(row, ins, stride, dzs, j, g, steps, c0);
+            c0 += 8;
+        }
+        if c0 + 4 <= g {
+            outer_block::<T, 4>(row, ins, stride, dzs, j, g, steps, c0);
+            c0 += 4;
+        }
+        while c0 < g {
+            outer_block::<T, 1>(row, ins, stride, dzs, j, g, steps, c0);
+            c0 += 1;
+        }
+    }
+}
+
+#[inline(always)]
+fn dot<T: Real>(a: &[T], b: &[T]) -> T {
+    let mut s = T::ZERO;
+    for (x, y) in a.iter().zip(b) {
+        s += *x * *y;
+    }
+    s
 }
 
 /// One LSTM step from pre-activations already in `z` (bias and input projection added):
 /// adds the recurrent term, activates, and writes `c`, `tanh(c)` and `h`.
-#[inline]
+#[inline(always)]
 #[allow(clippy::too_many_arguments)] // the step's state, spelt out; a struct would only rename it
 fn cell_step<T: Real>(
     z: &mut [T],
@@ -153,10 +303,7 @@ fn cell_step<T: Real>(
     h: &mut [T],
     hidden: usize,
 ) {
-    let g = 4 * hidden;
-    for (j, &hp) in h_prev.iter().enumerate() {
-        axpy(z, hp, &w_h[j * g..(j + 1) * g]);
-    }
+    gemv_acc(z, h_prev, w_h, 4 * hidden);
     T::activate_gates(z, hidden);
     let (i, rest) = z.split_at(hidden);
     let (f, rest) = rest.split_at(hidden);
@@ -172,9 +319,57 @@ fn cell_step<T: Real>(
     }
 }
 
+/// True when this CPU runs the AVX2 build of the loops (detected once).
+fn use_avx2() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        static AVX2: OnceLock<bool> = OnceLock::new();
+        *AVX2.get_or_init(|| {
+            std::env::var_os("TG_NO_AVX2").is_none() && std::arch::is_x86_feature_detected!("avx2")
+        })
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
 /// Runs the forecaster on one normalised input window (`input_len x F`, row-major),
 /// keeping every activation for [`backward`]. The forecast is [`Workspace::output`].
+///
+/// The loops are compiled twice, for the baseline x86-64 (SSE2) and for AVX2, and the
+/// AVX2 build runs where the CPU has it: the same arithmetic in the same order (no FMA
+/// contraction), only wider registers, so both give the same bits.
 pub fn forward<T: Real>(
+    layout: &Layout,
+    params: &[T],
+    input: &[f32],
+    masks: Option<&Masks<T>>,
+    ws: &mut Workspace<T>,
+) {
+    #[cfg(target_arch = "x86_64")]
+    if use_avx2() {
+        // SAFETY: the CPU supports AVX2 (detected at run time by `use_avx2`).
+        unsafe { forward_avx2(layout, params, input, masks, ws) };
+        return;
+    }
+    forward_impl(layout, params, input, masks, ws);
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn forward_avx2<T: Real>(
+    layout: &Layout,
+    params: &[T],
+    input: &[f32],
+    masks: Option<&Masks<T>>,
+    ws: &mut Workspace<T>,
+) {
+    forward_impl(layout, params, input, masks, ws);
+}
+
+#[inline(always)]
+fn forward_impl<T: Real>(
     layout: &Layout,
     params: &[T],
     input: &[f32],
@@ -202,9 +397,7 @@ pub fn forward<T: Real>(
         for k in 0..g {
             z[k] = enc_bi[k] + enc_bh[k];
         }
-        for k in 0..f {
-            axpy(z, ws.x[t * f + k], &enc_wx[k * g..(k + 1) * g]);
-        }
+        gemv_acc(z, &ws.x[t * f..(t + 1) * f], enc_wx, g);
         let (c_prev, c) = ws.enc_c[t * h..(t + 2) * h].split_at_mut(h);
         let (h_prev, h_new) = ws.enc_h[t * h..(t + 2) * h].split_at_mut(h);
         cell_step(
@@ -235,9 +428,7 @@ pub fn forward<T: Real>(
     for k in 0..g {
         ws.dec_proj[k] = dec_bi[k] + dec_bh[k];
     }
-    for k in 0..h {
-        axpy(&mut ws.dec_proj, ws.latent[k], &dec_wx[k * g..(k + 1) * g]);
-    }
+    gemv_acc(&mut ws.dec_proj, &ws.latent, dec_wx, g);
 
     // Decoder and dense layer.
     let dense_w = &params[layout.dense_w.clone()];
@@ -288,13 +479,52 @@ pub fn sum_squared_error<T: Real>(ws: &Workspace<T>, target: &[f32]) -> f64 {
 
 /// Backpropagates `scale * sum((y - target)^2)` through the last [`forward`] call on this
 /// workspace and adds the gradient into `grad` (the parameter layout). `masks` must be the
-/// ones the forward pass used. Returns the sum of squared errors (f64).
+/// ones the forward pass used. Returns the sum of squared errors (f64). Compiled twice like
+/// [`forward`].
+#[allow(clippy::too_many_arguments)] // the pass's inputs, outputs and scratch, each distinct
 pub fn backward<T: Real>(
     layout: &Layout,
     params: &[T],
     target: &[f32],
     scale: T,
     masks: Option<&Masks<T>>,
+    wt: &Transposed<T>,
+    ws: &mut Workspace<T>,
+    grad: &mut [T],
+) -> f64 {
+    #[cfg(target_arch = "x86_64")]
+    if use_avx2() {
+        // SAFETY: the CPU supports AVX2 (detected at run time by `use_avx2`).
+        return unsafe { backward_avx2(layout, params, target, scale, masks, wt, ws, grad) };
+    }
+    backward_impl(layout, params, target, scale, masks, wt, ws, grad)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[allow(clippy::too_many_arguments)] // the pass's inputs, outputs and scratch, each distinct
+fn backward_avx2<T: Real>(
+    layout: &Layout,
+    params: &[T],
+    target: &[f32],
+    scale: T,
+    masks: Option<&Masks<T>>,
+    wt: &Transposed<T>,
+    ws: &mut Workspace<T>,
+    grad: &mut [T],
+) -> f64 {
+    backward_impl(layout, params, target, scale, masks, wt, ws, grad)
+}
+
+#[inline(always)]
+#[allow(clippy::too_many_arguments)] // the pass's inputs, outputs and scratch, each distinct
+fn backward_impl<T: Real>(
+    layout: &Layout,
+    params: &[T],
+    target: &[f32],
+    scale: T,
+    masks: Option<&Masks<T>>,
+    wt: &Transposed<T>,
     ws: &mut Workspace<T>,
     grad: &mut [T],
 ) -> f64 {
@@ -305,10 +535,6 @@ pub fn backward<T: Real>(
     let two_scale = scale + scale;
 
     let dense_w = &params[layout.dense_w.clone()];
-    let dec_w = &params[layout.dec_w.clone()];
-    let (dec_wx, dec_wh) = dec_w.split_at(h * g);
-    let enc_w = &params[layout.enc_w.clone()];
-    let (_, enc_wh) = enc_w.split_at(f * g);
 
     // Decoder, last step first.
     ws.dh_next.fill(T::ZERO);
@@ -352,13 +578,14 @@ pub fn backward<T: Real>(
         for (s, d) in ws.dz_sum.iter_mut().zip(&ws.dz) {
             *s += *d;
         }
-        let h_prev = &ws.dec_h[t * h..(t + 1) * h];
+        ws.dec_dz[t * g..(t + 1) * g].copy_from_slice(&ws.dz);
+        ws.dh_next.fill(T::ZERO);
+        gemv_acc(&mut ws.dh_next, &ws.dz, &wt.dec_wh, wt.stride);
+    }
+    {
         let gw = &mut grad[layout.dec_w.clone()];
         let (_, gwh) = gw.split_at_mut(h * g);
-        for j in 0..h {
-            axpy(&mut gwh[j * g..(j + 1) * g], h_prev[j], &ws.dz);
-            ws.dh_next[j] = dot(&dec_wh[j * g..(j + 1) * g], &ws.dz);
-        }
+        outer_acc(gwh, &ws.dec_h, h, &ws.dec_dz, h, g, o);
     }
     for r in [layout.dec_bi.clone(), layout.dec_bh.clone()] {
         for (gb, d) in grad[r].iter_mut().zip(&ws.dz_sum) {
@@ -369,11 +596,13 @@ pub fn backward<T: Real>(
         let gw = &mut grad[layout.dec_w.clone()];
         for k in 0..h {
             axpy(&mut gw[k * g..(k + 1) * g], ws.latent[k], &ws.dz_sum);
-            let mut d = dot(&dec_wx[k * g..(k + 1) * g], &ws.dz_sum);
-            if let Some(m) = masks {
-                d *= m.latent[k];
+        }
+        ws.dh.fill(T::ZERO);
+        gemv_acc(&mut ws.dh, &ws.dz_sum, &wt.dec_wx, wt.stride);
+        if let Some(m) = masks {
+            for (d, k) in ws.dh.iter_mut().zip(&m.latent) {
+                *d *= *k;
             }
-            ws.dh[k] = d;
         }
     }
 
@@ -396,20 +625,17 @@ pub fn backward<T: Real>(
         for (s, d) in ws.dz_sum.iter_mut().zip(&ws.dz) {
             *s += *d;
         }
+        ws.enc_dz[t * g..(t + 1) * g].copy_from_slice(&ws.dz);
+        if t > 0 {
+            ws.dh_next.fill(T::ZERO);
+            gemv_acc(&mut ws.dh_next, &ws.dz, &wt.enc_wh, wt.stride);
+        }
+    }
+    {
         let gw = &mut grad[layout.enc_w.clone()];
         let (gwx, gwh) = gw.split_at_mut(f * g);
-        for k in 0..f {
-            axpy(&mut gwx[k * g..(k + 1) * g], ws.x[t * f + k], &ws.dz);
-        }
-        let h_prev = &ws.enc_h[t * h..(t + 1) * h];
-        for j in 0..h {
-            axpy(&mut gwh[j * g..(j + 1) * g], h_prev[j], &ws.dz);
-        }
-        if t > 0 {
-            for j in 0..h {
-                ws.dh_next[j] = dot(&enc_wh[j * g..(j + 1) * g], &ws.dz);
-            }
-        }
+        outer_acc(gwx, &ws.x, f, &ws.enc_dz, f, g, l);
+        outer_acc(gwh, &ws.enc_h, h, &ws.enc_dz, h, g, l);
     }
     for r in [layout.enc_bi.clone(), layout.enc_bh.clone()] {
         for (gb, d) in grad[r].iter_mut().zip(&ws.dz_sum) {
@@ -423,7 +649,7 @@ pub fn backward<T: Real>(
 /// `c_prev` the cell state before the step; `tc` = tanh of the cell state after it; `dh`
 /// the gradient on the step's hidden output. Replaces `dc_next` by the gradient on
 /// `c_prev` and writes `dz`.
-#[inline]
+#[inline(always)]
 fn gate_grads<T: Real>(
     gates: &[T],
     c_prev: &[T],

@@ -8,16 +8,18 @@
 //! streams of the seed keyed by epoch and window position. So a seed gives the same model
 //! bit for bit with one thread or two.
 
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::{Mutex, RwLock};
 use std::time::Instant;
 
 use tipguard_lstm_kernel::Architecture;
 
 use crate::adam::Adam;
-use crate::bptt::{Masks, Workspace, backward, forward, sum_squared_error};
+use crate::bptt::{Masks, Transposed, Workspace, backward, forward, sum_squared_error};
 use crate::data::WindowSet;
 use crate::error::TrainError;
 use crate::metrics::{R2, r2_score};
-use crate::params::Params;
+use crate::params::{Layout, Params};
 use crate::real::Real;
 use crate::rng::SplitMix64;
 
@@ -159,38 +161,85 @@ struct Part<T> {
     sse: f64,
 }
 
-/// Runs `job(part_index, part)` on every part, on up to `threads` threads; part `p` on
-/// thread `p % threads` (the caller's thread is thread 0).
-fn run_parts<T: Real>(
-    parts: &mut [Part<T>],
-    threads: usize,
-    job: impl Fn(usize, &mut Part<T>) + Sync,
+/// One batch as the parts see it.
+#[derive(Debug, Clone, Copy, Default)]
+struct BatchSpec {
+    epoch: usize,
+    /// Index of the batch's first window in the epoch's order.
+    start: usize,
+    len: usize,
+}
+
+/// What the main thread and the worker share during a run. The worker is told of a new
+/// batch by `job` and answers through `done`; between the two the main thread touches
+/// neither the parameters nor the worker's parts, so the locks are never contended (they
+/// are there so the sharing needs no `unsafe`).
+struct Shared<T> {
+    params: RwLock<(Vec<T>, Transposed<T>)>,
+    order: RwLock<Vec<usize>>,
+    spec: Mutex<BatchSpec>,
+    parts: Vec<Mutex<Part<T>>>,
+    job: AtomicUsize,
+    done: AtomicUsize,
+    stop: AtomicBool,
+}
+
+/// Waits until `cond` holds: spins briefly (a batch takes about 0.1 ms), then yields the
+/// core, which matters on a 2-core machine shared with other work.
+fn wait_until(cond: impl Fn() -> bool) {
+    let mut spins = 0u32;
+    while !cond() {
+        if spins < 2000 {
+            std::hint::spin_loop();
+            spins += 1;
+        } else {
+            std::thread::yield_now();
+        }
+    }
+}
+
+/// Computes part `p` of a batch: the gradient of its windows, summed in order.
+fn compute_part<T: Real>(
+    cfg: &TrainConfig,
+    layout: &Layout,
+    train: &WindowSet,
+    shared: &Shared<T>,
+    p: usize,
 ) {
-    if threads <= 1 || parts.len() <= 1 {
-        for (p, s) in parts.iter_mut().enumerate() {
-            job(p, s);
-        }
-        return;
+    let spec = *shared.spec.lock().expect("no thread panicked");
+    let guard = shared.params.read().expect("no thread panicked");
+    let (params, wt) = (&guard.0, &guard.1);
+    let order = shared.order.read().expect("no thread panicked");
+    let mut part = shared.parts[p].lock().expect("no thread panicked");
+    let part = &mut *part;
+    let batch = &order[spec.start..spec.start + spec.len];
+    let per_part = batch.len().div_ceil(PARTS);
+    let scale = T::from_f64(1.0 / (batch.len() * train.target_size()) as f64);
+    part.grad.fill(T::ZERO);
+    part.sse = 0.0;
+    let lo = (p * per_part).min(batch.len());
+    let hi = ((p + 1) * per_part).min(batch.len());
+    for (k, &w) in batch[lo..hi].iter().enumerate() {
+        let masks = if cfg.dropout > 0.0 {
+            let pos = (spec.start + lo + k) as u64;
+            let mut r = SplitMix64::stream(cfg.seed, spec.epoch as u64, pos);
+            part.masks.redraw(cfg.dropout, &mut r);
+            Some(&part.masks)
+        } else {
+            None
+        };
+        forward(layout, params, train.input(w), masks, &mut part.ws);
+        part.sse += backward(
+            layout,
+            params,
+            train.target(w),
+            scale,
+            masks,
+            wt,
+            &mut part.ws,
+            &mut part.grad,
+        );
     }
-    let mut groups: Vec<Vec<(usize, &mut Part<T>)>> = (0..threads).map(|_| Vec::new()).collect();
-    for (p, s) in parts.iter_mut().enumerate() {
-        groups[p % threads].push((p, s));
-    }
-    let job = &job;
-    std::thread::scope(|scope| {
-        let mut groups = groups.into_iter();
-        let mine = groups.next().unwrap_or_default();
-        for g in groups {
-            scope.spawn(move || {
-                for (p, s) in g {
-                    job(p, s);
-                }
-            });
-        }
-        for (p, s) in mine {
-            job(p, s);
-        }
-    });
 }
 
 fn check_windows(
@@ -252,114 +301,158 @@ pub fn train<T: Real>(
     let layout = params.layout.clone();
     let n_params = layout.len;
     let mut adam = Adam::<T>::new(n_params, cfg.learning_rate);
-    let mut parts: Vec<Part<T>> = (0..PARTS)
-        .map(|_| Part {
-            ws: Workspace::new(&layout),
-            grad: vec![T::ZERO; n_params],
-            masks: Masks::new(&layout),
-            sse: 0.0,
-        })
-        .collect();
+    let shared = Shared {
+        params: RwLock::new((
+            params.values.clone(),
+            Transposed::new(&layout, &params.values),
+        )),
+        order: RwLock::new((0..train.len()).collect()),
+        spec: Mutex::new(BatchSpec::default()),
+        parts: (0..PARTS)
+            .map(|_| {
+                Mutex::new(Part {
+                    ws: Workspace::new(&layout),
+                    grad: vec![T::ZERO; n_params],
+                    masks: Masks::new(&layout),
+                    sse: 0.0,
+                })
+            })
+            .collect(),
+        job: AtomicUsize::new(0),
+        done: AtomicUsize::new(0),
+        stop: AtomicBool::new(false),
+    };
     let mut grad = vec![T::ZERO; n_params];
     let n = train.len();
     let batches = n.div_ceil(cfg.batch_size);
     let values_per_target = train.target_size();
-    let mut order: Vec<usize> = (0..n).collect();
     let mut history = Vec::new();
     let mut best: Option<(f64, usize, Vec<T>)> = None;
     let mut since_best = 0;
     let mut stopped_early = false;
+    let mut diverged = None;
 
-    for epoch in 1..=cfg.max_epochs {
-        let te = Instant::now();
-        // Stream (epoch, MAX) shuffles; (epoch, position) draws the masks of one window.
-        let mut rng = SplitMix64::stream(cfg.seed, epoch as u64, u64::MAX);
-        order.sort_unstable();
-        rng.shuffle(&mut order);
-        let mut epoch_sse = 0.0;
-        for b in 0..batches {
-            let batch = &order[b * cfg.batch_size..((b + 1) * cfg.batch_size).min(n)];
-            let per_part = batch.len().div_ceil(PARTS);
-            let scale = T::from_f64(1.0 / (batch.len() * values_per_target) as f64);
-            let params_now = &params.values;
-            let layout = &layout;
-            run_parts(&mut parts, cfg.threads, |p, part| {
-                part.grad.fill(T::ZERO);
-                part.sse = 0.0;
-                let lo = (p * per_part).min(batch.len());
-                let hi = ((p + 1) * per_part).min(batch.len());
-                for (k, &w) in batch[lo..hi].iter().enumerate() {
-                    let masks = if cfg.dropout > 0.0 {
-                        let pos = (b * cfg.batch_size + lo + k) as u64;
-                        let mut r = SplitMix64::stream(cfg.seed, epoch as u64, pos);
-                        part.masks.redraw(cfg.dropout, &mut r);
-                        Some(&part.masks)
-                    } else {
-                        None
-                    };
-                    forward(layout, params_now, train.input(w), masks, &mut part.ws);
-                    part.sse += backward(
-                        layout,
-                        params_now,
-                        train.target(w),
-                        scale,
-                        masks,
-                        &mut part.ws,
-                        &mut part.grad,
-                    );
+    std::thread::scope(|scope| {
+        // The worker (thread 1) computes the parts p with p % threads == 1, the caller's
+        // thread the others; one worker for the whole run, since spawning a thread per
+        // batch costs more than a batch on this machine.
+        let layout = &layout;
+        let shared = &shared;
+        if cfg.threads > 1 {
+            scope.spawn(move || {
+                let mut seen = 0;
+                loop {
+                    wait_until(|| {
+                        shared.job.load(Ordering::Acquire) != seen
+                            || shared.stop.load(Ordering::Acquire)
+                    });
+                    if shared.stop.load(Ordering::Acquire) {
+                        return;
+                    }
+                    seen = shared.job.load(Ordering::Acquire);
+                    for p in (1..PARTS).step_by(cfg.threads) {
+                        compute_part(cfg, layout, train, shared, p);
+                    }
+                    shared.done.store(seen, Ordering::Release);
                 }
             });
-            grad.copy_from_slice(&parts[0].grad);
-            for part in &parts[1..] {
-                for (g, x) in grad.iter_mut().zip(&part.grad) {
-                    *g += *x;
-                }
+        }
+        let mut job = 0;
+        'epochs: for epoch in 1..=cfg.max_epochs {
+            let te = Instant::now();
+            {
+                // Stream (epoch, MAX) shuffles; (epoch, position) draws one window's masks.
+                let mut rng = SplitMix64::stream(cfg.seed, epoch as u64, u64::MAX);
+                let mut order = shared.order.write().expect("no thread panicked");
+                order.sort_unstable();
+                rng.shuffle(&mut order);
             }
-            epoch_sse += parts.iter().map(|p| p.sse).sum::<f64>();
-            adam.step(&mut params.values, &grad);
-            let done = (b + 1) * cfg.batch_size;
-            progress(Progress::Batch {
+            let mut epoch_sse = 0.0;
+            for b in 0..batches {
+                let start = b * cfg.batch_size;
+                *shared.spec.lock().expect("no thread panicked") = BatchSpec {
+                    epoch,
+                    start,
+                    len: cfg.batch_size.min(n - start),
+                };
+                job += 1;
+                shared.job.store(job, Ordering::Release);
+                for p in (0..PARTS).filter(|p| cfg.threads == 1 || p % cfg.threads == 0) {
+                    compute_part(cfg, layout, train, shared, p);
+                }
+                if cfg.threads > 1 {
+                    wait_until(|| shared.done.load(Ordering::Acquire) == job);
+                }
+                // The reduction: part 0, then part 1, whichever thread computed them.
+                for (p, part) in shared.parts.iter().enumerate() {
+                    let part = part.lock().expect("no thread panicked");
+                    if p == 0 {
+                        grad.copy_from_slice(&part.grad);
+                    } else {
+                        for (g, x) in grad.iter_mut().zip(&part.grad) {
+                            *g += *x;
+                        }
+                    }
+                    epoch_sse += part.sse;
+                }
+                {
+                    let mut guard = shared.params.write().expect("no thread panicked");
+                    let (values, wt) = &mut *guard;
+                    adam.step(values, &grad);
+                    wt.update(layout, values);
+                }
+                let done = (start + cfg.batch_size).min(n);
+                progress(Progress::Batch {
+                    epoch,
+                    done: b + 1,
+                    total: batches,
+                    loss: epoch_sse / (done * values_per_target) as f64,
+                });
+            }
+            params
+                .values
+                .copy_from_slice(&shared.params.read().expect("no thread panicked").0);
+            let train_loss = epoch_sse / (n * values_per_target) as f64;
+            let train_seconds = te.elapsed().as_secs_f64();
+            if !train_loss.is_finite() {
+                diverged = Some(TrainError::Diverged {
+                    epoch,
+                    loss: train_loss,
+                });
+                break 'epochs;
+            }
+            let pred = predict(&params, validation, cfg.threads);
+            let val_loss = mse(&validation.targets, &pred);
+            let val_r2 = r2_score(&validation.targets, &pred, validation.features).overall;
+            let improved = best
+                .as_ref()
+                .is_none_or(|(b, _, _)| val_loss < b * (1.0 - cfg.min_rel_improvement));
+            if improved {
+                best = Some((val_loss, epoch, params.values.clone()));
+                since_best = 0;
+            } else {
+                since_best += 1;
+            }
+            let stats = EpochStats {
                 epoch,
-                done: b + 1,
-                total: batches,
-                loss: epoch_sse / (done.min(n) * values_per_target) as f64,
-            });
+                train_loss,
+                val_loss,
+                val_r2,
+                train_seconds,
+                seconds: te.elapsed().as_secs_f64(),
+                best: improved,
+            };
+            progress(Progress::Epoch(&stats));
+            history.push(stats);
+            if since_best >= cfg.patience && epoch < cfg.max_epochs {
+                stopped_early = true;
+                break;
+            }
         }
-        let train_loss = epoch_sse / (n * values_per_target) as f64;
-        let train_seconds = te.elapsed().as_secs_f64();
-        if !train_loss.is_finite() {
-            return Err(TrainError::Diverged {
-                epoch,
-                loss: train_loss,
-            });
-        }
-        let pred = predict(&params, validation, cfg.threads);
-        let val_loss = mse(&validation.targets, &pred);
-        let val_r2 = r2_score(&validation.targets, &pred, validation.features).overall;
-        let improved = best
-            .as_ref()
-            .is_none_or(|(b, _, _)| val_loss < b * (1.0 - cfg.min_rel_improvement));
-        if improved {
-            best = Some((val_loss, epoch, params.values.clone()));
-            since_best = 0;
-        } else {
-            since_best += 1;
-        }
-        let stats = EpochStats {
-            epoch,
-            train_loss,
-            val_loss,
-            val_r2,
-            train_seconds,
-            seconds: te.elapsed().as_secs_f64(),
-            best: improved,
-        };
-        progress(Progress::Epoch(&stats));
-        history.push(stats);
-        if since_best >= cfg.patience && epoch < cfg.max_epochs {
-            stopped_early = true;
-            break;
-        }
+        shared.stop.store(true, Ordering::Release);
+    });
+    if let Some(e) = diverged {
+        return Err(e);
     }
     let (_, best_epoch, values) = best.expect("at least one epoch ran");
     params.values = values;
@@ -434,6 +527,7 @@ pub fn loss_and_gradient<T: Real>(
 ) -> (f64, Vec<T>) {
     let layout = &params.layout;
     let mut ws = Workspace::<T>::new(layout);
+    let wt = Transposed::new(layout, &params.values);
     let mut grad = vec![T::ZERO; layout.len];
     let denom = (windows.len() * set.target_size()) as f64;
     let scale = T::from_f64(1.0 / denom);
@@ -446,6 +540,7 @@ pub fn loss_and_gradient<T: Real>(
             set.target(w),
             scale,
             None,
+            &wt,
             &mut ws,
             &mut grad,
         );

@@ -2,7 +2,7 @@
 //! f32 gradient (fast activations) against the f64 one.
 
 use tipguard_lstm_kernel::Architecture;
-use tipguard_training::bptt::{Masks, Workspace, backward, forward, sum_squared_error};
+use tipguard_training::bptt::{Masks, Transposed, Workspace, backward, forward, sum_squared_error};
 use tipguard_training::data::{Origin, WindowSet};
 use tipguard_training::rng::SplitMix64;
 use tipguard_training::train::loss_and_gradient;
@@ -116,12 +116,14 @@ fn gradient_with_dropout_masks_matches_finite_differences() {
     };
     forward(&layout, &p.values, set.input(0), Some(&masks), &mut ws);
     let mut grad = vec![0.0; layout.len];
+    let wt = Transposed::new(&layout, &p.values);
     backward(
         &layout,
         &p.values,
         set.target(0),
         1.0,
         Some(&masks),
+        &wt,
         &mut ws,
         &mut grad,
     );
