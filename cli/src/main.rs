@@ -8,6 +8,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
+mod simulate;
 mod train;
 
 /// tipguard: a real-time tip-over safety supervisor for rovers.
@@ -20,6 +21,8 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
+    /// Simulate a scenario of the rover catalogue, or the default dataset.
+    Simulate(simulate::Args),
     /// Train the LSTM autoencoder on trial files and calibrate its thresholds.
     Train(train::Args),
 }
@@ -27,6 +30,7 @@ enum Command {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
+        Command::Simulate(args) => simulate::run(args).map_err(|e| e.to_string()),
         Command::Train(args) => train::run(args).map_err(|e| e.to_string()),
     };
     match result {
