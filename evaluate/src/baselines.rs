@@ -236,7 +236,12 @@ impl Default for Telemanom {
 }
 
 /// Telemanom's threshold over one axis's smoothed errors (infinite while fewer than 10).
+///
+/// One pass: each error falls in the bucket of how many candidate thresholds it reaches, and
+/// the counts, sums and run starts per bucket give every candidate's score (the direct form,
+/// one pass per candidate, is the test oracle).
 pub fn dynamic_threshold(errors: &[f32]) -> f32 {
+    const Z: usize = Telemanom::Z_CANDIDATES.len();
     if errors.len() < 10 {
         return f32::INFINITY;
     }
@@ -244,27 +249,43 @@ pub fn dynamic_threshold(errors: &[f32]) -> f32 {
     if std.is_nan() || std <= 0.0 {
         return f32::INFINITY;
     }
-    let mut best = (
-        f64::NEG_INFINITY,
-        mean + Telemanom::Z_CANDIDATES[0] as f64 * std,
-    );
-    for z in Telemanom::Z_CANDIDATES {
-        let epsilon = mean + z as f64 * std;
-        let below = errors.iter().copied().filter(|&e| (e as f64) < epsilon);
-        let (mean_below, std_below) = mean_std(below);
-        let above = errors.iter().filter(|&&e| e as f64 >= epsilon).count();
-        let sequences = errors
-            .iter()
-            .enumerate()
-            .filter(|&(i, &e)| e as f64 >= epsilon && (i == 0 || (errors[i - 1] as f64) < epsilon))
-            .count();
+    let epsilon: [f64; Z] = Telemanom::Z_CANDIDATES.map(|z| mean + z as f64 * std);
+    // Bucket b: the error reaches epsilon[j] (e >= epsilon[j]) exactly for j < b.
+    let (mut count, mut sum, mut sum2) = ([0usize; Z + 1], [0f64; Z + 1], [0f64; Z + 1]);
+    // starts[j]: runs of errors at or above epsilon[j].
+    let mut starts = [0usize; Z];
+    let mut previous = 0;
+    for &e in errors {
+        let e = e as f64;
+        let b = epsilon.partition_point(|&t| t <= e);
+        count[b] += 1;
+        sum[b] += e;
+        sum2[b] += e * e;
+        for s in &mut starts[previous.min(b)..b] {
+            *s += 1;
+        }
+        previous = b;
+    }
+    let mut best = (f64::NEG_INFINITY, epsilon[0]);
+    let (mut n_below, mut sum_below, mut sum2_below) = (0usize, 0f64, 0f64);
+    for j in 0..Z {
+        n_below += count[j];
+        sum_below += sum[j];
+        sum2_below += sum2[j];
+        let above = errors.len() - n_below;
         if above == 0 {
             continue;
         }
+        let (mean_below, std_below) = if n_below == 0 {
+            (0.0, 0.0)
+        } else {
+            let m = sum_below / n_below as f64;
+            (m, (sum2_below / n_below as f64 - m * m).max(0.0).sqrt())
+        };
         let score = ((mean - mean_below) / mean + (std - std_below) / std)
-            / (above + sequences * sequences) as f64;
+            / (above + starts[j] * starts[j]) as f64;
         if score > best.0 {
-            best = (score, epsilon);
+            best = (score, epsilon[j]);
         }
     }
     best.1 as f32

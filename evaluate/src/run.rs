@@ -3,7 +3,9 @@
 
 use thiserror::Error;
 use tipguard_lstm_kernel::ModelFile;
-use tipguard_policies::{AXES, ImuReading, Level, PolicyConfig, Residual, TiltReading, TipAngles};
+use tipguard_policies::{
+    AXES, ImuReading, Level, Policy, PolicyConfig, PolicyInput, Residual, TiltReading, TipAngles,
+};
 use tipguard_supervisor::{NoClock, Tick, TickBuildError};
 use tipguard_trials::Trial;
 
@@ -20,7 +22,7 @@ pub const LEARNED_ALONE: &str = "learned_detector_alone";
 /// Building the ticks failed.
 #[derive(Debug, Error)]
 pub enum RunError {
-    /// The model and policy do not make a supervisor tick.
+    /// The model and policy do not make a supervisor tick (or a variant's policy).
     #[error("cannot build the supervisor tick for {variant}: {source}")]
     Tick {
         /// Which detector variant.
@@ -83,32 +85,69 @@ pub fn run_trial(
     let mut learned_only = config.clone();
     learned_only.tilt.enabled = false;
 
-    let mut trace = TickTrace::default();
-    let mut timelines = Vec::new();
-    for (variant, cfg) in [
-        (SHIPPED, config),
-        (TILT_GUARD_ALONE, &tilt_only),
-        (LEARNED_ALONE, &learned_only),
-    ] {
-        let mut tick =
-            Tick::new(model, cfg).map_err(|source| RunError::Tick { variant, source })?;
-        let mut levels = Vec::with_capacity(readings.len());
-        for r in &readings {
-            let out = tick.on_sample(r, 0, &mut NoClock);
-            levels.push(out.decision.level);
-            if variant == SHIPPED {
-                trace.residuals.push(out.residual);
-                trace.tilts.push(out.tilt);
-            }
-        }
-        timelines.push(DetectorTimeline {
-            detector: variant.to_owned(),
+    // One tick of the shipped configuration runs the sample guard, the forecaster, the
+    // scorer and the tilt guard once; the two variants differ only in the policy, so each
+    // gets its own `Policy` stepped with the very inputs the tick gave its own (a disabled
+    // tilt guard reads as a tilt guard that never leaves Nominal). A test checks that this
+    // equals a whole tick built with the variant's configuration.
+    let mut tick = Tick::new(model, config).map_err(|source| RunError::Tick {
+        variant: SHIPPED,
+        source,
+    })?;
+    let shape = tick.shape();
+    let policy = |variant: &'static str, cfg: &PolicyConfig| {
+        Policy::new(cfg, shape).map_err(|e| RunError::Tick {
+            variant,
+            source: TickBuildError::Policy(e),
+        })
+    };
+    let mut tilt_policy = policy(TILT_GUARD_ALONE, &tilt_only)?;
+    let mut learned_policy = policy(LEARNED_ALONE, &learned_only)?;
+
+    let n = readings.len();
+    let mut trace = TickTrace {
+        residuals: Vec::with_capacity(n),
+        tilts: Vec::with_capacity(n),
+    };
+    let mut levels: [Vec<Level>; 3] = std::array::from_fn(|_| Vec::with_capacity(n));
+    for r in &readings {
+        let out = tick.on_sample(r, 0, &mut NoClock);
+        let input = PolicyInput {
+            now_ns: out.now_ns,
+            seq: r.seq,
+            verdict: out.verdict,
+            residual: out.residual,
+            tilt: out.tilt,
+            overruns: 0,
+        };
+        let blind_tilt = out.tilt.map(|t| TiltReading {
+            level: Level::Nominal,
+            ..t
+        });
+        levels[0].push(out.decision.level);
+        levels[1].push(tilt_policy.step(&input).level);
+        levels[2].push(
+            learned_policy
+                .step(&PolicyInput {
+                    tilt: blind_tilt,
+                    ..input
+                })
+                .level,
+        );
+        trace.residuals.push(out.residual);
+        trace.tilts.push(out.tilt);
+    }
+    let mut timelines: Vec<DetectorTimeline> = [SHIPPED, TILT_GUARD_ALONE, LEARNED_ALONE]
+        .into_iter()
+        .zip(levels)
+        .map(|(name, levels)| DetectorTimeline {
+            detector: name.to_owned(),
             timeline: Timeline {
                 stamps_ns: stamps.clone(),
                 levels,
             },
-        });
-    }
+        })
+        .collect();
 
     let stop_angle = (TipAngles::from_config(&config.tilt).min_rad()
         - config.tilt.emergency_stop_margin_deg.to_radians()) as f32;

@@ -146,3 +146,73 @@ fn telemanom_stays_quiet_on_steady_errors_and_stops_on_a_burst() {
         "the burst was missed"
     );
 }
+
+/// Telemanom's threshold written as the paper states it, one pass per candidate.
+fn dynamic_threshold_direct(errors: &[f32]) -> f32 {
+    let stats = |v: &[f64]| {
+        let n = v.len() as f64;
+        let m = v.iter().sum::<f64>() / n;
+        (
+            m,
+            (v.iter().map(|x| x * x).sum::<f64>() / n - m * m)
+                .max(0.0)
+                .sqrt(),
+        )
+    };
+    let e: Vec<f64> = errors.iter().map(|&x| x as f64).collect();
+    let (mean, std) = stats(&e);
+    let mut best = (f64::NEG_INFINITY, mean + 2.5 * std);
+    for z in Telemanom::Z_CANDIDATES {
+        let eps = mean + z as f64 * std;
+        let below: Vec<f64> = e.iter().copied().filter(|&x| x < eps).collect();
+        let above = e.len() - below.len();
+        if above == 0 {
+            continue;
+        }
+        let (mb, sb) = if below.is_empty() {
+            (0.0, 0.0)
+        } else {
+            stats(&below)
+        };
+        let seqs = (0..e.len())
+            .filter(|&i| e[i] >= eps && (i == 0 || e[i - 1] < eps))
+            .count();
+        let score = ((mean - mb) / mean + (std - sb) / std) / (above + seqs * seqs) as f64;
+        if score > best.0 {
+            best = (score, eps);
+        }
+    }
+    best.1 as f32
+}
+
+#[test]
+fn the_one_pass_threshold_equals_the_direct_form() {
+    let mut state = 0x2545_f491_4f6c_dd1du64;
+    let mut next = move || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        (state >> 40) as f32 / (1u64 << 24) as f32
+    };
+    for case in 0..200 {
+        let n = 20 + case * 7;
+        let errors: Vec<f32> = (0..n)
+            .map(|i| {
+                let base = 0.1 + 0.05 * next();
+                if (i / 13) % 9 == 0 && case % 3 != 0 {
+                    base + 2.0 * next()
+                } else {
+                    base
+                }
+            })
+            .collect();
+        let (fast, direct) = (
+            dynamic_threshold(&errors),
+            dynamic_threshold_direct(&errors),
+        );
+        assert!(
+            (fast - direct).abs() <= 1e-5 * direct.abs().max(1.0),
+            "case {case}: {fast} vs {direct}"
+        );
+    }
+}

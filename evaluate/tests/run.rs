@@ -153,3 +153,40 @@ fn an_evaluation_is_the_same_on_one_thread_and_on_two() {
     let hours = one.detectors[0].summary.normal_hours;
     assert!(hours > 2.0 / 60.0 && hours < 2.3 / 60.0, "{hours}");
 }
+
+#[test]
+fn the_variants_equal_whole_ticks_built_with_their_configurations() {
+    let m = model();
+    let config = PolicyConfig::default();
+    let mut tilt_only = config.clone();
+    tilt_only.detector.warning.enabled = false;
+    tilt_only.detector.slow_down.enabled = false;
+    tilt_only.detector.emergency_stop.enabled = false;
+    let mut learned_only = config.clone();
+    learned_only.tilt.enabled = false;
+    for trial in [rolling_trial(), quiet_trial("quiet", 5)] {
+        let (timelines, _) = run_trial(&m, &config, &trial).unwrap();
+        let readings: Vec<ImuReading> = trial
+            .stamps_ns()
+            .iter()
+            .zip(trial.samples())
+            .enumerate()
+            .map(|(seq, (&stamp_ns, &values))| ImuReading {
+                seq: seq as u64,
+                stamp_ns,
+                values,
+            })
+            .collect();
+        for (k, cfg) in [(1, &tilt_only), (2, &learned_only)] {
+            let whole: Vec<Level> = run_offline(&mut Tick::new(&m, cfg).unwrap(), &readings)
+                .iter()
+                .map(|d| d.level)
+                .collect();
+            assert_eq!(
+                timelines[k].timeline.levels, whole,
+                "{}",
+                timelines[k].detector
+            );
+        }
+    }
+}
