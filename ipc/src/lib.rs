@@ -44,8 +44,8 @@ pub use messages::{
     CommandKind, ImuSample, NO_RESIDUAL, STAGE_NAMES, STAGES, SafetyCommand, SupervisorStatus,
 };
 pub use ports::{
-    Endpoint, Publisher, Received, Subscriber, Topic, Waiter, Wake, WakeMode, cleanup_dead_nodes,
-    new_waitset,
+    Endpoint, IpcWaitSet, Publisher, Received, Subscriber, Topic, Waiter, Wake, WakeMode,
+    cleanup_dead_nodes, new_waitset,
 };
 pub use services::{
     COMMAND_SETTINGS, DEFAULT_COMMAND_SERVICE, DEFAULT_IMU_SERVICE, DEFAULT_STATUS_SERVICE,

@@ -334,11 +334,14 @@ pub enum Wake {
     Interrupted,
 }
 
+/// The iceoryx2 WaitSet of the tipguard services (inter-process).
+pub type IpcWaitSet = WaitSet<ipc::Service>;
+
 /// A WaitSet for [`Waiter::new`], with iceoryx2's signal handling disabled.
 ///
 /// # Errors
 /// [`WaiterError::Create`].
-pub fn new_waitset() -> Result<WaitSet<ipc::Service>, WaiterError> {
+pub fn new_waitset() -> Result<IpcWaitSet, WaiterError> {
     WaitSetBuilder::new()
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<ipc::Service>()

@@ -135,6 +135,9 @@ fn main() -> ExitCode {
         .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .init();
     install_signal_handlers();
+    if std::env::var_os("TIPGUARD_TRACE_HEAP").is_some_and(|v| v == "1") {
+        tipguard_supervisor::alloc::trace_heap(true);
+    }
     match runner::run(&options, &SHUTDOWN) {
         Ok(summary) => {
             println!(

@@ -508,6 +508,7 @@ pub fn run(options: &Options, shutdown: &AtomicBool) -> Result<Summary, InitErro
             last_publish = now;
         }
     }
+    alloc::untrack_this_thread();
     let summary = Summary {
         ticks: state.status.ticks,
         commands: state.command_seq,

@@ -1,0 +1,382 @@
+//! The supervisor as a real process over real shared memory. Deadlines here are generous (this
+//! VM stalls for up to 120 ms); time semantics are tested with time passed in (tests/tick.rs).
+
+mod common;
+
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use tipguard_ipc::{
+    CommandKind, Endpoint, ImuSample, IpcWaitSet, Publisher, SafetyCommand, ServiceNames,
+    Subscriber, SupervisorStatus, Waiter, Wake, WakeMode, new_waitset,
+};
+use tipguard_policies::{Cause, ImuReading, Level};
+
+const SUPERVISOR: &str = env!("CARGO_BIN_EXE_tipguard-supervisor");
+const CHILD_ENV: &str = "TIPGUARD_TEST_CHILD_PREFIX";
+
+/// A child process killed (and reaped) when the test ends, however it ends; its output goes
+/// to files (a pipe nobody reads could fill and block it), shown when a test fails.
+struct Proc(Child, Option<std::path::PathBuf>);
+
+impl Proc {
+    fn signal(&self, signal: libc::c_int) {
+        // SAFETY: kill with a pid we own and a valid signal number.
+        unsafe { libc::kill(self.0.id() as libc::pid_t, signal) };
+    }
+
+    /// Waits for the exit; returns (success, stdout, stderr).
+    fn finish(mut self, within: Duration) -> (bool, String, String) {
+        let start = Instant::now();
+        let status = loop {
+            if let Some(status) = self.0.try_wait().unwrap() {
+                break status;
+            }
+            assert!(start.elapsed() < within, "the process did not exit");
+            std::thread::sleep(Duration::from_millis(5));
+        };
+        let (out, err) = self.output();
+        (status.success(), out, err)
+    }
+
+    fn output(&self) -> (String, String) {
+        let Some(base) = &self.1 else {
+            return Default::default();
+        };
+        let read =
+            |ext: &str| std::fs::read_to_string(base.with_extension(ext)).unwrap_or_default();
+        (read("out"), read("err"))
+    }
+}
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+        if std::thread::panicking() {
+            let (out, err) = self.output();
+            eprintln!("--- child stdout:\n{out}\n--- child stderr:\n{err}");
+        }
+    }
+}
+
+fn prefix(test: &str) -> String {
+    format!("tipguard-proc-{}-{test}", std::process::id())
+}
+
+fn spawn_supervisor(dir: &common::TempDir, prefix: &str, args: &[&str]) -> Proc {
+    let model = dir.model();
+    let n = std::fs::read_dir(dir.path()).unwrap().count();
+    let base = dir.path().join(format!("supervisor-{n}"));
+    let child = Command::new(SUPERVISOR)
+        .arg("--model")
+        .arg(&model)
+        .args(["--prefix", prefix])
+        .args(args)
+        .stdout(std::fs::File::create(base.with_extension("out")).unwrap())
+        .stderr(std::fs::File::create(base.with_extension("err")).unwrap())
+        .spawn()
+        .unwrap();
+    Proc(child, Some(base))
+}
+
+/// The test's side: a command subscriber with its waiter.
+struct Controller {
+    _endpoint: Endpoint,
+    commands: Subscriber<SafetyCommand>,
+    waitset: IpcWaitSet,
+}
+
+impl Controller {
+    fn new(prefix: &str) -> Controller {
+        let endpoint = Endpoint::new("test-controller", ServiceNames::with_prefix(prefix)).unwrap();
+        let commands = endpoint.subscriber::<SafetyCommand>().unwrap();
+        Controller {
+            _endpoint: endpoint,
+            commands,
+            waitset: new_waitset().unwrap(),
+        }
+    }
+
+    /// Receives commands until `done` says so; panics after `within`.
+    fn until(
+        &self,
+        within: Duration,
+        mut done: impl FnMut(&SafetyCommand) -> bool,
+    ) -> Vec<SafetyCommand> {
+        let waiter = Waiter::new(WakeMode::Listener, &self.commands, &self.waitset).unwrap();
+        let start = Instant::now();
+        let mut seen = Vec::new();
+        loop {
+            while let Some(c) = self.commands.receive().unwrap() {
+                seen.push(*c);
+                if done(&c) {
+                    return seen;
+                }
+            }
+            assert!(
+                start.elapsed() < within,
+                "condition not met within {within:?}; last: {:?}",
+                seen.last()
+            );
+            let _: Wake = waiter.wait(Duration::from_millis(10)).unwrap();
+        }
+    }
+}
+
+fn imu_publisher(prefix: &str) -> (Endpoint, Publisher<ImuSample>) {
+    let endpoint = Endpoint::new("test-imu", ServiceNames::with_prefix(prefix)).unwrap();
+    let imu = endpoint.publisher::<ImuSample>().unwrap();
+    (endpoint, imu)
+}
+
+/// Publishes `samples` with at most `WINDOW` ahead of the commands received, and returns every
+/// command received until the command for the last sample. The supervisor must be up (its
+/// IMU subscriber exists once it has sent a command).
+fn feed(
+    imu: &Publisher<ImuSample>,
+    controller: &Controller,
+    samples: &[ImuReading],
+) -> Vec<SafetyCommand> {
+    const WINDOW: usize = 64;
+    let waiter = Waiter::new(
+        WakeMode::Listener,
+        &controller.commands,
+        &controller.waitset,
+    )
+    .unwrap();
+    let (mut sent, mut ticked) = (0usize, 0usize);
+    let mut all = Vec::new();
+    let start = Instant::now();
+    while ticked < samples.len() {
+        while sent < samples.len() && sent - ticked < WINDOW {
+            imu.publish(&ImuSample::from(samples[sent])).unwrap();
+            sent += 1;
+        }
+        let _ = waiter.wait(Duration::from_millis(10)).unwrap();
+        while let Some(c) = controller.commands.receive().unwrap() {
+            if c.kind() == Some(CommandKind::Sample) {
+                ticked += 1;
+            }
+            all.push(*c);
+        }
+        assert!(
+            start.elapsed() < Duration::from_secs(300),
+            "feeding stalled at {ticked}"
+        );
+    }
+    all
+}
+
+#[test]
+fn a_live_run_commands_what_an_offline_run_decides_bit_for_bit() {
+    let dir = common::TempDir::new("live-offline");
+    let prefix = prefix("live");
+    let policy = dir.policy(&common::policy_toml(2000.0));
+    let controller = Controller::new(&prefix);
+    // A 4 s budget: an overrun (this VM stalls) would rightly change the decisions.
+    let supervisor = spawn_supervisor(
+        &dir,
+        &prefix,
+        &[
+            "--policy",
+            policy.to_str().unwrap(),
+            "--budget-us",
+            "4000000",
+        ],
+    );
+    let (_imu_endpoint, imu) = imu_publisher(&prefix);
+    let mut commands = controller.until(Duration::from_secs(30), |_| true);
+    let samples = common::stream(1500, true);
+    commands.extend(feed(&imu, &controller, &samples));
+
+    let live: Vec<_> = commands
+        .iter()
+        .filter(|c| c.kind() == Some(CommandKind::Sample))
+        .map(common::CommandBits::of_command)
+        .collect();
+    let offline = common::offline_bits(&samples, &common::policy(2000.0));
+    assert_eq!(live.len(), offline.len());
+    for (i, (l, o)) in live.iter().zip(&offline).enumerate() {
+        assert_eq!(l, o, "tick {i}");
+    }
+    assert!(live.iter().any(|c| c.level == Level::EmergencyStop.as_u8()));
+    // Nothing was lost: command sequence numbers are contiguous.
+    for pair in commands.windows(2) {
+        assert_eq!(pair[1].seq, pair[0].seq + 1);
+    }
+
+    supervisor.signal(libc::SIGTERM);
+    let last = controller.until(Duration::from_secs(10), |c| {
+        c.kind() == Some(CommandKind::Shutdown)
+    });
+    assert_eq!(last.last().unwrap().level(), Level::EmergencyStop);
+    let (ok, out, err) = supervisor.finish(Duration::from_secs(10));
+    assert!(ok, "clean exit on SIGTERM; stderr: {err}");
+    assert!(out.contains("1500 ticks"), "{out}");
+}
+
+#[test]
+fn the_supervisor_loop_makes_no_heap_allocation_in_100k_ticks() {
+    const SETTLE: u64 = 1000;
+    const TICKS: u64 = 100_000;
+    let dir = common::TempDir::new("no-alloc");
+    let prefix = prefix("alloc");
+    let policy = dir.policy(&common::policy_toml(2000.0));
+    let controller = Controller::new(&prefix);
+    let status_endpoint =
+        Endpoint::new("test-monitor", ServiceNames::with_prefix(&prefix)).unwrap();
+    let statuses = status_endpoint.subscriber::<SupervisorStatus>().unwrap();
+    let supervisor = spawn_supervisor(
+        &dir,
+        &prefix,
+        &[
+            "--policy",
+            policy.to_str().unwrap(),
+            "--max-ticks",
+            &(SETTLE + TICKS).to_string(),
+        ],
+    );
+    let (_imu_endpoint, imu) = imu_publisher(&prefix);
+    controller.until(Duration::from_secs(30), |_| true);
+    let samples = common::stream(SETTLE + TICKS, true);
+    // The latest status after the loop has idled (heartbeats publish status too).
+    let settled = || {
+        std::thread::sleep(Duration::from_millis(200));
+        statuses.receive_latest().unwrap().expect("a status")
+    };
+
+    // Every peer is connected once the first samples went through: iceoryx2 sets connections
+    // up on the first send and receive (that allocates); the steady state must not.
+    feed(&imu, &controller, &samples[..SETTLE as usize]);
+    let before = settled();
+    feed(&imu, &controller, &samples[SETTLE as usize..]);
+    let after = settled();
+    assert_eq!(after.ticks - before.ticks, TICKS - 1 + 1);
+    assert_eq!(
+        after.heap_allocs, before.heap_allocs,
+        "heap allocations on the tick thread over {TICKS} steady-state ticks"
+    );
+    assert!(
+        after.pool_allocs - before.pool_allocs >= 2 * TICKS,
+        "two publishes per tick"
+    );
+
+    let (ok, out, err) = supervisor.finish(Duration::from_secs(30));
+    assert!(ok, "stderr: {err}");
+    println!(
+        "{out}steady state: {TICKS} ticks, {} heap allocations, {} pool allocations; \
+         connection setup before: {} heap, {} pool",
+        after.heap_allocs - before.heap_allocs,
+        after.pool_allocs - before.pool_allocs,
+        before.heap_allocs,
+        before.pool_allocs
+    );
+    assert!(out.contains(&format!("{} ticks", SETTLE + TICKS)), "{out}");
+}
+
+#[test]
+fn a_second_supervisor_is_refused_the_command_service() {
+    let dir = common::TempDir::new("second");
+    let prefix = prefix("second");
+    let controller = Controller::new(&prefix);
+    let first = spawn_supervisor(&dir, &prefix, &[]);
+    let first_commands = controller.until(Duration::from_secs(30), |_| true);
+    assert_eq!(first_commands[0].kind(), Some(CommandKind::AwaitingInput));
+    assert_eq!(first_commands[0].level(), Level::EmergencyStop);
+
+    let second = spawn_supervisor(&dir, &prefix, &[]);
+    let (ok, _, err) = second.finish(Duration::from_secs(30));
+    assert!(!ok);
+    assert!(err.contains("refusing to start"), "{err}");
+    assert!(err.contains("already has its 1 publisher"), "{err}");
+
+    first.signal(libc::SIGINT);
+    controller.until(Duration::from_secs(10), |c| {
+        c.kind() == Some(CommandKind::Shutdown)
+    });
+    let (ok, _, err) = first.finish(Duration::from_secs(10));
+    assert!(ok, "{err}");
+}
+
+#[test]
+fn a_killed_imu_publisher_makes_the_supervisor_stop_the_rover() {
+    let dir = common::TempDir::new("killed");
+    let prefix = prefix("killed");
+    let policy = dir.policy(&common::policy_toml(1000.0));
+    let controller = Controller::new(&prefix);
+    let supervisor = spawn_supervisor(&dir, &prefix, &["--policy", policy.to_str().unwrap()]);
+    controller.until(Duration::from_secs(30), |_| true);
+
+    let feeder = Proc(
+        Command::new(std::env::current_exe().unwrap())
+            .args(["--exact", "child_imu_feed", "--nocapture"])
+            .env(CHILD_ENV, &prefix)
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap(),
+        None,
+    );
+    let mut sample_ticks = 0;
+    controller.until(Duration::from_secs(60), |c| {
+        sample_ticks += usize::from(c.kind() == Some(CommandKind::Sample));
+        sample_ticks >= 50
+    });
+    feeder.signal(libc::SIGKILL);
+    drop(feeder);
+
+    let after = controller.until(Duration::from_secs(30), |c| {
+        c.kind() == Some(CommandKind::Deadline)
+    });
+    let stop = after.last().unwrap();
+    assert_eq!(stop.level(), Level::EmergencyStop);
+    assert!(
+        Cause::from_bits(stop.cause)
+            .unwrap()
+            .contains(Cause::STALE_INPUT)
+    );
+    assert_eq!(stop.speed_scale, 0.0);
+    // It stays stopped (latched) on every further heartbeat.
+    let more = controller.until(Duration::from_secs(10), {
+        let mut n = 0;
+        move |_| {
+            n += 1;
+            n >= 5
+        }
+    });
+    assert!(more.iter().all(|c| c.level() == Level::EmergencyStop));
+    assert!(
+        tipguard_ipc::cleanup_dead_nodes() >= 1,
+        "the killed feeder's node is removed"
+    );
+
+    supervisor.signal(libc::SIGTERM);
+    let (ok, _, err) = supervisor.finish(Duration::from_secs(10));
+    assert!(ok, "{err}");
+}
+
+/// Not a test of its own: the IMU feed that `a_killed_imu_publisher_...` runs as a child
+/// process (this test binary, re-executed) and kills. Without the variable it does nothing.
+#[test]
+fn child_imu_feed() {
+    let Ok(prefix) = std::env::var(CHILD_ENV) else {
+        return;
+    };
+    let endpoint = Endpoint::new("test-feeder", ServiceNames::with_prefix(&prefix)).unwrap();
+    let imu = endpoint.publisher::<ImuSample>().unwrap();
+    // Varied values (no stuck axis), contiguous sequence numbers and stamps, until killed.
+    let chunk = common::stream(1000, false);
+    for round in 0u64.. {
+        for sample in &chunk {
+            let seq = round * 1000 + sample.seq;
+            let sample = ImuReading {
+                seq,
+                stamp_ns: seq * 10_000_000,
+                values: sample.values,
+            };
+            imu.publish(&ImuSample::from(sample)).unwrap();
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    }
+}
