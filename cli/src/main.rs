@@ -8,6 +8,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
+mod evaluate;
 mod simulate;
 mod train;
 
@@ -21,6 +22,8 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
+    /// Evaluate every detector over trials: lead times, false alarms, slip levels.
+    Evaluate(evaluate::Args),
     /// Simulate a scenario of the rover catalogue, or the default dataset.
     Simulate(simulate::Args),
     /// Train the LSTM autoencoder on trial files and calibrate its thresholds.
@@ -30,6 +33,7 @@ enum Command {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
+        Command::Evaluate(args) => evaluate::run(args).map_err(|e| e.to_string()),
         Command::Simulate(args) => simulate::run(args).map_err(|e| e.to_string()),
         Command::Train(args) => train::run(args).map_err(|e| e.to_string()),
     };

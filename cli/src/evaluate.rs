@@ -1,0 +1,294 @@
+//! `tipguard evaluate --model M --data DIR... --out DIR`: every detector over every trial,
+//! through the supervisor's own tick; a table on stdout, `summary.json` and `report.html` in
+//! the output folder (`--json` prints the summary to stdout instead of the table).
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use tipguard_evaluate::{ALARM_LEVELS, Evaluation, EvaluationError, ScoringConfig, evaluate};
+use tipguard_lstm_kernel::{LoadModelError, ModelFile};
+use tipguard_policies::{ConfigError, PolicyConfig};
+use tipguard_trials::{LoadError, Trial, borealtc_files, csv_files};
+
+/// Arguments of `tipguard evaluate`.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// The model file.
+    #[arg(long)]
+    model: PathBuf,
+    /// The policy (TOML); the defaults without it. The model's calibrated thresholds, when it
+    /// carries them, replace the policy's.
+    #[arg(long)]
+    policy: Option<PathBuf>,
+    /// Trial CSV files or folders: a folder of trials (a dataset split such as
+    /// `dataset/test`), or a BorealTC root (terrain sub-folders of IMU files).
+    #[arg(long, required = true, num_args = 1..)]
+    data: Vec<PathBuf>,
+    /// Output folder for `summary.json` and `report.html`.
+    #[arg(long)]
+    out: PathBuf,
+    /// Print the summary as JSON on stdout (for scripts) instead of the table.
+    #[arg(long)]
+    json: bool,
+    /// Worker threads (trials in parallel).
+    #[arg(long, default_value_t = 2)]
+    threads: usize,
+    /// Seconds before a risk onset an alarm still counts as detecting it.
+    #[arg(long, default_value_t = ScoringConfig::default().pre_onset_s)]
+    pre_onset_s: f64,
+    /// Seconds after a risk or slip episode its alarms still belong to it.
+    #[arg(long, default_value_t = ScoringConfig::default().post_episode_s)]
+    post_episode_s: f64,
+}
+
+/// Why `tipguard evaluate` failed.
+#[derive(Debug, thiserror::Error)]
+pub enum EvaluateCommandError {
+    /// The model file.
+    #[error(transparent)]
+    Model(#[from] LoadModelError),
+    /// The policy file could not be read.
+    #[error("cannot read policy file {path}: {source}")]
+    PolicyRead {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// The policy file is invalid.
+    #[error("policy file {path}: {source}")]
+    Policy {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        source: ConfigError,
+    },
+    /// A data folder could not be listed.
+    #[error("cannot list {path}: {source}")]
+    List {
+        /// The folder.
+        path: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// A trial could not be loaded.
+    #[error(transparent)]
+    Trial(#[from] LoadError),
+    /// No trial was found.
+    #[error("no trial CSV found in {0:?}")]
+    NoTrials(Vec<PathBuf>),
+    /// The evaluation failed.
+    #[error(transparent)]
+    Evaluate(#[from] EvaluationError),
+    /// Writing the output failed.
+    #[error("cannot write {path}: {source}")]
+    Write {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
+}
+
+/// Runs `tipguard evaluate`.
+pub fn run(args: Args) -> Result<(), EvaluateCommandError> {
+    let model = ModelFile::load(&args.model)?;
+    let mut config = match &args.policy {
+        Some(path) => {
+            let text = std::fs::read_to_string(path).map_err(|source| {
+                EvaluateCommandError::PolicyRead {
+                    path: path.clone(),
+                    source,
+                }
+            })?;
+            PolicyConfig::from_toml_str(&text).map_err(|source| EvaluateCommandError::Policy {
+                path: path.clone(),
+                source,
+            })?
+        }
+        None => PolicyConfig::default(),
+    };
+    if let Some(t) = &model.thresholds {
+        config.detector.mse_threshold.copy_from_slice(&t.mse);
+        config.detector.mae_threshold.copy_from_slice(&t.mae);
+    }
+    let trials = load_trials(&args.data)?;
+    let scoring = ScoringConfig {
+        pre_onset_s: args.pre_onset_s,
+        post_episode_s: args.post_episode_s,
+    };
+    let start = Instant::now();
+    let evaluation = evaluate(&model, &config, &trials, &scoring, args.threads)?;
+    let seconds = start.elapsed().as_secs_f64();
+    let samples: usize = trials.iter().map(Trial::len).sum();
+
+    std::fs::create_dir_all(&args.out).map_err(|source| EvaluateCommandError::Write {
+        path: args.out.clone(),
+        source,
+    })?;
+    let json = serde_json::to_string_pretty(&evaluation).unwrap_or_default();
+    write(&args.out.join("summary.json"), &json)?;
+    let table = table(&evaluation);
+    write(
+        &args.out.join("report.html"),
+        &html(&evaluation, &table, &args.model, samples),
+    )?;
+    if args.json {
+        println!("{json}");
+    } else {
+        println!(
+            "{} trials, {samples} samples, evaluated in {seconds:.2} s on {} threads",
+            trials.len(),
+            args.threads
+        );
+        print!("{table}");
+        println!(
+            "wrote {} and {}",
+            args.out.join("summary.json").display(),
+            args.out.join("report.html").display()
+        );
+    }
+    Ok(())
+}
+
+fn write(path: &Path, text: &str) -> Result<(), EvaluateCommandError> {
+    std::fs::write(path, text).map_err(|source| EvaluateCommandError::Write {
+        path: path.to_owned(),
+        source,
+    })
+}
+
+/// Trials from files and folders; a folder whose sub-folders hold the CSVs is read as a
+/// BorealTC root.
+fn load_trials(paths: &[PathBuf]) -> Result<Vec<Trial>, EvaluateCommandError> {
+    let mut files = Vec::new();
+    for path in paths {
+        if path.is_dir() {
+            let list = |r: std::io::Result<Vec<PathBuf>>| {
+                r.map_err(|source| EvaluateCommandError::List {
+                    path: path.clone(),
+                    source,
+                })
+            };
+            let direct = list(csv_files(path))?;
+            files.extend(if direct.is_empty() {
+                list(borealtc_files(path))?
+            } else {
+                direct
+            });
+        } else {
+            files.push(path.clone());
+        }
+    }
+    if files.is_empty() {
+        return Err(EvaluateCommandError::NoTrials(paths.to_vec()));
+    }
+    Ok(files
+        .iter()
+        .map(Trial::load_any)
+        .collect::<Result<_, _>>()?)
+}
+
+fn fmt_s(v: Option<f64>) -> String {
+    v.map_or_else(|| "-".into(), |s| format!("{s:.2}"))
+}
+
+/// One row per detector: detections and lead times of EmergencyStop and Warning, false
+/// alarms per hour per level, the highest level in slip.
+fn table(e: &Evaluation) -> String {
+    let mut out = String::new();
+    let risks = e.detectors.first().map_or(0, |d| d.summary.risk_episodes);
+    let hours = e.detectors.first().map_or(0.0, |d| d.summary.normal_hours);
+    let _ = writeln!(out, "{risks} risk episodes, {hours:.3} h of normal driving");
+    let _ = writeln!(
+        out,
+        "{:<34} {:>9} {:>10} {:>9} {:>9} {:>10} {:>8} {:>8} {:>8} {:>10}",
+        "detector",
+        "stops",
+        "median s",
+        "min s",
+        "warnings",
+        "median s",
+        "FA/h W",
+        "FA/h SD",
+        "FA/h ES",
+        "slip max"
+    );
+    for d in &e.detectors {
+        let [w, _, stop] = &d.summary.levels;
+        let fa: Vec<String> = d
+            .summary
+            .levels
+            .iter()
+            .map(|l| format!("{:.2}", l.false_alarms_per_hour))
+            .collect();
+        let _ = writeln!(
+            out,
+            "{:<34} {:>9} {:>10} {:>9} {:>9} {:>10} {:>8} {:>8} {:>8} {:>10}",
+            d.detector,
+            format!("{}/{}", stop.detected, d.summary.risk_episodes),
+            fmt_s(stop.median_lead_s),
+            fmt_s(stop.min_lead_s),
+            format!("{}/{}", w.detected, d.summary.risk_episodes),
+            fmt_s(w.median_lead_s),
+            fa[0],
+            fa[1],
+            fa[2],
+            d.summary.max_level_in_slip.map_or("-", |l| l.name()),
+        );
+    }
+    out
+}
+
+fn html(e: &Evaluation, table: &str, model: &Path, samples: usize) -> String {
+    let mut rows = String::new();
+    for t in &e.trials {
+        for d in &t.detectors {
+            let leads: Vec<String> = d
+                .score
+                .risks
+                .iter()
+                .map(|r| {
+                    let l: Vec<String> = r.lead_s.iter().map(|&x| fmt_s(x)).collect();
+                    l.join(" / ")
+                })
+                .collect();
+            let _ = writeln!(
+                rows,
+                "<tr><td>{}</td><td>{}</td><td>{}</td><td>{:.1}</td><td>{}</td><td>{}</td></tr>",
+                t.trial,
+                d.detector,
+                if leads.is_empty() {
+                    "-".into()
+                } else {
+                    leads.join("; ")
+                },
+                d.score.normal_s,
+                d.score.false_alarms.map(|n| n.to_string()).join(" / "),
+                d.score.max_level_in_slip.map_or("-", |l| l.name()),
+            );
+        }
+    }
+    let levels: Vec<&str> = ALARM_LEVELS.iter().map(|l| l.name()).collect();
+    format!(
+        "<!doctype html><html><head><meta charset=\"utf-8\"><title>tipguard evaluation</title>\
+         <style>body{{font-family:sans-serif;margin:2em}}table{{border-collapse:collapse}}\
+         td,th{{border:1px solid #ccc;padding:2px 8px;text-align:right}}td:first-child,td:nth-child(2){{text-align:left}}</style>\
+         </head><body><h1>tipguard evaluation</h1><p>Model <code>{}</code>, {} trials, {} samples. \
+         An alarm counts for a risk episode from {} s before its onset to its point of no return \
+         (or closest approach); alarms from {} s after an episode on, outside slip, are false \
+         alarms.</p><h2>Summary</h2><pre>{}</pre><h2>Per trial</h2><table><tr><th>trial</th>\
+         <th>detector</th><th>lead s ({})</th><th>normal s</th><th>false alarms ({})</th>\
+         <th>slip max</th></tr>{}</table></body></html>\n",
+        model.display(),
+        e.trials.len(),
+        samples,
+        e.scoring.pre_onset_s,
+        e.scoring.post_episode_s,
+        table,
+        levels.join(" / "),
+        levels.join(" / "),
+        rows
+    )
+}
