@@ -190,3 +190,16 @@ fn the_variants_equal_whole_ticks_built_with_their_configurations() {
         }
     }
 }
+
+#[test]
+fn the_shipped_simulator_policy_parses_and_has_the_simulated_rovers_tip_angles() {
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../models/policy_sim.toml"
+    ))
+    .unwrap();
+    let config = PolicyConfig::from_toml_str(&text).unwrap();
+    let tip = tipguard_policies::TipAngles::from_config(&config.tilt);
+    assert!((tip.left_rad.to_degrees() - 39.8).abs() < 0.1, "{tip:?}");
+    assert!((tip.forward_rad.to_degrees() - 45.0).abs() < 0.1, "{tip:?}");
+}
