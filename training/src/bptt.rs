@@ -324,9 +324,7 @@ fn use_avx2() -> bool {
     #[cfg(target_arch = "x86_64")]
     {
         static AVX2: OnceLock<bool> = OnceLock::new();
-        *AVX2.get_or_init(|| {
-            std::env::var_os("TG_NO_AVX2").is_none() && std::arch::is_x86_feature_detected!("avx2")
-        })
+        *AVX2.get_or_init(|| std::arch::is_x86_feature_detected!("avx2"))
     }
     #[cfg(not(target_arch = "x86_64"))]
     {
