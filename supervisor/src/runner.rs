@@ -401,6 +401,9 @@ pub fn run(options: &Options, shutdown: &AtomicBool) -> Result<Summary, InitErro
     let waitset = new_waitset()?;
     let waiter = Waiter::new(options.wake, &imu, &waitset)?;
 
+    // Before the RT options: the logger thread must not inherit the tick thread's CPU and
+    // SCHED_FIFO (threads inherit both from their creator).
+    let (logger, log) = Logger::spawn();
     if let Some(cpu) = options.cpu {
         match rt::pin_to_cpu(cpu) {
             Ok(()) => tracing::info!(cpu, "tick thread pinned"),
@@ -442,7 +445,6 @@ pub fn run(options: &Options, shutdown: &AtomicBool) -> Result<Summary, InitErro
         "supervisor running"
     );
 
-    let (logger, log) = Logger::spawn();
     let status = SupervisorStatus {
         mse_threshold,
         mae_threshold,
