@@ -117,7 +117,7 @@ pub use dataset::{
     TrialFilesError, default_dataset, write_dataset, write_trial_files,
 };
 pub use imu::{ImuConfig, ImuErrors, MountFilter};
-pub use plot::{FONT_PATHS, PlotError, plot_trial};
+pub use plot::{FONT_PATHS, PlotError, ensure_font, plot_trial};
 pub use rng::Rng;
 pub use rover::RoverConfig;
 pub use scenario::{Drive, Scenario, Segment, Start, StartJitter};

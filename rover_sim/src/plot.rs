@@ -36,8 +36,9 @@ pub enum PlotError {
     },
 }
 
-/// Loads and registers a font once per process; the answer is cached.
-fn font() -> Result<(), PlotError> {
+/// Loads and registers the `sans-serif` font for plotters once per process (the answer is
+/// cached); every PNG of the project calls it before drawing text.
+pub fn ensure_font() -> Result<(), PlotError> {
     static FONT: OnceLock<Result<(), Vec<PathBuf>>> = OnceLock::new();
     FONT.get_or_init(|| {
         let mut tried: Vec<PathBuf> = std::env::var_os("TIPGUARD_FONT")
@@ -81,7 +82,7 @@ pub fn plot_trial(
     width_px: u32,
     height_px: u32,
 ) -> Result<(), PlotError> {
-    font()?;
+    ensure_font()?;
     let path = png.as_ref();
     let draw_err = |e: &dyn std::fmt::Display| PlotError::Draw {
         path: path.to_owned(),

@@ -6,10 +6,19 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use tipguard_evaluate::{ALARM_LEVELS, Evaluation, EvaluationError, ScoringConfig, evaluate};
+use tipguard_evaluate::{
+    ALARM_LEVELS, Evaluation, EvaluationError, RunError, ScoringConfig, evaluate, run_trial,
+};
 use tipguard_lstm_kernel::{LoadModelError, ModelFile};
+use tipguard_policies::AXES;
 use tipguard_policies::{ConfigError, PolicyConfig};
-use tipguard_trials::{LoadError, Trial, borealtc_files, csv_files};
+use tipguard_rover_sim::PlotError;
+use tipguard_trials::{Events, Label, LoadError, Trial, borealtc_files, csv_files};
+
+mod figures;
+
+/// Trials drawn per report (those with risk or slip first): each is two 1400 px PNGs.
+const MAX_TRIAL_FIGURES: usize = 12;
 
 /// Arguments of `tipguard evaluate`.
 #[derive(Debug, clap::Args)]
@@ -31,6 +40,9 @@ pub struct Args {
     /// Print the summary as JSON on stdout (for scripts) instead of the table.
     #[arg(long)]
     json: bool,
+    /// Skip the PNG figures (the table, summary.json and report.html are still written).
+    #[arg(long)]
+    no_figures: bool,
     /// Worker threads (trials in parallel).
     #[arg(long, default_value_t = 2)]
     threads: usize,
@@ -81,6 +93,12 @@ pub enum EvaluateCommandError {
     /// The evaluation failed.
     #[error(transparent)]
     Evaluate(#[from] EvaluationError),
+    /// Re-running a trial for its figures failed.
+    #[error(transparent)]
+    Run(#[from] RunError),
+    /// Drawing a figure failed.
+    #[error(transparent)]
+    Plot(#[from] PlotError),
     /// Writing the output failed.
     #[error("cannot write {path}: {source}")]
     Write {
@@ -130,9 +148,14 @@ pub fn run(args: Args) -> Result<(), EvaluateCommandError> {
     let json = serde_json::to_string_pretty(&evaluation).unwrap_or_default();
     write(&args.out.join("summary.json"), &json)?;
     let table = table(&evaluation);
+    let images = if args.no_figures {
+        Vec::new()
+    } else {
+        draw_figures(&model, &config, &trials, &args.out)?
+    };
     write(
         &args.out.join("report.html"),
-        &html(&evaluation, &table, &args.model, samples),
+        &html(&evaluation, &table, &args.model, samples, &images),
     )?;
     if args.json {
         println!("{json}");
@@ -150,6 +173,83 @@ pub fn run(args: Args) -> Result<(), EvaluateCommandError> {
         );
     }
     Ok(())
+}
+
+/// Draws the figures into `out`; returns their file names, in report order.
+fn draw_figures(
+    model: &ModelFile,
+    config: &PolicyConfig,
+    trials: &[Trial],
+    out: &Path,
+) -> Result<Vec<String>, EvaluateCommandError> {
+    let thresholds = (
+        config.detector.mse_threshold.map(|x| x as f32),
+        config.detector.mae_threshold.map(|x| x as f32),
+    );
+    let eventful = |t: &Trial| {
+        Events::from_trial(t)
+            .is_some_and(|e| !e.risk_onsets.is_empty() || !e.slip_intervals.is_empty())
+    };
+    let mut order: Vec<usize> = (0..trials.len())
+        .filter(|&i| eventful(&trials[i]))
+        .collect();
+    order.extend((0..trials.len()).filter(|&i| !eventful(&trials[i])).take(1));
+    order.truncate(MAX_TRIAL_FIGURES);
+
+    let (mut mse, mut mae) = (Vec::<[f32; AXES]>::new(), Vec::<[f32; AXES]>::new());
+    let mut images = vec!["errors_mse.png".to_owned(), "errors_mae.png".to_owned()];
+    for (i, trial) in trials.iter().enumerate() {
+        let (timelines, trace) = run_trial(model, config, trial)?;
+        for (k, r) in trace.residuals.iter().enumerate() {
+            let normal = trial.labels().is_none_or(|l| l[k] == Label::Normal);
+            if let (Some(r), true) = (r, normal) {
+                mse.push(r.mse);
+                mae.push(r.mae);
+            }
+        }
+        if order.contains(&i) {
+            let stem: String = trial
+                .meta()
+                .name
+                .chars()
+                .map(|c| {
+                    if c.is_ascii_alphanumeric() || c == '_' || c == '-' {
+                        c
+                    } else {
+                        '_'
+                    }
+                })
+                .collect();
+            for (kind, thr, tag) in [
+                (figures::ErrorKind::Mse, &thresholds.0, "mse"),
+                (figures::ErrorKind::Mae, &thresholds.1, "mae"),
+            ] {
+                let name = format!("{i:03}_{stem}_{tag}.png");
+                figures::exceedances(
+                    trial,
+                    &trace,
+                    &timelines[0].timeline.levels,
+                    thr,
+                    kind,
+                    &out.join(&name),
+                )?;
+                images.push(name);
+            }
+        }
+    }
+    figures::distributions(
+        &mse,
+        &thresholds.0,
+        figures::ErrorKind::Mse,
+        &out.join("errors_mse.png"),
+    )?;
+    figures::distributions(
+        &mae,
+        &thresholds.1,
+        figures::ErrorKind::Mae,
+        &out.join("errors_mae.png"),
+    )?;
+    Ok(images)
 }
 
 fn write(path: &Path, text: &str) -> Result<(), EvaluateCommandError> {
@@ -241,7 +341,11 @@ fn table(e: &Evaluation) -> String {
     out
 }
 
-fn html(e: &Evaluation, table: &str, model: &Path, samples: usize) -> String {
+fn html(e: &Evaluation, table: &str, model: &Path, samples: usize, images: &[String]) -> String {
+    let figures: String = images
+        .iter()
+        .map(|i| format!("<p><img src=\"{i}\" style=\"max-width:100%\"></p>\n"))
+        .collect();
     let mut rows = String::new();
     for t in &e.trials {
         for d in &t.detectors {
@@ -280,7 +384,7 @@ fn html(e: &Evaluation, table: &str, model: &Path, samples: usize) -> String {
          (or closest approach); alarms from {} s after an episode on, outside slip, are false \
          alarms.</p><h2>Summary</h2><pre>{}</pre><h2>Per trial</h2><table><tr><th>trial</th>\
          <th>detector</th><th>lead s ({})</th><th>normal s</th><th>false alarms ({})</th>\
-         <th>slip max</th></tr>{}</table></body></html>\n",
+         <th>slip max</th></tr>{}</table><h2>Figures</h2>{}</body></html>\n",
         model.display(),
         e.trials.len(),
         samples,
@@ -289,6 +393,7 @@ fn html(e: &Evaluation, table: &str, model: &Path, samples: usize) -> String {
         table,
         levels.join(" / "),
         levels.join(" / "),
-        rows
+        rows,
+        figures
     )
 }

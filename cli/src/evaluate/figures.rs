@@ -1,0 +1,221 @@
+//! The report's PNG figures, after the paper's: per trial, the six IMU axes with a red dot
+//! on every sample whose completed forecast's MSE (Figure 7) or MAE (Figure 8) on that axis
+//! exceeds its threshold, label intervals shaded and the shipped level drawn beneath; and over
+//! all trials, the distributions of per-axis MSE and MAE on normal driving with their
+//! thresholds (Figure 6).
+
+use std::path::Path;
+
+use plotters::prelude::*;
+use tipguard_evaluate::{Level, TickTrace};
+use tipguard_policies::AXES;
+use tipguard_rover_sim::{PlotError, ensure_font};
+use tipguard_trials::{Events, IMU_AXIS_NAMES, Label, Trial};
+
+/// Which forecast error a figure shows.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ErrorKind {
+    /// Mean squared error (the paper's Figure 7).
+    Mse,
+    /// Mean absolute error (the paper's Figure 8).
+    Mae,
+}
+
+impl ErrorKind {
+    pub fn name(self) -> &'static str {
+        match self {
+            ErrorKind::Mse => "MSE",
+            ErrorKind::Mae => "MAE",
+        }
+    }
+}
+
+fn err(path: &Path, e: impl std::fmt::Display) -> PlotError {
+    PlotError::Draw {
+        path: path.to_owned(),
+        message: e.to_string(),
+    }
+}
+
+fn shade(label: Label) -> Option<RGBAColor> {
+    match label {
+        Label::Normal => None,
+        Label::Slip => Some(RGBColor(255, 165, 0).mix(0.25)),
+        Label::TipOverRisk => Some(RGBColor(220, 20, 60).mix(0.18)),
+        Label::TippedOver => Some(RGBColor(60, 60, 60).mix(0.3)),
+    }
+}
+
+/// The trial's axes with exceedance dots and, in a seventh panel, the shipped level.
+pub fn exceedances(
+    trial: &Trial,
+    trace: &TickTrace,
+    levels: &[Level],
+    thresholds: &[f32; AXES],
+    kind: ErrorKind,
+    png: &Path,
+) -> Result<(), PlotError> {
+    ensure_font()?;
+    let root = BitMapBackend::new(png, (1400, 1400)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| err(png, e))?;
+    let title = format!(
+        "{}: red dots where the forecast {} exceeds its threshold; bottom: tipguard's level",
+        trial.meta().name,
+        kind.name()
+    );
+    let root = root
+        .titled(&title, ("sans-serif", 20))
+        .map_err(|e| err(png, e))?;
+    let t0 = trial.stamps_ns()[0];
+    let t: Vec<f64> = trial
+        .stamps_ns()
+        .iter()
+        .map(|&s| (s - t0) as f64 * 1e-9)
+        .collect();
+    let t_end = t.last().copied().unwrap_or(1.0).max(1e-3);
+    let events = Events::from_trial(trial);
+    let panels = root.split_evenly((7, 1));
+    for (axis, panel) in panels.iter().take(AXES).enumerate() {
+        let ys: Vec<f64> = trial.samples().iter().map(|s| f64::from(s[axis])).collect();
+        let (lo, hi) = ys
+            .iter()
+            .fold((f64::MAX, f64::MIN), |(a, b), &y| (a.min(y), b.max(y)));
+        let pad = ((hi - lo) * 0.05).max(1e-3);
+        let (lo, hi) = (lo - pad, hi + pad);
+        let mut chart = ChartBuilder::on(panel)
+            .margin(4)
+            .x_label_area_size(16)
+            .y_label_area_size(60)
+            .build_cartesian_2d(0.0..t_end, lo..hi)
+            .map_err(|e| err(png, e))?;
+        chart
+            .configure_mesh()
+            .y_desc(IMU_AXIS_NAMES[axis])
+            .light_line_style(WHITE.mix(0.0))
+            .label_style(("sans-serif", 12))
+            .draw()
+            .map_err(|e| err(png, e))?;
+        if let Some(ev) = &events {
+            for iv in &ev.intervals {
+                if let Some(c) = shade(iv.label) {
+                    let (a, b) = (t[iv.start], t[iv.end - 1]);
+                    chart
+                        .draw_series(std::iter::once(Rectangle::new(
+                            [(a, lo), (b, hi)],
+                            c.filled(),
+                        )))
+                        .map_err(|e| err(png, e))?;
+                }
+            }
+        }
+        chart
+            .draw_series(LineSeries::new(
+                t.iter().copied().zip(ys.iter().copied()),
+                RGBColor(31, 119, 180),
+            ))
+            .map_err(|e| err(png, e))?;
+        let dots = trace.residuals.iter().enumerate().filter_map(|(i, r)| {
+            let r = r.as_ref()?;
+            let e = match kind {
+                ErrorKind::Mse => r.mse[axis],
+                ErrorKind::Mae => r.mae[axis],
+            };
+            (e.is_nan() || e > thresholds[axis])
+                .then(|| Circle::new((t[i], ys[i]), 2, RED.filled()))
+        });
+        chart.draw_series(dots).map_err(|e| err(png, e))?;
+    }
+    let mut chart = ChartBuilder::on(&panels[AXES])
+        .margin(4)
+        .x_label_area_size(30)
+        .y_label_area_size(60)
+        .build_cartesian_2d(0.0..t_end, -0.2f64..3.2)
+        .map_err(|e| err(png, e))?;
+    chart
+        .configure_mesh()
+        .y_desc("level")
+        .x_desc("time [s]")
+        .y_labels(4)
+        .y_label_formatter(&|v| match v.round() as i64 {
+            0 => "nominal".into(),
+            1 => "warning".into(),
+            2 => "slow".into(),
+            3 => "stop".into(),
+            _ => String::new(),
+        })
+        .label_style(("sans-serif", 12))
+        .draw()
+        .map_err(|e| err(png, e))?;
+    chart
+        .draw_series(LineSeries::new(
+            t.iter()
+                .copied()
+                .zip(levels.iter().map(|&l| l as u8 as f64)),
+            BLACK.stroke_width(2),
+        ))
+        .map_err(|e| err(png, e))?;
+    root.present().map_err(|e| err(png, e))
+}
+
+/// Histograms of log10 of each axis's error over normal-driving forecasts, with the
+/// threshold as a red line.
+pub fn distributions(
+    errors: &[[f32; AXES]],
+    thresholds: &[f32; AXES],
+    kind: ErrorKind,
+    png: &Path,
+) -> Result<(), PlotError> {
+    ensure_font()?;
+    let root = BitMapBackend::new(png, (1400, 800)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| err(png, e))?;
+    let title = format!(
+        "Forecast {} per axis on normal driving ({} forecasts), log10; red: threshold",
+        kind.name(),
+        errors.len()
+    );
+    let root = root
+        .titled(&title, ("sans-serif", 20))
+        .map_err(|e| err(png, e))?;
+    const BINS: usize = 60;
+    let (lo, hi) = (-6.0f64, 2.0f64);
+    for (axis, panel) in root.split_evenly((2, 3)).iter().enumerate() {
+        let mut counts = [0u32; BINS];
+        for e in errors {
+            let v = f64::from(e[axis]).max(1e-12).log10();
+            if v.is_finite() {
+                let b =
+                    (((v - lo) / (hi - lo)) * BINS as f64).clamp(0.0, BINS as f64 - 1.0) as usize;
+                counts[b] += 1;
+            }
+        }
+        let top = f64::from(counts.iter().copied().max().unwrap_or(1).max(1)) * 1.1;
+        let mut chart = ChartBuilder::on(panel)
+            .margin(8)
+            .x_label_area_size(30)
+            .y_label_area_size(50)
+            .caption(IMU_AXIS_NAMES[axis], ("sans-serif", 16))
+            .build_cartesian_2d(lo..hi, 0.0..top)
+            .map_err(|e| err(png, e))?;
+        chart
+            .configure_mesh()
+            .x_desc(format!("log10 {}", kind.name()))
+            .label_style(("sans-serif", 12))
+            .draw()
+            .map_err(|e| err(png, e))?;
+        let width = (hi - lo) / BINS as f64;
+        chart
+            .draw_series(counts.iter().enumerate().map(|(b, &c)| {
+                let x = lo + b as f64 * width;
+                Rectangle::new(
+                    [(x, 0.0), (x + width, f64::from(c))],
+                    RGBColor(31, 119, 180).filled(),
+                )
+            }))
+            .map_err(|e| err(png, e))?;
+        let x = f64::from(thresholds[axis]).log10();
+        chart
+            .draw_series(LineSeries::new([(x, 0.0), (x, top)], RED.stroke_width(2)))
+            .map_err(|e| err(png, e))?;
+    }
+    root.present().map_err(|e| err(png, e))
+}
