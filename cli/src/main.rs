@@ -8,7 +8,9 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
+mod controller;
 mod evaluate;
+mod replay;
 mod simulate;
 mod train;
 
@@ -24,6 +26,10 @@ struct Cli {
 enum Command {
     /// Evaluate every detector over trials: lead times, false alarms, slip levels.
     Evaluate(evaluate::Args),
+    /// An example motion controller: obeys the supervisor's commands, stops on silence.
+    Controller(controller::Args),
+    /// Publish a trial's IMU samples (real time or faster) with fault injection.
+    Replay(replay::Args),
     /// Simulate a scenario of the rover catalogue, or the default dataset.
     Simulate(simulate::Args),
     /// Train the LSTM autoencoder on trial files and calibrate its thresholds.
@@ -34,6 +40,8 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Evaluate(args) => evaluate::run(args).map_err(|e| e.to_string()),
+        Command::Controller(args) => controller::run(args).map_err(|e| e.to_string()),
+        Command::Replay(args) => replay::run(args).map_err(|e| e.to_string()),
         Command::Simulate(args) => simulate::run(args).map_err(|e| e.to_string()),
         Command::Train(args) => train::run(args).map_err(|e| e.to_string()),
     };

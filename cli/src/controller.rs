@@ -1,0 +1,327 @@
+//! `tipguard controller`: an example motion controller. It subscribes to the supervisor's
+//! safety commands, scales a simulated drive by the commanded speed scale, stops on
+//! EmergencyStop, stops by itself when no command arrives within its deadline (a dead or
+//! silent supervisor), and prints each transition.
+//!
+//! The logic is [`Drive`], pure and with time passed in; `run` is the thin loop around it.
+
+use std::time::{Duration, Instant};
+
+use tipguard_ipc::{
+    CommandKind, Endpoint, NodeError, SafetyCommand, ServiceNames, SubscriberError, Waiter,
+    WaiterError, Wake, WakeMode, new_waitset,
+};
+use tipguard_policies::{Cause, Level};
+
+/// Arguments of `tipguard controller`.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Service prefix: PREFIX/command (the supervisor's `--prefix`).
+    #[arg(long, default_value = "tipguard")]
+    prefix: String,
+    /// Stop by itself after this long without a command (ms). 50 ms suits a rover (five
+    /// supervisor heartbeats); this 2-core VM stalls for up to 120 ms, so tests use 1000.
+    #[arg(long, default_value_t = 200)]
+    deadline_ms: u64,
+    /// Drive speed at scale 1.0 (m/s).
+    #[arg(long, default_value_t = 0.5)]
+    speed_mps: f64,
+    /// Drive update period (ms).
+    #[arg(long, default_value_t = 10)]
+    period_ms: u64,
+    /// Exit after this many seconds (default: run until killed).
+    #[arg(long)]
+    max_seconds: Option<f64>,
+    /// Wake-up mode: waitset, listener or busy-poll.
+    #[arg(long, default_value = "waitset")]
+    wake: String,
+}
+
+/// Why `tipguard controller` failed.
+#[derive(Debug, thiserror::Error)]
+pub enum ControllerCommandError {
+    /// `--wake` names no mode.
+    #[error("--wake {0:?}: not one of waitset, listener, busy-poll")]
+    WakeMode(String),
+    /// `--deadline-ms` or `--period-ms` is zero.
+    #[error("--deadline-ms and --period-ms must be at least 1")]
+    ZeroTime,
+    /// The node could not be created.
+    #[error(transparent)]
+    Node(#[from] NodeError),
+    /// The command subscriber could not be created.
+    #[error(transparent)]
+    Subscriber(#[from] SubscriberError),
+    /// The wake-up could not be set up.
+    #[error(transparent)]
+    Waiter(#[from] WaiterError),
+}
+
+/// Why the drive is in its state.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Reason {
+    /// No command heard yet.
+    NoCommandYet,
+    /// The supervisor's command.
+    Commanded {
+        /// Level commanded.
+        level: Level,
+        /// Its cause bits.
+        cause: Cause,
+        /// The command's kind.
+        kind: Option<CommandKind>,
+    },
+    /// No command within the deadline: stopped by itself.
+    Silence,
+}
+
+/// The drive's state after a transition.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DriveState {
+    /// Speed scale applied (0.0 stopped).
+    pub scale: f32,
+    /// Why.
+    pub reason: Reason,
+}
+
+/// The controller's logic: the applied speed scale from the commands and their timing.
+/// Starts stopped; obeys every command; stops when none came within the deadline.
+#[derive(Debug, Clone)]
+pub struct Drive {
+    deadline_ns: u64,
+    last_heard_ns: Option<u64>,
+    state: DriveState,
+}
+
+impl Drive {
+    /// A stopped drive with a silence deadline (ns).
+    pub fn new(deadline_ns: u64) -> Drive {
+        Drive {
+            deadline_ns,
+            last_heard_ns: None,
+            state: DriveState {
+                scale: 0.0,
+                reason: Reason::NoCommandYet,
+            },
+        }
+    }
+
+    /// The current state.
+    pub fn state(&self) -> DriveState {
+        self.state
+    }
+
+    /// A command heard at `now_ns`; the new state if it changed. An unknown level is a stop,
+    /// and the scale is clamped to [0, 1] (NaN is a stop).
+    ///
+    /// # Real-time
+    /// Does not allocate, lock or block.
+    pub fn on_command(&mut self, now_ns: u64, command: &SafetyCommand) -> Option<DriveState> {
+        self.last_heard_ns = Some(now_ns);
+        let level = command.level();
+        let scale = if level == Level::EmergencyStop || command.speed_scale.is_nan() {
+            0.0
+        } else {
+            command.speed_scale.clamp(0.0, 1.0)
+        };
+        let next = DriveState {
+            scale,
+            reason: Reason::Commanded {
+                level,
+                cause: Cause::from_bits(command.cause).unwrap_or(Cause::ALL),
+                kind: command.kind(),
+            },
+        };
+        self.transition(next)
+    }
+
+    /// Time passes without a command; the new state if the deadline made it stop.
+    ///
+    /// # Real-time
+    /// Does not allocate, lock or block.
+    pub fn on_tick(&mut self, now_ns: u64) -> Option<DriveState> {
+        let silent = match self.last_heard_ns {
+            Some(heard) => now_ns.saturating_sub(heard) > self.deadline_ns,
+            None => false,
+        };
+        if silent && self.state.reason != Reason::Silence {
+            return self.transition(DriveState {
+                scale: 0.0,
+                reason: Reason::Silence,
+            });
+        }
+        None
+    }
+
+    fn transition(&mut self, next: DriveState) -> Option<DriveState> {
+        let changed = match (self.state.reason, next.reason) {
+            (Reason::Commanded { level: a, .. }, Reason::Commanded { level: b, .. }) => {
+                a != b || self.state.scale != next.scale
+            }
+            _ => true,
+        };
+        self.state = next;
+        changed.then_some(next)
+    }
+}
+
+fn describe(state: &DriveState) -> String {
+    match state.reason {
+        Reason::NoCommandYet => "no command yet".to_owned(),
+        Reason::Silence => "no command within the deadline: stopped by itself".to_owned(),
+        Reason::Commanded { level, cause, kind } => {
+            let kind = kind.map_or("unknown", |k| match k {
+                CommandKind::Sample => "sample",
+                CommandKind::Heartbeat => "heartbeat",
+                CommandKind::Deadline => "stale input",
+                CommandKind::AwaitingInput => "awaiting input",
+                CommandKind::Shutdown => "supervisor shutdown",
+            });
+            format!("{} ({kind}) cause {cause}", level.name())
+        }
+    }
+}
+
+/// Runs `tipguard controller`.
+pub fn run(args: Args) -> Result<(), ControllerCommandError> {
+    let wake = WakeMode::parse(&args.wake).ok_or(ControllerCommandError::WakeMode(args.wake))?;
+    if args.deadline_ms == 0 || args.period_ms == 0 {
+        return Err(ControllerCommandError::ZeroTime);
+    }
+    let endpoint = Endpoint::new(
+        "tipguard-controller",
+        ServiceNames::with_prefix(&args.prefix),
+    )?;
+    let commands = endpoint.subscriber::<SafetyCommand>()?;
+    let waitset = new_waitset()?;
+    let waiter = Waiter::new(wake, &commands, &waitset)?;
+    let period = Duration::from_millis(args.period_ms);
+    let mut drive = Drive::new(args.deadline_ms * 1_000_000);
+    let start = Instant::now();
+    let mut distance_m = 0.0f64;
+    let mut last = start;
+    println!(
+        "controller: listening on {}, deadline {} ms, {} m/s at scale 1.0; stopped until commanded",
+        commands.service(),
+        args.deadline_ms,
+        args.speed_mps
+    );
+    loop {
+        let woke = waiter.wait(period);
+        let now = Instant::now();
+        let now_ns = (now - start).as_nanos() as u64;
+        distance_m += f64::from(drive.state().scale) * args.speed_mps * (now - last).as_secs_f64();
+        last = now;
+        let print = |state: &DriveState, at: String| {
+            println!(
+                "t={:.3}s{at}: {} -> speed {:.2} m/s (scale {:.2}), {:.2} m driven",
+                now_ns as f64 * 1e-9,
+                describe(state),
+                f64::from(state.scale) * args.speed_mps,
+                state.scale,
+                distance_m
+            );
+        };
+        if let Ok(Some(command)) = commands.receive_latest()
+            && let Some(state) = drive.on_command(now_ns, &command)
+        {
+            print(
+                &state,
+                format!(" command #{} sample #{}", command.seq, command.sample_seq),
+            );
+        }
+        if let Some(state) = drive.on_tick(now_ns) {
+            print(&state, String::new());
+        }
+        if matches!(woke, Ok(Wake::Interrupted))
+            || args
+                .max_seconds
+                .is_some_and(|s| (now - start).as_secs_f64() >= s)
+        {
+            println!("controller: exit after {:.2} m", distance_m);
+            return Ok(());
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const MS: u64 = 1_000_000;
+
+    fn command(level: Level, scale: f32) -> SafetyCommand {
+        let mut c = SafetyCommand::stop(0, 0, 0, CommandKind::Sample, Cause::NONE);
+        c.level = level.as_u8();
+        c.speed_scale = scale;
+        c
+    }
+
+    #[test]
+    fn starts_stopped_and_obeys_the_speed_scale() {
+        let mut drive = Drive::new(50 * MS);
+        assert_eq!(drive.state().scale, 0.0);
+        assert_eq!(
+            drive
+                .on_command(0, &command(Level::Nominal, 1.0))
+                .unwrap()
+                .scale,
+            1.0
+        );
+        assert_eq!(
+            drive.on_command(MS, &command(Level::Nominal, 1.0)),
+            None,
+            "no change"
+        );
+        assert_eq!(
+            drive
+                .on_command(2 * MS, &command(Level::SlowDown, 0.5))
+                .unwrap()
+                .scale,
+            0.5
+        );
+    }
+
+    #[test]
+    fn an_emergency_stop_stops_whatever_the_scale_says() {
+        let mut drive = Drive::new(50 * MS);
+        drive.on_command(0, &command(Level::Nominal, 1.0));
+        let s = drive
+            .on_command(MS, &command(Level::EmergencyStop, 1.0))
+            .unwrap();
+        assert_eq!(s.scale, 0.0);
+    }
+
+    #[test]
+    fn silence_past_the_deadline_stops_once() {
+        let mut drive = Drive::new(50 * MS);
+        drive.on_command(0, &command(Level::Nominal, 1.0));
+        assert_eq!(
+            drive.on_tick(50 * MS),
+            None,
+            "at the deadline still driving"
+        );
+        let s = drive.on_tick(50 * MS + 1).unwrap();
+        assert_eq!((s.scale, s.reason), (0.0, Reason::Silence));
+        assert_eq!(drive.on_tick(60 * MS), None, "printed once");
+        // A command again resumes.
+        assert_eq!(
+            drive
+                .on_command(70 * MS, &command(Level::Nominal, 1.0))
+                .unwrap()
+                .scale,
+            1.0
+        );
+    }
+
+    #[test]
+    fn bad_wire_values_fail_safe() {
+        let mut drive = Drive::new(50 * MS);
+        let mut c = command(Level::Nominal, f32::NAN);
+        assert_eq!(drive.on_command(0, &c).unwrap().scale, 0.0);
+        c.speed_scale = 7.0;
+        assert_eq!(drive.on_command(MS, &c).unwrap().scale, 1.0);
+        c.level = 42;
+        assert_eq!(drive.on_command(2 * MS, &c).unwrap().scale, 0.0);
+    }
+}
