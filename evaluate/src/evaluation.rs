@@ -7,6 +7,7 @@ use tipguard_policies::PolicyConfig;
 use tipguard_trials::{Events, Trial};
 
 use crate::metrics::{EvaluateError, ScoringConfig, Summary, TrialScore, score_trial};
+use crate::r2::{R2Score, R2Stats};
 use crate::run::{RunError, run_trial};
 
 /// One detector on one trial.
@@ -29,6 +30,10 @@ pub struct TrialResult {
     pub labelled: bool,
     /// One score per detector, the shipped one first.
     pub detectors: Vec<DetectorScore>,
+    /// R^2 statistics of the forecasts the supervisor made on this trial.
+    pub forecast: R2Stats,
+    /// That trial's forecast R^2 (`None` with no completed forecast).
+    pub forecast_r2: Option<R2Score>,
 }
 
 /// One detector over all trials.
@@ -49,6 +54,8 @@ pub struct Evaluation {
     pub trials: Vec<TrialResult>,
     /// Per detector, the shipped one first.
     pub detectors: Vec<DetectorSummary>,
+    /// Forecast R^2 pooled over every trial (the paper's metric).
+    pub forecast_r2: Option<R2Score>,
 }
 
 /// An evaluation failed.
@@ -122,10 +129,15 @@ pub fn evaluate(
             summary: Summary::new(trials.iter().map(|t| &t.detectors[k].score)),
         })
         .collect();
+    let forecast_r2 = trials
+        .iter()
+        .fold(R2Stats::default(), |acc, t| acc.merge(&t.forecast))
+        .score();
     Ok(Evaluation {
         scoring: *scoring,
         trials,
         detectors,
+        forecast_r2,
     })
 }
 
@@ -136,7 +148,7 @@ fn evaluate_trial(
     scoring: &ScoringConfig,
 ) -> Result<TrialResult, EvaluationError> {
     let name = trial.meta().name.clone();
-    let (timelines, _) =
+    let (timelines, trace) =
         run_trial(model, config, trial).map_err(|source| EvaluationError::Run {
             trial: name.clone(),
             source,
@@ -162,10 +174,13 @@ fn evaluate_trial(
             })
         })
         .collect::<Result<_, _>>()?;
+    let forecast = R2Stats::of_trial(&trace, trial, model);
     Ok(TrialResult {
         trial: name,
         samples: trial.len(),
         labelled: trial.labels().is_some(),
         detectors,
+        forecast,
+        forecast_r2: forecast.score(),
     })
 }

@@ -28,6 +28,7 @@
 mod baselines;
 mod evaluation;
 mod metrics;
+mod r2;
 mod run;
 
 pub use baselines::{
@@ -41,6 +42,7 @@ pub use metrics::{
     ALARM_LEVELS, EvaluateError, LevelStats, Reference, ReferenceKind, RiskScore, ScoringConfig,
     Summary, Timeline, TrialScore, score_trial,
 };
+pub use r2::{R2Score, R2Stats};
 pub use run::{
     DetectorTimeline, LEARNED_ALONE, RunError, SHIPPED, TILT_GUARD_ALONE, TickTrace, run_trial,
 };

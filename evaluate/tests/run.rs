@@ -203,3 +203,51 @@ fn the_shipped_simulator_policy_parses_and_has_the_simulated_rovers_tip_angles()
     assert!((tip.left_rad.to_degrees() - 39.8).abs() < 0.1, "{tip:?}");
     assert!((tip.forward_rad.to_degrees() - 45.0).abs() < 0.1, "{tip:?}");
 }
+
+#[test]
+fn forecast_r2_from_the_ticks_residuals_equals_r2_of_the_forecasts_themselves() {
+    use tipguard_evaluate::R2Stats;
+    use tipguard_lstm_kernel::Forecaster;
+    let (m, config, trial) = (model(), PolicyConfig::default(), rolling_trial());
+    let (_, trace) = run_trial(&m, &config, &trial).unwrap();
+    let stats = R2Stats::of_trial(&trace, &trial, &m).score().unwrap();
+
+    // The direct way: every forecast the tick can have issued, against its horizon.
+    let (input_len, output_len) = (m.architecture.input_len, m.architecture.output_len);
+    let mut f = Forecaster::new(&m).unwrap();
+    let norm = |s: &[f32; 6]| -> [f64; 6] {
+        std::array::from_fn(|a| {
+            (f64::from(s[a]) - m.normalisation.mean[a]) / m.normalisation.std[a]
+        })
+    };
+    let samples = trial.samples();
+    let (mut truth, mut pred) = (Vec::new(), Vec::new());
+    for (t, s) in samples.iter().enumerate() {
+        f.push(s).unwrap();
+        if t + 1 >= input_len && t + output_len < samples.len() {
+            let forecast = f.forecast().unwrap();
+            for k in 0..output_len {
+                truth.push(norm(&samples[t + 1 + k]));
+                pred.push(std::array::from_fn::<f64, 6, _>(|a| {
+                    f64::from(forecast[k * 6 + a])
+                }));
+            }
+        }
+    }
+    assert_eq!(stats.rows as usize, truth.len());
+    for a in 0..6 {
+        let mean = truth.iter().map(|y| y[a]).sum::<f64>() / truth.len() as f64;
+        let ss_tot: f64 = truth.iter().map(|y| (y[a] - mean).powi(2)).sum();
+        let ss_res: f64 = truth
+            .iter()
+            .zip(&pred)
+            .map(|(y, p)| (y[a] - p[a]).powi(2))
+            .sum();
+        let direct = 1.0 - ss_res / ss_tot;
+        assert!(
+            (stats.per_axis[a] - direct).abs() < 1e-3 * direct.abs().max(1.0),
+            "axis {a}: {} vs {direct}",
+            stats.per_axis[a]
+        );
+    }
+}

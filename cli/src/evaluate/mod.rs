@@ -301,6 +301,16 @@ fn table(e: &Evaluation) -> String {
     let risks = e.detectors.first().map_or(0, |d| d.summary.risk_episodes);
     let hours = e.detectors.first().map_or(0.0, |d| d.summary.normal_hours);
     let _ = writeln!(out, "{risks} risk episodes, {hours:.3} h of normal driving");
+    if let Some(r2) = &e.forecast_r2 {
+        let axes: Vec<String> = r2.per_axis.iter().map(|r| format!("{r:.3}")).collect();
+        let _ = writeln!(
+            out,
+            "forecast R^2 {:.4} over {} forecast steps (ax ay az gx gy gz: {})",
+            r2.overall,
+            r2.rows,
+            axes.join(" ")
+        );
+    }
     let _ = writeln!(
         out,
         "{:<34} {:>9} {:>10} {:>9} {:>9} {:>10} {:>8} {:>8} {:>8} {:>10}",
