@@ -323,6 +323,8 @@ impl Loop<'_> {
         }
     }
 
+    /// # Real-time
+    /// Does not allocate (beyond iceoryx2's per-loan box, pool-served), lock or block.
     fn publish_decision(&mut self, kind: CommandKind, decision: &Decision) {
         if self.last_level != Some(decision.level) {
             self.log.try_send(LogEvent::Level {
@@ -343,6 +345,8 @@ impl Loop<'_> {
         self.publish_command(&command);
     }
 
+    /// # Real-time
+    /// Does not allocate (beyond iceoryx2's per-loan box, pool-served), lock or block.
     fn publish_command(&mut self, command: &SafetyCommand) {
         if let Err(error) = self.commands.publish(command) {
             self.log.try_send(LogEvent::PublishFailed {
@@ -353,12 +357,16 @@ impl Loop<'_> {
         self.command_seq += 1;
     }
 
+    /// # Real-time
+    /// Does not allocate (beyond iceoryx2's per-loan box, pool-served), lock or block.
     fn publish_status(&mut self, decision: &Decision, now: Instant) {
         self.status.level = decision.level.as_u8();
         self.status.active = decision.active.bits();
         self.publish_status_raw(now);
     }
 
+    /// # Real-time
+    /// Does not allocate (beyond iceoryx2's per-loan box, pool-served), lock or block.
     fn publish_status_raw(&mut self, now: Instant) {
         self.status.stamp_ns = self.clock_ns(now);
         self.status.sample_seq = self.last_sample_seq;
