@@ -61,9 +61,9 @@ impl R2Stats {
             }
             stats.rows += output_len as u64;
             for y in &normalised[first..=last] {
-                for a in 0..AXES {
-                    stats.sum[a] += y[a];
-                    stats.sum_sq[a] += y[a] * y[a];
+                for ((sum, sum_sq), &v) in stats.sum.iter_mut().zip(&mut stats.sum_sq).zip(y) {
+                    *sum += v;
+                    *sum_sq += v * v;
                 }
             }
             for a in 0..AXES {
