@@ -219,3 +219,84 @@ pub fn distributions(
     }
     root.present().map_err(|e| err(png, e))
 }
+
+/// The paper's Figure 5: each axis's actual samples (normalised) and the forecast of them
+/// made `lead` samples earlier (1 = the first step of each forecast), from the forecaster the
+/// supervisor runs.
+pub fn forecast_vs_actual(
+    trial: &Trial,
+    model: &tipguard_lstm_kernel::ModelFile,
+    lead: usize,
+    png: &Path,
+) -> Result<(), PlotError> {
+    ensure_font()?;
+    let a = model.architecture;
+    let lead = lead.clamp(1, a.output_len);
+    let n = &model.normalisation;
+    let normal = |s: &[f32; AXES]| -> [f64; AXES] {
+        std::array::from_fn(|k| (f64::from(s[k]) - n.mean[k]) / n.std[k])
+    };
+    let samples = trial.samples();
+    let mut forecast: Vec<Option<[f64; AXES]>> = vec![None; samples.len()];
+    if let Ok(mut f) = tipguard_lstm_kernel::Forecaster::new(model) {
+        for (t, s) in samples.iter().enumerate() {
+            if f.push(s).is_err() {
+                break;
+            }
+            if let (Ok(y), true) = (f.forecast(), t + lead < samples.len()) {
+                let row = &y[(lead - 1) * AXES..lead * AXES];
+                forecast[t + lead] = Some(std::array::from_fn(|k| f64::from(row[k])));
+            }
+        }
+    }
+    let root = BitMapBackend::new(png, (1400, 1200)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| err(png, e))?;
+    let title = format!(
+        "{}: actual (blue) and forecast {lead} sample(s) ahead (orange), normalised units",
+        trial.meta().name
+    );
+    let root = root
+        .titled(&title, ("sans-serif", 20))
+        .map_err(|e| err(png, e))?;
+    let t0 = trial.stamps_ns()[0];
+    let t: Vec<f64> = trial
+        .stamps_ns()
+        .iter()
+        .map(|&s| (s - t0) as f64 * 1e-9)
+        .collect();
+    let t_end = t.last().copied().unwrap_or(1.0).max(1e-3);
+    for (axis, panel) in root.split_evenly((AXES, 1)).iter().enumerate() {
+        let actual: Vec<f64> = samples.iter().map(|s| normal(s)[axis]).collect();
+        let (lo, hi) = actual
+            .iter()
+            .fold((f64::MAX, f64::MIN), |(x, y), &v| (x.min(v), y.max(v)));
+        let pad = ((hi - lo) * 0.1).max(1e-3);
+        let mut chart = ChartBuilder::on(panel)
+            .margin(4)
+            .x_label_area_size(16)
+            .y_label_area_size(50)
+            .build_cartesian_2d(0.0..t_end, (lo - pad)..(hi + pad))
+            .map_err(|e| err(png, e))?;
+        chart
+            .configure_mesh()
+            .y_desc(IMU_AXIS_NAMES[axis])
+            .light_line_style(WHITE.mix(0.0))
+            .label_style(("sans-serif", 12))
+            .draw()
+            .map_err(|e| err(png, e))?;
+        chart
+            .draw_series(LineSeries::new(
+                t.iter().copied().zip(actual.iter().copied()),
+                RGBColor(31, 119, 180),
+            ))
+            .map_err(|e| err(png, e))?;
+        let predicted = t
+            .iter()
+            .zip(&forecast)
+            .filter_map(|(&x, f)| f.map(|f| (x, f[axis].clamp(lo - pad, hi + pad))));
+        chart
+            .draw_series(LineSeries::new(predicted, RGBColor(255, 127, 14)))
+            .map_err(|e| err(png, e))?;
+    }
+    root.present().map_err(|e| err(png, e))
+}

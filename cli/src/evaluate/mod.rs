@@ -220,6 +220,9 @@ fn draw_figures(
                     }
                 })
                 .collect();
+            let name = format!("{i:03}_{stem}_forecast.png");
+            figures::forecast_vs_actual(trial, model, 1, &out.join(&name))?;
+            images.push(name);
             for (kind, thr, tag) in [
                 (figures::ErrorKind::Mse, &thresholds.0, "mse"),
                 (figures::ErrorKind::Mae, &thresholds.1, "mae"),
