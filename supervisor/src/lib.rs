@@ -31,6 +31,7 @@
 //! (`CommandKind::AwaitingInput`): starting the supervisor before the IMU is not a fault.
 
 pub mod alloc;
+pub mod faults;
 pub mod log;
 pub mod rt;
 pub mod runner;
