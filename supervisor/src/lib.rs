@@ -14,6 +14,9 @@
 //! - [`alloc::TickAllocator`] counts the tick thread's heap allocations (and serves
 //!   iceoryx2's per-loan boxes from a fixed pool); [`log`] keeps formatting off the tick
 //!   thread; [`rt`] pins, raises to SCHED_FIFO and locks memory.
+//! - [`faults`] is the pure, seeded fault plan of `tipguard replay` (drops, NaN, stuck axis,
+//!   spikes, delay, jitter, duplicates, reordering, stop, death) with the reaction each fault
+//!   gets (checked through the tick in `tests/faults.rs`).
 //!
 //! [`SampleGuard`]: tipguard_policies::SampleGuard
 //! [`ResidualScorer`]: tipguard_policies::ResidualScorer
