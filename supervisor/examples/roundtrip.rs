@@ -83,6 +83,16 @@ fn main() {
         let _ = std::fs::remove_file(&policy);
         tipguard_ipc::cleanup_dead_nodes();
         rtt.sort_unstable();
+        let stages: Vec<String> = tipguard_ipc::STAGE_NAMES
+            .iter()
+            .zip(status.stage_ns)
+            .map(|(name, ns)| format!("{name} {:.1}", f64::from(ns) / 1000.0))
+            .collect();
+        eprintln!(
+            "{}: last tick's stages (us): {}",
+            mode.name(),
+            stages.join(", ")
+        );
         println!(
             "| {} | {} | {n} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} |",
             mode.name(),
