@@ -1,0 +1,90 @@
+"""A tipguard motion controller in Python: the same behaviour as `tipguard controller`.
+
+Subscribes to PREFIX/command, scales a simulated drive by the commanded speed scale, stops on
+EmergencyStop, stops by itself when no command arrives within its deadline, and prints each
+transition.
+
+    python3 ipc/python/controller.py --prefix tipguard --deadline-ms 200
+"""
+
+import argparse
+import math
+import time
+
+import iceoryx2 as iox2
+
+import tipguard
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--prefix", default="tipguard")
+    parser.add_argument("--deadline-ms", type=float, default=200.0)
+    parser.add_argument("--speed-mps", type=float, default=0.5)
+    parser.add_argument("--period-ms", type=float, default=10.0)
+    parser.add_argument("--max-seconds", type=float, default=None)
+    args = parser.parse_args()
+
+    iox2.set_log_level(iox2.LogLevel.Error)
+    node = (
+        iox2.NodeBuilder.new()
+        .signal_handling_mode(iox2.SignalHandlingMode.Disabled)
+        .create(iox2.ServiceType.Ipc)
+    )
+    pubsub, event = tipguard.open_service(node, args.prefix, "command")
+    subscriber = pubsub.subscriber_builder().create()
+    listener = event.listener_builder().create()
+    period = iox2.Duration.from_millis(int(args.period_ms))
+
+    start = time.monotonic()
+    last_heard = None
+    state = None  # (level, scale) or "silence"
+    print(
+        f"controller.py: listening on {args.prefix}/command, deadline {args.deadline_ms:g} ms; "
+        "stopped until commanded",
+        flush=True,
+    )
+    while True:
+        listener.timed_wait(period)
+        now = time.monotonic()
+        latest = None
+        while True:
+            sample = subscriber.receive()
+            if sample is None:
+                break
+            c = sample.payload().contents
+            latest = (c.seq, c.sample_seq, c.level, c.speed_scale, c.cause, c.kind)
+            sample.delete()
+        if latest is not None:
+            last_heard = now
+            seq, sample_seq, level, scale, cause, kind = latest
+            if level >= len(tipguard.LEVELS) or math.isnan(scale) or level == 3:
+                scale = 0.0
+            scale = min(max(scale, 0.0), 1.0)
+            if state != (level, scale):
+                state = (level, scale)
+                name = tipguard.LEVELS[level] if level < 4 else f"unknown level {level}"
+                what = tipguard.KINDS[kind] if kind < len(tipguard.KINDS) else "unknown"
+                print(
+                    f"t={now - start:.3f}s command #{seq} sample #{sample_seq}: {name} ({what})"
+                    f" cause 0x{cause:08x} -> speed {scale * args.speed_mps:.2f} m/s",
+                    flush=True,
+                )
+        if (
+            last_heard is not None
+            and (now - last_heard) * 1000.0 > args.deadline_ms
+            and state != "silence"
+        ):
+            state = "silence"
+            print(
+                f"t={now - start:.3f}s: no command within the deadline: stopped by itself"
+                " -> speed 0.00 m/s",
+                flush=True,
+            )
+        if args.max_seconds is not None and now - start >= args.max_seconds:
+            print("controller.py: exit", flush=True)
+            return
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,129 @@
+"""tipguard's wire messages for Python peers (iceoryx2's Python bindings, `pip install
+iceoryx2==0.10.0`). Mirrors ipc/include/tipguard.h; ipc/tests/python_peer.rs checks the
+layout against the Rust types. Run `python3 tipguard.py` to print the layout."""
+
+import ctypes
+import sys
+
+import iceoryx2 as iox2
+
+AXES = 6
+STAGES = 5
+LEVELS = ["nominal", "warning", "slow_down", "emergency_stop"]
+KINDS = ["sample", "heartbeat", "stale input", "awaiting input", "supervisor shutdown"]
+
+
+class ImuSample(ctypes.Structure):
+    """40 bytes: seq, stamp_ns, values (ax, ay, az m/s^2; gx, gy, gz rad/s)."""
+
+    _fields_ = [
+        ("seq", ctypes.c_uint64),
+        ("stamp_ns", ctypes.c_uint64),
+        ("values", ctypes.c_float * AXES),
+    ]
+
+    @staticmethod
+    def type_name() -> str:
+        return "TipguardImuSample"
+
+
+class SafetyCommand(ctypes.Structure):
+    """48 bytes: the supervisor's command, every tick."""
+
+    _fields_ = [
+        ("seq", ctypes.c_uint64),
+        ("stamp_ns", ctypes.c_uint64),
+        ("sample_seq", ctypes.c_uint64),
+        ("cause_seq", ctypes.c_uint64),
+        ("cause", ctypes.c_uint32),
+        ("active", ctypes.c_uint32),
+        ("speed_scale", ctypes.c_float),
+        ("level", ctypes.c_uint8),
+        ("requested", ctypes.c_uint8),
+        ("kind", ctypes.c_uint8),
+        ("reserved", ctypes.c_uint8),
+    ]
+
+    @staticmethod
+    def type_name() -> str:
+        return "TipguardSafetyCommand"
+
+
+class SupervisorStatus(ctypes.Structure):
+    """256 bytes: the supervisor's status, every tick."""
+
+    _fields_ = [
+        ("seq", ctypes.c_uint64),
+        ("stamp_ns", ctypes.c_uint64),
+        ("sample_seq", ctypes.c_uint64),
+        ("ticks", ctypes.c_uint64),
+        ("samples_rejected", ctypes.c_uint64),
+        ("overruns_total", ctypes.c_uint64),
+        ("heap_allocs", ctypes.c_uint64),
+        ("pool_allocs", ctypes.c_uint64),
+        ("residual_seq", ctypes.c_uint64),
+        ("mse", ctypes.c_float * AXES),
+        ("mae", ctypes.c_float * AXES),
+        ("mse_threshold", ctypes.c_float * AXES),
+        ("mae_threshold", ctypes.c_float * AXES),
+        ("roll_rad", ctypes.c_float),
+        ("pitch_rad", ctypes.c_float),
+        ("tilt_margin_rad", ctypes.c_float),
+        ("tick_ns", ctypes.c_uint32),
+        ("tick_max_ns", ctypes.c_uint32),
+        ("budget_ns", ctypes.c_uint32),
+        ("stage_ns", ctypes.c_uint32 * STAGES),
+        ("stage_max_ns", ctypes.c_uint32 * STAGES),
+        ("consecutive_overruns", ctypes.c_uint32),
+        ("active", ctypes.c_uint32),
+        ("faults", ctypes.c_uint32),
+        ("samples_until_judged", ctypes.c_uint32),
+        ("level", ctypes.c_uint8),
+        ("wake_mode", ctypes.c_uint8),
+        ("reserved", ctypes.c_uint8 * 6),
+    ]
+
+    @staticmethod
+    def type_name() -> str:
+        return "TipguardSupervisorStatus"
+
+
+# (max_publishers, max_subscribers, subscriber buffer, history): tipguard_ipc's *_SETTINGS.
+SETTINGS = {
+    "imu": (2, 8, 256, 0),
+    "command": (1, 8, 256, 1),
+    "status": (1, 8, 64, 1),
+}
+PAYLOADS = {"imu": ImuSample, "command": SafetyCommand, "status": SupervisorStatus}
+
+
+def open_service(node, prefix: str, topic: str):
+    """The publish-subscribe and event services of `PREFIX/topic`, with tipguard's settings."""
+    max_pub, max_sub, buffer, history = SETTINGS[topic]
+    name = iox2.ServiceName.new(f"{prefix}/{topic}")
+    pubsub = (
+        node.service_builder(name)
+        .publish_subscribe(PAYLOADS[topic])
+        .max_publishers(max_pub)
+        .max_subscribers(max_sub)
+        .subscriber_max_buffer_size(buffer)
+        .history_size(history)
+        .enable_safe_overflow(True)
+        .open_or_create()
+    )
+    event = node.service_builder(name).event().open_or_create()
+    return pubsub, event
+
+
+def layout() -> str:
+    """`Struct size align` then `Struct.field offset` lines."""
+    lines = []
+    for t in (ImuSample, SafetyCommand, SupervisorStatus):
+        lines.append(f"{t.type_name()} {ctypes.sizeof(t)} {ctypes.alignment(t)}")
+        for field, _ in t._fields_:
+            lines.append(f"{t.type_name()}.{field} {getattr(t, field).offset}")
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    sys.stdout.write(layout() + "\n")

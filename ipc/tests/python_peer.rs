@@ -1,0 +1,245 @@
+//! Python peers through iceoryx2's Python bindings: the ctypes layout in `python/tipguard.py`
+//! equals the Rust one, a Python IMU publisher reaches a Rust subscriber, and the Python
+//! controller obeys Rust commands and stops on silence.
+//!
+//! Ignored by default: they need `python3` with `pip install iceoryx2==0.10.0`. Run them with
+//! `cargo test -p tipguard-ipc --test python_peer -- --ignored`.
+
+use std::collections::HashMap;
+use std::io::{BufRead, BufReader};
+use std::mem::{align_of, offset_of, size_of};
+use std::process::{Child, Command, Stdio};
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
+
+use tipguard_ipc::*;
+use tipguard_policies::{Cause, Level};
+
+const NEEDS: &str = "needs python3 with iceoryx2==0.10.0 (pip install iceoryx2==0.10.0)";
+
+fn python_dir() -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("python")
+}
+
+struct Proc {
+    child: Child,
+    lines: mpsc::Receiver<String>,
+}
+
+impl Proc {
+    fn python(args: &[&str]) -> Proc {
+        let mut child = Command::new("python3")
+            .args(args)
+            .current_dir(python_dir())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::inherit())
+            .spawn()
+            .expect("python3");
+        let stdout = child.stdout.take().unwrap();
+        let (tx, lines) = mpsc::channel();
+        std::thread::spawn(move || {
+            for line in BufReader::new(stdout).lines().map_while(Result::ok) {
+                if tx.send(line).is_err() {
+                    break;
+                }
+            }
+        });
+        Proc { child, lines }
+    }
+
+    fn expect(&self, text: &str, within: Duration) -> String {
+        let start = Instant::now();
+        let mut seen = Vec::new();
+        while let Some(left) = within.checked_sub(start.elapsed()) {
+            match self.lines.recv_timeout(left) {
+                Ok(line) if line.contains(text) => return line,
+                Ok(line) => seen.push(line),
+                Err(_) => break,
+            }
+        }
+        panic!("no line with {text:?} within {within:?}; saw {seen:#?}");
+    }
+}
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+        // A killed peer cannot clean up after itself.
+        cleanup_dead_nodes();
+    }
+}
+
+#[test]
+#[ignore = "needs python3 with iceoryx2==0.10.0 (pip install iceoryx2==0.10.0)"]
+fn the_python_layout_equals_the_rust_layout() {
+    let out = Command::new("python3")
+        .arg("tipguard.py")
+        .current_dir(python_dir())
+        .output()
+        .expect(NEEDS);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8(out.stdout).unwrap();
+    let map: HashMap<&str, Vec<usize>> = text
+        .lines()
+        .map(|l| {
+            let mut words = l.split_whitespace();
+            let key = words.next().unwrap();
+            (key, words.map(|w| w.parse().unwrap()).collect())
+        })
+        .collect();
+    macro_rules! check {
+        ($ty:ty, $name:literal, [$($field:ident),*]) => {{
+            assert_eq!(map[$name], vec![size_of::<$ty>(), align_of::<$ty>()], $name);
+            $(assert_eq!(
+                map[concat!($name, ".", stringify!($field))],
+                vec![offset_of!($ty, $field)],
+                concat!($name, ".", stringify!($field))
+            );)*
+        }};
+    }
+    check!(ImuSample, "TipguardImuSample", [seq, stamp_ns, values]);
+    check!(
+        SafetyCommand,
+        "TipguardSafetyCommand",
+        [
+            seq,
+            stamp_ns,
+            sample_seq,
+            cause_seq,
+            cause,
+            active,
+            speed_scale,
+            level,
+            requested,
+            kind,
+            reserved
+        ]
+    );
+    check!(
+        SupervisorStatus,
+        "TipguardSupervisorStatus",
+        [
+            seq,
+            stamp_ns,
+            sample_seq,
+            ticks,
+            samples_rejected,
+            overruns_total,
+            heap_allocs,
+            pool_allocs,
+            residual_seq,
+            mse,
+            mae,
+            mse_threshold,
+            mae_threshold,
+            roll_rad,
+            pitch_rad,
+            tilt_margin_rad,
+            tick_ns,
+            tick_max_ns,
+            budget_ns,
+            stage_ns,
+            stage_max_ns,
+            consecutive_overruns,
+            active,
+            faults,
+            samples_until_judged,
+            level,
+            wake_mode,
+            reserved
+        ]
+    );
+    assert_eq!(map.len(), 3 + 3 + 11 + 28);
+}
+
+#[test]
+#[ignore = "needs python3 with iceoryx2==0.10.0 (pip install iceoryx2==0.10.0)"]
+fn a_python_imu_publisher_reaches_a_rust_subscriber() {
+    let prefix = format!("tipguard-py-{}-imu", std::process::id());
+    let endpoint = Endpoint::new("rust-subscriber", ServiceNames::with_prefix(&prefix)).unwrap();
+    let imu = endpoint.subscriber::<ImuSample>().unwrap();
+    let script = format!(
+        "import iceoryx2 as iox2, tipguard\n\
+         iox2.set_log_level(iox2.LogLevel.Error)\n\
+         node = iox2.NodeBuilder.new().create(iox2.ServiceType.Ipc)\n\
+         pubsub, event = tipguard.open_service(node, '{prefix}', 'imu')\n\
+         publisher = pubsub.publisher_builder().create()\n\
+         notifier = event.notifier_builder().create()\n\
+         for i in range(3):\n\
+         \x20   s = tipguard.ImuSample(seq=i, stamp_ns=10_000_000 * i)\n\
+         \x20   s.values[:] = [0.5, -0.25, 9.81, 0.01, -0.02, 0.03 * i]\n\
+         \x20   publisher.send_copy(s)\n\
+         \x20   notifier.notify()\n\
+         print('sent', flush=True)\n\
+         import time; time.sleep(60)\n"
+    );
+    // The publisher stays alive until the samples were read: a publisher that leaves takes
+    // its undelivered samples with it.
+    let publisher = Proc::python(&["-c", &script]);
+    publisher.expect("sent", Duration::from_secs(30));
+    let mut got = Vec::new();
+    while let Some(s) = imu.receive().unwrap() {
+        got.push(*s);
+    }
+    assert_eq!(got.len(), 3);
+    for (i, s) in got.iter().enumerate() {
+        assert_eq!(s.seq, i as u64);
+        assert_eq!(s.stamp_ns, 10_000_000 * i as u64);
+        assert_eq!(s.values[..5], [0.5, -0.25, 9.81, 0.01, -0.02]);
+        assert_eq!(s.values[5], 0.03 * i as f32);
+    }
+}
+
+#[test]
+#[ignore = "needs python3 with iceoryx2==0.10.0 (pip install iceoryx2==0.10.0)"]
+fn the_python_controller_obeys_and_stops_on_silence() {
+    let prefix = format!("tipguard-py-{}-controller", std::process::id());
+    let endpoint = Endpoint::new("rust-supervisor", ServiceNames::with_prefix(&prefix)).unwrap();
+    let commands = endpoint.publisher::<SafetyCommand>().unwrap();
+    let controller = Proc::python(&[
+        "controller.py",
+        "--prefix",
+        &prefix,
+        "--deadline-ms",
+        "1000",
+        "--max-seconds",
+        "60",
+    ]);
+    controller.expect("listening on", Duration::from_secs(30));
+    let command = |seq: u64, level: Level, scale: f32| {
+        let mut c = SafetyCommand::stop(seq, 0, seq, CommandKind::Sample, Cause::TILT);
+        c.level = level.as_u8();
+        c.speed_scale = scale;
+        c
+    };
+    let mut seq = 0;
+    // Heartbeats until the controller reports each level (it may join after the first ones).
+    for (level, scale, text, speed) in [
+        (Level::Nominal, 1.0, "nominal", "speed 0.50"),
+        (Level::SlowDown, 0.5, "slow_down", "speed 0.25"),
+        (Level::EmergencyStop, 0.0, "emergency_stop", "speed 0.00"),
+        (Level::Nominal, 1.0, "nominal", "speed 0.50"),
+    ] {
+        let start = Instant::now();
+        let line = loop {
+            commands.publish(&command(seq, level, scale)).unwrap();
+            seq += 1;
+            if let Ok(line) = controller.lines.recv_timeout(Duration::from_millis(10))
+                && line.contains(text)
+            {
+                break line;
+            }
+            assert!(start.elapsed() < Duration::from_secs(30), "no {text}");
+        };
+        assert!(line.contains(speed), "{line}");
+    }
+    drop(commands);
+    let silent = Instant::now();
+    controller.expect("stopped by itself", Duration::from_secs(30));
+    assert!(silent.elapsed() >= Duration::from_millis(900));
+}
