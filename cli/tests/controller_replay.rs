@@ -62,6 +62,8 @@ impl Drop for Proc {
     fn drop(&mut self) {
         let _ = self.child.kill();
         let _ = self.child.wait();
+        // A killed peer cannot remove its shared memory; its dead node is cleaned here.
+        tipguard_ipc::cleanup_dead_nodes();
     }
 }
 

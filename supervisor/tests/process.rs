@@ -53,6 +53,8 @@ impl Drop for Proc {
     fn drop(&mut self) {
         let _ = self.0.kill();
         let _ = self.0.wait();
+        // A killed peer cannot remove its shared memory; its dead node is cleaned here.
+        tipguard_ipc::cleanup_dead_nodes();
         if std::thread::panicking() {
             let (out, err) = self.output();
             eprintln!("--- child stdout:\n{out}\n--- child stderr:\n{err}");
