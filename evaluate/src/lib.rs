@@ -15,7 +15,8 @@
 //!   it. One that starts in *normal time* is a false alarm. Normal time is every sample
 //!   outside the guarded zones: each risk episode from `pre_onset_s` before its onset to
 //!   `post_episode_s` after its end, and each slip interval to `post_episode_s` after its end.
-//!   Rates are episodes per hour of normal time. An unlabelled trial (such as a BorealTC run)
+//!   Rates are episodes per hour of normal time. The first `settle_s` of a trial (the first
+//!   window filling) is neither. An unlabelled trial (such as a BorealTC run)
 //!   is all normal time.
 //! - **Slip.** The highest level commanded during slip intervals (plus `post_episode_s`).
 //!
@@ -44,7 +45,8 @@ pub use metrics::{
 };
 pub use r2::{R2Score, R2Stats};
 pub use run::{
-    DetectorTimeline, LEARNED_ALONE, RunError, SHIPPED, TILT_GUARD_ALONE, TickTrace, run_trial,
+    DetectorTimeline, LEARNED_ALONE, RunError, SHIPPED, TILT_GUARD_ALONE, TickTrace, replay_policy,
+    run_trial,
 };
 pub use tipguard_policies::Level;
 pub use tipguard_trials::Events;

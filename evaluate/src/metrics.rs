@@ -20,6 +20,10 @@ pub struct ScoringConfig {
     /// (default 3.0: the policy's hold times, 1 s and 2 s, let levels decay one step at a
     /// time).
     pub post_episode_s: f64,
+    /// The first seconds of a trial, while the supervisor fills its first window and warns
+    /// that it cannot judge yet, are neither normal time nor a false alarm (default 1.0; the
+    /// paper's model needs 0.3 s).
+    pub settle_s: f64,
 }
 
 impl Default for ScoringConfig {
@@ -27,6 +31,7 @@ impl Default for ScoringConfig {
         ScoringConfig {
             pre_onset_s: 2.0,
             post_episode_s: 3.0,
+            settle_s: 1.0,
         }
     }
 }
@@ -131,8 +136,13 @@ pub fn score_trial(
     let levels = &timeline.levels;
     let (pre, post) = (ns(config.pre_onset_s), ns(config.post_episode_s));
 
-    // Guarded zones, as stamp ranges [from, to].
+    // Guarded zones, as stamp ranges [from, to]: the settling time first.
     let mut guarded: Vec<(u64, u64)> = Vec::new();
+    if let Some(&first) = stamps.first()
+        && config.settle_s > 0.0
+    {
+        guarded.push((first, first + ns(config.settle_s)));
+    }
     let mut risks = Vec::new();
     let mut slip_zones = Vec::new();
     if let (Some(events), Some(labels)) = (events, labels) {

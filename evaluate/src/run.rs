@@ -4,7 +4,8 @@
 use thiserror::Error;
 use tipguard_lstm_kernel::ModelFile;
 use tipguard_policies::{
-    AXES, ImuReading, Level, Policy, PolicyConfig, PolicyInput, Residual, TiltReading, TipAngles,
+    AXES, ConfigError, ForecastShape, ImuReading, Level, Policy, PolicyConfig, PolicyInput,
+    Residual, TiltReading, TipAngles,
 };
 use tipguard_supervisor::{NoClock, Tick, TickBuildError};
 use tipguard_trials::Trial;
@@ -42,13 +43,40 @@ pub struct DetectorTimeline {
 }
 
 /// What the shipped tick produced per sample, beside its levels: the inputs of the
-/// baselines, and the residuals for the report.
-#[derive(Debug, Clone, Default)]
+/// baselines, the residuals for the report, and its policy's inputs (to replay other
+/// policies on, [`replay_policy`]).
+#[derive(Debug, Clone)]
 pub struct TickTrace {
+    /// The forecaster's window and horizon.
+    pub shape: ForecastShape,
+    /// The input the tick gave its policy at each sample.
+    pub inputs: Vec<PolicyInput>,
     /// The residual completed at each sample, if any.
     pub residuals: Vec<Option<Residual<AXES>>>,
     /// The tilt reading at each sample, if the sample was accepted.
     pub tilts: Vec<Option<TiltReading>>,
+}
+
+/// Steps a fresh policy of `config` through recorded tick inputs; with `blind_tilt` the tilt
+/// readings' levels are taken as Nominal (a disabled tilt guard). Policy-only experiments
+/// (debounce settings, say) replay one tick trace instead of running the forecaster again.
+pub fn replay_policy(
+    config: &PolicyConfig,
+    shape: ForecastShape,
+    inputs: &[PolicyInput],
+    blind_tilt: bool,
+) -> Result<Vec<Level>, ConfigError> {
+    let mut policy = Policy::new(config, shape)?;
+    Ok(inputs
+        .iter()
+        .map(|input| {
+            let tilt = input.tilt.map(|t| TiltReading {
+                level: if blind_tilt { Level::Nominal } else { t.level },
+                ..t
+            });
+            policy.step(&PolicyInput { tilt, ..*input }).level
+        })
+        .collect())
 }
 
 /// Runs every detector over `trial`; the first timeline is the shipped one.
@@ -87,59 +115,47 @@ pub fn run_trial(
 
     // One tick of the shipped configuration runs the sample guard, the forecaster, the
     // scorer and the tilt guard once; the two variants differ only in the policy, so each
-    // gets its own `Policy` stepped with the very inputs the tick gave its own (a disabled
-    // tilt guard reads as a tilt guard that never leaves Nominal). A test checks that this
-    // equals a whole tick built with the variant's configuration.
+    // replays the very inputs the tick gave its own policy (a disabled tilt guard reads as a
+    // tilt guard that never leaves Nominal). A test checks that this equals a whole tick
+    // built with the variant's configuration.
     let mut tick = Tick::new(model, config).map_err(|source| RunError::Tick {
         variant: SHIPPED,
         source,
     })?;
     let shape = tick.shape();
-    let policy = |variant: &'static str, cfg: &PolicyConfig| {
-        Policy::new(cfg, shape).map_err(|e| RunError::Tick {
-            variant,
-            source: TickBuildError::Policy(e),
-        })
-    };
-    let mut tilt_policy = policy(TILT_GUARD_ALONE, &tilt_only)?;
-    let mut learned_policy = policy(LEARNED_ALONE, &learned_only)?;
-
     let n = readings.len();
     let mut trace = TickTrace {
+        shape,
         residuals: Vec::with_capacity(n),
         tilts: Vec::with_capacity(n),
+        inputs: Vec::with_capacity(n),
     };
-    let mut levels: [Vec<Level>; 3] = std::array::from_fn(|_| Vec::with_capacity(n));
+    let mut shipped = Vec::with_capacity(n);
     for r in &readings {
         let out = tick.on_sample(r, 0, &mut NoClock);
-        let input = PolicyInput {
+        shipped.push(out.decision.level);
+        trace.residuals.push(out.residual);
+        trace.tilts.push(out.tilt);
+        trace.inputs.push(PolicyInput {
             now_ns: out.now_ns,
             seq: r.seq,
             verdict: out.verdict,
             residual: out.residual,
             tilt: out.tilt,
             overruns: 0,
-        };
-        let blind_tilt = out.tilt.map(|t| TiltReading {
-            level: Level::Nominal,
-            ..t
         });
-        levels[0].push(out.decision.level);
-        levels[1].push(tilt_policy.step(&input).level);
-        levels[2].push(
-            learned_policy
-                .step(&PolicyInput {
-                    tilt: blind_tilt,
-                    ..input
-                })
-                .level,
-        );
-        trace.residuals.push(out.residual);
-        trace.tilts.push(out.tilt);
     }
+    let replay = |variant: &'static str, cfg: &PolicyConfig, blind_tilt: bool| {
+        replay_policy(cfg, shape, &trace.inputs, blind_tilt).map_err(|e| RunError::Tick {
+            variant,
+            source: TickBuildError::Policy(e),
+        })
+    };
+    let tilt_levels = replay(TILT_GUARD_ALONE, &tilt_only, false)?;
+    let learned_levels = replay(LEARNED_ALONE, &learned_only, true)?;
     let mut timelines: Vec<DetectorTimeline> = [SHIPPED, TILT_GUARD_ALONE, LEARNED_ALONE]
         .into_iter()
-        .zip(levels)
+        .zip([shipped, tilt_levels, learned_levels])
         .map(|(name, levels)| DetectorTimeline {
             detector: name.to_owned(),
             timeline: Timeline {

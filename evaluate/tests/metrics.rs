@@ -51,6 +51,7 @@ fn score(
 const TIGHT: ScoringConfig = ScoringConfig {
     pre_onset_s: 0.0,
     post_episode_s: 0.0,
+    settle_s: 0.0,
 };
 
 #[test]
@@ -105,6 +106,7 @@ fn an_alarm_shortly_before_the_onset_counts_with_the_pre_onset_allowance() {
     let config = ScoringConfig {
         pre_onset_s: 0.15,
         post_episode_s: 0.0,
+        settle_s: 0.0,
     };
     let s = score(&labels, &levels, Some(&truth), config);
     // The Warning at 0.1 s is within 0.15 s of the onset at 0.2 s: lead 0.3 s before 0.4 s.
@@ -159,11 +161,13 @@ fn an_unlabelled_trial_is_all_normal_time() {
         levels,
     };
     let s = score_trial(&timeline, None, None, None, &ScoringConfig::default()).unwrap();
-    assert!((s.normal_s - 3600.0).abs() < 1e-6);
+    // The first second settles (the first window fills): the samples at 0.0 to 1.0 s
+    // inclusive, 11 intervals of 0.1 s; the rest is normal time.
+    assert!((s.normal_s - 3598.9).abs() < 1e-6, "{}", s.normal_s);
     assert_eq!(s.false_alarms, [2, 1, 0]);
     let summary = Summary::new([&s]);
-    assert!((summary.levels[0].false_alarms_per_hour - 2.0).abs() < 1e-9);
-    assert!((summary.levels[1].false_alarms_per_hour - 1.0).abs() < 1e-9);
+    assert!((summary.levels[0].false_alarms_per_hour - 2.0 * 3600.0 / 3598.9).abs() < 1e-9);
+    assert!((summary.levels[1].false_alarms_per_hour - 3600.0 / 3598.9).abs() < 1e-9);
     assert_eq!(summary.max_level_in_slip, None);
 }
 
@@ -174,6 +178,7 @@ fn slip_reports_its_highest_level_and_its_alarms_are_not_false() {
     let config = ScoringConfig {
         pre_onset_s: 0.0,
         post_episode_s: 0.1,
+        settle_s: 0.0,
     };
     let s = score(&labels, &levels, None, config);
     assert_eq!(s.max_level_in_slip, Some(D));
@@ -211,4 +216,19 @@ fn a_timeline_of_the_wrong_length_is_an_error() {
         levels: vec![O; 2],
     };
     assert!(score_trial(&timeline, None, None, None, &ScoringConfig::default()).is_err());
+}
+
+#[test]
+fn the_settling_time_at_the_start_is_neither_normal_time_nor_a_false_alarm() {
+    // 100 ms samples: settle 0.25 s covers samples 0 to 2.
+    let labels = [N, N, N, N, N, N, N, N];
+    let levels = [W, W, W, O, O, W, O, O];
+    let config = ScoringConfig {
+        pre_onset_s: 0.0,
+        post_episode_s: 0.0,
+        settle_s: 0.25,
+    };
+    let s = score(&labels, &levels, None, config);
+    assert_eq!(s.false_alarms, [1, 0, 0]);
+    assert!((s.normal_s - 0.4).abs() < 1e-9, "{}", s.normal_s);
 }

@@ -52,6 +52,10 @@ pub struct Args {
     /// Seconds after a risk or slip episode its alarms still belong to it.
     #[arg(long, default_value_t = ScoringConfig::default().post_episode_s)]
     post_episode_s: f64,
+    /// Seconds at the start of a trial (the first window filling) that count neither as
+    /// normal time nor for false alarms.
+    #[arg(long, default_value_t = ScoringConfig::default().settle_s)]
+    settle_s: f64,
 }
 
 /// Why `tipguard evaluate` failed.
@@ -135,6 +139,7 @@ pub fn run(args: Args) -> Result<(), EvaluateCommandError> {
     let scoring = ScoringConfig {
         pre_onset_s: args.pre_onset_s,
         post_episode_s: args.post_episode_s,
+        settle_s: args.settle_s,
     };
     let start = Instant::now();
     let evaluation = evaluate(&model, &config, &trials, &scoring, args.threads)?;
