@@ -175,7 +175,7 @@ def main() -> int:
                     "--epochs", str(args.epochs), "--patience", str(args.epochs), "--quiet"],
                    check=True)  # fmt: skip
     summary = json.loads((report / "summary.json").read_text())
-    tg_epoch = float(np.mean([e["train_seconds"] for e in summary["history"]]))
+    tg_times = [e["train_seconds"] for e in summary["history"]]
     tg_r2 = summary["test"]["r2"]
 
     # scikit-learn's R^2 of tipguard's own model on the same test windows (PyTorch forward, f32).
@@ -187,16 +187,25 @@ def main() -> int:
 
     print(f"pytorch {torch.__version__}: {args.epochs} epochs, {args.threads} threads", flush=True)
     history, torch_r2 = train_torch(args, dims, sets, init)
-    torch_epoch = float(np.mean([h[3] for h in history]))
+    torch_times = [h[3] for h in history]
 
     n = [len(sets[k][0]) for k in ("train", "validation", "test")]
     print()
     print(f"windows train/validation/test: {n[0]} / {n[1]} / {n[2]}; in {dims[0]} out {dims[1]} "
           f"hidden {args.hidden} step {args.step} batch {args.batch_size} lr {args.lr} epochs {args.epochs}")  # fmt: skip
-    print(f"{'':10s} {'s/epoch':>9s} {'test R^2':>9s}")
-    print(f"{'tipguard':10s} {tg_epoch:9.3f} {tg_r2:9.4f}   (scikit-learn on its model file: {tg_r2_sklearn:.4f})")
-    print(f"{'pytorch':10s} {torch_epoch:9.3f} {torch_r2:9.4f}")
-    print(f"speed-up {torch_epoch / tg_epoch:.1f}x; R^2 difference {tg_r2 - torch_r2:+.4f}")
+    # On a machine shared with other work the mean is at the mercy of the other load (PyTorch's
+    # OpenMP threads suffer most when the cores are oversubscribed): the minimum and the median
+    # are printed beside it, and the speed-up is given on each.
+    def stats(ts):
+        return float(np.min(ts)), float(np.median(ts)), float(np.mean(ts))
+
+    tg, pt = stats(tg_times), stats(torch_times)
+    print(f"{'':10s} {'s/epoch min':>12s} {'median':>8s} {'mean':>8s} {'test R^2':>9s}")
+    print(f"{'tipguard':10s} {tg[0]:12.3f} {tg[1]:8.3f} {tg[2]:8.3f} {tg_r2:9.4f}   "
+          f"(scikit-learn on its model file: {tg_r2_sklearn:.4f})")  # fmt: skip
+    print(f"{'pytorch':10s} {pt[0]:12.3f} {pt[1]:8.3f} {pt[2]:8.3f} {torch_r2:9.4f}")
+    print(f"speed-up min {pt[0] / tg[0]:.1f}x, median {pt[1] / tg[1]:.1f}x, mean {pt[2] / tg[2]:.1f}x; "
+          f"R^2 difference {tg_r2 - torch_r2:+.4f}")  # fmt: skip
     return 0
 
 

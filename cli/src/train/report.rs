@@ -109,13 +109,14 @@ fn loss(path: &Path, o: &Outcome) -> DrawResult<()> {
         .configure_mesh()
         .x_desc("epoch")
         .y_desc("loss")
+        .y_label_formatter(&|v| format!("{v:.3}"))
         .draw()?;
     chart
         .draw_series(LineSeries::new(
             h.iter().map(|e| (e.epoch, e.train_loss)),
             &BLUE,
         ))?
-        .label("train (dropout on)")
+        .label("train (during the epoch)")
         .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE));
     chart
         .draw_series(LineSeries::new(
@@ -179,6 +180,8 @@ fn errors(path: &Path, o: &Outcome) -> DrawResult<()> {
             .disable_mesh()
             .x_labels(3)
             .y_labels(3)
+            .x_label_formatter(&|v| format!("{v:.2}"))
+            .y_label_formatter(&|v| format!("{v:.0}"))
             .draw()?;
         let w = top / BINS as f64;
         chart.draw_series(counts.iter().enumerate().map(|(b, &c)| {
@@ -238,6 +241,8 @@ fn forecast(path: &Path, o: &Outcome, plot_trial: Option<&str>) -> DrawResult<()
             .y_desc(IMU_AXIS_NAMES[axis])
             .x_desc(if axis == 5 { "time, s" } else { "" })
             .y_labels(3)
+            .y_label_formatter(&|v| format!("{v:.1}"))
+            .x_label_formatter(&|v| format!("{v:.0}"))
             .draw()?;
         chart.draw_series(LineSeries::new(
             (0..n).map(|i| (t(i), f64::from(actual[i][axis]))),
