@@ -668,3 +668,70 @@ fn gate_grads<T: Real>(
         dc_next[u] = dc * f;
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::params::Params;
+    use tipguard_lstm_kernel::Architecture;
+
+    /// The AVX2 build must give the portable build's bits (same operations, same order, no
+    /// FMA contraction), or a model would depend on the CPU it was trained on.
+    #[test]
+    fn avx2_and_portable_builds_give_the_same_bits() {
+        if !use_avx2() {
+            return; // nothing to compare on this CPU
+        }
+        let arch = Architecture {
+            features: 6,
+            hidden: 19,
+            input_len: 25,
+            output_len: 5,
+        };
+        let p = Params::<f32>::init(arch, 3);
+        let l = &p.layout;
+        let mut rng = SplitMix64::new(9);
+        let input: Vec<f32> = (0..150).map(|_| rng.uniform(-3.0, 3.0) as f32).collect();
+        let target: Vec<f32> = (0..30).map(|_| rng.uniform(-3.0, 3.0) as f32).collect();
+        let mut masks = Masks::new(l);
+        masks.redraw(0.2, &mut rng);
+        let wt = Transposed::new(l, &p.values);
+        let run = |avx2: bool| {
+            let mut ws = Workspace::new(l);
+            let mut grad = vec![0.0f32; l.len];
+            if avx2 {
+                forward(l, &p.values, &input, Some(&masks), &mut ws);
+                backward(
+                    l,
+                    &p.values,
+                    &target,
+                    0.01,
+                    Some(&masks),
+                    &wt,
+                    &mut ws,
+                    &mut grad,
+                );
+            } else {
+                forward_impl(l, &p.values, &input, Some(&masks), &mut ws);
+                backward_impl(
+                    l,
+                    &p.values,
+                    &target,
+                    0.01,
+                    Some(&masks),
+                    &wt,
+                    &mut ws,
+                    &mut grad,
+                );
+            }
+            (ws.out.clone(), grad)
+        };
+        let (ya, ga) = run(true);
+        let (yb, gb) = run(false);
+        assert_eq!(
+            ya.iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
+            yb.iter().map(|x| x.to_bits()).collect::<Vec<_>>()
+        );
+        assert!(ga.iter().zip(&gb).all(|(a, b)| a.to_bits() == b.to_bits()));
+    }
+}
