@@ -7,11 +7,20 @@
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
+use tipguard_supervisor::alloc::TickAllocator;
+
+/// `tipguard supervise` runs the supervisor's loop in this binary: the same tick-thread
+/// allocator as `tipguard-supervisor` (other threads and subcommands pass straight to the
+/// system allocator).
+#[global_allocator]
+static ALLOCATOR: TickAllocator = TickAllocator;
 
 mod controller;
+mod demo;
 mod evaluate;
 mod replay;
 mod simulate;
+mod supervise;
 mod train;
 
 /// tipguard: a real-time tip-over safety supervisor for rovers.
@@ -24,12 +33,17 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
+    /// The whole system on the shipped model and a near-tip-over trial: supervisor,
+    /// controller and replay as separate processes over shared memory.
+    Demo(demo::Args),
     /// Evaluate every detector over trials: lead times, false alarms, slip levels.
     Evaluate(evaluate::Args),
     /// An example motion controller: obeys the supervisor's commands, stops on silence.
     Controller(controller::Args),
     /// Publish a trial's IMU samples (real time or faster) with fault injection.
     Replay(replay::Args),
+    /// Run the supervisor in this process (as the `tipguard-supervisor` binary does).
+    Supervise(supervise::Args),
     /// Simulate a scenario of the rover catalogue, or the default dataset.
     Simulate(simulate::Args),
     /// Train the LSTM autoencoder on trial files and calibrate its thresholds.
@@ -39,6 +53,8 @@ enum Command {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
+        Command::Demo(args) => demo::run(args).map_err(|e| e.to_string()),
+        Command::Supervise(args) => supervise::run(args).map_err(|e| e.to_string()),
         Command::Evaluate(args) => evaluate::run(args).map_err(|e| e.to_string()),
         Command::Controller(args) => controller::run(args).map_err(|e| e.to_string()),
         Command::Replay(args) => replay::run(args).map_err(|e| e.to_string()),

@@ -32,11 +32,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         return Err("usage: tune_debounce MODEL.json POLICY.toml DIR...".into());
     };
     let model = ModelFile::load(model)?;
-    let mut base = PolicyConfig::from_toml_str(&std::fs::read_to_string(policy)?)?;
-    if let Some(t) = &model.thresholds {
-        base.detector.mse_threshold.copy_from_slice(&t.mse);
-        base.detector.mae_threshold.copy_from_slice(&t.mae);
-    }
+    let base = tipguard_supervisor::policy_for_model(
+        &PolicyConfig::from_toml_str(&std::fs::read_to_string(policy)?)?,
+        &model,
+    );
     let mut trials = Vec::new();
     for d in dirs {
         for f in csv_files(d)? {

@@ -251,3 +251,30 @@ fn forecast_r2_from_the_ticks_residuals_equals_r2_of_the_forecasts_themselves() 
         );
     }
 }
+
+#[test]
+fn a_models_calibrated_thresholds_replace_the_policys_in_every_tick() {
+    let mut m = model();
+    let mse = vec![0.5, 0.6, 0.7, 0.8, 0.9, 1.0];
+    let mae = vec![0.3; 6];
+    m.thresholds = Some(tipguard_lstm_kernel::Thresholds {
+        mse: mse.clone(),
+        mae: mae.clone(),
+    });
+    let tick = Tick::new(&m, &PolicyConfig::default()).unwrap();
+    let (got_mse, got_mae) = tick.thresholds();
+    assert_eq!(
+        got_mse.map(f64::from),
+        <[f64; 6]>::try_from(mse.iter().map(|&x| x as f32 as f64).collect::<Vec<_>>()).unwrap()
+    );
+    assert_eq!(got_mae.map(f64::from), [0.3f32 as f64; 6]);
+    // Without calibrated thresholds the policy's stand.
+    let plain = Tick::new(&model(), &PolicyConfig::default()).unwrap();
+    assert_eq!(
+        plain.thresholds().0.map(f64::from),
+        PolicyConfig::default()
+            .detector
+            .mse_threshold
+            .map(|x| x as f32 as f64)
+    );
+}

@@ -41,5 +41,6 @@ pub mod runner;
 mod tick;
 
 pub use tick::{
-    NoClock, Silence, Stage, StageClock, Tick, TickBuildError, TickOutput, run_offline,
+    NoClock, Silence, Stage, StageClock, Tick, TickBuildError, TickOutput, policy_for_model,
+    run_offline,
 };

@@ -2,7 +2,7 @@
 
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::AtomicBool;
 
 use tipguard_ipc::{ServiceNames, WakeMode};
 use tipguard_supervisor::alloc::TickAllocator;
@@ -33,23 +33,6 @@ USAGE: tipguard-supervisor --model FILE [OPTIONS]
   -h, --help            this text
 
 Stops on SIGINT or SIGTERM, publishing a final EmergencyStop. Exit code 2: refused to start.";
-
-extern "C" fn on_signal(_: libc::c_int) {
-    SHUTDOWN.store(true, Ordering::Relaxed);
-}
-
-fn install_signal_handlers() {
-    for signal in [libc::SIGINT, libc::SIGTERM] {
-        // SAFETY: a zeroed sigaction is valid; the handler only stores to an atomic, which is
-        // async-signal-safe. No SA_RESTART, so a blocking wait returns on the signal.
-        unsafe {
-            let mut action: libc::sigaction = core::mem::zeroed();
-            action.sa_sigaction = on_signal as *const () as usize;
-            libc::sigemptyset(&mut action.sa_mask);
-            libc::sigaction(signal, &action, core::ptr::null_mut());
-        }
-    }
-}
 
 fn parse(args: &[String]) -> Result<Options, String> {
     let mut model = None;
@@ -134,7 +117,7 @@ fn main() -> ExitCode {
         .with_target(false)
         .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .init();
-    install_signal_handlers();
+    tipguard_supervisor::rt::stop_on_signals(&SHUTDOWN);
     if std::env::var_os("TIPGUARD_TRACE_HEAP").is_some_and(|v| v == "1") {
         tipguard_supervisor::alloc::trace_heap(true);
     }

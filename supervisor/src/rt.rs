@@ -2,6 +2,34 @@
 //! operating system's error with a hint; the supervisor warns and runs on without it.
 
 use std::io;
+use std::sync::OnceLock;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+/// The flag [`stop_on_signals`] sets.
+static STOP: OnceLock<&'static AtomicBool> = OnceLock::new();
+
+extern "C" fn on_signal(_: libc::c_int) {
+    if let Some(flag) = STOP.get() {
+        flag.store(true, Ordering::Relaxed);
+    }
+}
+
+/// SIGINT and SIGTERM set `flag` (for [`crate::runner::run`]'s shutdown). The handler only
+/// stores to an atomic. No SA_RESTART, so a blocking wait returns on the signal. A second
+/// call keeps the first flag.
+pub fn stop_on_signals(flag: &'static AtomicBool) {
+    let _ = STOP.set(flag);
+    for signal in [libc::SIGINT, libc::SIGTERM] {
+        // SAFETY: a zeroed sigaction is valid; the handler is async-signal-safe (an atomic
+        // load of an initialised OnceLock and an atomic store).
+        unsafe {
+            let mut action: libc::sigaction = core::mem::zeroed();
+            action.sa_sigaction = on_signal as *const () as usize;
+            libc::sigemptyset(&mut action.sa_mask);
+            libc::sigaction(signal, &action, core::ptr::null_mut());
+        }
+    }
+}
 
 /// Pins the calling thread to `cpu`.
 ///

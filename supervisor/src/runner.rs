@@ -136,15 +136,8 @@ pub fn load_tick(options: &Options) -> Result<Tick, InitError> {
             })?
         }
     };
-    if let Some(thresholds) = &model.thresholds {
-        let mse: Vec<f64> = config.detector.mse_threshold.to_vec();
-        let mae: Vec<f64> = config.detector.mae_threshold.to_vec();
-        if thresholds.mse != mse || thresholds.mae != mae {
-            tracing::warn!(
-                "the model file carries calibrated thresholds that differ from the policy's; \
-                 the policy's are used (copy the model's into [detector] to use them)"
-            );
-        }
+    if model.thresholds.is_some() {
+        tracing::info!("using the model file's calibrated thresholds (they replace the policy's)");
     }
     Tick::new(&model, &config).map_err(|source| InitError::Tick {
         path: options.model.clone(),

@@ -65,6 +65,22 @@ pub enum TickBuildError {
     Scorer(#[from] ScorerBuildError),
 }
 
+/// The policy a model runs under: `config` with the model's calibrated per-axis thresholds in
+/// place of the policy's, when the model carries them ([`Tick::new`] applies it, so the live
+/// supervisor, evaluation and replay agree). A threshold is in its model's normalised units:
+/// the policy's defaults, the paper's table, belong to the paper's model.
+pub fn policy_for_model(config: &PolicyConfig, model: &ModelFile) -> PolicyConfig {
+    let mut config = config.clone();
+    if let Some(t) = &model.thresholds
+        && t.mse.len() == AXES
+        && t.mae.len() == AXES
+    {
+        config.detector.mse_threshold.copy_from_slice(&t.mse);
+        config.detector.mae_threshold.copy_from_slice(&t.mae);
+    }
+    config
+}
+
 /// Everything one sample tick decided and measured.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TickOutput {
@@ -121,6 +137,7 @@ impl Tick {
     /// [`TickBuildError`] when the model is invalid, is not a six-axis IMU model, or the policy
     /// configuration is invalid.
     pub fn new(model: &ModelFile, config: &PolicyConfig) -> Result<Tick, TickBuildError> {
+        let config = &policy_for_model(config, model);
         let found = model.architecture.features;
         if found != AXES {
             return Err(TickBuildError::FeatureMismatch {

@@ -15,7 +15,7 @@ use tipguard_policies::{ConfigError, PolicyConfig};
 use tipguard_rover_sim::PlotError;
 use tipguard_trials::{Events, Label, LoadError, Trial, borealtc_files, csv_files};
 
-mod figures;
+pub mod figures;
 
 /// Trials drawn per report (those with risk or slip first): each is two 1400 px PNGs.
 const MAX_TRIAL_FIGURES: usize = 12;
@@ -131,10 +131,8 @@ pub fn run(args: Args) -> Result<(), EvaluateCommandError> {
         }
         None => PolicyConfig::default(),
     };
-    if let Some(t) = &model.thresholds {
-        config.detector.mse_threshold.copy_from_slice(&t.mse);
-        config.detector.mae_threshold.copy_from_slice(&t.mae);
-    }
+    // The tick applies the model's thresholds itself; the figures need them too.
+    config = tipguard_supervisor::policy_for_model(&config, &model);
     let trials = load_trials(&args.data)?;
     let scoring = ScoringConfig {
         pre_onset_s: args.pre_onset_s,
