@@ -206,7 +206,13 @@ pub fn run(args: Args) -> Result<(), TrainCommandError> {
                 if s.best { "  *" } else { "" }
             );
             if verbose {
-                bar.println(line);
+                if bar.is_hidden() {
+                    // Not a terminal (a log, a pipe): indicatif drops println on a hidden
+                    // bar, so the epoch lines go to stderr directly.
+                    eprintln!("{line}");
+                } else {
+                    bar.println(line);
+                }
             }
         }
     })?;
