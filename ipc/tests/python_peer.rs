@@ -2,8 +2,9 @@
 //! equals the Rust one, a Python IMU publisher reaches a Rust subscriber, and the Python
 //! controller obeys Rust commands and stops on silence.
 //!
-//! Ignored by default: they need `python3` with `pip install iceoryx2==0.10.0`. Run them with
-//! `cargo test -p tipguard-ipc --test python_peer -- --ignored`.
+//! They need `python3` with `pip install iceoryx2==0.10.0` (CI installs it). Without it each
+//! test says so on stderr and passes, so a newcomer's `cargo test --workspace` needs no
+//! Python; with `TIPGUARD_REQUIRE_PYTHON=1` (set by `.ci/run`) a missing module is a failure.
 
 use std::collections::HashMap;
 use std::io::{BufRead, BufReader};
@@ -16,6 +17,23 @@ use tipguard_ipc::*;
 use tipguard_policies::{Cause, Level};
 
 const NEEDS: &str = "needs python3 with iceoryx2==0.10.0 (pip install iceoryx2==0.10.0)";
+
+/// Whether `python3` imports iceoryx2; without it a test is skipped (said on stderr), or fails
+/// when `TIPGUARD_REQUIRE_PYTHON=1`.
+fn python_ready(test: &str) -> bool {
+    let ok = Command::new("python3")
+        .args(["-c", "import iceoryx2"])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !ok {
+        assert!(
+            std::env::var_os("TIPGUARD_REQUIRE_PYTHON").is_none_or(|v| v != "1"),
+            "{test}: {NEEDS}, and TIPGUARD_REQUIRE_PYTHON=1"
+        );
+        eprintln!("SKIPPED {test}: {NEEDS}");
+    }
+    ok
+}
 
 fn python_dir() -> std::path::PathBuf {
     std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("python")
@@ -71,8 +89,10 @@ impl Drop for Proc {
 }
 
 #[test]
-#[ignore = "needs python3 with iceoryx2==0.10.0 (pip install iceoryx2==0.10.0)"]
 fn the_python_layout_equals_the_rust_layout() {
+    if !python_ready("the_python_layout_equals_the_rust_layout") {
+        return;
+    }
     let out = Command::new("python3")
         .arg("tipguard.py")
         .current_dir(python_dir())
@@ -158,8 +178,10 @@ fn the_python_layout_equals_the_rust_layout() {
 }
 
 #[test]
-#[ignore = "needs python3 with iceoryx2==0.10.0 (pip install iceoryx2==0.10.0)"]
 fn a_python_imu_publisher_reaches_a_rust_subscriber() {
+    if !python_ready("a_python_imu_publisher_reaches_a_rust_subscriber") {
+        return;
+    }
     let prefix = format!("tipguard-py-{}-imu", std::process::id());
     let endpoint = Endpoint::new("rust-subscriber", ServiceNames::with_prefix(&prefix)).unwrap();
     let imu = endpoint.subscriber::<ImuSample>().unwrap();
@@ -196,8 +218,10 @@ fn a_python_imu_publisher_reaches_a_rust_subscriber() {
 }
 
 #[test]
-#[ignore = "needs python3 with iceoryx2==0.10.0 (pip install iceoryx2==0.10.0)"]
 fn the_python_controller_obeys_and_stops_on_silence() {
+    if !python_ready("the_python_controller_obeys_and_stops_on_silence") {
+        return;
+    }
     let prefix = format!("tipguard-py-{}-controller", std::process::id());
     let endpoint = Endpoint::new("rust-supervisor", ServiceNames::with_prefix(&prefix)).unwrap();
     let commands = endpoint.publisher::<SafetyCommand>().unwrap();
