@@ -45,8 +45,8 @@ pub use metrics::{
 };
 pub use r2::{R2Score, R2Stats};
 pub use run::{
-    DetectorTimeline, LEARNED_ALONE, RunError, SHIPPED, TILT_GUARD_ALONE, TickTrace, replay_policy,
-    run_trial,
+    DetectorTimeline, LEARNED_ALONE, RunError, SHIPPED, TILT_GUARD_ALONE, TickTrace, imu_readings,
+    replay_policy, run_trial,
 };
 pub use tipguard_policies::Level;
 pub use tipguard_trials::Events;

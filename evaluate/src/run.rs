@@ -57,6 +57,22 @@ pub struct TickTrace {
     pub tilts: Vec<Option<TiltReading>>,
 }
 
+/// The trial's samples as the supervisor receives them: `seq` is the sample's index in the
+/// trial (as `tipguard replay` numbers them), `stamp_ns` its stamp.
+pub fn imu_readings(trial: &Trial) -> Vec<ImuReading> {
+    trial
+        .stamps_ns()
+        .iter()
+        .zip(trial.samples())
+        .enumerate()
+        .map(|(seq, (&stamp_ns, &values))| ImuReading {
+            seq: seq as u64,
+            stamp_ns,
+            values,
+        })
+        .collect()
+}
+
 /// Steps a fresh policy of `config` through recorded tick inputs; with `blind_tilt` the tilt
 /// readings' levels are taken as Nominal (a disabled tilt guard). Policy-only experiments
 /// (debounce settings, say) replay one tick trace instead of running the forecaster again.
@@ -89,17 +105,7 @@ pub fn run_trial(
     config: &PolicyConfig,
     trial: &Trial,
 ) -> Result<(Vec<DetectorTimeline>, TickTrace), RunError> {
-    let readings: Vec<ImuReading> = trial
-        .stamps_ns()
-        .iter()
-        .zip(trial.samples())
-        .enumerate()
-        .map(|(seq, (&stamp_ns, &values))| ImuReading {
-            seq: seq as u64,
-            stamp_ns,
-            values,
-        })
-        .collect();
+    let readings = imu_readings(trial);
     let stamps: Vec<u64> = trial.stamps_ns().to_vec();
 
     let mut tilt_only = config.clone();

@@ -4,7 +4,7 @@ use tipguard_evaluate::{
     LEARNED_ALONE, SHIPPED, ScoringConfig, TILT_GUARD_ALONE, run_trial, score_trial,
 };
 use tipguard_lstm_kernel::ModelFile;
-use tipguard_policies::{ImuReading, Level, PolicyConfig};
+use tipguard_policies::{Level, PolicyConfig};
 use tipguard_supervisor::{Tick, run_offline};
 use tipguard_trials::{Events, Label, Trial, TrialMeta};
 
@@ -66,17 +66,7 @@ fn the_shipped_timeline_is_the_supervisors_offline_run() {
     let (m, config, trial) = (model(), PolicyConfig::default(), rolling_trial());
     let (timelines, trace) = run_trial(&m, &config, &trial).unwrap();
     assert_eq!(timelines[0].detector, SHIPPED);
-    let readings: Vec<ImuReading> = trial
-        .stamps_ns()
-        .iter()
-        .zip(trial.samples())
-        .enumerate()
-        .map(|(seq, (&stamp_ns, &values))| ImuReading {
-            seq: seq as u64,
-            stamp_ns,
-            values,
-        })
-        .collect();
+    let readings = tipguard_evaluate::imu_readings(&trial);
     let offline = run_offline(&mut Tick::new(&m, &config).unwrap(), &readings);
     let levels: Vec<Level> = offline.iter().map(|d| d.level).collect();
     assert_eq!(timelines[0].timeline.levels, levels);
@@ -166,17 +156,7 @@ fn the_variants_equal_whole_ticks_built_with_their_configurations() {
     learned_only.tilt.enabled = false;
     for trial in [rolling_trial(), quiet_trial("quiet", 5)] {
         let (timelines, _) = run_trial(&m, &config, &trial).unwrap();
-        let readings: Vec<ImuReading> = trial
-            .stamps_ns()
-            .iter()
-            .zip(trial.samples())
-            .enumerate()
-            .map(|(seq, (&stamp_ns, &values))| ImuReading {
-                seq: seq as u64,
-                stamp_ns,
-                values,
-            })
-            .collect();
+        let readings = tipguard_evaluate::imu_readings(&trial);
         for (k, cfg) in [(1, &tilt_only), (2, &learned_only)] {
             let whole: Vec<Level> = run_offline(&mut Tick::new(&m, cfg).unwrap(), &readings)
                 .iter()

@@ -3,19 +3,10 @@
 //! against actual on a test trial, the paper's Figure 5), and `summary.json`.
 
 use std::path::{Path, PathBuf};
-use std::sync::OnceLock;
 
 use plotters::prelude::*;
 use tipguard_training::pipeline::{Outcome, forecast_trace};
 use tipguard_trials::IMU_AXIS_NAMES;
-
-/// Fonts tried, in order, after `$TIPGUARD_FONT` (plotters draws text from a TrueType file).
-const FONT_PATHS: &[&str] = &[
-    "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",
-    "/usr/share/fonts/dejavu/DejaVuSans.ttf",
-    "/usr/share/fonts/TTF/DejaVuSans.ttf",
-    "/usr/share/fonts/truetype/liberation/LiberationSans-Regular.ttf",
-];
 
 /// Samples of the test trial drawn in `forecast.png` (20 s at 100 Hz).
 const TRACE_SAMPLES: usize = 2000;
@@ -43,28 +34,15 @@ pub enum ReportError {
     },
 }
 
+/// The project's one font loader (`TIPGUARD_FONT`, then the usual system paths).
 fn font() -> Result<(), ReportError> {
-    static FONT: OnceLock<Result<(), Vec<PathBuf>>> = OnceLock::new();
-    FONT.get_or_init(|| {
-        let mut tried: Vec<PathBuf> = std::env::var_os("TIPGUARD_FONT")
-            .map(PathBuf::from)
-            .into_iter()
-            .collect();
-        tried.extend(FONT_PATHS.iter().map(PathBuf::from));
-        for p in &tried {
-            if let Ok(bytes) = std::fs::read(p) {
-                // plotters keeps fonts for the process's life; leaking the one font read
-                // makes that lifetime explicit.
-                let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
-                if plotters::style::register_font("sans-serif", FontStyle::Normal, bytes).is_ok() {
-                    return Ok(());
-                }
-            }
-        }
-        Err(tried)
+    tipguard_rover_sim::ensure_font().map_err(|e| match e {
+        tipguard_rover_sim::PlotError::NoFont { tried } => ReportError::NoFont { tried },
+        other => ReportError::Draw {
+            path: PathBuf::new(),
+            message: other.to_string(),
+        },
     })
-    .clone()
-    .map_err(|tried| ReportError::NoFont { tried })
 }
 
 type DrawResult<T> = Result<T, Box<dyn std::error::Error>>;
