@@ -19,7 +19,8 @@ use tipguard_ipc::{
     CommandKind, Endpoint, NodeError, SafetyCommand, ServiceNames, SubscriberError,
 };
 use tipguard_lstm_kernel::{LoadModelError, ModelFile};
-use tipguard_policies::{Cause, ConfigError, Level, PolicyConfig};
+use tipguard_policies::{Cause, Level, PolicyConfig};
+use tipguard_supervisor::runner::InitError;
 use tipguard_trials::{Events, LoadError, Trial};
 
 use crate::evaluate::figures;
@@ -50,22 +51,9 @@ pub enum DemoError {
     /// The model file.
     #[error(transparent)]
     Model(#[from] LoadModelError),
-    /// The policy file could not be read.
-    #[error("cannot read policy file {path}: {source}")]
-    PolicyRead {
-        /// The file.
-        path: PathBuf,
-        /// Why.
-        source: std::io::Error,
-    },
-    /// The policy file is invalid.
-    #[error("policy file {path}: {source}")]
-    Policy {
-        /// The file.
-        path: PathBuf,
-        /// What is wrong.
-        source: ConfigError,
-    },
+    /// The policy file.
+    #[error(transparent)]
+    Policy(#[from] InitError),
     /// The trial.
     #[error(transparent)]
     Trial(#[from] LoadError),
@@ -165,14 +153,7 @@ impl Process {
 }
 
 fn load_policy(path: &Path, model: &ModelFile) -> Result<PolicyConfig, DemoError> {
-    let text = std::fs::read_to_string(path).map_err(|source| DemoError::PolicyRead {
-        path: path.to_owned(),
-        source,
-    })?;
-    let mut config = PolicyConfig::from_toml_str(&text).map_err(|source| DemoError::Policy {
-        path: path.to_owned(),
-        source,
-    })?;
+    let mut config = tipguard_supervisor::runner::load_policy(Some(path))?;
     // A rover's stale deadline (50 ms) is shorter than this virtual machine's stalls (10 to
     // 120 ms): the demo's supervisor gets 1 s, written to the policy file it is given.
     config.sample_guard.stale_after_ms = DEMO_STALE_AFTER_MS;

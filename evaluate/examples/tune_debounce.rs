@@ -14,7 +14,7 @@
 
 use tipguard_evaluate::{ScoringConfig, Summary, Timeline, replay_policy, run_trial, score_trial};
 use tipguard_lstm_kernel::ModelFile;
-use tipguard_policies::{DebounceConfig, PolicyConfig};
+use tipguard_policies::DebounceConfig;
 use tipguard_trials::{Events, Trial, csv_files};
 
 /// One candidate's result: false alarms per hour, detections, median lead, the setting.
@@ -33,7 +33,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     };
     let model = ModelFile::load(model)?;
     let base = tipguard_supervisor::policy_for_model(
-        &PolicyConfig::from_toml_str(&std::fs::read_to_string(policy)?)?,
+        &tipguard_supervisor::runner::load_policy(Some(std::path::Path::new(policy)))?,
         &model,
     );
     let mut trials = Vec::new();

@@ -117,25 +117,32 @@ pub enum InitError {
     Waiter(#[from] WaiterError),
 }
 
+/// Reads and validates a policy file; `None` gives the documented defaults. Every command that
+/// takes `--policy` loads it here, so they report a bad file alike.
+///
+/// # Errors
+/// [`InitError::PolicyRead`] or [`InitError::Policy`], naming the file.
+pub fn load_policy(path: Option<&std::path::Path>) -> Result<PolicyConfig, InitError> {
+    let Some(path) = path else {
+        return Ok(PolicyConfig::default());
+    };
+    let text = std::fs::read_to_string(path).map_err(|source| InitError::PolicyRead {
+        path: path.to_owned(),
+        source,
+    })?;
+    PolicyConfig::from_toml_str(&text).map_err(|source| InitError::Policy {
+        path: path.to_owned(),
+        source,
+    })
+}
+
 /// Loads and checks the model and the policy and builds the tick.
 ///
 /// # Errors
 /// [`InitError`] naming the file and what is wrong with it.
 pub fn load_tick(options: &Options) -> Result<Tick, InitError> {
     let model = ModelFile::load(&options.model)?;
-    let config = match &options.policy {
-        None => PolicyConfig::default(),
-        Some(path) => {
-            let text = std::fs::read_to_string(path).map_err(|source| InitError::PolicyRead {
-                path: path.clone(),
-                source,
-            })?;
-            PolicyConfig::from_toml_str(&text).map_err(|source| InitError::Policy {
-                path: path.clone(),
-                source,
-            })?
-        }
-    };
+    let config = load_policy(options.policy.as_deref())?;
     if model.thresholds.is_some() {
         tracing::info!("using the model file's calibrated thresholds (they replace the policy's)");
     }

@@ -11,8 +11,9 @@ use tipguard_evaluate::{
 };
 use tipguard_lstm_kernel::{LoadModelError, ModelFile};
 use tipguard_policies::AXES;
-use tipguard_policies::{ConfigError, PolicyConfig};
+use tipguard_policies::PolicyConfig;
 use tipguard_rover_sim::PlotError;
+use tipguard_supervisor::runner::{InitError, load_policy};
 use tipguard_trials::{Events, Label, LoadError, Trial, borealtc_files, csv_files};
 
 pub mod figures;
@@ -64,22 +65,9 @@ pub enum EvaluateCommandError {
     /// The model file.
     #[error(transparent)]
     Model(#[from] LoadModelError),
-    /// The policy file could not be read.
-    #[error("cannot read policy file {path}: {source}")]
-    PolicyRead {
-        /// The file.
-        path: PathBuf,
-        /// Why.
-        source: std::io::Error,
-    },
-    /// The policy file is invalid.
-    #[error("policy file {path}: {source}")]
-    Policy {
-        /// The file.
-        path: PathBuf,
-        /// What is wrong.
-        source: ConfigError,
-    },
+    /// The policy file.
+    #[error(transparent)]
+    Policy(#[from] InitError),
     /// A data folder could not be listed.
     #[error("cannot list {path}: {source}")]
     List {
@@ -116,21 +104,7 @@ pub enum EvaluateCommandError {
 /// Runs `tipguard evaluate`.
 pub fn run(args: Args) -> Result<(), EvaluateCommandError> {
     let model = ModelFile::load(&args.model)?;
-    let mut config = match &args.policy {
-        Some(path) => {
-            let text = std::fs::read_to_string(path).map_err(|source| {
-                EvaluateCommandError::PolicyRead {
-                    path: path.clone(),
-                    source,
-                }
-            })?;
-            PolicyConfig::from_toml_str(&text).map_err(|source| EvaluateCommandError::Policy {
-                path: path.clone(),
-                source,
-            })?
-        }
-        None => PolicyConfig::default(),
-    };
+    let mut config = load_policy(args.policy.as_deref())?;
     // The tick applies the model's thresholds itself; the figures need them too.
     config = tipguard_supervisor::policy_for_model(&config, &model);
     let trials = load_trials(&args.data)?;
