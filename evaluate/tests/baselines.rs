@@ -13,6 +13,7 @@ fn tilt(roll_deg: f32, pitch_deg: f32) -> TiltReading {
         roll_rad: roll_deg.to_radians(),
         pitch_rad: pitch_deg.to_radians(),
         margin_rad: 0.5,
+        margin_rate_radps: 0.0,
         level: Level::Nominal,
     }
 }

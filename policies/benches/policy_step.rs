@@ -56,6 +56,7 @@ fn policy_input(seq: u64) -> PolicyInput {
             roll_rad: 0.01,
             pitch_rad: -0.02,
             margin_rad: 0.7,
+            margin_rate_radps: 0.0,
             level: Level::Nominal,
         }),
         overruns: 0,

@@ -104,6 +104,8 @@ pub struct PolicyConfig {
     pub escalation: EscalationConfig,
     /// Tick overrun levels (`[overrun]`).
     pub overrun: OverrunConfig,
+    /// How the learned detector and the tilt guard combine (`[fusion]`).
+    pub fusion: FusionConfig,
 }
 
 impl PolicyConfig {
@@ -493,6 +495,14 @@ pub struct TiltConfig {
     pub emergency_stop_margin_deg: f64,
     /// A level clears only once the margin exceeds its entry margin by this much (degrees).
     pub hysteresis_deg: f64,
+    /// How far ahead the margin is extrapolated along its shrinking rate (ms); 0 judges the
+    /// margin as it is. The levels are judged on the smaller of the margin now and the margin
+    /// `lookahead_ms` ahead, so a fast approach to the tip angle escalates earlier and a slow
+    /// one (or a margin that is growing) is judged as before.
+    pub lookahead_ms: f64,
+    /// Time constant of the low-pass on the margin's rate (ms): the gait's undulation (about
+    /// 1.3 Hz for the simulated rover's rimless wheels) must not read as an approach.
+    pub rate_time_constant_ms: f64,
 }
 
 impl Default for TiltConfig {
@@ -510,6 +520,8 @@ impl Default for TiltConfig {
             slow_down_margin_deg: 14.0,
             emergency_stop_margin_deg: 8.0,
             hysteresis_deg: 2.0,
+            lookahead_ms: 0.0,
+            rate_time_constant_ms: 300.0,
         }
     }
 }
@@ -582,6 +594,13 @@ impl TiltConfig {
             ));
         }
         check_closed("tilt.hysteresis_deg", self.hysteresis_deg, 0.0, 45.0)?;
+        check_closed("tilt.lookahead_ms", self.lookahead_ms, 0.0, 10_000.0)?;
+        check_open_closed(
+            "tilt.rate_time_constant_ms",
+            self.rate_time_constant_ms,
+            0.0,
+            60_000.0,
+        )?;
         Ok(())
     }
 }
@@ -629,6 +648,31 @@ impl EscalationConfig {
             MAX_DURATION_MS,
         )?;
         Ok(())
+    }
+}
+
+/// `[fusion]`: how the learned detector's and the tilt guard's requests combine, beyond
+/// the highest of the two. The defaults change nothing: each source requests on its own.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct FusionConfig {
+    /// The learned detector's EmergencyStop counts as EmergencyStop only while the tilt guard
+    /// requests at least this level; below it, it counts as SlowDown. An anomaly in the motion
+    /// on level ground (a rock strike, a rim crossing) slows the rover; it stops it when the
+    /// rover is also tilted. `nominal`: never demoted.
+    pub learned_stop_needs_tilt: Level,
+    /// When the learned detector and the tilt guard both request at least this level, the
+    /// request is EmergencyStop: two independent witnesses of one approach to the tip angle.
+    /// `nominal`: off.
+    pub agreement_stop_level: Level,
+}
+
+impl Default for FusionConfig {
+    fn default() -> FusionConfig {
+        FusionConfig {
+            learned_stop_needs_tilt: Level::Nominal,
+            agreement_stop_level: Level::Nominal,
+        }
     }
 }
 

@@ -96,6 +96,8 @@ pub struct TiltReading {
     pub pitch_rad: f32,
     /// Margin to the nearest static tip angle (rad; negative once past it).
     pub margin_rad: f32,
+    /// The margin's low-passed rate of change (rad/s; negative while it shrinks).
+    pub margin_rate_radps: f32,
     /// The level the tilt guard requests (with hysteresis).
     pub level: Level,
 }
@@ -125,6 +127,10 @@ impl TiltReading {
 /// Levels: EmergencyStop at margin `<= emergency_stop_margin_deg`, SlowDown at
 /// `<= slow_down_margin_deg`, Warning at `<= warning_margin_deg`; a level is kept until the
 /// margin exceeds its entry margin by `hysteresis_deg`.
+///
+/// With `lookahead_ms > 0` the margin judged is `m + T * min(0, dm/dt)`: the margin `T`
+/// ahead if it keeps shrinking at its current rate (never more than the margin now). The
+/// rate is the finite difference of the margin, low-passed with `rate_time_constant_ms`.
 #[derive(Debug, Clone)]
 pub struct TiltGuard {
     enabled: bool,
@@ -135,8 +141,13 @@ pub struct TiltGuard {
     /// Entry margins (rad) of Warning, SlowDown, EmergencyStop.
     entry_margin_rad: [f64; 3],
     hysteresis_rad: f64,
+    lookahead_s: f64,
+    rate_time_constant_s: f64,
     up: Option<[f64; 3]>,
     last_stamp_ns: u64,
+    /// The margin of the previous update and its low-passed rate (rad/s).
+    last_margin_rad: Option<f64>,
+    margin_rate_radps: f64,
     level: Level,
 }
 
@@ -164,8 +175,12 @@ impl TiltGuard {
                 config.emergency_stop_margin_deg.to_radians(),
             ],
             hysteresis_rad: config.hysteresis_deg.to_radians(),
+            lookahead_s: config.lookahead_ms * 1.0e-3,
+            rate_time_constant_s: config.rate_time_constant_ms * 1.0e-3,
             up: None,
             last_stamp_ns: 0,
+            last_margin_rad: None,
+            margin_rate_radps: 0.0,
             level: Level::Nominal,
         }
     }
@@ -187,6 +202,8 @@ impl TiltGuard {
     /// Does not allocate, lock or block.
     pub fn reset(&mut self) {
         self.up = None;
+        self.last_margin_rad = None;
+        self.margin_rate_radps = 0.0;
     }
 
     fn level_for(&self, margin_rad: f64, extra_rad: f64) -> Level {
@@ -225,6 +242,10 @@ impl TiltGuard {
 
         let dt_ns = stamp_ns.saturating_sub(self.last_stamp_ns);
         let fresh = self.up.is_none() || dt_ns > self.reinit_after_ns;
+        if finite && fresh {
+            self.last_margin_rad = None;
+            self.margin_rate_radps = 0.0;
+        }
         if finite {
             self.up = match (self.up, measured) {
                 (Some(up), _) if !fresh => {
@@ -268,21 +289,34 @@ impl TiltGuard {
                 roll_rad: 0.0,
                 pitch_rad: 0.0,
                 margin_rad: self.tip.min_rad() as f32,
+                margin_rate_radps: 0.0,
                 level: self.level,
             };
         };
         let roll = u[1].atan2(u[2]);
         let pitch = (-u[0]).atan2(u[2]);
         let margin = self.tip.margin_rad(roll, pitch);
+        if finite {
+            if let Some(last) = self.last_margin_rad
+                && dt_ns > 0
+            {
+                let dt_s = dt_ns as f64 * 1.0e-9;
+                let beta = dt_s / (self.rate_time_constant_s + dt_s);
+                self.margin_rate_radps += beta * ((margin - last) / dt_s - self.margin_rate_radps);
+            }
+            self.last_margin_rad = Some(margin);
+        }
+        let judged = margin + self.lookahead_s * self.margin_rate_radps.min(0.0);
         if self.enabled {
-            let entered = self.level_for(margin, 0.0);
-            let held = self.level_for(margin, self.hysteresis_rad).min(self.level);
+            let entered = self.level_for(judged, 0.0);
+            let held = self.level_for(judged, self.hysteresis_rad).min(self.level);
             self.level = entered.max(held);
         }
         TiltReading {
             roll_rad: roll as f32,
             pitch_rad: pitch as f32,
             margin_rad: margin as f32,
+            margin_rate_radps: self.margin_rate_radps as f32,
             level: self.level,
         }
     }
@@ -480,5 +514,58 @@ mod tests {
         let r = g.update(PERIOD_NS, [f32::NAN, 0.0, G], [0.0; 3]);
         assert_eq!(r.level, Level::EmergencyStop);
         assert!(r.roll_rad.is_finite());
+    }
+
+    /// Rolls at `rate_deg_s` from `from_deg` (gyro and accelerometer consistent) and returns
+    /// the roll (deg) at which the guard first requests EmergencyStop, if it does by 60 deg.
+    fn stop_roll(config: &TiltConfig, from_deg: f64, rate_deg_s: f64) -> Option<f64> {
+        let mut g = TiltGuard::new(config);
+        let dt = PERIOD_NS as f64 * 1e-9;
+        (0..)
+            .map(|i| from_deg + rate_deg_s * dt * i as f64)
+            .take_while(|roll| *roll <= 60.0)
+            .enumerate()
+            .find(|&(i, roll)| {
+                let gyro = [rate_deg_s.to_radians() as f32, 0.0, 0.0];
+                let r = g.update(i as u64 * PERIOD_NS, at_rest(roll.to_radians(), 0.0), gyro);
+                r.level == Level::EmergencyStop
+            })
+            .map(|(_, roll)| roll)
+    }
+
+    #[test]
+    fn lookahead_stops_a_fast_roll_earlier_and_a_still_rover_alike() {
+        let base = TiltConfig::default(); // tip 45 deg sideways, stop at a margin of 8
+        let ahead = TiltConfig {
+            lookahead_ms: 500.0,
+            ..base.clone()
+        };
+        let plain = stop_roll(&base, 20.0, 10.0).unwrap();
+        let early = stop_roll(&ahead, 20.0, 10.0).unwrap();
+        assert!((36.5..=37.5).contains(&plain), "{plain}");
+        // 10 deg/s for 0.5 s: the margin 5 deg ahead; the rate's low-pass has settled.
+        assert!((31.5..=33.0).contains(&early), "{early}");
+        // Standing still at 34 deg (margin 11): no stop with or without the look-ahead.
+        for config in [&base, &ahead] {
+            let mut g = TiltGuard::new(config);
+            let r = settle(&mut g, at_rest(34f64.to_radians(), 0.0), 300, 0);
+            assert_eq!(r.level, Level::SlowDown);
+            assert!(r.margin_rate_radps.abs() < 1e-6, "{r:?}");
+        }
+        // Rolling back toward level (margin growing): judged on the margin as it is.
+        let back = TiltConfig {
+            lookahead_ms: 5000.0,
+            ..base.clone()
+        };
+        let mut g = TiltGuard::new(&back);
+        let mut last = None;
+        for i in 0..100u64 {
+            let roll = 35.0 - 0.1 * i as f64;
+            let gyro = [(-10f64).to_radians() as f32, 0.0, 0.0];
+            last = Some(g.update(i * PERIOD_NS, at_rest(roll.to_radians(), 0.0), gyro));
+        }
+        let r = last.unwrap();
+        assert!(r.margin_rate_radps > 0.0, "{r:?}");
+        assert_eq!(r.level, Level::Warning, "{r:?}");
     }
 }

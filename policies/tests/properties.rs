@@ -136,6 +136,7 @@ fn run(policy: &mut Policy, events: &[Event]) -> Vec<Outcome> {
                     roll_rad: 0.0,
                     pitch_rad: 0.0,
                     margin_rad: 0.3,
+                    margin_rate_radps: 0.0,
                     level,
                 });
                 outcomes.push(Outcome::Decision(policy.step(&PolicyInput {
@@ -186,6 +187,7 @@ fn clean_tick(seq: u64, mse_ratio: [f32; AXES], mae_ratio: [f32; AXES]) -> Polic
             roll_rad: 0.0,
             pitch_rad: 0.0,
             margin_rad: 0.5,
+            margin_rate_radps: 0.0,
             level: Level::Nominal,
         }),
         overruns: 0,
