@@ -4,7 +4,7 @@
 use thiserror::Error;
 use tipguard_lstm_kernel::ModelFile;
 use tipguard_policies::{
-    AXES, ConfigError, ForecastShape, ImuReading, Level, Policy, PolicyConfig, PolicyInput,
+    AXES, ConfigError, ForecastShape, FusionConfig, ImuReading, Level, Policy, PolicyConfig, PolicyInput,
     Residual, TiltReading, TipAngles,
 };
 use tipguard_supervisor::{NoClock, Tick, TickBuildError};
@@ -118,6 +118,9 @@ pub fn run_trial(
     }
     let mut learned_only = config.clone();
     learned_only.tilt.enabled = false;
+    // Each half alone is judged on its own requests: no fusion rule ties it to the other.
+    tilt_only.fusion = FusionConfig::default();
+    learned_only.fusion = FusionConfig::default();
 
     // One tick of the shipped configuration runs the sample guard, the forecaster, the
     // scorer and the tilt guard once; the two variants differ only in the policy, so each

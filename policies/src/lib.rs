@@ -207,6 +207,10 @@
 //! | `tilt.slow_down_margin_deg` | deg | 14 | (0, warning] | |
 //! | `tilt.emergency_stop_margin_deg` | deg | 8 | [0, slow_down] | spoke undulation (a few deg) + 0.07 g lateral (4 deg) (*re-tune*) |
 //! | `tilt.hysteresis_deg` | deg | 2 | [0, 45] | above the undulation's noise after filtering |
+//! | `tilt.lookahead_ms` | ms | 0 (off) | [0, 10000] | judge `min(m, m + T dm/dt)`; measured on the simulated rover it bought lead only at many more false alarms |
+//! | `tilt.rate_time_constant_ms` | ms | 300 | (0, 60000] | low-pass of `dm/dt` against the gait's undulation |
+//! | `fusion.learned_stop_needs_tilt` | level | `nominal` (off) | any | the learned detector's stop counts as SlowDown while the tilt guard requests less |
+//! | `fusion.agreement_stop_level` | level | `nominal` (off) | any | learned detector and tilt guard both at this level or above: EmergencyStop |
 //! | `escalation.slow_down_speed_scale` | 1 | 0.5 | [0, 1] | a quarter of the kinetic energy |
 //! | `escalation.warning_hold_ms` | ms | 1000 | [0, 3.6e6] | no chatter between speeds (*re-tune*) |
 //! | `escalation.slow_down_hold_ms` | ms | 2000 | [0, 3.6e6] | (*re-tune*) |
@@ -237,8 +241,9 @@ pub const AXIS_NAMES: [&str; AXES] = [
 
 pub use cause::{Cause, ReservedCauseBits};
 pub use config::{
-    ConfigError, DebounceConfig, DetectorConfig, DetectorMode, EscalationConfig, OverrunConfig,
-    PAPER_MAE_THRESHOLD, PAPER_MSE_THRESHOLD, PolicyConfig, SampleGuardConfig, TiltConfig,
+    ConfigError, DebounceConfig, DetectorConfig, DetectorMode, EscalationConfig, FusionConfig,
+    OverrunConfig, PAPER_MAE_THRESHOLD, PAPER_MSE_THRESHOLD, PolicyConfig, SampleGuardConfig,
+    TiltConfig,
 };
 pub use debounce::{Debouncer, MAX_WINDOW_TICKS};
 pub use detector::Detector;

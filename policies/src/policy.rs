@@ -5,8 +5,8 @@ use serde::{Deserialize, Serialize};
 use crate::config::ms_to_ns;
 use crate::escalation::Request;
 use crate::{
-    AXES, Cause, ConfigError, Detector, Escalation, Level, OverrunConfig, PolicyConfig, ResetError,
-    Residual, SampleVerdict, TiltReading,
+    AXES, Cause, ConfigError, Detector, Escalation, FusionConfig, Level, OverrunConfig,
+    PolicyConfig, ResetError, Residual, SampleVerdict, TiltReading,
 };
 
 /// The forecaster's window and horizon, taken from the model file (the one source of truth for
@@ -99,6 +99,7 @@ pub struct Policy {
     slow_down_speed_scale: f32,
     refill_level: Level,
     overrun: OverrunConfig,
+    fusion: FusionConfig,
     detector: Detector,
     escalation: Escalation,
 
@@ -142,6 +143,7 @@ impl Policy {
             slow_down_speed_scale: config.escalation.slow_down_speed_scale as f32,
             refill_level: config.detector.refill_level,
             overrun: config.overrun.clone(),
+            fusion: config.fusion.clone(),
             detector: Detector::new(&config.detector),
             escalation: Escalation::new(&config.escalation),
             guard_level: Level::Nominal,
@@ -270,7 +272,13 @@ impl Policy {
         if self.refilling {
             offer(self.refill_level, Cause::WINDOW_REFILLING);
         }
-        offer(self.detector.requested(), self.detector.cause());
+        let learned = self.detector.requested();
+        let demoted = learned == Level::EmergencyStop
+            && self.tilt_level < self.fusion.learned_stop_needs_tilt;
+        offer(
+            if demoted { Level::SlowDown } else { learned },
+            self.detector.cause(),
+        );
         offer(Level::Nominal, self.detector.over_threshold());
         let tilt_cause = if self.tilt_level > Level::Nominal {
             Cause::TILT
@@ -278,6 +286,10 @@ impl Policy {
             Cause::NONE
         };
         offer(self.tilt_level, tilt_cause);
+        let agreement = self.fusion.agreement_stop_level;
+        if agreement > Level::Nominal && learned >= agreement && self.tilt_level >= agreement {
+            offer(Level::EmergencyStop, self.detector.cause() | Cause::TILT);
+        }
         let overrun_cause = if self.overruns > 0 {
             Cause::OVERRUN
         } else {
@@ -365,6 +377,7 @@ mod tests {
             roll_rad: 0.0,
             pitch_rad: 0.0,
             margin_rad: 0.5,
+            margin_rate_radps: 0.0,
             level,
         }
     }
@@ -450,6 +463,89 @@ mod tests {
             Cause::ACCEL_X | Cause::ACCEL_Y | Cause::GYRO_X | Cause::MSE
         );
         assert_eq!(d.cause_seq, 202);
+    }
+
+    fn fused(fusion: FusionConfig) -> Policy {
+        Policy::new(
+            &PolicyConfig {
+                fusion,
+                ..PolicyConfig::default()
+            },
+            SHAPE,
+        )
+        .unwrap()
+    }
+
+    /// Ticks `from..to` with `ratios` and the tilt guard at `tilt_level`; the last decision.
+    fn run_with_tilt(
+        p: &mut Policy,
+        from: u64,
+        to: u64,
+        ratios: [f32; AXES],
+        tilt_level: Level,
+    ) -> Decision {
+        let mut last = None;
+        for seq in from..to {
+            let mut input = tick(seq, ratios);
+            input.tilt = Some(tilt(tilt_level));
+            last = Some(p.step(&input));
+        }
+        last.unwrap()
+    }
+
+    #[test]
+    fn a_learned_stop_on_level_ground_is_a_slow_down_when_it_needs_tilt() {
+        let fusion = FusionConfig {
+            learned_stop_needs_tilt: Level::Warning,
+            ..FusionConfig::default()
+        };
+        let loud = over(&[0, 1, 3], 2.0);
+        // Level ground: the detector's stop request counts as SlowDown.
+        let mut p = fused(fusion.clone());
+        run_quiet(&mut p, 0, 200);
+        let d = run_with_tilt(&mut p, 200, 210, loud, Level::Nominal);
+        assert_eq!((d.requested, d.level), (Level::SlowDown, Level::SlowDown));
+        assert!(d.cause.contains(Cause::MSE));
+        // Tilted to the tilt guard's Warning: the same anomaly stops.
+        let d = run_with_tilt(&mut p, 210, 211, loud, Level::Warning);
+        assert_eq!(d.level, Level::EmergencyStop);
+        // Without the rule (the default) it stops on level ground too.
+        let mut p = policy();
+        run_quiet(&mut p, 0, 200);
+        let d = run_with_tilt(&mut p, 200, 210, loud, Level::Nominal);
+        assert_eq!(d.level, Level::EmergencyStop);
+    }
+
+    #[test]
+    fn learned_detector_and_tilt_guard_agreeing_stop() {
+        let fusion = FusionConfig {
+            agreement_stop_level: Level::Warning,
+            ..FusionConfig::default()
+        };
+        // One axis over: the detector warns (not more) on its own.
+        let warn = over(&[1], 1.5);
+        let mut p = fused(fusion.clone());
+        run_quiet(&mut p, 0, 200);
+        let d = run_with_tilt(&mut p, 200, 210, warn, Level::Nominal);
+        assert_eq!(d.level, Level::Warning);
+        // The tilt guard warns alone: Warning.
+        let mut p = fused(fusion.clone());
+        run_quiet(&mut p, 0, 200);
+        let d = run_with_tilt(&mut p, 200, 210, [0.1; AXES], Level::Warning);
+        assert_eq!(d.level, Level::Warning);
+        // Both at Warning: EmergencyStop, caused by both.
+        let d = run_with_tilt(&mut p, 210, 220, warn, Level::Warning);
+        assert_eq!(d.level, Level::EmergencyStop);
+        assert!(
+            d.cause.contains(Cause::TILT | Cause::ACCEL_Y),
+            "{:?}",
+            d.cause
+        );
+        // Off by default: both at Warning stay Warning.
+        let mut p = policy();
+        run_quiet(&mut p, 0, 200);
+        let d = run_with_tilt(&mut p, 200, 220, warn, Level::Warning);
+        assert_eq!(d.level, Level::Warning);
     }
 
     #[test]
