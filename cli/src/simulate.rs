@@ -1,5 +1,6 @@
 //! `tipguard simulate`: one scenario of the catalogue to a trial (CSV, JSON sidecar, PNG), or
-//! the default dataset (train and held-out trials, `manifest.json`) with a progress bar.
+//! a whole dataset (`default`: train and held-out trials; `normal`: held-out normal driving;
+//! with `manifest.json`) with a progress bar.
 
 use std::io::IsTerminal;
 use std::path::PathBuf;
@@ -7,7 +8,7 @@ use std::time::Instant;
 
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use tipguard_rover_sim::{
-    DatasetError, SCENARIOS, SimulateError, TrialFilesError, default_dataset, scenario, simulate,
+    DATASETS, DatasetError, SCENARIOS, SimulateError, TrialFilesError, dataset, scenario, simulate,
     write_dataset, write_trial_files,
 };
 
@@ -20,8 +21,10 @@ pub struct Args {
     /// The scenario's seed (the same seed gives the same bytes).
     #[arg(long, default_value_t = 1)]
     seed: u64,
-    /// A whole dataset instead of one scenario; `default` is the paper-like one (about 45
-    /// trials, 270,000 samples, training and held-out splits).
+    /// A whole dataset instead of one scenario: `default` is the paper-like one (about 45
+    /// trials, 270,000 samples, training and held-out splits); `normal` is an hour of held-out
+    /// normal driving (55 trials on seeds and terrain apart from `default`'s), for false-alarm
+    /// rates.
     #[arg(long)]
     dataset: Option<String>,
     /// Output folder (created if missing).
@@ -47,8 +50,8 @@ pub enum SimulateCommandError {
         /// What was asked for.
         name: String,
     },
-    /// Only the default dataset exists.
-    #[error("unknown dataset {name:?}; the only dataset is \"default\"")]
+    /// No dataset of that name.
+    #[error("unknown dataset {name:?}; the datasets are {}", DATASETS.join(", "))]
     UnknownDataset {
         /// What was asked for.
         name: String,
@@ -75,10 +78,9 @@ pub fn run(args: Args) -> Result<(), SimulateCommandError> {
     // clap makes `out` required unless `--list`.
     let out = args.out.unwrap_or_default();
     if let Some(name) = args.dataset {
-        if name != "default" {
+        let Some(entries) = dataset(&name) else {
             return Err(SimulateCommandError::UnknownDataset { name });
-        }
-        let entries = default_dataset();
+        };
         let bar = ProgressBar::new(entries.len() as u64);
         if !std::io::stderr().is_terminal() {
             bar.set_draw_target(ProgressDrawTarget::hidden());

@@ -74,6 +74,22 @@ pub const SCENARIOS: &[&str] = &[
     "tip_over_rock_descent",
 ];
 
+/// The scenarios of normal driving whose speed varies with the seed (every scenario of the
+/// catalogue that is neither slip, near tip-over nor tip-over, except `flat_speed_sweep`, which
+/// sweeps its own speeds).
+pub const NORMAL_DRIVING: &[&str] = &[
+    "flat",
+    "ascent_15",
+    "ascent_25",
+    "descent_15",
+    "descent_25",
+    "cross_slope_25",
+    "turn_on_slope_20",
+    "boulder_climb",
+    "crater_rim",
+    "waypoints_rough",
+];
+
 /// The scenario of that name (see [`SCENARIOS`]), or `None`.
 pub fn scenario(name: &str) -> Option<Scenario> {
     let angle_suffix = |prefix: &str| -> Option<f32> { name.strip_prefix(prefix)?.parse().ok() };
@@ -286,18 +302,6 @@ pub fn scenario(name: &str) -> Option<Scenario> {
     };
     // Normal driving varies its speed with the seed; the risk, slip and tip-over scenarios
     // keep theirs, as their outcomes were tuned at those speeds.
-    const NORMAL_DRIVING: &[&str] = &[
-        "flat",
-        "ascent_15",
-        "ascent_25",
-        "descent_15",
-        "descent_25",
-        "cross_slope_25",
-        "turn_on_slope_20",
-        "boulder_climb",
-        "crater_rim",
-        "waypoints_rough",
-    ];
     if NORMAL_DRIVING.contains(&name) {
         s.speed_jitter = 0.25;
     }

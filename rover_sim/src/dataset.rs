@@ -7,7 +7,7 @@ use std::sync::mpsc;
 use serde::Serialize;
 use tipguard_trials::{Events, Label, WriteError};
 
-use crate::catalogue::scenario;
+use crate::catalogue::{NORMAL_DRIVING, scenario};
 use crate::scenario::Scenario;
 use crate::sim::{SimulateError, simulate};
 
@@ -126,6 +126,43 @@ pub fn default_dataset() -> Vec<DatasetEntry> {
     }
     out
 }
+
+/// Seeds of the held-out normal-driving dataset start here: apart from the default
+/// dataset's training (< 1000) and held-out (1001) seeds.
+pub const NORMAL_SEED_BASE: u64 = 2000;
+
+/// The held-out normal-driving dataset: every normal-driving scenario of the catalogue
+/// (`flat_speed_sweep` too) on the held-out terrain variant, with `seeds` seeds each from
+/// [`NORMAL_SEED_BASE`] + 1, all in the test split. With 5 seeds, 55 trials and about an hour
+/// of driving: the default dataset holds out only 4 minutes of normal driving, too little to
+/// measure a false-alarm rate of one per hour.
+pub fn normal_dataset(seeds: u64) -> Vec<DatasetEntry> {
+    let get = |name: &str| scenario(name).expect("dataset names are in the catalogue");
+    NORMAL_DRIVING
+        .iter()
+        .chain(&["flat_speed_sweep"])
+        .flat_map(|name| {
+            (1..=seeds).map(move |k| DatasetEntry {
+                scenario: held_out(get(name)),
+                seed: NORMAL_SEED_BASE + k,
+                split: Split::Test,
+            })
+        })
+        .collect()
+}
+
+/// The datasets by name: `default` ([`default_dataset`]) and `normal` ([`normal_dataset`]
+/// with 5 seeds).
+pub fn dataset(name: &str) -> Option<Vec<DatasetEntry>> {
+    match name {
+        "default" => Some(default_dataset()),
+        "normal" => Some(normal_dataset(5)),
+        _ => None,
+    }
+}
+
+/// The names [`dataset`] knows.
+pub const DATASETS: &[&str] = &["default", "normal"];
 
 /// Why writing a dataset failed.
 #[derive(Debug, thiserror::Error)]

@@ -111,10 +111,11 @@ mod sim;
 mod terrain;
 mod tilt;
 
-pub use catalogue::{SCENARIOS, scenario};
+pub use catalogue::{NORMAL_DRIVING, SCENARIOS, scenario};
 pub use dataset::{
-    DatasetEntry, DatasetError, HELD_OUT_SEED_BASE, ManifestEntry, Progress, Split,
-    TrialFilesError, default_dataset, write_dataset, write_trial_files,
+    DATASETS, DatasetEntry, DatasetError, HELD_OUT_SEED_BASE, ManifestEntry, NORMAL_SEED_BASE,
+    Progress, Split, TrialFilesError, dataset, default_dataset, normal_dataset, write_dataset,
+    write_trial_files,
 };
 pub use imu::{ImuConfig, ImuErrors, MountFilter};
 pub use plot::{FONT_PATHS, PlotError, ensure_font, plot_trial};
