@@ -1,0 +1,145 @@
+//! Measures the tilt guard's margins and look-ahead on real tick traces: every candidate
+//! `[tilt]` setting re-runs the tilt guard over the samples the shipped tick accepted and
+//! replays the whole policy (learned detector included, as shipped) on the recorded inputs,
+//! giving false alarms per hour of normal driving per level and the EmergencyStop's
+//! detections and lead times on the risk episodes.
+//!
+//! ```text
+//! cargo run --release -p tipguard-evaluate --example tune_tilt -- MODEL.json POLICY.toml DIR...
+//! ```
+//!
+//! DIR: folders of trials (a dataset split). Tune on the training split; report the
+//! held-out split with `tipguard evaluate`.
+
+use tipguard_evaluate::{
+    ScoringConfig, Summary, Timeline, imu_readings, replay_policy, run_trial, score_trial,
+};
+use tipguard_lstm_kernel::ModelFile;
+use tipguard_policies::{FusionConfig, Level, PolicyInput, TiltConfig, TiltGuard};
+use tipguard_trials::{Events, Trial, csv_files};
+
+/// The recorded inputs with the tilt readings of a tilt guard built from `tilt`.
+fn retilt(tilt: &TiltConfig, trial: &Trial, inputs: &[PolicyInput]) -> Vec<PolicyInput> {
+    let mut guard = TiltGuard::new(tilt);
+    imu_readings(trial)
+        .iter()
+        .zip(inputs)
+        .map(|(r, input)| PolicyInput {
+            tilt: input.tilt.map(|_| {
+                let [ax, ay, az, gx, gy, gz] = r.values;
+                guard.update(r.stamp_ns, [ax, ay, az], [gx, gy, gz])
+            }),
+            ..*input
+        })
+        .collect()
+}
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let [model, policy, dirs @ ..] = &args[..] else {
+        return Err("usage: tune_tilt MODEL.json POLICY.toml DIR...".into());
+    };
+    let model = ModelFile::load(model)?;
+    let base = tipguard_supervisor::policy_for_model(
+        &tipguard_supervisor::runner::load_policy(Some(std::path::Path::new(policy)))?,
+        &model,
+    );
+    let mut trials = Vec::new();
+    for d in dirs {
+        for f in csv_files(d)? {
+            trials.push(Trial::load_any(f)?);
+        }
+    }
+    let traces: Vec<_> = trials
+        .iter()
+        .map(|t| run_trial(&model, &base, t).map(|(_, trace)| trace))
+        .collect::<Result<_, _>>()?;
+    let events: Vec<Option<Events>> = trials.iter().map(Events::from_trial).collect();
+    let scoring = ScoringConfig::default();
+    println!(
+        "{} trials; the shipped policy with each [tilt] setting (learned detector as configured)",
+        trials.len()
+    );
+    println!(
+        "{:>6} {:>6} {:>5} {:>5} {:>5} | {:>7} {:>7} {:>7} | {:>6} {:>7} {:>6} | {:>6}",
+        "look",
+        "tau",
+        "W",
+        "SD",
+        "ES",
+        "FA/h W",
+        "FA/h SD",
+        "FA/h ES",
+        "stops",
+        "median",
+        "min",
+        "SD med"
+    );
+    let levels = [Level::Nominal, Level::Warning, Level::SlowDown];
+    for (lookahead_ms, rate_time_constant_ms) in [(0.0, 300.0), (250.0, 600.0)] {
+        for warning_margin_deg in [20.0, 15.0] {
+            for (slow_down_margin_deg, emergency_stop_margin_deg) in [
+                (14.0, 8.0),
+                (12.0, 8.0),
+                (12.0, 10.0),
+                (11.0, 10.0),
+                (13.0, 11.0),
+            ] {
+                for needs_tilt in levels {
+                    for agreement in levels {
+                        let mut cfg = base.clone();
+                        cfg.tilt = TiltConfig {
+                            lookahead_ms,
+                            rate_time_constant_ms,
+                            warning_margin_deg,
+                            slow_down_margin_deg,
+                            emergency_stop_margin_deg,
+                            ..base.tilt.clone()
+                        };
+                        cfg.fusion = FusionConfig {
+                            learned_stop_needs_tilt: needs_tilt,
+                            agreement_stop_level: agreement,
+                        };
+                        let mut scores = Vec::new();
+                        for ((trial, trace), ev) in trials.iter().zip(&traces).zip(&events) {
+                            let inputs = retilt(&cfg.tilt, trial, &trace.inputs);
+                            let levels = replay_policy(&cfg, trace.shape, &inputs, false)?;
+                            let timeline = Timeline {
+                                stamps_ns: trial.stamps_ns().to_vec(),
+                                levels,
+                            };
+                            scores.push(score_trial(
+                                &timeline,
+                                ev.as_ref(),
+                                trial.labels(),
+                                trial.truth(),
+                                &scoring,
+                            )?);
+                        }
+                        let s = Summary::new(&scores);
+                        let [w, sd, es] = [&s.levels[0], &s.levels[1], &s.levels[2]];
+                        let f = |v: Option<f64>| v.map_or("-".to_owned(), |v| format!("{v:.2}"));
+                        println!(
+                            "{:>6} {:>5} {:>5} {:>5} {:>9} {:>9} | {:>7.1} {:>7.1} {:>7.1} | {:>3}/{:<2} {:>7} {:>6} | {:>6}",
+                            lookahead_ms,
+                            warning_margin_deg,
+                            slow_down_margin_deg,
+                            emergency_stop_margin_deg,
+                            needs_tilt.name(),
+                            agreement.name(),
+                            w.false_alarms_per_hour,
+                            sd.false_alarms_per_hour,
+                            es.false_alarms_per_hour,
+                            es.detected,
+                            s.risk_episodes,
+                            f(es.median_lead_s),
+                            f(es.min_lead_s),
+                            f(sd.median_lead_s),
+                        );
+                    }
+                }
+            }
+        }
+    }
+    Ok(())
+}
