@@ -2,9 +2,10 @@
 //! trials in parallel on 2 threads: `cargo bench -p tipguard-evaluate`.
 //!
 //! The trials are synthetic (level driving with noise, ten of 25,000 samples); the work per
-//! sample does not depend on the signal: three supervisor ticks (shipped, tilt guard alone,
-//! learned alone), each with one forecast of the paper-sized model, then five baselines and
-//! the scoring. The single-thread run is the baseline beside it.
+//! sample does not depend on the signal: one supervisor tick (sample guard, one forecast of
+//! the paper-sized model, residual, tilt guard, policy), two more policies replayed on its
+//! inputs (tilt guard alone, learned detector alone), five baselines, the forecast R^2
+//! accumulation and the scoring. The single-thread run is the baseline beside it.
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use tipguard_evaluate::{ScoringConfig, evaluate};
