@@ -1,0 +1,230 @@
+//! `latency-controller`: the benchmark's motion controller (a probe). Receives SafetyCommands
+//! and notes when the command of each sample arrived (CLOCK_MONOTONIC right after the
+//! receive); on SIGTERM writes the receipts (u64 per sample, 0 = none) and a summary line.
+
+use std::io::Write;
+use std::net::UdpSocket;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
+
+use tipguard_ipc::{Endpoint, SafetyCommand, ServiceNames, Waiter, WakeMode, new_waitset};
+use tipguard_latency::clock::monotonic_ns;
+use tipguard_latency::probe::Probe;
+use tipguard_latency::udp::{self, RECV_BUFFER_BYTES, Recv};
+use tipguard_latency::{ArgError, Args, Transport, Wake, files};
+use tipguard_supervisor::rt;
+
+static STOP: AtomicBool = AtomicBool::new(false);
+
+/// How long one wait lasts before the stop flag is checked again.
+const WAIT: Duration = Duration::from_millis(10);
+
+const USAGE: &str = "\
+latency-controller: the controller (probe) of the latency benchmark.
+
+USAGE: latency-controller --transport iceoryx2|udp [--prefix NAME] --wake event|busy-poll
+                          --samples N --receipts FILE [--cpu N] [--fifo PRIO]
+
+Prints `ready` (UDP: `ready port=PORT`, its bound loopback port) once subscribed; on SIGTERM or
+SIGINT writes the receipts and prints a summary line (key=value).";
+
+struct Options {
+    transport: Transport,
+    prefix: Option<String>,
+    wake: Wake,
+    samples: usize,
+    receipts: PathBuf,
+    cpu: Option<usize>,
+    fifo: Option<i32>,
+}
+
+fn parse(mut args: Args) -> Result<Options, ArgError> {
+    let (mut transport, mut prefix, mut wake, mut samples, mut receipts) =
+        (None, None, None, None, None);
+    let (mut cpu, mut fifo) = (None, None);
+    while let Some(arg) = args.next() {
+        match arg.as_str() {
+            "--transport" => {
+                let v = args.value("--transport")?;
+                transport = Some(Transport::parse(&v).ok_or(ArgError::Invalid {
+                    flag: "--transport".into(),
+                    value: v,
+                    expected: "iceoryx2 or udp",
+                })?);
+            }
+            "--prefix" => prefix = Some(args.value("--prefix")?),
+            "--wake" => {
+                let v = args.value("--wake")?;
+                wake = Some(Wake::parse(&v).ok_or(ArgError::Invalid {
+                    flag: "--wake".into(),
+                    value: v,
+                    expected: "event or busy-poll",
+                })?);
+            }
+            "--samples" => samples = Some(args.parse("--samples", "a sample count")?),
+            "--receipts" => receipts = Some(PathBuf::from(args.value("--receipts")?)),
+            "--cpu" => cpu = Some(args.parse("--cpu", "a CPU number")?),
+            "--fifo" => fifo = Some(args.parse("--fifo", "a priority (1 to 99)")?),
+            other => return Err(ArgError::Unknown(other.to_owned())),
+        }
+    }
+    let transport = transport.ok_or(ArgError::Required("--transport"))?;
+    if transport == Transport::Iceoryx2 && prefix.is_none() {
+        return Err(ArgError::Required("--prefix"));
+    }
+    Ok(Options {
+        transport,
+        prefix,
+        wake: wake.ok_or(ArgError::Required("--wake"))?,
+        samples: samples.ok_or(ArgError::Required("--samples"))?,
+        receipts: receipts.ok_or(ArgError::Required("--receipts"))?,
+        cpu,
+        fifo,
+    })
+}
+
+fn ready(line: &str) -> Result<(), String> {
+    println!("{line}");
+    std::io::stdout().flush().map_err(|e| e.to_string())
+}
+
+/// Failures while receiving, counted (the loop goes on).
+#[derive(Default)]
+struct Errors {
+    receive: u64,
+    malformed: u64,
+}
+
+/// The iceoryx2 loop: a WaitSet on the command event (`event`) or a spin on the queue.
+///
+/// # Real-time
+/// The loop does not allocate (beyond iceoryx2's WaitSet, see `Waiter::wait`) or lock.
+fn run_iceoryx2(options: &Options, probe: &mut Probe) -> Result<Errors, String> {
+    let prefix = options.prefix.as_deref().unwrap_or_default();
+    let endpoint = Endpoint::new("latency-controller", ServiceNames::with_prefix(prefix))
+        .map_err(|e| e.to_string())?;
+    let commands = endpoint
+        .subscriber::<SafetyCommand>()
+        .map_err(|e| e.to_string())?;
+    let waitset = new_waitset().map_err(|e| e.to_string())?;
+    let mode = match options.wake {
+        Wake::Event => WakeMode::WaitSet,
+        Wake::BusyPoll => WakeMode::BusyPoll,
+    };
+    let waiter = Waiter::new(mode, &commands, &waitset).map_err(|e| e.to_string())?;
+    ready("ready")?;
+    let mut errors = Errors::default();
+    while !STOP.load(Ordering::Relaxed) {
+        if waiter.wait(WAIT).is_err() {
+            errors.receive += 1;
+        }
+        loop {
+            match commands.receive() {
+                Ok(Some(command)) => {
+                    let now = monotonic_ns();
+                    probe.record(&command, now);
+                }
+                Ok(None) => break,
+                Err(_) => {
+                    errors.receive += 1;
+                    break;
+                }
+            }
+        }
+    }
+    Ok(errors)
+}
+
+/// The UDP loop: `ppoll` on the socket (`event`) or a spin on a non-blocking `recv`.
+///
+/// # Real-time
+/// The loop does not allocate or lock.
+fn run_udp(options: &Options, probe: &mut Probe) -> Result<Errors, String> {
+    let socket: UdpSocket = udp::bind_loopback(0).map_err(|e| format!("UDP bind: {e}"))?;
+    let port = udp::port_of(&socket).map_err(|e| e.to_string())?;
+    ready(&format!("ready port={port}"))?;
+    let mut buffer = [0u8; RECV_BUFFER_BYTES];
+    let mut errors = Errors::default();
+    while !STOP.load(Ordering::Relaxed) {
+        if options.wake == Wake::Event && udp::wait_readable(&socket, WAIT).is_err() {
+            errors.receive += 1;
+        }
+        loop {
+            match udp::try_recv::<SafetyCommand>(&socket, &mut buffer) {
+                Ok(Recv::Message(command)) => {
+                    let now = monotonic_ns();
+                    probe.record(&command, now);
+                }
+                Ok(Recv::Malformed { .. }) => errors.malformed += 1,
+                Ok(Recv::Empty) => break,
+                Err(_) => {
+                    errors.receive += 1;
+                    break;
+                }
+            }
+        }
+        if options.wake == Wake::BusyPoll {
+            core::hint::spin_loop();
+        }
+    }
+    Ok(errors)
+}
+
+fn run(options: &Options) -> Result<(), String> {
+    if let Some(cpu) = options.cpu {
+        rt::pin_to_cpu(cpu)
+            .map_err(|e| format!("cannot pin to CPU {cpu}: {e} ({})", rt::hint(&e)))?;
+    }
+    if let Err(e) = rt::lock_memory() {
+        eprintln!(
+            "latency-controller: cannot mlockall: {e} ({})",
+            rt::hint(&e)
+        );
+    }
+    if let Some(priority) = options.fifo {
+        rt::set_fifo(priority)
+            .map_err(|e| format!("cannot use SCHED_FIFO {priority}: {e} ({})", rt::hint(&e)))?;
+    }
+    let mut probe = Probe::new(options.samples);
+    let errors = match options.transport {
+        Transport::Iceoryx2 => run_iceoryx2(options, &mut probe)?,
+        Transport::Udp => run_udp(options, &mut probe)?,
+    };
+    files::write_u64s(&options.receipts, probe.receipts_ns())
+        .map_err(|e| format!("cannot write {}: {e}", options.receipts.display()))?;
+    let c = probe.counts();
+    println!(
+        "controller: commands={} samples={} heartbeats={} deadlines={} other={} duplicates={} out_of_range={} command_gaps={} receive_errors={} malformed={}",
+        c.commands,
+        c.samples,
+        c.heartbeats,
+        c.deadlines,
+        c.other,
+        c.duplicates,
+        c.out_of_range,
+        c.command_gaps,
+        errors.receive,
+        errors.malformed
+    );
+    Ok(())
+}
+
+fn main() -> ExitCode {
+    let options = match parse(Args::from_env()) {
+        Ok(o) => o,
+        Err(e) => {
+            eprintln!("latency-controller: {e}\n\n{USAGE}");
+            return ExitCode::from(2);
+        }
+    };
+    rt::stop_on_signals(&STOP);
+    match run(&options) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("latency-controller: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}

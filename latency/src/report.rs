@@ -1,0 +1,438 @@
+//! The benchmark's tables (markdown) and its verdict on the issue's targets, all computed from
+//! the measured results.
+
+use std::fmt::Write as _;
+
+use tipguard_ipc::{STAGE_NAMES, STAGES};
+
+use crate::orchestrate::CaseResult;
+use crate::stats::QUANTILES;
+use crate::{Transport, Wake};
+
+/// The machine a run was measured on.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Machine {
+    /// `model name` of /proc/cpuinfo.
+    pub cpu: String,
+    /// Online CPUs.
+    pub cpus: usize,
+    /// `uname -r`.
+    pub kernel: String,
+    /// MemTotal (GiB).
+    pub memory_gib: f64,
+}
+
+impl Machine {
+    /// Reads /proc (fields it cannot read say "unknown").
+    pub fn probe() -> Machine {
+        let cpuinfo = std::fs::read_to_string("/proc/cpuinfo").unwrap_or_default();
+        let cpu = cpuinfo
+            .lines()
+            .find_map(|l| l.strip_prefix("model name"))
+            .and_then(|l| l.split_once(':'))
+            .map_or("unknown".to_owned(), |(_, v)| v.trim().to_owned());
+        let avx512 = cpuinfo.contains(" avx512f");
+        let kernel = std::fs::read_to_string("/proc/sys/kernel/osrelease")
+            .map_or("unknown".to_owned(), |s| s.trim().to_owned());
+        let memory_gib = std::fs::read_to_string("/proc/meminfo")
+            .ok()
+            .and_then(|m| {
+                m.lines()
+                    .find_map(|l| l.strip_prefix("MemTotal:"))
+                    .and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<f64>().ok())
+            })
+            .map_or(0.0, |kb| kb / 1024.0 / 1024.0);
+        Machine {
+            cpu: if avx512 {
+                format!("{cpu} (AVX-512F)")
+            } else {
+                cpu
+            },
+            // Online CPUs of the machine, not of this process's (pinned) affinity mask.
+            // SAFETY: sysconf takes a constant name and has no other effect.
+            cpus: usize::try_from(unsafe { libc::sysconf(libc::_SC_NPROCESSORS_ONLN) })
+                .unwrap_or(0),
+            kernel,
+            memory_gib,
+        }
+    }
+}
+
+/// Nanoseconds as microseconds, with the decimals that matter at that size.
+pub fn us(ns: u64) -> String {
+    let v = ns as f64 / 1000.0;
+    if v < 10.0 {
+        format!("{v:.2}")
+    } else if v < 1000.0 {
+        format!("{v:.1}")
+    } else {
+        format!("{v:.0}")
+    }
+}
+
+fn opt_us(ns: Option<u64>) -> String {
+    ns.map_or("-".to_owned(), us)
+}
+
+fn rate(hz: u32) -> String {
+    if hz >= 1000 && hz.is_multiple_of(1000) {
+        format!("{} kHz", hz / 1000)
+    } else {
+        format!("{hz} Hz")
+    }
+}
+
+fn hog(on: bool) -> &'static str {
+    if on { "hog" } else { "idle" }
+}
+
+/// The end-to-end latency table: one row per run.
+pub fn latency_table(results: &[CaseResult]) -> String {
+    let mut t = String::from("| transport | wake | rate | other CPU | s | samples |");
+    for (name, _) in QUANTILES {
+        let _ = write!(t, " {name} us |");
+    }
+    t.push_str(" max us | lost | late (> 1 period) |\n|---|---|---|---|---|---|");
+    t.push_str(&"---|".repeat(QUANTILES.len() + 3));
+    t.push('\n');
+    for r in results {
+        let (c, l) = (&r.case, &r.latencies);
+        let _ = write!(
+            t,
+            "| {} | {} | {} | {} | {} | {} |",
+            c.transport.name(),
+            c.wake.name(),
+            rate(c.rate_hz),
+            hog(c.hog),
+            c.seconds,
+            l.published
+        );
+        for (_, q) in QUANTILES {
+            let _ = write!(t, " {} |", opt_us(l.quantile_ns(q)));
+        }
+        let _ = writeln!(t, " {} | {} | {} |", opt_us(l.max_ns()), l.lost, l.late);
+    }
+    t
+}
+
+fn find<'a>(
+    results: &'a [CaseResult],
+    transport: Transport,
+    like: &CaseResult,
+) -> Option<&'a CaseResult> {
+    results.iter().find(|r| {
+        r.case.transport == transport
+            && r.case.wake == like.case.wake
+            && r.case.rate_hz == like.case.rate_hz
+            && r.case.hog == like.case.hog
+            && r.case.seconds == like.case.seconds
+    })
+}
+
+/// Pairs of an iceoryx2 run and the UDP run of the same configuration, with their medians.
+fn pairs(results: &[CaseResult]) -> Vec<(&CaseResult, &CaseResult, u64, u64)> {
+    results
+        .iter()
+        .filter(|r| r.case.transport == Transport::Iceoryx2)
+        .filter_map(|iox| {
+            let udp = find(results, Transport::Udp, iox)?;
+            let a = iox.latencies.quantile_ns(0.5)?;
+            let b = udp.latencies.quantile_ns(0.5)?;
+            Some((iox, udp, a, b))
+        })
+        .collect()
+}
+
+/// iceoryx2 against UDP, median by median, in the same run.
+pub fn ratio_table(results: &[CaseResult]) -> String {
+    let mut t = String::from(
+        "| wake | rate | other CPU | s | iceoryx2 p50 us | UDP p50 us | UDP / iceoryx2 |\n|---|---|---|---|---|---|---|\n",
+    );
+    for (iox, _, a, b) in pairs(results) {
+        let c = &iox.case;
+        let _ = writeln!(
+            t,
+            "| {} | {} | {} | {} | {} | {} | {:.2}x |",
+            c.wake.name(),
+            rate(c.rate_hz),
+            hog(c.hog),
+            c.seconds,
+            us(a),
+            us(b),
+            b as f64 / a.max(1) as f64
+        );
+    }
+    t
+}
+
+/// The supervisor's tick by stage, from its statuses: p50 (p99) per stage, and the largest
+/// time per stage the supervisor saw (`stage_max_ns`).
+pub fn stage_table(results: &[CaseResult]) -> String {
+    let mut t = String::from("| transport | wake | rate | other CPU | ticks seen |");
+    for name in STAGE_NAMES {
+        let _ = write!(t, " {name} |");
+    }
+    t.push_str(" tick (receive to command sent) | largest per stage |\n|---|---|---|---|---|");
+    t.push_str(&"---|".repeat(STAGES + 2));
+    t.push('\n');
+    for r in results {
+        let (c, s) = (&r.case, &r.stages);
+        let _ = write!(
+            t,
+            "| {} | {} | {} | {} | {} |",
+            c.transport.name(),
+            c.wake.name(),
+            rate(c.rate_hz),
+            hog(c.hog),
+            s.ticks_seen
+        );
+        let cell = |h: &hdrhistogram::Histogram<u64>| {
+            if h.is_empty() {
+                "-".to_owned()
+            } else {
+                format!(
+                    "{} ({})",
+                    us(h.value_at_quantile(0.5)),
+                    us(h.value_at_quantile(0.99))
+                )
+            }
+        };
+        for h in &s.stage {
+            let _ = write!(t, " {} |", cell(h));
+        }
+        let max = s.last.map_or("-".to_owned(), |st| {
+            st.stage_max_ns
+                .iter()
+                .map(|&ns| us(u64::from(ns)))
+                .collect::<Vec<_>>()
+                .join(" / ")
+        });
+        let _ = writeln!(t, " {} | {max} |", cell(&s.tick));
+    }
+    t
+}
+
+/// What each process counted: the publisher's schedule, the supervisor's ticks and
+/// allocations, the commands the controller missed.
+pub fn counters_table(results: &[CaseResult]) -> String {
+    let mut t = String::from(
+        "| transport | wake | rate | other CPU | published | slots skipped (publisher stalls) | supervisor ticks | rejected | overruns (> 1 ms) | commands missed | heap allocs, loop | heap allocs, set-up | pool allocs | load before |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+    );
+    for r in results {
+        let c = &r.case;
+        let n = |v: Option<u64>| v.map_or("-".to_owned(), |v| v.to_string());
+        let last = r.stages.last;
+        let _ = writeln!(
+            t,
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+            c.transport.name(),
+            c.wake.name(),
+            rate(c.rate_hz),
+            hog(c.hog),
+            r.latencies.published,
+            n(r.publisher_u64("skipped_slots")),
+            n(last.map(|s| s.ticks)),
+            n(last.map(|s| s.samples_rejected)),
+            n(last.map(|s| s.overruns_total)),
+            n(r.controller_u64("command_gaps")),
+            n(r.stages.loop_heap_allocs()),
+            n(r.stages.first_tick.map(|s| s.heap_allocs)),
+            n(last.map(|s| s.pool_allocs)),
+            r.load_before
+        );
+    }
+    t
+}
+
+/// The issue's targets, each judged on the measured runs.
+pub fn targets(results: &[CaseResult]) -> String {
+    let mut t = String::new();
+    let verdict = |ok: bool| if ok { "met" } else { "NOT met" };
+    let iox = |wake: Wake| {
+        results
+            .iter()
+            .filter(move |r| r.case.transport == Transport::Iceoryx2 && r.case.wake == wake)
+    };
+    let p50 = |r: &CaseResult| r.latencies.quantile_ns(0.5);
+    for (wake, bound_ns) in [(Wake::BusyPoll, 5_000u64), (Wake::Event, 100_000)] {
+        let runs: Vec<&CaseResult> = iox(wake).collect();
+        let ok = runs
+            .iter()
+            .filter(|r| p50(r).is_some_and(|v| v <= bound_ns))
+            .count();
+        let list: Vec<String> = runs
+            .iter()
+            .map(|r| {
+                format!(
+                    "{} {}: {}",
+                    rate(r.case.rate_hz),
+                    hog(r.case.hog),
+                    opt_us(p50(r))
+                )
+            })
+            .collect();
+        let _ = writeln!(
+            t,
+            "- iceoryx2 {} median end to end <= {} us: {} in {ok} of {} runs ({} us).",
+            wake.name(),
+            bound_ns / 1000,
+            verdict(!runs.is_empty() && ok == runs.len()),
+            runs.len(),
+            list.join("; ")
+        );
+    }
+    let pairs = pairs(results);
+    for (wake, what) in [
+        (Wake::BusyPoll, "at least 5x lower than UDP"),
+        (Wake::Event, "no worse than UDP"),
+    ] {
+        let mine: Vec<_> = pairs.iter().filter(|p| p.0.case.wake == wake).collect();
+        let good = |a: u64, b: u64| match wake {
+            Wake::BusyPoll => b >= 5 * a,
+            Wake::Event => a <= b,
+        };
+        let ok = mine.iter().filter(|p| good(p.2, p.3)).count();
+        let list: Vec<String> = mine
+            .iter()
+            .map(|(i, _, a, b)| {
+                format!(
+                    "{} {}: {:.2}x",
+                    rate(i.case.rate_hz),
+                    hog(i.case.hog),
+                    *b as f64 / (*a).max(1) as f64
+                )
+            })
+            .collect();
+        let _ = writeln!(
+            t,
+            "- {} median {what}: {} in {ok} of {} pairs (UDP / iceoryx2: {}).",
+            wake.name(),
+            verdict(!mine.is_empty() && ok == mine.len()),
+            mine.len(),
+            list.join("; ")
+        );
+    }
+    let long: Vec<&CaseResult> = results
+        .iter()
+        .filter(|r| {
+            r.case.transport == Transport::Iceoryx2
+                && r.case.rate_hz == 10_000
+                && r.case.seconds >= 60.0
+        })
+        .collect();
+    if long.is_empty() {
+        let _ = writeln!(
+            t,
+            "- no lost samples at 10 kHz over 60 s: not run (`--long 60` adds the runs)."
+        );
+    } else {
+        let list: Vec<String> = long
+            .iter()
+            .map(|r| {
+                format!(
+                    "{} {} {} s: {} lost of {}",
+                    r.case.wake.name(),
+                    hog(r.case.hog),
+                    r.case.seconds,
+                    r.latencies.lost,
+                    r.latencies.published
+                )
+            })
+            .collect();
+        let _ = writeln!(
+            t,
+            "- no lost samples at 10 kHz over 60 s (iceoryx2): {} ({}).",
+            verdict(
+                long.iter()
+                    .all(|r| r.latencies.lost == 0 && r.latencies.published > 0)
+            ),
+            list.join("; ")
+        );
+    }
+    let allocs: Vec<(u64, &CaseResult)> = results
+        .iter()
+        .filter_map(|r| Some((r.stages.loop_heap_allocs()?, r)))
+        .collect();
+    let nonzero: Vec<String> = allocs
+        .iter()
+        .filter(|(n, _)| *n > 0)
+        .map(|(n, r)| format!("{}: {n}", r.case.label()))
+        .collect();
+    let _ = writeln!(
+        t,
+        "- zero heap allocations in the supervisor's loop (status `heap_allocs`, first tick to last): {} ({} of {} runs at 0{}{}).",
+        verdict(allocs.len() == results.len() && nonzero.is_empty()),
+        allocs.len() - nonzero.len(),
+        results.len(),
+        if nonzero.is_empty() { "" } else { "; not: " },
+        nonzero.join(", ")
+    );
+    t
+}
+
+/// One line per run, comma-separated, for scripts and tests: the configuration, the counts, the
+/// quantiles (ns; empty without receipts) and the supervisor's loop allocations.
+pub fn csv(results: &[CaseResult]) -> String {
+    let mut t = String::from(
+        "transport,wake,rate_hz,hog,seconds,published,received,lost,late,p50_ns,p90_ns,p99_ns,p999_ns,max_ns,ticks_seen,heap_allocs_loop\n",
+    );
+    for r in results {
+        let (c, l) = (&r.case, &r.latencies);
+        let n = |v: Option<u64>| v.map_or(String::new(), |v| v.to_string());
+        let _ = writeln!(
+            t,
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+            c.transport.name(),
+            c.wake.name(),
+            c.rate_hz,
+            c.hog,
+            c.seconds,
+            l.published,
+            l.received,
+            l.lost,
+            l.late,
+            n(l.quantile_ns(0.5)),
+            n(l.quantile_ns(0.9)),
+            n(l.quantile_ns(0.99)),
+            n(l.quantile_ns(0.999)),
+            n(l.max_ns()),
+            r.stages.ticks_seen,
+            n(r.stages.loop_heap_allocs())
+        );
+    }
+    t
+}
+
+/// The whole report: machine, command, the four tables and the targets.
+pub fn report(results: &[CaseResult], machine: &Machine, command: &str) -> String {
+    format!(
+        "Machine: {}, {} CPUs, {:.0} GiB, Linux {}. Command: `{command}`.\n\n\
+         End to end (publisher's stamp to the controller's receipt of the command for that \
+         sample, CLOCK_MONOTONIC; HdrHistogram, 3 significant digits):\n\n{}\n\
+         Medians, iceoryx2 against UDP loopback in the same run:\n\n{}\n\
+         The supervisor's tick by stage (us, p50 (p99) over the statuses seen; largest per stage \
+         receive / guard / forecast / policy / publish):\n\n{}\n\
+         Counters:\n\n{}\nTargets:\n\n{}",
+        machine.cpu,
+        machine.cpus,
+        machine.memory_gib,
+        machine.kernel,
+        latency_table(results),
+        ratio_table(results),
+        stage_table(results),
+        counters_table(results),
+        targets(results)
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn microseconds_keep_the_digits_that_matter() {
+        assert_eq!(us(4_321), "4.32");
+        assert_eq!(us(45_678), "45.7");
+        assert_eq!(us(12_345_678), "12346");
+    }
+}
