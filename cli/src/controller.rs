@@ -111,6 +111,11 @@ impl Drive {
         self.state
     }
 
+    /// How long no command has been heard at `now_ns` (ns); `None` before the first.
+    pub fn silent_for_ns(&self, now_ns: u64) -> Option<u64> {
+        self.last_heard_ns.map(|heard| now_ns.saturating_sub(heard))
+    }
+
     /// A command heard at `now_ns`; the new state if it changed. An unknown level is a stop,
     /// and the scale is clamped to [0, 1] (NaN is a stop).
     ///
@@ -176,6 +181,7 @@ fn describe(state: &DriveState) -> String {
                 CommandKind::Deadline => "stale input",
                 CommandKind::AwaitingInput => "awaiting input",
                 CommandKind::Shutdown => "supervisor shutdown",
+                CommandKind::Reset => "operator reset",
             });
             format!("{} ({kind}) cause {cause}", level.name())
         }
@@ -231,7 +237,8 @@ pub fn run(args: Args) -> Result<(), ControllerCommandError> {
             );
         }
         if let Some(state) = drive.on_tick(now_ns) {
-            print(&state, String::new());
+            let silent_ms = drive.silent_for_ns(now_ns).unwrap_or(0) / 1_000_000;
+            print(&state, format!(" (last command {silent_ms} ms ago)"));
         }
         if matches!(woke, Ok(Wake::Interrupted))
             || args
@@ -303,6 +310,7 @@ mod tests {
         );
         let s = drive.on_tick(50 * MS + 1).unwrap();
         assert_eq!((s.scale, s.reason), (0.0, Reason::Silence));
+        assert_eq!(drive.silent_for_ns(50 * MS + 1), Some(50 * MS + 1));
         assert_eq!(drive.on_tick(60 * MS), None, "printed once");
         // A command again resumes.
         assert_eq!(

@@ -10,7 +10,26 @@ import iceoryx2 as iox2
 AXES = 6
 STAGES = 5
 LEVELS = ["nominal", "warning", "slow_down", "emergency_stop"]
-KINDS = ["sample", "heartbeat", "stale input", "awaiting input", "supervisor shutdown"]
+KINDS = [
+    "sample",
+    "heartbeat",
+    "stale input",
+    "awaiting input",
+    "supervisor shutdown",
+    "operator reset",
+]
+RESET_RESULTS = [
+    "none",
+    "accepted",
+    "not_latched",
+    "cause_persists",
+    "stale_stop",
+    "other_run",
+    "expired",
+    "duplicate",
+    "invalid",
+    "awaiting_input",
+]
 
 
 class ImuSample(ctypes.Structure):
@@ -50,7 +69,7 @@ class SafetyCommand(ctypes.Structure):
 
 
 class SupervisorStatus(ctypes.Structure):
-    """256 bytes: the supervisor's status, every tick."""
+    """288 bytes: the supervisor's status, every tick (and the answer to reset requests)."""
 
     _fields_ = [
         ("seq", ctypes.c_uint64),
@@ -80,7 +99,13 @@ class SupervisorStatus(ctypes.Structure):
         ("samples_until_judged", ctypes.c_uint32),
         ("level", ctypes.c_uint8),
         ("wake_mode", ctypes.c_uint8),
-        ("reserved", ctypes.c_uint8 * 6),
+        ("reset_result", ctypes.c_uint8),
+        ("reserved", ctypes.c_uint8 * 5),
+        ("run_id", ctypes.c_uint64),
+        ("stop_id", ctypes.c_uint64),
+        ("reset_request_id", ctypes.c_uint64),
+        ("reset_cause", ctypes.c_uint32),
+        ("resets_accepted", ctypes.c_uint32),
     ]
 
     @staticmethod
@@ -88,13 +113,36 @@ class SupervisorStatus(ctypes.Structure):
         return "TipguardSupervisorStatus"
 
 
+class ResetRequest(ctypes.Structure):
+    """32 bytes: an operator's request to release a latched emergency stop; names the
+    supervisor run and the stop acknowledged (from the status), stamped with CLOCK_MONOTONIC
+    (time.clock_gettime_ns(time.CLOCK_MONOTONIC))."""
+
+    _fields_ = [
+        ("request_id", ctypes.c_uint64),
+        ("run_id", ctypes.c_uint64),
+        ("stop_id", ctypes.c_uint64),
+        ("stamp_ns", ctypes.c_uint64),
+    ]
+
+    @staticmethod
+    def type_name() -> str:
+        return "TipguardResetRequest"
+
+
 # (max_publishers, max_subscribers, subscriber buffer, history): tipguard_ipc's *_SETTINGS.
 SETTINGS = {
     "imu": (2, 8, 256, 0),
     "command": (1, 8, 256, 1),
     "status": (1, 8, 64, 1),
+    "reset": (4, 4, 8, 0),
 }
-PAYLOADS = {"imu": ImuSample, "command": SafetyCommand, "status": SupervisorStatus}
+PAYLOADS = {
+    "imu": ImuSample,
+    "command": SafetyCommand,
+    "status": SupervisorStatus,
+    "reset": ResetRequest,
+}
 
 
 def open_service(node, prefix: str, topic: str):
@@ -118,7 +166,7 @@ def open_service(node, prefix: str, topic: str):
 def layout() -> str:
     """`Struct size align` then `Struct.field offset` lines."""
     lines = []
-    for t in (ImuSample, SafetyCommand, SupervisorStatus):
+    for t in (ImuSample, SafetyCommand, SupervisorStatus, ResetRequest):
         lines.append(f"{t.type_name()} {ctypes.sizeof(t)} {ctypes.alignment(t)}")
         for field, _ in t._fields_:
             lines.append(f"{t.type_name()}.{field} {getattr(t, field).offset}")

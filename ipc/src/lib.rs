@@ -1,15 +1,19 @@
 //! tipguard's shared-memory messages, service names and iceoryx2 wiring.
 //!
-//! - [`ImuSample`], [`SafetyCommand`] and [`SupervisorStatus`] are `#[repr(C)]`
-//!   [`ZeroCopySend`](iceoryx2::prelude::ZeroCopySend) messages with a documented byte layout
-//!   (each type's docs, and the C header `include/tipguard.h`, checked by `tests/layout.rs`),
-//!   so C, C++ and Python peers can join through iceoryx2's bindings. Their iceoryx2 type
-//!   names are `TipguardImuSample`, `TipguardSafetyCommand` and `TipguardSupervisorStatus`.
-//! - [`ServiceNames`] holds the three service names (defaults `tipguard/imu`,
-//!   `tipguard/command`, `tipguard/status`); [`Topic::SETTINGS`] the resources every process
-//!   opens them with. The command service allows exactly one publisher: a second
-//!   [`Endpoint::publisher`] of [`SafetyCommand`] fails with
+//! - [`ImuSample`], [`SafetyCommand`], [`SupervisorStatus`] and [`ResetRequest`] are
+//!   `#[repr(C)]` [`ZeroCopySend`](iceoryx2::prelude::ZeroCopySend) messages with a documented
+//!   byte layout (each type's docs, and the C header `include/tipguard.h`, checked by
+//!   `tests/layout.rs`), so C, C++ and Python peers can join through iceoryx2's bindings. Their
+//!   iceoryx2 type names are `TipguardImuSample`, `TipguardSafetyCommand`,
+//!   `TipguardSupervisorStatus` and `TipguardResetRequest`.
+//! - [`ServiceNames`] holds the four service names (defaults `tipguard/imu`,
+//!   `tipguard/command`, `tipguard/status`, `tipguard/reset`); [`Topic::SETTINGS`] the
+//!   resources every process opens them with. The command service allows exactly one
+//!   publisher: a second [`Endpoint::publisher`] of [`SafetyCommand`] fails with
 //!   [`PublisherError::AlreadyPublished`].
+//! - An operator releases a latched EmergencyStop with a [`ResetRequest`] naming the
+//!   supervisor run and the stop it acknowledges; the answer ([`ResetResult`]) comes back in
+//!   the [`SupervisorStatus`].
 //! - [`Endpoint`] is a process's node; it makes [`Publisher`]s (which notify the service's
 //!   event after each send) and [`Subscriber`]s (which receive zero-copy).
 //! - [`Waiter`] sleeps until a sample arrives: an iceoryx2 WaitSet on the event by default,
@@ -41,13 +45,15 @@ pub use error::{
     WaitError, WaiterError,
 };
 pub use messages::{
-    CommandKind, ImuSample, NO_RESIDUAL, STAGE_NAMES, STAGES, SafetyCommand, SupervisorStatus,
+    CommandKind, ImuSample, NO_RESIDUAL, ResetRequest, ResetResult, STAGE_NAMES, STAGES,
+    SafetyCommand, SupervisorStatus,
 };
 pub use ports::{
     Endpoint, IpcWaitSet, Publisher, Received, Subscriber, Topic, Waiter, Wake, WakeMode,
     cleanup_dead_nodes, new_waitset,
 };
 pub use services::{
-    COMMAND_SETTINGS, DEFAULT_COMMAND_SERVICE, DEFAULT_IMU_SERVICE, DEFAULT_STATUS_SERVICE,
-    IMU_SETTINGS, STATUS_SETTINGS, ServiceNames, ServiceSettings,
+    COMMAND_SETTINGS, DEFAULT_COMMAND_SERVICE, DEFAULT_IMU_SERVICE, DEFAULT_RESET_SERVICE,
+    DEFAULT_STATUS_SERVICE, IMU_SETTINGS, RESET_SETTINGS, STATUS_SETTINGS, ServiceNames,
+    ServiceSettings,
 };

@@ -1,4 +1,4 @@
-//! The three `#[repr(C)]` messages on the wire. Their layout is a stable contract with C, C++ and
+//! The four `#[repr(C)]` messages on the wire. Their layout is a stable contract with C, C++ and
 //! Python peers: `include/tipguard.h` mirrors it and `tests/layout.rs` checks every offset.
 
 use iceoryx2::prelude::ZeroCopySend;
@@ -80,6 +80,9 @@ pub enum CommandKind {
     AwaitingInput = 3,
     /// The supervisor is shutting down: EmergencyStop, the last command it sends.
     Shutdown = 4,
+    /// An operator's [`ResetRequest`] was accepted: the policy's decision right after the
+    /// release (SlowDown, from where the holds step down). Sent at once, between ticks.
+    Reset = 5,
 }
 
 impl CommandKind {
@@ -91,6 +94,7 @@ impl CommandKind {
             2 => Some(CommandKind::Deadline),
             3 => Some(CommandKind::AwaitingInput),
             4 => Some(CommandKind::Shutdown),
+            5 => Some(CommandKind::Reset),
             _ => None,
         }
     }
@@ -192,9 +196,13 @@ impl SafetyCommand {
     }
 }
 
-/// What the supervisor reports every tick for monitors and logs: 256 bytes, alignment 8.
+/// What the supervisor reports every tick for monitors and logs: 288 bytes, alignment 8.
 /// Per-axis arrays are in the sample order ax, ay, az, gx, gy, gz; residual figures are in the
 /// model's normalised units. The offsets are in `include/tipguard.h`.
+///
+/// The last fields answer operator resets ([`ResetRequest`]): `run_id` and `stop_id` are what
+/// a request must name, and `reset_request_id`, `reset_result` and `reset_cause` the answer to
+/// the last request handled (a status is published at once after each one).
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[type_name("TipguardSupervisorStatus")]
 #[repr(C)]
@@ -254,8 +262,24 @@ pub struct SupervisorStatus {
     pub level: u8,
     /// The wake-up mode: 0 WaitSet, 1 Listener, 2 busy poll (249).
     pub wake_mode: u8,
-    /// Zero (250).
-    pub reserved: [u8; 6],
+    /// [`ResetResult`] of the last reset request handled, as `u8`; 0 before the first (250).
+    pub reset_result: u8,
+    /// Zero (251).
+    pub reserved: [u8; 5],
+    /// This supervisor run's identity: nonzero, different at every start (256). A
+    /// [`ResetRequest`] must name it, so a request meant for an earlier run is refused.
+    pub run_id: u64,
+    /// EmergencyStops latched since start (264): the id of the current stop while the level is
+    /// EmergencyStop (the last one's otherwise); 0 before the first. A [`ResetRequest`] must
+    /// name the stop it acknowledges, so it can never clear a later one.
+    pub stop_id: u64,
+    /// `request_id` of the last reset request handled, 0 before the first (272).
+    pub reset_request_id: u64,
+    /// With [`ResetResult::CausePersists`]: the cause bits still requesting EmergencyStop;
+    /// 0 otherwise (280).
+    pub reset_cause: u32,
+    /// Reset requests accepted since start (284).
+    pub resets_accepted: u32,
 }
 
 impl Default for SupervisorStatus {
@@ -288,7 +312,146 @@ impl Default for SupervisorStatus {
             samples_until_judged: 0,
             level: Level::EmergencyStop.as_u8(),
             wake_mode: 0,
-            reserved: [0; 6],
+            reset_result: ResetResult::None as u8,
+            reserved: [0; 5],
+            run_id: 0,
+            stop_id: 0,
+            reset_request_id: 0,
+            reset_cause: 0,
+            resets_accepted: 0,
+        }
+    }
+}
+
+impl SupervisorStatus {
+    /// The answer to the last reset request, `None` for an unknown wire value.
+    pub fn reset_result(&self) -> Option<ResetResult> {
+        ResetResult::from_u8(self.reset_result)
+    }
+}
+
+/// An operator's request to release a latched EmergencyStop: 32 bytes, alignment 8.
+///
+/// | offset | size | field        | type  | unit / meaning                                          |
+/// |--------|------|--------------|-------|---------------------------------------------------------|
+/// | 0      | 8    | `request_id` | `u64` | nonzero, unique per request; echoed in the status       |
+/// | 8      | 8    | `run_id`     | `u64` | the supervisor run addressed (`SupervisorStatus::run_id`) |
+/// | 16     | 8    | `stop_id`    | `u64` | the stop acknowledged (`SupervisorStatus::stop_id`)     |
+/// | 24     | 8    | `stamp_ns`   | `u64` | the host's CLOCK_MONOTONIC when sent, ns                |
+///
+/// Why each field is there (a reset releases a stop, so every way a request could release the
+/// wrong one is closed):
+///
+/// - `stop_id`: the request acknowledges one stop, the one the operator saw. A request that
+///   waited in a queue, or is replayed, while that stop was released and a new one latched is
+///   refused ([`ResetResult::StaleStop`]): it can never clear a later stop.
+/// - `run_id`: stop ids restart at every supervisor start; a request for a stop of an earlier
+///   run is refused ([`ResetResult::OtherRun`]).
+/// - `stamp_ns`: a request older than the supervisor's maximum age (default 2 s), or stamped
+///   after the supervisor's clock, is refused ([`ResetResult::Expired`]): a recorded request
+///   replayed later cannot release even the stop it named. All processes on one host read the
+///   same CLOCK_MONOTONIC.
+/// - `request_id`: the answer names it (`SupervisorStatus::reset_request_id`), and the
+///   supervisor refuses the id it handled last ([`ResetResult::Duplicate`]); 0 is refused
+///   ([`ResetResult::Invalid`]).
+///
+/// Then the policy decides: only a latched EmergencyStop is released
+/// ([`ResetResult::NotLatched`]), and only when no source still requests EmergencyStop
+/// ([`ResetResult::CausePersists`], stale input included). An accepted reset releases the stop
+/// to SlowDown, from where the level steps down through the usual holds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
+#[type_name("TipguardResetRequest")]
+#[repr(C)]
+pub struct ResetRequest {
+    /// Chosen by the requester, nonzero and unique per request (the CLI mixes its pid and
+    /// clock); the supervisor's answer carries it in `SupervisorStatus::reset_request_id`.
+    pub request_id: u64,
+    /// `SupervisorStatus::run_id` of the supervisor addressed.
+    pub run_id: u64,
+    /// `SupervisorStatus::stop_id` of the EmergencyStop acknowledged.
+    pub stop_id: u64,
+    /// The host's CLOCK_MONOTONIC when the request was sent (ns).
+    pub stamp_ns: u64,
+}
+
+/// The supervisor's answer to a [`ResetRequest`], in `SupervisorStatus::reset_result`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[repr(u8)]
+pub enum ResetResult {
+    /// No request handled yet.
+    None = 0,
+    /// The stop was released to SlowDown.
+    Accepted = 1,
+    /// Refused: the level is not a latched EmergencyStop.
+    NotLatched = 2,
+    /// Refused: a source still requests EmergencyStop (`SupervisorStatus::reset_cause`).
+    CausePersists = 3,
+    /// Refused: the request names another stop than the current one (a stale or replayed
+    /// request, or a stop the operator has not seen).
+    StaleStop = 4,
+    /// Refused: the request names another supervisor run.
+    OtherRun = 5,
+    /// Refused: the request is older than the maximum age, or stamped in the future.
+    Expired = 6,
+    /// Refused: the same request id as the last request handled (a duplicate delivery).
+    Duplicate = 7,
+    /// Refused: request id 0.
+    Invalid = 8,
+    /// Refused: no IMU sample yet; the start-up stop lifts by itself when samples flow.
+    AwaitingInput = 9,
+}
+
+impl ResetResult {
+    /// The result of a wire value.
+    pub const fn from_u8(value: u8) -> Option<ResetResult> {
+        match value {
+            0 => Some(ResetResult::None),
+            1 => Some(ResetResult::Accepted),
+            2 => Some(ResetResult::NotLatched),
+            3 => Some(ResetResult::CausePersists),
+            4 => Some(ResetResult::StaleStop),
+            5 => Some(ResetResult::OtherRun),
+            6 => Some(ResetResult::Expired),
+            7 => Some(ResetResult::Duplicate),
+            8 => Some(ResetResult::Invalid),
+            9 => Some(ResetResult::AwaitingInput),
+            _ => None,
+        }
+    }
+
+    /// A short snake_case name (logs, the CLI).
+    pub const fn name(self) -> &'static str {
+        match self {
+            ResetResult::None => "none",
+            ResetResult::Accepted => "accepted",
+            ResetResult::NotLatched => "not_latched",
+            ResetResult::CausePersists => "cause_persists",
+            ResetResult::StaleStop => "stale_stop",
+            ResetResult::OtherRun => "other_run",
+            ResetResult::Expired => "expired",
+            ResetResult::Duplicate => "duplicate",
+            ResetResult::Invalid => "invalid",
+            ResetResult::AwaitingInput => "awaiting_input",
+        }
+    }
+
+    /// What it means, for a person.
+    pub const fn describe(self) -> &'static str {
+        match self {
+            ResetResult::None => "no reset request handled yet",
+            ResetResult::Accepted => "accepted: the emergency stop is released to slow_down",
+            ResetResult::NotLatched => "refused: there is no latched emergency stop",
+            ResetResult::CausePersists => "refused: the emergency stop's cause persists",
+            ResetResult::StaleStop => {
+                "refused: the request names another stop than the current one"
+            }
+            ResetResult::OtherRun => "refused: the request names another supervisor run",
+            ResetResult::Expired => "refused: the request is too old (or stamped in the future)",
+            ResetResult::Duplicate => "refused: the request id was already handled",
+            ResetResult::Invalid => "refused: request id 0",
+            ResetResult::AwaitingInput => {
+                "refused: no IMU sample yet (that stop lifts by itself when samples flow)"
+            }
         }
     }
 }

@@ -17,9 +17,9 @@ use crate::error::{
     NodeError, OpenServiceError, PublishError, PublisherError, ReceiveError, SubscriberError,
     WaitError, WaiterError,
 };
-use crate::messages::{ImuSample, SafetyCommand, SupervisorStatus};
+use crate::messages::{ImuSample, ResetRequest, SafetyCommand, SupervisorStatus};
 use crate::services::{
-    COMMAND_SETTINGS, IMU_SETTINGS, STATUS_SETTINGS, ServiceNames, ServiceSettings,
+    COMMAND_SETTINGS, IMU_SETTINGS, RESET_SETTINGS, STATUS_SETTINGS, ServiceNames, ServiceSettings,
 };
 
 /// A message type with its service: which name of [`ServiceNames`] it travels on and the
@@ -49,6 +49,13 @@ impl Topic for SupervisorStatus {
     const SETTINGS: ServiceSettings = STATUS_SETTINGS;
     fn service_name(names: &ServiceNames) -> &str {
         &names.status
+    }
+}
+
+impl Topic for ResetRequest {
+    const SETTINGS: ServiceSettings = RESET_SETTINGS;
+    fn service_name(names: &ServiceNames) -> &str {
+        &names.reset
     }
 }
 

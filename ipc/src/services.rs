@@ -6,8 +6,10 @@ pub const DEFAULT_IMU_SERVICE: &str = "tipguard/imu";
 pub const DEFAULT_COMMAND_SERVICE: &str = "tipguard/command";
 /// Default name of the supervisor status service.
 pub const DEFAULT_STATUS_SERVICE: &str = "tipguard/status";
+/// Default name of the operator reset service.
+pub const DEFAULT_RESET_SERVICE: &str = "tipguard/reset";
 
-/// The names of the three services. Each name carries a publish-subscribe service and an
+/// The names of the four services. Each name carries a publish-subscribe service and an
 /// event service of the same name (iceoryx2 keeps the two patterns apart), the event waking
 /// subscribers when a sample was sent.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -18,6 +20,8 @@ pub struct ServiceNames {
     pub command: String,
     /// Supervisor status, supervisor -> monitors.
     pub status: String,
+    /// Operator reset requests, operator tools -> supervisor.
+    pub reset: String,
 }
 
 impl Default for ServiceNames {
@@ -26,18 +30,20 @@ impl Default for ServiceNames {
             imu: DEFAULT_IMU_SERVICE.to_owned(),
             command: DEFAULT_COMMAND_SERVICE.to_owned(),
             status: DEFAULT_STATUS_SERVICE.to_owned(),
+            reset: DEFAULT_RESET_SERVICE.to_owned(),
         }
     }
 }
 
 impl ServiceNames {
-    /// `PREFIX/imu`, `PREFIX/command`, `PREFIX/status`: a separate set of services, for a second
+    /// `PREFIX/imu`, `PREFIX/command`, `PREFIX/status`, `PREFIX/reset`: a separate set of services, for a second
     /// rover on one host or a test that must not meet another (`tipguard` gives the defaults).
     pub fn with_prefix(prefix: &str) -> ServiceNames {
         ServiceNames {
             imu: format!("{prefix}/imu"),
             command: format!("{prefix}/command"),
             status: format!("{prefix}/status"),
+            reset: format!("{prefix}/reset"),
         }
     }
 }
@@ -82,4 +88,15 @@ pub const STATUS_SETTINGS: ServiceSettings = ServiceSettings {
     max_subscribers: 8,
     buffer_size: 64,
     history_size: 1,
+};
+
+/// Operator reset requests: a few operator tools may be attached at once (a console, the
+/// `tipguard reset` command); the supervisor polls a short queue every wake-up, so 8 requests
+/// cover any burst a person makes. No history: a supervisor that starts (or restarts) must
+/// never receive a request sent before it subscribed.
+pub const RESET_SETTINGS: ServiceSettings = ServiceSettings {
+    max_publishers: 4,
+    max_subscribers: 4,
+    buffer_size: 8,
+    history_size: 0,
 };

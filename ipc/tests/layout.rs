@@ -4,7 +4,7 @@
 use core::mem::{align_of, offset_of, size_of};
 use std::collections::HashMap;
 
-use tipguard_ipc::{ImuSample, SafetyCommand, SupervisorStatus};
+use tipguard_ipc::{ImuSample, ResetRequest, SafetyCommand, SupervisorStatus};
 
 /// Field name -> offset comment of one struct in the header; plus its size and alignment note.
 fn header_struct(name: &str) -> (HashMap<String, usize>, usize, usize) {
@@ -117,8 +117,23 @@ fn supervisor_status_matches_the_header() {
             samples_until_judged,
             level,
             wake_mode,
-            reserved
+            reset_result,
+            reserved,
+            run_id,
+            stop_id,
+            reset_request_id,
+            reset_cause,
+            resets_accepted
         ]
+    );
+}
+
+#[test]
+fn reset_request_matches_the_header() {
+    check!(
+        ResetRequest,
+        "TipguardResetRequest",
+        [request_id, run_id, stop_id, stamp_ns]
     );
 }
 
@@ -129,6 +144,42 @@ fn messages_have_no_implicit_padding() {
     assert_eq!(size_of::<SafetyCommand>(), 4 * 8 + 3 * 4 + 4);
     assert_eq!(
         size_of::<SupervisorStatus>(),
-        9 * 8 + 4 * 6 * 4 + 3 * 4 + 3 * 4 + 2 * 5 * 4 + 4 * 4 + 2 + 6
+        9 * 8 + 4 * 6 * 4 + 3 * 4 + 3 * 4 + 2 * 5 * 4 + 4 * 4 + 2 + 1 + 5 + 3 * 8 + 2 * 4
     );
+    assert_eq!(size_of::<ResetRequest>(), 4 * 8);
+}
+
+#[test]
+fn wire_codes_match_the_header() {
+    // The C defines of the enums equal the Rust discriminants, both ways.
+    let header = include_str!("../include/tipguard.h");
+    let define = |name: &str| -> u8 {
+        let line = header
+            .lines()
+            .find(|l| l.split_whitespace().nth(1) == Some(name))
+            .unwrap_or_else(|| panic!("#define {name} not in the header"));
+        line.split_whitespace().nth(2).unwrap().parse().unwrap()
+    };
+    use tipguard_ipc::{CommandKind, ResetResult};
+    for (name, kind) in [
+        ("SAMPLE", CommandKind::Sample),
+        ("HEARTBEAT", CommandKind::Heartbeat),
+        ("DEADLINE", CommandKind::Deadline),
+        ("AWAITING_INPUT", CommandKind::AwaitingInput),
+        ("SHUTDOWN", CommandKind::Shutdown),
+        ("RESET", CommandKind::Reset),
+    ] {
+        let code = define(&format!("TIPGUARD_COMMAND_{name}"));
+        assert_eq!(code, kind as u8, "{name}");
+        assert_eq!(CommandKind::from_u8(code), Some(kind));
+    }
+    for code in 0..=u8::MAX {
+        let Some(result) = ResetResult::from_u8(code) else {
+            continue;
+        };
+        assert_eq!(result as u8, code);
+        let name = format!("TIPGUARD_RESET_{}", result.name().to_uppercase());
+        assert_eq!(define(&name), code, "{name}");
+    }
+    assert_eq!(ResetResult::from_u8(10), None);
 }

@@ -171,10 +171,21 @@ fn the_python_layout_equals_the_rust_layout() {
             samples_until_judged,
             level,
             wake_mode,
-            reserved
+            reset_result,
+            reserved,
+            run_id,
+            stop_id,
+            reset_request_id,
+            reset_cause,
+            resets_accepted
         ]
     );
-    assert_eq!(map.len(), 3 + 3 + 11 + 28);
+    check!(
+        ResetRequest,
+        "TipguardResetRequest",
+        [request_id, run_id, stop_id, stamp_ns]
+    );
+    assert_eq!(map.len(), 4 + 3 + 11 + 34 + 4);
 }
 
 #[test]
