@@ -14,6 +14,9 @@
 //! - [`alloc::TickAllocator`] counts the tick thread's heap allocations (and serves
 //!   iceoryx2's per-loan boxes from a fixed pool); [`log`] keeps formatting off the tick
 //!   thread; [`rt`] pins, raises to SCHED_FIFO and locks memory.
+//! - [`reset`] checks an operator's `ResetRequest` ([`reset::ResetGate`]: this run, fresh, not
+//!   a duplicate); [`Tick::reset`] then releases the latched stop it names, if the policy
+//!   agrees. The process polls the reset service on every wake-up and answers in its status.
 //! - [`faults`] is the pure, seeded fault plan of `tipguard replay` (drops, NaN, stuck axis,
 //!   spikes, delay, jitter, duplicates, reordering, stop, death) with the reaction each fault
 //!   gets (checked through the tick in `tests/faults.rs`).
@@ -36,11 +39,12 @@
 pub mod alloc;
 pub mod faults;
 pub mod log;
+pub mod reset;
 pub mod rt;
 pub mod runner;
 mod tick;
 
 pub use tick::{
-    NoClock, Silence, Stage, StageClock, Tick, TickBuildError, TickOutput, policy_for_model,
-    run_offline,
+    NoClock, OfflineReset, OfflineRun, Silence, Stage, StageClock, Tick, TickBuildError,
+    TickOutput, policy_for_model, run_offline, run_offline_with_resets,
 };

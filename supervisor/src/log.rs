@@ -14,6 +14,8 @@ use crossbeam_channel::{Receiver, Sender, TrySendError, bounded};
 use tipguard_ipc::PublishError;
 use tipguard_policies::{Cause, Level};
 
+use crate::reset::ResetRefusal;
+
 /// Events queued by [`LogQueue::try_send`].
 pub const QUEUE_CAPACITY: usize = 1024;
 /// How often the logger thread drains the queue.
@@ -61,6 +63,17 @@ pub enum LogEvent {
     },
     /// Receiving or waiting failed.
     InputFailed,
+    /// An operator reset was handled.
+    Reset {
+        /// The request's id.
+        request_id: u64,
+        /// The stop it acknowledged.
+        stop_id: u64,
+        /// `Ok(level after the release)` or why it was refused.
+        outcome: Result<Level, ResetRefusal>,
+    },
+    /// Receiving reset requests failed.
+    ResetInputFailed,
 }
 
 /// The tick thread's end of the log queue.
@@ -172,5 +185,25 @@ fn write(event: &LogEvent) {
         }
         LogEvent::PublishFailed { what, error } => tracing::error!(what, %error, "publish failed"),
         LogEvent::InputFailed => tracing::error!("receiving IMU samples failed"),
+        LogEvent::Reset {
+            request_id,
+            stop_id,
+            outcome,
+        } => match outcome {
+            Ok(level) => tracing::warn!(
+                request_id,
+                stop_id,
+                level = level.name(),
+                "operator reset accepted: emergency stop released"
+            ),
+            Err(refusal) => tracing::warn!(
+                request_id,
+                stop_id,
+                result = refusal.result().name(),
+                %refusal,
+                "operator reset refused"
+            ),
+        },
+        LogEvent::ResetInputFailed => tracing::error!("receiving reset requests failed"),
     }
 }

@@ -21,10 +21,13 @@ USAGE: tipguard-supervisor --model FILE [OPTIONS]
 
   --model FILE          model file (JSON), required
   --policy FILE         policy file (TOML); default: the documented defaults
-  --prefix NAME         services NAME/imu, NAME/command, NAME/status (default: tipguard)
-  --imu-service NAME    override one service name (also --command-service, --status-service)
+  --prefix NAME         services NAME/imu, NAME/command, NAME/status, NAME/reset
+                        (default: tipguard)
+  --imu-service NAME    override one service name (also --command-service, --status-service,
+                        --reset-service)
   --budget-us N         per-tick compute budget, microseconds (default 1000)
   --heartbeat-ms N      command interval without samples, ms (default 10)
+  --reset-max-age-ms N  oldest operator reset request admitted, ms (default 2000)
   --wake MODE           waitset (default), listener or busy-poll
   --cpu N               pin the tick thread to CPU N
   --fifo PRIO           SCHED_FIFO at priority PRIO (1-99)
@@ -38,7 +41,7 @@ fn parse(args: &[String]) -> Result<Options, String> {
     let mut model = None;
     let mut options = Options::new(PathBuf::new());
     let mut names = ServiceNames::default();
-    let mut overrides: [Option<String>; 3] = [None, None, None];
+    let mut overrides: [Option<String>; 4] = [None, None, None, None];
     let mut it = args.iter();
     while let Some(arg) = it.next() {
         let mut value = |name: &str| {
@@ -58,6 +61,14 @@ fn parse(args: &[String]) -> Result<Options, String> {
             "--imu-service" => overrides[0] = Some(value("--imu-service")?),
             "--command-service" => overrides[1] = Some(value("--command-service")?),
             "--status-service" => overrides[2] = Some(value("--status-service")?),
+            "--reset-service" => overrides[3] = Some(value("--reset-service")?),
+            "--reset-max-age-ms" => {
+                let ms = number("--reset-max-age-ms", value("--reset-max-age-ms")?)?;
+                if ms == 0 {
+                    return Err("--reset-max-age-ms must be at least 1".to_owned());
+                }
+                options.reset_max_age_ns = ms.saturating_mul(1_000_000);
+            }
             "--budget-us" => {
                 options.budget_ns =
                     number("--budget-us", value("--budget-us")?)?.saturating_mul(1000)
@@ -90,10 +101,11 @@ fn parse(args: &[String]) -> Result<Options, String> {
             other => return Err(format!("unknown argument {other:?}")),
         }
     }
-    let [imu, command, status] = overrides;
+    let [imu, command, status, reset] = overrides;
     names.imu = imu.unwrap_or(names.imu);
     names.command = command.unwrap_or(names.command);
     names.status = status.unwrap_or(names.status);
+    names.reset = reset.unwrap_or(names.reset);
     options.services = names;
     options.model = model.ok_or("--model FILE is required")?;
     Ok(options)

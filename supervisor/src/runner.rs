@@ -6,15 +6,16 @@ use std::time::{Duration, Instant};
 
 use thiserror::Error;
 use tipguard_ipc::{
-    CommandKind, Endpoint, ImuSample, NodeError, PublishError, Publisher, PublisherError, STAGES,
-    SafetyCommand, ServiceNames, SubscriberError, SupervisorStatus, Waiter, WaiterError, Wake,
-    WakeMode, new_waitset,
+    CommandKind, Endpoint, ImuSample, NodeError, PublishError, Publisher, PublisherError,
+    ResetRequest, ResetResult, STAGES, SafetyCommand, ServiceNames, Subscriber, SubscriberError,
+    SupervisorStatus, Waiter, WaiterError, Wake, WakeMode, new_waitset,
 };
 use tipguard_lstm_kernel::{LoadModelError, ModelFile};
 use tipguard_policies::{Cause, ConfigError, Decision, Level, PolicyConfig};
 
 use crate::alloc;
 use crate::log::{LogEvent, LogQueue, Logger};
+use crate::reset::{DEFAULT_RESET_MAX_AGE_NS, ResetGate, new_run_id};
 use crate::rt;
 use crate::tick::{Silence, Stage, StageClock, Tick, TickBuildError};
 
@@ -22,6 +23,9 @@ use crate::tick::{Silence, Stage, StageClock, Tick, TickBuildError};
 pub const DEFAULT_BUDGET_NS: u64 = 1_000_000;
 /// Default heartbeat interval (ns): without samples a command still goes out this often.
 pub const DEFAULT_HEARTBEAT_NS: u64 = 10_000_000;
+/// Reset requests handled per wake-up at most: the work between two ticks stays bounded
+/// however many requests are queued (the rest wait for the next wake-up).
+pub const RESETS_PER_WAKE: usize = 4;
 
 /// Everything the process is started with.
 #[derive(Debug, Clone)]
@@ -46,6 +50,8 @@ pub struct Options {
     pub lock_memory: bool,
     /// Stop after this many sample ticks (tests, benchmarks).
     pub max_ticks: Option<u64>,
+    /// Oldest reset request admitted (ns, by the host's monotonic clock).
+    pub reset_max_age_ns: u64,
 }
 
 impl Options {
@@ -62,6 +68,7 @@ impl Options {
             fifo_priority: None,
             lock_memory: false,
             max_ticks: None,
+            reset_max_age_ns: DEFAULT_RESET_MAX_AGE_NS,
         }
     }
 }
@@ -109,7 +116,7 @@ pub enum InitError {
     /// another supervisor runs.
     #[error(transparent)]
     Publisher(#[from] PublisherError),
-    /// The IMU subscriber could not be created.
+    /// The IMU or the reset subscriber could not be created.
     #[error(transparent)]
     Subscriber(#[from] SubscriberError),
     /// The wake-up could not be set up.
@@ -209,6 +216,7 @@ struct Loop<'a> {
     commands: &'a Publisher<SafetyCommand>,
     statuses: &'a Publisher<SupervisorStatus>,
     log: LogQueue,
+    gate: ResetGate,
     epoch: Instant,
     budget_ns: u64,
     status: SupervisorStatus,
@@ -291,9 +299,7 @@ impl Loop<'_> {
     /// # Real-time
     /// Does not allocate (counted), lock or block.
     fn on_silence(&mut self, now: Instant) {
-        let since_ns = self.last_sample_at.map_or(0, |at| {
-            u64::try_from((now - at).as_nanos()).unwrap_or(u64::MAX)
-        });
+        let since_ns = self.since_last_sample_ns(now);
         match self.tick.on_silence(since_ns) {
             Silence::AwaitingInput => {
                 let command = SafetyCommand::stop(
@@ -319,6 +325,50 @@ impl Loop<'_> {
                 }
                 self.publish_decision(CommandKind::Deadline, &decision);
                 self.publish_status(&decision, now);
+            }
+        }
+    }
+
+    /// Since the last sample was received, by the monotonic clock (0 before the first).
+    fn since_last_sample_ns(&self, now: Instant) -> u64 {
+        self.last_sample_at.map_or(0, |at| {
+            u64::try_from(now.saturating_duration_since(at).as_nanos()).unwrap_or(u64::MAX)
+        })
+    }
+
+    /// One operator reset request: the gate's checks, then the tick's reset of the stop it
+    /// names. Accepted: the release is commanded at once ([`CommandKind::Reset`]). Either way
+    /// a status with the answer goes out at once, and a log event.
+    ///
+    /// # Real-time
+    /// Does not allocate (beyond iceoryx2's per-loan box, pool-served), lock or block.
+    fn on_reset(&mut self, request: &ResetRequest, now: Instant) {
+        let since_ns = self.since_last_sample_ns(now);
+        let outcome = self
+            .gate
+            .admit(request, rt::monotonic_ns())
+            .and_then(|()| self.tick.reset(request.stop_id, since_ns));
+        self.log.try_send(LogEvent::Reset {
+            request_id: request.request_id,
+            stop_id: request.stop_id,
+            outcome: outcome.map(|d| d.level),
+        });
+        self.status.reset_request_id = request.request_id;
+        match outcome {
+            Ok(decision) => {
+                self.status.reset_result = ResetResult::Accepted as u8;
+                self.status.reset_cause = 0;
+                self.status.resets_accepted = self.status.resets_accepted.saturating_add(1);
+                self.publish_decision(CommandKind::Reset, &decision);
+                self.publish_status(&decision, now);
+            }
+            Err(refusal) => {
+                self.status.reset_result = refusal.result() as u8;
+                self.status.reset_cause = refusal.cause().bits();
+                match self.tick.last_decision() {
+                    Some(decision) => self.publish_status(&decision, now),
+                    None => self.publish_status_raw(now),
+                }
             }
         }
     }
@@ -370,6 +420,7 @@ impl Loop<'_> {
     fn publish_status_raw(&mut self, now: Instant) {
         self.status.stamp_ns = self.clock_ns(now);
         self.status.sample_seq = self.last_sample_seq;
+        self.status.stop_id = self.tick.stop_id();
         self.status.consecutive_overruns = self.consecutive_overruns;
         self.status.heap_allocs = alloc::heap_allocations() - self.heap_base;
         self.status.pool_allocs = alloc::pool_allocations() - self.pool_base;
@@ -406,6 +457,7 @@ pub fn run(options: &Options, shutdown: &AtomicBool) -> Result<Summary, InitErro
     let commands = endpoint.publisher::<SafetyCommand>()?;
     let statuses = endpoint.publisher::<SupervisorStatus>()?;
     let imu = endpoint.subscriber::<ImuSample>()?;
+    let resets = endpoint.subscriber::<ResetRequest>()?;
     let waitset = new_waitset()?;
     let waiter = Waiter::new(options.wake, &imu, &waitset)?;
 
@@ -450,14 +502,18 @@ pub fn run(options: &Options, shutdown: &AtomicBool) -> Result<Summary, InitErro
         imu = %options.services.imu,
         command = %options.services.command,
         status = %options.services.status,
+        reset = %options.services.reset,
+        reset_max_age_ms = options.reset_max_age_ns / 1_000_000,
         "supervisor running"
     );
+    let gate = ResetGate::new(new_run_id(), options.reset_max_age_ns);
 
     let status = SupervisorStatus {
         mse_threshold,
         mae_threshold,
         budget_ns: options.budget_ns as u32,
         wake_mode: options.wake as u8,
+        run_id: gate.run_id(),
         ..SupervisorStatus::default()
     };
     let mut state = Loop {
@@ -465,6 +521,7 @@ pub fn run(options: &Options, shutdown: &AtomicBool) -> Result<Summary, InitErro
         commands: &commands,
         statuses: &statuses,
         log,
+        gate,
         epoch: Instant::now(),
         budget_ns: options.budget_ns,
         status,
@@ -517,6 +574,7 @@ pub fn run(options: &Options, shutdown: &AtomicBool) -> Result<Summary, InitErro
             state.on_silence(now);
             last_publish = now;
         }
+        poll_resets(&mut state, &resets);
     }
     alloc::untrack_this_thread();
     let summary = Summary {
@@ -544,6 +602,29 @@ pub fn run(options: &Options, shutdown: &AtomicBool) -> Result<Summary, InitErro
     drop(state);
     logger.stop();
     Ok(summary)
+}
+
+/// Handles up to [`RESETS_PER_WAKE`] queued reset requests; never waits for one (the reset
+/// service has no wake-up of its own: a request is seen on the next tick or heartbeat, within
+/// the heartbeat interval).
+///
+/// # Real-time
+/// Does not allocate (counted; beyond iceoryx2's per-loan box, pool-served), lock or block.
+fn poll_resets(state: &mut Loop<'_>, resets: &Subscriber<ResetRequest>) {
+    for _ in 0..RESETS_PER_WAKE {
+        match resets.receive() {
+            Ok(Some(sample)) => {
+                let request = *sample;
+                drop(sample);
+                state.on_reset(&request, Instant::now());
+            }
+            Ok(None) => break,
+            Err(_) => {
+                state.log.try_send(LogEvent::ResetInputFailed);
+                break;
+            }
+        }
+    }
 }
 
 fn report_publish_error(error: PublishError) {

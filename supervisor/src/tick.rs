@@ -4,9 +4,12 @@
 use thiserror::Error;
 use tipguard_lstm_kernel::{BuildForecasterError, Forecaster, ModelFile};
 use tipguard_policies::{
-    AXES, ConfigError, Decision, ForecastShape, ImuReading, Policy, PolicyConfig, PolicyInput,
-    Residual, ResidualScorer, SampleGuard, SampleVerdict, ScorerBuildError, TiltGuard, TiltReading,
+    AXES, ConfigError, Decision, ForecastShape, ImuReading, Level, Policy, PolicyConfig,
+    PolicyInput, Residual, ResidualScorer, SampleGuard, SampleVerdict, ScorerBuildError, TiltGuard,
+    TiltReading,
 };
+
+use crate::reset::ResetRefusal;
 
 /// The stages of a tick, in order; the index is the position in the status's stage timings.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -115,6 +118,9 @@ pub enum Silence {
 /// samples the caller passes the time elapsed since the last sample was ticked, measured with
 /// its own monotonic clock, and the tick extends the sample clock by it. So the policy sees one
 /// time base, and an offline run of the same samples gives the same decisions bit for bit.
+///
+/// Stops: the tick numbers the EmergencyStops it latches ([`Tick::stop_id`]), and
+/// [`Tick::reset`] releases only the stop a reset names, at the extended sample clock.
 #[derive(Debug, Clone)]
 pub struct Tick {
     guard: SampleGuard,
@@ -128,6 +134,7 @@ pub struct Tick {
     normalised: [f32; AXES],
     last_now_ns: Option<u64>,
     last_decision: Option<Decision>,
+    stops: u64,
 }
 
 impl Tick {
@@ -162,6 +169,7 @@ impl Tick {
             normalised: [0.0; AXES],
             last_now_ns: None,
             last_decision: None,
+            stops: 0,
         })
     }
 
@@ -195,6 +203,64 @@ impl Tick {
     /// The last decision, `None` before the first sample.
     pub fn last_decision(&self) -> Option<Decision> {
         self.last_decision
+    }
+
+    /// The tick time of the last sample (ns, the sample clock), `None` before the first.
+    pub fn last_tick_ns(&self) -> Option<u64> {
+        self.last_now_ns
+    }
+
+    /// EmergencyStops latched so far: the id of the current stop while the level is
+    /// EmergencyStop, of the last one otherwise; 0 before the first. A reset must name it.
+    pub fn stop_id(&self) -> u64 {
+        self.stops
+    }
+
+    /// Counts a stop when a decision enters EmergencyStop.
+    #[inline]
+    fn record(&mut self, decision: Decision) {
+        let was_stopped = self
+            .last_decision
+            .is_some_and(|d| d.level == Level::EmergencyStop);
+        if decision.level == Level::EmergencyStop && !was_stopped {
+            self.stops += 1;
+        }
+        self.last_decision = Some(decision);
+    }
+
+    /// An operator's reset of stop `stop_id`, `since_last_sample_ns` after the last sample was
+    /// ticked (the caller's monotonic clock, as for [`Tick::on_silence`]): the policy's reset
+    /// at the extended sample clock. On success the returned decision (SlowDown) is the last
+    /// decision, so heartbeats repeat it.
+    ///
+    /// # Errors
+    /// [`ResetRefusal::AwaitingInput`] before the first sample; [`ResetRefusal::StaleStop`]
+    /// when `stop_id` is not [`Tick::stop_id`] (a request for an earlier stop never clears a
+    /// later one); [`ResetRefusal::NotLatched`] below EmergencyStop;
+    /// [`ResetRefusal::CausePersists`] while any source still requests EmergencyStop (stale
+    /// input included: past the stale deadline the reset is refused).
+    ///
+    /// # Real-time
+    /// Does not allocate, lock or block.
+    pub fn reset(
+        &mut self,
+        stop_id: u64,
+        since_last_sample_ns: u64,
+    ) -> Result<Decision, ResetRefusal> {
+        let Some(last_now) = self.last_now_ns else {
+            return Err(ResetRefusal::AwaitingInput);
+        };
+        if stop_id != self.stops {
+            return Err(ResetRefusal::StaleStop {
+                asked: stop_id,
+                current: self.stops,
+            });
+        }
+        let decision = self
+            .policy
+            .reset(last_now.saturating_add(since_last_sample_ns))?;
+        self.last_decision = Some(decision);
+        Ok(decision)
     }
 
     /// One tick with a sample. `overruns` is the count of consecutive ticks over budget before
@@ -256,7 +322,7 @@ impl Tick {
             overruns,
         });
         clock.mark(Stage::Policy);
-        self.last_decision = Some(decision);
+        self.record(decision);
         TickOutput {
             now_ns,
             decision,
@@ -282,7 +348,7 @@ impl Tick {
         let decision = self
             .policy
             .check_deadline(last_now.saturating_add(since_last_sample_ns));
-        self.last_decision = Some(decision);
+        self.record(decision);
         Silence::Deadline(decision)
     }
 }
@@ -294,4 +360,63 @@ pub fn run_offline(tick: &mut Tick, samples: &[ImuReading]) -> Vec<Decision> {
         .iter()
         .map(|sample| tick.on_sample(sample, 0, &mut NoClock).decision)
         .collect()
+}
+
+/// An operator reset in an offline run ([`run_offline_with_resets`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct OfflineReset {
+    /// When, on the sample clock (ns): after every sample stamped at or before it was ticked,
+    /// before the next one.
+    pub at_ns: u64,
+    /// The stop acknowledged; `None` names the current one, as `tipguard reset` does.
+    pub stop_id: Option<u64>,
+}
+
+/// What [`run_offline_with_resets`] decided.
+#[derive(Debug, Clone, PartialEq)]
+pub struct OfflineRun {
+    /// One decision per sample.
+    pub decisions: Vec<Decision>,
+    /// One outcome per reset, in the order given: the decision right after it, or why it was
+    /// refused.
+    pub resets: Vec<Result<Decision, ResetRefusal>>,
+}
+
+/// [`run_offline`] with operator resets at given times on the sample clock: each is applied
+/// through [`Tick::reset`] between the samples around its time, `at_ns` minus the last tick
+/// time after the last sample (a reset before the first sample is refused as
+/// [`ResetRefusal::AwaitingInput`]). What the live supervisor decides for the same samples
+/// and a reset handled at that moment.
+pub fn run_offline_with_resets(
+    tick: &mut Tick,
+    samples: &[ImuReading],
+    resets: &[OfflineReset],
+) -> OfflineRun {
+    let mut order: Vec<usize> = (0..resets.len()).collect();
+    order.sort_by_key(|&i| resets[i].at_ns);
+    let mut outcomes = vec![Err(ResetRefusal::AwaitingInput); resets.len()];
+    let mut pending = order.into_iter().peekable();
+    let mut apply = |tick: &mut Tick, until_ns: Option<u64>| {
+        while let Some(&i) = pending.peek() {
+            let reset = resets[i];
+            if until_ns.is_some_and(|until| reset.at_ns >= until) {
+                break;
+            }
+            pending.next();
+            let since = tick
+                .last_tick_ns()
+                .map_or(0, |last| reset.at_ns.saturating_sub(last));
+            outcomes[i] = tick.reset(reset.stop_id.unwrap_or(tick.stop_id()), since);
+        }
+    };
+    let mut decisions = Vec::with_capacity(samples.len());
+    for sample in samples {
+        apply(tick, Some(sample.stamp_ns));
+        decisions.push(tick.on_sample(sample, 0, &mut NoClock).decision);
+    }
+    apply(tick, None);
+    OfflineRun {
+        decisions,
+        resets: outcomes,
+    }
 }

@@ -7,8 +7,8 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use tipguard_ipc::{
-    CommandKind, Endpoint, ImuSample, IpcWaitSet, Publisher, SafetyCommand, ServiceNames,
-    Subscriber, SupervisorStatus, Waiter, Wake, WakeMode, new_waitset,
+    CommandKind, Endpoint, ImuSample, IpcWaitSet, Publisher, ResetRequest, ResetResult,
+    SafetyCommand, ServiceNames, Subscriber, SupervisorStatus, Waiter, Wake, WakeMode, new_waitset,
 };
 use tipguard_policies::{Cause, ImuReading, Level};
 
@@ -275,6 +275,99 @@ fn the_supervisor_loop_makes_no_heap_allocation_in_100k_ticks() {
         before.pool_allocs
     );
     assert!(out.contains(&format!("{} ticks", SETTLE + TICKS)), "{out}");
+}
+
+#[test]
+fn reset_requests_are_answered_in_the_status_and_logged_without_heap_allocation() {
+    const SETTLE: u64 = 1000;
+    const TICKS: u64 = 20_000;
+    const CHUNKS: u64 = 10;
+    let dir = common::TempDir::new("reset-alloc");
+    let prefix = prefix("reset");
+    let policy = dir.policy(&common::policy_toml(2000.0));
+    let controller = Controller::new(&prefix);
+    let operator = Endpoint::new("test-operator", ServiceNames::with_prefix(&prefix)).unwrap();
+    let statuses = operator.subscriber::<SupervisorStatus>().unwrap();
+    let resets = operator.publisher::<ResetRequest>().unwrap();
+    let supervisor = spawn_supervisor(
+        &dir,
+        &prefix,
+        &[
+            "--policy",
+            policy.to_str().unwrap(),
+            "--max-ticks",
+            &(SETTLE + TICKS).to_string(),
+        ],
+    );
+    let (_imu_endpoint, imu) = imu_publisher(&prefix);
+    controller.until(Duration::from_secs(30), |_| true);
+    let samples = common::stream(SETTLE + TICKS, true);
+    let settled = || {
+        std::thread::sleep(Duration::from_millis(200));
+        statuses.receive_latest().unwrap().expect("a status")
+    };
+    let mut next_id = 0u64;
+    let mut send = |status: &SupervisorStatus| {
+        next_id += 1;
+        let request = ResetRequest {
+            request_id: next_id,
+            run_id: status.run_id,
+            stop_id: status.stop_id,
+            stamp_ns: tipguard_supervisor::rt::monotonic_ns(),
+        };
+        resets.publish(&request).unwrap();
+        next_id
+    };
+
+    // Settle: every connection is set up, the reset service's too (a first request: no stop
+    // to release yet).
+    feed(&imu, &controller, &samples[..SETTLE as usize / 2]);
+    let first = send(&settled());
+    feed(
+        &imu,
+        &controller,
+        &samples[SETTLE as usize / 2..SETTLE as usize],
+    );
+    let before = settled();
+    assert_ne!(before.run_id, 0);
+    assert_eq!(before.reset_request_id, first);
+    assert_eq!(before.reset_result(), Some(ResetResult::NotLatched));
+
+    // Steady state: the roll from sample 1000 latches stop #1 and holds the rover over; every
+    // request for that stop is refused while it does, and answering allocates nothing.
+    let chunk = (TICKS / CHUNKS) as usize;
+    let mut last = first;
+    for k in 0..CHUNKS as usize {
+        let from = SETTLE as usize + k * chunk;
+        feed(&imu, &controller, &samples[from..from + chunk]);
+        if k + 1 < CHUNKS as usize {
+            last = send(&statuses.receive_latest().unwrap().expect("a status"));
+        }
+    }
+    let after = settled();
+    assert_eq!(after.ticks - before.ticks, TICKS);
+    assert_eq!(after.stop_id, 1);
+    assert_eq!(after.reset_request_id, last);
+    assert_eq!(after.reset_result(), Some(ResetResult::CausePersists));
+    assert!(
+        Cause::from_bits(after.reset_cause)
+            .unwrap()
+            .contains(Cause::TILT)
+    );
+    assert_eq!(after.resets_accepted, 0);
+    assert_eq!(
+        after.heap_allocs,
+        before.heap_allocs,
+        "heap allocations on the tick thread over {TICKS} ticks and {} reset requests",
+        CHUNKS - 1
+    );
+
+    let (ok, _, err) = supervisor.finish(Duration::from_secs(30));
+    assert!(ok, "stderr: {err}");
+    assert!(
+        err.contains("operator reset refused") && err.contains("cause_persists"),
+        "{err}"
+    );
 }
 
 #[test]

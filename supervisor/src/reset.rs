@@ -1,0 +1,309 @@
+//! Operator resets: the checks a [`ResetRequest`] must pass before the policy is asked to
+//! release a latched EmergencyStop, and why a reset was refused.
+//!
+//! A reset is handled in two pure steps, both with time passed in:
+//!
+//! 1. [`ResetGate::admit`] checks the message itself: a nonzero request id, not the one handled
+//!    last (a duplicate delivery), addressed to this supervisor run, and fresh (no older than
+//!    the maximum age by the host's monotonic clock, not stamped after it). This is what keeps
+//!    a recorded or delayed request from acting later.
+//! 2. [`Tick::reset`](crate::Tick::reset) checks the stop: samples have arrived, the request
+//!    acknowledges the current stop (its `stop_id`), and the policy agrees
+//!    ([`Policy::reset`](tipguard_policies::Policy::reset): only a latched EmergencyStop,
+//!    only while no source requests EmergencyStop, stale input included). An accepted reset
+//!    releases to SlowDown; the holds step down from there.
+//!
+//! Every refusal is a [`ResetRefusal`] naming what failed; its wire code is a
+//! [`ResetResult`], reported in the supervisor's status.
+
+use thiserror::Error;
+use tipguard_ipc::{ResetRequest, ResetResult};
+use tipguard_policies::{Cause, Level, ResetError};
+
+/// Default maximum age of a reset request (ns): 2 s. A person's reset is not in a hurry, and
+/// this VM's stalls (up to 120 ms) stay well inside it; a request older than this was not
+/// meant for now.
+pub const DEFAULT_RESET_MAX_AGE_NS: u64 = 2_000_000_000;
+
+/// Why an operator reset was refused.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Error)]
+pub enum ResetRefusal {
+    /// Request id 0: not a request.
+    #[error("request id 0 is not a valid request")]
+    Invalid,
+    /// The same request id as the last request handled (a duplicate delivery).
+    #[error("request {request_id} was already handled")]
+    Duplicate {
+        /// The repeated id.
+        request_id: u64,
+    },
+    /// Addressed to another supervisor run (stop ids restart with every run).
+    #[error("the request names supervisor run {asked:#018x}; this run is {current:#018x}")]
+    OtherRun {
+        /// The run named by the request.
+        asked: u64,
+        /// This run.
+        current: u64,
+    },
+    /// Older than the maximum age.
+    #[error("the request is {age_ns} ns old, over the maximum age of {max_age_ns} ns")]
+    Expired {
+        /// How old it is (ns, host monotonic clock).
+        age_ns: u64,
+        /// The maximum age (ns).
+        max_age_ns: u64,
+    },
+    /// Stamped after the supervisor's clock: not from this host's monotonic clock.
+    #[error("the request is stamped {ahead_ns} ns in the future of this host's monotonic clock")]
+    FromTheFuture {
+        /// How far ahead (ns).
+        ahead_ns: u64,
+    },
+    /// No IMU sample yet: the start-up stop is not latched and lifts by itself.
+    #[error("no IMU sample yet: the start-up stop lifts by itself when samples flow")]
+    AwaitingInput,
+    /// The request acknowledges another stop than the current one.
+    #[error("the request acknowledges stop #{asked}; the current stop is #{current}")]
+    StaleStop {
+        /// The stop named by the request.
+        asked: u64,
+        /// The current (or last) stop.
+        current: u64,
+    },
+    /// The level is not a latched EmergencyStop.
+    #[error("the level is {level}, not a latched emergency_stop")]
+    NotLatched {
+        /// The current level.
+        level: Level,
+    },
+    /// A source still requests EmergencyStop.
+    #[error("the emergency stop's cause persists ({cause})")]
+    CausePersists {
+        /// The causes still requesting EmergencyStop.
+        cause: Cause,
+    },
+}
+
+impl ResetRefusal {
+    /// The wire code of the refusal (`SupervisorStatus::reset_result`).
+    pub fn result(&self) -> ResetResult {
+        match self {
+            ResetRefusal::Invalid => ResetResult::Invalid,
+            ResetRefusal::Duplicate { .. } => ResetResult::Duplicate,
+            ResetRefusal::OtherRun { .. } => ResetResult::OtherRun,
+            ResetRefusal::Expired { .. } | ResetRefusal::FromTheFuture { .. } => {
+                ResetResult::Expired
+            }
+            ResetRefusal::AwaitingInput => ResetResult::AwaitingInput,
+            ResetRefusal::StaleStop { .. } => ResetResult::StaleStop,
+            ResetRefusal::NotLatched { .. } => ResetResult::NotLatched,
+            ResetRefusal::CausePersists { .. } => ResetResult::CausePersists,
+        }
+    }
+
+    /// The causes that persist (`SupervisorStatus::reset_cause`); empty for other refusals.
+    pub fn cause(&self) -> Cause {
+        match self {
+            ResetRefusal::CausePersists { cause } => *cause,
+            _ => Cause::NONE,
+        }
+    }
+}
+
+impl From<ResetError> for ResetRefusal {
+    fn from(error: ResetError) -> ResetRefusal {
+        match error {
+            ResetError::NotLatched { level } => ResetRefusal::NotLatched { level },
+            ResetError::CausePersists { cause } => ResetRefusal::CausePersists { cause },
+        }
+    }
+}
+
+/// The checks of the reset message itself, before the stop is looked at (step 1 above).
+#[derive(Debug, Clone)]
+pub struct ResetGate {
+    run_id: u64,
+    max_age_ns: u64,
+    last_request_id: u64,
+}
+
+impl ResetGate {
+    /// A gate for the supervisor run `run_id` (nonzero) that admits requests up to
+    /// `max_age_ns` old.
+    pub fn new(run_id: u64, max_age_ns: u64) -> ResetGate {
+        ResetGate {
+            run_id,
+            max_age_ns,
+            last_request_id: 0,
+        }
+    }
+
+    /// This run's id.
+    pub fn run_id(&self) -> u64 {
+        self.run_id
+    }
+
+    /// The maximum age of a request (ns).
+    pub fn max_age_ns(&self) -> u64 {
+        self.max_age_ns
+    }
+
+    /// Checks `request` at `now_ns` (the host's monotonic clock, the clock requests are
+    /// stamped with). Every request with a nonzero id counts as handled, admitted or not, so
+    /// a second delivery of it is refused as a duplicate.
+    ///
+    /// # Errors
+    /// [`ResetRefusal::Invalid`], [`ResetRefusal::Duplicate`], [`ResetRefusal::OtherRun`],
+    /// [`ResetRefusal::Expired`] or [`ResetRefusal::FromTheFuture`], checked in that order.
+    ///
+    /// # Real-time
+    /// Does not allocate, lock or block.
+    pub fn admit(&mut self, request: &ResetRequest, now_ns: u64) -> Result<(), ResetRefusal> {
+        if request.request_id == 0 {
+            return Err(ResetRefusal::Invalid);
+        }
+        if request.request_id == self.last_request_id {
+            return Err(ResetRefusal::Duplicate {
+                request_id: request.request_id,
+            });
+        }
+        self.last_request_id = request.request_id;
+        if request.run_id != self.run_id {
+            return Err(ResetRefusal::OtherRun {
+                asked: request.run_id,
+                current: self.run_id,
+            });
+        }
+        if request.stamp_ns > now_ns {
+            return Err(ResetRefusal::FromTheFuture {
+                ahead_ns: request.stamp_ns - now_ns,
+            });
+        }
+        let age_ns = now_ns - request.stamp_ns;
+        if age_ns > self.max_age_ns {
+            return Err(ResetRefusal::Expired {
+                age_ns,
+                max_age_ns: self.max_age_ns,
+            });
+        }
+        Ok(())
+    }
+}
+
+/// A nonzero id for a supervisor run from the wall clock and the process id: different at
+/// every start (two runs would need the same pid within the same nanosecond). Call it at
+/// init (it reads the clock once).
+pub fn new_run_id() -> u64 {
+    let wall_ns = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos() as u64);
+    let id = wall_ns ^ (u64::from(std::process::id()) << 40).rotate_left(7);
+    // SplitMix64's finaliser: neighbouring inputs give unrelated ids.
+    let mut z = id.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^= z >> 31;
+    z.max(1)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const RUN: u64 = 0xABCD;
+    const MS: u64 = 1_000_000;
+
+    fn request(request_id: u64, stamp_ns: u64) -> ResetRequest {
+        ResetRequest {
+            request_id,
+            run_id: RUN,
+            stop_id: 1,
+            stamp_ns,
+        }
+    }
+
+    #[test]
+    fn a_fresh_request_for_this_run_is_admitted() {
+        let mut gate = ResetGate::new(RUN, 2000 * MS);
+        assert_eq!(gate.admit(&request(1, 10 * MS), 10 * MS), Ok(()));
+        assert_eq!(
+            gate.admit(&request(2, 10 * MS), 2010 * MS),
+            Ok(()),
+            "at the limit"
+        );
+    }
+
+    #[test]
+    fn an_old_or_future_request_is_refused() {
+        let mut gate = ResetGate::new(RUN, 2000 * MS);
+        assert_eq!(
+            gate.admit(&request(1, 10 * MS), 2010 * MS + 1),
+            Err(ResetRefusal::Expired {
+                age_ns: 2000 * MS + 1,
+                max_age_ns: 2000 * MS
+            })
+        );
+        assert_eq!(
+            gate.admit(&request(2, 10 * MS), 9 * MS),
+            Err(ResetRefusal::FromTheFuture { ahead_ns: MS })
+        );
+    }
+
+    #[test]
+    fn another_run_id_zero_and_duplicates_are_refused() {
+        let mut gate = ResetGate::new(RUN, 2000 * MS);
+        let mut other = request(1, 0);
+        other.run_id = RUN + 1;
+        assert_eq!(
+            gate.admit(&other, 0),
+            Err(ResetRefusal::OtherRun {
+                asked: RUN + 1,
+                current: RUN
+            })
+        );
+        assert_eq!(gate.admit(&request(0, 0), 0), Err(ResetRefusal::Invalid));
+        assert_eq!(gate.admit(&request(5, 0), 0), Ok(()));
+        assert_eq!(
+            gate.admit(&request(5, 0), 0),
+            Err(ResetRefusal::Duplicate { request_id: 5 })
+        );
+        // A refused request counts as handled too.
+        assert_eq!(
+            gate.admit(&request(6, 0), 3000 * MS).unwrap_err().result(),
+            ResetResult::Expired
+        );
+        assert_eq!(
+            gate.admit(&request(6, 3000 * MS), 3000 * MS),
+            Err(ResetRefusal::Duplicate { request_id: 6 })
+        );
+    }
+
+    #[test]
+    fn refusals_map_to_their_wire_codes() {
+        assert_eq!(
+            ResetRefusal::CausePersists { cause: Cause::TILT }.result(),
+            ResetResult::CausePersists
+        );
+        assert_eq!(
+            ResetRefusal::CausePersists { cause: Cause::TILT }.cause(),
+            Cause::TILT
+        );
+        assert_eq!(
+            ResetRefusal::StaleStop {
+                asked: 1,
+                current: 2
+            }
+            .result(),
+            ResetResult::StaleStop
+        );
+        assert_eq!(ResetRefusal::AwaitingInput.cause(), Cause::NONE);
+    }
+
+    #[test]
+    fn run_ids_are_nonzero_and_differ() {
+        let a = new_run_id();
+        std::thread::sleep(std::time::Duration::from_millis(1));
+        let b = new_run_id();
+        assert!(a != 0 && b != 0 && a != b);
+    }
+}
