@@ -19,6 +19,7 @@ mod controller;
 mod demo;
 mod evaluate;
 mod replay;
+mod reset;
 mod simulate;
 mod supervise;
 mod train;
@@ -42,6 +43,8 @@ enum Command {
     Controller(controller::Args),
     /// Publish a trial's IMU samples (real time or faster) with fault injection.
     Replay(replay::Args),
+    /// Ask the supervisor to release its latched emergency stop; prints its answer.
+    Reset(reset::Args),
     /// Run the supervisor in this process (as the `tipguard-supervisor` binary does).
     Supervise(supervise::Args),
     /// Simulate a scenario of the rover catalogue, or the default dataset.
@@ -58,6 +61,7 @@ fn main() -> ExitCode {
         Command::Evaluate(args) => evaluate::run(args).map_err(|e| e.to_string()),
         Command::Controller(args) => controller::run(args).map_err(|e| e.to_string()),
         Command::Replay(args) => replay::run(args).map_err(|e| e.to_string()),
+        Command::Reset(args) => reset::run(args).map_err(|e| e.to_string()),
         Command::Simulate(args) => simulate::run(args).map_err(|e| e.to_string()),
         Command::Train(args) => train::run(args).map_err(|e| e.to_string()),
     };

@@ -1,0 +1,210 @@
+//! `tipguard reset`: an operator's reset of a latched EmergencyStop. It reads the supervisor's
+//! status (its run id and current stop), sends one `ResetRequest` acknowledging that stop (or
+//! the stop given with `--stop-id`), waits a bounded time for the status that answers it, and
+//! prints the answer. Exit 0 when the stop was released; non-zero when the supervisor refused
+//! (the reason printed: the cause persists, no latched stop, another stop, ...) or did not
+//! answer in time.
+//!
+//! The safety checks are the supervisor's (`tipguard_supervisor::reset`); this command only
+//! names what the operator saw, so a request can never release a stop it did not see.
+
+use std::time::{Duration, Instant};
+
+use tipguard_ipc::{
+    Endpoint, NodeError, PublishError, PublisherError, ResetRequest, ResetResult, SafetyCommand,
+    ServiceNames, Subscriber, SubscriberError, SupervisorStatus, Topic, Waiter, WaiterError,
+    WakeMode, new_waitset,
+};
+use tipguard_policies::{Cause, Level};
+use tipguard_supervisor::rt::monotonic_ns;
+
+/// Arguments of `tipguard reset`.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Service prefix: PREFIX/status, PREFIX/reset (the supervisor's `--prefix`).
+    #[arg(long, default_value = "tipguard")]
+    prefix: String,
+    /// Acknowledge this stop (the status's `stop_id`); default: the stop the supervisor reports
+    /// now. A request for any other stop than the current one is refused.
+    #[arg(long)]
+    stop_id: Option<u64>,
+    /// Seconds to wait for the supervisor's status, and again for its answer.
+    #[arg(long, default_value_t = 5.0)]
+    timeout_s: f64,
+}
+
+/// Why `tipguard reset` failed.
+#[derive(Debug, thiserror::Error)]
+pub enum ResetCommandError {
+    /// `--timeout-s` is not a positive number of seconds.
+    #[error("--timeout-s {0}: must be a positive number of seconds (at most a day)")]
+    Timeout(f64),
+    /// The node could not be created.
+    #[error(transparent)]
+    Node(#[from] NodeError),
+    /// A subscriber could not be created.
+    #[error(transparent)]
+    Subscriber(#[from] SubscriberError),
+    /// The reset publisher could not be created.
+    #[error(transparent)]
+    Publisher(#[from] PublisherError),
+    /// The wake-up could not be set up.
+    #[error(transparent)]
+    Waiter(#[from] WaiterError),
+    /// Sending the request failed.
+    #[error("cannot send the reset request on {service:?}: {source}")]
+    Publish {
+        /// The reset service.
+        service: String,
+        /// Why.
+        source: PublishError,
+    },
+    /// No supervisor status arrived.
+    #[error(
+        "no supervisor status on {service:?} within {timeout_s} s: is the supervisor running with this prefix?"
+    )]
+    NoSupervisor {
+        /// The status service.
+        service: String,
+        /// How long it waited.
+        timeout_s: f64,
+    },
+    /// The supervisor did not answer the request.
+    #[error("no answer to reset request {request_id:#018x} within {timeout_s} s")]
+    NoAnswer {
+        /// The request's id.
+        request_id: u64,
+        /// How long it waited.
+        timeout_s: f64,
+    },
+    /// The supervisor refused the reset.
+    #[error("reset of stop #{stop_id} {}{}", result_text(*.result), cause_text(*.cause))]
+    Refused {
+        /// The stop acknowledged.
+        stop_id: u64,
+        /// The supervisor's answer (`None`: an unknown wire value).
+        result: Option<ResetResult>,
+        /// The causes that persist, with [`ResetResult::CausePersists`].
+        cause: Cause,
+    },
+}
+
+fn result_text(result: Option<ResetResult>) -> &'static str {
+    result.map_or("refused (an answer this tipguard does not know)", |r| {
+        r.describe()
+    })
+}
+
+fn cause_text(cause: Cause) -> String {
+    if cause.is_empty() {
+        String::new()
+    } else {
+        format!(" ({cause})")
+    }
+}
+
+/// A request id no other request shares: this process's id and the host clock, mixed.
+fn request_id() -> u64 {
+    let mut z = monotonic_ns() ^ (u64::from(std::process::id()) << 32);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    (z ^ (z >> 31)).max(1)
+}
+
+/// Receives from `subscriber` until `done` takes a message or `timeout` passes; the message.
+fn wait_for<T: Topic>(
+    subscriber: &Subscriber<T>,
+    timeout: Duration,
+    mut done: impl FnMut(&T) -> bool,
+) -> Result<Option<T>, ResetCommandError> {
+    let waitset = new_waitset()?;
+    let waiter = Waiter::new(WakeMode::Listener, subscriber, &waitset)?;
+    let start = Instant::now();
+    loop {
+        // A failed receive is like no message: the deadline still ends the wait.
+        while let Ok(Some(message)) = subscriber.receive() {
+            if done(&message) {
+                return Ok(Some(*message));
+            }
+        }
+        let Some(left) = timeout.checked_sub(start.elapsed()) else {
+            return Ok(None);
+        };
+        let _ = waiter.wait(left.min(Duration::from_millis(50)));
+    }
+}
+
+/// Runs `tipguard reset`.
+pub fn run(args: Args) -> Result<(), ResetCommandError> {
+    if !(args.timeout_s > 0.0 && args.timeout_s <= 86_400.0) {
+        return Err(ResetCommandError::Timeout(args.timeout_s));
+    }
+    let timeout = Duration::from_secs_f64(args.timeout_s);
+    let endpoint = Endpoint::new("tipguard-reset", ServiceNames::with_prefix(&args.prefix))?;
+    let statuses = endpoint.subscriber::<SupervisorStatus>()?;
+    let commands = endpoint.subscriber::<SafetyCommand>()?;
+    let requests = endpoint.publisher::<ResetRequest>()?;
+
+    let status =
+        wait_for(&statuses, timeout, |_| true)?.ok_or_else(|| ResetCommandError::NoSupervisor {
+            service: statuses.service().to_owned(),
+            timeout_s: args.timeout_s,
+        })?;
+    // The freshest status, and the last command for the stop's cause (best effort).
+    let status = statuses.receive_latest().ok().flatten().unwrap_or(status);
+    let command = commands.receive_latest().ok().flatten();
+    let level = Level::from_u8(status.level).map_or("unknown", Level::name);
+    let stop_id = args.stop_id.unwrap_or(status.stop_id);
+    match command {
+        Some(c) if c.level() == Level::EmergencyStop => println!(
+            "supervisor run {:#018x}: {level}, stop #{}, cause {} since sample {}",
+            status.run_id,
+            status.stop_id,
+            Cause::from_bits(c.cause).unwrap_or(Cause::ALL),
+            c.cause_seq
+        ),
+        _ => println!(
+            "supervisor run {:#018x}: {level}, stop #{}",
+            status.run_id, status.stop_id
+        ),
+    }
+
+    let request = ResetRequest {
+        request_id: request_id(),
+        run_id: status.run_id,
+        stop_id,
+        stamp_ns: monotonic_ns(),
+    };
+    requests
+        .publish(&request)
+        .map_err(|source| ResetCommandError::Publish {
+            service: requests.service().to_owned(),
+            source,
+        })?;
+    println!(
+        "sent reset request {:#018x} acknowledging stop #{stop_id}",
+        request.request_id
+    );
+
+    let answer = wait_for(&statuses, timeout, |s| {
+        s.run_id == request.run_id && s.reset_request_id == request.request_id
+    })?
+    .ok_or(ResetCommandError::NoAnswer {
+        request_id: request.request_id,
+        timeout_s: args.timeout_s,
+    })?;
+    let result = answer.reset_result();
+    if result == Some(ResetResult::Accepted) {
+        println!(
+            "reset of stop #{stop_id} {}; level now {}",
+            ResetResult::Accepted.describe(),
+            Level::from_u8(answer.level).map_or("unknown", Level::name)
+        );
+        return Ok(());
+    }
+    Err(ResetCommandError::Refused {
+        stop_id,
+        result,
+        cause: Cause::from_bits(answer.reset_cause).unwrap_or(Cause::ALL),
+    })
+}

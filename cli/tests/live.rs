@@ -1,0 +1,226 @@
+//! The whole system as real processes over real shared memory: `tipguard supervise` (the
+//! runner of `tipguard-supervisor`, with the shipped model and policy), `tipguard replay` and
+//! `tipguard controller`, with this test recording the commands. Deadlines are generous (this
+//! VM stalls for up to 120 ms); time semantics are tested with time passed in elsewhere.
+
+mod common;
+
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+use common::{Proc, Recorder, TempDir};
+use tipguard_ipc::{CommandKind, SafetyCommand};
+use tipguard_lstm_kernel::ModelFile;
+use tipguard_policies::{Level, PolicyConfig};
+use tipguard_trials::{Events, Trial};
+
+const WITHIN: Duration = Duration::from_secs(120);
+/// The stale deadline of these supervisors (ms): a rover keeps 50, this VM stalls for 120.
+const STALE_AFTER_MS: f64 = 2000.0;
+
+/// Simulates `scenario` with `seed` into `dir`; the trial and its CSV.
+fn simulate(dir: &TempDir, scenario: &str, seed: u64) -> (Trial, std::path::PathBuf) {
+    let s = tipguard_rover_sim::scenario(scenario).expect("a catalogue scenario");
+    let trial = tipguard_rover_sim::simulate(&s, seed).unwrap();
+    let csv = tipguard_rover_sim::write_trial_files(&trial, dir.path(), false).unwrap();
+    (trial, csv)
+}
+
+/// The supervisor's sample commands for every sample of `csv` (`samples` of them), replayed
+/// at ten times real time through a live supervisor with `policy`.
+fn live_commands(
+    dir: &TempDir,
+    prefix: &str,
+    csv: &Path,
+    samples: usize,
+    policy: &PolicyConfig,
+) -> Vec<SafetyCommand> {
+    let policy = dir.policy("policy.toml", policy);
+    let recorder = Recorder::new(prefix);
+    // A 4 s budget: this VM's stalls must not add overrun causes to what the trial does.
+    let supervisor = Proc::spawn(
+        dir,
+        &[
+            "supervise",
+            "--model",
+            &common::shipped_model(),
+            "--policy",
+            policy.to_str().unwrap(),
+            "--prefix",
+            prefix,
+            "--budget-us",
+            "4000000",
+        ],
+    );
+    recorder.until(WITHIN, |_| true);
+    let replay = Proc::spawn(
+        dir,
+        &[
+            "replay",
+            csv.to_str().unwrap(),
+            "--prefix",
+            prefix,
+            "--speed",
+            "10",
+        ],
+    );
+    let last = samples as u64 - 1;
+    let commands = recorder.until(WITHIN, |c| {
+        c.kind() == Some(CommandKind::Sample) && c.sample_seq == last
+    });
+    replay.expect("replay: done", WITHIN);
+    supervisor.signal(libc::SIGTERM);
+    let (ok, out, err) = supervisor.finish(WITHIN);
+    assert!(ok, "{out}\n{err}");
+    let ticked: Vec<SafetyCommand> = commands
+        .into_iter()
+        .filter(|c| c.kind() == Some(CommandKind::Sample))
+        .collect();
+    let mut per_level = [0usize; 4];
+    for c in &ticked {
+        per_level[c.level() as usize] += 1;
+    }
+    println!(
+        "{}: {} sample commands; nominal, warning, slow_down, emergency_stop: {per_level:?}",
+        csv.display(),
+        ticked.len()
+    );
+    // The recorder drains a 256-deep queue at 1000 commands a second; a long stall of this
+    // test process may cost a few, never many.
+    assert!(
+        ticked.len() * 100 >= samples * 95,
+        "commands for {} of {samples} samples",
+        ticked.len()
+    );
+    ticked
+}
+
+#[test]
+fn a_slip_trial_gives_no_emergency_stop() {
+    let dir = TempDir::new("slip");
+    let prefix = common::prefix("slip");
+    // The default dataset's held-out slip trial (seed 1001): the wheels spin in loose soil on
+    // a 22 degree slope and the rover slides back.
+    let (trial, csv) = simulate(&dir, "slip_loose_slope", 1001);
+    let events = Events::from_trial(&trial).expect("a simulated trial has labels");
+    assert!(!events.slip_intervals.is_empty(), "the trial slips");
+    let policy = common::shipped_policy(STALE_AFTER_MS);
+    let commands = live_commands(&dir, &prefix, &csv, trial.len(), &policy);
+    let stop = commands.iter().find(|c| c.level() == Level::EmergencyStop);
+    assert!(stop.is_none(), "slip is not a tip-over: {stop:?}");
+}
+
+/// Regression guard for false alarms: a gentle normal drive must stay Nominal once the
+/// forecaster's window has filled (the detector requests Warning while it refills, by design)
+/// and the Warning hold has run out.
+#[test]
+fn a_gentle_normal_trial_stays_nominal() {
+    let dir = TempDir::new("normal");
+    let prefix = common::prefix("normal");
+    // Straight and gently turning on firm, lightly bumpy ground, a held-out seed.
+    let (trial, csv) = simulate(&dir, "flat", 1001);
+    let policy = common::shipped_policy(STALE_AFTER_MS);
+    let model = ModelFile::load(Path::new(&common::shipped_model())).unwrap();
+    let refill = (model.architecture.input_len + model.architecture.output_len) as u64;
+    // 100 Hz: a sample every 10 ms.
+    let hold = (policy.escalation.warning_hold_ms / 10.0).ceil() as u64;
+    let commands = live_commands(&dir, &prefix, &csv, trial.len(), &policy);
+    let wrong: Vec<String> = commands
+        .iter()
+        .filter(|c| {
+            (c.sample_seq >= refill && c.requested != Level::Nominal.as_u8())
+                || (c.sample_seq >= refill + hold && c.level() != Level::Nominal)
+        })
+        .map(|c| {
+            format!(
+                "sample {} ({:.2} s): level {}, requested {}, cause bits {:#x}, active {:#x}",
+                c.sample_seq,
+                c.sample_seq as f64 * 0.01,
+                c.level().name(),
+                Level::from_u8(c.requested).map_or("?", Level::name),
+                c.cause,
+                c.active
+            )
+        })
+        .collect();
+    assert!(
+        wrong.is_empty(),
+        "{} of {} sample commands after the {refill}-sample refill are not nominal; first: {:#?}",
+        wrong.len(),
+        commands.len(),
+        &wrong[..wrong.len().min(10)]
+    );
+}
+
+#[test]
+fn a_killed_supervisor_leaves_the_controller_stopped_within_its_deadline() {
+    const DEADLINE_MS: u64 = 1000;
+    let dir = TempDir::new("killed");
+    let prefix = common::prefix("killed");
+    let policy = dir.policy("policy.toml", &common::warning_only_policy(STALE_AFTER_MS));
+    let supervisor = Proc::spawn(
+        &dir,
+        &[
+            "supervise",
+            "--model",
+            &common::shipped_model(),
+            "--policy",
+            policy.to_str().unwrap(),
+            "--prefix",
+            &prefix,
+            "--budget-us",
+            "4000000",
+        ],
+    );
+    let controller = Proc::spawn(
+        &dir,
+        &[
+            "controller",
+            "--prefix",
+            &prefix,
+            "--deadline-ms",
+            &DEADLINE_MS.to_string(),
+        ],
+    );
+    controller.expect("listening on", WITHIN);
+    // A rover at rest for longer than the test, at real time.
+    let trial = common::write_rest_trial(&dir, 600.0);
+    let _replay = Proc::spawn(
+        &dir,
+        &["replay", trial.to_str().unwrap(), "--prefix", &prefix],
+    );
+    // Driving: nominal or warning, full speed (0.5 m/s at scale 1.0).
+    let driving = controller.expect("-> speed 0.50", WITHIN);
+    assert!(
+        driving.contains("nominal") || driving.contains("warning"),
+        "{driving}"
+    );
+
+    supervisor.signal(libc::SIGKILL);
+    let killed_at = Instant::now();
+    let stopped = controller.expect("stopped by itself", WITHIN);
+    let waited = killed_at.elapsed();
+    assert!(stopped.contains("-> speed 0.00"), "{stopped}");
+    // The controller's own clock: it stopped once the deadline had passed, and not much later
+    // (one drive period, plus this VM's stalls).
+    let silent_ms: u64 = stopped
+        .split("(last command ")
+        .nth(1)
+        .and_then(|rest| rest.split(" ms ago)").next())
+        .and_then(|ms| ms.parse().ok())
+        .unwrap_or_else(|| panic!("no silence time in {stopped:?}"));
+    assert!(
+        silent_ms > DEADLINE_MS && silent_ms < DEADLINE_MS + 1000,
+        "stopped after {silent_ms} ms of silence: {stopped}"
+    );
+    assert!(waited < Duration::from_secs(30), "{waited:?}");
+    // No goodbye from a killed supervisor: the stop is the controller's own.
+    assert!(
+        !controller
+            .transcript()
+            .iter()
+            .any(|l| l.contains("supervisor shutdown")),
+        "{:#?}",
+        controller.transcript()
+    );
+}

@@ -1,0 +1,204 @@
+//! Operator reset end to end, real processes over real shared memory: the supervisor
+//! (`tipguard supervise`, the runner of `tipguard-supervisor`) latches an EmergencyStop on a
+//! tilt, `tipguard reset` is refused while the rover is still tilted and accepted once it is
+//! level again, and the level leaves EmergencyStop. This test is the IMU driver: it decides when
+//! the rover tilts and when it is level again, so nothing depends on timing.
+
+mod common;
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::thread::JoinHandle;
+use std::time::Duration;
+
+use common::{Proc, Recorder, TempDir};
+use tipguard_ipc::{CommandKind, Endpoint, ImuSample, SafetyCommand, ServiceNames};
+use tipguard_policies::{Cause, Level};
+
+const WITHIN: Duration = Duration::from_secs(60);
+
+/// A 100 Hz IMU at rest with sensor noise; `tilted` rolls it over to 50 degrees (beyond any
+/// tip angle) at 33 deg/s, and back to level when cleared.
+struct Feeder {
+    tilted: Arc<AtomicBool>,
+    stop: Arc<AtomicBool>,
+    thread: Option<JoinHandle<()>>,
+}
+
+impl Feeder {
+    fn start(prefix: &str) -> Feeder {
+        let tilted = Arc::new(AtomicBool::new(false));
+        let stop = Arc::new(AtomicBool::new(false));
+        let thread = {
+            let (tilted, stop, prefix) = (tilted.clone(), stop.clone(), prefix.to_owned());
+            std::thread::spawn(move || {
+                let endpoint =
+                    Endpoint::new("test-imu", ServiceNames::with_prefix(&prefix)).unwrap();
+                let imu = endpoint.publisher::<ImuSample>().unwrap();
+                let mut accel = common::noise(0x2545_F491_4F6C_DD1D, 0.02);
+                let mut gyro = common::noise(0x9E37_79B9_7F4A_7C15, 0.002);
+                let step_deg = 50.0f32 / 150.0;
+                let mut roll_deg = 0.0f32;
+                for seq in 0u64.. {
+                    if stop.load(Ordering::Relaxed) {
+                        return;
+                    }
+                    let target = if tilted.load(Ordering::Relaxed) {
+                        50.0
+                    } else {
+                        0.0
+                    };
+                    let before = roll_deg;
+                    roll_deg += (target - roll_deg).clamp(-step_deg, step_deg);
+                    let rate_radps = ((roll_deg - before) / 0.01).to_radians();
+                    let roll = roll_deg.to_radians();
+                    let sample = ImuSample::new(
+                        seq,
+                        seq * 10_000_000,
+                        [
+                            accel(),
+                            accel() + 9.81 * roll.sin(),
+                            accel() + 9.81 * roll.cos(),
+                        ],
+                        [gyro() + rate_radps, gyro(), gyro()],
+                    );
+                    imu.publish(&sample).unwrap();
+                    std::thread::sleep(Duration::from_millis(10));
+                }
+            })
+        };
+        Feeder {
+            tilted,
+            stop,
+            thread: Some(thread),
+        }
+    }
+
+    fn tilt(&self, on: bool) {
+        self.tilted.store(on, Ordering::Relaxed);
+    }
+}
+
+impl Drop for Feeder {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        if let Some(thread) = self.thread.take() {
+            let _ = thread.join();
+        }
+    }
+}
+
+/// Runs `tipguard reset` to its end: (success, stdout, stderr).
+fn reset(dir: &TempDir, prefix: &str, extra: &[&str]) -> (bool, String, String) {
+    let mut args = vec!["reset", "--prefix", prefix, "--timeout-s", "30"];
+    args.extend_from_slice(extra);
+    Proc::spawn(dir, &args).finish(WITHIN)
+}
+
+fn sample(c: &SafetyCommand) -> bool {
+    c.kind() == Some(CommandKind::Sample)
+}
+
+#[test]
+fn an_operator_reset_is_refused_while_the_tilt_persists_and_releases_the_stop_once_it_clears() {
+    let dir = TempDir::new("reset");
+    let prefix = common::prefix("reset");
+    let policy = dir.policy("policy.toml", &common::warning_only_policy(2000.0));
+    let recorder = Recorder::new(&prefix);
+    // A 4 s budget: this VM's stalls must not add overrun causes to the tilt's.
+    let supervisor = Proc::spawn(
+        &dir,
+        &[
+            "supervise",
+            "--model",
+            &common::shipped_model(),
+            "--policy",
+            policy.to_str().unwrap(),
+            "--prefix",
+            &prefix,
+            "--budget-us",
+            "4000000",
+        ],
+    );
+    recorder.until(WITHIN, |_| true);
+
+    // Before any sample the start-up stop is not latched: nothing to reset.
+    let (ok, out, err) = reset(&dir, &prefix, &[]);
+    assert!(!ok, "{out}");
+    assert!(err.contains("no IMU sample yet"), "{err}");
+
+    let feeder = Feeder::start(&prefix);
+    recorder.until(WITHIN, |c| sample(c) && c.level() < Level::SlowDown);
+    feeder.tilt(true);
+    let stopping = recorder.until(WITHIN, |c| sample(c) && c.level() == Level::EmergencyStop);
+    let stop = stopping.last().unwrap();
+    assert!(
+        Cause::from_bits(stop.cause).unwrap().contains(Cause::TILT),
+        "{stop:?}"
+    );
+
+    // Still tilted: refused, naming the cause.
+    let (ok, out, err) = reset(&dir, &prefix, &[]);
+    assert!(!ok, "{out}");
+    assert!(out.contains("stop #1, cause TILT"), "{out}");
+    assert!(
+        err.contains("reset of stop #1 refused: the emergency stop's cause persists (TILT)"),
+        "{err}"
+    );
+    // A request for another stop than the current one is refused whatever the cause.
+    let (ok, _, err) = reset(&dir, &prefix, &["--stop-id", "7"]);
+    assert!(!ok);
+    assert!(err.contains("another stop than the current one"), "{err}");
+
+    // Level again: the tilt guard stops asking for a stop, the stop stays latched.
+    feeder.tilt(false);
+    let latched = recorder.until(WITHIN, |c| {
+        sample(c) && c.requested < Level::EmergencyStop.as_u8()
+    });
+    assert!(
+        latched.iter().all(|c| c.level() == Level::EmergencyStop),
+        "latched until the reset"
+    );
+
+    let (ok, out, err) = reset(&dir, &prefix, &[]);
+    assert!(ok, "{out}\n{err}");
+    assert!(
+        out.contains("reset of stop #1 accepted") && out.contains("level now slow_down"),
+        "{out}"
+    );
+    let released = recorder.until(WITHIN, |c| c.kind() == Some(CommandKind::Reset));
+    let release = released.last().unwrap();
+    assert_eq!(release.level(), Level::SlowDown);
+    assert_eq!(release.speed_scale, 0.5);
+    // The level has left EmergencyStop and stays below it.
+    let mut n = 0;
+    let after = recorder.until(WITHIN, |c| {
+        n += usize::from(sample(c));
+        n >= 100
+    });
+    assert!(
+        after.iter().all(|c| c.level() < Level::EmergencyStop),
+        "{:?}",
+        after.iter().find(|c| c.level() == Level::EmergencyStop)
+    );
+
+    // Nothing left to release.
+    let (ok, _, err) = reset(&dir, &prefix, &[]);
+    assert!(!ok);
+    assert!(err.contains("there is no latched emergency stop"), "{err}");
+
+    drop(feeder);
+    supervisor.signal(libc::SIGTERM);
+    let (ok, out, err) = supervisor.finish(WITHIN);
+    assert!(ok, "clean exit on SIGTERM: {out}\n{err}");
+}
+
+#[test]
+fn a_reset_without_a_supervisor_times_out_and_fails() {
+    let dir = TempDir::new("reset-none");
+    let prefix = common::prefix("reset-none");
+    let (ok, _, err) =
+        Proc::spawn(&dir, &["reset", "--prefix", &prefix, "--timeout-s", "1"]).finish(WITHIN);
+    assert!(!ok);
+    assert!(err.contains("no supervisor status"), "{err}");
+}
