@@ -12,27 +12,11 @@
 //! held-out split with `tipguard evaluate`.
 
 use tipguard_evaluate::{
-    ScoringConfig, Summary, Timeline, imu_readings, replay_policy, run_trial, score_trial,
+    ScoringConfig, Summary, Timeline, replay_policy, retilt, run_trial, score_trial,
 };
 use tipguard_lstm_kernel::ModelFile;
-use tipguard_policies::{FusionConfig, Level, PolicyInput, TiltConfig, TiltGuard};
+use tipguard_policies::{FusionConfig, Level, TiltConfig};
 use tipguard_trials::{Events, Trial, csv_files};
-
-/// The recorded inputs with the tilt readings of a tilt guard built from `tilt`.
-fn retilt(tilt: &TiltConfig, trial: &Trial, inputs: &[PolicyInput]) -> Vec<PolicyInput> {
-    let mut guard = TiltGuard::new(tilt);
-    imu_readings(trial)
-        .iter()
-        .zip(inputs)
-        .map(|(r, input)| PolicyInput {
-            tilt: input.tilt.map(|_| {
-                let [ax, ay, az, gx, gy, gz] = r.values;
-                guard.update(r.stamp_ns, [ax, ay, az], [gx, gy, gz])
-            }),
-            ..*input
-        })
-        .collect()
-}
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().skip(1).collect();

@@ -25,8 +25,13 @@
 //!
 //! The baselines ([`TiltLimit`], [`FixedThresholds`], [`Telemanom`]) implement [`Detector`]
 //! over the same per-tick inputs the supervisor's tick produces.
+//!
+//! [`stop_curve`] sweeps the stop margin of the tilt-based rules (the tilt guard, the shipped
+//! combination, the PX4- and ArduRover-style limits), so they can be compared at equal
+//! false-stop rates rather than each at one setting.
 
 mod baselines;
+mod curve;
 mod evaluation;
 mod metrics;
 mod r2;
@@ -36,6 +41,7 @@ pub use baselines::{
     Detector, DetectorInput, ErrorKind, FixedThresholds, Telemanom, TiltLimit, dynamic_threshold,
 };
 
+pub use curve::{CURVE_DETECTORS, CurveError, CurvePoint, retilt, stop_curve};
 pub use evaluation::{
     DetectorScore, DetectorSummary, Evaluation, EvaluationError, TrialResult, evaluate,
 };

@@ -258,3 +258,48 @@ fn a_models_calibrated_thresholds_replace_the_policys_in_every_tick() {
             .map(|x| x as f32 as f64)
     );
 }
+
+#[test]
+fn the_stop_curve_stops_earlier_with_a_wider_margin_and_says_which_margin_is_invalid() {
+    use tipguard_evaluate::{CURVE_DETECTORS, CurveError, stop_curve};
+    let (m, config) = (model(), PolicyConfig::default());
+    let trials = [rolling_trial(), quiet_trial("quiet", 3)];
+    let margins = [4.0, 8.0, 12.0];
+    let points = stop_curve(&m, &config, &trials, &margins, &ScoringConfig::default()).unwrap();
+    assert_eq!(points.len(), margins.len() * CURVE_DETECTORS.len());
+    let mut by_detector: Vec<Vec<f64>> = Vec::new();
+    for (k, detector) in CURVE_DETECTORS.iter().enumerate() {
+        let leads: Vec<f64> = points
+            .iter()
+            .skip(k)
+            .step_by(CURVE_DETECTORS.len())
+            .map(|p| {
+                assert_eq!(p.detector, *detector);
+                assert_eq!((p.detected, p.episodes), (1, 1), "{p:?}");
+                assert_eq!(p.false_stops_per_hour, 0.0, "{p:?}");
+                assert!((p.angle_deg - (45.0 - p.margin_deg)).abs() < 1e-9, "{p:?}");
+                p.median_lead_s.unwrap()
+            })
+            .collect();
+        by_detector.push(leads);
+    }
+    // At 5 deg/s a margin of m degrees before the 45 degree point of no return is m / 5 s,
+    // less the gravity filter's lag (and PX4's 0.3 s hold).
+    for (leads, detector) in by_detector.iter().zip(CURVE_DETECTORS).skip(1) {
+        for (lead, margin) in leads.iter().zip(margins) {
+            let ideal = margin / 5.0;
+            assert!(
+                *lead <= ideal + 0.05 && *lead > ideal - 0.5,
+                "{detector}: {leads:?}"
+            );
+        }
+    }
+    // The shipped combination stops no later than its tilt guard alone (this fixture model's
+    // learned detector, with the default debounce, stops as early as the scoring counts).
+    for (shipped, tilt) in by_detector[0].iter().zip(&by_detector[1]) {
+        assert!(shipped >= tilt, "{by_detector:?}");
+    }
+    let err = stop_curve(&m, &config, &trials, &[50.0], &ScoringConfig::default()).unwrap_err();
+    assert!(matches!(err, CurveError::Margin { margin_deg, .. } if margin_deg == 50.0));
+    assert!(err.to_string().contains("stop margin 50 deg"), "{err}");
+}
