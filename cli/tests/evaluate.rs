@@ -105,3 +105,43 @@ fn a_folder_without_trials_is_an_error() {
     );
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn the_stop_curve_is_a_table_a_json_file_and_a_figure() {
+    let dir = scratch("curve");
+    let model = model_file(&dir);
+    let asphalt = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../shared/data/borealtc/ASPHALT/imu_00.csv"
+    );
+    let out = tipguard()
+        .args(["evaluate", "--stop-curve", "--model"])
+        .arg(&model)
+        .arg("--data")
+        .arg(asphalt)
+        .arg("--out")
+        .arg(dir.join("report"))
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(stdout.contains("stop curve"), "{stdout}");
+    let points: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("report/stop_curve.json")).unwrap())
+            .unwrap();
+    // Nine margins, four detectors each; every BorealTC run is normal driving.
+    let points = points.as_array().unwrap();
+    assert_eq!(points.len(), 36);
+    assert!(points.iter().all(|p| p["episodes"] == 0));
+    assert!(dir.join("report/stop_curve.png").exists());
+    assert!(
+        std::fs::read_to_string(dir.join("report/report.html"))
+            .unwrap()
+            .contains("stop_curve.png")
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}

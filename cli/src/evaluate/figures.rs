@@ -2,12 +2,12 @@
 //! on every sample whose completed forecast's MSE (Figure 7) or MAE (Figure 8) on that axis
 //! exceeds its threshold, label intervals shaded and the shipped level drawn beneath; and over
 //! all trials, the distributions of per-axis MSE and MAE on normal driving with their
-//! thresholds (Figure 6).
+//! thresholds (Figure 6); and the stop curve of the tilt-based rules (`--stop-curve`).
 
 use std::path::Path;
 
 use plotters::prelude::*;
-use tipguard_evaluate::{Level, TickTrace};
+use tipguard_evaluate::{CURVE_DETECTORS, CurvePoint, Level, TickTrace};
 use tipguard_policies::AXES;
 use tipguard_rover_sim::{PlotError, ensure_font};
 use tipguard_trials::{Events, IMU_AXIS_NAMES, Label, Trial};
@@ -298,5 +298,94 @@ pub fn forecast_vs_actual(
             .draw_series(LineSeries::new(predicted, RGBColor(255, 127, 14)))
             .map_err(|e| err(png, e))?;
     }
+    root.present().map_err(|e| err(png, e))
+}
+
+/// The stop curve: each tilt-based rule's median EmergencyStop lead time against its false
+/// stops per hour, one line per detector through its swept margins (labelled in degrees).
+pub fn stop_curve(points: &[CurvePoint], png: &Path) -> Result<(), PlotError> {
+    ensure_font()?;
+    let root = BitMapBackend::new(png, (1100, 700)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| err(png, e))?;
+    let episodes = points.first().map_or(0, |p| p.episodes);
+    let title = format!(
+        "EmergencyStop: median lead time against false stops per hour ({episodes} risk episodes; labels: stop margin, deg)"
+    );
+    let root = root
+        .titled(&title, ("sans-serif", 18))
+        .map_err(|e| err(png, e))?;
+    let x_max = points
+        .iter()
+        .map(|p| p.false_stops_per_hour)
+        .fold(1.0, f64::max)
+        * 1.08;
+    let y_max = points
+        .iter()
+        .filter_map(|p| p.median_lead_s)
+        .fold(1.0, f64::max)
+        * 1.1;
+    let mut chart = ChartBuilder::on(&root)
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(60)
+        .build_cartesian_2d(-0.02 * x_max..x_max, 0.0..y_max)
+        .map_err(|e| err(png, e))?;
+    chart
+        .configure_mesh()
+        .x_desc("false stops per hour of normal driving")
+        .y_desc("median stop lead time, s")
+        .label_style(("sans-serif", 14))
+        .draw()
+        .map_err(|e| err(png, e))?;
+    let colours = [
+        RGBColor(214, 39, 40),
+        RGBColor(255, 127, 14),
+        RGBColor(31, 119, 180),
+        RGBColor(44, 160, 44),
+    ];
+    for (detector, colour) in CURVE_DETECTORS.iter().zip(colours) {
+        let line: Vec<(f64, f64, f64, usize)> = points
+            .iter()
+            .filter(|p| p.detector == *detector)
+            .filter_map(|p| {
+                p.median_lead_s
+                    .map(|l| (p.false_stops_per_hour, l, p.margin_deg, p.detected))
+            })
+            .collect();
+        // The shipped line is drawn widest and first: where it equals its tilt guard alone it
+        // still shows beneath.
+        let width = if *detector == "tipguard" { 6 } else { 2 };
+        chart
+            .draw_series(LineSeries::new(
+                line.iter().map(|&(x, y, _, _)| (x, y)),
+                colour.stroke_width(width),
+            ))
+            .map_err(|e| err(png, e))?
+            .label(*detector)
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2))
+            });
+        chart
+            .draw_series(line.iter().map(|&(x, y, m, detected)| {
+                // A hollow marker where the rule missed an episode.
+                let style = if detected == episodes {
+                    colour.filled()
+                } else {
+                    colour.stroke_width(2)
+                };
+                EmptyElement::at((x, y))
+                    + Circle::new((0, 0), 4, style)
+                    + Text::new(format!("{m:.0}"), (6, -14), ("sans-serif", 12))
+            }))
+            .map_err(|e| err(png, e))?;
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.9))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 14))
+        .position(SeriesLabelPosition::LowerRight)
+        .draw()
+        .map_err(|e| err(png, e))?;
     root.present().map_err(|e| err(png, e))
 }

@@ -1,13 +1,16 @@
 //! `tipguard evaluate --model M --data DIR... --out DIR`: every detector over every trial,
 //! through the supervisor's own tick; a table on stdout, `summary.json` and `report.html` in
-//! the output folder (`--json` prints the summary to stdout instead of the table).
+//! the output folder (`--json` prints the summary to stdout instead of the table);
+//! `--stop-curve` adds the tilt-based rules swept over their stop margin (`stop_curve.json`,
+//! `stop_curve.png`, a table).
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use tipguard_evaluate::{
-    ALARM_LEVELS, Evaluation, EvaluationError, RunError, ScoringConfig, evaluate, run_trial,
+    ALARM_LEVELS, CurveError, CurvePoint, Evaluation, EvaluationError, RunError, ScoringConfig,
+    evaluate, run_trial, stop_curve,
 };
 use tipguard_lstm_kernel::{LoadModelError, ModelFile};
 use tipguard_policies::AXES;
@@ -20,6 +23,9 @@ pub mod figures;
 
 /// Trials drawn per report (those with risk or slip first): each is two 1400 px PNGs.
 const MAX_TRIAL_FIGURES: usize = 12;
+
+/// The stop margins (deg short of the smallest static tip angle) `--stop-curve` sweeps.
+const CURVE_MARGINS_DEG: [f64; 9] = [4.0, 6.0, 8.0, 9.0, 10.0, 11.0, 12.0, 14.0, 16.0];
 
 /// Arguments of `tipguard evaluate`.
 #[derive(Debug, clap::Args)]
@@ -57,6 +63,11 @@ pub struct Args {
     /// normal time nor for false alarms.
     #[arg(long, default_value_t = ScoringConfig::default().settle_s)]
     settle_s: f64,
+    /// Also sweep the stop margin of the tilt-based rules (tipguard, its tilt guard alone,
+    /// the PX4- and ArduRover-style limits) over 4 to 16 deg and compare their lead times at
+    /// equal false-stop rates: a table, `stop_curve.json` and `stop_curve.png`.
+    #[arg(long)]
+    stop_curve: bool,
 }
 
 /// Why `tipguard evaluate` failed.
@@ -88,6 +99,9 @@ pub enum EvaluateCommandError {
     /// Re-running a trial for its figures failed.
     #[error(transparent)]
     Run(#[from] RunError),
+    /// The stop curve failed.
+    #[error(transparent)]
+    Curve(#[from] CurveError),
     /// Drawing a figure failed.
     #[error(transparent)]
     Plot(#[from] PlotError),
@@ -124,12 +138,22 @@ pub fn run(args: Args) -> Result<(), EvaluateCommandError> {
     })?;
     let json = serde_json::to_string_pretty(&evaluation).unwrap_or_default();
     write(&args.out.join("summary.json"), &json)?;
-    let table = table(&evaluation);
-    let images = if args.no_figures {
+    let mut table = table(&evaluation);
+    let mut images = if args.no_figures {
         Vec::new()
     } else {
         draw_figures(&model, &config, &trials, &args.out)?
     };
+    if args.stop_curve {
+        let points = stop_curve(&model, &config, &trials, &CURVE_MARGINS_DEG, &scoring)?;
+        let json = serde_json::to_string_pretty(&points).unwrap_or_default();
+        write(&args.out.join("stop_curve.json"), &json)?;
+        table.push_str(&curve_table(&points));
+        if !args.no_figures {
+            figures::stop_curve(&points, &args.out.join("stop_curve.png"))?;
+            images.insert(0, "stop_curve.png".to_owned());
+        }
+    }
     write(
         &args.out.join("report.html"),
         &html(&evaluation, &table, &args.model, samples, &images),
@@ -327,6 +351,40 @@ fn table(e: &Evaluation) -> String {
             fa[2],
             d.summary.max_level_in_slip.map_or("-", |l| l.name()),
         );
+    }
+    out
+}
+
+/// The stop curve as a table: one row per margin, per detector its stops, median lead and
+/// false stops per hour.
+fn curve_table(points: &[CurvePoint]) -> String {
+    let mut out = String::new();
+    let _ = writeln!(
+        out,
+        "\nstop curve: EmergencyStop per stop margin (tilt limits at the smallest tip angle less the margin)"
+    );
+    let _ = write!(out, "{:>8} {:>7}", "margin", "angle");
+    for d in tipguard_evaluate::CURVE_DETECTORS {
+        let _ = write!(out, " | {d:^24}");
+    }
+    let _ = writeln!(out);
+    let _ = write!(out, "{:>8} {:>7}", "deg", "deg");
+    for _ in tipguard_evaluate::CURVE_DETECTORS {
+        let _ = write!(out, " | {:>6} {:>8} {:>8}", "stops", "median s", "FA/h");
+    }
+    let _ = writeln!(out);
+    for row in points.chunks(tipguard_evaluate::CURVE_DETECTORS.len()) {
+        let _ = write!(out, "{:>8.1} {:>7.1}", row[0].margin_deg, row[0].angle_deg);
+        for p in row {
+            let _ = write!(
+                out,
+                " | {:>6} {:>8} {:>8.2}",
+                format!("{}/{}", p.detected, p.episodes),
+                fmt_s(p.median_lead_s),
+                p.false_stops_per_hour
+            );
+        }
+        let _ = writeln!(out);
     }
     out
 }
