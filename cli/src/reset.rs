@@ -150,9 +150,12 @@ pub fn run(args: Args) -> Result<(), ResetCommandError> {
             service: statuses.service().to_owned(),
             timeout_s: args.timeout_s,
         })?;
-    // The freshest status, and the last command for the stop's cause (best effort).
+    // The last command, for the stop's cause: the supervisor commands before every status,
+    // so it comes within the same bound (a late subscriber gets it on the next publish).
+    let command = wait_for(&commands, timeout, |_| true)?;
+    let command = commands.receive_latest().ok().flatten().or(command);
+    // The freshest status: what the request acknowledges.
     let status = statuses.receive_latest().ok().flatten().unwrap_or(status);
-    let command = commands.receive_latest().ok().flatten();
     let level = Level::from_u8(status.level).map_or("unknown", Level::name);
     let stop_id = args.stop_id.unwrap_or(status.stop_id);
     match command {

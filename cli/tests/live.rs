@@ -201,8 +201,9 @@ fn a_killed_supervisor_leaves_the_controller_stopped_within_its_deadline() {
     let stopped = controller.expect("stopped by itself", WITHIN);
     let waited = killed_at.elapsed();
     assert!(stopped.contains("-> speed 0.00"), "{stopped}");
-    // The controller's own clock: it stopped once the deadline had passed, and not much later
-    // (one drive period, plus this VM's stalls).
+    // The controller's own clock: it stopped once the deadline had passed (it prints whole
+    // milliseconds, rounded down), and not much later (one drive period, plus this VM's
+    // stalls).
     let silent_ms: u64 = stopped
         .split("(last command ")
         .nth(1)
@@ -210,7 +211,7 @@ fn a_killed_supervisor_leaves_the_controller_stopped_within_its_deadline() {
         .and_then(|ms| ms.parse().ok())
         .unwrap_or_else(|| panic!("no silence time in {stopped:?}"));
     assert!(
-        silent_ms > DEADLINE_MS && silent_ms < DEADLINE_MS + 1000,
+        silent_ms >= DEADLINE_MS && silent_ms < DEADLINE_MS + 1000,
         "stopped after {silent_ms} ms of silence: {stopped}"
     );
     assert!(waited < Duration::from_secs(30), "{waited:?}");
