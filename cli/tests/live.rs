@@ -211,7 +211,7 @@ fn a_killed_supervisor_leaves_the_controller_stopped_within_its_deadline() {
         .and_then(|ms| ms.parse().ok())
         .unwrap_or_else(|| panic!("no silence time in {stopped:?}"));
     assert!(
-        silent_ms >= DEADLINE_MS && silent_ms < DEADLINE_MS + 1000,
+        (DEADLINE_MS..DEADLINE_MS + 1000).contains(&silent_ms),
         "stopped after {silent_ms} ms of silence: {stopped}"
     );
     assert!(waited < Duration::from_secs(30), "{waited:?}");
