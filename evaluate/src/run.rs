@@ -4,8 +4,8 @@
 use thiserror::Error;
 use tipguard_lstm_kernel::ModelFile;
 use tipguard_policies::{
-    AXES, ConfigError, ForecastShape, FusionConfig, ImuReading, Level, Policy, PolicyConfig, PolicyInput,
-    Residual, TiltReading, TipAngles,
+    AXES, ConfigError, ForecastShape, FusionConfig, ImuReading, Level, Policy, PolicyConfig,
+    PolicyInput, Residual, TiltReading, TipAngles,
 };
 use tipguard_supervisor::{NoClock, Tick, TickBuildError};
 use tipguard_trials::Trial;
