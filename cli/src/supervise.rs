@@ -50,6 +50,13 @@ pub fn run(args: Args) -> Result<(), SuperviseError> {
     options.services = ServiceNames::with_prefix(&args.prefix);
     options.budget_ns = args.budget_us.saturating_mul(1000);
     options.wake = WakeMode::parse(&args.wake).ok_or(SuperviseError::WakeMode(args.wake))?;
+    // The runner's log events (level changes, reset answers, refusals) to stderr, as the lean
+    // binary prints them; the logger thread keeps them off the tick thread.
+    let _ = tracing_subscriber::fmt()
+        .with_writer(std::io::stderr)
+        .with_target(false)
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
+        .try_init();
     tipguard_supervisor::rt::stop_on_signals(&SHUTDOWN);
     let summary = runner::run(&options, &SHUTDOWN)?;
     println!(
