@@ -216,15 +216,23 @@ pub fn stage_table(results: &[CaseResult]) -> String {
 /// allocations, the commands the controller missed.
 pub fn counters_table(results: &[CaseResult]) -> String {
     let mut t = String::from(
-        "| transport | wake | rate | other CPU | published | slots skipped (publisher stalls) | supervisor ticks | rejected | overruns (> 1 ms) | commands missed | heap allocs, loop | heap allocs, set-up | pool allocs | load before |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+        "| transport | wake | rate | other CPU | published | publisher's rate Hz | slots skipped (late wake-ups) | supervisor ticks | rejected | overruns (> 1 ms) | commands missed | heap allocs, loop | heap allocs, set-up | pool allocs | load before |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     for r in results {
         let c = &r.case;
         let n = |v: Option<u64>| v.map_or("-".to_owned(), |v| v.to_string());
         let last = r.stages.last;
+        let achieved = r
+            .publisher
+            .get("seconds")
+            .and_then(|s| s.parse::<f64>().ok())
+            .filter(|&s| s > 0.0)
+            .map_or("-".to_owned(), |s| {
+                format!("{:.0}", r.latencies.published as f64 / s)
+            });
         let _ = writeln!(
             t,
-            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+            "| {} | {} | {} | {} | {} | {achieved} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
             c.transport.name(),
             c.wake.name(),
             rate(c.rate_hz),
@@ -428,6 +436,56 @@ pub fn report(results: &[CaseResult], machine: &Machine, command: &str) -> Strin
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    use crate::orchestrate::Case;
+    use crate::stages::StageStats;
+    use crate::stats::Latencies;
+
+    fn result(transport: Transport, wake: Wake, latency_ns: u64) -> CaseResult {
+        let stamps: Vec<u64> = (1..=100).map(|i| i * 1_000_000).collect();
+        let receipts: Vec<u64> = stamps.iter().map(|s| s + latency_ns).collect();
+        CaseResult {
+            case: Case {
+                transport,
+                wake,
+                rate_hz: 1000,
+                hog: false,
+                seconds: 0.1,
+            },
+            latencies: Latencies::from_stamps(&stamps, &receipts, 1_000_000),
+            stages: StageStats::default(),
+            publisher: Default::default(),
+            controller: Default::default(),
+            supervisor: String::new(),
+            load_before: String::new(),
+        }
+    }
+
+    #[test]
+    fn targets_are_judged_on_the_measured_medians() {
+        let results = [
+            result(Transport::Iceoryx2, Wake::BusyPoll, 4_000),
+            result(Transport::Udp, Wake::BusyPoll, 25_000),
+            result(Transport::Iceoryx2, Wake::Event, 150_000),
+            result(Transport::Udp, Wake::Event, 140_000),
+        ];
+        let t = targets(&results);
+        assert!(
+            t.contains("busy-poll median end to end <= 5 us: met in 1 of 1"),
+            "{t}"
+        );
+        assert!(
+            t.contains("event median end to end <= 100 us: NOT met in 0 of 1"),
+            "{t}"
+        );
+        assert!(
+            t.contains("busy-poll median at least 5x lower than UDP: met"),
+            "{t}"
+        );
+        assert!(t.contains("event median no worse than UDP: NOT met"), "{t}");
+        assert!(t.contains("60 s: not run"), "{t}");
+        assert!(ratio_table(&results).contains("| 6.25x |"));
+    }
 
     #[test]
     fn microseconds_keep_the_digits_that_matter() {
