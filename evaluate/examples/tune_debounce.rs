@@ -12,10 +12,12 @@
 //! detections, unlabelled ones false alarms only). The model's calibrated thresholds replace
 //! the policy's, as `tipguard evaluate` does.
 
-use tipguard_evaluate::{ScoringConfig, Summary, Timeline, replay_policy, run_trial, score_trial};
-use tipguard_lstm_kernel::ModelFile;
+use tipguard_evaluate::replay_policy;
 use tipguard_policies::DebounceConfig;
-use tipguard_trials::{Events, Trial, csv_files};
+use tipguard_trials::Trial;
+
+mod common;
+use common::Setup;
 
 /// One candidate's result: false alarms per hour, detections, median lead, the setting.
 struct Row {
@@ -27,31 +29,12 @@ struct Row {
 }
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let args: Vec<String> = std::env::args().skip(1).collect();
-    let [model, policy, dirs @ ..] = &args[..] else {
-        return Err("usage: tune_debounce MODEL.json POLICY.toml DIR...".into());
-    };
-    let model = ModelFile::load(model)?;
-    let base = tipguard_supervisor::policy_for_model(
-        &tipguard_supervisor::runner::load_policy(Some(std::path::Path::new(policy)))?,
-        &model,
-    );
-    let mut trials = Vec::new();
-    for d in dirs {
-        for f in csv_files(d)? {
-            trials.push(Trial::load_any(f)?);
-        }
-    }
-    let traces: Vec<_> = trials
-        .iter()
-        .map(|t| run_trial(&model, &base, t).map(|(_, trace)| trace))
-        .collect::<Result<_, _>>()?;
-    let events: Vec<Option<Events>> = trials.iter().map(Events::from_trial).collect();
-    let scoring = ScoringConfig::default();
-    let samples: usize = trials.iter().map(Trial::len).sum();
+    let setup = Setup::from_args("tune_debounce")?;
+    let base = &setup.base;
+    let samples: usize = setup.trials.iter().map(Trial::len).sum();
     println!(
         "{} trials, {samples} samples; learned detector alone (tilt guard off), one level at a time",
-        trials.len()
+        setup.trials.len()
     );
 
     let windows = [(1, 1), (2, 3), (3, 5), (5, 8), (8, 12), (12, 20), (20, 32)];
@@ -83,22 +66,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                             level.enabled = false;
                         }
                     }
-                    let mut scores = Vec::new();
-                    for ((trial, trace), ev) in trials.iter().zip(&traces).zip(&events) {
-                        let levels = replay_policy(&cfg, trace.shape, &trace.inputs, true)?;
-                        let timeline = Timeline {
-                            stamps_ns: trial.stamps_ns().to_vec(),
-                            levels,
-                        };
-                        scores.push(score_trial(
-                            &timeline,
-                            ev.as_ref(),
-                            trial.labels(),
-                            trial.truth(),
-                            &scoring,
-                        )?);
-                    }
-                    let s = Summary::new(&scores);
+                    let s = setup.summarise(|_, trace| {
+                        Ok(replay_policy(&cfg, trace.shape, &trace.inputs, true)?)
+                    })?;
                     let l = &s.levels[k_level];
                     rows.push(Row {
                         fa_per_hour: l.false_alarms_per_hour,

@@ -11,46 +11,26 @@
 //! DIR: folders of trials (a dataset split). Tune on the training split; report the
 //! held-out split with `tipguard evaluate`.
 
-use tipguard_evaluate::{
-    ScoringConfig, Summary, Timeline, replay_policy, retilt, run_trial, score_trial,
-};
-use tipguard_lstm_kernel::ModelFile;
+use tipguard_evaluate::{replay_policy, retilt};
 use tipguard_policies::{FusionConfig, Level, TiltConfig};
-use tipguard_trials::{Events, Trial, csv_files};
+mod common;
+use common::Setup;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let args: Vec<String> = std::env::args().skip(1).collect();
-    let [model, policy, dirs @ ..] = &args[..] else {
-        return Err("usage: tune_tilt MODEL.json POLICY.toml DIR...".into());
-    };
-    let model = ModelFile::load(model)?;
-    let base = tipguard_supervisor::policy_for_model(
-        &tipguard_supervisor::runner::load_policy(Some(std::path::Path::new(policy)))?,
-        &model,
-    );
-    let mut trials = Vec::new();
-    for d in dirs {
-        for f in csv_files(d)? {
-            trials.push(Trial::load_any(f)?);
-        }
-    }
-    let traces: Vec<_> = trials
-        .iter()
-        .map(|t| run_trial(&model, &base, t).map(|(_, trace)| trace))
-        .collect::<Result<_, _>>()?;
-    let events: Vec<Option<Events>> = trials.iter().map(Events::from_trial).collect();
-    let scoring = ScoringConfig::default();
+    let setup = Setup::from_args("tune_tilt")?;
+    let base = &setup.base;
     println!(
-        "{} trials; the shipped policy with each [tilt] setting (learned detector as configured)",
-        trials.len()
+        "{} trials; the shipped policy with each [tilt] and [fusion] setting (learned detector as configured)",
+        setup.trials.len()
     );
     println!(
-        "{:>6} {:>6} {:>5} {:>5} {:>5} | {:>7} {:>7} {:>7} | {:>6} {:>7} {:>6} | {:>6}",
+        "{:>6} {:>5} {:>5} {:>5} {:>9} {:>9} | {:>7} {:>7} {:>7} | {:>6} {:>7} {:>6} | {:>6}",
         "look",
-        "tau",
         "W",
         "SD",
         "ES",
+        "stop tilt",
+        "agree",
         "FA/h W",
         "FA/h SD",
         "FA/h ES",
@@ -84,23 +64,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                             learned_stop_needs_tilt: needs_tilt,
                             agreement_stop_level: agreement,
                         };
-                        let mut scores = Vec::new();
-                        for ((trial, trace), ev) in trials.iter().zip(&traces).zip(&events) {
+                        let s = setup.summarise(|trial, trace| {
                             let inputs = retilt(&cfg.tilt, trial, &trace.inputs);
-                            let levels = replay_policy(&cfg, trace.shape, &inputs, false)?;
-                            let timeline = Timeline {
-                                stamps_ns: trial.stamps_ns().to_vec(),
-                                levels,
-                            };
-                            scores.push(score_trial(
-                                &timeline,
-                                ev.as_ref(),
-                                trial.labels(),
-                                trial.truth(),
-                                &scoring,
-                            )?);
-                        }
-                        let s = Summary::new(&scores);
+                            Ok(replay_policy(&cfg, trace.shape, &inputs, false)?)
+                        })?;
                         let [w, sd, es] = [&s.levels[0], &s.levels[1], &s.levels[2]];
                         let f = |v: Option<f64>| v.map_or("-".to_owned(), |v| format!("{v:.2}"));
                         println!(
