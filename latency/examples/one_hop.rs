@@ -84,7 +84,7 @@ fn main() {
     let rate: u64 = args.get(1).and_then(|s| s.parse().ok()).unwrap_or(100);
     let samples: u64 = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(500);
     println!(
-        "| receiver | wake | rate Hz | samples | p50 us | p99 us |\n|---|---|---|---|---|---|"
+        "| receiver | wake | rate Hz | samples | hop p50 us | hop p99 us | publish() p50 us |\n|---|---|---|---|---|---|---|"
     );
     for cpu in [1, 0] {
         for mode in [WakeMode::WaitSet, WakeMode::BusyPoll] {

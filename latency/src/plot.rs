@@ -40,15 +40,22 @@ pub fn distribution(result: &CaseResult) -> Vec<(f64, f64)> {
     points
 }
 
+/// `x` = -log10(1 - q) as a percentile: 0 -> "0%", 2 -> "99%", 3 -> "99.9%".
 fn percentile_label(x: f64) -> String {
-    match x.round() as i32 {
-        0 => "0%".to_owned(),
-        1 => "90%".to_owned(),
-        2 => "99%".to_owned(),
-        3 => "99.9%".to_owned(),
-        4 => "99.99%".to_owned(),
-        5 => "99.999%".to_owned(),
-        n => format!("1-1e-{n}"),
+    let n = x.round().max(0.0) as usize;
+    if n == 0 {
+        return "0%".to_owned();
+    }
+    let percent = 100.0 * (1.0 - 10f64.powi(-(n as i32)));
+    format!("{percent:.*}%", n.saturating_sub(2))
+}
+
+/// A latency axis label (us): whole numbers from 1 up, one decimal below.
+fn latency_label(us: f64) -> String {
+    if us >= 1.0 {
+        format!("{us:.0}")
+    } else {
+        format!("{us:.1}")
     }
 }
 
@@ -69,9 +76,10 @@ pub fn plot_distributions(results: &[CaseResult], png: &Path) -> Result<(), Plot
             panels.push(key);
         }
     }
+    // The default-length runs first (idle, then loaded), each by rate; longer runs after.
     panels.sort_by(|a, b| {
-        (a.0, a.1, a.2)
-            .partial_cmp(&(b.0, b.1, b.2))
+        (a.1, a.0, a.2)
+            .partial_cmp(&(b.1, b.0, b.2))
             .unwrap_or(std::cmp::Ordering::Equal)
     });
     let cols = panels.len().clamp(1, 3);
@@ -126,6 +134,7 @@ pub fn plot_distributions(results: &[CaseResult], png: &Path) -> Result<(), Plot
             .y_desc("latency [us]")
             .x_labels(x_end as usize + 1)
             .x_label_formatter(&|x| percentile_label(*x))
+            .y_label_formatter(&|y| latency_label(*y))
             .label_style(("sans-serif", 13))
             .draw()
             .map_err(|e| draw_err(&e))?;
@@ -153,4 +162,20 @@ pub fn plot_distributions(results: &[CaseResult], png: &Path) -> Result<(), Plot
     }
     root.present().map_err(|e| draw_err(&e))?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_percentile_axis_reads_as_nines() {
+        let labels: Vec<String> = (0..=6).map(|x| percentile_label(f64::from(x))).collect();
+        assert_eq!(
+            labels,
+            ["0%", "90%", "99%", "99.9%", "99.99%", "99.999%", "99.9999%"]
+        );
+        assert_eq!(latency_label(12.34), "12");
+        assert_eq!(latency_label(0.25), "0.2");
+    }
 }

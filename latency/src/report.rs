@@ -281,7 +281,7 @@ pub fn targets(results: &[CaseResult]) -> String {
             .collect();
         let _ = writeln!(
             t,
-            "- iceoryx2 {} median end to end <= {} us: {} in {ok} of {} runs ({} us).",
+            "- iceoryx2 {} median end to end <= {} us: {}; {ok} of {} runs meet it ({} us).",
             wake.name(),
             bound_ns / 1000,
             verdict(!runs.is_empty() && ok == runs.len()),
@@ -313,7 +313,7 @@ pub fn targets(results: &[CaseResult]) -> String {
             .collect();
         let _ = writeln!(
             t,
-            "- {} median {what}: {} in {ok} of {} pairs (UDP / iceoryx2: {}).",
+            "- {} median {what}: {}; {ok} of {} pairs meet it (UDP / iceoryx2: {}).",
             wake.name(),
             verdict(!mine.is_empty() && ok == mine.len()),
             mine.len(),
@@ -471,11 +471,11 @@ mod tests {
         ];
         let t = targets(&results);
         assert!(
-            t.contains("busy-poll median end to end <= 5 us: met in 1 of 1"),
+            t.contains("busy-poll median end to end <= 5 us: met; 1 of 1 runs"),
             "{t}"
         );
         assert!(
-            t.contains("event median end to end <= 100 us: NOT met in 0 of 1"),
+            t.contains("event median end to end <= 100 us: NOT met; 0 of 1"),
             "{t}"
         );
         assert!(
