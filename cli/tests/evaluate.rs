@@ -29,16 +29,18 @@ fn model_file(dir: &std::path::Path) -> PathBuf {
     path
 }
 
-#[test]
-fn it_scores_every_detector_on_real_borealtc_runs_and_writes_its_report() {
-    let dir = scratch("borealtc");
-    let model = model_file(&dir);
+/// `tipguard evaluate --model M --data <one BorealTC run> --out DIR/report` with `flags`;
+/// asserts it succeeded and returns its stdout.
+fn evaluate_asphalt(dir: &std::path::Path, flags: &[&str]) -> String {
+    let model = model_file(dir);
     let asphalt = concat!(
         env!("CARGO_MANIFEST_DIR"),
         "/../../shared/data/borealtc/ASPHALT/imu_00.csv"
     );
     let out = tipguard()
-        .args(["evaluate", "--json", "--model"])
+        .arg("evaluate")
+        .args(flags)
+        .arg("--model")
         .arg(&model)
         .arg("--data")
         .arg(asphalt)
@@ -51,7 +53,14 @@ fn it_scores_every_detector_on_real_borealtc_runs_and_writes_its_report() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let summary: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    String::from_utf8(out.stdout).unwrap()
+}
+
+#[test]
+fn it_scores_every_detector_on_real_borealtc_runs_and_writes_its_report() {
+    let dir = scratch("borealtc");
+    let stdout = evaluate_asphalt(&dir, &["--json"]);
+    let summary: serde_json::Value = serde_json::from_str(&stdout).unwrap();
     let detectors = summary["detectors"].as_array().unwrap();
     assert_eq!(detectors.len(), 8);
     assert_eq!(detectors[0]["detector"], "tipguard");
@@ -109,26 +118,7 @@ fn a_folder_without_trials_is_an_error() {
 #[test]
 fn the_stop_curve_is_a_table_a_json_file_and_a_figure() {
     let dir = scratch("curve");
-    let model = model_file(&dir);
-    let asphalt = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../../shared/data/borealtc/ASPHALT/imu_00.csv"
-    );
-    let out = tipguard()
-        .args(["evaluate", "--stop-curve", "--model"])
-        .arg(&model)
-        .arg("--data")
-        .arg(asphalt)
-        .arg("--out")
-        .arg(dir.join("report"))
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let stdout = String::from_utf8_lossy(&out.stdout);
+    let stdout = evaluate_asphalt(&dir, &["--stop-curve"]);
     assert!(stdout.contains("stop curve"), "{stdout}");
     let points: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("report/stop_curve.json")).unwrap())
