@@ -216,7 +216,7 @@ pub fn stage_table(results: &[CaseResult]) -> String {
 /// allocations, the commands the controller missed.
 pub fn counters_table(results: &[CaseResult]) -> String {
     let mut t = String::from(
-        "| transport | wake | rate | other CPU | published | publisher's rate Hz | slots skipped (late wake-ups) | supervisor ticks | rejected | overruns (> 1 ms) | commands missed | heap allocs, loop | heap allocs, set-up | pool allocs | load before |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+        "| transport | wake | rate | other CPU | published | publisher's rate Hz | slots skipped (late wake-ups) | supervisor ticks | rejected | overruns (> 1 ms) | commands missed | controller wake-ups lost | heap allocs, loop | heap allocs, set-up | pool allocs | load before |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     for r in results {
         let c = &r.case;
@@ -232,7 +232,7 @@ pub fn counters_table(results: &[CaseResult]) -> String {
             });
         let _ = writeln!(
             t,
-            "| {} | {} | {} | {} | {} | {achieved} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+            "| {} | {} | {} | {} | {} | {achieved} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
             c.transport.name(),
             c.wake.name(),
             rate(c.rate_hz),
@@ -243,6 +243,7 @@ pub fn counters_table(results: &[CaseResult]) -> String {
             n(last.map(|s| s.samples_rejected)),
             n(last.map(|s| s.overruns_total)),
             n(r.controller_u64("command_gaps")),
+            n(r.controller_u64("timeouts_with_commands")),
             n(r.stages.loop_heap_allocs()),
             n(r.stages.first_tick.map(|s| s.heap_allocs)),
             n(last.map(|s| s.pool_allocs)),

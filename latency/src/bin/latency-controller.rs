@@ -9,7 +9,9 @@ use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
-use tipguard_ipc::{Endpoint, SafetyCommand, ServiceNames, Waiter, WakeMode, new_waitset};
+use tipguard_ipc::{
+    Endpoint, SafetyCommand, ServiceNames, Waiter, Wake as Woken, WakeMode, new_waitset,
+};
 use tipguard_latency::clock::monotonic_ns;
 use tipguard_latency::probe::Probe;
 use tipguard_latency::udp::{self, RECV_BUFFER_BYTES, Recv};
@@ -95,6 +97,8 @@ fn ready(line: &str) -> Result<(), String> {
 struct Errors {
     receive: u64,
     malformed: u64,
+    /// Event mode: waits that timed out although commands were queued (lost wake-ups).
+    timeouts_with_commands: u64,
 }
 
 /// The iceoryx2 loop: a WaitSet on the command event (`event`) or a spin on the queue.
@@ -117,20 +121,42 @@ fn run_iceoryx2(options: &Options, probe: &mut Probe) -> Result<Errors, String> 
     ready("ready")?;
     let mut errors = Errors::default();
     while !STOP.load(Ordering::Relaxed) {
-        if waiter.wait(WAIT).is_err() {
-            errors.receive += 1;
+        let woken = waiter.wait(WAIT);
+        match woken {
+            Ok(Woken::TimedOut) if commands.has_samples() => errors.timeouts_with_commands += 1,
+            Ok(_) => {}
+            Err(_) => errors.receive += 1,
         }
         loop {
-            match commands.receive() {
-                Ok(Some(command)) => {
-                    let now = monotonic_ns();
-                    probe.record(&command, now);
+            let mut failed = false;
+            loop {
+                match commands.receive() {
+                    Ok(Some(command)) => {
+                        let now = monotonic_ns();
+                        probe.record(&command, now);
+                    }
+                    Ok(None) => break,
+                    Err(_) => {
+                        errors.receive += 1;
+                        failed = true;
+                        break;
+                    }
                 }
-                Ok(None) => break,
-                Err(_) => {
-                    errors.receive += 1;
-                    break;
-                }
+            }
+            if failed || options.wake == Wake::BusyPoll {
+                break;
+            }
+            // iceoryx2 0.10 race (iceoryx2-cal `event/common.rs`): a listener drains its
+            // socket after resetting the notification state, so a notifier that sends in
+            // between leaves the state "notified" with the socket empty, and every later
+            // notify is skipped: a WaitSet then only wakes on its timeout. `Waiter::wait`
+            // consumes events only after a notified wake-up, so the state stays stuck.
+            // Resetting it here before every sleep, and draining whatever arrived meanwhile,
+            // keeps this probe's wake-ups intact. The supervisor's own Waiter has no such
+            // reset (see latency/README.md).
+            let _ = commands.listener().try_wait(|_| {});
+            if !commands.has_samples() {
+                break;
             }
         }
     }
@@ -196,7 +222,7 @@ fn run(options: &Options) -> Result<(), String> {
         .map_err(|e| format!("cannot write {}: {e}", options.receipts.display()))?;
     let c = probe.counts();
     println!(
-        "controller: commands={} samples={} heartbeats={} deadlines={} other={} duplicates={} out_of_range={} command_gaps={} receive_errors={} malformed={}",
+        "controller: commands={} samples={} heartbeats={} deadlines={} other={} duplicates={} out_of_range={} command_gaps={} receive_errors={} malformed={} timeouts_with_commands={}",
         c.commands,
         c.samples,
         c.heartbeats,
@@ -206,7 +232,8 @@ fn run(options: &Options) -> Result<(), String> {
         c.out_of_range,
         c.command_gaps,
         errors.receive,
-        errors.malformed
+        errors.malformed,
+        errors.timeouts_with_commands
     );
     Ok(())
 }
