@@ -20,8 +20,12 @@ use tipguard_supervisor::rt;
 
 static STOP: AtomicBool = AtomicBool::new(false);
 
-/// How long one wait lasts before the stop flag is checked again.
-const WAIT: Duration = Duration::from_millis(10);
+/// How long one busy-poll spin lasts before the stop flag is checked again.
+const SPIN: Duration = Duration::from_millis(10);
+/// How long one event-mode sleep lasts at most (SIGTERM ends it at once). Longer than the
+/// supervisor's 10 ms heartbeat, so a sleep that times out with commands queued is a lost
+/// wake-up, not a command that came as the timeout fell.
+const SLEEP: Duration = Duration::from_millis(100);
 
 const USAGE: &str = "\
 latency-controller: the controller (probe) of the latency benchmark.
@@ -97,7 +101,8 @@ fn ready(line: &str) -> Result<(), String> {
 struct Errors {
     receive: u64,
     malformed: u64,
-    /// Event mode: waits that timed out although commands were queued (lost wake-ups).
+    /// Event mode, iceoryx2: sleeps that timed out although commands were queued (lost
+    /// wake-ups).
     timeouts_with_commands: u64,
 }
 
@@ -121,9 +126,14 @@ fn run_iceoryx2(options: &Options, probe: &mut Probe) -> Result<Errors, String> 
     ready("ready")?;
     let mut errors = Errors::default();
     while !STOP.load(Ordering::Relaxed) {
-        let woken = waiter.wait(WAIT);
+        let woken = waiter.wait(match options.wake {
+            Wake::Event => SLEEP,
+            Wake::BusyPoll => SPIN,
+        });
         match woken {
-            Ok(Woken::TimedOut) if commands.has_samples() => errors.timeouts_with_commands += 1,
+            Ok(Woken::TimedOut) if options.wake == Wake::Event && commands.has_samples() => {
+                errors.timeouts_with_commands += 1
+            }
             Ok(_) => {}
             Err(_) => errors.receive += 1,
         }
@@ -174,7 +184,7 @@ fn run_udp(options: &Options, probe: &mut Probe) -> Result<Errors, String> {
     let mut buffer = [0u8; RECV_BUFFER_BYTES];
     let mut errors = Errors::default();
     while !STOP.load(Ordering::Relaxed) {
-        if options.wake == Wake::Event && udp::wait_readable(&socket, WAIT).is_err() {
+        if options.wake == Wake::Event && udp::wait_readable(&socket, SLEEP).is_err() {
             errors.receive += 1;
         }
         loop {
