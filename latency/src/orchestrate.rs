@@ -400,11 +400,18 @@ impl Drop for Proc {
     }
 }
 
-/// The status monitor: a thread of this process taking the supervisor's statuses.
+/// The status monitor: a thread of this process taking the supervisor's statuses. Dropped
+/// without [`Monitor::finish`] (a run that failed), it tells its thread to stop.
 struct Monitor {
     stop: Arc<AtomicBool>,
     seen: Arc<AtomicBool>,
-    thread: JoinHandle<Result<StageStats, String>>,
+    thread: Option<JoinHandle<Result<StageStats, String>>>,
+}
+
+impl Drop for Monitor {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Release);
+    }
 }
 
 /// How often the monitor drains the status queue: iceoryx2 keeps 64 statuses (6.4 ms at
@@ -456,7 +463,11 @@ impl Monitor {
             }
         });
         match ready_rx.recv() {
-            Ok(Ok(())) => Ok(Monitor { stop, seen, thread }),
+            Ok(Ok(())) => Ok(Monitor {
+                stop,
+                seen,
+                thread: Some(thread),
+            }),
             Ok(Err(e)) => Err(RunError::Monitor(e)),
             Err(_) => Err(RunError::Monitor("the monitor thread died".to_owned())),
         }
@@ -492,7 +503,11 @@ impl Monitor {
                 std::thread::sleep(STATUS_POLL);
             }
         });
-        Monitor { stop, seen, thread }
+        Monitor {
+            stop,
+            seen,
+            thread: Some(thread),
+        }
     }
 
     /// Waits for the first status; fails early if `supervisor` exits.
@@ -515,11 +530,11 @@ impl Monitor {
         Ok(())
     }
 
-    fn finish(self) -> Result<StageStats, RunError> {
+    fn finish(mut self) -> Result<StageStats, RunError> {
         self.stop.store(true, Ordering::Release);
-        match self.thread.join() {
-            Ok(result) => result.map_err(RunError::Monitor),
-            Err(_) => Err(RunError::Monitor("the monitor thread panicked".to_owned())),
+        match self.thread.take().map(JoinHandle::join) {
+            Some(Ok(result)) => result.map_err(RunError::Monitor),
+            _ => Err(RunError::Monitor("the monitor thread panicked".to_owned())),
         }
     }
 }
