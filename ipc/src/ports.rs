@@ -413,8 +413,9 @@ impl<'a, T: Topic> Waiter<'a, T> {
     }
 
     /// Waits until a sample is announced, `timeout` passes or a signal arrives. Pending
-    /// wake-up events are consumed; a sample that is already queued returns at once. Spurious
-    /// wake-ups are possible: drain [`Subscriber::receive`] until it yields `None`.
+    /// wake-up events are consumed on every return, a timeout included, so the caller must
+    /// drain [`Subscriber::receive`] until it yields `None` after every wake-up (spurious
+    /// wake-ups are possible too); a sample that is already announced returns at once.
     ///
     /// # Errors
     /// [`WaitError`] with iceoryx2's reason.
@@ -438,9 +439,13 @@ impl<'a, T: Topic> Waiter<'a, T> {
                         timeout,
                     )
                     .map_err(WaitError::WaitSet)?;
-                if notified {
-                    self.consume_events()?;
-                }
+                // Consume pending events after every wait, a timed-out one too: in iceoryx2
+                // 0.10 a notification that lands while the WaitSet is returning can leave the
+                // listener's event pending but unreported, and the WaitSet then wakes only on
+                // its timeout, for good (found by the latency benchmark, latency/README.md).
+                // The caller drains the subscriber after every wake-up, so nothing consumed
+                // here is missed.
+                self.consume_events()?;
                 Ok(match result {
                     WaitSetRunResult::Interrupt | WaitSetRunResult::TerminationRequest => {
                         Wake::Interrupted
