@@ -1,8 +1,8 @@
 //! The UDP baseline's supervisor: the very `supervisor::Tick` of `tipguard-supervisor`, loaded
-//! by the same `runner::load_tick`, in a loop that mirrors `supervisor/src/runner.rs` line for
-//! line (receive, tick with the same stage clock, a command every tick, a status every tick,
-//! heartbeats, the stale deadline, the budget, the counted allocations) with UDP datagrams
-//! where the runner has iceoryx2 ports. Only the transport differs.
+//! by the same `runner::load_tick`, stepped by the runner's own [`Engine`] (the same stage
+//! clock, a command and a status every tick, heartbeats, the stale deadline, the budget, the
+//! counted allocations) with an [`Outbox`] of UDP sockets where the runner has iceoryx2
+//! publishers. Only the transport (the wait, the receive and the outbox) differs.
 //!
 //! Waiting: [`Wake::Event`] sleeps in `ppoll` on the socket (the runner's WaitSet sleeps in
 //! epoll on the event's socket) and then drains it; [`Wake::BusyPoll`] spins on a non-blocking
@@ -15,11 +15,12 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use thiserror::Error;
-use tipguard_ipc::{CommandKind, ImuSample, STAGES, SafetyCommand, SupervisorStatus};
-use tipguard_policies::{Cause, Decision, Level};
+use tipguard_ipc::{ImuSample, SafetyCommand, SupervisorStatus};
+use tipguard_supervisor::engine::{Engine, Outbox};
 use tipguard_supervisor::log::{LogEvent, LogQueue, Logger};
+use tipguard_supervisor::reset::ResetGate;
+use tipguard_supervisor::rt;
 use tipguard_supervisor::runner::{self, InitError, Summary};
-use tipguard_supervisor::{Silence, Stage, StageClock, Tick, alloc, rt};
 
 use crate::Wake;
 use crate::udp::{self, RECV_BUFFER_BYTES, Recv};
@@ -67,201 +68,29 @@ pub enum UdpInitError {
     },
 }
 
-/// Stage laps on the monotonic clock (as the runner's).
-struct Laps {
-    last: Instant,
-    ns: [u32; STAGES],
-}
-
-impl StageClock for Laps {
-    /// # Real-time
-    /// Does not allocate, lock or block (a vDSO clock read).
-    #[inline]
-    fn mark(&mut self, stage: Stage) {
-        let now = Instant::now();
-        self.ns[stage as usize] = saturate_ns(now - self.last);
-        self.last = now;
-    }
-}
-
-fn saturate_ns(d: Duration) -> u32 {
-    u32::try_from(d.as_nanos()).unwrap_or(u32::MAX)
-}
-
-/// The loop's state besides the sockets (the runner's `Loop`).
-struct Loop<'a> {
-    tick: Tick,
+/// The UDP baseline's outbox: a datagram per command and per status, non-blocking; a failed
+/// send (the peer's port closed, a full buffer) is counted.
+struct Sockets<'a> {
     commands: &'a UdpSocket,
     statuses: &'a UdpSocket,
-    log: LogQueue,
-    epoch: Instant,
-    budget_ns: u64,
-    status: SupervisorStatus,
-    command_seq: u64,
-    last_level: Option<Level>,
-    last_sample_seq: u64,
-    last_sample_at: Option<Instant>,
-    consecutive_overruns: u32,
-    stale_logged: bool,
-    heap_base: u64,
-    pool_base: u64,
     send_errors: u64,
 }
 
-impl Loop<'_> {
-    fn clock_ns(&self, at: Instant) -> u64 {
-        u64::try_from((at - self.epoch).as_nanos()).unwrap_or(u64::MAX)
-    }
-
-    /// One sample: tick, send command and status, account the budget.
-    ///
-    /// # Real-time
-    /// Does not allocate (counted), lock or block; two datagrams sent.
-    fn on_sample(&mut self, sample: &ImuSample, start: Instant, received: Instant) {
-        let mut laps = Laps {
-            last: received,
-            ns: [0; STAGES],
-        };
-        laps.ns[Stage::Receive as usize] = saturate_ns(received - start);
-        if self.last_sample_at.is_none() {
-            self.log.try_send(LogEvent::FirstSample { seq: sample.seq });
-        }
-        let out = self
-            .tick
-            .on_sample(&sample.reading(), self.consecutive_overruns, &mut laps);
-        self.last_sample_seq = sample.seq;
-        self.last_sample_at = Some(received);
-        self.stale_logged = false;
-        self.publish_decision(CommandKind::Sample, &out.decision);
-        laps.mark(Stage::Publish);
-
-        let tick_ns = (laps.last - start).as_nanos() as u64;
-        if tick_ns > self.budget_ns {
-            self.consecutive_overruns = self.consecutive_overruns.saturating_add(1);
-            self.status.overruns_total += 1;
-            self.log.try_send(LogEvent::Overrun {
-                sample_seq: sample.seq,
-                tick_ns,
-                consecutive: self.consecutive_overruns,
-            });
-        } else {
-            self.consecutive_overruns = 0;
-        }
-
-        let s = &mut self.status;
-        s.ticks += 1;
-        if !out.verdict.accepted {
-            s.samples_rejected += 1;
-        }
-        if let Some(r) = &out.residual {
-            s.residual_seq = r.completed_seq;
-            s.mse = r.mse;
-            s.mae = r.mae;
-        }
-        if let Some(t) = &out.tilt {
-            s.roll_rad = t.roll_rad;
-            s.pitch_rad = t.pitch_rad;
-            s.tilt_margin_rad = t.margin_rad;
-        }
-        s.tick_ns = u32::try_from(tick_ns).unwrap_or(u32::MAX);
-        s.tick_max_ns = s.tick_max_ns.max(s.tick_ns);
-        s.stage_ns = laps.ns;
-        for (max, ns) in s.stage_max_ns.iter_mut().zip(laps.ns) {
-            *max = (*max).max(ns);
-        }
-        s.faults = out.verdict.faults.bits();
-        s.samples_until_judged = out.decision.samples_until_judged;
-        self.publish_status(&out.decision, received);
-    }
-
-    /// No sample on this wake-up: heartbeat, stale check or awaiting input.
-    ///
-    /// # Real-time
-    /// Does not allocate (counted), lock or block.
-    fn on_silence(&mut self, now: Instant) {
-        let since_ns = self.last_sample_at.map_or(0, |at| {
-            u64::try_from((now - at).as_nanos()).unwrap_or(u64::MAX)
-        });
-        match self.tick.on_silence(since_ns) {
-            Silence::AwaitingInput => {
-                let command = SafetyCommand::stop(
-                    self.command_seq,
-                    self.clock_ns(Instant::now()),
-                    0,
-                    CommandKind::AwaitingInput,
-                    Cause::STALE_INPUT,
-                );
-                self.publish_command(&command);
-                self.status.level = Level::EmergencyStop.as_u8();
-                self.status.active = Cause::STALE_INPUT.bits();
-                self.publish_status_raw(now);
-            }
-            Silence::Repeat(decision) => {
-                self.publish_decision(CommandKind::Heartbeat, &decision);
-                self.publish_status(&decision, now);
-            }
-            Silence::Deadline(decision) => {
-                if !self.stale_logged {
-                    self.stale_logged = true;
-                    self.log.try_send(LogEvent::Stale { since_ns });
-                }
-                self.publish_decision(CommandKind::Deadline, &decision);
-                self.publish_status(&decision, now);
-            }
-        }
-    }
-
-    /// # Real-time
-    /// Does not allocate, lock or block.
-    fn publish_decision(&mut self, kind: CommandKind, decision: &Decision) {
-        if self.last_level != Some(decision.level) {
-            self.log.try_send(LogEvent::Level {
-                sample_seq: self.last_sample_seq,
-                from: self.last_level.unwrap_or(Level::EmergencyStop),
-                to: decision.level,
-                cause: decision.cause,
-            });
-            self.last_level = Some(decision.level);
-        }
-        let command = SafetyCommand::from_decision(
-            self.command_seq,
-            self.clock_ns(Instant::now()),
-            self.last_sample_seq,
-            kind,
-            decision,
-        );
-        self.publish_command(&command);
-    }
-
+impl Outbox for Sockets<'_> {
     /// # Real-time
     /// Does not allocate, lock or block (a non-blocking send).
-    fn publish_command(&mut self, command: &SafetyCommand) {
+    fn send_command(&mut self, command: &SafetyCommand, _log: &mut LogQueue) {
         if udp::send(self.commands, command).is_err() {
             self.send_errors += 1;
         }
-        self.command_seq += 1;
-    }
-
-    /// # Real-time
-    /// Does not allocate, lock or block.
-    fn publish_status(&mut self, decision: &Decision, now: Instant) {
-        self.status.level = decision.level.as_u8();
-        self.status.active = decision.active.bits();
-        self.publish_status_raw(now);
     }
 
     /// # Real-time
     /// Does not allocate, lock or block (a non-blocking send).
-    fn publish_status_raw(&mut self, now: Instant) {
-        self.status.stamp_ns = self.clock_ns(now);
-        self.status.sample_seq = self.last_sample_seq;
-        self.status.consecutive_overruns = self.consecutive_overruns;
-        self.status.heap_allocs = alloc::heap_allocations() - self.heap_base;
-        self.status.pool_allocs = alloc::pool_allocations() - self.pool_base;
-        if udp::send(self.statuses, &self.status).is_err() {
+    fn send_status(&mut self, status: &SupervisorStatus, _log: &mut LogQueue) {
+        if udp::send(self.statuses, status).is_err() {
             self.send_errors += 1;
         }
-        self.status.seq += 1;
     }
 }
 
@@ -403,32 +232,20 @@ pub fn run(
         },
         ..SupervisorStatus::default()
     };
-    let mut state = Loop {
-        tick,
+    let outbox = Sockets {
         commands: &commands,
         statuses: &statuses,
-        log,
-        epoch: Instant::now(),
-        budget_ns: options.budget_ns,
-        status,
-        command_seq: 0,
-        last_level: None,
-        last_sample_seq: 0,
-        last_sample_at: None,
-        consecutive_overruns: 0,
-        stale_logged: false,
-        heap_base: 0,
-        pool_base: 0,
         send_errors: 0,
     };
+    // No reset service over UDP: the gate is never asked.
+    let gate = ResetGate::new(1, 0);
+    let mut state = Engine::new(tick, outbox, log, gate, options.budget_ns, status);
     let heartbeat = Duration::from_nanos(options.heartbeat_ns);
     let mut buffer = [0u8; RECV_BUFFER_BYTES];
     let mut malformed = 0u64;
     ready(imu_port);
 
-    alloc::track_this_thread();
-    state.heap_base = alloc::heap_allocations();
-    state.pool_base = alloc::pool_allocations();
+    state.start_counting();
     let mut last_publish = Instant::now();
     while !shutdown.load(Ordering::Relaxed) {
         let timeout = heartbeat.saturating_sub(last_publish.elapsed());
@@ -438,7 +255,7 @@ pub fn run(
             &mut buffer,
             timeout,
             &mut malformed,
-            &mut state.log,
+            state.log(),
         );
         let mut ticked = false;
         let mut start = Instant::now();
@@ -459,7 +276,7 @@ pub fn run(
                 Ok(Recv::Malformed { .. }) => malformed += 1,
                 Ok(Recv::Empty) => break,
                 Err(_) => {
-                    state.log.try_send(LogEvent::InputFailed);
+                    state.log().try_send(LogEvent::InputFailed);
                     break;
                 }
             }
@@ -472,29 +289,8 @@ pub fn run(
             last_publish = now;
         }
     }
-    alloc::untrack_this_thread();
-    let summary = Summary {
-        ticks: state.status.ticks,
-        commands: state.command_seq,
-        heap_allocs: alloc::heap_allocations() - state.heap_base,
-        pool_allocs: alloc::pool_allocations() - state.pool_base,
-        overruns: state.status.overruns_total,
-        tick_max_ns: u64::from(state.status.tick_max_ns),
-        log_dropped: state.log.dropped(),
-        last_level: state.last_level.unwrap_or(Level::EmergencyStop),
-    };
-    let stop = SafetyCommand::stop(
-        state.command_seq,
-        state.clock_ns(Instant::now()),
-        state.last_sample_seq,
-        CommandKind::Shutdown,
-        Cause::NONE,
-    );
-    if let Err(error) = udp::send(&commands, &stop) {
-        tracing::error!(%error, "cannot send the shutdown command");
-    }
-    let send_errors = state.send_errors;
-    drop(state);
+    let (summary, outbox) = state.finish();
+    let send_errors = outbox.send_errors;
     logger.stop();
     Ok(UdpSummary {
         summary,

@@ -37,6 +37,7 @@
 //! (`CommandKind::AwaitingInput`): starting the supervisor before the IMU is not a fault.
 
 pub mod alloc;
+pub mod engine;
 pub mod faults;
 pub mod log;
 pub mod reset;

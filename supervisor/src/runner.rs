@@ -6,18 +6,18 @@ use std::time::{Duration, Instant};
 
 use thiserror::Error;
 use tipguard_ipc::{
-    CommandKind, Endpoint, ImuSample, NodeError, PublishError, Publisher, PublisherError,
-    ResetRequest, ResetResult, STAGES, SafetyCommand, ServiceNames, Subscriber, SubscriberError,
-    SupervisorStatus, Waiter, WaiterError, Wake, WakeMode, new_waitset,
+    Endpoint, ImuSample, NodeError, Publisher, PublisherError, ResetRequest, SafetyCommand,
+    ServiceNames, Subscriber, SubscriberError, SupervisorStatus, Waiter, WaiterError, Wake,
+    WakeMode, new_waitset,
 };
 use tipguard_lstm_kernel::{LoadModelError, ModelFile};
-use tipguard_policies::{Cause, ConfigError, Decision, Level, PolicyConfig};
+use tipguard_policies::{ConfigError, Level, PolicyConfig};
 
-use crate::alloc;
+use crate::engine::{Engine, Outbox};
 use crate::log::{LogEvent, LogQueue, Logger};
 use crate::reset::{DEFAULT_RESET_MAX_AGE_NS, ResetGate, new_run_id};
 use crate::rt;
-use crate::tick::{Silence, Stage, StageClock, Tick, TickBuildError};
+use crate::tick::{Tick, TickBuildError};
 
 /// Default per-tick compute budget (ns): 1 ms, a tenth of the 100 Hz period.
 pub const DEFAULT_BUDGET_NS: u64 = 1_000_000;
@@ -180,263 +180,39 @@ pub struct Summary {
     pub last_level: Level,
 }
 
-/// Stage laps read from the monotonic clock.
-struct Laps {
-    last: Instant,
-    ns: [u32; STAGES],
-}
-
-impl Laps {
-    fn start(now: Instant) -> Laps {
-        Laps {
-            last: now,
-            ns: [0; STAGES],
-        }
-    }
-}
-
-impl StageClock for Laps {
-    /// # Real-time
-    /// Does not allocate, lock or block (a vDSO clock read).
-    #[inline]
-    fn mark(&mut self, stage: Stage) {
-        let now = Instant::now();
-        self.ns[stage as usize] = saturate_ns(now - self.last);
-        self.last = now;
-    }
-}
-
-fn saturate_ns(d: Duration) -> u32 {
-    u32::try_from(d.as_nanos()).unwrap_or(u32::MAX)
-}
-
-/// Everything the loop owns besides the ports.
-struct Loop<'a> {
-    tick: Tick,
+/// The supervisor process's outbox: the command and status publishers.
+struct Publishers<'a> {
     commands: &'a Publisher<SafetyCommand>,
     statuses: &'a Publisher<SupervisorStatus>,
-    log: LogQueue,
-    gate: ResetGate,
-    epoch: Instant,
-    budget_ns: u64,
-    status: SupervisorStatus,
-    command_seq: u64,
-    last_level: Option<Level>,
-    last_sample_seq: u64,
-    last_sample_at: Option<Instant>,
-    consecutive_overruns: u32,
-    stale_logged: bool,
-    heap_base: u64,
-    pool_base: u64,
 }
 
-impl Loop<'_> {
-    fn clock_ns(&self, at: Instant) -> u64 {
-        u64::try_from((at - self.epoch).as_nanos()).unwrap_or(u64::MAX)
-    }
-
-    /// One sample: tick, publish command and status, account the budget.
-    ///
-    /// # Real-time
-    /// Does not allocate (counted), lock or block; publishes two samples.
-    fn on_sample(&mut self, sample: &ImuSample, start: Instant, received: Instant) {
-        let mut laps = Laps::start(start);
-        laps.ns[Stage::Receive as usize] = saturate_ns(received - start);
-        laps.last = received;
-        if self.last_sample_at.is_none() {
-            self.log.try_send(LogEvent::FirstSample { seq: sample.seq });
-        }
-        let out = self
-            .tick
-            .on_sample(&sample.reading(), self.consecutive_overruns, &mut laps);
-        self.last_sample_seq = sample.seq;
-        self.last_sample_at = Some(received);
-        self.stale_logged = false;
-        self.publish_decision(CommandKind::Sample, &out.decision);
-        laps.mark(Stage::Publish);
-
-        let tick_ns = (laps.last - start).as_nanos() as u64;
-        if tick_ns > self.budget_ns {
-            self.consecutive_overruns = self.consecutive_overruns.saturating_add(1);
-            self.status.overruns_total += 1;
-            self.log.try_send(LogEvent::Overrun {
-                sample_seq: sample.seq,
-                tick_ns,
-                consecutive: self.consecutive_overruns,
-            });
-        } else {
-            self.consecutive_overruns = 0;
-        }
-
-        let s = &mut self.status;
-        s.ticks += 1;
-        if !out.verdict.accepted {
-            s.samples_rejected += 1;
-        }
-        if let Some(r) = &out.residual {
-            s.residual_seq = r.completed_seq;
-            s.mse = r.mse;
-            s.mae = r.mae;
-        }
-        if let Some(t) = &out.tilt {
-            s.roll_rad = t.roll_rad;
-            s.pitch_rad = t.pitch_rad;
-            s.tilt_margin_rad = t.margin_rad;
-        }
-        s.tick_ns = u32::try_from(tick_ns).unwrap_or(u32::MAX);
-        s.tick_max_ns = s.tick_max_ns.max(s.tick_ns);
-        s.stage_ns = laps.ns;
-        for (max, ns) in s.stage_max_ns.iter_mut().zip(laps.ns) {
-            *max = (*max).max(ns);
-        }
-        s.faults = out.verdict.faults.bits();
-        s.samples_until_judged = out.decision.samples_until_judged;
-        self.publish_status(&out.decision, received);
-    }
-
-    /// No sample on this wake-up: heartbeat, stale check or awaiting input.
-    ///
-    /// # Real-time
-    /// Does not allocate (counted), lock or block.
-    fn on_silence(&mut self, now: Instant) {
-        let since_ns = self.since_last_sample_ns(now);
-        match self.tick.on_silence(since_ns) {
-            Silence::AwaitingInput => {
-                let command = SafetyCommand::stop(
-                    self.command_seq,
-                    self.clock_ns(Instant::now()),
-                    0,
-                    CommandKind::AwaitingInput,
-                    Cause::STALE_INPUT,
-                );
-                self.publish_command(&command);
-                self.status.level = Level::EmergencyStop.as_u8();
-                self.status.active = Cause::STALE_INPUT.bits();
-                self.publish_status_raw(now);
-            }
-            Silence::Repeat(decision) => {
-                self.publish_decision(CommandKind::Heartbeat, &decision);
-                self.publish_status(&decision, now);
-            }
-            Silence::Deadline(decision) => {
-                if !self.stale_logged {
-                    self.stale_logged = true;
-                    self.log.try_send(LogEvent::Stale { since_ns });
-                }
-                self.publish_decision(CommandKind::Deadline, &decision);
-                self.publish_status(&decision, now);
-            }
-        }
-    }
-
-    /// Since the last sample was received, by the monotonic clock (0 before the first).
-    fn since_last_sample_ns(&self, now: Instant) -> u64 {
-        self.last_sample_at.map_or(0, |at| {
-            u64::try_from(now.saturating_duration_since(at).as_nanos()).unwrap_or(u64::MAX)
-        })
-    }
-
-    /// One operator reset request: the gate's checks, then the tick's reset of the stop it
-    /// names. Accepted: the release is commanded at once ([`CommandKind::Reset`]). Either way
-    /// a status with the answer goes out at once, and a log event.
-    ///
+impl Outbox for Publishers<'_> {
     /// # Real-time
     /// Does not allocate (beyond iceoryx2's per-loan box, pool-served), lock or block.
-    fn on_reset(&mut self, request: &ResetRequest, now: Instant) {
-        let since_ns = self.since_last_sample_ns(now);
-        let outcome = self
-            .gate
-            .admit(request, rt::monotonic_ns())
-            .and_then(|()| self.tick.reset(request.stop_id, since_ns));
-        self.log.try_send(LogEvent::Reset {
-            request_id: request.request_id,
-            stop_id: request.stop_id,
-            outcome: outcome.map(|d| d.level),
-        });
-        self.status.reset_request_id = request.request_id;
-        match outcome {
-            Ok(decision) => {
-                self.status.reset_result = ResetResult::Accepted as u8;
-                self.status.reset_cause = 0;
-                self.status.resets_accepted = self.status.resets_accepted.saturating_add(1);
-                self.publish_decision(CommandKind::Reset, &decision);
-                self.publish_status(&decision, now);
-            }
-            Err(refusal) => {
-                self.status.reset_result = refusal.result() as u8;
-                self.status.reset_cause = refusal.cause().bits();
-                match self.tick.last_decision() {
-                    Some(decision) => self.publish_status(&decision, now),
-                    None => self.publish_status_raw(now),
-                }
-            }
-        }
-    }
-
-    /// # Real-time
-    /// Does not allocate (beyond iceoryx2's per-loan box, pool-served), lock or block.
-    fn publish_decision(&mut self, kind: CommandKind, decision: &Decision) {
-        if self.last_level != Some(decision.level) {
-            self.log.try_send(LogEvent::Level {
-                sample_seq: self.last_sample_seq,
-                from: self.last_level.unwrap_or(Level::EmergencyStop),
-                to: decision.level,
-                cause: decision.cause,
-            });
-            self.last_level = Some(decision.level);
-        }
-        let command = SafetyCommand::from_decision(
-            self.command_seq,
-            self.clock_ns(Instant::now()),
-            self.last_sample_seq,
-            kind,
-            decision,
-        );
-        self.publish_command(&command);
-    }
-
-    /// # Real-time
-    /// Does not allocate (beyond iceoryx2's per-loan box, pool-served), lock or block.
-    fn publish_command(&mut self, command: &SafetyCommand) {
+    fn send_command(&mut self, command: &SafetyCommand, log: &mut LogQueue) {
         if let Err(error) = self.commands.publish(command) {
-            self.log.try_send(LogEvent::PublishFailed {
+            log.try_send(LogEvent::PublishFailed {
                 what: "command",
                 error,
             });
         }
-        self.command_seq += 1;
     }
 
     /// # Real-time
     /// Does not allocate (beyond iceoryx2's per-loan box, pool-served), lock or block.
-    fn publish_status(&mut self, decision: &Decision, now: Instant) {
-        self.status.level = decision.level.as_u8();
-        self.status.active = decision.active.bits();
-        self.publish_status_raw(now);
-    }
-
-    /// # Real-time
-    /// Does not allocate (beyond iceoryx2's per-loan box, pool-served), lock or block.
-    fn publish_status_raw(&mut self, now: Instant) {
-        self.status.stamp_ns = self.clock_ns(now);
-        self.status.sample_seq = self.last_sample_seq;
-        self.status.stop_id = self.tick.stop_id();
-        self.status.consecutive_overruns = self.consecutive_overruns;
-        self.status.heap_allocs = alloc::heap_allocations() - self.heap_base;
-        self.status.pool_allocs = alloc::pool_allocations() - self.pool_base;
-        if let Err(error) = self.statuses.publish(&self.status) {
-            self.log.try_send(LogEvent::PublishFailed {
+    fn send_status(&mut self, status: &SupervisorStatus, log: &mut LogQueue) {
+        if let Err(error) = self.statuses.publish(status) {
+            log.try_send(LogEvent::PublishFailed {
                 what: "status",
                 error,
             });
         }
-        self.status.seq += 1;
     }
 }
 
 /// Runs the supervisor on the calling thread until `shutdown` is set (by a signal handler) or
 /// `max_ticks` sample ticks have run; publishes a final EmergencyStop command with
-/// [`CommandKind::Shutdown`].
+/// [`tipguard_ipc::CommandKind::Shutdown`].
 ///
 /// # Errors
 /// [`InitError`] when it cannot start; after start it does not fail (a failed publish or
@@ -516,41 +292,26 @@ pub fn run(options: &Options, shutdown: &AtomicBool) -> Result<Summary, InitErro
         run_id: gate.run_id(),
         ..SupervisorStatus::default()
     };
-    let mut state = Loop {
-        tick,
+    let outbox = Publishers {
         commands: &commands,
         statuses: &statuses,
-        log,
-        gate,
-        epoch: Instant::now(),
-        budget_ns: options.budget_ns,
-        status,
-        command_seq: 0,
-        last_level: None,
-        last_sample_seq: 0,
-        last_sample_at: None,
-        consecutive_overruns: 0,
-        stale_logged: false,
-        heap_base: 0,
-        pool_base: 0,
     };
+    let mut state = Engine::new(tick, outbox, log, gate, options.budget_ns, status);
     let heartbeat = Duration::from_nanos(options.heartbeat_ns);
     let max_ticks = options.max_ticks.unwrap_or(u64::MAX);
 
     // From here on the tick thread does not touch the heap.
-    alloc::track_this_thread();
-    state.heap_base = alloc::heap_allocations();
-    state.pool_base = alloc::pool_allocations();
+    state.start_counting();
     let mut last_publish = Instant::now();
-    while !shutdown.load(Ordering::Relaxed) && state.status.ticks < max_ticks {
+    while !shutdown.load(Ordering::Relaxed) && state.ticks() < max_ticks {
         let timeout = heartbeat.saturating_sub(last_publish.elapsed());
         let wake = waiter.wait(timeout);
         let mut start = Instant::now();
         let mut ticked = false;
         if wake.is_err() {
-            state.log.try_send(LogEvent::InputFailed);
+            state.log().try_send(LogEvent::InputFailed);
         }
-        while state.status.ticks < max_ticks {
+        while state.ticks() < max_ticks {
             match imu.receive() {
                 Ok(Some(sample)) => {
                     let received = Instant::now();
@@ -562,7 +323,7 @@ pub fn run(options: &Options, shutdown: &AtomicBool) -> Result<Summary, InitErro
                 }
                 Ok(None) => break,
                 Err(_) => {
-                    state.log.try_send(LogEvent::InputFailed);
+                    state.log().try_send(LogEvent::InputFailed);
                     break;
                 }
             }
@@ -576,30 +337,7 @@ pub fn run(options: &Options, shutdown: &AtomicBool) -> Result<Summary, InitErro
         }
         poll_resets(&mut state, &resets);
     }
-    alloc::untrack_this_thread();
-    let summary = Summary {
-        ticks: state.status.ticks,
-        commands: state.command_seq,
-        heap_allocs: alloc::heap_allocations() - state.heap_base,
-        pool_allocs: alloc::pool_allocations() - state.pool_base,
-        overruns: state.status.overruns_total,
-        tick_max_ns: u64::from(state.status.tick_max_ns),
-        log_dropped: state.log.dropped(),
-        last_level: state.last_level.unwrap_or(Level::EmergencyStop),
-    };
-
-    // Silence would stop the controllers within their deadline; say it at once instead.
-    let stop = SafetyCommand::stop(
-        state.command_seq,
-        state.clock_ns(Instant::now()),
-        state.last_sample_seq,
-        CommandKind::Shutdown,
-        Cause::NONE,
-    );
-    if let Err(error) = commands.publish(&stop) {
-        report_publish_error(error);
-    }
-    drop(state);
+    let (summary, _) = state.finish();
     logger.stop();
     Ok(summary)
 }
@@ -610,7 +348,7 @@ pub fn run(options: &Options, shutdown: &AtomicBool) -> Result<Summary, InitErro
 ///
 /// # Real-time
 /// Does not allocate (counted; beyond iceoryx2's per-loan box, pool-served), lock or block.
-fn poll_resets(state: &mut Loop<'_>, resets: &Subscriber<ResetRequest>) {
+fn poll_resets(state: &mut Engine<Publishers<'_>>, resets: &Subscriber<ResetRequest>) {
     for _ in 0..RESETS_PER_WAKE {
         match resets.receive() {
             Ok(Some(sample)) => {
@@ -620,13 +358,9 @@ fn poll_resets(state: &mut Loop<'_>, resets: &Subscriber<ResetRequest>) {
             }
             Ok(None) => break,
             Err(_) => {
-                state.log.try_send(LogEvent::ResetInputFailed);
+                state.log().try_send(LogEvent::ResetInputFailed);
                 break;
             }
         }
     }
-}
-
-fn report_publish_error(error: PublishError) {
-    tracing::error!(%error, "cannot publish the shutdown command");
 }
