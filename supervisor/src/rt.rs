@@ -85,6 +85,38 @@ pub fn lock_memory() -> io::Result<()> {
     }
 }
 
+/// Applies the real-time options to the calling thread: pin it to `cpu`, SCHED_FIFO at
+/// `fifo_priority`, `mlockall` with `lock_memory`. Each one the system does not permit is a
+/// warning naming the option and a hint, and the thread runs without it (a supervisor that
+/// runs unpinned is better than none). Call it on the tick thread after spawning helper
+/// threads (they would inherit the CPU and the policy).
+pub fn apply_thread_options(cpu: Option<usize>, fifo_priority: Option<i32>, lock_memory: bool) {
+    if let Some(cpu) = cpu {
+        match pin_to_cpu(cpu) {
+            Ok(()) => tracing::info!(cpu, "tick thread pinned"),
+            Err(e) => {
+                tracing::warn!(cpu, error = %e, hint = hint(&e), "cannot pin; running unpinned")
+            }
+        }
+    }
+    if let Some(priority) = fifo_priority {
+        match set_fifo(priority) {
+            Ok(()) => tracing::info!(priority, "tick thread under SCHED_FIFO"),
+            Err(e) => {
+                tracing::warn!(priority, error = %e, hint = hint(&e), "cannot use SCHED_FIFO; running SCHED_OTHER")
+            }
+        }
+    }
+    if lock_memory {
+        match self::lock_memory() {
+            Ok(()) => tracing::info!("memory locked (mlockall)"),
+            Err(e) => {
+                tracing::warn!(error = %e, hint = hint(&e), "cannot mlockall; pages may fault")
+            }
+        }
+    }
+}
+
 /// A person's hint for an error of one of these calls.
 pub fn hint(error: &io::Error) -> &'static str {
     match error.raw_os_error() {

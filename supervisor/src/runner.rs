@@ -240,30 +240,7 @@ pub fn run(options: &Options, shutdown: &AtomicBool) -> Result<Summary, InitErro
     // Before the RT options: the logger thread must not inherit the tick thread's CPU and
     // SCHED_FIFO (threads inherit both from their creator).
     let (logger, log) = Logger::spawn();
-    if let Some(cpu) = options.cpu {
-        match rt::pin_to_cpu(cpu) {
-            Ok(()) => tracing::info!(cpu, "tick thread pinned"),
-            Err(e) => {
-                tracing::warn!(cpu, error = %e, hint = rt::hint(&e), "cannot pin; running unpinned")
-            }
-        }
-    }
-    if let Some(priority) = options.fifo_priority {
-        match rt::set_fifo(priority) {
-            Ok(()) => tracing::info!(priority, "tick thread under SCHED_FIFO"),
-            Err(e) => {
-                tracing::warn!(priority, error = %e, hint = rt::hint(&e), "cannot use SCHED_FIFO; running SCHED_OTHER")
-            }
-        }
-    }
-    if options.lock_memory {
-        match rt::lock_memory() {
-            Ok(()) => tracing::info!("memory locked (mlockall)"),
-            Err(e) => {
-                tracing::warn!(error = %e, hint = rt::hint(&e), "cannot mlockall; pages may fault")
-            }
-        }
-    }
+    rt::apply_thread_options(options.cpu, options.fifo_priority, options.lock_memory);
 
     tick.warm_up();
     let (mse_threshold, mae_threshold) = tick.thresholds();
