@@ -1,15 +1,18 @@
 //! `tipguard controller`: an example motion controller. It subscribes to the supervisor's
-//! safety commands, scales a simulated drive by the commanded speed scale, stops on
-//! EmergencyStop, stops by itself when no command arrives within its deadline (a dead or
-//! silent supervisor), and prints each transition.
+//! safety commands, follows one supervisor only ([`CommandGate`]: one run, one publisher
+//! origin, a rising sequence; anything else is a latched stop), drives at the command's
+//! [`SafetyCommand::speed_limit`] (never faster than its level allows), stops by itself when no
+//! command arrives within its deadline (a dead or silent supervisor), and prints each
+//! transition.
 //!
 //! The logic is [`Drive`], pure and with time passed in; `run` is the thin loop around it.
 
 use std::time::{Duration, Instant};
 
+use tipguard_ipc::{CommandGate, CommandRefusal};
 use tipguard_ipc::{
-    CommandKind, Endpoint, NodeError, SafetyCommand, ServiceNames, SubscriberError, Waiter,
-    WaiterError, Wake, WakeMode, new_waitset,
+    CommandKind, Endpoint, NodeError, SLOW_DOWN_CEILING, SafetyCommand, ServiceNames,
+    SubscriberError, Waiter, WaiterError, Wake, WakeMode, new_waitset,
 };
 use tipguard_policies::{Cause, Level};
 
@@ -73,6 +76,9 @@ pub enum Reason {
     },
     /// No command within the deadline: stopped by itself.
     Silence,
+    /// A command the controller cannot trust (a second source, a run without a fresh start,
+    /// a sequence going back, another wire version): stopped until restarted.
+    Refused(CommandRefusal),
 }
 
 /// The drive's state after a transition.
@@ -91,6 +97,7 @@ pub struct Drive {
     deadline_ns: u64,
     last_heard_ns: Option<u64>,
     state: DriveState,
+    gate: CommandGate,
 }
 
 impl Drive {
@@ -103,6 +110,7 @@ impl Drive {
                 scale: 0.0,
                 reason: Reason::NoCommandYet,
             },
+            gate: CommandGate::new(),
         }
     }
 
@@ -116,19 +124,31 @@ impl Drive {
         self.last_heard_ns.map(|heard| now_ns.saturating_sub(heard))
     }
 
-    /// A command heard at `now_ns`; the new state if it changed. An unknown level is a stop,
-    /// and the scale is clamped to [0, 1] (NaN is a stop).
+    /// A command from publisher `origin` heard at `now_ns`; the new state if it changed. The
+    /// speed is the command's [`SafetyCommand::speed_limit`] (an unknown level or kind, NaN, a
+    /// scale above the level's ceiling: capped or a stop); a command the [`CommandGate`]
+    /// refuses stops the drive for good.
     ///
     /// # Real-time
     /// Does not allocate, lock or block.
-    pub fn on_command(&mut self, now_ns: u64, command: &SafetyCommand) -> Option<DriveState> {
+    pub fn on_command(
+        &mut self,
+        now_ns: u64,
+        command: &SafetyCommand,
+        origin: u128,
+    ) -> Option<DriveState> {
+        if let Err(refusal) = self.gate.admit(command, origin) {
+            if self.state.reason == Reason::Refused(refusal) {
+                return None;
+            }
+            return self.transition(DriveState {
+                scale: 0.0,
+                reason: Reason::Refused(refusal),
+            });
+        }
         self.last_heard_ns = Some(now_ns);
         let level = command.level();
-        let scale = if level == Level::EmergencyStop || command.speed_scale.is_nan() {
-            0.0
-        } else {
-            command.speed_scale.clamp(0.0, 1.0)
-        };
+        let scale = command.speed_limit(SLOW_DOWN_CEILING);
         let next = DriveState {
             scale,
             reason: Reason::Commanded {
@@ -149,7 +169,8 @@ impl Drive {
             Some(heard) => now_ns.saturating_sub(heard) > self.deadline_ns,
             None => false,
         };
-        if silent && self.state.reason != Reason::Silence {
+        let refused = matches!(self.state.reason, Reason::Refused(_));
+        if silent && !refused && self.state.reason != Reason::Silence {
             return self.transition(DriveState {
                 scale: 0.0,
                 reason: Reason::Silence,
@@ -174,6 +195,9 @@ fn describe(state: &DriveState) -> String {
     match state.reason {
         Reason::NoCommandYet => "no command yet".to_owned(),
         Reason::Silence => "no command within the deadline: stopped by itself".to_owned(),
+        Reason::Refused(refusal) => {
+            format!("REFUSED, stopped until restarted: {refusal}")
+        }
         Reason::Commanded { level, cause, kind } => {
             let kind = kind.map_or("unknown", |k| match k {
                 CommandKind::Sample => "sample",
@@ -228,13 +252,18 @@ pub fn run(args: Args) -> Result<(), ControllerCommandError> {
                 distance_m
             );
         };
-        if let Ok(Some(command)) = commands.receive_latest()
-            && let Some(state) = drive.on_command(now_ns, &command)
-        {
-            print(
-                &state,
-                format!(" command #{} sample #{}", command.seq, command.sample_seq),
-            );
+        // Every queued command goes through the gate (a second source hides between two
+        // commands of the first); the last one stands.
+        while let Ok(Some(sample)) = commands.receive() {
+            let command = *sample;
+            let origin = sample.origin().value();
+            drop(sample);
+            if let Some(state) = drive.on_command(now_ns, &command, origin) {
+                print(
+                    &state,
+                    format!(" command #{} sample #{}", command.seq, command.sample_seq),
+                );
+            }
         }
         if let Some(state) = drive.on_tick(now_ns) {
             let silent_ms = drive.silent_for_ns(now_ns).unwrap_or(0) / 1_000_000;
@@ -257,11 +286,62 @@ mod tests {
 
     const MS: u64 = 1_000_000;
 
+    const ORIGIN: u128 = 7;
+
+    /// Commands of one supervisor run, numbered as they are made.
     fn command(level: Level, scale: f32) -> SafetyCommand {
-        let mut c = SafetyCommand::stop(0, 0, 0, CommandKind::Sample, Cause::NONE);
+        use std::sync::atomic::{AtomicU64, Ordering};
+        static SEQ: AtomicU64 = AtomicU64::new(1);
+        let seq = SEQ.fetch_add(1, Ordering::Relaxed);
+        let mut c = SafetyCommand::stop(seq, 0, 0, CommandKind::Sample, Cause::NONE);
+        c.run_id = 0xBEEF;
         c.level = level.as_u8();
         c.speed_scale = scale;
         c
+    }
+
+    /// Regression (red team, issue 12 case 4): a SlowDown with scale 1.0 drove at full speed,
+    /// and a Shutdown with level Nominal was obeyed as nominal.
+    #[test]
+    fn a_speed_never_exceeds_its_levels_ceiling() {
+        let mut drive = Drive::new(50 * MS);
+        let s = drive
+            .on_command(0, &command(Level::SlowDown, 1.0), ORIGIN)
+            .unwrap();
+        assert_eq!(s.scale, SLOW_DOWN_CEILING);
+        let mut shutdown = command(Level::Nominal, 1.0);
+        shutdown.kind = CommandKind::Shutdown as u8;
+        assert_eq!(drive.on_command(MS, &shutdown, ORIGIN).unwrap().scale, 0.0);
+        let mut unknown = command(Level::Nominal, 1.0);
+        unknown.kind = 99;
+        drive.on_command(2 * MS, &command(Level::Nominal, 1.0), ORIGIN);
+        assert_eq!(
+            drive.on_command(3 * MS, &unknown, ORIGIN).unwrap().scale,
+            0.0
+        );
+    }
+
+    /// Regression (red team, issue 12 case 2): a second publisher on the command service
+    /// flipped the controller between its Nominal commands and the supervisor's stop.
+    #[test]
+    fn a_second_command_source_stops_the_drive_for_good() {
+        let mut drive = Drive::new(50 * MS);
+        drive.on_command(0, &command(Level::EmergencyStop, 0.0), ORIGIN);
+        let s = drive
+            .on_command(MS, &command(Level::Nominal, 1.0), ORIGIN + 1)
+            .unwrap();
+        assert_eq!(s.scale, 0.0);
+        assert!(matches!(
+            s.reason,
+            Reason::Refused(CommandRefusal::ForeignOrigin { .. })
+        ));
+        // The supervisor's own next command does not lift it either; nor does silence.
+        assert_eq!(
+            drive.on_command(2 * MS, &command(Level::Nominal, 1.0), ORIGIN),
+            None
+        );
+        assert_eq!(drive.state().scale, 0.0);
+        assert_eq!(drive.on_tick(500 * MS), None);
     }
 
     #[test]
@@ -270,19 +350,19 @@ mod tests {
         assert_eq!(drive.state().scale, 0.0);
         assert_eq!(
             drive
-                .on_command(0, &command(Level::Nominal, 1.0))
+                .on_command(0, &command(Level::Nominal, 1.0), ORIGIN)
                 .unwrap()
                 .scale,
             1.0
         );
         assert_eq!(
-            drive.on_command(MS, &command(Level::Nominal, 1.0)),
+            drive.on_command(MS, &command(Level::Nominal, 1.0), ORIGIN),
             None,
             "no change"
         );
         assert_eq!(
             drive
-                .on_command(2 * MS, &command(Level::SlowDown, 0.5))
+                .on_command(2 * MS, &command(Level::SlowDown, 0.5), ORIGIN)
                 .unwrap()
                 .scale,
             0.5
@@ -292,9 +372,9 @@ mod tests {
     #[test]
     fn an_emergency_stop_stops_whatever_the_scale_says() {
         let mut drive = Drive::new(50 * MS);
-        drive.on_command(0, &command(Level::Nominal, 1.0));
+        drive.on_command(0, &command(Level::Nominal, 1.0), ORIGIN);
         let s = drive
-            .on_command(MS, &command(Level::EmergencyStop, 1.0))
+            .on_command(MS, &command(Level::EmergencyStop, 1.0), ORIGIN)
             .unwrap();
         assert_eq!(s.scale, 0.0);
     }
@@ -302,7 +382,7 @@ mod tests {
     #[test]
     fn silence_past_the_deadline_stops_once() {
         let mut drive = Drive::new(50 * MS);
-        drive.on_command(0, &command(Level::Nominal, 1.0));
+        drive.on_command(0, &command(Level::Nominal, 1.0), ORIGIN);
         assert_eq!(
             drive.on_tick(50 * MS),
             None,
@@ -315,7 +395,7 @@ mod tests {
         // A command again resumes.
         assert_eq!(
             drive
-                .on_command(70 * MS, &command(Level::Nominal, 1.0))
+                .on_command(70 * MS, &command(Level::Nominal, 1.0), ORIGIN)
                 .unwrap()
                 .scale,
             1.0
@@ -326,10 +406,11 @@ mod tests {
     fn bad_wire_values_fail_safe() {
         let mut drive = Drive::new(50 * MS);
         let mut c = command(Level::Nominal, f32::NAN);
-        assert_eq!(drive.on_command(0, &c).unwrap().scale, 0.0);
-        c.speed_scale = 7.0;
-        assert_eq!(drive.on_command(MS, &c).unwrap().scale, 1.0);
+        assert_eq!(drive.on_command(0, &c, ORIGIN).unwrap().scale, 0.0);
+        c = command(Level::Nominal, 7.0);
+        assert_eq!(drive.on_command(MS, &c, ORIGIN).unwrap().scale, 1.0);
+        c = command(Level::Nominal, 1.0);
         c.level = 42;
-        assert_eq!(drive.on_command(2 * MS, &c).unwrap().scale, 0.0);
+        assert_eq!(drive.on_command(2 * MS, &c, ORIGIN).unwrap().scale, 0.0);
     }
 }

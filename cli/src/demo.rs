@@ -282,13 +282,42 @@ pub fn run(args: Args) -> Result<(), DemoError> {
         })
         .collect();
 
-    // The same samples through the same tick code, offline.
+    // The same samples through the same tick code, offline, with the receive times the live
+    // supervisor recorded in its commands (the tick's time input: at 10x real time its holds
+    // span other samples than at the stamps' pace). A sample never commanded has no receive
+    // time and cannot be compared.
     let (timelines, trace) = run_trial(&model, &config, &trial)?;
-    let offline = &timelines[0].timeline.levels;
+    let mut received_ns: Vec<Option<u64>> = vec![None; n];
+    for c in received
+        .iter()
+        .filter(|c| c.kind() == Some(CommandKind::Sample))
+    {
+        if let Some(slot) = received_ns.get_mut(c.sample_seq as usize) {
+            *slot = Some(c.received_ns);
+        }
+    }
+    let offline: Vec<Option<Level>> =
+        match received_ns.iter().copied().collect::<Option<Vec<u64>>>() {
+            Some(received_ns) => {
+                let mut tick =
+                    tipguard_supervisor::Tick::new(&model, &config).map_err(|source| {
+                        tipguard_evaluate::RunError::Tick {
+                            variant: tipguard_evaluate::SHIPPED,
+                            source,
+                        }
+                    })?;
+                let samples = tipguard_evaluate::imu_readings(&trial);
+                tipguard_supervisor::run_recorded(&mut tick, &samples, &received_ns)
+                    .iter()
+                    .map(|d| Some(d.level))
+                    .collect()
+            }
+            None => vec![None; n],
+        };
     let equal = live
         .iter()
-        .zip(offline)
-        .filter(|(l, o)| l.is_some_and(|l| l == **o))
+        .zip(&offline)
+        .filter(|(l, o)| l.is_some() && *l == *o)
         .count();
 
     // The timeline: every change of the commanded level.

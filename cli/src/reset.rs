@@ -172,12 +172,7 @@ pub fn run(args: Args) -> Result<(), ResetCommandError> {
         ),
     }
 
-    let request = ResetRequest {
-        request_id: request_id(),
-        run_id: status.run_id,
-        stop_id,
-        stamp_ns: monotonic_ns(),
-    };
+    let request = ResetRequest::new(request_id(), status.run_id, stop_id, monotonic_ns());
     requests
         .publish(&request)
         .map_err(|source| ResetCommandError::Publish {

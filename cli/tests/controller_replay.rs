@@ -69,6 +69,7 @@ impl Drop for Proc {
 
 fn command(seq: u64, level: Level, scale: f32, cause: Cause) -> SafetyCommand {
     let mut c = SafetyCommand::stop(seq, 0, seq, CommandKind::Sample, cause);
+    c.run_id = 0x7E57; // one stand-in supervisor run
     c.level = level.as_u8();
     c.requested = level.as_u8();
     c.speed_scale = scale;

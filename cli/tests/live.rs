@@ -122,14 +122,20 @@ fn a_gentle_normal_trial_stays_nominal() {
     let policy = common::shipped_policy(STALE_AFTER_MS);
     let model = ModelFile::load(Path::new(&common::shipped_model())).unwrap();
     let refill = (model.architecture.input_len + model.architecture.output_len) as u64;
-    // 100 Hz: a sample every 10 ms.
-    let hold = (policy.escalation.warning_hold_ms / 10.0).ceil() as u64;
+    // Holds run on the supervisor's clock (the samples' receive times, recorded in every
+    // command), not on the stamps: the replay is faster than real time.
+    let hold_ns = (policy.escalation.warning_hold_ms * 1e6).ceil() as u64;
     let commands = live_commands(&dir, &prefix, &csv, trial.len(), &policy);
+    let refilled_ns = commands
+        .iter()
+        .find(|c| c.sample_seq >= refill)
+        .expect("commands after the refill")
+        .received_ns;
     let wrong: Vec<String> = commands
         .iter()
         .filter(|c| {
             (c.sample_seq >= refill && c.requested != Level::Nominal.as_u8())
-                || (c.sample_seq >= refill + hold && c.level() != Level::Nominal)
+                || (c.received_ns > refilled_ns + hold_ns && c.level() != Level::Nominal)
         })
         .map(|c| {
             format!(

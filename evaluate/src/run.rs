@@ -2,12 +2,12 @@
 //! and the baselines, all from one pass of the same tick code.
 
 use thiserror::Error;
+use tipguard_core::{NoClock, Tick, TickBuildError};
 use tipguard_lstm_kernel::ModelFile;
 use tipguard_policies::{
-    AXES, ConfigError, ForecastShape, FusionConfig, ImuReading, Level, Policy, PolicyConfig,
+    AXES, ConfigError, ForecastShape, FusionConfig, ImuSample, Level, Policy, PolicyConfig,
     PolicyInput, Residual, TiltReading, TipAngles,
 };
-use tipguard_supervisor::{NoClock, Tick, TickBuildError};
 use tipguard_trials::Trial;
 
 use crate::baselines::{Detector, DetectorInput, ErrorKind, FixedThresholds, Telemanom, TiltLimit};
@@ -59,13 +59,13 @@ pub struct TickTrace {
 
 /// The trial's samples as the supervisor receives them: `seq` is the sample's index in the
 /// trial (as `tipguard replay` numbers them), `stamp_ns` its stamp.
-pub fn imu_readings(trial: &Trial) -> Vec<ImuReading> {
+pub fn imu_readings(trial: &Trial) -> Vec<ImuSample> {
     trial
         .stamps_ns()
         .iter()
         .zip(trial.samples())
         .enumerate()
-        .map(|(seq, (&stamp_ns, &values))| ImuReading {
+        .map(|(seq, (&stamp_ns, &values))| ImuSample {
             seq: seq as u64,
             stamp_ns,
             values,
@@ -141,7 +141,8 @@ pub fn run_trial(
     };
     let mut shipped = Vec::with_capacity(n);
     for r in &readings {
-        let out = tick.on_sample(r, 0, &mut NoClock);
+        // A trial is recorded on one host clock: each sample is received at its stamp.
+        let out = tick.on_sample(r, r.stamp_ns, 0, &mut NoClock);
         shipped.push(out.decision.level);
         trace.residuals.push(out.residual);
         trace.tilts.push(out.tilt);

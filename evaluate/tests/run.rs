@@ -1,11 +1,11 @@
 //! Every detector over one trial, through the supervisor's own tick.
 
+use tipguard_core::{Tick, run_offline};
 use tipguard_evaluate::{
     LEARNED_ALONE, SHIPPED, ScoringConfig, TILT_GUARD_ALONE, run_trial, score_trial,
 };
 use tipguard_lstm_kernel::ModelFile;
 use tipguard_policies::{Level, PolicyConfig};
-use tipguard_supervisor::{Tick, run_offline};
 use tipguard_trials::{Events, Label, Trial, TrialMeta};
 
 const G: f32 = 9.80665;

@@ -36,17 +36,12 @@
 //! ```
 
 mod error;
-mod messages;
 mod ports;
 mod services;
 
 pub use error::{
     NodeError, OpenServiceError, PublishError, PublisherError, ReceiveError, SubscriberError,
     WaitError, WaiterError,
-};
-pub use messages::{
-    CommandKind, ImuSample, NO_RESIDUAL, ResetRequest, ResetResult, STAGE_NAMES, STAGES,
-    SafetyCommand, SupervisorStatus,
 };
 pub use ports::{
     Endpoint, IpcWaitSet, Publisher, Received, Subscriber, Topic, Waiter, Wake, WakeMode,
@@ -56,4 +51,10 @@ pub use services::{
     COMMAND_SETTINGS, DEFAULT_COMMAND_SERVICE, DEFAULT_IMU_SERVICE, DEFAULT_RESET_SERVICE,
     DEFAULT_STATUS_SERVICE, IMU_SETTINGS, RESET_SETTINGS, STATUS_SETTINGS, ServiceNames,
     ServiceSettings,
+};
+/// The messages are the wire contract's (`tipguard-wire`), re-exported for the adapters.
+pub use tipguard_wire::{
+    AXES, Cause, CommandGate, CommandKind, CommandRefusal, ImuSample, Level, NO_RESIDUAL,
+    ResetRequest, ResetResult, SLOW_DOWN_CEILING, STAGE_NAMES, STAGES, SafetyCommand,
+    SupervisorStatus, WIRE_VERSION,
 };

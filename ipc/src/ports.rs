@@ -17,10 +17,10 @@ use crate::error::{
     NodeError, OpenServiceError, PublishError, PublisherError, ReceiveError, SubscriberError,
     WaitError, WaiterError,
 };
-use crate::messages::{ImuSample, ResetRequest, SafetyCommand, SupervisorStatus};
 use crate::services::{
     COMMAND_SETTINGS, IMU_SETTINGS, RESET_SETTINGS, STATUS_SETTINGS, ServiceNames, ServiceSettings,
 };
+use tipguard_wire::{ImuSample, ResetRequest, SafetyCommand, SupervisorStatus};
 
 /// A message type with its service: which name of [`ServiceNames`] it travels on and the
 /// settings every process opens that service with.

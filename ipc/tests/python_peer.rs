@@ -1,4 +1,4 @@
-//! Python peers through iceoryx2's Python bindings: the ctypes layout in `python/tipguard.py`
+//! Python peers through iceoryx2's Python bindings: the ctypes layout in `../wire/python/tipguard.py`
 //! equals the Rust one, a Python IMU publisher reaches a Rust subscriber, and the Python
 //! controller obeys Rust commands and stops on silence.
 //!
@@ -14,7 +14,7 @@ use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 use tipguard_ipc::*;
-use tipguard_policies::{Cause, Level};
+use tipguard_ipc::{Cause, Level};
 
 const NEEDS: &str = "needs python3 with iceoryx2==0.10.0 (pip install iceoryx2==0.10.0)";
 
@@ -36,7 +36,7 @@ fn python_ready(test: &str) -> bool {
 }
 
 fn python_dir() -> std::path::PathBuf {
-    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("python")
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../wire/python")
 }
 
 struct Proc {
@@ -125,24 +125,26 @@ fn the_python_layout_equals_the_rust_layout() {
     check!(ImuSample, "TipguardImuSample", [seq, stamp_ns, values]);
     check!(
         SafetyCommand,
-        "TipguardSafetyCommand",
+        "TipguardSafetyCommandV2",
         [
             seq,
             stamp_ns,
+            run_id,
             sample_seq,
             cause_seq,
+            received_ns,
             cause,
             active,
             speed_scale,
             level,
             requested,
             kind,
-            reserved
+            version
         ]
     );
     check!(
         SupervisorStatus,
-        "TipguardSupervisorStatus",
+        "TipguardSupervisorStatusV2",
         [
             seq,
             stamp_ns,
@@ -172,20 +174,24 @@ fn the_python_layout_equals_the_rust_layout() {
             level,
             wake_mode,
             reset_result,
+            version,
             reserved,
             run_id,
             stop_id,
             reset_request_id,
             reset_cause,
-            resets_accepted
+            resets_accepted,
+            policy_hash,
+            received_ns,
+            samples_dropped
         ]
     );
     check!(
         ResetRequest,
-        "TipguardResetRequest",
-        [request_id, run_id, stop_id, stamp_ns]
+        "TipguardResetRequestV2",
+        [request_id, run_id, stop_id, stamp_ns, version, reserved]
     );
-    assert_eq!(map.len(), 4 + 3 + 11 + 34 + 4);
+    assert_eq!(map.len(), 4 + 3 + 13 + 38 + 6);
 }
 
 #[test]
@@ -248,6 +254,7 @@ fn the_python_controller_obeys_and_stops_on_silence() {
     controller.expect("listening on", Duration::from_secs(30));
     let command = |seq: u64, level: Level, scale: f32| {
         let mut c = SafetyCommand::stop(seq, 0, seq, CommandKind::Sample, Cause::TILT);
+        c.run_id = 0x7E57;
         c.level = level.as_u8();
         c.speed_scale = scale;
         c
@@ -256,7 +263,8 @@ fn the_python_controller_obeys_and_stops_on_silence() {
     // Heartbeats until the controller reports each level (it may join after the first ones).
     for (level, scale, text, speed) in [
         (Level::Nominal, 1.0, "nominal", "speed 0.50"),
-        (Level::SlowDown, 0.5, "slow_down", "speed 0.25"),
+        // A SlowDown that says full speed is capped at the level's ceiling (red team, case 4).
+        (Level::SlowDown, 1.0, "slow_down", "speed 0.25"),
         (Level::EmergencyStop, 0.0, "emergency_stop", "speed 0.00"),
         (Level::Nominal, 1.0, "nominal", "speed 0.50"),
     ] {

@@ -8,12 +8,7 @@ fn names(test: &str) -> ServiceNames {
 }
 
 fn request(request_id: u64) -> ResetRequest {
-    ResetRequest {
-        request_id,
-        run_id: 0x1234,
-        stop_id: 2,
-        stamp_ns: 99,
-    }
+    ResetRequest::new(request_id, 0x1234, 2, 99)
 }
 
 #[test]

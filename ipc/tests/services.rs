@@ -3,7 +3,7 @@
 use std::time::Duration;
 
 use tipguard_ipc::*;
-use tipguard_policies::{Cause, Level};
+use tipguard_ipc::{Cause, Level};
 
 fn names(test: &str) -> ServiceNames {
     ServiceNames::with_prefix(&format!("tipguard-test-{}-{test}", std::process::id()))

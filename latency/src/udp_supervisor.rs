@@ -12,15 +12,14 @@ use std::io;
 use std::net::UdpSocket;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use thiserror::Error;
 use tipguard_ipc::{ImuSample, SafetyCommand, SupervisorStatus};
-use tipguard_supervisor::engine::{Engine, Outbox};
-use tipguard_supervisor::log::{LogEvent, LogQueue, Logger};
-use tipguard_supervisor::reset::ResetGate;
+use tipguard_supervisor::log::{LogQueue, Logger, SupervisorEvent};
 use tipguard_supervisor::rt;
-use tipguard_supervisor::runner::{self, InitError, Summary};
+use tipguard_supervisor::runner::{self, InitError, ProcessHost};
+use tipguard_supervisor::{Engine, LogEvent, Outbox, ResetGate, Summary};
 
 use crate::Wake;
 use crate::udp::{self, RECV_BUFFER_BYTES, Recv};
@@ -74,12 +73,13 @@ struct Sockets<'a> {
     commands: &'a UdpSocket,
     statuses: &'a UdpSocket,
     send_errors: u64,
+    log: LogQueue,
 }
 
 impl Outbox for Sockets<'_> {
     /// # Real-time
     /// Does not allocate, lock or block (a non-blocking send).
-    fn send_command(&mut self, command: &SafetyCommand, _log: &mut LogQueue) {
+    fn send_command(&mut self, command: &SafetyCommand) {
         if udp::send(self.commands, command).is_err() {
             self.send_errors += 1;
         }
@@ -87,10 +87,20 @@ impl Outbox for Sockets<'_> {
 
     /// # Real-time
     /// Does not allocate, lock or block (a non-blocking send).
-    fn send_status(&mut self, status: &SupervisorStatus, _log: &mut LogQueue) {
+    fn send_status(&mut self, status: &SupervisorStatus) {
         if udp::send(self.statuses, status).is_err() {
             self.send_errors += 1;
         }
+    }
+
+    /// # Real-time
+    /// Does not allocate, lock or block.
+    fn log(&mut self, event: LogEvent) {
+        self.log.try_send(event);
+    }
+
+    fn log_dropped(&self) -> u64 {
+        self.log.dropped()
     }
 }
 
@@ -107,8 +117,9 @@ pub struct UdpSummary {
 
 /// Why [`wait`] returned.
 enum Woken {
-    /// The busy poll's own `recv` took a sample; `start` was read just before that call.
-    Sample(Instant, ImuSample),
+    /// The busy poll's own `recv` took a sample; the time (ns, CLOCK_MONOTONIC) was read just
+    /// before that call.
+    Sample(u64, ImuSample),
     /// A datagram may be queued: drain the socket.
     Readable,
     /// The timeout passed.
@@ -132,21 +143,22 @@ fn wait(
             Ok(true) => Woken::Readable,
             Ok(false) => Woken::TimedOut,
             Err(_) => {
-                log.try_send(LogEvent::InputFailed);
+                log.try_send(SupervisorEvent::InputFailed);
                 Woken::Readable
             }
         },
         Wake::BusyPoll => {
-            let spin_start = Instant::now();
+            let spin_start = rt::monotonic_ns();
+            let timeout_ns = u64::try_from(timeout.as_nanos()).unwrap_or(u64::MAX);
             loop {
-                let start = Instant::now();
+                let start = rt::monotonic_ns();
                 match udp::try_recv::<ImuSample>(socket, buffer) {
                     Ok(Recv::Message(sample)) => return Woken::Sample(start, sample),
                     Ok(Recv::Malformed { .. }) => *malformed += 1,
                     Ok(Recv::Empty) => {}
-                    Err(_) => log.try_send(LogEvent::InputFailed),
+                    Err(_) => log.try_send(SupervisorEvent::InputFailed),
                 }
-                if start - spin_start >= timeout {
+                if start.saturating_sub(spin_start) >= timeout_ns {
                     return Woken::TimedOut;
                 }
                 core::hint::spin_loop();
@@ -213,60 +225,64 @@ pub fn run(
         commands: &commands,
         statuses: &statuses,
         send_errors: 0,
+        log,
     };
     // No reset service over UDP: the gate is never asked.
     let gate = ResetGate::new(1, 0);
-    let mut state = Engine::new(tick, outbox, log, gate, options.budget_ns, status);
-    let heartbeat = Duration::from_nanos(options.heartbeat_ns);
+    let mut state = Engine::new(tick, outbox, ProcessHost, gate, options.budget_ns, status);
+    let heartbeat_ns = options.heartbeat_ns;
     let mut buffer = [0u8; RECV_BUFFER_BYTES];
     let mut malformed = 0u64;
     ready(imu_port);
 
+    tipguard_supervisor::alloc::track_this_thread();
     state.start_counting();
-    let mut last_publish = Instant::now();
+    let mut last_publish_ns = rt::monotonic_ns();
     while !shutdown.load(Ordering::Relaxed) {
-        let timeout = heartbeat.saturating_sub(last_publish.elapsed());
+        let elapsed_ns = rt::monotonic_ns().saturating_sub(last_publish_ns);
+        let timeout = Duration::from_nanos(heartbeat_ns.saturating_sub(elapsed_ns));
         let woken = wait(
             options.wake,
             &imu,
             &mut buffer,
             timeout,
             &mut malformed,
-            state.log(),
+            &mut state.outbox().log,
         );
         let mut ticked = false;
-        let mut start = Instant::now();
+        let mut start_ns = rt::monotonic_ns();
         let timed_out = matches!(woken, Woken::TimedOut);
-        if let Woken::Sample(polled_at, sample) = woken {
-            state.on_sample(&sample, polled_at, start);
+        if let Woken::Sample(polled_at_ns, sample) = woken {
+            state.on_sample(&sample, polled_at_ns, start_ns);
             ticked = true;
-            start = Instant::now();
+            start_ns = rt::monotonic_ns();
         }
         loop {
             match udp::try_recv::<ImuSample>(&imu, &mut buffer) {
                 Ok(Recv::Message(sample)) => {
-                    let received = Instant::now();
-                    state.on_sample(&sample, start, received);
+                    let received_ns = rt::monotonic_ns();
+                    state.on_sample(&sample, start_ns, received_ns);
                     ticked = true;
-                    start = Instant::now();
+                    start_ns = rt::monotonic_ns();
                 }
                 Ok(Recv::Malformed { .. }) => malformed += 1,
                 Ok(Recv::Empty) => break,
                 Err(_) => {
-                    state.log().try_send(LogEvent::InputFailed);
+                    state.outbox().log.try_send(SupervisorEvent::InputFailed);
                     break;
                 }
             }
         }
-        let now = Instant::now();
+        let now_ns = rt::monotonic_ns();
         if ticked {
-            last_publish = now;
-        } else if timed_out || now - last_publish >= heartbeat {
-            state.on_silence(now);
-            last_publish = now;
+            last_publish_ns = now_ns;
+        } else if timed_out || now_ns.saturating_sub(last_publish_ns) >= heartbeat_ns {
+            state.on_silence(now_ns);
+            last_publish_ns = now_ns;
         }
     }
     let (summary, outbox) = state.finish();
+    tipguard_supervisor::alloc::untrack_this_thread();
     let send_errors = outbox.send_errors;
     logger.stop();
     Ok(UdpSummary {

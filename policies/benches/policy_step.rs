@@ -17,9 +17,9 @@ const SHAPE: ForecastShape = ForecastShape::PAPER;
 const G: f32 = 9.81;
 
 /// A plausible raw sample at tick `seq`: level, with small varying noise (never stuck).
-fn reading(seq: u64) -> ImuReading {
+fn reading(seq: u64) -> ImuSample {
     let w = ((seq * 2_654_435_761) % 1000) as f32 * 1.0e-4 - 0.05;
-    ImuReading {
+    ImuSample {
         seq,
         stamp_ns: seq * PERIOD_NS,
         values: [w, -w, G + w, 0.1 * w, -0.1 * w, 0.05 * w],
@@ -274,7 +274,7 @@ fn bench_full_tick(c: &mut Criterion) {
         b.iter(|| {
             let raw = reading(seq);
             seq += 1;
-            let verdict = guard.check(black_box(&raw));
+            let verdict = guard.check(black_box(&raw), raw.stamp_ns);
             if verdict.reset_window {
                 scorer.reset();
             }

@@ -8,7 +8,7 @@
 //!
 //! # The parts and how they fit
 //!
-//! - [`SampleGuard`] judges each raw [`ImuReading`] (non-finite, time order, gaps, saturation,
+//! - [`SampleGuard`] judges each raw [`ImuSample`] (non-finite, time order, gaps, saturation,
 //!   stuck axes) into a [`SampleVerdict`]: accept or reject, reset the window or not.
 //! - [`ResidualScorer`] keeps the forecasts still waiting for their horizon and yields a
 //!   [`Residual`] (per-axis MSE, MAE and their ratios to thresholds) when one completes.
@@ -37,12 +37,12 @@
 //! for seq in 0..200u64 {
 //!     let now_ns = seq * 10_000_000;
 //!     let wobble = (seq % 5) as f32 * 1e-3;
-//!     let raw = ImuReading {
+//!     let raw = ImuSample {
 //!         seq,
 //!         stamp_ns: now_ns,
 //!         values: [wobble, -wobble, 9.81 + wobble, 0.5 * wobble, wobble, -0.5 * wobble],
 //!     };
-//!     let verdict = guard.check(&raw);
+//!     let verdict = guard.check(&raw, now_ns);
 //!     if verdict.reset_window {
 //!         filled = 0; // forecaster.reset()
 //!         scorer.reset();
@@ -220,26 +220,15 @@
 //!
 //! Stale input is always an EmergencyStop; that is not configurable.
 
-mod cause;
 mod config;
 mod debounce;
 mod detector;
 mod escalation;
-mod level;
 mod policy;
 mod residual;
 mod sample_guard;
 mod tilt;
 
-/// Axes per IMU sample: accel x, y, z, gyro x, y, z, in that order everywhere.
-pub const AXES: usize = 6;
-
-/// The axis names in sample order, as used in logs and error messages.
-pub const AXIS_NAMES: [&str; AXES] = [
-    "accel_x", "accel_y", "accel_z", "gyro_x", "gyro_y", "gyro_z",
-];
-
-pub use cause::{Cause, ReservedCauseBits};
 pub use config::{
     ConfigError, DebounceConfig, DetectorConfig, DetectorMode, EscalationConfig, FusionConfig,
     OverrunConfig, PAPER_MAE_THRESHOLD, PAPER_MSE_THRESHOLD, PolicyConfig, SampleGuardConfig,
@@ -248,8 +237,12 @@ pub use config::{
 pub use debounce::{Debouncer, MAX_WINDOW_TICKS};
 pub use detector::Detector;
 pub use escalation::{Escalation, Request, ResetError};
-pub use level::{InvalidLevel, Level};
 pub use policy::{Decision, ForecastShape, Policy, PolicyInput};
 pub use residual::{Residual, ResidualScorer, ScoreError, ScorerBuildError};
-pub use sample_guard::{ImuReading, SampleGuard, SampleVerdict};
+pub use sample_guard::{SampleGuard, SampleVerdict};
 pub use tilt::{STANDARD_GRAVITY_MPS2, TiltGuard, TiltReading, TipAngles};
+/// The wire contract's axis order, level ladder and cause table (`tipguard-wire`), re-exported:
+/// the policies decide in the wire's terms.
+pub use tipguard_wire::{
+    AXES, AXIS_NAMES, Cause, ImuSample, InvalidLevel, Level, ReservedCauseBits,
+};

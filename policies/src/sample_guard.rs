@@ -3,33 +3,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::config::ms_to_ns;
-use crate::{AXES, Cause, Level, SampleGuardConfig};
-
-/// One raw IMU sample as the guard and the tilt guard see it (physical units, not normalised).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct ImuReading {
-    /// Sequence number from the IMU driver, +1 per sample.
-    pub seq: u64,
-    /// Sensor time stamp (ns, monotonic).
-    pub stamp_ns: u64,
-    /// accel x, y, z (m/s^2, specific force: +9.81 on z when level and at rest), then
-    /// gyro x, y, z (rad/s); body frame x forward, y left, z up.
-    pub values: [f32; AXES],
-}
-
-impl ImuReading {
-    /// The specific force (m/s^2).
-    #[inline]
-    pub fn accel_mps2(&self) -> [f32; 3] {
-        [self.values[0], self.values[1], self.values[2]]
-    }
-
-    /// The body rates (rad/s).
-    #[inline]
-    pub fn gyro_radps(&self) -> [f32; 3] {
-        [self.values[3], self.values[4], self.values[5]]
-    }
-}
+use crate::{AXES, Cause, ImuSample, Level, SampleGuardConfig};
 
 /// What the guard decided about one sample.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -64,6 +38,10 @@ pub struct SampleVerdict {
 ///   truth (a clock that jumped, a corrupted stamp, a driver restart with its own clock): that
 ///   sample is accepted as a restart with `TIME_ORDER | SEQUENCE_GAP` and a window reset.
 ///   Until then no sample is accepted, so the stale deadline has usually stopped the rover.
+/// - A stamp further ahead of the previous accepted one than the host time elapsed between
+///   their receive times plus the stale deadline: rejected the same way, `STAMP_AHEAD` at
+///   `time_order_level` (with the same resync rule). The stamp never becomes the clock: the
+///   policy's holds and stale deadline run on the host's receive times.
 /// - A sequence number that skips, a stamp interval over `max_interval_ms`, or a sequence number
 ///   that goes back while time goes forward (a driver restart): accepted, `SEQUENCE_GAP` at
 ///   `sequence_gap_level`, and the window must be reset.
@@ -81,6 +59,9 @@ pub struct SampleGuard {
     saturated_level: Level,
     sequence_gap_level: Level,
     time_order_level: Level,
+    /// How far a stamp may run ahead of the host time elapsed since the previous sample (ns):
+    /// the stale deadline.
+    stamp_slack_ns: u64,
     resync_after: u32,
     /// Consecutive time-order rejections that are consistent among themselves.
     rejected_run: u32,
@@ -88,6 +69,8 @@ pub struct SampleGuard {
     last_rejected: Option<(u64, u64)>,
     /// Sequence number and stamp of the last sample that passed the time-order check.
     last: Option<(u64, u64)>,
+    /// Host receive time of that sample (ns).
+    last_received_ns: u64,
     last_values: [f32; AXES],
     repeats: [u32; AXES],
     non_finite_run: u32,
@@ -110,10 +93,12 @@ impl SampleGuard {
             saturated_level: config.saturated_level,
             sequence_gap_level: config.sequence_gap_level,
             time_order_level: config.time_order_level,
+            stamp_slack_ns: ms_to_ns(config.stale_after_ms),
             resync_after: config.resync_after,
             rejected_run: 0,
             last_rejected: None,
             last: None,
+            last_received_ns: 0,
             last_values: [f32::NAN; AXES],
             repeats: [0; AXES],
             non_finite_run: 0,
@@ -126,17 +111,28 @@ impl SampleGuard {
         self.non_finite_run
     }
 
-    /// Judge one raw sample.
+    /// Judge one raw sample, received at `received_ns` on the host's monotonic clock (the
+    /// clock its stamp is checked against; never going back).
     ///
     /// # Real-time
     /// Does not allocate, lock or block.
-    pub fn check(&mut self, reading: &ImuReading) -> SampleVerdict {
+    pub fn check(&mut self, reading: &ImuSample, received_ns: u64) -> SampleVerdict {
         let mut verdict = SampleVerdict::default();
 
         let mut resynced = false;
-        if let Some((last_seq, last_stamp)) = self.last
-            && (reading.stamp_ns <= last_stamp || reading.seq == last_seq)
-        {
+        let out_of_order = self.last.and_then(|(last_seq, last_stamp)| {
+            let host_elapsed = received_ns.saturating_sub(self.last_received_ns);
+            if reading.stamp_ns <= last_stamp || reading.seq == last_seq {
+                Some(Cause::TIME_ORDER)
+            } else if reading.stamp_ns - last_stamp
+                > host_elapsed.saturating_add(self.stamp_slack_ns)
+            {
+                Some(Cause::STAMP_AHEAD)
+            } else {
+                None
+            }
+        });
+        if let Some(fault) = out_of_order {
             let consistent = self.last_rejected.is_some_and(|(seq, stamp)| {
                 reading.seq == seq.wrapping_add(1) && reading.stamp_ns > stamp
             });
@@ -146,7 +142,7 @@ impl SampleGuard {
                 1
             };
             self.last_rejected = Some((reading.seq, reading.stamp_ns));
-            verdict.faults = Cause::TIME_ORDER;
+            verdict.faults = fault;
             verdict.level = self.time_order_level;
             if self.rejected_run < self.resync_after {
                 return verdict;
@@ -156,6 +152,7 @@ impl SampleGuard {
         self.rejected_run = 0;
         self.last_rejected = None;
         let previous = self.last.replace((reading.seq, reading.stamp_ns));
+        self.last_received_ns = received_ns;
 
         if reading.values.iter().any(|v| !v.is_finite()) {
             self.non_finite_run = self.non_finite_run.saturating_add(1);
@@ -215,14 +212,25 @@ mod tests {
 
     const PERIOD_NS: u64 = 10_000_000;
 
+    /// Samples received at their own stamps (a driver on the host's clock, as offline).
+    trait AtStamp {
+        fn check_at_stamp(&mut self, reading: &ImuSample) -> SampleVerdict;
+    }
+
+    impl AtStamp for SampleGuard {
+        fn check_at_stamp(&mut self, reading: &ImuSample) -> SampleVerdict {
+            self.check(reading, reading.stamp_ns)
+        }
+    }
+
     fn guard() -> SampleGuard {
         SampleGuard::new(&SampleGuardConfig::default())
     }
 
     /// A plausible sample at rest with a little noise so it is never stuck.
-    fn reading(seq: u64) -> ImuReading {
+    fn reading(seq: u64) -> ImuSample {
         let wobble = (seq % 7) as f32 * 1.0e-3;
-        ImuReading {
+        ImuSample {
             seq,
             stamp_ns: 1_000_000_000 + seq * PERIOD_NS,
             values: [
@@ -239,11 +247,11 @@ mod tests {
     #[test]
     fn clean_stream_is_accepted_and_first_sample_starts_the_window() {
         let mut g = guard();
-        let first = g.check(&reading(0));
+        let first = g.check_at_stamp(&reading(0));
         assert!(first.accepted && first.reset_window);
         assert_eq!(first.faults, Cause::NONE);
         for seq in 1..200 {
-            let v = g.check(&reading(seq));
+            let v = g.check_at_stamp(&reading(seq));
             assert_eq!(
                 v,
                 SampleVerdict {
@@ -258,7 +266,7 @@ mod tests {
     #[test]
     fn non_finite_is_rejected_and_k_in_a_row_is_a_fault() {
         let mut g = guard();
-        g.check(&reading(0));
+        g.check_at_stamp(&reading(0));
         for (seq, expect_level) in [
             (1, Level::Nominal),
             (2, Level::Nominal),
@@ -271,7 +279,7 @@ mod tests {
             } else {
                 f32::INFINITY
             };
-            let v = g.check(&r);
+            let v = g.check_at_stamp(&r);
             assert!(!v.accepted);
             assert!(v.reset_window);
             assert_eq!(v.faults, Cause::NON_FINITE);
@@ -280,7 +288,7 @@ mod tests {
         // The next finite sample is accepted and the run ends. It starts the new window
         // (clearing an already cleared window again costs nothing and covers a supervisor that
         // only clears on accepted samples).
-        let v = g.check(&reading(5));
+        let v = g.check_at_stamp(&reading(5));
         assert!(v.accepted);
         assert!(v.reset_window);
         assert_eq!(v.faults, Cause::NONE);
@@ -290,37 +298,37 @@ mod tests {
     #[test]
     fn a_finite_sample_between_non_finite_ones_restarts_the_count() {
         let mut g = guard();
-        g.check(&reading(0));
+        g.check_at_stamp(&reading(0));
         let nan = |seq| {
             let mut r = reading(seq);
             r.values[0] = f32::NAN;
             r
         };
-        g.check(&nan(1));
-        g.check(&nan(2));
-        g.check(&reading(3));
-        assert_eq!(g.check(&nan(4)).level, Level::Nominal);
+        g.check_at_stamp(&nan(1));
+        g.check_at_stamp(&nan(2));
+        g.check_at_stamp(&reading(3));
+        assert_eq!(g.check_at_stamp(&nan(4)).level, Level::Nominal);
     }
 
     #[test]
     fn time_going_back_or_a_duplicate_is_rejected_without_breaking_the_window() {
         let mut g = guard();
-        g.check(&reading(0));
-        g.check(&reading(1));
-        let duplicate = g.check(&reading(1));
+        g.check_at_stamp(&reading(0));
+        g.check_at_stamp(&reading(1));
+        let duplicate = g.check_at_stamp(&reading(1));
         assert!(!duplicate.accepted && !duplicate.reset_window);
         assert_eq!(duplicate.faults, Cause::TIME_ORDER);
         assert_eq!(duplicate.level, Level::Warning);
 
         let mut back = reading(2);
         back.stamp_ns = reading(0).stamp_ns;
-        assert_eq!(g.check(&back).faults, Cause::TIME_ORDER);
+        assert_eq!(g.check_at_stamp(&back).faults, Cause::TIME_ORDER);
 
         let mut same_seq_later = reading(1);
         same_seq_later.stamp_ns += 1;
-        assert_eq!(g.check(&same_seq_later).faults, Cause::TIME_ORDER);
+        assert_eq!(g.check_at_stamp(&same_seq_later).faults, Cause::TIME_ORDER);
 
-        let next = g.check(&reading(2));
+        let next = g.check_at_stamp(&reading(2));
         assert!(next.accepted && !next.reset_window);
         assert_eq!(next.faults, Cause::NONE);
     }
@@ -329,56 +337,56 @@ mod tests {
     fn a_corrupted_future_stamp_is_survived_by_resynchronising() {
         let mut g = guard();
         for seq in 0..10 {
-            g.check(&reading(seq));
+            g.check_at_stamp(&reading(seq));
         }
         let mut corrupt = reading(10);
         corrupt.stamp_ns += 3_600_000_000_000; // an hour ahead
-        let v = g.check(&corrupt);
+        let v = g.check_at_stamp(&corrupt);
         assert!(v.accepted, "a time gap, accepted");
         // The honest stream continues behind it: rejected until ten agree with each other.
         for seq in 11..20 {
-            let v = g.check(&reading(seq));
+            let v = g.check_at_stamp(&reading(seq));
             assert!(!v.accepted, "seq {seq}");
             assert_eq!(v.faults, Cause::TIME_ORDER);
         }
-        let v = g.check(&reading(20));
+        let v = g.check_at_stamp(&reading(20));
         assert!(v.accepted && v.reset_window);
         assert_eq!(v.faults, Cause::TIME_ORDER | Cause::SEQUENCE_GAP);
-        let v = g.check(&reading(21));
+        let v = g.check_at_stamp(&reading(21));
         assert!(v.accepted && !v.reset_window && v.faults.is_empty());
     }
 
     #[test]
     fn repeated_duplicates_never_resynchronise() {
         let mut g = guard();
-        g.check(&reading(0));
-        g.check(&reading(1));
+        g.check_at_stamp(&reading(0));
+        g.check_at_stamp(&reading(1));
         for _ in 0..100 {
-            assert!(!g.check(&reading(1)).accepted);
-            assert!(!g.check(&reading(0)).accepted);
+            assert!(!g.check_at_stamp(&reading(1)).accepted);
+            assert!(!g.check_at_stamp(&reading(0)).accepted);
         }
     }
 
     #[test]
     fn sequence_gap_is_accepted_and_resets_the_window() {
         let mut g = guard();
-        g.check(&reading(0));
-        g.check(&reading(1));
-        let v = g.check(&reading(3));
+        g.check_at_stamp(&reading(0));
+        g.check_at_stamp(&reading(1));
+        let v = g.check_at_stamp(&reading(3));
         assert!(v.accepted && v.reset_window);
         assert_eq!(v.faults, Cause::SEQUENCE_GAP);
         assert_eq!(v.level, Level::Warning);
-        let v = g.check(&reading(4));
+        let v = g.check_at_stamp(&reading(4));
         assert!(!v.reset_window && v.faults.is_empty());
     }
 
     #[test]
     fn time_gap_with_contiguous_sequence_is_a_gap() {
         let mut g = guard();
-        g.check(&reading(0));
+        g.check_at_stamp(&reading(0));
         let mut late = reading(1);
         late.stamp_ns += 20_000_000; // 30 ms after the previous sample, limit 25 ms
-        let v = g.check(&late);
+        let v = g.check_at_stamp(&late);
         assert!(v.accepted && v.reset_window);
         assert_eq!(v.faults, Cause::SEQUENCE_GAP);
     }
@@ -387,11 +395,11 @@ mod tests {
     fn sequence_restart_is_a_gap_not_a_rejection() {
         let mut g = guard();
         for seq in 100..105 {
-            g.check(&reading(seq));
+            g.check_at_stamp(&reading(seq));
         }
         let mut restarted = reading(0);
         restarted.stamp_ns = reading(105).stamp_ns;
-        let v = g.check(&restarted);
+        let v = g.check_at_stamp(&restarted);
         assert!(v.accepted && v.reset_window);
         assert_eq!(v.faults, Cause::SEQUENCE_GAP);
     }
@@ -399,18 +407,18 @@ mod tests {
     #[test]
     fn saturation_is_flagged_per_axis() {
         let mut g = guard();
-        g.check(&reading(0));
+        g.check_at_stamp(&reading(0));
         let mut r = reading(1);
         r.values[1] = -156.9;
         r.values[5] = 34.9 * 0.995;
-        let v = g.check(&r);
+        let v = g.check_at_stamp(&r);
         assert!(v.accepted);
         assert_eq!(v.faults, Cause::SATURATED);
         assert_eq!(v.saturated_axes, 0b10_0010);
         assert_eq!(v.level, Level::SlowDown);
         let mut r = reading(2);
         r.values[0] = 150.0; // below 0.99 * 156.9 = 155.3
-        assert_eq!(g.check(&r).saturated_axes, 0);
+        assert_eq!(g.check_at_stamp(&r).saturated_axes, 0);
     }
 
     #[test]
@@ -423,7 +431,7 @@ mod tests {
         for seq in 0..10u64 {
             let mut r = reading(seq);
             r.values[4] = 0.125;
-            let v = g.check(&r);
+            let v = g.check_at_stamp(&r);
             let expect_stuck = seq >= 4;
             assert_eq!(
                 v.faults.contains(Cause::STUCK_AXIS),
@@ -435,7 +443,7 @@ mod tests {
                 assert_eq!(v.level, Level::EmergencyStop);
             }
         }
-        let v = g.check(&reading(10));
+        let v = g.check_at_stamp(&reading(10));
         assert_eq!(v.stuck_axes, 0, "a changed value clears the fault");
     }
 
@@ -447,10 +455,10 @@ mod tests {
             ..SampleGuardConfig::default()
         };
         let mut g = SampleGuard::new(&config);
-        g.check(&reading(0));
+        g.check_at_stamp(&reading(0));
         let mut r = reading(2);
         r.values[0] = 200.0;
-        let v = g.check(&r);
+        let v = g.check_at_stamp(&r);
         assert_eq!(v.faults, Cause::SEQUENCE_GAP | Cause::SATURATED);
         assert_eq!(v.level, Level::SlowDown);
     }

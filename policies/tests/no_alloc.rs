@@ -79,7 +79,7 @@ fn the_policies_tick_does_not_allocate() {
         let mut decisions = 0u64;
         for seq in 0..5_000u64 {
             let wobble = (seq % 11) as f32 * 1.0e-3;
-            let mut raw = ImuReading {
+            let mut raw = ImuSample {
                 seq,
                 stamp_ns: seq * PERIOD_NS,
                 values: [
@@ -102,7 +102,7 @@ fn the_policies_tick_does_not_allocate() {
             if seq == 3000 {
                 raw.stamp_ns -= PERIOD_NS;
             }
-            let verdict = guard.check(&raw);
+            let verdict = guard.check(&raw, raw.stamp_ns);
             if verdict.reset_window {
                 scorer.reset();
                 tilt.reset();

@@ -35,7 +35,7 @@ impl Noise {
 
 /// A drive on flat ground: spoke undulation in pitch (+-2 deg at 1 Hz, with the matching pitch
 /// rate) and sensor noise, `n` samples at 100 Hz.
-fn drive(n: usize) -> Vec<ImuReading> {
+fn drive(n: usize) -> Vec<ImuSample> {
     let mut noise = Noise(0x9E37_79B9_7F4A_7C15);
     (0..n)
         .map(|i| {
@@ -44,7 +44,7 @@ fn drive(n: usize) -> Vec<ImuReading> {
             let pitch = 2f32.to_radians() * (w * t).sin();
             let pitch_rate = 2f32.to_radians() * w * (w * t).cos();
             let n = |scale: f32, noise: &mut Noise| scale * noise.next();
-            ImuReading {
+            ImuSample {
                 seq: i as u64,
                 stamp_ns: 1_000_000_000 + i as u64 * PERIOD_NS,
                 values: [
@@ -83,9 +83,9 @@ impl Pipeline {
     }
 
     /// One tick on `stream[index]`: the forecaster predicts the true next samples plus `bias`.
-    fn tick(&mut self, stream: &[ImuReading], index: usize, bias: [f32; AXES]) -> PolicyInput {
+    fn tick(&mut self, stream: &[ImuSample], index: usize, bias: [f32; AXES]) -> PolicyInput {
         let raw = stream[index];
-        let verdict = self.guard.check(&raw);
+        let verdict = self.guard.check(&raw, raw.stamp_ns);
         if verdict.reset_window {
             self.window_fill = 0;
             self.scorer.reset();
@@ -125,7 +125,7 @@ impl Pipeline {
     /// Run the whole stream, returning every input and decision.
     fn run(
         &mut self,
-        stream: &[ImuReading],
+        stream: &[ImuSample],
         bias: impl Fn(usize) -> [f32; AXES],
     ) -> Vec<(PolicyInput, Decision)> {
         (0..stream.len())
@@ -289,7 +289,7 @@ fn a_nan_burst_stops_and_a_reset_recovers_through_the_holds() {
 fn rolling_toward_the_tip_angle_escalates_in_order() {
     // Roll right at 10 deg/s from 0 to 40 deg (the default tip angle sideways is 45 deg).
     let rate = 10f32.to_radians();
-    let stream: Vec<ImuReading> = drive(800)
+    let stream: Vec<ImuSample> = drive(800)
         .into_iter()
         .enumerate()
         .map(|(i, mut sample)| {

@@ -396,7 +396,7 @@ proptest! {
         for (seq_step, dt_ns, values) in samples {
             seq += seq_step;
             stamp_ns += dt_ns;
-            let v = guard.check(&ImuReading { seq, stamp_ns, values });
+            let v = guard.check(&ImuSample { seq, stamp_ns, values }, stamp_ns);
             let finite = values.iter().all(|x| x.is_finite());
             if v.accepted {
                 prop_assert!(finite);

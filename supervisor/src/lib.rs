@@ -37,15 +37,30 @@
 //! (`CommandKind::AwaitingInput`): starting the supervisor before the IMU is not a fault.
 
 pub mod alloc;
-pub mod engine;
 pub mod faults;
 pub mod log;
-pub mod reset;
 pub mod rt;
 pub mod runner;
-mod tick;
 
-pub use tick::{
-    NoClock, OfflineReset, OfflineRun, Silence, Stage, StageClock, Tick, TickBuildError,
-    TickOutput, policy_for_model, run_offline, run_offline_with_resets,
+/// The decision core the process adapts (`tipguard-core`), re-exported for its users.
+pub use tipguard_core::{
+    Engine, Host, LogEvent, NoClock, OfflineReset, OfflineRun, Outbox, ResetGate, ResetRefusal,
+    Silence, Stage, StageClock, Summary, Tick, TickBuildError, TickOutput, policy_for_model,
+    run_offline, run_offline_with_resets, run_recorded,
 };
+
+/// A nonzero id for a supervisor run from the wall clock and the process id: different at
+/// every start (two runs would need the same pid within the same nanosecond). Call it at
+/// init (it reads the clock once).
+pub fn new_run_id() -> u64 {
+    let wall_ns = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos() as u64);
+    let id = wall_ns ^ (u64::from(std::process::id()) << 40).rotate_left(7);
+    // SplitMix64's finaliser: neighbouring inputs give unrelated ids.
+    let mut z = id.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^= z >> 31;
+    z.max(1)
+}

@@ -11,49 +11,20 @@ use std::thread::JoinHandle;
 use std::time::Duration;
 
 use crossbeam_channel::{Receiver, Sender, TrySendError, bounded};
+use tipguard_core::LogEvent;
 use tipguard_ipc::PublishError;
-use tipguard_policies::{Cause, Level};
-
-use crate::reset::ResetRefusal;
 
 /// Events queued by [`LogQueue::try_send`].
 pub const QUEUE_CAPACITY: usize = 1024;
 /// How often the logger thread drains the queue.
 pub const DRAIN_INTERVAL: Duration = Duration::from_millis(20);
 
-/// One thing worth a log line, from the tick thread.
+/// One thing worth a log line, from the tick thread: the loop's own events and the
+/// adapter's (publishing and receiving over iceoryx2).
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub enum LogEvent {
-    /// The first sample arrived.
-    FirstSample {
-        /// Its sequence number.
-        seq: u64,
-    },
-    /// The commanded level changed.
-    Level {
-        /// Sample that caused it (the last one seen).
-        sample_seq: u64,
-        /// Previous level.
-        from: Level,
-        /// New level.
-        to: Level,
-        /// Cause bits of the new level.
-        cause: Cause,
-    },
-    /// A tick went over its compute budget.
-    Overrun {
-        /// The tick's sample.
-        sample_seq: u64,
-        /// Its compute time (ns).
-        tick_ns: u64,
-        /// Consecutive overruns so far.
-        consecutive: u32,
-    },
-    /// No sample for the stale deadline.
-    Stale {
-        /// Time since the last sample (ns).
-        since_ns: u64,
-    },
+pub enum SupervisorEvent {
+    /// An event of the loop ([`tipguard_core::Engine`]).
+    Loop(LogEvent),
     /// Publishing failed.
     PublishFailed {
         /// `command` or `status`.
@@ -63,23 +34,20 @@ pub enum LogEvent {
     },
     /// Receiving or waiting failed.
     InputFailed,
-    /// An operator reset was handled.
-    Reset {
-        /// The request's id.
-        request_id: u64,
-        /// The stop it acknowledged.
-        stop_id: u64,
-        /// `Ok(level after the release)` or why it was refused.
-        outcome: Result<Level, ResetRefusal>,
-    },
     /// Receiving reset requests failed.
     ResetInputFailed,
+}
+
+impl From<LogEvent> for SupervisorEvent {
+    fn from(event: LogEvent) -> SupervisorEvent {
+        SupervisorEvent::Loop(event)
+    }
 }
 
 /// The tick thread's end of the log queue.
 #[derive(Debug)]
 pub struct LogQueue {
-    tx: Sender<LogEvent>,
+    tx: Sender<SupervisorEvent>,
     dropped: u64,
 }
 
@@ -88,8 +56,9 @@ impl LogQueue {
     ///
     /// # Real-time
     /// Does not allocate, lock or block.
-    pub fn try_send(&mut self, event: LogEvent) {
-        if let Err(TrySendError::Full(_) | TrySendError::Disconnected(_)) = self.tx.try_send(event)
+    pub fn try_send(&mut self, event: impl Into<SupervisorEvent>) {
+        if let Err(TrySendError::Full(_) | TrySendError::Disconnected(_)) =
+            self.tx.try_send(event.into())
         {
             self.dropped += 1;
         }
@@ -139,7 +108,7 @@ impl Logger {
     }
 }
 
-fn drain(rx: &Receiver<LogEvent>, stop: &AtomicBool) {
+fn drain(rx: &Receiver<SupervisorEvent>, stop: &AtomicBool) {
     loop {
         let stopping = stop.load(Ordering::Acquire);
         while let Ok(event) = rx.try_recv() {
@@ -152,8 +121,23 @@ fn drain(rx: &Receiver<LogEvent>, stop: &AtomicBool) {
     }
 }
 
-fn write(event: &LogEvent) {
-    match *event {
+fn write(event: &SupervisorEvent) {
+    let event = match *event {
+        SupervisorEvent::Loop(event) => event,
+        SupervisorEvent::PublishFailed { what, error } => {
+            tracing::error!(what, %error, "publish failed");
+            return;
+        }
+        SupervisorEvent::InputFailed => {
+            tracing::error!("receiving IMU samples failed");
+            return;
+        }
+        SupervisorEvent::ResetInputFailed => {
+            tracing::error!("receiving reset requests failed");
+            return;
+        }
+    };
+    match event {
         LogEvent::FirstSample { seq } => tracing::info!(seq, "first IMU sample"),
         LogEvent::Level {
             sample_seq,
@@ -177,14 +161,15 @@ fn write(event: &LogEvent) {
             consecutive,
             "tick over budget"
         ),
-        LogEvent::Stale { since_ns } => {
+        LogEvent::Stale { since_ns, level } => {
+            // The level is the one commanded: the line and the command cannot disagree.
             tracing::error!(
                 since_ms = since_ns / 1_000_000,
-                "IMU input stale: emergency stop"
+                commanded = level.name(),
+                "IMU input stale: {} commanded",
+                level.name()
             )
         }
-        LogEvent::PublishFailed { what, error } => tracing::error!(what, %error, "publish failed"),
-        LogEvent::InputFailed => tracing::error!("receiving IMU samples failed"),
         LogEvent::Reset {
             request_id,
             stop_id,
@@ -204,6 +189,5 @@ fn write(event: &LogEvent) {
                 "operator reset refused"
             ),
         },
-        LogEvent::ResetInputFailed => tracing::error!("receiving reset requests failed"),
     }
 }

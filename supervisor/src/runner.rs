@@ -2,7 +2,7 @@
 
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use thiserror::Error;
 use tipguard_ipc::{
@@ -11,13 +11,16 @@ use tipguard_ipc::{
     WakeMode, new_waitset,
 };
 use tipguard_lstm_kernel::{LoadModelError, ModelFile};
-use tipguard_policies::{ConfigError, Level, PolicyConfig};
+use tipguard_policies::{ConfigError, PolicyConfig};
 
-use crate::engine::{Engine, Outbox};
-use crate::log::{LogEvent, LogQueue, Logger};
-use crate::reset::{DEFAULT_RESET_MAX_AGE_NS, ResetGate, new_run_id};
+use tipguard_core::{
+    DEFAULT_RESET_MAX_AGE_NS, Engine, Host, LogEvent, Outbox, ResetGate, Summary, Tick,
+    TickBuildError,
+};
+
+use crate::alloc;
+use crate::log::{LogQueue, Logger, SupervisorEvent};
 use crate::rt;
-use crate::tick::{Tick, TickBuildError};
 
 /// Default per-tick compute budget (ns): 1 ms, a tenth of the 100 Hz period.
 pub const DEFAULT_BUDGET_NS: u64 = 1_000_000;
@@ -159,39 +162,40 @@ pub fn load_tick(options: &Options) -> Result<Tick, InitError> {
     })
 }
 
-/// What a run did, printed when it ends.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Summary {
-    /// Sample ticks.
-    pub ticks: u64,
-    /// Commands published.
-    pub commands: u64,
-    /// Heap allocations on the tick thread during the loop.
-    pub heap_allocs: u64,
-    /// Tick-thread allocations served by the fixed pool during the loop.
-    pub pool_allocs: u64,
-    /// Ticks over budget.
-    pub overruns: u64,
-    /// Largest tick compute time (ns).
-    pub tick_max_ns: u64,
-    /// Log events dropped (queue full).
-    pub log_dropped: u64,
-    /// The level of the last command before the shutdown command.
-    pub last_level: Level,
+/// The supervisor process's host: CLOCK_MONOTONIC and the tick thread's allocation counters.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct ProcessHost;
+
+impl Host for ProcessHost {
+    /// # Real-time
+    /// Does not allocate, lock or block (a vDSO clock read).
+    #[inline]
+    fn now_ns(&mut self) -> u64 {
+        rt::monotonic_ns()
+    }
+
+    fn heap_allocations(&self) -> u64 {
+        alloc::heap_allocations()
+    }
+
+    fn pool_allocations(&self) -> u64 {
+        alloc::pool_allocations()
+    }
 }
 
-/// The supervisor process's outbox: the command and status publishers.
+/// The supervisor process's outbox: the command and status publishers and the log queue.
 struct Publishers<'a> {
     commands: &'a Publisher<SafetyCommand>,
     statuses: &'a Publisher<SupervisorStatus>,
+    log: LogQueue,
 }
 
 impl Outbox for Publishers<'_> {
     /// # Real-time
     /// Does not allocate (beyond iceoryx2's per-loan box, pool-served), lock or block.
-    fn send_command(&mut self, command: &SafetyCommand, log: &mut LogQueue) {
+    fn send_command(&mut self, command: &SafetyCommand) {
         if let Err(error) = self.commands.publish(command) {
-            log.try_send(LogEvent::PublishFailed {
+            self.log.try_send(SupervisorEvent::PublishFailed {
                 what: "command",
                 error,
             });
@@ -200,13 +204,23 @@ impl Outbox for Publishers<'_> {
 
     /// # Real-time
     /// Does not allocate (beyond iceoryx2's per-loan box, pool-served), lock or block.
-    fn send_status(&mut self, status: &SupervisorStatus, log: &mut LogQueue) {
+    fn send_status(&mut self, status: &SupervisorStatus) {
         if let Err(error) = self.statuses.publish(status) {
-            log.try_send(LogEvent::PublishFailed {
+            self.log.try_send(SupervisorEvent::PublishFailed {
                 what: "status",
                 error,
             });
         }
+    }
+
+    /// # Real-time
+    /// Does not allocate, lock or block.
+    fn log(&mut self, event: LogEvent) {
+        self.log.try_send(event);
+    }
+
+    fn log_dropped(&self) -> u64 {
+        self.log.dropped()
     }
 }
 
@@ -259,7 +273,7 @@ pub fn run(options: &Options, shutdown: &AtomicBool) -> Result<Summary, InitErro
         reset_max_age_ms = options.reset_max_age_ns / 1_000_000,
         "supervisor running"
     );
-    let gate = ResetGate::new(new_run_id(), options.reset_max_age_ns);
+    let gate = ResetGate::new(crate::new_run_id(), options.reset_max_age_ns);
 
     let status = SupervisorStatus {
         mse_threshold,
@@ -272,49 +286,55 @@ pub fn run(options: &Options, shutdown: &AtomicBool) -> Result<Summary, InitErro
     let outbox = Publishers {
         commands: &commands,
         statuses: &statuses,
+        log,
     };
-    let mut state = Engine::new(tick, outbox, log, gate, options.budget_ns, status);
-    let heartbeat = Duration::from_nanos(options.heartbeat_ns);
+    let mut state = Engine::new(tick, outbox, ProcessHost, gate, options.budget_ns, status);
+    let heartbeat_ns = options.heartbeat_ns;
     let max_ticks = options.max_ticks.unwrap_or(u64::MAX);
 
     // From here on the tick thread does not touch the heap.
+    alloc::track_this_thread();
     state.start_counting();
-    let mut last_publish = Instant::now();
+    let mut last_publish_ns = rt::monotonic_ns();
     while !shutdown.load(Ordering::Relaxed) && state.ticks() < max_ticks {
-        let timeout = heartbeat.saturating_sub(last_publish.elapsed());
+        let elapsed_ns = rt::monotonic_ns().saturating_sub(last_publish_ns);
+        let timeout = Duration::from_nanos(heartbeat_ns.saturating_sub(elapsed_ns));
         let wake = waiter.wait(timeout);
-        let mut start = Instant::now();
+        let mut start_ns = rt::monotonic_ns();
         let mut ticked = false;
         if wake.is_err() {
-            state.log().try_send(LogEvent::InputFailed);
+            state.outbox().log.try_send(SupervisorEvent::InputFailed);
         }
         while state.ticks() < max_ticks {
             match imu.receive() {
                 Ok(Some(sample)) => {
-                    let received = Instant::now();
+                    let received_ns = rt::monotonic_ns();
                     let value = *sample;
                     drop(sample);
-                    state.on_sample(&value, start, received);
+                    state.on_sample(&value, start_ns, received_ns);
                     ticked = true;
-                    start = Instant::now();
+                    start_ns = rt::monotonic_ns();
                 }
                 Ok(None) => break,
                 Err(_) => {
-                    state.log().try_send(LogEvent::InputFailed);
+                    state.outbox().log.try_send(SupervisorEvent::InputFailed);
                     break;
                 }
             }
         }
-        let now = Instant::now();
+        let now_ns = rt::monotonic_ns();
         if ticked {
-            last_publish = now;
-        } else if matches!(wake, Ok(Wake::TimedOut)) || now - last_publish >= heartbeat {
-            state.on_silence(now);
-            last_publish = now;
+            last_publish_ns = now_ns;
+        } else if matches!(wake, Ok(Wake::TimedOut))
+            || now_ns.saturating_sub(last_publish_ns) >= heartbeat_ns
+        {
+            state.on_silence(now_ns);
+            last_publish_ns = now_ns;
         }
         poll_resets(&mut state, &resets);
     }
     let (summary, _) = state.finish();
+    alloc::untrack_this_thread();
     logger.stop();
     Ok(summary)
 }
@@ -325,17 +345,20 @@ pub fn run(options: &Options, shutdown: &AtomicBool) -> Result<Summary, InitErro
 ///
 /// # Real-time
 /// Does not allocate (counted; beyond iceoryx2's per-loan box, pool-served), lock or block.
-fn poll_resets(state: &mut Engine<Publishers<'_>>, resets: &Subscriber<ResetRequest>) {
+fn poll_resets(state: &mut Engine<Publishers<'_>, ProcessHost>, resets: &Subscriber<ResetRequest>) {
     for _ in 0..RESETS_PER_WAKE {
         match resets.receive() {
             Ok(Some(sample)) => {
                 let request = *sample;
                 drop(sample);
-                state.on_reset(&request, Instant::now());
+                state.on_reset(&request, rt::monotonic_ns());
             }
             Ok(None) => break,
             Err(_) => {
-                state.log().try_send(LogEvent::ResetInputFailed);
+                state
+                    .outbox()
+                    .log
+                    .try_send(SupervisorEvent::ResetInputFailed);
                 break;
             }
         }

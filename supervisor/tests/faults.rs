@@ -30,7 +30,7 @@ fn run(faults: &Faults) -> (Vec<Out>, End) {
     let silence = |tick: &mut Tick, out: &mut Vec<Out>, from: u64, until: u64| {
         let mut t = from + HEARTBEAT_NS;
         while t < until {
-            match tick.on_silence(t - from) {
+            match tick.on_silence(t) {
                 Silence::Repeat(d) | Silence::Deadline(d) => out.push(Out {
                     seq: None,
                     decision: d,
@@ -44,9 +44,7 @@ fn run(faults: &Faults) -> (Vec<Out>, End) {
         if let Some(last) = last_arrival {
             silence(&mut tick, &mut out, last, e.at_ns);
         }
-        let d = tick
-            .on_sample(&e.sample.reading(), 0, &mut NoClock)
-            .decision;
+        let d = tick.on_sample(&e.sample, e.at_ns, 0, &mut NoClock).decision;
         out.push(Out {
             seq: Some(e.sample.seq),
             decision: d,

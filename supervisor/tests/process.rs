@@ -10,7 +10,7 @@ use tipguard_ipc::{
     CommandKind, Endpoint, ImuSample, IpcWaitSet, Publisher, ResetRequest, ResetResult,
     SafetyCommand, ServiceNames, Subscriber, SupervisorStatus, Waiter, Wake, WakeMode, new_waitset,
 };
-use tipguard_policies::{Cause, ImuReading, Level};
+use tipguard_policies::{Cause, Level};
 
 const SUPERVISOR: &str = env!("CARGO_BIN_EXE_tipguard-supervisor");
 const CHILD_ENV: &str = "TIPGUARD_TEST_CHILD_PREFIX";
@@ -138,7 +138,7 @@ fn imu_publisher(prefix: &str) -> (Endpoint, Publisher<ImuSample>) {
 fn feed(
     imu: &Publisher<ImuSample>,
     controller: &Controller,
-    samples: &[ImuReading],
+    samples: &[ImuSample],
 ) -> Vec<SafetyCommand> {
     const WINDOW: usize = 64;
     let waiter = Waiter::new(
@@ -152,7 +152,7 @@ fn feed(
     let start = Instant::now();
     while ticked < samples.len() {
         while sent < samples.len() && sent - ticked < WINDOW {
-            imu.publish(&ImuSample::from(samples[sent])).unwrap();
+            imu.publish(&samples[sent]).unwrap();
             sent += 1;
         }
         let _ = waiter.wait(Duration::from_millis(10)).unwrap();
@@ -192,12 +192,22 @@ fn a_live_run_commands_what_an_offline_run_decides_bit_for_bit() {
     let samples = common::stream(1500, true);
     commands.extend(feed(&imu, &controller, &samples));
 
-    let live: Vec<_> = commands
+    let ticked: Vec<&SafetyCommand> = commands
         .iter()
         .filter(|c| c.kind() == Some(CommandKind::Sample))
-        .map(common::CommandBits::of_command)
         .collect();
-    let offline = common::offline_bits(&samples, &common::policy(2000.0));
+    let live: Vec<_> = ticked
+        .iter()
+        .map(|c| common::CommandBits::of_command(c))
+        .collect();
+    // The tick's time input is the host's receive time, recorded in every command: fed the
+    // same samples and receive times, the offline tick decides the same, bit for bit.
+    let received_ns: Vec<u64> = ticked.iter().map(|c| c.received_ns).collect();
+    assert!(
+        received_ns.windows(2).all(|w| w[0] <= w[1]),
+        "the host clock never goes back"
+    );
+    let offline = common::offline_bits(&samples, &received_ns, &common::policy(2000.0));
     assert_eq!(live.len(), offline.len());
     for (i, (l, o)) in live.iter().zip(&offline).enumerate() {
         assert_eq!(l, o, "tick {i}");
@@ -309,12 +319,12 @@ fn reset_requests_are_answered_in_the_status_and_logged_without_heap_allocation(
     let mut next_id = 0u64;
     let mut send = |status: &SupervisorStatus| {
         next_id += 1;
-        let request = ResetRequest {
-            request_id: next_id,
-            run_id: status.run_id,
-            stop_id: status.stop_id,
-            stamp_ns: tipguard_supervisor::rt::monotonic_ns(),
-        };
+        let request = ResetRequest::new(
+            next_id,
+            status.run_id,
+            status.stop_id,
+            tipguard_supervisor::rt::monotonic_ns(),
+        );
         resets.publish(&request).unwrap();
         next_id
     };
@@ -461,12 +471,12 @@ fn child_imu_feed() {
     for round in 0u64.. {
         for sample in &chunk {
             let seq = round * 1000 + sample.seq;
-            let sample = ImuReading {
+            let sample = ImuSample {
                 seq,
                 stamp_ns: seq * 10_000_000,
                 values: sample.values,
             };
-            imu.publish(&ImuSample::from(sample)).unwrap();
+            imu.publish(&sample).unwrap();
             std::thread::sleep(Duration::from_millis(10));
         }
     }

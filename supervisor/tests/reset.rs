@@ -4,9 +4,9 @@
 
 mod common;
 
-use tipguard_policies::{Cause, Decision, ImuReading, Level};
+use tipguard_policies::{Cause, Decision, ImuSample, Level};
+use tipguard_supervisor::ResetRefusal;
 use tipguard_supervisor::alloc::{self, TickAllocator};
-use tipguard_supervisor::reset::ResetRefusal;
 use tipguard_supervisor::{
     NoClock, OfflineReset, Silence, Tick, run_offline, run_offline_with_resets,
 };
@@ -43,7 +43,7 @@ fn roll_deg(i: u64, tilts: &[(u64, u64)]) -> (f32, f32) {
 
 /// A 100 Hz stream of `n` samples at rest with LSB-sized noise (as `common::stream`), rolled
 /// over and back in each of the `tilts` episodes (start of the roll, start of the roll back).
-fn tilt_stream(n: u64, tilts: &[(u64, u64)]) -> Vec<ImuReading> {
+fn tilt_stream(n: u64, tilts: &[(u64, u64)]) -> Vec<ImuSample> {
     common::stream(n, false)
         .into_iter()
         .map(|mut s| {
@@ -107,6 +107,11 @@ fn a_reset_is_refused_while_the_tilt_persists_and_releases_the_stop_once_it_clea
     assert!(after[250..].iter().all(|d| d.level < Level::SlowDown));
 }
 
+/// `ns` after the last sample was ticked (host clock), `ns` before the first.
+fn after(tick: &Tick, ns: u64) -> u64 {
+    tick.last_tick_ns().map_or(ns, |last| last + ns)
+}
+
 #[test]
 fn without_resets_the_offline_run_is_run_offline() {
     let samples = tilt_stream(1500, &[(300, 700)]);
@@ -123,19 +128,20 @@ fn a_reset_names_its_stop_and_never_clears_a_later_one() {
     let mut tick = tick();
     let (mut stale_refused, mut released_second, mut again) = (None, None, None);
     for (i, sample) in samples.iter().enumerate() {
-        tick.on_sample(sample, 0, &mut NoClock);
+        tick.on_sample(sample, sample.stamp_ns, 0, &mut NoClock);
         match i {
             1200 => {
                 assert_eq!(tick.stop_id(), 1);
-                tick.reset(1, 5 * MS).expect("stop #1 released");
+                tick.reset(1, after(&tick, 5 * MS))
+                    .expect("stop #1 released");
             }
             2400 => {
                 assert_eq!(tick.stop_id(), 2, "a second stop latched");
                 // The request for stop #1 (say, delayed or replayed) cannot clear stop #2,
                 // although its cause has cleared.
-                stale_refused = Some(tick.reset(1, 5 * MS));
-                released_second = Some(tick.reset(2, 5 * MS));
-                again = Some(tick.reset(2, 6 * MS));
+                stale_refused = Some(tick.reset(1, after(&tick, 5 * MS)));
+                released_second = Some(tick.reset(2, after(&tick, 5 * MS)));
+                again = Some(tick.reset(2, after(&tick, 6 * MS)));
             }
             _ => {}
         }
@@ -160,24 +166,27 @@ fn a_reset_names_its_stop_and_never_clears_a_later_one() {
 #[test]
 fn no_input_no_stop_and_stale_input_are_refused() {
     let mut tick = tick();
-    assert_eq!(tick.reset(0, 0), Err(ResetRefusal::AwaitingInput));
+    assert_eq!(
+        tick.reset(0, after(&tick, 0)),
+        Err(ResetRefusal::AwaitingInput)
+    );
     let samples = tilt_stream(400, &[]);
     for sample in &samples {
-        tick.on_sample(sample, 0, &mut NoClock);
+        tick.on_sample(sample, sample.stamp_ns, 0, &mut NoClock);
     }
     assert_eq!(tick.stop_id(), 0);
     assert!(matches!(
-        tick.reset(0, 0),
+        tick.reset(0, after(&tick, 0)),
         Err(ResetRefusal::NotLatched { level }) if level < Level::EmergencyStop
     ));
     // Silence past the 50 ms deadline: stop #1, stale input; a reset then is refused for it,
     // even one asked for at the deadline's own moment.
     assert!(
-        matches!(tick.on_silence(60 * MS), Silence::Deadline(d) if d.level == Level::EmergencyStop)
+        matches!(tick.on_silence(after(&tick, 60 * MS)), Silence::Deadline(d) if d.level == Level::EmergencyStop)
     );
     assert_eq!(tick.stop_id(), 1);
     assert_eq!(
-        tick.reset(1, 60 * MS),
+        tick.reset(1, after(&tick, 60 * MS)),
         Err(ResetRefusal::CausePersists {
             cause: Cause::STALE_INPUT
         })
@@ -189,11 +198,14 @@ fn after_a_reset_heartbeats_repeat_the_release() {
     let samples = tilt_stream(1300, &[(300, 700)]);
     let mut tick = tick();
     for sample in &samples {
-        tick.on_sample(sample, 0, &mut NoClock);
+        tick.on_sample(sample, sample.stamp_ns, 0, &mut NoClock);
     }
-    let released = tick.reset(tick.stop_id(), 3 * MS).unwrap();
+    let released = tick.reset(tick.stop_id(), after(&tick, 3 * MS)).unwrap();
     assert_eq!(tick.last_decision(), Some(released));
-    assert_eq!(tick.on_silence(10 * MS), Silence::Repeat(released));
+    assert_eq!(
+        tick.on_silence(after(&tick, 10 * MS)),
+        Silence::Repeat(released)
+    );
 }
 
 #[test]
@@ -233,16 +245,16 @@ fn resets_do_not_allocate() {
     let mut tick = tick();
     tick.warm_up();
     for sample in &samples[..600] {
-        tick.on_sample(sample, 0, &mut NoClock);
+        tick.on_sample(sample, sample.stamp_ns, 0, &mut NoClock);
     }
     alloc::track_this_thread();
     let (heap, pool) = (alloc::heap_allocations(), alloc::pool_allocations());
-    let _ = core::hint::black_box(tick.reset(tick.stop_id(), MS)); // refused: tilted
+    let _ = core::hint::black_box(tick.reset(tick.stop_id(), after(&tick, MS))); // refused: tilted
     for sample in &samples[600..] {
-        core::hint::black_box(tick.on_sample(sample, 0, &mut NoClock));
+        core::hint::black_box(tick.on_sample(sample, sample.stamp_ns, 0, &mut NoClock));
     }
-    let _ = core::hint::black_box(tick.reset(tick.stop_id() + 1, MS)); // refused: another stop
-    let _ = core::hint::black_box(tick.reset(tick.stop_id(), MS)); // accepted
+    let _ = core::hint::black_box(tick.reset(tick.stop_id() + 1, after(&tick, MS))); // refused: another stop
+    let _ = core::hint::black_box(tick.reset(tick.stop_id(), after(&tick, MS))); // accepted
     assert_eq!(alloc::heap_allocations() - heap, 0);
     assert_eq!(alloc::pool_allocations() - pool, 0);
     alloc::untrack_this_thread();

@@ -2,7 +2,7 @@
 
 mod common;
 
-use tipguard_policies::{Cause, Decision, ImuReading, Level};
+use tipguard_policies::{Cause, Decision, ImuSample, Level};
 use tipguard_supervisor::alloc::{self, TickAllocator};
 use tipguard_supervisor::{NoClock, Silence, Stage, StageClock, Tick, TickBuildError, run_offline};
 
@@ -13,7 +13,7 @@ fn tick() -> Tick {
     Tick::new(&common::model(), &common::policy(50.0)).unwrap()
 }
 
-fn bits(samples: &[ImuReading], decisions: &[Decision]) -> Vec<common::CommandBits> {
+fn bits(samples: &[ImuSample], decisions: &[Decision]) -> Vec<common::CommandBits> {
     samples
         .iter()
         .zip(decisions)
@@ -63,7 +63,7 @@ fn record_a_equals_record_b_equals_replay_of_a() {
         .collect();
     let replayed: Vec<_> = record
         .chunks_exact(40)
-        .map(|row| ImuReading {
+        .map(|row| ImuSample {
             seq: u64::from_le_bytes(row[0..8].try_into().unwrap()),
             stamp_ns: u64::from_le_bytes(row[8..16].try_into().unwrap()),
             values: core::array::from_fn(|i| {
@@ -88,8 +88,8 @@ fn a_stage_clock_observes_but_never_changes_a_decision() {
     let (mut plain, mut timed) = (tick(), tick());
     let mut clock = Counting(Vec::new());
     for sample in &samples {
-        let a = plain.on_sample(sample, 0, &mut NoClock);
-        let b = timed.on_sample(sample, 0, &mut clock);
+        let a = plain.on_sample(sample, sample.stamp_ns, 0, &mut NoClock);
+        let b = timed.on_sample(sample, sample.stamp_ns, 0, &mut clock);
         assert_eq!(a, b);
     }
     assert_eq!(
@@ -106,8 +106,9 @@ fn silence_awaits_input_then_repeats_then_stops_at_the_deadline() {
     let last = run_offline(&mut tick, &samples).pop().unwrap();
     assert!(last.level < Level::EmergencyStop);
     // Up to the 50 ms deadline the decision repeats, the policy is not stepped.
-    assert_eq!(tick.on_silence(50_000_000), Silence::Repeat(last));
-    match tick.on_silence(50_000_001) {
+    let last_ns = samples[299].stamp_ns;
+    assert_eq!(tick.on_silence(last_ns + 50_000_000), Silence::Repeat(last));
+    match tick.on_silence(last_ns + 50_000_001) {
         Silence::Deadline(d) => {
             assert_eq!(d.level, Level::EmergencyStop);
             assert!(d.cause.contains(Cause::STALE_INPUT));
@@ -115,31 +116,97 @@ fn silence_awaits_input_then_repeats_then_stops_at_the_deadline() {
         other => panic!("expected the deadline, got {other:?}"),
     }
     // Latched: a new sample does not release it.
-    let next = tipguard_policies::ImuReading {
+    let next = tipguard_policies::ImuSample {
         seq: 300,
         stamp_ns: 300 * 10_000_000,
         ..samples[299]
     };
     assert_eq!(
-        tick.on_sample(&next, 0, &mut NoClock).decision.level,
+        tick.on_sample(&next, last_ns + 60_000_000, 0, &mut NoClock)
+            .decision
+            .level,
         Level::EmergencyStop
     );
 }
 
 #[test]
-fn a_stamp_going_back_is_ticked_at_the_previous_time_and_rejected() {
+fn a_stamp_going_back_is_rejected_and_the_host_clock_ticks_on() {
     let mut tick = tick();
     let samples = common::stream(100, false);
     run_offline(&mut tick, &samples);
-    let back = tipguard_policies::ImuReading {
+    let back = tipguard_policies::ImuSample {
         seq: 100,
         stamp_ns: 5,
         ..samples[99]
     };
-    let out = tick.on_sample(&back, 0, &mut NoClock);
-    assert_eq!(out.now_ns, samples[99].stamp_ns);
+    let received_ns = samples[99].stamp_ns + 10_000_000;
+    let out = tick.on_sample(&back, received_ns, 0, &mut NoClock);
+    assert_eq!(out.now_ns, received_ns);
     assert!(!out.verdict.accepted);
     assert!(out.decision.active.contains(Cause::TIME_ORDER));
+}
+
+/// Regression (red team, issue 12 case 1): one sample stamped u64::MAX (or an underflowed
+/// 0 - 1) stuck the old stamp clock at u64::MAX, so the stale deadline never fired again and
+/// the rover kept driving at Warning while the log said "emergency stop".
+#[test]
+fn a_sample_stamped_u64_max_cannot_stop_the_stale_deadline() {
+    let mut tick = tick();
+    let samples = common::stream(300, false);
+    run_offline(&mut tick, &samples);
+    let last_ns = samples[299].stamp_ns;
+    let forged = tipguard_policies::ImuSample {
+        seq: 300,
+        stamp_ns: u64::MAX,
+        ..samples[299]
+    };
+    let out = tick.on_sample(&forged, last_ns + 10_000_000, 0, &mut NoClock);
+    assert!(
+        !out.verdict.accepted,
+        "a stamp ahead of the host clock is rejected"
+    );
+    assert!(out.verdict.faults.contains(Cause::STAMP_AHEAD));
+    assert_eq!(
+        out.now_ns,
+        last_ns + 10_000_000,
+        "the stamp is not the clock"
+    );
+    // The IMU then goes quiet: the stale deadline stops the rover on the host clock.
+    match tick.on_silence(last_ns + 10_000_000 + 50_000_001) {
+        Silence::Deadline(d) => {
+            assert_eq!(d.level, Level::EmergencyStop);
+            assert_eq!(d.speed_scale, 0.0);
+            assert!(d.cause.contains(Cause::STALE_INPUT));
+        }
+        other => panic!("expected the stale deadline's stop, got {other:?}"),
+    }
+}
+
+/// The same case as a stream: samples keep coming, all stamped at u64::MAX, so none is
+/// accepted; the stale deadline (no accepted sample) stops the rover on the host clock.
+#[test]
+fn a_stream_of_forged_stamps_is_stale_input() {
+    let mut tick = tick();
+    let samples = common::stream(300, false);
+    run_offline(&mut tick, &samples);
+    let last_ns = samples[299].stamp_ns;
+    let mut level = Level::Nominal;
+    for i in 1..=10u64 {
+        let forged = tipguard_policies::ImuSample {
+            seq: 299 + i,
+            stamp_ns: u64::MAX - 1000 + i,
+            ..samples[299]
+        };
+        level = tick
+            .on_sample(&forged, last_ns + i * 10_000_000, 0, &mut NoClock)
+            .decision
+            .level;
+    }
+    assert_eq!(
+        level,
+        Level::EmergencyStop,
+        "100 ms without an accepted sample"
+    );
 }
 
 #[test]
@@ -147,7 +214,9 @@ fn overruns_fed_in_raise_the_level() {
     let mut tick = tick();
     let samples = common::stream(300, false);
     run_offline(&mut tick, &samples[..299]);
-    let d = tick.on_sample(&samples[299], 5, &mut NoClock).decision;
+    let d = tick
+        .on_sample(&samples[299], samples[299].stamp_ns, 5, &mut NoClock)
+        .decision;
     assert_eq!(d.level, Level::EmergencyStop);
     assert!(d.cause.contains(Cause::OVERRUN));
 }
@@ -173,11 +242,12 @@ fn the_tick_does_not_allocate_after_warm_up() {
     alloc::track_this_thread();
     let (heap, pool) = (alloc::heap_allocations(), alloc::pool_allocations());
     for sample in &samples {
-        let out = tick.on_sample(sample, 0, &mut NoClock);
+        let out = tick.on_sample(sample, sample.stamp_ns, 0, &mut NoClock);
         core::hint::black_box(out);
     }
+    let last_ns = samples[2999].stamp_ns;
     for since in [1_000_000u64, 60_000_000] {
-        core::hint::black_box(tick.on_silence(since));
+        core::hint::black_box(tick.on_silence(last_ns + since));
     }
     assert_eq!(alloc::heap_allocations() - heap, 0);
     assert_eq!(alloc::pool_allocations() - pool, 0);

@@ -29,8 +29,8 @@ impl Setup {
             return Err(format!("usage: {name} MODEL.json POLICY.toml DIR...").into());
         };
         let model = ModelFile::load(model)?;
-        let base = tipguard_supervisor::policy_for_model(
-            &tipguard_supervisor::runner::load_policy(Some(std::path::Path::new(policy)))?,
+        let base = tipguard_core::policy_for_model(
+            &tipguard_policies::PolicyConfig::from_toml_str(&std::fs::read_to_string(policy)?)?,
             &model,
         );
         let mut trials = Vec::new();

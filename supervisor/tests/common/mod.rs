@@ -4,7 +4,7 @@
 use std::path::{Path, PathBuf};
 
 use tipguard_lstm_kernel::ModelFile;
-use tipguard_policies::{ImuReading, PolicyConfig};
+use tipguard_policies::{ImuSample, PolicyConfig};
 
 /// The paper-sized golden model of the kernel's tests (trained weights, 6 axes, 25 in, 5 out).
 pub fn model() -> ModelFile {
@@ -67,7 +67,7 @@ pub fn policy(stale_after_ms: f64) -> PolicyConfig {
 /// A deterministic 100 Hz stream: level rover at rest with LSB-sized noise, and with
 /// `events` a NaN sample at 400, a lost sample at 700 and a roll from 0 to 50 degrees
 /// (beyond the 45 degree static tip angle) between 1000 and 1150, held after.
-pub fn stream(n: u64, events: bool) -> Vec<ImuReading> {
+pub fn stream(n: u64, events: bool) -> Vec<ImuSample> {
     let mut state = 0x2545_F491_4F6C_DD1Du64;
     let mut noise = move || {
         state ^= state << 13;
@@ -102,7 +102,7 @@ pub fn stream(n: u64, events: bool) -> Vec<ImuReading> {
         if events && i == 400 {
             values[4] = f32::NAN;
         }
-        out.push(ImuReading {
+        out.push(ImuSample {
             seq,
             stamp_ns: seq * 10_000_000,
             values,
@@ -151,9 +151,13 @@ impl CommandBits {
 }
 
 /// Offline decisions of `samples` as command bits.
-pub fn offline_bits(samples: &[ImuReading], config: &PolicyConfig) -> Vec<CommandBits> {
+pub fn offline_bits(
+    samples: &[ImuSample],
+    received_ns: &[u64],
+    config: &PolicyConfig,
+) -> Vec<CommandBits> {
     let mut tick = tipguard_supervisor::Tick::new(&model(), config).unwrap();
-    let decisions = tipguard_supervisor::run_offline(&mut tick, samples);
+    let decisions = tipguard_supervisor::run_recorded(&mut tick, samples, received_ns);
     samples
         .iter()
         .zip(&decisions)

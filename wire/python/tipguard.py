@@ -1,12 +1,14 @@
-"""tipguard's wire messages for Python peers (iceoryx2's Python bindings, `pip install
-iceoryx2==0.10.0`). Mirrors ipc/include/tipguard.h; ipc/tests/python_peer.rs checks the
-layout against the Rust types. Run `python3 tipguard.py` to print the layout."""
+"""tipguard's wire messages (version 2) for Python peers (iceoryx2's Python bindings, `pip
+install iceoryx2==0.10.0`). Mirrors wire/include/tipguard.h; ipc/tests/python_peer.rs checks
+the layout against the Rust types. Run `python3 tipguard.py` to print the layout."""
 
 import ctypes
 import sys
 
 import iceoryx2 as iox2
 
+WIRE_VERSION = 2
+SLOW_DOWN_CEILING = 0.5
 AXES = 6
 STAGES = 5
 LEVELS = ["nominal", "warning", "slow_down", "emergency_stop"]
@@ -29,6 +31,7 @@ RESET_RESULTS = [
     "duplicate",
     "invalid",
     "awaiting_input",
+    "wrong_version",
 ]
 
 
@@ -47,29 +50,52 @@ class ImuSample(ctypes.Structure):
 
 
 class SafetyCommand(ctypes.Structure):
-    """48 bytes: the supervisor's command, every tick."""
+    """64 bytes: the supervisor's command, every tick. Obey speed_limit(), never speed_scale
+    as it is."""
 
     _fields_ = [
         ("seq", ctypes.c_uint64),
         ("stamp_ns", ctypes.c_uint64),
+        ("run_id", ctypes.c_uint64),
         ("sample_seq", ctypes.c_uint64),
         ("cause_seq", ctypes.c_uint64),
+        ("received_ns", ctypes.c_uint64),
         ("cause", ctypes.c_uint32),
         ("active", ctypes.c_uint32),
         ("speed_scale", ctypes.c_float),
         ("level", ctypes.c_uint8),
         ("requested", ctypes.c_uint8),
         ("kind", ctypes.c_uint8),
-        ("reserved", ctypes.c_uint8),
+        ("version", ctypes.c_uint8),
     ]
 
     @staticmethod
     def type_name() -> str:
-        return "TipguardSafetyCommand"
+        return "TipguardSafetyCommandV2"
+
+    def speed_limit(self, slow_down_ceiling: float = SLOW_DOWN_CEILING) -> float:
+        """The fastest a controller may drive, in [0, 1]: the scale capped by the level's
+        ceiling; 0 for another version, an unknown level or kind, a stop kind, NaN. The same
+        rule as the Rust SafetyCommand::speed_limit and the C tipguard_speed_limit."""
+        if self.version != WIRE_VERSION or self.kind >= len(KINDS):
+            return 0.0
+        if self.kind in (2, 3, 4):  # deadline, awaiting input, shutdown
+            return 0.0
+        if self.level in (0, 1):
+            ceiling = 1.0
+        elif self.level == 2:
+            if not slow_down_ceiling >= 0.0:
+                return 0.0
+            ceiling = min(slow_down_ceiling, 1.0)
+        else:
+            return 0.0
+        if not self.speed_scale >= 0.0:
+            return 0.0
+        return min(self.speed_scale, ceiling)
 
 
 class SupervisorStatus(ctypes.Structure):
-    """288 bytes: the supervisor's status, every tick (and the answer to reset requests)."""
+    """312 bytes: the supervisor's status, every tick (and the answer to reset requests)."""
 
     _fields_ = [
         ("seq", ctypes.c_uint64),
@@ -100,21 +126,25 @@ class SupervisorStatus(ctypes.Structure):
         ("level", ctypes.c_uint8),
         ("wake_mode", ctypes.c_uint8),
         ("reset_result", ctypes.c_uint8),
-        ("reserved", ctypes.c_uint8 * 5),
+        ("version", ctypes.c_uint8),
+        ("reserved", ctypes.c_uint8 * 4),
         ("run_id", ctypes.c_uint64),
         ("stop_id", ctypes.c_uint64),
         ("reset_request_id", ctypes.c_uint64),
         ("reset_cause", ctypes.c_uint32),
         ("resets_accepted", ctypes.c_uint32),
+        ("policy_hash", ctypes.c_uint64),
+        ("received_ns", ctypes.c_uint64),
+        ("samples_dropped", ctypes.c_uint64),
     ]
 
     @staticmethod
     def type_name() -> str:
-        return "TipguardSupervisorStatus"
+        return "TipguardSupervisorStatusV2"
 
 
 class ResetRequest(ctypes.Structure):
-    """32 bytes: an operator's request to release a latched emergency stop; names the
+    """40 bytes: an operator's request to release a latched emergency stop; names the
     supervisor run and the stop acknowledged (from the status), stamped with CLOCK_MONOTONIC
     (time.clock_gettime_ns(time.CLOCK_MONOTONIC))."""
 
@@ -123,11 +153,13 @@ class ResetRequest(ctypes.Structure):
         ("run_id", ctypes.c_uint64),
         ("stop_id", ctypes.c_uint64),
         ("stamp_ns", ctypes.c_uint64),
+        ("version", ctypes.c_uint8),
+        ("reserved", ctypes.c_uint8 * 7),
     ]
 
     @staticmethod
     def type_name() -> str:
-        return "TipguardResetRequest"
+        return "TipguardResetRequestV2"
 
 
 # (max_publishers, max_subscribers, subscriber buffer, history): tipguard_ipc's *_SETTINGS.

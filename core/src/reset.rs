@@ -17,8 +17,8 @@
 //! [`ResetResult`], reported in the supervisor's status.
 
 use thiserror::Error;
-use tipguard_ipc::{ResetRequest, ResetResult};
 use tipguard_policies::{Cause, Level, ResetError};
+use tipguard_wire::{ResetRequest, ResetResult, WIRE_VERSION};
 
 /// Default maximum age of a reset request (ns): 2 s. A person's reset is not in a hurry, and
 /// this VM's stalls (up to 120 ms) stay well inside it; a request older than this was not
@@ -31,6 +31,14 @@ pub enum ResetRefusal {
     /// Request id 0: not a request.
     #[error("request id 0 is not a valid request")]
     Invalid,
+    /// Another wire version than this supervisor's.
+    #[error("the request is of wire version {found}; this supervisor speaks {expected}")]
+    WrongVersion {
+        /// The request's version.
+        found: u8,
+        /// [`WIRE_VERSION`].
+        expected: u8,
+    },
     /// The same request id as the last request handled (a duplicate delivery).
     #[error("request {request_id} was already handled")]
     Duplicate {
@@ -89,6 +97,7 @@ impl ResetRefusal {
     pub fn result(&self) -> ResetResult {
         match self {
             ResetRefusal::Invalid => ResetResult::Invalid,
+            ResetRefusal::WrongVersion { .. } => ResetResult::WrongVersion,
             ResetRefusal::Duplicate { .. } => ResetResult::Duplicate,
             ResetRefusal::OtherRun { .. } => ResetResult::OtherRun,
             ResetRefusal::Expired { .. } | ResetRefusal::FromTheFuture { .. } => {
@@ -153,12 +162,19 @@ impl ResetGate {
     /// a second delivery of it is refused as a duplicate.
     ///
     /// # Errors
-    /// [`ResetRefusal::Invalid`], [`ResetRefusal::Duplicate`], [`ResetRefusal::OtherRun`],
-    /// [`ResetRefusal::Expired`] or [`ResetRefusal::FromTheFuture`], checked in that order.
+    /// [`ResetRefusal::WrongVersion`], [`ResetRefusal::Invalid`], [`ResetRefusal::Duplicate`],
+    /// [`ResetRefusal::OtherRun`], [`ResetRefusal::Expired`] or
+    /// [`ResetRefusal::FromTheFuture`], checked in that order.
     ///
     /// # Real-time
     /// Does not allocate, lock or block.
     pub fn admit(&mut self, request: &ResetRequest, now_ns: u64) -> Result<(), ResetRefusal> {
+        if request.version != WIRE_VERSION {
+            return Err(ResetRefusal::WrongVersion {
+                found: request.version,
+                expected: WIRE_VERSION,
+            });
+        }
         if request.request_id == 0 {
             return Err(ResetRefusal::Invalid);
         }
@@ -190,22 +206,6 @@ impl ResetGate {
     }
 }
 
-/// A nonzero id for a supervisor run from the wall clock and the process id: different at
-/// every start (two runs would need the same pid within the same nanosecond). Call it at
-/// init (it reads the clock once).
-pub fn new_run_id() -> u64 {
-    let wall_ns = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| d.as_nanos() as u64);
-    let id = wall_ns ^ (u64::from(std::process::id()) << 40).rotate_left(7);
-    // SplitMix64's finaliser: neighbouring inputs give unrelated ids.
-    let mut z = id.wrapping_add(0x9E37_79B9_7F4A_7C15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^= z >> 31;
-    z.max(1)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -214,12 +214,7 @@ mod tests {
     const MS: u64 = 1_000_000;
 
     fn request(request_id: u64, stamp_ns: u64) -> ResetRequest {
-        ResetRequest {
-            request_id,
-            run_id: RUN,
-            stop_id: 1,
-            stamp_ns,
-        }
+        ResetRequest::new(request_id, RUN, 1, stamp_ns)
     }
 
     #[test]
@@ -279,6 +274,21 @@ mod tests {
     }
 
     #[test]
+    fn a_request_of_another_wire_version_is_refused() {
+        let mut gate = ResetGate::new(RUN, 2000 * MS);
+        let mut old = request(1, 10 * MS);
+        old.version = 1;
+        assert_eq!(
+            gate.admit(&old, 10 * MS),
+            Err(ResetRefusal::WrongVersion {
+                found: 1,
+                expected: WIRE_VERSION
+            })
+        );
+        assert_eq!(gate.admit(&request(2, 10 * MS), 10 * MS), Ok(()));
+    }
+
+    #[test]
     fn refusals_map_to_their_wire_codes() {
         assert_eq!(
             ResetRefusal::CausePersists { cause: Cause::TILT }.result(),
@@ -297,13 +307,5 @@ mod tests {
             ResetResult::StaleStop
         );
         assert_eq!(ResetRefusal::AwaitingInput.cause(), Cause::NONE);
-    }
-
-    #[test]
-    fn run_ids_are_nonzero_and_differ() {
-        let a = new_run_id();
-        std::thread::sleep(std::time::Duration::from_millis(1));
-        let b = new_run_id();
-        assert!(a != 0 && b != 0 && a != b);
     }
 }

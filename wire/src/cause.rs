@@ -32,6 +32,7 @@ use crate::AXES;
 /// | 19  | `0x0008_0000`| `SEQUENCE_GAP`      | samples were lost (sequence or time gap, or a restart)    |
 /// | 20  | `0x0010_0000`| `TIME_ORDER`        | a sample went back in time or repeated one (rejected)     |
 /// | 21  | `0x0020_0000`| `STALE_INPUT`       | no accepted sample for the stale deadline                 |
+/// | 22  | `0x0040_0000`| `STAMP_AHEAD`       | a stamp ran ahead of the host clock's elapsed time (rejected) |
 /// | 24  | `0x0100_0000`| `OVERRUN`           | the supervisor's ticks overran their budget in a row      |
 /// | 25  | `0x0200_0000`| `WINDOW_REFILLING`  | the forecaster window is refilling; the detector is blind|
 ///
@@ -98,6 +99,10 @@ impl Cause {
     pub const TIME_ORDER: Cause = Cause(1 << 20);
     /// No accepted sample for the stale deadline (bit 21).
     pub const STALE_INPUT: Cause = Cause(1 << 21);
+    /// A sample's stamp is further ahead of the previous one than the host time elapsed
+    /// since plus the stale deadline (a sensor clock fault: a jump, an underflowed 0 - 1, a
+    /// forged stamp); rejected, never the new clock (bit 22).
+    pub const STAMP_AHEAD: Cause = Cause(1 << 22);
     /// Consecutive tick overruns (bit 24).
     pub const OVERRUN: Cause = Cause(1 << 24);
     /// The forecaster window is refilling and the detector does not judge (bit 25).
@@ -107,13 +112,14 @@ impl Cause {
     pub const AXES_MASK: Cause = Cause(0x3F);
     /// The detector bits (`MSE | MAE`).
     pub const DETECTOR_MASK: Cause = Cause(Self::MSE.0 | Self::MAE.0);
-    /// The sample-guard fault bits (bits 16 to 20; stale input is the policy's own).
+    /// The sample-guard fault bits (bits 16 to 20 and 22; stale input is the policy's own).
     pub const SAMPLE_FAULT_MASK: Cause = Cause(
         Self::NON_FINITE.0
             | Self::STUCK_AXIS.0
             | Self::SATURATED.0
             | Self::SEQUENCE_GAP.0
-            | Self::TIME_ORDER.0,
+            | Self::TIME_ORDER.0
+            | Self::STAMP_AHEAD.0,
     );
     /// Every defined bit.
     pub const ALL: Cause = Cause(
@@ -127,7 +133,7 @@ impl Cause {
     );
 
     /// Every named flag with its name, in bit order (for display and documentation).
-    pub const NAMED: [(Cause, &'static str); 18] = [
+    pub const NAMED: [(Cause, &'static str); 19] = [
         (Self::ACCEL_X, "ACCEL_X"),
         (Self::ACCEL_Y, "ACCEL_Y"),
         (Self::ACCEL_Z, "ACCEL_Z"),
@@ -143,6 +149,7 @@ impl Cause {
         (Self::SEQUENCE_GAP, "SEQUENCE_GAP"),
         (Self::TIME_ORDER, "TIME_ORDER"),
         (Self::STALE_INPUT, "STALE_INPUT"),
+        (Self::STAMP_AHEAD, "STAMP_AHEAD"),
         (Self::OVERRUN, "OVERRUN"),
         (Self::WINDOW_REFILLING, "WINDOW_REFILLING"),
         // Kept last so `NAMED` covers the detector mask too in one lookup.
@@ -317,7 +324,7 @@ mod tests {
     #[test]
     fn bit_table_is_stable() {
         // Pins the wire format: change nothing here without changing the ipc layout docs.
-        let expected: [(Cause, u32); 17] = [
+        let expected: [(Cause, u32); 18] = [
             (Cause::ACCEL_X, 0x1),
             (Cause::ACCEL_Y, 0x2),
             (Cause::ACCEL_Z, 0x4),
@@ -333,6 +340,7 @@ mod tests {
             (Cause::SEQUENCE_GAP, 0x8_0000),
             (Cause::TIME_ORDER, 0x10_0000),
             (Cause::STALE_INPUT, 0x20_0000),
+            (Cause::STAMP_AHEAD, 0x40_0000),
             (Cause::OVERRUN, 0x100_0000),
             (Cause::WINDOW_REFILLING, 0x200_0000),
         ];

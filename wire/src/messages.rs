@@ -1,13 +1,28 @@
 //! The four `#[repr(C)]` messages on the wire. Their layout is a stable contract with C, C++ and
 //! Python peers: `include/tipguard.h` mirrors it and `tests/layout.rs` checks every offset.
 
-use iceoryx2::prelude::ZeroCopySend;
-use tipguard_policies::{AXES, Cause, Decision, ImuReading, Level};
+use iceoryx2_bb_derive_macros::ZeroCopySend;
+use iceoryx2_bb_elementary_traits::zero_copy_send::ZeroCopySend;
+use serde::{Deserialize, Serialize};
+
+use crate::{AXES, Cause, Level};
 
 /// Stages of one supervisor tick, in order, as timed in [`SupervisorStatus::stage_ns`].
 pub const STAGES: usize = 5;
 /// The stage names in [`SupervisorStatus::stage_ns`] order.
 pub const STAGE_NAMES: [&str; STAGES] = ["receive", "guard", "forecast", "policy", "publish"];
+
+/// The wire contract's version, carried by every message the supervisor publishes and every
+/// reset request, and checked by each receiver: a message of another version is refused (a
+/// controller stops). Version 2 added the run id and the receive time to [`SafetyCommand`],
+/// the policy hash and the stale-drop count to [`SupervisorStatus`], and the version fields
+/// themselves; the iceoryx2 type names carry it too (`...V2`), so a peer built against
+/// another layout cannot even connect. [`ImuSample`] is unchanged since version 1.
+pub const WIRE_VERSION: u8 = 2;
+
+/// Default speed ceiling of [`Level::SlowDown`] in [`SafetyCommand::speed_limit`]: a controller
+/// never drives faster than this on a SlowDown, whatever the message's scale says.
+pub const SLOW_DOWN_CEILING: f32 = 0.5;
 
 /// `SupervisorStatus::residual_seq` when no residual was computed yet.
 pub const NO_RESIDUAL: u64 = u64::MAX;
@@ -19,7 +34,7 @@ pub const NO_RESIDUAL: u64 = u64::MAX;
 /// | 0      | 8    | `seq`      | `u64`      | driver sequence number, +1 per sample            |
 /// | 8      | 8    | `stamp_ns` | `u64`      | sensor stamp, ns, monotonic                      |
 /// | 16     | 24   | `values`   | `[f32; 6]` | ax, ay, az (m/s^2, specific force), gx, gy, gz (rad/s) |
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, Serialize, Deserialize)]
 #[type_name("TipguardImuSample")]
 #[repr(C)]
 pub struct ImuSample {
@@ -44,24 +59,16 @@ impl ImuSample {
         }
     }
 
-    /// The sample as the policies see it.
+    /// The specific force (m/s^2).
     #[inline]
-    pub fn reading(&self) -> ImuReading {
-        ImuReading {
-            seq: self.seq,
-            stamp_ns: self.stamp_ns,
-            values: self.values,
-        }
+    pub fn accel_mps2(&self) -> [f32; 3] {
+        [self.values[0], self.values[1], self.values[2]]
     }
-}
 
-impl From<ImuReading> for ImuSample {
-    fn from(r: ImuReading) -> ImuSample {
-        ImuSample {
-            seq: r.seq,
-            stamp_ns: r.stamp_ns,
-            values: r.values,
-        }
+    /// The body rates (rad/s).
+    #[inline]
+    pub fn gyro_radps(&self) -> [f32; 3] {
+        [self.values[3], self.values[4], self.values[5]]
     }
 }
 
@@ -101,38 +108,53 @@ impl CommandKind {
 }
 
 /// The supervisor's command to the motion controllers, every tick (also its heartbeat):
-/// 48 bytes, alignment 8.
+/// 64 bytes, alignment 8.
 ///
 /// | offset | size | field         | type  | unit / meaning                                        |
 /// |--------|------|---------------|-------|-------------------------------------------------------|
-/// | 0      | 8    | `seq`         | `u64` | command sequence number, +1 per command               |
+/// | 0      | 8    | `seq`         | `u64` | command sequence number, +1 per command, 0 first      |
 /// | 8      | 8    | `stamp_ns`    | `u64` | supervisor CLOCK_MONOTONIC at publish, ns             |
-/// | 16     | 8    | `sample_seq`  | `u64` | the last sample seen (this tick's for `Sample`)       |
-/// | 24     | 8    | `cause_seq`   | `u64` | the sample at which the current level was raised      |
-/// | 32     | 4    | `cause`       | `u32` | cause bits of the level (policies' `Cause`)           |
-/// | 36     | 4    | `active`      | `u32` | every cause bit raised on the tick                    |
-/// | 40     | 4    | `speed_scale` | `f32` | 1.0, slow-down factor, 0.0                            |
-/// | 44     | 1    | `level`       | `u8`  | 0 Nominal, 1 Warning, 2 SlowDown, 3 EmergencyStop     |
-/// | 45     | 1    | `requested`   | `u8`  | level requested before holds and latch                |
-/// | 46     | 1    | `kind`        | `u8`  | [`CommandKind`]                                       |
-/// | 47     | 1    | `reserved`    | `u8`  | 0                                                     |
+/// | 16     | 8    | `run_id`      | `u64` | the supervisor run, nonzero, new at every start       |
+/// | 24     | 8    | `sample_seq`  | `u64` | the last sample seen (this tick's for `Sample`)       |
+/// | 32     | 8    | `cause_seq`   | `u64` | the sample at which the current level was raised      |
+/// | 40     | 8    | `received_ns` | `u64` | CLOCK_MONOTONIC when `sample_seq` was received; 0 before the first |
+/// | 48     | 4    | `cause`       | `u32` | cause bits of the level (`Cause`)                     |
+/// | 52     | 4    | `active`      | `u32` | every cause bit raised on the tick                    |
+/// | 56     | 4    | `speed_scale` | `f32` | 1.0, slow-down factor, 0.0                            |
+/// | 60     | 1    | `level`       | `u8`  | 0 Nominal, 1 Warning, 2 SlowDown, 3 EmergencyStop     |
+/// | 61     | 1    | `requested`   | `u8`  | level requested before holds and latch                |
+/// | 62     | 1    | `kind`        | `u8`  | [`CommandKind`]                                       |
+/// | 63     | 1    | `version`     | `u8`  | [`WIRE_VERSION`]                                      |
+///
+/// A controller obeys [`SafetyCommand::speed_limit`], never `speed_scale` as it is, and pins
+/// the publisher: one run id (a new one only with a fresh start, `seq` 0), sequence numbers
+/// that never go back, one iceoryx2 origin.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("TipguardSafetyCommand")]
+#[type_name("TipguardSafetyCommandV2")]
 #[repr(C)]
 pub struct SafetyCommand {
-    /// Command sequence number, +1 per command; a controller sees lost commands by it.
+    /// Command sequence number, +1 per command, 0 for a run's first; a controller sees lost
+    /// commands by it, and a sequence that goes back is a stop.
     pub seq: u64,
-    /// Supervisor monotonic clock at publish (ns).
+    /// Supervisor CLOCK_MONOTONIC at publish (ns): comparable with the controller's own
+    /// CLOCK_MONOTONIC on the same host.
     pub stamp_ns: u64,
+    /// The supervisor run (`SupervisorStatus::run_id`), nonzero, new at every start.
+    pub run_id: u64,
     /// Sequence number of the last sample seen (this tick's on [`CommandKind::Sample`]).
     pub sample_seq: u64,
     /// Sequence number of the sample at which the current level was raised.
     pub cause_seq: u64,
-    /// Cause bits of the current level (`tipguard_policies::Cause::bits`).
+    /// The supervisor's CLOCK_MONOTONIC when sample `sample_seq` was received (ns), the tick's
+    /// time input: with the samples, what an offline run needs to replay the decisions bit for
+    /// bit. 0 before the first sample.
+    pub received_ns: u64,
+    /// Cause bits of the current level ([`Cause::bits`]).
     pub cause: u32,
     /// Every cause bit raised on the tick, whatever level it maps to.
     pub active: u32,
-    /// Speed scale for the drive: 1.0, the configured slow-down factor, 0.0.
+    /// Speed scale for the drive: 1.0, the configured slow-down factor, 0.0. Obey
+    /// [`SafetyCommand::speed_limit`], which caps it by the level.
     pub speed_scale: f32,
     /// Commanded [`Level`] as its stable `u8`.
     pub level: u8,
@@ -140,48 +162,28 @@ pub struct SafetyCommand {
     pub requested: u8,
     /// [`CommandKind`] as `u8`.
     pub kind: u8,
-    /// Zero.
-    pub reserved: u8,
+    /// [`WIRE_VERSION`].
+    pub version: u8,
 }
 
 impl SafetyCommand {
-    /// The command for a policy decision.
-    pub fn from_decision(
-        seq: u64,
-        stamp_ns: u64,
-        sample_seq: u64,
-        kind: CommandKind,
-        decision: &Decision,
-    ) -> SafetyCommand {
-        SafetyCommand {
-            seq,
-            stamp_ns,
-            sample_seq,
-            cause_seq: decision.cause_seq,
-            cause: decision.cause.bits(),
-            active: decision.active.bits(),
-            speed_scale: decision.speed_scale,
-            level: decision.level.as_u8(),
-            requested: decision.requested.as_u8(),
-            kind: kind as u8,
-            reserved: 0,
-        }
-    }
-
-    /// An EmergencyStop that no policy decided (awaiting input, shutdown).
+    /// An EmergencyStop that no policy decided (awaiting input, shutdown); run id and receive
+    /// time 0 until the publisher fills them.
     pub fn stop(seq: u64, stamp_ns: u64, sample_seq: u64, kind: CommandKind, cause: Cause) -> Self {
         SafetyCommand {
             seq,
             stamp_ns,
+            run_id: 0,
             sample_seq,
             cause_seq: sample_seq,
+            received_ns: 0,
             cause: cause.bits(),
             active: cause.bits(),
             speed_scale: 0.0,
             level: Level::EmergencyStop.as_u8(),
             requested: Level::EmergencyStop.as_u8(),
             kind: kind as u8,
-            reserved: 0,
+            version: WIRE_VERSION,
         }
     }
 
@@ -194,9 +196,41 @@ impl SafetyCommand {
     pub fn kind(&self) -> Option<CommandKind> {
         CommandKind::from_u8(self.kind)
     }
+
+    /// The fastest a controller may drive on this command, as a fraction of full speed in
+    /// [0, 1]: the message's `speed_scale` capped by the ceiling of its level (Nominal and
+    /// Warning 1.0, SlowDown `slow_down_ceiling`, EmergencyStop 0.0). 0.0, a stop, for
+    /// anything a controller cannot trust: another [`WIRE_VERSION`], an unknown level or kind,
+    /// a kind that is always a stop (deadline, awaiting input, shutdown) with another level,
+    /// a scale that is NaN. `slow_down_ceiling` is the controller's own (default
+    /// [`SLOW_DOWN_CEILING`]); a message can lower a speed, never raise it past its level.
+    pub fn speed_limit(&self, slow_down_ceiling: f32) -> f32 {
+        if self.version != WIRE_VERSION {
+            return 0.0;
+        }
+        let (Some(level), Some(kind)) = (Level::from_u8(self.level), self.kind()) else {
+            return 0.0;
+        };
+        let always_stop = matches!(
+            kind,
+            CommandKind::Deadline | CommandKind::AwaitingInput | CommandKind::Shutdown
+        );
+        let ceiling = match level {
+            _ if always_stop => 0.0,
+            Level::Nominal | Level::Warning => 1.0,
+            // A NaN ceiling (a controller's bad setting) is no licence to drive.
+            Level::SlowDown if slow_down_ceiling.is_nan() => 0.0,
+            Level::SlowDown => slow_down_ceiling.clamp(0.0, 1.0),
+            Level::EmergencyStop => 0.0,
+        };
+        if self.speed_scale.is_nan() {
+            return 0.0;
+        }
+        self.speed_scale.clamp(0.0, 1.0).min(ceiling)
+    }
 }
 
-/// What the supervisor reports every tick for monitors and logs: 288 bytes, alignment 8.
+/// What the supervisor reports every tick for monitors and logs: 312 bytes, alignment 8.
 /// Per-axis arrays are in the sample order ax, ay, az, gx, gy, gz; residual figures are in the
 /// model's normalised units. The offsets are in `include/tipguard.h`.
 ///
@@ -204,7 +238,7 @@ impl SafetyCommand {
 /// a request must name, and `reset_request_id`, `reset_result` and `reset_cause` the answer to
 /// the last request handled (a status is published at once after each one).
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("TipguardSupervisorStatus")]
+#[type_name("TipguardSupervisorStatusV2")]
 #[repr(C)]
 pub struct SupervisorStatus {
     /// Status sequence number, +1 per status (offset 0).
@@ -264,8 +298,10 @@ pub struct SupervisorStatus {
     pub wake_mode: u8,
     /// [`ResetResult`] of the last reset request handled, as `u8`; 0 before the first (250).
     pub reset_result: u8,
-    /// Zero (251).
-    pub reserved: [u8; 5],
+    /// [`WIRE_VERSION`] (251).
+    pub version: u8,
+    /// Zero (252).
+    pub reserved: [u8; 4],
     /// This supervisor run's identity: nonzero, different at every start (256). A
     /// [`ResetRequest`] must name it, so a request meant for an earlier run is refused.
     pub run_id: u64,
@@ -280,6 +316,16 @@ pub struct SupervisorStatus {
     pub reset_cause: u32,
     /// Reset requests accepted since start (284).
     pub resets_accepted: u32,
+    /// Hash of the effective policy the supervisor runs (thresholds from the model
+    /// included), printed in full with it at start (288): a monitor sees which policy is in
+    /// force.
+    pub policy_hash: u64,
+    /// The supervisor's CLOCK_MONOTONIC when sample `sample_seq` was received, ns; 0 before the
+    /// first (296).
+    pub received_ns: u64,
+    /// Samples dropped unjudged since start because they were older than the stale deadline
+    /// when they were taken from the queue (after a stall; 304).
+    pub samples_dropped: u64,
 }
 
 impl Default for SupervisorStatus {
@@ -313,12 +359,16 @@ impl Default for SupervisorStatus {
             level: Level::EmergencyStop.as_u8(),
             wake_mode: 0,
             reset_result: ResetResult::None as u8,
-            reserved: [0; 5],
+            version: WIRE_VERSION,
+            reserved: [0; 4],
             run_id: 0,
             stop_id: 0,
             reset_request_id: 0,
             reset_cause: 0,
             resets_accepted: 0,
+            policy_hash: 0,
+            received_ns: 0,
+            samples_dropped: 0,
         }
     }
 }
@@ -330,7 +380,7 @@ impl SupervisorStatus {
     }
 }
 
-/// An operator's request to release a latched EmergencyStop: 32 bytes, alignment 8.
+/// An operator's request to release a latched EmergencyStop: 40 bytes, alignment 8.
 ///
 /// | offset | size | field        | type  | unit / meaning                                          |
 /// |--------|------|--------------|-------|---------------------------------------------------------|
@@ -338,6 +388,8 @@ impl SupervisorStatus {
 /// | 8      | 8    | `run_id`     | `u64` | the supervisor run addressed (`SupervisorStatus::run_id`) |
 /// | 16     | 8    | `stop_id`    | `u64` | the stop acknowledged (`SupervisorStatus::stop_id`)     |
 /// | 24     | 8    | `stamp_ns`   | `u64` | the host's CLOCK_MONOTONIC when sent, ns                |
+/// | 32     | 1    | `version`    | `u8`  | [`WIRE_VERSION`]; another is refused                    |
+/// | 33     | 7    | `reserved`   | `u8[7]` | 0                                                     |
 ///
 /// Why each field is there (a reset releases a stop, so every way a request could release the
 /// wrong one is closed):
@@ -360,7 +412,7 @@ impl SupervisorStatus {
 /// ([`ResetResult::CausePersists`], stale input included). An accepted reset releases the stop
 /// to SlowDown, from where the level steps down through the usual holds.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
-#[type_name("TipguardResetRequest")]
+#[type_name("TipguardResetRequestV2")]
 #[repr(C)]
 pub struct ResetRequest {
     /// Chosen by the requester, nonzero and unique per request (the CLI mixes its pid and
@@ -372,6 +424,24 @@ pub struct ResetRequest {
     pub stop_id: u64,
     /// The host's CLOCK_MONOTONIC when the request was sent (ns).
     pub stamp_ns: u64,
+    /// [`WIRE_VERSION`].
+    pub version: u8,
+    /// Zero.
+    pub reserved: [u8; 7],
+}
+
+impl ResetRequest {
+    /// A request of this wire version.
+    pub fn new(request_id: u64, run_id: u64, stop_id: u64, stamp_ns: u64) -> ResetRequest {
+        ResetRequest {
+            request_id,
+            run_id,
+            stop_id,
+            stamp_ns,
+            version: WIRE_VERSION,
+            reserved: [0; 7],
+        }
+    }
 }
 
 /// The supervisor's answer to a [`ResetRequest`], in `SupervisorStatus::reset_result`.
@@ -399,6 +469,8 @@ pub enum ResetResult {
     Invalid = 8,
     /// Refused: no IMU sample yet; the start-up stop lifts by itself when samples flow.
     AwaitingInput = 9,
+    /// Refused: the request is of another [`WIRE_VERSION`].
+    WrongVersion = 10,
 }
 
 impl ResetResult {
@@ -415,6 +487,7 @@ impl ResetResult {
             7 => Some(ResetResult::Duplicate),
             8 => Some(ResetResult::Invalid),
             9 => Some(ResetResult::AwaitingInput),
+            10 => Some(ResetResult::WrongVersion),
             _ => None,
         }
     }
@@ -432,6 +505,7 @@ impl ResetResult {
             ResetResult::Duplicate => "duplicate",
             ResetResult::Invalid => "invalid",
             ResetResult::AwaitingInput => "awaiting_input",
+            ResetResult::WrongVersion => "wrong_version",
         }
     }
 
@@ -452,6 +526,7 @@ impl ResetResult {
             ResetResult::AwaitingInput => {
                 "refused: no IMU sample yet (that stop lifts by itself when samples flow)"
             }
+            ResetResult::WrongVersion => "refused: the request is of another wire version",
         }
     }
 }

@@ -1,10 +1,20 @@
 //! The pure supervisor tick: sample guard -> forecaster -> residual scorer -> tilt guard ->
 //! policy, with time passed in. The live process, offline evaluation and replay all run it.
+//!
+//! # Time
+//! The tick runs on the host's monotonic clock (CLOCK_MONOTONIC in the supervisor), never on a
+//! sample's stamp: every sample comes with the time the host received it (`received_ns`), an
+//! input of the tick like the sample itself, so a recorded run replays bit for bit. Holds,
+//! the stale deadline and resets are judged on that clock. The stamp is sensor data: the
+//! sample guard checks it against the previous stamp and the host time elapsed since
+//! (`TIME_ORDER` behind, `STAMP_AHEAD` further ahead than the host time elapsed plus the stale
+//! deadline), and the tilt filter integrates over it. Offline, a trial recorded on one host
+//! clock is its own receive time ([`run_offline`]).
 
 use thiserror::Error;
 use tipguard_lstm_kernel::{BuildForecasterError, Forecaster, ModelFile};
 use tipguard_policies::{
-    AXES, ConfigError, Decision, ForecastShape, ImuReading, Level, Policy, PolicyConfig,
+    AXES, ConfigError, Decision, ForecastShape, ImuSample, Level, Policy, PolicyConfig,
     PolicyInput, Residual, ResidualScorer, SampleGuard, SampleVerdict, ScorerBuildError, TiltGuard,
     TiltReading,
 };
@@ -87,7 +97,8 @@ pub fn policy_for_model(config: &PolicyConfig, model: &ModelFile) -> PolicyConfi
 /// Everything one sample tick decided and measured.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TickOutput {
-    /// Tick time handed to the policy (ns, the sample clock, never going back).
+    /// Tick time handed to the policy (ns, the host's monotonic clock: the sample's receive
+    /// time, never going back).
     pub now_ns: u64,
     /// The policy's decision.
     pub decision: Decision,
@@ -113,14 +124,14 @@ pub enum Silence {
 
 /// The whole per-sample pipeline, built once from a model and a policy configuration.
 ///
-/// Time: the tick time of a sample is its stamp (never going back: a stamp before the previous
-/// tick time is ticked at the previous tick time, and the sample guard rejects it). Between
-/// samples the caller passes the time elapsed since the last sample was ticked, measured with
-/// its own monotonic clock, and the tick extends the sample clock by it. So the policy sees one
-/// time base, and an offline run of the same samples gives the same decisions bit for bit.
+/// Time: every call passes the host's monotonic time (ns): a sample's receive time, the time
+/// of a wake-up without one, the time a reset is handled. The tick never lets it go back (a
+/// smaller time is taken as the last one). A sample's own stamp is checked by the sample guard
+/// and never becomes the clock, so no stamp (u64::MAX, an underflowed 0 - 1) can stop time.
+/// An offline run fed the same samples and receive times gives the same decisions bit for bit.
 ///
 /// Stops: the tick numbers the EmergencyStops it latches ([`Tick::stop_id`]), and
-/// [`Tick::reset`] releases only the stop a reset names, at the extended sample clock.
+/// [`Tick::reset`] releases only the stop a reset names.
 #[derive(Debug, Clone)]
 pub struct Tick {
     guard: SampleGuard,
@@ -205,7 +216,8 @@ impl Tick {
         self.last_decision
     }
 
-    /// The tick time of the last sample (ns, the sample clock), `None` before the first.
+    /// The tick time of the last sample (ns, host clock: its receive time), `None` before the
+    /// first.
     pub fn last_tick_ns(&self) -> Option<u64> {
         self.last_now_ns
     }
@@ -228,10 +240,8 @@ impl Tick {
         self.last_decision = Some(decision);
     }
 
-    /// An operator's reset of stop `stop_id`, `since_last_sample_ns` after the last sample was
-    /// ticked (the caller's monotonic clock, as for [`Tick::on_silence`]): the policy's reset
-    /// at the extended sample clock. On success the returned decision (SlowDown) is the last
-    /// decision, so heartbeats repeat it.
+    /// An operator's reset of stop `stop_id` at `now_ns` (host clock): the policy's reset. On
+    /// success the returned decision (SlowDown) is the last decision, so heartbeats repeat it.
     ///
     /// # Errors
     /// [`ResetRefusal::AwaitingInput`] before the first sample; [`ResetRefusal::StaleStop`]
@@ -242,11 +252,7 @@ impl Tick {
     ///
     /// # Real-time
     /// Does not allocate, lock or block.
-    pub fn reset(
-        &mut self,
-        stop_id: u64,
-        since_last_sample_ns: u64,
-    ) -> Result<Decision, ResetRefusal> {
+    pub fn reset(&mut self, stop_id: u64, now_ns: u64) -> Result<Decision, ResetRefusal> {
         let Some(last_now) = self.last_now_ns else {
             return Err(ResetRefusal::AwaitingInput);
         };
@@ -256,32 +262,32 @@ impl Tick {
                 current: self.stops,
             });
         }
-        let decision = self
-            .policy
-            .reset(last_now.saturating_add(since_last_sample_ns))?;
+        let decision = self.policy.reset(now_ns.max(last_now))?;
         self.last_decision = Some(decision);
         Ok(decision)
     }
 
-    /// One tick with a sample. `overruns` is the count of consecutive ticks over budget before
-    /// this one (0 offline unless replaying a recorded run).
+    /// One tick with a sample received at `received_ns` (host clock). `overruns` is the count
+    /// of consecutive ticks over budget before this one (0 offline unless replaying a recorded
+    /// run).
     ///
     /// # Real-time
     /// Does not allocate, lock or block: one forecast of the LSTM kernel and the policies'
     /// constant-time updates.
     pub fn on_sample(
         &mut self,
-        sample: &ImuReading,
+        sample: &ImuSample,
+        received_ns: u64,
         overruns: u32,
         clock: &mut impl StageClock,
     ) -> TickOutput {
         let now_ns = match self.last_now_ns {
-            Some(last) => sample.stamp_ns.max(last),
-            None => sample.stamp_ns,
+            Some(last) => received_ns.max(last),
+            None => received_ns,
         };
         self.last_now_ns = Some(now_ns);
 
-        let verdict = self.guard.check(sample);
+        let verdict = self.guard.check(sample, now_ns);
         clock.mark(Stage::Guard);
 
         if verdict.reset_window {
@@ -332,41 +338,62 @@ impl Tick {
         }
     }
 
-    /// A tick without a sample, `since_last_sample_ns` after the last sample was ticked (the
-    /// caller's monotonic clock). Up to the stale deadline the last decision is repeated; past
-    /// it the policy's deadline check runs at the extended sample clock.
+    /// A tick without a sample at `now_ns` (host clock). Up to the stale deadline after the
+    /// last sample the last decision is repeated; past it the policy's deadline check runs.
     ///
     /// # Real-time
     /// Does not allocate, lock or block.
-    pub fn on_silence(&mut self, since_last_sample_ns: u64) -> Silence {
+    pub fn on_silence(&mut self, now_ns: u64) -> Silence {
         let (Some(last_now), Some(last)) = (self.last_now_ns, self.last_decision) else {
             return Silence::AwaitingInput;
         };
-        if since_last_sample_ns <= self.stale_after_ns {
+        let now_ns = now_ns.max(last_now);
+        if now_ns - last_now <= self.stale_after_ns {
             return Silence::Repeat(last);
         }
-        let decision = self
-            .policy
-            .check_deadline(last_now.saturating_add(since_last_sample_ns));
+        let decision = self.policy.check_deadline(now_ns);
         self.record(decision);
         Silence::Deadline(decision)
     }
 }
 
-/// Runs `samples` through a fresh tick offline (no overruns, no silences) and returns every
-/// decision: what the live supervisor commands for the same samples when none is late.
-pub fn run_offline(tick: &mut Tick, samples: &[ImuReading]) -> Vec<Decision> {
+/// Runs `samples` through a fresh tick offline (no overruns, no silences), each received at
+/// its own stamp, and returns every decision: what the live supervisor commands for the same
+/// samples recorded on the host's clock when none is late.
+pub fn run_offline(tick: &mut Tick, samples: &[ImuSample]) -> Vec<Decision> {
     samples
         .iter()
-        .map(|sample| tick.on_sample(sample, 0, &mut NoClock).decision)
+        .map(|sample| {
+            tick.on_sample(sample, sample.stamp_ns, 0, &mut NoClock)
+                .decision
+        })
+        .collect()
+}
+
+/// Runs `samples` through a fresh tick offline with the receive times the live supervisor
+/// recorded for them (`received_ns[i]` for `samples[i]`; the two have one length): the same
+/// decisions bit for bit as the live run when none of its ticks overran.
+///
+/// # Panics
+/// If the two slices differ in length (a caller's bug, not input).
+pub fn run_recorded(tick: &mut Tick, samples: &[ImuSample], received_ns: &[u64]) -> Vec<Decision> {
+    assert_eq!(
+        samples.len(),
+        received_ns.len(),
+        "one receive time per sample"
+    );
+    samples
+        .iter()
+        .zip(received_ns)
+        .map(|(sample, &at)| tick.on_sample(sample, at, 0, &mut NoClock).decision)
         .collect()
 }
 
 /// An operator reset in an offline run ([`run_offline_with_resets`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct OfflineReset {
-    /// When, on the sample clock (ns): after every sample stamped at or before it was ticked,
-    /// before the next one.
+    /// When, on the host clock (ns; a trial's stamps offline): after every sample received at
+    /// or before it was ticked, before the next one.
     pub at_ns: u64,
     /// The stop acknowledged; `None` names the current one, as `tipguard reset` does.
     pub stop_id: Option<u64>,
@@ -382,14 +409,13 @@ pub struct OfflineRun {
     pub resets: Vec<Result<Decision, ResetRefusal>>,
 }
 
-/// [`run_offline`] with operator resets at given times on the sample clock: each is applied
-/// through [`Tick::reset`] between the samples around its time, `at_ns` minus the last tick
-/// time after the last sample (a reset before the first sample is refused as
-/// [`ResetRefusal::AwaitingInput`]). What the live supervisor decides for the same samples
-/// and a reset handled at that moment.
+/// [`run_offline`] with operator resets at given times: each is applied through
+/// [`Tick::reset`] between the samples around its time (a reset before the first sample is
+/// refused as [`ResetRefusal::AwaitingInput`]). What the live supervisor decides for the same
+/// samples and a reset handled at that moment.
 pub fn run_offline_with_resets(
     tick: &mut Tick,
-    samples: &[ImuReading],
+    samples: &[ImuSample],
     resets: &[OfflineReset],
 ) -> OfflineRun {
     let mut order: Vec<usize> = (0..resets.len()).collect();
@@ -403,16 +429,16 @@ pub fn run_offline_with_resets(
                 break;
             }
             pending.next();
-            let since = tick
-                .last_tick_ns()
-                .map_or(0, |last| reset.at_ns.saturating_sub(last));
-            outcomes[i] = tick.reset(reset.stop_id.unwrap_or(tick.stop_id()), since);
+            outcomes[i] = tick.reset(reset.stop_id.unwrap_or(tick.stop_id()), reset.at_ns);
         }
     };
     let mut decisions = Vec::with_capacity(samples.len());
     for sample in samples {
         apply(tick, Some(sample.stamp_ns));
-        decisions.push(tick.on_sample(sample, 0, &mut NoClock).decision);
+        decisions.push(
+            tick.on_sample(sample, sample.stamp_ns, 0, &mut NoClock)
+                .decision,
+        );
     }
     apply(tick, None);
     OfflineRun {

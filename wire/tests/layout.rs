@@ -4,7 +4,7 @@
 use core::mem::{align_of, offset_of, size_of};
 use std::collections::HashMap;
 
-use tipguard_ipc::{ImuSample, ResetRequest, SafetyCommand, SupervisorStatus};
+use tipguard_wire::{ImuSample, ResetRequest, SafetyCommand, SupervisorStatus};
 
 /// Field name -> offset comment of one struct in the header; plus its size and alignment note.
 fn header_struct(name: &str) -> (HashMap<String, usize>, usize, usize) {
@@ -71,15 +71,17 @@ fn safety_command_matches_the_header() {
         [
             seq,
             stamp_ns,
+            run_id,
             sample_seq,
             cause_seq,
+            received_ns,
             cause,
             active,
             speed_scale,
             level,
             requested,
             kind,
-            reserved
+            version
         ]
     );
 }
@@ -118,12 +120,16 @@ fn supervisor_status_matches_the_header() {
             level,
             wake_mode,
             reset_result,
+            version,
             reserved,
             run_id,
             stop_id,
             reset_request_id,
             reset_cause,
-            resets_accepted
+            resets_accepted,
+            policy_hash,
+            received_ns,
+            samples_dropped
         ]
     );
 }
@@ -133,7 +139,7 @@ fn reset_request_matches_the_header() {
     check!(
         ResetRequest,
         "TipguardResetRequest",
-        [request_id, run_id, stop_id, stamp_ns]
+        [request_id, run_id, stop_id, stamp_ns, version, reserved]
     );
 }
 
@@ -141,12 +147,24 @@ fn reset_request_matches_the_header() {
 fn messages_have_no_implicit_padding() {
     // Every byte is a named field: peers never read uninitialised padding.
     assert_eq!(size_of::<ImuSample>(), 8 + 8 + 6 * 4);
-    assert_eq!(size_of::<SafetyCommand>(), 4 * 8 + 3 * 4 + 4);
+    assert_eq!(size_of::<SafetyCommand>(), 6 * 8 + 3 * 4 + 4);
     assert_eq!(
         size_of::<SupervisorStatus>(),
-        9 * 8 + 4 * 6 * 4 + 3 * 4 + 3 * 4 + 2 * 5 * 4 + 4 * 4 + 2 + 1 + 5 + 3 * 8 + 2 * 4
+        9 * 8
+            + 4 * 6 * 4
+            + 3 * 4
+            + 3 * 4
+            + 2 * 5 * 4
+            + 4 * 4
+            + 2
+            + 1
+            + 1
+            + 4
+            + 3 * 8
+            + 2 * 4
+            + 3 * 8
     );
-    assert_eq!(size_of::<ResetRequest>(), 4 * 8);
+    assert_eq!(size_of::<ResetRequest>(), 4 * 8 + 1 + 7);
 }
 
 #[test]
@@ -160,7 +178,7 @@ fn wire_codes_match_the_header() {
             .unwrap_or_else(|| panic!("#define {name} not in the header"));
         line.split_whitespace().nth(2).unwrap().parse().unwrap()
     };
-    use tipguard_ipc::{CommandKind, ResetResult};
+    use tipguard_wire::{CommandKind, ResetResult};
     for (name, kind) in [
         ("SAMPLE", CommandKind::Sample),
         ("HEARTBEAT", CommandKind::Heartbeat),
@@ -181,5 +199,10 @@ fn wire_codes_match_the_header() {
         let name = format!("TIPGUARD_RESET_{}", result.name().to_uppercase());
         assert_eq!(define(&name), code, "{name}");
     }
-    assert_eq!(ResetResult::from_u8(10), None);
+    assert_eq!(ResetResult::from_u8(11), None);
+    assert_eq!(
+        define("TIPGUARD_WIRE_VERSION"),
+        tipguard_wire::WIRE_VERSION,
+        "one wire version"
+    );
 }

@@ -38,7 +38,8 @@ def main() -> None:
 
     start = time.monotonic()
     last_heard = None
-    state = None  # (level, scale) or "silence"
+    state = None  # (level, scale), "silence" or "refused"
+    pinned_run, last_seq, refused = None, -1, None
     print(
         f"controller.py: listening on {args.prefix}/command, deadline {args.deadline_ms:g} ms; "
         "stopped until commanded",
@@ -53,14 +54,27 @@ def main() -> None:
             if sample is None:
                 break
             c = sample.payload().contents
-            latest = (c.seq, c.sample_seq, c.level, c.speed_scale, c.cause, c.kind)
+            # Follow one supervisor run: a new run only from its fresh start (seq 0, awaiting
+            # input), a sequence that never goes back; anything else stops for good.
+            if refused is None:
+                if c.version != tipguard.WIRE_VERSION:
+                    refused = f"command of wire version {c.version}"
+                elif pinned_run is not None and c.run_id != pinned_run and not (
+                    c.seq == 0 and c.kind == 3
+                ):
+                    refused = f"run {c.run_id:#x} without a fresh start"
+                elif pinned_run == c.run_id and c.seq <= last_seq:
+                    refused = f"command #{c.seq} after #{last_seq}: the sequence went back"
+                else:
+                    pinned_run, last_seq = c.run_id, c.seq
+                    latest = (c.seq, c.sample_seq, c.level, c.speed_limit(), c.cause, c.kind)
+                if refused is not None:
+                    print(f"controller.py: REFUSED, stopped until restarted: {refused}", flush=True)
+                    state = "refused"
             sample.delete()
         if latest is not None:
             last_heard = now
             seq, sample_seq, level, scale, cause, kind = latest
-            if level >= len(tipguard.LEVELS) or math.isnan(scale) or level == 3:
-                scale = 0.0
-            scale = min(max(scale, 0.0), 1.0)
             if state != (level, scale):
                 state = (level, scale)
                 name = tipguard.LEVELS[level] if level < 4 else f"unknown level {level}"
@@ -71,7 +85,8 @@ def main() -> None:
                     flush=True,
                 )
         if (
-            last_heard is not None
+            refused is None
+            and last_heard is not None
             and (now - last_heard) * 1000.0 > args.deadline_ms
             and state != "silence"
         ):

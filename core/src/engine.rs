@@ -1,0 +1,493 @@
+//! The supervisor loop's per-wake-up steps, independent of the transport and of the clock:
+//! [`Engine`] ticks a received sample, publishes its command and status, accounts the budget
+//! and the stages, answers silence and operator resets. What it reads from outside comes
+//! through a [`Host`] (the monotonic clock, the allocation counters), what it sends goes
+//! through an [`Outbox`] (iceoryx2 publishers in the supervisor, UDP sockets in the latency
+//! benchmark's baseline, a recorder in tests and the closed loop).
+
+use tipguard_policies::{Cause, Decision, Level};
+use tipguard_wire::{
+    CommandKind, ImuSample, ResetRequest, ResetResult, STAGES, SafetyCommand, SupervisorStatus,
+    WIRE_VERSION,
+};
+
+use crate::reset::{ResetGate, ResetRefusal};
+use crate::tick::{Silence, Stage, StageClock, Tick};
+
+/// What the engine reads from its host.
+pub trait Host {
+    /// The host's monotonic clock (ns; CLOCK_MONOTONIC in the supervisor, so the stamps it
+    /// publishes compare with every other process's on the host). Never goes back.
+    ///
+    /// # Real-time
+    /// Must not allocate, lock or block.
+    fn now_ns(&mut self) -> u64;
+
+    /// Heap allocations on the loop's thread so far (0 where nothing counts them).
+    ///
+    /// # Real-time
+    /// Must not allocate, lock or block.
+    fn heap_allocations(&self) -> u64 {
+        0
+    }
+
+    /// Allocations on the loop's thread served from a fixed pool so far.
+    ///
+    /// # Real-time
+    /// Must not allocate, lock or block.
+    fn pool_allocations(&self) -> u64 {
+        0
+    }
+}
+
+/// One thing worth a log line, from the loop. Built from what was sent, so a log line and the
+/// command it reports can never disagree.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum LogEvent {
+    /// The first sample arrived.
+    FirstSample {
+        /// Its sequence number.
+        seq: u64,
+    },
+    /// The commanded level changed.
+    Level {
+        /// Sample that caused it (the last one seen).
+        sample_seq: u64,
+        /// Previous level.
+        from: Level,
+        /// New level.
+        to: Level,
+        /// Cause bits of the new level.
+        cause: Cause,
+    },
+    /// A tick went over its compute budget.
+    Overrun {
+        /// The tick's sample.
+        sample_seq: u64,
+        /// Its compute time (ns).
+        tick_ns: u64,
+        /// Consecutive overruns so far.
+        consecutive: u32,
+    },
+    /// No sample for the stale deadline: what was commanded about it.
+    Stale {
+        /// Time since the last sample (ns).
+        since_ns: u64,
+        /// The level commanded (EmergencyStop unless a bug says otherwise, and then the log
+        /// says so too).
+        level: Level,
+    },
+    /// An operator reset was handled.
+    Reset {
+        /// The request's id.
+        request_id: u64,
+        /// The stop it acknowledged.
+        stop_id: u64,
+        /// `Ok(level after the release)` or why it was refused.
+        outcome: Result<Level, ResetRefusal>,
+    },
+}
+
+/// Where the loop's commands, statuses and log events go: iceoryx2 publishers and a log queue
+/// in the supervisor process, UDP sockets in the latency benchmark's baseline, a recorder in
+/// tests. Only the transport differs; the loop ([`Engine`]) is one.
+pub trait Outbox {
+    /// Sends one command; a failure is the outbox's to count or log.
+    ///
+    /// # Real-time
+    /// Must not allocate (beyond a pool-served loan), lock or block.
+    fn send_command(&mut self, command: &SafetyCommand);
+    /// Sends one status; a failure is the outbox's to count or log.
+    ///
+    /// # Real-time
+    /// Must not allocate (beyond a pool-served loan), lock or block.
+    fn send_status(&mut self, status: &SupervisorStatus);
+    /// Queues one log event (formatting happens elsewhere, off the loop's thread).
+    ///
+    /// # Real-time
+    /// Must not allocate, lock or block.
+    fn log(&mut self, event: LogEvent);
+    /// Log events dropped so far because the log queue was full (for the summary).
+    fn log_dropped(&self) -> u64 {
+        0
+    }
+}
+
+/// What a run did, printed when it ends.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Summary {
+    /// Sample ticks.
+    pub ticks: u64,
+    /// Commands published.
+    pub commands: u64,
+    /// Heap allocations on the tick thread during the loop.
+    pub heap_allocs: u64,
+    /// Tick-thread allocations served by the fixed pool during the loop.
+    pub pool_allocs: u64,
+    /// Ticks over budget.
+    pub overruns: u64,
+    /// Largest tick compute time (ns).
+    pub tick_max_ns: u64,
+    /// Samples dropped unjudged (older than the stale deadline when taken from the queue).
+    pub samples_dropped: u64,
+    /// Log events dropped (queue full).
+    pub log_dropped: u64,
+    /// The level of the last command before the shutdown command.
+    pub last_level: Level,
+}
+
+/// Stage laps read from the host's clock.
+struct Laps<'h, H: Host> {
+    host: &'h mut H,
+    last_ns: u64,
+    ns: [u32; STAGES],
+}
+
+impl<H: Host> StageClock for Laps<'_, H> {
+    /// # Real-time
+    /// Does not allocate, lock or block (one clock read of the host's).
+    #[inline]
+    fn mark(&mut self, stage: Stage) {
+        let now = self.host.now_ns();
+        self.ns[stage as usize] = saturate_ns(now.saturating_sub(self.last_ns));
+        self.last_ns = now;
+    }
+}
+
+fn saturate_ns(ns: u64) -> u32 {
+    u32::try_from(ns).unwrap_or(u32::MAX)
+}
+
+/// The supervisor loop's state and its per-wake-up steps, transport and clock aside: a
+/// sample's tick, command and status with the budget and stage accounting; silence
+/// (heartbeat, stale input, awaiting input); an operator reset; and the summary at the end.
+/// The caller waits, receives and calls these with the host times it read.
+pub struct Engine<O: Outbox, H: Host> {
+    tick: Tick,
+    outbox: O,
+    host: H,
+    gate: ResetGate,
+    budget_ns: u64,
+    status: SupervisorStatus,
+    command_seq: u64,
+    last_level: Option<Level>,
+    last_sample_seq: u64,
+    last_received_ns: u64,
+    seen_sample: bool,
+    consecutive_overruns: u32,
+    stale_logged: bool,
+    heap_base: u64,
+    pool_base: u64,
+}
+
+impl<O: Outbox, H: Host> Engine<O, H> {
+    /// The loop's state at start: `status` carries the fields fixed for the run (thresholds,
+    /// budget, wake mode, policy hash; its run id is the gate's); `gate` checks reset
+    /// requests.
+    pub fn new(
+        tick: Tick,
+        outbox: O,
+        host: H,
+        gate: ResetGate,
+        budget_ns: u64,
+        status: SupervisorStatus,
+    ) -> Engine<O, H> {
+        let status = SupervisorStatus {
+            run_id: gate.run_id(),
+            version: WIRE_VERSION,
+            ..status
+        };
+        Engine {
+            tick,
+            outbox,
+            host,
+            gate,
+            budget_ns,
+            status,
+            command_seq: 0,
+            last_level: None,
+            last_sample_seq: 0,
+            last_received_ns: 0,
+            seen_sample: false,
+            consecutive_overruns: 0,
+            stale_logged: false,
+            heap_base: 0,
+            pool_base: 0,
+        }
+    }
+
+    /// Takes the host's allocation counts as the base: from here on the status and the
+    /// summary count the loop's allocations (call it once init is done).
+    pub fn start_counting(&mut self) {
+        self.heap_base = self.host.heap_allocations();
+        self.pool_base = self.host.pool_allocations();
+    }
+
+    /// Sample ticks so far.
+    pub fn ticks(&self) -> u64 {
+        self.status.ticks
+    }
+
+    /// The outbox (for the caller's own receive and wait failures).
+    pub fn outbox(&mut self) -> &mut O {
+        &mut self.outbox
+    }
+
+    /// The host (its clock, for the caller's waits).
+    pub fn host(&mut self) -> &mut H {
+        &mut self.host
+    }
+
+    /// Sends the final EmergencyStop ([`CommandKind::Shutdown`]: silence would stop the
+    /// controllers within their deadline; this says it at once) and returns the run's summary
+    /// and the outbox.
+    pub fn finish(mut self) -> (Summary, O) {
+        let summary = Summary {
+            ticks: self.status.ticks,
+            commands: self.command_seq,
+            heap_allocs: self.host.heap_allocations() - self.heap_base,
+            pool_allocs: self.host.pool_allocations() - self.pool_base,
+            overruns: self.status.overruns_total,
+            tick_max_ns: u64::from(self.status.tick_max_ns),
+            samples_dropped: self.status.samples_dropped,
+            log_dropped: self.outbox.log_dropped(),
+            last_level: self.last_level.unwrap_or(Level::EmergencyStop),
+        };
+        let stop = SafetyCommand::stop(
+            0,
+            0,
+            self.last_sample_seq,
+            CommandKind::Shutdown,
+            Cause::NONE,
+        );
+        self.publish_command(stop);
+        (summary, self.outbox)
+    }
+
+    /// One sample, received at `received_ns` (host clock, the tick's time input) on a
+    /// wake-up whose receive began at `start_ns`: tick, publish command and status, account
+    /// the budget.
+    ///
+    /// # Real-time
+    /// Does not allocate (counted), lock or block; publishes two samples.
+    pub fn on_sample(&mut self, sample: &ImuSample, start_ns: u64, received_ns: u64) {
+        let mut ns = [0; STAGES];
+        ns[Stage::Receive as usize] = saturate_ns(received_ns.saturating_sub(start_ns));
+        if !self.seen_sample {
+            self.outbox.log(LogEvent::FirstSample { seq: sample.seq });
+        }
+        let mut laps = Laps {
+            host: &mut self.host,
+            last_ns: received_ns,
+            ns,
+        };
+        let out = self
+            .tick
+            .on_sample(sample, received_ns, self.consecutive_overruns, &mut laps);
+        let (mut ns, policy_end_ns) = (laps.ns, laps.last_ns);
+        self.seen_sample = true;
+        self.last_sample_seq = sample.seq;
+        self.last_received_ns = out.now_ns;
+        self.stale_logged = false;
+        self.publish_decision(CommandKind::Sample, &out.decision);
+        let end_ns = self.host.now_ns();
+        ns[Stage::Publish as usize] = saturate_ns(end_ns.saturating_sub(policy_end_ns));
+
+        let tick_ns = end_ns.saturating_sub(start_ns);
+        if tick_ns > self.budget_ns {
+            self.consecutive_overruns = self.consecutive_overruns.saturating_add(1);
+            self.status.overruns_total += 1;
+            self.outbox.log(LogEvent::Overrun {
+                sample_seq: sample.seq,
+                tick_ns,
+                consecutive: self.consecutive_overruns,
+            });
+        } else {
+            self.consecutive_overruns = 0;
+        }
+
+        let s = &mut self.status;
+        s.ticks += 1;
+        if !out.verdict.accepted {
+            s.samples_rejected += 1;
+        }
+        if let Some(r) = &out.residual {
+            s.residual_seq = r.completed_seq;
+            s.mse = r.mse;
+            s.mae = r.mae;
+        }
+        if let Some(t) = &out.tilt {
+            s.roll_rad = t.roll_rad;
+            s.pitch_rad = t.pitch_rad;
+            s.tilt_margin_rad = t.margin_rad;
+        }
+        s.tick_ns = saturate_ns(tick_ns);
+        s.tick_max_ns = s.tick_max_ns.max(s.tick_ns);
+        s.stage_ns = ns;
+        for (max, ns) in s.stage_max_ns.iter_mut().zip(ns) {
+            *max = (*max).max(ns);
+        }
+        s.faults = out.verdict.faults.bits();
+        s.samples_until_judged = out.decision.samples_until_judged;
+        self.publish_status(&out.decision);
+    }
+
+    /// Counts `count` samples dropped unjudged (taken from the queue older than the stale
+    /// deadline); the next status reports the total.
+    ///
+    /// # Real-time
+    /// Does not allocate, lock or block.
+    pub fn count_dropped(&mut self, count: u64) {
+        self.status.samples_dropped = self.status.samples_dropped.saturating_add(count);
+    }
+
+    /// No sample on this wake-up at `now_ns` (host clock): heartbeat, stale check or awaiting
+    /// input.
+    ///
+    /// # Real-time
+    /// Does not allocate (counted), lock or block.
+    pub fn on_silence(&mut self, now_ns: u64) {
+        match self.tick.on_silence(now_ns) {
+            Silence::AwaitingInput => {
+                let command =
+                    SafetyCommand::stop(0, 0, 0, CommandKind::AwaitingInput, Cause::STALE_INPUT);
+                self.publish_command(command);
+                self.status.level = Level::EmergencyStop.as_u8();
+                self.status.active = Cause::STALE_INPUT.bits();
+                self.publish_status_raw();
+            }
+            Silence::Repeat(decision) => {
+                self.publish_decision(CommandKind::Heartbeat, &decision);
+                self.publish_status(&decision);
+            }
+            Silence::Deadline(decision) => {
+                let command = self.publish_decision(CommandKind::Deadline, &decision);
+                if !self.stale_logged {
+                    self.stale_logged = true;
+                    self.outbox.log(LogEvent::Stale {
+                        since_ns: now_ns.saturating_sub(self.last_received_ns),
+                        level: command.level(),
+                    });
+                }
+                self.publish_status(&decision);
+            }
+        }
+    }
+
+    /// One operator reset request handled at `now_ns` (host clock): the gate's checks, then
+    /// the tick's reset of the stop it names. Accepted: the release is commanded at once
+    /// ([`CommandKind::Reset`]). Either way a status with the answer goes out at once, and a
+    /// log event.
+    ///
+    /// # Real-time
+    /// Does not allocate (beyond a pool-served loan), lock or block.
+    pub fn on_reset(&mut self, request: &ResetRequest, now_ns: u64) {
+        let outcome = self
+            .gate
+            .admit(request, now_ns)
+            .and_then(|()| self.tick.reset(request.stop_id, now_ns));
+        self.outbox.log(LogEvent::Reset {
+            request_id: request.request_id,
+            stop_id: request.stop_id,
+            outcome: outcome.map(|d| d.level),
+        });
+        self.status.reset_request_id = request.request_id;
+        match outcome {
+            Ok(decision) => {
+                self.status.reset_result = ResetResult::Accepted as u8;
+                self.status.reset_cause = 0;
+                self.status.resets_accepted = self.status.resets_accepted.saturating_add(1);
+                self.publish_decision(CommandKind::Reset, &decision);
+                self.publish_status(&decision);
+            }
+            Err(refusal) => {
+                self.status.reset_result = refusal.result() as u8;
+                self.status.reset_cause = refusal.cause().bits();
+                match self.tick.last_decision() {
+                    Some(decision) => self.publish_status(&decision),
+                    None => self.publish_status_raw(),
+                }
+            }
+        }
+    }
+
+    /// Publishes the command for `decision` and logs a level change from the command sent.
+    ///
+    /// # Real-time
+    /// Does not allocate (beyond a pool-served loan), lock or block.
+    fn publish_decision(&mut self, kind: CommandKind, decision: &Decision) -> SafetyCommand {
+        self.publish_command(command_for(kind, decision))
+    }
+
+    /// Fills the fields every command carries (sequence, stamp, run, the last sample and its
+    /// receive time, version), sends it, and logs a change of the level sent.
+    ///
+    /// # Real-time
+    /// Does not allocate (beyond a pool-served loan), lock or block.
+    fn publish_command(&mut self, command: SafetyCommand) -> SafetyCommand {
+        let command = SafetyCommand {
+            seq: self.command_seq,
+            stamp_ns: self.host.now_ns(),
+            run_id: self.gate.run_id(),
+            sample_seq: self.last_sample_seq,
+            received_ns: self.last_received_ns,
+            version: WIRE_VERSION,
+            ..command
+        };
+        let level = command.level();
+        // The start-up stop is the state before the first command: no change to log.
+        let first_stop = self.last_level.is_none() && level == Level::EmergencyStop;
+        if first_stop {
+            self.last_level = Some(level);
+        }
+        if self.last_level != Some(level) {
+            self.outbox.log(LogEvent::Level {
+                sample_seq: self.last_sample_seq,
+                from: self.last_level.unwrap_or(Level::EmergencyStop),
+                to: level,
+                cause: Cause::from_bits_truncate(command.cause),
+            });
+            self.last_level = Some(level);
+        }
+        self.outbox.send_command(&command);
+        self.command_seq += 1;
+        command
+    }
+
+    /// # Real-time
+    /// Does not allocate (beyond a pool-served loan), lock or block.
+    fn publish_status(&mut self, decision: &Decision) {
+        self.status.level = decision.level.as_u8();
+        self.status.active = decision.active.bits();
+        self.publish_status_raw();
+    }
+
+    /// # Real-time
+    /// Does not allocate (beyond a pool-served loan), lock or block.
+    fn publish_status_raw(&mut self) {
+        self.status.stamp_ns = self.host.now_ns();
+        self.status.sample_seq = self.last_sample_seq;
+        self.status.received_ns = self.last_received_ns;
+        self.status.stop_id = self.tick.stop_id();
+        self.status.consecutive_overruns = self.consecutive_overruns;
+        self.status.heap_allocs = self.host.heap_allocations() - self.heap_base;
+        self.status.pool_allocs = self.host.pool_allocations() - self.pool_base;
+        self.outbox.send_status(&self.status);
+        self.status.seq += 1;
+    }
+}
+
+/// The command for a policy decision: the algorithm's [`Decision`] mapped onto the wire (the
+/// per-command fields, sequence, stamp, run and sample, are the publisher's to fill).
+pub fn command_for(kind: CommandKind, decision: &Decision) -> SafetyCommand {
+    SafetyCommand {
+        cause_seq: decision.cause_seq,
+        cause: decision.cause.bits(),
+        active: decision.active.bits(),
+        speed_scale: decision.speed_scale,
+        level: decision.level.as_u8(),
+        requested: decision.requested.as_u8(),
+        kind: kind as u8,
+        ..SafetyCommand::stop(0, 0, 0, kind, Cause::NONE)
+    }
+}
