@@ -1,5 +1,5 @@
 //! The UDP baseline's wire format: the messages' own `#[repr(C)]` bytes (their layout is
-//! documented in `ipc/include/tipguard.h`), one message per datagram, host byte order. The
+//! documented in `wire/include/tipguard.h`), one message per datagram, host byte order. The
 //! same bytes iceoryx2 moves through shared memory, copied through the kernel instead.
 
 use tipguard_ipc::{ImuSample, SafetyCommand, SupervisorStatus};

@@ -4,7 +4,7 @@ Subscribes to PREFIX/command, scales a simulated drive by the commanded speed sc
 EmergencyStop, stops by itself when no command arrives within its deadline, and prints each
 transition.
 
-    python3 ipc/python/controller.py --prefix tipguard --deadline-ms 200
+    python3 wire/python/controller.py --prefix tipguard --deadline-ms 200
 """
 
 import argparse
