@@ -282,11 +282,12 @@ pub fn run(args: Args) -> Result<(), DemoError> {
         })
         .collect();
 
+    // The residuals and tilts for the figure: the tick over the trial at its own stamps.
+    let (_, trace) = run_trial(&model, &config, &trial)?;
     // The same samples through the same tick code, offline, with the receive times the live
     // supervisor recorded in its commands (the tick's time input: at 10x real time its holds
     // span other samples than at the stamps' pace). A sample never commanded has no receive
     // time and cannot be compared.
-    let (timelines, trace) = run_trial(&model, &config, &trial)?;
     let mut received_ns: Vec<Option<u64>> = vec![None; n];
     for c in received
         .iter()

@@ -128,8 +128,6 @@ pub struct Summary {
     pub overruns: u64,
     /// Largest tick compute time (ns).
     pub tick_max_ns: u64,
-    /// Samples dropped unjudged (older than the stale deadline when taken from the queue).
-    pub samples_dropped: u64,
     /// Log events dropped (queue full).
     pub log_dropped: u64,
     /// The level of the last command before the shutdown command.
@@ -172,8 +170,6 @@ pub struct Engine<O: Outbox, H: Host> {
     command_seq: u64,
     last_level: Option<Level>,
     last_sample_seq: u64,
-    last_received_ns: u64,
-    seen_sample: bool,
     consecutive_overruns: u32,
     stale_logged: bool,
     heap_base: u64,
@@ -207,8 +203,6 @@ impl<O: Outbox, H: Host> Engine<O, H> {
             command_seq: 0,
             last_level: None,
             last_sample_seq: 0,
-            last_received_ns: 0,
-            seen_sample: false,
             consecutive_overruns: 0,
             stale_logged: false,
             heap_base: 0,
@@ -233,11 +227,6 @@ impl<O: Outbox, H: Host> Engine<O, H> {
         &mut self.outbox
     }
 
-    /// The host (its clock, for the caller's waits).
-    pub fn host(&mut self) -> &mut H {
-        &mut self.host
-    }
-
     /// Sends the final EmergencyStop ([`CommandKind::Shutdown`]: silence would stop the
     /// controllers within their deadline; this says it at once) and returns the run's summary
     /// and the outbox.
@@ -249,7 +238,6 @@ impl<O: Outbox, H: Host> Engine<O, H> {
             pool_allocs: self.host.pool_allocations() - self.pool_base,
             overruns: self.status.overruns_total,
             tick_max_ns: u64::from(self.status.tick_max_ns),
-            samples_dropped: self.status.samples_dropped,
             log_dropped: self.outbox.log_dropped(),
             last_level: self.last_level.unwrap_or(Level::EmergencyStop),
         };
@@ -273,7 +261,7 @@ impl<O: Outbox, H: Host> Engine<O, H> {
     pub fn on_sample(&mut self, sample: &ImuSample, start_ns: u64, received_ns: u64) {
         let mut ns = [0; STAGES];
         ns[Stage::Receive as usize] = saturate_ns(received_ns.saturating_sub(start_ns));
-        if !self.seen_sample {
+        if self.tick.last_tick_ns().is_none() {
             self.outbox.log(LogEvent::FirstSample { seq: sample.seq });
         }
         let mut laps = Laps {
@@ -285,9 +273,7 @@ impl<O: Outbox, H: Host> Engine<O, H> {
             .tick
             .on_sample(sample, received_ns, self.consecutive_overruns, &mut laps);
         let (mut ns, policy_end_ns) = (laps.ns, laps.last_ns);
-        self.seen_sample = true;
         self.last_sample_seq = sample.seq;
-        self.last_received_ns = out.now_ns;
         self.stale_logged = false;
         self.publish_decision(CommandKind::Sample, &out.decision);
         let end_ns = self.host.now_ns();
@@ -329,16 +315,8 @@ impl<O: Outbox, H: Host> Engine<O, H> {
         }
         s.faults = out.verdict.faults.bits();
         s.samples_until_judged = out.decision.samples_until_judged;
-        self.publish_status(&out.decision);
-    }
-
-    /// Counts `count` samples dropped unjudged (taken from the queue older than the stale
-    /// deadline); the next status reports the total.
-    ///
-    /// # Real-time
-    /// Does not allocate, lock or block.
-    pub fn count_dropped(&mut self, count: u64) {
-        self.status.samples_dropped = self.status.samples_dropped.saturating_add(count);
+        // Stamped at the end of the tick just read: no second clock read on the tick path.
+        self.publish_status(&out.decision, end_ns);
     }
 
     /// No sample on this wake-up at `now_ns` (host clock): heartbeat, stale check or awaiting
@@ -354,22 +332,22 @@ impl<O: Outbox, H: Host> Engine<O, H> {
                 self.publish_command(command);
                 self.status.level = Level::EmergencyStop.as_u8();
                 self.status.active = Cause::STALE_INPUT.bits();
-                self.publish_status_raw();
+                self.publish_status_raw(now_ns);
             }
             Silence::Repeat(decision) => {
                 self.publish_decision(CommandKind::Heartbeat, &decision);
-                self.publish_status(&decision);
+                self.publish_status(&decision, now_ns);
             }
             Silence::Deadline(decision) => {
                 let command = self.publish_decision(CommandKind::Deadline, &decision);
                 if !self.stale_logged {
                     self.stale_logged = true;
                     self.outbox.log(LogEvent::Stale {
-                        since_ns: now_ns.saturating_sub(self.last_received_ns),
+                        since_ns: now_ns.saturating_sub(self.last_received_ns()),
                         level: command.level(),
                     });
                 }
-                self.publish_status(&decision);
+                self.publish_status(&decision, now_ns);
             }
         }
     }
@@ -398,14 +376,14 @@ impl<O: Outbox, H: Host> Engine<O, H> {
                 self.status.reset_cause = 0;
                 self.status.resets_accepted = self.status.resets_accepted.saturating_add(1);
                 self.publish_decision(CommandKind::Reset, &decision);
-                self.publish_status(&decision);
+                self.publish_status(&decision, now_ns);
             }
             Err(refusal) => {
                 self.status.reset_result = refusal.result() as u8;
                 self.status.reset_cause = refusal.cause().bits();
                 match self.tick.last_decision() {
-                    Some(decision) => self.publish_status(&decision),
-                    None => self.publish_status_raw(),
+                    Some(decision) => self.publish_status(&decision, now_ns),
+                    None => self.publish_status_raw(now_ns),
                 }
             }
         }
@@ -430,7 +408,7 @@ impl<O: Outbox, H: Host> Engine<O, H> {
             stamp_ns: self.host.now_ns(),
             run_id: self.gate.run_id(),
             sample_seq: self.last_sample_seq,
-            received_ns: self.last_received_ns,
+            received_ns: self.last_received_ns(),
             version: WIRE_VERSION,
             ..command
         };
@@ -454,20 +432,29 @@ impl<O: Outbox, H: Host> Engine<O, H> {
         command
     }
 
-    /// # Real-time
-    /// Does not allocate (beyond a pool-served loan), lock or block.
-    fn publish_status(&mut self, decision: &Decision) {
-        self.status.level = decision.level.as_u8();
-        self.status.active = decision.active.bits();
-        self.publish_status_raw();
+    /// The host time the last sample was received (the tick's clock; 0 before the first).
+    fn last_received_ns(&self) -> u64 {
+        self.tick.last_tick_ns().unwrap_or(0)
     }
 
+    /// Publishes the status of `decision`, stamped `stamp_ns` (host clock).
+    ///
     /// # Real-time
     /// Does not allocate (beyond a pool-served loan), lock or block.
-    fn publish_status_raw(&mut self) {
-        self.status.stamp_ns = self.host.now_ns();
+    fn publish_status(&mut self, decision: &Decision, stamp_ns: u64) {
+        self.status.level = decision.level.as_u8();
+        self.status.active = decision.active.bits();
+        self.publish_status_raw(stamp_ns);
+    }
+
+    /// Publishes the status as it stands, stamped `stamp_ns` (host clock).
+    ///
+    /// # Real-time
+    /// Does not allocate (beyond a pool-served loan), lock or block.
+    fn publish_status_raw(&mut self, stamp_ns: u64) {
+        self.status.stamp_ns = stamp_ns;
         self.status.sample_seq = self.last_sample_seq;
-        self.status.received_ns = self.last_received_ns;
+        self.status.received_ns = self.last_received_ns();
         self.status.stop_id = self.tick.stop_id();
         self.status.consecutive_overruns = self.consecutive_overruns;
         self.status.heap_allocs = self.host.heap_allocations() - self.heap_base;

@@ -1,40 +1,25 @@
-//! The tipguard supervisor: the pure tick and the real-time process around it.
+//! The tipguard supervisor process: the thin iceoryx2 and libc adapter around the pure
+//! decision core (`tipguard-core`, re-exported here: [`Tick`], [`Engine`], [`ResetGate`]).
 //!
-//! - [`Tick`] is the whole per-sample pipeline: the policies' [`SampleGuard`] ->
-//!   the LSTM [`Forecaster`] (push, forecast, reset on a window reset) -> [`ResidualScorer`]
-//!   -> [`TiltGuard`] -> [`Policy`], returning the [`Decision`] and the figures for the
-//!   status. No IPC, clock or file inside; time is passed in; allocation-free after
-//!   [`Tick::new`]. Offline evaluation and replay run the very same code ([`run_offline`]).
 //! - [`runner::run`] is the process: load and check model and policy ([`runner::InitError`]:
 //!   it refuses to start half-configured), allocate everything, then per IMU sample received
-//!   zero-copy: tick, publish a `SafetyCommand` (every tick: also the heartbeat) and a
-//!   `SupervisorStatus`, account the compute budget (consecutive overruns go to the policy).
-//!   Without samples it publishes heartbeats, and past the policy's stale deadline the
-//!   policy's EmergencyStop.
+//!   zero-copy: read CLOCK_MONOTONIC as the sample's receive time, hand both to the
+//!   [`Engine`] ([`runner::ProcessHost`] is its clock and allocation counters, the iceoryx2
+//!   publishers and the log queue its outbox). Without samples it calls the engine's silence
+//!   step (heartbeats, the stale deadline); it polls the reset service on every wake-up.
 //! - [`alloc::TickAllocator`] counts the tick thread's heap allocations (and serves
 //!   iceoryx2's per-loan boxes from a fixed pool); [`log`] keeps formatting off the tick
-//!   thread; [`rt`] pins, raises to SCHED_FIFO and locks memory.
-//! - [`reset`] checks an operator's `ResetRequest` ([`reset::ResetGate`]: this run, fresh, not
-//!   a duplicate); [`Tick::reset`] then releases the latched stop it names, if the policy
-//!   agrees. The process polls the reset service on every wake-up and answers in its status.
+//!   thread; [`rt`] pins, raises to SCHED_FIFO, locks memory and reads CLOCK_MONOTONIC.
 //! - [`faults`] is the pure, seeded fault plan of `tipguard replay` (drops, NaN, stuck axis,
 //!   spikes, delay, jitter, duplicates, reordering, stop, death) with the reaction each fault
 //!   gets (checked through the tick in `tests/faults.rs`).
 //!
-//! [`SampleGuard`]: tipguard_policies::SampleGuard
-//! [`ResidualScorer`]: tipguard_policies::ResidualScorer
-//! [`TiltGuard`]: tipguard_policies::TiltGuard
-//! [`Policy`]: tipguard_policies::Policy
-//! [`Decision`]: tipguard_policies::Decision
-//! [`Forecaster`]: tipguard_lstm_kernel::Forecaster
-//!
 //! # Time
-//! The tick time of a sample is its stamp (kept from going back). Between samples the process
-//! extends that clock by its own monotonic time since the last sample, and only steps the
-//! policy there once the stale deadline has passed; so a live run without overruns or stale
-//! input commands exactly what an offline run of the same samples decides, bit for bit.
-//! Before the first sample the process commands a non-latched EmergencyStop
-//! (`CommandKind::AwaitingInput`): starting the supervisor before the IMU is not a fault.
+//! The tick runs on CLOCK_MONOTONIC: each sample's receive time is an input of the tick, and
+//! every command carries it (`SafetyCommand::received_ns`), so [`run_recorded`] replays a
+//! live run bit for bit. Before the first sample the process commands a non-latched
+//! EmergencyStop (`CommandKind::AwaitingInput`): starting the supervisor before the IMU is
+//! not a fault.
 
 pub mod alloc;
 pub mod faults;

@@ -324,7 +324,8 @@ pub struct SupervisorStatus {
     /// first (296).
     pub received_ns: u64,
     /// Samples dropped unjudged since start because they were older than the stale deadline
-    /// when they were taken from the queue (after a stall; 304).
+    /// when they were taken from the queue (after a stall; 304). Reserved in this version's
+    /// layout for the stall-sized IMU queue; the supervisor writes 0 until that lands.
     pub samples_dropped: u64,
 }
 
