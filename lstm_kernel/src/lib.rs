@@ -25,6 +25,6 @@ pub mod reference;
 pub use forecaster::{BuildForecasterError, ForecastError, Forecaster, SampleLengthError};
 pub use model::{
     Architecture, DenseWeights, GATES, LoadModelError, LstmWeights, MODEL_FORMAT, MODEL_VERSION,
-    ModelError, ModelFile, Normalisation, Thresholds, limits,
+    ModelError, ModelFile, Normalisation, Thresholds, limits, ranges,
 };
 pub use simd::{KernelPath, MAX_LANES, TANH_MAX_ABS_ERROR, sigmoid_in_place, tanh_in_place};

@@ -19,7 +19,9 @@
 //! ```
 //! `thresholds` is optional (a freshly trained model carries them; see the training crate).
 //! Unknown keys are rejected, so a misspelt key is an error rather than a silently ignored
-//! field. Every number must be finite; `std` must be positive.
+//! field. Every number must be finite and inside the range [`ranges`] gives for its key: the
+//! kernel runs in f32, where a std of 1e300 makes `1 / std` zero (a blind detector) and one of
+//! 1e-300 makes every normalised sample infinite (an alarm from the first tick).
 
 use std::path::{Path, PathBuf};
 
@@ -47,6 +49,58 @@ pub mod limits {
     pub const INPUT_LEN: (usize, usize) = (1, 1000);
     /// Forecast horizon, samples.
     pub const OUTPUT_LEN: (usize, usize) = (1, 100);
+}
+
+/// The range every number of a model file must lie in, by key. Each keeps the f32 forward
+/// pass meaningful with a wide margin: a real trained model sits orders of magnitude inside.
+///
+/// | key | allowed | why |
+/// |-----|---------|-----|
+/// | `encoder.*`, `decoder.*`, `dense.*` (weights and biases) | `abs(x) <= 1e4` | a gate saturates at a pre-activation of about 20 (tanh(20) is 1 in f32), so a larger weight carries no information and marks a corrupt file; sums of 256 such products stay far inside f32 |
+/// | `normalisation.mean` | `abs(x) <= 1e6` | raw units (m/s^2, rad/s); the policy's sensor ranges stop at 1e5 |
+/// | `normalisation.std` | `1e-6 <= x <= 1e6` | `1 / std` and `(x - mean) / std` stay normal, finite f32 for any in-range sample |
+/// | `thresholds.mse`, `thresholds.mae` | `1e-6 <= x <= 1e6` | normalised units; the residual ratio `error / threshold` stays finite and non-zero |
+///
+/// A weight or bias that is zero or subnormal is accepted: it becomes 0 or a tiny f32 and
+/// contributes nothing, and a trained weight may legitimately decay towards zero.
+pub mod ranges {
+    /// Largest magnitude of a weight or bias.
+    pub const WEIGHT_MAX_ABS: f64 = 1.0e4;
+    /// Largest magnitude of a normalisation mean (raw units).
+    pub const MEAN_MAX_ABS: f64 = 1.0e6;
+    /// Smallest and largest normalisation std (raw units).
+    pub const STD: (f64, f64) = (1.0e-6, 1.0e6);
+    /// Smallest and largest MSE or MAE threshold (normalised units).
+    pub const THRESHOLD: (f64, f64) = (1.0e-6, 1.0e6);
+}
+
+/// How [`ModelFile::validate`] judges the values of one key.
+#[derive(Clone, Copy)]
+enum Allowed {
+    /// `abs(x) <= max`.
+    Abs(f64, &'static str),
+    /// `lo <= x <= hi`.
+    Closed((f64, f64), &'static str),
+}
+
+const WEIGHT: Allowed = Allowed::Abs(ranges::WEIGHT_MAX_ABS, "abs(x) <= 1e4");
+const MEAN: Allowed = Allowed::Abs(ranges::MEAN_MAX_ABS, "abs(x) <= 1e6");
+const STD: Allowed = Allowed::Closed(ranges::STD, "1e-6 <= x <= 1e6");
+const THRESHOLD: Allowed = Allowed::Closed(ranges::THRESHOLD, "1e-6 <= x <= 1e6");
+
+impl Allowed {
+    fn admits(self, x: f64) -> bool {
+        match self {
+            Allowed::Abs(max, _) => x.abs() <= max,
+            Allowed::Closed((lo, hi), _) => lo <= x && x <= hi,
+        }
+    }
+
+    fn text(self) -> &'static str {
+        match self {
+            Allowed::Abs(_, text) | Allowed::Closed(_, text) => text,
+        }
+    }
 }
 
 /// A whole model file, as stored. Build a [`crate::Forecaster`] or call
@@ -191,15 +245,18 @@ pub enum ModelError {
         /// The value found.
         value: f64,
     },
-    /// A normalisation standard deviation or a threshold is not positive.
-    #[error("`{field}[{index}]` is {value}, it must be positive")]
-    NotPositive {
-        /// Dotted key.
-        field: &'static str,
-        /// Axis.
+    /// A number is finite but outside the range that keeps the f32 kernel meaningful
+    /// (see [`ranges`]).
+    #[error("`{field}[{index}]` is {value:e}, allowed {allowed}")]
+    OutOfRange {
+        /// Dotted key (with row for matrices), e.g. `normalisation.std` or `encoder.weight_ih[3]`.
+        field: String,
+        /// Index in the row.
         index: usize,
         /// The value found.
         value: f64,
+        /// The allowed range, e.g. `1e-6 <= x <= 1e6`.
+        allowed: &'static str,
     },
 }
 
@@ -275,7 +332,7 @@ impl ModelFile {
 
     /// Checks every invariant the forward passes rely on: format, version, sizes within
     /// [`limits`], every shape against the architecture, every number finite, `std` and
-    /// thresholds positive.
+    /// inside its [`ranges`].
     pub fn validate(&self) -> Result<(), ModelError> {
         if self.format != MODEL_FORMAT {
             return Err(ModelError::Format {
@@ -295,20 +352,17 @@ impl ModelFile {
         check_size("output_len", a.output_len, limits::OUTPUT_LEN)?;
         let (f, h) = (a.features, a.hidden);
 
-        check_vector("normalisation.mean", &self.normalisation.mean, f)?;
-        check_vector("normalisation.std", &self.normalisation.std, f)?;
-        check_positive("normalisation.std", &self.normalisation.std)?;
+        check_vector("normalisation.mean", &self.normalisation.mean, f, MEAN)?;
+        check_vector("normalisation.std", &self.normalisation.std, f, STD)?;
 
         check_lstm("encoder", &self.encoder, f, h)?;
         check_lstm("decoder", &self.decoder, h, h)?;
         check_matrix("dense.weight", &self.dense.weight, f, h)?;
-        check_vector("dense.bias", &self.dense.bias, f)?;
+        check_vector("dense.bias", &self.dense.bias, f, WEIGHT)?;
 
         if let Some(t) = &self.thresholds {
-            check_vector("thresholds.mse", &t.mse, f)?;
-            check_positive("thresholds.mse", &t.mse)?;
-            check_vector("thresholds.mae", &t.mae, f)?;
-            check_positive("thresholds.mae", &t.mae)?;
+            check_vector("thresholds.mse", &t.mse, f, THRESHOLD)?;
+            check_vector("thresholds.mae", &t.mae, f, THRESHOLD)?;
         }
         Ok(())
     }
@@ -343,8 +397,8 @@ fn check_lstm(name: &str, w: &LstmWeights, input: usize, hidden: usize) -> Resul
     let rows = GATES * hidden;
     check_matrix(&format!("{name}.weight_ih"), &w.weight_ih, rows, input)?;
     check_matrix(&format!("{name}.weight_hh"), &w.weight_hh, rows, hidden)?;
-    check_vector(&format!("{name}.bias_ih"), &w.bias_ih, rows)?;
-    check_vector(&format!("{name}.bias_hh"), &w.bias_hh, rows)
+    check_vector(&format!("{name}.bias_ih"), &w.bias_ih, rows, WEIGHT)?;
+    check_vector(&format!("{name}.bias_hh"), &w.bias_hh, rows, WEIGHT)
 }
 
 fn check_matrix(field: &str, m: &[Vec<f64>], rows: usize, cols: usize) -> Result<(), ModelError> {
@@ -357,12 +411,12 @@ fn check_matrix(field: &str, m: &[Vec<f64>], rows: usize, cols: usize) -> Result
         });
     }
     for (r, row) in m.iter().enumerate() {
-        check_vector(&format!("{field}[{r}]"), row, cols)?;
+        check_vector(&format!("{field}[{r}]"), row, cols, WEIGHT)?;
     }
     Ok(())
 }
 
-fn check_vector(field: &str, v: &[f64], len: usize) -> Result<(), ModelError> {
+fn check_vector(field: &str, v: &[f64], len: usize, allowed: Allowed) -> Result<(), ModelError> {
     if v.len() != len {
         return Err(ModelError::Shape {
             field: field.to_owned(),
@@ -377,16 +431,13 @@ fn check_vector(field: &str, v: &[f64], len: usize) -> Result<(), ModelError> {
             value,
         });
     }
-    Ok(())
-}
-
-fn check_positive(field: &'static str, v: &[f64]) -> Result<(), ModelError> {
-    match v.iter().enumerate().find(|(_, x)| **x <= 0.0) {
-        Some((index, &value)) => Err(ModelError::NotPositive {
-            field,
+    if let Some((index, &value)) = v.iter().enumerate().find(|(_, x)| !allowed.admits(**x)) {
+        return Err(ModelError::OutOfRange {
+            field: field.to_owned(),
             index,
             value,
-        }),
-        None => Ok(()),
+            allowed: allowed.text(),
+        });
     }
+    Ok(())
 }

@@ -126,10 +126,11 @@ fn a_non_positive_std_is_named() {
     v["normalisation"]["std"][4] = serde_json::json!(0.0);
     assert_eq!(
         parse(&v),
-        Err(ModelError::NotPositive {
-            field: "normalisation.std",
+        Err(ModelError::OutOfRange {
+            field: "normalisation.std".to_owned(),
             index: 4,
-            value: 0.0
+            value: 0.0,
+            allowed: "1e-6 <= x <= 1e6",
         })
     );
 }
@@ -197,11 +198,7 @@ fn thresholds_are_optional_but_checked_when_present() {
     v["thresholds"]["mae"][1] = serde_json::json!(-0.25);
     assert!(matches!(
         parse(&v),
-        Err(ModelError::NotPositive {
-            field: "thresholds.mae",
-            index: 1,
-            ..
-        })
+        Err(ModelError::OutOfRange { field, index: 1, .. }) if field == "thresholds.mae"
     ));
 }
 
@@ -388,4 +385,76 @@ fn normalise_uses_the_models_mean_and_std() {
     for v in out {
         assert!((v - 2.0).abs() < 1e-5, "{out:?}");
     }
+}
+
+/// Red team, issue 12 item 6: a std of 1e300 became 0 in f32 (1/std) and blinded the learned
+/// detector; 1e-300 made every normalised sample infinite and alarmed from the first tick.
+#[test]
+fn regression_std_outside_the_f32_meaningful_range_is_refused() {
+    for bad in [1e300, 1e-300, 1e7, 1e-7] {
+        let mut v = paper_json();
+        v["normalisation"]["std"][2] = serde_json::json!(bad);
+        match parse(&v) {
+            Err(ModelError::OutOfRange {
+                field,
+                index,
+                value,
+                ..
+            }) => assert_eq!(
+                (field.as_str(), index, value),
+                ("normalisation.std", 2, bad)
+            ),
+            other => panic!("std {bad}: expected OutOfRange, got {other:?}"),
+        }
+    }
+    let error = {
+        let mut v = paper_json();
+        v["normalisation"]["std"][2] = serde_json::json!(1e300);
+        parse(&v).unwrap_err().to_string()
+    };
+    assert_eq!(
+        error,
+        "`normalisation.std[2]` is 1e300, allowed 1e-6 <= x <= 1e6"
+    );
+}
+
+/// Every other number of the model: weights and biases overflow f32 beyond 3.4e38 and
+/// saturate every gate long before; a mean beyond 1e6 raw units or a threshold outside
+/// [1e-6, 1e6] makes the residual ratios meaningless.
+#[test]
+fn regression_every_number_is_range_checked_naming_its_key() {
+    // (JSON pointer, bad value, key named, index named)
+    let cases = [
+        ("/encoder/weight_ih/3/1", 1e300, "encoder.weight_ih[3]", 1),
+        ("/decoder/weight_hh/0/0", -1e5, "decoder.weight_hh[0]", 0),
+        ("/encoder/bias_hh/5", 1e39, "encoder.bias_hh", 5),
+        ("/dense/bias/1", 2e4, "dense.bias", 1),
+        ("/normalisation/mean/0", -1e7, "normalisation.mean", 0),
+        ("/thresholds/mse/3", 1e-300, "thresholds.mse", 3),
+        ("/thresholds/mae/4", 1e300, "thresholds.mae", 4),
+    ];
+    for (what, bad, key, at) in cases {
+        let mut v = paper_json();
+        v["thresholds"] = serde_json::json!({"mse": [0.04, 0.04, 0.04, 0.02, 0.05, 0.04], "mae": [0.25, 0.25, 0.25, 0.25, 0.25, 0.25]});
+        *v.pointer_mut(what).unwrap() = serde_json::json!(bad);
+        match parse(&v) {
+            Err(ModelError::OutOfRange {
+                field,
+                index,
+                value,
+                ..
+            }) => assert_eq!((field.as_str(), index, value), (key, at, bad), "{what}"),
+            other => panic!("{what}: expected OutOfRange, got {other:?}"),
+        }
+    }
+}
+
+/// A weight that decayed to a subnormal or zero is harmless (it converts to a tiny f32 or 0
+/// and contributes nothing): such trained files still load.
+#[test]
+fn tiny_and_zero_weights_still_load() {
+    let mut v = paper_json();
+    v["encoder"]["weight_ih"][0][0] = serde_json::json!(1e-300);
+    v["dense"]["weight"][0][0] = serde_json::json!(0.0);
+    parse(&v).unwrap();
 }

@@ -54,15 +54,6 @@ fn out_of_range(key: impl Into<String>, value: f64, allowed: impl Into<String>) 
     }
 }
 
-/// `lo < value <= hi` (and finite).
-fn check_open_closed(key: &str, value: f64, lo: f64, hi: f64) -> Result<(), ConfigError> {
-    if value.is_finite() && value > lo && value <= hi {
-        Ok(())
-    } else {
-        Err(out_of_range(key, value, format!("{lo} < x <= {hi}")))
-    }
-}
-
 /// `lo <= value <= hi` (and finite).
 fn check_closed(key: &str, value: f64, lo: f64, hi: f64) -> Result<(), ConfigError> {
     if value.is_finite() && value >= lo && value <= hi {
@@ -88,6 +79,19 @@ pub(crate) fn ms_to_ns(ms: f64) -> u64 {
 
 /// The longest duration any `_ms` key accepts: one hour. Longer holds or deadlines are typos.
 const MAX_DURATION_MS: f64 = 3_600_000.0;
+
+// The smallest value of each key that must be positive. `0 < x` alone let 1e-300 through,
+// which is 0 in f32 (or 0 ns): a severity or threshold of 1e-300 made every axis vote on
+// every tick, a deadline of 1e-300 ms was stale on every tick. Each minimum is far below any
+// sensible setting and far above where f32 (normal from 1.2e-38) or the nanosecond clock
+// lose it.
+
+/// Smallest positive duration (ms): 1 us, 1000 ns after conversion.
+const MIN_DURATION_MS: f64 = 1.0e-3;
+/// Smallest MSE or MAE threshold (normalised units), as for a model file's thresholds.
+const MIN_THRESHOLD: f64 = 1.0e-6;
+/// Smallest positive ratio, fraction, sensor range or length (1, m/s^2, rad/s, m).
+const MIN_POSITIVE: f64 = 1.0e-3;
 
 /// The whole policy configuration. Every section and key has a default; a TOML file only needs
 /// the keys it changes. Unknown keys are refused, so a typo is an error and not a silent default.
@@ -197,34 +201,34 @@ impl Default for SampleGuardConfig {
 
 impl SampleGuardConfig {
     fn validate(&self) -> Result<(), ConfigError> {
-        check_open_closed(
+        check_closed(
             "sample_guard.stale_after_ms",
             self.stale_after_ms,
-            0.0,
+            MIN_DURATION_MS,
             MAX_DURATION_MS,
         )?;
-        check_open_closed(
+        check_closed(
             "sample_guard.max_interval_ms",
             self.max_interval_ms,
-            0.0,
+            MIN_DURATION_MS,
             MAX_DURATION_MS,
         )?;
-        check_open_closed(
+        check_closed(
             "sample_guard.accel_range_mps2",
             self.accel_range_mps2,
-            0.0,
+            MIN_POSITIVE,
             1.0e5,
         )?;
-        check_open_closed(
+        check_closed(
             "sample_guard.gyro_range_radps",
             self.gyro_range_radps,
-            0.0,
+            MIN_POSITIVE,
             1.0e4,
         )?;
-        check_open_closed(
+        check_closed(
             "sample_guard.saturation_fraction",
             self.saturation_fraction,
-            0.0,
+            MIN_POSITIVE,
             1.0,
         )?;
         check_count(
@@ -285,7 +289,7 @@ pub struct DebounceConfig {
     pub n_ticks: u32,
     /// Window length in judged forecasts (1 to 64).
     pub m_ticks: u32,
-    /// Ratio to the per-axis threshold an axis needs to vote (dimensionless, > 0).
+    /// Ratio to the per-axis threshold an axis needs to vote (dimensionless, 1e-3 to 1e6).
     pub severity: f64,
 }
 
@@ -315,10 +319,10 @@ impl DebounceConfig {
             1,
             self.m_ticks,
         )?;
-        check_open_closed(
+        check_closed(
             &format!("detector.{section}.severity"),
             self.severity,
-            0.0,
+            MIN_POSITIVE,
             1.0e6,
         )?;
         Ok(())
@@ -336,7 +340,7 @@ pub struct DetectorConfig {
     /// MAE threshold per axis (normalised units).
     pub mae_threshold: [f64; AXES],
     /// While a level is requested its axes keep voting down to `severity * release_ratio`
-    /// (dimensionless, 0 < x <= 1; 1 is no hysteresis).
+    /// (dimensionless, 1e-3 <= x <= 1; 1 is no hysteresis).
     pub release_ratio: f64,
     /// Level requested while the forecaster window refills and the detector cannot judge.
     pub refill_level: Level,
@@ -440,22 +444,27 @@ impl DetectorConfig {
 
     fn validate(&self) -> Result<(), ConfigError> {
         for (axis, value) in self.mse_threshold.iter().enumerate() {
-            check_open_closed(
+            check_closed(
                 &format!("detector.mse_threshold[{axis}]"),
                 *value,
-                0.0,
+                MIN_THRESHOLD,
                 1.0e6,
             )?;
         }
         for (axis, value) in self.mae_threshold.iter().enumerate() {
-            check_open_closed(
+            check_closed(
                 &format!("detector.mae_threshold[{axis}]"),
                 *value,
-                0.0,
+                MIN_THRESHOLD,
                 1.0e6,
             )?;
         }
-        check_open_closed("detector.release_ratio", self.release_ratio, 0.0, 1.0)?;
+        check_closed(
+            "detector.release_ratio",
+            self.release_ratio,
+            MIN_POSITIVE,
+            1.0,
+        )?;
         self.warning.validate("warning")?;
         self.slow_down.validate("slow_down")?;
         self.emergency_stop.validate("emergency_stop")?;
@@ -528,9 +537,9 @@ impl Default for TiltConfig {
 
 impl TiltConfig {
     fn validate(&self) -> Result<(), ConfigError> {
-        check_open_closed("tilt.track_m", self.track_m, 0.0, 100.0)?;
-        check_open_closed("tilt.wheelbase_m", self.wheelbase_m, 0.0, 100.0)?;
-        check_open_closed("tilt.com_height_m", self.com_height_m, 0.0, 100.0)?;
+        check_closed("tilt.track_m", self.track_m, MIN_POSITIVE, 100.0)?;
+        check_closed("tilt.wheelbase_m", self.wheelbase_m, MIN_POSITIVE, 100.0)?;
+        check_closed("tilt.com_height_m", self.com_height_m, MIN_POSITIVE, 100.0)?;
         let half_track = self.track_m / 2.0;
         if !(self.com_left_m.is_finite() && self.com_left_m.abs() < half_track) {
             return Err(out_of_range(
@@ -547,10 +556,10 @@ impl TiltConfig {
                 format!("|x| < tilt.wheelbase_m / 2 = {half_base}"),
             ));
         }
-        check_open_closed(
+        check_closed(
             "tilt.filter_time_constant_ms",
             self.filter_time_constant_ms,
-            0.0,
+            MIN_DURATION_MS,
             60_000.0,
         )?;
         let min_tip_deg = crate::tilt::TipAngles::from_config(self)
@@ -595,10 +604,10 @@ impl TiltConfig {
         }
         check_closed("tilt.hysteresis_deg", self.hysteresis_deg, 0.0, 45.0)?;
         check_closed("tilt.lookahead_ms", self.lookahead_ms, 0.0, 10_000.0)?;
-        check_open_closed(
+        check_closed(
             "tilt.rate_time_constant_ms",
             self.rate_time_constant_ms,
-            0.0,
+            MIN_DURATION_MS,
             60_000.0,
         )?;
         Ok(())
@@ -749,6 +758,8 @@ mod tests {
     use super::*;
 
     const DEFAULT_FILE: &str = include_str!("../policy.default.toml");
+    /// The first line of a partial test file (the `extends` key arrives with item 7).
+    const EXTENDS: &str = "";
 
     fn expect_out_of_range(text: &str, expected_key: &str) -> ConfigError {
         match PolicyConfig::from_toml_str(text) {
@@ -1015,6 +1026,64 @@ mod tests {
                 continue;
             }
             expect_out_of_range(text, key);
+        }
+    }
+
+    /// Red team, issue 12 item 6: a positive key of 1e-300 passed `0 < x` but is 0 in f32 (or
+    /// 0 ns): a severity or threshold of 1e-300 made every axis vote on every tick, a stale
+    /// deadline of 1e-300 ms stopped on every tick.
+    #[test]
+    fn regression_tiny_positive_values_that_vanish_in_f32_are_refused() {
+        let cases: &[(&str, &str)] = &[
+            (
+                "[sample_guard]\nstale_after_ms = 1e-300",
+                "sample_guard.stale_after_ms",
+            ),
+            (
+                "[sample_guard]\nmax_interval_ms = 1e-300",
+                "sample_guard.max_interval_ms",
+            ),
+            (
+                "[sample_guard]\naccel_range_mps2 = 1e-300",
+                "sample_guard.accel_range_mps2",
+            ),
+            (
+                "[sample_guard]\ngyro_range_radps = 1e-40",
+                "sample_guard.gyro_range_radps",
+            ),
+            (
+                "[sample_guard]\nsaturation_fraction = 1e-300",
+                "sample_guard.saturation_fraction",
+            ),
+            (
+                "[detector]\nmse_threshold = [0.04, 0.04, 0.04, 1e-300, 0.05, 0.04]",
+                "detector.mse_threshold[3]",
+            ),
+            (
+                "[detector]\nmae_threshold = [0.25, 1e-7, 0.25, 0.25, 0.25, 0.25]",
+                "detector.mae_threshold[1]",
+            ),
+            (
+                "[detector]\nrelease_ratio = 1e-300",
+                "detector.release_ratio",
+            ),
+            (
+                "[detector.warning]\nseverity = 1e-300",
+                "detector.warning.severity",
+            ),
+            ("[tilt]\ntrack_m = 1e-300", "tilt.track_m"),
+            ("[tilt]\ncom_height_m = 1e-300", "tilt.com_height_m"),
+            (
+                "[tilt]\nfilter_time_constant_ms = 1e-300",
+                "tilt.filter_time_constant_ms",
+            ),
+            (
+                "[tilt]\nrate_time_constant_ms = 1e-300",
+                "tilt.rate_time_constant_ms",
+            ),
+        ];
+        for (text, key) in cases {
+            expect_out_of_range(&format!("{EXTENDS}{text}"), key);
         }
     }
 

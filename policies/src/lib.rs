@@ -162,11 +162,11 @@
 //!
 //! | key | unit | default | allowed | reason |
 //! |-----|------|---------|---------|--------|
-//! | `sample_guard.stale_after_ms` | ms | 50 | (0, 3.6e6] | 5 periods at 100 Hz. A loaded 2-core VM may need 200 for end-to-end tests; keep 50 on the rover |
-//! | `sample_guard.max_interval_ms` | ms | 25 | (0, 3.6e6] | 2.5 periods at 100 Hz: one sample lost inside the driver |
-//! | `sample_guard.accel_range_mps2` | m/s^2 | 156.9 | (0, 1e5] | +-16 g full scale (*rover*: the IMU's setting) |
-//! | `sample_guard.gyro_range_radps` | rad/s | 34.9 | (0, 1e4] | +-2000 deg/s full scale (*rover*) |
-//! | `sample_guard.saturation_fraction` | 1 | 0.99 | (0, 1] | clipped values sit at full scale |
+//! | `sample_guard.stale_after_ms` | ms | 50 | [1e-3, 3.6e6] | 5 periods at 100 Hz. A loaded 2-core VM may need 200 for end-to-end tests; keep 50 on the rover |
+//! | `sample_guard.max_interval_ms` | ms | 25 | [1e-3, 3.6e6] | 2.5 periods at 100 Hz: one sample lost inside the driver |
+//! | `sample_guard.accel_range_mps2` | m/s^2 | 156.9 | [1e-3, 1e5] | +-16 g full scale (*rover*: the IMU's setting) |
+//! | `sample_guard.gyro_range_radps` | rad/s | 34.9 | [1e-3, 1e4] | +-2000 deg/s full scale (*rover*) |
+//! | `sample_guard.saturation_fraction` | 1 | 0.99 | [1e-3, 1] | clipped values sit at full scale |
 //! | `sample_guard.non_finite_fault_count` | samples | 3 | 1 to 1e6 | 30 ms of NaN/Inf is a dead sensor, not a glitch |
 //! | `sample_guard.non_finite_level` | level | `emergency_stop` | any | blind sensor |
 //! | `sample_guard.stuck_fault_count` | samples | 100 | 2 to 1e6 | 1 s: a live MEMS axis shows LSB noise even at rest (*re-tune* from logs) |
@@ -176,39 +176,39 @@
 //! | `sample_guard.time_order_level` | level | `warning` | any | the sample is only dropped |
 //! | `sample_guard.resync_after` | samples | 10 | 2 to 1e6 | a clock jump or one corrupted stamp must not reject the stream forever; by 100 ms the stale deadline has stopped the rover |
 //! | `detector.mode` | - | `either` | `mse`, `mae`, `either`, `both` | conservative union of the paper's detectors (*re-tune*) |
-//! | `detector.mse_threshold` | (norm. units)^2, 6 axes | 0.04 0.04 0.04 0.02 0.05 0.04 | each (0, 1e6] | the paper's (*re-tune* with the trained model) |
-//! | `detector.mae_threshold` | norm. units, 6 axes | 0.25 x6 | each (0, 1e6] | the paper's (*re-tune*) |
-//! | `detector.release_ratio` | 1 | 0.8 | (0, 1] | hysteresis against chatter at threshold |
+//! | `detector.mse_threshold` | (norm. units)^2, 6 axes | 0.04 0.04 0.04 0.02 0.05 0.04 | each [1e-6, 1e6] | the paper's (*re-tune* with the trained model) |
+//! | `detector.mae_threshold` | norm. units, 6 axes | 0.25 x6 | each [1e-6, 1e6] | the paper's (*re-tune*) |
+//! | `detector.release_ratio` | 1 | 0.8 | [1e-3, 1] | hysteresis against chatter at threshold |
 //! | `detector.refill_level` | level | `warning` | any | blind for 300 ms; the tilt guard still guards (*re-tune*) |
 //! | `detector.warning.enabled` | bool | true | | |
 //! | `detector.warning.k_axes` | axes | 1 | 1 to 6 | any axis may warn |
 //! | `detector.warning.n_ticks` | forecasts | 2 | 1 to `m_ticks` | ignore single spikes; adds <= 20 ms at 100 Hz (*re-tune*) |
 //! | `detector.warning.m_ticks` | forecasts | 3 | 1 to 64 | |
-//! | `detector.warning.severity` | 1 | 1.0 | (0, 1e6] | at the paper's threshold |
+//! | `detector.warning.severity` | 1 | 1.0 | [1e-3, 1e6] | at the paper's threshold |
 //! | `detector.slow_down.enabled` | bool | true | | |
 //! | `detector.slow_down.k_axes` | axes | 2 | 1 to 6 | two axes agree |
 //! | `detector.slow_down.n_ticks` | forecasts | 3 | 1 to `m_ticks` | adds <= 30 ms (*re-tune*) |
 //! | `detector.slow_down.m_ticks` | forecasts | 4 | 1 to 64 | |
-//! | `detector.slow_down.severity` | 1 | 1.0 | (0, 1e6] | |
+//! | `detector.slow_down.severity` | 1 | 1.0 | [1e-3, 1e6] | |
 //! | `detector.emergency_stop.enabled` | bool | true | | |
 //! | `detector.emergency_stop.k_axes` | axes | 3 | 1 to 6 | a tip-over moves rates and forces together; one noisy axis never stops |
 //! | `detector.emergency_stop.n_ticks` | forecasts | 3 | 1 to `m_ticks` | adds <= 30 ms (*re-tune*) |
 //! | `detector.emergency_stop.m_ticks` | forecasts | 5 | 1 to 64 | |
-//! | `detector.emergency_stop.severity` | 1 | 1.5 | (0, 1e6] | clearly beyond the training tail (*re-tune*) |
+//! | `detector.emergency_stop.severity` | 1 | 1.5 | [1e-3, 1e6] | clearly beyond the training tail (*re-tune*) |
 //! | `tilt.enabled` | bool | true | | |
-//! | `tilt.track_m` | m | 0.50 | (0, 100] | placeholder (*rover*) |
-//! | `tilt.wheelbase_m` | m | 0.60 | (0, 100] | placeholder (*rover*) |
-//! | `tilt.com_height_m` | m | 0.25 | (0, 100] | placeholder (*rover*): tip angles 45 deg sideways, 50.2 deg fore/aft |
+//! | `tilt.track_m` | m | 0.50 | [1e-3, 100] | placeholder (*rover*) |
+//! | `tilt.wheelbase_m` | m | 0.60 | [1e-3, 100] | placeholder (*rover*) |
+//! | `tilt.com_height_m` | m | 0.25 | [1e-3, 100] | placeholder (*rover*): tip angles 45 deg sideways, 50.2 deg fore/aft |
 //! | `tilt.com_forward_m` | m | 0.0 | abs < wheelbase/2 | centred (*rover*) |
 //! | `tilt.com_left_m` | m | 0.0 | abs < track/2 | centred (*rover*) |
-//! | `tilt.filter_time_constant_ms` | ms | 200 | (0, 60000] | rejects jolts shorter than ~100 ms |
+//! | `tilt.filter_time_constant_ms` | ms | 200 | [1e-3, 60000] | rejects jolts shorter than ~100 ms |
 //! | `tilt.use_gyro` | bool | true | | follows real rotation without the low-pass lag |
 //! | `tilt.warning_margin_deg` | deg | 20 | (0, smallest tip angle] | |
 //! | `tilt.slow_down_margin_deg` | deg | 14 | (0, warning] | |
 //! | `tilt.emergency_stop_margin_deg` | deg | 8 | [0, slow_down] | spoke undulation (a few deg) + 0.07 g lateral (4 deg) (*re-tune*) |
 //! | `tilt.hysteresis_deg` | deg | 2 | [0, 45] | above the undulation's noise after filtering |
 //! | `tilt.lookahead_ms` | ms | 0 (off) | [0, 10000] | judge `min(m, m + T dm/dt)`; measured on the simulated rover it bought lead only at many more false alarms |
-//! | `tilt.rate_time_constant_ms` | ms | 300 | (0, 60000] | low-pass of `dm/dt` against the gait's undulation |
+//! | `tilt.rate_time_constant_ms` | ms | 300 | [1e-3, 60000] | low-pass of `dm/dt` against the gait's undulation |
 //! | `fusion.learned_stop_needs_tilt` | level | `nominal` (off) | any | the learned detector's stop counts as SlowDown while the tilt guard requests less |
 //! | `fusion.agreement_stop_level` | level | `nominal` (off) | any | learned detector and tilt guard both at this level or above: EmergencyStop |
 //! | `escalation.slow_down_speed_scale` | 1 | 0.5 | [0, 1] | a quarter of the kinetic energy |
@@ -217,6 +217,10 @@
 //! | `overrun.warning_after` | ticks | 1 | 0 (off) or more | |
 //! | `overrun.slow_down_after` | ticks | 3 | 0 or >= warning | |
 //! | `overrun.emergency_stop_after` | ticks | 5 | 0 or >= slow_down | 5 late ticks at 100 Hz are as old as the stale deadline |
+//!
+//! A key that must be positive has a smallest value (1e-3, 1e-6 for thresholds) rather than
+//! `> 0`: 1e-300 is positive but 0 in f32 or in nanoseconds, so a severity or threshold of
+//! 1e-300 made every axis vote on every tick and a deadline of 1e-300 ms was always stale.
 //!
 //! Stale input is always an EmergencyStop; that is not configurable.
 

@@ -233,8 +233,10 @@ impl Normaliser {
             }
         })?;
         for (k, &sd) in stats.std.iter().enumerate() {
-            // NaN spread (impossible for finite samples) is refused like zero spread.
-            if sd.is_nan() || sd <= 0.0 {
+            // NaN spread (impossible for finite samples) is refused like zero spread, and so is
+            // a spread below the smallest std a model file may hold (the axis is constant to
+            // within 1e-6 raw units: normalising it would only amplify quantisation).
+            if sd.is_nan() || sd < tipguard_lstm_kernel::ranges::STD.0 {
                 return Err(DataError::ZeroSpread {
                     axis: IMU_AXIS_NAMES[k],
                     value: stats.mean[k],

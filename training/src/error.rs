@@ -56,7 +56,7 @@ pub enum DataError {
         files: Vec<PathBuf>,
     },
     /// An IMU axis is constant over the normal training samples, so it cannot be
-    /// normalised (its standard deviation is zero).
+    /// normalised (its standard deviation is below the model file's smallest, 1e-6).
     #[error(
         "axis {axis} is constant ({value}) over the normal training samples; cannot normalise it"
     )]
