@@ -26,6 +26,48 @@ pub enum ConfigError {
         /// The parser's message (line, column, key).
         message: String,
     },
+    /// A file without `extends = "defaults"` lacks keys: a safety policy names every key, so
+    /// a truncated file is refused rather than silently completed with defaults.
+    #[error(
+        "policy is incomplete: missing {} (name every key, or start the file with \
+         `extends = \"defaults\"` to take the defaults for the keys it leaves out)",
+        keys.iter().map(|k| format!("`{k}`")).collect::<Vec<_>>().join(", ")
+    )]
+    MissingKeys {
+        /// Every missing dotted key, sorted.
+        keys: Vec<String>,
+    },
+    /// A key that no policy has (a typo, or a table at the wrong level).
+    #[error("policy config has unknown key `{key}`")]
+    UnknownKey {
+        /// The dotted key, e.g. `tilt.track`.
+        key: String,
+    },
+    /// An array with more or fewer elements than the key has.
+    #[error("policy config `{key}` has {found} elements, expected {expected}")]
+    ArrayLength {
+        /// The dotted key, e.g. `detector.mse_threshold`.
+        key: String,
+        /// Elements the key has (one per axis).
+        expected: usize,
+        /// Elements found.
+        found: usize,
+    },
+    /// `extends` names something other than `"defaults"`.
+    #[error("policy config `extends` = {found}: the only base is \"defaults\"")]
+    Extends {
+        /// The value found, as TOML.
+        found: String,
+    },
+    /// No tip-over source can request EmergencyStop, and the file does not say that this is
+    /// meant (`allow_no_stop = true`).
+    #[error(
+        "policy can never stop for a tip-over: the tilt guard is disabled (`tilt.enabled`) and \
+         the learned detector's stop is disabled (`detector.emergency_stop.enabled`) or needs \
+         the tilt guard (`fusion.learned_stop_needs_tilt`); set `allow_no_stop = true` if \
+         that is meant"
+    )]
+    NoTipOverStop,
     /// A key holds a value outside its allowed range.
     #[error("policy config `{key}` = {value} is out of range: allowed {allowed}")]
     OutOfRange {
@@ -93,11 +135,18 @@ const MIN_THRESHOLD: f64 = 1.0e-6;
 /// Smallest positive ratio, fraction, sensor range or length (1, m/s^2, rad/s, m).
 const MIN_POSITIVE: f64 = 1.0e-3;
 
-/// The whole policy configuration. Every section and key has a default; a TOML file only needs
-/// the keys it changes. Unknown keys are refused, so a typo is an error and not a silent default.
+/// The whole policy configuration.
+///
+/// A file names every key (a truncated file is refused, not completed with defaults), or says
+/// at its top `extends = "defaults"`, and then the keys it leaves out take their defaults and
+/// [`PolicyConfig::parse`] lists them. Unknown keys are refused, so a typo is an error and not
+/// a silent default.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
+#[serde(deny_unknown_fields)]
 pub struct PolicyConfig {
+    /// Accept a policy under which no tip-over source (tilt guard, learned detector) can
+    /// request EmergencyStop; loading it then warns ([`PolicyWarning::NoTipOverStop`]).
+    pub allow_no_stop: bool,
     /// Sample guard and stale deadline (`[sample_guard]`).
     pub sample_guard: SampleGuardConfig,
     /// Residual detector and its debounce (`[detector]`).
@@ -112,16 +161,132 @@ pub struct PolicyConfig {
     pub fusion: FusionConfig,
 }
 
+/// Something a loaded policy allows but the caller should log (the policy crate does not log).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum PolicyWarning {
+    /// `allow_no_stop = true` and no tip-over source can request EmergencyStop: only faults
+    /// (stale input, and the sample guard and overruns where configured so) stop the rover.
+    #[error(
+        "allow_no_stop = true: no tip-over source can request EmergencyStop (tilt guard \
+         disabled, learned detector's stop disabled or tied to the tilt guard); only faults \
+         and stale input stop the rover"
+    )]
+    NoTipOverStop,
+}
+
+/// A policy as read from a file, with what the caller should report beside it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LoadedPolicy {
+    /// The effective, validated configuration.
+    pub config: PolicyConfig,
+    /// The dotted keys that took their default because the file `extends = "defaults"` and
+    /// leaves them out (empty for a complete file).
+    pub defaulted: Vec<String>,
+    /// Warnings to log (see [`PolicyWarning`]).
+    pub warnings: Vec<PolicyWarning>,
+}
+
 impl PolicyConfig {
-    /// Parse a TOML document and validate it.
+    /// Parses a TOML document and validates it, reporting the keys that took their default
+    /// and any warning to log. Init-time: allocates.
+    ///
+    /// The file must name every key, unless its top-level `extends = "defaults"` asks for the
+    /// defaults of the keys it leaves out. Arrays must have exactly their length. A policy under
+    /// which no tip-over source can request EmergencyStop needs `allow_no_stop = true` and
+    /// then warns. (That check is here, on files, and not in [`PolicyConfig::validate`]: the
+    /// evaluation builds such variants in code on purpose, to score each source alone.)
     ///
     /// # Errors
-    /// [`ConfigError::Parse`] for malformed TOML, unknown keys or wrong types;
-    /// [`ConfigError::OutOfRange`] naming the first key whose value is out of range.
-    pub fn from_toml_str(text: &str) -> Result<PolicyConfig, ConfigError> {
-        let config: PolicyConfig = toml::from_str(text)?;
+    /// [`ConfigError::Parse`] for malformed TOML or a wrong type, [`ConfigError::UnknownKey`],
+    /// [`ConfigError::Extends`], [`ConfigError::ArrayLength`], [`ConfigError::MissingKeys`]
+    /// (all of them), [`ConfigError::OutOfRange`] naming the first key out of range,
+    /// [`ConfigError::NoTipOverStop`].
+    pub fn parse(text: &str) -> Result<LoadedPolicy, ConfigError> {
+        let mut table: toml::Table = toml::from_str(text)?;
+        let extends = match table.remove(EXTENDS_KEY) {
+            None => false,
+            Some(toml::Value::String(base)) if base == EXTENDS_DEFAULTS => true,
+            Some(other) => {
+                return Err(ConfigError::Extends {
+                    found: other.to_string(),
+                });
+            }
+        };
+        let defaults = PolicyConfig::default().to_table();
+        let mut missing = Vec::new();
+        compare_keys(&defaults, &table, "", &mut missing)?;
+        if !extends && !missing.is_empty() {
+            return Err(ConfigError::MissingKeys { keys: missing });
+        }
+        let config: PolicyConfig = if extends {
+            fill_defaults(&mut table, &defaults);
+            toml::Value::Table(table).try_into()?
+        } else {
+            // Complete as written: parse the text itself, so that a wrong type is reported
+            // with its line and column.
+            toml::from_str(text)?
+        };
         config.validate()?;
-        Ok(config)
+        if !config.can_stop_for_tip_over() && !config.allow_no_stop {
+            return Err(ConfigError::NoTipOverStop);
+        }
+        let warnings = config.warnings();
+        Ok(LoadedPolicy {
+            config,
+            defaulted: missing,
+            warnings,
+        })
+    }
+
+    /// Parses a TOML document and validates it; the defaulted keys and warnings of
+    /// [`PolicyConfig::parse`] are dropped (a caller that starts a supervisor should call
+    /// `parse` and log them).
+    ///
+    /// # Errors
+    /// As [`PolicyConfig::parse`].
+    pub fn from_toml_str(text: &str) -> Result<PolicyConfig, ConfigError> {
+        PolicyConfig::parse(text).map(|loaded| loaded.config)
+    }
+
+    /// Whether a tip-over source can request EmergencyStop: the tilt guard (when enabled it
+    /// stops at `tilt.emergency_stop_margin_deg`), or the learned detector's stop when enabled
+    /// and not tied by `fusion.learned_stop_needs_tilt` to a disabled tilt guard (the
+    /// agreement rule needs the tilt guard too). Stale input always stops, and faults may, but
+    /// those stop for a broken sensor or loop, not for the rover's motion.
+    pub fn can_stop_for_tip_over(&self) -> bool {
+        let learned = self.detector.emergency_stop.enabled
+            && (self.tilt.enabled || self.fusion.learned_stop_needs_tilt == Level::Nominal);
+        self.tilt.enabled || learned
+    }
+
+    /// What the caller should log about this configuration (empty for the defaults).
+    pub fn warnings(&self) -> Vec<PolicyWarning> {
+        let mut warnings = Vec::new();
+        if !self.can_stop_for_tip_over() {
+            warnings.push(PolicyWarning::NoTipOverStop);
+        }
+        warnings
+    }
+
+    /// A stable 64-bit identity of the effective policy: FNV-1a 64 over the bytes of
+    /// [`PolicyConfig::to_toml_string`], the text to print beside it (anyone can recompute it
+    /// from the printed policy). Equal configurations hash equal whatever file, comments, key
+    /// order or `extends` they came from. It changes when a key is added or the serialiser's
+    /// formatting changes; a test pins the defaults' hash so that such a change is noticed.
+    pub fn effective_hash(&self) -> u64 {
+        const FNV_OFFSET_BASIS: u64 = 0xcbf2_9ce4_8422_2325;
+        const FNV_PRIME: u64 = 0x0000_0100_0000_01b3;
+        self.to_toml_string()
+            .bytes()
+            .fold(FNV_OFFSET_BASIS, |hash, byte| {
+                (hash ^ u64::from(byte)).wrapping_mul(FNV_PRIME)
+            })
+    }
+
+    /// The configuration as a TOML table: the keys of a complete file.
+    fn to_table(&self) -> toml::Table {
+        // Plain structs of numbers, bools and enums always make a table.
+        toml::Table::try_from(self).expect("a PolicyConfig always serialises to a TOML table")
     }
 
     /// The configuration as a TOML document (without comments; `policy.default.toml` is the
@@ -145,10 +310,70 @@ impl PolicyConfig {
     }
 }
 
+/// The top-level key by which a partial file asks for the defaults of the keys it leaves out.
+pub const EXTENDS_KEY: &str = "extends";
+/// The one value [`EXTENDS_KEY`] takes.
+pub const EXTENDS_DEFAULTS: &str = "defaults";
+
+/// Walks the keys of a complete policy (`defaults`) against a file's: an unknown key or an
+/// array of the wrong length is an error; each key the file lacks goes to `missing` (dotted,
+/// sorted: a `toml::Table` is ordered by key). A value of the wrong type is left to serde, which names it.
+fn compare_keys(
+    defaults: &toml::Table,
+    file: &toml::Table,
+    prefix: &str,
+    missing: &mut Vec<String>,
+) -> Result<(), ConfigError> {
+    if let Some(key) = file.keys().find(|k| !defaults.contains_key(*k)) {
+        return Err(ConfigError::UnknownKey {
+            key: format!("{prefix}{key}"),
+        });
+    }
+    for (key, default) in defaults {
+        let dotted = format!("{prefix}{key}");
+        match (default, file.get(key)) {
+            (toml::Value::Table(inner), None) => {
+                // A whole table missing: every key in it is missing.
+                compare_keys(inner, &toml::Table::new(), &format!("{dotted}."), missing)?;
+            }
+            (_, None) => missing.push(dotted),
+            (toml::Value::Table(inner), Some(toml::Value::Table(found))) => {
+                compare_keys(inner, found, &format!("{dotted}."), missing)?;
+            }
+            (toml::Value::Array(expected), Some(toml::Value::Array(found)))
+                if expected.len() != found.len() =>
+            {
+                return Err(ConfigError::ArrayLength {
+                    key: dotted,
+                    expected: expected.len(),
+                    found: found.len(),
+                });
+            }
+            _ => {}
+        }
+    }
+    Ok(())
+}
+
+/// Inserts every key of `defaults` that `file` lacks, table by table.
+fn fill_defaults(file: &mut toml::Table, defaults: &toml::Table) {
+    for (key, default) in defaults {
+        match (file.get_mut(key), default) {
+            (None, _) => {
+                file.insert(key.clone(), default.clone());
+            }
+            (Some(toml::Value::Table(found)), toml::Value::Table(inner)) => {
+                fill_defaults(found, inner);
+            }
+            _ => {}
+        }
+    }
+}
+
 /// `[sample_guard]`: what a sample must be to be fed to the detector, and how faults map to
 /// levels. Stale input is always an [`Level::EmergencyStop`] and is not configurable.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
+#[serde(deny_unknown_fields)]
 pub struct SampleGuardConfig {
     /// No accepted sample for this long (ms, by the supervisor's clock) is stale input.
     pub stale_after_ms: f64,
@@ -279,7 +504,7 @@ impl DetectorMode {
 /// the last `m_ticks` judged forecasts; an axis votes when its ratio to threshold is at least
 /// `severity` (`severity * release_ratio` while the level is already requested: hysteresis).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
+#[serde(deny_unknown_fields)]
 pub struct DebounceConfig {
     /// Whether the detector may request this level at all.
     pub enabled: bool,
@@ -331,7 +556,7 @@ impl DebounceConfig {
 
 /// `[detector]`: thresholds, how the detectors combine, hysteresis, and the level while blind.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
+#[serde(deny_unknown_fields)]
 pub struct DetectorConfig {
     /// How MSE and MAE ratios combine per axis.
     pub mode: DetectorMode,
@@ -345,57 +570,11 @@ pub struct DetectorConfig {
     /// Level requested while the forecaster window refills and the detector cannot judge.
     pub refill_level: Level,
     /// Debounce of the Warning level.
-    #[serde(deserialize_with = "deserialize_warning")]
     pub warning: DebounceConfig,
     /// Debounce of the SlowDown level.
-    #[serde(deserialize_with = "deserialize_slow_down")]
     pub slow_down: DebounceConfig,
     /// Debounce of the EmergencyStop level.
-    #[serde(deserialize_with = "deserialize_emergency_stop")]
     pub emergency_stop: DebounceConfig,
-}
-
-/// A `[detector.<level>]` table as written: each missing key takes *that level's* default
-/// (a plain `#[serde(default)]` would take one default for all three levels).
-#[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
-struct PartialDebounce {
-    enabled: Option<bool>,
-    k_axes: Option<u32>,
-    n_ticks: Option<u32>,
-    m_ticks: Option<u32>,
-    severity: Option<f64>,
-}
-
-impl PartialDebounce {
-    fn over(self, default: DebounceConfig) -> DebounceConfig {
-        DebounceConfig {
-            enabled: self.enabled.unwrap_or(default.enabled),
-            k_axes: self.k_axes.unwrap_or(default.k_axes),
-            n_ticks: self.n_ticks.unwrap_or(default.n_ticks),
-            m_ticks: self.m_ticks.unwrap_or(default.m_ticks),
-            severity: self.severity.unwrap_or(default.severity),
-        }
-    }
-}
-
-fn deserialize_warning<'de, D: serde::Deserializer<'de>>(
-    deserializer: D,
-) -> Result<DebounceConfig, D::Error> {
-    PartialDebounce::deserialize(deserializer).map(|p| p.over(DetectorConfig::default().warning))
-}
-
-fn deserialize_slow_down<'de, D: serde::Deserializer<'de>>(
-    deserializer: D,
-) -> Result<DebounceConfig, D::Error> {
-    PartialDebounce::deserialize(deserializer).map(|p| p.over(DetectorConfig::default().slow_down))
-}
-
-fn deserialize_emergency_stop<'de, D: serde::Deserializer<'de>>(
-    deserializer: D,
-) -> Result<DebounceConfig, D::Error> {
-    PartialDebounce::deserialize(deserializer)
-        .map(|p| p.over(DetectorConfig::default().emergency_stop))
 }
 
 impl Default for DetectorConfig {
@@ -477,7 +656,7 @@ impl DetectorConfig {
 /// The geometry defaults are placeholders for a rover of AsguardIV's size class (the paper gives
 /// no dimensions): set them for the real rover.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
+#[serde(deny_unknown_fields)]
 pub struct TiltConfig {
     /// Whether the tilt guard may request levels at all.
     pub enabled: bool,
@@ -616,7 +795,7 @@ impl TiltConfig {
 
 /// `[escalation]`: how long a level holds before it steps down, and the slow-down speed.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
+#[serde(deny_unknown_fields)]
 pub struct EscalationConfig {
     /// Speed scale commanded at SlowDown (dimensionless, 0 to 1).
     pub slow_down_speed_scale: f64,
@@ -663,7 +842,7 @@ impl EscalationConfig {
 /// `[fusion]`: how the learned detector's and the tilt guard's requests combine, beyond
 /// the highest of the two. The defaults change nothing: each source requests on its own.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
+#[serde(deny_unknown_fields)]
 pub struct FusionConfig {
     /// The learned detector's EmergencyStop counts as EmergencyStop only while the tilt guard
     /// requests at least this level; below it, it counts as SlowDown. An anomaly in the motion
@@ -688,7 +867,7 @@ impl Default for FusionConfig {
 /// `[overrun]`: consecutive tick overruns (from the supervisor's budget accounting) at which
 /// each level is requested; 0 disables that level.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
+#[serde(deny_unknown_fields)]
 pub struct OverrunConfig {
     /// Consecutive overruns that request Warning (ticks; 0 = never).
     pub warning_after: u32,
@@ -758,8 +937,9 @@ mod tests {
     use super::*;
 
     const DEFAULT_FILE: &str = include_str!("../policy.default.toml");
-    /// The first line of a partial test file (the `extends` key arrives with item 7).
-    const EXTENDS: &str = "";
+    const SIM_FILE: &str = include_str!("../../models/policy_sim.toml");
+    /// The first line of a partial test file.
+    const EXTENDS: &str = "extends = \"defaults\"\n";
 
     fn expect_out_of_range(text: &str, expected_key: &str) -> ConfigError {
         match PolicyConfig::from_toml_str(text) {
@@ -837,18 +1017,17 @@ mod tests {
     }
 
     #[test]
-    fn empty_file_is_defaults() {
-        assert_eq!(
-            PolicyConfig::from_toml_str("").unwrap(),
-            PolicyConfig::default()
-        );
+    fn a_file_of_only_extends_is_the_defaults() {
+        let loaded = PolicyConfig::parse(EXTENDS).unwrap();
+        assert_eq!(loaded.config, PolicyConfig::default());
+        assert_eq!(loaded.defaulted, all_keys());
     }
 
     #[test]
     fn partial_file_keeps_other_defaults() {
-        let config = PolicyConfig::from_toml_str(
-            "[detector.emergency_stop]\nk_axes = 4\n[tilt]\ntrack_m = 0.8\n",
-        )
+        let config = PolicyConfig::from_toml_str(&format!(
+            "{EXTENDS}[detector.emergency_stop]\nk_axes = 4\n[tilt]\ntrack_m = 0.8\n"
+        ))
         .unwrap();
         assert_eq!(config.detector.emergency_stop.k_axes, 4);
         assert_eq!(config.detector.emergency_stop.n_ticks, 3);
@@ -860,9 +1039,9 @@ mod tests {
 
     #[test]
     fn each_level_table_defaults_to_its_own_level() {
-        let config = PolicyConfig::from_toml_str(
-            "[detector.warning]\n[detector.slow_down]\nseverity = 1.2\n[detector.emergency_stop]\n",
-        )
+        let config = PolicyConfig::from_toml_str(&format!(
+            "{EXTENDS}[detector.warning]\n[detector.slow_down]\nseverity = 1.2\n[detector.emergency_stop]\n"
+        ))
         .unwrap();
         let defaults = DetectorConfig::default();
         assert_eq!(config.detector.warning, defaults.warning);
@@ -874,29 +1053,46 @@ mod tests {
             }
         );
         assert_eq!(config.detector.emergency_stop, defaults.emergency_stop);
-        let error = PolicyConfig::from_toml_str("[detector.warning]\nk = 1\n").unwrap_err();
-        assert!(matches!(error, ConfigError::Parse { .. }), "{error}");
+        let error = PolicyConfig::from_toml_str(&format!("{EXTENDS}[detector.warning]\nk = 1\n"))
+            .unwrap_err();
+        assert_eq!(
+            error,
+            ConfigError::UnknownKey {
+                key: "detector.warning.k".to_owned()
+            }
+        );
     }
 
     #[test]
     fn unknown_key_is_refused() {
-        let error = PolicyConfig::from_toml_str("[tilt]\ntrack = 0.8\n").unwrap_err();
-        assert!(matches!(error, ConfigError::Parse { .. }), "{error}");
-        assert!(error.to_string().contains("track"), "{error}");
+        for text in [
+            format!("{EXTENDS}[tilt]\ntrack = 0.8\n"),
+            DEFAULT_FILE.replace("track_m = 0.5", "track_m = 0.5\ntrack = 0.8"),
+        ] {
+            let error = PolicyConfig::from_toml_str(&text).unwrap_err();
+            assert_eq!(
+                error.to_string(),
+                "policy config has unknown key `tilt.track`"
+            );
+        }
     }
 
     #[test]
     fn wrong_type_and_bad_level_are_parse_errors() {
-        let error = PolicyConfig::from_toml_str("[escalation]\nwarning_hold_ms = \"x\"\n");
-        assert!(matches!(error, Err(ConfigError::Parse { .. })));
-        let error = PolicyConfig::from_toml_str("[sample_guard]\nstuck_level = \"panic\"\n");
-        assert!(matches!(error, Err(ConfigError::Parse { .. })));
+        for text in [
+            format!("{EXTENDS}[escalation]\nwarning_hold_ms = \"x\"\n"),
+            format!("{EXTENDS}[sample_guard]\nstuck_level = \"panic\"\n"),
+            DEFAULT_FILE.replace("warning_hold_ms = 1000.0", "warning_hold_ms = \"x\""),
+        ] {
+            let error = PolicyConfig::from_toml_str(&text);
+            assert!(matches!(error, Err(ConfigError::Parse { .. })), "{error:?}");
+        }
     }
 
     #[test]
     fn error_names_key_value_and_range() {
         let error = expect_out_of_range(
-            "[detector.warning]\nn_ticks = 5\nm_ticks = 3\n",
+            &format!("{EXTENDS}[detector.warning]\nn_ticks = 5\nm_ticks = 3\n"),
             "detector.warning.n_ticks",
         );
         assert_eq!(
@@ -1017,15 +1213,18 @@ mod tests {
             ),
         ];
         for (text, key) in cases {
+            let text = format!("{EXTENDS}{text}");
             if key.is_empty() {
-                // Unknown table: a parse error, not a range error.
-                assert!(matches!(
-                    PolicyConfig::from_toml_str(text),
-                    Err(ConfigError::Parse { .. })
-                ));
+                // Unknown table: an unknown key, not a range error.
+                assert_eq!(
+                    PolicyConfig::from_toml_str(&text),
+                    Err(ConfigError::UnknownKey {
+                        key: "overrun.x".to_owned()
+                    })
+                );
                 continue;
             }
-            expect_out_of_range(text, key);
+            expect_out_of_range(&text, key);
         }
     }
 
@@ -1085,6 +1284,141 @@ mod tests {
         for (text, key) in cases {
             expect_out_of_range(&format!("{EXTENDS}{text}"), key);
         }
+    }
+
+    /// Red team, issue 12 item 7: a policy cut at a line boundary or inside a comment, and
+    /// an empty file, loaded with every missing key at its default (on the demo trial the stop
+    /// then never came). Every strict prefix of the shipped files must be refused.
+    #[test]
+    fn regression_truncated_and_empty_files_are_refused() {
+        for (name, file) in [
+            ("policy.default.toml", DEFAULT_FILE),
+            ("policy_sim.toml", SIM_FILE),
+        ] {
+            let whole = PolicyConfig::parse(file).unwrap();
+            assert!(whole.defaulted.is_empty() && whole.warnings.is_empty(), "{name}");
+            let mut cuts: Vec<usize> = file.match_indices('\n').map(|(i, _)| i + 1).collect();
+            // Inside a comment: just after the `#` of every comment line.
+            cuts.extend(file.match_indices("\n#").map(|(i, _)| i + 2));
+            cuts.push(0);
+            for cut in cuts {
+                let prefix = &file[..cut];
+                if prefix.trim_end() == file.trim_end() {
+                    continue;
+                }
+                match PolicyConfig::parse(prefix) {
+                    Err(ConfigError::MissingKeys { keys }) => assert!(!keys.is_empty()),
+                    other => {
+                        panic!("{name} cut at byte {cut}: expected MissingKeys, got {other:?}")
+                    }
+                }
+            }
+        }
+        let error = PolicyConfig::from_toml_str("").unwrap_err();
+        assert!(
+            error.to_string().starts_with(
+                "policy is incomplete: missing `allow_no_stop`, `detector.emergency_stop.enabled`"
+            ),
+            "{error}"
+        );
+    }
+
+    #[test]
+    fn extends_defaults_fills_and_reports_the_missing_keys() {
+        let loaded =
+            PolicyConfig::parse("extends = \"defaults\"\n[tilt]\ntrack_m = 0.8\n").unwrap();
+        assert_eq!(loaded.config.tilt.track_m, 0.8);
+        assert_eq!(
+            loaded.config,
+            PolicyConfig {
+                tilt: TiltConfig {
+                    track_m: 0.8,
+                    ..TiltConfig::default()
+                },
+                ..PolicyConfig::default()
+            }
+        );
+        let mut expected = all_keys();
+        expected.retain(|k| k != "tilt.track_m");
+        assert_eq!(loaded.defaulted, expected);
+        assert!(loaded.warnings.is_empty());
+        // A complete file defaults nothing, with or without `extends`.
+        assert!(
+            PolicyConfig::parse(DEFAULT_FILE)
+                .unwrap()
+                .defaulted
+                .is_empty()
+        );
+        let error = PolicyConfig::parse("extends = \"mine\"\n").unwrap_err();
+        assert_eq!(
+            error,
+            ConfigError::Extends {
+                found: "\"mine\"".to_owned()
+            }
+        );
+    }
+
+    /// Red team, issue 12 item 7: an array with extra elements was silently cut to six.
+    #[test]
+    fn regression_arrays_of_the_wrong_length_are_refused() {
+        for (values, found) in [("0.04, 0.04, 0.04, 0.02, 0.05, 0.04, 9.0", 7), ("0.04", 1)] {
+            let text = DEFAULT_FILE.replace(
+                "mse_threshold = [0.04, 0.04, 0.04, 0.02, 0.05, 0.04]",
+                &format!("mse_threshold = [{values}]"),
+            );
+            let error = PolicyConfig::from_toml_str(&text).unwrap_err();
+            assert_eq!(
+                error,
+                ConfigError::ArrayLength {
+                    key: "detector.mse_threshold".to_owned(),
+                    expected: 6,
+                    found
+                }
+            );
+            assert_eq!(
+                error.to_string(),
+                format!("policy config `detector.mse_threshold` has {found} elements, expected 6")
+            );
+        }
+    }
+
+    /// Red team, issue 12 item 7: a policy with every stop source off was accepted silently.
+    #[test]
+    fn regression_a_policy_that_cannot_stop_needs_allow_no_stop_and_warns() {
+        let no_stop = "[tilt]\nenabled = false\n[detector.emergency_stop]\nenabled = false\n";
+        let tied = "[tilt]\nenabled = false\n[fusion]\nlearned_stop_needs_tilt = \"warning\"\n";
+        for body in [no_stop, tied] {
+            let error = PolicyConfig::parse(&format!("extends = \"defaults\"\n{body}"));
+            assert_eq!(error, Err(ConfigError::NoTipOverStop), "{body}");
+            let loaded = PolicyConfig::parse(&format!(
+                "extends = \"defaults\"\nallow_no_stop = true\n{body}"
+            ))
+            .unwrap();
+            assert!(loaded.config.allow_no_stop);
+            assert_eq!(loaded.warnings, vec![PolicyWarning::NoTipOverStop]);
+        }
+        // One source left is enough, and needs no opt-in.
+        let tilt_only = "extends = \"defaults\"\n[detector.emergency_stop]\nenabled = false\n";
+        assert!(PolicyConfig::parse(tilt_only).unwrap().warnings.is_empty());
+    }
+
+    #[test]
+    fn the_effective_hash_is_fnv1a_of_the_canonical_toml_and_tells_policies_apart() {
+        let defaults = PolicyConfig::default();
+        let mut expected = 0xcbf2_9ce4_8422_2325u64;
+        for byte in defaults.to_toml_string().bytes() {
+            expected ^= u64::from(byte);
+            expected = expected.wrapping_mul(0x0000_0100_0000_01b3);
+        }
+        assert_eq!(defaults.effective_hash(), expected);
+        // Pinned: a change of key set or of the serialiser's formatting changes every hash
+        // printed so far, which must be a deliberate change of this line.
+        assert_eq!(defaults.effective_hash(), 0xbc5a_d876_1bb0_de2d);
+        let from_file = PolicyConfig::from_toml_str(DEFAULT_FILE).unwrap();
+        assert_eq!(from_file.effective_hash(), defaults.effective_hash());
+        let mut changed = defaults.clone();
+        changed.tilt.hysteresis_deg = 2.5;
+        assert_ne!(changed.effective_hash(), defaults.effective_hash());
     }
 
     #[test]

@@ -154,14 +154,25 @@
 //!
 //! # Configuration keys
 //!
-//! TOML via [`PolicyConfig::from_toml_str`]; every key is optional, unknown keys are refused,
+//! TOML via [`PolicyConfig::parse`] (or [`PolicyConfig::from_toml_str`], which drops the
+//! report). A safety policy is complete: a file names every key below, or starts with
+//! `extends = "defaults"` and then the keys it leaves out take their defaults and are listed
+//! in [`LoadedPolicy::defaulted`] (a truncated file is refused with
+//! [`ConfigError::MissingKeys`], never silently completed). Unknown keys are refused
+//! ([`ConfigError::UnknownKey`]), arrays must have their length ([`ConfigError::ArrayLength`]),
 //! out-of-range values give [`ConfigError::OutOfRange`] naming the key, the value and the
-//! allowed range. `policy.default.toml` beside this crate's `Cargo.toml` is the commented
+//! allowed range. A policy under which no tip-over source can stop
+//! ([`PolicyConfig::can_stop_for_tip_over`]) is refused ([`ConfigError::NoTipOverStop`])
+//! unless `allow_no_stop = true`, and then loads with [`PolicyWarning::NoTipOverStop`] for the
+//! caller to log. [`PolicyConfig::to_toml_string`] is the effective policy as a complete file
+//! and [`PolicyConfig::effective_hash`] its FNV-1a 64 hash, to print when it takes effect.
+//! `policy.default.toml` beside this crate's `Cargo.toml` is the commented
 //! defaults. *Re-tune* marks a default to be re-tuned from measured evaluation data (no trained
 //! model or evaluation set exists yet); *rover* marks a property of the rover to set.
 //!
 //! | key | unit | default | allowed | reason |
 //! |-----|------|---------|---------|--------|
+//! | `allow_no_stop` | bool | false | | accept a policy that cannot stop for a tip-over (it then warns) |
 //! | `sample_guard.stale_after_ms` | ms | 50 | [1e-3, 3.6e6] | 5 periods at 100 Hz. A loaded 2-core VM may need 200 for end-to-end tests; keep 50 on the rover |
 //! | `sample_guard.max_interval_ms` | ms | 25 | [1e-3, 3.6e6] | 2.5 periods at 100 Hz: one sample lost inside the driver |
 //! | `sample_guard.accel_range_mps2` | m/s^2 | 156.9 | [1e-3, 1e5] | +-16 g full scale (*rover*: the IMU's setting) |
@@ -246,8 +257,8 @@ pub const AXIS_NAMES: [&str; AXES] = [
 pub use cause::{Cause, ReservedCauseBits};
 pub use config::{
     ConfigError, DebounceConfig, DetectorConfig, DetectorMode, EscalationConfig, FusionConfig,
-    OverrunConfig, PAPER_MAE_THRESHOLD, PAPER_MSE_THRESHOLD, PolicyConfig, SampleGuardConfig,
-    TiltConfig,
+    LoadedPolicy, OverrunConfig, PAPER_MAE_THRESHOLD, PAPER_MSE_THRESHOLD, PolicyConfig,
+    PolicyWarning, SampleGuardConfig, TiltConfig,
 };
 pub use debounce::{Debouncer, MAX_WINDOW_TICKS};
 pub use detector::Detector;

@@ -43,7 +43,7 @@ fn main() {
         let commands = endpoint.subscriber::<SafetyCommand>().unwrap();
         let statuses = endpoint.subscriber::<SupervisorStatus>().unwrap();
         let policy = std::env::temp_dir().join(format!("{prefix}.toml"));
-        std::fs::write(&policy, "[sample_guard]\nstale_after_ms = 5000.0\n").unwrap();
+        std::fs::write(&policy, "extends = \"defaults\"\n[sample_guard]\nstale_after_ms = 5000.0\n").unwrap();
         let mut child = Command::new(supervisor)
             .args(["--model", model, "--prefix", &prefix, "--wake", mode.name()])
             .arg("--policy")

@@ -54,7 +54,7 @@ impl Drop for TempDir {
 /// everywhere; the tilt guard, the sample guard and the stale deadline decide the stops.
 pub fn policy_toml(stale_after_ms: f64) -> String {
     format!(
-        "[sample_guard]\nstale_after_ms = {stale_after_ms:.1}\n\
+        "extends = \"defaults\"\n[sample_guard]\nstale_after_ms = {stale_after_ms:.1}\n\
          [detector.slow_down]\nenabled = false\n\
          [detector.emergency_stop]\nenabled = false\n"
     )
