@@ -27,11 +27,17 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
+use tipguard_fileio::{MIB, ReadFileError};
 
 /// The value of the `format` key of every tipguard model file.
 pub const MODEL_FORMAT: &str = "tipguard-lstm-autoencoder";
 /// The model file version this build reads and writes.
 pub const MODEL_VERSION: u32 = 1;
+
+/// The largest model file [`ModelFile::load`] reads: 64 MiB. The largest architecture within
+/// [`limits`] (32 features, 256 hidden units) is about 600,000 numbers, some 15 MB of pretty
+/// JSON; a bigger file is not a model.
+pub const MODEL_MAX_BYTES: u64 = 64 * MIB;
 
 /// Number of gates of an LSTM cell (i, f, g, o), the factor in `4H`.
 pub const GATES: usize = 4;
@@ -263,13 +269,14 @@ pub enum ModelError {
 /// Loading a model file from disk failed.
 #[derive(Debug, Error)]
 pub enum LoadModelError {
-    /// The file could not be read.
-    #[error("cannot read model file {path}: {source}")]
+    /// The file could not be read: missing, not a regular file (a FIFO, a device), or larger
+    /// than [`MODEL_MAX_BYTES`].
+    #[error("cannot read model file: {source}")]
     Read {
         /// The file.
         path: PathBuf,
-        /// The operating system's reason.
-        source: std::io::Error,
+        /// Why (the message names the path).
+        source: ReadFileError,
     },
     /// The file was read but is not a usable model.
     #[error("model file {path}: {source}")]
@@ -290,12 +297,15 @@ struct Header {
 }
 
 impl ModelFile {
-    /// Reads and validates a model file.
+    /// Reads and validates a model file: a regular file (after symlinks; a FIFO or a device is
+    /// refused without blocking) of at most [`MODEL_MAX_BYTES`].
     pub fn load(path: impl AsRef<Path>) -> Result<ModelFile, LoadModelError> {
         let path = path.as_ref();
-        let text = std::fs::read_to_string(path).map_err(|source| LoadModelError::Read {
-            path: path.to_owned(),
-            source,
+        let text = tipguard_fileio::read_to_string(path, MODEL_MAX_BYTES).map_err(|source| {
+            LoadModelError::Read {
+                path: path.to_owned(),
+                source,
+            }
         })?;
         ModelFile::from_json_str(&text).map_err(|source| LoadModelError::Invalid {
             path: path.to_owned(),

@@ -458,3 +458,68 @@ fn tiny_and_zero_weights_still_load() {
     v["dense"]["weight"][0][0] = serde_json::json!(0.0);
     parse(&v).unwrap();
 }
+
+/// Runs `f` on a thread and waits at most 20 s: a load that blocks (a FIFO opened for reading
+/// waits for a writer for ever) fails the test instead of hanging it.
+fn within_20_s<T: Send + 'static>(what: &str, f: impl FnOnce() -> T + Send + 'static) -> T {
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        let _ = tx.send(f());
+    });
+    rx.recv_timeout(std::time::Duration::from_secs(20))
+        .unwrap_or_else(|_| panic!("{what}: the load hung"))
+}
+
+/// Red team, issue 12 item 8: a FIFO as the model hung for ever, and /dev/zero grew until out
+/// of memory. Anything but a regular file is refused, naming the path.
+#[test]
+fn regression_a_fifo_or_device_as_the_model_is_refused_without_hanging() {
+    let dir = std::env::temp_dir().join(format!("tipguard-model-fifo-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let fifo = dir.join("model.json");
+    let status = std::process::Command::new("mkfifo")
+        .arg(&fifo)
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let error = within_20_s("fifo", {
+        let fifo = fifo.clone();
+        move || ModelFile::load(&fifo)
+    })
+    .unwrap_err();
+    assert_eq!(
+        error.to_string(),
+        format!(
+            "cannot read model file: {} is a FIFO, not a regular file",
+            fifo.display()
+        )
+    );
+    let error = within_20_s("/dev/zero", || ModelFile::load("/dev/zero")).unwrap_err();
+    assert!(
+        error
+            .to_string()
+            .contains("/dev/zero is a character device"),
+        "{error}"
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// The model cap is 64 MiB (the largest allowed architecture is about 15 MB of JSON).
+#[test]
+fn a_model_over_the_size_cap_is_refused() {
+    let dir = std::env::temp_dir().join(format!("tipguard-model-cap-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("huge.json");
+    std::fs::File::create(&path)
+        .unwrap()
+        .set_len((64 << 20) + 1)
+        .unwrap();
+    let error = ModelFile::load(&path).unwrap_err();
+    assert!(
+        error
+            .to_string()
+            .contains("is larger than the 67108864-byte cap"),
+        "{error}"
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}

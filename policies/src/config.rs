@@ -80,6 +80,32 @@ pub enum ConfigError {
     },
 }
 
+/// The largest policy file [`PolicyConfig::load`] reads: 1 MiB (the commented defaults are
+/// under 10 kB).
+pub const POLICY_MAX_BYTES: u64 = tipguard_fileio::MIB;
+
+/// Loading a policy file from disk failed.
+#[derive(Debug, thiserror::Error)]
+pub enum LoadPolicyError {
+    /// The file could not be read: missing, not a regular file (a FIFO, a device), or larger
+    /// than [`POLICY_MAX_BYTES`].
+    #[error("cannot read policy file: {source}")]
+    Read {
+        /// The file.
+        path: std::path::PathBuf,
+        /// Why (the message names the path).
+        source: tipguard_fileio::ReadFileError,
+    },
+    /// The file was read but is not a valid policy.
+    #[error("policy file {}: {source}", path.display())]
+    Invalid {
+        /// The file.
+        path: std::path::PathBuf,
+        /// What is wrong.
+        source: ConfigError,
+    },
+}
+
 impl From<toml::de::Error> for ConfigError {
     fn from(error: toml::de::Error) -> ConfigError {
         ConfigError::Parse {
@@ -238,9 +264,31 @@ impl PolicyConfig {
         })
     }
 
+    /// Reads a policy file and parses it as [`PolicyConfig::parse`] does. The file must be a
+    /// regular file (after symlinks; a FIFO or a device is refused without blocking) of at
+    /// most [`POLICY_MAX_BYTES`]. Init-time only: this is the crate's one file access, an
+    /// adapter beside the parser (as `ModelFile::load` is in the kernel crate); no per-tick
+    /// code touches files.
+    ///
+    /// # Errors
+    /// [`LoadPolicyError::Read`] or [`LoadPolicyError::Invalid`], naming the file.
+    pub fn load(path: impl AsRef<std::path::Path>) -> Result<LoadedPolicy, LoadPolicyError> {
+        let path = path.as_ref();
+        let text = tipguard_fileio::read_to_string(path, POLICY_MAX_BYTES).map_err(|source| {
+            LoadPolicyError::Read {
+                path: path.to_owned(),
+                source,
+            }
+        })?;
+        PolicyConfig::parse(&text).map_err(|source| LoadPolicyError::Invalid {
+            path: path.to_owned(),
+            source,
+        })
+    }
+
     /// Parses a TOML document and validates it; the defaulted keys and warnings of
     /// [`PolicyConfig::parse`] are dropped (a caller that starts a supervisor should call
-    /// `parse` and log them).
+    /// `parse` or [`PolicyConfig::load`] and log them).
     ///
     /// # Errors
     /// As [`PolicyConfig::parse`].
@@ -1296,7 +1344,10 @@ mod tests {
             ("policy_sim.toml", SIM_FILE),
         ] {
             let whole = PolicyConfig::parse(file).unwrap();
-            assert!(whole.defaulted.is_empty() && whole.warnings.is_empty(), "{name}");
+            assert!(
+                whole.defaulted.is_empty() && whole.warnings.is_empty(),
+                "{name}"
+            );
             let mut cuts: Vec<usize> = file.match_indices('\n').map(|(i, _)| i + 1).collect();
             // Inside a comment: just after the `#` of every comment line.
             cuts.extend(file.match_indices("\n#").map(|(i, _)| i + 2));

@@ -1,7 +1,7 @@
 //! Pure, deterministic safety policies for the tipguard supervisor: they turn IMU samples and
 //! forecast residuals into a commanded [`Level`], a speed scale and a [`Cause`].
 //!
-//! No IPC, no clock, no files: time is passed in as `u64` nanoseconds, and the output is a
+//! No IPC, no clock, no files (but the init-time loader [`PolicyConfig::load`]): time is passed in as `u64` nanoseconds, and the output is a
 //! function of the input sequence alone, so the supervisor, offline evaluation and replay run
 //! the very same code and agree bit for bit. Everything is allocated at construction; every
 //! per-tick function says so in a `# Real-time` section (does not allocate, lock or block).
@@ -154,8 +154,8 @@
 //!
 //! # Configuration keys
 //!
-//! TOML via [`PolicyConfig::parse`] (or [`PolicyConfig::from_toml_str`], which drops the
-//! report). A safety policy is complete: a file names every key below, or starts with
+//! TOML via [`PolicyConfig::load`] (a regular file of at most [`POLICY_MAX_BYTES`]) or
+//! [`PolicyConfig::parse`] (or [`PolicyConfig::from_toml_str`], which drops the report). A safety policy is complete: a file names every key below, or starts with
 //! `extends = "defaults"` and then the keys it leaves out take their defaults and are listed
 //! in [`LoadedPolicy::defaulted`] (a truncated file is refused with
 //! [`ConfigError::MissingKeys`], never silently completed). Unknown keys are refused
@@ -256,9 +256,10 @@ pub const AXIS_NAMES: [&str; AXES] = [
 
 pub use cause::{Cause, ReservedCauseBits};
 pub use config::{
-    ConfigError, DebounceConfig, DetectorConfig, DetectorMode, EscalationConfig, FusionConfig,
-    LoadedPolicy, OverrunConfig, PAPER_MAE_THRESHOLD, PAPER_MSE_THRESHOLD, PolicyConfig,
-    PolicyWarning, SampleGuardConfig, TiltConfig,
+    ConfigError, DebounceConfig, DetectorConfig, DetectorMode, EXTENDS_DEFAULTS, EXTENDS_KEY,
+    EscalationConfig, FusionConfig, LoadPolicyError, LoadedPolicy, OverrunConfig,
+    PAPER_MAE_THRESHOLD, PAPER_MSE_THRESHOLD, POLICY_MAX_BYTES, PolicyConfig, PolicyWarning,
+    SampleGuardConfig, TiltConfig,
 };
 pub use debounce::{Debouncer, MAX_WINDOW_TICKS};
 pub use detector::Detector;
@@ -268,3 +269,4 @@ pub use policy::{Decision, ForecastShape, Policy, PolicyInput};
 pub use residual::{Residual, ResidualScorer, ScoreError, ScorerBuildError};
 pub use sample_guard::{ImuReading, SampleGuard, SampleVerdict};
 pub use tilt::{STANDARD_GRAVITY_MPS2, TiltGuard, TiltReading, TipAngles};
+pub use tipguard_fileio::ReadFileError;

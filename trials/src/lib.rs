@@ -105,7 +105,8 @@ mod write;
 pub use events::{Event, Events, Interval, TIPPED_TILT_RAD};
 pub use label::{Label, UnknownLabel};
 pub use load::{
-    Cell, LABEL_COLUMN, Layout, LoadError, TRUTH_COLUMNS, borealtc_files, csv_files, sidecar_path,
+    Cell, LABEL_COLUMN, Layout, LoadError, SIDECAR_MAX_BYTES, TRIAL_CSV_MAX_BYTES, TRUTH_COLUMNS,
+    borealtc_files, csv_files, sidecar_path,
 };
 pub use meta::{FORMAT_TAG, TrialMeta, TrialSource};
 pub use rate::SampleRate;

@@ -5,13 +5,21 @@
 //! know are ignored, so files may carry extra data.
 
 use std::fmt;
-use std::fs::File;
 use std::io::{self, BufReader, Read};
 use std::path::{Path, PathBuf};
+
+use tipguard_fileio::{CappedFile, MIB, ReadFileError};
 
 use crate::label::Label;
 use crate::meta::{FORMAT_TAG, TrialMeta, TrialSource};
 use crate::trial::{GroundTruth, IMU_AXES, IMU_AXIS_NAMES, ImuVector, Trial};
+
+/// The largest trial CSV the loaders read: 1 GiB, some 10 hours of 100 Hz samples with ground
+/// truth (about 100 bytes a row), beyond any recorded trial; a bigger file is refused before a
+/// byte is parsed.
+pub const TRIAL_CSV_MAX_BYTES: u64 = 1024 * MIB;
+/// The largest JSON sidecar read: 16 MiB (a sidecar is a few kB of metadata).
+pub const SIDECAR_MAX_BYTES: u64 = 16 * MIB;
 
 /// Which column names a CSV file uses.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -101,13 +109,14 @@ pub enum LoadError {
         /// The operating system's reason.
         source: io::Error,
     },
-    /// The CSV file could not be opened.
-    #[error("cannot open trial file {}: {source}", path.display())]
+    /// The CSV file could not be opened, is not a regular file (a FIFO, a device), or is
+    /// larger than [`TRIAL_CSV_MAX_BYTES`].
+    #[error("cannot read trial file: {source}")]
     Open {
         /// The file.
         path: PathBuf,
-        /// The operating system's reason.
-        source: io::Error,
+        /// Why (the message names the path).
+        source: ReadFileError,
     },
     /// Reading failed below the CSV level (I/O error, invalid UTF-8).
     #[error("cannot read {}:{line}: {source}", path.display())]
@@ -225,13 +234,14 @@ pub enum LoadError {
         /// Rows found.
         found: usize,
     },
-    /// The JSON sidecar exists but cannot be read.
-    #[error("cannot read sidecar {}: {source}", path.display())]
+    /// The JSON sidecar exists but cannot be read (not a regular file, larger than
+    /// [`SIDECAR_MAX_BYTES`], an I/O error).
+    #[error("cannot read sidecar: {source}")]
     SidecarRead {
         /// The sidecar file.
         path: PathBuf,
-        /// The operating system's reason.
-        source: io::Error,
+        /// Why (the message names the path).
+        source: ReadFileError,
     },
     /// The JSON sidecar is not valid JSON or lacks a required field.
     #[error("{}:{line}:{column}: bad sidecar: {message}", path.display())]
@@ -272,10 +282,7 @@ impl Trial {
             Some(m) => m,
             None => TrialMeta::named(file_stem(path)),
         };
-        let file = File::open(path).map_err(|source| LoadError::Open {
-            path: path.to_owned(),
-            source,
-        })?;
+        let file = open_csv(path)?;
         Trial::read_csv(BufReader::new(file), path, Some(Layout::Tipguard), meta)
     }
 
@@ -298,10 +305,7 @@ impl Trial {
             "BorealTC (LaRocque et al. 2024, CC0 1.0), Clearpath Husky A200; normal driving only"
                 .to_owned(),
         );
-        let file = File::open(path).map_err(|source| LoadError::Open {
-            path: path.to_owned(),
-            source,
-        })?;
+        let file = open_csv(path)?;
         Trial::read_csv(BufReader::new(file), path, Some(Layout::BorealTc), meta)
     }
 
@@ -309,10 +313,7 @@ impl Trial {
     /// layout takes its sidecar as [`Trial::load`] does.
     pub fn load_any(csv_path: impl AsRef<Path>) -> Result<Trial, LoadError> {
         let path = csv_path.as_ref();
-        let file = File::open(path).map_err(|source| LoadError::Open {
-            path: path.to_owned(),
-            source,
-        })?;
+        let file = open_csv(path)?;
         let mut reader = csv_reader(BufReader::new(file));
         let header = read_header(&mut reader, path)?;
         match Layout::detect(header.iter()) {
@@ -395,6 +396,15 @@ pub fn borealtc_files(root: impl AsRef<Path>) -> io::Result<Vec<PathBuf>> {
     Ok(files)
 }
 
+/// Opens a trial CSV: a regular file (FIFOs and devices refused without blocking) of at most
+/// [`TRIAL_CSV_MAX_BYTES`], read through a reader that fails past the cap.
+fn open_csv(path: &Path) -> Result<CappedFile, LoadError> {
+    tipguard_fileio::open_regular(path, TRIAL_CSV_MAX_BYTES).map_err(|source| LoadError::Open {
+        path: path.to_owned(),
+        source,
+    })
+}
+
 fn file_stem(path: &Path) -> String {
     path.file_stem()
         .map(|s| s.to_string_lossy().into_owned())
@@ -402,9 +412,11 @@ fn file_stem(path: &Path) -> String {
 }
 
 fn read_sidecar(path: &Path) -> Result<Option<TrialMeta>, LoadError> {
-    let text = match std::fs::read_to_string(path) {
+    let text = match tipguard_fileio::read_to_string(path, SIDECAR_MAX_BYTES) {
         Ok(t) => t,
-        Err(e) if e.kind() == io::ErrorKind::NotFound => return Ok(None),
+        Err(ReadFileError::Open { source, .. }) if source.kind() == io::ErrorKind::NotFound => {
+            return Ok(None);
+        }
         Err(source) => {
             return Err(LoadError::SidecarRead {
                 path: path.to_owned(),
@@ -635,6 +647,18 @@ fn map_csv_error(source: csv::Error, path: &Path) -> LoadError {
             line: pos.as_ref().map_or(0, |p| p.line()),
             expected: *expected_len,
             found: *len,
+        };
+    }
+    if let csv::ErrorKind::Io(e) = source.kind()
+        && let Some(cap_bytes) = tipguard_fileio::is_cap_exceeded(e)
+    {
+        // The file grew past the cap while it was read.
+        return LoadError::Open {
+            path: path.to_owned(),
+            source: ReadFileError::TooLarge {
+                path: path.to_owned(),
+                cap_bytes,
+            },
         };
     }
     let line = source.position().map_or(0, |p| p.line());

@@ -324,3 +324,96 @@ fn corrupted_files_never_panic() {
     }
     assert!(ok > 0 && err > 0, "ok {ok}, err {err}");
 }
+
+/// Runs `f` on a thread and waits at most 20 s: a load that blocks (a FIFO opened for reading
+/// waits for a writer for ever) fails the test instead of hanging it.
+fn within_20_s<T: Send + 'static>(what: &str, f: impl FnOnce() -> T + Send + 'static) -> T {
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        let _ = tx.send(f());
+    });
+    rx.recv_timeout(std::time::Duration::from_secs(20))
+        .unwrap_or_else(|_| panic!("{what}: the load hung"))
+}
+
+fn mkfifo(path: &Path) {
+    let status = std::process::Command::new("mkfifo")
+        .arg(path)
+        .status()
+        .unwrap();
+    assert!(status.success());
+}
+
+/// Red team, issue 12 item 8: a FIFO as the trial hung for ever, and /dev/zero grew until the
+/// process aborted (exit 134). Anything but a regular file is refused, naming the path.
+#[test]
+fn regression_a_fifo_or_device_as_a_trial_is_refused_without_hanging() {
+    let dir = std::env::temp_dir().join(format!("tipguard-trials-fifo-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let fifo = dir.join("fifo.csv");
+    mkfifo(&fifo);
+    type Loader = fn(&Path) -> Result<Trial, LoadError>;
+    let loaders: [(&str, Loader); 3] = [
+        ("load", |p| Trial::load(p)),
+        ("load_any", |p| Trial::load_any(p)),
+        ("load_borealtc", |p| Trial::load_borealtc(p)),
+    ];
+    for (name, load) in loaders {
+        let path = fifo.clone();
+        let error = within_20_s(name, move || load(&path)).unwrap_err();
+        assert_eq!(
+            error.to_string(),
+            format!(
+                "cannot read trial file: {} is a FIFO, not a regular file",
+                fifo.display()
+            ),
+            "{name}"
+        );
+    }
+    // A FIFO as the sidecar of a real CSV.
+    let csv = dir.join("with_fifo_sidecar.csv");
+    std::fs::write(
+        &csv,
+        "t,ax,ay,az,gx,gy,gz\n0,0,0,9.81,0,0,0\n0.01,0,0,9.81,0,0,0\n",
+    )
+    .unwrap();
+    mkfifo(&dir.join("with_fifo_sidecar.json"));
+    let error = within_20_s("sidecar", move || Trial::load(&csv)).unwrap_err();
+    assert!(
+        error.to_string().contains("is a FIFO, not a regular file"),
+        "{error}"
+    );
+    for device in ["/dev/zero", "/dev/null"] {
+        let error = within_20_s(device, move || Trial::load_any(device)).unwrap_err();
+        assert!(
+            error
+                .to_string()
+                .contains("is a character device, not a regular file"),
+            "{error}"
+        );
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// The CSV cap is 1 GiB: a larger file (sparse here, so the test writes nothing) is refused
+/// before a byte is parsed.
+#[test]
+fn a_trial_over_the_size_cap_is_refused() {
+    let dir = std::env::temp_dir().join(format!("tipguard-trials-cap-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("huge.csv");
+    let file = std::fs::File::create(&path).unwrap();
+    file.set_len((1 << 30) + 1).unwrap();
+    let error = within_20_s("huge", {
+        let path = path.clone();
+        move || Trial::load_any(&path)
+    })
+    .unwrap_err();
+    assert!(
+        error
+            .to_string()
+            .contains("is larger than the 1073741824-byte cap"),
+        "{error}"
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}
