@@ -21,16 +21,16 @@ pub struct Args {
     prefix: String,
     /// Stop by itself after this long without a command (ms). 50 ms suits a rover (five
     /// supervisor heartbeats); this 2-core VM stalls for up to 120 ms, so tests use 1000.
-    #[arg(long, default_value_t = 200)]
+    #[arg(long, default_value_t = 200, value_parser = crate::flags::interval_ms)]
     deadline_ms: u64,
     /// Drive speed at scale 1.0 (m/s).
-    #[arg(long, default_value_t = 0.5)]
+    #[arg(long, default_value_t = 0.5, value_parser = crate::flags::speed_mps)]
     speed_mps: f64,
     /// Drive update period (ms).
-    #[arg(long, default_value_t = 10)]
+    #[arg(long, default_value_t = 10, value_parser = crate::flags::interval_ms)]
     period_ms: u64,
     /// Exit after this many seconds (default: run until killed).
-    #[arg(long)]
+    #[arg(long, value_parser = crate::flags::seconds)]
     max_seconds: Option<f64>,
     /// Wake-up mode: waitset, listener or busy-poll.
     #[arg(long, default_value = "waitset")]
@@ -43,9 +43,6 @@ pub enum ControllerCommandError {
     /// `--wake` names no mode.
     #[error("--wake {0:?}: not one of waitset, listener, busy-poll")]
     WakeMode(String),
-    /// `--deadline-ms` or `--period-ms` is zero.
-    #[error("--deadline-ms and --period-ms must be at least 1")]
-    ZeroTime,
     /// The node could not be created.
     #[error(transparent)]
     Node(#[from] NodeError),
@@ -191,9 +188,6 @@ fn describe(state: &DriveState) -> String {
 /// Runs `tipguard controller`.
 pub fn run(args: Args) -> Result<(), ControllerCommandError> {
     let wake = WakeMode::parse(&args.wake).ok_or(ControllerCommandError::WakeMode(args.wake))?;
-    if args.deadline_ms == 0 || args.period_ms == 0 {
-        return Err(ControllerCommandError::ZeroTime);
-    }
     let endpoint = Endpoint::new(
         "tipguard-controller",
         ServiceNames::with_prefix(&args.prefix),

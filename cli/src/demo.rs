@@ -38,7 +38,7 @@ pub struct Args {
     #[arg(long, default_value = "models/demo/near_tip_over_descent_s1001.csv")]
     trial: PathBuf,
     /// Replay speed, times real time.
-    #[arg(long, default_value_t = 2.0)]
+    #[arg(long, default_value_t = 2.0, value_parser = crate::flags::speed_factor)]
     speed: f64,
     /// Folder for the PNG and the logs.
     #[arg(long, default_value = "demo_out")]

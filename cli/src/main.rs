@@ -18,6 +18,7 @@ static ALLOCATOR: TickAllocator = TickAllocator;
 mod controller;
 mod demo;
 mod evaluate;
+mod flags;
 mod replay;
 mod reset;
 mod simulate;

@@ -28,13 +28,13 @@ pub struct Args {
     #[arg(long, default_value = "tipguard")]
     prefix: String,
     /// Times real time (1 = the trial's own pace; 0 = as fast as possible).
-    #[arg(long, default_value_t = 1.0)]
+    #[arg(long, default_value_t = 1.0, value_parser = crate::flags::speed_factor)]
     speed: f64,
     /// Seed of the random faults (drop rate, jitter).
     #[arg(long, default_value_t = 1)]
     seed: u64,
     /// Drop each sample with this probability.
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(long, default_value_t = 0.0, value_parser = crate::flags::probability)]
     drop_rate: f64,
     /// Drop LEN samples from index AT (repeatable).
     #[arg(long, value_name = "AT:LEN")]
@@ -52,7 +52,7 @@ pub struct Args {
     #[arg(long, value_name = "AT:MS")]
     delay: Vec<String>,
     /// Send each sample up to this many ms late (uniform, not cumulative).
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(long, default_value_t = 0.0, value_parser = crate::flags::milliseconds)]
     jitter_ms: f64,
     /// Send sample AT twice (repeatable).
     #[arg(long, value_name = "AT")]
@@ -67,7 +67,7 @@ pub struct Args {
     #[arg(long, value_name = "N")]
     die_after: Option<usize>,
     /// Seconds to stay alive and silent after the last sample.
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(long, default_value_t = 0.0, value_parser = crate::flags::seconds)]
     linger_s: f64,
     /// Start at once instead of waiting (up to 30 s) for the supervisor's first command.
     #[arg(long)]
@@ -163,20 +163,8 @@ fn axis(flag: &'static str, value: &str, text: &str) -> Result<usize, ReplayComm
 /// # Errors
 /// [`ReplayCommandError::Fault`] naming the flag and what is wrong.
 fn faults_from_args(args: &Args) -> Result<Faults, ReplayCommandError> {
-    if !(0.0..=1.0).contains(&args.drop_rate) {
-        return Err(fault(
-            "drop-rate",
-            &args.drop_rate.to_string(),
-            "not within 0 to 1",
-        ));
-    }
-    if !(args.jitter_ms >= 0.0 && args.jitter_ms.is_finite()) {
-        return Err(fault(
-            "jitter-ms",
-            &args.jitter_ms.to_string(),
-            "not a duration",
-        ));
-    }
+    // --drop-rate, --jitter-ms, --speed and --linger-s are range-checked by clap
+    // (crate::flags).
     let mut f = Faults {
         drop_rate: args.drop_rate,
         jitter_ns: (args.jitter_ms * 1e6) as u64,
@@ -219,11 +207,7 @@ fn faults_from_args(args: &Args) -> Result<Faults, ReplayCommandError> {
     }
     for v in &args.delay {
         let p = fields("delay", v, 2, 2)?;
-        let ms: f64 = p[1]
-            .parse()
-            .ok()
-            .filter(|ms: &f64| *ms >= 0.0 && ms.is_finite())
-            .ok_or_else(|| fault("delay", v, format!("{:?} is not a duration in ms", p[1])))?;
+        let ms = crate::flags::milliseconds(p[1]).map_err(|problem| fault("delay", v, problem))?;
         f.delays.push((index("delay", v, p[0])?, (ms * 1e6) as u64));
     }
     Ok(f)
@@ -232,9 +216,6 @@ fn faults_from_args(args: &Args) -> Result<Faults, ReplayCommandError> {
 /// Runs `tipguard replay`.
 pub fn run(args: Args) -> Result<(), ReplayCommandError> {
     let faults = faults_from_args(&args)?;
-    if !(args.speed >= 0.0 && args.speed.is_finite()) {
-        return Err(fault("speed", &args.speed.to_string(), "not a factor >= 0"));
-    }
     let trial = Trial::load_any(&args.trial)?;
     let plan = plan(trial.stamps_ns(), trial.samples(), &faults, args.speed);
 
@@ -281,6 +262,6 @@ pub fn run(args: Args) -> Result<(), ReplayCommandError> {
         End::Stop => println!("replay: stopped after {} samples", plan.emissions.len()),
         End::Finish => println!("replay: done, {} samples sent", plan.emissions.len()),
     }
-    std::thread::sleep(Duration::from_secs_f64(args.linger_s.max(0.0)));
+    std::thread::sleep(Duration::from_secs_f64(args.linger_s));
     Ok(())
 }

@@ -29,16 +29,13 @@ pub struct Args {
     #[arg(long)]
     stop_id: Option<u64>,
     /// Seconds to wait for the supervisor's status, and again for its answer.
-    #[arg(long, default_value_t = 5.0)]
+    #[arg(long, default_value_t = 5.0, value_parser = crate::flags::timeout_s)]
     timeout_s: f64,
 }
 
 /// Why `tipguard reset` failed.
 #[derive(Debug, thiserror::Error)]
 pub enum ResetCommandError {
-    /// `--timeout-s` is not a positive number of seconds.
-    #[error("--timeout-s {0}: must be a positive number of seconds (at most a day)")]
-    Timeout(f64),
     /// The node could not be created.
     #[error(transparent)]
     Node(#[from] NodeError),
@@ -136,9 +133,6 @@ fn wait_for<T: Topic>(
 
 /// Runs `tipguard reset`.
 pub fn run(args: Args) -> Result<(), ResetCommandError> {
-    if !(args.timeout_s > 0.0 && args.timeout_s <= 86_400.0) {
-        return Err(ResetCommandError::Timeout(args.timeout_s));
-    }
     let timeout = Duration::from_secs_f64(args.timeout_s);
     let endpoint = Endpoint::new("tipguard-reset", ServiceNames::with_prefix(&args.prefix))?;
     let statuses = endpoint.subscriber::<SupervisorStatus>()?;

@@ -31,7 +31,7 @@ pub struct Args {
     #[arg(long, required_unless_present = "list")]
     out: Option<PathBuf>,
     /// Worker threads for a dataset.
-    #[arg(long, default_value_t = 2)]
+    #[arg(long, default_value_t = 2, value_parser = crate::flags::threads)]
     threads: usize,
     /// Do not draw the PNG of a single trial.
     #[arg(long)]

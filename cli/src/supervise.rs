@@ -25,7 +25,7 @@ pub struct Args {
     #[arg(long, default_value = "tipguard")]
     prefix: String,
     /// Per-tick compute budget, microseconds.
-    #[arg(long, default_value_t = 1000)]
+    #[arg(long, default_value_t = 1000, value_parser = crate::flags::budget_us)]
     budget_us: u64,
     /// Wake-up mode: waitset, listener or busy-poll.
     #[arg(long, default_value = "waitset")]

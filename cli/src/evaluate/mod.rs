@@ -51,17 +51,17 @@ pub struct Args {
     #[arg(long)]
     no_figures: bool,
     /// Worker threads (trials in parallel).
-    #[arg(long, default_value_t = 2)]
+    #[arg(long, default_value_t = 2, value_parser = crate::flags::threads)]
     threads: usize,
     /// Seconds before a risk onset an alarm still counts as detecting it.
-    #[arg(long, default_value_t = ScoringConfig::default().pre_onset_s)]
+    #[arg(long, default_value_t = ScoringConfig::default().pre_onset_s, value_parser = crate::flags::seconds)]
     pre_onset_s: f64,
     /// Seconds after a risk or slip episode its alarms still belong to it.
-    #[arg(long, default_value_t = ScoringConfig::default().post_episode_s)]
+    #[arg(long, default_value_t = ScoringConfig::default().post_episode_s, value_parser = crate::flags::seconds)]
     post_episode_s: f64,
     /// Seconds at the start of a trial (the first window filling) that count neither as
     /// normal time nor for false alarms.
-    #[arg(long, default_value_t = ScoringConfig::default().settle_s)]
+    #[arg(long, default_value_t = ScoringConfig::default().settle_s, value_parser = crate::flags::seconds)]
     settle_s: f64,
     /// Also sweep the stop margin of the tilt-based rules (tipguard, its tilt guard alone,
     /// the PX4- and ArduRover-style limits) over 4 to 16 deg and compare their lead times at

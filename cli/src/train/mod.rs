@@ -31,52 +31,52 @@ pub struct Args {
     #[arg(long)]
     no_report: bool,
     /// Input window, samples (paper: 25).
-    #[arg(long, default_value_t = 25)]
+    #[arg(long, default_value_t = 25, value_parser = crate::flags::input_len)]
     input_len: usize,
     /// Forecast horizon, samples (paper: 5).
-    #[arg(long, default_value_t = 5)]
+    #[arg(long, default_value_t = 5, value_parser = crate::flags::output_len)]
     output_len: usize,
     /// Samples between training windows (paper: 10; 1 = every sample).
-    #[arg(long, default_value_t = 10)]
+    #[arg(long, default_value_t = 10, value_parser = crate::flags::count)]
     step: usize,
     /// LSTM hidden units (paper: 19).
-    #[arg(long, default_value_t = 19)]
+    #[arg(long, default_value_t = 19, value_parser = crate::flags::hidden)]
     hidden: usize,
     /// Most epochs (early stopping usually ends sooner).
-    #[arg(long, default_value_t = 100)]
+    #[arg(long, default_value_t = 100, value_parser = crate::flags::count)]
     epochs: usize,
     /// Windows per mini-batch (paper: 16).
-    #[arg(long, default_value_t = 16)]
+    #[arg(long, default_value_t = 16, value_parser = crate::flags::count)]
     batch_size: usize,
     /// Adam's learning rate.
-    #[arg(long, default_value_t = 1e-3)]
+    #[arg(long, default_value_t = 1e-3, value_parser = crate::flags::learning_rate)]
     lr: f64,
     /// Dropout probability on the repeated vector and decoder outputs (paper tried 0.2).
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(long, default_value_t = 0.0, value_parser = crate::flags::probability)]
     dropout: f64,
     /// Epochs without a better validation loss before stopping.
-    #[arg(long, default_value_t = 5)]
+    #[arg(long, default_value_t = 5, value_parser = crate::flags::patience)]
     patience: usize,
     /// Seed of weights, shuffles, dropout and the trial split.
     #[arg(long, default_value_t = 1)]
     seed: u64,
     /// Threads, 1 or 2 (the model does not depend on it).
-    #[arg(long, default_value_t = 2)]
+    #[arg(long, default_value_t = 2, value_parser = crate::flags::threads)]
     threads: usize,
     /// Share of training trials held out for early stopping.
-    #[arg(long, default_value_t = 0.15)]
+    #[arg(long, default_value_t = 0.15, value_parser = crate::flags::probability)]
     validation_fraction: f64,
     /// Share of trials held out for testing when no `test/` folder is given.
-    #[arg(long, default_value_t = 0.15)]
+    #[arg(long, default_value_t = 0.15, value_parser = crate::flags::probability)]
     test_fraction: f64,
     /// Threshold quantile of the training error distributions, per axis.
-    #[arg(long, default_value_t = 0.99)]
+    #[arg(long, default_value_t = 0.99, value_parser = crate::flags::probability)]
     quantile: f64,
     /// Use the paper's fixed thresholds instead of quantiles.
     #[arg(long)]
     paper_thresholds: bool,
     /// Samples between the forecasts scored for calibration (1 = every sample, as online).
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = 1, value_parser = crate::flags::count)]
     calibration_step: usize,
     /// Test trial for the forecast-against-actual figure (substring of its file name;
     /// default the first test trial).
