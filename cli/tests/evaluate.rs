@@ -135,3 +135,63 @@ fn the_stop_curve_is_a_table_a_json_file_and_a_figure() {
     );
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// Red team, issue 12 item 9: the HTML report put trial names and paths into the page as they
+/// were, so a sidecar `name` of `<img src=x onerror=alert(1)>` ran script in the reader's
+/// browser. Every text from a file or the command line must arrive escaped.
+#[test]
+fn regression_a_hostile_trial_name_and_model_path_are_escaped_in_the_html_report() {
+    let dir = scratch("hostile");
+    let hostile = "<img src=x onerror=alert(1)>";
+    // The model's path, printed in the page, holds markup too.
+    let model_dir = dir.join("<script>alert(2)</script>");
+    std::fs::create_dir_all(&model_dir).unwrap();
+    let model = model_file(&model_dir);
+    let mut csv = String::from("t,ax,ay,az,gx,gy,gz\n");
+    for i in 0..200 {
+        let wobble = (i % 7) as f64 * 1e-3;
+        csv.push_str(&format!(
+            "{:.2},{wobble},{},{},{},{wobble},{}\n",
+            i as f64 * 0.01,
+            -wobble,
+            9.81 + wobble,
+            0.5 * wobble,
+            -0.5 * wobble
+        ));
+    }
+    std::fs::write(dir.join("trial.csv"), csv).unwrap();
+    std::fs::write(
+        dir.join("trial.json"),
+        serde_json::json!({"format": tipguard_trials::FORMAT_TAG, "name": hostile}).to_string(),
+    )
+    .unwrap();
+    let out = tipguard()
+        .args(["evaluate", "--no-figures", "--model"])
+        .arg(&model)
+        .arg("--data")
+        .arg(dir.join("trial.csv"))
+        .arg("--out")
+        .arg(dir.join("report"))
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let html = std::fs::read_to_string(dir.join("report/report.html")).unwrap();
+    assert!(
+        !html.contains("<img src=x"),
+        "unescaped trial name:\n{html}"
+    );
+    assert!(!html.contains("<script>"), "unescaped model path:\n{html}");
+    assert!(
+        html.contains("&lt;img src=x onerror=alert(1)&gt;"),
+        "the trial name is missing:\n{html}"
+    );
+    assert!(
+        html.contains("&lt;script&gt;alert(2)&lt;/script&gt;"),
+        "the model path is missing:\n{html}"
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}

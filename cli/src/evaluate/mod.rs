@@ -389,59 +389,77 @@ fn curve_table(points: &[CurvePoint]) -> String {
     out
 }
 
+/// The report page. Every value from a file or the command line (trial names, detector
+/// names, the model path, figure names, the summary table) goes through maud, which escapes
+/// it: a trial named `<img src=x onerror=...>` is text, not markup.
 fn html(e: &Evaluation, table: &str, model: &Path, samples: usize, images: &[String]) -> String {
-    let figures: String = images
-        .iter()
-        .map(|i| format!("<p><img src=\"{i}\" style=\"max-width:100%\"></p>\n"))
-        .collect();
-    let mut rows = String::new();
-    for t in &e.trials {
-        for d in &t.detectors {
-            let leads: Vec<String> = d
-                .score
-                .risks
-                .iter()
-                .map(|r| {
-                    let l: Vec<String> = r.lead_s.iter().map(|&x| fmt_s(x)).collect();
-                    l.join(" / ")
-                })
-                .collect();
-            let _ = writeln!(
-                rows,
-                "<tr><td>{}</td><td>{}</td><td>{}</td><td>{:.1}</td><td>{}</td><td>{}</td></tr>",
-                t.trial,
-                d.detector,
-                if leads.is_empty() {
-                    "-".into()
-                } else {
-                    leads.join("; ")
-                },
-                d.score.normal_s,
-                d.score.false_alarms.map(|n| n.to_string()).join(" / "),
-                d.score.max_level_in_slip.map_or("-", |l| l.name()),
-            );
-        }
-    }
+    const STYLE: &str = "body{font-family:sans-serif;margin:2em}table{border-collapse:collapse}\
+        td,th{border:1px solid #ccc;padding:2px 8px;text-align:right}\
+        td:first-child,td:nth-child(2){text-align:left}";
     let levels: Vec<&str> = ALARM_LEVELS.iter().map(|l| l.name()).collect();
-    format!(
-        "<!doctype html><html><head><meta charset=\"utf-8\"><title>tipguard evaluation</title>\
-         <style>body{{font-family:sans-serif;margin:2em}}table{{border-collapse:collapse}}\
-         td,th{{border:1px solid #ccc;padding:2px 8px;text-align:right}}td:first-child,td:nth-child(2){{text-align:left}}</style>\
-         </head><body><h1>tipguard evaluation</h1><p>Model <code>{}</code>, {} trials, {} samples. \
-         An alarm counts for a risk episode from {} s before its onset to its point of no return \
-         (or closest approach); alarms from {} s after an episode on, outside slip, are false \
-         alarms.</p><h2>Summary</h2><pre>{}</pre><h2>Per trial</h2><table><tr><th>trial</th>\
-         <th>detector</th><th>lead s ({})</th><th>normal s</th><th>false alarms ({})</th>\
-         <th>slip max</th></tr>{}</table><h2>Figures</h2>{}</body></html>\n",
-        model.display(),
-        e.trials.len(),
-        samples,
-        e.scoring.pre_onset_s,
-        e.scoring.post_episode_s,
-        table,
-        levels.join(" / "),
-        levels.join(" / "),
-        rows,
-        figures
-    )
+    let levels = levels.join(" / ");
+    let page = maud::html! {
+        (maud::DOCTYPE)
+        html {
+            head {
+                meta charset="utf-8";
+                title { "tipguard evaluation" }
+                // A constant of this file, not data: the one unescaped text.
+                style { (maud::PreEscaped(STYLE)) }
+            }
+            body {
+                h1 { "tipguard evaluation" }
+                p {
+                    "Model " code { (model.display()) } ", " (e.trials.len()) " trials, "
+                    (samples) " samples. An alarm counts for a risk episode from "
+                    (e.scoring.pre_onset_s) " s before its onset to its point of no return \
+                    (or closest approach); alarms from " (e.scoring.post_episode_s)
+                    " s after an episode on, outside slip, are false alarms."
+                }
+                h2 { "Summary" }
+                pre { (table) }
+                h2 { "Per trial" }
+                table {
+                    tr {
+                        th { "trial" } th { "detector" } th { "lead s (" (levels) ")" }
+                        th { "normal s" } th { "false alarms (" (levels) ")" } th { "slip max" }
+                    }
+                    @for t in &e.trials {
+                        @for d in &t.detectors {
+                            tr {
+                                td { (t.trial) }
+                                td { (d.detector) }
+                                td { (lead_times(&d.score.risks)) }
+                                td { (format!("{:.1}", d.score.normal_s)) }
+                                td {
+                                    (d.score.false_alarms.map(|n| n.to_string()).join(" / "))
+                                }
+                                td { (d.score.max_level_in_slip.map_or("-", |l| l.name())) }
+                            }
+                        }
+                    }
+                }
+                h2 { "Figures" }
+                @for image in images {
+                    p { img src=(image) style="max-width:100%"; }
+                }
+            }
+        }
+    };
+    page.into_string() + "\n"
+}
+
+/// The lead times of each risk episode per alarm level, `a / b / c; ...`, or `-`.
+fn lead_times(risks: &[tipguard_evaluate::RiskScore]) -> String {
+    if risks.is_empty() {
+        return "-".to_owned();
+    }
+    let leads: Vec<String> = risks
+        .iter()
+        .map(|r| {
+            let l: Vec<String> = r.lead_s.iter().map(|&x| fmt_s(x)).collect();
+            l.join(" / ")
+        })
+        .collect();
+    leads.join("; ")
 }
