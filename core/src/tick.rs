@@ -146,6 +146,7 @@ pub struct Tick {
     last_now_ns: Option<u64>,
     last_decision: Option<Decision>,
     stops: u64,
+    policy_hash: u64,
 }
 
 impl Tick {
@@ -181,6 +182,7 @@ impl Tick {
             last_now_ns: None,
             last_decision: None,
             stops: 0,
+            policy_hash: config.effective_hash(),
         })
     }
 
@@ -194,6 +196,12 @@ impl Tick {
     /// The forecaster's window and horizon.
     pub fn shape(&self) -> ForecastShape {
         self.policy.shape()
+    }
+
+    /// The hash of the effective policy (the model's thresholds in place), as
+    /// [`PolicyConfig::effective_hash`]: what `SupervisorStatus::policy_hash` reports.
+    pub fn policy_hash(&self) -> u64 {
+        self.policy_hash
     }
 
     /// The stale deadline (ns).

@@ -126,10 +126,11 @@ fn a_non_positive_std_is_named() {
     v["normalisation"]["std"][4] = serde_json::json!(0.0);
     assert_eq!(
         parse(&v),
-        Err(ModelError::NotPositive {
-            field: "normalisation.std",
+        Err(ModelError::OutOfRange {
+            field: "normalisation.std".to_owned(),
             index: 4,
-            value: 0.0
+            value: 0.0,
+            allowed: "1e-6 <= x <= 1e6",
         })
     );
 }
@@ -197,11 +198,7 @@ fn thresholds_are_optional_but_checked_when_present() {
     v["thresholds"]["mae"][1] = serde_json::json!(-0.25);
     assert!(matches!(
         parse(&v),
-        Err(ModelError::NotPositive {
-            field: "thresholds.mae",
-            index: 1,
-            ..
-        })
+        Err(ModelError::OutOfRange { field, index: 1, .. }) if field == "thresholds.mae"
     ));
 }
 
@@ -388,4 +385,141 @@ fn normalise_uses_the_models_mean_and_std() {
     for v in out {
         assert!((v - 2.0).abs() < 1e-5, "{out:?}");
     }
+}
+
+/// Red team, issue 12 item 6: a std of 1e300 became 0 in f32 (1/std) and blinded the learned
+/// detector; 1e-300 made every normalised sample infinite and alarmed from the first tick.
+#[test]
+fn regression_std_outside_the_f32_meaningful_range_is_refused() {
+    for bad in [1e300, 1e-300, 1e7, 1e-7] {
+        let mut v = paper_json();
+        v["normalisation"]["std"][2] = serde_json::json!(bad);
+        match parse(&v) {
+            Err(ModelError::OutOfRange {
+                field,
+                index,
+                value,
+                ..
+            }) => assert_eq!(
+                (field.as_str(), index, value),
+                ("normalisation.std", 2, bad)
+            ),
+            other => panic!("std {bad}: expected OutOfRange, got {other:?}"),
+        }
+    }
+    let error = {
+        let mut v = paper_json();
+        v["normalisation"]["std"][2] = serde_json::json!(1e300);
+        parse(&v).unwrap_err().to_string()
+    };
+    assert_eq!(
+        error,
+        "`normalisation.std[2]` is 1e300, allowed 1e-6 <= x <= 1e6"
+    );
+}
+
+/// Every other number of the model: weights and biases overflow f32 beyond 3.4e38 and
+/// saturate every gate long before; a mean beyond 1e6 raw units or a threshold outside
+/// [1e-6, 1e6] makes the residual ratios meaningless.
+#[test]
+fn regression_every_number_is_range_checked_naming_its_key() {
+    // (JSON pointer, bad value, key named, index named)
+    let cases = [
+        ("/encoder/weight_ih/3/1", 1e300, "encoder.weight_ih[3]", 1),
+        ("/decoder/weight_hh/0/0", -1e5, "decoder.weight_hh[0]", 0),
+        ("/encoder/bias_hh/5", 1e39, "encoder.bias_hh", 5),
+        ("/dense/bias/1", 2e4, "dense.bias", 1),
+        ("/normalisation/mean/0", -1e7, "normalisation.mean", 0),
+        ("/thresholds/mse/3", 1e-300, "thresholds.mse", 3),
+        ("/thresholds/mae/4", 1e300, "thresholds.mae", 4),
+    ];
+    for (what, bad, key, at) in cases {
+        let mut v = paper_json();
+        v["thresholds"] = serde_json::json!({"mse": [0.04, 0.04, 0.04, 0.02, 0.05, 0.04], "mae": [0.25, 0.25, 0.25, 0.25, 0.25, 0.25]});
+        *v.pointer_mut(what).unwrap() = serde_json::json!(bad);
+        match parse(&v) {
+            Err(ModelError::OutOfRange {
+                field,
+                index,
+                value,
+                ..
+            }) => assert_eq!((field.as_str(), index, value), (key, at, bad), "{what}"),
+            other => panic!("{what}: expected OutOfRange, got {other:?}"),
+        }
+    }
+}
+
+/// A weight that decayed to a subnormal or zero is harmless (it converts to a tiny f32 or 0
+/// and contributes nothing): such trained files still load.
+#[test]
+fn tiny_and_zero_weights_still_load() {
+    let mut v = paper_json();
+    v["encoder"]["weight_ih"][0][0] = serde_json::json!(1e-300);
+    v["dense"]["weight"][0][0] = serde_json::json!(0.0);
+    parse(&v).unwrap();
+}
+
+/// Runs `f` on a thread and waits at most 20 s: a load that blocks (a FIFO opened for reading
+/// waits for a writer for ever) fails the test instead of hanging it.
+fn within_20_s<T: Send + 'static>(what: &str, f: impl FnOnce() -> T + Send + 'static) -> T {
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        let _ = tx.send(f());
+    });
+    rx.recv_timeout(std::time::Duration::from_secs(20))
+        .unwrap_or_else(|_| panic!("{what}: the load hung"))
+}
+
+/// Red team, issue 12 item 8: a FIFO as the model hung for ever, and /dev/zero grew until out
+/// of memory. Anything but a regular file is refused, naming the path.
+#[test]
+fn regression_a_fifo_or_device_as_the_model_is_refused_without_hanging() {
+    let dir = std::env::temp_dir().join(format!("tipguard-model-fifo-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let fifo = dir.join("model.json");
+    let status = std::process::Command::new("mkfifo")
+        .arg(&fifo)
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let error = within_20_s("fifo", {
+        let fifo = fifo.clone();
+        move || ModelFile::load(&fifo)
+    })
+    .unwrap_err();
+    assert_eq!(
+        error.to_string(),
+        format!(
+            "cannot read model file: {} is a FIFO, not a regular file",
+            fifo.display()
+        )
+    );
+    let error = within_20_s("/dev/zero", || ModelFile::load("/dev/zero")).unwrap_err();
+    assert!(
+        error
+            .to_string()
+            .contains("/dev/zero is a character device"),
+        "{error}"
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// The model cap is 64 MiB (the largest allowed architecture is about 15 MB of JSON).
+#[test]
+fn a_model_over_the_size_cap_is_refused() {
+    let dir = std::env::temp_dir().join(format!("tipguard-model-cap-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("huge.json");
+    std::fs::File::create(&path)
+        .unwrap()
+        .set_len((64 << 20) + 1)
+        .unwrap();
+    let error = ModelFile::load(&path).unwrap_err();
+    assert!(
+        error
+            .to_string()
+            .contains("is larger than the 67108864-byte cap"),
+        "{error}"
+    );
+    std::fs::remove_dir_all(&dir).ok();
 }

@@ -11,7 +11,7 @@ use tipguard_ipc::{
     WakeMode, new_waitset,
 };
 use tipguard_lstm_kernel::{LoadModelError, ModelFile};
-use tipguard_policies::{ConfigError, PolicyConfig};
+use tipguard_policies::{LoadPolicyError, PolicyConfig};
 
 use tipguard_core::{
     DEFAULT_RESET_MAX_AGE_NS, Engine, Host, LogEvent, Outbox, ResetGate, Summary, Tick,
@@ -82,22 +82,10 @@ pub enum InitError {
     /// The model file is missing or corrupt.
     #[error(transparent)]
     Model(#[from] LoadModelError),
-    /// The policy file could not be read.
-    #[error("cannot read policy file {path}: {source}")]
-    PolicyRead {
-        /// The file.
-        path: PathBuf,
-        /// The operating system's reason.
-        source: std::io::Error,
-    },
-    /// The policy file is not a valid policy.
-    #[error("policy file {path}: {source}")]
-    Policy {
-        /// The file.
-        path: PathBuf,
-        /// What is wrong.
-        source: ConfigError,
-    },
+    /// The policy file could not be read (missing, not a regular file, too large) or is not a
+    /// complete, valid policy; the message names the file.
+    #[error(transparent)]
+    Policy(#[from] LoadPolicyError),
     /// Model and policy do not make a tick (mismatched model).
     #[error("model {path}: {source}")]
     Tick {
@@ -131,19 +119,23 @@ pub enum InitError {
 /// takes `--policy` loads it here, so they report a bad file alike.
 ///
 /// # Errors
-/// [`InitError::PolicyRead`] or [`InitError::Policy`], naming the file.
+/// [`InitError::Policy`], naming the file.
 pub fn load_policy(path: Option<&std::path::Path>) -> Result<PolicyConfig, InitError> {
     let Some(path) = path else {
         return Ok(PolicyConfig::default());
     };
-    let text = std::fs::read_to_string(path).map_err(|source| InitError::PolicyRead {
-        path: path.to_owned(),
-        source,
-    })?;
-    PolicyConfig::from_toml_str(&text).map_err(|source| InitError::Policy {
-        path: path.to_owned(),
-        source,
-    })
+    let loaded = PolicyConfig::load(path)?;
+    if !loaded.defaulted.is_empty() {
+        tracing::warn!(
+            policy = %path.display(),
+            defaulted = %loaded.defaulted.join(", "),
+            "the policy extends the defaults: these keys take their default"
+        );
+    }
+    for warning in &loaded.warnings {
+        tracing::warn!(policy = %path.display(), "{warning}");
+    }
+    Ok(loaded.config)
 }
 
 /// Loads and checks the model and the policy and builds the tick.
@@ -156,10 +148,18 @@ pub fn load_tick(options: &Options) -> Result<Tick, InitError> {
     if model.thresholds.is_some() {
         tracing::info!("using the model file's calibrated thresholds (they replace the policy's)");
     }
-    Tick::new(&model, &config).map_err(|source| InitError::Tick {
+    let tick = Tick::new(&model, &config).map_err(|source| InitError::Tick {
         path: options.model.clone(),
         source,
-    })
+    })?;
+    // A config that changes safety behaviour is printed in full, with its hash (also in every
+    // status), when it takes effect.
+    tracing::info!(
+        policy_hash = %format_args!("{:#018x}", tick.policy_hash()),
+        "effective policy:\n{}",
+        tipguard_core::policy_for_model(&config, &model).to_toml_string()
+    );
+    Ok(tick)
 }
 
 /// The supervisor process's host: CLOCK_MONOTONIC and the tick thread's allocation counters.
@@ -280,7 +280,7 @@ pub fn run(options: &Options, shutdown: &AtomicBool) -> Result<Summary, InitErro
         mae_threshold,
         budget_ns: options.budget_ns as u32,
         wake_mode: options.wake as u8,
-        run_id: gate.run_id(),
+        policy_hash: tick.policy_hash(),
         ..SupervisorStatus::default()
     };
     let outbox = Publishers {
