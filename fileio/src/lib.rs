@@ -190,8 +190,42 @@ fn kind_of(file_type: &std::fs::FileType) -> &'static str {
     }
 }
 
+/// Helpers for the loaders' tests (feature `testing`): a FIFO to refuse and a time box for a
+/// load that must not hang.
+#[cfg(any(test, feature = "testing"))]
+pub mod testing {
+    use std::path::Path;
+
+    /// Makes a FIFO at `path` (`mkfifo`, which every test machine has).
+    ///
+    /// # Panics
+    /// If it cannot (a test's set-up failed).
+    pub fn mkfifo(path: &Path) {
+        let status = std::process::Command::new("mkfifo")
+            .arg(path)
+            .status()
+            .expect("run mkfifo");
+        assert!(status.success(), "mkfifo {}", path.display());
+    }
+
+    /// Runs `f` on a thread and waits at most 20 s: a load that blocks (a FIFO opened for
+    /// reading waits for a writer for ever) fails the test instead of hanging it.
+    ///
+    /// # Panics
+    /// If `f` did not return within 20 s ("`what`: the load hung").
+    pub fn within_20_s<T: Send + 'static>(what: &str, f: impl FnOnce() -> T + Send + 'static) -> T {
+        let (tx, rx) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            let _ = tx.send(f());
+        });
+        rx.recv_timeout(std::time::Duration::from_secs(20))
+            .unwrap_or_else(|_| panic!("{what}: the load hung"))
+    }
+}
+
 #[cfg(test)]
 mod tests {
+    use super::testing::mkfifo;
     use super::*;
 
     struct TempDir(PathBuf);
@@ -209,14 +243,6 @@ mod tests {
         fn drop(&mut self) {
             let _ = std::fs::remove_dir_all(&self.0);
         }
-    }
-
-    fn mkfifo(path: &Path) {
-        let status = std::process::Command::new("mkfifo")
-            .arg(path)
-            .status()
-            .unwrap();
-        assert!(status.success());
     }
 
     #[test]

@@ -2,6 +2,7 @@
 
 mod common;
 
+use tipguard_fileio::testing::{mkfifo, within_20_s};
 use tipguard_lstm_kernel::{
     BuildForecasterError, ForecastError, Forecaster, KernelPath, LoadModelError, MODEL_VERSION,
     ModelError, ModelFile, SampleLengthError, reference,
@@ -459,17 +460,6 @@ fn tiny_and_zero_weights_still_load() {
     parse(&v).unwrap();
 }
 
-/// Runs `f` on a thread and waits at most 20 s: a load that blocks (a FIFO opened for reading
-/// waits for a writer for ever) fails the test instead of hanging it.
-fn within_20_s<T: Send + 'static>(what: &str, f: impl FnOnce() -> T + Send + 'static) -> T {
-    let (tx, rx) = std::sync::mpsc::channel();
-    std::thread::spawn(move || {
-        let _ = tx.send(f());
-    });
-    rx.recv_timeout(std::time::Duration::from_secs(20))
-        .unwrap_or_else(|_| panic!("{what}: the load hung"))
-}
-
 /// Red team, issue 12 item 8: a FIFO as the model hung for ever, and /dev/zero grew until out
 /// of memory. Anything but a regular file is refused, naming the path.
 #[test]
@@ -477,11 +467,7 @@ fn regression_a_fifo_or_device_as_the_model_is_refused_without_hanging() {
     let dir = std::env::temp_dir().join(format!("tipguard-model-fifo-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let fifo = dir.join("model.json");
-    let status = std::process::Command::new("mkfifo")
-        .arg(&fifo)
-        .status()
-        .unwrap();
-    assert!(status.success());
+    mkfifo(&fifo);
     let error = within_20_s("fifo", {
         let fifo = fifo.clone();
         move || ModelFile::load(&fifo)

@@ -2,6 +2,7 @@
 
 use std::path::{Path, PathBuf};
 
+use tipguard_fileio::testing::{mkfifo, within_20_s};
 use tipguard_policies::{
     ConfigError, LoadPolicyError, POLICY_MAX_BYTES, PolicyConfig, ReadFileError,
 };
@@ -25,17 +26,6 @@ impl Drop for TempDir {
     }
 }
 
-/// Runs `f` on a thread and waits at most 20 s: a load that blocks (a FIFO opened for reading
-/// waits for a writer for ever) fails the test instead of hanging it.
-fn within_20_s<T: Send + 'static>(what: &str, f: impl FnOnce() -> T + Send + 'static) -> T {
-    let (tx, rx) = std::sync::mpsc::channel();
-    std::thread::spawn(move || {
-        let _ = tx.send(f());
-    });
-    rx.recv_timeout(std::time::Duration::from_secs(20))
-        .unwrap_or_else(|_| panic!("{what}: the load hung"))
-}
-
 #[test]
 fn the_shipped_policies_load_complete() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
@@ -54,11 +44,7 @@ fn the_shipped_policies_load_complete() {
 fn regression_a_fifo_or_device_as_the_policy_is_refused_without_hanging() {
     let dir = TempDir::new("fifo");
     let fifo = dir.0.join("policy.toml");
-    let status = std::process::Command::new("mkfifo")
-        .arg(&fifo)
-        .status()
-        .unwrap();
-    assert!(status.success());
+    mkfifo(&fifo);
     let error = within_20_s("fifo", {
         let fifo = fifo.clone();
         move || PolicyConfig::load(&fifo)

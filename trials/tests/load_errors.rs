@@ -4,6 +4,7 @@ mod common;
 
 use std::path::{Path, PathBuf};
 
+use tipguard_fileio::testing::{mkfifo, within_20_s};
 use tipguard_trials::{Cell, Layout, LoadError, Trial, TrialMeta};
 
 const HEADER: &str = "t,ax,ay,az,gx,gy,gz";
@@ -323,25 +324,6 @@ fn corrupted_files_never_panic() {
         }
     }
     assert!(ok > 0 && err > 0, "ok {ok}, err {err}");
-}
-
-/// Runs `f` on a thread and waits at most 20 s: a load that blocks (a FIFO opened for reading
-/// waits for a writer for ever) fails the test instead of hanging it.
-fn within_20_s<T: Send + 'static>(what: &str, f: impl FnOnce() -> T + Send + 'static) -> T {
-    let (tx, rx) = std::sync::mpsc::channel();
-    std::thread::spawn(move || {
-        let _ = tx.send(f());
-    });
-    rx.recv_timeout(std::time::Duration::from_secs(20))
-        .unwrap_or_else(|_| panic!("{what}: the load hung"))
-}
-
-fn mkfifo(path: &Path) {
-    let status = std::process::Command::new("mkfifo")
-        .arg(path)
-        .status()
-        .unwrap();
-    assert!(status.success());
 }
 
 /// Red team, issue 12 item 8: a FIFO as the trial hung for ever, and /dev/zero grew until the
