@@ -77,6 +77,12 @@ pub enum LogEvent {
         /// says so too).
         level: Level,
     },
+    /// A sample came from another publisher than the pinned IMU driver: rejected, and the
+    /// rover stops.
+    ForeignSample {
+        /// Its sequence number.
+        seq: u64,
+    },
     /// An operator reset was handled.
     Reset {
         /// The request's id.
@@ -259,6 +265,23 @@ impl<O: Outbox, H: Host> Engine<O, H> {
     /// # Real-time
     /// Does not allocate (counted), lock or block; publishes two samples.
     pub fn on_sample(&mut self, sample: &ImuSample, start_ns: u64, received_ns: u64) {
+        self.sample_tick(sample, start_ns, received_ns, false);
+    }
+
+    /// [`Engine::on_sample`] for a sample from a publisher other than the IMU driver pinned at
+    /// the first sample: [`Tick::on_foreign_sample`] (rejected, EmergencyStop), logged.
+    ///
+    /// # Real-time
+    /// As [`Engine::on_sample`].
+    pub fn on_foreign_sample(&mut self, sample: &ImuSample, start_ns: u64, received_ns: u64) {
+        self.sample_tick(sample, start_ns, received_ns, true);
+    }
+
+    /// The sample tick of [`Engine::on_sample`] and [`Engine::on_foreign_sample`].
+    ///
+    /// # Real-time
+    /// As [`Engine::on_sample`].
+    fn sample_tick(&mut self, sample: &ImuSample, start_ns: u64, received_ns: u64, foreign: bool) {
         let mut ns = [0; STAGES];
         ns[Stage::Receive as usize] = saturate_ns(received_ns.saturating_sub(start_ns));
         if self.tick.last_tick_ns().is_none() {
@@ -269,9 +292,14 @@ impl<O: Outbox, H: Host> Engine<O, H> {
             last_ns: received_ns,
             ns,
         };
-        let out = self
-            .tick
-            .on_sample(sample, received_ns, self.consecutive_overruns, &mut laps);
+        let out = if foreign {
+            self.outbox.log(LogEvent::ForeignSample { seq: sample.seq });
+            self.tick
+                .on_foreign_sample(sample, received_ns, self.consecutive_overruns)
+        } else {
+            self.tick
+                .on_sample(sample, received_ns, self.consecutive_overruns, &mut laps)
+        };
         let (mut ns, policy_end_ns) = (laps.ns, laps.last_ns);
         self.last_sample_seq = sample.seq;
         self.stale_logged = false;

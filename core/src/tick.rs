@@ -14,7 +14,7 @@
 use thiserror::Error;
 use tipguard_lstm_kernel::{BuildForecasterError, Forecaster, ModelFile};
 use tipguard_policies::{
-    AXES, ConfigError, Decision, ForecastShape, ImuSample, Level, Policy, PolicyConfig,
+    AXES, Cause, ConfigError, Decision, ForecastShape, ImuSample, Level, Policy, PolicyConfig,
     PolicyInput, Residual, ResidualScorer, SampleGuard, SampleVerdict, ScorerBuildError, TiltGuard,
     TiltReading,
 };
@@ -289,12 +289,7 @@ impl Tick {
         overruns: u32,
         clock: &mut impl StageClock,
     ) -> TickOutput {
-        let now_ns = match self.last_now_ns {
-            Some(last) => received_ns.max(last),
-            None => received_ns,
-        };
-        self.last_now_ns = Some(now_ns);
-
+        let now_ns = self.advance(received_ns);
         let verdict = self.guard.check(sample, now_ns);
         clock.mark(Stage::Guard);
 
@@ -344,6 +339,56 @@ impl Tick {
             residual,
             tilt,
         }
+    }
+
+    /// One tick with a sample from a publisher other than the pinned IMU driver, received at
+    /// `received_ns` (host clock): the sample is fed to nothing (not even the sample guard, so
+    /// the driver's sequence and stamps stay the reference) and the policy steps with a
+    /// `FOREIGN_SOURCE` fault at EmergencyStop, which latches. While such samples keep coming
+    /// a reset is refused (the cause persists).
+    ///
+    /// # Real-time
+    /// Does not allocate, lock or block.
+    pub fn on_foreign_sample(
+        &mut self,
+        sample: &ImuSample,
+        received_ns: u64,
+        overruns: u32,
+    ) -> TickOutput {
+        let now_ns = self.advance(received_ns);
+        let verdict = SampleVerdict {
+            accepted: false,
+            faults: Cause::FOREIGN_SOURCE,
+            level: Level::EmergencyStop,
+            ..SampleVerdict::default()
+        };
+        let decision = self.policy.step(&PolicyInput {
+            now_ns,
+            seq: sample.seq,
+            verdict,
+            residual: None,
+            tilt: None,
+            overruns,
+        });
+        self.record(decision);
+        TickOutput {
+            now_ns,
+            decision,
+            verdict,
+            residual: None,
+            tilt: None,
+        }
+    }
+
+    /// The tick time for an input received at `received_ns`: never before the last one.
+    #[inline]
+    fn advance(&mut self, received_ns: u64) -> u64 {
+        let now_ns = match self.last_now_ns {
+            Some(last) => received_ns.max(last),
+            None => received_ns,
+        };
+        self.last_now_ns = Some(now_ns);
+        now_ns
     }
 
     /// A tick without a sample at `now_ns` (host clock). Up to the stale deadline after the

@@ -39,6 +39,24 @@ pub enum OpenServiceError {
         /// iceoryx2's reason.
         source: PublishSubscribeOpenOrCreateError,
     },
+    /// The service exists with settings other than tipguard's (its creator chose them:
+    /// iceoryx2 takes the settings of an opener as minimums). A command service with more
+    /// than one publisher slot, say, would let a second process command beside the
+    /// supervisor: this process refuses to use it.
+    #[error(
+        "the service {service:?} was created with {setting} = {found}, tipguard requires {expected}: \
+         another process created it; stop it and remove the service before starting"
+    )]
+    Settings {
+        /// The service name.
+        service: String,
+        /// The setting that differs.
+        setting: &'static str,
+        /// tipguard's value ([`crate::Topic::SETTINGS`]).
+        expected: usize,
+        /// The service's.
+        found: usize,
+    },
     /// The wake-up event service could not be opened or created.
     #[error("cannot open the event service {service:?}: {source:?}")]
     Event {

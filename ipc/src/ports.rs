@@ -128,6 +128,7 @@ impl Endpoint {
                 service: service.clone(),
                 source,
             })?;
+        check_settings(&service, pubsub.static_config(), &s)?;
         let event = self
             .node
             .service_builder(&name)
@@ -204,6 +205,45 @@ impl Endpoint {
             listener,
             service,
         })
+    }
+}
+
+/// Refuses a service whose creator chose other settings than tipguard's: iceoryx2 takes an
+/// opener's settings as minimums, so without this check a process that created the command
+/// service with 8 publisher slots would make the supervisor command beside it (issue 12 case
+/// 2). Each limit must be exactly tipguard's, and overflow must drop the oldest sample.
+fn check_settings(
+    service: &str,
+    found: &iceoryx2::service::static_config::publish_subscribe::StaticConfig,
+    expected: &ServiceSettings,
+) -> Result<(), OpenServiceError> {
+    let pairs = [
+        (
+            "max_publishers",
+            expected.max_publishers,
+            found.max_publishers(),
+        ),
+        (
+            "max_subscribers",
+            expected.max_subscribers,
+            found.max_subscribers(),
+        ),
+        (
+            "buffer_size",
+            expected.buffer_size,
+            found.subscriber_max_buffer_size(),
+        ),
+        ("history_size", expected.history_size, found.history_size()),
+        ("safe_overflow", 1, usize::from(found.has_safe_overflow())),
+    ];
+    match pairs.into_iter().find(|(_, want, have)| want != have) {
+        Some((setting, expected, found)) => Err(OpenServiceError::Settings {
+            service: service.to_owned(),
+            setting,
+            expected,
+            found,
+        }),
+        None => Ok(()),
     }
 }
 

@@ -63,11 +63,13 @@ pub struct ServiceSettings {
     pub history_size: usize,
 }
 
-/// IMU samples: the driver and a replay tool may both be attached, a queue of 256 samples
-/// (2.56 s at 100 Hz) rides out a stalled supervisor; a dropped sample shows as a sequence gap
-/// to the sample guard.
+/// IMU samples: exactly one publisher, the driver (or a replay tool in its place): a second
+/// publisher could feed the supervisor a level rover at rest while the real one tips (issue 12
+/// case 3); a redundant IMU is a second service, not a second publisher. A queue of 256
+/// samples (2.56 s at 100 Hz) rides out a stalled supervisor; a dropped sample shows as a
+/// sequence gap to the sample guard.
 pub const IMU_SETTINGS: ServiceSettings = ServiceSettings {
-    max_publishers: 2,
+    max_publishers: 1,
     max_subscribers: 8,
     buffer_size: 256,
     history_size: 0,
@@ -90,12 +92,13 @@ pub const STATUS_SETTINGS: ServiceSettings = ServiceSettings {
     history_size: 1,
 };
 
-/// Operator reset requests: a few operator tools may be attached at once (a console, the
-/// `tipguard reset` command); the supervisor polls a short queue every wake-up, so 8 requests
-/// cover any burst a person makes. No history: a supervisor that starts (or restarts) must
-/// never receive a request sent before it subscribed.
+/// Operator reset requests: one operator tool at a time (a console, or one `tipguard reset`
+/// command), so a second process cannot slip a request in beside the operator's; a tool that
+/// finds the slot taken says so. The supervisor polls a short queue every wake-up, so 8
+/// requests cover any burst a person makes. No history: a supervisor that starts (or restarts)
+/// must never receive a request sent before it subscribed.
 pub const RESET_SETTINGS: ServiceSettings = ServiceSettings {
-    max_publishers: 4,
+    max_publishers: 1,
     max_subscribers: 4,
     buffer_size: 8,
     history_size: 0,

@@ -191,7 +191,23 @@ fn the_python_layout_equals_the_rust_layout() {
         "TipguardResetRequestV2",
         [request_id, run_id, stop_id, stamp_ns, version, reserved]
     );
-    assert_eq!(map.len(), 4 + 3 + 13 + 38 + 6);
+    // The service settings too: a Python peer that opened a service with other limits would
+    // be refused by the Rust side (OpenServiceError::Settings), or refuse it.
+    for (topic, s) in [
+        ("imu", IMU_SETTINGS),
+        ("command", COMMAND_SETTINGS),
+        ("status", STATUS_SETTINGS),
+        ("reset", RESET_SETTINGS),
+    ] {
+        let want = vec![
+            s.max_publishers,
+            s.max_subscribers,
+            s.buffer_size,
+            s.history_size,
+        ];
+        assert_eq!(map[format!("settings.{topic}").as_str()], want, "{topic}");
+    }
+    assert_eq!(map.len(), 4 + 3 + 13 + 38 + 6 + 4);
 }
 
 #[test]

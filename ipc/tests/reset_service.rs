@@ -42,19 +42,6 @@ fn a_late_subscriber_gets_no_old_request() {
 }
 
 #[test]
-fn a_few_operator_tools_may_publish_requests() {
-    let endpoint = Endpoint::new("ipc-test", names("reset-publishers")).unwrap();
-    let tools: Vec<_> = (0..RESET_SETTINGS.max_publishers)
-        .map(|_| endpoint.publisher::<ResetRequest>().unwrap())
-        .collect();
-    assert_eq!(tools.len(), 4);
-    assert!(matches!(
-        endpoint.publisher::<ResetRequest>(),
-        Err(PublisherError::AlreadyPublished { max: 4, .. })
-    ));
-}
-
-#[test]
 fn reset_results_name_themselves_and_unknown_codes_are_none() {
     let status = SupervisorStatus::default();
     assert_eq!(status.reset_result(), Some(ResetResult::None));

@@ -125,3 +125,74 @@ fn unknown_wire_values_fail_safe() {
     assert_eq!(command.level(), Level::EmergencyStop);
     assert_eq!(command.kind(), None);
 }
+
+/// Issue 12 case 2: `open_or_create` takes `max_publishers` as a minimum when it opens, so a
+/// process that created the command service first with 8 publisher slots made the supervisor
+/// run beside it (the controllers then flipped between two sources). The endpoint must refuse a
+/// service whose creator chose other settings than tipguard's, naming the setting.
+#[test]
+fn a_command_service_created_with_other_settings_is_refused() {
+    use iceoryx2::prelude::*;
+    let names = names("takeover");
+    let node = NodeBuilder::new()
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<ipc::Service>()
+        .unwrap();
+    let name: ServiceName = names.command.as_str().try_into().unwrap();
+    let _rogue = node
+        .service_builder(&name)
+        .publish_subscribe::<SafetyCommand>()
+        .max_publishers(8)
+        .max_subscribers(COMMAND_SETTINGS.max_subscribers)
+        .subscriber_max_buffer_size(COMMAND_SETTINGS.buffer_size)
+        .history_size(COMMAND_SETTINGS.history_size)
+        .enable_safe_overflow(true)
+        .create()
+        .unwrap();
+    let endpoint = Endpoint::new("ipc-test", names).unwrap();
+    match endpoint.publisher::<SafetyCommand>() {
+        Err(PublisherError::Open(OpenServiceError::Settings {
+            service,
+            setting,
+            expected,
+            found,
+        })) => {
+            assert!(service.ends_with("/command"), "{service}");
+            assert_eq!((setting, expected, found), ("max_publishers", 1, 8));
+        }
+        other => panic!("expected a settings mismatch, got {other:?}"),
+    }
+    // A controller must not follow such a service either.
+    assert!(matches!(
+        endpoint.subscriber::<SafetyCommand>(),
+        Err(SubscriberError::Open(OpenServiceError::Settings { .. }))
+    ));
+}
+
+/// Issue 12 case 3: each IMU service admits exactly one publisher (a redundant IMU is a
+/// second service); a second publisher, the way a forged reset was set up, is refused.
+#[test]
+fn a_second_imu_publisher_is_refused() {
+    let endpoint = Endpoint::new("ipc-test", names("imu-single")).unwrap();
+    let _driver = endpoint.publisher::<ImuSample>().unwrap();
+    let other = Endpoint::new("ipc-test-2", names("imu-single")).unwrap();
+    match other.publisher::<ImuSample>() {
+        Err(PublisherError::AlreadyPublished { service, max }) => {
+            assert_eq!(max, 1);
+            assert!(service.ends_with("/imu"));
+        }
+        other => panic!("expected AlreadyPublished, got {other:?}"),
+    }
+}
+
+/// Issue 12 case 3: one reset publisher at a time; the operator tool of a second user
+/// process is refused while another holds the slot.
+#[test]
+fn a_second_reset_publisher_is_refused() {
+    let endpoint = Endpoint::new("ipc-test", names("reset-single")).unwrap();
+    let _operator = endpoint.publisher::<ResetRequest>().unwrap();
+    assert!(matches!(
+        endpoint.publisher::<ResetRequest>(),
+        Err(PublisherError::AlreadyPublished { max: 1, .. })
+    ));
+}

@@ -170,6 +170,11 @@ fn write(event: &SupervisorEvent) {
                 level.name()
             )
         }
+        LogEvent::ForeignSample { seq } => tracing::error!(
+            seq,
+            "an IMU sample from another publisher than the driver this supervisor started with: \
+             rejected, EmergencyStop; restart the supervisor to accept a new driver"
+        ),
         LogEvent::Reset {
             request_id,
             stop_id,

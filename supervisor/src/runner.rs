@@ -296,6 +296,9 @@ pub fn run(options: &Options, shutdown: &AtomicBool) -> Result<Summary, InitErro
     alloc::track_this_thread();
     state.start_counting();
     let mut last_publish_ns = rt::monotonic_ns();
+    // The IMU driver is the publisher of the first sample; a sample from any other (the
+    // driver died and another process took its slot) is rejected and stops the rover.
+    let mut driver: Option<u128> = None;
     while !shutdown.load(Ordering::Relaxed) && state.ticks() < max_ticks {
         let elapsed_ns = rt::monotonic_ns().saturating_sub(last_publish_ns);
         let timeout = Duration::from_nanos(heartbeat_ns.saturating_sub(elapsed_ns));
@@ -309,9 +312,14 @@ pub fn run(options: &Options, shutdown: &AtomicBool) -> Result<Summary, InitErro
             match imu.receive() {
                 Ok(Some(sample)) => {
                     let received_ns = rt::monotonic_ns();
+                    let origin = sample.origin().value();
                     let value = *sample;
                     drop(sample);
-                    state.on_sample(&value, start_ns, received_ns);
+                    if *driver.get_or_insert(origin) == origin {
+                        state.on_sample(&value, start_ns, received_ns);
+                    } else {
+                        state.on_foreign_sample(&value, start_ns, received_ns);
+                    }
                     ticked = true;
                     start_ns = rt::monotonic_ns();
                 }

@@ -457,6 +457,47 @@ fn a_killed_imu_publisher_makes_the_supervisor_stop_the_rover() {
     assert!(ok, "{err}");
 }
 
+/// Issue 12 case 3: the IMU driver is pinned at the first sample. When it goes and another
+/// process takes its publisher slot, that process's samples (however plausible: the sequence
+/// and stamps go on) are rejected and the rover stops, `FOREIGN_SOURCE`, latched.
+#[test]
+fn samples_from_a_publisher_that_replaced_the_driver_stop_the_rover() {
+    let dir = common::TempDir::new("foreign");
+    let prefix = prefix("foreign");
+    let policy = dir.policy(&common::policy_toml(1000.0));
+    let controller = Controller::new(&prefix);
+    let supervisor = spawn_supervisor(&dir, &prefix, &["--policy", policy.to_str().unwrap()]);
+    controller.until(Duration::from_secs(30), |_| true);
+
+    let samples = common::stream(80, false);
+    let (driver_endpoint, driver) = imu_publisher(&prefix);
+    let before = feed(&driver, &controller, &samples[..40]);
+    assert_ne!(before.last().unwrap().level(), Level::EmergencyStop);
+    drop(driver);
+    drop(driver_endpoint);
+
+    let (_endpoint, impostor) = imu_publisher(&prefix);
+    let after = feed(&impostor, &controller, &samples[40..]);
+    let first = after
+        .iter()
+        .position(|c| c.kind() == Some(CommandKind::Sample))
+        .unwrap();
+    let stop = &after[first];
+    assert_eq!(stop.level(), Level::EmergencyStop, "{stop:?}");
+    assert!(
+        Cause::from_bits(stop.cause)
+            .unwrap()
+            .contains(Cause::FOREIGN_SOURCE),
+        "{stop:?}"
+    );
+    assert!(after[first..].iter().all(|c| c.speed_limit(1.0) == 0.0));
+
+    supervisor.signal(libc::SIGTERM);
+    let (ok, _, err) = supervisor.finish(Duration::from_secs(10));
+    assert!(ok, "{err}");
+    assert!(err.contains("another publisher than the driver"), "{err}");
+}
+
 /// Not a test of its own: the IMU feed that `a_killed_imu_publisher_...` runs as a child
 /// process (this test binary, re-executed) and kills. Without the variable it does nothing.
 #[test]

@@ -164,10 +164,10 @@ class ResetRequest(ctypes.Structure):
 
 # (max_publishers, max_subscribers, subscriber buffer, history): tipguard_ipc's *_SETTINGS.
 SETTINGS = {
-    "imu": (2, 8, 256, 0),
+    "imu": (1, 8, 256, 0),
     "command": (1, 8, 256, 1),
     "status": (1, 8, 64, 1),
-    "reset": (4, 4, 8, 0),
+    "reset": (1, 4, 8, 0),
 }
 PAYLOADS = {
     "imu": ImuSample,
@@ -196,12 +196,14 @@ def open_service(node, prefix: str, topic: str):
 
 
 def layout() -> str:
-    """`Struct size align` then `Struct.field offset` lines."""
+    """`Struct size align` then `Struct.field offset` lines, then `settings.topic` lines."""
     lines = []
     for t in (ImuSample, SafetyCommand, SupervisorStatus, ResetRequest):
         lines.append(f"{t.type_name()} {ctypes.sizeof(t)} {ctypes.alignment(t)}")
         for field, _ in t._fields_:
             lines.append(f"{t.type_name()}.{field} {getattr(t, field).offset}")
+    for topic, values in SETTINGS.items():
+        lines.append(f"settings.{topic} " + " ".join(str(v) for v in values))
     return "\n".join(lines)
 
 

@@ -33,6 +33,7 @@ use crate::AXES;
 /// | 20  | `0x0010_0000`| `TIME_ORDER`        | a sample went back in time or repeated one (rejected)     |
 /// | 21  | `0x0020_0000`| `STALE_INPUT`       | no accepted sample for the stale deadline                 |
 /// | 22  | `0x0040_0000`| `STAMP_AHEAD`       | a stamp ran ahead of the host clock's elapsed time (rejected) |
+/// | 23  | `0x0080_0000`| `FOREIGN_SOURCE`    | a sample came from another publisher than the pinned IMU driver (rejected) |
 /// | 24  | `0x0100_0000`| `OVERRUN`           | the supervisor's ticks overran their budget in a row      |
 /// | 25  | `0x0200_0000`| `WINDOW_REFILLING`  | the forecaster window is refilling; the detector is blind|
 ///
@@ -103,6 +104,10 @@ impl Cause {
     /// since plus the stale deadline (a sensor clock fault: a jump, an underflowed 0 - 1, a
     /// forged stamp); rejected, never the new clock (bit 22).
     pub const STAMP_AHEAD: Cause = Cause(1 << 22);
+    /// A sample came from another iceoryx2 publisher than the IMU driver the supervisor
+    /// pinned at its first sample (the driver died and another process took its slot):
+    /// rejected, EmergencyStop; only a supervisor restart accepts a new driver (bit 23).
+    pub const FOREIGN_SOURCE: Cause = Cause(1 << 23);
     /// Consecutive tick overruns (bit 24).
     pub const OVERRUN: Cause = Cause(1 << 24);
     /// The forecaster window is refilling and the detector does not judge (bit 25).
@@ -112,14 +117,15 @@ impl Cause {
     pub const AXES_MASK: Cause = Cause(0x3F);
     /// The detector bits (`MSE | MAE`).
     pub const DETECTOR_MASK: Cause = Cause(Self::MSE.0 | Self::MAE.0);
-    /// The sample-guard fault bits (bits 16 to 20 and 22; stale input is the policy's own).
+    /// The sample fault bits (bits 16 to 20, 22 and 23; stale input is the policy's own).
     pub const SAMPLE_FAULT_MASK: Cause = Cause(
         Self::NON_FINITE.0
             | Self::STUCK_AXIS.0
             | Self::SATURATED.0
             | Self::SEQUENCE_GAP.0
             | Self::TIME_ORDER.0
-            | Self::STAMP_AHEAD.0,
+            | Self::STAMP_AHEAD.0
+            | Self::FOREIGN_SOURCE.0,
     );
     /// Every defined bit.
     pub const ALL: Cause = Cause(
@@ -133,7 +139,7 @@ impl Cause {
     );
 
     /// Every named flag with its name, in bit order (for display and documentation).
-    pub const NAMED: [(Cause, &'static str); 19] = [
+    pub const NAMED: [(Cause, &'static str); 20] = [
         (Self::ACCEL_X, "ACCEL_X"),
         (Self::ACCEL_Y, "ACCEL_Y"),
         (Self::ACCEL_Z, "ACCEL_Z"),
@@ -150,6 +156,7 @@ impl Cause {
         (Self::TIME_ORDER, "TIME_ORDER"),
         (Self::STALE_INPUT, "STALE_INPUT"),
         (Self::STAMP_AHEAD, "STAMP_AHEAD"),
+        (Self::FOREIGN_SOURCE, "FOREIGN_SOURCE"),
         (Self::OVERRUN, "OVERRUN"),
         (Self::WINDOW_REFILLING, "WINDOW_REFILLING"),
         // Kept last so `NAMED` covers the detector mask too in one lookup.
@@ -324,7 +331,7 @@ mod tests {
     #[test]
     fn bit_table_is_stable() {
         // Pins the wire format: change nothing here without changing the ipc layout docs.
-        let expected: [(Cause, u32); 18] = [
+        let expected: [(Cause, u32); 19] = [
             (Cause::ACCEL_X, 0x1),
             (Cause::ACCEL_Y, 0x2),
             (Cause::ACCEL_Z, 0x4),
@@ -341,6 +348,7 @@ mod tests {
             (Cause::TIME_ORDER, 0x10_0000),
             (Cause::STALE_INPUT, 0x20_0000),
             (Cause::STAMP_AHEAD, 0x40_0000),
+            (Cause::FOREIGN_SOURCE, 0x80_0000),
             (Cause::OVERRUN, 0x100_0000),
             (Cause::WINDOW_REFILLING, 0x200_0000),
         ];
