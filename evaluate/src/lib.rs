@@ -31,6 +31,7 @@
 //! false-stop rates rather than each at one setting.
 
 mod baselines;
+mod closed_loop;
 mod curve;
 mod evaluation;
 mod metrics;
@@ -41,6 +42,10 @@ pub use baselines::{
     Detector, DetectorInput, ErrorKind, FixedThresholds, Telemanom, TiltLimit, dynamic_threshold,
 };
 
+pub use closed_loop::{
+    CLOSED_LOOP_DETECTORS, ClosedLoopError, ClosedLoopEvaluation, ClosedLoopSummary, NO_SUPERVISOR,
+    ORACLE, Outcome, evaluate_closed_loop, run_closed_loop, summarise,
+};
 pub use curve::{CURVE_DETECTORS, CurveError, CurvePoint, retilt, stop_curve};
 pub use evaluation::{
     DetectorScore, DetectorSummary, Evaluation, EvaluationError, TrialResult, evaluate,

@@ -151,6 +151,37 @@ pub fn normal_dataset(seeds: u64) -> Vec<DatasetEntry> {
         .collect()
 }
 
+/// The risk scenarios of the closed-loop evaluation: every near tip-over and tip-over of the
+/// catalogue and the steep slopes that come close (slip is not a tip-over risk).
+pub const RISK_SCENARIOS: &[&str] = &[
+    "near_tip_over_descent",
+    "near_tip_over_rock_descent",
+    "tip_over_cross_slope",
+    "tip_over_rock_descent",
+    "ascent_35",
+    "descent_35",
+];
+
+/// The closed-loop dataset: each of [`RISK_SCENARIOS`] on held-out terrain with `seeds`
+/// held-out seeds ([`HELD_OUT_SEED_BASE`] + 1 on), then [`normal_dataset`] with `seeds` (its
+/// own seeds), all in the test split. Nothing here is tuned on: the policy and model come from
+/// the training split of the default dataset.
+pub fn closed_loop_dataset(seeds: u64) -> Vec<DatasetEntry> {
+    let get = |name: &str| scenario(name).expect("dataset names are in the catalogue");
+    let mut out: Vec<DatasetEntry> = RISK_SCENARIOS
+        .iter()
+        .flat_map(|name| {
+            (1..=seeds).map(move |k| DatasetEntry {
+                scenario: held_out(get(name)),
+                seed: HELD_OUT_SEED_BASE + k,
+                split: Split::Test,
+            })
+        })
+        .collect();
+    out.extend(normal_dataset(seeds));
+    out
+}
+
 /// The datasets by name: `default` ([`default_dataset`]) and `normal` ([`normal_dataset`]
 /// with 5 seeds).
 pub fn dataset(name: &str) -> Option<Vec<DatasetEntry>> {

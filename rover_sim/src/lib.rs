@@ -104,6 +104,7 @@ mod catalogue;
 mod dataset;
 mod imu;
 mod plot;
+mod profile;
 mod rng;
 mod rover;
 mod scenario;
@@ -114,18 +115,19 @@ mod tilt;
 pub use catalogue::{NORMAL_DRIVING, SCENARIOS, scenario};
 pub use dataset::{
     DATASETS, DatasetEntry, DatasetError, HELD_OUT_SEED_BASE, ManifestEntry, NORMAL_SEED_BASE,
-    Progress, Split, TrialFilesError, dataset, default_dataset, normal_dataset, write_dataset,
-    write_trial_files,
+    Progress, RISK_SCENARIOS, Split, TrialFilesError, closed_loop_dataset, dataset,
+    default_dataset, normal_dataset, write_dataset, write_trial_files,
 };
 pub use imu::{ImuConfig, ImuErrors, MountFilter};
 pub use plot::{FONT_PATHS, PlotError, ensure_font, plot_trial};
+pub use profile::{ASGUARD_TOML, HUSKY_TOML, ProfileError, RoverProfile, StoppingModel};
 pub use rng::Rng;
 pub use rover::RoverConfig;
 pub use scenario::{Drive, Scenario, Segment, Start, StartJitter};
 pub use sim::{
-    AFTER_TIP_S, GRAVITY_MPS2, MERGE_GAP_S, RISK_CLEAR_MARGIN_RAD, RISK_MARGIN_RAD,
-    SLIP_CLEAR_RATIO, SLIP_MAX_WINDOW_S, SLIP_RATIO_LIMIT, SimulateError, events, label, simulate,
-    stability_margin,
+    AFTER_TIP_S, ClosedLoopRun, GRAVITY_MPS2, Governor, MERGE_GAP_S, OpenLoop,
+    RISK_CLEAR_MARGIN_RAD, RISK_MARGIN_RAD, SLIP_CLEAR_RATIO, SLIP_MAX_WINDOW_S, SLIP_RATIO_LIMIT,
+    SimulateError, events, label, simulate, simulate_closed_loop, stability_margin,
 };
 pub use terrain::{Crater, FrictionPatch, Ramp, Rock, Terrain, TerrainSpec};
 pub use tilt::{TiltDirection, tilt_table_tip_angle};

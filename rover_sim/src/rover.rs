@@ -25,6 +25,7 @@ pub(crate) const GROUND_GROUP: Group = Group::GROUP_2;
 /// `h` is measured with a spoke pointing straight down; a rimless wheel standing on two
 /// spokes lowers the hubs by up to r (1 - cos(36 deg)) = 38 mm and raises the tip angles.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct RoverConfig {
     /// Distance between front and rear axles, in m (0.60).
     pub wheelbase_m: f32,
@@ -59,22 +60,10 @@ pub struct RoverConfig {
 }
 
 impl Default for RoverConfig {
+    /// The rover of the shipped AsguardIV-like profile (`profiles/asguard.toml`): the one
+    /// place its figures are written.
     fn default() -> Self {
-        RoverConfig {
-            wheelbase_m: 0.60,
-            track_m: 0.50,
-            wheel_radius_m: 0.20,
-            spokes: 5,
-            spoke_radius_m: 0.02,
-            wheel_mass_kg: 0.75,
-            chassis_mass_kg: 9.0,
-            chassis_com_over_hubs_m: 0.4 / 3.0,
-            chassis_size_m: [0.70, 0.36, 0.16],
-            imu_mount_m: [0.0, 0.0, 0.08],
-            motor_max_torque_nm: 25.0,
-            motor_gain: 100.0,
-            wheel_friction: 1.0,
-        }
+        crate::profile::RoverProfile::asguard().rover
     }
 }
 

@@ -6,6 +6,7 @@ use tipguard_trials::{
 };
 
 use crate::imu::{ImuErrors, MountFilter};
+use crate::profile::StoppingModel;
 use crate::rng::Rng;
 use crate::rover::{LEFT_WHEELS, RIGHT_WHEELS, Rover};
 use crate::scenario::{Drive, Scenario};
@@ -75,8 +76,115 @@ struct Record {
 /// Simulates `scenario` with `seed` (terrain randomness, IMU noise) and returns the trial:
 /// IMU at the scenario's rate, ground truth and labels per sample, sidecar with scenario,
 /// seed, rover and terrain parameters. Same scenario and seed, same trial, bit for bit
-/// (on one build: rapier's single-threaded step is deterministic).
+/// (on one build: rapier's single-threaded step is deterministic). Open loop: the rover
+/// drives the scenario's commands whatever happens ([`simulate_closed_loop`] with
+/// [`OpenLoop`]).
 pub fn simulate(scenario: &Scenario, seed: u64) -> Result<Trial, SimulateError> {
+    let stopping = crate::profile::RoverProfile::asguard().stopping;
+    Ok(simulate_closed_loop(scenario, seed, &mut OpenLoop, &stopping)?.trial)
+}
+
+/// What watches the IMU in a closed-loop simulation and limits the rover's speed: a
+/// supervisor and the controller obeying it, seen from the rover.
+pub trait Governor {
+    /// Sample `index` (stamped `stamp_ns`, the simulator's clock) has just been measured;
+    /// `truth` is the rover's true state at that moment (for an oracle only: a real detector
+    /// must not read it). Returns the speed limit commanded from now on, a fraction of the
+    /// scenario's speed in [0, 1]; the rover acts on it after the stopping model's actuation
+    /// delay and slows at its braking deceleration.
+    fn on_sample(
+        &mut self,
+        index: usize,
+        stamp_ns: u64,
+        sample: &ImuVector,
+        truth: &GroundTruth,
+    ) -> f32;
+}
+
+/// No supervisor: the rover always drives the scenario's speed.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct OpenLoop;
+
+impl Governor for OpenLoop {
+    fn on_sample(&mut self, _: usize, _: u64, _: &ImuVector, _: &GroundTruth) -> f32 {
+        1.0
+    }
+}
+
+/// A closed-loop trial and what the governor made the rover do.
+#[derive(Debug, Clone)]
+pub struct ClosedLoopRun {
+    /// The trial as recorded (IMU, ground truth, labels).
+    pub trial: Trial,
+    /// The limit the governor commanded after each sample.
+    pub commanded: Vec<f32>,
+    /// The limit the drive applied at each sample (after the actuation delay and the braking
+    /// ramp): the fraction of the scenario's speed actually driven.
+    pub applied: Vec<f32>,
+    /// The chassis's ground speed at each sample, m/s.
+    pub speed_mps: Vec<f32>,
+    /// Distance the chassis travelled up to each sample, m.
+    pub distance_m: Vec<f32>,
+}
+
+/// The controller's side of the closed loop: commanded limits take effect after the actuation
+/// delay; a lower limit is reached at the braking deceleration, a higher one at once (the
+/// scenario's own speed steps are not ramped either).
+struct Actuator {
+    /// (time the command acts, limit), oldest first.
+    pending: std::collections::VecDeque<(f32, f32)>,
+    target: f32,
+    applied: f32,
+    delay_s: f32,
+    decel_mps2: f32,
+}
+
+impl Actuator {
+    fn new(stopping: &StoppingModel) -> Actuator {
+        Actuator {
+            pending: std::collections::VecDeque::new(),
+            target: 1.0,
+            applied: 1.0,
+            delay_s: stopping.actuation_delay_s,
+            decel_mps2: stopping.braking_decel_mps2,
+        }
+    }
+
+    fn command(&mut self, t_s: f32, limit: f32) {
+        self.pending
+            .push_back((t_s + self.delay_s, limit.clamp(0.0, 1.0)));
+    }
+
+    /// The scale to apply at `t_s` to a commanded speed of `speed_mps`, `dt` after the last.
+    fn step(&mut self, t_s: f32, dt: f32, speed_mps: f32) -> f32 {
+        while let Some(&(at, limit)) = self.pending.front() {
+            if at > t_s {
+                break;
+            }
+            self.target = limit;
+            self.pending.pop_front();
+        }
+        if self.target >= self.applied {
+            self.applied = self.target;
+        } else {
+            // Slowing from scale a to b at speed v takes (a - b) v / decel: per step the scale
+            // drops by decel dt / v (at least a floor speed, so a crawl still stops in time).
+            let drop = self.decel_mps2 * dt / speed_mps.abs().max(0.05);
+            self.applied = (self.applied - drop).max(self.target);
+        }
+        self.applied
+    }
+}
+
+/// [`simulate`] with `governor` in the loop: after every IMU sample it commands a speed limit,
+/// which the rover obeys as `stopping` says (the delay, then braking; at limit 0 the wheels
+/// are held, on a slope too). Deterministic for a scenario, seed and deterministic governor.
+pub fn simulate_closed_loop(
+    scenario: &Scenario,
+    seed: u64,
+    governor: &mut impl Governor,
+    stopping: &StoppingModel,
+) -> Result<ClosedLoopRun, SimulateError> {
     let imu_hz = scenario.imu.rate_hz;
     if scenario.physics_hz < 400 || imu_hz == 0 || !scenario.physics_hz.is_multiple_of(imu_hz) {
         return Err(SimulateError::BadRates {
@@ -148,6 +256,12 @@ pub fn simulate(scenario: &Scenario, seed: u64) -> Result<Trial, SimulateError> 
         )
     };
     let (mut wheel_travel, mut body_travel) = (0.0f64, 0.0f64);
+    let mut actuator = Actuator::new(stopping);
+    let mut commanded = Vec::with_capacity(n_samples);
+    let mut applied = Vec::with_capacity(n_samples);
+    let mut speed = Vec::with_capacity(n_samples);
+    let mut distance = Vec::with_capacity(n_samples);
+    let mut travelled_m = 0.0f64;
     let mut tipped_at: Option<usize> = None;
     let sample_ns = 1_000_000_000 / u64::from(imu_hz);
     for i in 0..n_samples {
@@ -155,7 +269,8 @@ pub fn simulate(scenario: &Scenario, seed: u64) -> Result<Trial, SimulateError> 
         for s in 0..substeps {
             let t = (i * substeps + s) as f32 * dt;
             let (v_cmd, w_cmd) = driver.command(t, &world.bodies[rover.chassis]);
-            let (v_cmd, w_cmd) = (v_cmd * speed_scale, w_cmd * speed_scale);
+            let k = actuator.step(t, dt, v_cmd * speed_scale);
+            let (v_cmd, w_cmd) = (v_cmd * speed_scale * k, w_cmd * speed_scale * k);
             let left = (v_cmd - w_cmd * 0.5 * cfg.track_m) / r_eff as f32;
             let right = (v_cmd + w_cmd * 0.5 * cfg.track_m) / r_eff as f32;
             let mut speeds = [0.0; 4];
@@ -190,6 +305,7 @@ pub fn simulate(scenario: &Scenario, seed: u64) -> Result<Trial, SimulateError> 
             // Travel counted in the direction the wheels turn, so reversing is not slip.
             wheel_travel += dw.abs();
             body_travel += db * dw.signum();
+            travelled_m += f64::from(chassis.linvel().length() * dt);
         }
         let ideal = acc.map(|x| x / substeps as f64);
         if ideal.iter().any(|x| !x.is_finite()) {
@@ -201,8 +317,16 @@ pub fn simulate(scenario: &Scenario, seed: u64) -> Result<Trial, SimulateError> 
         if tipped_at.is_none() && g.tilt_rad() >= TIPPED_TILT_RAD {
             tipped_at = Some(i);
         }
-        rec.stamps_ns.push(i as u64 * sample_ns);
-        rec.samples.push(errors.measure(ideal));
+        let stamp_ns = i as u64 * sample_ns;
+        let measured = errors.measure(ideal);
+        let limit = governor.on_sample(i, stamp_ns, &measured, &g);
+        actuator.command((i * substeps) as f32 * dt + substeps as f32 * dt, limit);
+        commanded.push(limit);
+        applied.push(actuator.applied);
+        speed.push(world.bodies[rover.chassis].linvel().length());
+        distance.push(travelled_m as f32);
+        rec.stamps_ns.push(stamp_ns);
+        rec.samples.push(measured);
         rec.truth.push(g);
         rec.wheel_travel_m.push(wheel_travel);
         rec.body_travel_m.push(body_travel);
@@ -252,13 +376,20 @@ pub fn simulate(scenario: &Scenario, seed: u64) -> Result<Trial, SimulateError> 
     meta.terrain = json_value(&scenario.terrain);
     meta.generator = Some(format!("tipguard-rover-sim {}", env!("CARGO_PKG_VERSION")));
     meta.notes = Some(scenario.description.clone());
-    Ok(Trial::new(
+    let trial = Trial::new(
         meta,
         rec.stamps_ns,
         rec.samples,
         Some(labels),
         Some(rec.truth),
-    )?)
+    )?;
+    Ok(ClosedLoopRun {
+        trial,
+        commanded,
+        applied,
+        speed_mps: speed,
+        distance_m: distance,
+    })
 }
 
 /// A JSON value that prints f32 fields as written (`0.7`, not `0.699999988079071`):

@@ -19,6 +19,7 @@ use tipguard_rover_sim::PlotError;
 use tipguard_supervisor::runner::{InitError, load_policy};
 use tipguard_trials::{Events, Label, LoadError, Trial, borealtc_files, csv_files};
 
+pub mod closed_loop;
 pub mod figures;
 
 /// Trials drawn per report (those with risk or slip first): each is two 1400 px PNGs.
@@ -39,7 +40,7 @@ pub struct Args {
     policy: Option<PathBuf>,
     /// Trial CSV files or folders: a folder of trials (a dataset split such as
     /// `dataset/test`), or a BorealTC root (terrain sub-folders of IMU files).
-    #[arg(long, required = true, num_args = 1..)]
+    #[arg(long, required_unless_present = "closed_loop", num_args = 1..)]
     data: Vec<PathBuf>,
     /// Output folder for `summary.json` and `report.html`.
     #[arg(long)]
@@ -68,6 +69,20 @@ pub struct Args {
     /// equal false-stop rates: a table, `stop_curve.json` and `stop_curve.png`.
     #[arg(long)]
     stop_curve: bool,
+    /// Closed loop instead of recorded trials: simulate the closed-loop dataset (every risk
+    /// scenario on held-out terrain and seeds, and held-out normal driving) with each
+    /// detector in the loop and the profile's stopping model, and report the outcomes (tipped,
+    /// prevented, false stops, lost driving time): a table, or JSON with `--json`, and
+    /// `closed_loop.json` in the output folder.
+    #[arg(long, conflicts_with_all = ["data", "stop_curve"])]
+    closed_loop: bool,
+    /// Seeds per scenario of the closed-loop dataset.
+    #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u64).range(1..=50))]
+    seeds: u64,
+    /// The rover profile (TOML) whose stopping model the closed loop obeys; the shipped
+    /// AsguardIV-like one (`profiles/asguard.toml`) without it.
+    #[arg(long)]
+    profile: Option<PathBuf>,
 }
 
 /// Why `tipguard evaluate` failed.
@@ -105,6 +120,12 @@ pub enum EvaluateCommandError {
     /// Drawing a figure failed.
     #[error(transparent)]
     Plot(#[from] PlotError),
+    /// The rover profile.
+    #[error(transparent)]
+    Profile(#[from] tipguard_rover_sim::ProfileError),
+    /// The closed-loop evaluation failed.
+    #[error(transparent)]
+    ClosedLoop(#[from] tipguard_evaluate::ClosedLoopError),
     /// Writing the output failed.
     #[error("cannot write {path}: {source}")]
     Write {
@@ -119,6 +140,9 @@ pub enum EvaluateCommandError {
 pub fn run(args: Args) -> Result<(), EvaluateCommandError> {
     let model = ModelFile::load(&args.model)?;
     let mut config = load_policy(args.policy.as_deref())?;
+    if args.closed_loop {
+        return closed_loop::run(&args, &model, &config);
+    }
     // The tick applies the model's thresholds itself; the figures need them too.
     config = tipguard_supervisor::policy_for_model(&config, &model);
     let trials = load_trials(&args.data)?;
@@ -256,7 +280,7 @@ fn draw_figures(
     Ok(images)
 }
 
-fn write(path: &Path, text: &str) -> Result<(), EvaluateCommandError> {
+pub(crate) fn write(path: &Path, text: &str) -> Result<(), EvaluateCommandError> {
     std::fs::write(path, text).map_err(|source| EvaluateCommandError::Write {
         path: path.to_owned(),
         source,

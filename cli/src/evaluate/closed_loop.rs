@@ -1,0 +1,91 @@
+//! `tipguard evaluate --closed-loop`: the simulated rover with each detector in the loop, and
+//! the outcomes (did it stay upright, what did the stops cost).
+
+use std::fmt::Write as _;
+use std::time::Instant;
+
+use tipguard_evaluate::{CLOSED_LOOP_DETECTORS, ClosedLoopEvaluation, evaluate_closed_loop};
+use tipguard_lstm_kernel::ModelFile;
+use tipguard_policies::PolicyConfig;
+use tipguard_rover_sim::{RoverProfile, closed_loop_dataset};
+
+use super::{Args, EvaluateCommandError, write};
+
+/// Runs the closed-loop evaluation of `args` (`--closed-loop` set).
+pub fn run(
+    args: &Args,
+    model: &ModelFile,
+    config: &PolicyConfig,
+) -> Result<(), EvaluateCommandError> {
+    let profile = match &args.profile {
+        Some(path) => RoverProfile::load(path)?,
+        None => RoverProfile::asguard(),
+    };
+    let entries = closed_loop_dataset(args.seeds);
+    let start = Instant::now();
+    let evaluation = evaluate_closed_loop(
+        model,
+        config,
+        &entries,
+        CLOSED_LOOP_DETECTORS,
+        &profile.stopping,
+        args.threads,
+    )?;
+    let seconds = start.elapsed().as_secs_f64();
+    std::fs::create_dir_all(&args.out).map_err(|source| EvaluateCommandError::Write {
+        path: args.out.clone(),
+        source,
+    })?;
+    let json = serde_json::to_string_pretty(&evaluation).unwrap_or_default();
+    let path = args.out.join("closed_loop.json");
+    write(&path, &json)?;
+    if args.json {
+        println!("{json}");
+    } else {
+        println!(
+            "{} scenario runs x {} detectors in closed loop ({} profile: actuation delay {} s, \
+             braking {} m/s^2) in {seconds:.1} s on {} threads",
+            entries.len(),
+            CLOSED_LOOP_DETECTORS.len(),
+            profile.name,
+            profile.stopping.actuation_delay_s,
+            profile.stopping.braking_decel_mps2,
+            args.threads
+        );
+        print!("{}", table(&evaluation));
+        println!("wrote {}", path.display());
+    }
+    Ok(())
+}
+
+/// One row per detector.
+fn table(evaluation: &ClosedLoopEvaluation) -> String {
+    let mut out = String::new();
+    let _ = writeln!(
+        out,
+        "{:<26} {:>5} {:>7} {:>11} {:>9} {:>13} {:>16} {:>10}",
+        "detector",
+        "runs",
+        "tipped",
+        "preventable",
+        "prevented",
+        "false stops/h",
+        "false slowdown/h",
+        "lost time"
+    );
+    for s in &evaluation.summaries {
+        let _ = writeln!(
+            out,
+            "{:<26} {:>5} {:>7} {:>11} {:>9} {:>13.2} {:>16.2} {:>9.2}%",
+            s.detector,
+            s.runs,
+            s.tipped,
+            s.preventable,
+            s.prevented,
+            s.false_stops_per_hour,
+            s.false_slow_downs_per_hour,
+            100.0 * s.lost_time_fraction
+        );
+    }
+    out
+}

@@ -1,0 +1,513 @@
+//! Closed loop: the simulated rover driven with a supervisor in the loop, and the outcome
+//! (did it stay upright, what did the stops cost) per detector.
+//!
+//! The shipped supervisor runs as the live process does: `tipguard_core::Engine` (the loop
+//! around the tick) publishes a `SafetyCommand` per sample into an in-process outbox, and a
+//! controller model admits it through the wire's `CommandGate` and drives at
+//! `SafetyCommand::speed_limit`, as `tipguard controller` does. The rover obeys after the
+//! profile's actuation delay, at its braking deceleration ([`tipguard_rover_sim::Governor`]).
+//! Every other detector (each source alone, the baselines) reads the same tick's output and
+//! commands the ceiling of its level; the oracle stops at the ground-truth risk onset and says
+//! whether an episode was preventable at all.
+
+use std::cell::Cell;
+use std::rc::Rc;
+use tipguard_core::{Engine, Host, NoClock, Outbox, ResetGate, Tick, TickBuildError};
+use tipguard_lstm_kernel::ModelFile;
+
+use tipguard_policies::{
+    FusionConfig, ImuSample, Level, Policy, PolicyConfig, PolicyInput, TiltReading, TipAngles,
+};
+use tipguard_rover_sim::{
+    DatasetEntry, Governor, NORMAL_DRIVING, OpenLoop, RISK_MARGIN_RAD, SimulateError,
+    StoppingModel, simulate_closed_loop,
+};
+use tipguard_trials::{GroundTruth, ImuVector, TIPPED_TILT_RAD};
+use tipguard_wire::{
+    Cause, CommandGate, CommandKind, SLOW_DOWN_CEILING, SafetyCommand, SupervisorStatus,
+    WIRE_VERSION,
+};
+
+use crate::baselines::{Detector, DetectorInput, ErrorKind, FixedThresholds, TiltLimit};
+use crate::run::{LEARNED_ALONE, SHIPPED, TILT_GUARD_ALONE};
+
+/// No supervisor: the rover drives the scenario whatever happens.
+pub const NO_SUPERVISOR: &str = "no_supervisor";
+/// Stops at the ground-truth risk onset (stability margin below the risk limit): whether an
+/// episode can be prevented at all with this stopping model.
+pub const ORACLE: &str = "oracle";
+
+/// Every closed-loop detector, in report order.
+pub const CLOSED_LOOP_DETECTORS: &[&str] = &[
+    NO_SUPERVISOR,
+    SHIPPED,
+    TILT_GUARD_ALONE,
+    LEARNED_ALONE,
+    "px4_tilt",
+    "ardurover_crash_angle",
+    "paper_mse_thresholds",
+    ORACLE,
+];
+
+/// A ground speed below this (m/s) is standing still.
+const STANDSTILL_MPS: f32 = 0.02;
+
+/// The outcome of one scenario, seed and detector in closed loop.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Outcome {
+    /// Scenario name.
+    pub scenario: String,
+    /// Seed.
+    pub seed: u64,
+    /// The detector in the loop.
+    pub detector: String,
+    /// Normal driving (a scenario of `NORMAL_DRIVING`): every stop here is a false stop.
+    pub normal: bool,
+    /// The rover tipped over (tilt beyond the trials' tipped limit).
+    pub tipped: bool,
+    /// The smallest ground-truth stability margin reached, rad.
+    pub min_margin_rad: f32,
+    /// Recorded time, s.
+    pub duration_s: f32,
+    /// EmergencyStops commanded (entries into the level).
+    pub stops: u32,
+    /// SlowDowns commanded (entries into the level from below).
+    pub slow_downs: u32,
+    /// Time of the first EmergencyStop command, s.
+    pub first_stop_s: Option<f32>,
+    /// From the first EmergencyStop command to standstill, s (`None`: never stood still).
+    pub stopping_time_s: Option<f32>,
+    /// Distance driven from the first EmergencyStop command to standstill, m.
+    pub stopping_distance_m: Option<f32>,
+    /// Driving time lost to slowing and stopping: the sum over samples of (1 - applied
+    /// speed fraction), s.
+    pub lost_time_s: f32,
+}
+
+/// One detector's outcomes over a dataset.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct ClosedLoopSummary {
+    /// The detector.
+    pub detector: String,
+    /// Runs (risk and normal driving).
+    pub runs: usize,
+    /// Risk runs (not normal driving).
+    pub risk_runs: usize,
+    /// Runs that tipped over.
+    pub tipped: usize,
+    /// Risk runs the oracle kept upright.
+    pub preventable: usize,
+    /// Preventable runs this detector kept upright.
+    pub prevented: usize,
+    /// EmergencyStops per hour of normal driving.
+    pub false_stops_per_hour: f64,
+    /// SlowDowns per hour of normal driving.
+    pub false_slow_downs_per_hour: f64,
+    /// Fraction of normal-driving time lost to slowing and stopping.
+    pub lost_time_fraction: f64,
+    /// Hours of normal driving.
+    pub normal_hours: f64,
+}
+
+/// The closed-loop evaluation: every outcome and one summary per detector.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct ClosedLoopEvaluation {
+    /// One summary per detector, in [`CLOSED_LOOP_DETECTORS`] order.
+    pub summaries: Vec<ClosedLoopSummary>,
+    /// Every run.
+    pub outcomes: Vec<Outcome>,
+}
+
+/// A closed-loop run failed.
+#[derive(Debug, thiserror::Error)]
+pub enum ClosedLoopError {
+    /// The model and policy do not make a supervisor tick.
+    #[error("cannot build the supervisor tick: {0}")]
+    Tick(#[from] TickBuildError),
+    /// The simulator failed.
+    #[error("cannot simulate {scenario} seed {seed}: {source}")]
+    Simulate {
+        /// Scenario.
+        scenario: String,
+        /// Seed.
+        seed: u64,
+        /// Why.
+        source: SimulateError,
+    },
+    /// A detector name that is not in [`CLOSED_LOOP_DETECTORS`].
+    #[error("no closed-loop detector {0:?}; known: {CLOSED_LOOP_DETECTORS:?}")]
+    UnknownDetector(String),
+}
+
+/// The simulator's clock as the supervisor's host clock (the engine's only clock), set by
+/// the rover before each sample.
+struct SimHost(Rc<Cell<u64>>);
+
+impl Host for SimHost {
+    fn now_ns(&mut self) -> u64 {
+        self.0.get()
+    }
+}
+
+/// The in-process transport: the last command sent (statuses and log events are dropped).
+#[derive(Default)]
+struct LastCommand(Option<SafetyCommand>);
+
+impl Outbox for LastCommand {
+    fn send_command(&mut self, command: &SafetyCommand) {
+        self.0 = Some(*command);
+    }
+    fn send_status(&mut self, _: &SupervisorStatus) {}
+    fn log(&mut self, _: tipguard_core::LogEvent) {}
+}
+
+/// The fraction of full speed a controller may drive at `level` (the ceiling of
+/// `SafetyCommand::speed_limit`, so a baseline's level means what the shipped command means).
+fn level_limit(level: Level) -> f32 {
+    let decision_free = SafetyCommand {
+        level: level.as_u8(),
+        kind: CommandKind::Sample as u8,
+        speed_scale: 1.0,
+        version: WIRE_VERSION,
+        ..SafetyCommand::stop(0, 0, 0, CommandKind::Sample, Cause::NONE)
+    };
+    decision_free.speed_limit(SLOW_DOWN_CEILING)
+}
+
+/// How a detector turns the tick's output into a level.
+enum Judge {
+    /// The whole shipped loop, commands through the gate (handled by [`SupervisedRover`]).
+    Shipped,
+    /// A variant policy replayed on the tick's policy inputs; `blind_tilt` reads every tilt
+    /// level as Nominal (a disabled tilt guard).
+    Policy {
+        policy: Box<Policy>,
+        blind_tilt: bool,
+    },
+    /// A baseline on the tick's tilt readings and residuals.
+    Baseline(Box<dyn Detector>),
+    /// The ground truth: a latched stop once the margin is below the risk limit.
+    Oracle { stopped: bool },
+}
+
+/// A supervisor (or a baseline, or the oracle) and its controller, as the rover sees them.
+struct SupervisedRover {
+    /// The shipped loop (also the source of the tick outputs for the other judges).
+    engine: Engine<LastCommand, SimHost>,
+    clock: Rc<Cell<u64>>,
+    /// A second tick for the non-shipped judges (the engine keeps its own private).
+    tick: Tick,
+    judge: Judge,
+    gate: CommandGate,
+    levels: Vec<Level>,
+}
+
+impl SupervisedRover {
+    fn new(
+        model: &ModelFile,
+        config: &PolicyConfig,
+        detector: &str,
+    ) -> Result<Self, ClosedLoopError> {
+        let tick = Tick::new(model, config)?;
+        let shape = tick.shape();
+        let stop_angle = (TipAngles::from_config(&config.tilt).min_rad()
+            - config.tilt.emergency_stop_margin_deg.to_radians()) as f32;
+        let variant = |tilt_only: bool| -> Result<Box<Policy>, ClosedLoopError> {
+            let mut c = config.clone();
+            if tilt_only {
+                for level in [
+                    &mut c.detector.warning,
+                    &mut c.detector.slow_down,
+                    &mut c.detector.emergency_stop,
+                ] {
+                    level.enabled = false;
+                }
+            } else {
+                c.tilt.enabled = false;
+            }
+            c.fusion = FusionConfig::default();
+            Policy::new(&c, shape)
+                .map(Box::new)
+                .map_err(|e| ClosedLoopError::Tick(TickBuildError::Policy(e)))
+        };
+        let judge = match detector {
+            SHIPPED => Judge::Shipped,
+            TILT_GUARD_ALONE => Judge::Policy {
+                policy: variant(true)?,
+                blind_tilt: false,
+            },
+            LEARNED_ALONE => Judge::Policy {
+                policy: variant(false)?,
+                blind_tilt: true,
+            },
+            "px4_tilt" => Judge::Baseline(Box::new(TiltLimit::px4(stop_angle))),
+            "ardurover_crash_angle" => Judge::Baseline(Box::new(TiltLimit::ardurover(stop_angle))),
+            "paper_mse_thresholds" => {
+                Judge::Baseline(Box::new(FixedThresholds::paper(ErrorKind::Mse)))
+            }
+            ORACLE => Judge::Oracle { stopped: false },
+            other => return Err(ClosedLoopError::UnknownDetector(other.to_owned())),
+        };
+        let clock = Rc::new(Cell::new(0));
+        let engine = Engine::new(
+            Tick::new(model, config)?,
+            LastCommand::default(),
+            SimHost(Rc::clone(&clock)),
+            ResetGate::new(1, 0),
+            u64::MAX,
+            SupervisorStatus::default(),
+        );
+        Ok(SupervisedRover {
+            engine,
+            clock,
+            tick,
+            judge,
+            gate: CommandGate::new(),
+            levels: Vec::new(),
+        })
+    }
+}
+
+/// The stamps of a simulated trial start at 0; the supervisor's host clock is offset so that
+/// no time is 0 (a host clock never reads 0 on a running machine).
+const EPOCH_NS: u64 = 1_000_000_000;
+
+impl Governor for SupervisedRover {
+    fn on_sample(
+        &mut self,
+        index: usize,
+        stamp_ns: u64,
+        sample: &ImuVector,
+        truth: &GroundTruth,
+    ) -> f32 {
+        let now_ns = EPOCH_NS + stamp_ns;
+        let imu = ImuSample {
+            seq: index as u64,
+            stamp_ns,
+            values: *sample,
+        };
+        let (level, limit) = match &mut self.judge {
+            Judge::Shipped => {
+                self.clock.set(now_ns);
+                self.engine.on_sample(&imu, now_ns, now_ns);
+                let command = self
+                    .engine
+                    .outbox()
+                    .0
+                    .expect("a sample tick sends a command");
+                let limit = match self.gate.admit(&command, 1) {
+                    Ok(()) => command.speed_limit(SLOW_DOWN_CEILING),
+                    Err(_) => 0.0,
+                };
+                (command.level(), limit)
+            }
+            judge => {
+                let out = self.tick.on_sample(&imu, now_ns, 0, &mut NoClock);
+                let level = match judge {
+                    Judge::Policy { policy, blind_tilt } => {
+                        let tilt = out.tilt.map(|t| TiltReading {
+                            level: if *blind_tilt { Level::Nominal } else { t.level },
+                            ..t
+                        });
+                        policy
+                            .step(&PolicyInput {
+                                now_ns: out.now_ns,
+                                seq: imu.seq,
+                                verdict: out.verdict,
+                                residual: out.residual,
+                                tilt,
+                                overruns: 0,
+                            })
+                            .level
+                    }
+                    Judge::Baseline(d) => d.step(&DetectorInput {
+                        stamp_ns,
+                        residual: out.residual.as_ref(),
+                        tilt: out.tilt.as_ref(),
+                    }),
+                    Judge::Oracle { stopped } => {
+                        *stopped |= truth.stability_margin_rad < RISK_MARGIN_RAD;
+                        if *stopped {
+                            Level::EmergencyStop
+                        } else {
+                            Level::Nominal
+                        }
+                    }
+                    Judge::Shipped => unreachable!("handled above"),
+                };
+                (level, level_limit(level))
+            }
+        };
+        self.levels.push(level);
+        limit
+    }
+}
+
+/// Runs `entry` in closed loop with `detector` ([`CLOSED_LOOP_DETECTORS`]) and measures the
+/// outcome. `model` and `config` are the shipped supervisor's.
+///
+/// # Errors
+/// [`ClosedLoopError`] when the tick cannot be built, the detector is unknown or the
+/// simulator fails.
+pub fn run_closed_loop(
+    model: &ModelFile,
+    config: &PolicyConfig,
+    entry: &DatasetEntry,
+    detector: &str,
+    stopping: &StoppingModel,
+) -> Result<Outcome, ClosedLoopError> {
+    let scenario = &entry.scenario;
+    let sim_error = |source| ClosedLoopError::Simulate {
+        scenario: scenario.name.clone(),
+        seed: entry.seed,
+        source,
+    };
+    let (run, levels) = if detector == NO_SUPERVISOR {
+        let run = simulate_closed_loop(scenario, entry.seed, &mut OpenLoop, stopping)
+            .map_err(sim_error)?;
+        let n = run.commanded.len();
+        (run, vec![Level::Nominal; n])
+    } else {
+        let mut rover = SupervisedRover::new(model, config, detector)?;
+        let run =
+            simulate_closed_loop(scenario, entry.seed, &mut rover, stopping).map_err(sim_error)?;
+        (run, rover.levels)
+    };
+    let truth = run.trial.truth().unwrap_or(&[]);
+    let stamps = run.trial.stamps_ns();
+    let dt_s = 1.0 / scenario.imu.rate_hz as f32;
+    let time_s = |i: usize| stamps[i] as f32 * 1e-9;
+    let mut stops = 0;
+    let mut slow_downs = 0;
+    let mut previous = Level::Nominal;
+    for &level in &levels {
+        if level == Level::EmergencyStop && previous != Level::EmergencyStop {
+            stops += 1;
+        }
+        if level == Level::SlowDown && previous < Level::SlowDown {
+            slow_downs += 1;
+        }
+        previous = level;
+    }
+    let first_stop = levels.iter().position(|&l| l == Level::EmergencyStop);
+    let standstill = first_stop
+        .and_then(|k| (k..run.speed_mps.len()).find(|&i| run.speed_mps[i] < STANDSTILL_MPS));
+    Ok(Outcome {
+        scenario: scenario.name.clone(),
+        seed: entry.seed,
+        detector: detector.to_owned(),
+        normal: NORMAL_DRIVING.contains(&scenario.name.as_str())
+            || scenario.name == "flat_speed_sweep",
+        tipped: truth.iter().any(|g| g.tilt_rad() >= TIPPED_TILT_RAD),
+        min_margin_rad: truth
+            .iter()
+            .map(|g| g.stability_margin_rad)
+            .fold(f32::INFINITY, f32::min),
+        duration_s: stamps.len() as f32 * dt_s,
+        stops,
+        slow_downs,
+        first_stop_s: first_stop.map(time_s),
+        stopping_time_s: first_stop
+            .zip(standstill)
+            .map(|(k, s)| time_s(s) - time_s(k)),
+        stopping_distance_m: first_stop
+            .zip(standstill)
+            .map(|(k, s)| run.distance_m[s] - run.distance_m[k]),
+        lost_time_s: run.applied.iter().map(|a| (1.0 - a) * dt_s).sum(),
+    })
+}
+
+/// Summarises `outcomes` per detector in [`CLOSED_LOOP_DETECTORS`] order (detectors without
+/// outcomes are left out). A risk run is preventable when the oracle's run of the same
+/// scenario and seed did not tip.
+pub fn summarise(outcomes: &[Outcome]) -> Vec<ClosedLoopSummary> {
+    let preventable = |o: &Outcome| {
+        outcomes.iter().any(|p| {
+            p.detector == ORACLE && p.scenario == o.scenario && p.seed == o.seed && !p.tipped
+        })
+    };
+    CLOSED_LOOP_DETECTORS
+        .iter()
+        .filter_map(|&name| {
+            let mine: Vec<&Outcome> = outcomes.iter().filter(|o| o.detector == name).collect();
+            if mine.is_empty() {
+                return None;
+            }
+            let normal: Vec<&&Outcome> = mine.iter().filter(|o| o.normal).collect();
+            let hours: f64 = normal.iter().map(|o| f64::from(o.duration_s)).sum::<f64>() / 3600.0;
+            let per_hour = |n: u32| {
+                if hours > 0.0 {
+                    f64::from(n) / hours
+                } else {
+                    0.0
+                }
+            };
+            let risk: Vec<&&Outcome> = mine.iter().filter(|o| !o.normal).collect();
+            Some(ClosedLoopSummary {
+                detector: name.to_owned(),
+                runs: mine.len(),
+                risk_runs: risk.len(),
+                tipped: mine.iter().filter(|o| o.tipped).count(),
+                preventable: risk.iter().filter(|o| preventable(o)).count(),
+                prevented: risk.iter().filter(|o| preventable(o) && !o.tipped).count(),
+                false_stops_per_hour: per_hour(normal.iter().map(|o| o.stops).sum()),
+                false_slow_downs_per_hour: per_hour(normal.iter().map(|o| o.slow_downs).sum()),
+                lost_time_fraction: if hours > 0.0 {
+                    normal.iter().map(|o| f64::from(o.lost_time_s)).sum::<f64>() / (hours * 3600.0)
+                } else {
+                    0.0
+                },
+                normal_hours: hours,
+            })
+        })
+        .collect()
+}
+
+/// Runs every entry under every detector of `detectors`, on `threads` threads, and
+/// summarises.
+///
+/// # Errors
+/// The first [`ClosedLoopError`].
+pub fn evaluate_closed_loop(
+    model: &ModelFile,
+    config: &PolicyConfig,
+    entries: &[DatasetEntry],
+    detectors: &[&str],
+    stopping: &StoppingModel,
+    threads: usize,
+) -> Result<ClosedLoopEvaluation, ClosedLoopError> {
+    let jobs: Vec<(usize, &str)> = (0..entries.len())
+        .flat_map(|e| detectors.iter().map(move |&d| (e, d)))
+        .collect();
+    let threads = threads.clamp(1, jobs.len().max(1));
+    let mut results: Vec<Option<Result<Outcome, ClosedLoopError>>> =
+        (0..jobs.len()).map(|_| None).collect();
+    std::thread::scope(|scope| {
+        let chunks: Vec<_> = results
+            .chunks_mut(jobs.len().div_ceil(threads).max(1))
+            .enumerate()
+            .map(|(c, slots)| {
+                let start = c * jobs.len().div_ceil(threads).max(1);
+                let jobs = &jobs;
+                scope.spawn(move || {
+                    for (k, slot) in slots.iter_mut().enumerate() {
+                        let (e, d) = jobs[start + k];
+                        *slot = Some(run_closed_loop(model, config, &entries[e], d, stopping));
+                    }
+                })
+            })
+            .collect();
+        for c in chunks {
+            // A panicking run is a bug; let it surface.
+            c.join().expect("a closed-loop run panicked");
+        }
+    });
+    let outcomes = results
+        .into_iter()
+        .map(|r| r.expect("every job ran"))
+        .collect::<Result<Vec<_>, _>>()?;
+    Ok(ClosedLoopEvaluation {
+        summaries: summarise(&outcomes),
+        outcomes,
+    })
+}

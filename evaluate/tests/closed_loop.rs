@@ -1,0 +1,48 @@
+//! Closed loop end to end: the shipped model and policy in the loop of a held-out tip-over,
+//! with the shipped rover's stopping model. The rover must tip without a supervisor (the
+//! scenario is dangerous), and stay upright with tipguard and with the oracle.
+
+use tipguard_evaluate::{NO_SUPERVISOR, ORACLE, SHIPPED, run_closed_loop, summarise};
+use tipguard_lstm_kernel::ModelFile;
+use tipguard_policies::PolicyConfig;
+use tipguard_rover_sim::{RoverProfile, closed_loop_dataset};
+
+fn shipped() -> (ModelFile, PolicyConfig) {
+    let root = concat!(env!("CARGO_MANIFEST_DIR"), "/../models/");
+    let model = ModelFile::load(format!("{root}paper_sim.json")).unwrap();
+    let policy = PolicyConfig::load(format!("{root}policy_sim.toml")).unwrap();
+    (model, policy.config)
+}
+
+#[test]
+fn tipguard_in_the_loop_keeps_a_held_out_cross_slope_tip_over_upright() {
+    let (model, config) = shipped();
+    let entry = closed_loop_dataset(1)
+        .into_iter()
+        .find(|e| e.scenario.name == "tip_over_cross_slope")
+        .unwrap();
+    let stopping = RoverProfile::asguard().stopping;
+    let outcomes: Vec<_> = [NO_SUPERVISOR, SHIPPED, ORACLE]
+        .into_iter()
+        .map(|d| run_closed_loop(&model, &config, &entry, d, &stopping).unwrap())
+        .collect();
+    let [open, tipguard, oracle] = &outcomes[..] else {
+        unreachable!()
+    };
+    assert!(open.tipped, "{open:?}");
+    assert_eq!(open.stops, 0);
+    assert!(!oracle.tipped, "{oracle:?}");
+    assert!(!tipguard.tipped, "{tipguard:?}");
+    // It stopped: one EmergencyStop, at rest within a second.
+    assert_eq!(tipguard.stops, 1, "{tipguard:?}");
+    assert!(tipguard.stopping_time_s.unwrap() < 1.0, "{tipguard:?}");
+
+    let summaries = summarise(&outcomes);
+    let tg = summaries.iter().find(|s| s.detector == SHIPPED).unwrap();
+    assert_eq!((tg.preventable, tg.prevented, tg.tipped), (1, 1, 0));
+    let none = summaries
+        .iter()
+        .find(|s| s.detector == NO_SUPERVISOR)
+        .unwrap();
+    assert_eq!((none.preventable, none.prevented, none.tipped), (1, 0, 1));
+}

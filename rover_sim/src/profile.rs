@@ -1,0 +1,294 @@
+//! The rover as a profile: one TOML file holds what a user must say about their rover (its
+//! geometry and masses, the IMU's position and rate, and how it stops), so the simulator, the
+//! guards and the closed-loop evaluation read one description. `profiles/asguard.toml` is the
+//! simulator's default rover, `profiles/husky.toml` a Husky-like one for the BorealTC runs.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+use crate::rover::RoverConfig;
+
+/// Profile files are small; anything larger is not one.
+const PROFILE_CAP_BYTES: u64 = tipguard_fileio::MIB;
+
+/// The shipped AsguardIV-like profile's text.
+pub const ASGUARD_TOML: &str = include_str!("../../profiles/asguard.toml");
+/// The shipped Husky-like profile's text.
+pub const HUSKY_TOML: &str = include_str!("../../profiles/husky.toml");
+
+/// How the rover stops when told to: the controller model of the closed loop.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StoppingModel {
+    /// From a command leaving the supervisor to the wheels acting on it, in s.
+    pub actuation_delay_s: f32,
+    /// Deceleration the drive achieves when told to slow or stop, in m/s^2; a stop brakes to
+    /// standstill and holds.
+    pub braking_decel_mps2: f32,
+}
+
+impl StoppingModel {
+    /// The lead a stop needs at `speed_mps` to bring the rover to rest before the moment it
+    /// was needed: `latency_s` (the supervisor's, detection to command) plus the actuation
+    /// delay plus the braking time.
+    pub fn required_lead_s(&self, speed_mps: f32, latency_s: f32) -> f32 {
+        latency_s + self.actuation_delay_s + speed_mps.abs() / self.braking_decel_mps2
+    }
+}
+
+/// One rover: its name, mechanics, IMU rate and stopping model.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RoverProfile {
+    /// Short name (`asguard`).
+    pub name: String,
+    /// IMU sample rate, in Hz.
+    pub imu_rate_hz: u32,
+    /// Geometry, masses and drive.
+    pub rover: RoverConfig,
+    /// How it stops.
+    pub stopping: StoppingModel,
+}
+
+/// A profile could not be read or is not a usable rover.
+#[derive(Debug, Error)]
+pub enum ProfileError {
+    /// The file could not be read.
+    #[error(transparent)]
+    Read(#[from] tipguard_fileio::ReadFileError),
+    /// The text is not a complete profile (a key missing, unknown or of the wrong type).
+    #[error("{}: not a rover profile: {message}", path.display())]
+    Parse {
+        /// The file (`<text>` for a string).
+        path: PathBuf,
+        /// The TOML parser's reason, with the line.
+        message: String,
+    },
+    /// A value is outside the range that makes a physical rover.
+    #[error("{}: `{key}` = {value} is outside {range}", path.display())]
+    Range {
+        /// The file (`<text>` for a string).
+        path: PathBuf,
+        /// The key.
+        key: &'static str,
+        /// Its value.
+        value: f64,
+        /// The accepted range.
+        range: &'static str,
+    },
+}
+
+impl RoverProfile {
+    /// The shipped AsguardIV-like profile (the simulator's default rover).
+    pub fn asguard() -> RoverProfile {
+        // The shipped text is checked by this crate's tests; it cannot fail to parse.
+        RoverProfile::parse(ASGUARD_TOML, Path::new("profiles/asguard.toml"))
+            .expect("the shipped asguard profile is valid")
+    }
+
+    /// The shipped Husky-like profile.
+    pub fn husky() -> RoverProfile {
+        RoverProfile::parse(HUSKY_TOML, Path::new("profiles/husky.toml"))
+            .expect("the shipped husky profile is valid")
+    }
+
+    /// Reads and validates a profile file (a regular file of at most 1 MiB).
+    ///
+    /// # Errors
+    /// [`ProfileError`] naming the file and the key.
+    pub fn load(path: impl AsRef<Path>) -> Result<RoverProfile, ProfileError> {
+        let path = path.as_ref();
+        let text = tipguard_fileio::read_to_string(path, PROFILE_CAP_BYTES)?;
+        RoverProfile::parse(&text, path)
+    }
+
+    /// Parses and validates profile text; `path` names it in errors.
+    ///
+    /// # Errors
+    /// [`ProfileError::Parse`] for a missing, unknown or mistyped key; [`ProfileError::Range`]
+    /// for a value no rover has.
+    pub fn parse(text: &str, path: &Path) -> Result<RoverProfile, ProfileError> {
+        let profile: RoverProfile = toml::from_str(text).map_err(|e| ProfileError::Parse {
+            path: path.to_owned(),
+            message: e.to_string(),
+        })?;
+        profile.validate(path)?;
+        Ok(profile)
+    }
+
+    fn validate(&self, path: &Path) -> Result<(), ProfileError> {
+        let r = &self.rover;
+        let s = &self.stopping;
+        let [cx, cy, cz] = r.chassis_size_m.map(f64::from);
+        let [mx, my, mz] = r.imu_mount_m.map(f64::from);
+        // (key, value, lowest, highest): every length and mass of a ground rover.
+        let checks: [(&'static str, f64, f64, f64, &'static str); 20] = [
+            (
+                "imu_rate_hz",
+                f64::from(self.imu_rate_hz),
+                10.0,
+                2000.0,
+                "[10, 2000]",
+            ),
+            (
+                "rover.wheelbase_m",
+                r.wheelbase_m.into(),
+                0.05,
+                10.0,
+                "[0.05, 10]",
+            ),
+            ("rover.track_m", r.track_m.into(), 0.05, 10.0, "[0.05, 10]"),
+            (
+                "rover.wheel_radius_m",
+                r.wheel_radius_m.into(),
+                0.01,
+                2.0,
+                "[0.01, 2]",
+            ),
+            ("rover.spokes", f64::from(r.spokes), 3.0, 64.0, "[3, 64]"),
+            (
+                "rover.spoke_radius_m",
+                r.spoke_radius_m.into(),
+                0.001,
+                0.5,
+                "[0.001, 0.5]",
+            ),
+            (
+                "rover.wheel_mass_kg",
+                r.wheel_mass_kg.into(),
+                0.01,
+                1000.0,
+                "[0.01, 1000]",
+            ),
+            (
+                "rover.chassis_mass_kg",
+                r.chassis_mass_kg.into(),
+                0.1,
+                10000.0,
+                "[0.1, 10000]",
+            ),
+            (
+                "rover.chassis_com_over_hubs_m",
+                r.chassis_com_over_hubs_m.into(),
+                -2.0,
+                5.0,
+                "[-2, 5]",
+            ),
+            ("rover.chassis_size_m[0]", cx, 0.01, 20.0, "[0.01, 20]"),
+            ("rover.chassis_size_m[1]", cy, 0.01, 20.0, "[0.01, 20]"),
+            ("rover.chassis_size_m[2]", cz, 0.01, 20.0, "[0.01, 20]"),
+            ("rover.imu_mount_m[0]", mx, -10.0, 10.0, "[-10, 10]"),
+            ("rover.imu_mount_m[1]", my, -10.0, 10.0, "[-10, 10]"),
+            ("rover.imu_mount_m[2]", mz, -10.0, 10.0, "[-10, 10]"),
+            (
+                "rover.motor_max_torque_nm",
+                r.motor_max_torque_nm.into(),
+                0.01,
+                10000.0,
+                "[0.01, 10000]",
+            ),
+            (
+                "rover.motor_gain",
+                r.motor_gain.into(),
+                0.01,
+                1.0e6,
+                "[0.01, 1e6]",
+            ),
+            (
+                "rover.wheel_friction",
+                r.wheel_friction.into(),
+                0.0,
+                10.0,
+                "[0, 10]",
+            ),
+            (
+                "stopping.actuation_delay_s",
+                s.actuation_delay_s.into(),
+                0.0,
+                5.0,
+                "[0, 5]",
+            ),
+            (
+                "stopping.braking_decel_mps2",
+                s.braking_decel_mps2.into(),
+                0.01,
+                100.0,
+                "[0.01, 100]",
+            ),
+        ];
+        for (key, value, lo, hi, range) in checks {
+            // NaN fails both comparisons' negation: `!(lo <= v && v <= hi)`.
+            if !(lo <= value && value <= hi) {
+                return Err(ProfileError::Range {
+                    path: path.to_owned(),
+                    key,
+                    value,
+                    range,
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_shipped_profiles_parse_and_the_default_rover_is_asguard() {
+        assert_eq!(RoverProfile::asguard().rover, RoverConfig::default());
+        assert_eq!(RoverProfile::asguard().imu_rate_hz, 100);
+        let husky = RoverProfile::husky();
+        assert_eq!(husky.name, "husky");
+        assert!(husky.rover.total_mass_kg() > 40.0);
+    }
+
+    #[test]
+    fn a_missing_or_unknown_key_is_refused_by_name() {
+        let cut = ASGUARD_TOML.replace("braking_decel_mps2 = 1.0", "");
+        let e = RoverProfile::parse(&cut, Path::new("p.toml")).unwrap_err();
+        assert!(e.to_string().contains("braking_decel_mps2"), "{e}");
+        let extra = ASGUARD_TOML.replace("spokes = 5", "spokes = 5\nspokez = 5");
+        let e = RoverProfile::parse(&extra, Path::new("p.toml")).unwrap_err();
+        assert!(e.to_string().contains("spokez"), "{e}");
+    }
+
+    #[test]
+    fn a_value_no_rover_has_is_refused_by_name() {
+        for (from, to, key) in [
+            ("track_m = 0.50", "track_m = -0.5", "rover.track_m"),
+            (
+                "braking_decel_mps2 = 1.0",
+                "braking_decel_mps2 = nan",
+                "stopping.braking_decel_mps2",
+            ),
+            (
+                "actuation_delay_s = 0.05",
+                "actuation_delay_s = inf",
+                "stopping.actuation_delay_s",
+            ),
+            ("imu_rate_hz = 100", "imu_rate_hz = 0", "imu_rate_hz"),
+        ] {
+            let text = ASGUARD_TOML.replace(from, to);
+            assert_ne!(text, ASGUARD_TOML, "{from}");
+            let e = RoverProfile::parse(&text, Path::new("p.toml")).unwrap_err();
+            assert!(
+                matches!(e, ProfileError::Range { key: k, .. } if k == key),
+                "{e}"
+            );
+        }
+    }
+
+    #[test]
+    fn the_required_lead_is_latency_delay_and_braking_time() {
+        let s = StoppingModel {
+            actuation_delay_s: 0.05,
+            braking_decel_mps2: 1.0,
+        };
+        assert!((s.required_lead_s(0.3, 0.01) - 0.36).abs() < 1e-6);
+        assert!((s.required_lead_s(-0.3, 0.0) - 0.35).abs() < 1e-6);
+    }
+}

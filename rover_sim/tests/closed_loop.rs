@@ -1,0 +1,82 @@
+//! The closed loop's controller model: a commanded limit acts after the actuation delay, a
+//! stop brakes at the profile's deceleration and holds, on a descent too.
+
+use tipguard_rover_sim::{
+    Governor, OpenLoop, RoverProfile, StoppingModel, scenario, simulate, simulate_closed_loop,
+};
+use tipguard_trials::{GroundTruth, ImuVector};
+
+/// Commands full speed until `at_s`, then `limit`.
+struct StepAt {
+    at_s: f32,
+    limit: f32,
+}
+
+impl Governor for StepAt {
+    fn on_sample(&mut self, _: usize, stamp_ns: u64, _: &ImuVector, _: &GroundTruth) -> f32 {
+        if stamp_ns as f32 * 1e-9 >= self.at_s {
+            self.limit
+        } else {
+            1.0
+        }
+    }
+}
+
+fn index_at(t_s: f32) -> usize {
+    (t_s * 100.0).round() as usize
+}
+
+#[test]
+fn open_loop_is_the_plain_simulation_bit_for_bit() {
+    let s = scenario("flat").unwrap();
+    let stopping = RoverProfile::asguard().stopping;
+    let run = simulate_closed_loop(&s, 3, &mut OpenLoop, &stopping).unwrap();
+    let plain = simulate(&s, 3).unwrap();
+    assert_eq!(run.trial.samples(), plain.samples());
+    assert!(run.applied.iter().all(|&a| a == 1.0));
+}
+
+#[test]
+fn a_stop_on_a_descent_brakes_within_the_stopping_model_and_holds() {
+    let s = scenario("descent_25").unwrap();
+    let stopping = StoppingModel {
+        actuation_delay_s: 0.1,
+        braking_decel_mps2: 1.0,
+    };
+    let at_s = 8.0;
+    let run = simulate_closed_loop(&s, 1, &mut StepAt { at_s, limit: 0.0 }, &stopping).unwrap();
+    let k = index_at(at_s);
+    let v0 = run.speed_mps[k];
+    assert!(v0 > 0.1, "driving before the stop: {v0}");
+    // Acting after the delay, at rest after the braking time (plus the chassis settling on
+    // its spokes: 0.5 s of slack).
+    assert_eq!(run.applied[k], 1.0, "not before the actuation delay");
+    let rest = k + index_at(stopping.required_lead_s(v0, 0.0) + 0.5);
+    assert_eq!(run.applied[rest], 0.0);
+    assert!(run.speed_mps[rest] < 0.05, "{} m/s", run.speed_mps[rest]);
+    // Held on the 25 degree slope: it creeps no more than 5 cm over the next 10 s.
+    let later = rest + index_at(10.0);
+    let creep = run.distance_m[later] - run.distance_m[rest];
+    assert!(creep < 0.05, "crept {creep} m");
+}
+
+#[test]
+fn a_slow_down_halves_the_speed() {
+    let s = scenario("flat").unwrap();
+    let stopping = RoverProfile::asguard().stopping;
+    let full = simulate_closed_loop(&s, 1, &mut OpenLoop, &stopping).unwrap();
+    let half = simulate_closed_loop(
+        &s,
+        1,
+        &mut StepAt {
+            at_s: 5.0,
+            limit: 0.5,
+        },
+        &stopping,
+    )
+    .unwrap();
+    // Mean ground speed over 8 to 16 s (straight driving), well after the change.
+    let mean = |v: &[f32]| v[index_at(8.0)..index_at(16.0)].iter().sum::<f32>() / 800.0;
+    let ratio = mean(&half.speed_mps) / mean(&full.speed_mps);
+    assert!((0.4..0.6).contains(&ratio), "speed ratio {ratio}");
+}
