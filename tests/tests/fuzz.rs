@@ -895,9 +895,12 @@ fn mutate_model(rng: &mut SplitMix64, doc: &mut Value) -> (String, Expect) {
                     u64::MAX,
                 ],
             );
-            let arch = &mut doc["architecture"];
-            let old = arch[key].as_u64();
-            arch[key] = json!(value);
+            // An earlier stacked mutation may have made `architecture` something else.
+            let Some(arch) = doc.get_mut("architecture").and_then(Value::as_object_mut) else {
+                return ("architecture is not an object".to_owned(), Expect::Either);
+            };
+            let old = arch.get(key).and_then(Value::as_u64);
+            arch.insert(key.to_owned(), json!(value));
             let (lo, hi) = match key {
                 "features" => limits::FEATURES,
                 "hidden" => limits::HIDDEN,
