@@ -1397,16 +1397,32 @@ fn mutate_policy(
             cut(format!("cut at line boundary {at}"), join(&lines[..at]))
         }
         1 => {
-            // Inside a line, often inside a comment.
+            // Inside a line: inside a comment, inside a key's line (the last one most often:
+            // there a cut can leave a shorter value that still parses), or anywhere.
             let comment_starts: Vec<usize> = text.match_indices('#').map(|(i, _)| i + 1).collect();
-            let mut at = if chance(rng, 0.5) && !comment_starts.is_empty() {
-                *pick(rng, &comment_starts) + rng.below(4)
-            } else {
-                rng.below(text.len() + 1)
+            let line_start = |i: usize| lines[..i].iter().map(|l| l.len() + 1).sum::<usize>();
+            let mut at = match rng.below(4) {
+                0 if !comment_starts.is_empty() => *pick(rng, &comment_starts) + rng.below(4),
+                1 => {
+                    let last = *key_lines.last().expect("key lines are not empty");
+                    line_start(last) + rng.below(lines[last].len() + 1)
+                }
+                2 => line_start(key_line) + rng.below(lines[key_line].len() + 1),
+                _ => rng.below(text.len() + 1),
             };
             at = at.min(text.len());
             while !text.is_char_boundary(at) {
                 at -= 1;
+            }
+            // Open finding (fuzz_corpus/README.md): a cut inside the last key's value that
+            // leaves a shorter value (`300.0` -> `3`) is a complete document; no key is
+            // missing, so the loader cannot tell it from a file that says 3.
+            let last = *key_lines.last().expect("key lines are not empty");
+            let value_start = line_start(last) + lines[last].find('=').unwrap_or(0) + 1;
+            let value_end = line_start(last) + lines[last].trim_end().len();
+            if value_start < at && at < value_end {
+                let what = format!("cut at byte {at}, inside the last value (open finding)");
+                return (text[..at].to_owned(), what, Expect::Either, None);
             }
             cut(format!("cut at byte {at}"), text[..at].to_owned())
         }
