@@ -418,6 +418,15 @@ fn mutate_bytes(rng: &mut SplitMix64, text: &[u8]) -> (Vec<u8>, &'static str) {
     (out, what)
 }
 
+/// Depths of nested arrays: around serde_json's recursion limit (128) and far past any
+/// parser's stack (a recursive parser without a limit overflows it and aborts the process).
+const NESTING_DEPTHS: [usize; 5] = [64, 128, 129, 10_000, 200_000];
+
+/// `depth` nested empty arrays, as text.
+fn nested_arrays(depth: usize) -> String {
+    format!("{}{}", "[".repeat(depth), "]".repeat(depth))
+}
+
 // ------------------------------------------------------------------------------------------
 // Shared fixtures: the shipped files, a real sample stream, the tick's invariants.
 // ------------------------------------------------------------------------------------------
@@ -718,6 +727,17 @@ fn generate_model(rng: &mut SplitMix64, seeds: &[Arc<Value>]) -> ModelCase {
     } else {
         (**pick(rng, seeds)).clone()
     };
+    if chance(rng, 0.02) {
+        let depth = *pick(rng, &NESTING_DEPTHS);
+        return ModelCase {
+            text: format!(
+                "{{\"format\": \"tipguard-lstm-autoencoder\", \"version\": 1, \"architecture\": {}}}",
+                nested_arrays(depth)
+            ),
+            expect: Expect::Refuse,
+            what: format!("architecture nested {depth} arrays deep"),
+        };
+    }
     if chance(rng, 0.1) {
         let text = serde_json::to_string(&doc).expect("a Value serialises");
         let (raw, what) = mutate_bytes(rng, text.as_bytes());
@@ -1523,6 +1543,18 @@ fn mutate_policy(
                 None,
             )
         }
+        10 if chance(rng, 0.2) => {
+            let depth = *pick(rng, &NESTING_DEPTHS);
+            let mut out = lines.clone();
+            let line = format!("{key}= {}", nested_arrays(depth));
+            out[key_line] = &line;
+            (
+                join(&out),
+                format!("{} nested {depth} arrays deep", key.trim()),
+                Expect::Refuse,
+                None,
+            )
+        }
         9 => {
             // `extends = "defaults"` on top, then some lines dropped: the dropped keys (and
             // only they) are defaulted.
@@ -2007,6 +2039,16 @@ fn mutate_sidecar(rng: &mut SplitMix64, case: &mut TrialCase) -> (String, Expect
             let at = rng.below(close.max(1));
             case.sidecar = Some(text[..at].to_vec());
             return (format!("sidecar cut at byte {at}"), Expect::Refuse);
+        }
+        6 if chance(rng, 0.3) => {
+            // `rover` is free-form JSON: nesting is the parser's to bound.
+            let depth = *pick(rng, &NESTING_DEPTHS);
+            let text = format!(
+                "{{\"format\": \"{FORMAT_TAG}\", \"name\": \"deep\", \"rover\": {}}}",
+                nested_arrays(depth)
+            );
+            case.sidecar = Some(text.into_bytes());
+            return (format!("rover nested {depth} arrays deep"), Expect::Either);
         }
         6 => {
             case.sidecar = None;
