@@ -1291,6 +1291,14 @@ fn check_policy(case: &PolicyCase, fx: &PolicyFixture) -> Result<Outcome, String
             loaded.defaulted
         ));
     }
+    // Nothing is silently changed: every key the file names takes the value it says.
+    if let (Ok(written), Ok(effective)) = (
+        toml::from_str::<toml::Table>(&case.text),
+        toml::from_str::<toml::Table>(&loaded.config.to_toml_string()),
+    ) && let Some(key) = first_changed_key(&written, &effective, "")
+    {
+        return Err(format!("`{key}` does not take the value the file gives it"));
+    }
     loaded
         .config
         .validate()
@@ -1312,6 +1320,41 @@ fn check_policy(case: &PolicyCase, fx: &PolicyFixture) -> Result<Outcome, String
         .map_err(|e| format!("an accepted policy builds no Tick with the shipped model: {e}"))?;
     check_short_run(&mut tick, &loaded.config, &fx.values)?;
     Ok(Outcome::Accepted)
+}
+
+/// The first key of `written` (a policy file, `extends` aside) whose value differs in
+/// `effective` (the loaded policy printed), comparing numbers as f64 (TOML's `3` is `3.0`
+/// for a key in ms).
+fn first_changed_key(
+    written: &toml::Table,
+    effective: &toml::Table,
+    prefix: &str,
+) -> Option<String> {
+    fn same(a: &toml::Value, b: &toml::Value) -> bool {
+        use toml::Value::{Array, Float, Integer};
+        match (a, b) {
+            (Integer(x), Float(y)) | (Float(y), Integer(x)) => *x as f64 == *y,
+            (Float(x), Float(y)) => x == y || (x.is_nan() && y.is_nan()),
+            (Array(x), Array(y)) => x.len() == y.len() && x.iter().zip(y).all(|(a, b)| same(a, b)),
+            _ => a == b,
+        }
+    }
+    for (key, value) in written {
+        if prefix.is_empty() && key == "extends" {
+            continue;
+        }
+        let dotted = format!("{prefix}{key}");
+        match (value, effective.get(key)) {
+            (toml::Value::Table(w), Some(toml::Value::Table(e))) => {
+                if let Some(changed) = first_changed_key(w, e, &format!("{dotted}.")) {
+                    return Some(changed);
+                }
+            }
+            (w, Some(e)) if same(w, e) => {}
+            _ => return Some(dotted),
+        }
+    }
+    None
 }
 
 /// Draws a policy case: one mutation of a seed with a known expected outcome, or several
@@ -3010,8 +3053,9 @@ fn the_harness_reports_a_contract_violation_with_seed_iteration_and_input() {
 }
 
 /// The checks fail on what they guard: an unvalidated model with issue 12's std of 1e300 is
-/// outside the documented ranges, a valid model marked "must be refused" is a failure, and a
-/// u64::MAX stamp that a corpus row says is accepted is a failure.
+/// outside the documented ranges, a valid model marked "must be refused" is a failure, a
+/// u64::MAX stamp that a corpus row says is accepted is a failure, and a policy key whose
+/// loaded value differs from the file's is found.
 #[test]
 fn the_checks_fail_on_what_they_guard() {
     let blind: ModelFile =
@@ -3047,4 +3091,10 @@ fn the_checks_fail_on_what_they_guard() {
     let error =
         check_imu(&case, &tick, config.escalation.slow_down_speed_scale as f32).unwrap_err();
     assert!(error.contains("the corpus row says true"), "{error}");
+
+    let table = |text: &str| toml::from_str::<toml::Table>(text).expect("TOML");
+    let changed = first_changed_key(&table("[t]\na = 300\n"), &table("[t]\na = 3.0\n"), "");
+    assert_eq!(changed.as_deref(), Some("t.a"));
+    let same = first_changed_key(&table("[t]\na = 3\n"), &table("[t]\na = 3.0\n"), "");
+    assert_eq!(same, None, "an integer is the same as its float");
 }
