@@ -180,8 +180,14 @@ fn fuzz<T: FuzzCase>(target: Target<T>, corpus: Vec<(String, T, Outcome)>) {
             ));
         }
     };
-    std::thread::spawn(worker);
-    match rx.recv_timeout(settings.share + HANG_GRACE) {
+    let handle = std::thread::spawn(worker);
+    let answer = rx.recv_timeout(settings.share + HANG_GRACE);
+    if answer.is_ok() {
+        // The worker holds the target's fixtures (the trial target's temp folder): let it
+        // drop them before the process can exit.
+        let _ = handle.join();
+    }
+    match answer {
         Ok(Ok(stats)) => eprintln!(
             "fuzz {}: seed {:#x}, {} corpus files, {} cases in {:.1} s ({:.0}/s), {} accepted, {} refused",
             target.name,
