@@ -26,6 +26,17 @@ pub enum ConfigError {
         /// The parser's message (line, column, key).
         message: String,
     },
+    /// The text does not end with a newline: a file cut short. A cut inside the last value
+    /// can leave a shorter value that still parses (`= 300.0` cut to `= 3`), which no
+    /// completeness check can see; every editor and `to_toml_string` end a file with one.
+    #[error(
+        "the policy does not end with a newline: the file looks cut short (its last line \
+         reads {last_line:?}); a cut inside the last value would silently change it"
+    )]
+    Truncated {
+        /// The last line as read.
+        last_line: String,
+    },
     /// A file without `extends = "defaults"` lacks keys: a safety policy names every key, so
     /// a truncated file is refused rather than silently completed with defaults.
     #[error(
@@ -223,11 +234,18 @@ impl PolicyConfig {
     /// evaluation builds such variants in code on purpose, to score each source alone.)
     ///
     /// # Errors
+    /// [`ConfigError::Truncated`] for text that does not end with a newline,
     /// [`ConfigError::Parse`] for malformed TOML or a wrong type, [`ConfigError::UnknownKey`],
     /// [`ConfigError::Extends`], [`ConfigError::ArrayLength`], [`ConfigError::MissingKeys`]
     /// (all of them), [`ConfigError::OutOfRange`] naming the first key out of range,
     /// [`ConfigError::NoTipOverStop`].
     pub fn parse(text: &str) -> Result<LoadedPolicy, ConfigError> {
+        if !text.is_empty() && !text.ends_with('\n') {
+            let last_line = text.lines().last().unwrap_or_default();
+            return Err(ConfigError::Truncated {
+                last_line: last_line.chars().take(80).collect(),
+            });
+        }
         let mut table: toml::Table = toml::from_str(text)?;
         let extends = match table.remove(EXTENDS_KEY) {
             None => false,
@@ -990,7 +1008,8 @@ mod tests {
     const EXTENDS: &str = "extends = \"defaults\"\n";
 
     fn expect_out_of_range(text: &str, expected_key: &str) -> ConfigError {
-        match PolicyConfig::from_toml_str(text) {
+        // A file ends with a newline (the test texts are written without one).
+        match PolicyConfig::from_toml_str(&format!("{text}\n")) {
             Err(error @ ConfigError::OutOfRange { .. }) => {
                 let ConfigError::OutOfRange { ref key, .. } = error else {
                     unreachable!()
@@ -999,6 +1018,23 @@ mod tests {
                 error
             }
             other => panic!("expected {expected_key} out of range, got {other:?}"),
+        }
+    }
+
+    /// Found by the fuzzer (tests/fuzz_corpus/policy/cut_inside_last_value.refuse.toml): a
+    /// complete file cut inside its last value (`= 300.0` to `= 3`) names every key.
+    #[test]
+    fn regression_a_file_cut_inside_its_last_value_is_refused() {
+        let whole = format!("{SIM_FILE}x = 1\n");
+        let cut = SIM_FILE.trim_end().trim_end_matches(char::is_numeric);
+        assert!(PolicyConfig::parse(SIM_FILE).is_ok());
+        for text in [cut, &whole[..whole.len() - 1]] {
+            match PolicyConfig::parse(text) {
+                Err(e @ ConfigError::Truncated { .. }) => {
+                    assert!(e.to_string().contains("does not end with a newline"), "{e}")
+                }
+                other => panic!("expected Truncated, got {other:?}"),
+            }
         }
     }
 
@@ -1261,7 +1297,7 @@ mod tests {
             ),
         ];
         for (text, key) in cases {
-            let text = format!("{EXTENDS}{text}");
+            let text = format!("{EXTENDS}{text}\n");
             if key.is_empty() {
                 // Unknown table: an unknown key, not a range error.
                 assert_eq!(
@@ -1357,10 +1393,12 @@ mod tests {
                 if prefix.trim_end() == file.trim_end() {
                     continue;
                 }
+                // Cut after a line: keys are missing; inside a comment: no final newline.
                 match PolicyConfig::parse(prefix) {
                     Err(ConfigError::MissingKeys { keys }) => assert!(!keys.is_empty()),
+                    Err(ConfigError::Truncated { .. }) => assert!(!prefix.ends_with('\n')),
                     other => {
-                        panic!("{name} cut at byte {cut}: expected MissingKeys, got {other:?}")
+                        panic!("{name} cut at byte {cut}: expected a refusal, got {other:?}")
                     }
                 }
             }

@@ -1483,16 +1483,9 @@ fn mutate_policy(
             while !text.is_char_boundary(at) {
                 at -= 1;
             }
-            // Open finding (fuzz_corpus/README.md): a cut inside the last key's value that
-            // leaves a shorter value (`300.0` -> `3`) is a complete document; no key is
-            // missing, so the loader cannot tell it from a file that says 3.
-            let last = *key_lines.last().expect("key lines are not empty");
-            let value_start = line_start(last) + lines[last].find('=').unwrap_or(0) + 1;
-            let value_end = line_start(last) + lines[last].trim_end().len();
-            if value_start < at && at < value_end {
-                let what = format!("cut at byte {at}, inside the last value (open finding)");
-                return (text[..at].to_owned(), what, Expect::Either, None);
-            }
+            // A cut inside the last key's value can leave a shorter value that parses
+            // (`300.0` -> `3`): found here, refused since because a policy ends with a newline
+            // (fuzz_corpus/policy/cut_inside_last_value.refuse.toml).
             cut(format!("cut at byte {at}"), text[..at].to_owned())
         }
         2 => {
