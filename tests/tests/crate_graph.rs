@@ -18,12 +18,13 @@ use std::process::Command;
 
 use serde_json::Value;
 
+/// Package id -> (dependency id, has a normal edge).
+type Nodes = HashMap<String, Vec<(String, bool)>>;
+/// Package id -> package name.
+type Names = HashMap<String, String>;
+
 /// Every package `root` depends on through normal (non-dev, non-build) edges, by name.
-fn closure(
-    nodes: &HashMap<String, Vec<(String, bool)>>,
-    names: &HashMap<String, String>,
-    root: &str,
-) -> BTreeSet<String> {
+fn closure(nodes: &Nodes, names: &Names, root: &str) -> BTreeSet<String> {
     let id = names
         .iter()
         .find(|(_, n)| n.as_str() == root)
@@ -52,10 +53,7 @@ fn host_triple() -> String {
 
 /// The resolved graph for this host: node id -> (dependency id, has a normal edge), and id ->
 /// package name.
-fn graph() -> (
-    HashMap<String, Vec<(String, bool)>>,
-    HashMap<String, String>,
-) {
+fn graph() -> (Nodes, Names) {
     let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".to_owned());
     let out = Command::new(cargo)
         .args(["metadata", "--format-version", "1", "--filter-platform"])
