@@ -190,11 +190,39 @@ fn kind_of(file_type: &std::fs::FileType) -> &'static str {
     }
 }
 
-/// Helpers for the loaders' tests (feature `testing`): a FIFO to refuse and a time box for a
-/// load that must not hang.
+/// Helpers for the loaders' tests (feature `testing`): a scratch folder, a FIFO to refuse and
+/// a time box for a load that must not hang.
 #[cfg(any(test, feature = "testing"))]
 pub mod testing {
-    use std::path::Path;
+    use std::path::{Path, PathBuf};
+
+    /// A fresh folder for one test's files (`tipguard-WHAT-PID` in the temp folder), removed
+    /// with everything in it when dropped.
+    #[derive(Debug)]
+    pub struct TempDir(pub PathBuf);
+
+    impl TempDir {
+        /// Creates it.
+        ///
+        /// # Panics
+        /// If it cannot (a test's set-up failed).
+        pub fn new(what: &str) -> TempDir {
+            let dir = std::env::temp_dir().join(format!("tipguard-{what}-{}", std::process::id()));
+            std::fs::create_dir_all(&dir).unwrap_or_else(|e| panic!("{}: {e}", dir.display()));
+            TempDir(dir)
+        }
+
+        /// The folder.
+        pub fn path(&self) -> &Path {
+            &self.0
+        }
+    }
+
+    impl Drop for TempDir {
+        fn drop(&mut self) {
+            let _ = std::fs::remove_dir_all(&self.0);
+        }
+    }
 
     /// Makes a FIFO at `path` (`mkfifo`, which every test machine has).
     ///
@@ -225,29 +253,12 @@ pub mod testing {
 
 #[cfg(test)]
 mod tests {
-    use super::testing::mkfifo;
+    use super::testing::{TempDir, mkfifo};
     use super::*;
-
-    struct TempDir(PathBuf);
-
-    impl TempDir {
-        fn new(test: &str) -> TempDir {
-            let dir =
-                std::env::temp_dir().join(format!("tipguard-fileio-{}-{test}", std::process::id()));
-            std::fs::create_dir_all(&dir).unwrap();
-            TempDir(dir)
-        }
-    }
-
-    impl Drop for TempDir {
-        fn drop(&mut self) {
-            let _ = std::fs::remove_dir_all(&self.0);
-        }
-    }
 
     #[test]
     fn a_regular_file_within_the_cap_is_read() {
-        let dir = TempDir::new("regular");
+        let dir = TempDir::new("fileio-regular");
         let path = dir.0.join("a.txt");
         std::fs::write(&path, "12345").unwrap();
         assert_eq!(read_to_string(&path, 5).unwrap(), "12345");
@@ -259,7 +270,7 @@ mod tests {
 
     #[test]
     fn a_file_over_the_cap_is_refused() {
-        let dir = TempDir::new("cap");
+        let dir = TempDir::new("fileio-cap");
         let path = dir.0.join("a.txt");
         std::fs::write(&path, "123456").unwrap();
         let error = read_to_string(&path, 5).unwrap_err();
@@ -271,7 +282,7 @@ mod tests {
 
     #[test]
     fn a_capped_reader_fails_past_the_cap_even_if_the_size_grew() {
-        let dir = TempDir::new("grow");
+        let dir = TempDir::new("fileio-grow");
         let path = dir.0.join("a.txt");
         std::fs::write(&path, "12345").unwrap();
         let mut file = open_regular(&path, 5).unwrap();
@@ -283,7 +294,7 @@ mod tests {
 
     #[test]
     fn a_fifo_is_refused_without_blocking() {
-        let dir = TempDir::new("fifo");
+        let dir = TempDir::new("fileio-fifo");
         let fifo = dir.0.join("fifo");
         mkfifo(&fifo);
         let link = dir.0.join("link");

@@ -1,30 +1,11 @@
 //! Loading a policy file from disk: only a regular file of at most 1 MiB.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
-use tipguard_fileio::testing::{mkfifo, within_20_s};
+use tipguard_fileio::testing::{TempDir, mkfifo, within_20_s};
 use tipguard_policies::{
     ConfigError, LoadPolicyError, POLICY_MAX_BYTES, PolicyConfig, ReadFileError,
 };
-
-struct TempDir(PathBuf);
-
-impl TempDir {
-    fn new(test: &str) -> TempDir {
-        let dir = std::env::temp_dir().join(format!(
-            "tipguard-policy-load-{}-{test}",
-            std::process::id()
-        ));
-        std::fs::create_dir_all(&dir).unwrap();
-        TempDir(dir)
-    }
-}
-
-impl Drop for TempDir {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
 
 #[test]
 fn the_shipped_policies_load_complete() {
@@ -42,7 +23,7 @@ fn the_shipped_policies_load_complete() {
 /// memory, /dev/null loaded as an empty policy (every key at its default).
 #[test]
 fn regression_a_fifo_or_device_as_the_policy_is_refused_without_hanging() {
-    let dir = TempDir::new("fifo");
+    let dir = TempDir::new("policy-load-fifo");
     let fifo = dir.0.join("policy.toml");
     mkfifo(&fifo);
     let error = within_20_s("fifo", {
@@ -70,7 +51,7 @@ fn regression_a_fifo_or_device_as_the_policy_is_refused_without_hanging() {
 
 #[test]
 fn a_policy_over_the_size_cap_is_refused() {
-    let dir = TempDir::new("cap");
+    let dir = TempDir::new("policy-load-cap");
     let path = dir.0.join("huge.toml");
     std::fs::File::create(&path)
         .unwrap()
@@ -92,7 +73,7 @@ fn a_policy_over_the_size_cap_is_refused() {
 
 #[test]
 fn an_invalid_policy_names_the_file_and_the_problem() {
-    let dir = TempDir::new("invalid");
+    let dir = TempDir::new("policy-load-invalid");
     let path = dir.0.join("empty.toml");
     std::fs::write(&path, "").unwrap();
     match PolicyConfig::load(&path) {

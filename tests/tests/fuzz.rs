@@ -29,6 +29,7 @@ use tipguard_core::{
     DEFAULT_RESET_MAX_AGE_NS, NoClock, ResetGate, ResetRefusal, Silence, Tick, TickBuildError,
     command_for,
 };
+use tipguard_fileio::testing::TempDir;
 use tipguard_lstm_kernel::{GATES, ModelFile, limits, ranges};
 use tipguard_policies::{Cause, Decision, Level, PolicyConfig};
 use tipguard_training::rng::SplitMix64;
@@ -985,22 +986,26 @@ fn random_node<'a>(rng: &mut SplitMix64, doc: &'a mut Value) -> Option<(String, 
         if len == 0 || (stop && !path.is_empty()) {
             return Some((path, node));
         }
-        let i = rng.below(len);
-        node = match node {
-            Value::Object(o) => {
-                let (key, child) = o.iter_mut().nth(i)?;
-                if !path.is_empty() {
-                    path.push('.');
-                }
-                path.push_str(key);
-                child
+        node = child(node, rng.below(len), &mut path)?;
+    }
+}
+
+/// The `i`-th child of an object or array, its key or index appended to `path`.
+fn child<'a>(node: &'a mut Value, i: usize, path: &mut String) -> Option<&'a mut Value> {
+    match node {
+        Value::Object(o) => {
+            let (key, child) = o.iter_mut().nth(i)?;
+            if !path.is_empty() {
+                path.push('.');
             }
-            Value::Array(a) => {
-                path.push_str(&format!("[{i}]"));
-                &mut a[i]
-            }
-            _ => return None,
-        };
+            path.push_str(key);
+            Some(child)
+        }
+        Value::Array(a) => {
+            path.push_str(&format!("[{i}]"));
+            a.get_mut(i)
+        }
+        _ => None,
     }
 }
 
@@ -1027,22 +1032,7 @@ fn random_leaf<'a>(rng: &mut SplitMix64, doc: &'a mut Value) -> Option<(String, 
         if len == 0 {
             return None;
         }
-        let i = rng.below(len);
-        node = match node {
-            Value::Object(o) => {
-                let (key, child) = o.iter_mut().nth(i)?;
-                if !path.is_empty() {
-                    path.push('.');
-                }
-                path.push_str(key);
-                child
-            }
-            Value::Array(a) => {
-                path.push_str(&format!("[{i}]"));
-                &mut a[i]
-            }
-            _ => return None,
-        };
+        node = child(node, rng.below(len), &mut path)?;
     }
 }
 
@@ -1665,23 +1655,6 @@ impl FuzzCase for TrialCase {
     }
 }
 
-/// A temp folder of this process, removed on drop.
-struct TempDir(PathBuf);
-
-impl TempDir {
-    fn new(what: &str) -> TempDir {
-        let dir = std::env::temp_dir().join(format!("tipguard-fuzz-{}-{what}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap_or_else(|e| panic!("{}: {e}", dir.display()));
-        TempDir(dir)
-    }
-}
-
-impl Drop for TempDir {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
-
 /// Trial files: never a panic; a NaN, infinite, empty or malformed number, a negative,
 /// repeated, backward or out-of-range time, a row with a field more or less, a missing,
 /// renamed or repeated column, a partial ground-truth set, fewer than two rows, a sidecar
@@ -1713,7 +1686,7 @@ fn fuzz_trial_csv_and_sidecar() {
         }
         corpus.push((file_name(&path), case, outcome));
     }
-    let dir = Arc::new(TempDir::new("trial"));
+    let dir = Arc::new(TempDir::new("fuzz-trial"));
     let seeds = Arc::new(seeds);
     fuzz(
         Target {
