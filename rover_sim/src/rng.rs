@@ -1,11 +1,13 @@
-//! A small deterministic random number generator (SplitMix64), so that a seed fixes every
-//! random choice of a simulation on every platform, with no dependency whose stream could
-//! change between versions.
+//! The simulator's random streams: the project's one SplitMix64 (`tipguard_trials`), seeded
+//! per named purpose, so that a seed fixes every random choice of a simulation.
 
-/// SplitMix64 (Steele, Lea, Flood 2014): 64-bit state, passes BigCrush, trivially seeded.
+use tipguard_trials::SplitMix64;
+
+/// The project's SplitMix64 ([`SplitMix64`]) seeded per named stream, with uniform ranges
+/// and Box-Muller normals for the simulator.
 #[derive(Debug, Clone)]
 pub struct Rng {
-    state: u64,
+    inner: SplitMix64,
     spare_normal: Option<f64>,
 }
 
@@ -18,7 +20,7 @@ impl Rng {
             h = (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3);
         }
         let mut r = Rng {
-            state: seed ^ h,
+            inner: SplitMix64::new(seed ^ h),
             spare_normal: None,
         };
         r.next_u64();
@@ -27,16 +29,12 @@ impl Rng {
 
     /// The next 64 random bits.
     pub fn next_u64(&mut self) -> u64 {
-        self.state = self.state.wrapping_add(0x9e37_79b9_7f4a_7c15);
-        let mut z = self.state;
-        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-        z ^ (z >> 31)
+        self.inner.next_u64()
     }
 
     /// Uniform in [0, 1).
     pub fn uniform(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
+        self.inner.next_f64()
     }
 
     /// Uniform in [lo, hi).

@@ -36,7 +36,11 @@ pub mod metrics;
 pub mod params;
 pub mod pipeline;
 mod real;
-pub mod rng;
+/// The project's seeded generator (`tipguard_trials::SplitMix64`), re-exported where training
+/// code has always found it.
+pub mod rng {
+    pub use tipguard_trials::SplitMix64;
+}
 pub mod train;
 
 pub use error::{DataError, TrainError};

@@ -98,6 +98,7 @@ mod label;
 mod load;
 mod meta;
 mod rate;
+mod rng;
 mod trial;
 mod window;
 mod write;
@@ -110,6 +111,7 @@ pub use load::{
 };
 pub use meta::{FORMAT_TAG, TrialMeta, TrialSource};
 pub use rate::SampleRate;
+pub use rng::SplitMix64;
 pub use trial::{
     AX, AY, AZ, GX, GY, GZ, GroundTruth, IMU_AXES, IMU_AXIS_NAMES, ImuVector, Trial, TrialError,
 };

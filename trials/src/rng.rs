@@ -1,5 +1,8 @@
-//! A small seeded generator: every random choice of training (initial weights, shuffles,
-//! dropout masks, trial splits) comes from it, so a seed fixes the result.
+//! The project's one seeded generator (SplitMix64): every random choice of the simulator
+//! (terrain, IMU noise; through `tipguard_rover_sim::Rng`) and of training (initial weights,
+//! shuffles, dropout masks, trial splits) comes from it, so a seed fixes the result on every
+//! platform, with no dependency whose stream could change between versions. It lives here
+//! because the trial crate is the one both the simulator and the trainer stand on.
 
 /// SplitMix64 (Steele, Lea and Flood 2014): 64 bits of state, passes BigCrush, and a stream
 /// can be derived from any tuple of integers by mixing them into the seed.
