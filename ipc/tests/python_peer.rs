@@ -2,9 +2,11 @@
 //! equals the Rust one, a Python IMU publisher reaches a Rust subscriber, and the Python
 //! controller obeys Rust commands and stops on silence.
 //!
-//! They need `python3` with `pip install iceoryx2==0.10.0` (CI installs it). Without it each
-//! test says so on stderr and passes, so a newcomer's `cargo test --workspace` needs no
-//! Python; with `TIPGUARD_REQUIRE_PYTHON=1` (set by `.ci/run`) a missing module is a failure.
+//! They need `python3` with `pip install iceoryx2==0.10.0` (CI installs it). Without it they
+//! are compiled `#[ignore]` (`ipc/build.rs` looks), so a newcomer's `cargo test --workspace`
+//! needs no Python and reports them as ignored, with the reason; with
+//! `TIPGUARD_REQUIRE_PYTHON=1` (set by `.ci/run`) they always run, and a missing module is a
+//! failure.
 
 use std::collections::HashMap;
 use std::io::{BufRead, BufReader};
@@ -18,21 +20,14 @@ use tipguard_ipc::{Cause, Level};
 
 const NEEDS: &str = "needs python3 with iceoryx2==0.10.0 (pip install iceoryx2==0.10.0)";
 
-/// Whether `python3` imports iceoryx2; without it a test is skipped (said on stderr), or fails
-/// when `TIPGUARD_REQUIRE_PYTHON=1`.
-fn python_ready(test: &str) -> bool {
+/// Fails the test with the reason when `python3` does not import iceoryx2 (the module went
+/// away after the build script looked, or `TIPGUARD_REQUIRE_PYTHON=1` demands it).
+fn require_python(test: &str) {
     let ok = Command::new("python3")
         .args(["-c", "import iceoryx2"])
         .output()
         .is_ok_and(|o| o.status.success());
-    if !ok {
-        assert!(
-            std::env::var_os("TIPGUARD_REQUIRE_PYTHON").is_none_or(|v| v != "1"),
-            "{test}: {NEEDS}, and TIPGUARD_REQUIRE_PYTHON=1"
-        );
-        eprintln!("SKIPPED {test}: {NEEDS}");
-    }
-    ok
+    assert!(ok, "{test}: {NEEDS}");
 }
 
 fn python_dir() -> std::path::PathBuf {
@@ -89,10 +84,12 @@ impl Drop for Proc {
 }
 
 #[test]
+#[cfg_attr(
+    tipguard_no_python,
+    ignore = "needs python3 with iceoryx2==0.10.0 (pip install iceoryx2==0.10.0)"
+)]
 fn the_python_layout_equals_the_rust_layout() {
-    if !python_ready("the_python_layout_equals_the_rust_layout") {
-        return;
-    }
+    require_python("the_python_layout_equals_the_rust_layout");
     let out = Command::new("python3")
         .arg("tipguard.py")
         .current_dir(python_dir())
@@ -211,10 +208,12 @@ fn the_python_layout_equals_the_rust_layout() {
 }
 
 #[test]
+#[cfg_attr(
+    tipguard_no_python,
+    ignore = "needs python3 with iceoryx2==0.10.0 (pip install iceoryx2==0.10.0)"
+)]
 fn a_python_imu_publisher_reaches_a_rust_subscriber() {
-    if !python_ready("a_python_imu_publisher_reaches_a_rust_subscriber") {
-        return;
-    }
+    require_python("a_python_imu_publisher_reaches_a_rust_subscriber");
     let prefix = format!("tipguard-py-{}-imu", std::process::id());
     let endpoint = Endpoint::new("rust-subscriber", ServiceNames::with_prefix(&prefix)).unwrap();
     let imu = endpoint.subscriber::<ImuSample>().unwrap();
@@ -251,10 +250,12 @@ fn a_python_imu_publisher_reaches_a_rust_subscriber() {
 }
 
 #[test]
+#[cfg_attr(
+    tipguard_no_python,
+    ignore = "needs python3 with iceoryx2==0.10.0 (pip install iceoryx2==0.10.0)"
+)]
 fn the_python_controller_obeys_and_stops_on_silence() {
-    if !python_ready("the_python_controller_obeys_and_stops_on_silence") {
-        return;
-    }
+    require_python("the_python_controller_obeys_and_stops_on_silence");
     let prefix = format!("tipguard-py-{}-controller", std::process::id());
     let endpoint = Endpoint::new("rust-supervisor", ServiceNames::with_prefix(&prefix)).unwrap();
     let commands = endpoint.publisher::<SafetyCommand>().unwrap();
