@@ -1,0 +1,249 @@
+//! The loop around the tick (`Engine`) through its seams: a recording `Outbox` and a host
+//! clock the test sets. What a live supervisor publishes, with no process and no shared
+//! memory: every command stamped and numbered by the engine, the log line built from the very
+//! command sent, the stale deadline, a foreign sample, resets and the budget.
+
+use tipguard_core::{Engine, Host, LogEvent, Outbox, ResetGate, Tick};
+use tipguard_lstm_kernel::ModelFile;
+use tipguard_policies::{Cause, ImuSample, Level, PolicyConfig};
+use tipguard_wire::{
+    CommandKind, ResetRequest, ResetResult, SafetyCommand, SupervisorStatus, WIRE_VERSION,
+};
+
+const RUN: u64 = 0x5eed;
+const MS: u64 = 1_000_000;
+/// The host clock at the first sample: a running machine's monotonic clock is never 0.
+const T0: u64 = 5_000_000_000;
+
+fn model() -> ModelFile {
+    let text = include_str!("../../lstm_kernel/tests/fixtures/golden_paper.json");
+    let doc: serde_json::Value = serde_json::from_str(text).unwrap();
+    ModelFile::from_json_str(&doc["model"].to_string()).unwrap()
+}
+
+/// Everything the engine sent, in order.
+#[derive(Default)]
+struct Recorder {
+    commands: Vec<SafetyCommand>,
+    statuses: Vec<SupervisorStatus>,
+    log: Vec<LogEvent>,
+}
+
+impl Outbox for Recorder {
+    fn send_command(&mut self, command: &SafetyCommand) {
+        self.commands.push(*command);
+    }
+    fn send_status(&mut self, status: &SupervisorStatus) {
+        self.statuses.push(*status);
+    }
+    fn log(&mut self, event: LogEvent) {
+        self.log.push(event);
+    }
+}
+
+/// A host clock that advances by `step_ns` on every read (the engine's stage marks read it).
+struct Clock {
+    now_ns: u64,
+    step_ns: u64,
+}
+
+impl Host for Clock {
+    fn now_ns(&mut self) -> u64 {
+        self.now_ns += self.step_ns;
+        self.now_ns
+    }
+}
+
+/// The default policy without the learned detector's levels: this synthetic rover at rest is
+/// no normal driving the model has seen, and these tests are about the loop, not the model.
+fn policy() -> PolicyConfig {
+    let mut config = PolicyConfig::default();
+    for level in [
+        &mut config.detector.warning,
+        &mut config.detector.slow_down,
+        &mut config.detector.emergency_stop,
+    ] {
+        level.enabled = false;
+    }
+    config
+}
+
+fn engine(step_ns: u64, budget_ns: u64) -> Engine<Recorder, Clock> {
+    let tick = Tick::new(&model(), &policy()).unwrap();
+    Engine::new(
+        tick,
+        Recorder::default(),
+        Clock {
+            now_ns: T0,
+            step_ns,
+        },
+        ResetGate::new(RUN, 2_000 * MS),
+        budget_ns,
+        SupervisorStatus::default(),
+    )
+}
+
+/// Sample `i` of a level rover at rest (small deterministic wobble, no stuck axis), rolled
+/// by `roll_deg`.
+fn sample(i: u64, roll_deg: f32) -> ImuSample {
+    let w = ((i * 7919) % 13) as f32 * 1e-3;
+    let (s, c) = roll_deg.to_radians().sin_cos();
+    ImuSample::new(
+        i,
+        i * 10 * MS,
+        [w, 9.81 * s + w, 9.81 * c - w],
+        [w, -w, 0.5 * w],
+    )
+}
+
+/// Feeds samples `from..to` at 10 ms on the host clock.
+fn feed(e: &mut Engine<Recorder, Clock>, from: u64, to: u64, roll_deg: f32) {
+    for i in from..to {
+        let at = T0 + i * 10 * MS;
+        e.on_sample(&sample(i, roll_deg), at, at);
+    }
+}
+
+#[test]
+fn every_command_is_numbered_stamped_and_names_its_run_sample_and_receive_time() {
+    let mut e = engine(1_000, u64::MAX);
+    feed(&mut e, 0, 50, 0.0);
+    let (summary, out) = e.finish();
+    assert_eq!(summary.ticks, 50);
+    // 50 sample commands and the Shutdown stop.
+    assert_eq!(out.commands.len(), 51);
+    for (k, c) in out.commands.iter().enumerate() {
+        assert_eq!(c.seq, k as u64);
+        assert_eq!((c.run_id, c.version), (RUN, WIRE_VERSION));
+        assert!(c.stamp_ns > T0, "stamped on the host clock");
+    }
+    for (i, c) in out.commands[..50].iter().enumerate() {
+        assert_eq!(c.kind(), Some(CommandKind::Sample));
+        assert_eq!(c.sample_seq, i as u64);
+        assert_eq!(c.received_ns, T0 + i as u64 * 10 * MS);
+    }
+    let last = out.commands.last().unwrap();
+    assert_eq!(last.kind(), Some(CommandKind::Shutdown));
+    assert_eq!(last.level(), Level::EmergencyStop);
+    assert_eq!(out.statuses.len(), 50, "a status per sample tick");
+}
+
+#[test]
+fn every_level_change_is_logged_from_the_command_that_made_it() {
+    let mut e = engine(1_000, u64::MAX);
+    feed(&mut e, 0, 100, 0.0);
+    // Rolled far past the 39.8 deg static tip angle of the default policy's rover.
+    feed(&mut e, 100, 160, 60.0);
+    let (_, out) = e.finish();
+    let logged: Vec<(u64, Level)> = out
+        .log
+        .iter()
+        .filter_map(|l| match l {
+            LogEvent::Level { sample_seq, to, .. } => Some((*sample_seq, *to)),
+            _ => None,
+        })
+        .collect();
+    let mut changes = Vec::new();
+    let mut previous = Level::EmergencyStop; // the state before the first command
+    for c in &out.commands {
+        if c.level() != previous {
+            changes.push((c.sample_seq, c.level()));
+            previous = c.level();
+        }
+    }
+    assert_eq!(logged, changes);
+    assert!(
+        changes.iter().any(|&(_, l)| l == Level::EmergencyStop),
+        "{changes:?}"
+    );
+}
+
+#[test]
+fn silence_past_the_deadline_commands_a_stop_and_logs_the_level_commanded() {
+    let mut e = engine(1_000, u64::MAX);
+    feed(&mut e, 0, 50, 0.0);
+    let last_received = T0 + 49 * 10 * MS;
+    let stale = policy().sample_guard.stale_after_ms as u64 * MS;
+    e.on_silence(last_received + stale);
+    e.on_silence(last_received + stale + 1);
+    let (_, out) = e.finish();
+    let [.., repeat, deadline, _shutdown] = &out.commands[..] else {
+        unreachable!()
+    };
+    assert_eq!(repeat.kind(), Some(CommandKind::Heartbeat));
+    assert_ne!(repeat.level(), Level::EmergencyStop);
+    assert_eq!(deadline.kind(), Some(CommandKind::Deadline));
+    assert_eq!(deadline.level(), Level::EmergencyStop);
+    assert!(Cause::from_bits_truncate(deadline.cause).contains(Cause::STALE_INPUT));
+    assert_eq!(deadline.speed_limit(0.5), 0.0);
+    let stale_logs: Vec<_> = out
+        .log
+        .iter()
+        .filter_map(|l| match l {
+            LogEvent::Stale { level, .. } => Some(*level),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(stale_logs, [Level::EmergencyStop]);
+}
+
+#[test]
+fn a_foreign_sample_stops_and_the_stop_is_released_only_once_the_driver_alone_feeds() {
+    let mut e = engine(1_000, u64::MAX);
+    feed(&mut e, 0, 50, 0.0);
+    let at = T0 + 50 * 10 * MS;
+    e.on_foreign_sample(&sample(50, 0.0), at, at);
+    let reset = |stop_id, at| ResetRequest::new(7 + at / MS, RUN, stop_id, at);
+    // The next foreign sample keeps the cause; a reset now is refused.
+    let at = T0 + 51 * 10 * MS;
+    e.on_foreign_sample(&sample(51, 0.0), at, at);
+    e.on_reset(&reset(1, at + MS), at + MS);
+    // The driver feeds again: the operator's reset releases the stop.
+    feed(&mut e, 52, 60, 0.0);
+    let at = T0 + 60 * 10 * MS;
+    e.on_reset(&reset(1, at), at);
+    let (_, out) = e.finish();
+
+    let foreign = out.commands.iter().find(|c| c.sample_seq == 50).unwrap();
+    assert_eq!(foreign.level(), Level::EmergencyStop);
+    assert!(Cause::from_bits_truncate(foreign.cause).contains(Cause::FOREIGN_SOURCE));
+    assert!(out.log.contains(&LogEvent::ForeignSample { seq: 50 }));
+    // Latched while the driver feeds, until the reset.
+    assert!(
+        out.commands
+            .iter()
+            .filter(|c| (52..60).contains(&c.sample_seq) && c.kind() == Some(CommandKind::Sample))
+            .all(|c| c.level() == Level::EmergencyStop)
+    );
+    let answers: Vec<u8> = out
+        .statuses
+        .iter()
+        .filter(|s| s.reset_request_id != 0)
+        .map(|s| s.reset_result)
+        .collect();
+    assert_eq!(answers.first(), Some(&(ResetResult::CausePersists as u8)));
+    assert_eq!(answers.last(), Some(&(ResetResult::Accepted as u8)));
+    let released = out
+        .commands
+        .iter()
+        .find(|c| c.kind() == Some(CommandKind::Reset))
+        .unwrap();
+    assert_eq!(released.level(), Level::SlowDown);
+}
+
+#[test]
+fn ticks_over_budget_are_counted_logged_and_raise_the_level() {
+    // Every clock read advances 10 ms: a tick takes tens of ms against a 1 us budget.
+    let mut e = engine(10 * MS, 1_000);
+    feed(&mut e, 0, 30, 0.0);
+    let (summary, out) = e.finish();
+    assert_eq!(summary.overruns, 30);
+    assert!(
+        out.log
+            .iter()
+            .any(|l| matches!(l, LogEvent::Overrun { .. }))
+    );
+    assert!(out.commands.iter().any(|c| {
+        Cause::from_bits_truncate(c.cause).contains(Cause::OVERRUN) && c.level() > Level::Nominal
+    }));
+}
