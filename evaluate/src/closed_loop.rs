@@ -67,6 +67,14 @@ pub struct Outcome {
     pub tipped: bool,
     /// The smallest ground-truth stability margin reached, rad.
     pub min_margin_rad: f32,
+    /// When the rover was in most danger, s: the first moment its margin went below 0 (the
+    /// centre of mass beyond a tip-over edge), else the time of its smallest margin.
+    pub danger_at_s: f32,
+    /// Ground speed at the first EmergencyStop command, m/s.
+    pub speed_at_stop_mps: Option<f32>,
+    /// The lead that stop needed, s: the profile's actuation delay plus the braking time at
+    /// that speed (`StoppingModel::required_lead_s`, supervisor latency taken as 0).
+    pub required_lead_s: Option<f32>,
     /// Recorded time, s.
     pub duration_s: f32,
     /// EmergencyStops commanded (entries into the level).
@@ -109,11 +117,54 @@ pub struct ClosedLoopSummary {
     pub normal_hours: f64,
 }
 
+/// One risk episode's stop against what it needed: the lead achieved is the time from the
+/// detector's first EmergencyStop to the moment of most danger in the run without a
+/// supervisor (`Outcome::danger_at_s` of `no_supervisor`).
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct EpisodeLead {
+    /// Scenario.
+    pub scenario: String,
+    /// Seed.
+    pub seed: u64,
+    /// Detector.
+    pub detector: String,
+    /// The lead the stop needed at its speed, s.
+    pub required_lead_s: f32,
+    /// The lead it had, s (negative: it came after the moment of most danger).
+    pub achieved_lead_s: f32,
+    /// The rover tipped in this detector's run.
+    pub tipped: bool,
+}
+
+/// Every risk run's [`EpisodeLead`] with a stop, where the same scenario and seed also ran
+/// without a supervisor.
+pub fn episode_leads(outcomes: &[Outcome]) -> Vec<EpisodeLead> {
+    outcomes
+        .iter()
+        .filter(|o| !o.normal && o.detector != NO_SUPERVISOR)
+        .filter_map(|o| {
+            let open = outcomes.iter().find(|p| {
+                p.detector == NO_SUPERVISOR && p.scenario == o.scenario && p.seed == o.seed
+            })?;
+            Some(EpisodeLead {
+                scenario: o.scenario.clone(),
+                seed: o.seed,
+                detector: o.detector.clone(),
+                required_lead_s: o.required_lead_s?,
+                achieved_lead_s: open.danger_at_s - o.first_stop_s?,
+                tipped: o.tipped,
+            })
+        })
+        .collect()
+}
+
 /// The closed-loop evaluation: every outcome and one summary per detector.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct ClosedLoopEvaluation {
     /// One summary per detector, in [`CLOSED_LOOP_DETECTORS`] order.
     pub summaries: Vec<ClosedLoopSummary>,
+    /// Each risk episode's stop: lead needed against lead had.
+    pub leads: Vec<EpisodeLead>,
     /// Every run.
     pub outcomes: Vec<Outcome>,
 }
@@ -390,6 +441,14 @@ pub fn run_closed_loop(
         previous = level;
     }
     let first_stop = levels.iter().position(|&l| l == Level::EmergencyStop);
+    let margins: Vec<f32> = truth.iter().map(|g| g.stability_margin_rad).collect();
+    let min_margin_rad = margins.iter().copied().fold(f32::INFINITY, f32::min);
+    let danger = margins
+        .iter()
+        .position(|&m| m < 0.0)
+        .or_else(|| margins.iter().position(|&m| m == min_margin_rad))
+        .unwrap_or(0);
+    let speed_at_stop = first_stop.map(|k| run.speed_mps[k]);
     let standstill = first_stop
         .and_then(|k| (k..run.speed_mps.len()).find(|&i| run.speed_mps[i] < STANDSTILL_MPS));
     Ok(Outcome {
@@ -399,10 +458,10 @@ pub fn run_closed_loop(
         normal: NORMAL_DRIVING.contains(&scenario.name.as_str())
             || scenario.name == "flat_speed_sweep",
         tipped: truth.iter().any(|g| g.tilt_rad() >= TIPPED_TILT_RAD),
-        min_margin_rad: truth
-            .iter()
-            .map(|g| g.stability_margin_rad)
-            .fold(f32::INFINITY, f32::min),
+        min_margin_rad,
+        danger_at_s: time_s(danger.min(stamps.len().saturating_sub(1))),
+        speed_at_stop_mps: speed_at_stop,
+        required_lead_s: speed_at_stop.map(|v| stopping.required_lead_s(v, 0.0)),
         duration_s: stamps.len() as f32 * dt_s,
         stops,
         slow_downs,
@@ -508,6 +567,7 @@ pub fn evaluate_closed_loop(
         .collect::<Result<Vec<_>, _>>()?;
     Ok(ClosedLoopEvaluation {
         summaries: summarise(&outcomes),
+        leads: episode_leads(&outcomes),
         outcomes,
     })
 }

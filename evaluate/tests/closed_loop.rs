@@ -2,7 +2,9 @@
 //! with the shipped rover's stopping model. The rover must tip without a supervisor (the
 //! scenario is dangerous), and stay upright with tipguard and with the oracle.
 
-use tipguard_evaluate::{NO_SUPERVISOR, ORACLE, SHIPPED, run_closed_loop, summarise};
+use tipguard_evaluate::{
+    NO_SUPERVISOR, ORACLE, SHIPPED, episode_leads, run_closed_loop, summarise,
+};
 use tipguard_lstm_kernel::ModelFile;
 use tipguard_policies::PolicyConfig;
 use tipguard_rover_sim::{RoverProfile, closed_loop_dataset};
@@ -36,6 +38,13 @@ fn tipguard_in_the_loop_keeps_a_held_out_cross_slope_tip_over_upright() {
     // It stopped: one EmergencyStop, at rest within a second.
     assert_eq!(tipguard.stops, 1, "{tipguard:?}");
     assert!(tipguard.stopping_time_s.unwrap() < 1.0, "{tipguard:?}");
+
+    // The stop had more lead than it needed (the rover was saved), measured against the
+    // moment the unsupervised rover went beyond its tip-over edge.
+    let leads = episode_leads(&outcomes);
+    let lead = leads.iter().find(|l| l.detector == SHIPPED).unwrap();
+    assert!(lead.required_lead_s > 0.05, "{lead:?}");
+    assert!(lead.achieved_lead_s > lead.required_lead_s, "{lead:?}");
 
     let summaries = summarise(&outcomes);
     let tg = summaries.iter().find(|s| s.detector == SHIPPED).unwrap();

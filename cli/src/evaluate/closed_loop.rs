@@ -87,5 +87,22 @@ fn table(evaluation: &ClosedLoopEvaluation) -> String {
             100.0 * s.lost_time_fraction
         );
     }
+    let _ = writeln!(
+        out,
+        "\nrisk episodes: lead needed by each stop (delay + braking at its speed) against the lead it \
+         had before the moment of most danger without a supervisor"
+    );
+    let _ = writeln!(
+        out,
+        "{:<28} {:>5} {:<24} {:>10} {:>9} {:>7}",
+        "scenario", "seed", "detector", "needed s", "had s", "tipped"
+    );
+    for l in &evaluation.leads {
+        let _ = writeln!(
+            out,
+            "{:<28} {:>5} {:<24} {:>10.2} {:>9.2} {:>7}",
+            l.scenario, l.seed, l.detector, l.required_lead_s, l.achieved_lead_s, l.tipped
+        );
+    }
     out
 }
