@@ -16,7 +16,7 @@ use tipguard_core::{Engine, Host, NoClock, Outbox, ResetGate, Tick, TickBuildErr
 use tipguard_lstm_kernel::ModelFile;
 
 use tipguard_policies::{
-    FusionConfig, ImuSample, Level, Policy, PolicyConfig, PolicyInput, TiltReading, TipAngles,
+    ImuSample, Level, Policy, PolicyConfig, PolicyInput, TiltReading, TipAngles,
 };
 use tipguard_rover_sim::{
     DatasetEntry, Governor, NORMAL_DRIVING, OpenLoop, RISK_MARGIN_RAD, SimulateError,
@@ -29,7 +29,7 @@ use tipguard_wire::{
 };
 
 use crate::baselines::{Detector, DetectorInput, ErrorKind, FixedThresholds, TiltLimit};
-use crate::run::{LEARNED_ALONE, SHIPPED, TILT_GUARD_ALONE};
+use crate::run::{LEARNED_ALONE, SHIPPED, TILT_GUARD_ALONE, halves};
 
 /// No supervisor: the rover drives the scenario whatever happens.
 pub const NO_SUPERVISOR: &str = "no_supervisor";
@@ -263,21 +263,14 @@ impl SupervisedRover {
         let shape = tick.shape();
         let stop_angle = (TipAngles::from_config(&config.tilt).min_rad()
             - config.tilt.emergency_stop_margin_deg.to_radians()) as f32;
-        let variant = |tilt_only: bool| -> Result<Box<Policy>, ClosedLoopError> {
-            let mut c = config.clone();
-            if tilt_only {
-                for level in [
-                    &mut c.detector.warning,
-                    &mut c.detector.slow_down,
-                    &mut c.detector.emergency_stop,
-                ] {
-                    level.enabled = false;
-                }
+        let (tilt_only, learned_only) = halves(config);
+        let variant = |tilt_alone: bool| -> Result<Box<Policy>, ClosedLoopError> {
+            let c = if tilt_alone {
+                &tilt_only
             } else {
-                c.tilt.enabled = false;
-            }
-            c.fusion = FusionConfig::default();
-            Policy::new(&c, shape)
+                &learned_only
+            };
+            Policy::new(c, shape)
                 .map(Box::new)
                 .map_err(|e| ClosedLoopError::Tick(TickBuildError::Policy(e)))
         };

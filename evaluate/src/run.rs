@@ -95,6 +95,25 @@ pub fn replay_policy(
         .collect())
 }
 
+/// The shipped policy's two halves alone: (tilt guard alone: the learned detector's levels
+/// disabled; learned detector alone: the tilt guard disabled). Each half is judged on its own
+/// requests: no fusion rule ties it to the other.
+pub(crate) fn halves(config: &PolicyConfig) -> (PolicyConfig, PolicyConfig) {
+    let mut tilt_only = config.clone();
+    for level in [
+        &mut tilt_only.detector.warning,
+        &mut tilt_only.detector.slow_down,
+        &mut tilt_only.detector.emergency_stop,
+    ] {
+        level.enabled = false;
+    }
+    let mut learned_only = config.clone();
+    learned_only.tilt.enabled = false;
+    tilt_only.fusion = FusionConfig::default();
+    learned_only.fusion = FusionConfig::default();
+    (tilt_only, learned_only)
+}
+
 /// Runs every detector over `trial`; the first timeline is the shipped one.
 ///
 /// The tilt baselines trip at the angle where the shipped tilt guard stops: the rover's
@@ -108,19 +127,7 @@ pub fn run_trial(
     let readings = imu_readings(trial);
     let stamps: Vec<u64> = trial.stamps_ns().to_vec();
 
-    let mut tilt_only = config.clone();
-    for level in [
-        &mut tilt_only.detector.warning,
-        &mut tilt_only.detector.slow_down,
-        &mut tilt_only.detector.emergency_stop,
-    ] {
-        level.enabled = false;
-    }
-    let mut learned_only = config.clone();
-    learned_only.tilt.enabled = false;
-    // Each half alone is judged on its own requests: no fusion rule ties it to the other.
-    tilt_only.fusion = FusionConfig::default();
-    learned_only.fusion = FusionConfig::default();
+    let (tilt_only, learned_only) = halves(config);
 
     // One tick of the shipped configuration runs the sample guard, the forecaster, the
     // scorer and the tilt guard once; the two variants differ only in the policy, so each
