@@ -1,5 +1,6 @@
 //! `tipguard simulate`: one scenario of the catalogue to a trial (CSV, JSON sidecar, PNG), or
 //! a whole dataset (`default`: train and held-out trials; `normal`: held-out normal driving;
+//! `dynamic`: the dynamic tip-over families;
 //! with `manifest.json`) with a progress bar.
 
 use std::io::IsTerminal;
@@ -24,7 +25,8 @@ pub struct Args {
     /// A whole dataset instead of one scenario: `default` is the paper-like one (about 45
     /// trials, 270,000 samples, training and held-out splits); `normal` is an hour of held-out
     /// normal driving (55 trials on seeds and terrain apart from `default`'s), for false-alarm
-    /// rates.
+    /// rates; `dynamic` is the dynamic tip-over families (each family's twin, near miss and
+    /// tip-over; 75 trials, training and held-out splits).
     #[arg(long)]
     dataset: Option<String>,
     /// Output folder (created if missing).

@@ -5,7 +5,7 @@
 use crate::scenario::{Drive, Scenario, Segment, Start};
 use crate::terrain::{Crater, FrictionPatch, Ramp, Rock, TerrainSpec};
 
-fn seg(duration_s: f32, speed_mps: f32, yaw_rate_radps: f32) -> Segment {
+pub(crate) fn seg(duration_s: f32, speed_mps: f32, yaw_rate_radps: f32) -> Segment {
     Segment {
         duration_s,
         speed_mps,
@@ -13,7 +13,7 @@ fn seg(duration_s: f32, speed_mps: f32, yaw_rate_radps: f32) -> Segment {
     }
 }
 
-fn start(x: f32, y: f32, heading_deg: f32) -> Start {
+pub(crate) fn start(x: f32, y: f32, heading_deg: f32) -> Start {
     Start {
         at_m: [x, y],
         heading_rad: heading_deg.to_radians(),
@@ -21,7 +21,7 @@ fn start(x: f32, y: f32, heading_deg: f32) -> Start {
 }
 
 /// Firm ground with gentle bumps, as on the floor of a crater.
-fn rough_flat(size_m: f32) -> TerrainSpec {
+pub(crate) fn rough_flat(size_m: f32) -> TerrainSpec {
     let mut t = TerrainSpec::flat(size_m);
     t.bumps = (6.0, 0.02, 0.6);
     t
@@ -44,7 +44,7 @@ fn short_ramp_terrain(angle_deg: f32, length_m: f32) -> TerrainSpec {
     t
 }
 
-fn boulder(x: f32, y: f32, radius_m: f32, protrusion_m: f32) -> Rock {
+pub(crate) fn boulder(x: f32, y: f32, radius_m: f32, protrusion_m: f32) -> Rock {
     Rock {
         at_m: [x, y],
         radius_m,
@@ -52,7 +52,9 @@ fn boulder(x: f32, y: f32, radius_m: f32, protrusion_m: f32) -> Rock {
     }
 }
 
-/// Every scenario name in the catalogue, in a stable order.
+/// Every scenario name in the catalogue, in a stable order: the quasi-static scenarios, then
+/// the dynamic families ([`crate::DYNAMIC_FAMILIES`]: per family its twin, near miss and
+/// tip-over).
 pub const SCENARIOS: &[&str] = &[
     "flat",
     "flat_speed_sweep",
@@ -72,6 +74,21 @@ pub const SCENARIOS: &[&str] = &[
     "near_tip_over_rock_descent",
     "tip_over_cross_slope",
     "tip_over_rock_descent",
+    "boulder_cross_slope",
+    "near_tip_over_boulder_cross_slope",
+    "tip_over_boulder_cross_slope",
+    "crater_rim_drop",
+    "near_tip_over_crater_rim_drop",
+    "tip_over_crater_rim_drop",
+    "ridge_crest",
+    "near_tip_over_ridge_crest",
+    "tip_over_ridge_crest",
+    "rock_strike_descent",
+    "near_tip_over_rock_strike_descent",
+    "tip_over_rock_strike_descent",
+    "slip_cross_slope",
+    "near_tip_over_slip_cross_slope",
+    "tip_over_slip_cross_slope",
 ];
 
 /// The scenarios of normal driving whose speed varies with the seed (every scenario of the
@@ -298,7 +315,7 @@ pub fn scenario(name: &str) -> Option<Scenario> {
                 40.0,
             )
         }
-        _ => return None,
+        _ => return crate::dynamic::dynamic_scenario(name),
     };
     // Normal driving varies its speed with the seed; the risk, slip and tip-over scenarios
     // keep theirs, as their outcomes were tuned at those speeds.

@@ -124,6 +124,52 @@ pub fn default_dataset() -> Vec<DatasetEntry> {
             split: Split::Test,
         });
     }
+    out.extend(
+        dynamic_dataset()
+            .into_iter()
+            .filter(|e| e.split == Split::Test && e.seed == HELD_OUT_SEED_BASE + 1),
+    );
+    out
+}
+
+/// Training seeds of the dynamic families: the seeds their severities were fixed on, on
+/// which each variant shows its outcome (`tests/dataset.rs` checks it). Most scenarios use
+/// 1, 3 and 5; two tip-overs whose outcome is chaotic at their severity (a slide or a
+/// tip-over) use the seeds on which they tip, as the default dataset chose its own.
+pub fn dynamic_train_seeds(name: &str) -> [u64; 3] {
+    match name {
+        "tip_over_ridge_crest" | "tip_over_slip_cross_slope" => [1, 2, 3],
+        _ => [1, 3, 5],
+    }
+}
+
+/// The dynamic dataset: every scenario of the dynamic families (each family's twin, near miss
+/// and tip-over) with the seeds of [`dynamic_train_seeds`] for training, and on the held-out
+/// terrain with seeds [`HELD_OUT_SEED_BASE`] + 1 and + 2 held out; 75 trials, about 35
+/// minutes. The held-out outcomes are not chosen: a held-out near miss may tip, as a real
+/// one may. The default dataset holds out each scenario's first held-out seed.
+pub fn dynamic_dataset() -> Vec<DatasetEntry> {
+    let names = crate::dynamic::dynamic_scenario_names();
+    let get = |name: &str| scenario(name).expect("dynamic names are in the catalogue");
+    let mut out = Vec::new();
+    for name in &names {
+        for seed in dynamic_train_seeds(name) {
+            out.push(DatasetEntry {
+                scenario: get(name),
+                seed,
+                split: Split::Train,
+            });
+        }
+    }
+    for name in &names {
+        for k in 1..=2 {
+            out.push(DatasetEntry {
+                scenario: held_out(get(name)),
+                seed: HELD_OUT_SEED_BASE + k,
+                split: Split::Test,
+            });
+        }
+    }
     out
 }
 
@@ -162,38 +208,53 @@ pub const RISK_SCENARIOS: &[&str] = &[
     "descent_35",
 ];
 
-/// The closed-loop dataset: each of [`RISK_SCENARIOS`] on held-out terrain with `seeds`
-/// held-out seeds ([`HELD_OUT_SEED_BASE`] + 1 on), then [`normal_dataset`] with `seeds` (its
-/// own seeds), all in the test split. Nothing here is tuned on: the policy and model come from
-/// the training split of the default dataset.
+/// The closed-loop dataset: each of [`RISK_SCENARIOS`] and each dynamic family's near miss
+/// and tip-over on held-out terrain with `seeds` held-out seeds ([`HELD_OUT_SEED_BASE`] + 1
+/// on), then [`normal_dataset`] with `seeds` (its own seeds) and the dynamic families' twins
+/// on the same held-out seeds, all in the test split. Nothing here is tuned on: the policy
+/// and model come from the training split of the default dataset.
 pub fn closed_loop_dataset(seeds: u64) -> Vec<DatasetEntry> {
+    use crate::dynamic::{DYNAMIC_FAMILIES, Variant};
     let get = |name: &str| scenario(name).expect("dataset names are in the catalogue");
-    let mut out: Vec<DatasetEntry> = RISK_SCENARIOS
-        .iter()
-        .flat_map(|name| {
-            (1..=seeds).map(move |k| DatasetEntry {
-                scenario: held_out(get(name)),
-                seed: HELD_OUT_SEED_BASE + k,
-                split: Split::Test,
+    let held = |names: Vec<String>| -> Vec<DatasetEntry> {
+        names
+            .iter()
+            .flat_map(|name| {
+                (1..=seeds).map(move |k| DatasetEntry {
+                    scenario: held_out(get(name)),
+                    seed: HELD_OUT_SEED_BASE + k,
+                    split: Split::Test,
+                })
             })
-        })
-        .collect();
+            .collect()
+    };
+    let families = |variants: &[Variant]| -> Vec<String> {
+        DYNAMIC_FAMILIES
+            .iter()
+            .flat_map(|f| variants.iter().map(|v| v.scenario_name(f)))
+            .collect()
+    };
+    let mut risk: Vec<String> = RISK_SCENARIOS.iter().map(|s| s.to_string()).collect();
+    risk.extend(families(&[Variant::NearMiss, Variant::TipOver]));
+    let mut out = held(risk);
     out.extend(normal_dataset(seeds));
+    out.extend(held(families(&[Variant::Twin])));
     out
 }
 
-/// The datasets by name: `default` ([`default_dataset`]) and `normal` ([`normal_dataset`]
-/// with 5 seeds).
+/// The datasets by name: `default` ([`default_dataset`]), `normal` ([`normal_dataset`]
+/// with 5 seeds) and `dynamic` ([`dynamic_dataset`]).
 pub fn dataset(name: &str) -> Option<Vec<DatasetEntry>> {
     match name {
         "default" => Some(default_dataset()),
         "normal" => Some(normal_dataset(5)),
+        "dynamic" => Some(dynamic_dataset()),
         _ => None,
     }
 }
 
 /// The names [`dataset`] knows.
-pub const DATASETS: &[&str] = &["default", "normal"];
+pub const DATASETS: &[&str] = &["default", "normal", "dynamic"];
 
 /// Why writing a dataset failed.
 #[derive(Debug, thiserror::Error)]

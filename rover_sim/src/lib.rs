@@ -102,6 +102,7 @@
 
 mod catalogue;
 mod dataset;
+mod dynamic;
 mod imu;
 mod plot;
 mod profile;
@@ -116,8 +117,10 @@ pub use catalogue::{NORMAL_DRIVING, SCENARIOS, scenario};
 pub use dataset::{
     DATASETS, DatasetEntry, DatasetError, HELD_OUT_SEED_BASE, ManifestEntry, NORMAL_SEED_BASE,
     Progress, RISK_SCENARIOS, Split, TrialFilesError, closed_loop_dataset, dataset,
-    default_dataset, normal_dataset, write_dataset, write_trial_files,
+    default_dataset, dynamic_dataset, dynamic_train_seeds, normal_dataset, write_dataset,
+    write_trial_files,
 };
+pub use dynamic::{DYNAMIC_FAMILIES, Variant, build as build_dynamic, dynamic_scenario_names};
 pub use imu::{ImuConfig, ImuErrors, MountFilter};
 pub use plot::{FONT_PATHS, PlotError, ensure_font, plot_trial};
 pub use profile::{ASGUARD_TOML, HUSKY_TOML, ProfileError, RoverProfile, StoppingModel};
@@ -127,7 +130,7 @@ pub use scenario::{Drive, Scenario, Segment, Start, StartJitter};
 pub use sim::{
     AFTER_TIP_S, ClosedLoopRun, GRAVITY_MPS2, Governor, MERGE_GAP_S, OpenLoop,
     RISK_CLEAR_MARGIN_RAD, RISK_MARGIN_RAD, SLIP_CLEAR_RATIO, SLIP_MAX_WINDOW_S, SLIP_RATIO_LIMIT,
-    SimulateError, events, label, simulate, simulate_closed_loop, stability_margin,
+    SimulateError, energy_margin, events, label, simulate, simulate_closed_loop, stability_margin,
 };
 pub use terrain::{Crater, FrictionPatch, Ramp, Rock, Terrain, TerrainSpec};
 pub use tilt::{TiltDirection, tilt_table_tip_angle};

@@ -69,6 +69,8 @@ struct Record {
     stamps_ns: Vec<u64>,
     samples: Vec<ImuVector>,
     truth: Vec<GroundTruth>,
+    /// [`energy_margin`] at each sample, rad: the point of no return's ground truth.
+    energy_margin_rad: Vec<f32>,
     wheel_travel_m: Vec<f64>,
     body_travel_m: Vec<f64>,
 }
@@ -236,6 +238,7 @@ pub fn simulate_closed_loop(
         stamps_ns: Vec::with_capacity(n_samples),
         samples: Vec::with_capacity(n_samples),
         truth: Vec::with_capacity(n_samples),
+        energy_margin_rad: Vec::with_capacity(n_samples),
         wheel_travel_m: Vec::with_capacity(n_samples),
         body_travel_m: Vec::with_capacity(n_samples),
     };
@@ -313,7 +316,7 @@ pub fn simulate_closed_loop(
                 time_s: i as f32 / imu_hz as f32,
             });
         }
-        let g = ground_truth(&world, &rover, cfg.wheel_radius_m);
+        let (g, energy) = ground_truth(&world, &rover, cfg.wheel_radius_m);
         if tipped_at.is_none() && g.tilt_rad() >= TIPPED_TILT_RAD {
             tipped_at = Some(i);
         }
@@ -328,6 +331,7 @@ pub fn simulate_closed_loop(
         rec.stamps_ns.push(stamp_ns);
         rec.samples.push(measured);
         rec.truth.push(g);
+        rec.energy_margin_rad.push(energy);
         rec.wheel_travel_m.push(wheel_travel);
         rec.body_travel_m.push(body_travel);
         if let Some(k) = tipped_at
@@ -342,7 +346,11 @@ pub fn simulate_closed_loop(
         stride_m,
         (SLIP_MAX_WINDOW_S * imu_hz as f32).round() as usize,
     );
-    let labels = label(&rec.truth, (MERGE_GAP_S * imu_hz as f32).round() as usize);
+    let labels = label(
+        &rec.truth,
+        &rec.energy_margin_rad,
+        (MERGE_GAP_S * imu_hz as f32).round() as usize,
+    );
 
     let mut meta = TrialMeta::named(format!("{}_s{seed}", scenario.name));
     meta.source = TrialSource::Simulated;
@@ -398,9 +406,9 @@ fn json_value<T: serde::Serialize>(v: &T) -> Option<serde_json::Value> {
     serde_json::from_str(&serde_json::to_string(v).ok()?).ok()
 }
 
-/// Roll, pitch and stability margin from the current state; the slip ratio is filled in
-/// later from the travel record.
-fn ground_truth(world: &PhysicsWorld, rover: &Rover, wheel_radius_m: f32) -> GroundTruth {
+/// Roll, pitch and stability margin from the current state, and the [`energy_margin`]; the
+/// slip ratio is filled in later from the travel record.
+fn ground_truth(world: &PhysicsWorld, rover: &Rover, wheel_radius_m: f32) -> (GroundTruth, f32) {
     let chassis = &world.bodies[rover.chassis];
     let up_body = chassis.rotation().inverse() * Vector::Z;
     let roll_rad = up_body.y.atan2(up_body.z);
@@ -419,13 +427,66 @@ fn ground_truth(world: &PhysicsWorld, rover: &Rover, wheel_radius_m: f32) -> Gro
     }
     let com = com / mass;
     let tilt = up_body.z.clamp(-1.0, 1.0).acos();
-    GroundTruth {
+    let on_side = std::f32::consts::FRAC_PI_2 - tilt;
+    let truth = GroundTruth {
         roll_rad,
         pitch_rad,
-        stability_margin_rad: stability_margin(com, &contacts)
-            .min(std::f32::consts::FRAC_PI_2 - tilt),
+        stability_margin_rad: stability_margin(com, &contacts).min(on_side),
         slip_ratio: 0.0,
+    };
+    (
+        truth,
+        energy_margin(com, &contacts, chassis.angvel()).min(on_side),
+    )
+}
+
+/// One tip-over axis of the support polygon, seen from the centre of mass.
+struct Edge {
+    /// Unit vector along the edge.
+    axis: Vector,
+    /// World up with its component along the edge removed, normalised.
+    up: Vector,
+    /// Unit normal of the edge in the plane perpendicular to it, toward the polygon.
+    inward: Vector,
+    /// The perpendicular from the edge to the centre of mass.
+    lever: Vector,
+}
+
+impl Edge {
+    /// The angle by which gravity must turn about the edge to bring the centre of mass over
+    /// it; negative once the centre of mass is beyond.
+    fn margin(&self) -> f32 {
+        self.lever.dot(self.inward).atan2(self.lever.dot(self.up))
     }
+}
+
+/// The four edges of the support polygon (front-left, front-right, rear-left, rear-right
+/// contact points), or `None` when one stands vertical (the rover lies on its side).
+fn edges(com: Vector, contacts: &[Vector; 4]) -> Option<[Edge; 4]> {
+    // Edges around the polygon: left, front, right, rear (indices into FL, FR, RL, RR).
+    const EDGES: [(usize, usize); 4] = [(0, 2), (0, 1), (1, 3), (2, 3)];
+    let centroid = contacts.iter().copied().sum::<Vector>() / 4.0;
+    let mut out = EDGES.map(|_| None);
+    for (slot, (i, j)) in out.iter_mut().zip(EDGES) {
+        let axis = (contacts[j] - contacts[i]).normalize_or_zero();
+        let up = Vector::Z - axis * axis.z;
+        if axis == Vector::ZERO || up.length() < 1e-6 {
+            return None;
+        }
+        let up = up.normalize();
+        let perp = |v: Vector| v - axis * v.dot(axis);
+        let mut inward = axis.cross(up);
+        if inward.dot(perp(centroid - contacts[i])) < 0.0 {
+            inward = -inward;
+        }
+        *slot = Some(Edge {
+            axis,
+            up,
+            inward,
+            lever: perp(com - contacts[i]),
+        });
+    }
+    Some(out.map(|e| e.expect("every edge was filled")))
 }
 
 /// Smallest angle, over the four edges of the support polygon (front-left, front-right,
@@ -435,24 +496,49 @@ fn ground_truth(world: &PhysicsWorld, rover: &Rover, wheel_radius_m: f32) -> Gro
 /// On flat ground this is the static tip angle: atan((T/2)/h) sideways, atan(l/h) fore and
 /// aft. Gravity only (no inertial forces): the label follows posture, not impacts.
 pub fn stability_margin(com: Vector, contacts: &[Vector; 4]) -> f32 {
-    // Edges around the polygon: left, front, right, rear (indices into FL, FR, RL, RR).
-    const EDGES: [(usize, usize); 4] = [(0, 2), (0, 1), (1, 3), (2, 3)];
-    let centroid = contacts.iter().copied().sum::<Vector>() / 4.0;
+    match edges(com, contacts) {
+        Some(edges) => edges.iter().map(Edge::margin).fold(f32::INFINITY, f32::min),
+        None => -std::f32::consts::FRAC_PI_2, // an edge standing vertical: on its side
+    }
+}
+
+/// [`stability_margin`] with the rover's motion: about each edge, the rotational kinetic
+/// energy with which the body turns toward it (`angvel`, the chassis's angular velocity,
+/// rad/s) is spent lifting the centre of mass toward the point over the edge, and the margin
+/// is the angle still left once it is spent. With the lever `r` from the edge to the centre
+/// of mass, the margin `theta` and its rate `theta'` from the rotation about the edge, the
+/// centre of mass rises by `|r| (1 - cos theta)` to the top and the energy lifts it by
+/// `|r|^2 theta'^2 / (2 g_perp)` (a point mass at the centre of mass; `g_perp` is the part of
+/// gravity across the edge): `cos theta_left = cos theta + |r| theta'^2 / (2 g_perp)`, and
+/// past 1 the energy carries the rover over (negative). Equal to the static margin at rest or
+/// turning away from every edge: the ground truth of a dynamic tip-over's point of no return.
+pub fn energy_margin(com: Vector, contacts: &[Vector; 4], angvel: Vector) -> f32 {
+    let Some(edges) = edges(com, contacts) else {
+        return -std::f32::consts::FRAC_PI_2;
+    };
     let mut margin = f32::INFINITY;
-    for (i, j) in EDGES {
-        let axis = (contacts[j] - contacts[i]).normalize_or_zero();
-        let up = Vector::Z - axis * axis.z;
-        if axis == Vector::ZERO || up.length() < 1e-6 {
-            return -std::f32::consts::FRAC_PI_2; // an edge standing vertical: on its side
-        }
-        let up = up.normalize();
-        let perp = |v: Vector| v - axis * v.dot(axis);
-        let mut inward = axis.cross(up);
-        if inward.dot(perp(centroid - contacts[i])) < 0.0 {
-            inward = -inward;
-        }
-        let lever = perp(com - contacts[i]);
-        margin = margin.min(lever.dot(inward).atan2(lever.dot(up)));
+    for e in &edges {
+        let theta = e.margin();
+        let r2 = e.lever.length_squared();
+        // d theta / dt under a rotation of the lever about the edge at w . axis.
+        let d = e.axis.cross(e.lever) * angvel.dot(e.axis);
+        let rate = if r2 > 1e-12 {
+            (e.lever.dot(e.up) * d.dot(e.inward) - e.lever.dot(e.inward) * d.dot(e.up)) / r2
+        } else {
+            0.0
+        };
+        let left = if theta > 0.0 && rate < 0.0 {
+            let g_perp = GRAVITY_MPS2 * (1.0 - e.axis.z * e.axis.z).sqrt();
+            let c = theta.cos() + r2.sqrt() * rate * rate / (2.0 * g_perp);
+            if c <= 1.0 {
+                c.acos()
+            } else {
+                -(2.0 - c).clamp(-1.0, 1.0).acos()
+            }
+        } else {
+            theta
+        };
+        margin = margin.min(left);
     }
     margin
 }
@@ -476,16 +562,25 @@ fn fill_slip(rec: &mut Record, stride_m: f64, max_window: usize) {
     }
 }
 
-/// Labels from the ground truth: `tipped_over` from the point of no return (the start of the
-/// last run of margin <= 0 before the rover reaches the tipped tilt), `tip_over_risk` while
-/// the margin is low (with hysteresis), `slip` while |slip ratio| is high (with hysteresis),
-/// `normal` otherwise; in that order of precedence. Then gaps shorter than `merge_gap`
-/// samples between two risk episodes become risk, and likewise for slip.
-pub fn label(truth: &[GroundTruth], merge_gap: usize) -> Vec<Label> {
+/// Labels from the ground truth: `tipped_over` from the point of no return, `tip_over_risk`
+/// while the margin is low (with hysteresis), `slip` while |slip ratio| is high (with
+/// hysteresis), `normal` otherwise; in that order of precedence. Then gaps shorter than
+/// `merge_gap` samples between two risk episodes become risk, and likewise for slip.
+///
+/// The point of no return is the start of the last run, before the rover reaches the tipped
+/// tilt, in which the static margin or the energy margin (`energy_margin_rad`, one per sample,
+/// see [`energy_margin`]) is <= 0: where the centre of mass is beyond an edge, or the body
+/// turns toward one with the energy to carry it over. The risk label follows the static
+/// margin (posture): the energy margin also dips at every bounce that is not a pivot about
+/// an edge, so it only says, looking back from a tip-over, where it became unavoidable.
+pub fn label(truth: &[GroundTruth], energy_margin_rad: &[f32], merge_gap: usize) -> Vec<Label> {
     let tipped = truth.iter().position(|g| g.tilt_rad() >= TIPPED_TILT_RAD);
+    let beyond = |i: usize| {
+        truth[i].stability_margin_rad <= 0.0 || energy_margin_rad.get(i).is_some_and(|&m| m <= 0.0)
+    };
     let pnr = tipped.map(|k| {
         let mut p = k;
-        while p > 0 && truth[p - 1].stability_margin_rad <= 0.0 {
+        while p > 0 && beyond(p - 1) {
             p -= 1;
         }
         p

@@ -3,8 +3,23 @@
 use std::collections::HashSet;
 
 use tipguard_rover_sim::{
-    DatasetEntry, HELD_OUT_SEED_BASE, Split, default_dataset, scenario, write_dataset,
+    DYNAMIC_FAMILIES, DatasetEntry, HELD_OUT_SEED_BASE, Split, Variant, default_dataset,
+    dynamic_dataset, scenario, write_dataset,
 };
+
+/// The family and variant of a dynamic scenario's name, or `None` for the quasi-static ones.
+fn dynamic_variant(name: &str) -> Option<(&'static str, Variant)> {
+    DYNAMIC_FAMILIES.iter().find_map(|&f| {
+        Variant::ALL
+            .into_iter()
+            .find(|v| v.scenario_name(f) == name)
+            .map(|v| (f, v))
+    })
+}
+
+fn is_dynamic(name: &str) -> bool {
+    dynamic_variant(name).is_some()
+}
 
 #[test]
 fn default_dataset_is_paper_like_and_held_out_by_construction() {
@@ -75,6 +90,8 @@ fn held_out_trials_show_their_events() {
     let test: Vec<DatasetEntry> = default_dataset()
         .into_iter()
         .filter(|e| e.split == Split::Test && e.scenario.name != "waypoints_rough")
+        // The dynamic families' held-out outcomes are not chosen (see the next test).
+        .filter(|e| !is_dynamic(&e.scenario.name))
         .collect();
     let results: Vec<(String, tipguard_trials::Events)> = std::thread::scope(|s| {
         let handles: Vec<_> = test
@@ -102,4 +119,58 @@ fn held_out_trials_show_their_events() {
             assert!(e.point_of_no_return.is_none(), "{stem}: tipped");
         }
     }
+}
+
+/// Each dynamic family shows, on every training seed, what its variants name: the tip-over
+/// tips (with a point of no return after a risk onset), the near miss dips below the risk
+/// margin and recovers, the twin stays normal (the slip twin slips, with no risk). The
+/// held-out seeds are simulated by the evaluation, as they fall.
+#[test]
+fn dynamic_families_show_their_outcomes_on_the_training_seeds() {
+    let train: Vec<DatasetEntry> = dynamic_dataset()
+        .into_iter()
+        .filter(|e| e.split == Split::Train)
+        .collect();
+    assert_eq!(train.len(), DYNAMIC_FAMILIES.len() * 3 * 3);
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let results = std::sync::Mutex::new(Vec::new());
+    std::thread::scope(|s| {
+        for _ in 0..2 {
+            s.spawn(|| {
+                while let Some(e) =
+                    train.get(next.fetch_add(1, std::sync::atomic::Ordering::Relaxed))
+                {
+                    let t = tipguard_rover_sim::simulate(&e.scenario, e.seed).unwrap();
+                    let events = tipguard_rover_sim::events(&t);
+                    results.lock().unwrap().push((e.clone(), events));
+                }
+            });
+        }
+    });
+    let mut wrong = Vec::new();
+    for (e, ev) in results.into_inner().unwrap() {
+        let (family, variant) = dynamic_variant(&e.scenario.name).unwrap();
+        let ok = match variant {
+            Variant::TipOver => {
+                ev.point_of_no_return.is_some()
+                    && ev.risk_onsets.first().map(|o| o.index)
+                        <= ev.point_of_no_return.map(|p| p.index)
+            }
+            Variant::NearMiss => !ev.risk_onsets.is_empty() && ev.point_of_no_return.is_none(),
+            Variant::Twin if family == "slip_cross_slope" => {
+                ev.risk_onsets.is_empty() && !ev.slip_intervals.is_empty()
+            }
+            Variant::Twin => ev.risk_onsets.is_empty() && ev.point_of_no_return.is_none(),
+        };
+        if !ok {
+            wrong.push(format!(
+                "{}: onsets {:?}, pnr {:?}, slips {}",
+                e.file_stem(),
+                ev.risk_onsets.iter().map(|o| o.index).collect::<Vec<_>>(),
+                ev.point_of_no_return.map(|p| p.index),
+                ev.slip_intervals.len()
+            ));
+        }
+    }
+    assert!(wrong.is_empty(), "{wrong:#?}");
 }

@@ -43,10 +43,11 @@ impl Interval {
 /// What happened in a labelled trial.
 ///
 /// - `risk_onsets`: the first sample of every `tip_over_risk` run entered from `normal` or
-///   `slip` (or at the start of the trial). A trial with a recovered near tip-over has one
-///   and no point of no return.
+///   `slip` (or at the start of the trial), and of a `tipped_over` run entered so (a tip-over
+///   with no risk before its point of no return). A trial with a recovered near tip-over has
+///   one and no point of no return.
 /// - `point_of_no_return`: the first `tipped_over` sample (by the label's definition, the
-///   moment the stability margin reached zero for good).
+///   moment the stability margin, static or with the motion, reached zero for good).
 /// - `tipped`: the first sample whose ground-truth tilt reaches the tipped angle
 ///   ([`TIPPED_TILT_RAD`] by default); `None` without ground truth.
 /// - `slip_intervals`: every run of `slip`.
@@ -116,7 +117,11 @@ impl Events {
         let mut previous: Option<Label> = None;
         for run in &intervals {
             let entered_from_motion = matches!(previous, None | Some(Label::Normal | Label::Slip));
-            if run.label == Label::TipOverRisk && entered_from_motion {
+            // A tip-over so sudden that its first labelled sample is already past the point
+            // of no return (a rock strike at speed) is a risk episode too, whose onset is that
+            // point: without it the episode would go unscored.
+            let risk = matches!(run.label, Label::TipOverRisk | Label::TippedOver);
+            if risk && entered_from_motion {
                 risk_onsets.push(at(run.start));
             }
             previous = Some(run.label);
