@@ -704,3 +704,75 @@ pub fn events(trial: &Trial) -> Events {
         Events::derive(trial.stamps_ns(), &normal, trial.truth(), TIPPED_TILT_RAD)
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The default rover's contacts on flat ground (FL, FR, RL, RR) and its centre of mass.
+    fn flat_rover() -> (Vector, [Vector; 4]) {
+        let (l, t) = (0.3, 0.25);
+        let contacts = [
+            Vector::new(l, t, 0.0),
+            Vector::new(l, -t, 0.0),
+            Vector::new(-l, t, 0.0),
+            Vector::new(-l, -t, 0.0),
+        ];
+        (Vector::new(0.0, 0.0, 0.3), contacts)
+    }
+
+    #[test]
+    fn the_energy_margin_is_the_static_one_at_rest_and_shrinks_with_a_roll_toward_an_edge() {
+        let (com, contacts) = flat_rover();
+        let rest = stability_margin(com, &contacts);
+        assert!((rest - (0.25f32 / 0.3).atan()).abs() < 1e-5, "{rest}");
+        assert_eq!(energy_margin(com, &contacts, Vector::ZERO), rest);
+        // Yawing turns the rover toward no edge.
+        assert_eq!(
+            energy_margin(com, &contacts, Vector::new(0.0, 0.0, 2.0)),
+            rest
+        );
+        // Rolling at 1 rad/s: the energy lifts the centre of mass by |r| w^2 / 2g.
+        let slow = energy_margin(com, &contacts, Vector::new(1.0, 0.0, 0.0));
+        let r = (0.25f32 * 0.25 + 0.3 * 0.3).sqrt();
+        let expected = (rest.cos() + r / (2.0 * GRAVITY_MPS2)).acos();
+        assert!((slow - expected).abs() < 1e-4, "{slow} against {expected}");
+        assert!(slow < rest);
+        // Fast enough, the energy carries the rover over: the margin is negative.
+        let fast = energy_margin(com, &contacts, Vector::new(6.0, 0.0, 0.0));
+        assert!(fast < 0.0, "{fast}");
+        // The faster, the smaller.
+        let medium = energy_margin(com, &contacts, Vector::new(3.0, 0.0, 0.0));
+        assert!(fast < medium && medium < slow, "{fast} {medium} {slow}");
+    }
+
+    #[test]
+    fn a_tip_over_becomes_unavoidable_where_the_energy_margin_reaches_zero() {
+        let g = |margin_deg: f32, tilt_deg: f32| GroundTruth {
+            roll_rad: tilt_deg.to_radians(),
+            pitch_rad: 0.0,
+            stability_margin_rad: margin_deg.to_radians(),
+            slip_ratio: 0.0,
+        };
+        // The static margin stays above the risk limit until the rover is going over; the
+        // energy margin reached zero two samples earlier, and stayed there.
+        let truth = [
+            g(30.0, 10.0),
+            g(25.0, 15.0),
+            g(20.0, 20.0),
+            g(-5.0, 45.0),
+            g(-60.0, 85.0),
+        ];
+        let energy = [30f32, 25.0, -1.0, -5.0, -60.0].map(f32::to_radians);
+        let labels = label(&truth, &energy, 1);
+        assert_eq!(labels[..2], [Label::Normal, Label::Normal]);
+        assert!(
+            labels[2..].iter().all(|&l| l == Label::TippedOver),
+            "{labels:?}"
+        );
+        // Without the motion, it becomes unavoidable only where the centre of mass is beyond.
+        let labels = label(&truth, &[], 1);
+        assert_eq!(labels[2], Label::Normal, "{labels:?}");
+        assert_eq!(labels[3], Label::TippedOver, "{labels:?}");
+    }
+}

@@ -206,6 +206,17 @@ mod tests {
     }
 
     #[test]
+    fn a_tip_over_with_no_risk_before_its_point_of_no_return_is_a_risk_onset() {
+        // A rock strike at speed: the first labelled sample is already past the point of no
+        // return; the episode must still be scored.
+        let l = [Normal, Normal, TippedOver, TippedOver];
+        let e = Events::derive(&stamps(4), &l, None, TIPPED_TILT_RAD);
+        let onsets: Vec<usize> = e.risk_onsets.iter().map(|o| o.index).collect();
+        assert_eq!(onsets, vec![2]);
+        assert_eq!(e.point_of_no_return.unwrap().index, 2);
+    }
+
+    #[test]
     fn slip_intervals_are_the_runs_of_slip() {
         let l = [Slip, Slip, Normal, Slip, Slip, Slip, Normal];
         let e = Events::derive(&stamps(7), &l, None, TIPPED_TILT_RAD);
