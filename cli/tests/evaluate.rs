@@ -62,7 +62,8 @@ fn it_scores_every_detector_on_real_borealtc_runs_and_writes_its_report() {
     let stdout = evaluate_asphalt(&dir, &["--json"]);
     let summary: serde_json::Value = serde_json::from_str(&stdout).unwrap();
     let detectors = summary["detectors"].as_array().unwrap();
-    assert_eq!(detectors.len(), 8);
+    // The shipped policy, the six other combinations of its three sources, five baselines.
+    assert_eq!(detectors.len(), 12);
     assert_eq!(detectors[0]["detector"], "tipguard");
     // A BorealTC run is unlabelled: all normal driving, no risk episode.
     assert_eq!(detectors[0]["summary"]["risk_episodes"], 0);

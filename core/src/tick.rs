@@ -1,5 +1,5 @@
-//! The pure supervisor tick: sample guard -> forecaster -> residual scorer -> tilt guard ->
-//! policy, with time passed in. The live process, offline evaluation and replay all run it.
+//! The pure supervisor tick: sample guard -> forecaster -> residual scorer -> tilt guard and
+//! dynamic stability guard -> policy, with time passed in. The live process, offline evaluation and replay all run it.
 //!
 //! # Time
 //! The tick runs on the host's monotonic clock (CLOCK_MONOTONIC in the supervisor), never on a
@@ -15,8 +15,8 @@ use thiserror::Error;
 use tipguard_lstm_kernel::{BuildForecasterError, Forecaster, ModelFile};
 use tipguard_policies::{
     AXES, Cause, ConfigError, Decision, ForecastShape, ImuSample, Level, Policy, PolicyConfig,
-    PolicyInput, Residual, ResidualScorer, SampleGuard, SampleVerdict, ScorerBuildError, TiltGuard,
-    TiltReading,
+    PolicyInput, Residual, ResidualScorer, SampleGuard, SampleVerdict, ScorerBuildError,
+    StabilityGuard, StabilityReading, TiltGuard, TiltReading,
 };
 
 use crate::reset::ResetRefusal;
@@ -108,6 +108,8 @@ pub struct TickOutput {
     pub residual: Option<Residual<AXES>>,
     /// The tilt guard's reading, if the sample was accepted.
     pub tilt: Option<TiltReading>,
+    /// The dynamic stability guard's reading, if the sample was accepted.
+    pub stability: Option<StabilityReading>,
 }
 
 /// What a tick without a sample gives ([`Tick::on_silence`]).
@@ -138,6 +140,7 @@ pub struct Tick {
     forecaster: Forecaster,
     scorer: ResidualScorer<AXES>,
     tilt: TiltGuard,
+    stability: StabilityGuard,
     policy: Policy,
     stale_after_ns: u64,
     mse_threshold: [f32; AXES],
@@ -173,6 +176,7 @@ impl Tick {
             guard: SampleGuard::new(&config.sample_guard),
             scorer: ResidualScorer::from_config(&config.detector, shape.output_len)?,
             tilt: TiltGuard::new(&config.tilt),
+            stability: StabilityGuard::new(&config.stability, &config.tilt),
             policy: Policy::new(config, shape)?,
             forecaster,
             stale_after_ns: (config.sample_guard.stale_after_ms * 1.0e6).round() as u64,
@@ -298,7 +302,7 @@ impl Tick {
             self.scorer.reset();
         }
         let mut residual = None;
-        let mut tilt = None;
+        let (mut tilt, mut stability) = (None, None);
         if verdict.accepted {
             // Both calls only fail for a sample of the wrong length, impossible with AXES
             // values and a model checked to have AXES features.
@@ -316,11 +320,9 @@ impl Tick {
         clock.mark(Stage::Forecast);
 
         if verdict.accepted {
-            tilt = Some(self.tilt.update(
-                sample.stamp_ns,
-                sample.accel_mps2(),
-                sample.gyro_radps(),
-            ));
+            let (stamp, accel, gyro) = (sample.stamp_ns, sample.accel_mps2(), sample.gyro_radps());
+            tilt = Some(self.tilt.update(stamp, accel, gyro));
+            stability = Some(self.stability.update(stamp, accel, gyro));
         }
         let decision = self.policy.step(&PolicyInput {
             now_ns,
@@ -328,6 +330,7 @@ impl Tick {
             verdict,
             residual,
             tilt,
+            stability,
             overruns,
         });
         clock.mark(Stage::Policy);
@@ -338,6 +341,7 @@ impl Tick {
             verdict,
             residual,
             tilt,
+            stability,
         }
     }
 
@@ -368,6 +372,7 @@ impl Tick {
             verdict,
             residual: None,
             tilt: None,
+            stability: None,
             overruns,
         });
         self.record(decision);
@@ -377,6 +382,7 @@ impl Tick {
             verdict,
             residual: None,
             tilt: None,
+            stability: None,
         }
     }
 

@@ -67,7 +67,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                         }
                     }
                     let s = setup.summarise(|_, trace| {
-                        Ok(replay_policy(&cfg, trace.shape, &trace.inputs, true)?)
+                        Ok(replay_policy(&cfg, trace.shape, &trace.inputs)?)
                     })?;
                     let l = &s.levels[k_level];
                     rows.push(Row {

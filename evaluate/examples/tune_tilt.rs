@@ -66,7 +66,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                         };
                         let s = setup.summarise(|trial, trace| {
                             let inputs = retilt(&cfg.tilt, trial, &trace.inputs);
-                            Ok(replay_policy(&cfg, trace.shape, &inputs, false)?)
+                            Ok(replay_policy(&cfg, trace.shape, &inputs)?)
                         })?;
                         let [w, sd, es] = [&s.levels[0], &s.levels[1], &s.levels[2]];
                         let f = |v: Option<f64>| v.map_or("-".to_owned(), |v| format!("{v:.2}"));

@@ -15,9 +15,7 @@ use std::rc::Rc;
 use tipguard_core::{Engine, Host, NoClock, Outbox, ResetGate, Tick, TickBuildError};
 use tipguard_lstm_kernel::ModelFile;
 
-use tipguard_policies::{
-    ImuSample, Level, Policy, PolicyConfig, PolicyInput, TiltReading, TipAngles,
-};
+use tipguard_policies::{ImuSample, Level, PolicyConfig, TipAngles};
 use tipguard_rover_sim::{
     DatasetEntry, Governor, NORMAL_DRIVING, OpenLoop, RISK_MARGIN_RAD, SimulateError,
     StoppingModel, simulate_closed_loop,
@@ -29,7 +27,9 @@ use tipguard_wire::{
 };
 
 use crate::baselines::{Detector, DetectorInput, ErrorKind, FixedThresholds, TiltLimit};
-use crate::run::{LEARNED_ALONE, SHIPPED, TILT_GUARD_ALONE, halves};
+use crate::run::{
+    ALL_THREE, LEARNED_ALONE, SHIPPED, STABILITY_GUARD_ALONE, TILT_GUARD_ALONE, policy_variants,
+};
 
 /// No supervisor: the rover drives the scenario whatever happens.
 pub const NO_SUPERVISOR: &str = "no_supervisor";
@@ -43,6 +43,8 @@ pub const CLOSED_LOOP_DETECTORS: &[&str] = &[
     SHIPPED,
     TILT_GUARD_ALONE,
     LEARNED_ALONE,
+    STABILITY_GUARD_ALONE,
+    ALL_THREE,
     "px4_tilt",
     "ardurover_crash_angle",
     "paper_mse_thresholds",
@@ -227,14 +229,9 @@ fn level_limit(level: Level) -> f32 {
 
 /// How a detector turns the tick's output into a level.
 enum Judge {
-    /// The whole shipped loop, commands through the gate (handled by [`SupervisedRover`]).
-    Shipped,
-    /// A variant policy replayed on the tick's policy inputs; `blind_tilt` reads every tilt
-    /// level as Nominal (a disabled tilt guard).
-    Policy {
-        policy: Box<Policy>,
-        blind_tilt: bool,
-    },
+    /// A supervisor loop, commands through the gate (the shipped policy or one of its
+    /// variants, each in an engine of its own: the same tick code, its own configuration).
+    Supervisor,
     /// A baseline on the tick's tilt readings and residuals.
     Baseline(Box<dyn Detector>),
     /// The ground truth: a latched stop once the margin is below the risk limit.
@@ -243,10 +240,10 @@ enum Judge {
 
 /// A supervisor (or a baseline, or the oracle) and its controller, as the rover sees them.
 struct SupervisedRover {
-    /// The shipped loop (also the source of the tick outputs for the other judges).
+    /// The supervisor loop (the shipped policy's, or the variant's under test).
     engine: Engine<LastCommand, SimHost>,
     clock: Rc<Cell<u64>>,
-    /// A second tick for the non-shipped judges (the engine keeps its own private).
+    /// The shipped tick for the baselines (the engine keeps its own private).
     tick: Tick,
     judge: Judge,
     gate: CommandGate,
@@ -259,31 +256,14 @@ impl SupervisedRover {
         config: &PolicyConfig,
         detector: &str,
     ) -> Result<Self, ClosedLoopError> {
-        let tick = Tick::new(model, config)?;
-        let shape = tick.shape();
         let stop_angle = (TipAngles::from_config(&config.tilt).min_rad()
             - config.tilt.emergency_stop_margin_deg.to_radians()) as f32;
-        let (tilt_only, learned_only) = halves(config);
-        let variant = |tilt_alone: bool| -> Result<Box<Policy>, ClosedLoopError> {
-            let c = if tilt_alone {
-                &tilt_only
-            } else {
-                &learned_only
-            };
-            Policy::new(c, shape)
-                .map(Box::new)
-                .map_err(|e| ClosedLoopError::Tick(TickBuildError::Policy(e)))
-        };
+        let variant = policy_variants(config)
+            .into_iter()
+            .find(|(name, _)| *name == detector)
+            .map(|(_, c)| c);
         let judge = match detector {
-            SHIPPED => Judge::Shipped,
-            TILT_GUARD_ALONE => Judge::Policy {
-                policy: variant(true)?,
-                blind_tilt: false,
-            },
-            LEARNED_ALONE => Judge::Policy {
-                policy: variant(false)?,
-                blind_tilt: true,
-            },
+            _ if variant.is_some() => Judge::Supervisor,
             "px4_tilt" => Judge::Baseline(Box::new(TiltLimit::px4(stop_angle))),
             "ardurover_crash_angle" => Judge::Baseline(Box::new(TiltLimit::ardurover(stop_angle))),
             "paper_mse_thresholds" => {
@@ -294,7 +274,7 @@ impl SupervisedRover {
         };
         let clock = Rc::new(Cell::new(0));
         let engine = Engine::new(
-            Tick::new(model, config)?,
+            Tick::new(model, variant.as_ref().unwrap_or(config))?,
             LastCommand::default(),
             SimHost(Rc::clone(&clock)),
             ResetGate::new(1, 0),
@@ -304,7 +284,7 @@ impl SupervisedRover {
         Ok(SupervisedRover {
             engine,
             clock,
-            tick,
+            tick: Tick::new(model, config)?,
             judge,
             gate: CommandGate::new(),
             levels: Vec::new(),
@@ -331,7 +311,7 @@ impl Governor for SupervisedRover {
             values: *sample,
         };
         let (level, limit) = match &mut self.judge {
-            Judge::Shipped => {
+            Judge::Supervisor => {
                 self.clock.set(now_ns);
                 self.engine.on_sample(&imu, now_ns, now_ns);
                 let command = self
@@ -348,22 +328,6 @@ impl Governor for SupervisedRover {
             judge => {
                 let out = self.tick.on_sample(&imu, now_ns, 0, &mut NoClock);
                 let level = match judge {
-                    Judge::Policy { policy, blind_tilt } => {
-                        let tilt = out.tilt.map(|t| TiltReading {
-                            level: if *blind_tilt { Level::Nominal } else { t.level },
-                            ..t
-                        });
-                        policy
-                            .step(&PolicyInput {
-                                now_ns: out.now_ns,
-                                seq: imu.seq,
-                                verdict: out.verdict,
-                                residual: out.residual,
-                                tilt,
-                                overruns: 0,
-                            })
-                            .level
-                    }
                     Judge::Baseline(d) => d.step(&DetectorInput {
                         stamp_ns,
                         residual: out.residual.as_ref(),
@@ -377,7 +341,7 @@ impl Governor for SupervisedRover {
                             Level::Nominal
                         }
                     }
-                    Judge::Shipped => unreachable!("handled above"),
+                    Judge::Supervisor => unreachable!("handled above"),
                 };
                 (level, level_limit(level))
             }

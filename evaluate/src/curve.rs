@@ -135,7 +135,7 @@ pub fn stop_curve(
         for ((trial, trace), ev) in trials.iter().zip(&traces).zip(&events) {
             let inputs = retilt(&shipped.tilt, trial, &trace.inputs);
             let replayed = |cfg: &PolicyConfig| {
-                replay_policy(cfg, trace.shape, &inputs, false)
+                replay_policy(cfg, trace.shape, &inputs)
                     .map_err(|source| CurveError::Margin { margin_deg, source })
             };
             let limit = |mut d: TiltLimit| -> Vec<Level> {

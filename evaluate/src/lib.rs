@@ -57,8 +57,9 @@ pub use metrics::{
 };
 pub use r2::{R2Score, R2Stats};
 pub use run::{
-    DetectorTimeline, LEARNED_ALONE, RunError, SHIPPED, TILT_GUARD_ALONE, TickTrace, imu_readings,
-    replay_policy, run_trial,
+    ALL_THREE, DetectorTimeline, LEARNED_ALONE, LEARNED_AND_STABILITY, RunError, SHIPPED,
+    STABILITY_GUARD_ALONE, TILT_AND_STABILITY, TILT_GUARD_ALONE, TickTrace, imu_readings,
+    policy_variants, replay_policy, run_trial,
 };
 pub use tipguard_policies::Level;
 pub use tipguard_trials::Events;

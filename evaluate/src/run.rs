@@ -1,12 +1,14 @@
-//! Running every detector over one trial: the shipped supervisor tick, its two halves alone,
-//! and the baselines, all from one pass of the same tick code.
+//! Running every detector over one trial: the shipped supervisor tick, the ablation of its
+//! sources (each alone, each pair, all three), and the baselines, all from one pass of the
+//! same tick code.
 
 use thiserror::Error;
 use tipguard_core::{NoClock, Tick, TickBuildError};
 use tipguard_lstm_kernel::ModelFile;
 use tipguard_policies::{
     AXES, ConfigError, ForecastShape, FusionConfig, ImuSample, Level, Policy, PolicyConfig,
-    PolicyInput, Residual, TiltReading, TipAngles,
+    PolicyInput, Residual, StabilityConfig, StabilityGuard, StabilityReading, TiltReading,
+    TipAngles,
 };
 use tipguard_trials::Trial;
 
@@ -19,6 +21,49 @@ pub const SHIPPED: &str = "tipguard";
 pub const TILT_GUARD_ALONE: &str = "tilt_guard_alone";
 /// The shipped policy with the tilt guard disabled.
 pub const LEARNED_ALONE: &str = "learned_detector_alone";
+/// The dynamic stability guard alone (tilt guard and learned detector disabled).
+pub const STABILITY_GUARD_ALONE: &str = "stability_guard_alone";
+/// The tilt and stability guards, the learned detector disabled.
+pub const TILT_AND_STABILITY: &str = "tilt_and_stability";
+/// The learned detector and the stability guard, the tilt guard disabled.
+pub const LEARNED_AND_STABILITY: &str = "learned_and_stability";
+/// The shipped policy with the stability guard enabled: all three sources.
+pub const ALL_THREE: &str = "tipguard_with_stability";
+
+/// The shipped policy's variants, in report order: the policy itself, then each source alone,
+/// each pair and all three (the ablation). Variants differ only in which sources may request a
+/// level; a source alone is judged on its own requests (no fusion rule ties it to another).
+/// The stability guard of a variant that has it is enabled with the shipped `[stability]`
+/// settings, whether or not the shipped policy enables it.
+pub fn policy_variants(config: &PolicyConfig) -> [(&'static str, PolicyConfig); 7] {
+    let with = |enable_learned: bool, tilt: bool, stability: bool, fused: bool| {
+        let mut c = config.clone();
+        if !enable_learned {
+            for level in [
+                &mut c.detector.warning,
+                &mut c.detector.slow_down,
+                &mut c.detector.emergency_stop,
+            ] {
+                level.enabled = false;
+            }
+        }
+        c.tilt.enabled = tilt;
+        c.stability.enabled = stability;
+        if !fused {
+            c.fusion = FusionConfig::default();
+        }
+        c
+    };
+    [
+        (SHIPPED, config.clone()),
+        (TILT_GUARD_ALONE, with(false, true, false, false)),
+        (LEARNED_ALONE, with(true, false, false, false)),
+        (STABILITY_GUARD_ALONE, with(false, false, true, false)),
+        (TILT_AND_STABILITY, with(false, true, true, false)),
+        (LEARNED_AND_STABILITY, with(true, false, true, true)),
+        (ALL_THREE, with(true, true, true, true)),
+    ]
+}
 
 /// Building the ticks failed.
 #[derive(Debug, Error)]
@@ -73,45 +118,41 @@ pub fn imu_readings(trial: &Trial) -> Vec<ImuSample> {
         .collect()
 }
 
-/// Steps a fresh policy of `config` through recorded tick inputs; with `blind_tilt` the tilt
-/// readings' levels are taken as Nominal (a disabled tilt guard). Policy-only experiments
-/// (debounce settings, say) replay one tick trace instead of running the forecaster again.
+/// Steps a fresh policy of `config` through recorded tick inputs; the tilt and stability
+/// readings' levels are taken as Nominal where `config` disables that guard (the readings
+/// themselves are those of enabled guards). Policy-only experiments (debounce settings, say)
+/// replay one tick trace instead of running the forecaster again.
 pub fn replay_policy(
     config: &PolicyConfig,
     shape: ForecastShape,
     inputs: &[PolicyInput],
-    blind_tilt: bool,
 ) -> Result<Vec<Level>, ConfigError> {
     let mut policy = Policy::new(config, shape)?;
+    let (tilt_on, stability_on) = (config.tilt.enabled, config.stability.enabled);
     Ok(inputs
         .iter()
         .map(|input| {
             let tilt = input.tilt.map(|t| TiltReading {
-                level: if blind_tilt { Level::Nominal } else { t.level },
+                level: if tilt_on { t.level } else { Level::Nominal },
                 ..t
             });
-            policy.step(&PolicyInput { tilt, ..*input }).level
+            let stability = input.stability.map(|r| StabilityReading {
+                level: if stability_on {
+                    r.level
+                } else {
+                    Level::Nominal
+                },
+                ..r
+            });
+            policy
+                .step(&PolicyInput {
+                    tilt,
+                    stability,
+                    ..*input
+                })
+                .level
         })
         .collect())
-}
-
-/// The shipped policy's two halves alone: (tilt guard alone: the learned detector's levels
-/// disabled; learned detector alone: the tilt guard disabled). Each half is judged on its own
-/// requests: no fusion rule ties it to the other.
-pub(crate) fn halves(config: &PolicyConfig) -> (PolicyConfig, PolicyConfig) {
-    let mut tilt_only = config.clone();
-    for level in [
-        &mut tilt_only.detector.warning,
-        &mut tilt_only.detector.slow_down,
-        &mut tilt_only.detector.emergency_stop,
-    ] {
-        level.enabled = false;
-    }
-    let mut learned_only = config.clone();
-    learned_only.tilt.enabled = false;
-    tilt_only.fusion = FusionConfig::default();
-    learned_only.fusion = FusionConfig::default();
-    (tilt_only, learned_only)
 }
 
 /// Runs every detector over `trial`; the first timeline is the shipped one.
@@ -127,17 +168,23 @@ pub fn run_trial(
     let readings = imu_readings(trial);
     let stamps: Vec<u64> = trial.stamps_ns().to_vec();
 
-    let (tilt_only, learned_only) = halves(config);
-
     // One tick of the shipped configuration runs the sample guard, the forecaster, the
-    // scorer and the tilt guard once; the two variants differ only in the policy, so each
-    // replays the very inputs the tick gave its own policy (a disabled tilt guard reads as a
-    // tilt guard that never leaves Nominal). A test checks that this equals a whole tick
-    // built with the variant's configuration.
+    // scorer and the tilt guard once; the variants differ only in the policy, so each replays
+    // the very inputs the tick gave its own policy (a disabled guard reads as one that never
+    // leaves Nominal). The stability readings come from an enabled stability guard fed the
+    // same accepted samples, so a variant with it sees what its own tick would. A test checks
+    // that this equals a whole tick built with the variant's configuration.
     let mut tick = Tick::new(model, config).map_err(|source| RunError::Tick {
         variant: SHIPPED,
         source,
     })?;
+    let mut stability_guard = StabilityGuard::new(
+        &StabilityConfig {
+            enabled: true,
+            ..config.stability.clone()
+        },
+        &config.tilt,
+    );
     let shape = tick.shape();
     let n = readings.len();
     let mut trace = TickTrace {
@@ -150,6 +197,10 @@ pub fn run_trial(
     for r in &readings {
         // A trial is recorded on one host clock: each sample is received at its stamp.
         let out = tick.on_sample(r, r.stamp_ns, 0, &mut NoClock);
+        let stability = out
+            .verdict
+            .accepted
+            .then(|| stability_guard.update(r.stamp_ns, r.accel_mps2(), r.gyro_radps()));
         shipped.push(out.decision.level);
         trace.residuals.push(out.residual);
         trace.tilts.push(out.tilt);
@@ -159,28 +210,28 @@ pub fn run_trial(
             verdict: out.verdict,
             residual: out.residual,
             tilt: out.tilt,
+            stability,
             overruns: 0,
         });
     }
-    let replay = |variant: &'static str, cfg: &PolicyConfig, blind_tilt: bool| {
-        replay_policy(cfg, shape, &trace.inputs, blind_tilt).map_err(|e| RunError::Tick {
-            variant,
-            source: TickBuildError::Policy(e),
-        })
-    };
-    let tilt_levels = replay(TILT_GUARD_ALONE, &tilt_only, false)?;
-    let learned_levels = replay(LEARNED_ALONE, &learned_only, true)?;
-    let mut timelines: Vec<DetectorTimeline> = [SHIPPED, TILT_GUARD_ALONE, LEARNED_ALONE]
-        .into_iter()
-        .zip([shipped, tilt_levels, learned_levels])
-        .map(|(name, levels)| DetectorTimeline {
+    let mut timelines = Vec::new();
+    for (name, variant) in policy_variants(config) {
+        let levels = if name == SHIPPED {
+            std::mem::take(&mut shipped)
+        } else {
+            replay_policy(&variant, shape, &trace.inputs).map_err(|e| RunError::Tick {
+                variant: name,
+                source: TickBuildError::Policy(e),
+            })?
+        };
+        timelines.push(DetectorTimeline {
             detector: name.to_owned(),
             timeline: Timeline {
                 stamps_ns: stamps.clone(),
                 levels,
             },
-        })
-        .collect();
+        });
+    }
 
     let stop_angle = (TipAngles::from_config(&config.tilt).min_rad()
         - config.tilt.emergency_stop_margin_deg.to_radians()) as f32;

@@ -2,7 +2,8 @@
 
 use tipguard_core::{Tick, run_offline};
 use tipguard_evaluate::{
-    LEARNED_ALONE, SHIPPED, ScoringConfig, TILT_GUARD_ALONE, run_trial, score_trial,
+    LEARNED_ALONE, SHIPPED, STABILITY_GUARD_ALONE, ScoringConfig, TILT_GUARD_ALONE,
+    policy_variants, run_trial, score_trial,
 };
 use tipguard_lstm_kernel::ModelFile;
 use tipguard_policies::{Level, PolicyConfig};
@@ -80,7 +81,7 @@ fn every_detector_gives_a_full_timeline_and_the_tilt_detectors_stop_before_tippi
     let (timelines, _) = run_trial(&m, &config, &trial).unwrap();
     let names: Vec<&str> = timelines.iter().map(|t| t.detector.as_str()).collect();
     assert_eq!(&names[..3], [SHIPPED, TILT_GUARD_ALONE, LEARNED_ALONE]);
-    assert_eq!(names.len(), 8, "{names:?}");
+    assert_eq!(names.len(), 12, "{names:?}");
     let events = Events::from_trial(&trial).unwrap();
     for t in &timelines {
         assert_eq!(t.timeline.levels.len(), trial.len());
@@ -148,27 +149,41 @@ fn an_evaluation_is_the_same_on_one_thread_and_on_two() {
 fn the_variants_equal_whole_ticks_built_with_their_configurations() {
     let m = model();
     let config = PolicyConfig::default();
-    let mut tilt_only = config.clone();
-    tilt_only.detector.warning.enabled = false;
-    tilt_only.detector.slow_down.enabled = false;
-    tilt_only.detector.emergency_stop.enabled = false;
-    let mut learned_only = config.clone();
-    learned_only.tilt.enabled = false;
+    let variants = policy_variants(&config);
     for trial in [rolling_trial(), quiet_trial("quiet", 5)] {
         let (timelines, _) = run_trial(&m, &config, &trial).unwrap();
         let readings = tipguard_evaluate::imu_readings(&trial);
-        for (k, cfg) in [(1, &tilt_only), (2, &learned_only)] {
+        for (k, (name, cfg)) in variants.iter().enumerate() {
+            assert_eq!(timelines[k].detector, *name);
             let whole: Vec<Level> = run_offline(&mut Tick::new(&m, cfg).unwrap(), &readings)
                 .iter()
                 .map(|d| d.level)
                 .collect();
-            assert_eq!(
-                timelines[k].timeline.levels, whole,
-                "{}",
-                timelines[k].detector
-            );
+            assert_eq!(timelines[k].timeline.levels, whole, "{name}");
         }
     }
+}
+
+#[test]
+fn the_stability_guard_alone_stops_the_rolling_rover_and_is_off_in_the_shipped_policy() {
+    let (m, config, trial) = (model(), PolicyConfig::default(), rolling_trial());
+    assert!(!config.stability.enabled, "off unless a policy enables it");
+    let (timelines, trace) = run_trial(&m, &config, &trial).unwrap();
+    let alone = timelines
+        .iter()
+        .find(|t| t.detector == STABILITY_GUARD_ALONE)
+        .unwrap();
+    assert!(
+        alone.timeline.levels.contains(&Level::EmergencyStop),
+        "the force-angle margin of a rover rolling over reaches the stop margin"
+    );
+    // The trace carries an enabled guard's readings whatever the shipped policy says.
+    assert!(
+        trace
+            .inputs
+            .iter()
+            .any(|i| i.stability.is_some_and(|r| r.level == Level::EmergencyStop))
+    );
 }
 
 #[test]

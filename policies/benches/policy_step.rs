@@ -59,6 +59,7 @@ fn policy_input(seq: u64) -> PolicyInput {
             margin_rate_radps: 0.0,
             level: Level::Nominal,
         }),
+        stability: None,
         overruns: 0,
     }
 }
@@ -291,6 +292,7 @@ fn bench_full_tick(c: &mut Criterion) {
                 verdict,
                 residual,
                 tilt: reading_tilt,
+                stability: None,
                 overruns: 0,
             }))
         })

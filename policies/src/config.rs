@@ -125,7 +125,11 @@ impl From<toml::de::Error> for ConfigError {
     }
 }
 
-fn out_of_range(key: impl Into<String>, value: f64, allowed: impl Into<String>) -> ConfigError {
+pub(crate) fn out_of_range(
+    key: impl Into<String>,
+    value: f64,
+    allowed: impl Into<String>,
+) -> ConfigError {
     ConfigError::OutOfRange {
         key: key.into(),
         value,
@@ -134,7 +138,7 @@ fn out_of_range(key: impl Into<String>, value: f64, allowed: impl Into<String>) 
 }
 
 /// `lo <= value <= hi` (and finite).
-fn check_closed(key: &str, value: f64, lo: f64, hi: f64) -> Result<(), ConfigError> {
+pub(crate) fn check_closed(key: &str, value: f64, lo: f64, hi: f64) -> Result<(), ConfigError> {
     if value.is_finite() && value >= lo && value <= hi {
         Ok(())
     } else {
@@ -166,7 +170,7 @@ const MAX_DURATION_MS: f64 = 3_600_000.0;
 // lose it.
 
 /// Smallest positive duration (ms): 1 us, 1000 ns after conversion.
-const MIN_DURATION_MS: f64 = 1.0e-3;
+pub(crate) const MIN_DURATION_MS: f64 = 1.0e-3;
 /// Smallest MSE or MAE threshold (normalised units), as for a model file's thresholds.
 const MIN_THRESHOLD: f64 = 1.0e-6;
 /// Smallest positive ratio, fraction, sensor range or length (1, m/s^2, rad/s, m).
@@ -190,6 +194,8 @@ pub struct PolicyConfig {
     pub detector: DetectorConfig,
     /// Tilt guard (`[tilt]`).
     pub tilt: TiltConfig,
+    /// Dynamic stability guard (`[stability]`; its geometry is `[tilt]`'s).
+    pub stability: crate::StabilityConfig,
     /// Escalation holds and speed scale (`[escalation]`).
     pub escalation: EscalationConfig,
     /// Tick overrun levels (`[overrun]`).
@@ -320,9 +326,10 @@ impl PolicyConfig {
     /// agreement rule needs the tilt guard too). Stale input always stops, and faults may, but
     /// those stop for a broken sensor or loop, not for the rover's motion.
     pub fn can_stop_for_tip_over(&self) -> bool {
+        let physical = self.tilt.enabled || self.stability.enabled;
         let learned = self.detector.emergency_stop.enabled
-            && (self.tilt.enabled || self.fusion.learned_stop_needs_tilt == Level::Nominal);
-        self.tilt.enabled || learned
+            && (physical || self.fusion.learned_stop_needs_tilt == Level::Nominal);
+        physical || learned
     }
 
     /// What the caller should log about this configuration (empty for the defaults).
@@ -370,6 +377,7 @@ impl PolicyConfig {
         self.sample_guard.validate()?;
         self.detector.validate()?;
         self.tilt.validate()?;
+        self.stability.validate(&self.tilt)?;
         self.escalation.validate()?;
         self.overrun.validate()?;
         Ok(())
@@ -810,43 +818,15 @@ impl TiltConfig {
         let min_tip_deg = crate::tilt::TipAngles::from_config(self)
             .min_rad()
             .to_degrees();
-        // Strictly below the tip angle: at equality a level rover would already warn.
-        if !(self.warning_margin_deg.is_finite()
-            && self.warning_margin_deg > 0.0
-            && self.warning_margin_deg < min_tip_deg)
-        {
-            return Err(out_of_range(
-                "tilt.warning_margin_deg",
+        crate::tilt::MarginBands::validate(
+            "tilt",
+            min_tip_deg,
+            [
                 self.warning_margin_deg,
-                format!("0 < x < the smallest static tip angle ({min_tip_deg:.2} deg)"),
-            ));
-        }
-        if !(self.slow_down_margin_deg.is_finite()
-            && self.slow_down_margin_deg > 0.0
-            && self.slow_down_margin_deg <= self.warning_margin_deg)
-        {
-            return Err(out_of_range(
-                "tilt.slow_down_margin_deg",
                 self.slow_down_margin_deg,
-                format!(
-                    "0 < x <= tilt.warning_margin_deg ({})",
-                    self.warning_margin_deg
-                ),
-            ));
-        }
-        if !(self.emergency_stop_margin_deg.is_finite()
-            && self.emergency_stop_margin_deg >= 0.0
-            && self.emergency_stop_margin_deg <= self.slow_down_margin_deg)
-        {
-            return Err(out_of_range(
-                "tilt.emergency_stop_margin_deg",
                 self.emergency_stop_margin_deg,
-                format!(
-                    "0 <= x <= tilt.slow_down_margin_deg ({})",
-                    self.slow_down_margin_deg
-                ),
-            ));
-        }
+            ],
+        )?;
         check_closed("tilt.hysteresis_deg", self.hysteresis_deg, 0.0, 45.0)?;
         check_closed("tilt.lookahead_ms", self.lookahead_ms, 0.0, 10_000.0)?;
         check_closed(
@@ -1502,7 +1482,7 @@ mod tests {
         assert_eq!(defaults.effective_hash(), expected);
         // Pinned: a change of key set or of the serialiser's formatting changes every hash
         // printed so far, which must be a deliberate change of this line.
-        assert_eq!(defaults.effective_hash(), 0xbc5a_d876_1bb0_de2d);
+        assert_eq!(defaults.effective_hash(), 0x4aa4_490b_46b9_acdf);
         let from_file = PolicyConfig::from_toml_str(DEFAULT_FILE).unwrap();
         assert_eq!(from_file.effective_hash(), defaults.effective_hash());
         let mut changed = defaults.clone();

@@ -66,6 +66,7 @@
 //!         verdict,
 //!         residual,
 //!         tilt: tilt_reading,
+//!         stability: None,
 //!         overruns: 0,
 //!     }));
 //! }
@@ -139,6 +140,7 @@
 //! | 8   | `0x0000_0100` | `MSE`              | a voting axis was over its MSE threshold               |
 //! | 9   | `0x0000_0200` | `MAE`              | a voting axis was over its MAE threshold               |
 //! | 12  | `0x0000_1000` | `TILT`             | tilt margin within a configured margin                 |
+//! | 13  | `0x0000_2000` | `STABILITY`        | force-angle margin (inertial loads) within a margin    |
 //! | 16  | `0x0001_0000` | `NON_FINITE`       | NaN/Inf sample rejected                                |
 //! | 17  | `0x0002_0000` | `STUCK_AXIS`       | an axis repeated one value too long                    |
 //! | 18  | `0x0004_0000` | `SATURATED`        | a value at the sensor's range                          |
@@ -220,8 +222,17 @@
 //! | `tilt.hysteresis_deg` | deg | 2 | [0, 45] | above the undulation's noise after filtering |
 //! | `tilt.lookahead_ms` | ms | 0 (off) | [0, 10000] | judge `min(m, m + T dm/dt)`; measured on the simulated rover it bought lead only at many more false alarms |
 //! | `tilt.rate_time_constant_ms` | ms | 300 | [1e-3, 60000] | low-pass of `dm/dt` against the gait's undulation |
-//! | `fusion.learned_stop_needs_tilt` | level | `nominal` (off) | any | the learned detector's stop counts as SlowDown while the tilt guard requests less |
-//! | `fusion.agreement_stop_level` | level | `nominal` (off) | any | learned detector and tilt guard both at this level or above: EmergencyStop |
+//! | `stability.enabled` | bool | false | | off until the rover's geometry is set (*rover*) |
+//! | `stability.filter_time_constant_ms` | ms | 100 | [1e-3, 60000] | a spoke's impact lasts a few ms |
+//! | `stability.use_gyro` | bool | true | | the angular term (moment of the angular acceleration) |
+//! | `stability.mass_kg` | kg | 12 | [1e-3, 1e6] | the AsguardIV-like rover (*rover*) |
+//! | `stability.inertia_kgm2` | kg m^2 | 0.34, 0.70, 0.92 | each [1e-6, 1e6] | its chassis box and wheels (*rover*) |
+//! | `stability.warning_margin_deg` | deg | 20 | (0, smallest tip angle) | as the tilt guard's |
+//! | `stability.slow_down_margin_deg` | deg | 14 | (0, warning] | |
+//! | `stability.emergency_stop_margin_deg` | deg | 8 | [0, slow_down] | |
+//! | `stability.hysteresis_deg` | deg | 2 | [0, 45] | |
+//! | `fusion.learned_stop_needs_tilt` | level | `nominal` (off) | any | the learned detector's stop counts as SlowDown while the physical guards (tilt, stability) request less |
+//! | `fusion.agreement_stop_level` | level | `nominal` (off) | any | learned detector and a physical guard both at this level or above: EmergencyStop |
 //! | `escalation.slow_down_speed_scale` | 1 | 0.5 | [0, 1] | a quarter of the kinetic energy |
 //! | `escalation.warning_hold_ms` | ms | 1000 | [0, 3.6e6] | no chatter between speeds (*re-tune*) |
 //! | `escalation.slow_down_hold_ms` | ms | 2000 | [0, 3.6e6] | (*re-tune*) |
@@ -242,6 +253,7 @@ mod escalation;
 mod policy;
 mod residual;
 mod sample_guard;
+mod stability;
 mod tilt;
 
 pub use config::{
@@ -256,6 +268,7 @@ pub use escalation::{Escalation, Request, ResetError};
 pub use policy::{Decision, ForecastShape, Policy, PolicyInput};
 pub use residual::{Residual, ResidualScorer, ScoreError, ScorerBuildError};
 pub use sample_guard::{SampleGuard, SampleVerdict};
+pub use stability::{StabilityConfig, StabilityGuard, StabilityReading};
 pub use tilt::{STANDARD_GRAVITY_MPS2, TiltGuard, TiltReading, TipAngles};
 pub use tipguard_fileio::ReadFileError;
 /// The wire contract's axis order, level ladder and cause table (`tipguard-wire`), re-exported:

@@ -6,7 +6,7 @@ use crate::config::ms_to_ns;
 use crate::escalation::Request;
 use crate::{
     AXES, Cause, ConfigError, Detector, Escalation, FusionConfig, Level, OverrunConfig,
-    PolicyConfig, ResetError, Residual, SampleVerdict, TiltReading,
+    PolicyConfig, ResetError, Residual, SampleVerdict, StabilityReading, TiltReading,
 };
 
 /// The forecaster's window and horizon, taken from the model file (the one source of truth for
@@ -58,6 +58,8 @@ pub struct PolicyInput {
     pub residual: Option<Residual<AXES>>,
     /// The tilt guard's reading, if the sample was accepted.
     pub tilt: Option<TiltReading>,
+    /// The dynamic stability guard's reading, if the sample was accepted.
+    pub stability: Option<StabilityReading>,
     /// Consecutive tick overruns as counted by the supervisor's budget accounting (0 when the
     /// last tick met its budget).
     pub overruns: u32,
@@ -106,6 +108,7 @@ pub struct Policy {
     guard_level: Level,
     guard_faults: Cause,
     tilt_level: Level,
+    stability_level: Level,
     overruns: u32,
 
     refilling: bool,
@@ -149,6 +152,7 @@ impl Policy {
             guard_level: Level::Nominal,
             guard_faults: Cause::NONE,
             tilt_level: Level::Nominal,
+            stability_level: Level::Nominal,
             overruns: 0,
             refilling: true,
             window_start_seq: None,
@@ -204,6 +208,9 @@ impl Policy {
             self.accepted_since_reset = self.accepted_since_reset.saturating_add(1);
             if let Some(tilt) = &input.tilt {
                 self.tilt_level = tilt.level;
+            }
+            if let Some(stability) = &input.stability {
+                self.stability_level = stability.level;
             }
             if let (Some(residual), Some(start)) = (&input.residual, self.window_start_seq) {
                 let first_valid = start.saturating_add(self.shape.input_len as u64 - 1);
@@ -272,23 +279,44 @@ impl Policy {
         if self.refilling {
             offer(self.refill_level, Cause::WINDOW_REFILLING);
         }
+        // The physical guards: the tilt guard and the dynamic stability guard. The learned
+        // detector's fusion rules ask for either.
+        let physical = self.tilt_level.max(self.stability_level);
         let learned = self.detector.requested();
-        let demoted = learned == Level::EmergencyStop
-            && self.tilt_level < self.fusion.learned_stop_needs_tilt;
+        let demoted =
+            learned == Level::EmergencyStop && physical < self.fusion.learned_stop_needs_tilt;
         offer(
             if demoted { Level::SlowDown } else { learned },
             self.detector.cause(),
         );
         offer(Level::Nominal, self.detector.over_threshold());
-        let tilt_cause = if self.tilt_level > Level::Nominal {
-            Cause::TILT
-        } else {
-            Cause::NONE
+        let guard_cause = |level: Level, cause: Cause| {
+            if level > Level::Nominal {
+                cause
+            } else {
+                Cause::NONE
+            }
         };
-        offer(self.tilt_level, tilt_cause);
+        offer(self.tilt_level, guard_cause(self.tilt_level, Cause::TILT));
+        offer(
+            self.stability_level,
+            guard_cause(self.stability_level, Cause::STABILITY),
+        );
         let agreement = self.fusion.agreement_stop_level;
-        if agreement > Level::Nominal && learned >= agreement && self.tilt_level >= agreement {
-            offer(Level::EmergencyStop, self.detector.cause() | Cause::TILT);
+        if agreement > Level::Nominal && learned >= agreement && physical >= agreement {
+            let at = |level: Level, cause: Cause| {
+                if level >= agreement {
+                    cause
+                } else {
+                    Cause::NONE
+                }
+            };
+            offer(
+                Level::EmergencyStop,
+                self.detector.cause()
+                    | at(self.tilt_level, Cause::TILT)
+                    | at(self.stability_level, Cause::STABILITY),
+            );
         }
         let overrun_cause = if self.overruns > 0 {
             Cause::OVERRUN
@@ -394,6 +422,7 @@ mod tests {
             },
             residual: (seq + 1 >= WINDOW + H).then(|| residual(seq - H, ratios)),
             tilt: Some(tilt(Level::Nominal)),
+            stability: None,
             overruns: 0,
         }
     }
@@ -623,6 +652,7 @@ mod tests {
                 },
                 residual: None,
                 tilt: None,
+                stability: None,
                 overruns: 0,
             }));
         }

@@ -2,8 +2,8 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::config::ms_to_ns;
-use crate::{Cause, Level, TiltConfig};
+use crate::config::{ms_to_ns, out_of_range};
+use crate::{Cause, ConfigError, Level, TiltConfig};
 
 /// Standard gravity (m/s^2).
 pub const STANDARD_GRAVITY_MPS2: f64 = 9.806_65;
@@ -86,6 +86,84 @@ impl TipAngles {
     }
 }
 
+/// Entry margins of Warning, SlowDown and EmergencyStop with a hysteresis: the level ladder of
+/// a guard that watches a margin (the tilt guard's, the stability guard's).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct MarginBands {
+    /// Entry margins (rad) of Warning, SlowDown, EmergencyStop.
+    entry_rad: [f64; 3],
+    hysteresis_rad: f64,
+}
+
+impl MarginBands {
+    /// Bands from entry margins in degrees (Warning, SlowDown, EmergencyStop) and a hysteresis
+    /// in degrees.
+    pub(crate) fn new(entry_deg: [f64; 3], hysteresis_deg: f64) -> MarginBands {
+        MarginBands {
+            entry_rad: entry_deg.map(f64::to_radians),
+            hysteresis_rad: hysteresis_deg.to_radians(),
+        }
+    }
+
+    /// Checks `[section]`'s `warning_margin_deg`, `slow_down_margin_deg` and
+    /// `emergency_stop_margin_deg`: `0 < warning < min_tip_deg`, `0 < slow_down <= warning`,
+    /// `0 <= emergency_stop <= slow_down`.
+    pub(crate) fn validate(
+        section: &str,
+        min_tip_deg: f64,
+        [warning, slow_down, stop]: [f64; 3],
+    ) -> Result<(), ConfigError> {
+        // Strictly below the tip angle: at equality a level rover would already warn.
+        if !(warning.is_finite() && warning > 0.0 && warning < min_tip_deg) {
+            return Err(out_of_range(
+                format!("{section}.warning_margin_deg"),
+                warning,
+                format!("0 < x < the smallest static tip angle ({min_tip_deg:.2} deg)"),
+            ));
+        }
+        if !(slow_down.is_finite() && slow_down > 0.0 && slow_down <= warning) {
+            return Err(out_of_range(
+                format!("{section}.slow_down_margin_deg"),
+                slow_down,
+                format!("0 < x <= {section}.warning_margin_deg ({warning})"),
+            ));
+        }
+        if !(stop.is_finite() && stop >= 0.0 && stop <= slow_down) {
+            return Err(out_of_range(
+                format!("{section}.emergency_stop_margin_deg"),
+                stop,
+                format!("0 <= x <= {section}.slow_down_margin_deg ({slow_down})"),
+            ));
+        }
+        Ok(())
+    }
+
+    fn entered(&self, margin_rad: f64, extra_rad: f64) -> Level {
+        let [warning, slow_down, stop] = self.entry_rad;
+        if margin_rad <= stop + extra_rad {
+            Level::EmergencyStop
+        } else if margin_rad <= slow_down + extra_rad {
+            Level::SlowDown
+        } else if margin_rad <= warning + extra_rad {
+            Level::Warning
+        } else {
+            Level::Nominal
+        }
+    }
+
+    /// The level at `margin_rad` for a guard now at `current`: a level is entered at its
+    /// margin and kept until the margin exceeds it by the hysteresis.
+    ///
+    /// # Real-time
+    /// Does not allocate, lock or block.
+    #[inline]
+    pub(crate) fn level(&self, margin_rad: f64, current: Level) -> Level {
+        let entered = self.entered(margin_rad, 0.0);
+        let held = self.entered(margin_rad, self.hysteresis_rad).min(current);
+        entered.max(held)
+    }
+}
+
 /// One tilt guard update.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct TiltReading {
@@ -138,9 +216,7 @@ pub struct TiltGuard {
     time_constant_s: f64,
     reinit_after_ns: u64,
     use_gyro: bool,
-    /// Entry margins (rad) of Warning, SlowDown, EmergencyStop.
-    entry_margin_rad: [f64; 3],
-    hysteresis_rad: f64,
+    bands: MarginBands,
     lookahead_s: f64,
     rate_time_constant_s: f64,
     up: Option<[f64; 3]>,
@@ -169,12 +245,14 @@ impl TiltGuard {
             time_constant_s,
             reinit_after_ns: ms_to_ns(config.filter_time_constant_ms * REINIT_AFTER_TIME_CONSTANTS),
             use_gyro: config.use_gyro,
-            entry_margin_rad: [
-                config.warning_margin_deg.to_radians(),
-                config.slow_down_margin_deg.to_radians(),
-                config.emergency_stop_margin_deg.to_radians(),
-            ],
-            hysteresis_rad: config.hysteresis_deg.to_radians(),
+            bands: MarginBands::new(
+                [
+                    config.warning_margin_deg,
+                    config.slow_down_margin_deg,
+                    config.emergency_stop_margin_deg,
+                ],
+                config.hysteresis_deg,
+            ),
             lookahead_s: config.lookahead_ms * 1.0e-3,
             rate_time_constant_s: config.rate_time_constant_ms * 1.0e-3,
             up: None,
@@ -204,19 +282,6 @@ impl TiltGuard {
         self.up = None;
         self.last_margin_rad = None;
         self.margin_rate_radps = 0.0;
-    }
-
-    fn level_for(&self, margin_rad: f64, extra_rad: f64) -> Level {
-        let [warning, slow_down, stop] = self.entry_margin_rad;
-        if margin_rad <= stop + extra_rad {
-            Level::EmergencyStop
-        } else if margin_rad <= slow_down + extra_rad {
-            Level::SlowDown
-        } else if margin_rad <= warning + extra_rad {
-            Level::Warning
-        } else {
-            Level::Nominal
-        }
     }
 
     /// Update with one accepted sample: specific force (m/s^2) and body rates (rad/s) at the
@@ -308,9 +373,7 @@ impl TiltGuard {
         }
         let judged = margin + self.lookahead_s * self.margin_rate_radps.min(0.0);
         if self.enabled {
-            let entered = self.level_for(judged, 0.0);
-            let held = self.level_for(judged, self.hysteresis_rad).min(self.level);
-            self.level = entered.max(held);
+            self.level = self.bands.level(judged, self.level);
         }
         TiltReading {
             roll_rad: roll as f32,

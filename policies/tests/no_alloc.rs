@@ -125,6 +125,7 @@ fn the_policies_tick_does_not_allocate() {
                 verdict,
                 residual,
                 tilt: reading,
+                stability: None,
                 overruns: u32::from(seq % 100 == 0),
             });
             if seq % 500 == 0 {

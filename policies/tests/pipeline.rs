@@ -118,6 +118,7 @@ impl Pipeline {
             verdict,
             residual,
             tilt,
+            stability: None,
             overruns: 0,
         }
     }

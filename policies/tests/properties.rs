@@ -145,6 +145,7 @@ fn run(policy: &mut Policy, events: &[Event]) -> Vec<Outcome> {
                     verdict,
                     residual,
                     tilt,
+                    stability: None,
                     overruns: *overruns,
                 })));
             }
@@ -190,6 +191,7 @@ fn clean_tick(seq: u64, mse_ratio: [f32; AXES], mae_ratio: [f32; AXES]) -> Polic
             margin_rate_radps: 0.0,
             level: Level::Nominal,
         }),
+        stability: None,
         overruns: 0,
     }
 }

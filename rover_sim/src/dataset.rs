@@ -68,14 +68,16 @@ fn held_out(mut s: Scenario) -> Scenario {
     s
 }
 
-/// The default dataset: 45 trials, 268,655 samples at 100 Hz (about 45 minutes), mostly
+/// The default dataset: 60 trials, 301,533 samples at 100 Hz (about 50 minutes), mostly
 /// normal driving (flat at 0.1 to 0.5 m/s, slopes of 15 and 25 degrees up, down and across,
 /// turns, boulders, crater rims, autonomous waypoint runs), with slip, near tip-over and
-/// tip-over trials; 38 for training, 7 held out (the paper's three test trials: near tip-over descent, slip,
-/// near tip-over on a rock; plus normal driving, a 35 degree ascent that nearly tips, and
-/// two tip-overs). Labels over the whole set: 91.5 % normal, 2.1 % slip, 5.9 % tip-over
-/// risk, 0.6 % tipped over. Seeds of the chaotic trials were chosen so that each trial
-/// shows the outcome its scenario names; `tests/dataset.rs` pins the held-out ones.
+/// tip-over trials; 38 for training, 22 held out: the paper's three test trials (near tip-over
+/// descent, slip, near tip-over on a rock), normal driving, a 35 degree ascent that nearly
+/// tips, two tip-overs, and the first held-out seed of each of the 15 scenarios of the dynamic
+/// families ([`dynamic_dataset`]). Labels over the whole set: 91.1 % normal, 2.1 % slip,
+/// 5.6 % tip-over risk, 1.2 % tipped over. Seeds of the chaotic quasi-static trials were
+/// chosen so that each trial shows the outcome its scenario names; `tests/dataset.rs` pins
+/// the held-out ones (the dynamic families' held-out outcomes are not chosen).
 pub fn default_dataset() -> Vec<DatasetEntry> {
     let train: &[(&str, &[u64])] = &[
         ("flat", &[1, 2, 3, 4, 5, 6]),

@@ -12,8 +12,15 @@
 //! - [`Scenario`]: terrain, start, [`Drive`] (scripted [`Segment`]s or waypoint following),
 //!   duration, rover and [`ImuConfig`]. [`scenario`] looks one up by name in the catalogue
 //!   ([`SCENARIOS`]).
-//! - [`default_dataset`] and [`write_dataset`]: a paper-like dataset (45 trials, 268,655
-//!   samples), train and held-out split, a `manifest.json` with every trial's events, on
+//! - The dynamic families ([`DYNAMIC_FAMILIES`], [`Variant`]): tip-overs that inertia drives
+//!   (a boulder under the uphill wheels on a cross slope, a crater rim under the downhill
+//!   wheels, a ridge crest at speed, a rock strike at speed on a descent, a slide on loose soil
+//!   into a curb), each a normal-driving twin, a near miss and a tip-over; their point of no
+//!   return comes from the [`energy_margin`] (the motion toward an edge) as well as the static
+//!   one. [`build_dynamic`] makes a family at any severity (the `sweep` example explores one).
+//! - [`default_dataset`] and [`write_dataset`]: a paper-like dataset (60 trials, 301,533
+//!   samples, the dynamic families' first held-out seeds included; [`dynamic_dataset`] is the
+//!   families alone, 75 trials), train and held-out split, a `manifest.json` with every trial's events, on
 //!   worker threads with a progress callback (the CLI's progress bar hangs on it).
 //! - [`plot_trial`]: a PNG per trial like the paper's Figure 2; [`write_trial_files`]: CSV,
 //!   sidecar and PNG of one trial into a folder (the `simulate --scenario` command's body).
@@ -82,19 +89,18 @@
 //! # Figures (2-core VM, release build)
 //! - Simulation speed: 30 to 57 times real time for one trial on one core (`summary` example).
 //! - `cargo run --release -p tipguard-rover-sim --example dataset -- OUT 2`: the default
-//!   dataset, 45 trials and 268,655 samples, in 53.0 s on 2 threads (34 MB of CSV), with the
-//!   other engineers' builds running beside it.
+//!   dataset as it was then (45 trials and 268,655 samples, before the dynamic families), in
+//!   53.0 s on 2 threads (34 MB of CSV), with the other engineers' builds running beside it.
 //! - Tilt table (`--example tilt`): sideways 42.2 deg (formula 39.8, +6 %: the spoke capsules'
 //!   radius widens the track by 2 x 0.02 m), fore and aft 46.0 deg (formula 45.0).
 //!
 //! # Not done yet
-//! - The `tipguard simulate` command itself (the `cli` crate): this crate gives it
-//!   [`scenario`], [`simulate`], [`write_trial_files`], [`default_dataset`] and
-//!   [`write_dataset`];
-//!   the `dataset` and `summary` examples stand in for it until then.
 //! - Determinism is per build and platform (rapier without `enhanced-determinism`).
-//! - The margin ignores inertial forces (force-angle proper would include them) and uses the
-//!   four wheels' polygon even when a wheel is in the air.
+//! - The recorded margin (`stability_margin`) ignores inertial forces; the [`energy_margin`]
+//!   counts the body's rotation toward an edge but only decides the point of no return (it
+//!   also dips at bounces that are no pivot); both use the four wheels' polygon even when a
+//!   wheel is in the air. The force-angle measure with the true accelerations is not
+//!   recorded beside them yet.
 //! - Spokes are rigid; the IMU mount filter, not the wheel, softens their landings.
 //! - Held-out terrains differ from training ones by seed and by 25 % higher bumps and 50 %
 //!   denser rocks; slopes, craters and patches are the same shapes.

@@ -88,6 +88,8 @@ impl Cause {
     pub const MAE: Cause = Cause(1 << 9);
     /// The tilt guard (bit 12).
     pub const TILT: Cause = Cause(1 << 12);
+    /// The dynamic stability guard: the force-angle margin, inertial loads included (bit 13).
+    pub const STABILITY: Cause = Cause(1 << 13);
     /// A sample held NaN or Inf and was rejected (bit 16).
     pub const NON_FINITE: Cause = Cause(1 << 16);
     /// An axis is stuck at one value (bit 17).
@@ -132,6 +134,7 @@ impl Cause {
         Self::AXES_MASK.0
             | Self::DETECTOR_MASK.0
             | Self::TILT.0
+            | Self::STABILITY.0
             | Self::SAMPLE_FAULT_MASK.0
             | Self::STALE_INPUT.0
             | Self::OVERRUN.0
@@ -139,7 +142,7 @@ impl Cause {
     );
 
     /// Every named flag with its name, in bit order (for display and documentation).
-    pub const NAMED: [(Cause, &'static str); 20] = [
+    pub const NAMED: [(Cause, &'static str); 21] = [
         (Self::ACCEL_X, "ACCEL_X"),
         (Self::ACCEL_Y, "ACCEL_Y"),
         (Self::ACCEL_Z, "ACCEL_Z"),
@@ -149,6 +152,7 @@ impl Cause {
         (Self::MSE, "MSE"),
         (Self::MAE, "MAE"),
         (Self::TILT, "TILT"),
+        (Self::STABILITY, "STABILITY"),
         (Self::NON_FINITE, "NON_FINITE"),
         (Self::STUCK_AXIS, "STUCK_AXIS"),
         (Self::SATURATED, "SATURATED"),
@@ -331,7 +335,7 @@ mod tests {
     #[test]
     fn bit_table_is_stable() {
         // Pins the wire format: change nothing here without changing the ipc layout docs.
-        let expected: [(Cause, u32); 19] = [
+        let expected: [(Cause, u32); 20] = [
             (Cause::ACCEL_X, 0x1),
             (Cause::ACCEL_Y, 0x2),
             (Cause::ACCEL_Z, 0x4),
@@ -341,6 +345,7 @@ mod tests {
             (Cause::MSE, 0x100),
             (Cause::MAE, 0x200),
             (Cause::TILT, 0x1000),
+            (Cause::STABILITY, 0x2000),
             (Cause::NON_FINITE, 0x1_0000),
             (Cause::STUCK_AXIS, 0x2_0000),
             (Cause::SATURATED, 0x4_0000),
