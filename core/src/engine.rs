@@ -259,8 +259,9 @@ impl<O: Outbox, H: Host> Engine<O, H> {
     }
 
     /// One sample, received at `received_ns` (host clock, the tick's time input) on a
-    /// wake-up whose receive began at `start_ns`: tick, publish command and status, account
-    /// the budget.
+    /// wake-up whose receive began at `start_ns`: decide, publish the command, then forecast
+    /// ahead ([`Tick::forecast_ahead`]), publish the status, account the budget (the forecast
+    /// included).
     ///
     /// # Real-time
     /// Does not allocate (counted), lock or block; publishes two samples.
@@ -304,8 +305,16 @@ impl<O: Outbox, H: Host> Engine<O, H> {
         self.last_sample_seq = sample.seq;
         self.stale_logged = false;
         self.publish_decision(CommandKind::Sample, &out.decision);
-        let end_ns = self.host.now_ns();
-        ns[Stage::Publish as usize] = saturate_ns(end_ns.saturating_sub(policy_end_ns));
+        let published_ns = self.host.now_ns();
+        ns[Stage::Publish as usize] = saturate_ns(published_ns.saturating_sub(policy_end_ns));
+        // The command is out: now the forecast for the next samples, inside the same budget.
+        let mut laps = Laps {
+            host: &mut self.host,
+            last_ns: published_ns,
+            ns,
+        };
+        self.tick.forecast_ahead(&mut laps);
+        let (ns, end_ns) = (laps.ns, laps.last_ns);
 
         let tick_ns = end_ns.saturating_sub(start_ns);
         if tick_ns > self.budget_ns {

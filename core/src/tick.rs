@@ -1,5 +1,6 @@
-//! The pure supervisor tick: sample guard -> forecaster -> residual scorer -> tilt guard and
-//! dynamic stability guard -> policy, with time passed in. The live process, offline evaluation and replay all run it.
+//! The pure supervisor tick: sample guard -> residual scorer -> tilt guard and dynamic
+//! stability guard -> policy, then (after the command is out) the forecaster, with time
+//! passed in. The live process, offline evaluation and replay all run it.
 //!
 //! # Time
 //! The tick runs on the host's monotonic clock (CLOCK_MONOTONIC in the supervisor), never on a
@@ -29,9 +30,10 @@ pub enum Stage {
     Receive = 0,
     /// The sample guard.
     Guard = 1,
-    /// Normalise, push, forecast, score the completed residual.
+    /// After the command is published: push the sample, forecast the next horizon
+    /// ([`Tick::forecast_ahead`]).
     Forecast = 2,
-    /// Tilt guard and policy step.
+    /// Normalise, score the completed residual, tilt and stability guards, policy step.
     Policy = 3,
     /// Publishing the command (the process's part).
     Publish = 4,
@@ -146,6 +148,9 @@ pub struct Tick {
     mse_threshold: [f32; AXES],
     mae_threshold: [f32; AXES],
     normalised: [f32; AXES],
+    /// The accepted sample decided on last, whose forecast [`Tick::forecast_ahead`] has not
+    /// made yet.
+    to_forecast: Option<ImuSample>,
     last_now_ns: Option<u64>,
     last_decision: Option<Decision>,
     stops: u64,
@@ -183,6 +188,7 @@ impl Tick {
             mse_threshold: config.detector.mse_threshold.map(|x| x as f32),
             mae_threshold: config.detector.mae_threshold.map(|x| x as f32),
             normalised: [0.0; AXES],
+            to_forecast: None,
             last_now_ns: None,
             last_decision: None,
             stops: 0,
@@ -279,13 +285,21 @@ impl Tick {
         Ok(decision)
     }
 
-    /// One tick with a sample received at `received_ns` (host clock). `overruns` is the count
-    /// of consecutive ticks over budget before this one (0 offline unless replaying a recorded
-    /// run).
+    /// One tick with a sample received at `received_ns` (host clock): the decision on it.
+    /// `overruns` is the count of consecutive ticks over budget before this one (0 offline
+    /// unless replaying a recorded run).
+    ///
+    /// Decide first, forecast after: the residuals judged at sample `t` complete forecasts
+    /// issued at earlier samples, so the decision on `t` needs no forecast from the window
+    /// ending at `t`. The tick judges the sample (guard, completed residual, tilt, stability,
+    /// policy) and returns; the caller publishes the command and then calls
+    /// [`Tick::forecast_ahead`], which pushes the sample into the forecaster and forecasts the
+    /// next horizon. A caller that skips it loses nothing: the next sample's tick makes the
+    /// missing forecast first, so the decisions are the same either way.
     ///
     /// # Real-time
-    /// Does not allocate, lock or block: one forecast of the LSTM kernel and the policies'
-    /// constant-time updates.
+    /// Does not allocate, lock or block: the policies' constant-time updates (and a forecast
+    /// of the LSTM kernel if the last one was not made).
     pub fn on_sample(
         &mut self,
         sample: &ImuSample,
@@ -293,6 +307,7 @@ impl Tick {
         overruns: u32,
         clock: &mut impl StageClock,
     ) -> TickOutput {
+        self.forecast_pending();
         let now_ns = self.advance(received_ns);
         let verdict = self.guard.check(sample, now_ns);
         clock.mark(Stage::Guard);
@@ -304,25 +319,16 @@ impl Tick {
         let mut residual = None;
         let (mut tilt, mut stability) = (None, None);
         if verdict.accepted {
-            // Both calls only fail for a sample of the wrong length, impossible with AXES
-            // values and a model checked to have AXES features.
-            let _ = self.forecaster.push(&sample.values);
+            // Only fails for a sample of the wrong length, impossible with AXES values and a
+            // model checked to have AXES features.
             let _ = self
                 .forecaster
                 .normalise(&sample.values, &mut self.normalised);
-            let forecast = self.forecaster.forecast().ok();
-            // The scorer's horizon is the forecaster's: the length always matches.
-            residual = self
-                .scorer
-                .push(sample.seq, &self.normalised, forecast)
-                .unwrap_or(None);
-        }
-        clock.mark(Stage::Forecast);
-
-        if verdict.accepted {
+            residual = self.scorer.score(sample.seq, &self.normalised);
             let (stamp, accel, gyro) = (sample.stamp_ns, sample.accel_mps2(), sample.gyro_radps());
             tilt = Some(self.tilt.update(stamp, accel, gyro));
             stability = Some(self.stability.update(stamp, accel, gyro));
+            self.to_forecast = Some(*sample);
         }
         let decision = self.policy.step(&PolicyInput {
             now_ns,
@@ -342,6 +348,35 @@ impl Tick {
             residual,
             tilt,
             stability,
+        }
+    }
+
+    /// After the decision on the last sample is published: push that sample into the
+    /// forecaster and forecast the next horizon from the window ending at it (nothing when the
+    /// sample was rejected, or the forecast was made already). Marks [`Stage::Forecast`].
+    ///
+    /// # Real-time
+    /// Does not allocate, lock or block: one forecast of the LSTM kernel.
+    pub fn forecast_ahead(&mut self, clock: &mut impl StageClock) {
+        self.forecast_pending();
+        clock.mark(Stage::Forecast);
+    }
+
+    /// The forecast of the accepted sample decided on last, if not made yet.
+    ///
+    /// # Real-time
+    /// Does not allocate, lock or block: one forecast of the LSTM kernel.
+    fn forecast_pending(&mut self) {
+        let Some(sample) = self.to_forecast.take() else {
+            return;
+        };
+        // Push only fails for a sample of the wrong length (impossible, as above); a forecast
+        // only before the window is full, when there is nothing to issue.
+        let _ = self.forecaster.push(&sample.values);
+        if let Ok(forecast) = self.forecaster.forecast() {
+            // The scorer's horizon is the forecaster's, and the sample is the one it scored
+            // last: issuing cannot fail.
+            let _ = self.scorer.issue(sample.seq, forecast);
         }
     }
 

@@ -318,3 +318,136 @@ fn the_stop_curve_stops_earlier_with_a_wider_margin_and_says_which_margin_is_inv
     assert!(matches!(err, CurveError::Margin { margin_deg, .. } if margin_deg == 50.0));
     assert!(err.to_string().contains("stop margin 50 deg"), "{err}");
 }
+
+/// The supervisor tick as it was before it decided first: guard, then push and forecast, then
+/// score the completed residual with the new forecast, then the guards and the policy. Kept
+/// here, built from the same parts, only to prove the reordered tick decides the same.
+struct ForecastFirst {
+    guard: tipguard_policies::SampleGuard,
+    forecaster: tipguard_lstm_kernel::Forecaster,
+    scorer: tipguard_policies::ResidualScorer,
+    tilt: tipguard_policies::TiltGuard,
+    stability: tipguard_policies::StabilityGuard,
+    policy: tipguard_policies::Policy,
+    normalised: [f32; 6],
+}
+
+impl ForecastFirst {
+    fn new(model: &ModelFile, config: &PolicyConfig) -> ForecastFirst {
+        let config = &tipguard_core::policy_for_model(config, model);
+        let forecaster = tipguard_lstm_kernel::Forecaster::new(model).unwrap();
+        let shape = tipguard_policies::ForecastShape {
+            input_len: forecaster.input_len(),
+            output_len: forecaster.output_len(),
+        };
+        ForecastFirst {
+            guard: tipguard_policies::SampleGuard::new(&config.sample_guard),
+            scorer: tipguard_policies::ResidualScorer::from_config(
+                &config.detector,
+                shape.output_len,
+            )
+            .unwrap(),
+            tilt: tipguard_policies::TiltGuard::new(&config.tilt),
+            stability: tipguard_policies::StabilityGuard::new(&config.stability, &config.tilt),
+            policy: tipguard_policies::Policy::new(config, shape).unwrap(),
+            forecaster,
+            normalised: [0.0; 6],
+        }
+    }
+
+    fn step(
+        &mut self,
+        sample: &tipguard_policies::ImuSample,
+    ) -> (
+        tipguard_policies::Decision,
+        Option<tipguard_policies::Residual>,
+    ) {
+        let now_ns = sample.stamp_ns;
+        let verdict = self.guard.check(sample, now_ns);
+        if verdict.reset_window {
+            self.forecaster.reset();
+            self.scorer.reset();
+        }
+        let (mut residual, mut tilt, mut stability) = (None, None, None);
+        if verdict.accepted {
+            self.forecaster.push(&sample.values).unwrap();
+            self.forecaster
+                .normalise(&sample.values, &mut self.normalised)
+                .unwrap();
+            let forecast = self.forecaster.forecast().ok();
+            residual = self
+                .scorer
+                .push(sample.seq, &self.normalised, forecast)
+                .unwrap();
+            let (stamp, accel, gyro) = (sample.stamp_ns, sample.accel_mps2(), sample.gyro_radps());
+            tilt = Some(self.tilt.update(stamp, accel, gyro));
+            stability = Some(self.stability.update(stamp, accel, gyro));
+        }
+        let decision = self.policy.step(&tipguard_policies::PolicyInput {
+            now_ns,
+            seq: sample.seq,
+            verdict,
+            residual,
+            tilt,
+            stability,
+            overruns: 0,
+        });
+        (decision, residual)
+    }
+}
+
+/// Issue 15 item 1: deciding before forecasting changes no decision. The shipped model and
+/// policy (and the policy with every source on) over held-out trials where the learned
+/// detector leads (the dynamic families' slide into a curb and crater-rim drop) and the demo's
+/// held-out trial, with a NaN burst and a gap injected so the window resets too.
+#[test]
+fn the_decisions_are_those_of_forecasting_first_over_held_out_trials() {
+    let root = concat!(env!("CARGO_MANIFEST_DIR"), "/..");
+    let model = ModelFile::load(format!("{root}/models/paper_sim.json")).unwrap();
+    let shipped = PolicyConfig::load(format!("{root}/models/policy_sim.toml"))
+        .unwrap()
+        .config;
+    let mut all_on = shipped.clone();
+    all_on.stability.enabled = true;
+    let mut trials = vec![
+        Trial::load(format!(
+            "{root}/models/demo/near_tip_over_descent_s1001.csv"
+        ))
+        .unwrap(),
+    ];
+    for name in ["tip_over_slip_cross_slope", "near_tip_over_crater_rim_drop"] {
+        let entry = tipguard_rover_sim::dynamic_dataset()
+            .into_iter()
+            .find(|e| e.scenario.name == name && e.split == tipguard_rover_sim::Split::Test)
+            .unwrap();
+        trials.push(tipguard_rover_sim::simulate(&entry.scenario, entry.seed).unwrap());
+    }
+    for trial in &trials {
+        let mut readings = tipguard_evaluate::imu_readings(trial);
+        // A NaN burst and a lost stretch, so that the window resets and refills.
+        let n = readings.len();
+        for r in &mut readings[n / 3..n / 3 + 4] {
+            r.values[2] = f32::NAN;
+        }
+        readings.drain(n / 2..n / 2 + 30);
+        for config in [&shipped, &all_on] {
+            let mut tick = Tick::new(&model, config).unwrap();
+            // A caller that never calls forecast_ahead: the next tick makes the forecast.
+            let mut lazy = Tick::new(&model, config).unwrap();
+            let mut old = ForecastFirst::new(&model, config);
+            let mut judged = 0;
+            for r in &readings {
+                let out = tick.on_sample(r, r.stamp_ns, 0, &mut tipguard_core::NoClock);
+                tick.forecast_ahead(&mut tipguard_core::NoClock);
+                let late = lazy.on_sample(r, r.stamp_ns, 0, &mut tipguard_core::NoClock);
+                let (decision, residual) = old.step(r);
+                let at = format!("{} seq {}", trial.meta().name, r.seq);
+                assert_eq!(out.decision, decision, "{at}");
+                assert_eq!(out.residual, residual, "{at}");
+                assert_eq!(late.decision, decision, "{at}");
+                judged += usize::from(residual.is_some());
+            }
+            assert!(judged > readings.len() / 2, "{judged} residuals judged");
+        }
+    }
+}

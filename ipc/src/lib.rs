@@ -55,6 +55,6 @@ pub use services::{
 /// The messages are the wire contract's (`tipguard-wire`), re-exported for the adapters.
 pub use tipguard_wire::{
     AXES, Cause, CommandGate, CommandKind, CommandRefusal, ImuSample, Level, NO_RESIDUAL,
-    ResetRequest, ResetResult, SLOW_DOWN_CEILING, STAGE_NAMES, STAGES, SafetyCommand,
+    ResetRequest, ResetResult, SLOW_DOWN_CEILING, STAGE_NAMES, STAGE_ORDER, STAGES, SafetyCommand,
     SupervisorStatus, WIRE_VERSION,
 };

@@ -3,7 +3,7 @@
 
 use std::fmt::Write as _;
 
-use tipguard_ipc::{STAGE_NAMES, STAGES};
+use tipguard_ipc::{STAGE_NAMES, STAGE_ORDER, STAGES};
 
 use crate::orchestrate::CaseResult;
 use crate::stats::QUANTILES;
@@ -165,12 +165,13 @@ pub fn ratio_table(results: &[CaseResult]) -> String {
     t
 }
 
-/// The supervisor's tick by stage, from its statuses: p50 (p99) per stage, and the largest
-/// time per stage the supervisor saw (`stage_max_ns`).
+/// The supervisor's tick by stage, in the order the stages run ([`STAGE_ORDER`]: the
+/// command is published before the forecast), from its statuses: p50 (p99) per stage, and
+/// the largest time per stage the supervisor saw (`stage_max_ns`).
 pub fn stage_table(results: &[CaseResult]) -> String {
     let mut t = String::from("| transport | wake | rate | other CPU | ticks seen |");
-    for name in STAGE_NAMES {
-        let _ = write!(t, " {name} |");
+    for k in STAGE_ORDER {
+        let _ = write!(t, " {} |", STAGE_NAMES[k]);
     }
     t.push_str(" tick (receive to command sent) | largest per stage |\n|---|---|---|---|---|");
     t.push_str(&"---|".repeat(STAGES + 2));
@@ -197,13 +198,13 @@ pub fn stage_table(results: &[CaseResult]) -> String {
                 )
             }
         };
-        for h in &s.stage {
-            let _ = write!(t, " {} |", cell(h));
+        for k in STAGE_ORDER {
+            let _ = write!(t, " {} |", cell(&s.stage[k]));
         }
         let max = s.last.map_or("-".to_owned(), |st| {
-            st.stage_max_ns
+            STAGE_ORDER
                 .iter()
-                .map(|&ns| us(u64::from(ns)))
+                .map(|&k| us(u64::from(st.stage_max_ns[k])))
                 .collect::<Vec<_>>()
                 .join(" / ")
         });

@@ -38,10 +38,14 @@ impl ForecastShape {
 ///
 /// 1. `verdict` = [`crate::SampleGuard::check`] of the raw sample;
 /// 2. if `verdict.reset_window`: clear the forecaster window and [`crate::ResidualScorer::reset`];
-/// 3. if `verdict.accepted`: normalise, push to the forecaster, forecast; `residual` =
-///    [`crate::ResidualScorer::push`] of the normalised sample and that forecast; `tilt` =
-///    [`crate::TiltGuard::update`] of the raw sample;
-/// 4. [`Policy::step`].
+/// 3. if `verdict.accepted`: normalise; `residual` = [`crate::ResidualScorer::score`] of the
+///    normalised sample; `tilt` = [`crate::TiltGuard::update`] and `stability` =
+///    [`crate::StabilityGuard::update`] of the raw sample;
+/// 4. [`Policy::step`], and publish the decision;
+/// 5. if `verdict.accepted`: push the sample to the forecaster, forecast, and
+///    [`crate::ResidualScorer::issue`] the forecast (the decision on a sample needs no
+///    forecast from the window ending at it; [`crate::ResidualScorer::push`] is 3 and 5 in
+///    one call for a caller that forecasts first).
 ///
 /// Offline evaluation and replay fill it the same way, with `now_ns` = the sample stamp. It is
 /// serde-serialisable so a run can be recorded and replayed (a format without NaN, such as

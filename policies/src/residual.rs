@@ -63,6 +63,15 @@ pub enum ScoreError {
         /// The length given.
         found: usize,
     },
+    /// [`ResidualScorer::issue`] for a sample that is not the one scored last (or before any,
+    /// or twice for one sample).
+    #[error(
+        "residual scorer: forecast issued at sample {seq}, which is not the sample scored last"
+    )]
+    NotScored {
+        /// The sequence number given.
+        seq: u64,
+    },
 }
 
 /// Keeps the forecasts still waiting for their horizon and scores each one when its last sample
@@ -88,6 +97,8 @@ pub struct ResidualScorer<const F: usize = AXES> {
     actuals: Box<[[f32; F]]>,
     /// Ticks (actual samples) seen since construction or the last reset.
     ticks: u64,
+    /// The sample scored last and its slot, until a forecast is issued at it.
+    scored: Option<(u64, usize)>,
 }
 
 impl<const F: usize> ResidualScorer<F> {
@@ -127,6 +138,7 @@ impl<const F: usize> ResidualScorer<F> {
             issued: vec![None; output_len].into_boxed_slice(),
             actuals: vec![[0.0; F]; output_len].into_boxed_slice(),
             ticks: 0,
+            scored: None,
         })
     }
 
@@ -152,14 +164,14 @@ impl<const F: usize> ResidualScorer<F> {
     pub fn reset(&mut self) {
         self.issued.fill(None);
         self.ticks = 0;
+        self.scored = None;
     }
 
     /// Feed the tick's actual normalised sample and, if the forecaster issued one at this tick,
     /// its forecast (`output_len x F` values, row-major: row `j` predicts the sample `j + 1`
     /// ticks ahead). Returns the residual of the forecast whose horizon this sample completes.
-    ///
-    /// The actual sample is scored before the new forecast is stored: a forecast never sees
-    /// the sample it was issued at.
+    /// [`ResidualScorer::score`] then [`ResidualScorer::issue`]: the actual sample is scored
+    /// before the new forecast is stored, so a forecast never sees the sample it was issued at.
     ///
     /// # Errors
     /// [`ScoreError::ForecastLength`] if the forecast is not `output_len * F` long; the state
@@ -173,23 +185,45 @@ impl<const F: usize> ResidualScorer<F> {
         actual: &[f32; F],
         forecast: Option<&[f32]>,
     ) -> Result<Option<Residual<F>>, ScoreError> {
-        let h = self.output_len;
-        let block = h * F;
-        if let Some(forecast) = forecast
-            && forecast.len() != block
-        {
-            return Err(ScoreError::ForecastLength {
+        if let Some(forecast) = forecast {
+            self.check_length(forecast)?;
+        }
+        let residual = self.score(seq, actual);
+        if let Some(forecast) = forecast {
+            self.issue(seq, forecast)?;
+        }
+        Ok(residual)
+    }
+
+    fn check_length(&self, forecast: &[f32]) -> Result<(), ScoreError> {
+        let block = self.output_len * F;
+        if forecast.len() == block {
+            Ok(())
+        } else {
+            Err(ScoreError::ForecastLength {
                 expected: block,
                 found: forecast.len(),
-            });
+            })
         }
+    }
+
+    /// Feed the tick's actual normalised sample: returns the residual of the forecast whose
+    /// horizon this sample completes. It needs no forecast issued at this sample, so a tick
+    /// can decide on it before the forecaster runs ([`ResidualScorer::issue`] after).
+    ///
+    /// # Real-time
+    /// Does not allocate, lock or block: `O(output_len x F)`.
+    pub fn score(&mut self, seq: u64, actual: &[f32; F]) -> Option<Residual<F>> {
+        let h = self.output_len;
+        let block = h * F;
         let tick = self.ticks;
         let slot = (tick % h as u64) as usize;
         self.actuals[slot] = *actual;
         self.ticks += 1;
+        self.scored = Some((seq, slot));
 
         // The slot of this tick held the forecast issued `h` ticks ago: its horizon ends now.
-        let residual = self.issued[slot].take().map(|issued_seq| {
+        self.issued[slot].take().map(|issued_seq| {
             let forecast = &self.forecasts[slot * block..(slot + 1) * block];
             let mut sum_sq = [0.0f64; F];
             let mut sum_abs = [0.0f64; F];
@@ -221,13 +255,30 @@ impl<const F: usize> ResidualScorer<F> {
                 result.mae_ratio[axis] = (mae / f64::from(self.mae_threshold[axis])) as f32;
             }
             result
-        });
+        })
+    }
 
-        if let Some(forecast) = forecast {
-            self.forecasts[slot * block..(slot + 1) * block].copy_from_slice(forecast);
-            self.issued[slot] = Some(seq);
-        }
-        Ok(residual)
+    /// Store the forecast issued at sample `seq`, the sample [`ResidualScorer::score`]d last
+    /// (`output_len x F` values, row-major: row `j` predicts the sample `j + 1` ticks ahead).
+    ///
+    /// # Errors
+    /// [`ScoreError::ForecastLength`] for a forecast of the wrong length,
+    /// [`ScoreError::NotScored`] when `seq` is not the sample scored last or a forecast was
+    /// already issued at it; the state is then unchanged.
+    ///
+    /// # Real-time
+    /// Does not allocate, lock or block: copies `output_len x F` values.
+    pub fn issue(&mut self, seq: u64, forecast: &[f32]) -> Result<(), ScoreError> {
+        self.check_length(forecast)?;
+        let slot = match self.scored {
+            Some((scored, slot)) if scored == seq => slot,
+            _ => return Err(ScoreError::NotScored { seq }),
+        };
+        let block = self.output_len * F;
+        self.forecasts[slot * block..(slot + 1) * block].copy_from_slice(forecast);
+        self.issued[slot] = Some(seq);
+        self.scored = None;
+        Ok(())
     }
 }
 
@@ -277,6 +328,50 @@ mod tests {
         assert_eq!(r.mse, [0.0, 0.0]);
         assert_eq!(r.mae, [0.0, 0.0]);
         assert_eq!(s.push(14, &[1.0, 1.0], None).unwrap(), None);
+    }
+
+    #[test]
+    fn scoring_before_issuing_gives_what_push_gives() {
+        // The supervisor decides on a sample (score) before it forecasts from it (issue).
+        let mut one = scorer();
+        let mut two = scorer();
+        for seq in 0..20u64 {
+            let actual = [seq as f32 * 0.1, -(seq as f32) * 0.2];
+            let forecast = flat(seq as f32 * 0.05);
+            let pushed = one.push(seq, &actual, Some(&forecast)).unwrap();
+            let scored = two.score(seq, &actual);
+            two.issue(seq, &forecast).unwrap();
+            assert_eq!(pushed, scored, "seq {seq}");
+        }
+    }
+
+    #[test]
+    fn a_forecast_is_issued_only_at_the_sample_scored_last_and_once() {
+        let mut s = scorer();
+        assert_eq!(
+            s.issue(0, &flat(1.0)),
+            Err(ScoreError::NotScored { seq: 0 })
+        );
+        s.score(7, &[0.0, 0.0]);
+        assert_eq!(
+            s.issue(6, &flat(1.0)),
+            Err(ScoreError::NotScored { seq: 6 })
+        );
+        assert!(matches!(
+            s.issue(7, &[0.0; 2]),
+            Err(ScoreError::ForecastLength { .. })
+        ));
+        s.issue(7, &flat(1.0)).unwrap();
+        assert_eq!(
+            s.issue(7, &flat(1.0)),
+            Err(ScoreError::NotScored { seq: 7 })
+        );
+        assert_eq!(s.pending(), 1);
+        s.reset();
+        assert_eq!(
+            s.issue(7, &flat(1.0)),
+            Err(ScoreError::NotScored { seq: 7 })
+        );
     }
 
     #[test]

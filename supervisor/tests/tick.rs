@@ -90,11 +90,13 @@ fn a_stage_clock_observes_but_never_changes_a_decision() {
     for sample in &samples {
         let a = plain.on_sample(sample, sample.stamp_ns, 0, &mut NoClock);
         let b = timed.on_sample(sample, sample.stamp_ns, 0, &mut clock);
+        timed.forecast_ahead(&mut clock);
         assert_eq!(a, b);
     }
+    // Decide first (the engine publishes between the two calls), forecast after.
     assert_eq!(
         &clock.0[..3],
-        &[Stage::Guard, Stage::Forecast, Stage::Policy]
+        &[Stage::Guard, Stage::Policy, Stage::Forecast]
     );
 }
 

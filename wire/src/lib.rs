@@ -37,5 +37,5 @@ pub use gate::{CommandGate, CommandRefusal};
 pub use level::{InvalidLevel, Level};
 pub use messages::{
     CommandKind, ImuSample, NO_RESIDUAL, ResetRequest, ResetResult, SLOW_DOWN_CEILING, STAGE_NAMES,
-    STAGES, SafetyCommand, SupervisorStatus, WIRE_VERSION,
+    STAGE_ORDER, STAGES, SafetyCommand, SupervisorStatus, WIRE_VERSION,
 };

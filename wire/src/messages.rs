@@ -7,10 +7,15 @@ use serde::{Deserialize, Serialize};
 
 use crate::{AXES, Cause, Level};
 
-/// Stages of one supervisor tick, in order, as timed in [`SupervisorStatus::stage_ns`].
+/// Stages of one supervisor tick, as timed in [`SupervisorStatus::stage_ns`].
 pub const STAGES: usize = 5;
-/// The stage names in [`SupervisorStatus::stage_ns`] order.
+/// The stage names in [`SupervisorStatus::stage_ns`] order (the index is the stage's
+/// identity on the wire; [`STAGE_ORDER`] is the order they run in).
 pub const STAGE_NAMES: [&str; STAGES] = ["receive", "guard", "forecast", "policy", "publish"];
+/// The order the stages run in, as indices into [`STAGE_NAMES`]: the tick decides and the
+/// command is published before the forecaster runs (receive, guard, policy, publish,
+/// forecast): the decision on a sample needs no forecast from the window ending at it.
+pub const STAGE_ORDER: [usize; STAGES] = [0, 1, 3, 4, 2];
 
 /// The wire contract's version, carried by every message the supervisor publishes and every
 /// reset request, and checked by each receiver: a message of another version is refused (a
