@@ -1,5 +1,6 @@
 //! The tilt guard: gravity direction against the rover's static tip-over angles.
 
+use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
 use crate::config::{ms_to_ns, out_of_range};
@@ -219,20 +220,12 @@ pub struct TiltGuard {
     bands: MarginBands,
     lookahead_s: f64,
     rate_time_constant_s: f64,
-    up: Option<[f64; 3]>,
+    up: Option<Vector3<f64>>,
     last_stamp_ns: u64,
     /// The margin of the previous update and its low-passed rate (rad/s).
     last_margin_rad: Option<f64>,
     margin_rate_radps: f64,
     level: Level,
-}
-
-fn norm(v: [f64; 3]) -> f64 {
-    (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt()
-}
-
-fn scaled(v: [f64; 3], s: f64) -> [f64; 3] {
-    [v[0] * s, v[1] * s, v[2] * s]
 }
 
 impl TiltGuard {
@@ -296,11 +289,11 @@ impl TiltGuard {
         accel_mps2: [f32; 3],
         gyro_radps: [f32; 3],
     ) -> TiltReading {
-        let f = accel_mps2.map(f64::from);
-        let w = gyro_radps.map(f64::from);
-        let f_norm = norm(f);
+        let f = Vector3::from(accel_mps2.map(f64::from));
+        let w = Vector3::from(gyro_radps.map(f64::from));
+        let f_norm = f.norm();
         let finite = f.iter().chain(w.iter()).all(|x| x.is_finite());
-        let measured = (finite && f_norm > 1.0e-6).then(|| scaled(f, 1.0 / f_norm));
+        let measured = (finite && f_norm > 1.0e-6).then(|| f * (1.0 / f_norm));
         let gated = (ACCEL_GATE_G.0 * STANDARD_GRAVITY_MPS2
             ..=ACCEL_GATE_G.1 * STANDARD_GRAVITY_MPS2)
             .contains(&f_norm);
@@ -318,28 +311,15 @@ impl TiltGuard {
                     let mut u = up;
                     if self.use_gyro {
                         // u <- u - dt (w x u)
-                        let cross = [
-                            w[1] * u[2] - w[2] * u[1],
-                            w[2] * u[0] - w[0] * u[2],
-                            w[0] * u[1] - w[1] * u[0],
-                        ];
-                        u = [
-                            u[0] - dt_s * cross[0],
-                            u[1] - dt_s * cross[1],
-                            u[2] - dt_s * cross[2],
-                        ];
+                        u -= w.cross(&u) * dt_s;
                     }
                     if let (Some(m), true) = (measured, gated) {
                         let alpha = dt_s / (self.time_constant_s + dt_s);
-                        u = [
-                            (1.0 - alpha) * u[0] + alpha * m[0],
-                            (1.0 - alpha) * u[1] + alpha * m[1],
-                            (1.0 - alpha) * u[2] + alpha * m[2],
-                        ];
+                        u = u * (1.0 - alpha) + m * alpha;
                     }
-                    let n = norm(u);
+                    let n = u.norm();
                     if n > 1.0e-9 {
-                        Some(scaled(u, 1.0 / n))
+                        Some(u * (1.0 / n))
                     } else {
                         measured
                     }
