@@ -229,6 +229,28 @@ pub struct LoadedPolicy {
     pub warnings: Vec<PolicyWarning>,
 }
 
+/// The keys that describe the rover itself: the geometry the tilt and stability guards judge
+/// by. Their defaults are placeholders of AsguardIV's size class, so a supervisor that runs on
+/// them (no policy file, or one that leaves them to the defaults) must say so loudly.
+pub const GEOMETRY_KEYS: [&str; 5] = [
+    "tilt.track_m",
+    "tilt.wheelbase_m",
+    "tilt.com_height_m",
+    "tilt.com_forward_m",
+    "tilt.com_left_m",
+];
+
+impl LoadedPolicy {
+    /// The rover geometry keys ([`GEOMETRY_KEYS`]) this file left to their placeholder
+    /// defaults (empty for a complete file, or one that sets them all).
+    pub fn defaulted_geometry(&self) -> Vec<&'static str> {
+        GEOMETRY_KEYS
+            .into_iter()
+            .filter(|k| self.defaulted.iter().any(|d| d == k))
+            .collect()
+    }
+}
+
 impl PolicyConfig {
     /// Parses a TOML document and validates it, reporting the keys that took their default
     /// and any warning to log. Init-time: allocates.
@@ -1411,6 +1433,22 @@ mod tests {
         expected.retain(|k| k != "tilt.track_m");
         assert_eq!(loaded.defaulted, expected);
         assert!(loaded.warnings.is_empty());
+        // The track is set; the rest of the rover's geometry is the placeholder.
+        assert_eq!(
+            loaded.defaulted_geometry(),
+            [
+                "tilt.wheelbase_m",
+                "tilt.com_height_m",
+                "tilt.com_forward_m",
+                "tilt.com_left_m"
+            ]
+        );
+        assert!(
+            PolicyConfig::parse(DEFAULT_FILE)
+                .unwrap()
+                .defaulted_geometry()
+                .is_empty()
+        );
         // A complete file defaults nothing, with or without `extends`.
         assert!(
             PolicyConfig::parse(DEFAULT_FILE)

@@ -258,7 +258,7 @@ mod tilt;
 
 pub use config::{
     ConfigError, DebounceConfig, DetectorConfig, DetectorMode, EXTENDS_DEFAULTS, EXTENDS_KEY,
-    EscalationConfig, FusionConfig, LoadPolicyError, LoadedPolicy, OverrunConfig,
+    EscalationConfig, FusionConfig, GEOMETRY_KEYS, LoadPolicyError, LoadedPolicy, OverrunConfig,
     PAPER_MAE_THRESHOLD, PAPER_MSE_THRESHOLD, POLICY_MAX_BYTES, PolicyConfig, PolicyWarning,
     SampleGuardConfig, TiltConfig,
 };

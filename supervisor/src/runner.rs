@@ -122,9 +122,23 @@ pub enum InitError {
 /// [`InitError::Policy`], naming the file.
 pub fn load_policy(path: Option<&std::path::Path>) -> Result<PolicyConfig, InitError> {
     let Some(path) = path else {
+        tracing::warn!(
+            geometry = %tipguard_policies::GEOMETRY_KEYS.join(", "),
+            "no --policy: the tilt and stability guards judge by PLACEHOLDER rover geometry \
+             (the defaults of AsguardIV's size class); set [tilt] for this rover in a policy file"
+        );
         return Ok(PolicyConfig::default());
     };
     let loaded = PolicyConfig::load(path)?;
+    let geometry = loaded.defaulted_geometry();
+    if !geometry.is_empty() {
+        tracing::warn!(
+            policy = %path.display(),
+            defaulted = %geometry.join(", "),
+            "the policy leaves rover geometry to its PLACEHOLDER defaults: the tilt and \
+             stability guards judge by a rover of AsguardIV's size class, not this one"
+        );
+    }
     if !loaded.defaulted.is_empty() {
         tracing::warn!(
             policy = %path.display(),
