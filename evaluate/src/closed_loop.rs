@@ -17,8 +17,8 @@ use tipguard_lstm_kernel::ModelFile;
 
 use tipguard_policies::{ImuSample, Level, PolicyConfig, TipAngles};
 use tipguard_rover_sim::{
-    DatasetEntry, Governor, NORMAL_DRIVING, OpenLoop, RISK_MARGIN_RAD, SimulateError,
-    StoppingModel, simulate_closed_loop,
+    DatasetEntry, Governor, OpenLoop, RISK_MARGIN_RAD, SimulateError, StoppingModel,
+    is_normal_driving, simulate_closed_loop,
 };
 use tipguard_trials::{GroundTruth, ImuVector, TIPPED_TILT_RAD};
 use tipguard_wire::{
@@ -63,7 +63,8 @@ pub struct Outcome {
     pub seed: u64,
     /// The detector in the loop.
     pub detector: String,
-    /// Normal driving (a scenario of `NORMAL_DRIVING`): every stop here is a false stop.
+    /// Normal driving (`rover_sim::is_normal_driving`: the catalogue's normal driving and the
+    /// dynamic families' twins): every stop here is a false stop.
     pub normal: bool,
     /// The rover tipped over (tilt beyond the trials' tipped limit).
     pub tipped: bool,
@@ -412,8 +413,7 @@ pub fn run_closed_loop(
         scenario: scenario.name.clone(),
         seed: entry.seed,
         detector: detector.to_owned(),
-        normal: NORMAL_DRIVING.contains(&scenario.name.as_str())
-            || scenario.name == "flat_speed_sweep",
+        normal: is_normal_driving(&scenario.name),
         tipped: truth.iter().any(|g| g.tilt_rad() >= TIPPED_TILT_RAD),
         min_margin_rad,
         danger_at_s: time_s(danger.min(stamps.len().saturating_sub(1))),

@@ -55,3 +55,30 @@ fn tipguard_in_the_loop_keeps_a_held_out_cross_slope_tip_over_upright() {
         .unwrap();
     assert_eq!((none.preventable, none.prevented, none.tipped), (1, 0, 1));
 }
+
+/// Regression (found in the first closed-loop run with the dynamic families): their
+/// normal-driving twins were counted as risk runs, so a false stop on a twin went uncounted
+/// and its driving time was missing from the hours of normal driving. Every run of the
+/// closed-loop dataset is normal driving or a risk scenario, and a twin is normal driving.
+#[test]
+fn a_dynamic_familys_twin_is_normal_driving_in_the_closed_loop() {
+    let (model, config) = shipped();
+    let dataset = closed_loop_dataset(1);
+    for family in tipguard_rover_sim::DYNAMIC_FAMILIES {
+        assert!(
+            dataset.iter().any(|e| e.scenario.name == *family),
+            "{family}"
+        );
+    }
+    let mut entry = dataset
+        .into_iter()
+        .find(|e| e.scenario.name == "ridge_crest")
+        .unwrap();
+    entry.scenario.duration_s = 3.0;
+    let stopping = RoverProfile::asguard().stopping;
+    let outcome = run_closed_loop(&model, &config, &entry, NO_SUPERVISOR, &stopping).unwrap();
+    assert!(outcome.normal, "{outcome:?}");
+    let summary = summarise(&[outcome]);
+    assert_eq!(summary[0].risk_runs, 0, "{summary:?}");
+    assert!(summary[0].normal_hours > 0.0, "{summary:?}");
+}

@@ -107,6 +107,14 @@ pub const NORMAL_DRIVING: &[&str] = &[
     "waypoints_rough",
 ];
 
+/// Whether the scenario of that name is normal driving, where every stop is a false one: the
+/// scenarios of [`NORMAL_DRIVING`], `flat_speed_sweep`, and the dynamic families' twins.
+pub fn is_normal_driving(name: &str) -> bool {
+    NORMAL_DRIVING.contains(&name)
+        || name == "flat_speed_sweep"
+        || crate::dynamic::is_dynamic_twin(name)
+}
+
 /// The scenario of that name (see [`SCENARIOS`]), or `None`.
 pub fn scenario(name: &str) -> Option<Scenario> {
     let angle_suffix = |prefix: &str| -> Option<f32> { name.strip_prefix(prefix)?.parse().ok() };

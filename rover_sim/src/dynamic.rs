@@ -56,6 +56,11 @@ pub fn dynamic_scenario_names() -> Vec<String> {
         .collect()
 }
 
+/// Whether `name` is a dynamic family's normal-driving twin.
+pub fn is_dynamic_twin(name: &str) -> bool {
+    DYNAMIC_FAMILIES.contains(&name)
+}
+
 /// (severity, speed in m/s) of each variant of a family: the fixed catalogue values.
 fn catalogue_values(family: &str, variant: Variant) -> Option<(f32, f32)> {
     use Variant::*;

@@ -119,7 +119,7 @@ mod sim;
 mod terrain;
 mod tilt;
 
-pub use catalogue::{NORMAL_DRIVING, SCENARIOS, scenario};
+pub use catalogue::{NORMAL_DRIVING, SCENARIOS, is_normal_driving, scenario};
 pub use dataset::{
     DATASETS, DatasetEntry, DatasetError, HELD_OUT_SEED_BASE, ManifestEntry, NORMAL_SEED_BASE,
     Progress, RISK_SCENARIOS, Split, TrialFilesError, closed_loop_dataset, dataset,
