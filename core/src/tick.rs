@@ -110,7 +110,8 @@ pub struct TickOutput {
     pub residual: Option<Residual<AXES>>,
     /// The tilt guard's reading, if the sample was accepted.
     pub tilt: Option<TiltReading>,
-    /// The dynamic stability guard's reading, if the sample was accepted.
+    /// The dynamic stability guard's reading, if the guard is enabled and the sample was
+    /// accepted.
     pub stability: Option<StabilityReading>,
 }
 
@@ -142,7 +143,9 @@ pub struct Tick {
     forecaster: Forecaster,
     scorer: ResidualScorer<AXES>,
     tilt: TiltGuard,
-    stability: StabilityGuard,
+    /// Built only when the policy enables it: a disabled guard's readings reach no one, so
+    /// the tick does not compute them.
+    stability: Option<StabilityGuard>,
     policy: Policy,
     stale_after_ns: u64,
     mse_threshold: [f32; AXES],
@@ -181,7 +184,10 @@ impl Tick {
             guard: SampleGuard::new(&config.sample_guard),
             scorer: ResidualScorer::from_config(&config.detector, shape.output_len)?,
             tilt: TiltGuard::new(&config.tilt),
-            stability: StabilityGuard::new(&config.stability, &config.tilt),
+            stability: config
+                .stability
+                .enabled
+                .then(|| StabilityGuard::new(&config.stability, &config.tilt)),
             policy: Policy::new(config, shape)?,
             forecaster,
             stale_after_ns: (config.sample_guard.stale_after_ms * 1.0e6).round() as u64,
@@ -327,7 +333,10 @@ impl Tick {
             residual = self.scorer.score(sample.seq, &self.normalised);
             let (stamp, accel, gyro) = (sample.stamp_ns, sample.accel_mps2(), sample.gyro_radps());
             tilt = Some(self.tilt.update(stamp, accel, gyro));
-            stability = Some(self.stability.update(stamp, accel, gyro));
+            stability = self
+                .stability
+                .as_mut()
+                .map(|guard| guard.update(stamp, accel, gyro));
             self.to_forecast = Some(*sample);
         }
         let decision = self.policy.step(&PolicyInput {
