@@ -56,9 +56,23 @@ pub fn dynamic_scenario_names() -> Vec<String> {
         .collect()
 }
 
+/// The family and variant of a dynamic scenario's catalogue name (the inverse of
+/// [`Variant::scenario_name`]), or `None` for any other name.
+pub fn dynamic_variant(name: &str) -> Option<(&'static str, Variant)> {
+    let (family, variant) = if let Some(f) = name.strip_prefix("near_tip_over_") {
+        (f, Variant::NearMiss)
+    } else if let Some(f) = name.strip_prefix("tip_over_") {
+        (f, Variant::TipOver)
+    } else {
+        (name, Variant::Twin)
+    };
+    let family = DYNAMIC_FAMILIES.iter().find(|&&f| f == family)?;
+    Some((family, variant))
+}
+
 /// Whether `name` is a dynamic family's normal-driving twin.
 pub fn is_dynamic_twin(name: &str) -> bool {
-    DYNAMIC_FAMILIES.contains(&name)
+    matches!(dynamic_variant(name), Some((_, Variant::Twin)))
 }
 
 /// (severity, speed in m/s) of each variant of a family: the fixed catalogue values.
@@ -92,13 +106,7 @@ fn catalogue_values(family: &str, variant: Variant) -> Option<(f32, f32)> {
 /// The scenario of a dynamic family's catalogue name (see [`dynamic_scenario_names`]), or
 /// `None`.
 pub fn dynamic_scenario(name: &str) -> Option<Scenario> {
-    let (family, variant) = if let Some(f) = name.strip_prefix("near_tip_over_") {
-        (f, Variant::NearMiss)
-    } else if let Some(f) = name.strip_prefix("tip_over_") {
-        (f, Variant::TipOver)
-    } else {
-        (name, Variant::Twin)
-    };
+    let (family, variant) = dynamic_variant(name)?;
     let (severity, speed) = catalogue_values(family, variant)?;
     let mut s = build(family, severity, speed)?;
     s.name = name.to_owned();

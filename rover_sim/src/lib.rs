@@ -126,7 +126,9 @@ pub use dataset::{
     default_dataset, dynamic_dataset, dynamic_train_seeds, normal_dataset, write_dataset,
     write_trial_files,
 };
-pub use dynamic::{DYNAMIC_FAMILIES, Variant, build as build_dynamic, dynamic_scenario_names};
+pub use dynamic::{
+    DYNAMIC_FAMILIES, Variant, build as build_dynamic, dynamic_scenario_names, dynamic_variant,
+};
 pub use imu::{ImuConfig, ImuErrors, MountFilter};
 pub use plot::{FONT_PATHS, PlotError, ensure_font, plot_trial};
 pub use profile::{ASGUARD_TOML, HUSKY_TOML, ProfileError, RoverProfile, StoppingModel};

@@ -3,19 +3,9 @@
 use std::collections::HashSet;
 
 use tipguard_rover_sim::{
-    DYNAMIC_FAMILIES, DatasetEntry, HELD_OUT_SEED_BASE, Split, Variant, default_dataset,
-    dynamic_dataset, scenario, write_dataset,
+    DYNAMIC_FAMILIES, DatasetEntry, HELD_OUT_SEED_BASE, SCENARIOS, Split, Variant, default_dataset,
+    dynamic_dataset, dynamic_scenario_names, dynamic_variant, scenario, write_dataset,
 };
-
-/// The family and variant of a dynamic scenario's name, or `None` for the quasi-static ones.
-fn dynamic_variant(name: &str) -> Option<(&'static str, Variant)> {
-    DYNAMIC_FAMILIES.iter().find_map(|&f| {
-        Variant::ALL
-            .into_iter()
-            .find(|v| v.scenario_name(f) == name)
-            .map(|v| (f, v))
-    })
-}
 
 fn is_dynamic(name: &str) -> bool {
     dynamic_variant(name).is_some()
@@ -132,6 +122,10 @@ fn dynamic_families_show_their_outcomes_on_the_training_seeds() {
         .filter(|e| e.split == Split::Train)
         .collect();
     assert_eq!(train.len(), DYNAMIC_FAMILIES.len() * 3 * 3);
+    // The catalogue's list names every dynamic scenario.
+    for name in dynamic_scenario_names() {
+        assert!(SCENARIOS.contains(&name.as_str()), "{name}");
+    }
     let next = std::sync::atomic::AtomicUsize::new(0);
     let results = std::sync::Mutex::new(Vec::new());
     std::thread::scope(|s| {
