@@ -228,26 +228,31 @@ fn level_limit(level: Level) -> f32 {
     decision_free.speed_limit(SLOW_DOWN_CEILING)
 }
 
-/// How a detector turns the tick's output into a level.
+/// The supervisor loop in the rover's closed loop: the engine (the shipped policy's or a
+/// variant's), its host clock, and the controller's gate.
+struct SupervisorLoop {
+    engine: Engine<LastCommand, SimHost>,
+    clock: Rc<Cell<u64>>,
+    gate: CommandGate,
+}
+
+/// How a detector turns the IMU into a level.
 enum Judge {
     /// A supervisor loop, commands through the gate (the shipped policy or one of its
     /// variants, each in an engine of its own: the same tick code, its own configuration).
-    Supervisor,
-    /// A baseline on the tick's tilt readings and residuals.
-    Baseline(Box<dyn Detector>),
+    Supervisor(Box<SupervisorLoop>),
+    /// A baseline on the shipped tick's tilt readings and residuals.
+    Baseline {
+        detector: Box<dyn Detector>,
+        tick: Box<Tick>,
+    },
     /// The ground truth: a latched stop once the margin is below the risk limit.
     Oracle { stopped: bool },
 }
 
 /// A supervisor (or a baseline, or the oracle) and its controller, as the rover sees them.
 struct SupervisedRover {
-    /// The supervisor loop (the shipped policy's, or the variant's under test).
-    engine: Engine<LastCommand, SimHost>,
-    clock: Rc<Cell<u64>>,
-    /// The shipped tick for the baselines (the engine keeps its own private).
-    tick: Tick,
     judge: Judge,
-    gate: CommandGate,
     levels: Vec<Level>,
 }
 
@@ -259,35 +264,45 @@ impl SupervisedRover {
     ) -> Result<Self, ClosedLoopError> {
         let stop_angle = (TipAngles::from_config(&config.tilt).min_rad()
             - config.tilt.emergency_stop_margin_deg.to_radians()) as f32;
+        let baseline = |detector: Box<dyn Detector>| -> Result<Judge, ClosedLoopError> {
+            Ok(Judge::Baseline {
+                detector,
+                tick: Box::new(Tick::new(model, config)?),
+            })
+        };
         let variant = policy_variants(config)
             .into_iter()
             .find(|(name, _)| *name == detector)
             .map(|(_, c)| c);
-        let judge = match detector {
-            _ if variant.is_some() => Judge::Supervisor,
-            "px4_tilt" => Judge::Baseline(Box::new(TiltLimit::px4(stop_angle))),
-            "ardurover_crash_angle" => Judge::Baseline(Box::new(TiltLimit::ardurover(stop_angle))),
-            "paper_mse_thresholds" => {
-                Judge::Baseline(Box::new(FixedThresholds::paper(ErrorKind::Mse)))
+        let judge = match (variant, detector) {
+            (Some(variant), _) => {
+                let clock = Rc::new(Cell::new(0));
+                let engine = Engine::new(
+                    Tick::new(model, &variant)?,
+                    LastCommand::default(),
+                    SimHost(Rc::clone(&clock)),
+                    ResetGate::new(1, 0),
+                    u64::MAX,
+                    SupervisorStatus::default(),
+                );
+                Judge::Supervisor(Box::new(SupervisorLoop {
+                    engine,
+                    clock,
+                    gate: CommandGate::new(),
+                }))
             }
-            ORACLE => Judge::Oracle { stopped: false },
-            other => return Err(ClosedLoopError::UnknownDetector(other.to_owned())),
+            (None, "px4_tilt") => baseline(Box::new(TiltLimit::px4(stop_angle)))?,
+            (None, "ardurover_crash_angle") => {
+                baseline(Box::new(TiltLimit::ardurover(stop_angle)))?
+            }
+            (None, "paper_mse_thresholds") => {
+                baseline(Box::new(FixedThresholds::paper(ErrorKind::Mse)))?
+            }
+            (None, ORACLE) => Judge::Oracle { stopped: false },
+            (None, other) => return Err(ClosedLoopError::UnknownDetector(other.to_owned())),
         };
-        let clock = Rc::new(Cell::new(0));
-        let engine = Engine::new(
-            Tick::new(model, variant.as_ref().unwrap_or(config))?,
-            LastCommand::default(),
-            SimHost(Rc::clone(&clock)),
-            ResetGate::new(1, 0),
-            u64::MAX,
-            SupervisorStatus::default(),
-        );
         Ok(SupervisedRover {
-            engine,
-            clock,
-            tick: Tick::new(model, config)?,
             judge,
-            gate: CommandGate::new(),
             levels: Vec::new(),
         })
     }
@@ -312,37 +327,35 @@ impl Governor for SupervisedRover {
             values: *sample,
         };
         let (level, limit) = match &mut self.judge {
-            Judge::Supervisor => {
-                self.clock.set(now_ns);
-                self.engine.on_sample(&imu, now_ns, now_ns);
-                let command = self
+            Judge::Supervisor(run) => {
+                run.clock.set(now_ns);
+                run.engine.on_sample(&imu, now_ns, now_ns);
+                let command = run
                     .engine
                     .outbox()
                     .0
                     .expect("a sample tick sends a command");
-                let limit = match self.gate.admit(&command, 1) {
+                let limit = match run.gate.admit(&command, 1) {
                     Ok(()) => command.speed_limit(SLOW_DOWN_CEILING),
                     Err(_) => 0.0,
                 };
                 (command.level(), limit)
             }
-            judge => {
-                let out = self.tick.on_sample(&imu, now_ns, 0, &mut NoClock);
-                let level = match judge {
-                    Judge::Baseline(d) => d.step(&DetectorInput {
-                        stamp_ns,
-                        residual: out.residual.as_ref(),
-                        tilt: out.tilt.as_ref(),
-                    }),
-                    Judge::Oracle { stopped } => {
-                        *stopped |= truth.stability_margin_rad < RISK_MARGIN_RAD;
-                        if *stopped {
-                            Level::EmergencyStop
-                        } else {
-                            Level::Nominal
-                        }
-                    }
-                    Judge::Supervisor => unreachable!("handled above"),
+            Judge::Baseline { detector, tick } => {
+                let out = tick.on_sample(&imu, now_ns, 0, &mut NoClock);
+                let level = detector.step(&DetectorInput {
+                    stamp_ns,
+                    residual: out.residual.as_ref(),
+                    tilt: out.tilt.as_ref(),
+                });
+                (level, level_limit(level))
+            }
+            Judge::Oracle { stopped } => {
+                *stopped |= truth.stability_margin_rad < RISK_MARGIN_RAD;
+                let level = if *stopped {
+                    Level::EmergencyStop
+                } else {
+                    Level::Nominal
                 };
                 (level, level_limit(level))
             }
