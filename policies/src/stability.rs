@@ -218,21 +218,6 @@ impl StabilityGuard {
         }
     }
 
-    /// The level requested by the latest update.
-    pub fn level(&self) -> Level {
-        self.level
-    }
-
-    /// Forget the filtered force; the next sample starts the filters again. The requested
-    /// level is kept (the next update re-evaluates it with hysteresis).
-    ///
-    /// # Real-time
-    /// Does not allocate, lock or block.
-    pub fn reset(&mut self) {
-        self.force = None;
-        self.angular_accel = Vector3::zeros();
-    }
-
     /// The force-angle margin (rad) of a net force `f_r` and moment `n_r` on the centre of
     /// mass (body frame), weighted by the force's magnitude against `m g`, capped at 1.
     ///
