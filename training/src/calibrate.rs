@@ -7,7 +7,7 @@
 
 use tipguard_lstm_kernel::{Forecaster, ModelFile, Thresholds};
 use tipguard_policies::{AXES, ResidualScorer};
-use tipguard_trials::{IMU_AXES, WindowSpec};
+use tipguard_trials::{IMU_AXES, Window, WindowSpec};
 
 use crate::data::TrialFile;
 
@@ -69,6 +69,17 @@ pub fn error_distributions(
     step: usize,
     normal_only: bool,
 ) -> Result<ErrorDistributions, CalibrateError> {
+    error_distributions_where(model, trials, step, |w| !normal_only || w.is_normal())
+}
+
+/// [`error_distributions`] of the windows `keep` accepts (the tuner scores the windows
+/// that touch a tip-over risk apart from normal driving).
+pub fn error_distributions_where(
+    model: &ModelFile,
+    trials: &[TrialFile],
+    step: usize,
+    keep: impl Fn(&Window<'_>) -> bool,
+) -> Result<ErrorDistributions, CalibrateError> {
     let a = model.architecture;
     if a.features != AXES {
         return Err(CalibrateError::Model(format!(
@@ -94,7 +105,7 @@ pub fn error_distributions(
     let mut norm = [0.0f32; AXES];
     for f in trials {
         for w in f.trial.windows(spec) {
-            if normal_only && !w.is_normal() {
+            if !keep(&w) {
                 continue;
             }
             raw.clear();

@@ -21,6 +21,8 @@
 //!   paper's table.
 //! - [`pipeline`]: the whole `tipguard train` job ([`pipeline::run`]).
 //! - [`export`]: windows to a file for the PyTorch peer benchmark.
+//! - [`tune`]: `tipguard tune`, BOHB, Hyperband and random search over a search space, the
+//!   study in SQLite.
 //!
 //! Training is generic over [`Real`]: `f32` trains (with the kernel's fast activations),
 //! `f64` runs the gradient checks (finite differences, and PyTorch autograd through the
@@ -42,6 +44,7 @@ pub mod rng {
     pub use tipguard_trials::SplitMix64;
 }
 pub mod train;
+pub mod tune;
 
 pub use error::{DataError, TrainError};
 pub use params::{Layout, Params};

@@ -7,7 +7,7 @@ use crate::trial::{IMU_AXES, ImuVector, Trial};
 /// How a trial is cut into (input, output) windows: `input_len` samples in, the next
 /// `output_len` samples to forecast, a new window every `step` samples. The paper's best
 /// model: input 25, output 5, step 10; "no step" is step 1.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub struct WindowSpec {
     /// Input samples per window (25 = 250 ms at 100 Hz).
     pub input_len: usize,

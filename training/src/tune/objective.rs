@@ -1,0 +1,153 @@
+//! What one trial of the search computes: a configuration trained for a budget of epochs on
+//! the training split, scored by its best validation loss (normal windows, normalised MSE,
+//! the paper's objective). The test split is loaded with the rest (the split is by trial)
+//! but never windowed here: the search cannot see it.
+//!
+//! Validation windows are cut every [`VALIDATION_STEP`] samples whatever step the
+//! configuration trains with, so configurations that differ in step are judged on the same
+//! windows.
+
+use std::collections::HashMap;
+use std::path::PathBuf;
+use std::sync::{Arc, Mutex};
+
+use tipguard_lstm_kernel::ModelFile;
+use tipguard_trials::WindowSpec;
+
+use crate::data::{Normaliser, Role, SplitConfig, Splits, WindowSet, load, split};
+use crate::error::{DataError, TrainError};
+use crate::train::{TrainConfig, train};
+
+use super::space::Config;
+
+/// Samples between validation windows (the paper's step).
+pub const VALIDATION_STEP: usize = 10;
+
+/// The data every trial shares: splits, normalisation, and window sets cut on demand.
+pub struct Objective {
+    /// The trials by split.
+    pub splits: Splits,
+    /// Normalisation fitted on the training split's normal samples.
+    pub norm: Normaliser,
+    /// Epochs without a better validation loss before a run stops (then the best is kept).
+    pub patience: usize,
+    /// Seed of every run's initial weights, shuffles and dropout masks.
+    pub seed: u64,
+    cache: Mutex<HashMap<(Role, WindowSpec), Arc<WindowSet>>>,
+}
+
+/// What one trial gave.
+#[derive(Debug, Clone)]
+pub struct Outcome {
+    /// Best validation loss (normalised MSE).
+    pub val_loss: f64,
+    /// Validation R^2 at that epoch.
+    pub val_r2: f64,
+    /// Epochs run.
+    pub epochs_run: usize,
+    /// Epoch kept.
+    pub best_epoch: usize,
+    /// Seconds of training.
+    pub train_seconds: f64,
+    /// The trained model (normalisation included, no thresholds yet).
+    pub model: ModelFile,
+}
+
+impl Objective {
+    /// Loads and splits the data (as `tipguard train` does) and fits the normalisation.
+    pub fn load(
+        data: &[PathBuf],
+        split_cfg: &SplitConfig,
+        patience: usize,
+        seed: u64,
+    ) -> Result<Objective, DataError> {
+        let files = load(data)?;
+        let splits = split(files, split_cfg)?;
+        let norm = Normaliser::fit(&splits.train)?;
+        Ok(Objective {
+            splits,
+            norm,
+            patience,
+            seed,
+            cache: Mutex::new(HashMap::new()),
+        })
+    }
+
+    /// Normal windows of a split (train or validation) for a spec, cut once and shared.
+    pub fn windows(&self, role: Role, spec: WindowSpec) -> Result<Arc<WindowSet>, DataError> {
+        assert!(role != Role::Test, "the search never sees the test split");
+        let mut cache = self.cache.lock().expect("no trial panicked");
+        if let Some(set) = cache.get(&(role, spec)) {
+            return Ok(set.clone());
+        }
+        let set = WindowSet::build(self.splits.get(role), spec, &self.norm, true)?;
+        if set.is_empty() {
+            return Err(DataError::NoNormalWindows {
+                split: role.as_str(),
+                files: self
+                    .splits
+                    .get(role)
+                    .iter()
+                    .map(|f| f.path.clone())
+                    .collect(),
+            });
+        }
+        let set = Arc::new(set);
+        cache.insert((role, spec), set.clone());
+        Ok(set)
+    }
+
+    /// Trains `config` for `epochs` on `threads` threads (1 or 2; the result does not
+    /// depend on it).
+    pub fn run(
+        &self,
+        config: &Config,
+        epochs: usize,
+        threads: usize,
+    ) -> Result<Outcome, TrialError> {
+        let spec = WindowSpec {
+            input_len: config.input_len,
+            output_len: config.output_len,
+            step: config.step,
+        };
+        let train_set = self.windows(Role::Train, spec)?;
+        let val_set = self.windows(
+            Role::Validation,
+            WindowSpec {
+                step: VALIDATION_STEP,
+                ..spec
+            },
+        )?;
+        let cfg = TrainConfig {
+            hidden: config.hidden,
+            max_epochs: epochs,
+            learning_rate: config.learning_rate,
+            dropout: config.dropout,
+            patience: self.patience,
+            seed: self.seed,
+            threads,
+            ..TrainConfig::default()
+        };
+        let trained = train::<f32>(&cfg, &train_set, &val_set, None, |_| {})?;
+        let best = &trained.history[trained.best_epoch - 1];
+        Ok(Outcome {
+            val_loss: best.val_loss,
+            val_r2: best.val_r2,
+            epochs_run: trained.history.len(),
+            best_epoch: trained.best_epoch,
+            train_seconds: trained.seconds,
+            model: trained.params.to_model(self.norm.normalisation.clone()),
+        })
+    }
+}
+
+/// Why a trial failed.
+#[derive(Debug, thiserror::Error)]
+pub enum TrialError {
+    /// The data cannot be cut into this configuration's windows (a trial too short).
+    #[error(transparent)]
+    Data(#[from] DataError),
+    /// Training failed (diverged, or a hyperparameter training refuses).
+    #[error(transparent)]
+    Train(#[from] TrainError),
+}
