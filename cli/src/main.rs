@@ -24,6 +24,7 @@ mod reset;
 mod simulate;
 mod supervise;
 mod train;
+mod tune;
 
 /// tipguard: a real-time tip-over safety supervisor for rovers.
 #[derive(Debug, Parser)]
@@ -52,6 +53,9 @@ enum Command {
     Simulate(simulate::Args),
     /// Train the LSTM autoencoder on trial files and calibrate its thresholds.
     Train(train::Args),
+    /// Search for the forecaster's configuration with BOHB (or Hyperband, or random
+    /// search), the study in SQLite; writes the chosen model, calibrated.
+    Tune(tune::Args),
 }
 
 fn main() -> ExitCode {
@@ -65,6 +69,7 @@ fn main() -> ExitCode {
         Command::Reset(args) => reset::run(args).map_err(|e| e.to_string()),
         Command::Simulate(args) => simulate::run(args).map_err(|e| e.to_string()),
         Command::Train(args) => train::run(args).map_err(|e| e.to_string()),
+        Command::Tune(args) => tune::run(args).map_err(|e| e.to_string()),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

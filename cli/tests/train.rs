@@ -1,38 +1,19 @@
 //! `tipguard train` end to end on a small synthetic dataset: the model file, its thresholds,
 //! the report, the window export; and a clear error for unusable data.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::Command;
 
 use tipguard_lstm_kernel::ModelFile;
-use tipguard_trials::{Trial, TrialMeta};
+
+mod common;
+use common::write_trial;
 
 fn temp_dir(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("tipguard-cli-{}-{name}", std::process::id()));
     let _ = std::fs::remove_dir_all(&d);
     std::fs::create_dir_all(&d).unwrap();
     d
-}
-
-fn write_trial(dir: &Path, name: &str, n: usize, seed: u64) {
-    let samples = (0..n)
-        .map(|i| {
-            let t = i as f32 * 0.01 + seed as f32;
-            let g = (t * 8.0).sin();
-            [
-                0.3 * g,
-                0.2 * (t * 3.0).cos(),
-                9.81 + 0.5 * g.abs(),
-                0.1 * g,
-                0.2 * (t * 5.0).sin(),
-                0.05 * t.sin(),
-            ]
-        })
-        .collect();
-    let stamps = (0..n as u64).map(|i| i * 10_000_000).collect();
-    let t = Trial::new(TrialMeta::named(name), stamps, samples, None, None).unwrap();
-    std::fs::create_dir_all(dir).unwrap();
-    t.write(dir.join(format!("{name}.csv"))).unwrap();
 }
 
 fn tipguard(args: &[&str]) -> std::process::Output {

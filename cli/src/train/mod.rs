@@ -11,7 +11,7 @@ use tipguard_training::pipeline::{Job, JobError, Outcome, prepare, run as run_jo
 use tipguard_training::{Params, Progress, TrainConfig};
 use tipguard_trials::WindowSpec;
 
-mod report;
+pub(crate) mod report;
 
 /// Arguments of `tipguard train`.
 #[derive(Debug, clap::Args)]

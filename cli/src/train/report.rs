@@ -35,7 +35,7 @@ pub enum ReportError {
 }
 
 /// The project's one font loader (`TIPGUARD_FONT`, then the usual system paths).
-fn font() -> Result<(), ReportError> {
+pub(crate) fn font() -> Result<(), ReportError> {
     tipguard_rover_sim::ensure_font().map_err(|e| match e {
         tipguard_rover_sim::PlotError::NoFont { tried } => ReportError::NoFont { tried },
         other => ReportError::Draw {

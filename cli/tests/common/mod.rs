@@ -279,3 +279,32 @@ pub fn write_rest_trial(dir: &TempDir, seconds: f64) -> PathBuf {
     std::fs::write(&path, csv).unwrap();
     path
 }
+
+/// A smooth, unlabelled six-axis trial of `n` samples at 100 Hz (for training tests).
+pub fn write_trial(dir: &Path, name: &str, n: usize, seed: u64) {
+    let samples = (0..n)
+        .map(|i| {
+            let t = i as f32 * 0.01 + seed as f32;
+            let g = (t * 8.0).sin();
+            [
+                0.3 * g,
+                0.2 * (t * 3.0).cos(),
+                9.81 + 0.5 * g.abs(),
+                0.1 * g,
+                0.2 * (t * 5.0).sin(),
+                0.05 * t.sin(),
+            ]
+        })
+        .collect();
+    let stamps = (0..n as u64).map(|i| i * 10_000_000).collect();
+    let t = tipguard_trials::Trial::new(
+        tipguard_trials::TrialMeta::named(name),
+        stamps,
+        samples,
+        None,
+        None,
+    )
+    .unwrap();
+    std::fs::create_dir_all(dir).unwrap();
+    t.write(dir.join(format!("{name}.csv"))).unwrap();
+}

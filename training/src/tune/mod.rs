@@ -36,7 +36,7 @@ use tipguard_trials::{Label, SplitMix64};
 use crate::calibrate::{
     CalibrateError, ThresholdRule, error_distributions, error_distributions_where, thresholds,
 };
-use crate::data::SplitConfig;
+use crate::data::{SplitConfig, TrialFile};
 use crate::error::DataError;
 use db::{Db, DbError, Origin, Slot, Status, TrialRow};
 use hyperband::Stage;
@@ -386,9 +386,10 @@ struct Pending {
 
 enum Msg {
     Started(usize, f64),
+    /// Boxed: a trained model is far larger than a start.
     Done(
         usize,
-        Result<objective::Outcome, objective::TrialError>,
+        Box<Result<objective::Outcome, objective::TrialError>>,
         f64,
     ),
 }
@@ -452,7 +453,7 @@ fn run_stage(
                     let p = &pending[todo[n]];
                     let _ = tx.send(Msg::Started(todo[n], clock()));
                     let r = objective.run(&p.config, p.epochs, threads);
-                    let _ = tx.send(Msg::Done(todo[n], r, clock()));
+                    let _ = tx.send(Msg::Done(todo[n], Box::new(r), clock()));
                 }
             });
         }
@@ -488,7 +489,7 @@ fn run_stage(
                 }
                 Msg::Done(i, r, at) => {
                     let p = &pending[i];
-                    let result = match &r {
+                    let result = match &*r {
                         Ok(o) => {
                             let model = (p.epochs >= full).then(|| o.model.to_json_string());
                             db.finish(
@@ -547,11 +548,13 @@ fn run_stage(
         .collect())
 }
 
-/// How well a model's residuals separate tip-over risk from normal driving on the
-/// validation split, at its calibrated thresholds.
+/// How well a model's residuals separate tip-over risk from normal driving, at its
+/// calibrated thresholds: the forecasts touching a tip-over risk in the searched trials
+/// (training and validation splits; training fits normal windows only, so their risk
+/// windows are unseen), against the validation split's normal forecasts.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Detection {
-    /// Share of validation forecasts touching a tip-over risk with at least
+    /// Share of forecasts touching a tip-over risk with at least
     /// [`DETECTION_AXES`] axes over their MSE threshold.
     pub risk_flagged: f64,
     /// Share of normal validation forecasts flagged so.
@@ -577,7 +580,7 @@ pub struct Finalist {
     pub row: TrialRow,
     /// Its model, thresholds calibrated on the training split.
     pub model: ModelFile,
-    /// Detection on the validation split (`None` when it holds no risk window).
+    /// Detection (`None` when the searched trials hold no risk window).
     pub detection: Option<Detection>,
 }
 
@@ -598,8 +601,8 @@ fn flagged_share(d: &crate::calibrate::ErrorDistributions, th: &[f64]) -> f64 {
 }
 
 /// The `top` best full-budget runs by validation loss, calibrated (`rule` on the training
-/// split, a forecast at every `calibration_step` samples) and scored for detection on the
-/// validation split; sorted best first: by detection score when every finalist has one,
+/// split, a forecast at every `calibration_step` samples) and scored for [`Detection`];
+/// sorted best first: by detection score when every finalist has one,
 /// else by validation loss.
 pub fn select(
     study: &Study,
@@ -643,8 +646,16 @@ pub fn select(
         let cal = error_distributions(&model, &objective.splits.train, step, true)?;
         let th = thresholds(&cal, rule)?;
         let normal = error_distributions(&model, &objective.splits.validation, step, true);
-        let risk =
-            error_distributions_where(&model, &objective.splits.validation, step, touches_risk);
+        // Training saw only the normal windows of its trials, so their risk windows are as
+        // unseen as the validation split's: both are scored (the test split never is).
+        let searched: Vec<TrialFile> = objective
+            .splits
+            .train
+            .iter()
+            .chain(&objective.splits.validation)
+            .cloned()
+            .collect();
+        let risk = error_distributions_where(&model, &searched, step, touches_risk);
         let detection = match (normal, risk) {
             (Ok(n), Ok(r)) => Some(Detection {
                 risk_flagged: flagged_share(&r, &th.mse),

@@ -196,12 +196,13 @@ struct RawDomain {
     log: bool,
 }
 
-/// What each parameter may take: (smallest, largest, integer).
+/// What each parameter may take: (smallest, largest, integer); the sizes are the model
+/// file's limits (`tipguard_lstm_kernel::limits`).
 fn limits(name: &str) -> (f64, f64, bool, &'static str) {
     match name {
         "hidden" => (1.0, 256.0, true, "an integer from 1 to 256"),
-        "input_len" => (1.0, 4096.0, true, "an integer from 1 to 4096"),
-        "output_len" => (1.0, 1024.0, true, "an integer from 1 to 1024"),
+        "input_len" => (1.0, 1000.0, true, "an integer from 1 to 1000"),
+        "output_len" => (1.0, 100.0, true, "an integer from 1 to 100"),
         "step" => (1.0, 4096.0, true, "an integer from 1 to 4096"),
         "dropout" => (0.0, 0.95, false, "from 0 to 0.95"),
         _ => (1e-6, 1.0, false, "from 1e-6 to 1"),
@@ -286,7 +287,7 @@ impl Space {
                         if integer {
                             return Err(bad(&key, "float".into(), "int or choices"));
                         }
-                        if !(lo <= hi) || !ok(lo) || !ok(hi) || (r.log && lo <= 0.0) {
+                        if lo > hi || !ok(lo) || !ok(hi) || (r.log && lo <= 0.0) {
                             return Err(bad(&key, format!("[{lo}, {hi}]"), allowed));
                         }
                         Domain::Float { lo, hi, log: r.log }
