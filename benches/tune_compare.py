@@ -4,7 +4,7 @@
     python3 benches/tune_compare.py STUDY_DIR...
 
 Reads each study's `study.sqlite` (the standard library's sqlite3; the studies may still be
-running) and prints, per study, its method, seed, final best full-budget validation loss, and
+running) and prints, per study, its method, search seed, final best full-budget validation loss, and
 the epochs trained (every run's epochs, in the order runs finished) and wall seconds until
 its best full-budget loss first fell to each target. The targets are the 25th, 50th and 75th
 percentiles of the final best losses of all studies given, so they are reachable by some
@@ -20,7 +20,12 @@ from pathlib import Path
 
 
 def study(path):
-    db = sqlite3.connect(f"file:{Path(path) / 'study.sqlite'}?mode=ro", uri=True)
+    # Not mode=ro: a read-only connection cannot create the WAL index of a study whose
+    # writer has closed; only SELECTs are run.
+    file = Path(path) / "study.sqlite"
+    if not file.is_file():
+        sys.exit(f"{path}: no study.sqlite here (is it a `tipguard tune --out` folder?)")
+    db = sqlite3.connect(file)
     meta = dict(db.execute("SELECT key, value FROM study"))
     rows = db.execute(
         "SELECT epochs, status, val_loss, epochs_run, finished FROM trials "
@@ -33,7 +38,7 @@ def study(path):
         if status == "done" and epochs == full and loss < best:
             best = loss
             curve.append((spent, finished, best))
-    return meta["method"], int(meta["seed"]), best, curve
+    return meta["method"], int(meta.get("search_seed", meta["seed"])), best, curve
 
 
 def to_reach(curve, target):
@@ -51,7 +56,7 @@ def main(dirs):
     q = statistics.quantiles(finals, n=4) if len(finals) > 1 else [finals[0]] * 3
     targets = [("p25", q[0]), ("p50", q[1]), ("p75", q[2])]
     head = " | ".join(f"epochs to {n} ({t:.5f}) | s to {n}" for n, t in targets)
-    print(f"| study | method | seed | final best val loss | {head} |")
+    print(f"| study | method | search seed | final best val loss | {head} |")
     print("|" + "---|" * (4 + 2 * len(targets)))
     reach = {}
     for d, method, seed, best, curve in studies:

@@ -170,6 +170,15 @@ fn a_study_killed_with_sigkill_resumes_to_the_same_trials_and_model_as_an_uninte
     assert!(!o.status.success());
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("its seed is 3, this run asks 4"), "{err}");
+    let mut other_search = args(dir.path(), &data, &cut);
+    other_search.extend(["--resume".into(), "--search-seed".into(), "5".into()]);
+    let o = tipguard(&other_search);
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("its search_seed is 3, this run asks 5"),
+        "{err}"
+    );
 
     let mut resume = args(dir.path(), &data, &cut);
     resume.push("--resume".into());

@@ -50,9 +50,13 @@ pub struct Args {
     /// configurations; 59 are 216, the paper's count.
     #[arg(long, default_value_t = 3, value_parser = crate::flags::count)]
     iterations: usize,
-    /// Seed of the proposals, every training run and the trial split.
+    /// Seed of every training run and of the trial split.
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// Seed of the proposals (default: `--seed`); repetitions of a search on the same data
+    /// and training differ only in it.
+    #[arg(long)]
+    search_seed: Option<u64>,
     /// Trials trained at once (each on one core; a trial alone uses two).
     #[arg(long, default_value_t = 2, value_parser = crate::flags::threads)]
     jobs: usize,
@@ -125,6 +129,7 @@ fn study(a: &Args) -> Result<Study, TuneCommandError> {
             MethodArg::Random => Method::Random,
         },
         seed: a.seed,
+        search_seed: a.search_seed.unwrap_or(a.seed),
         iterations: a.iterations,
         patience: a.patience,
         split: SplitConfig {

@@ -84,8 +84,11 @@ pub struct Study {
     pub space_toml: String,
     /// How configurations are proposed.
     pub method: Method,
-    /// Seed of the proposals and of every training run.
+    /// Seed of every training run (initial weights, shuffles, dropout).
     pub seed: u64,
+    /// Seed of the proposals (uniform draws and the model's candidates): repetitions of a
+    /// search on the same data and training differ only in it.
+    pub search_seed: u64,
     /// Hyperband iterations (brackets) to run.
     pub iterations: usize,
     /// Early-stopping patience of every run, epochs.
@@ -194,12 +197,21 @@ pub enum Event<'a> {
     },
 }
 
-const META_KEYS: [&str; 6] = ["method", "seed", "patience", "space", "data", "split"];
+const META_KEYS: [&str; 7] = [
+    "method",
+    "seed",
+    "search_seed",
+    "patience",
+    "space",
+    "data",
+    "split",
+];
 
-fn meta_values(study: &Study) -> [String; 6] {
+fn meta_values(study: &Study) -> [String; 7] {
     [
         study.method.as_str().to_string(),
         study.seed.to_string(),
+        study.search_seed.to_string(),
         study.patience.to_string(),
         study.space_toml.clone(),
         serde_json::to_string(&study.data).expect("paths serialise"),
@@ -248,7 +260,11 @@ fn open_store(study: &Study, path: &Path, resume: bool) -> Result<Db, TuneError>
         });
     } else {
         for (k, v) in META_KEYS.iter().zip(&values) {
-            let s = db.meta(k)?.unwrap_or_default();
+            // A study from before the search seed was its own setting drew with its seed.
+            let s = match db.meta(k)? {
+                None if *k == "search_seed" => db.meta("seed")?.unwrap_or_default(),
+                s => s.unwrap_or_default(),
+            };
             if &s != v {
                 return Err(TuneError::Mismatch {
                     path: path.to_owned(),
@@ -316,7 +332,7 @@ pub fn run(
     let mut next_config = 0;
     for it in 0..study.iterations {
         let stages = study.method.bracket(&space, it);
-        let mut rng = SplitMix64::stream(study.seed, it as u64, 0x7475_6e65);
+        let mut rng = SplitMix64::stream(study.search_seed, it as u64, 0x7475_6e65);
         let model = match study.method {
             Method::Bohb => fit_model(&results, &space, &study.settings),
             _ => None,
