@@ -12,7 +12,7 @@ use tipguard_training::tune::db::{Db, Origin, Status, TrialRow};
 mod common;
 use common::{TIPGUARD, TempDir, write_trial};
 
-/// Two parameters, budgets of 1, 2 and 4 epochs: 6 iterations are 20 configurations and 28
+/// Two parameters, budgets of 1, 2 and 4 epochs: 6 iterations are 18 configurations and 26
 /// runs, and from the fifth iteration BOHB has enough results at one budget to model.
 const SPACE: &str = "\
 [budget]
@@ -24,6 +24,9 @@ hidden = { int = [2, 8] }
 input_len = { choices = [8, 12] }
 ";
 const ITERATIONS: &str = "6";
+/// Runs committed before the kill: the first four iterations are 20 runs, so the kill
+/// lands in the fifth, the first the model proposes in.
+const KILL_AFTER: usize = 21;
 
 fn dataset(dir: &Path) -> PathBuf {
     let data = dir.join("data");
@@ -60,7 +63,7 @@ fn tipguard(args: &[String]) -> std::process::Output {
 }
 
 fn trials(out: &Path) -> Vec<TrialRow> {
-    Db::open(&out.join("study.sqlite"))
+    Db::open_existing(&out.join("study.sqlite"))
         .unwrap()
         .trials()
         .unwrap()
@@ -90,11 +93,11 @@ fn a_study_killed_with_sigkill_resumes_to_the_same_trials_and_model_as_an_uninte
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(
-        stdout.contains("20 configurations, 28 training runs"),
+        stdout.contains("18 configurations, 26 training runs"),
         "{stdout}"
     );
     let reference = trials(&whole);
-    assert_eq!(reference.len(), 28);
+    assert_eq!(reference.len(), 26);
     assert!(reference.iter().all(|r| r.status == Status::Done));
     // BOHB's density model proposed some of the later configurations, never the first ones.
     let from_model: Vec<&TrialRow> = reference
@@ -107,7 +110,8 @@ fn a_study_killed_with_sigkill_resumes_to_the_same_trials_and_model_as_an_uninte
     );
     assert!(from_model.iter().all(|r| r.slot.iteration >= 4));
 
-    // The same study, killed once a third of its runs are committed.
+    // The same study, killed in its fifth iteration, where the model proposes: the resumed
+    // run must refit the model from the stored results to propose the same.
     let cut = dir.path().join("cut");
     let mut child = Command::new(TIPGUARD)
         .args(args(dir.path(), &data, &cut))
@@ -121,14 +125,14 @@ fn a_study_killed_with_sigkill_resumes_to_the_same_trials_and_model_as_an_uninte
         let done = db
             .is_file()
             .then(|| {
-                Db::open(&db)
+                Db::open_existing(&db)
                     .ok()
                     .and_then(|d| d.trials().ok())
                     .map(|rows| rows.iter().filter(|r| r.status == Status::Done).count())
             })
             .flatten()
             .unwrap_or(0);
-        if done >= 9 {
+        if done >= KILL_AFTER {
             break;
         }
         assert!(
@@ -149,7 +153,7 @@ fn a_study_killed_with_sigkill_resumes_to_the_same_trials_and_model_as_an_uninte
         .filter(|r| r.status != Status::Running)
         .count();
     assert!(
-        (9..28).contains(&finished),
+        (KILL_AFTER..26).contains(&finished),
         "{finished} trials finished before the kill"
     );
     assert!(!cut.join("model.json").exists());
@@ -213,13 +217,12 @@ fn random_search_runs_full_budgets_and_hyperband_never_models() {
                     rows.iter()
                         .all(|r| r.epochs == 4 && r.origin == Origin::Random)
                 );
-                // 6 iterations of about Hyperband's epochs, at 4 epochs a run.
-                let n = rows.len();
-                assert!((12..=18).contains(&n), "{n} runs");
+                // 6 iterations of about Hyperband's epochs (64), at 4 epochs a run.
+                assert_eq!(rows.len(), 16);
             }) as fn(&[TrialRow]),
         ),
         ("hyperband", |rows: &[TrialRow]| {
-            assert_eq!(rows.len(), 28);
+            assert_eq!(rows.len(), 26);
             assert!(rows.iter().all(|r| r.origin != Origin::Model));
         }),
     ] {

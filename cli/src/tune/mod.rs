@@ -46,8 +46,8 @@ pub struct Args {
     /// How configurations are proposed.
     #[arg(long, value_enum, default_value_t = MethodArg::Bohb)]
     method: MethodArg,
-    /// Hyperband iterations (brackets). With the shipped space, 3 iterations are 11
-    /// configurations; 59 are 216, the paper's count.
+    /// Hyperband iterations (brackets). With the shipped space, 3 iterations are 10
+    /// configurations; 65 are 217, about the paper's 216.
     #[arg(long, default_value_t = 3, value_parser = crate::flags::count)]
     iterations: usize,
     /// Seed of every training run and of the trial split.
@@ -227,7 +227,7 @@ pub fn run(args: Args) -> Result<(), TuneCommandError> {
                 source: std::io::Error::new(std::io::ErrorKind::NotFound, "no study here"),
             });
         }
-        let db = tipguard_training::tune::db::Db::open(&path).map_err(TuneError::from)?;
+        let db = tipguard_training::tune::db::Db::open_existing(&path).map_err(TuneError::from)?;
         let method = db
             .meta("method")
             .map_err(TuneError::from)?

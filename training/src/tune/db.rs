@@ -29,7 +29,7 @@
 
 use std::path::{Path, PathBuf};
 
-use rusqlite::{Connection, OptionalExtension, params};
+use rusqlite::{Connection, OpenFlags, OptionalExtension, params};
 
 use super::space::Config;
 
@@ -179,6 +179,9 @@ pub struct Db {
     path: PathBuf,
 }
 
+/// How long a statement waits for another connection's lock before failing.
+const BUSY_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(30);
+
 const SCHEMA: &str = "
 CREATE TABLE IF NOT EXISTS study (key TEXT PRIMARY KEY, value TEXT NOT NULL);
 CREATE TABLE IF NOT EXISTS trials (
@@ -211,15 +214,35 @@ impl Db {
             source,
         };
         let conn = Connection::open(path).map_err(err)?;
+        // The timeout first: switching to WAL takes a lock a reader may hold for a moment.
+        conn.busy_timeout(BUSY_TIMEOUT).map_err(err)?;
         // WAL: readers beside the writer. synchronous FULL: a committed trial survives a
         // process kill and a power cut; a commit per finished trial costs nothing here.
         conn.pragma_update(None, "journal_mode", "WAL")
             .map_err(err)?;
         conn.pragma_update(None, "synchronous", "FULL")
             .map_err(err)?;
-        conn.busy_timeout(std::time::Duration::from_secs(10))
-            .map_err(err)?;
         conn.execute_batch(SCHEMA).map_err(err)?;
+        Ok(Db {
+            conn,
+            path: path.to_owned(),
+        })
+    }
+
+    /// Opens an existing study to read it (the report, `--compare`, a test watching a
+    /// running study): no file is created and nothing is written. Not SQLite's read-only
+    /// mode, which cannot open a WAL database whose writer has closed (its index is gone).
+    pub fn open_existing(path: &Path) -> Result<Db, DbError> {
+        let err = |source| DbError::Sqlite {
+            path: path.to_owned(),
+            source,
+        };
+        let conn = Connection::open_with_flags(
+            path,
+            OpenFlags::SQLITE_OPEN_READ_WRITE | OpenFlags::SQLITE_OPEN_NO_MUTEX,
+        )
+        .map_err(err)?;
+        conn.busy_timeout(BUSY_TIMEOUT).map_err(err)?;
         Ok(Db {
             conn,
             path: path.to_owned(),
@@ -253,6 +276,26 @@ impl Db {
             )
             .map(|_| ())
             .map_err(|e| self.err(e))
+    }
+
+    /// Stores the study's settings in one transaction, so a kill while a study is created
+    /// leaves all of them or none.
+    pub fn set_meta_all(&mut self, pairs: &[(&str, String)]) -> Result<(), DbError> {
+        let path = self.path.clone();
+        let err = |source| DbError::Sqlite {
+            path: path.clone(),
+            source,
+        };
+        let tx = self.conn.transaction().map_err(err)?;
+        for (k, v) in pairs {
+            tx.execute(
+                "INSERT INTO study (key, value) VALUES (?1, ?2) \
+                 ON CONFLICT(key) DO UPDATE SET value = excluded.value",
+                [k, v.as_str()],
+            )
+            .map_err(err)?;
+        }
+        tx.commit().map_err(err)
     }
 
     /// Records that a trial started (replacing a `running` row a killed study left).
@@ -432,8 +475,9 @@ mod tests {
         let _ = std::fs::remove_dir_all(&dir);
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("study.sqlite");
-        let db = Db::open(&path).unwrap();
-        db.set_meta("method", "bohb").unwrap();
+        let mut db = Db::open(&path).unwrap();
+        db.set_meta_all(&[("method", "bohb".into()), ("seed", "1".into())])
+            .unwrap();
         let slot = Slot {
             iteration: 0,
             stage: 1,
@@ -442,8 +486,13 @@ mod tests {
         let c = Config::paper();
         db.start(slot, 45, &c, &[0.5, 1.0], Origin::Promoted, 1.5)
             .unwrap();
-        let reader = Db::open(&path).unwrap();
+        let reader = Db::open_existing(&path).unwrap();
         assert_eq!(reader.trials().unwrap()[0].status, Status::Running);
+        // A killed study's running row is taken over by the resumed run's start.
+        db.start(slot, 45, &c, &[0.5, 1.0], Origin::Promoted, 7.5)
+            .unwrap();
+        let rows = reader.trials().unwrap();
+        assert_eq!((rows.len(), rows[0].started), (1, 7.5));
         db.finish(
             slot,
             Status::Done,
@@ -471,7 +520,9 @@ mod tests {
         assert_eq!(r.vector, [0.5, 1.0]);
         assert_eq!(reader.model(slot).unwrap().as_deref(), Some("{}"));
         assert_eq!(reader.meta("method").unwrap().as_deref(), Some("bohb"));
-        assert_eq!(reader.meta("seed").unwrap(), None);
+        assert_eq!(reader.meta("seed").unwrap().as_deref(), Some("1"));
+        assert_eq!(reader.meta("space").unwrap(), None);
+        assert!(Db::open_existing(&dir.join("absent.sqlite")).is_err());
         let _ = std::fs::remove_dir_all(&dir);
     }
 }

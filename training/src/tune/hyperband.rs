@@ -36,7 +36,9 @@ pub fn budgets(b: &Budget) -> Vec<f64> {
 pub fn bracket(b: &Budget, i: usize) -> Vec<Stage> {
     let smax = stages_max(b);
     let s = smax - 1 - (i % smax);
-    let n0 = (smax as f64 / (s + 1) as f64 * b.eta.powi(s as i32) + SLACK).floor();
+    // HpBandSter's rule: the ratio is floored first, `int(floor(smax / (s + 1)) * eta^s)`
+    // (Li et al. take the ceiling of the product; BOHB's implementation does this).
+    let n0 = ((smax / (s + 1)) as f64 * b.eta.powi(s as i32) + SLACK).floor();
     let all = budgets(b);
     (0..=s)
         .map(|k| Stage {
@@ -80,24 +82,25 @@ mod tests {
                 .collect::<Vec<_>>()
         };
         assert_eq!(stages(0), [(5, 20), (2, 45), (1, 100)]);
-        assert_eq!(stages(1), [(3, 45), (1, 100)]);
+        assert_eq!(stages(1), [(2, 45), (1, 100)]);
         assert_eq!(stages(2), [(3, 100)]);
         assert_eq!(stages(3), stages(0));
-        // 11 configurations per round of three brackets, 5 at the full budget.
+        // 10 configurations per round of three brackets, 5 at the full budget.
         let per_round: usize = (0..3).map(|i| bracket(&b, i)[0].configs).sum();
-        assert_eq!(per_round, 11);
+        assert_eq!(per_round, 10);
     }
 
     #[test]
     fn hpbandsters_defaults_give_its_textbook_brackets() {
-        // min 1, max 27, eta 3: brackets 27-9-3-1 / 12-4-1 / 6-2 / 4 (HpBandSter's n0 rule).
+        // min 1, max 27, eta 3: brackets 27-9-3-1 / 9-3-1 / 6-2 / 4, as HpBandSter's
+        // `get_next_iteration` makes them (`n0 = int(floor(4 / (s + 1)) * 3^s)`).
         let b = Budget {
             min_epochs: 1.0,
             max_epochs: 27.0,
             eta: 3.0,
         };
         let first: Vec<usize> = (0..4).map(|i| bracket(&b, i)[0].configs).collect();
-        assert_eq!(first, [27, 12, 6, 4]);
+        assert_eq!(first, [27, 9, 6, 4]);
         let sizes: Vec<usize> = bracket(&b, 0).iter().map(|s| s.configs).collect();
         assert_eq!(sizes, [27, 9, 3, 1]);
         let epochs: Vec<usize> = bracket(&b, 0).iter().map(|s| s.epochs).collect();

@@ -9,6 +9,15 @@
 //!
 //! Every draw comes from the caller's [`SplitMix64`], so a seed and the same results give
 //! the same proposals: what a resumed study needs.
+//!
+//! Deliberate departures from HpBandSter, each where its behaviour is undefined or needs
+//! scipy: a categorical bandwidth is capped at `(c - 1) / c` (statsmodels does not cap it,
+//! and above that the Aitchison-Aitken kernel goes negative); the kernel divides by the
+//! declared number of choices, not the number present in the data (statsmodels' count,
+//! which divides by zero when every point has one value); the truncated normal is drawn by
+//! rejection, clamped to its mean after 64 misses (about once in 10,000 draws at the
+//! widest bandwidths, where 87 % of a normal falls outside `[0, 1]`), instead of scipy's
+//! `truncnorm`.
 
 use tipguard_trials::SplitMix64;
 

@@ -197,29 +197,67 @@ pub enum Event<'a> {
     },
 }
 
-const META_KEYS: [&str; 7] = [
+/// The store's format; a study of another format is not resumed.
+pub const FORMAT: &str = "tipguard-tune 1";
+
+const META_KEYS: [&str; 8] = [
+    "format",
     "method",
     "seed",
     "search_seed",
     "patience",
     "space",
-    "data",
     "split",
+    "trials",
 ];
 
-fn meta_values(study: &Study) -> [String; 7] {
+fn meta_values(study: &Study, objective: &Objective) -> [String; 8] {
     [
+        FORMAT.to_string(),
         study.method.as_str().to_string(),
         study.seed.to_string(),
         study.search_seed.to_string(),
         study.patience.to_string(),
         study.space_toml.clone(),
-        serde_json::to_string(&study.data).expect("paths serialise"),
         format!(
             "validation {} test {} seed {}",
             study.split.validation_fraction, study.split.test_fraction, study.split.seed
         ),
+        fingerprint(objective),
     ]
+}
+
+/// What the search trains and validates on: per split, each trial's file name, sample count
+/// and an FNV-1a hash of its samples' bits and labels. A resumed study must see the same
+/// trials in the same splits, wherever the folder was given from.
+fn fingerprint(o: &Objective) -> String {
+    let mut out = String::new();
+    for (role, files) in [
+        ("train", &o.splits.train),
+        ("validation", &o.splits.validation),
+        ("test", &o.splits.test),
+    ] {
+        out.push_str(role);
+        out.push(':');
+        for f in files {
+            let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+            let mut eat = |x: u32| {
+                for b in x.to_le_bytes() {
+                    h = (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3);
+                }
+            };
+            for s in f.trial.samples() {
+                s.iter().for_each(|v| eat(v.to_bits()));
+            }
+            for l in f.trial.labels().unwrap_or_default() {
+                eat(*l as u32);
+            }
+            let name = f.path.file_name().unwrap_or_default().to_string_lossy();
+            out.push_str(&format!(" {name}/{}/{h:016x}", f.trial.len()));
+        }
+        out.push('\n');
+    }
+    out
 }
 
 /// Trials and configurations of a schedule.
@@ -238,10 +276,15 @@ fn full_epochs(space: &Space) -> usize {
 
 /// Opens the store for a study: a new one must be empty, a resumed one must have been
 /// asked the same.
-fn open_store(study: &Study, path: &Path, resume: bool) -> Result<Db, TuneError> {
-    let db = Db::open(path)?;
+fn open_store(
+    study: &Study,
+    objective: &Objective,
+    path: &Path,
+    resume: bool,
+) -> Result<Db, TuneError> {
+    let mut db = Db::open(path)?;
     let stored = db.trials()?.len();
-    let values = meta_values(study);
+    let values = meta_values(study, objective);
     if db.meta("method")?.is_none() {
         if stored > 0 {
             return Err(TuneError::Exists {
@@ -249,10 +292,8 @@ fn open_store(study: &Study, path: &Path, resume: bool) -> Result<Db, TuneError>
                 trials: stored,
             });
         }
-        for (k, v) in META_KEYS.iter().zip(&values) {
-            db.set_meta(k, v)?;
-        }
-        db.set_meta("format", "tipguard-tune 1")?;
+        let pairs: Vec<(&str, String)> = META_KEYS.iter().copied().zip(values).collect();
+        db.set_meta_all(&pairs)?;
     } else if !resume {
         return Err(TuneError::Exists {
             path: path.to_owned(),
@@ -305,8 +346,8 @@ pub fn run(
     mut on: impl FnMut(Event<'_>),
 ) -> Result<Vec<TrialRow>, TuneError> {
     let space = Space::from_toml(&study.space_toml)?;
-    let db = open_store(study, db_path, resume)?;
     let objective = Objective::load(&study.data, &study.split, study.patience, study.seed)?;
+    let db = open_store(study, &objective, db_path, resume)?;
     let stored: HashMap<Slot, TrialRow> = db
         .trials()?
         .into_iter()
@@ -389,7 +430,12 @@ pub fn run(
             results.extend(rows);
         }
     }
-    Ok(db.trials()?)
+    // A study resumed with fewer iterations is the shorter study: its trials only.
+    Ok(db
+        .trials()?
+        .into_iter()
+        .filter(|r| r.slot.iteration < study.iterations)
+        .collect())
 }
 
 struct Pending {
@@ -428,12 +474,33 @@ fn run_stage(
     for (i, p) in pending.iter().enumerate() {
         match stored.get(&p.slot) {
             Some(r) => {
-                if r.config != p.config || r.epochs != p.epochs {
+                let same_point = r.vector.len() == p.vector.len()
+                    && r.vector
+                        .iter()
+                        .zip(&p.vector)
+                        .all(|(a, b)| a.to_bits() == b.to_bits());
+                if r.config != p.config
+                    || r.epochs != p.epochs
+                    || !same_point
+                    || r.origin != p.origin
+                {
                     return Err(TuneError::Replay {
                         path: db_path.to_owned(),
                         slot: p.slot,
-                        stored: format!("{} for {} epochs", r.config.describe(), r.epochs),
-                        scheduled: format!("{} for {} epochs", p.config.describe(), p.epochs),
+                        stored: format!(
+                            "{} for {} epochs ({}, point {:?})",
+                            r.config.describe(),
+                            r.epochs,
+                            r.origin.as_str(),
+                            r.vector
+                        ),
+                        scheduled: format!(
+                            "{} for {} epochs ({}, point {:?})",
+                            p.config.describe(),
+                            p.epochs,
+                            p.origin.as_str(),
+                            p.vector
+                        ),
                     });
                 }
                 on(Event::Finished {
@@ -475,9 +542,8 @@ fn run_stage(
         }
         drop(tx);
         for msg in rx {
-            if failure.is_some() {
-                continue;
-            }
+            // After a failure no new trial starts, but those running still finish and are
+            // recorded (if the store lets them): their work is kept for a resume.
             let step = match msg {
                 Msg::Started(i, at) => {
                     let p = &pending[i];
@@ -539,7 +605,14 @@ fn run_stage(
                             .trials()?
                             .into_iter()
                             .find(|x| x.slot == p.slot)
-                            .expect("the row just written");
+                            .ok_or_else(|| DbError::Corrupt {
+                                path: db_path.to_owned(),
+                                id: -1,
+                                what: format!(
+                                    "the trial just finished at {:?} is not stored",
+                                    p.slot
+                                ),
+                            })?;
                         on(Event::Finished {
                             row: &row,
                             replayed: false,
@@ -551,7 +624,7 @@ fn run_stage(
             };
             if let Err(e) = step {
                 abort.store(true, Ordering::SeqCst);
-                failure = Some(e.into());
+                failure.get_or_insert(e.into());
             }
         }
     });
@@ -629,14 +702,17 @@ pub fn select(
 ) -> Result<Vec<Finalist>, TuneError> {
     let space = Space::from_toml(&study.space_toml)?;
     let full = full_epochs(&space);
-    let db = Db::open(db_path)?;
+    let db = Db::open_existing(db_path)?;
     let objective = Objective::load(&study.data, &study.split, study.patience, study.seed)?;
     let mut rows: Vec<TrialRow> = db
         .trials()?
         .into_iter()
-        .filter(|r| r.status == Status::Done && r.epochs >= full)
+        .filter(|r| {
+            r.status == Status::Done && r.epochs >= full && r.slot.iteration < study.iterations
+        })
         .collect();
-    rows.sort_by(|a, b| a.loss().total_cmp(&b.loss()).then(a.id.cmp(&b.id)));
+    // Ties by slot, never by row id (the order racing workers started in).
+    rows.sort_by(|a, b| a.loss().total_cmp(&b.loss()).then(a.slot.cmp(&b.slot)));
     rows.truncate(top.max(1));
     if rows.is_empty() {
         return Err(TuneError::NoWinner { epochs: full });

@@ -25,6 +25,9 @@ use std::collections::BTreeMap;
 
 use serde::Deserialize;
 
+/// Most successive-halving stages a budget may have.
+pub const MAX_STAGES: usize = 20;
+
 /// Names of the hyperparameters a configuration sets, in the order of the unit vector.
 pub const NAMES: [&str; 6] = [
     "hidden",
@@ -240,6 +243,27 @@ impl Space {
                 "more than 1, at most 100",
             ));
         }
+        // Whole epochs: every stage must have more than the one before it, and a schedule
+        // of more than MAX_STAGES stages is a mistake (an eta of 1.0000001), not a search.
+        let stages = (b.max_epochs / b.min_epochs).ln() / b.eta.ln();
+        if stages > MAX_STAGES as f64 {
+            return Err(bad(
+                "budget.eta",
+                b.eta.to_string(),
+                "large enough for at most 20 stages between min_epochs and max_epochs",
+            ));
+        }
+        let epochs: Vec<usize> = super::hyperband::budgets(&b)
+            .iter()
+            .map(|e| e.round().max(1.0) as usize)
+            .collect();
+        if epochs.windows(2).any(|w| w[0] >= w[1]) {
+            return Err(bad(
+                "budget.eta",
+                format!("{} (stages of {epochs:?} epochs)", b.eta),
+                "large enough that each stage has more whole epochs than the one before",
+            ));
+        }
         let mut raw = file.parameters;
         if let Some(unknown) = raw.keys().find(|k| !NAMES.contains(&k.as_str())) {
             return Err(bad(
@@ -343,11 +367,14 @@ impl Space {
         for ((name, d, _), &u) in self.varying().zip(x) {
             let v = match d {
                 Domain::Int { lo, hi, log } => {
+                    // [lo - 0.5, hi + 0.5] rounds to every integer with the same width (as
+                    // ConfigSpace maps integers), so the endpoints are not drawn half as often.
                     let (lo, hi, u) = (*lo as f64, *hi as f64, u.clamp(0.0, 1.0));
+                    let (a, b) = (lo - 0.5, hi + 0.5);
                     let v = if *log {
-                        (lo.ln() + u * (hi.ln() - lo.ln())).exp()
+                        (a.ln() + u * (b.ln() - a.ln())).exp()
                     } else {
-                        lo + u * (hi - lo)
+                        a + u * (b - a)
                     };
                     v.round().clamp(lo, hi)
                 }
@@ -383,7 +410,7 @@ impl Space {
                     }
                 };
                 match d {
-                    Domain::Int { lo, hi, log } => unit(*lo as f64, *hi as f64, *log),
+                    Domain::Int { lo, hi, log } => unit(*lo as f64 - 0.5, *hi as f64 + 0.5, *log),
                     Domain::Float { lo, hi, log } => unit(*lo, *hi, *log),
                     Domain::Choice(ch) => ch.iter().position(|&x| x == v).unwrap_or(0) as f64,
                     Domain::Fixed(_) => 0.0,
@@ -416,6 +443,22 @@ mod tests {
         );
         let corner = s.decode(&[1.0, 2.0, 1.0, 1.0, 1.0, 1.0]);
         assert_eq!((corner.hidden, corner.input_len, corner.step), (64, 100, 1));
+    }
+
+    #[test]
+    fn every_integer_of_a_range_is_drawn_as_often() {
+        let s = Space::from_toml(
+            "[budget]\nmin_epochs = 1\nmax_epochs = 9\neta = 3\n\
+             [parameters]\nhidden = { int = [4, 7] }\n",
+        )
+        .unwrap();
+        let mut counts = [0usize; 4];
+        let n = 4000;
+        for i in 0..n {
+            let c = s.decode(&[(i as f64 + 0.5) / n as f64]);
+            counts[c.hidden - 4] += 1;
+        }
+        assert_eq!(counts, [1000; 4]);
     }
 
     #[test]
@@ -459,6 +502,15 @@ mod tests {
         let e =
             Space::from_toml("[budget]\nmin_epochs = 1\nmax_epochs = 9\neta = 1\n").unwrap_err();
         assert!(e.to_string().contains("budget.eta"), "{e}");
+        let e = Space::from_toml("[budget]\nmin_epochs = 1\nmax_epochs = 9\neta = 1.0000001\n")
+            .unwrap_err();
+        assert!(e.to_string().contains("budget.eta"), "{e}");
+        let e =
+            Space::from_toml("[budget]\nmin_epochs = 1\nmax_epochs = 3\neta = 1.2\n").unwrap_err();
+        assert!(
+            e.to_string().contains("each stage has more whole epochs"),
+            "{e}"
+        );
         assert!(matches!(
             Space::from_toml("budget = 3"),
             Err(SpaceError::Parse(_))
