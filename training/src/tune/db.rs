@@ -3,7 +3,8 @@
 //!
 //! # Schema
 //! ```sql
-//! -- What the study was asked: method, seed, search space (TOML), data, patience, ...
+//! -- What the study was asked: format, method, seed, search_seed, patience, space (the
+//! -- TOML), split, trials (each trial's name, length and hash, by split), iterations.
 //! CREATE TABLE study (key TEXT PRIMARY KEY, value TEXT NOT NULL);
 //! -- One row per training run: a configuration at a budget.
 //! CREATE TABLE trials (

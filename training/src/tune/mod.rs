@@ -197,8 +197,9 @@ pub enum Event<'a> {
     },
 }
 
-/// The store's format; a study of another format is not resumed.
-pub const FORMAT: &str = "tipguard-tune 1";
+/// The store's format; a study of another format is not resumed. 2: HpBandSter's bracket
+/// sizes and integers of equal width (a study of format 1 would not replay).
+pub const FORMAT: &str = "tipguard-tune 2";
 
 const META_KEYS: [&str; 8] = [
     "format",
