@@ -45,17 +45,20 @@ pub(crate) fn font() -> Result<(), ReportError> {
     })
 }
 
-type DrawResult<T> = Result<T, Box<dyn std::error::Error>>;
+/// What a figure's drawing code returns (plotters' errors are of several types).
+pub(crate) type DrawResult<T> = Result<T, Box<dyn std::error::Error>>;
+
+/// A figure's drawing result, its error naming the PNG.
+pub(crate) fn wrap(path: PathBuf, r: DrawResult<()>) -> Result<(), ReportError> {
+    r.map_err(|e| ReportError::Draw {
+        path,
+        message: e.to_string(),
+    })
+}
 
 /// Draws the three figures into `dir`.
 pub fn draw(dir: &Path, o: &Outcome, plot_trial: Option<&str>) -> Result<(), ReportError> {
     font()?;
-    let wrap = |path: PathBuf, r: DrawResult<()>| {
-        r.map_err(|e| ReportError::Draw {
-            path,
-            message: e.to_string(),
-        })
-    };
     let p = dir.join("loss.png");
     wrap(p.clone(), loss(&p, o))?;
     let p = dir.join("errors.png");

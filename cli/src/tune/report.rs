@@ -5,16 +5,14 @@
 //! given with `--compare`).
 
 use std::fmt::Write as _;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use plotters::prelude::*;
 use tipguard_training::tune::db::{Status, TrialRow};
 use tipguard_training::tune::space::Space;
 use tipguard_training::tune::{Finalist, Study, hyperband};
 
-use crate::train::report::{ReportError, font};
-
-type DrawResult<T> = Result<T, Box<dyn std::error::Error>>;
+use crate::train::report::{DrawResult, ReportError, font, wrap};
 
 /// Rows of the best-configurations table.
 const BEST_ROWS: usize = 10;
@@ -163,11 +161,7 @@ pub fn markdown(
             r.slot.config_id,
             r.epochs,
             r.origin.as_str(),
-            match r.status {
-                Status::Done => "done",
-                Status::Failed => "failed",
-                Status::Running => "running",
-            },
+            r.status.as_str(),
             r.val_loss.map_or("-".into(), |v| format!("{v:.5}")),
             r.val_r2.map_or("-".into(), |v| format!("{v:.4}")),
             r.epochs_run.unwrap_or(0),
@@ -196,11 +190,7 @@ pub fn csv(rows: &[TrialRow]) -> String {
             r.slot.config_id,
             r.epochs,
             r.origin.as_str(),
-            match r.status {
-                Status::Done => "done",
-                Status::Failed => "failed",
-                Status::Running => "running",
-            },
+            r.status.as_str(),
             opt(r.val_loss),
             opt(r.val_r2),
             r.epochs_run.map_or(String::new(), |v| v.to_string()),
@@ -228,12 +218,6 @@ pub fn draw(
     others: &[(String, Vec<TrialRow>)],
 ) -> Result<(), ReportError> {
     font()?;
-    let wrap = |path: PathBuf, r: DrawResult<()>| {
-        r.map_err(|e| ReportError::Draw {
-            path,
-            message: e.to_string(),
-        })
-    };
     let p = dir.join("loss_by_budget.png");
     wrap(p.clone(), loss_by_budget(&p, space, rows))?;
     let p = dir.join("best_so_far.png");

@@ -69,7 +69,8 @@ pub enum Status {
 }
 
 impl Status {
-    fn as_str(self) -> &'static str {
+    /// The stored name: `running`, `done` or `failed`.
+    pub fn as_str(self) -> &'static str {
         match self {
             Status::Running => "running",
             Status::Done => "done",

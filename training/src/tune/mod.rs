@@ -485,23 +485,15 @@ fn run_stage(
                     || !same_point
                     || r.origin != p.origin
                 {
+                    let trial = |c: &Config, epochs: usize, origin: Origin, x: &[f64]| {
+                        let (c, o) = (c.describe(), origin.as_str());
+                        format!("{c} for {epochs} epochs ({o}, point {x:?})")
+                    };
                     return Err(TuneError::Replay {
                         path: db_path.to_owned(),
                         slot: p.slot,
-                        stored: format!(
-                            "{} for {} epochs ({}, point {:?})",
-                            r.config.describe(),
-                            r.epochs,
-                            r.origin.as_str(),
-                            r.vector
-                        ),
-                        scheduled: format!(
-                            "{} for {} epochs ({}, point {:?})",
-                            p.config.describe(),
-                            p.epochs,
-                            p.origin.as_str(),
-                            p.vector
-                        ),
+                        stored: trial(&r.config, r.epochs, r.origin, &r.vector),
+                        scheduled: trial(&p.config, p.epochs, p.origin, &p.vector),
                     });
                 }
                 on(Event::Finished {
