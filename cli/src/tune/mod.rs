@@ -168,7 +168,7 @@ pub fn run(args: Args) -> Result<(), TuneCommandError> {
             .progress_chars("=> "),
     );
     bar.enable_steady_tick(Duration::from_millis(500));
-    let full = space.budget.max_epochs.round() as usize;
+    let full = space.budget.full_epochs();
     let mut best: Option<(f64, String)> = None;
     let verbose = !args.quiet;
     let say = |bar: &ProgressBar, line: String| {

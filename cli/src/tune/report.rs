@@ -17,15 +17,11 @@ use crate::train::report::{DrawResult, ReportError, font, wrap};
 /// Rows of the best-configurations table.
 const BEST_ROWS: usize = 10;
 
-fn full(space: &Space) -> usize {
-    space.budget.max_epochs.round() as usize
-}
-
 /// The best finished full-budget trials, best first.
 fn best_full(space: &Space, rows: &[TrialRow]) -> Vec<TrialRow> {
     let mut v: Vec<TrialRow> = rows
         .iter()
-        .filter(|r| r.status == Status::Done && r.epochs >= full(space))
+        .filter(|r| r.status == Status::Done && r.epochs >= space.budget.full_epochs())
         .cloned()
         .collect();
     v.sort_by(|a, b| a.loss().total_cmp(&b.loss()).then(a.id.cmp(&b.id)));
@@ -48,7 +44,10 @@ pub fn markdown(
         .map(|r| r.slot.config_id)
         .collect::<std::collections::BTreeSet<_>>()
         .len();
-    let at_full = rows.iter().filter(|r| r.epochs >= full(space)).count();
+    let at_full = rows
+        .iter()
+        .filter(|r| r.epochs >= space.budget.full_epochs())
+        .count();
     let wall = rows.iter().filter_map(|r| r.finished).fold(0.0, f64::max);
     let epochs: usize = rows.iter().filter_map(|r| r.epochs_run).sum();
     let train_s: f64 = rows.iter().filter_map(|r| r.train_seconds).sum();
@@ -304,7 +303,7 @@ fn loss_by_budget(path: &Path, space: &Space, rows: &[TrialRow]) -> DrawResult<(
 fn incumbent(space: &Space, rows: &[TrialRow]) -> Vec<(f64, f64)> {
     let mut done: Vec<&TrialRow> = rows
         .iter()
-        .filter(|r| r.status == Status::Done && r.epochs >= full(space))
+        .filter(|r| r.status == Status::Done && r.epochs >= space.budget.full_epochs())
         .collect();
     done.sort_by(|a, b| {
         a.finished

@@ -52,7 +52,7 @@ pub fn bracket(b: &Budget, i: usize) -> Vec<Stage> {
 /// epochs buy (at least one), so both spend about the same budget per iteration.
 pub fn random_bracket(b: &Budget, i: usize) -> Vec<Stage> {
     let spent: usize = bracket(b, i).iter().map(|s| s.configs * s.epochs).sum();
-    let full = b.max_epochs.round().max(1.0) as usize;
+    let full = b.full_epochs();
     vec![Stage {
         configs: ((spent as f64 / full as f64).round() as usize).max(1),
         epochs: full,

@@ -271,10 +271,6 @@ pub fn plan(study: &Study, space: &Space) -> (usize, usize) {
         .fold((0, 0), |(t, c), (a, b)| (t + a, c + b))
 }
 
-fn full_epochs(space: &Space) -> usize {
-    space.budget.max_epochs.round().max(1.0) as usize
-}
-
 /// Opens the store for a study: a new one must be empty, a resumed one must have been
 /// asked the same.
 fn open_store(
@@ -369,7 +365,7 @@ pub fn run(
     let t0 = Instant::now();
     let clock = move || offset + t0.elapsed().as_secs_f64();
     let kinds = space.kinds();
-    let full = full_epochs(&space);
+    let full = space.budget.full_epochs();
     let mut results: Vec<TrialRow> = Vec::new();
     let mut next_config = 0;
     for it in 0..study.iterations {
@@ -694,7 +690,7 @@ pub fn select(
     calibration_step: usize,
 ) -> Result<Vec<Finalist>, TuneError> {
     let space = Space::from_toml(&study.space_toml)?;
-    let full = full_epochs(&space);
+    let full = space.budget.full_epochs();
     let db = Db::open_existing(db_path)?;
     let objective = Objective::load(&study.data, &study.split, study.patience, study.seed)?;
     let mut rows: Vec<TrialRow> = db

@@ -153,6 +153,13 @@ pub struct Budget {
     pub eta: f64,
 }
 
+impl Budget {
+    /// Whole epochs of the full budget (every bracket's last stage).
+    pub fn full_epochs(&self) -> usize {
+        self.max_epochs.round().max(1.0) as usize
+    }
+}
+
 /// A search space: budget and one domain per name of [`NAMES`].
 #[derive(Debug, Clone, PartialEq)]
 pub struct Space {
@@ -332,7 +339,7 @@ impl Space {
         Ok(Space { budget: b, params })
     }
 
-    /// The varying parameters: `(index into params, kind)`, the unit vector's coordinates.
+    /// How each varying parameter enters the density model, in the unit vector's order.
     pub fn kinds(&self) -> Vec<Kind> {
         self.varying().map(|(_, _, k)| k).collect()
     }
