@@ -28,10 +28,12 @@
 
 mod reader;
 mod recorder;
+mod reproduce;
 mod schema;
 
-pub use reader::{Recovered, recover};
+pub use reader::{Messages, RawMessage, Recovered, metadata, recover};
 pub use recorder::{Record, RecordError, Recorder, RecorderConfig, SYNC_INTERVAL};
+pub use reproduce::{ReproduceError, Reproduction, reproduce};
 pub use schema::schema_of;
 
 /// The topics, in the order of [`Record::topic_index`].

@@ -4,9 +4,10 @@ use std::collections::BTreeMap;
 use std::io::BufReader;
 use std::path::{Path, PathBuf};
 
-use mcap::sans_io::LinearReaderOptions;
+use mcap::sans_io::{LinearReadEvent, LinearReaderOptions};
 
-use crate::recorder::RecordError;
+use crate::TOPICS;
+use crate::recorder::{Record, RecordError};
 
 /// The longest record the reader accepts (bytes): a chunk is 1 MiB plus one message; this is
 /// far past it and far below a length that could exhaust memory.
@@ -64,6 +65,135 @@ impl Recovered {
     }
 }
 
+/// One message as read from a file.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct RawMessage {
+    /// Its topic.
+    pub topic: String,
+    /// Its log time (ns, the supervisor host's CLOCK_MONOTONIC).
+    pub log_time: u64,
+    /// Its payload (JSON).
+    pub data: Vec<u8>,
+}
+
+impl RawMessage {
+    /// The typed record, `Ok(None)` for the recorder's own topic or one this build does not
+    /// know.
+    ///
+    /// # Errors
+    /// The payload does not have its topic's shape; the message names the topic.
+    pub fn record(&self) -> Result<Option<Record>, String> {
+        let Some(index) = TOPICS.iter().position(|t| *t == self.topic) else {
+            return Ok(None);
+        };
+        Record::from_json(index, &self.data).map_err(|e| {
+            format!(
+                "a {} message at log time {} ns: {e}",
+                self.topic, self.log_time
+            )
+        })
+    }
+
+    /// On the recorder's own topic, the count of records dropped before they reached it.
+    pub fn records_dropped(&self) -> Option<u64> {
+        (self.topic == TOPICS[4])
+            .then(|| serde_json::from_slice::<serde_json::Value>(&self.data).ok())
+            .flatten()
+            .and_then(|v| v["records_dropped"].as_u64())
+    }
+}
+
+/// The messages of one file in file order, each chunk's only once its CRC checked out, up to
+/// the first record that cannot be read (what a crash or damage leaves): then iteration ends
+/// and [`Messages::stopped`] says why. Memory is bounded by one chunk, not the file.
+pub struct Messages {
+    inner: mcap::io::MessageReader<BufReader<std::fs::File>>,
+    stopped: Option<String>,
+}
+
+impl Messages {
+    /// Opens `path`.
+    ///
+    /// # Errors
+    /// [`RecordError::Io`] when the file cannot be opened.
+    pub fn open(path: &Path) -> Result<Messages, RecordError> {
+        let file = std::fs::File::open(path).map_err(|source| RecordError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Ok(Messages {
+            inner: mcap::io::MessageReader::new_with_options(BufReader::new(file), options()),
+            stopped: None,
+        })
+    }
+
+    /// Why reading stopped before the end, once iteration has ended early.
+    pub fn stopped(&self) -> Option<&str> {
+        self.stopped.as_deref()
+    }
+}
+
+impl Iterator for Messages {
+    type Item = RawMessage;
+
+    fn next(&mut self) -> Option<RawMessage> {
+        match self.inner.next()? {
+            Ok(message) => Some(RawMessage {
+                topic: message.channel.topic.clone(),
+                log_time: message.log_time,
+                data: message.data.into_owned(),
+            }),
+            Err(error) => {
+                self.stopped = Some(error.to_string());
+                None
+            }
+        }
+    }
+}
+
+/// The reader's options: a chunk's messages only once its CRC checked out (prevalidate), no
+/// closing magic required (a crash leaves none), and a bound on any one record's length, so a
+/// corrupt length field is an error, not a huge allocation.
+fn options() -> LinearReaderOptions {
+    let mut options = LinearReaderOptions::default()
+        .with_skip_end_magic(true)
+        .with_prevalidate_chunk_crcs(true);
+    options.record_length_limit = Some(RECORD_LENGTH_LIMIT);
+    options
+}
+
+/// The file's `tipguard` metadata record (model, policy, run id, file index, ...), which the
+/// recorder writes at the start of every file; `None` if the file has none readable.
+///
+/// # Errors
+/// [`RecordError::Io`] when the file cannot be opened or read.
+pub fn metadata(path: &Path) -> Result<Option<BTreeMap<String, String>>, RecordError> {
+    use std::io::Read;
+    let io = |source| RecordError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    let mut file = BufReader::new(std::fs::File::open(path).map_err(io)?);
+    let mut reader = mcap::sans_io::LinearReader::new_with_options(options());
+    while let Some(event) = reader.next_event() {
+        match event {
+            Ok(LinearReadEvent::ReadRequest(need)) => {
+                let read = file.read(reader.insert(need)).map_err(io)?;
+                reader.notify_read(read);
+            }
+            Ok(LinearReadEvent::Record { data, opcode }) => {
+                if let Ok(mcap::records::Record::Metadata(m)) = mcap::parse_record(opcode, data)
+                    && m.name == "tipguard"
+                {
+                    return Ok(Some(m.metadata));
+                }
+            }
+            Err(_) => return Ok(None),
+        }
+    }
+    Ok(None)
+}
+
 /// Reads every message of `path` up to the first record that cannot be read, checking each
 /// chunk's CRC, without requiring the footer a crash leaves out. Never panics on a damaged
 /// file: the damage is in [`Recovered::stopped`].
@@ -71,38 +201,20 @@ impl Recovered {
 /// # Errors
 /// [`RecordError::Io`] when the file cannot be opened.
 pub fn recover(path: &Path) -> Result<Recovered, RecordError> {
-    let file = std::fs::File::open(path).map_err(|source| RecordError::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
-    // A chunk's messages only once its CRC checked out (prevalidate), no closing magic
-    // required (a crash leaves none), and a bound on any one record's length, so a corrupt
-    // length field is an error, not a huge allocation.
-    let mut options = LinearReaderOptions::default()
-        .with_skip_end_magic(true)
-        .with_prevalidate_chunk_crcs(true);
-    options.record_length_limit = Some(RECORD_LENGTH_LIMIT);
     let mut out = Recovered {
         path: path.to_path_buf(),
         ..Recovered::default()
     };
-    for message in mcap::io::MessageReader::new_with_options(BufReader::new(file), options) {
-        match message {
-            Ok(message) => {
-                let topic = message.channel.topic.clone();
-                *out.messages.entry(topic.clone()).or_insert(0) += 1;
-                out.payloads
-                    .entry(topic)
-                    .or_default()
-                    .push(String::from_utf8_lossy(&message.data).into_owned());
-                out.last_log_time = out.last_log_time.max(message.log_time);
-            }
-            Err(error) => {
-                out.stopped = Some(error.to_string());
-                break;
-            }
-        }
+    let mut messages = Messages::open(path)?;
+    for message in messages.by_ref() {
+        *out.messages.entry(message.topic.clone()).or_insert(0) += 1;
+        out.last_log_time = out.last_log_time.max(message.log_time);
+        out.payloads
+            .entry(message.topic)
+            .or_default()
+            .push(String::from_utf8_lossy(&message.data).into_owned());
     }
+    out.stopped = messages.stopped().map(str::to_owned);
     if out.stopped.is_none() {
         out.complete = ends_like_a_finished_file(path);
     }

@@ -8,7 +8,7 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use mcap::records::MessageHeader;
 use mcap::{WriteOptions, Writer};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use serde_json::Value;
 use thiserror::Error;
 use tipguard_wire::{ImuSample, ResetRequest, SafetyCommand, SupervisorStatus};
@@ -31,6 +31,9 @@ pub enum Record {
         sample: ImuSample,
         /// When the supervisor took it.
         received_ns: u64,
+        /// It came from another publisher than the IMU driver pinned at the first sample
+        /// (rejected, the rover stops): the replay needs to know.
+        foreign: bool,
     },
     /// A command published.
     Command(SafetyCommand),
@@ -65,33 +68,124 @@ impl Record {
         }
     }
 
-    /// Its JSON form: the wire struct's fields, plus `received_ns` for what came in.
-    fn to_json(self) -> serde_json::Result<Vec<u8>> {
-        #[derive(Serialize)]
-        struct Received<T> {
-            #[serde(flatten)]
-            message: T,
-            received_ns: u64,
-        }
+    /// Its JSON form: the wire struct's fields, plus `received_ns` (and `foreign` for a
+    /// sample) for what came in. JSON has no NaN or infinity: a non-finite float is written
+    /// as `null` ([`Record::from_json`] reads it back as NaN).
+    pub(crate) fn to_json(self) -> serde_json::Result<Vec<u8>> {
         match self {
             Record::Imu {
                 sample,
                 received_ns,
-            } => serde_json::to_vec(&Received {
-                message: sample,
+                foreign,
+            } => serde_json::to_vec(&ImuJson {
+                sample: sample.into(),
                 received_ns,
+                foreign,
             }),
             Record::Command(c) => serde_json::to_vec(&c),
             Record::Status(s) => serde_json::to_vec(&s),
             Record::Reset {
                 request,
                 received_ns,
-            } => serde_json::to_vec(&Received {
-                message: request,
+            } => serde_json::to_vec(&ResetJson {
+                request,
                 received_ns,
             }),
         }
     }
+
+    /// The record of topic `topic_index` ([`crate::TOPICS`]) whose JSON form is `data`, as
+    /// [`Record::to_json`] wrote it; `None` for the recorder's own topic, which is no
+    /// [`Record`]. A `null` IMU value (non-finite when recorded) reads back as NaN: the sample
+    /// guard rejects every non-finite value alike, so the tick decides the same.
+    ///
+    /// # Errors
+    /// The JSON does not have the topic's shape.
+    pub fn from_json(topic_index: usize, data: &[u8]) -> serde_json::Result<Option<Record>> {
+        Ok(Some(match topic_index {
+            0 => {
+                let imu: ImuJson = serde_json::from_slice(data)?;
+                Record::Imu {
+                    sample: imu.sample.into(),
+                    received_ns: imu.received_ns,
+                    foreign: imu.foreign,
+                }
+            }
+            1 => Record::Command(serde_json::from_slice(data)?),
+            2 => Record::Status(serde_json::from_slice(&nulls_to_infinity(data)?)?),
+            3 => {
+                let reset: ResetJson = serde_json::from_slice(data)?;
+                Record::Reset {
+                    request: reset.request,
+                    received_ns: reset.received_ns,
+                }
+            }
+            _ => return Ok(None),
+        }))
+    }
+}
+
+/// A sample's JSON form: the wire fields with `null` for a non-finite value.
+#[derive(Serialize, Deserialize)]
+struct SampleJson {
+    seq: u64,
+    stamp_ns: u64,
+    values: [Option<f32>; tipguard_wire::AXES],
+}
+
+impl From<ImuSample> for SampleJson {
+    fn from(s: ImuSample) -> SampleJson {
+        SampleJson {
+            seq: s.seq,
+            stamp_ns: s.stamp_ns,
+            values: s.values.map(|v| v.is_finite().then_some(v)),
+        }
+    }
+}
+
+impl From<SampleJson> for ImuSample {
+    fn from(s: SampleJson) -> ImuSample {
+        ImuSample {
+            seq: s.seq,
+            stamp_ns: s.stamp_ns,
+            values: s.values.map(|v| v.unwrap_or(f32::NAN)),
+        }
+    }
+}
+
+#[derive(Serialize, Deserialize)]
+struct ImuJson {
+    #[serde(flatten)]
+    sample: SampleJson,
+    received_ns: u64,
+    // Files from before the flag have none: every sample then was the driver's or unknown.
+    #[serde(default)]
+    foreign: bool,
+}
+
+#[derive(Serialize, Deserialize)]
+struct ResetJson {
+    #[serde(flatten)]
+    request: ResetRequest,
+    received_ns: u64,
+}
+
+/// A status's JSON with every `null` (a float non-finite when written, an overflowed MSE) as
+/// a number past `f32`'s range, which reads back as infinity: non-finite as it was (JSON kept
+/// neither its sign nor whether it was NaN). The status's floats are plain `f32`s, which serde
+/// cannot read from `null`.
+fn nulls_to_infinity(data: &[u8]) -> serde_json::Result<Vec<u8>> {
+    fn walk(v: &mut Value) {
+        match v {
+            Value::Null => *v = Value::from(1.0e39_f64),
+            Value::Array(items) => items.iter_mut().for_each(walk),
+            Value::Object(fields) => fields.values_mut().for_each(walk),
+            _ => {}
+        }
+    }
+    let mut value: Value = serde_json::from_slice(data)?;
+    walk(&mut value);
+    serde_json::to_vec(&value)
 }
 
 /// The recorder's own message on `/tipguard/blackbox`.
@@ -463,6 +557,7 @@ fn examples() -> [(&'static str, Value); TOPICS.len()] {
     let imu = Record::Imu {
         sample: ImuSample::new(0, 0, [0.0; 3], [0.0; 3]),
         received_ns: 0,
+        foreign: false,
     };
     let reset = Record::Reset {
         request: ResetRequest::new(1, 1, 1, 0),

@@ -44,6 +44,7 @@ fn tick(i: u64) -> [Record; 3] {
         Record::Imu {
             sample,
             received_ns: at,
+            foreign: false,
         },
         Record::Command(command),
         Record::Status(status),

@@ -34,6 +34,7 @@ fn it_says_what_a_file_holds_and_what_a_cut_cost_it() {
             .write(&Record::Imu {
                 sample,
                 received_ns: i * 10_000_000 + 1000,
+                foreign: false,
             })
             .unwrap();
         if i == 19 {

@@ -337,6 +337,7 @@ mod tests {
         Record::Imu {
             sample: ImuSample::new(i, i * 10_000_000, [0.0, 0.0, 9.81], [0.0; 3]),
             received_ns: i * 10_000_000 + 1,
+            foreign: false,
         }
     }
 

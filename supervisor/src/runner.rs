@@ -174,6 +174,11 @@ fn recording_metadata(options: &Options, tick: &Tick) -> BTreeMap<String, String
     );
     meta.insert("kernel".to_owned(), tick.kernel_path().to_owned());
     meta.insert("imu_rate_hz".to_owned(), options.imu_rate_hz.to_string());
+    // The reset gate's age limit: the offline check ([`tipguard_blackbox::reproduce`]) needs it.
+    meta.insert(
+        "reset_max_age_ns".to_owned(),
+        options.reset_max_age_ns.to_string(),
+    );
     meta.insert(
         "stale_after_ms".to_owned(),
         (tick.stale_after_ns() as f64 * 1e-6).to_string(),
@@ -447,11 +452,13 @@ pub fn run(options: &Options, shutdown: &AtomicBool) -> Result<Summary, InitErro
                     let origin = sample.origin().value();
                     let value = *sample;
                     drop(sample);
+                    let foreign = *driver.get_or_insert(origin) != origin;
                     state.outbox().log.try_record(Record::Imu {
                         sample: value,
                         received_ns,
+                        foreign,
                     });
-                    if *driver.get_or_insert(origin) == origin {
+                    if !foreign {
                         ticked |= state.on_sample(&value, start_ns, received_ns);
                     } else {
                         state.on_foreign_sample(&value, start_ns, received_ns);
