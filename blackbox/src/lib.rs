@@ -26,11 +26,13 @@
 
 #![forbid(unsafe_code)]
 
+mod convert;
 mod reader;
 mod recorder;
 mod reproduce;
 mod schema;
 
+pub use convert::{ConvertError, ReadTrial, TRUTH_TOPIC, read_imu, read_trial, write_trial};
 pub use reader::{Messages, RawMessage, Recovered, metadata, recover};
 pub use recorder::{Record, RecordError, Recorder, RecorderConfig, SYNC_INTERVAL};
 pub use reproduce::{ReproduceError, Reproduction, reproduce};

@@ -457,18 +457,7 @@ impl Recorder {
         let mut channels = [0u16; TOPICS.len()];
         for ((channel, topic), (title, example)) in channels.iter_mut().zip(TOPICS).zip(examples())
         {
-            let schema = serde_json::to_vec(&schema_of(title, &example)).map_err(|source| {
-                RecordError::Encode {
-                    path: path.clone(),
-                    source,
-                }
-            })?;
-            let schema_id = writer
-                .add_schema(title, "jsonschema", &schema)
-                .map_err(mcap)?;
-            *channel = writer
-                .add_channel(schema_id, topic, "json", &BTreeMap::new())
-                .map_err(mcap)?;
+            *channel = add_json_channel(&mut writer, topic, title, &example, &path)?;
         }
         let mut metadata = self.metadata.clone();
         metadata.insert("run_id".to_owned(), format!("{:016x}", self.run_id));
@@ -543,6 +532,32 @@ impl Recorder {
         }
         Ok(())
     }
+}
+
+/// Adds a JSON channel on `topic` whose JSON Schema, titled `title`, is that of `example`'s
+/// shape, to the file at `path` being written; returns the channel's id.
+pub(crate) fn add_json_channel<W: std::io::Write + std::io::Seek>(
+    writer: &mut Writer<W>,
+    topic: &str,
+    title: &str,
+    example: &Value,
+    path: &Path,
+) -> Result<u16, RecordError> {
+    let mcap = |source| RecordError::Mcap {
+        path: path.to_path_buf(),
+        source,
+    };
+    let schema =
+        serde_json::to_vec(&schema_of(title, example)).map_err(|source| RecordError::Encode {
+            path: path.to_path_buf(),
+            source,
+        })?;
+    let schema_id = writer
+        .add_schema(title, "jsonschema", &schema)
+        .map_err(mcap)?;
+    writer
+        .add_channel(schema_id, topic, "json", &BTreeMap::new())
+        .map_err(mcap)
 }
 
 /// A file this crate writes.

@@ -269,13 +269,26 @@ pub fn load_policy(path: Option<&std::path::Path>) -> Result<PolicyConfig, InitE
 /// # Errors
 /// [`InitError`] naming the file and what is wrong with it.
 pub fn load_tick(options: &Options) -> Result<Tick, InitError> {
-    let model = ModelFile::load(&options.model)?;
-    let config = load_policy(options.policy.as_deref())?;
+    load_tick_from(&options.model, options.policy.as_deref())
+}
+
+/// [`load_tick`] from a model file and a policy file (`None`: the defaults), as the supervisor
+/// loads them: for a tool that must build the very tick a run used (the black box's offline
+/// check).
+///
+/// # Errors
+/// [`InitError`] naming the file and what is wrong with it.
+pub fn load_tick_from(
+    model_path: &std::path::Path,
+    policy: Option<&std::path::Path>,
+) -> Result<Tick, InitError> {
+    let model = ModelFile::load(model_path)?;
+    let config = load_policy(policy)?;
     if model.thresholds.is_some() {
         tracing::info!("using the model file's calibrated thresholds (they replace the policy's)");
     }
     let tick = Tick::new(&model, &config).map_err(|source| InitError::Tick {
-        path: options.model.clone(),
+        path: model_path.to_path_buf(),
         source,
     })?;
     // A config that changes safety behaviour is printed in full, with its hash (also in every
