@@ -17,6 +17,7 @@ static ALLOCATOR: TickAllocator = TickAllocator;
 
 mod blackbox;
 mod controller;
+mod convert;
 mod demo;
 mod evaluate;
 mod flags;
@@ -42,11 +43,15 @@ enum Command {
     Demo(demo::Args),
     /// Evaluate every detector over trials: lead times, false alarms, slip levels.
     Evaluate(evaluate::Args),
-    /// What black-box files (`supervise --record`) hold, and what a crash cost them.
+    /// What black-box files (`supervise --record`) hold, and what a crash cost them; with
+    /// --check, reproduce the run's decisions offline, bit for bit.
     Blackbox(blackbox::Args),
+    /// Convert a trial between the CSV format and MCAP (a black box reads as a trial).
+    Convert(convert::Args),
     /// An example motion controller: obeys the supervisor's commands, stops on silence.
     Controller(controller::Args),
-    /// Publish a trial's IMU samples (real time or faster) with fault injection.
+    /// Publish a trial's (or a black box's) IMU samples, real time or faster, with fault
+    /// injection.
     Replay(replay::Args),
     /// Ask the supervisor to release its latched emergency stop; prints its answer.
     Reset(reset::Args),
@@ -69,6 +74,7 @@ fn main() -> ExitCode {
         Command::Evaluate(args) => evaluate::run(args).map_err(|e| e.to_string()),
         Command::Blackbox(args) => blackbox::run(args).map_err(|e| e.to_string()),
         Command::Controller(args) => controller::run(args).map_err(|e| e.to_string()),
+        Command::Convert(args) => convert::run(args).map_err(|e| e.to_string()),
         Command::Replay(args) => replay::run(args).map_err(|e| e.to_string()),
         Command::Reset(args) => reset::run(args).map_err(|e| e.to_string()),
         Command::Simulate(args) => simulate::run(args).map_err(|e| e.to_string()),

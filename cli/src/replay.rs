@@ -2,13 +2,17 @@
 //! N times faster, with fault injection: dropped samples (a rate or a burst), NaN, a stuck axis,
 //! spikes, delay and jitter, duplicates, reordering, stopping mid-stream, and dying.
 //!
+//! `TRIAL` may be an MCAP file: a supervisor's black box (`--record`), whose samples are
+//! re-sent as the IMU driver sent them (another publisher's left out, and counted), or a trial
+//! converted with `tipguard convert`.
+//!
 //! `tipguard_supervisor::faults::plan` turns the trial and the faults into the exact
 //! emissions (pure, seeded, tested); `run` only sleeps until each emission's time and
 //! publishes it.
 //!
 //! Each fault and the reaction it should get: `tipguard_supervisor::faults`.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use tipguard_ipc::{
@@ -22,7 +26,8 @@ use tipguard_trials::{LoadError, Trial};
 /// Arguments of `tipguard replay`.
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// The trial (project CSV or BorealTC layout).
+    /// The trial (project CSV or BorealTC layout), or an MCAP file (a black box, or a trial
+    /// converted to MCAP).
     trial: PathBuf,
     /// Service prefix: PREFIX/imu (the supervisor's `--prefix`).
     #[arg(long, default_value = "tipguard")]
@@ -80,6 +85,9 @@ pub enum ReplayCommandError {
     /// The trial could not be loaded.
     #[error(transparent)]
     Load(#[from] LoadError),
+    /// The MCAP file could not be read.
+    #[error(transparent)]
+    Mcap(#[from] tipguard_blackbox::ConvertError),
     /// A fault argument is malformed.
     #[error("--{flag} {value:?}: {problem}")]
     Fault {
@@ -213,11 +221,31 @@ fn faults_from_args(args: &Args) -> Result<Faults, ReplayCommandError> {
     Ok(f)
 }
 
+/// The stamps and IMU values to send: a trial's, or an MCAP file's driver samples.
+///
+/// # Errors
+/// The file cannot be loaded; the error names it.
+fn load_samples(path: &Path) -> Result<(Vec<u64>, Vec<[f32; AXES]>), ReplayCommandError> {
+    if crate::convert::is_mcap(path) {
+        let (imu, foreign) = tipguard_blackbox::read_imu(path)?;
+        if foreign > 0 {
+            println!(
+                "replay: {foreign} samples of {} came from another publisher than its IMU \
+                 driver; they are not re-sent",
+                path.display()
+            );
+        }
+        return Ok(imu.iter().map(|s| (s.stamp_ns, s.values)).unzip());
+    }
+    let trial = Trial::load_any(path)?;
+    Ok((trial.stamps_ns().to_vec(), trial.samples().to_vec()))
+}
+
 /// Runs `tipguard replay`.
 pub fn run(args: Args) -> Result<(), ReplayCommandError> {
     let faults = faults_from_args(&args)?;
-    let trial = Trial::load_any(&args.trial)?;
-    let plan = plan(trial.stamps_ns(), trial.samples(), &faults, args.speed);
+    let (stamps, samples) = load_samples(&args.trial)?;
+    let plan = plan(&stamps, &samples, &faults, args.speed);
 
     let names = ServiceNames::with_prefix(&args.prefix);
     let endpoint = Endpoint::new("tipguard-replay", names)?;
@@ -238,7 +266,7 @@ pub fn run(args: Args) -> Result<(), ReplayCommandError> {
     println!(
         "replay: {} ({} samples) on {} at {}x: {} to send, {} dropped, then {:?}",
         args.trial.display(),
-        trial.len(),
+        samples.len(),
         imu.service(),
         args.speed,
         plan.emissions.len(),

@@ -234,3 +234,121 @@ fn a_killed_supervisor_leaves_the_controller_stopped_within_its_deadline() {
         controller.transcript()
     );
 }
+
+/// Issue 17 items 3 and 5, as a person would use them: a fault-injected replay of a
+/// near-tip-over trial (NaN, a lost burst, a pause past the stale deadline) through
+/// `tipguard supervise --record`, the supervisor killed with SIGKILL; `tipguard blackbox
+/// --check` reproduces every recorded command and status from the black box bit for bit (the
+/// same loop, fed the recorded receive times, silences and tick times), `tipguard convert`
+/// turns the recording into a trial, and `tipguard replay` re-sends it.
+#[test]
+fn a_killed_supervisors_black_box_reproduces_its_decisions_offline_and_converts_to_a_trial() {
+    let dir = TempDir::new("blackbox-check");
+    let prefix = common::prefix("blackbox-check");
+    let (trial, csv) = simulate(&dir, "near_tip_over_rock_descent", 1001);
+    let policy = dir.policy("policy.toml", &common::shipped_policy(STALE_AFTER_MS));
+    let record = dir.path().join("black-box");
+    let recorder = Recorder::new(&prefix);
+    let supervisor = Proc::spawn(
+        &dir,
+        &[
+            "supervise",
+            "--model",
+            &common::shipped_model(),
+            "--policy",
+            policy.to_str().unwrap(),
+            "--prefix",
+            &prefix,
+            "--imu-rate-hz",
+            "1000",
+            "--record",
+            record.to_str().unwrap(),
+        ],
+    );
+    recorder.until(WITHIN, |_| true);
+    let replay = Proc::spawn(
+        &dir,
+        &[
+            "replay",
+            csv.to_str().unwrap(),
+            "--prefix",
+            &prefix,
+            "--speed",
+            "10",
+            "--nan",
+            "300:3",
+            "--drop-burst",
+            "500:20",
+            "--delay",
+            &format!("800:{}", STALE_AFTER_MS as u64 + 500),
+        ],
+    );
+    let last = trial.len() as u64 - 1;
+    let commands = recorder.until(WITHIN, |c| {
+        c.kind() == Some(CommandKind::Sample) && c.sample_seq == last
+    });
+    replay.expect("replay: done", WITHIN);
+    assert!(
+        commands
+            .iter()
+            .any(|c| c.kind() == Some(CommandKind::Deadline)),
+        "the pause passed the stale deadline"
+    );
+    // Past a few of the recorder's 100 ms syncs, then no shutdown, no footer.
+    std::thread::sleep(Duration::from_millis(600));
+    supervisor.signal(libc::SIGKILL);
+    let (ok, _, _) = supervisor.finish(WITHIN);
+    assert!(!ok, "killed");
+    let files: Vec<String> = std::fs::read_dir(&record)
+        .unwrap()
+        .map(|e| e.unwrap().path().to_str().unwrap().to_owned())
+        .collect();
+    assert_eq!(files.len(), 1, "{files:?}");
+
+    let mut args = vec!["blackbox", "--check"];
+    args.extend(files.iter().map(String::as_str));
+    let check = Proc::spawn(&dir, &args);
+    let line = check.expect("reproduced bit for bit", WITHIN);
+    println!("{line}");
+    let (ok, _, err) = check.finish(WITHIN);
+    assert!(ok, "{line}\n{err}");
+    let sent = trial.len() - 20;
+    assert!(
+        line.contains(&format!("from {sent} samples")),
+        "every sample sent was recorded and replayed: {line}"
+    );
+    assert!(line.contains("without the shutdown"), "{line}");
+
+    // Another policy is not the run's: refused, saying so.
+    let other = dir.policy("other.toml", &common::warning_only_policy(STALE_AFTER_MS));
+    let mut args = vec!["blackbox", "--check", "--policy", other.to_str().unwrap()];
+    args.extend(files.iter().map(String::as_str));
+    let (ok, _, err) = Proc::spawn(&dir, &args).finish(WITHIN);
+    assert!(!ok);
+    assert!(err.contains("not the recorded run's"), "{err}");
+
+    // The recording as a trial: what the driver sent, less what a trial cannot hold.
+    let out = dir.path().join("from-black-box.csv");
+    let convert = Proc::spawn(&dir, &["convert", &files[0], out.to_str().unwrap()]);
+    let line = convert.expect("samples", WITHIN);
+    assert!(convert.finish(WITHIN).0, "{line}");
+    let back = Trial::load(&out).unwrap();
+    assert_eq!(back.len(), sent - 3, "{line}");
+    assert!(line.contains("3 left out (non-finite)"), "{line}");
+
+    // And re-sent from the black box itself (no supervisor listening: --no-wait).
+    let replay = Proc::spawn(
+        &dir,
+        &[
+            "replay",
+            &files[0],
+            "--prefix",
+            &common::prefix("blackbox-resend"),
+            "--speed",
+            "0",
+            "--no-wait",
+        ],
+    );
+    let done = replay.expect("replay: done", WITHIN);
+    assert!(done.contains(&format!("{sent} samples sent")), "{done}");
+}
