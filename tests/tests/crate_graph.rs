@@ -10,6 +10,8 @@
 //!   iceoryx2 runtime, no `tipguard-ipc`, no `tipguard-supervisor`.
 //! - `tipguard-latency` links neither the simulator nor its physics engine (its figure's font
 //!   comes from `tipguard-plot`).
+//! - `tipguard-blackbox` (the recorder, the reader and the offline check) links no IPC: no
+//!   iceoryx2 runtime, no `tipguard-ipc`, no `tipguard-supervisor`.
 //!
 //! (`tipguard-wire` uses two of iceoryx2's building-block crates for its `ZeroCopySend`
 //! marker, not the iceoryx2 runtime: the orphan rule lets only the crate that defines a
@@ -107,7 +109,7 @@ fn graph() -> (Nodes, Names) {
 #[test]
 fn no_forbidden_dependency_edge() {
     let (nodes, names) = graph();
-    let rules: [(&str, &[&str]); 4] = [
+    let rules: [(&str, &[&str]); 5] = [
         (
             "tipguard-core",
             &["iceoryx2", "tipguard-ipc", "tipguard-supervisor"],
@@ -120,6 +122,12 @@ fn no_forbidden_dependency_edge() {
         // The latency benchmark draws its figure with the shared font loader, not the
         // simulator's physics.
         ("tipguard-latency", &["tipguard-rover-sim", "rapier3d"]),
+        // Reading, checking and converting a black box needs no shared memory: a desk
+        // without iceoryx2 replays a field recording through core's loop.
+        (
+            "tipguard-blackbox",
+            &["iceoryx2", "tipguard-ipc", "tipguard-supervisor"],
+        ),
     ];
     let mut broken = Vec::new();
     for (root, forbidden) in rules {
