@@ -34,7 +34,7 @@ mod schema;
 
 pub use convert::{ConvertError, ReadTrial, TRUTH_TOPIC, read_imu, read_trial, write_trial};
 pub use reader::{Messages, RawMessage, Recovered, metadata, recover};
-pub use recorder::{Record, RecordError, Recorder, RecorderConfig, SYNC_INTERVAL};
+pub use recorder::{Record, RecordError, Recorder, RecorderConfig, SYNC_INTERVAL, topic_schemas};
 pub use reproduce::{ReproduceError, Reproduction, reproduce};
 pub use schema::schema_of;
 

@@ -71,7 +71,7 @@ impl Record {
     /// Its JSON form: the wire struct's fields, plus `received_ns` (and `foreign` for a
     /// sample) for what came in. JSON has no NaN or infinity: a non-finite float is written
     /// as `null` ([`Record::from_json`] reads it back as NaN).
-    pub(crate) fn to_json(self) -> serde_json::Result<Vec<u8>> {
+    pub fn to_json(self) -> serde_json::Result<Vec<u8>> {
         match self {
             Record::Imu {
                 sample,
@@ -565,6 +565,18 @@ fn is_recording(path: &Path) -> bool {
     path.file_name()
         .and_then(|n| n.to_str())
         .is_some_and(|n| n.starts_with(FILE_PREFIX) && n.ends_with(".mcap"))
+}
+
+/// Each topic of [`TOPICS`] with its schema's title and JSON Schema: what a recording's channels
+/// declare, and what a live view ([`Record::to_json`] on the same messages) declares too, so one
+/// Foxglove layout serves both.
+pub fn topic_schemas() -> [(&'static str, &'static str, Value); TOPICS.len()] {
+    let mut i = 0;
+    examples().map(|(title, example)| {
+        let topic = TOPICS[i];
+        i += 1;
+        (topic, title, schema_of(title, &example))
+    })
 }
 
 /// An example value of each topic's message (their schema's shape), in [`TOPICS`] order.

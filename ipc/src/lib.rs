@@ -35,10 +35,12 @@
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 
+mod clock;
 mod error;
 mod ports;
 mod services;
 
+pub use clock::monotonic_ns;
 pub use error::{
     NodeError, OpenServiceError, PublishError, PublisherError, ReceiveError, SubscriberError,
     WaitError, WaiterError,

@@ -3,21 +3,8 @@
 
 use std::io;
 
-/// CLOCK_MONOTONIC of the host, ns.
-///
-/// # Real-time
-/// Does not allocate, lock or block (a vDSO call).
-#[inline]
-pub fn monotonic_ns() -> u64 {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: `ts` is a valid, writable timespec; CLOCK_MONOTONIC exists on every Linux.
-    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
-    // Both fields are non-negative for CLOCK_MONOTONIC.
-    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
-}
+/// CLOCK_MONOTONIC of the host, ns: the wire's clock, read by `tipguard_ipc`'s one reader.
+pub use tipguard_ipc::monotonic_ns;
 
 /// Sleeps until CLOCK_MONOTONIC reaches `deadline_ns` (an absolute deadline: no drift from
 /// the time spent between calls); returns at once if it has passed. A signal ends the sleep

@@ -130,19 +130,5 @@ pub fn hint(error: &io::Error) -> &'static str {
 }
 
 /// The host's CLOCK_MONOTONIC (ns): one clock for every process on the host, the clock reset
-/// requests are stamped with (`ResetRequest::stamp_ns`).
-///
-/// # Real-time
-/// Does not allocate, lock or block (a vDSO clock read).
-pub fn monotonic_ns() -> u64 {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: clock_gettime writes one timespec through a valid pointer; CLOCK_MONOTONIC
-    // always exists on Linux.
-    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
-    (ts.tv_sec as u64)
-        .saturating_mul(1_000_000_000)
-        .saturating_add(ts.tv_nsec as u64)
-}
+/// requests are stamped with (`ResetRequest::stamp_ns`); the one reader is `tipguard_ipc`'s.
+pub use tipguard_ipc::monotonic_ns;
