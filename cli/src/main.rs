@@ -21,6 +21,7 @@ mod convert;
 mod demo;
 mod evaluate;
 mod flags;
+mod monitor;
 mod replay;
 mod reset;
 mod simulate;
@@ -50,6 +51,9 @@ enum Command {
     Convert(convert::Args),
     /// An example motion controller: obeys the supervisor's commands, stops on silence.
     Controller(controller::Args),
+    /// Serve the supervisor's status, commands (and IMU) live to Foxglove over its WebSocket
+    /// protocol.
+    Monitor(monitor::Args),
     /// Publish a trial's (or a black box's) IMU samples, real time or faster, with fault
     /// injection.
     Replay(replay::Args),
@@ -75,6 +79,7 @@ fn main() -> ExitCode {
         Command::Blackbox(args) => blackbox::run(args).map_err(|e| e.to_string()),
         Command::Controller(args) => controller::run(args).map_err(|e| e.to_string()),
         Command::Convert(args) => convert::run(args).map_err(|e| e.to_string()),
+        Command::Monitor(args) => monitor::run(args).map_err(|e| e.to_string()),
         Command::Replay(args) => replay::run(args).map_err(|e| e.to_string()),
         Command::Reset(args) => reset::run(args).map_err(|e| e.to_string()),
         Command::Simulate(args) => simulate::run(args).map_err(|e| e.to_string()),

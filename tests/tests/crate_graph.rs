@@ -12,6 +12,8 @@
 //!   comes from `tipguard-plot`).
 //! - `tipguard-blackbox` (the recorder, the reader and the offline check) links no IPC: no
 //!   iceoryx2 runtime, no `tipguard-ipc`, no `tipguard-supervisor`.
+//! - `tipguard-monitor` (the live view) does not link the supervisor, and the
+//!   supervisor links neither its WebSocket server nor tokio.
 //!
 //! (`tipguard-wire` uses two of iceoryx2's building-block crates for its `ZeroCopySend`
 //! marker, not the iceoryx2 runtime: the orphan rule lets only the crate that defines a
@@ -109,7 +111,7 @@ fn graph() -> (Nodes, Names) {
 #[test]
 fn no_forbidden_dependency_edge() {
     let (nodes, names) = graph();
-    let rules: [(&str, &[&str]); 5] = [
+    let rules: [(&str, &[&str]); 7] = [
         (
             "tipguard-core",
             &["iceoryx2", "tipguard-ipc", "tipguard-supervisor"],
@@ -128,6 +130,10 @@ fn no_forbidden_dependency_edge() {
             "tipguard-blackbox",
             &["iceoryx2", "tipguard-ipc", "tipguard-supervisor"],
         ),
+        // The live view subscribes; it is no part of the decision or the supervisor.
+        ("tipguard-monitor", &["tipguard-supervisor"]),
+        // No async runtime or WebSocket server in the real-time process.
+        ("tipguard-supervisor", &["tokio", "foxglove"]),
     ];
     let mut broken = Vec::new();
     for (root, forbidden) in rules {

@@ -1,0 +1,327 @@
+//! The live view as Foxglove sees it: WebSocket viewers speaking `foxglove.sdk.v1` connect to
+//! a running monitor, find the three channels advertised with their JSON Schemas, subscribe,
+//! and receive the supervisor's statuses and commands and the IMU at 1 kHz, each message with
+//! exactly its schema's fields and a wall-clock time; a viewer that never reads slows no one;
+//! and the monitor holds no publisher on the command or reset services (this test takes both
+//! one-publisher slots while it runs).
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::net::TcpStream;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+
+use serde_json::Value;
+use tipguard_ipc::{
+    Endpoint, ImuSample, ResetRequest, SafetyCommand, ServiceNames, SupervisorStatus,
+};
+use tipguard_monitor::{MonitorOptions, run};
+use tungstenite::client::IntoClientRequest;
+use tungstenite::stream::MaybeTlsStream;
+use tungstenite::{Message, WebSocket};
+
+const MESSAGES: u64 = 1000;
+
+type Viewer = WebSocket<MaybeTlsStream<TcpStream>>;
+
+fn connect(port: u16) -> Viewer {
+    let mut request = format!("ws://127.0.0.1:{port}")
+        .into_client_request()
+        .unwrap();
+    request
+        .headers_mut()
+        .insert("Sec-WebSocket-Protocol", "foxglove.sdk.v1".parse().unwrap());
+    let (socket, response) = tungstenite::connect(request).unwrap();
+    assert_eq!(
+        response.headers()["sec-websocket-protocol"],
+        "foxglove.sdk.v1"
+    );
+    if let MaybeTlsStream::Plain(stream) = socket.get_ref() {
+        stream
+            .set_read_timeout(Some(Duration::from_millis(200)))
+            .unwrap();
+    }
+    socket
+}
+
+/// The next text message's JSON, within `within`.
+fn next_json(viewer: &mut Viewer, within: Duration) -> Value {
+    let start = Instant::now();
+    while start.elapsed() < within {
+        match viewer.read() {
+            Ok(Message::Text(text)) => return serde_json::from_str(&text).unwrap(),
+            Ok(_) => {}
+            Err(tungstenite::Error::Io(e)) if e.kind() == std::io::ErrorKind::WouldBlock => {}
+            Err(tungstenite::Error::Io(e)) if e.kind() == std::io::ErrorKind::TimedOut => {}
+            Err(e) => panic!("viewer: {e}"),
+        }
+    }
+    panic!("no text message within {within:?}");
+}
+
+/// Reads the advertisement and subscribes to every channel; channel id -> (topic, schema).
+fn subscribe_all(viewer: &mut Viewer) -> BTreeMap<u64, (String, Value)> {
+    let info = next_json(viewer, Duration::from_secs(30));
+    assert_eq!(info["op"], "serverInfo", "{info}");
+    assert_eq!(info["name"], "tipguard-monitor");
+    let capabilities = info["capabilities"].as_array().cloned().unwrap_or_default();
+    assert!(
+        capabilities.is_empty(),
+        "viewers may publish, call or set nothing: {capabilities:?}"
+    );
+    let mut channels = BTreeMap::new();
+    while channels.len() < 3 {
+        let advertise = next_json(viewer, Duration::from_secs(30));
+        if advertise["op"] != "advertise" {
+            continue;
+        }
+        for c in advertise["channels"].as_array().unwrap() {
+            assert_eq!(c["encoding"], "json");
+            assert_eq!(c["schemaEncoding"], "jsonschema");
+            let schema: Value = serde_json::from_str(c["schema"].as_str().unwrap()).unwrap();
+            channels.insert(
+                c["id"].as_u64().unwrap(),
+                (c["topic"].as_str().unwrap().to_owned(), schema),
+            );
+        }
+    }
+    let subscriptions: Vec<Value> = channels
+        .keys()
+        .map(|&id| serde_json::json!({ "id": id, "channelId": id }))
+        .collect();
+    let subscribe = serde_json::json!({ "op": "subscribe", "subscriptions": subscriptions });
+    viewer
+        .send(Message::Text(subscribe.to_string().into()))
+        .unwrap();
+    channels
+}
+
+/// What one viewer received: per topic, the messages' JSON and log times.
+fn receive(
+    viewer: &mut Viewer,
+    channels: &BTreeMap<u64, (String, Value)>,
+    until: impl Fn(&BTreeMap<String, Vec<(u64, Value)>>) -> bool,
+    within: Duration,
+) -> BTreeMap<String, Vec<(u64, Value)>> {
+    let mut got: BTreeMap<String, Vec<(u64, Value)>> = BTreeMap::new();
+    let start = Instant::now();
+    while !until(&got) && start.elapsed() < within {
+        match viewer.read() {
+            Ok(Message::Binary(data)) => {
+                // messageData: opcode 1, subscription id (u32), log time (u64), payload.
+                assert_eq!(data[0], 1, "messageData");
+                let subscription = u32::from_le_bytes(data[1..5].try_into().unwrap());
+                let log_time = u64::from_le_bytes(data[5..13].try_into().unwrap());
+                let (topic, _) = &channels[&u64::from(subscription)];
+                let payload: Value = serde_json::from_slice(&data[13..]).unwrap();
+                got.entry(topic.clone())
+                    .or_default()
+                    .push((log_time, payload));
+            }
+            Ok(_) => {}
+            Err(tungstenite::Error::Io(e))
+                if matches!(
+                    e.kind(),
+                    std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+                ) => {}
+            Err(e) => panic!("viewer: {e}"),
+        }
+    }
+    got
+}
+
+#[test]
+fn four_viewers_get_status_commands_and_imu_at_1_khz_with_their_schemas_and_no_command_path() {
+    let prefix = format!("tipguard-test-monitor-{}", std::process::id());
+    let names = ServiceNames::with_prefix(&prefix);
+    let options = MonitorOptions {
+        port: 0,
+        imu: true,
+        ..MonitorOptions::new(names.clone())
+    };
+    let shutdown = Arc::new(AtomicBool::new(false));
+    let (port_tx, port_rx) = std::sync::mpsc::channel();
+    let monitor = {
+        let shutdown = Arc::clone(&shutdown);
+        std::thread::spawn(move || {
+            run(&options, &shutdown, |port| port_tx.send(port).unwrap()).unwrap()
+        })
+    };
+    let port = port_rx.recv_timeout(Duration::from_secs(60)).unwrap();
+
+    // The test is the supervisor, the IMU driver and the operator's tool: every one-publisher
+    // slot of the command path is free for it while the monitor runs.
+    let supervisor = Endpoint::new("test-supervisor", names).unwrap();
+    let commands = supervisor.publisher::<SafetyCommand>().unwrap();
+    let statuses = supervisor.publisher::<SupervisorStatus>().unwrap();
+    let resets = supervisor
+        .publisher::<ResetRequest>()
+        .expect("the monitor holds no reset publisher");
+    let imu = supervisor.publisher::<ImuSample>().unwrap();
+    drop(resets);
+
+    let mut viewers: Vec<Viewer> = (0..4).map(|_| connect(port)).collect();
+    let channels: Vec<_> = viewers.iter_mut().map(subscribe_all).collect();
+    // A fifth viewer subscribes and then never reads again.
+    let mut stalled = connect(port);
+    subscribe_all(&mut stalled);
+    let topics: BTreeSet<String> = channels[0].values().map(|(t, _)| t.clone()).collect();
+    assert_eq!(
+        topics,
+        BTreeSet::from(
+            ["/tipguard/command", "/tipguard/imu", "/tipguard/status"].map(String::from)
+        )
+    );
+    // Subscriptions travel to the server on its own threads: give them a moment.
+    std::thread::sleep(Duration::from_millis(500));
+
+    let start = Instant::now();
+    for i in 0..MESSAGES {
+        let now = tipguard_ipc::monotonic_ns();
+        imu.publish(&ImuSample::new(i, now, [0.1, 0.0, 9.81], [0.0; 3]))
+            .unwrap();
+        let mut command = SafetyCommand::stop(
+            i,
+            now,
+            1,
+            tipguard_ipc::CommandKind::Sample,
+            tipguard_ipc::Cause::TILT,
+        );
+        command.sample_seq = i;
+        commands.publish(&command).unwrap();
+        statuses
+            .publish(&SupervisorStatus {
+                seq: i,
+                stamp_ns: now,
+                tilt_margin_rad: 0.5 - i as f32 * 1e-4,
+                ..SupervisorStatus::default()
+            })
+            .unwrap();
+        // 1 kHz, from the start.
+        let next = start + Duration::from_millis(i + 1);
+        std::thread::sleep(next.saturating_duration_since(Instant::now()));
+    }
+
+    let wall_now = SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .unwrap()
+        .as_nanos() as u64;
+    for (viewer, channels) in viewers.iter_mut().zip(&channels) {
+        let last = |got: &BTreeMap<String, Vec<(u64, Value)>>| {
+            got.get("/tipguard/status")
+                .and_then(|s| s.last())
+                .is_some_and(|(_, s)| s["seq"] == MESSAGES - 1)
+        };
+        let got = receive(viewer, channels, last, Duration::from_secs(60));
+        for (topic, messages) in &got {
+            let (_, schema) = channels.values().find(|(t, _)| t == topic).unwrap();
+            let declared: BTreeSet<&str> = schema["properties"]
+                .as_object()
+                .unwrap()
+                .keys()
+                .map(String::as_str)
+                .collect();
+            for (log_time, payload) in messages {
+                let fields: BTreeSet<&str> = payload
+                    .as_object()
+                    .unwrap()
+                    .keys()
+                    .map(String::as_str)
+                    .collect();
+                assert_eq!(fields, declared, "{topic}: the schema's fields exactly");
+                // Wall-clock log times (Foxglove's time axis), from the last minute.
+                assert!(
+                    log_time.abs_diff(wall_now) < 60_000_000_000,
+                    "{topic}: log time {log_time} against now {wall_now}"
+                );
+            }
+            let seqs: Vec<u64> = messages
+                .iter()
+                .map(|(_, p)| p["seq"].as_u64().unwrap())
+                .collect();
+            assert!(seqs.windows(2).all(|w| w[0] < w[1]), "{topic}: in order");
+        }
+        let statuses = &got["/tipguard/status"];
+        assert_eq!(
+            statuses.last().unwrap().1["seq"],
+            MESSAGES - 1,
+            "the last status"
+        );
+        // The monitor's queue from the supervisor is iceoryx2's 64 statuses: with a 1 ms poll
+        // it loses none on an idle machine; this VM's vCPU stalls may cost a few.
+        for topic in ["/tipguard/status", "/tipguard/command", "/tipguard/imu"] {
+            let n = got.get(topic).map_or(0, Vec::len) as u64;
+            assert!(n >= MESSAGES * 9 / 10, "{topic}: {n} of {MESSAGES}");
+        }
+        assert!(
+            statuses
+                .iter()
+                .any(|(_, s)| s["tilt_margin_rad"].as_f64().is_some_and(|m| m < 0.41)),
+            "the margins as published"
+        );
+    }
+
+    shutdown.store(true, Ordering::Relaxed);
+    let forwarded = monitor.join().unwrap();
+    assert!(forwarded.statuses >= MESSAGES * 9 / 10, "{forwarded:?}");
+    assert!(forwarded.imu >= MESSAGES * 9 / 10, "{forwarded:?}");
+    drop(stalled);
+}
+
+/// The shipped Foxglove layout shows only what the monitor serves (and a recording holds):
+/// every panel's topic is a served one, every plotted field is in its topic's schema, and the
+/// mosaic names exactly the configured panels.
+#[test]
+fn the_shipped_foxglove_layout_plots_only_served_fields() {
+    let text = include_str!("../foxglove_layout.json");
+    let layout: Value = serde_json::from_str(text).unwrap();
+    let schemas: BTreeMap<&str, Value> = tipguard_blackbox::topic_schemas()
+        .into_iter()
+        .map(|(topic, _, schema)| (topic, schema))
+        .collect();
+    let panels = layout["configById"].as_object().unwrap();
+    fn leaves(node: &Value, out: &mut Vec<String>) {
+        match node {
+            Value::String(s) => out.push(s.clone()),
+            _ => {
+                leaves(&node["first"], out);
+                leaves(&node["second"], out);
+            }
+        }
+    }
+    let mut mosaic = Vec::new();
+    leaves(&layout["layout"], &mut mosaic);
+    let configured: BTreeSet<String> = panels.keys().cloned().collect();
+    assert_eq!(mosaic.iter().cloned().collect::<BTreeSet<_>>(), configured);
+    assert_eq!(mosaic.len(), configured.len(), "no panel twice");
+    let mut checked = 0;
+    for (id, config) in panels {
+        let mut paths: Vec<String> = config["paths"]
+            .as_array()
+            .map(|ps| {
+                ps.iter()
+                    .map(|p| p["value"].as_str().unwrap().to_owned())
+                    .collect()
+            })
+            .unwrap_or_default();
+        if let Some(topic) = config["topicPath"].as_str() {
+            paths.push(topic.to_owned());
+        }
+        assert!(!paths.is_empty(), "{id} shows something");
+        for path in paths {
+            let (topic, field) = path.split_once('.').unwrap_or((&path, ""));
+            let schema = schemas
+                .get(topic)
+                .unwrap_or_else(|| panic!("{id}: {topic} is not a tipguard topic"));
+            if !field.is_empty() {
+                let name = field.split('[').next().unwrap();
+                assert!(
+                    schema["properties"].get(name).is_some(),
+                    "{id}: {topic} has no field {name}"
+                );
+            }
+            checked += 1;
+        }
+    }
+    assert!(checked > 10);
+}
