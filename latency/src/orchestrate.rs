@@ -52,6 +52,9 @@ pub struct Case {
     pub rate_hz: u32,
     /// A CPU hog on the other CPU (with the publisher and the controller).
     pub hog: bool,
+    /// The supervisor records its black box (`--record`; iceoryx2 only: the UDP baseline has
+    /// no recorder).
+    pub record: bool,
     /// Length of the run (s).
     pub seconds: f64,
 }
@@ -67,15 +70,17 @@ impl Case {
         1_000_000_000 / u64::from(self.rate_hz.max(1))
     }
 
-    /// A short name for files and logs: `iceoryx2-busy-poll-10000hz-hog-10s`.
+    /// A short name for files and logs: `iceoryx2-busy-poll-10000hz-hog-10s`, with `-record`
+    /// when the black box records.
     pub fn label(&self) -> String {
         format!(
-            "{}-{}-{}hz-{}-{}s",
+            "{}-{}-{}hz-{}-{}s{}",
             self.transport.name(),
             self.wake.name(),
             self.rate_hz,
             if self.hog { "hog" } else { "idle" },
-            self.seconds
+            self.seconds,
+            if self.record { "-record" } else { "" }
         )
     }
 }
@@ -208,6 +213,48 @@ pub struct CaseResult {
     pub supervisor: String,
     /// `/proc/loadavg` before the run.
     pub load_before: String,
+    /// What the black box holds, for a recording case.
+    pub recorded: Option<Recorded>,
+}
+
+/// What a recording case's black box holds, read back after the run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Recorded {
+    /// Files written.
+    pub files: usize,
+    /// Bytes on disk.
+    pub bytes: u64,
+    /// Messages read back (IMU, commands, statuses).
+    pub messages: u64,
+    /// Records the recorder dropped because its queue was full (its own count).
+    pub dropped: u64,
+    /// Files whose reading stopped early (none after a clean stop).
+    pub damaged: usize,
+}
+
+/// Reads back every black-box file in `dir`, streaming (a 10-minute run is millions of
+/// messages).
+fn read_recording(dir: &Path) -> Result<Recorded, RunError> {
+    let io = |source| RunError::File {
+        path: dir.to_owned(),
+        source,
+    };
+    let mut out = Recorded::default();
+    for entry in std::fs::read_dir(dir).map_err(io)? {
+        let path = entry.map_err(io)?.path();
+        out.files += 1;
+        out.bytes += std::fs::metadata(&path).map_err(io)?.len();
+        let mut messages = tipguard_blackbox::Messages::open(&path)
+            .map_err(|e| RunError::Monitor(e.to_string()))?;
+        for message in messages.by_ref() {
+            out.messages += 1;
+            if let Some(n) = message.records_dropped() {
+                out.dropped = out.dropped.max(n);
+            }
+        }
+        out.damaged += usize::from(messages.stopped().is_some());
+    }
+    Ok(out)
 }
 
 impl CaseResult {
@@ -643,6 +690,12 @@ pub fn run_case(setup: &Setup, case: &Case, index: usize) -> Result<CaseResult, 
                     }
                     .to_owned(),
                 ]);
+                if case.record {
+                    supervisor_args.extend([
+                        "--record".to_owned(),
+                        dir.join("blackbox").display().to_string(),
+                    ]);
+                }
                 let supervisor = Proc::spawn(
                     "tipguard-supervisor",
                     &bin("tipguard-supervisor"),
@@ -757,6 +810,10 @@ pub fn run_case(setup: &Setup, case: &Case, index: usize) -> Result<CaseResult, 
         })
     };
     let latencies = Latencies::from_stamps(&read(&stamps)?, &read(&receipts)?, case.period_ns());
+    let recorded = case
+        .record
+        .then(|| read_recording(&dir.join("blackbox")))
+        .transpose()?;
     Ok(CaseResult {
         case: *case,
         latencies,
@@ -765,6 +822,7 @@ pub fn run_case(setup: &Setup, case: &Case, index: usize) -> Result<CaseResult, 
         controller: key_values(&controller_line),
         supervisor: supervisor_line,
         load_before,
+        recorded,
     })
 }
 
@@ -788,6 +846,7 @@ mod tests {
             rate_hz: 10_000,
             hog: true,
             seconds: 2.5,
+            record: false,
         };
         assert_eq!(case.samples(), 25_000);
         assert_eq!(case.period_ns(), 100_000);

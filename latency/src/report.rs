@@ -5,7 +5,7 @@ use std::fmt::Write as _;
 
 use tipguard_ipc::{STAGE_NAMES, STAGE_ORDER, STAGES};
 
-use crate::orchestrate::CaseResult;
+use crate::orchestrate::{Case, CaseResult};
 use crate::stats::QUANTILES;
 use crate::{Transport, Wake};
 
@@ -86,6 +86,15 @@ fn hog(on: bool) -> &'static str {
     if on { "hog" } else { "idle" }
 }
 
+/// The other CPU's load, and whether the black box recorded.
+fn load(c: &Case) -> String {
+    if c.record {
+        format!("{}, recording", hog(c.hog))
+    } else {
+        hog(c.hog).to_owned()
+    }
+}
+
 /// The end-to-end latency table: one row per run.
 pub fn latency_table(results: &[CaseResult]) -> String {
     let mut t = String::from("| transport | wake | rate | other CPU | s | samples |");
@@ -103,7 +112,7 @@ pub fn latency_table(results: &[CaseResult]) -> String {
             c.transport.name(),
             c.wake.name(),
             rate(c.rate_hz),
-            hog(c.hog),
+            load(c),
             c.seconds,
             l.published
         );
@@ -126,6 +135,7 @@ fn find<'a>(
             && r.case.rate_hz == like.case.rate_hz
             && r.case.hog == like.case.hog
             && r.case.seconds == like.case.seconds
+            && r.case.record == like.case.record
     })
 }
 
@@ -141,6 +151,55 @@ fn pairs(results: &[CaseResult]) -> Vec<(&CaseResult, &CaseResult, u64, u64)> {
             Some((iox, udp, a, b))
         })
         .collect()
+}
+
+/// The black box's cost: each recording run beside the same configuration without, in the
+/// same benchmark (the tick's compute time from the stage clock, end to end from the stamps),
+/// and what the recording holds (the target: at most 1 us more tick median, at most 5 % more
+/// end-to-end median, no record dropped).
+pub fn recording_table(results: &[CaseResult]) -> String {
+    let mut t = String::from(
+        "| wake | rate | other CPU | s | tick p50 us, without / with | tick p99 us, without / with | end to end p50 us, without / with | end to end change | messages recorded | records dropped | MiB |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
+    );
+    for with in results.iter().filter(|r| r.case.record) {
+        let Some(without) = results.iter().find(|r| {
+            r.case
+                == Case {
+                    record: false,
+                    ..with.case
+                }
+        }) else {
+            continue;
+        };
+        let tick = |r: &CaseResult, q: f64| {
+            (!r.stages.tick.is_empty()).then(|| r.stages.tick.value_at_quantile(q))
+        };
+        let e2e = |r: &CaseResult| r.latencies.quantile_ns(0.5);
+        let change = match (e2e(without), e2e(with)) {
+            (Some(a), Some(b)) if a > 0 => format!("{:+.1} %", (b as f64 / a as f64 - 1.0) * 100.0),
+            _ => "-".to_owned(),
+        };
+        let rec = with.recorded.unwrap_or_default();
+        let c = &with.case;
+        let _ = writeln!(
+            t,
+            "| {} | {} | {} | {} | {} / {} | {} / {} | {} / {} | {change} | {} | {} | {:.1} |",
+            c.wake.name(),
+            rate(c.rate_hz),
+            hog(c.hog),
+            c.seconds,
+            opt_us(tick(without, 0.5)),
+            opt_us(tick(with, 0.5)),
+            opt_us(tick(without, 0.99)),
+            opt_us(tick(with, 0.99)),
+            opt_us(e2e(without)),
+            opt_us(e2e(with)),
+            rec.messages,
+            rec.dropped,
+            rec.bytes as f64 / f64::from(1u32 << 20)
+        );
+    }
+    t
 }
 
 /// iceoryx2 against UDP, median by median, in the same run.
@@ -184,7 +243,7 @@ pub fn stage_table(results: &[CaseResult]) -> String {
             c.transport.name(),
             c.wake.name(),
             rate(c.rate_hz),
-            hog(c.hog),
+            load(c),
             s.ticks_seen
         );
         let cell = |h: &hdrhistogram::Histogram<u64>| {
@@ -237,7 +296,7 @@ pub fn counters_table(results: &[CaseResult]) -> String {
             c.transport.name(),
             c.wake.name(),
             rate(c.rate_hz),
-            hog(c.hog),
+            load(c),
             r.latencies.published,
             n(r.publisher_u64("skipped_slots")),
             n(last.map(|s| s.ticks)),
@@ -384,18 +443,19 @@ pub fn targets(results: &[CaseResult]) -> String {
 /// quantiles (ns; empty without receipts) and the supervisor's loop allocations.
 pub fn csv(results: &[CaseResult]) -> String {
     let mut t = String::from(
-        "transport,wake,rate_hz,hog,seconds,published,received,lost,late,p50_ns,p90_ns,p99_ns,p999_ns,max_ns,ticks_seen,heap_allocs_loop\n",
+        "transport,wake,rate_hz,hog,record,seconds,published,received,lost,late,p50_ns,p90_ns,p99_ns,p999_ns,max_ns,ticks_seen,heap_allocs_loop\n",
     );
     for r in results {
         let (c, l) = (&r.case, &r.latencies);
         let n = |v: Option<u64>| v.map_or(String::new(), |v| v.to_string());
         let _ = writeln!(
             t,
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
             c.transport.name(),
             c.wake.name(),
             c.rate_hz,
             c.hog,
+            c.record,
             c.seconds,
             l.published,
             l.received,
@@ -422,7 +482,7 @@ pub fn report(results: &[CaseResult], machine: &Machine, command: &str) -> Strin
          Medians, iceoryx2 against UDP loopback in the same run:\n\n{}\n\
          The supervisor's tick by stage (us, p50 (p99) over the statuses seen; largest per stage \
          receive / guard / forecast / policy / publish):\n\n{}\n\
-         Counters:\n\n{}\nTargets:\n\n{}",
+         Counters:\n\n{}\n{}Targets:\n\n{}",
         machine.cpu,
         machine.cpus,
         machine.memory_gib,
@@ -431,6 +491,14 @@ pub fn report(results: &[CaseResult], machine: &Machine, command: &str) -> Strin
         ratio_table(results),
         stage_table(results),
         counters_table(results),
+        if results.iter().any(|r| r.case.record) {
+            format!(
+                "The black box's cost (the same configuration without and with `--record`):\n\n{}\n",
+                recording_table(results)
+            )
+        } else {
+            String::new()
+        },
         targets(results)
     )
 }
@@ -439,7 +507,6 @@ pub fn report(results: &[CaseResult], machine: &Machine, command: &str) -> Strin
 mod tests {
     use super::*;
 
-    use crate::orchestrate::Case;
     use crate::stages::StageStats;
     use crate::stats::Latencies;
 
@@ -453,6 +520,7 @@ mod tests {
                 rate_hz: 1000,
                 hog: false,
                 seconds: 0.1,
+                record: false,
             },
             latencies: Latencies::from_stamps(&stamps, &receipts, 1_000_000),
             stages: StageStats::default(),
@@ -460,6 +528,7 @@ mod tests {
             controller: Default::default(),
             supervisor: String::new(),
             load_before: String::new(),
+            recorded: None,
         }
     }
 

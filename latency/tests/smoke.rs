@@ -32,7 +32,8 @@ fn two_seconds_at_100_hz_give_every_sample_its_command() {
     // it next to this package's; a lone `cargo test -p tipguard-latency` may not have it.
     let bin_dir = Path::new(ORCHESTRATOR).parent().unwrap();
     let mut transports = vec!["udp"];
-    if bin_dir.join("tipguard-supervisor").is_file() {
+    let iceoryx2 = bin_dir.join("tipguard-supervisor").is_file();
+    if iceoryx2 {
         transports.push("iceoryx2");
     } else {
         eprintln!(
@@ -53,6 +54,8 @@ fn two_seconds_at_100_hz_give_every_sample_its_command() {
             "event",
         ])
         .args(["--transports", &transports.join(",")])
+        // The iceoryx2 run once more with the black box recording.
+        .args(["--record", if iceoryx2 { "off,on" } else { "off" }])
         .arg("--model")
         .arg(root().join("models/paper_sim.json"))
         .arg("--policy")
@@ -65,7 +68,11 @@ fn two_seconds_at_100_hz_give_every_sample_its_command() {
     assert!(output.status.success(), "stderr:\n{stderr}");
     let csv = std::fs::read_to_string(out.join("results.csv")).unwrap();
     let rows = rows(&csv);
-    assert_eq!(rows.len(), transports.len(), "{csv}");
+    assert_eq!(
+        rows.len(),
+        transports.len() + usize::from(iceoryx2),
+        "{csv}"
+    );
     for row in &rows {
         assert_eq!(row["published"], "200", "{csv}");
         assert_eq!(
@@ -82,6 +89,23 @@ fn two_seconds_at_100_hz_give_every_sample_its_command() {
         report.contains("| udp | event | 100 Hz | idle |"),
         "{report}"
     );
+    if iceoryx2 {
+        // The recording run beside the same run without, and its black box read back whole.
+        let (_, section) = report
+            .split_once("The black box's cost")
+            .unwrap_or_else(|| panic!("a recording table: {report}"));
+        let row = section
+            .lines()
+            .find(|l| l.starts_with("| event | 100 Hz | idle | 2 |"))
+            .unwrap_or_else(|| panic!("a recording row: {report}"));
+        let cells: Vec<&str> = row.split('|').map(str::trim).collect();
+        let (messages, dropped) = (cells[9], cells[10]);
+        assert!(
+            messages.parse::<u64>().unwrap() >= 600,
+            "every sample, command and status recorded: {row}"
+        );
+        assert_eq!(dropped, "0", "{row}");
+    }
     assert!(out.join("latency.png").is_file());
     let _ = std::fs::remove_dir_all(&out);
 }

@@ -21,6 +21,8 @@ USAGE: tipguard-latency [OPTIONS]          (from the repository root; see benche
   --transports LIST    iceoryx2,udp (default both)
   --wakes LIST         event,busy-poll (default both)
   --hog LIST           off,on: without and with a CPU hog on the other CPU (default both)
+  --record LIST        off,on: the supervisor without and with its black box (--record), iceoryx2
+                       runs only (default off); the report's recording table compares them
   --long S             add 10 kHz iceoryx2 runs of S seconds (both wakes, idle): the no-loss check
   --model FILE         model (default models/paper_sim.json)
   --policy FILE        policy the benchmark's is derived from (default models/policy_sim.toml)
@@ -38,6 +40,7 @@ struct Options {
     transports: Vec<Transport>,
     wakes: Vec<Wake>,
     hogs: Vec<bool>,
+    records: Vec<bool>,
     long: Option<f64>,
     model: PathBuf,
     policy: PathBuf,
@@ -72,6 +75,7 @@ fn parse(mut args: Args) -> Result<Option<Options>, ArgError> {
         transports: vec![Transport::Iceoryx2, Transport::Udp],
         wakes: vec![Wake::Event, Wake::BusyPoll],
         hogs: vec![false, true],
+        records: vec![false],
         long: None,
         model: PathBuf::from("models/paper_sim.json"),
         policy: PathBuf::from("models/policy_sim.toml"),
@@ -135,6 +139,18 @@ fn parse(mut args: Args) -> Result<Option<Options>, ArgError> {
                     },
                 )?
             }
+            "--record" => {
+                o.records = list(
+                    "--record",
+                    &args.value("--record")?,
+                    "off and/or on, comma-separated",
+                    |s| match s {
+                        "off" => Some(false),
+                        "on" => Some(true),
+                        _ => None,
+                    },
+                )?
+            }
             "--model" => o.model = PathBuf::from(args.value("--model")?),
             "--policy" => o.policy = PathBuf::from(args.value("--policy")?),
             "--out" => o.out = PathBuf::from(args.value("--out")?),
@@ -175,13 +191,20 @@ fn cases(o: &Options) -> Vec<Case> {
         for &rate_hz in &o.rates {
             for &wake in &o.wakes {
                 for &transport in &o.transports {
-                    out.push(Case {
-                        transport,
-                        wake,
-                        rate_hz,
-                        hog,
-                        seconds: o.seconds,
-                    });
+                    for &record in &o.records {
+                        // The UDP baseline has no recorder.
+                        if record && transport != Transport::Iceoryx2 {
+                            continue;
+                        }
+                        out.push(Case {
+                            transport,
+                            wake,
+                            rate_hz,
+                            hog,
+                            seconds: o.seconds,
+                            record,
+                        });
+                    }
                 }
             }
         }
@@ -194,6 +217,7 @@ fn cases(o: &Options) -> Vec<Case> {
                 rate_hz: 10_000,
                 hog: false,
                 seconds,
+                record: false,
             });
         }
     }
