@@ -6,90 +6,18 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::checks::{
+    ConfigError, MAX_DURATION_MS, MIN_DURATION_MS, MIN_POSITIVE, MIN_THRESHOLD, check_closed,
+    check_count, out_of_range,
+};
+use crate::debounce::DebounceConfig;
+use crate::tilt::TiltConfig;
 use crate::{AXES, Level};
-
-/// Nanoseconds per millisecond.
-pub(crate) const NS_PER_MS: f64 = 1.0e6;
 
 /// The paper's MSE thresholds per axis (accel x, y, z, gyro x, y, z), normalised units squared.
 pub const PAPER_MSE_THRESHOLD: [f64; AXES] = [0.04, 0.04, 0.04, 0.02, 0.05, 0.04];
 /// The paper's MAE thresholds per axis, normalised units.
 pub const PAPER_MAE_THRESHOLD: [f64; AXES] = [0.25; AXES];
-
-/// A configuration value outside its allowed range, or a file that does not parse.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum ConfigError {
-    /// The TOML text does not parse, has an unknown key or a value of the wrong type; the message
-    /// names the line and the key.
-    #[error("cannot parse the policy TOML: {message}")]
-    Parse {
-        /// The parser's message (line, column, key).
-        message: String,
-    },
-    /// The text does not end with a newline: a file cut short. A cut inside the last value
-    /// can leave a shorter value that still parses (`= 300.0` cut to `= 3`), which no
-    /// completeness check can see; every editor and `to_toml_string` end a file with one.
-    #[error(
-        "the policy does not end with a newline: the file looks cut short (its last line \
-         reads {last_line:?}); a cut inside the last value would silently change it"
-    )]
-    Truncated {
-        /// The last line as read.
-        last_line: String,
-    },
-    /// A file without `extends = "defaults"` lacks keys: a safety policy names every key, so
-    /// a truncated file is refused rather than silently completed with defaults.
-    #[error(
-        "policy is incomplete: missing {} (name every key, or start the file with \
-         `extends = \"defaults\"` to take the defaults for the keys it leaves out)",
-        keys.iter().map(|k| format!("`{k}`")).collect::<Vec<_>>().join(", ")
-    )]
-    MissingKeys {
-        /// Every missing dotted key, sorted.
-        keys: Vec<String>,
-    },
-    /// A key that no policy has (a typo, or a table at the wrong level).
-    #[error("policy config has unknown key `{key}`")]
-    UnknownKey {
-        /// The dotted key, e.g. `tilt.track`.
-        key: String,
-    },
-    /// An array with more or fewer elements than the key has.
-    #[error("policy config `{key}` has {found} elements, expected {expected}")]
-    ArrayLength {
-        /// The dotted key, e.g. `detector.mse_threshold`.
-        key: String,
-        /// Elements the key has (one per axis).
-        expected: usize,
-        /// Elements found.
-        found: usize,
-    },
-    /// `extends` names something other than `"defaults"`.
-    #[error("policy config `extends` = {found}: the only base is \"defaults\"")]
-    Extends {
-        /// The value found, as TOML.
-        found: String,
-    },
-    /// No tip-over source can request EmergencyStop, and the file does not say that this is
-    /// meant (`allow_no_stop = true`).
-    #[error(
-        "policy can never stop for a tip-over: the tilt guard is disabled (`tilt.enabled`) and \
-         the learned detector's stop is disabled (`detector.emergency_stop.enabled`) or needs \
-         the tilt guard (`fusion.learned_stop_needs_tilt`); set `allow_no_stop = true` if \
-         that is meant"
-    )]
-    NoTipOverStop,
-    /// A key holds a value outside its allowed range.
-    #[error("policy config `{key}` = {value} is out of range: allowed {allowed}")]
-    OutOfRange {
-        /// The dotted key, e.g. `detector.warning.n_ticks` or `detector.mse_threshold[3]`.
-        key: String,
-        /// The value found.
-        value: f64,
-        /// The allowed range, in words and numbers.
-        allowed: String,
-    },
-}
 
 /// The largest policy file [`PolicyConfig::load`] reads: 1 MiB (the commented defaults are
 /// under 10 kB).
@@ -116,65 +44,6 @@ pub enum LoadPolicyError {
         source: ConfigError,
     },
 }
-
-impl From<toml::de::Error> for ConfigError {
-    fn from(error: toml::de::Error) -> ConfigError {
-        ConfigError::Parse {
-            message: error.to_string(),
-        }
-    }
-}
-
-pub(crate) fn out_of_range(
-    key: impl Into<String>,
-    value: f64,
-    allowed: impl Into<String>,
-) -> ConfigError {
-    ConfigError::OutOfRange {
-        key: key.into(),
-        value,
-        allowed: allowed.into(),
-    }
-}
-
-/// `lo <= value <= hi` (and finite).
-pub(crate) fn check_closed(key: &str, value: f64, lo: f64, hi: f64) -> Result<(), ConfigError> {
-    if value.is_finite() && value >= lo && value <= hi {
-        Ok(())
-    } else {
-        Err(out_of_range(key, value, format!("{lo} <= x <= {hi}")))
-    }
-}
-
-fn check_count(key: &str, value: u32, lo: u32, hi: u32) -> Result<(), ConfigError> {
-    if (lo..=hi).contains(&value) {
-        Ok(())
-    } else {
-        Err(out_of_range(key, f64::from(value), format!("{lo} to {hi}")))
-    }
-}
-
-/// A millisecond duration to nanoseconds (validated finite and non-negative before).
-pub(crate) fn ms_to_ns(ms: f64) -> u64 {
-    // Rounded, saturating: validated durations are at most an hour, far inside u64.
-    (ms * NS_PER_MS).round() as u64
-}
-
-/// The longest duration any `_ms` key accepts: one hour. Longer holds or deadlines are typos.
-const MAX_DURATION_MS: f64 = 3_600_000.0;
-
-// The smallest value of each key that must be positive. `0 < x` alone let 1e-300 through,
-// which is 0 in f32 (or 0 ns): a severity or threshold of 1e-300 made every axis vote on
-// every tick, a deadline of 1e-300 ms was stale on every tick. Each minimum is far below any
-// sensible setting and far above where f32 (normal from 1.2e-38) or the nanosecond clock
-// lose it.
-
-/// Smallest positive duration (ms): 1 us, 1000 ns after conversion.
-pub(crate) const MIN_DURATION_MS: f64 = 1.0e-3;
-/// Smallest MSE or MAE threshold (normalised units), as for a model file's thresholds.
-const MIN_THRESHOLD: f64 = 1.0e-6;
-/// Smallest positive ratio, fraction, sensor range or length (1, m/s^2, rad/s, m).
-const MIN_POSITIVE: f64 = 1.0e-3;
 
 /// The whole policy configuration.
 ///
@@ -595,61 +464,6 @@ impl DetectorMode {
     }
 }
 
-/// `[detector.warning]`, `[detector.slow_down]`, `[detector.emergency_stop]`: the debounce of
-/// one level. The level is requested when at least `k_axes` axes vote on at least `n_ticks` of
-/// the last `m_ticks` judged forecasts; an axis votes when its ratio to threshold is at least
-/// `severity` (`severity * release_ratio` while the level is already requested: hysteresis).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct DebounceConfig {
-    /// Whether the detector may request this level at all.
-    pub enabled: bool,
-    /// Axes that must vote on the same tick (1 to 6).
-    pub k_axes: u32,
-    /// Voting ticks needed in the window (1 to `m_ticks`).
-    pub n_ticks: u32,
-    /// Window length in judged forecasts (1 to 64).
-    pub m_ticks: u32,
-    /// Ratio to the per-axis threshold an axis needs to vote (dimensionless, 1e-3 to 1e6).
-    pub severity: f64,
-}
-
-impl Default for DebounceConfig {
-    fn default() -> DebounceConfig {
-        DetectorConfig::default().warning
-    }
-}
-
-impl DebounceConfig {
-    fn validate(&self, section: &str) -> Result<(), ConfigError> {
-        check_count(
-            &format!("detector.{section}.k_axes"),
-            self.k_axes,
-            1,
-            AXES as u32,
-        )?;
-        check_count(
-            &format!("detector.{section}.m_ticks"),
-            self.m_ticks,
-            1,
-            crate::debounce::MAX_WINDOW_TICKS,
-        )?;
-        check_count(
-            &format!("detector.{section}.n_ticks"),
-            self.n_ticks,
-            1,
-            self.m_ticks,
-        )?;
-        check_closed(
-            &format!("detector.{section}.severity"),
-            self.severity,
-            MIN_POSITIVE,
-            1.0e6,
-        )?;
-        Ok(())
-    }
-}
-
 /// `[detector]`: thresholds, how the detectors combine, hysteresis, and the level while blind.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -751,120 +565,6 @@ impl DetectorConfig {
         self.warning.validate("warning")?;
         self.slow_down.validate("slow_down")?;
         self.emergency_stop.validate("emergency_stop")?;
-        Ok(())
-    }
-}
-
-/// `[tilt]`: the rover's static stability and the margins at which the tilt guard escalates.
-///
-/// The geometry defaults are placeholders for a rover of AsguardIV's size class (the paper gives
-/// no dimensions): set them for the real rover.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct TiltConfig {
-    /// Whether the tilt guard may request levels at all.
-    pub enabled: bool,
-    /// Distance between the left and right wheel contact lines (m).
-    pub track_m: f64,
-    /// Distance between the front and rear axles (m).
-    pub wheelbase_m: f64,
-    /// Centre-of-mass height above the wheel contact plane (m).
-    pub com_height_m: f64,
-    /// Centre of mass ahead of the mid-point between the axles (m, + forward).
-    pub com_forward_m: f64,
-    /// Centre of mass left of the centre line (m, + left).
-    pub com_left_m: f64,
-    /// Time constant of the gravity-direction filter (ms).
-    pub filter_time_constant_ms: f64,
-    /// Propagate the gravity direction with the gyro between accelerometer corrections
-    /// (a complementary filter); `false` is a plain low-pass of the specific force.
-    pub use_gyro: bool,
-    /// Warning when the margin to the nearest static tip angle is at most this (degrees).
-    pub warning_margin_deg: f64,
-    /// SlowDown at this margin (degrees).
-    pub slow_down_margin_deg: f64,
-    /// EmergencyStop at this margin (degrees).
-    pub emergency_stop_margin_deg: f64,
-    /// A level clears only once the margin exceeds its entry margin by this much (degrees).
-    pub hysteresis_deg: f64,
-    /// How far ahead the margin is extrapolated along its shrinking rate (ms); 0 judges the
-    /// margin as it is. The levels are judged on the smaller of the margin now and the margin
-    /// `lookahead_ms` ahead, so a fast approach to the tip angle escalates earlier and a slow
-    /// one (or a margin that is growing) is judged as before.
-    pub lookahead_ms: f64,
-    /// Time constant of the low-pass on the margin's rate (ms): the gait's undulation (about
-    /// 1.3 Hz for the simulated rover's rimless wheels) must not read as an approach.
-    pub rate_time_constant_ms: f64,
-}
-
-impl Default for TiltConfig {
-    fn default() -> TiltConfig {
-        TiltConfig {
-            enabled: true,
-            track_m: 0.50,
-            wheelbase_m: 0.60,
-            com_height_m: 0.25,
-            com_forward_m: 0.0,
-            com_left_m: 0.0,
-            filter_time_constant_ms: 200.0,
-            use_gyro: true,
-            warning_margin_deg: 20.0,
-            slow_down_margin_deg: 14.0,
-            emergency_stop_margin_deg: 8.0,
-            hysteresis_deg: 2.0,
-            lookahead_ms: 0.0,
-            rate_time_constant_ms: 300.0,
-        }
-    }
-}
-
-impl TiltConfig {
-    fn validate(&self) -> Result<(), ConfigError> {
-        check_closed("tilt.track_m", self.track_m, MIN_POSITIVE, 100.0)?;
-        check_closed("tilt.wheelbase_m", self.wheelbase_m, MIN_POSITIVE, 100.0)?;
-        check_closed("tilt.com_height_m", self.com_height_m, MIN_POSITIVE, 100.0)?;
-        let half_track = self.track_m / 2.0;
-        if !(self.com_left_m.is_finite() && self.com_left_m.abs() < half_track) {
-            return Err(out_of_range(
-                "tilt.com_left_m",
-                self.com_left_m,
-                format!("|x| < tilt.track_m / 2 = {half_track}"),
-            ));
-        }
-        let half_base = self.wheelbase_m / 2.0;
-        if !(self.com_forward_m.is_finite() && self.com_forward_m.abs() < half_base) {
-            return Err(out_of_range(
-                "tilt.com_forward_m",
-                self.com_forward_m,
-                format!("|x| < tilt.wheelbase_m / 2 = {half_base}"),
-            ));
-        }
-        check_closed(
-            "tilt.filter_time_constant_ms",
-            self.filter_time_constant_ms,
-            MIN_DURATION_MS,
-            60_000.0,
-        )?;
-        let min_tip_deg = crate::tilt::TipAngles::from_config(self)
-            .min_rad()
-            .to_degrees();
-        crate::tilt::MarginBands::validate(
-            "tilt",
-            min_tip_deg,
-            [
-                self.warning_margin_deg,
-                self.slow_down_margin_deg,
-                self.emergency_stop_margin_deg,
-            ],
-        )?;
-        check_closed("tilt.hysteresis_deg", self.hysteresis_deg, 0.0, 45.0)?;
-        check_closed("tilt.lookahead_ms", self.lookahead_ms, 0.0, 10_000.0)?;
-        check_closed(
-            "tilt.rate_time_constant_ms",
-            self.rate_time_constant_ms,
-            MIN_DURATION_MS,
-            60_000.0,
-        )?;
         Ok(())
     }
 }
@@ -1011,6 +711,12 @@ impl OverrunConfig {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::units::ms_to_ns;
+
+    #[test]
+    fn a_levels_default_debounce_is_the_detectors_warning() {
+        assert_eq!(DebounceConfig::default(), DetectorConfig::default().warning);
+    }
 
     const DEFAULT_FILE: &str = include_str!("../policy.default.toml");
     const SIM_FILE: &str = include_str!("../../models/policy_sim.toml");

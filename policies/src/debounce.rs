@@ -1,9 +1,75 @@
 //! Cross-axis debounce of one level: k axes voting on n of the last m judged forecasts.
 
-use crate::{AXES, DebounceConfig};
+use serde::{Deserialize, Serialize};
+
+use crate::AXES;
+use crate::checks::{ConfigError, MIN_POSITIVE, check_closed, check_count};
 
 /// The longest debounce window, in judged forecasts: the history is one `u64` bit per forecast.
 pub const MAX_WINDOW_TICKS: u32 = 64;
+
+/// `[detector.warning]`, `[detector.slow_down]`, `[detector.emergency_stop]`: the debounce of
+/// one level. The level is requested when at least `k_axes` axes vote on at least `n_ticks` of
+/// the last `m_ticks` judged forecasts; an axis votes when its ratio to threshold is at least
+/// `severity` (`severity * release_ratio` while the level is already requested: hysteresis).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DebounceConfig {
+    /// Whether the detector may request this level at all.
+    pub enabled: bool,
+    /// Axes that must vote on the same tick (1 to 6).
+    pub k_axes: u32,
+    /// Voting ticks needed in the window (1 to `m_ticks`).
+    pub n_ticks: u32,
+    /// Window length in judged forecasts (1 to 64).
+    pub m_ticks: u32,
+    /// Ratio to the per-axis threshold an axis needs to vote (dimensionless, 1e-3 to 1e6).
+    pub severity: f64,
+}
+
+impl Default for DebounceConfig {
+    /// The Warning level's default (`DetectorConfig::default().warning`; a test keeps them
+    /// equal): one axis on two of the last three judged forecasts.
+    fn default() -> DebounceConfig {
+        DebounceConfig {
+            enabled: true,
+            k_axes: 1,
+            n_ticks: 2,
+            m_ticks: 3,
+            severity: 1.0,
+        }
+    }
+}
+
+impl DebounceConfig {
+    pub(crate) fn validate(&self, section: &str) -> Result<(), ConfigError> {
+        check_count(
+            &format!("detector.{section}.k_axes"),
+            self.k_axes,
+            1,
+            AXES as u32,
+        )?;
+        check_count(
+            &format!("detector.{section}.m_ticks"),
+            self.m_ticks,
+            1,
+            MAX_WINDOW_TICKS,
+        )?;
+        check_count(
+            &format!("detector.{section}.n_ticks"),
+            self.n_ticks,
+            1,
+            self.m_ticks,
+        )?;
+        check_closed(
+            &format!("detector.{section}.severity"),
+            self.severity,
+            MIN_POSITIVE,
+            1.0e6,
+        )?;
+        Ok(())
+    }
+}
 
 /// One vote record: bits 0..=5 the axes that voted, bit 6 an axis voted on MSE, bit 7 on MAE.
 pub(crate) type VoteMask = u8;

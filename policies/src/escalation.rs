@@ -1,6 +1,6 @@
 //! Escalation: immediate up, one level at a time down after a hold, EmergencyStop latched.
 
-use crate::config::ms_to_ns;
+use crate::units::ms_to_ns;
 use crate::{Cause, EscalationConfig, Level};
 
 /// A level requested on one tick and the causes of the sources that requested it.

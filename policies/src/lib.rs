@@ -250,6 +250,7 @@
 //!
 //! Stale input is always an EmergencyStop; that is not configurable.
 
+mod checks;
 mod config;
 mod debounce;
 mod detector;
@@ -259,21 +260,22 @@ mod residual;
 mod sample_guard;
 mod stability;
 mod tilt;
+mod units;
 
+pub use checks::ConfigError;
 pub use config::{
-    ConfigError, DebounceConfig, DetectorConfig, DetectorMode, EXTENDS_DEFAULTS, EXTENDS_KEY,
-    EscalationConfig, FusionConfig, GEOMETRY_KEYS, LoadPolicyError, LoadedPolicy, OverrunConfig,
-    PAPER_MAE_THRESHOLD, PAPER_MSE_THRESHOLD, POLICY_MAX_BYTES, PolicyConfig, PolicyWarning,
-    SampleGuardConfig, TiltConfig,
+    DetectorConfig, DetectorMode, EXTENDS_DEFAULTS, EXTENDS_KEY, EscalationConfig, FusionConfig,
+    GEOMETRY_KEYS, LoadPolicyError, LoadedPolicy, OverrunConfig, PAPER_MAE_THRESHOLD,
+    PAPER_MSE_THRESHOLD, POLICY_MAX_BYTES, PolicyConfig, PolicyWarning, SampleGuardConfig,
 };
-pub use debounce::{Debouncer, MAX_WINDOW_TICKS};
+pub use debounce::{DebounceConfig, Debouncer, MAX_WINDOW_TICKS};
 pub use detector::Detector;
 pub use escalation::{Escalation, Request, ResetError};
 pub use policy::{Decision, ForecastShape, Policy, PolicyInput};
 pub use residual::{Residual, ResidualScorer, ScoreError, ScorerBuildError};
 pub use sample_guard::{SampleGuard, SampleVerdict};
 pub use stability::{StabilityConfig, StabilityGuard, StabilityReading};
-pub use tilt::{STANDARD_GRAVITY_MPS2, TiltGuard, TiltReading, TipAngles};
+pub use tilt::{STANDARD_GRAVITY_MPS2, TiltConfig, TiltGuard, TiltReading, TipAngles};
 pub use tipguard_fileio::ReadFileError;
 /// The wire contract's axis order, level ladder and cause table (`tipguard-wire`), re-exported:
 /// the policies decide in the wire's terms.

@@ -2,8 +2,8 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::config::ms_to_ns;
 use crate::escalation::Request;
+use crate::units::ms_to_ns;
 use crate::{
     AXES, Cause, ConfigError, Detector, Escalation, FusionConfig, Level, OverrunConfig,
     PolicyConfig, ResetError, Residual, SampleVerdict, StabilityReading, TiltReading,

@@ -2,7 +2,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::config::ms_to_ns;
+use crate::units::ms_to_ns;
 use crate::{AXES, Cause, ImuSample, Level, SampleGuardConfig};
 
 /// What the guard decided about one sample.

@@ -25,9 +25,10 @@
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 
-use crate::config::{MIN_DURATION_MS, check_closed};
+use crate::checks::{ConfigError, MIN_DURATION_MS, check_closed};
+use crate::tilt::TiltConfig;
 use crate::tilt::{MarginBands, STANDARD_GRAVITY_MPS2, TipAngles};
-use crate::{Cause, ConfigError, Level, TiltConfig};
+use crate::{Cause, Level};
 
 /// A stamp interval longer than this many filter time constants restarts the filters from the
 /// next sample instead of averaging across the hole.
@@ -199,7 +200,7 @@ impl StabilityGuard {
             inertia: Matrix3::from_diagonal(&Vector3::from(config.inertia_kgm2)),
             use_gyro: config.use_gyro,
             time_constant_s,
-            restart_after_ns: crate::config::ms_to_ns(
+            restart_after_ns: crate::units::ms_to_ns(
                 config.filter_time_constant_ms * RESTART_AFTER_TIME_CONSTANTS,
             ),
             bands: MarginBands::new(

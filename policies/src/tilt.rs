@@ -3,8 +3,9 @@
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
-use crate::config::{ms_to_ns, out_of_range};
-use crate::{Cause, ConfigError, Level, TiltConfig};
+use crate::checks::{ConfigError, MIN_DURATION_MS, MIN_POSITIVE, check_closed, out_of_range};
+use crate::units::ms_to_ns;
+use crate::{Cause, Level};
 
 /// Standard gravity (m/s^2).
 pub const STANDARD_GRAVITY_MPS2: f64 = 9.806_65;
@@ -17,6 +18,118 @@ const ACCEL_GATE_G: (f64, f64) = (0.5, 1.5);
 /// A stamp interval longer than this many filter time constants re-initialises the estimate
 /// from the accelerometer instead of integrating the gyro across the hole.
 const REINIT_AFTER_TIME_CONSTANTS: f64 = 5.0;
+
+/// `[tilt]`: the rover's static stability and the margins at which the tilt guard escalates.
+///
+/// The geometry defaults are placeholders for a rover of AsguardIV's size class (the paper gives
+/// no dimensions): set them for the real rover.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TiltConfig {
+    /// Whether the tilt guard may request levels at all.
+    pub enabled: bool,
+    /// Distance between the left and right wheel contact lines (m).
+    pub track_m: f64,
+    /// Distance between the front and rear axles (m).
+    pub wheelbase_m: f64,
+    /// Centre-of-mass height above the wheel contact plane (m).
+    pub com_height_m: f64,
+    /// Centre of mass ahead of the mid-point between the axles (m, + forward).
+    pub com_forward_m: f64,
+    /// Centre of mass left of the centre line (m, + left).
+    pub com_left_m: f64,
+    /// Time constant of the gravity-direction filter (ms).
+    pub filter_time_constant_ms: f64,
+    /// Propagate the gravity direction with the gyro between accelerometer corrections
+    /// (a complementary filter); `false` is a plain low-pass of the specific force.
+    pub use_gyro: bool,
+    /// Warning when the margin to the nearest static tip angle is at most this (degrees).
+    pub warning_margin_deg: f64,
+    /// SlowDown at this margin (degrees).
+    pub slow_down_margin_deg: f64,
+    /// EmergencyStop at this margin (degrees).
+    pub emergency_stop_margin_deg: f64,
+    /// A level clears only once the margin exceeds its entry margin by this much (degrees).
+    pub hysteresis_deg: f64,
+    /// How far ahead the margin is extrapolated along its shrinking rate (ms); 0 judges the
+    /// margin as it is. The levels are judged on the smaller of the margin now and the margin
+    /// `lookahead_ms` ahead, so a fast approach to the tip angle escalates earlier and a slow
+    /// one (or a margin that is growing) is judged as before.
+    pub lookahead_ms: f64,
+    /// Time constant of the low-pass on the margin's rate (ms): the gait's undulation (about
+    /// 1.3 Hz for the simulated rover's rimless wheels) must not read as an approach.
+    pub rate_time_constant_ms: f64,
+}
+
+impl Default for TiltConfig {
+    fn default() -> TiltConfig {
+        TiltConfig {
+            enabled: true,
+            track_m: 0.50,
+            wheelbase_m: 0.60,
+            com_height_m: 0.25,
+            com_forward_m: 0.0,
+            com_left_m: 0.0,
+            filter_time_constant_ms: 200.0,
+            use_gyro: true,
+            warning_margin_deg: 20.0,
+            slow_down_margin_deg: 14.0,
+            emergency_stop_margin_deg: 8.0,
+            hysteresis_deg: 2.0,
+            lookahead_ms: 0.0,
+            rate_time_constant_ms: 300.0,
+        }
+    }
+}
+
+impl TiltConfig {
+    pub(crate) fn validate(&self) -> Result<(), ConfigError> {
+        check_closed("tilt.track_m", self.track_m, MIN_POSITIVE, 100.0)?;
+        check_closed("tilt.wheelbase_m", self.wheelbase_m, MIN_POSITIVE, 100.0)?;
+        check_closed("tilt.com_height_m", self.com_height_m, MIN_POSITIVE, 100.0)?;
+        let half_track = self.track_m / 2.0;
+        if !(self.com_left_m.is_finite() && self.com_left_m.abs() < half_track) {
+            return Err(out_of_range(
+                "tilt.com_left_m",
+                self.com_left_m,
+                format!("|x| < tilt.track_m / 2 = {half_track}"),
+            ));
+        }
+        let half_base = self.wheelbase_m / 2.0;
+        if !(self.com_forward_m.is_finite() && self.com_forward_m.abs() < half_base) {
+            return Err(out_of_range(
+                "tilt.com_forward_m",
+                self.com_forward_m,
+                format!("|x| < tilt.wheelbase_m / 2 = {half_base}"),
+            ));
+        }
+        check_closed(
+            "tilt.filter_time_constant_ms",
+            self.filter_time_constant_ms,
+            MIN_DURATION_MS,
+            60_000.0,
+        )?;
+        let min_tip_deg = TipAngles::from_config(self).min_rad().to_degrees();
+        MarginBands::validate(
+            "tilt",
+            min_tip_deg,
+            [
+                self.warning_margin_deg,
+                self.slow_down_margin_deg,
+                self.emergency_stop_margin_deg,
+            ],
+        )?;
+        check_closed("tilt.hysteresis_deg", self.hysteresis_deg, 0.0, 45.0)?;
+        check_closed("tilt.lookahead_ms", self.lookahead_ms, 0.0, 10_000.0)?;
+        check_closed(
+            "tilt.rate_time_constant_ms",
+            self.rate_time_constant_ms,
+            MIN_DURATION_MS,
+            60_000.0,
+        )?;
+        Ok(())
+    }
+}
 
 /// The static tip-over angle in each direction (rad), from the rover's geometry: the tilt at
 /// which the gravity line through the centre of mass leaves the wheel contact rectangle.
