@@ -49,7 +49,7 @@ impl Default for ImuConfig {
             gyro_bias_random_walk: 2e-6,
             accel_turn_on_bias: 0.02,
             gyro_turn_on_bias: 5e-4,
-            accel_range: 8.0 * 9.80665,
+            accel_range: 8.0 * crate::sim::GRAVITY_MPS2,
             gyro_range: 500f32.to_radians(),
         }
     }

@@ -85,15 +85,28 @@ impl RoverConfig {
         self.com_height_m() - self.wheel_radius_m
     }
 
+    /// The static tip-over angles of this rover's geometry (its centre of mass on the centre
+    /// line), by the tilt guard's own formula ([`tipguard_policies::TipAngles`]): the tilt
+    /// table (`tilt_table_tip_angle`) checks that formula against the physics.
+    fn tip_angles(&self) -> tipguard_policies::TipAngles {
+        tipguard_policies::TipAngles::new(
+            f64::from(self.track_m),
+            f64::from(self.wheelbase_m),
+            f64::from(self.com_height_m()),
+            0.0,
+            0.0,
+        )
+    }
+
     /// Static tip-over angle sideways, atan((T/2)/h), in rad (0.695 = 39.8 deg by default).
     pub fn static_tip_angle_side_rad(&self) -> f32 {
-        (0.5 * self.track_m).atan2(self.com_height_m())
+        self.tip_angles().left_rad as f32
     }
 
     /// Static tip-over angle fore and aft, atan(l/h) with l the half wheelbase, in rad
     /// (0.785 = 45 deg by default).
     pub fn static_tip_angle_fore_aft_rad(&self) -> f32 {
-        (0.5 * self.wheelbase_m).atan2(self.com_height_m())
+        self.tip_angles().forward_rad as f32
     }
 
     /// Effective rolling radius of a rimless wheel: the mean hub height over a spoke's

@@ -12,8 +12,9 @@ use crate::rover::{LEFT_WHEELS, RIGHT_WHEELS, Rover};
 use crate::scenario::{Drive, Scenario};
 use crate::terrain::{FrictionHooks, Terrain};
 
-/// Standard gravity, in m/s^2.
-pub const GRAVITY_MPS2: f32 = 9.80665;
+/// Standard gravity, in m/s^2: the one constant the guards judge by too
+/// ([`tipguard_policies::STANDARD_GRAVITY_MPS2`]).
+pub const GRAVITY_MPS2: f32 = tipguard_policies::STANDARD_GRAVITY_MPS2 as f32;
 
 /// The rover is at tip-over risk while its stability margin is below this, in rad (10 deg).
 pub const RISK_MARGIN_RAD: f32 = 10.0 * std::f32::consts::PI / 180.0;
