@@ -162,20 +162,22 @@ pub fn recording_table(results: &[CaseResult]) -> String {
         "| wake | rate | other CPU | s | tick p50 us, without / with | tick p99 us, without / with | end to end p50 us, without / with | end to end change | messages recorded | records dropped | MiB |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     for with in results.iter().filter(|r| r.case.record) {
-        let Some(without) = results.iter().find(|r| {
+        // Without a run of the same configuration without recording (a long recording run
+        // alone), the "without" cells are empty.
+        let without = results.iter().find(|r| {
             r.case
                 == Case {
                     record: false,
                     ..with.case
                 }
-        }) else {
-            continue;
+        });
+        let tick = |r: Option<&CaseResult>, q: f64| {
+            r.filter(|r| !r.stages.tick.is_empty())
+                .map(|r| r.stages.tick.value_at_quantile(q))
         };
-        let tick = |r: &CaseResult, q: f64| {
-            (!r.stages.tick.is_empty()).then(|| r.stages.tick.value_at_quantile(q))
-        };
-        let e2e = |r: &CaseResult| r.latencies.quantile_ns(0.5);
-        let change = match (e2e(without), e2e(with)) {
+        let e2e = |r: Option<&CaseResult>| r.and_then(|r| r.latencies.quantile_ns(0.5));
+        let with_some = Some(with);
+        let change = match (e2e(without), e2e(with_some)) {
             (Some(a), Some(b)) if a > 0 => format!("{:+.1} %", (b as f64 / a as f64 - 1.0) * 100.0),
             _ => "-".to_owned(),
         };
@@ -189,11 +191,11 @@ pub fn recording_table(results: &[CaseResult]) -> String {
             hog(c.hog),
             c.seconds,
             opt_us(tick(without, 0.5)),
-            opt_us(tick(with, 0.5)),
+            opt_us(tick(with_some, 0.5)),
             opt_us(tick(without, 0.99)),
-            opt_us(tick(with, 0.99)),
+            opt_us(tick(with_some, 0.99)),
             opt_us(e2e(without)),
-            opt_us(e2e(with)),
+            opt_us(e2e(with_some)),
             rec.messages,
             rec.dropped,
             rec.bytes as f64 / f64::from(1u32 << 20)

@@ -118,15 +118,20 @@ impl Logger {
     /// # Panics
     /// If the thread cannot be spawned (at init).
     pub fn spawn() -> (Logger, LogQueue) {
-        Logger::spawn_recording(QUEUE_CAPACITY, None)
+        Logger::spawn_recording(QUEUE_CAPACITY, None, None)
     }
 
     /// [`Logger::spawn`] with a queue of `capacity` events and, with `recorder`, the black
-    /// box written from the queue's records.
+    /// box written from the queue's records; with `avoid_cpu` (the tick thread's CPU) the
+    /// logger thread runs on any other CPU ([`crate::rt::avoid_cpu`]).
     ///
     /// # Panics
     /// If the thread cannot be spawned (at init).
-    pub fn spawn_recording(capacity: usize, recorder: Option<Recorder>) -> (Logger, LogQueue) {
+    pub fn spawn_recording(
+        capacity: usize,
+        recorder: Option<Recorder>,
+        avoid_cpu: Option<usize>,
+    ) -> (Logger, LogQueue) {
         let (tx, rx) = bounded(capacity.max(1));
         let stop = Arc::new(AtomicBool::new(false));
         let records_dropped = Arc::new(AtomicU64::new(0));
@@ -135,7 +140,14 @@ impl Logger {
         let recording = recorder.is_some();
         let thread = std::thread::Builder::new()
             .name("tipguard-log".to_owned())
-            .spawn(move || drain(&rx, &thread_stop, recorder, &thread_dropped))
+            .spawn(move || {
+                if let Some(cpu) = avoid_cpu
+                    && let Err(error) = crate::rt::avoid_cpu(cpu)
+                {
+                    tracing::warn!(cpu, %error, "the logger thread could not leave the tick's CPU");
+                }
+                drain(&rx, &thread_stop, recorder, &thread_dropped)
+            })
             .expect("spawn the logger thread");
         (
             Logger {
@@ -343,7 +355,7 @@ mod tests {
 
     #[test]
     fn without_a_recorder_records_are_not_queued_at_all() {
-        let (logger, mut queue) = Logger::spawn_recording(1, None);
+        let (logger, mut queue) = Logger::spawn_recording(1, None, None);
         for i in 0..10 {
             queue.try_record(sample_record(i));
         }
@@ -359,7 +371,7 @@ mod tests {
         let _ = std::fs::remove_dir_all(&dir);
         let recorder =
             Recorder::create(RecorderConfig::new(dir.clone()), 1, BTreeMap::new()).unwrap();
-        let (logger, mut queue) = Logger::spawn_recording(4, Some(recorder));
+        let (logger, mut queue) = Logger::spawn_recording(4, Some(recorder), None);
         // Faster than any drain: 1000 records into a queue of 4.
         for i in 0..1000 {
             queue.try_record(sample_record(i));

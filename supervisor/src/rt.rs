@@ -52,6 +52,36 @@ pub fn pin_to_cpu(cpu: usize) -> io::Result<()> {
     }
 }
 
+/// Takes `cpu` out of the calling thread's CPU set: every thread of the supervisor but the
+/// tick's keeps off the tick's CPU (`--cpu`), so the logger and the black box never preempt
+/// the tick. Leaves the set as it is when `cpu` is not in it or is the only CPU in it.
+///
+/// # Errors
+/// The OS error of `sched_getaffinity` or `sched_setaffinity`; `EINVAL` for a CPU number past
+/// `CPU_SETSIZE`.
+pub fn avoid_cpu(cpu: usize) -> io::Result<()> {
+    if cpu >= libc::CPU_SETSIZE as usize {
+        return Err(io::Error::from_raw_os_error(libc::EINVAL));
+    }
+    let size = core::mem::size_of::<libc::cpu_set_t>();
+    // SAFETY: a zeroed cpu_set_t is a valid empty set; sched_getaffinity fills it through a
+    // valid pointer of its size; CPU_ISSET, CPU_COUNT and CPU_CLR stay inside it (cpu checked).
+    unsafe {
+        let mut set: libc::cpu_set_t = core::mem::zeroed();
+        if libc::sched_getaffinity(0, size, &mut set) != 0 {
+            return Err(io::Error::last_os_error());
+        }
+        if !libc::CPU_ISSET(cpu, &set) || libc::CPU_COUNT(&set) <= 1 {
+            return Ok(());
+        }
+        libc::CPU_CLR(cpu, &mut set);
+        if libc::sched_setaffinity(0, size, &set) != 0 {
+            return Err(io::Error::last_os_error());
+        }
+    }
+    Ok(())
+}
+
 /// Puts the calling thread under SCHED_FIFO at `priority` (1 to 99).
 ///
 /// # Errors
@@ -132,3 +162,50 @@ pub fn hint(error: &io::Error) -> &'static str {
 /// The host's CLOCK_MONOTONIC (ns): one clock for every process on the host, the clock reset
 /// requests are stamped with (`ResetRequest::stamp_ns`); the one reader is `tipguard_ipc`'s.
 pub use tipguard_ipc::monotonic_ns;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The CPUs the calling thread may run on.
+    fn allowed() -> Vec<usize> {
+        // SAFETY: as in `avoid_cpu`: a zeroed set filled by sched_getaffinity, read in bounds.
+        unsafe {
+            let mut set: libc::cpu_set_t = core::mem::zeroed();
+            assert_eq!(
+                libc::sched_getaffinity(0, core::mem::size_of::<libc::cpu_set_t>(), &mut set),
+                0
+            );
+            (0..libc::CPU_SETSIZE as usize)
+                .filter(|&c| libc::CPU_ISSET(c, &set))
+                .collect()
+        }
+    }
+
+    #[test]
+    fn a_thread_that_avoids_the_tick_cpu_runs_on_the_others_unless_it_is_the_only_one() {
+        std::thread::spawn(|| {
+            let before = allowed();
+            let tick_cpu = before[0];
+            avoid_cpu(tick_cpu).unwrap();
+            let after = allowed();
+            if before.len() > 1 {
+                assert!(!after.contains(&tick_cpu), "{before:?} -> {after:?}");
+                assert_eq!(after.len(), before.len() - 1);
+            } else {
+                assert_eq!(after, before, "a thread is never left without a CPU");
+            }
+            // The last CPU is never taken away.
+            for &cpu in &after[..after.len() - 1] {
+                avoid_cpu(cpu).unwrap();
+            }
+            assert_eq!(allowed().len(), 1);
+            let last = allowed()[0];
+            avoid_cpu(last).unwrap();
+            assert_eq!(allowed(), vec![last]);
+            assert!(avoid_cpu(libc::CPU_SETSIZE as usize).is_err());
+        })
+        .join()
+        .unwrap();
+    }
+}

@@ -400,8 +400,9 @@ pub fn run(options: &Options, shutdown: &AtomicBool) -> Result<Summary, InitErro
         .map(|config| Recorder::create(config, run_id, recording_metadata(options, &tick)))
         .transpose()?;
     // Before the RT options: the logger thread must not inherit the tick thread's CPU and
-    // SCHED_FIFO (threads inherit both from their creator).
-    let (logger, log) = Logger::spawn_recording(log_queue_len(options), recorder);
+    // SCHED_FIFO (threads inherit both from their creator); it also keeps off the tick's CPU,
+    // so the logger and the black box never preempt the tick.
+    let (logger, log) = Logger::spawn_recording(log_queue_len(options), recorder, options.cpu);
     rt::apply_thread_options(options.cpu, options.fifo_priority, options.lock_memory);
 
     tick.warm_up();
