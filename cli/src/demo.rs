@@ -406,14 +406,10 @@ pub fn run(args: Args) -> Result<(), DemoError> {
     Ok(())
 }
 
-/// The log's lines, indented, without iceoryx2's notice that it runs on its default config.
+/// The log's lines, indented.
 fn indent(text: &str) -> String {
     text.lines()
-        .filter(|l| {
-            !l.trim().is_empty()
-                && !l.contains("Config::global_config")
-                && !l.contains("No config file was loaded")
-        })
+        .filter(|l| !l.trim().is_empty())
         .map(|l| format!("  {l}\n"))
         .collect()
 }

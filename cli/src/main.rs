@@ -72,6 +72,15 @@ enum Command {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    // iceoryx2 logs through `tracing`: every command but the two long-running services (which
+    // install their own, at INFO) shows its warnings and errors on stderr.
+    if !matches!(cli.command, Command::Supervise(_) | Command::Monitor(_)) {
+        let _ = tracing_subscriber::fmt()
+            .with_writer(std::io::stderr)
+            .with_target(false)
+            .with_max_level(tracing_subscriber::filter::LevelFilter::WARN)
+            .try_init();
+    }
     let result = match cli.command {
         Command::Demo(args) => demo::run(args).map_err(|e| e.to_string()),
         Command::Supervise(args) => supervise::run(args).map_err(|e| e.to_string()),

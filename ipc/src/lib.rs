@@ -36,11 +36,13 @@
 //! ```
 
 mod clock;
+mod config;
 mod error;
 mod ports;
 mod services;
 
 pub use clock::monotonic_ns;
+pub use config::{ICEORYX2_TOML, iceoryx2_config};
 pub use error::{
     NodeError, OpenServiceError, PublishError, PublisherError, ReceiveError, SubscriberError,
     WaitError, WaiterError,

@@ -86,7 +86,9 @@ impl Endpoint {
     /// # Errors
     /// [`NodeError`] when iceoryx2 cannot create the node (no shared memory, say).
     pub fn new(node_name: &str, names: ServiceNames) -> Result<Endpoint, NodeError> {
-        let mut builder = NodeBuilder::new().signal_handling_mode(SignalHandlingMode::Disabled);
+        let mut builder = NodeBuilder::new()
+            .config(crate::iceoryx2_config())
+            .signal_handling_mode(SignalHandlingMode::Disabled);
         if let Ok(name) = NodeName::new(node_name) {
             builder = builder.name(&name);
         }
@@ -553,7 +555,7 @@ impl<'a, T: Topic> Waiter<'a, T> {
 /// off the tick thread.
 pub fn cleanup_dead_nodes() -> usize {
     let mut cleaned = 0;
-    let _ = Node::<ipc::Service>::list(Config::global_config(), |state| {
+    let _ = Node::<ipc::Service>::list(crate::iceoryx2_config(), |state| {
         if let NodeState::Dead(view) = state
             && view.try_remove_stale_resources().is_ok()
         {

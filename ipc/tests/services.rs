@@ -135,6 +135,7 @@ fn a_command_service_created_with_other_settings_is_refused() {
     use iceoryx2::prelude::*;
     let names = names("takeover");
     let node = NodeBuilder::new()
+        .config(tipguard_ipc::iceoryx2_config())
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<ipc::Service>()
         .unwrap();
