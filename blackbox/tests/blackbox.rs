@@ -1,6 +1,12 @@
 //! The black box on real files: what goes in reads back, a file cut anywhere (what a crash
 //! leaves) reads back up to its last whole chunk, files rotate and the oldest go.
 
+// The offline check and the conversions, in this one test binary (Cargo.toml: autotests off).
+#[path = "convert.rs"]
+mod convert;
+#[path = "reproduce.rs"]
+mod reproduce;
+
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Duration;

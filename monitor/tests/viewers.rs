@@ -325,3 +325,116 @@ fn the_shipped_foxglove_layout_plots_only_served_fields() {
     }
     assert!(checked > 10);
 }
+
+/// The minimal page (`monitor/view.html`) names every cause bit as the wire does.
+#[test]
+fn the_minimal_pages_cause_table_is_the_wires() {
+    let page = include_str!("../view.html");
+    let named: Vec<(u32, &str)> = tipguard_wire::Cause::NAMED
+        .iter()
+        .filter(|(c, _)| c.bits().count_ones() == 1)
+        .map(|(c, n)| (c.bits().trailing_zeros(), *n))
+        .collect();
+    for (bit, name) in &named {
+        assert!(
+            page.contains(&format!("[{bit}, \"{name}\"]")),
+            "view.html lacks [{bit}, \"{name}\"]"
+        );
+    }
+    let (_, table) = page.split_once("const CAUSES = [").unwrap();
+    let (table, _) = table.split_once("];").unwrap();
+    assert_eq!(
+        table.matches('"').count(),
+        named.len() * 2,
+        "no other entry"
+    );
+}
+
+/// The minimal page in a real browser, headless: Chromium opens `monitor/view.html` on a
+/// running monitor and shows the level, the active causes and the margin the supervisor
+/// published.
+/// Chromium is not part of CI's machine: `apt-get install chromium`, then
+/// `cargo test -p tipguard-monitor -- --ignored`.
+#[test]
+#[ignore = "needs chromium (apt-get install chromium); run with --ignored"]
+fn a_headless_browser_shows_the_live_level_causes_and_margin() {
+    let prefix = format!("tipguard-test-browser-{}", std::process::id());
+    let names = ServiceNames::with_prefix(&prefix);
+    let options = MonitorOptions {
+        port: 0,
+        ..MonitorOptions::new(names.clone())
+    };
+    let shutdown = Arc::new(AtomicBool::new(false));
+    let (port_tx, port_rx) = std::sync::mpsc::channel();
+    let monitor = {
+        let shutdown = Arc::clone(&shutdown);
+        std::thread::spawn(move || {
+            run(&options, &shutdown, |port| port_tx.send(port).unwrap()).unwrap()
+        })
+    };
+    let port = port_rx.recv_timeout(Duration::from_secs(60)).unwrap();
+    let publishing = Arc::new(AtomicBool::new(true));
+    let feeder = {
+        let publishing = Arc::clone(&publishing);
+        std::thread::spawn(move || {
+            // iceoryx2 ports stay on the thread that made them.
+            let supervisor = Endpoint::new("test-supervisor", names).unwrap();
+            let commands = supervisor.publisher::<SafetyCommand>().unwrap();
+            let statuses = supervisor.publisher::<SupervisorStatus>().unwrap();
+            let mut i = 0u64;
+            while publishing.load(Ordering::Relaxed) {
+                let now = tipguard_ipc::monotonic_ns();
+                let tilt = tipguard_ipc::Cause::TILT.bits();
+                let mut command = SafetyCommand::stop(
+                    i,
+                    now,
+                    1,
+                    tipguard_ipc::CommandKind::Sample,
+                    tipguard_ipc::Cause::TILT,
+                );
+                command.active = tilt;
+                commands.publish(&command).unwrap();
+                statuses
+                    .publish(&SupervisorStatus {
+                        seq: i,
+                        stamp_ns: now,
+                        level: tipguard_ipc::Level::EmergencyStop.as_u8(),
+                        active: tilt,
+                        stop_id: 1,
+                        tilt_margin_rad: 4.0_f32.to_radians(),
+                        mse_threshold: [1.0; 6],
+                        ..SupervisorStatus::default()
+                    })
+                    .unwrap();
+                i += 1;
+                std::thread::sleep(Duration::from_millis(10));
+            }
+        })
+    };
+    let page = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("view.html");
+    let out = std::process::Command::new("chromium")
+        .args([
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--virtual-time-budget=5000",
+            "--dump-dom",
+        ])
+        .arg(format!(
+            "file://{}?ws=ws://127.0.0.1:{port}",
+            page.display()
+        ))
+        .output()
+        .expect("chromium runs (apt-get install chromium)");
+    publishing.store(false, Ordering::Relaxed);
+    feeder.join().unwrap();
+    shutdown.store(true, Ordering::Relaxed);
+    monitor.join().unwrap();
+    let dom = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        dom.contains(r#"<div id="level" class="emergency_stop">emergency_stop</div>"#),
+        "{dom}"
+    );
+    assert!(dom.contains(r#"<td id="active">TILT</td>"#), "{dom}");
+    assert!(dom.contains(r#"<td id="margin">4.0 deg</td>"#), "{dom}");
+}
