@@ -14,6 +14,7 @@ use std::time::Duration;
 use tipguard_blackbox::{Record, Recorder, RecorderConfig, TOPICS, recover, schema_of};
 use tipguard_wire::{Cause, CommandKind, ImuSample, ResetRequest, SafetyCommand, SupervisorStatus};
 
+/// A directory of its own per test, removed at the end (shared by the modules).
 struct TempDir(PathBuf);
 
 impl TempDir {

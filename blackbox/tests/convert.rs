@@ -3,28 +3,12 @@
 //! hold (another publisher's samples, NaN, duplicates) is counted, not lost silently.
 
 use std::collections::BTreeMap;
-use std::path::PathBuf;
 
 use tipguard_blackbox::{Record, Recorder, RecorderConfig, read_imu, read_trial, write_trial};
 use tipguard_trials::{GroundTruth, Label, Trial, TrialMeta};
 use tipguard_wire::ImuSample;
 
-struct TempDir(PathBuf);
-
-impl TempDir {
-    fn new(name: &str) -> TempDir {
-        let dir = std::env::temp_dir().join(format!("tipguard-cv-{}-{name}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).unwrap();
-        TempDir(dir)
-    }
-}
-
-impl Drop for TempDir {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
+use super::TempDir;
 
 fn trial(n: usize, labelled: bool) -> Trial {
     let stamps: Vec<u64> = (0..n as u64).map(|i| 1_000 + i * 10_000_000).collect();
@@ -69,7 +53,7 @@ fn trial(n: usize, labelled: bool) -> Trial {
 
 #[test]
 fn a_labelled_trial_survives_mcap_and_back_exactly() {
-    let dir = TempDir::new("round");
+    let dir = TempDir::new("cv-round");
     for labelled in [true, false] {
         let original = trial(300, labelled);
         let path = dir.0.join(format!("trial-{labelled}.mcap"));
@@ -84,7 +68,7 @@ fn a_labelled_trial_survives_mcap_and_back_exactly() {
 
 #[test]
 fn a_recording_reads_back_as_the_drivers_samples_counting_what_a_trial_cannot_hold() {
-    let dir = TempDir::new("recording");
+    let dir = TempDir::new("cv-recording");
     let mut r = Recorder::create(RecorderConfig::new(dir.0.clone()), 9, BTreeMap::new()).unwrap();
     let mut sent = Vec::new();
     for i in 0..100u64 {

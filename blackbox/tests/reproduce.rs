@@ -24,22 +24,7 @@ const T0: u64 = 5_000 * MS;
 const BUDGET_NS: u64 = 200_000;
 const RESET_MAX_AGE_NS: u64 = 2_000 * MS;
 
-struct TempDir(PathBuf);
-
-impl TempDir {
-    fn new(name: &str) -> TempDir {
-        let dir = std::env::temp_dir().join(format!("tipguard-rp-{}-{name}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).unwrap();
-        TempDir(dir)
-    }
-}
-
-impl Drop for TempDir {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
+use super::TempDir;
 
 fn model() -> ModelFile {
     let text = include_str!("../../lstm_kernel/tests/fixtures/golden_paper.json");
@@ -206,7 +191,7 @@ fn messages(file: &Path) -> Vec<RawMessage> {
 
 #[test]
 fn a_recorded_run_reproduces_bit_for_bit_stale_drops_overruns_silence_and_reset_included() {
-    let dir = TempDir::new("whole");
+    let dir = TempDir::new("rp-whole");
     let file = record_run(&dir.0);
     let done = reproduce(messages(&file), tick(), RESET_MAX_AGE_NS).unwrap();
     println!("{done}");
@@ -233,7 +218,7 @@ fn a_recorded_run_reproduces_bit_for_bit_stale_drops_overruns_silence_and_reset_
 
 #[test]
 fn a_killed_runs_recording_reproduces_up_to_where_it_ends() {
-    let dir = TempDir::new("cut");
+    let dir = TempDir::new("rp-cut");
     let file = record_run(&dir.0);
     let all = messages(&file);
     // Cut inside a sample's step (its command kept, its status lost).
@@ -249,7 +234,7 @@ fn a_killed_runs_recording_reproduces_up_to_where_it_ends() {
 
 #[test]
 fn a_changed_value_is_found_and_named() {
-    let dir = TempDir::new("changed");
+    let dir = TempDir::new("rp-changed");
     let file = record_run(&dir.0);
     let mut all = messages(&file);
     let at = all
@@ -273,7 +258,7 @@ fn a_changed_value_is_found_and_named() {
 
 #[test]
 fn a_lost_record_or_a_recorder_drop_is_no_reproduction() {
-    let dir = TempDir::new("lost");
+    let dir = TempDir::new("rp-lost");
     let file = record_run(&dir.0);
     let all = messages(&file);
     let imu = all
@@ -306,7 +291,7 @@ fn a_lost_record_or_a_recorder_drop_is_no_reproduction() {
 
 #[test]
 fn another_policy_or_reset_age_is_refused_or_differs() {
-    let dir = TempDir::new("policy");
+    let dir = TempDir::new("rp-policy");
     let file = record_run(&dir.0);
     let mut other = policy();
     other.tilt.warning_margin_deg += 1.0;

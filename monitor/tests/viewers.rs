@@ -130,15 +130,14 @@ fn receive(
     got
 }
 
-#[test]
-fn four_viewers_get_status_commands_and_imu_at_1_khz_with_their_schemas_and_no_command_path() {
-    let prefix = format!("tipguard-test-monitor-{}", std::process::id());
-    let names = ServiceNames::with_prefix(&prefix);
-    let options = MonitorOptions {
-        port: 0,
-        imu: true,
-        ..MonitorOptions::new(names.clone())
-    };
+/// A monitor on its own thread for `options`; its port, its stop flag and the thread.
+fn start(
+    options: MonitorOptions,
+) -> (
+    u16,
+    Arc<AtomicBool>,
+    std::thread::JoinHandle<tipguard_monitor::Forwarded>,
+) {
     let shutdown = Arc::new(AtomicBool::new(false));
     let (port_tx, port_rx) = std::sync::mpsc::channel();
     let monitor = {
@@ -148,6 +147,38 @@ fn four_viewers_get_status_commands_and_imu_at_1_khz_with_their_schemas_and_no_c
         })
     };
     let port = port_rx.recv_timeout(Duration::from_secs(60)).unwrap();
+    (port, shutdown, monitor)
+}
+
+/// A command and a status of sample `i` at `now_ns`: a tilt stop at `margin_rad`.
+fn tilt_stop(i: u64, now_ns: u64, margin_rad: f32) -> (SafetyCommand, SupervisorStatus) {
+    let tilt = tipguard_ipc::Cause::TILT;
+    let mut command = SafetyCommand::stop(i, now_ns, 1, tipguard_ipc::CommandKind::Sample, tilt);
+    command.sample_seq = i;
+    command.active = tilt.bits();
+    let status = SupervisorStatus {
+        seq: i,
+        stamp_ns: now_ns,
+        level: tipguard_ipc::Level::EmergencyStop.as_u8(),
+        active: tilt.bits(),
+        stop_id: 1,
+        tilt_margin_rad: margin_rad,
+        mse_threshold: [1.0; 6],
+        ..SupervisorStatus::default()
+    };
+    (command, status)
+}
+
+#[test]
+fn four_viewers_get_status_commands_and_imu_at_1_khz_with_their_schemas_and_no_command_path() {
+    let prefix = format!("tipguard-test-monitor-{}", std::process::id());
+    let names = ServiceNames::with_prefix(&prefix);
+    let options = MonitorOptions {
+        port: 0,
+        imu: true,
+        ..MonitorOptions::new(names.clone())
+    };
+    let (port, shutdown, monitor) = start(options);
 
     // The test is the supervisor, the IMU driver and the operator's tool: every one-publisher
     // slot of the command path is free for it while the monitor runs.
@@ -180,23 +211,9 @@ fn four_viewers_get_status_commands_and_imu_at_1_khz_with_their_schemas_and_no_c
         let now = tipguard_ipc::monotonic_ns();
         imu.publish(&ImuSample::new(i, now, [0.1, 0.0, 9.81], [0.0; 3]))
             .unwrap();
-        let mut command = SafetyCommand::stop(
-            i,
-            now,
-            1,
-            tipguard_ipc::CommandKind::Sample,
-            tipguard_ipc::Cause::TILT,
-        );
-        command.sample_seq = i;
+        let (command, status) = tilt_stop(i, now, 0.5 - i as f32 * 1e-4);
         commands.publish(&command).unwrap();
-        statuses
-            .publish(&SupervisorStatus {
-                seq: i,
-                stamp_ns: now,
-                tilt_margin_rad: 0.5 - i as f32 * 1e-4,
-                ..SupervisorStatus::default()
-            })
-            .unwrap();
+        statuses.publish(&status).unwrap();
         // 1 kHz, from the start.
         let next = start + Duration::from_millis(i + 1);
         std::thread::sleep(next.saturating_duration_since(Instant::now()));
@@ -364,15 +381,7 @@ fn a_headless_browser_shows_the_live_level_causes_and_margin() {
         port: 0,
         ..MonitorOptions::new(names.clone())
     };
-    let shutdown = Arc::new(AtomicBool::new(false));
-    let (port_tx, port_rx) = std::sync::mpsc::channel();
-    let monitor = {
-        let shutdown = Arc::clone(&shutdown);
-        std::thread::spawn(move || {
-            run(&options, &shutdown, |port| port_tx.send(port).unwrap()).unwrap()
-        })
-    };
-    let port = port_rx.recv_timeout(Duration::from_secs(60)).unwrap();
+    let (port, shutdown, monitor) = start(options);
     let publishing = Arc::new(AtomicBool::new(true));
     let feeder = {
         let publishing = Arc::clone(&publishing);
@@ -383,29 +392,10 @@ fn a_headless_browser_shows_the_live_level_causes_and_margin() {
             let statuses = supervisor.publisher::<SupervisorStatus>().unwrap();
             let mut i = 0u64;
             while publishing.load(Ordering::Relaxed) {
-                let now = tipguard_ipc::monotonic_ns();
-                let tilt = tipguard_ipc::Cause::TILT.bits();
-                let mut command = SafetyCommand::stop(
-                    i,
-                    now,
-                    1,
-                    tipguard_ipc::CommandKind::Sample,
-                    tipguard_ipc::Cause::TILT,
-                );
-                command.active = tilt;
+                let (command, status) =
+                    tilt_stop(i, tipguard_ipc::monotonic_ns(), 4.0_f32.to_radians());
                 commands.publish(&command).unwrap();
-                statuses
-                    .publish(&SupervisorStatus {
-                        seq: i,
-                        stamp_ns: now,
-                        level: tipguard_ipc::Level::EmergencyStop.as_u8(),
-                        active: tilt,
-                        stop_id: 1,
-                        tilt_margin_rad: 4.0_f32.to_radians(),
-                        mse_threshold: [1.0; 6],
-                        ..SupervisorStatus::default()
-                    })
-                    .unwrap();
+                statuses.publish(&status).unwrap();
                 i += 1;
                 std::thread::sleep(Duration::from_millis(10));
             }
