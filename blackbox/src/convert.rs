@@ -322,14 +322,8 @@ pub fn write_trial(trial: &Trial, path: &Path) -> Result<(), ConvertError> {
         .to_json()
         .map_err(encode)?;
         sequence = sequence.wrapping_add(1);
-        let header = MessageHeader {
-            channel_id: imu,
-            sequence,
-            log_time: stamp_ns,
-            publish_time: stamp_ns,
-        };
         writer
-            .write_to_known_channel(&header, &data)
+            .write_to_known_channel(&header(imu, sequence, stamp_ns), &data)
             .map_err(mcap)?;
         if let Some(channel_id) = truth_channel {
             let truth = trial.truth().map(|t| t[i]);
@@ -343,17 +337,21 @@ pub fn write_trial(trial: &Trial, path: &Path) -> Result<(), ConvertError> {
             })
             .map_err(encode)?;
             sequence = sequence.wrapping_add(1);
-            let header = MessageHeader {
-                channel_id,
-                sequence,
-                log_time: stamp_ns,
-                publish_time: stamp_ns,
-            };
             writer
-                .write_to_known_channel(&header, &data)
+                .write_to_known_channel(&header(channel_id, sequence, stamp_ns), &data)
                 .map_err(mcap)?;
         }
     }
     writer.finish().map_err(mcap)?;
     Ok(())
+}
+
+/// A message's header on `channel_id`, logged and published at the sample's stamp.
+fn header(channel_id: u16, sequence: u32, stamp_ns: u64) -> MessageHeader {
+    MessageHeader {
+        channel_id,
+        sequence,
+        log_time: stamp_ns,
+        publish_time: stamp_ns,
+    }
 }

@@ -70,16 +70,23 @@ enum Command {
     Tune(tune::Args),
 }
 
+/// Log events (tipguard's and iceoryx2's, through `tracing`) up to `level` go to stderr, with
+/// colour on a terminal. The first call of a process wins.
+pub fn log_to_stderr(level: tracing_subscriber::filter::LevelFilter) {
+    let _ = tracing_subscriber::fmt()
+        .with_writer(std::io::stderr)
+        .with_target(false)
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
+        .with_max_level(level)
+        .try_init();
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     // iceoryx2 logs through `tracing`: every command but the two long-running services (which
     // install their own, at INFO) shows its warnings and errors on stderr.
     if !matches!(cli.command, Command::Supervise(_) | Command::Monitor(_)) {
-        let _ = tracing_subscriber::fmt()
-            .with_writer(std::io::stderr)
-            .with_target(false)
-            .with_max_level(tracing_subscriber::filter::LevelFilter::WARN)
-            .try_init();
+        log_to_stderr(tracing_subscriber::filter::LevelFilter::WARN);
     }
     let result = match cli.command {
         Command::Demo(args) => demo::run(args).map_err(|e| e.to_string()),

@@ -38,11 +38,7 @@ pub struct Args {
 /// # Errors
 /// [`MonitorError`]: the port or a subscriber could not be had.
 pub fn run(args: Args) -> Result<(), MonitorError> {
-    let _ = tracing_subscriber::fmt()
-        .with_writer(std::io::stderr)
-        .with_target(false)
-        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
-        .try_init();
+    crate::log_to_stderr(tracing_subscriber::filter::LevelFilter::INFO);
     tipguard_supervisor::rt::stop_on_signals(&SHUTDOWN);
     let options = MonitorOptions {
         host: args.host.clone(),

@@ -31,11 +31,7 @@ pub fn run(args: Args) -> Result<(), SuperviseError> {
     let options = args.supervisor.options();
     // The runner's log events (level changes, reset answers, refusals) to stderr, as the lean
     // binary prints them; the logger thread keeps them off the tick thread.
-    let _ = tracing_subscriber::fmt()
-        .with_writer(std::io::stderr)
-        .with_target(false)
-        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
-        .try_init();
+    crate::log_to_stderr(tracing_subscriber::filter::LevelFilter::INFO);
     tipguard_supervisor::rt::stop_on_signals(&SHUTDOWN);
     let summary = runner::run(&options, &SHUTDOWN)?;
     println!("supervisor: {summary}");
