@@ -109,26 +109,50 @@ impl ReadTrial {
 /// # Errors
 /// [`ConvertError`] naming the file.
 pub fn read_imu(path: &Path) -> Result<(Vec<ImuSample>, u64), ConvertError> {
-    let mut samples = Vec::new();
-    let mut foreign = 0;
+    let scanned = scan(path)?;
+    Ok((scanned.imu, scanned.foreign))
+}
+
+/// What [`scan`] read from a file's IMU and truth topics.
+struct Scanned {
+    /// The driver's samples, in the order taken.
+    imu: Vec<ImuSample>,
+    /// Samples from another publisher, left out.
+    foreign: u64,
+    /// Labels and ground truth by stamp.
+    truth: BTreeMap<u64, TruthJson>,
+    /// Why reading stopped before the file's end, if it did.
+    stopped: Option<String>,
+}
+
+/// The IMU and truth messages of `path` (the other topics are not parsed).
+fn scan(path: &Path) -> Result<Scanned, ConvertError> {
+    let parse = |problem: String| ConvertError::Parse {
+        path: path.to_path_buf(),
+        problem,
+    };
+    let mut out = Scanned {
+        imu: Vec::new(),
+        foreign: 0,
+        truth: BTreeMap::new(),
+        stopped: None,
+    };
     let mut messages = Messages::open(path)?;
     for message in messages.by_ref() {
-        if message.topic != TOPICS[0] {
-            continue;
-        }
-        match message.record() {
-            Ok(Some(Record::Imu { foreign: true, .. })) => foreign += 1,
-            Ok(Some(Record::Imu { sample, .. })) => samples.push(sample),
-            Ok(_) => {}
-            Err(problem) => {
-                return Err(ConvertError::Parse {
-                    path: path.to_path_buf(),
-                    problem,
-                });
+        if message.topic == TRUTH_TOPIC {
+            let t: TruthJson = serde_json::from_slice(&message.data)
+                .map_err(|e| parse(format!("a {TRUTH_TOPIC} message: {e}")))?;
+            out.truth.insert(t.stamp_ns, t);
+        } else if message.topic == TOPICS[0] {
+            match message.record().map_err(parse)? {
+                Some(Record::Imu { foreign: true, .. }) => out.foreign += 1,
+                Some(Record::Imu { sample, .. }) => out.imu.push(sample),
+                _ => {}
             }
         }
     }
-    Ok((samples, foreign))
+    out.stopped = messages.stopped().map(str::to_owned);
+    Ok(out)
 }
 
 /// An MCAP file as a trial: the driver's samples, their labels and ground truth where the file
@@ -142,24 +166,12 @@ pub fn read_trial(path: &Path) -> Result<ReadTrial, ConvertError> {
         path: path.to_path_buf(),
         problem,
     };
-    let mut imu: Vec<ImuSample> = Vec::new();
-    let mut truth: BTreeMap<u64, TruthJson> = BTreeMap::new();
-    let mut foreign = 0;
-    let mut messages = Messages::open(path)?;
-    for message in messages.by_ref() {
-        if message.topic == TRUTH_TOPIC {
-            let t: TruthJson = serde_json::from_slice(&message.data)
-                .map_err(|e| parse(format!("a {TRUTH_TOPIC} message: {e}")))?;
-            truth.insert(t.stamp_ns, t);
-            continue;
-        }
-        match message.record().map_err(parse)? {
-            Some(Record::Imu { foreign: true, .. }) => foreign += 1,
-            Some(Record::Imu { sample, .. }) => imu.push(sample),
-            _ => {}
-        }
-    }
-    let stopped = messages.stopped().map(str::to_owned);
+    let Scanned {
+        imu,
+        foreign,
+        truth,
+        stopped,
+    } = scan(path)?;
     let (mut non_finite, mut out_of_order, mut no_truth) = (0, 0, 0);
     let mut stamps = Vec::with_capacity(imu.len());
     let mut values: Vec<ImuVector> = Vec::with_capacity(imu.len());

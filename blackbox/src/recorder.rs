@@ -70,7 +70,8 @@ impl Record {
 
     /// Its JSON form: the wire struct's fields, plus `received_ns` (and `foreign` for a
     /// sample) for what came in. JSON has no NaN or infinity: a non-finite float is written
-    /// as `null` ([`Record::from_json`] reads it back as NaN).
+    /// as `null` ([`Record::from_json`] reads it back as NaN in a sample, as infinity in a
+    /// command or status).
     pub fn to_json(self) -> serde_json::Result<Vec<u8>> {
         match self {
             Record::Imu {
@@ -111,7 +112,7 @@ impl Record {
                     foreign: imu.foreign,
                 }
             }
-            1 => Record::Command(serde_json::from_slice(data)?),
+            1 => Record::Command(serde_json::from_slice(&nulls_to_infinity(data)?)?),
             2 => Record::Status(serde_json::from_slice(&nulls_to_infinity(data)?)?),
             3 => {
                 let reset: ResetJson = serde_json::from_slice(data)?;
@@ -170,10 +171,10 @@ struct ResetJson {
     received_ns: u64,
 }
 
-/// A status's JSON with every `null` (a float non-finite when written, an overflowed MSE) as
-/// a number past `f32`'s range, which reads back as infinity: non-finite as it was (JSON kept
-/// neither its sign nor whether it was NaN). The status's floats are plain `f32`s, which serde
-/// cannot read from `null`.
+/// A command's or status's JSON with every `null` (a float non-finite when written, an
+/// overflowed MSE) as a number past `f32`'s range, which reads back as infinity: non-finite as
+/// it was (JSON kept neither its sign nor whether it was NaN). Their floats are plain `f32`s,
+/// which serde cannot read from `null`.
 fn nulls_to_infinity(data: &[u8]) -> serde_json::Result<Vec<u8>> {
     fn walk(v: &mut Value) {
         match v {

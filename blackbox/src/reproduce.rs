@@ -464,8 +464,7 @@ pub fn reproduce(
                 } else if !live.on_sample(sample, start_ns, *received_ns) {
                     done.dropped_stale += 1;
                 }
-                let (c, s) = published.map_or((vec![], vec![]), |(c, s)| (vec![c], vec![s]));
-                (c, s)
+                published.map_or((vec![], vec![]), |(c, s)| (vec![c], vec![s]))
             }
             Step::Silence(command, status) => {
                 done.silences += 1;
