@@ -15,9 +15,13 @@ use tipguard_wire::{ImuSample, ResetRequest, SafetyCommand, SupervisorStatus};
 
 use crate::{FILE_PREFIX, TOPICS, schema_of};
 
-/// How often the open chunk is closed, written and the file `fdatasync`ed: at most this much
-/// recorded data (plus the log queue's drain interval) is at risk in a power cut.
-pub const SYNC_INTERVAL: Duration = Duration::from_millis(100);
+/// How often the file is `fdatasync`ed ([`Recorder::sync_if_due`]): with the logger's 20 ms
+/// drain before it, at most 100 ms of recorded data is at risk in a power cut.
+///
+/// A kill -9 loses less: the logger closes and writes the open chunk at every drain
+/// ([`Recorder::flush`]), so what a killed process takes with it is one drain of the log queue
+/// and one of the open chunk (about 40 ms, plus any stall of the logger thread).
+pub const SYNC_INTERVAL: Duration = Duration::from_millis(80);
 
 /// One thing to record, as the tick thread hands it over (`Copy`, no allocation).
 // A status is 312 bytes, a sample 48: boxing the large variant would allocate on the tick
@@ -272,6 +276,8 @@ pub struct Recorder {
     last_sync: Instant,
     dropped_written: u64,
     written: u64,
+    /// `written` at the last flush or sync.
+    flushed: u64,
     files: Vec<PathBuf>,
 }
 
@@ -299,6 +305,7 @@ impl Recorder {
             last_sync: Instant::now(),
             dropped_written: 0,
             written: 0,
+            flushed: 0,
             files: Vec::new(),
         };
         recorder.open_segment()?;
@@ -346,6 +353,26 @@ impl Recorder {
         self.write_raw(4, at_ns, &data)
     }
 
+    /// Closes the open chunk and writes it to the kernel, when anything was written since the
+    /// last flush: from here on a kill -9 of the process cannot lose it (a power cut still can,
+    /// until [`Recorder::sync_if_due`]).
+    ///
+    /// # Errors
+    /// [`RecordError`] naming the file.
+    pub fn flush(&mut self) -> Result<(), RecordError> {
+        if self.written == self.flushed {
+            return Ok(());
+        }
+        self.flushed = self.written;
+        let Some(segment) = self.segment.as_mut() else {
+            return Ok(());
+        };
+        segment.writer.flush().map_err(|source| RecordError::Mcap {
+            path: segment.path.clone(),
+            source,
+        })
+    }
+
     /// Every [`SYNC_INTERVAL`]: closes the open chunk, writes it and `fdatasync`s the file;
     /// then rotates when the file is past its size or age.
     ///
@@ -364,6 +391,7 @@ impl Recorder {
     /// [`RecordError`] naming the file.
     pub fn sync(&mut self) -> Result<(), RecordError> {
         self.last_sync = Instant::now();
+        self.flushed = self.written;
         let Some(segment) = self.segment.as_mut() else {
             return Ok(());
         };

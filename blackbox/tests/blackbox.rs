@@ -285,3 +285,33 @@ fn sync_if_due_writes_the_open_chunk_once_the_interval_has_passed() {
     assert!(!open.complete, "the file is still open: no footer yet");
     drop(r);
 }
+
+/// What a kill -9 can lose: `flush` (which the logger thread calls at every 20 ms drain)
+/// writes the open chunk out without waiting for the sync interval, so the still-open file
+/// reads it back; a flush with nothing new written adds no chunk.
+#[test]
+fn flush_writes_the_open_chunk_out_at_once_and_only_when_there_is_something_new() {
+    let dir = TempDir::new("flush");
+    let mut r = recorder(&dir.0);
+    let path = r.files()[0].clone();
+    for record in tick(0) {
+        r.write(&record).unwrap();
+    }
+    assert_eq!(
+        recover(&path).unwrap().total(),
+        0,
+        "still in the open chunk"
+    );
+    r.flush().unwrap();
+    let open = recover(&path).unwrap();
+    assert_eq!(open.total(), 3, "{}", open.describe());
+    assert!(!open.complete, "the file is still open: no footer yet");
+    let len = std::fs::metadata(&path).unwrap().len();
+    r.flush().unwrap();
+    assert_eq!(
+        std::fs::metadata(&path).unwrap().len(),
+        len,
+        "no empty chunk"
+    );
+    drop(r);
+}

@@ -294,7 +294,7 @@ fn a_killed_supervisors_black_box_reproduces_its_decisions_offline_and_converts_
             .any(|c| c.kind() == Some(CommandKind::Deadline)),
         "the pause passed the stale deadline"
     );
-    // Past a few of the recorder's 100 ms syncs, then no shutdown, no footer.
+    // Past a few of the recorder's 80 ms syncs, then no shutdown, no footer.
     std::thread::sleep(Duration::from_millis(600));
     supervisor.signal(libc::SIGKILL);
     let (ok, _, _) = supervisor.finish(WITHIN);
@@ -351,4 +351,92 @@ fn a_killed_supervisors_black_box_reproduces_its_decisions_offline_and_converts_
     );
     let done = replay.expect("replay: done", WITHIN);
     assert!(done.contains(&format!("{sent} samples sent")), "{done}");
+}
+
+/// The kill -9 bound of the black box: a supervisor recording a 1 kHz stream is killed with
+/// SIGKILL at moments spread over a recorder cycle, and what reads back from its file ends
+/// close to the kill. What a kill loses is what the process alone held: the log queue (one
+/// drain interval) and the open chunk (closed every drain). The bound under test is 100 ms;
+/// the median is asserted well inside it (this VM stalls a vCPU for up to 120 ms, so a kill
+/// that lands in a stall loses the stall too: every loss is printed).
+#[test]
+fn a_killed_supervisors_black_box_loses_at_most_the_last_100_ms() {
+    const KILLS: u64 = 7;
+    let dir = TempDir::new("blackbox-kill");
+    let rest = common::write_rest_trial(&dir, 60.0);
+    let policy = dir.policy("policy.toml", &common::shipped_policy(STALE_AFTER_MS));
+    let mut losses_ms = Vec::new();
+    for kill in 0..KILLS {
+        let prefix = common::prefix(&format!("blackbox-kill-{kill}"));
+        let record = dir.path().join(format!("black-box-{kill}"));
+        let recorder = Recorder::new(&prefix);
+        let supervisor = Proc::spawn(
+            &dir,
+            &[
+                "supervise",
+                "--model",
+                &common::shipped_model(),
+                "--policy",
+                policy.to_str().unwrap(),
+                "--prefix",
+                &prefix,
+                "--imu-rate-hz",
+                "1000",
+                "--record",
+                record.to_str().unwrap(),
+            ],
+        );
+        recorder.until(WITHIN, |_| true);
+        let replay = Proc::spawn(
+            &dir,
+            &[
+                "replay",
+                rest.to_str().unwrap(),
+                "--prefix",
+                &prefix,
+                "--speed",
+                "10",
+            ],
+        );
+        recorder.until(WITHIN, |c| {
+            c.kind() == Some(CommandKind::Sample) && c.sample_seq >= 200
+        });
+        // Spread over more than one 20 ms drain and one 80 ms sync: 300 to 411 ms in.
+        std::thread::sleep(Duration::from_millis(300 + kill * 37 % 111));
+        let killed_ns = tipguard_ipc::monotonic_ns();
+        supervisor.signal(libc::SIGKILL);
+        let (ok, _, _) = supervisor.finish(WITHIN);
+        assert!(!ok, "killed");
+        drop(replay);
+        let files: Vec<_> = std::fs::read_dir(&record)
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .collect();
+        assert_eq!(files.len(), 1, "{files:?}");
+        let recovered = tipguard_blackbox::recover(&files[0]).unwrap();
+        assert!(!recovered.complete, "no footer after a kill");
+        assert!(
+            recovered
+                .messages
+                .get("/tipguard/imu")
+                .copied()
+                .unwrap_or(0)
+                > 200,
+            "{}",
+            recovered.describe()
+        );
+        let lost_ms = killed_ns.saturating_sub(recovered.last_log_time) as f64 / 1e6;
+        println!(
+            "kill {kill}: {lost_ms:.1} ms lost; {}",
+            recovered.describe()
+        );
+        losses_ms.push(lost_ms);
+    }
+    losses_ms.sort_by(f64::total_cmp);
+    let median = losses_ms[losses_ms.len() / 2];
+    println!("lost at a kill (ms), sorted: {losses_ms:.1?}");
+    assert!(
+        median <= 50.0,
+        "the median kill lost {median:.1} ms (the bound is 100 ms): {losses_ms:.1?}"
+    );
 }

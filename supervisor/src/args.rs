@@ -66,7 +66,8 @@ pub struct SupervisorArgs {
     #[arg(long)]
     pub max_ticks: Option<u64>,
     /// Record the black box into DIR: every IMU sample, command, status and reset request as
-    /// MCAP (Foxglove opens it), synced every 100 ms.
+    /// MCAP (Foxglove opens it): a kill -9 loses about the last 40 ms, a power cut at most
+    /// 100 ms (written every 20 ms, fdatasynced every 80 ms).
     #[arg(long, value_name = "DIR")]
     pub record: Option<PathBuf>,
     /// With --record: start a new file past this size, MiB (1 to 65,536).

@@ -7,7 +7,8 @@
 //!
 //! The black box rides the same queue: with `--record DIR` the tick thread also queues every
 //! IMU sample, command, status and reset request ([`Record`], `Copy`), and the logger thread
-//! writes them to MCAP ([`tipguard_blackbox::Recorder`]) and syncs the file every 100 ms. A
+//! writes them to MCAP ([`tipguard_blackbox::Recorder`]), writes the open chunk out at every
+//! drain (what a kill -9 can lose) and `fdatasync`s the file every 80 ms (a power cut). A
 //! record that finds the queue full is dropped and counted, never waited for, and the count
 //! goes into the recording.
 
@@ -195,6 +196,7 @@ impl BlackBox {
         let result = match self.recorder.as_mut() {
             Some(recorder) => recorder
                 .note_dropped(dropped, at)
+                .and_then(|()| recorder.flush())
                 .and_then(|()| recorder.sync_if_due()),
             None => return,
         };

@@ -148,7 +148,7 @@ pub enum InitError {
 
 /// The log queue: [`QUEUE_CAPACITY`] events, and when recording half a second of records at
 /// the IMU rate besides (a sample, a command and a status a tick), so the logger thread's
-/// 20 ms drains and 100 ms syncs never fill it in steady state.
+/// 20 ms drains and 80 ms syncs never fill it in steady state.
 fn log_queue_len(options: &Options) -> usize {
     if options.record.is_none() {
         return QUEUE_CAPACITY;

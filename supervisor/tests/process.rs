@@ -632,11 +632,11 @@ fn after_a_stall_no_sample_older_than_the_stale_deadline_is_judged_and_the_loss_
 
 /// Issue 17 items 1 and 2: with `--record DIR` the supervisor writes its black box as MCAP
 /// off the tick thread. Killed with SIGKILL (no shutdown, no footer), it leaves a file that
-/// reads back every sample it took, every command and every status up to its last sync (each
-/// 100 ms): here all 300, taken at least 500 ms before the kill. The recorded statuses show
+/// reads back every sample it took, every command and every status up to its last flush (each
+/// 20 ms drain): here all 300, taken at least 500 ms before the kill. The recorded statuses show
 /// no heap allocation on the tick thread while recording.
 #[test]
-fn a_killed_supervisor_leaves_a_black_box_readable_up_to_its_last_sync() {
+fn a_killed_supervisor_leaves_a_black_box_readable_up_to_its_last_flush() {
     let dir = common::TempDir::new("blackbox");
     let prefix = prefix("blackbox");
     let policy = dir.policy(&common::policy_toml(2000.0));
@@ -660,7 +660,7 @@ fn a_killed_supervisor_leaves_a_black_box_readable_up_to_its_last_sync() {
     controller.until(Duration::from_secs(30), |c| {
         c.kind() == Some(CommandKind::Sample) && c.sample_seq == last
     });
-    // Five sync intervals: the last tick's records are synced before the kill.
+    // Five sync intervals: the last tick's records are written out before the kill.
     std::thread::sleep(Duration::from_millis(500));
     supervisor.signal(libc::SIGKILL);
     let (ok, _, err) = supervisor.finish(Duration::from_secs(30));
