@@ -1,0 +1,274 @@
+//! One configuration end to end: the processes started in order and pinned, the run, the
+//! stop, and the stamps and receipts joined.
+
+use std::path::Path;
+use std::time::Duration;
+
+use super::process::Proc;
+use super::status::StatusMonitor;
+use super::{Case, CaseResult, Recorded, RunError, Setup, key_values};
+use crate::stats::Latencies;
+use crate::{Transport, Wake, files, udp};
+
+fn load_average() -> String {
+    std::fs::read_to_string("/proc/loadavg")
+        .map(|s| s.split_whitespace().take(3).collect::<Vec<_>>().join(" "))
+        .unwrap_or_else(|_| "unknown".to_owned())
+}
+
+/// How long a process may take to start (load a model, create its ports) on a loaded machine.
+const START_TIMEOUT: Duration = Duration::from_secs(30);
+/// How long a process may take to stop.
+const STOP_TIMEOUT: Duration = Duration::from_secs(15);
+
+/// Reads back every black-box file in `dir`, streaming (a 10-minute run is millions of
+/// messages).
+fn read_recording(dir: &Path) -> Result<Recorded, RunError> {
+    let io = |source| RunError::File {
+        path: dir.to_owned(),
+        source,
+    };
+    let mut out = Recorded::default();
+    for entry in std::fs::read_dir(dir).map_err(io)? {
+        let path = entry.map_err(io)?.path();
+        out.files += 1;
+        out.bytes += std::fs::metadata(&path).map_err(io)?.len();
+        let mut messages = tipguard_blackbox::Messages::open(&path)
+            .map_err(|e| RunError::Recording(e.to_string()))?;
+        for message in messages.by_ref() {
+            out.messages += 1;
+            if let Some(n) = message.records_dropped() {
+                out.dropped = out.dropped.max(n);
+            }
+        }
+        out.damaged += usize::from(messages.stopped().is_some());
+    }
+    Ok(out)
+}
+
+/// Runs `case` (the `index`-th of the benchmark: names its services and files).
+///
+/// # Errors
+/// [`RunError`] naming the process that failed and its log.
+pub fn run_case(setup: &Setup, case: &Case, index: usize) -> Result<CaseResult, RunError> {
+    let dir = setup.out.join(format!("{index:02}-{}", case.label()));
+    std::fs::create_dir_all(&dir).map_err(|source| RunError::File {
+        path: dir.clone(),
+        source,
+    })?;
+    let bin = |name: &str| setup.bin_dir.join(name);
+    let stamps = dir.join("stamps.u64");
+    let receipts = dir.join("receipts.u64");
+    let samples = case.samples();
+    let other = setup.other_cpu.to_string();
+    let event_fifo = setup.fifo.filter(|_| case.wake == Wake::Event);
+    let fifo_args = |fifo: Option<i32>| -> Vec<String> {
+        fifo.map(|p| vec!["--fifo".to_owned(), p.to_string()])
+            .unwrap_or_default()
+    };
+    let prefix = format!("tipguard-latency-{}-{index}", std::process::id());
+
+    let mut controller_args = vec![
+        "--transport".to_owned(),
+        case.transport.name().to_owned(),
+        "--wake".to_owned(),
+        case.wake.name().to_owned(),
+        "--samples".to_owned(),
+        samples.to_string(),
+        "--receipts".to_owned(),
+        receipts.display().to_string(),
+        "--cpu".to_owned(),
+        other.clone(),
+    ];
+    controller_args.extend(fifo_args(event_fifo));
+    let mut publisher_args = vec![
+        "--transport".to_owned(),
+        case.transport.name().to_owned(),
+        "--rate".to_owned(),
+        case.rate_hz.to_string(),
+        "--samples".to_owned(),
+        samples.to_string(),
+        "--stamps".to_owned(),
+        stamps.display().to_string(),
+        "--cpu".to_owned(),
+        other.clone(),
+    ];
+    publisher_args.extend(fifo_args(setup.fifo));
+    let mut supervisor_args = vec![
+        "--model".to_owned(),
+        setup.model.display().to_string(),
+        "--policy".to_owned(),
+        setup.policy.display().to_string(),
+        "--cpu".to_owned(),
+        setup.supervisor_cpu.to_string(),
+        "--mlockall".to_owned(),
+    ];
+    supervisor_args.extend(fifo_args(event_fifo));
+
+    let (monitor, mut controller, mut supervisor, mut publisher, supervisor_what) = match case
+        .transport
+    {
+        Transport::Iceoryx2 => {
+            let monitor = StatusMonitor::iceoryx2(&prefix)?;
+            controller_args.extend(["--prefix".to_owned(), prefix.clone()]);
+            let mut controller = Proc::spawn(
+                "latency-controller",
+                &bin("latency-controller"),
+                &controller_args,
+                dir.join("controller.err"),
+            )?;
+            controller.expect_line("ready", START_TIMEOUT)?;
+            publisher_args.extend(["--prefix".to_owned(), prefix.clone()]);
+            let mut publisher = Proc::spawn(
+                "latency-publisher",
+                &bin("latency-publisher"),
+                &publisher_args,
+                dir.join("publisher.err"),
+            )?;
+            publisher.expect_line("ready", START_TIMEOUT)?;
+            supervisor_args.extend([
+                "--prefix".to_owned(),
+                prefix.clone(),
+                "--imu-rate-hz".to_owned(),
+                case.rate_hz.to_string(),
+                "--wake".to_owned(),
+                match case.wake {
+                    Wake::Event => "waitset",
+                    Wake::BusyPoll => "busy-poll",
+                }
+                .to_owned(),
+            ]);
+            if case.record {
+                supervisor_args.extend([
+                    "--record".to_owned(),
+                    dir.join("blackbox").display().to_string(),
+                ]);
+            }
+            let supervisor = Proc::spawn(
+                "tipguard-supervisor",
+                &bin("tipguard-supervisor"),
+                &supervisor_args,
+                dir.join("supervisor.err"),
+            )?;
+            (
+                monitor,
+                controller,
+                supervisor,
+                publisher,
+                "tipguard-supervisor:",
+            )
+        }
+        Transport::Udp => {
+            let socket =
+                udp::bind_loopback(0).map_err(|e| RunError::Status(format!("UDP bind: {e}")))?;
+            let status_port = udp::port_of(&socket).map_err(|e| RunError::Status(e.to_string()))?;
+            let monitor = StatusMonitor::udp(socket);
+            let mut controller = Proc::spawn(
+                "latency-controller",
+                &bin("latency-controller"),
+                &controller_args,
+                dir.join("controller.err"),
+            )?;
+            let line = controller.expect_line("ready port=", START_TIMEOUT)?;
+            let command_port = line.trim_start_matches("ready port=").to_owned();
+            supervisor_args.extend([
+                "--command-port".to_owned(),
+                command_port,
+                "--status-port".to_owned(),
+                status_port.to_string(),
+                "--wake".to_owned(),
+                case.wake.name().to_owned(),
+            ]);
+            let mut supervisor = Proc::spawn(
+                "latency-udp-supervisor",
+                &bin("latency-udp-supervisor"),
+                &supervisor_args,
+                dir.join("supervisor.err"),
+            )?;
+            let line = supervisor.expect_line("ready port=", START_TIMEOUT)?;
+            publisher_args.extend([
+                "--port".to_owned(),
+                line.trim_start_matches("ready port=").to_owned(),
+            ]);
+            let mut publisher = Proc::spawn(
+                "latency-publisher",
+                &bin("latency-publisher"),
+                &publisher_args,
+                dir.join("publisher.err"),
+            )?;
+            publisher.expect_line("ready", START_TIMEOUT)?;
+            (
+                monitor,
+                controller,
+                supervisor,
+                publisher,
+                "latency-udp-supervisor:",
+            )
+        }
+    };
+    monitor.wait_seen(&mut supervisor, START_TIMEOUT)?;
+
+    let mut hog = if case.hog {
+        let seconds = case.seconds + 30.0;
+        let hog = Proc::spawn(
+            "latency-hog",
+            &bin("latency-hog"),
+            &[
+                "--seconds".to_owned(),
+                format!("{seconds}"),
+                "--cpu".to_owned(),
+                other.clone(),
+            ],
+            dir.join("hog.err"),
+        )?;
+        // Let it take its share of the CPU before the first sample.
+        std::thread::sleep(Duration::from_millis(200));
+        Some(hog)
+    } else {
+        None
+    };
+
+    let load_before = load_average();
+    publisher.send_line("go")?;
+    let run_timeout = Duration::from_secs_f64(case.seconds * 2.0 + 30.0);
+    let status = publisher.wait_exit(run_timeout)?;
+    publisher.succeed(status)?;
+    let publisher_line = publisher.summary("publisher:")?;
+    std::thread::sleep(setup.drain);
+
+    let status = supervisor.terminate(STOP_TIMEOUT)?;
+    supervisor.succeed(status)?;
+    let supervisor_line = supervisor.summary(supervisor_what)?;
+    let stages = monitor.finish()?;
+    let status = controller.terminate(STOP_TIMEOUT)?;
+    controller.succeed(status)?;
+    let controller_line = controller.summary("controller:")?;
+    if let Some(hog) = hog.as_mut() {
+        let _ = hog.terminate(STOP_TIMEOUT);
+    }
+    if case.transport == Transport::Iceoryx2 {
+        tipguard_ipc::cleanup_dead_nodes();
+    }
+
+    let read = |path: &Path| {
+        files::read_u64s(path).map_err(|source| RunError::File {
+            path: path.to_owned(),
+            source,
+        })
+    };
+    let latencies = Latencies::from_stamps(&read(&stamps)?, &read(&receipts)?, case.period_ns());
+    let recorded = case
+        .record
+        .then(|| read_recording(&dir.join("blackbox")))
+        .transpose()?;
+    Ok(CaseResult {
+        case: *case,
+        latencies,
+        stages,
+        publisher: key_values(&publisher_line),
+        controller: key_values(&controller_line),
+        supervisor: supervisor_line,
+        load_before,
+        recorded,
+    })
+}
