@@ -29,6 +29,8 @@
 
 #![forbid(unsafe_code)]
 
+pub mod viewer;
+
 use std::collections::BTreeMap;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};

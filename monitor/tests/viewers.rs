@@ -6,7 +6,6 @@
 //! one-publisher slots while it runs).
 
 use std::collections::{BTreeMap, BTreeSet};
-use std::net::TcpStream;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
@@ -15,116 +14,47 @@ use serde_json::Value;
 use tipguard_ipc::{
     Endpoint, ImuSample, ResetRequest, SafetyCommand, ServiceNames, SupervisorStatus,
 };
+use tipguard_monitor::viewer::{Channel, Viewer};
 use tipguard_monitor::{MonitorOptions, run};
-use tungstenite::client::IntoClientRequest;
-use tungstenite::stream::MaybeTlsStream;
-use tungstenite::{Message, WebSocket};
 
 const MESSAGES: u64 = 1000;
 
-type Viewer = WebSocket<MaybeTlsStream<TcpStream>>;
-
 fn connect(port: u16) -> Viewer {
-    let mut request = format!("ws://127.0.0.1:{port}")
-        .into_client_request()
-        .unwrap();
-    request
-        .headers_mut()
-        .insert("Sec-WebSocket-Protocol", "foxglove.sdk.v1".parse().unwrap());
-    let (socket, response) = tungstenite::connect(request).unwrap();
-    assert_eq!(
-        response.headers()["sec-websocket-protocol"],
-        "foxglove.sdk.v1"
-    );
-    if let MaybeTlsStream::Plain(stream) = socket.get_ref() {
-        stream
-            .set_read_timeout(Some(Duration::from_millis(200)))
-            .unwrap();
-    }
-    socket
+    Viewer::connect("127.0.0.1", port, Duration::from_millis(200)).unwrap()
 }
 
-/// The next text message's JSON, within `within`.
-fn next_json(viewer: &mut Viewer, within: Duration) -> Value {
-    let start = Instant::now();
-    while start.elapsed() < within {
-        match viewer.read() {
-            Ok(Message::Text(text)) => return serde_json::from_str(&text).unwrap(),
-            Ok(_) => {}
-            Err(tungstenite::Error::Io(e)) if e.kind() == std::io::ErrorKind::WouldBlock => {}
-            Err(tungstenite::Error::Io(e)) if e.kind() == std::io::ErrorKind::TimedOut => {}
-            Err(e) => panic!("viewer: {e}"),
-        }
-    }
-    panic!("no text message within {within:?}");
-}
-
-/// Reads the advertisement and subscribes to every channel; channel id -> (topic, schema).
-fn subscribe_all(viewer: &mut Viewer) -> BTreeMap<u64, (String, Value)> {
-    let info = next_json(viewer, Duration::from_secs(30));
-    assert_eq!(info["op"], "serverInfo", "{info}");
+/// Subscribes to every channel (the server advertises no capability); channel id -> channel.
+fn subscribe_all(viewer: &mut Viewer) -> BTreeMap<u64, Channel> {
+    let (info, channels) = viewer.subscribe_all(3, Duration::from_secs(30)).unwrap();
     assert_eq!(info["name"], "tipguard-monitor");
     let capabilities = info["capabilities"].as_array().cloned().unwrap_or_default();
     assert!(
         capabilities.is_empty(),
         "viewers may publish, call or set nothing: {capabilities:?}"
     );
-    let mut channels = BTreeMap::new();
-    while channels.len() < 3 {
-        let advertise = next_json(viewer, Duration::from_secs(30));
-        if advertise["op"] != "advertise" {
-            continue;
-        }
-        for c in advertise["channels"].as_array().unwrap() {
-            assert_eq!(c["encoding"], "json");
-            assert_eq!(c["schemaEncoding"], "jsonschema");
-            let schema: Value = serde_json::from_str(c["schema"].as_str().unwrap()).unwrap();
-            channels.insert(
-                c["id"].as_u64().unwrap(),
-                (c["topic"].as_str().unwrap().to_owned(), schema),
-            );
-        }
+    for c in channels.values() {
+        assert_eq!(c.encoding, "json");
+        assert_eq!(c.schema_encoding, "jsonschema");
     }
-    let subscriptions: Vec<Value> = channels
-        .keys()
-        .map(|&id| serde_json::json!({ "id": id, "channelId": id }))
-        .collect();
-    let subscribe = serde_json::json!({ "op": "subscribe", "subscriptions": subscriptions });
-    viewer
-        .send(Message::Text(subscribe.to_string().into()))
-        .unwrap();
     channels
 }
 
 /// What one viewer received: per topic, the messages' JSON and log times.
 fn receive(
     viewer: &mut Viewer,
-    channels: &BTreeMap<u64, (String, Value)>,
+    channels: &BTreeMap<u64, Channel>,
     until: impl Fn(&BTreeMap<String, Vec<(u64, Value)>>) -> bool,
     within: Duration,
 ) -> BTreeMap<String, Vec<(u64, Value)>> {
     let mut got: BTreeMap<String, Vec<(u64, Value)>> = BTreeMap::new();
     let start = Instant::now();
     while !until(&got) && start.elapsed() < within {
-        match viewer.read() {
-            Ok(Message::Binary(data)) => {
-                // messageData: opcode 1, subscription id (u32), log time (u64), payload.
-                assert_eq!(data[0], 1, "messageData");
-                let subscription = u32::from_le_bytes(data[1..5].try_into().unwrap());
-                let log_time = u64::from_le_bytes(data[5..13].try_into().unwrap());
-                let (topic, _) = &channels[&u64::from(subscription)];
-                let payload: Value = serde_json::from_slice(&data[13..]).unwrap();
-                got.entry(topic.clone())
-                    .or_default()
-                    .push((log_time, payload));
-            }
-            Ok(_) => {}
-            Err(tungstenite::Error::Io(e))
-                if matches!(
-                    e.kind(),
-                    std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
-                ) => {}
-            Err(e) => panic!("viewer: {e}"),
+        if let Some(data) = viewer.next_data().unwrap() {
+            let topic = &channels[&u64::from(data.subscription)].topic;
+            let payload: Value = serde_json::from_slice(&data.payload).unwrap();
+            got.entry(topic.clone())
+                .or_default()
+                .push((data.log_time, payload));
         }
     }
     got
@@ -196,7 +126,7 @@ fn four_viewers_get_status_commands_and_imu_at_1_khz_with_their_schemas_and_no_c
     // A fifth viewer subscribes and then never reads again.
     let mut stalled = connect(port);
     subscribe_all(&mut stalled);
-    let topics: BTreeSet<String> = channels[0].values().map(|(t, _)| t.clone()).collect();
+    let topics: BTreeSet<String> = channels[0].values().map(|c| c.topic.clone()).collect();
     assert_eq!(
         topics,
         BTreeSet::from(
@@ -231,8 +161,8 @@ fn four_viewers_get_status_commands_and_imu_at_1_khz_with_their_schemas_and_no_c
         };
         let got = receive(viewer, channels, last, Duration::from_secs(60));
         for (topic, messages) in &got {
-            let (_, schema) = channels.values().find(|(t, _)| t == topic).unwrap();
-            let declared: BTreeSet<&str> = schema["properties"]
+            let channel = channels.values().find(|c| &c.topic == topic).unwrap();
+            let declared: BTreeSet<&str> = channel.schema["properties"]
                 .as_object()
                 .unwrap()
                 .keys()
