@@ -5,7 +5,7 @@ use std::fmt::Write as _;
 
 use tipguard_ipc::{STAGE_NAMES, STAGE_ORDER, STAGES};
 
-use crate::orchestrate::{Case, CaseResult};
+use crate::orchestrate::{Case, CaseResult, VIEWERS};
 use crate::stats::QUANTILES;
 use crate::{Transport, Wake};
 
@@ -86,13 +86,16 @@ fn hog(on: bool) -> &'static str {
     if on { "hog" } else { "idle" }
 }
 
-/// The other CPU's load, and whether the black box recorded.
+/// The other CPU's load, and whether the black box recorded and the live view ran.
 fn load(c: &Case) -> String {
+    let mut out = hog(c.hog).to_owned();
     if c.record {
-        format!("{}, recording", hog(c.hog))
-    } else {
-        hog(c.hog).to_owned()
+        out.push_str(", recording");
     }
+    if c.view {
+        out.push_str(", live view");
+    }
+    out
 }
 
 /// The end-to-end latency table: one row per run.
@@ -136,6 +139,7 @@ fn find<'a>(
             && r.case.hog == like.case.hog
             && r.case.seconds == like.case.seconds
             && r.case.record == like.case.record
+            && r.case.view == like.case.view
     })
 }
 
@@ -153,17 +157,43 @@ fn pairs(results: &[CaseResult]) -> Vec<(&CaseResult, &CaseResult, u64, u64)> {
         .collect()
 }
 
+/// The cells that compare a run `with` something beside the run `without` it (the same
+/// configuration in the same benchmark): the tick's compute time from the stage clock at p50
+/// and p99, and the end-to-end median with its change. Empty cells for a missing `without` (a
+/// long run alone).
+fn beside(without: Option<&CaseResult>, with: &CaseResult) -> String {
+    let tick = |r: Option<&CaseResult>, q: f64| {
+        r.filter(|r| !r.stages.tick.is_empty())
+            .map(|r| r.stages.tick.value_at_quantile(q))
+    };
+    let e2e = |r: Option<&CaseResult>| r.and_then(|r| r.latencies.quantile_ns(0.5));
+    let with = Some(with);
+    let change = match (e2e(without), e2e(with)) {
+        (Some(a), Some(b)) if a > 0 => format!("{:+.1} %", (b as f64 / a as f64 - 1.0) * 100.0),
+        _ => "-".to_owned(),
+    };
+    format!(
+        "{} / {} | {} / {} | {} / {} | {change}",
+        opt_us(tick(without, 0.5)),
+        opt_us(tick(with, 0.5)),
+        opt_us(tick(without, 0.99)),
+        opt_us(tick(with, 0.99)),
+        opt_us(e2e(without)),
+        opt_us(e2e(with)),
+    )
+}
+
+/// The header cells of [`beside`].
+const BESIDE_HEADER: &str = "tick p50 us, without / with | tick p99 us, without / with | end to end p50 us, without / with | end to end change";
+
 /// The black box's cost: each recording run beside the same configuration without, in the
-/// same benchmark (the tick's compute time from the stage clock, end to end from the stamps),
-/// and what the recording holds (the target: at most 1 us more tick median, at most 5 % more
-/// end-to-end median, no record dropped).
+/// same benchmark, and what the recording holds (the target: at most 1 us more tick median,
+/// at most 5 % more end-to-end median, no record dropped).
 pub fn recording_table(results: &[CaseResult]) -> String {
-    let mut t = String::from(
-        "| wake | rate | other CPU | s | tick p50 us, without / with | tick p99 us, without / with | end to end p50 us, without / with | end to end change | messages recorded | records dropped | MiB |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
+    let mut t = format!(
+        "| wake | rate | other CPU | s | {BESIDE_HEADER} | messages recorded | records dropped | MiB |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     for with in results.iter().filter(|r| r.case.record) {
-        // Without a run of the same configuration without recording (a long recording run
-        // alone), the "without" cells are empty.
         let without = results.iter().find(|r| {
             r.case
                 == Case {
@@ -171,34 +201,54 @@ pub fn recording_table(results: &[CaseResult]) -> String {
                     ..with.case
                 }
         });
-        let tick = |r: Option<&CaseResult>, q: f64| {
-            r.filter(|r| !r.stages.tick.is_empty())
-                .map(|r| r.stages.tick.value_at_quantile(q))
-        };
-        let e2e = |r: Option<&CaseResult>| r.and_then(|r| r.latencies.quantile_ns(0.5));
-        let with_some = Some(with);
-        let change = match (e2e(without), e2e(with_some)) {
-            (Some(a), Some(b)) if a > 0 => format!("{:+.1} %", (b as f64 / a as f64 - 1.0) * 100.0),
-            _ => "-".to_owned(),
-        };
         let rec = with.recorded.unwrap_or_default();
         let c = &with.case;
         let _ = writeln!(
             t,
-            "| {} | {} | {} | {} | {} / {} | {} / {} | {} / {} | {change} | {} | {} | {:.1} |",
+            "| {} | {} | {} | {} | {} | {} | {} | {:.1} |",
             c.wake.name(),
             rate(c.rate_hz),
-            hog(c.hog),
+            load(c),
             c.seconds,
-            opt_us(tick(without, 0.5)),
-            opt_us(tick(with_some, 0.5)),
-            opt_us(tick(without, 0.99)),
-            opt_us(tick(with_some, 0.99)),
-            opt_us(e2e(without)),
-            opt_us(e2e(with_some)),
+            beside(without, with),
             rec.messages,
             rec.dropped,
             rec.bytes as f64 / f64::from(1u32 << 20)
+        );
+    }
+    t
+}
+
+/// The live view's cost: each run with the monitor and its viewers beside the same
+/// configuration without (the target: the supervisor's latency unchanged beyond noise), and
+/// what was served: the messages the monitor forwarded and the least any viewer received.
+pub fn view_table(results: &[CaseResult]) -> String {
+    let mut t = format!(
+        "| wake | rate | other CPU | s | {BESIDE_HEADER} | viewers | forwarded (status / command / IMU) | least received by a viewer |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
+    );
+    for with in results.iter().filter(|r| r.case.view) {
+        let without = results.iter().find(|r| {
+            r.case
+                == Case {
+                    view: false,
+                    ..with.case
+                }
+        });
+        let v = with.viewed.unwrap_or_default();
+        let c = &with.case;
+        let _ = writeln!(
+            t,
+            "| {} | {} | {} | {} | {} | {} | {} / {} / {} | {} |",
+            c.wake.name(),
+            rate(c.rate_hz),
+            load(c),
+            c.seconds,
+            beside(without, with),
+            v.viewers,
+            v.statuses,
+            v.commands,
+            v.imu,
+            v.least_received
         );
     }
     t
@@ -445,19 +495,20 @@ pub fn targets(results: &[CaseResult]) -> String {
 /// quantiles (ns; empty without receipts) and the supervisor's loop allocations.
 pub fn csv(results: &[CaseResult]) -> String {
     let mut t = String::from(
-        "transport,wake,rate_hz,hog,record,seconds,published,received,lost,late,p50_ns,p90_ns,p99_ns,p999_ns,max_ns,ticks_seen,heap_allocs_loop\n",
+        "transport,wake,rate_hz,hog,record,view,seconds,published,received,lost,late,p50_ns,p90_ns,p99_ns,p999_ns,max_ns,ticks_seen,heap_allocs_loop\n",
     );
     for r in results {
         let (c, l) = (&r.case, &r.latencies);
         let n = |v: Option<u64>| v.map_or(String::new(), |v| v.to_string());
         let _ = writeln!(
             t,
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
             c.transport.name(),
             c.wake.name(),
             c.rate_hz,
             c.hog,
             c.record,
+            c.view,
             c.seconds,
             l.published,
             l.received,
@@ -484,7 +535,7 @@ pub fn report(results: &[CaseResult], machine: &Machine, command: &str) -> Strin
          Medians, iceoryx2 against UDP loopback in the same run:\n\n{}\n\
          The supervisor's tick by stage (us, p50 (p99) over the statuses seen; largest per stage \
          receive / guard / forecast / policy / publish):\n\n{}\n\
-         Counters:\n\n{}\n{}Targets:\n\n{}",
+         Counters:\n\n{}\n{}{}Targets:\n\n{}",
         machine.cpu,
         machine.cpus,
         machine.memory_gib,
@@ -497,6 +548,15 @@ pub fn report(results: &[CaseResult], machine: &Machine, command: &str) -> Strin
             format!(
                 "The black box's cost (the same configuration without and with `--record`):\n\n{}\n",
                 recording_table(results)
+            )
+        } else {
+            String::new()
+        },
+        if results.iter().any(|r| r.case.view) {
+            format!(
+                "The live view's cost (the same configuration without and with `tipguard monitor \
+                 --imu` and {VIEWERS} viewers):\n\n{}\n",
+                view_table(results)
             )
         } else {
             String::new()
@@ -523,6 +583,7 @@ mod tests {
                 hog: false,
                 seconds: 0.1,
                 record: false,
+                view: false,
             },
             latencies: Latencies::from_stamps(&stamps, &receipts, 1_000_000),
             stages: StageStats::default(),
@@ -531,6 +592,7 @@ mod tests {
             supervisor: String::new(),
             load_before: String::new(),
             recorded: None,
+            viewed: None,
         }
     }
 

@@ -29,18 +29,15 @@ fn rows(csv: &str) -> Vec<std::collections::HashMap<String, String>> {
 #[test]
 fn two_seconds_at_100_hz_give_every_sample_its_command() {
     // `tipguard-supervisor` is another package's binary: `cargo test --workspace` (CI) builds
-    // it next to this package's; a lone `cargo test -p tipguard-latency` may not have it.
+    // it next to this package's; a lone `cargo test -p tipguard-latency` does not, and then
+    // this test fails saying so (it does not skip the iceoryx2 runs and pass).
     let bin_dir = Path::new(ORCHESTRATOR).parent().unwrap();
-    let mut transports = vec!["udp"];
-    let iceoryx2 = bin_dir.join("tipguard-supervisor").is_file();
-    if iceoryx2 {
-        transports.push("iceoryx2");
-    } else {
-        eprintln!(
-            "SKIPPED the iceoryx2 run: {} not built (cargo build -p tipguard-supervisor)",
-            bin_dir.join("tipguard-supervisor").display()
-        );
-    }
+    let supervisor = bin_dir.join("tipguard-supervisor");
+    assert!(
+        supervisor.is_file(),
+        "{} is not built: run `cargo build -p tipguard-supervisor` first, or `cargo test --workspace`",
+        supervisor.display()
+    );
     let out = std::env::temp_dir().join(format!("tipguard-latency-smoke-{}", std::process::id()));
     let output = Command::new(ORCHESTRATOR)
         .args([
@@ -53,9 +50,10 @@ fn two_seconds_at_100_hz_give_every_sample_its_command() {
             "--wakes",
             "event",
         ])
-        .args(["--transports", &transports.join(",")])
-        // The iceoryx2 run once more with the black box recording.
-        .args(["--record", if iceoryx2 { "off,on" } else { "off" }])
+        .args(["--transports", "udp,iceoryx2"])
+        // The iceoryx2 run without and with the black box recording, each without and with
+        // the live view and its viewers beside it.
+        .args(["--record", "off,on", "--view", "off,on"])
         .arg("--model")
         .arg(root().join("models/paper_sim.json"))
         .arg("--policy")
@@ -68,11 +66,7 @@ fn two_seconds_at_100_hz_give_every_sample_its_command() {
     assert!(output.status.success(), "stderr:\n{stderr}");
     let csv = std::fs::read_to_string(out.join("results.csv")).unwrap();
     let rows = rows(&csv);
-    assert_eq!(
-        rows.len(),
-        transports.len() + usize::from(iceoryx2),
-        "{csv}"
-    );
+    assert_eq!(rows.len(), 1 + 4, "{csv}");
     for row in &rows {
         assert_eq!(row["published"], "200", "{csv}");
         assert_eq!(
@@ -89,23 +83,37 @@ fn two_seconds_at_100_hz_give_every_sample_its_command() {
         report.contains("| udp | event | 100 Hz | idle |"),
         "{report}"
     );
-    if iceoryx2 {
-        // The recording run beside the same run without, and its black box read back whole.
+    // A row of the table after `title` for the run whose other-CPU cell is `load`.
+    let row = |title: &str, load: &str| -> Vec<String> {
         let (_, section) = report
-            .split_once("The black box's cost")
-            .unwrap_or_else(|| panic!("a recording table: {report}"));
+            .split_once(title)
+            .unwrap_or_else(|| panic!("a table {title:?}: {report}"));
         let row = section
             .lines()
-            .find(|l| l.starts_with("| event | 100 Hz | idle | 2 |"))
-            .unwrap_or_else(|| panic!("a recording row: {report}"));
-        let cells: Vec<&str> = row.split('|').map(str::trim).collect();
-        let (messages, dropped) = (cells[9], cells[10]);
-        assert!(
-            messages.parse::<u64>().unwrap() >= 600,
-            "every sample, command and status recorded: {row}"
-        );
-        assert_eq!(dropped, "0", "{row}");
-    }
+            .find(|l| l.starts_with(&format!("| event | 100 Hz | {load} | 2 |")))
+            .unwrap_or_else(|| panic!("a row {load:?} after {title:?}: {report}"));
+        row.split('|').map(|c| c.trim().to_owned()).collect()
+    };
+    // The recording run beside the same run without, and its black box read back whole.
+    let cells = row("The black box's cost", "idle, recording");
+    assert!(
+        cells[9].parse::<u64>().unwrap() >= 600,
+        "every sample, command and status recorded: {cells:?}"
+    );
+    assert_eq!(cells[10], "0", "{cells:?}");
+    // The live-view run beside the same run without: four viewers, each fed the statuses,
+    // commands and IMU samples the monitor forwarded.
+    let cells = row("The live view's cost", "idle, live view");
+    assert_eq!(cells[9], "4", "{cells:?}");
+    let forwarded: Vec<u64> = cells[10].split(" / ").map(|n| n.parse().unwrap()).collect();
+    assert!(
+        forwarded.iter().all(|&n| n >= 180),
+        "status, commands and IMU forwarded: {cells:?}"
+    );
+    assert!(
+        cells[11].parse::<u64>().unwrap() >= 540,
+        "each viewer received what was served: {cells:?}"
+    );
     assert!(out.join("latency.png").is_file());
     let _ = std::fs::remove_dir_all(&out);
 }

@@ -1,5 +1,6 @@
-//! The supervisor's command line, one parser for both ways to start it: the lean
-//! `tipguard-supervisor` binary and `tipguard supervise` flatten [`SupervisorArgs`], so a flag,
+//! The supervisor's command line, one parser for every way to start its loop: the lean
+//! `tipguard-supervisor` binary and `tipguard supervise` flatten [`SupervisorArgs`], and the
+//! latency benchmark's UDP baseline flattens its transport-free part, [`LoopArgs`], so a flag,
 //! its range and its help text exist once. A bad value is a usage error (clap's exit code 2)
 //! naming the flag and its range, before anything starts.
 
@@ -13,15 +14,52 @@ use tipguard_core::DEFAULT_RESET_MAX_AGE_NS;
 
 use crate::runner::{DEFAULT_BUDGET_NS, DEFAULT_HEARTBEAT_NS, DEFAULT_IMU_RATE_HZ, Options};
 
-/// Everything a supervisor is started with.
+/// What the loop is started with whatever carries its samples and commands: the model, the
+/// policy, the per-tick budget and heartbeat, and where and how the tick thread runs.
 #[derive(Debug, Clone, clap::Args)]
-pub struct SupervisorArgs {
+pub struct LoopArgs {
     /// The model file (JSON).
     #[arg(long)]
     pub model: PathBuf,
     /// The policy file (TOML); default: the documented defaults.
     #[arg(long)]
     pub policy: Option<PathBuf>,
+    /// Per-tick compute budget, microseconds (1 to 4,000,000: the status's 32-bit ns fields).
+    #[arg(long, default_value_t = DEFAULT_BUDGET_NS / 1000, value_parser = budget_us)]
+    pub budget_us: u64,
+    /// Command interval without samples, ms (1 to 3,600,000).
+    #[arg(long, default_value_t = DEFAULT_HEARTBEAT_NS / 1_000_000, value_parser = interval_ms)]
+    pub heartbeat_ms: u64,
+    /// Pin the tick thread to this CPU.
+    #[arg(long)]
+    pub cpu: Option<usize>,
+    /// Run the tick thread under SCHED_FIFO at this priority (1 to 99).
+    #[arg(long, value_parser = clap::value_parser!(i32).range(1..=99))]
+    pub fifo: Option<i32>,
+    /// mlockall the process.
+    #[arg(long)]
+    pub mlockall: bool,
+}
+
+impl LoopArgs {
+    /// The budget in ns.
+    pub fn budget_ns(&self) -> u64 {
+        self.budget_us * 1000
+    }
+
+    /// The heartbeat interval in ns.
+    pub fn heartbeat_ns(&self) -> u64 {
+        self.heartbeat_ms * 1_000_000
+    }
+}
+
+/// Everything a supervisor is started with: [`LoopArgs`] and the iceoryx2 services, the IMU
+/// rate, the wake mode, the reset gate and the black box.
+#[derive(Debug, Clone, clap::Args)]
+pub struct SupervisorArgs {
+    /// Model, policy, budget, heartbeat, CPU placement.
+    #[command(flatten)]
+    pub run: LoopArgs,
     /// Services PREFIX/imu, PREFIX/command, PREFIX/status, PREFIX/reset.
     #[arg(long, default_value = "tipguard")]
     pub prefix: String,
@@ -37,12 +75,6 @@ pub struct SupervisorArgs {
     /// Override the reset service's name.
     #[arg(long)]
     pub reset_service: Option<String>,
-    /// Per-tick compute budget, microseconds (1 to 4,000,000: the status's 32-bit ns fields).
-    #[arg(long, default_value_t = DEFAULT_BUDGET_NS / 1000, value_parser = budget_us)]
-    pub budget_us: u64,
-    /// Command interval without samples, ms (1 to 3,600,000).
-    #[arg(long, default_value_t = DEFAULT_HEARTBEAT_NS / 1_000_000, value_parser = interval_ms)]
-    pub heartbeat_ms: u64,
     /// Oldest operator reset request admitted, ms (1 to 3,600,000).
     #[arg(long, default_value_t = DEFAULT_RESET_MAX_AGE_NS / 1_000_000, value_parser = interval_ms)]
     pub reset_max_age_ms: u64,
@@ -53,15 +85,6 @@ pub struct SupervisorArgs {
     /// How the loop sleeps.
     #[arg(long, default_value = "waitset", value_parser = wake_mode)]
     pub wake: WakeMode,
-    /// Pin the tick thread to this CPU.
-    #[arg(long)]
-    pub cpu: Option<usize>,
-    /// Run the tick thread under SCHED_FIFO at this priority (1 to 99).
-    #[arg(long, value_parser = clap::value_parser!(i32).range(1..=99))]
-    pub fifo: Option<i32>,
-    /// mlockall the process.
-    #[arg(long)]
-    pub mlockall: bool,
     /// Exit after this many sample ticks (tests, benchmarks).
     #[arg(long)]
     pub max_ticks: Option<u64>,
@@ -95,17 +118,18 @@ impl SupervisorArgs {
                 name.clone_from(given);
             }
         }
-        let mut options = Options::new(self.model.clone());
-        options.policy = self.policy.clone();
+        let run = &self.run;
+        let mut options = Options::new(run.model.clone());
+        options.policy = run.policy.clone();
         options.services = services;
-        options.budget_ns = self.budget_us * 1000;
-        options.heartbeat_ns = self.heartbeat_ms * 1_000_000;
+        options.budget_ns = run.budget_ns();
+        options.heartbeat_ns = run.heartbeat_ns();
         options.reset_max_age_ns = self.reset_max_age_ms * 1_000_000;
         options.imu_rate_hz = self.imu_rate_hz;
         options.wake = self.wake;
-        options.cpu = self.cpu;
-        options.fifo_priority = self.fifo;
-        options.lock_memory = self.mlockall;
+        options.cpu = run.cpu;
+        options.fifo_priority = run.fifo;
+        options.lock_memory = run.mlockall;
         options.max_ticks = self.max_ticks;
         options.record = self.record.as_ref().map(|dir| RecorderConfig {
             dir: dir.clone(),

@@ -23,6 +23,9 @@ USAGE: tipguard-latency [OPTIONS]          (from the repository root; see benche
   --hog LIST           off,on: without and with a CPU hog on the other CPU (default both)
   --record LIST        off,on: the supervisor without and with its black box (--record), iceoryx2
                        runs only (default off); the report's recording table compares them
+  --view LIST          off,on: without and with the live view beside the supervisor (tipguard
+                       monitor --imu and 4 Foxglove-protocol viewers, on the other CPU), iceoryx2
+                       runs only (default off); the report's live-view table compares them
   --long S             add 10 kHz iceoryx2 runs of S seconds (both wakes, idle): the no-loss check
   --model FILE         model (default models/paper_sim.json)
   --policy FILE        policy the benchmark's is derived from (default models/policy_sim.toml)
@@ -41,6 +44,7 @@ struct Options {
     wakes: Vec<Wake>,
     hogs: Vec<bool>,
     records: Vec<bool>,
+    views: Vec<bool>,
     long: Option<f64>,
     model: PathBuf,
     policy: PathBuf,
@@ -68,6 +72,15 @@ fn list<T>(
     }
 }
 
+/// `off`, `on` or both, comma-separated.
+fn off_on(flag: &str, value: &str) -> Result<Vec<bool>, ArgError> {
+    list(flag, value, "off and/or on, comma-separated", |s| match s {
+        "off" => Some(false),
+        "on" => Some(true),
+        _ => None,
+    })
+}
+
 fn parse(mut args: Args) -> Result<Option<Options>, ArgError> {
     let mut o = Options {
         seconds: 10.0,
@@ -76,6 +89,7 @@ fn parse(mut args: Args) -> Result<Option<Options>, ArgError> {
         wakes: vec![Wake::Event, Wake::BusyPoll],
         hogs: vec![false, true],
         records: vec![false],
+        views: vec![false],
         long: None,
         model: PathBuf::from("models/paper_sim.json"),
         policy: PathBuf::from("models/policy_sim.toml"),
@@ -127,30 +141,9 @@ fn parse(mut args: Args) -> Result<Option<Options>, ArgError> {
                     Wake::parse,
                 )?
             }
-            "--hog" => {
-                o.hogs = list(
-                    "--hog",
-                    &args.value("--hog")?,
-                    "off and/or on, comma-separated",
-                    |s| match s {
-                        "off" => Some(false),
-                        "on" => Some(true),
-                        _ => None,
-                    },
-                )?
-            }
-            "--record" => {
-                o.records = list(
-                    "--record",
-                    &args.value("--record")?,
-                    "off and/or on, comma-separated",
-                    |s| match s {
-                        "off" => Some(false),
-                        "on" => Some(true),
-                        _ => None,
-                    },
-                )?
-            }
+            "--hog" => o.hogs = off_on("--hog", &args.value("--hog")?)?,
+            "--record" => o.records = off_on("--record", &args.value("--record")?)?,
+            "--view" => o.views = off_on("--view", &args.value("--view")?)?,
             "--model" => o.model = PathBuf::from(args.value("--model")?),
             "--policy" => o.policy = PathBuf::from(args.value("--policy")?),
             "--out" => o.out = PathBuf::from(args.value("--out")?),
@@ -192,18 +185,21 @@ fn cases(o: &Options) -> Vec<Case> {
             for &wake in &o.wakes {
                 for &transport in &o.transports {
                     for &record in &o.records {
-                        // The UDP baseline has no recorder.
-                        if record && transport != Transport::Iceoryx2 {
-                            continue;
+                        for &view in &o.views {
+                            // The UDP baseline has no recorder and no live view.
+                            if (record || view) && transport != Transport::Iceoryx2 {
+                                continue;
+                            }
+                            out.push(Case {
+                                transport,
+                                wake,
+                                rate_hz,
+                                hog,
+                                seconds: o.seconds,
+                                record,
+                                view,
+                            });
                         }
-                        out.push(Case {
-                            transport,
-                            wake,
-                            rate_hz,
-                            hog,
-                            seconds: o.seconds,
-                            record,
-                        });
                     }
                 }
             }
@@ -218,6 +214,7 @@ fn cases(o: &Options) -> Vec<Case> {
                 hog: false,
                 seconds,
                 record: false,
+                view: false,
             });
         }
     }

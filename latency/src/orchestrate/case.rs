@@ -6,6 +6,7 @@ use std::time::Duration;
 
 use super::process::Proc;
 use super::status::StatusMonitor;
+use super::view::LiveView;
 use super::{Case, CaseResult, Recorded, RunError, Setup, key_values};
 use crate::stats::Latencies;
 use crate::{Transport, Wake, files, udp};
@@ -105,11 +106,16 @@ pub fn run_case(setup: &Setup, case: &Case, index: usize) -> Result<CaseResult, 
     ];
     supervisor_args.extend(fifo_args(event_fifo));
 
-    let (monitor, mut controller, mut supervisor, mut publisher, supervisor_what) = match case
-        .transport
+    // The live view (iceoryx2 only) is up before the supervisor, as the status monitor is.
+    let view = match (case.view, case.transport) {
+        (true, Transport::Iceoryx2) => Some(LiveView::start(&prefix)?),
+        _ => None,
+    };
+    let transport = case.transport;
+    let (statuses, mut controller, mut supervisor, mut publisher, supervisor_what) = match transport
     {
         Transport::Iceoryx2 => {
-            let monitor = StatusMonitor::iceoryx2(&prefix)?;
+            let statuses = StatusMonitor::iceoryx2(&prefix)?;
             controller_args.extend(["--prefix".to_owned(), prefix.clone()]);
             let mut controller = Proc::spawn(
                 "latency-controller",
@@ -151,7 +157,7 @@ pub fn run_case(setup: &Setup, case: &Case, index: usize) -> Result<CaseResult, 
                 dir.join("supervisor.err"),
             )?;
             (
-                monitor,
+                statuses,
                 controller,
                 supervisor,
                 publisher,
@@ -162,7 +168,7 @@ pub fn run_case(setup: &Setup, case: &Case, index: usize) -> Result<CaseResult, 
             let socket =
                 udp::bind_loopback(0).map_err(|e| RunError::Status(format!("UDP bind: {e}")))?;
             let status_port = udp::port_of(&socket).map_err(|e| RunError::Status(e.to_string()))?;
-            let monitor = StatusMonitor::udp(socket);
+            let statuses = StatusMonitor::udp(socket);
             let mut controller = Proc::spawn(
                 "latency-controller",
                 &bin("latency-controller"),
@@ -198,7 +204,7 @@ pub fn run_case(setup: &Setup, case: &Case, index: usize) -> Result<CaseResult, 
             )?;
             publisher.expect_line("ready", START_TIMEOUT)?;
             (
-                monitor,
+                statuses,
                 controller,
                 supervisor,
                 publisher,
@@ -206,7 +212,7 @@ pub fn run_case(setup: &Setup, case: &Case, index: usize) -> Result<CaseResult, 
             )
         }
     };
-    monitor.wait_seen(&mut supervisor, START_TIMEOUT)?;
+    statuses.wait_seen(&mut supervisor, START_TIMEOUT)?;
 
     let mut hog = if case.hog {
         let seconds = case.seconds + 30.0;
@@ -239,7 +245,8 @@ pub fn run_case(setup: &Setup, case: &Case, index: usize) -> Result<CaseResult, 
     let status = supervisor.terminate(STOP_TIMEOUT)?;
     supervisor.succeed(status)?;
     let supervisor_line = supervisor.summary(supervisor_what)?;
-    let stages = monitor.finish()?;
+    let stages = statuses.finish()?;
+    let viewed = view.map(LiveView::finish).transpose()?;
     let status = controller.terminate(STOP_TIMEOUT)?;
     controller.succeed(status)?;
     let controller_line = controller.summary("controller:")?;
@@ -270,5 +277,6 @@ pub fn run_case(setup: &Setup, case: &Case, index: usize) -> Result<CaseResult, 
         supervisor: supervisor_line,
         load_before,
         recorded,
+        viewed,
     })
 }

@@ -10,12 +10,13 @@
 //!
 //! By concern: [`process`] (a child's lifecycle: start, its lines, stop, reap), [`status`]
 //! (the supervisor's statuses taken on a thread of this process), [`case`] (one configuration
-//! run end to end). This file holds what they share: the configuration, the setup, the results
+//! run end to end), [`view`] (the live view and its viewers beside a run). This file holds what they share: the configuration, the setup, the results
 //! and the errors.
 
 mod case;
 mod process;
 mod status;
+mod view;
 
 use std::collections::BTreeMap;
 use std::io;
@@ -31,6 +32,7 @@ use crate::stats::Latencies;
 use crate::{Transport, Wake};
 
 pub use case::run_case;
+pub use view::VIEWERS;
 
 /// The benchmark policy's stale deadline (ms). The shipped 50 ms (5 periods at 100 Hz) is a
 /// rover's setting; this VM stalls for 10 to 120 ms, and a stall of the publisher would trip the
@@ -58,6 +60,9 @@ pub struct Case {
     /// The supervisor records its black box (`--record`; iceoryx2 only: the UDP baseline has
     /// no recorder).
     pub record: bool,
+    /// The live view runs beside the supervisor (`tipguard monitor --imu` with [`VIEWERS`]
+    /// viewers; iceoryx2 only).
+    pub view: bool,
     /// Length of the run (s).
     pub seconds: f64,
 }
@@ -74,16 +79,17 @@ impl Case {
     }
 
     /// A short name for files and logs: `iceoryx2-busy-poll-10000hz-hog-10s`, with `-record`
-    /// when the black box records.
+    /// when the black box records and `-view` when the live view runs.
     pub fn label(&self) -> String {
         format!(
-            "{}-{}-{}hz-{}-{}s{}",
+            "{}-{}-{}hz-{}-{}s{}{}",
             self.transport.name(),
             self.wake.name(),
             self.rate_hz,
             if self.hog { "hog" } else { "idle" },
             self.seconds,
-            if self.record { "-record" } else { "" }
+            if self.record { "-record" } else { "" },
+            if self.view { "-view" } else { "" }
         )
     }
 }
@@ -167,6 +173,9 @@ pub enum RunError {
     /// The status monitor could not attach (iceoryx2 or UDP).
     #[error("status monitor: {0}")]
     Status(String),
+    /// The live view or a viewer failed.
+    #[error("live view: {0}")]
+    LiveView(String),
     /// A recording case's black box could not be read back.
     #[error("black box: {0}")]
     Recording(String),
@@ -221,6 +230,23 @@ pub struct CaseResult {
     pub load_before: String,
     /// What the black box holds, for a recording case.
     pub recorded: Option<Recorded>,
+    /// What the live view served, for a live-view case.
+    pub viewed: Option<Viewed>,
+}
+
+/// What a live-view case's monitor forwarded and its viewers received.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Viewed {
+    /// Viewers that stayed subscribed to the end.
+    pub viewers: usize,
+    /// Messages received by the viewer that received the fewest.
+    pub least_received: u64,
+    /// Statuses the monitor forwarded.
+    pub statuses: u64,
+    /// Commands the monitor forwarded.
+    pub commands: u64,
+    /// IMU samples the monitor forwarded.
+    pub imu: u64,
 }
 
 /// What a recording case's black box holds, read back after the run.
@@ -279,6 +305,7 @@ mod tests {
             hog: true,
             seconds: 2.5,
             record: false,
+            view: false,
         };
         assert_eq!(case.samples(), 25_000);
         assert_eq!(case.period_ns(), 100_000);
