@@ -2,7 +2,9 @@
 //! with `--imu` the IMU) over iceoryx2 and serves them with the Foxglove WebSocket protocol
 //! ([`tipguard_monitor`]): in Foxglove, "Open connection", `ws://HOST:PORT`, then the layout
 //! `monitor/foxglove_layout.json`. A separate process with subscribers only: it cannot delay
-//! the supervisor, and a viewer cannot reach the command path.
+//! the supervisor, and a viewer cannot reach the command path. It runs under SCHED_IDLE (every
+//! thread, the WebSocket server's too), so on a busy computer it gets only the CPU time the
+//! supervisor, the controllers and everything else leave: the view may lag, the rover not.
 
 use std::sync::atomic::AtomicBool;
 
@@ -40,6 +42,13 @@ pub struct Args {
 pub fn run(args: Args) -> Result<(), MonitorError> {
     crate::log_to_stderr(tracing_subscriber::filter::LevelFilter::INFO);
     tipguard_supervisor::rt::stop_on_signals(&SHUTDOWN);
+    // Before the server's threads start: they inherit it.
+    if let Err(error) = tipguard_supervisor::rt::set_idle() {
+        eprintln!(
+            "monitor: WARNING: could not lower the live view to SCHED_IDLE ({error}): it competes \
+             with the command path for CPU"
+        );
+    }
     let options = MonitorOptions {
         host: args.host.clone(),
         port: args.port,

@@ -101,6 +101,25 @@ pub fn set_fifo(priority: i32) -> io::Result<()> {
     }
 }
 
+/// Puts the calling thread under SCHED_IDLE, below every SCHED_OTHER thread of any nice value:
+/// it runs only on CPU time nothing else wants. For what must never take CPU from the command
+/// path (the live view and its viewers); threads it spawns afterwards inherit the policy.
+/// Unprivileged (lowering a thread's own priority needs no capability).
+///
+/// # Errors
+/// The OS error of `pthread_setschedparam`.
+pub fn set_idle() -> io::Result<()> {
+    let param = libc::sched_param { sched_priority: 0 };
+    // SAFETY: pthread_self is always valid for the calling thread; param is a valid pointer.
+    let result =
+        unsafe { libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_IDLE, &param) };
+    if result == 0 {
+        Ok(())
+    } else {
+        Err(io::Error::from_raw_os_error(result))
+    }
+}
+
 /// Locks all current and future pages of the process in RAM (no page faults in the loop).
 ///
 /// # Errors
@@ -166,6 +185,35 @@ pub use tipguard_ipc::monotonic_ns;
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The calling thread's scheduling policy.
+    fn policy() -> i32 {
+        let mut param = libc::sched_param { sched_priority: 0 };
+        let mut policy = 0;
+        // SAFETY: pthread_self is valid; both pointers are to live locals.
+        let r =
+            unsafe { libc::pthread_getschedparam(libc::pthread_self(), &mut policy, &mut param) };
+        assert_eq!(r, 0);
+        policy
+    }
+
+    #[test]
+    fn an_idle_thread_is_under_sched_idle_and_so_are_the_threads_it_starts() {
+        std::thread::spawn(|| {
+            assert_eq!(policy(), libc::SCHED_OTHER);
+            set_idle().unwrap();
+            assert_eq!(policy(), libc::SCHED_IDLE);
+            let child = std::thread::spawn(policy).join().unwrap();
+            assert_eq!(
+                child,
+                libc::SCHED_IDLE,
+                "inherited by the threads it spawns"
+            );
+        })
+        .join()
+        .unwrap();
+        assert_eq!(policy(), libc::SCHED_OTHER, "only the calling thread");
+    }
 
     /// The CPUs the calling thread may run on.
     fn allowed() -> Vec<usize> {

@@ -3,6 +3,8 @@
 //! controller, and [`VIEWERS`] Foxglove-protocol viewers reading everything it serves, each on
 //! a thread of its own. The supervisor gains three subscribers (status, command, IMU) and the
 //! other CPU the monitor's and the viewers' work: the cost the issue asks to be measured.
+//! Every live-view thread runs under SCHED_IDLE, as `tipguard monitor` does (the viewers
+//! stand in for ground-station laptops, which would not share the rover's CPU at all).
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -55,6 +57,8 @@ impl LiveView {
             let shutdown = Arc::clone(&shutdown);
             // iceoryx2's ports are not Send: the monitor's subscribers live on its thread.
             std::thread::spawn(move || {
+                // Before the server's threads start: they inherit it.
+                tipguard_supervisor::rt::set_idle().map_err(|e| format!("SCHED_IDLE: {e}"))?;
                 tipguard_monitor::run(&options, &shutdown, |port| {
                     let _ = port_tx.send(port);
                 })
@@ -75,6 +79,10 @@ impl LiveView {
         for _ in 0..VIEWERS {
             let (stop, ready) = (Arc::clone(&stop_viewers), ready_tx.clone());
             view.viewers.push(std::thread::spawn(move || {
+                if let Err(e) = tipguard_supervisor::rt::set_idle() {
+                    let _ = ready.send(Err(format!("SCHED_IDLE: {e}")));
+                    return Err(format!("SCHED_IDLE: {e}"));
+                }
                 let mut viewer = Viewer::connect("127.0.0.1", port, Duration::from_millis(50))
                     .and_then(|mut v| v.subscribe_all(3, START_TIMEOUT).map(|_| v))
                     .map_err(|e| e.to_string());
