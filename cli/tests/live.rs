@@ -440,3 +440,77 @@ fn a_killed_supervisors_black_box_loses_at_most_the_last_100_ms() {
         "the median kill lost {median:.1} ms (the bound is 100 ms): {losses_ms:.1?}"
     );
 }
+
+/// `tipguard monitor` beside a running supervisor: it prints the port it serves, a Foxglove
+/// viewer subscribes and receives the supervisor's statuses and commands, and the monitor's
+/// threads run under SCHED_IDLE (the policy field of /proc's stat, 5), so the view never takes
+/// CPU from the command path.
+#[test]
+fn the_live_view_serves_a_running_supervisors_status_to_a_viewer_at_idle_priority() {
+    let dir = TempDir::new("monitor");
+    let prefix = common::prefix("monitor");
+    let policy = dir.policy("policy.toml", &common::shipped_policy(STALE_AFTER_MS));
+    let recorder = Recorder::new(&prefix);
+    let _supervisor = Proc::spawn(
+        &dir,
+        &[
+            "supervise",
+            "--model",
+            &common::shipped_model(),
+            "--policy",
+            policy.to_str().unwrap(),
+            "--prefix",
+            &prefix,
+        ],
+    );
+    recorder.until(WITHIN, |_| true);
+    let monitor = Proc::spawn(&dir, &["monitor", "--prefix", &prefix, "--port", "0"]);
+    let line = monitor.expect("monitor: serving ws://127.0.0.1:", WITHIN);
+    let port: u16 = line
+        .split("ws://127.0.0.1:")
+        .nth(1)
+        .and_then(|rest| rest.split_whitespace().next())
+        .and_then(|p| p.parse().ok())
+        .unwrap_or_else(|| panic!("a port in {line:?}"));
+
+    let tasks = std::fs::read_dir(format!("/proc/{}/task", monitor.child.id())).unwrap();
+    for task in tasks {
+        let stat = std::fs::read_to_string(task.unwrap().path().join("stat")).unwrap();
+        // Fields after the command's closing parenthesis; policy is field 41 of the line.
+        let fields: Vec<&str> = stat
+            .rsplit_once(')')
+            .unwrap()
+            .1
+            .split_whitespace()
+            .collect();
+        assert_eq!(fields[41 - 3], "5", "SCHED_IDLE: {stat}");
+    }
+
+    let mut viewer =
+        tipguard_monitor::viewer::Viewer::connect("127.0.0.1", port, Duration::from_millis(200))
+            .unwrap();
+    let (_, channels) = viewer.subscribe_all(2, WITHIN).unwrap();
+    let mut seen = std::collections::BTreeSet::new();
+    let start = Instant::now();
+    while seen.len() < 2 && start.elapsed() < WITHIN {
+        if let Some(data) = viewer.next_data().unwrap() {
+            let topic = &channels[&u64::from(data.subscription)].topic;
+            let payload: serde_json::Value = serde_json::from_slice(&data.payload).unwrap();
+            // No IMU yet: the supervisor is awaiting input, and says so by EmergencyStop.
+            assert_eq!(payload["level"], Level::EmergencyStop.as_u8(), "{payload}");
+            seen.insert(topic.clone());
+        }
+    }
+    assert_eq!(
+        seen,
+        ["/tipguard/command", "/tipguard/status"]
+            .map(String::from)
+            .into(),
+        "the statuses and commands of the live supervisor"
+    );
+    drop(viewer);
+    monitor.signal(libc::SIGTERM);
+    let (ok, out, _) = monitor.finish(WITHIN);
+    assert!(ok, "{out}");
+    assert!(out.contains("monitor: forwarded"), "{out}");
+}
