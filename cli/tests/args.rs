@@ -2,12 +2,12 @@
 //! subcommand is checked by clap, so a bad value exits with code 2 and a message naming the
 //! flag, never with a panic (101) or a hang.
 
-mod common;
-
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use common::{TIPGUARD, TempDir, prefix, root, write_rest_trial};
+use tipguard_tests::{TempDir, fixtures::write_rest_trial, prefix, root};
+
+const TIPGUARD: &str = env!("CARGO_BIN_EXE_tipguard");
 
 /// Runs `tipguard ARGS` (killed after 30 s); returns its exit code and stderr.
 fn run(dir: &TempDir, args: &[&str]) -> (Option<i32>, String) {

@@ -1,11 +1,12 @@
 //! `tipguard blackbox`: a person's view of a black-box file, whole or cut short by a crash.
 
-mod common;
-
 use std::collections::BTreeMap;
 use std::process::Command;
 
-use common::{TIPGUARD, TempDir};
+use tipguard_tests::TempDir;
+
+const TIPGUARD: &str = env!("CARGO_BIN_EXE_tipguard");
+
 use tipguard_blackbox::{Record, Recorder, RecorderConfig};
 use tipguard_policies::ImuSample;
 

@@ -6,8 +6,7 @@ use std::process::Command;
 
 use tipguard_lstm_kernel::ModelFile;
 
-mod common;
-use common::write_trial;
+use tipguard_tests::fixtures::write_trial;
 
 fn temp_dir(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("tipguard-cli-{}-{name}", std::process::id()));

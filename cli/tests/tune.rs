@@ -9,8 +9,9 @@ use std::time::{Duration, Instant};
 
 use tipguard_training::tune::db::{Db, Origin, Status, TrialRow};
 
-mod common;
-use common::{TIPGUARD, TempDir, write_trial};
+use tipguard_tests::{TempDir, fixtures::write_trial};
+
+const TIPGUARD: &str = env!("CARGO_BIN_EXE_tipguard");
 
 /// Two parameters, budgets of 1, 2 and 4 epochs: 6 iterations are 18 configurations and 26
 /// runs, and from the fifth iteration BOHB has enough results at one budget to model.

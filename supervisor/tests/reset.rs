@@ -2,7 +2,7 @@
 //! stop's cause persists, accepted once it clears (to SlowDown, then the holds), never clears
 //! a later stop than the one it names, and allocates nothing.
 
-mod common;
+use tipguard_tests::fixtures;
 
 use tipguard_policies::{Cause, Decision, ImuSample, Level};
 use tipguard_supervisor::ResetRefusal;
@@ -18,7 +18,7 @@ const MS: u64 = 1_000_000;
 const PERIOD_NS: u64 = 10 * MS;
 
 fn tick() -> Tick {
-    Tick::new(&common::model(), &common::policy(50.0)).unwrap()
+    Tick::new(&fixtures::golden_model(), &fixtures::policy(50.0)).unwrap()
 }
 
 /// Roll (deg) of the rover at sample `i`: level, then `tilts` episodes, each a 1.5 s roll from
@@ -41,10 +41,10 @@ fn roll_deg(i: u64, tilts: &[(u64, u64)]) -> (f32, f32) {
     (0.0, 0.0)
 }
 
-/// A 100 Hz stream of `n` samples at rest with LSB-sized noise (as `common::stream`), rolled
+/// A 100 Hz stream of `n` samples at rest with LSB-sized noise (as `fixtures::stream`), rolled
 /// over and back in each of the `tilts` episodes (start of the roll, start of the roll back).
 fn tilt_stream(n: u64, tilts: &[(u64, u64)]) -> Vec<ImuSample> {
-    common::stream(n, false)
+    fixtures::stream(n, false)
         .into_iter()
         .map(|mut s| {
             let (roll, rate_degps) = roll_deg(s.seq, tilts);

@@ -1,6 +1,6 @@
 //! The pure tick: determinism, time semantics and allocation, all with time passed in.
 
-mod common;
+use tipguard_tests::fixtures;
 
 use tipguard_policies::{Cause, Decision, ImuSample, Level};
 use tipguard_supervisor::alloc::{self, TickAllocator};
@@ -10,20 +10,20 @@ use tipguard_supervisor::{NoClock, Silence, Stage, StageClock, Tick, TickBuildEr
 static ALLOCATOR: TickAllocator = TickAllocator;
 
 fn tick() -> Tick {
-    Tick::new(&common::model(), &common::policy(50.0)).unwrap()
+    Tick::new(&fixtures::golden_model(), &fixtures::policy(50.0)).unwrap()
 }
 
-fn bits(samples: &[ImuSample], decisions: &[Decision]) -> Vec<common::CommandBits> {
+fn bits(samples: &[ImuSample], decisions: &[Decision]) -> Vec<tipguard_tests::CommandBits> {
     samples
         .iter()
         .zip(decisions)
-        .map(|(s, d)| common::CommandBits::of_decision(s.seq, d))
+        .map(|(s, d)| tipguard_tests::CommandBits::of_decision(s.seq, d))
         .collect()
 }
 
 #[test]
 fn the_event_stream_is_not_trivial() {
-    let decisions = run_offline(&mut tick(), &common::stream(1500, true));
+    let decisions = run_offline(&mut tick(), &fixtures::stream(1500, true));
     let levels: Vec<Level> = decisions.iter().map(|d| d.level).collect();
     assert_eq!(levels[0], Level::Warning, "the window refills first");
     assert!(
@@ -46,7 +46,7 @@ fn the_event_stream_is_not_trivial() {
 
 #[test]
 fn record_a_equals_record_b_equals_replay_of_a() {
-    let samples = common::stream(1500, true);
+    let samples = fixtures::stream(1500, true);
     let a = run_offline(&mut tick(), &samples);
     let b = run_offline(&mut tick(), &samples);
     assert_eq!(a, b);
@@ -84,7 +84,7 @@ fn a_stage_clock_observes_but_never_changes_a_decision() {
             self.0.push(stage);
         }
     }
-    let samples = common::stream(300, true);
+    let samples = fixtures::stream(300, true);
     let (mut plain, mut timed) = (tick(), tick());
     let mut clock = Counting(Vec::new());
     for sample in &samples {
@@ -104,7 +104,7 @@ fn a_stage_clock_observes_but_never_changes_a_decision() {
 fn silence_awaits_input_then_repeats_then_stops_at_the_deadline() {
     let mut tick = tick();
     assert_eq!(tick.on_silence(1_000_000_000), Silence::AwaitingInput);
-    let samples = common::stream(300, false);
+    let samples = fixtures::stream(300, false);
     let last = run_offline(&mut tick, &samples).pop().unwrap();
     assert!(last.level < Level::EmergencyStop);
     // Up to the 50 ms deadline the decision repeats, the policy is not stepped.
@@ -134,7 +134,7 @@ fn silence_awaits_input_then_repeats_then_stops_at_the_deadline() {
 #[test]
 fn a_stamp_going_back_is_rejected_and_the_host_clock_ticks_on() {
     let mut tick = tick();
-    let samples = common::stream(100, false);
+    let samples = fixtures::stream(100, false);
     run_offline(&mut tick, &samples);
     let back = tipguard_policies::ImuSample {
         seq: 100,
@@ -154,7 +154,7 @@ fn a_stamp_going_back_is_rejected_and_the_host_clock_ticks_on() {
 #[test]
 fn a_sample_stamped_u64_max_cannot_stop_the_stale_deadline() {
     let mut tick = tick();
-    let samples = common::stream(300, false);
+    let samples = fixtures::stream(300, false);
     run_offline(&mut tick, &samples);
     let last_ns = samples[299].stamp_ns;
     let forged = tipguard_policies::ImuSample {
@@ -189,7 +189,7 @@ fn a_sample_stamped_u64_max_cannot_stop_the_stale_deadline() {
 #[test]
 fn a_stream_of_forged_stamps_is_stale_input() {
     let mut tick = tick();
-    let samples = common::stream(300, false);
+    let samples = fixtures::stream(300, false);
     run_offline(&mut tick, &samples);
     let last_ns = samples[299].stamp_ns;
     let mut level = Level::Nominal;
@@ -214,7 +214,7 @@ fn a_stream_of_forged_stamps_is_stale_input() {
 #[test]
 fn overruns_fed_in_raise_the_level() {
     let mut tick = tick();
-    let samples = common::stream(300, false);
+    let samples = fixtures::stream(300, false);
     run_offline(&mut tick, &samples[..299]);
     let d = tick
         .on_sample(&samples[299], samples[299].stamp_ns, 5, &mut NoClock)
@@ -225,10 +225,10 @@ fn overruns_fed_in_raise_the_level() {
 
 #[test]
 fn a_model_of_another_feature_count_is_refused() {
-    let mut model = common::model();
+    let mut model = fixtures::golden_model();
     model.architecture.features = 3;
     assert!(matches!(
-        Tick::new(&model, &common::policy(50.0)),
+        Tick::new(&model, &fixtures::policy(50.0)),
         Err(TickBuildError::FeatureMismatch {
             expected: 6,
             found: 3
@@ -238,7 +238,7 @@ fn a_model_of_another_feature_count_is_refused() {
 
 #[test]
 fn the_tick_does_not_allocate_after_warm_up() {
-    let samples = common::stream(3000, true);
+    let samples = fixtures::stream(3000, true);
     let mut tick = tick();
     tick.warm_up();
     alloc::track_this_thread();
@@ -261,11 +261,11 @@ fn the_tick_does_not_allocate_after_warm_up() {
 /// same sample, and the gap at sample 700 restarts the cadence at the new full window.
 #[test]
 fn a_forecast_cadence_skips_forecasts_and_never_changes_one() {
-    let samples = common::stream(1500, true);
-    let mut every = common::policy(50.0);
+    let samples = fixtures::stream(1500, true);
+    let mut every = fixtures::policy(50.0);
     every.detector.forecast_every = 5;
     let mut each = tick();
-    let mut fifth = Tick::new(&common::model(), &every).unwrap();
+    let mut fifth = Tick::new(&fixtures::golden_model(), &every).unwrap();
     let (mut all, mut some) = (Vec::new(), Vec::new());
     for s in &samples {
         all.extend(each.on_sample(s, s.stamp_ns, 0, &mut NoClock).residual);
@@ -309,7 +309,7 @@ fn a_forecast_cadence_skips_forecasts_and_never_changes_one() {
 fn silence_after_a_rejected_sample_stops_at_the_deadline_from_the_last_accepted_one() {
     const MS: u64 = 1_000_000;
     let mut tick = tick();
-    let samples = common::stream(300, false);
+    let samples = fixtures::stream(300, false);
     run_offline(&mut tick, &samples[..299]);
     let last_accepted_ns = samples[298].stamp_ns;
     let mut broken = samples[299];

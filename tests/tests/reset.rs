@@ -4,18 +4,22 @@
 //! level again, and the level leaves EmergencyStop. This test is the IMU driver: it decides when
 //! the rover tilts and when it is level again, so nothing depends on timing.
 
-mod common;
-
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::thread::JoinHandle;
 use std::time::Duration;
 
-use common::{Proc, Recorder, TempDir};
 use tipguard_ipc::{CommandKind, Endpoint, ImuSample, SafetyCommand, ServiceNames};
 use tipguard_policies::{Cause, Level};
+use tipguard_tests::fixtures;
+use tipguard_tests::{Commands, Proc, TempDir, bin};
 
 const WITHIN: Duration = Duration::from_secs(60);
+
+/// `tipguard ARGS` as a child process.
+fn tipguard(dir: &TempDir, args: &[&str]) -> Proc {
+    Proc::spawn(&bin("tipguard"), dir, args)
+}
 
 /// A 100 Hz IMU at rest with sensor noise; `tilted` rolls it over to 50 degrees (beyond any
 /// tip angle) at 33 deg/s, and back to level when cleared.
@@ -35,8 +39,8 @@ impl Feeder {
                 let endpoint =
                     Endpoint::new("test-imu", ServiceNames::with_prefix(&prefix)).unwrap();
                 let imu = endpoint.publisher::<ImuSample>().unwrap();
-                let mut accel = common::noise(0x2545_F491_4F6C_DD1D, 0.02);
-                let mut gyro = common::noise(0x9E37_79B9_7F4A_7C15, 0.002);
+                let mut accel = fixtures::noise(0x2545_F491_4F6C_DD1D, 0.02);
+                let mut gyro = fixtures::noise(0x9E37_79B9_7F4A_7C15, 0.002);
                 let step_deg = 50.0f32 / 150.0;
                 let mut roll_deg = 0.0f32;
                 for seq in 0u64.. {
@@ -92,7 +96,7 @@ impl Drop for Feeder {
 fn reset(dir: &TempDir, prefix: &str, extra: &[&str]) -> (bool, String, String) {
     let mut args = vec!["reset", "--prefix", prefix, "--timeout-s", "30"];
     args.extend_from_slice(extra);
-    Proc::spawn(dir, &args).finish(WITHIN)
+    tipguard(dir, &args).finish(WITHIN)
 }
 
 fn sample(c: &SafetyCommand) -> bool {
@@ -102,16 +106,16 @@ fn sample(c: &SafetyCommand) -> bool {
 #[test]
 fn an_operator_reset_is_refused_while_the_tilt_persists_and_releases_the_stop_once_it_clears() {
     let dir = TempDir::new("reset");
-    let prefix = common::prefix("reset");
-    let policy = dir.policy("policy.toml", &common::warning_only_policy(2000.0));
-    let recorder = Recorder::new(&prefix);
+    let prefix = tipguard_tests::prefix("reset");
+    let policy = dir.policy("policy.toml", &fixtures::warning_only_policy(2000.0));
+    let recorder = Commands::new(&prefix);
     // A 4 s budget: this VM's stalls must not add overrun causes to the tilt's.
-    let supervisor = Proc::spawn(
+    let supervisor = tipguard(
         &dir,
         &[
             "supervise",
             "--model",
-            &common::shipped_model(),
+            &fixtures::shipped_model(),
             "--policy",
             policy.to_str().unwrap(),
             "--prefix",
@@ -196,9 +200,9 @@ fn an_operator_reset_is_refused_while_the_tilt_persists_and_releases_the_stop_on
 #[test]
 fn a_reset_without_a_supervisor_times_out_and_fails() {
     let dir = TempDir::new("reset-none");
-    let prefix = common::prefix("reset-none");
+    let prefix = tipguard_tests::prefix("reset-none");
     let (ok, _, err) =
-        Proc::spawn(&dir, &["reset", "--prefix", &prefix, "--timeout-s", "1"]).finish(WITHIN);
+        tipguard(&dir, &["reset", "--prefix", &prefix, "--timeout-s", "1"]).finish(WITHIN);
     assert!(!ok);
     assert!(err.contains("no supervisor status"), "{err}");
 }

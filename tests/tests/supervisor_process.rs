@@ -1,129 +1,29 @@
 //! The supervisor as a real process over real shared memory. Deadlines here are generous (this
 //! VM stalls for up to 120 ms); time semantics are tested with time passed in (tests/tick.rs).
 
-mod common;
-
-use std::process::{Child, Command, Stdio};
+use std::process::Command;
 use std::time::{Duration, Instant};
 
 use tipguard_ipc::{
-    CommandKind, Endpoint, ImuSample, IpcWaitSet, Publisher, ResetRequest, ResetResult,
-    SafetyCommand, ServiceNames, Subscriber, SupervisorStatus, Waiter, Wake, WakeMode, new_waitset,
+    CommandKind, Endpoint, ImuSample, Publisher, ResetRequest, ResetResult, SafetyCommand,
+    ServiceNames, SupervisorStatus,
 };
 use tipguard_policies::{Cause, Level};
+use tipguard_tests::fixtures::{self, policy_toml, stream};
+use tipguard_tests::{CommandBits, Commands, Proc, TempDir, bin, offline_bits};
 
-const SUPERVISOR: &str = env!("CARGO_BIN_EXE_tipguard-supervisor");
 const CHILD_ENV: &str = "TIPGUARD_TEST_CHILD_PREFIX";
 
-/// A child process killed (and reaped) when the test ends, however it ends; its output goes
-/// to files (a pipe nobody reads could fill and block it), shown when a test fails.
-struct Proc(Child, Option<std::path::PathBuf>);
-
-impl Proc {
-    fn signal(&self, signal: libc::c_int) {
-        // SAFETY: kill with a pid we own and a valid signal number.
-        unsafe { libc::kill(self.0.id() as libc::pid_t, signal) };
-    }
-
-    /// Waits for the exit; returns (success, stdout, stderr).
-    fn finish(mut self, within: Duration) -> (bool, String, String) {
-        let start = Instant::now();
-        let status = loop {
-            if let Some(status) = self.0.try_wait().unwrap() {
-                break status;
-            }
-            assert!(start.elapsed() < within, "the process did not exit");
-            std::thread::sleep(Duration::from_millis(5));
-        };
-        let (out, err) = self.output();
-        (status.success(), out, err)
-    }
-
-    fn output(&self) -> (String, String) {
-        let Some(base) = &self.1 else {
-            return Default::default();
-        };
-        let read =
-            |ext: &str| std::fs::read_to_string(base.with_extension(ext)).unwrap_or_default();
-        (read("out"), read("err"))
-    }
-}
-
-impl Drop for Proc {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-        // A killed peer cannot remove its shared memory; its dead node is cleaned here.
-        tipguard_ipc::cleanup_dead_nodes();
-        if std::thread::panicking() {
-            let (out, err) = self.output();
-            eprintln!("--- child stdout:\n{out}\n--- child stderr:\n{err}");
-        }
-    }
-}
-
 fn prefix(test: &str) -> String {
-    format!("tipguard-proc-{}-{test}", std::process::id())
+    tipguard_tests::prefix(&format!("proc-{test}"))
 }
 
-fn spawn_supervisor(dir: &common::TempDir, prefix: &str, args: &[&str]) -> Proc {
-    let model = dir.model();
-    let n = std::fs::read_dir(dir.path()).unwrap().count();
-    let base = dir.path().join(format!("supervisor-{n}"));
-    let child = Command::new(SUPERVISOR)
-        .arg("--model")
-        .arg(&model)
-        .args(["--prefix", prefix])
-        .args(args)
-        .stdout(std::fs::File::create(base.with_extension("out")).unwrap())
-        .stderr(std::fs::File::create(base.with_extension("err")).unwrap())
-        .spawn()
-        .unwrap();
-    Proc(child, Some(base))
-}
-
-/// The test's side: a command subscriber with its waiter.
-struct Controller {
-    _endpoint: Endpoint,
-    commands: Subscriber<SafetyCommand>,
-    waitset: IpcWaitSet,
-}
-
-impl Controller {
-    fn new(prefix: &str) -> Controller {
-        let endpoint = Endpoint::new("test-controller", ServiceNames::with_prefix(prefix)).unwrap();
-        let commands = endpoint.subscriber::<SafetyCommand>().unwrap();
-        Controller {
-            _endpoint: endpoint,
-            commands,
-            waitset: new_waitset().unwrap(),
-        }
-    }
-
-    /// Receives commands until `done` says so; panics after `within`.
-    fn until(
-        &self,
-        within: Duration,
-        mut done: impl FnMut(&SafetyCommand) -> bool,
-    ) -> Vec<SafetyCommand> {
-        let waiter = Waiter::new(WakeMode::Listener, &self.commands, &self.waitset).unwrap();
-        let start = Instant::now();
-        let mut seen = Vec::new();
-        loop {
-            while let Some(c) = self.commands.receive().unwrap() {
-                seen.push(*c);
-                if done(&c) {
-                    return seen;
-                }
-            }
-            assert!(
-                start.elapsed() < within,
-                "condition not met within {within:?}; last: {:?}",
-                seen.last()
-            );
-            let _: Wake = waiter.wait(Duration::from_millis(10)).unwrap();
-        }
-    }
+/// `tipguard-supervisor --model <golden> --prefix PREFIX ARGS` as a child process.
+fn spawn_supervisor(dir: &TempDir, prefix: &str, args: &[&str]) -> Proc {
+    let model = dir.golden_model();
+    let mut all = vec!["--model", model.to_str().unwrap(), "--prefix", prefix];
+    all.extend_from_slice(args);
+    Proc::spawn(&bin("tipguard-supervisor"), dir, &all)
 }
 
 fn imu_publisher(prefix: &str) -> (Endpoint, Publisher<ImuSample>) {
@@ -137,16 +37,11 @@ fn imu_publisher(prefix: &str) -> (Endpoint, Publisher<ImuSample>) {
 /// IMU subscriber exists once it has sent a command).
 fn feed(
     imu: &Publisher<ImuSample>,
-    controller: &Controller,
+    controller: &Commands,
     samples: &[ImuSample],
 ) -> Vec<SafetyCommand> {
     const WINDOW: usize = 64;
-    let waiter = Waiter::new(
-        WakeMode::Listener,
-        &controller.commands,
-        &controller.waitset,
-    )
-    .unwrap();
+    let waiter = controller.waiter();
     let (mut sent, mut ticked) = (0usize, 0usize);
     let mut all = Vec::new();
     let start = Instant::now();
@@ -156,7 +51,7 @@ fn feed(
             sent += 1;
         }
         let _ = waiter.wait(Duration::from_millis(10)).unwrap();
-        while let Some(c) = controller.commands.receive().unwrap() {
+        while let Some(c) = controller.subscriber.receive().unwrap() {
             if c.kind() == Some(CommandKind::Sample) {
                 ticked += 1;
             }
@@ -175,7 +70,7 @@ fn feed(
 /// supervisor mid-feed); returns the stamps and every command received meanwhile.
 fn feed_real_time(
     imu: &Publisher<ImuSample>,
-    controller: &Controller,
+    controller: &Commands,
     samples: &[ImuSample],
     mut before: impl FnMut(usize),
 ) -> (Vec<u64>, Vec<SafetyCommand>) {
@@ -190,7 +85,7 @@ fn feed_real_time(
         })
         .unwrap();
         stamps.push(stamp_ns);
-        while let Some(c) = controller.commands.receive().unwrap() {
+        while let Some(c) = controller.subscriber.receive().unwrap() {
             commands.push(*c);
         }
         // Real time from the start, so this process's own stalls do not pile up.
@@ -202,10 +97,10 @@ fn feed_real_time(
 
 #[test]
 fn a_live_run_commands_what_an_offline_run_decides_bit_for_bit() {
-    let dir = common::TempDir::new("live-offline");
+    let dir = TempDir::new("live-offline");
     let prefix = prefix("live");
-    let policy = dir.policy(&common::policy_toml(2000.0));
-    let controller = Controller::new(&prefix);
+    let policy = dir.write("policy.toml", &policy_toml(2000.0));
+    let controller = Commands::new(&prefix);
     // A 4 s budget: an overrun (this VM stalls) would rightly change the decisions.
     let supervisor = spawn_supervisor(
         &dir,
@@ -219,17 +114,14 @@ fn a_live_run_commands_what_an_offline_run_decides_bit_for_bit() {
     );
     let (_imu_endpoint, imu) = imu_publisher(&prefix);
     let mut commands = controller.until(Duration::from_secs(30), |_| true);
-    let samples = common::stream(1500, true);
+    let samples = stream(1500, true);
     commands.extend(feed(&imu, &controller, &samples));
 
     let ticked: Vec<&SafetyCommand> = commands
         .iter()
         .filter(|c| c.kind() == Some(CommandKind::Sample))
         .collect();
-    let live: Vec<_> = ticked
-        .iter()
-        .map(|c| common::CommandBits::of_command(c))
-        .collect();
+    let live: Vec<_> = ticked.iter().map(|c| CommandBits::of_command(c)).collect();
     // The tick's time input is the host's receive time, recorded in every command: fed the
     // same samples and receive times, the offline tick decides the same, bit for bit.
     let received_ns: Vec<u64> = ticked.iter().map(|c| c.received_ns).collect();
@@ -237,7 +129,7 @@ fn a_live_run_commands_what_an_offline_run_decides_bit_for_bit() {
         received_ns.windows(2).all(|w| w[0] <= w[1]),
         "the host clock never goes back"
     );
-    let offline = common::offline_bits(&samples, &received_ns, &common::policy(2000.0));
+    let offline = offline_bits(&samples, &received_ns, &fixtures::policy(2000.0));
     assert_eq!(live.len(), offline.len());
     for (i, (l, o)) in live.iter().zip(&offline).enumerate() {
         assert_eq!(l, o, "tick {i}");
@@ -262,10 +154,10 @@ fn a_live_run_commands_what_an_offline_run_decides_bit_for_bit() {
 fn the_supervisor_loop_makes_no_heap_allocation_in_100k_ticks() {
     const SETTLE: u64 = 1000;
     const TICKS: u64 = 100_000;
-    let dir = common::TempDir::new("no-alloc");
+    let dir = TempDir::new("no-alloc");
     let prefix = prefix("alloc");
-    let policy = dir.policy(&common::policy_toml(2000.0));
-    let controller = Controller::new(&prefix);
+    let policy = dir.write("policy.toml", &policy_toml(2000.0));
+    let controller = Commands::new(&prefix);
     let status_endpoint =
         Endpoint::new("test-monitor", ServiceNames::with_prefix(&prefix)).unwrap();
     let statuses = status_endpoint.subscriber::<SupervisorStatus>().unwrap();
@@ -281,7 +173,7 @@ fn the_supervisor_loop_makes_no_heap_allocation_in_100k_ticks() {
     );
     let (_imu_endpoint, imu) = imu_publisher(&prefix);
     controller.until(Duration::from_secs(30), |_| true);
-    let samples = common::stream(SETTLE + TICKS, true);
+    let samples = stream(SETTLE + TICKS, true);
     // The latest status after the loop has idled (heartbeats publish status too).
     let settled = || {
         std::thread::sleep(Duration::from_millis(200));
@@ -322,10 +214,10 @@ fn reset_requests_are_answered_in_the_status_and_logged_without_heap_allocation(
     const SETTLE: u64 = 1000;
     const TICKS: u64 = 20_000;
     const CHUNKS: u64 = 10;
-    let dir = common::TempDir::new("reset-alloc");
+    let dir = TempDir::new("reset-alloc");
     let prefix = prefix("reset");
-    let policy = dir.policy(&common::policy_toml(2000.0));
-    let controller = Controller::new(&prefix);
+    let policy = dir.write("policy.toml", &policy_toml(2000.0));
+    let controller = Commands::new(&prefix);
     let operator = Endpoint::new("test-operator", ServiceNames::with_prefix(&prefix)).unwrap();
     let statuses = operator.subscriber::<SupervisorStatus>().unwrap();
     let resets = operator.publisher::<ResetRequest>().unwrap();
@@ -341,7 +233,7 @@ fn reset_requests_are_answered_in_the_status_and_logged_without_heap_allocation(
     );
     let (_imu_endpoint, imu) = imu_publisher(&prefix);
     controller.until(Duration::from_secs(30), |_| true);
-    let samples = common::stream(SETTLE + TICKS, true);
+    let samples = stream(SETTLE + TICKS, true);
     let settled = || {
         std::thread::sleep(Duration::from_millis(200));
         statuses.receive_latest().unwrap().expect("a status")
@@ -412,9 +304,9 @@ fn reset_requests_are_answered_in_the_status_and_logged_without_heap_allocation(
 
 #[test]
 fn a_second_supervisor_is_refused_the_command_service() {
-    let dir = common::TempDir::new("second");
+    let dir = TempDir::new("second");
     let prefix = prefix("second");
-    let controller = Controller::new(&prefix);
+    let controller = Commands::new(&prefix);
     let first = spawn_supervisor(&dir, &prefix, &[]);
     let first_commands = controller.until(Duration::from_secs(30), |_| true);
     assert_eq!(first_commands[0].kind(), Some(CommandKind::AwaitingInput));
@@ -436,22 +328,18 @@ fn a_second_supervisor_is_refused_the_command_service() {
 
 #[test]
 fn a_killed_imu_publisher_makes_the_supervisor_stop_the_rover() {
-    let dir = common::TempDir::new("killed");
+    let dir = TempDir::new("killed");
     let prefix = prefix("killed");
-    let policy = dir.policy(&common::policy_toml(1000.0));
-    let controller = Controller::new(&prefix);
+    let policy = dir.write("policy.toml", &policy_toml(1000.0));
+    let controller = Commands::new(&prefix);
     let supervisor = spawn_supervisor(&dir, &prefix, &["--policy", policy.to_str().unwrap()]);
     controller.until(Duration::from_secs(30), |_| true);
 
-    let feeder = Proc(
+    let feeder = Proc::spawn_with(
         Command::new(std::env::current_exe().unwrap())
-            .args(["--exact", "child_imu_feed", "--nocapture"])
-            .env(CHILD_ENV, &prefix)
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .unwrap(),
-        None,
+            .args(["--ignored", "--exact", "child_imu_feed", "--nocapture"])
+            .env(CHILD_ENV, &prefix),
+        &dir,
     );
     let mut sample_ticks = 0;
     controller.until(Duration::from_secs(60), |c| {
@@ -492,14 +380,14 @@ fn a_killed_imu_publisher_makes_the_supervisor_stop_the_rover() {
 /// and stamps go on) are rejected and the rover stops, `FOREIGN_SOURCE`, latched.
 #[test]
 fn samples_from_a_publisher_that_replaced_the_driver_stop_the_rover() {
-    let dir = common::TempDir::new("foreign");
+    let dir = TempDir::new("foreign");
     let prefix = prefix("foreign");
-    let policy = dir.policy(&common::policy_toml(1000.0));
-    let controller = Controller::new(&prefix);
+    let policy = dir.write("policy.toml", &policy_toml(1000.0));
+    let controller = Commands::new(&prefix);
     let supervisor = spawn_supervisor(&dir, &prefix, &["--policy", policy.to_str().unwrap()]);
     controller.until(Duration::from_secs(30), |_| true);
 
-    let samples = common::stream(80, false);
+    let samples = stream(80, false);
     let (driver_endpoint, driver) = imu_publisher(&prefix);
     let before = feed(&driver, &controller, &samples[..40]);
     assert_ne!(before.last().unwrap().level(), Level::EmergencyStop);
@@ -529,16 +417,17 @@ fn samples_from_a_publisher_that_replaced_the_driver_stop_the_rover() {
 }
 
 /// Not a test of its own: the IMU feed that `a_killed_imu_publisher_...` runs as a child
-/// process (this test binary, re-executed) and kills. Without the variable it does nothing.
+/// process (this test binary, re-executed with `--ignored --exact child_imu_feed`) and kills.
+/// Ignored, so a test run shows it as such instead of as a pass.
 #[test]
+#[ignore = "the IMU feed a_killed_imu_publisher_makes_the_supervisor_stop_the_rover runs as its child"]
 fn child_imu_feed() {
-    let Ok(prefix) = std::env::var(CHILD_ENV) else {
-        return;
-    };
+    let prefix = std::env::var(CHILD_ENV)
+        .unwrap_or_else(|_| panic!("{CHILD_ENV} names the services to feed (a child of a test)"));
     let endpoint = Endpoint::new("test-feeder", ServiceNames::with_prefix(&prefix)).unwrap();
     let imu = endpoint.publisher::<ImuSample>().unwrap();
     // Varied values (no stuck axis), contiguous sequence numbers and stamps, until killed.
-    let chunk = common::stream(1000, false);
+    let chunk = stream(1000, false);
     for round in 0u64.. {
         for sample in &chunk {
             let seq = round * 1000 + sample.seq;
@@ -560,10 +449,10 @@ fn child_imu_feed() {
 #[test]
 fn after_a_stall_no_sample_older_than_the_stale_deadline_is_judged_and_the_loss_is_counted() {
     const STALE_MS: u64 = 200;
-    let dir = common::TempDir::new("stall");
+    let dir = TempDir::new("stall");
     let prefix = prefix("stall");
-    let policy = dir.policy(&common::policy_toml(STALE_MS as f64));
-    let controller = Controller::new(&prefix);
+    let policy = dir.write("policy.toml", &policy_toml(STALE_MS as f64));
+    let controller = Commands::new(&prefix);
     let monitor = Endpoint::new("test-monitor", ServiceNames::with_prefix(&prefix)).unwrap();
     let statuses = monitor.subscriber::<SupervisorStatus>().unwrap();
     let supervisor = spawn_supervisor(
@@ -574,7 +463,7 @@ fn after_a_stall_no_sample_older_than_the_stale_deadline_is_judged_and_the_loss_
     let (_imu_endpoint, imu) = imu_publisher(&prefix);
     controller.until(Duration::from_secs(30), |_| true);
 
-    let samples = common::stream(300, false);
+    let samples = stream(300, false);
     let (stamps, mut commands) = feed_real_time(&imu, &controller, &samples, |i| match i {
         100 => supervisor.signal(libc::SIGSTOP),
         200 => supervisor.signal(libc::SIGCONT),
@@ -637,11 +526,11 @@ fn after_a_stall_no_sample_older_than_the_stale_deadline_is_judged_and_the_loss_
 /// no heap allocation on the tick thread while recording.
 #[test]
 fn a_killed_supervisor_leaves_a_black_box_readable_up_to_its_last_flush() {
-    let dir = common::TempDir::new("blackbox");
+    let dir = TempDir::new("blackbox");
     let prefix = prefix("blackbox");
-    let policy = dir.policy(&common::policy_toml(2000.0));
+    let policy = dir.write("policy.toml", &policy_toml(2000.0));
     let record_dir = dir.path().join("black-box");
-    let controller = Controller::new(&prefix);
+    let controller = Commands::new(&prefix);
     let supervisor = spawn_supervisor(
         &dir,
         &prefix,
@@ -654,7 +543,7 @@ fn a_killed_supervisor_leaves_a_black_box_readable_up_to_its_last_flush() {
     );
     let (_imu_endpoint, imu) = imu_publisher(&prefix);
     controller.until(Duration::from_secs(30), |_| true);
-    let samples = common::stream(300, false);
+    let samples = stream(300, false);
     feed_real_time(&imu, &controller, &samples, |_| {});
     let last = samples[299].seq;
     controller.until(Duration::from_secs(30), |c| {
@@ -704,7 +593,7 @@ fn a_killed_supervisor_leaves_a_black_box_readable_up_to_its_last_flush() {
 
 #[test]
 fn a_black_box_directory_that_cannot_be_made_refuses_the_start_naming_it() {
-    let dir = common::TempDir::new("blackbox-refused");
+    let dir = TempDir::new("blackbox-refused");
     let prefix = prefix("blackbox-refused");
     let blocker = dir.path().join("a-file");
     std::fs::write(&blocker, b"not a directory").unwrap();

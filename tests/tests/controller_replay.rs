@@ -2,69 +2,18 @@
 //! test plays the other side: the supervisor for the controller, the supervisor's IMU
 //! subscriber for the replay. Deadlines are generous (this VM stalls for up to 120 ms).
 
-use std::io::{BufRead, BufReader};
-use std::process::{Child, ChildStdout, Command, Stdio};
+use std::process::Command;
+use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU8, Ordering};
-use std::sync::{Arc, mpsc};
 use std::time::{Duration, Instant};
 
 use tipguard_ipc::{CommandKind, Endpoint, ImuSample, SafetyCommand, ServiceNames};
 use tipguard_policies::{Cause, Level};
+use tipguard_tests::{Proc, TempDir, bin, prefix};
 
-const TIPGUARD: &str = env!("CARGO_BIN_EXE_tipguard");
-
-fn prefix(test: &str) -> String {
-    format!("tipguard-cli-{}-{test}", std::process::id())
-}
-
-/// A child killed and reaped when the test ends; its stdout lines arrive on a channel.
-struct Proc {
-    child: Child,
-    lines: mpsc::Receiver<String>,
-}
-
-impl Proc {
-    fn spawn(args: &[&str]) -> Proc {
-        let mut child = Command::new(TIPGUARD)
-            .args(args)
-            .stdout(Stdio::piped())
-            .stderr(Stdio::null())
-            .spawn()
-            .unwrap();
-        let stdout: ChildStdout = child.stdout.take().unwrap();
-        let (tx, lines) = mpsc::channel();
-        std::thread::spawn(move || {
-            for line in BufReader::new(stdout).lines().map_while(Result::ok) {
-                if tx.send(line).is_err() {
-                    break;
-                }
-            }
-        });
-        Proc { child, lines }
-    }
-
-    /// The next line containing `text`, within `within`.
-    fn expect(&self, text: &str, within: Duration) -> String {
-        let start = Instant::now();
-        let mut seen = Vec::new();
-        while let Some(left) = within.checked_sub(start.elapsed()) {
-            match self.lines.recv_timeout(left) {
-                Ok(line) if line.contains(text) => return line,
-                Ok(line) => seen.push(line),
-                Err(_) => break,
-            }
-        }
-        panic!("no line with {text:?} within {within:?}; saw {seen:#?}");
-    }
-}
-
-impl Drop for Proc {
-    fn drop(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-        // A killed peer cannot remove its shared memory; its dead node is cleaned here.
-        tipguard_ipc::cleanup_dead_nodes();
-    }
+/// `tipguard ARGS` as a child process.
+fn tipguard(dir: &TempDir, args: &[&str]) -> Proc {
+    Proc::spawn(&bin("tipguard"), dir, args)
 }
 
 fn command(seq: u64, level: Level, scale: f32, cause: Cause) -> SafetyCommand {
@@ -79,6 +28,7 @@ fn command(seq: u64, level: Level, scale: f32, cause: Cause) -> SafetyCommand {
 #[test]
 fn the_controller_obeys_commands_and_stops_when_the_supervisor_falls_silent() {
     let prefix = prefix("controller");
+    let dir = TempDir::new("controller");
     // The stand-in supervisor: a thread publishing the current level every 10 ms until told
     // to die (it drops its publisher: silence, as from a killed supervisor).
     let level = Arc::new(AtomicU8::new(Level::Nominal.as_u8()));
@@ -101,7 +51,10 @@ fn the_controller_obeys_commands_and_stops_when_the_supervisor_falls_silent() {
             }
         })
     };
-    let controller = Proc::spawn(&["controller", "--prefix", &prefix, "--deadline-ms", "1000"]);
+    let controller = tipguard(
+        &dir,
+        &["controller", "--prefix", &prefix, "--deadline-ms", "1000"],
+    );
     controller.expect("listening on", Duration::from_secs(30));
     let line = controller.expect("nominal", Duration::from_secs(30));
     assert!(line.contains("speed 0.50"), "{line}");
@@ -147,9 +100,8 @@ fn write_trial(dir: &std::path::Path, n: usize) -> std::path::PathBuf {
 #[test]
 fn replay_publishes_the_trial_with_its_faults() {
     let prefix = prefix("replay");
-    let dir = std::env::temp_dir().join(format!("tipguard-cli-{}-replay", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let trial = write_trial(&dir, 50);
+    let dir = TempDir::new("replay");
+    let trial = write_trial(dir.path(), 50);
     let endpoint = Endpoint::new("test-supervisor", ServiceNames::with_prefix(&prefix)).unwrap();
     let imu = endpoint.subscriber::<ImuSample>().unwrap();
     let args = [
@@ -177,13 +129,12 @@ fn replay_publishes_the_trial_with_its_faults() {
         "--linger-s",
         "1",
     ];
-    let replay = Proc::spawn(&args);
+    let replay = tipguard(&dir, &args);
     replay.expect("stopped after 45 samples", Duration::from_secs(60));
     let mut got = Vec::new();
     while let Some(s) = imu.receive().unwrap() {
         got.push(*s);
     }
-    let _ = std::fs::remove_dir_all(&dir);
     let seqs: Vec<u64> = got.iter().map(|s| s.seq).collect();
     let mut expected: Vec<u64> = (0..50).filter(|i| !(10..13).contains(i)).collect();
     expected.insert(6, 5); // the duplicate
@@ -200,23 +151,24 @@ fn replay_publishes_the_trial_with_its_faults() {
 #[test]
 fn a_dying_replay_aborts_mid_stream() {
     let prefix = prefix("die");
-    let dir = std::env::temp_dir().join(format!("tipguard-cli-{}-die", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let trial = write_trial(&dir, 30);
-    let mut replay = Proc::spawn(&[
-        "replay",
-        trial.to_str().unwrap(),
-        "--prefix",
-        &prefix,
-        "--no-wait",
-        "--speed",
-        "0",
-        "--die-after",
-        "10",
-    ]);
+    let dir = TempDir::new("die");
+    let trial = write_trial(dir.path(), 30);
+    let mut replay = tipguard(
+        &dir,
+        &[
+            "replay",
+            trial.to_str().unwrap(),
+            "--prefix",
+            &prefix,
+            "--no-wait",
+            "--speed",
+            "0",
+            "--die-after",
+            "10",
+        ],
+    );
     replay.expect("dying after 10 samples", Duration::from_secs(60));
     let status = replay.child.wait().unwrap();
-    let _ = std::fs::remove_dir_all(&dir);
     assert!(!status.success(), "abort is not a clean exit");
     // Its node is dead: the next start (or this) removes its shared memory.
     tipguard_ipc::cleanup_dead_nodes();
@@ -224,7 +176,7 @@ fn a_dying_replay_aborts_mid_stream() {
 
 #[test]
 fn malformed_faults_are_refused_with_the_flag_named() {
-    let out = Command::new(TIPGUARD)
+    let out = Command::new(bin("tipguard"))
         .args(["replay", "x.csv", "--stuck", "qq:1:2"])
         .output()
         .unwrap();

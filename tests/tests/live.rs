@@ -3,18 +3,22 @@
 //! `tipguard controller`, with this test recording the commands. Deadlines are generous (this
 //! VM stalls for up to 120 ms); time semantics are tested with time passed in elsewhere.
 
-mod common;
-
 use std::path::Path;
 use std::time::{Duration, Instant};
 
-use common::{Proc, Recorder, TempDir};
 use tipguard_ipc::{CommandKind, SafetyCommand};
 use tipguard_lstm_kernel::ModelFile;
 use tipguard_policies::{Level, PolicyConfig};
+use tipguard_tests::fixtures;
+use tipguard_tests::{Commands, Proc, TempDir, bin};
 use tipguard_trials::{Events, Trial};
 
 const WITHIN: Duration = Duration::from_secs(120);
+
+/// `tipguard ARGS` as a child process.
+fn tipguard(dir: &TempDir, args: &[&str]) -> Proc {
+    Proc::spawn(&bin("tipguard"), dir, args)
+}
 /// The stale deadline of these supervisors (ms): a rover keeps 50, this VM stalls for 120.
 const STALE_AFTER_MS: f64 = 2000.0;
 
@@ -36,14 +40,14 @@ fn live_commands(
     policy: &PolicyConfig,
 ) -> Vec<SafetyCommand> {
     let policy = dir.policy("policy.toml", policy);
-    let recorder = Recorder::new(prefix);
+    let recorder = Commands::new(prefix);
     // A 4 s budget: this VM's stalls must not add overrun causes to what the trial does.
-    let supervisor = Proc::spawn(
+    let supervisor = tipguard(
         dir,
         &[
             "supervise",
             "--model",
-            &common::shipped_model(),
+            &fixtures::shipped_model(),
             "--policy",
             policy.to_str().unwrap(),
             "--prefix",
@@ -56,7 +60,7 @@ fn live_commands(
         ],
     );
     recorder.until(WITHIN, |_| true);
-    let replay = Proc::spawn(
+    let replay = tipguard(
         dir,
         &[
             "replay",
@@ -101,13 +105,13 @@ fn live_commands(
 #[test]
 fn a_slip_trial_gives_no_emergency_stop() {
     let dir = TempDir::new("slip");
-    let prefix = common::prefix("slip");
+    let prefix = tipguard_tests::prefix("slip");
     // The default dataset's held-out slip trial (seed 1001): the wheels spin in loose soil on
     // a 22 degree slope and the rover slides back.
     let (trial, csv) = simulate(&dir, "slip_loose_slope", 1001);
     let events = Events::from_trial(&trial).expect("a simulated trial has labels");
     assert!(!events.slip_intervals.is_empty(), "the trial slips");
-    let policy = common::shipped_policy(STALE_AFTER_MS);
+    let policy = fixtures::shipped_policy(STALE_AFTER_MS);
     let commands = live_commands(&dir, &prefix, &csv, trial.len(), &policy);
     let stop = commands.iter().find(|c| c.level() == Level::EmergencyStop);
     assert!(stop.is_none(), "slip is not a tip-over: {stop:?}");
@@ -119,11 +123,11 @@ fn a_slip_trial_gives_no_emergency_stop() {
 #[test]
 fn a_gentle_normal_trial_stays_nominal() {
     let dir = TempDir::new("normal");
-    let prefix = common::prefix("normal");
+    let prefix = tipguard_tests::prefix("normal");
     // Straight and gently turning on firm, lightly bumpy ground, a held-out seed.
     let (trial, csv) = simulate(&dir, "flat", 1001);
-    let policy = common::shipped_policy(STALE_AFTER_MS);
-    let model = ModelFile::load(Path::new(&common::shipped_model())).unwrap();
+    let policy = fixtures::shipped_policy(STALE_AFTER_MS);
+    let model = ModelFile::load(Path::new(&fixtures::shipped_model())).unwrap();
     let refill = (model.architecture.input_len + model.architecture.output_len) as u64;
     // Holds run on the supervisor's clock (the samples' receive times, recorded in every
     // command), not on the stamps: the replay is faster than real time.
@@ -165,14 +169,17 @@ fn a_gentle_normal_trial_stays_nominal() {
 fn a_killed_supervisor_leaves_the_controller_stopped_within_its_deadline() {
     const DEADLINE_MS: u64 = 1000;
     let dir = TempDir::new("killed");
-    let prefix = common::prefix("killed");
-    let policy = dir.policy("policy.toml", &common::warning_only_policy(STALE_AFTER_MS));
-    let supervisor = Proc::spawn(
+    let prefix = tipguard_tests::prefix("killed");
+    let policy = dir.policy(
+        "policy.toml",
+        &fixtures::warning_only_policy(STALE_AFTER_MS),
+    );
+    let supervisor = tipguard(
         &dir,
         &[
             "supervise",
             "--model",
-            &common::shipped_model(),
+            &fixtures::shipped_model(),
             "--policy",
             policy.to_str().unwrap(),
             "--prefix",
@@ -181,7 +188,7 @@ fn a_killed_supervisor_leaves_the_controller_stopped_within_its_deadline() {
             "4000000",
         ],
     );
-    let controller = Proc::spawn(
+    let controller = tipguard(
         &dir,
         &[
             "controller",
@@ -193,8 +200,8 @@ fn a_killed_supervisor_leaves_the_controller_stopped_within_its_deadline() {
     );
     controller.expect("listening on", WITHIN);
     // A rover at rest for longer than the test, at real time.
-    let trial = common::write_rest_trial(&dir, 600.0);
-    let _replay = Proc::spawn(
+    let trial = fixtures::write_rest_trial(&dir, 600.0);
+    let _replay = tipguard(
         &dir,
         &["replay", trial.to_str().unwrap(), "--prefix", &prefix],
     );
@@ -244,17 +251,17 @@ fn a_killed_supervisor_leaves_the_controller_stopped_within_its_deadline() {
 #[test]
 fn a_killed_supervisors_black_box_reproduces_its_decisions_offline_and_converts_to_a_trial() {
     let dir = TempDir::new("blackbox-check");
-    let prefix = common::prefix("blackbox-check");
+    let prefix = tipguard_tests::prefix("blackbox-check");
     let (trial, csv) = simulate(&dir, "near_tip_over_rock_descent", 1001);
-    let policy = dir.policy("policy.toml", &common::shipped_policy(STALE_AFTER_MS));
+    let policy = dir.policy("policy.toml", &fixtures::shipped_policy(STALE_AFTER_MS));
     let record = dir.path().join("black-box");
-    let recorder = Recorder::new(&prefix);
-    let supervisor = Proc::spawn(
+    let recorder = Commands::new(&prefix);
+    let supervisor = tipguard(
         &dir,
         &[
             "supervise",
             "--model",
-            &common::shipped_model(),
+            &fixtures::shipped_model(),
             "--policy",
             policy.to_str().unwrap(),
             "--prefix",
@@ -266,7 +273,7 @@ fn a_killed_supervisors_black_box_reproduces_its_decisions_offline_and_converts_
         ],
     );
     recorder.until(WITHIN, |_| true);
-    let replay = Proc::spawn(
+    let replay = tipguard(
         &dir,
         &[
             "replay",
@@ -307,7 +314,7 @@ fn a_killed_supervisors_black_box_reproduces_its_decisions_offline_and_converts_
 
     let mut args = vec!["blackbox", "--check"];
     args.extend(files.iter().map(String::as_str));
-    let check = Proc::spawn(&dir, &args);
+    let check = tipguard(&dir, &args);
     let line = check.expect("reproduced bit for bit", WITHIN);
     println!("{line}");
     let (ok, _, err) = check.finish(WITHIN);
@@ -320,16 +327,16 @@ fn a_killed_supervisors_black_box_reproduces_its_decisions_offline_and_converts_
     assert!(line.contains("without the shutdown"), "{line}");
 
     // Another policy is not the run's: refused, saying so.
-    let other = dir.policy("other.toml", &common::warning_only_policy(STALE_AFTER_MS));
+    let other = dir.policy("other.toml", &fixtures::warning_only_policy(STALE_AFTER_MS));
     let mut args = vec!["blackbox", "--check", "--policy", other.to_str().unwrap()];
     args.extend(files.iter().map(String::as_str));
-    let (ok, _, err) = Proc::spawn(&dir, &args).finish(WITHIN);
+    let (ok, _, err) = tipguard(&dir, &args).finish(WITHIN);
     assert!(!ok);
     assert!(err.contains("not the recorded run's"), "{err}");
 
     // The recording as a trial: what the driver sent, less what a trial cannot hold.
     let out = dir.path().join("from-black-box.csv");
-    let convert = Proc::spawn(&dir, &["convert", &files[0], out.to_str().unwrap()]);
+    let convert = tipguard(&dir, &["convert", &files[0], out.to_str().unwrap()]);
     let line = convert.expect("samples", WITHIN);
     assert!(convert.finish(WITHIN).0, "{line}");
     let back = Trial::load(&out).unwrap();
@@ -337,13 +344,13 @@ fn a_killed_supervisors_black_box_reproduces_its_decisions_offline_and_converts_
     assert!(line.contains("3 left out (non-finite)"), "{line}");
 
     // And re-sent from the black box itself (no supervisor listening: --no-wait).
-    let replay = Proc::spawn(
+    let replay = tipguard(
         &dir,
         &[
             "replay",
             &files[0],
             "--prefix",
-            &common::prefix("blackbox-resend"),
+            &tipguard_tests::prefix("blackbox-resend"),
             "--speed",
             "0",
             "--no-wait",
@@ -363,19 +370,19 @@ fn a_killed_supervisors_black_box_reproduces_its_decisions_offline_and_converts_
 fn a_killed_supervisors_black_box_loses_at_most_the_last_100_ms() {
     const KILLS: u64 = 7;
     let dir = TempDir::new("blackbox-kill");
-    let rest = common::write_rest_trial(&dir, 60.0);
-    let policy = dir.policy("policy.toml", &common::shipped_policy(STALE_AFTER_MS));
+    let rest = fixtures::write_rest_trial(&dir, 60.0);
+    let policy = dir.policy("policy.toml", &fixtures::shipped_policy(STALE_AFTER_MS));
     let mut losses_ms = Vec::new();
     for kill in 0..KILLS {
-        let prefix = common::prefix(&format!("blackbox-kill-{kill}"));
+        let prefix = tipguard_tests::prefix(&format!("blackbox-kill-{kill}"));
         let record = dir.path().join(format!("black-box-{kill}"));
-        let recorder = Recorder::new(&prefix);
-        let supervisor = Proc::spawn(
+        let recorder = Commands::new(&prefix);
+        let supervisor = tipguard(
             &dir,
             &[
                 "supervise",
                 "--model",
-                &common::shipped_model(),
+                &fixtures::shipped_model(),
                 "--policy",
                 policy.to_str().unwrap(),
                 "--prefix",
@@ -387,7 +394,7 @@ fn a_killed_supervisors_black_box_loses_at_most_the_last_100_ms() {
             ],
         );
         recorder.until(WITHIN, |_| true);
-        let replay = Proc::spawn(
+        let replay = tipguard(
             &dir,
             &[
                 "replay",
@@ -448,15 +455,15 @@ fn a_killed_supervisors_black_box_loses_at_most_the_last_100_ms() {
 #[test]
 fn the_live_view_serves_a_running_supervisors_status_to_a_viewer_at_idle_priority() {
     let dir = TempDir::new("monitor");
-    let prefix = common::prefix("monitor");
-    let policy = dir.policy("policy.toml", &common::shipped_policy(STALE_AFTER_MS));
-    let recorder = Recorder::new(&prefix);
-    let _supervisor = Proc::spawn(
+    let prefix = tipguard_tests::prefix("monitor");
+    let policy = dir.policy("policy.toml", &fixtures::shipped_policy(STALE_AFTER_MS));
+    let recorder = Commands::new(&prefix);
+    let _supervisor = tipguard(
         &dir,
         &[
             "supervise",
             "--model",
-            &common::shipped_model(),
+            &fixtures::shipped_model(),
             "--policy",
             policy.to_str().unwrap(),
             "--prefix",
@@ -464,7 +471,7 @@ fn the_live_view_serves_a_running_supervisors_status_to_a_viewer_at_idle_priorit
         ],
     );
     recorder.until(WITHIN, |_| true);
-    let monitor = Proc::spawn(&dir, &["monitor", "--prefix", &prefix, "--port", "0"]);
+    let monitor = tipguard(&dir, &["monitor", "--prefix", &prefix, "--port", "0"]);
     let line = monitor.expect("monitor: serving ws://127.0.0.1:", WITHIN);
     let port: u16 = line
         .split("ws://127.0.0.1:")

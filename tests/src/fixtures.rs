@@ -1,0 +1,216 @@
+//! Files and data of the tests: the workspace root, service prefixes apart from every other
+//! test's, a temporary directory per test, the shipped and golden models, the test policies,
+//! and synthetic IMU streams and trials.
+
+use std::path::{Path, PathBuf};
+
+use tipguard_lstm_kernel::ModelFile;
+use tipguard_policies::{ImuSample, PolicyConfig};
+
+/// The workspace root (the shipped models are under it).
+pub fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+/// Service names apart from every other test's (tests run in parallel, in several binaries).
+pub fn prefix(test: &str) -> String {
+    format!("tipguard-test-{}-{test}", std::process::id())
+}
+
+/// A fresh directory for one test's files, removed on drop.
+pub struct TempDir(PathBuf);
+
+impl TempDir {
+    /// `tipguard-test-<pid>-<test>` under the system's temporary directory, made anew.
+    pub fn new(test: &str) -> TempDir {
+        let dir = std::env::temp_dir().join(format!("tipguard-test-{}-{test}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        TempDir(dir)
+    }
+
+    /// The directory.
+    pub fn path(&self) -> &Path {
+        &self.0
+    }
+
+    /// Writes `text` to `name` in the directory and returns its path.
+    pub fn write(&self, name: &str, text: &str) -> PathBuf {
+        let path = self.0.join(name);
+        std::fs::write(&path, text).unwrap();
+        path
+    }
+
+    /// Writes `config` as a policy file and returns its path.
+    pub fn policy(&self, name: &str, config: &PolicyConfig) -> PathBuf {
+        self.write(name, &config.to_toml_string())
+    }
+
+    /// Writes the [`golden_model`] and returns its path.
+    pub fn golden_model(&self) -> PathBuf {
+        self.write("model.json", &golden_model().to_json_string())
+    }
+}
+
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+/// The paper-sized golden model of the kernel's tests (trained weights, 6 axes, 25 in, 5 out).
+pub fn golden_model() -> ModelFile {
+    let text = include_str!("../../lstm_kernel/tests/fixtures/golden_paper.json");
+    let doc: serde_json::Value = serde_json::from_str(text).unwrap();
+    ModelFile::from_json_str(&doc["model"].to_string()).unwrap()
+}
+
+/// The default policy with a stale deadline of `stale_after_ms` (process tests use >= 1 s:
+/// this VM stalls for up to 120 ms), and a detector that only warns: the golden test model
+/// has the paper's shape but was not trained on this motion, so its residuals are large
+/// everywhere; the tilt guard, the sample guard and the stale deadline decide the stops.
+pub fn policy_toml(stale_after_ms: f64) -> String {
+    format!(
+        "extends = \"defaults\"\n[sample_guard]\nstale_after_ms = {stale_after_ms:.1}\n\
+         [detector.slow_down]\nenabled = false\n\
+         [detector.emergency_stop]\nenabled = false\n"
+    )
+}
+
+/// [`policy_toml`], parsed.
+pub fn policy(stale_after_ms: f64) -> PolicyConfig {
+    PolicyConfig::from_toml_str(&policy_toml(stale_after_ms)).unwrap()
+}
+
+/// A deterministic 100 Hz stream: level rover at rest with LSB-sized noise, and with
+/// `events` a NaN sample at 400, a lost sample at 700 and a roll from 0 to 50 degrees
+/// (beyond the 45 degree static tip angle) between 1000 and 1150, held after.
+pub fn stream(n: u64, events: bool) -> Vec<ImuSample> {
+    let mut noise = noise(0x2545_F491_4F6C_DD1D, 0.02);
+    let mut out = Vec::new();
+    let mut seq = 0u64;
+    for i in 0..n {
+        if events && i == 700 {
+            seq += 1; // one sample lost
+        }
+        let mut values = [
+            noise(),
+            noise(),
+            9.81 + noise(),
+            noise() * 0.1,
+            noise() * 0.1,
+            noise() * 0.1,
+        ];
+        if events && i >= 1000 {
+            let max_rad = 50f32.to_radians();
+            let rate_radps = max_rad / 1.5;
+            let roll = (rate_radps * (i - 1000) as f32 * 0.01).min(max_rad);
+            values[1] += 9.81 * roll.sin();
+            values[2] += 9.81 * roll.cos() - 9.81;
+            if i < 1150 {
+                values[3] += rate_radps;
+            }
+        }
+        if events && i == 400 {
+            values[4] = f32::NAN;
+        }
+        out.push(ImuSample {
+            seq,
+            stamp_ns: seq * 10_000_000,
+            values,
+        });
+        seq += 1;
+    }
+    out
+}
+
+/// The shipped simulated-rover policy with a stale deadline this VM can keep (its stalls
+/// reach 120 ms; a rover keeps 50 ms), as the demo runs it.
+pub fn shipped_policy(stale_after_ms: f64) -> PolicyConfig {
+    let mut config =
+        tipguard_supervisor::runner::load_policy(Some(&root().join("models/policy_sim.toml")))
+            .unwrap();
+    config.sample_guard.stale_after_ms = stale_after_ms;
+    config
+}
+
+/// [`shipped_policy`] with a learned detector that only warns: synthetic IMU streams are not
+/// the motion the shipped model learned, so there the tilt guard, the sample guard and the
+/// stale deadline decide the stops.
+pub fn warning_only_policy(stale_after_ms: f64) -> PolicyConfig {
+    let mut config = shipped_policy(stale_after_ms);
+    config.detector.slow_down.enabled = false;
+    config.detector.emergency_stop.enabled = false;
+    config
+}
+
+/// The shipped model, trained on the default simulated dataset.
+pub fn shipped_model() -> String {
+    root()
+        .join("models/paper_sim.json")
+        .to_string_lossy()
+        .into_owned()
+}
+
+/// A deterministic xorshift noise source, `amplitude` peak to peak.
+pub fn noise(seed: u64, amplitude: f32) -> impl FnMut() -> f32 {
+    let mut state = seed | 1;
+    move || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        ((state >> 40) as f32 / (1u64 << 24) as f32 - 0.5) * amplitude
+    }
+}
+
+/// A trial CSV of a level rover at rest with sensor noise on every axis (no axis stuck),
+/// `seconds` long at 100 Hz.
+pub fn write_rest_trial(dir: &TempDir, seconds: f64) -> PathBuf {
+    let mut accel = noise(0x2545_F491_4F6C_DD1D, 0.02);
+    let mut gyro = noise(0x9E37_79B9_7F4A_7C15, 0.002);
+    let mut csv = String::from("t,ax,ay,az,gx,gy,gz\n");
+    for i in 0..(seconds * 100.0) as usize {
+        csv.push_str(&format!(
+            "{:.2},{},{},{},{},{},{}\n",
+            i as f64 * 0.01,
+            accel(),
+            accel(),
+            9.81 + accel(),
+            gyro(),
+            gyro(),
+            gyro()
+        ));
+    }
+    let path = dir.path().join("rest.csv");
+    std::fs::write(&path, csv).unwrap();
+    path
+}
+
+/// A smooth, unlabelled six-axis trial of `n` samples at 100 Hz (for training tests).
+pub fn write_trial(dir: &Path, name: &str, n: usize, seed: u64) {
+    let samples = (0..n)
+        .map(|i| {
+            let t = i as f32 * 0.01 + seed as f32;
+            let g = (t * 8.0).sin();
+            [
+                0.3 * g,
+                0.2 * (t * 3.0).cos(),
+                9.81 + 0.5 * g.abs(),
+                0.1 * g,
+                0.2 * (t * 5.0).sin(),
+                0.05 * t.sin(),
+            ]
+        })
+        .collect();
+    let stamps = (0..n as u64).map(|i| i * 10_000_000).collect();
+    let t = tipguard_trials::Trial::new(
+        tipguard_trials::TrialMeta::named(name),
+        stamps,
+        samples,
+        None,
+        None,
+    )
+    .unwrap();
+    std::fs::create_dir_all(dir).unwrap();
+    t.write(dir.join(format!("{name}.csv"))).unwrap();
+}
