@@ -88,12 +88,16 @@ pub fn avoid_cpu(cpu: usize) -> io::Result<()> {
 /// The OS error: `EPERM` without CAP_SYS_NICE or an `RLIMIT_RTPRIO` (`ulimit -r`) of at least
 /// `priority`; `EINVAL` for a priority out of range.
 pub fn set_fifo(priority: i32) -> io::Result<()> {
+    set_scheduler(libc::SCHED_FIFO, priority)
+}
+
+/// Sets the calling thread's scheduling policy and priority.
+fn set_scheduler(policy: libc::c_int, priority: i32) -> io::Result<()> {
     let param = libc::sched_param {
         sched_priority: priority,
     };
     // SAFETY: pthread_self is always valid for the calling thread; param is a valid pointer.
-    let result =
-        unsafe { libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_FIFO, &param) };
+    let result = unsafe { libc::pthread_setschedparam(libc::pthread_self(), policy, &param) };
     if result == 0 {
         Ok(())
     } else {
@@ -109,15 +113,7 @@ pub fn set_fifo(priority: i32) -> io::Result<()> {
 /// # Errors
 /// The OS error of `pthread_setschedparam`.
 pub fn set_idle() -> io::Result<()> {
-    let param = libc::sched_param { sched_priority: 0 };
-    // SAFETY: pthread_self is always valid for the calling thread; param is a valid pointer.
-    let result =
-        unsafe { libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_IDLE, &param) };
-    if result == 0 {
-        Ok(())
-    } else {
-        Err(io::Error::from_raw_os_error(result))
-    }
+    set_scheduler(libc::SCHED_IDLE, 0)
 }
 
 /// Locks all current and future pages of the process in RAM (no page faults in the loop).

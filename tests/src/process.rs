@@ -10,7 +10,7 @@ use std::process::{Child, Command, Stdio};
 use std::sync::{Arc, Mutex, mpsc};
 use std::time::{Duration, Instant};
 
-use crate::fixtures::{TempDir, root};
+use crate::fixtures::{TempDir, root, shipped_model};
 
 /// A binary of the workspace built next to the running test (`target/<profile>/NAME`).
 /// `cargo test --workspace` builds every binary before any test runs; a test run of one package
@@ -30,6 +30,29 @@ pub fn bin(name: &str) -> PathBuf {
         path.display()
     );
     path
+}
+
+/// `tipguard ARGS` as a child process.
+pub fn tipguard(dir: &TempDir, args: &[&str]) -> Proc {
+    Proc::spawn(&bin("tipguard"), dir, args)
+}
+
+/// `tipguard supervise` (the runner of `tipguard-supervisor`) with the shipped model, `policy`,
+/// the services of `prefix` and `extra` flags.
+pub fn supervise(dir: &TempDir, prefix: &str, policy: &Path, extra: &[&str]) -> Proc {
+    let model = shipped_model();
+    let policy = policy.to_str().expect("a UTF-8 path");
+    let mut args = vec![
+        "supervise",
+        "--model",
+        &model,
+        "--policy",
+        policy,
+        "--prefix",
+        prefix,
+    ];
+    args.extend_from_slice(extra);
+    tipguard(dir, &args)
 }
 
 /// A child process; see the module.

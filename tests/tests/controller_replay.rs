@@ -9,12 +9,7 @@ use std::time::{Duration, Instant};
 
 use tipguard_ipc::{CommandKind, Endpoint, ImuSample, SafetyCommand, ServiceNames};
 use tipguard_policies::{Cause, Level};
-use tipguard_tests::{Proc, TempDir, bin, prefix};
-
-/// `tipguard ARGS` as a child process.
-fn tipguard(dir: &TempDir, args: &[&str]) -> Proc {
-    Proc::spawn(&bin("tipguard"), dir, args)
-}
+use tipguard_tests::{TempDir, bin, prefix, tipguard};
 
 fn command(seq: u64, level: Level, scale: f32, cause: Cause) -> SafetyCommand {
     let mut c = SafetyCommand::stop(seq, 0, seq, CommandKind::Sample, cause);

@@ -10,15 +10,10 @@ use tipguard_ipc::{CommandKind, SafetyCommand};
 use tipguard_lstm_kernel::ModelFile;
 use tipguard_policies::{Level, PolicyConfig};
 use tipguard_tests::fixtures;
-use tipguard_tests::{Commands, Proc, TempDir, bin};
+use tipguard_tests::{Commands, TempDir, supervise, tipguard};
 use tipguard_trials::{Events, Trial};
 
 const WITHIN: Duration = Duration::from_secs(120);
-
-/// `tipguard ARGS` as a child process.
-fn tipguard(dir: &TempDir, args: &[&str]) -> Proc {
-    Proc::spawn(&bin("tipguard"), dir, args)
-}
 /// The stale deadline of these supervisors (ms): a rover keeps 50, this VM stalls for 120.
 const STALE_AFTER_MS: f64 = 2000.0;
 
@@ -42,22 +37,12 @@ fn live_commands(
     let policy = dir.policy("policy.toml", policy);
     let recorder = Commands::new(prefix);
     // A 4 s budget: this VM's stalls must not add overrun causes to what the trial does.
-    let supervisor = tipguard(
+    // Replayed at ten times real time: 1 kHz on the wire.
+    let supervisor = supervise(
         dir,
-        &[
-            "supervise",
-            "--model",
-            &fixtures::shipped_model(),
-            "--policy",
-            policy.to_str().unwrap(),
-            "--prefix",
-            prefix,
-            "--budget-us",
-            "4000000",
-            // Replayed at ten times real time: 1 kHz on the wire.
-            "--imu-rate-hz",
-            "1000",
-        ],
+        prefix,
+        &policy,
+        &["--budget-us", "4000000", "--imu-rate-hz", "1000"],
     );
     recorder.until(WITHIN, |_| true);
     let replay = tipguard(
@@ -174,20 +159,7 @@ fn a_killed_supervisor_leaves_the_controller_stopped_within_its_deadline() {
         "policy.toml",
         &fixtures::warning_only_policy(STALE_AFTER_MS),
     );
-    let supervisor = tipguard(
-        &dir,
-        &[
-            "supervise",
-            "--model",
-            &fixtures::shipped_model(),
-            "--policy",
-            policy.to_str().unwrap(),
-            "--prefix",
-            &prefix,
-            "--budget-us",
-            "4000000",
-        ],
-    );
+    let supervisor = supervise(&dir, &prefix, &policy, &["--budget-us", "4000000"]);
     let controller = tipguard(
         &dir,
         &[
@@ -256,16 +228,11 @@ fn a_killed_supervisors_black_box_reproduces_its_decisions_offline_and_converts_
     let policy = dir.policy("policy.toml", &fixtures::shipped_policy(STALE_AFTER_MS));
     let record = dir.path().join("black-box");
     let recorder = Commands::new(&prefix);
-    let supervisor = tipguard(
+    let supervisor = supervise(
         &dir,
+        &prefix,
+        &policy,
         &[
-            "supervise",
-            "--model",
-            &fixtures::shipped_model(),
-            "--policy",
-            policy.to_str().unwrap(),
-            "--prefix",
-            &prefix,
             "--imu-rate-hz",
             "1000",
             "--record",
@@ -377,16 +344,11 @@ fn a_killed_supervisors_black_box_loses_at_most_the_last_100_ms() {
         let prefix = tipguard_tests::prefix(&format!("blackbox-kill-{kill}"));
         let record = dir.path().join(format!("black-box-{kill}"));
         let recorder = Commands::new(&prefix);
-        let supervisor = tipguard(
+        let supervisor = supervise(
             &dir,
+            &prefix,
+            &policy,
             &[
-                "supervise",
-                "--model",
-                &fixtures::shipped_model(),
-                "--policy",
-                policy.to_str().unwrap(),
-                "--prefix",
-                &prefix,
                 "--imu-rate-hz",
                 "1000",
                 "--record",
@@ -458,18 +420,7 @@ fn the_live_view_serves_a_running_supervisors_status_to_a_viewer_at_idle_priorit
     let prefix = tipguard_tests::prefix("monitor");
     let policy = dir.policy("policy.toml", &fixtures::shipped_policy(STALE_AFTER_MS));
     let recorder = Commands::new(&prefix);
-    let _supervisor = tipguard(
-        &dir,
-        &[
-            "supervise",
-            "--model",
-            &fixtures::shipped_model(),
-            "--policy",
-            policy.to_str().unwrap(),
-            "--prefix",
-            &prefix,
-        ],
-    );
+    let _supervisor = supervise(&dir, &prefix, &policy, &[]);
     recorder.until(WITHIN, |_| true);
     let monitor = tipguard(&dir, &["monitor", "--prefix", &prefix, "--port", "0"]);
     let line = monitor.expect("monitor: serving ws://127.0.0.1:", WITHIN);

@@ -12,14 +12,9 @@ use std::time::Duration;
 use tipguard_ipc::{CommandKind, Endpoint, ImuSample, SafetyCommand, ServiceNames};
 use tipguard_policies::{Cause, Level};
 use tipguard_tests::fixtures;
-use tipguard_tests::{Commands, Proc, TempDir, bin};
+use tipguard_tests::{Commands, TempDir, supervise, tipguard};
 
 const WITHIN: Duration = Duration::from_secs(60);
-
-/// `tipguard ARGS` as a child process.
-fn tipguard(dir: &TempDir, args: &[&str]) -> Proc {
-    Proc::spawn(&bin("tipguard"), dir, args)
-}
 
 /// A 100 Hz IMU at rest with sensor noise; `tilted` rolls it over to 50 degrees (beyond any
 /// tip angle) at 33 deg/s, and back to level when cleared.
@@ -110,20 +105,7 @@ fn an_operator_reset_is_refused_while_the_tilt_persists_and_releases_the_stop_on
     let policy = dir.policy("policy.toml", &fixtures::warning_only_policy(2000.0));
     let recorder = Commands::new(&prefix);
     // A 4 s budget: this VM's stalls must not add overrun causes to the tilt's.
-    let supervisor = tipguard(
-        &dir,
-        &[
-            "supervise",
-            "--model",
-            &fixtures::shipped_model(),
-            "--policy",
-            policy.to_str().unwrap(),
-            "--prefix",
-            &prefix,
-            "--budget-us",
-            "4000000",
-        ],
-    );
+    let supervisor = supervise(&dir, &prefix, &policy, &["--budget-us", "4000000"]);
     recorder.until(WITHIN, |_| true);
 
     // Before any sample the start-up stop is not latched: nothing to reset.
