@@ -565,3 +565,88 @@ pub fn cleanup_dead_nodes() -> usize {
     });
     cleaned
 }
+
+#[cfg(test)]
+mod tests {
+    use iceoryx2::prelude::FileDescriptorBased;
+
+    use super::*;
+
+    /// Takes every datagram out of the listener's socket behind its back: the state iceoryx2
+    /// 0.10's lost-wake-up race leaves (see [`Waiter::wait`]): the event's notification state
+    /// still "notified", its datagram consumed.
+    #[allow(unsafe_code)]
+    fn steal_wake_ups<T: Topic>(subscriber: &Subscriber<T>) -> usize {
+        // SAFETY: the listener outlives this call; the fd is only read from, never closed.
+        let fd = unsafe { subscriber.listener.file_descriptor().native_handle() };
+        let mut stolen = 0;
+        let mut buffer = [0u8; 64];
+        // SAFETY: recv into a live buffer of its length, non-blocking, on an open socket.
+        while unsafe {
+            libc::recv(
+                fd,
+                buffer.as_mut_ptr().cast(),
+                buffer.len(),
+                libc::MSG_DONTWAIT,
+            )
+        } >= 0
+        {
+            stolen += 1;
+        }
+        stolen
+    }
+
+    /// The regression test of the lost-wake-up fix (latency/README.md, "A lost-wake-up race in
+    /// iceoryx2 0.10 events"). The race is made by hand: a notification's datagram is taken out
+    /// of the socket while its state stays "notified", so every later notify sends nothing.
+    /// The first wait then times out; because [`Waiter::wait`] consumes pending events after a
+    /// timeout too, the next notification wakes it again. Without that (the fix), every wait
+    /// after the race times out, for good.
+    #[test]
+    fn a_waitset_waiter_wakes_again_after_the_lost_wake_up_race_of_iceoryx2_0_10() {
+        let names =
+            ServiceNames::with_prefix(&format!("tipguard-lost-wake-up-{}", std::process::id()));
+        let endpoint = Endpoint::new("test-lost-wake-up", names).unwrap();
+        let subscriber = endpoint.subscriber::<ImuSample>().unwrap();
+        let publisher = endpoint.publisher::<ImuSample>().unwrap();
+        let waitset = new_waitset().unwrap();
+        let waiter = Waiter::new(WakeMode::WaitSet, &subscriber, &waitset).unwrap();
+        let sample = |seq| ImuSample::new(seq, seq, [0.0, 0.0, 9.81], [0.0; 3]);
+        let drain = || while subscriber.receive().unwrap().is_some() {};
+
+        publisher.publish(&sample(0)).unwrap();
+        assert_eq!(waiter.wait(Duration::from_secs(5)).unwrap(), Wake::Notified);
+        drain();
+
+        // The race's outcome: notified, datagram gone.
+        publisher.publish(&sample(1)).unwrap();
+        assert_eq!(
+            steal_wake_ups(&subscriber),
+            1,
+            "one datagram for the notification"
+        );
+        publisher.publish(&sample(2)).unwrap();
+        assert_eq!(
+            steal_wake_ups(&subscriber),
+            0,
+            "the state is still notified: this notify sent no datagram"
+        );
+        assert_eq!(
+            waiter.wait(Duration::from_millis(50)).unwrap(),
+            Wake::TimedOut,
+            "the wake-up is lost (samples 1 and 2 are queued unannounced)"
+        );
+        drain();
+
+        // After that one timeout the waiter wakes on the next sample again.
+        for seq in 3..6 {
+            publisher.publish(&sample(seq)).unwrap();
+            assert_eq!(
+                waiter.wait(Duration::from_secs(5)).unwrap(),
+                Wake::Notified,
+                "sample {seq} wakes the waiter"
+            );
+            assert_eq!(subscriber.receive().unwrap().map(|s| s.seq), Some(seq));
+        }
+    }
+}
