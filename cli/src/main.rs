@@ -70,15 +70,10 @@ enum Command {
     Tune(tune::Args),
 }
 
-/// Log events (tipguard's and iceoryx2's, through `tracing`) up to `level` go to stderr, with
-/// colour on a terminal. The first call of a process wins.
+/// Log events up to `level` to stderr: the supervisor's one set-up
+/// ([`tipguard_supervisor::log::to_stderr`]).
 pub fn log_to_stderr(level: tracing_subscriber::filter::LevelFilter) {
-    let _ = tracing_subscriber::fmt()
-        .with_writer(std::io::stderr)
-        .with_target(false)
-        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
-        .with_max_level(level)
-        .try_init();
+    tipguard_supervisor::log::to_stderr(level);
 }
 
 fn main() -> ExitCode {

@@ -31,6 +31,14 @@ pub enum ArgError {
     Required(&'static str),
 }
 
+/// What `--fifo` wants, for [`Args::value_with`] with [`fifo_priority`].
+pub const FIFO: &str = "a priority (1 to 99)";
+
+/// A SCHED_FIFO priority, 1 to 99.
+pub fn fifo_priority(text: &str) -> Option<i32> {
+    text.parse().ok().filter(|p| (1..=99).contains(p))
+}
+
 /// The arguments left to read.
 #[derive(Debug, Clone)]
 pub struct Args {
@@ -66,17 +74,31 @@ impl Args {
         })
     }
 
+    /// The value after `flag`, read by `read` (`None`: not one); `expected` describes it for
+    /// the error.
+    ///
+    /// # Errors
+    /// [`ArgError::MissingValue`] or [`ArgError::Invalid`].
+    pub fn value_with<T>(
+        &mut self,
+        flag: &str,
+        expected: &'static str,
+        read: impl Fn(&str) -> Option<T>,
+    ) -> Result<T, ArgError> {
+        let value = self.value(flag)?;
+        read(&value).ok_or_else(|| ArgError::Invalid {
+            flag: flag.to_owned(),
+            value,
+            expected,
+        })
+    }
+
     /// The value after `flag`, parsed; `expected` describes it for the error.
     ///
     /// # Errors
     /// [`ArgError::MissingValue`] or [`ArgError::Invalid`].
     pub fn parse<T: FromStr>(&mut self, flag: &str, expected: &'static str) -> Result<T, ArgError> {
-        let value = self.value(flag)?;
-        value.parse().map_err(|_| ArgError::Invalid {
-            flag: flag.to_owned(),
-            value,
-            expected,
-        })
+        self.value_with(flag, expected, |v| v.parse().ok())
     }
 }
 

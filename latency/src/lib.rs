@@ -33,7 +33,7 @@ pub mod udp_supervisor;
 pub mod wire;
 
 mod args;
-pub use args::{ArgError, Args};
+pub use args::{ArgError, Args, FIFO, fifo_priority};
 
 /// How the processes under test wait for their input.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]

@@ -130,7 +130,7 @@ pub use dynamic::{
     DYNAMIC_FAMILIES, Variant, build as build_dynamic, dynamic_scenario_names, dynamic_variant,
 };
 pub use imu::{ImuConfig, ImuErrors, MountFilter};
-pub use plot::{PlotError, plot_trial};
+pub use plot::{PlotError, label_shade, plot_trial};
 pub use profile::{ASGUARD_TOML, HUSKY_TOML, ProfileError, RoverProfile, StoppingModel};
 pub use rng::Rng;
 pub use rover::RoverConfig;

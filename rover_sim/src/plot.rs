@@ -9,7 +9,9 @@ use tipguard_plot::ensure_font;
 use tipguard_trials::{Events, IMU_AXIS_NAMES, Label, Trial};
 
 /// Shading of a label interval (none for `normal`).
-fn shade(label: Label) -> Option<RGBAColor> {
+/// The shading of a label interval in the trial figures (none for normal driving): slip
+/// orange, tip-over risk red, tipped over grey.
+pub fn label_shade(label: Label) -> Option<RGBAColor> {
     match label {
         Label::Normal => None,
         Label::Slip => Some(RGBColor(255, 165, 0).mix(0.25)),
@@ -46,12 +48,7 @@ pub fn plot_trial(
     let root = root
         .titled(&title, ("sans-serif", 22))
         .map_err(|e| draw_err(&e))?;
-    let t0 = trial.stamps_ns()[0];
-    let t: Vec<f64> = trial
-        .stamps_ns()
-        .iter()
-        .map(|&s| (s - t0) as f64 * 1e-9)
-        .collect();
+    let t = trial.elapsed_s();
     let t_end = *t.last().expect("a trial has samples");
     let events = Events::from_trial(trial);
     let panels = root.split_evenly((6, 1));
@@ -79,7 +76,7 @@ pub fn plot_trial(
         mesh.draw().map_err(|e| draw_err(&e))?;
         if let Some(ev) = &events {
             for iv in &ev.intervals {
-                if let Some(c) = shade(iv.label) {
+                if let Some(c) = label_shade(iv.label) {
                     let (a, b) = (t[iv.start], t[iv.end - 1] + 1.0 / rate);
                     chart
                         .draw_series(std::iter::once(Rectangle::new(

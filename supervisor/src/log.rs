@@ -24,6 +24,18 @@ use tipguard_ipc::PublishError;
 
 /// Events queued by [`LogQueue::try_send`].
 pub const QUEUE_CAPACITY: usize = 1024;
+/// Log events (tipguard's and iceoryx2's, through `tracing`) up to `level` go to stderr, with
+/// colour on a terminal: the one set-up of every tipguard process (`tipguard-supervisor`,
+/// `tipguard`, the latency benchmark's UDP supervisor). The first call of a process wins.
+pub fn to_stderr(level: tracing_subscriber::filter::LevelFilter) {
+    let _ = tracing_subscriber::fmt()
+        .with_writer(std::io::stderr)
+        .with_target(false)
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
+        .with_max_level(level)
+        .try_init();
+}
+
 /// How often the logger thread drains the queue.
 pub const DRAIN_INTERVAL: Duration = Duration::from_millis(20);
 

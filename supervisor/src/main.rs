@@ -26,11 +26,7 @@ struct Cli {
 
 fn main() -> ExitCode {
     let options = Cli::parse().args.options();
-    tracing_subscriber::fmt()
-        .with_writer(std::io::stderr)
-        .with_target(false)
-        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
-        .init();
+    tipguard_supervisor::log::to_stderr(tracing_subscriber::filter::LevelFilter::INFO);
     tipguard_supervisor::rt::stop_on_signals(&SHUTDOWN);
     if std::env::var_os("TIPGUARD_TRACE_HEAP").is_some_and(|v| v == "1") {
         tipguard_supervisor::alloc::trace_heap(true);

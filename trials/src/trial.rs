@@ -207,6 +207,15 @@ impl Trial {
         &self.stamps_ns
     }
 
+    /// Each sample's time since the first, in s (a figure's time axis).
+    pub fn elapsed_s(&self) -> Vec<f64> {
+        let t0 = self.stamps_ns.first().copied().unwrap_or(0);
+        self.stamps_ns
+            .iter()
+            .map(|&s| (s - t0) as f64 * 1e-9)
+            .collect()
+    }
+
     /// IMU samples in `[ax, ay, az, gx, gy, gz]` order, one per stamp.
     pub fn samples(&self) -> &[ImuVector] {
         &self.samples

@@ -10,7 +10,8 @@ use plotters::prelude::*;
 use tipguard_evaluate::{CURVE_DETECTORS, CurvePoint, Level, TickTrace};
 use tipguard_plot::{PlotError, ensure_font};
 use tipguard_policies::AXES;
-use tipguard_trials::{Events, IMU_AXIS_NAMES, Label, Trial};
+use tipguard_rover_sim::label_shade;
+use tipguard_trials::{Events, IMU_AXIS_NAMES, Trial};
 
 /// Which forecast error a figure shows.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -37,15 +38,6 @@ fn err(path: &Path, e: impl std::fmt::Display) -> PlotError {
     }
 }
 
-fn shade(label: Label) -> Option<RGBAColor> {
-    match label {
-        Label::Normal => None,
-        Label::Slip => Some(RGBColor(255, 165, 0).mix(0.25)),
-        Label::TipOverRisk => Some(RGBColor(220, 20, 60).mix(0.18)),
-        Label::TippedOver => Some(RGBColor(60, 60, 60).mix(0.3)),
-    }
-}
-
 /// The trial's axes with exceedance dots and, in a seventh panel, the shipped level.
 pub fn exceedances(
     trial: &Trial,
@@ -66,12 +58,7 @@ pub fn exceedances(
     let root = root
         .titled(&title, ("sans-serif", 20))
         .map_err(|e| err(png, e))?;
-    let t0 = trial.stamps_ns()[0];
-    let t: Vec<f64> = trial
-        .stamps_ns()
-        .iter()
-        .map(|&s| (s - t0) as f64 * 1e-9)
-        .collect();
+    let t = trial.elapsed_s();
     let t_end = t.last().copied().unwrap_or(1.0).max(1e-3);
     let events = Events::from_trial(trial);
     let panels = root.split_evenly((7, 1));
@@ -97,7 +84,7 @@ pub fn exceedances(
             .map_err(|e| err(png, e))?;
         if let Some(ev) = &events {
             for iv in &ev.intervals {
-                if let Some(c) = shade(iv.label) {
+                if let Some(c) = label_shade(iv.label) {
                     let (a, b) = (t[iv.start], t[iv.end - 1]);
                     chart
                         .draw_series(std::iter::once(Rectangle::new(
@@ -258,12 +245,7 @@ pub fn forecast_vs_actual(
     let root = root
         .titled(&title, ("sans-serif", 20))
         .map_err(|e| err(png, e))?;
-    let t0 = trial.stamps_ns()[0];
-    let t: Vec<f64> = trial
-        .stamps_ns()
-        .iter()
-        .map(|&s| (s - t0) as f64 * 1e-9)
-        .collect();
+    let t = trial.elapsed_s();
     let t_end = t.last().copied().unwrap_or(1.0).max(1e-3);
     for (axis, panel) in root.split_evenly((AXES, 1)).iter().enumerate() {
         let actual: Vec<f64> = samples.iter().map(|s| normal(s)[axis]).collect();

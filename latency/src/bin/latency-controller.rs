@@ -16,6 +16,7 @@ use tipguard_latency::clock::monotonic_ns;
 use tipguard_latency::probe::Probe;
 use tipguard_latency::udp::{self, RECV_BUFFER_BYTES, Recv};
 use tipguard_latency::{ArgError, Args, Transport, Wake, files};
+use tipguard_latency::{FIFO, fifo_priority};
 use tipguard_supervisor::rt;
 
 static STOP: AtomicBool = AtomicBool::new(false);
@@ -53,26 +54,17 @@ fn parse(mut args: Args) -> Result<Options, ArgError> {
     while let Some(arg) = args.next() {
         match arg.as_str() {
             "--transport" => {
-                let v = args.value("--transport")?;
-                transport = Some(Transport::parse(&v).ok_or(ArgError::Invalid {
-                    flag: "--transport".into(),
-                    value: v,
-                    expected: "iceoryx2 or udp",
-                })?);
+                transport =
+                    Some(args.value_with("--transport", "iceoryx2 or udp", Transport::parse)?)
             }
             "--prefix" => prefix = Some(args.value("--prefix")?),
             "--wake" => {
-                let v = args.value("--wake")?;
-                wake = Some(Wake::parse(&v).ok_or(ArgError::Invalid {
-                    flag: "--wake".into(),
-                    value: v,
-                    expected: "event or busy-poll",
-                })?);
+                wake = Some(args.value_with("--wake", "event or busy-poll", Wake::parse)?)
             }
             "--samples" => samples = Some(args.parse("--samples", "a sample count")?),
             "--receipts" => receipts = Some(PathBuf::from(args.value("--receipts")?)),
             "--cpu" => cpu = Some(args.parse("--cpu", "a CPU number")?),
-            "--fifo" => fifo = Some(args.parse("--fifo", "a priority (1 to 99)")?),
+            "--fifo" => fifo = Some(args.value_with("--fifo", FIFO, fifo_priority)?),
             other => return Err(ArgError::Unknown(other.to_owned())),
         }
     }

@@ -12,6 +12,7 @@ use tipguard_ipc::{Endpoint, ImuSample, Publisher, ServiceNames};
 use tipguard_latency::clock::{monotonic_ns, set_timer_slack_ns, sleep_until_ns};
 use tipguard_latency::pacer::Pacer;
 use tipguard_latency::{ArgError, Args, Transport, files, udp};
+use tipguard_latency::{FIFO, fifo_priority};
 use tipguard_supervisor::rt;
 
 static STOP: AtomicBool = AtomicBool::new(false);
@@ -43,12 +44,8 @@ fn parse(mut args: Args) -> Result<Options, ArgError> {
     while let Some(arg) = args.next() {
         match arg.as_str() {
             "--transport" => {
-                let v = args.value("--transport")?;
-                transport = Some(Transport::parse(&v).ok_or(ArgError::Invalid {
-                    flag: "--transport".into(),
-                    value: v,
-                    expected: "iceoryx2 or udp",
-                })?);
+                transport =
+                    Some(args.value_with("--transport", "iceoryx2 or udp", Transport::parse)?)
             }
             "--prefix" => prefix = Some(args.value("--prefix")?),
             "--port" => port = Some(args.parse("--port", "a port number")?),
@@ -56,7 +53,7 @@ fn parse(mut args: Args) -> Result<Options, ArgError> {
             "--samples" => samples = Some(args.parse("--samples", "a sample count")?),
             "--stamps" => stamps = Some(PathBuf::from(args.value("--stamps")?)),
             "--cpu" => cpu = Some(args.parse("--cpu", "a CPU number")?),
-            "--fifo" => fifo = Some(args.parse("--fifo", "a priority (1 to 99)")?),
+            "--fifo" => fifo = Some(args.value_with("--fifo", FIFO, fifo_priority)?),
             other => return Err(ArgError::Unknown(other.to_owned())),
         }
     }

@@ -64,11 +64,7 @@ impl Cli {
 
 fn main() -> ExitCode {
     let options = Cli::parse().options();
-    tracing_subscriber::fmt()
-        .with_writer(std::io::stderr)
-        .with_target(false)
-        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
-        .init();
+    tipguard_supervisor::log::to_stderr(tracing_subscriber::filter::LevelFilter::INFO);
     tipguard_supervisor::rt::stop_on_signals(&SHUTDOWN);
     let ready = |port: u16| {
         println!("ready port={port}");

@@ -9,6 +9,7 @@ use std::time::Duration;
 use tipguard_latency::orchestrate::{self, Case, CaseResult, Setup};
 use tipguard_latency::report::{self, Machine, us};
 use tipguard_latency::{ArgError, Args, Transport, Wake, plot};
+use tipguard_latency::{FIFO, fifo_priority};
 use tipguard_supervisor::rt;
 
 const USAGE: &str = "\
@@ -151,17 +152,7 @@ fn parse(mut args: Args) -> Result<Option<Options>, ArgError> {
                 o.supervisor_cpu = args.parse("--supervisor-cpu", "a CPU number")?
             }
             "--other-cpu" => o.other_cpu = args.parse("--other-cpu", "a CPU number")?,
-            "--fifo" => {
-                let p: i32 = args.parse("--fifo", "a priority (1 to 99)")?;
-                if !(1..=99).contains(&p) {
-                    return Err(ArgError::Invalid {
-                        flag: "--fifo".into(),
-                        value: p.to_string(),
-                        expected: "a priority (1 to 99)",
-                    });
-                }
-                o.fifo = Some(p);
-            }
+            "--fifo" => o.fifo = Some(args.value_with("--fifo", FIFO, fifo_priority)?),
             "--drain-ms" => o.drain_ms = args.parse("--drain-ms", "a whole number of ms")?,
             other => return Err(ArgError::Unknown(other.to_owned())),
         }
