@@ -102,6 +102,33 @@ impl Args {
     }
 }
 
+/// The `main` of a benchmark tool: parse the command line (a bad one prints the error and
+/// `usage`, exit 2), make SIGINT and SIGTERM set `stop`, run, and exit 0 or print the error
+/// (exit 1). Every message starts with the tool's `name`.
+pub fn run_tool<O, E: std::fmt::Display>(
+    name: &str,
+    usage: &str,
+    parse: impl FnOnce(Args) -> Result<O, ArgError>,
+    stop: &'static std::sync::atomic::AtomicBool,
+    run: impl FnOnce(&O) -> Result<(), E>,
+) -> std::process::ExitCode {
+    let options = match parse(Args::from_env()) {
+        Ok(o) => o,
+        Err(e) => {
+            eprintln!("{name}: {e}\n\n{usage}");
+            return std::process::ExitCode::from(2);
+        }
+    };
+    tipguard_supervisor::rt::stop_on_signals(stop);
+    match run(&options) {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("{name}: {e}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -33,7 +33,7 @@ pub mod udp_supervisor;
 pub mod wire;
 
 mod args;
-pub use args::{ArgError, Args, FIFO, fifo_priority};
+pub use args::{ArgError, Args, FIFO, fifo_priority, run_tool};
 
 /// How the processes under test wait for their input.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -96,4 +96,24 @@ impl Transport {
             Transport::Udp => "udp",
         }
     }
+}
+
+/// A benchmark process's real-time set-up, in the order the supervisor uses: pin to `cpu`,
+/// mlockall (a refusal is printed as a warning under `name`: the run measures without it),
+/// then SCHED_FIFO at `fifo`. A pin or a priority that cannot be had is an error that says
+/// what to change.
+pub fn enter_realtime(name: &str, cpu: Option<usize>, fifo: Option<i32>) -> Result<(), String> {
+    use tipguard_supervisor::rt;
+    if let Some(cpu) = cpu {
+        rt::pin_to_cpu(cpu)
+            .map_err(|e| format!("cannot pin to CPU {cpu}: {e} ({})", rt::hint(&e)))?;
+    }
+    if let Err(e) = rt::lock_memory() {
+        eprintln!("{name}: cannot mlockall: {e} ({})", rt::hint(&e));
+    }
+    if let Some(priority) = fifo {
+        rt::set_fifo(priority)
+            .map_err(|e| format!("cannot use SCHED_FIFO {priority}: {e} ({})", rt::hint(&e)))?;
+    }
+    Ok(())
 }

@@ -564,19 +564,7 @@ fn backward_impl<T: Real>(
             }
             ws.dh[j] = d + ws.dh_next[j];
         }
-        gate_grads(
-            &ws.dec_gates[t * g..(t + 1) * g],
-            &ws.dec_c[t * h..(t + 1) * h],
-            &ws.dec_tc[t * h..(t + 1) * h],
-            &ws.dh,
-            &mut ws.dc_next,
-            &mut ws.dz,
-            h,
-        );
-        for (s, d) in ws.dz_sum.iter_mut().zip(&ws.dz) {
-            *s += *d;
-        }
-        ws.dec_dz[t * g..(t + 1) * g].copy_from_slice(&ws.dz);
+        ws.step_back(Lstm::Decoder, t, h);
         ws.dh_next.fill(T::ZERO);
         gemv_acc(&mut ws.dh_next, &ws.dz, &wt.dec_wh, wt.stride);
     }
@@ -611,19 +599,7 @@ fn backward_impl<T: Real>(
         if t + 1 < l {
             ws.dh.copy_from_slice(&ws.dh_next);
         }
-        gate_grads(
-            &ws.enc_gates[t * g..(t + 1) * g],
-            &ws.enc_c[t * h..(t + 1) * h],
-            &ws.enc_tc[t * h..(t + 1) * h],
-            &ws.dh,
-            &mut ws.dc_next,
-            &mut ws.dz,
-            h,
-        );
-        for (s, d) in ws.dz_sum.iter_mut().zip(&ws.dz) {
-            *s += *d;
-        }
-        ws.enc_dz[t * g..(t + 1) * g].copy_from_slice(&ws.dz);
+        ws.step_back(Lstm::Encoder, t, h);
         if t > 0 {
             ws.dh_next.fill(T::ZERO);
             gemv_acc(&mut ws.dh_next, &ws.dz, &wt.enc_wh, wt.stride);
@@ -641,6 +617,55 @@ fn backward_impl<T: Real>(
         }
     }
     sse
+}
+
+/// The autoencoder's two LSTMs, as a backward step names them.
+#[derive(Debug, Clone, Copy)]
+enum Lstm {
+    Encoder,
+    Decoder,
+}
+
+impl<T: Real> Workspace<T> {
+    /// One backward step of `lstm` at step `t`: the gate gradients from `dh` and the cell
+    /// gradient carried in `dc_next` (which becomes the one on the step's input cell state),
+    /// added to `dz_sum` (the biases' gradient) and kept per step for the weights' gradient.
+    #[inline(always)]
+    fn step_back(&mut self, lstm: Lstm, t: usize, h: usize) {
+        let g = 4 * h;
+        let Workspace {
+            enc_gates,
+            enc_c,
+            enc_tc,
+            enc_dz,
+            dec_gates,
+            dec_c,
+            dec_tc,
+            dec_dz,
+            dh,
+            dc_next,
+            dz,
+            dz_sum,
+            ..
+        } = self;
+        let (gates, c, tc, kept) = match lstm {
+            Lstm::Encoder => (&enc_gates[..], &enc_c[..], &enc_tc[..], enc_dz),
+            Lstm::Decoder => (&dec_gates[..], &dec_c[..], &dec_tc[..], dec_dz),
+        };
+        gate_grads(
+            &gates[t * g..(t + 1) * g],
+            &c[t * h..(t + 1) * h],
+            &tc[t * h..(t + 1) * h],
+            dh,
+            dc_next,
+            dz,
+            h,
+        );
+        for (s, d) in dz_sum.iter_mut().zip(dz.iter()) {
+            *s += *d;
+        }
+        kept[t * g..(t + 1) * g].copy_from_slice(dz);
+    }
 }
 
 /// Gate pre-activation gradients of one step. `gates` are the activated i, f, g, o;
@@ -678,10 +703,14 @@ mod tests {
     /// The AVX2 build must give the portable build's bits (same operations, same order, no
     /// FMA contraction), or a model would depend on the CPU it was trained on.
     #[test]
+    #[cfg(target_arch = "x86_64")]
     fn avx2_and_portable_builds_give_the_same_bits() {
-        if !use_avx2() {
-            return; // nothing to compare on this CPU
-        }
+        // Every x86-64 machine this project is built and tested on has AVX2; one without it
+        // fails here saying so, rather than passing a comparison it did not make.
+        assert!(
+            use_avx2(),
+            "this CPU has no AVX2: the AVX2 training path cannot be compared here"
+        );
         let arch = Architecture {
             features: 6,
             hidden: 19,

@@ -16,8 +16,7 @@ use tipguard_latency::clock::monotonic_ns;
 use tipguard_latency::probe::Probe;
 use tipguard_latency::udp::{self, RECV_BUFFER_BYTES, Recv};
 use tipguard_latency::{ArgError, Args, Transport, Wake, files};
-use tipguard_latency::{FIFO, fifo_priority};
-use tipguard_supervisor::rt;
+use tipguard_latency::{FIFO, enter_realtime, fifo_priority, run_tool};
 
 static STOP: AtomicBool = AtomicBool::new(false);
 
@@ -201,20 +200,7 @@ fn run_udp(options: &Options, probe: &mut Probe) -> Result<Errors, String> {
 }
 
 fn run(options: &Options) -> Result<(), String> {
-    if let Some(cpu) = options.cpu {
-        rt::pin_to_cpu(cpu)
-            .map_err(|e| format!("cannot pin to CPU {cpu}: {e} ({})", rt::hint(&e)))?;
-    }
-    if let Err(e) = rt::lock_memory() {
-        eprintln!(
-            "latency-controller: cannot mlockall: {e} ({})",
-            rt::hint(&e)
-        );
-    }
-    if let Some(priority) = options.fifo {
-        rt::set_fifo(priority)
-            .map_err(|e| format!("cannot use SCHED_FIFO {priority}: {e} ({})", rt::hint(&e)))?;
-    }
+    enter_realtime("latency-controller", options.cpu, options.fifo)?;
     let mut probe = Probe::new(options.samples);
     let errors = match options.transport {
         Transport::Iceoryx2 => run_iceoryx2(options, &mut probe)?,
@@ -241,19 +227,5 @@ fn run(options: &Options) -> Result<(), String> {
 }
 
 fn main() -> ExitCode {
-    let options = match parse(Args::from_env()) {
-        Ok(o) => o,
-        Err(e) => {
-            eprintln!("latency-controller: {e}\n\n{USAGE}");
-            return ExitCode::from(2);
-        }
-    };
-    rt::stop_on_signals(&STOP);
-    match run(&options) {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("latency-controller: {e}");
-            ExitCode::FAILURE
-        }
-    }
+    run_tool("latency-controller", USAGE, parse, &STOP, run)
 }

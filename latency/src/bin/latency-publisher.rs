@@ -12,8 +12,7 @@ use tipguard_ipc::{Endpoint, ImuSample, Publisher, ServiceNames};
 use tipguard_latency::clock::{monotonic_ns, set_timer_slack_ns, sleep_until_ns};
 use tipguard_latency::pacer::Pacer;
 use tipguard_latency::{ArgError, Args, Transport, files, udp};
-use tipguard_latency::{FIFO, fifo_priority};
-use tipguard_supervisor::rt;
+use tipguard_latency::{FIFO, enter_realtime, fifo_priority, run_tool};
 
 static STOP: AtomicBool = AtomicBool::new(false);
 
@@ -129,20 +128,10 @@ impl Rest {
 }
 
 fn run(options: &Options) -> Result<(), String> {
-    if let Some(cpu) = options.cpu {
-        rt::pin_to_cpu(cpu)
-            .map_err(|e| format!("cannot pin to CPU {cpu}: {e} ({})", rt::hint(&e)))?;
-    }
     if let Err(e) = set_timer_slack_ns(1) {
         eprintln!("latency-publisher: cannot set the timer slack: {e}");
     }
-    if let Err(e) = rt::lock_memory() {
-        eprintln!("latency-publisher: cannot mlockall: {e} ({})", rt::hint(&e));
-    }
-    if let Some(priority) = options.fifo {
-        rt::set_fifo(priority)
-            .map_err(|e| format!("cannot use SCHED_FIFO {priority}: {e} ({})", rt::hint(&e)))?;
-    }
+    enter_realtime("latency-publisher", options.cpu, options.fifo)?;
     let sink = match options.transport {
         Transport::Iceoryx2 => {
             let prefix = options.prefix.as_deref().unwrap_or_default();
@@ -216,19 +205,5 @@ fn run(options: &Options) -> Result<(), String> {
 }
 
 fn main() -> ExitCode {
-    let options = match parse(Args::from_env()) {
-        Ok(o) => o,
-        Err(e) => {
-            eprintln!("latency-publisher: {e}\n\n{USAGE}");
-            return ExitCode::from(2);
-        }
-    };
-    rt::stop_on_signals(&STOP);
-    match run(&options) {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("latency-publisher: {e}");
-            ExitCode::FAILURE
-        }
-    }
+    run_tool("latency-publisher", USAGE, parse, &STOP, run)
 }

@@ -57,7 +57,15 @@ pub fn run_case(setup: &Setup, case: &Case, index: usize) -> Result<CaseResult, 
         path: dir.clone(),
         source,
     })?;
-    let bin = |name: &str| setup.bin_dir.join(name);
+    // A tool of the benchmark, started with its stderr in `ROLE.err` in the case's folder.
+    let start = |tool: &str, role: &str, args: &[String]| {
+        Proc::spawn(
+            tool,
+            &setup.bin_dir.join(tool),
+            args,
+            dir.join(format!("{role}.err")),
+        )
+    };
     let stamps = dir.join("stamps.u64");
     let receipts = dir.join("receipts.u64");
     let samples = case.samples();
@@ -117,20 +125,10 @@ pub fn run_case(setup: &Setup, case: &Case, index: usize) -> Result<CaseResult, 
         Transport::Iceoryx2 => {
             let statuses = StatusMonitor::iceoryx2(&prefix)?;
             controller_args.extend(["--prefix".to_owned(), prefix.clone()]);
-            let mut controller = Proc::spawn(
-                "latency-controller",
-                &bin("latency-controller"),
-                &controller_args,
-                dir.join("controller.err"),
-            )?;
+            let mut controller = start("latency-controller", "controller", &controller_args)?;
             controller.expect_line("ready", START_TIMEOUT)?;
             publisher_args.extend(["--prefix".to_owned(), prefix.clone()]);
-            let mut publisher = Proc::spawn(
-                "latency-publisher",
-                &bin("latency-publisher"),
-                &publisher_args,
-                dir.join("publisher.err"),
-            )?;
+            let mut publisher = start("latency-publisher", "publisher", &publisher_args)?;
             publisher.expect_line("ready", START_TIMEOUT)?;
             supervisor_args.extend([
                 "--prefix".to_owned(),
@@ -150,12 +148,7 @@ pub fn run_case(setup: &Setup, case: &Case, index: usize) -> Result<CaseResult, 
                     dir.join("blackbox").display().to_string(),
                 ]);
             }
-            let supervisor = Proc::spawn(
-                "tipguard-supervisor",
-                &bin("tipguard-supervisor"),
-                &supervisor_args,
-                dir.join("supervisor.err"),
-            )?;
+            let supervisor = start("tipguard-supervisor", "supervisor", &supervisor_args)?;
             (
                 statuses,
                 controller,
@@ -169,12 +162,7 @@ pub fn run_case(setup: &Setup, case: &Case, index: usize) -> Result<CaseResult, 
                 udp::bind_loopback(0).map_err(|e| RunError::Status(format!("UDP bind: {e}")))?;
             let status_port = udp::port_of(&socket).map_err(|e| RunError::Status(e.to_string()))?;
             let statuses = StatusMonitor::udp(socket);
-            let mut controller = Proc::spawn(
-                "latency-controller",
-                &bin("latency-controller"),
-                &controller_args,
-                dir.join("controller.err"),
-            )?;
+            let mut controller = start("latency-controller", "controller", &controller_args)?;
             let line = controller.expect_line("ready port=", START_TIMEOUT)?;
             let command_port = line.trim_start_matches("ready port=").to_owned();
             supervisor_args.extend([
@@ -185,23 +173,13 @@ pub fn run_case(setup: &Setup, case: &Case, index: usize) -> Result<CaseResult, 
                 "--wake".to_owned(),
                 case.wake.name().to_owned(),
             ]);
-            let mut supervisor = Proc::spawn(
-                "latency-udp-supervisor",
-                &bin("latency-udp-supervisor"),
-                &supervisor_args,
-                dir.join("supervisor.err"),
-            )?;
+            let mut supervisor = start("latency-udp-supervisor", "supervisor", &supervisor_args)?;
             let line = supervisor.expect_line("ready port=", START_TIMEOUT)?;
             publisher_args.extend([
                 "--port".to_owned(),
                 line.trim_start_matches("ready port=").to_owned(),
             ]);
-            let mut publisher = Proc::spawn(
-                "latency-publisher",
-                &bin("latency-publisher"),
-                &publisher_args,
-                dir.join("publisher.err"),
-            )?;
+            let mut publisher = start("latency-publisher", "publisher", &publisher_args)?;
             publisher.expect_line("ready", START_TIMEOUT)?;
             (
                 statuses,
@@ -216,16 +194,15 @@ pub fn run_case(setup: &Setup, case: &Case, index: usize) -> Result<CaseResult, 
 
     let mut hog = if case.hog {
         let seconds = case.seconds + 30.0;
-        let hog = Proc::spawn(
+        let hog = start(
             "latency-hog",
-            &bin("latency-hog"),
+            "hog",
             &[
                 "--seconds".to_owned(),
                 format!("{seconds}"),
                 "--cpu".to_owned(),
                 other.clone(),
             ],
-            dir.join("hog.err"),
         )?;
         // Let it take its share of the CPU before the first sample.
         std::thread::sleep(Duration::from_millis(200));
