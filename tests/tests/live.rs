@@ -25,6 +25,30 @@ fn simulate(dir: &TempDir, scenario: &str, seed: u64) -> (Trial, std::path::Path
     (trial, csv)
 }
 
+/// `tipguard supervise` at a 1 kHz IMU rate recording its black box into `record`, and a
+/// command subscriber that has seen its first command.
+fn recording(
+    dir: &TempDir,
+    prefix: &str,
+    policy: &Path,
+    record: &Path,
+) -> (Commands, tipguard_tests::Proc) {
+    let commands = Commands::new(prefix);
+    let supervisor = supervise(
+        dir,
+        prefix,
+        policy,
+        &[
+            "--imu-rate-hz",
+            "1000",
+            "--record",
+            record.to_str().unwrap(),
+        ],
+    );
+    commands.until(WITHIN, |_| true);
+    (commands, supervisor)
+}
+
 /// The supervisor's sample commands for every sample of `csv` (`samples` of them), replayed
 /// at ten times real time through a live supervisor with `policy`.
 fn live_commands(
@@ -227,19 +251,7 @@ fn a_killed_supervisors_black_box_reproduces_its_decisions_offline_and_converts_
     let (trial, csv) = simulate(&dir, "near_tip_over_rock_descent", 1001);
     let policy = dir.policy("policy.toml", &fixtures::shipped_policy(STALE_AFTER_MS));
     let record = dir.path().join("black-box");
-    let recorder = Commands::new(&prefix);
-    let supervisor = supervise(
-        &dir,
-        &prefix,
-        &policy,
-        &[
-            "--imu-rate-hz",
-            "1000",
-            "--record",
-            record.to_str().unwrap(),
-        ],
-    );
-    recorder.until(WITHIN, |_| true);
+    let (recorder, supervisor) = recording(&dir, &prefix, &policy, &record);
     let replay = tipguard(
         &dir,
         &[
@@ -343,19 +355,7 @@ fn a_killed_supervisors_black_box_loses_at_most_the_last_100_ms() {
     for kill in 0..KILLS {
         let prefix = tipguard_tests::prefix(&format!("blackbox-kill-{kill}"));
         let record = dir.path().join(format!("black-box-{kill}"));
-        let recorder = Commands::new(&prefix);
-        let supervisor = supervise(
-            &dir,
-            &prefix,
-            &policy,
-            &[
-                "--imu-rate-hz",
-                "1000",
-                "--record",
-                record.to_str().unwrap(),
-            ],
-        );
-        recorder.until(WITHIN, |_| true);
+        let (recorder, supervisor) = recording(&dir, &prefix, &policy, &record);
         let replay = tipguard(
             &dir,
             &[

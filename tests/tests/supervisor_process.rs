@@ -32,6 +32,36 @@ fn imu_publisher(prefix: &str) -> (Endpoint, Publisher<ImuSample>) {
     (endpoint, imu)
 }
 
+/// A supervisor that stops after `ticks` sample ticks (stale deadline 2 s, so a slow test
+/// feed is never stale), and the IMU publisher connected once its first command arrived.
+fn start_for_ticks(
+    dir: &TempDir,
+    prefix: &str,
+    controller: &Commands,
+    ticks: u64,
+) -> (Proc, (Endpoint, Publisher<ImuSample>)) {
+    let policy = dir.write("policy.toml", &policy_toml(2000.0));
+    let supervisor = spawn_supervisor(
+        dir,
+        prefix,
+        &[
+            "--policy",
+            policy.to_str().unwrap(),
+            "--max-ticks",
+            &ticks.to_string(),
+        ],
+    );
+    let imu = imu_publisher(prefix);
+    controller.until(Duration::from_secs(30), |_| true);
+    (supervisor, imu)
+}
+
+/// The latest status once the loop has idled (heartbeats publish status too).
+fn settled(statuses: &tipguard_ipc::Subscriber<SupervisorStatus>) -> SupervisorStatus {
+    std::thread::sleep(Duration::from_millis(200));
+    statuses.receive_latest().unwrap().expect("a status")
+}
+
 /// Publishes `samples` with at most `WINDOW` ahead of the commands received, and returns every
 /// command received until the command for the last sample. The supervisor must be up (its
 /// IMU subscriber exists once it has sent a command).
@@ -156,29 +186,14 @@ fn the_supervisor_loop_makes_no_heap_allocation_in_100k_ticks() {
     const TICKS: u64 = 100_000;
     let dir = TempDir::new("no-alloc");
     let prefix = prefix("alloc");
-    let policy = dir.write("policy.toml", &policy_toml(2000.0));
     let controller = Commands::new(&prefix);
     let status_endpoint =
         Endpoint::new("test-monitor", ServiceNames::with_prefix(&prefix)).unwrap();
     let statuses = status_endpoint.subscriber::<SupervisorStatus>().unwrap();
-    let supervisor = spawn_supervisor(
-        &dir,
-        &prefix,
-        &[
-            "--policy",
-            policy.to_str().unwrap(),
-            "--max-ticks",
-            &(SETTLE + TICKS).to_string(),
-        ],
-    );
-    let (_imu_endpoint, imu) = imu_publisher(&prefix);
-    controller.until(Duration::from_secs(30), |_| true);
+    let (supervisor, (_imu_endpoint, imu)) =
+        start_for_ticks(&dir, &prefix, &controller, SETTLE + TICKS);
     let samples = stream(SETTLE + TICKS, true);
-    // The latest status after the loop has idled (heartbeats publish status too).
-    let settled = || {
-        std::thread::sleep(Duration::from_millis(200));
-        statuses.receive_latest().unwrap().expect("a status")
-    };
+    let settled = || settled(&statuses);
 
     // Every peer is connected once the first samples went through: iceoryx2 sets connections
     // up on the first send and receive (that allocates); the steady state must not.
@@ -216,28 +231,14 @@ fn reset_requests_are_answered_in_the_status_and_logged_without_heap_allocation(
     const CHUNKS: u64 = 10;
     let dir = TempDir::new("reset-alloc");
     let prefix = prefix("reset");
-    let policy = dir.write("policy.toml", &policy_toml(2000.0));
     let controller = Commands::new(&prefix);
     let operator = Endpoint::new("test-operator", ServiceNames::with_prefix(&prefix)).unwrap();
     let statuses = operator.subscriber::<SupervisorStatus>().unwrap();
     let resets = operator.publisher::<ResetRequest>().unwrap();
-    let supervisor = spawn_supervisor(
-        &dir,
-        &prefix,
-        &[
-            "--policy",
-            policy.to_str().unwrap(),
-            "--max-ticks",
-            &(SETTLE + TICKS).to_string(),
-        ],
-    );
-    let (_imu_endpoint, imu) = imu_publisher(&prefix);
-    controller.until(Duration::from_secs(30), |_| true);
+    let (supervisor, (_imu_endpoint, imu)) =
+        start_for_ticks(&dir, &prefix, &controller, SETTLE + TICKS);
     let samples = stream(SETTLE + TICKS, true);
-    let settled = || {
-        std::thread::sleep(Duration::from_millis(200));
-        statuses.receive_latest().unwrap().expect("a status")
-    };
+    let settled = || settled(&statuses);
     let mut next_id = 0u64;
     let mut send = |status: &SupervisorStatus| {
         next_id += 1;
