@@ -30,6 +30,7 @@
 //! combination, the PX4- and ArduRover-style limits), so they can be compared at equal
 //! false-stop rates rather than each at one setting.
 
+#![forbid(unsafe_code)]
 mod baselines;
 mod closed_loop;
 mod curve;

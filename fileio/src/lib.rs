@@ -10,6 +10,7 @@
 //! through it. Each crate keeps its own cap beside its loader (a model 64 MiB, a policy 1 MiB,
 //! a trial CSV 1 GiB) and its own error enum, holding a [`ReadFileError`].
 
+#![forbid(unsafe_code)]
 use std::fs::File;
 use std::io::{self, Read};
 use std::path::{Path, PathBuf};

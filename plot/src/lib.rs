@@ -2,6 +2,7 @@
 //! training and tuning reports, the evaluation's figures, the latency benchmark's) registers
 //! its text font here. A crate of its own so a figure needs plotters, not the simulator.
 
+#![forbid(unsafe_code)]
 use std::path::PathBuf;
 use std::sync::OnceLock;
 

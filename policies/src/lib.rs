@@ -250,6 +250,7 @@
 //!
 //! Stale input is always an EmergencyStop; that is not configurable.
 
+#![forbid(unsafe_code)]
 mod checks;
 mod config;
 mod debounce;

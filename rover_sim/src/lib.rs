@@ -106,6 +106,7 @@
 //!   denser rocks; slopes, craters and patches are the same shapes.
 //! - The picture needs a TrueType font on the machine (DejaVu Sans or `$TIPGUARD_FONT`).
 
+#![forbid(unsafe_code)]
 mod catalogue;
 mod dataset;
 mod dynamic;

@@ -93,6 +93,7 @@
 //! columns, reordered into [`ImuVector`] order. No labels, no ground truth: it is normal
 //! driving only, so every alarm on it is a false alarm.
 
+#![forbid(unsafe_code)]
 mod events;
 mod label;
 mod load;
