@@ -7,6 +7,7 @@
 //!
 //! The logic is [`Drive`], pure and with time passed in; `run` is the thin loop around it.
 
+use std::net::{Ipv4Addr, UdpSocket};
 use std::time::{Duration, Instant};
 
 use tipguard_ipc::{CommandGate, CommandRefusal};
@@ -15,6 +16,8 @@ use tipguard_ipc::{
     SubscriberError, Waiter, WaiterError, Wake, WakeMode, new_waitset,
 };
 use tipguard_policies::{Cause, Level};
+
+use crate::motor_bus::{MotorCommand, OWN_STOP};
 
 /// Arguments of `tipguard controller`.
 #[derive(Debug, clap::Args)]
@@ -38,6 +41,10 @@ pub struct Args {
     /// Wake-up mode: waitset, listener or busy-poll.
     #[arg(long, default_value = "waitset")]
     wake: String,
+    /// Also drive a simulated motor bus: a datagram to 127.0.0.1:PORT per command handled and
+    /// per stop of its own (`tipguard simulate --closed-loop --hil` is the rover there).
+    #[arg(long, value_name = "PORT")]
+    motor_bus: Option<u16>,
 }
 
 /// Why `tipguard controller` failed.
@@ -55,6 +62,14 @@ pub enum ControllerCommandError {
     /// The wake-up could not be set up.
     #[error(transparent)]
     Waiter(#[from] WaiterError),
+    /// The motor bus socket could not be set up.
+    #[error("cannot set up the motor bus to 127.0.0.1:{port}: {source}")]
+    MotorBus {
+        /// The bus's port.
+        port: u16,
+        /// The OS error.
+        source: std::io::Error,
+    },
 }
 
 /// Why the drive is in its state.
@@ -224,6 +239,27 @@ pub fn run(args: Args) -> Result<(), ControllerCommandError> {
     let start = Instant::now();
     let mut distance_m = 0.0f64;
     let mut last = start;
+    let bus = args
+        .motor_bus
+        .map(|port| {
+            let socket = UdpSocket::bind((Ipv4Addr::LOCALHOST, 0))?;
+            socket.connect((Ipv4Addr::LOCALHOST, port))?;
+            socket.set_nonblocking(true)?;
+            Ok(socket)
+        })
+        .transpose()
+        .map_err(|source| ControllerCommandError::MotorBus {
+            port: args.motor_bus.unwrap_or_default(),
+            source,
+        })?;
+    let bus_errors = std::cell::Cell::new(0u64);
+    let tell_motors = |m: MotorCommand| {
+        if let Some(bus) = &bus
+            && bus.send(&m.encode()).is_err()
+        {
+            bus_errors.set(bus_errors.get() + 1);
+        }
+    };
     println!(
         "controller: listening on {}, deadline {} ms, {} m/s at scale 1.0; stopped until commanded",
         commands.service(),
@@ -258,16 +294,36 @@ pub fn run(args: Args) -> Result<(), ControllerCommandError> {
                     format!(" command #{} sample #{}", command.seq, command.sample_seq),
                 );
             }
+            tell_motors(MotorCommand {
+                sample_seq: command.sample_seq,
+                command_seq: command.seq,
+                scale: drive.state().scale,
+                level: command.level,
+                kind: command.kind,
+            });
         }
         if let Some(state) = drive.on_tick(now_ns) {
             let silent_ms = drive.silent_for_ns(now_ns).unwrap_or(0) / 1_000_000;
             print(&state, format!(" (last command {silent_ms} ms ago)"));
+            tell_motors(MotorCommand {
+                sample_seq: 0,
+                command_seq: 0,
+                scale: 0.0,
+                level: Level::EmergencyStop.as_u8(),
+                kind: OWN_STOP,
+            });
         }
         if matches!(woke, Ok(Wake::Interrupted))
             || args
                 .max_seconds
                 .is_some_and(|s| (now - start).as_secs_f64() >= s)
         {
+            if bus_errors.get() > 0 {
+                println!(
+                    "controller: {} motor bus datagrams could not be sent",
+                    bus_errors.get()
+                );
+            }
             println!("controller: exit after {:.2} m", distance_m);
             return Ok(());
         }

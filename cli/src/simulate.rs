@@ -4,14 +4,20 @@
 //! with `manifest.json`) with a progress bar.
 
 use std::io::IsTerminal;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use tipguard_evaluate::{ClosedLoopTrace, SHIPPED, closed_loop_outcome, run_closed_loop_traced};
+use tipguard_lstm_kernel::ModelFile;
+use tipguard_policies::PolicyConfig;
 use tipguard_rover_sim::{
-    DATASETS, DatasetError, SCENARIOS, SimulateError, TrialFilesError, dataset, scenario, simulate,
+    ClosedLoopRun, DATASETS, DatasetEntry, DatasetError, RoverProfile, SCENARIOS, Scenario,
+    SimulateError, Split, TrialFilesError, dataset, scenario, simulate, simulate_closed_loop,
     write_dataset, write_trial_files,
 };
+
+use crate::hil::{HilError, HilRover};
 
 /// Arguments of `tipguard simulate`.
 #[derive(Debug, clap::Args)]
@@ -41,6 +47,34 @@ pub struct Args {
     /// Print the scenario catalogue and exit.
     #[arg(long)]
     list: bool,
+    /// Drive the scenario in closed loop with tipguard (`--model`, `--policy`) in the loop and
+    /// the profile's controller obeying it; prints and writes (`closed_loop.json`) the outcome.
+    #[arg(long, conflicts_with = "dataset")]
+    closed_loop: bool,
+    /// With --closed-loop: hardware in the loop on this host. The rover is this process; the
+    /// supervisor (`tipguard supervise --prefix PREFIX`) and the controller (`tipguard
+    /// controller --prefix PREFIX --motor-bus PORT`) are real processes. The outcome is then
+    /// checked against the in-process closed loop at the supervisor's receive times.
+    #[arg(long, value_name = "PREFIX", requires = "closed_loop")]
+    hil: Option<String>,
+    /// With --hil: the loopback UDP port the controller drives the simulated motors on.
+    #[arg(long, value_name = "PORT", default_value_t = 47_700, requires = "hil")]
+    motor_bus: u16,
+    /// With --closed-loop: the model in the loop (also what --hil checks against; the
+    /// supervisor's own).
+    #[arg(long, default_value = "models/paper_sim.json")]
+    model: PathBuf,
+    /// With --closed-loop: the policy in the loop (the supervisor's own under --hil).
+    #[arg(long, default_value = "models/policy_sim.toml")]
+    policy: PathBuf,
+    /// With --closed-loop: the rover profile whose stopping model the controller obeys; the
+    /// shipped AsguardIV-like one without it.
+    #[arg(long)]
+    profile: Option<PathBuf>,
+    /// With --closed-loop: end the scenario after this many seconds (a hardware-in-the-loop
+    /// run takes the scenario's duration in real time).
+    #[arg(long, value_parser = crate::flags::seconds)]
+    max_seconds: Option<f64>,
 }
 
 /// Why `tipguard simulate` failed.
@@ -67,6 +101,32 @@ pub enum SimulateCommandError {
     /// Writing the dataset failed.
     #[error(transparent)]
     Dataset(#[from] DatasetError),
+    /// The model file cannot be used.
+    #[error(transparent)]
+    Model(#[from] tipguard_lstm_kernel::LoadModelError),
+    /// The policy file cannot be used.
+    #[error(transparent)]
+    Policy(#[from] tipguard_supervisor::runner::InitError),
+    /// The profile cannot be used.
+    #[error(transparent)]
+    Profile(#[from] tipguard_rover_sim::ProfileError),
+    /// The closed loop failed.
+    #[error(transparent)]
+    ClosedLoop(#[from] tipguard_evaluate::ClosedLoopError),
+    /// The hardware-in-the-loop harness could not start.
+    #[error(transparent)]
+    Hil(#[from] HilError),
+    /// The hardware-in-the-loop run is not what the same tick decides in process.
+    #[error("hardware in the loop differs from the in-process closed loop: {0}")]
+    HilDiffers(String),
+    /// Writing the outcome failed.
+    #[error("cannot write {path}: {source}")]
+    Write {
+        /// The file.
+        path: PathBuf,
+        /// The OS error.
+        source: std::io::Error,
+    },
 }
 
 /// Runs `tipguard simulate`.
@@ -78,7 +138,7 @@ pub fn run(args: Args) -> Result<(), SimulateCommandError> {
         return Ok(());
     }
     // clap makes `out` required unless `--list`.
-    let out = args.out.unwrap_or_default();
+    let out = args.out.clone().unwrap_or_default();
     if let Some(name) = args.dataset {
         let Some(entries) = dataset(&name) else {
             return Err(SimulateCommandError::UnknownDataset { name });
@@ -107,9 +167,12 @@ pub fn run(args: Args) -> Result<(), SimulateCommandError> {
         );
         return Ok(());
     }
-    let name = args.scenario.unwrap_or_default();
+    let name = args.scenario.clone().unwrap_or_default();
     let s = scenario(&name)
         .ok_or_else(|| SimulateCommandError::UnknownScenario { name: name.clone() })?;
+    if args.closed_loop {
+        return closed_loop(&args, s, &out);
+    }
     let start = Instant::now();
     let trial = simulate(&s, args.seed)?;
     let csv = write_trial_files(&trial, &out, !args.no_picture)?;
@@ -121,4 +184,156 @@ pub fn run(args: Args) -> Result<(), SimulateCommandError> {
         start.elapsed().as_secs_f64()
     );
     Ok(())
+}
+
+/// `--closed-loop`: the scenario with tipguard in the loop, in process or (`--hil`) with the
+/// real supervisor and controller.
+fn closed_loop(args: &Args, mut s: Scenario, out: &Path) -> Result<(), SimulateCommandError> {
+    if let Some(cut) = args.max_seconds {
+        s.duration_s = s.duration_s.min(cut as f32);
+    }
+    let model = ModelFile::load(&args.model)?;
+    let config = tipguard_supervisor::runner::load_policy(Some(&args.policy))?;
+    let profile = match &args.profile {
+        Some(path) => RoverProfile::load(path)?,
+        None => RoverProfile::asguard(),
+    };
+    let entry = DatasetEntry {
+        scenario: s,
+        seed: args.seed,
+        split: Split::Test,
+    };
+    let start = Instant::now();
+    let (trace, hil) = match &args.hil {
+        None => {
+            let trace =
+                run_closed_loop_traced(&model, &config, &entry, SHIPPED, &profile.stopping, None)?;
+            (trace, None)
+        }
+        Some(prefix) => {
+            let mut rover = HilRover::connect(prefix, args.motor_bus)?;
+            println!(
+                "hardware in the loop: {} seed {} to the supervisor on {prefix:?}, the motors on \
+                 127.0.0.1:{} (real time, {:.0} s)",
+                entry.scenario.name, entry.seed, args.motor_bus, entry.scenario.duration_s
+            );
+            let run =
+                simulate_closed_loop(&entry.scenario, entry.seed, &mut rover, &profile.stopping)
+                    .map_err(|source| tipguard_evaluate::ClosedLoopError::Simulate {
+                        scenario: entry.scenario.name.clone(),
+                        seed: entry.seed,
+                        source,
+                    })?;
+            let outcome =
+                closed_loop_outcome(&entry, SHIPPED, &profile.stopping, &run, &rover.levels);
+            let check = check_against_in_process(&model, &config, &entry, &profile, &rover, &run)?;
+            (
+                ClosedLoopTrace {
+                    run,
+                    levels: std::mem::take(&mut rover.levels),
+                    outcome,
+                },
+                Some(check),
+            )
+        }
+    };
+    let csv = write_trial_files(&trace.run.trial, out, !args.no_picture)?;
+    let o = &trace.outcome;
+    let json = serde_json::json!({
+        "hardware_in_the_loop": args.hil.is_some(),
+        "profile": profile.name,
+        "outcome": o,
+        "in_process_check": hil,
+    });
+    let path = out.join("closed_loop.json");
+    std::fs::write(
+        &path,
+        serde_json::to_string_pretty(&json).unwrap_or_default(),
+    )
+    .map_err(|source| SimulateCommandError::Write {
+        path: path.clone(),
+        source,
+    })?;
+    println!(
+        "{} seed {} in closed loop with tipguard ({} profile): {}, closest stability margin \
+         {:.1} deg, {} stops, first at {}, {:.1} s of {:.1} s lost to slowing and stopping",
+        o.scenario,
+        o.seed,
+        profile.name,
+        if o.tipped { "TIPPED" } else { "stayed upright" },
+        o.min_margin_rad.to_degrees(),
+        o.stops,
+        o.first_stop_s
+            .map_or("none".to_owned(), |t| format!("{t:.2} s")),
+        o.lost_time_s,
+        o.duration_s
+    );
+    if let Some(check) = &hil {
+        println!("{check}");
+    }
+    println!(
+        "wrote {} and {} in {:.1} s",
+        csv.display(),
+        path.display(),
+        start.elapsed().as_secs_f64()
+    );
+    Ok(())
+}
+
+/// The hardware-in-the-loop run against the same scenario and seed in process, the same
+/// tick fed the supervisor's receive times: the same level at every sample, the same speed
+/// applied (bit for bit), the same outcome. A sample the motors did not answer, or one
+/// without a receive time, makes the check impossible: an error that says so.
+fn check_against_in_process(
+    model: &ModelFile,
+    config: &PolicyConfig,
+    entry: &DatasetEntry,
+    profile: &RoverProfile,
+    rover: &HilRover,
+    run: &ClosedLoopRun,
+) -> Result<String, SimulateCommandError> {
+    let differs = |what: String| Err(SimulateCommandError::HilDiffers(what));
+    if let Some(k) = rover.unanswered.first() {
+        return differs(format!(
+            "{} samples had no answer from the motors within 2 s (first: sample {k}); the rover \
+             stopped for them",
+            rover.unanswered.len()
+        ));
+    }
+    if rover.publish_errors > 0 {
+        return differs(format!(
+            "{} samples could not be published",
+            rover.publish_errors
+        ));
+    }
+    if let Some(k) = rover.received_ns.iter().position(|&t| t == 0) {
+        return differs(format!(
+            "sample {k} has no receive time in the supervisor's commands"
+        ));
+    }
+    let local = run_closed_loop_traced(
+        model,
+        config,
+        entry,
+        SHIPPED,
+        &profile.stopping,
+        Some(&rover.received_ns),
+    )?;
+    if let Some(k) = (0..run.applied.len()).find(|&k| {
+        local.levels.get(k) != rover.levels.get(k)
+            || local.run.applied[k].to_bits() != run.applied[k].to_bits()
+    }) {
+        return differs(format!(
+            "sample {k}: in process {:?} at scale {}, in the loop {:?} at scale {}",
+            local.levels.get(k),
+            local.run.applied[k],
+            rover.levels.get(k),
+            run.applied[k]
+        ));
+    }
+    Ok(format!(
+        "in-process closed loop at the supervisor's receive times: identical ({} samples, the \
+         same level and applied speed at each)",
+        run.applied.len()
+    ))
 }

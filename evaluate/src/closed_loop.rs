@@ -17,7 +17,7 @@ use tipguard_lstm_kernel::ModelFile;
 
 use tipguard_policies::{ImuSample, Level, PolicyConfig, TipAngles};
 use tipguard_rover_sim::{
-    DatasetEntry, Governor, OpenLoop, RISK_MARGIN_RAD, SimulateError, StoppingModel,
+    ClosedLoopRun, DatasetEntry, Governor, OpenLoop, RISK_MARGIN_RAD, SimulateError, StoppingModel,
     is_normal_driving, simulate_closed_loop,
 };
 use tipguard_trials::{GroundTruth, ImuVector, TIPPED_TILT_RAD};
@@ -188,6 +188,14 @@ pub enum ClosedLoopError {
         /// Why.
         source: SimulateError,
     },
+    /// Receive times given for another number of samples than the run has.
+    #[error("{given} receive times for a run of {samples} samples")]
+    ReceiveTimes {
+        /// Times given.
+        given: usize,
+        /// Samples in the run.
+        samples: usize,
+    },
     /// A detector name that is not in [`CLOSED_LOOP_DETECTORS`].
     #[error("no closed-loop detector {0:?}; known: {CLOSED_LOOP_DETECTORS:?}")]
     UnknownDetector(String),
@@ -251,16 +259,19 @@ enum Judge {
 }
 
 /// A supervisor (or a baseline, or the oracle) and its controller, as the rover sees them.
-struct SupervisedRover {
+struct SupervisedRover<'a> {
     judge: Judge,
     levels: Vec<Level>,
+    /// The host time each sample is received at; `None`: at its stamp ([`EPOCH_NS`] on).
+    received_ns: Option<&'a [u64]>,
 }
 
-impl SupervisedRover {
+impl<'a> SupervisedRover<'a> {
     fn new(
         model: &ModelFile,
         config: &PolicyConfig,
         detector: &str,
+        received_ns: Option<&'a [u64]>,
     ) -> Result<Self, ClosedLoopError> {
         let stop_angle = (TipAngles::from_config(&config.tilt).min_rad()
             - config.tilt.emergency_stop_margin_deg.to_radians()) as f32;
@@ -304,6 +315,7 @@ impl SupervisedRover {
         Ok(SupervisedRover {
             judge,
             levels: Vec::new(),
+            received_ns,
         })
     }
 }
@@ -312,7 +324,7 @@ impl SupervisedRover {
 /// no time is 0 (a host clock never reads 0 on a running machine).
 const EPOCH_NS: u64 = 1_000_000_000;
 
-impl Governor for SupervisedRover {
+impl Governor for SupervisedRover<'_> {
     fn on_sample(
         &mut self,
         index: usize,
@@ -320,7 +332,12 @@ impl Governor for SupervisedRover {
         sample: &ImuVector,
         truth: &GroundTruth,
     ) -> f32 {
-        let now_ns = EPOCH_NS + stamp_ns;
+        // A sample past the receive times given runs at its stamp; the run is refused after
+        // (`ClosedLoopError::ReceiveTimes`).
+        let now_ns = self
+            .received_ns
+            .and_then(|r| r.get(index).copied())
+            .unwrap_or(EPOCH_NS + stamp_ns);
         let imu = ImuSample {
             seq: index as u64,
             stamp_ns,
@@ -378,6 +395,35 @@ pub fn run_closed_loop(
     detector: &str,
     stopping: &StoppingModel,
 ) -> Result<Outcome, ClosedLoopError> {
+    run_closed_loop_traced(model, config, entry, detector, stopping, None).map(|t| t.outcome)
+}
+
+/// A closed-loop run whole: the simulated run, the level after each sample, the outcome.
+#[derive(Debug, Clone)]
+pub struct ClosedLoopTrace {
+    /// The run as simulated (trial, commanded and applied limits, speed, distance).
+    pub run: ClosedLoopRun,
+    /// The detector's level after each sample.
+    pub levels: Vec<Level>,
+    /// What came of it.
+    pub outcome: Outcome,
+}
+
+/// [`run_closed_loop`], keeping the run and its levels. With `received_ns`, sample `k` reaches
+/// the supervisor at host time `received_ns[k]` (a hardware-in-the-loop run's receive times,
+/// so that run's decisions replay here bit for bit); without, at its stamp.
+///
+/// # Errors
+/// As [`run_closed_loop`], and [`ClosedLoopError::ReceiveTimes`] when `received_ns` does not
+/// hold one time per sample.
+pub fn run_closed_loop_traced(
+    model: &ModelFile,
+    config: &PolicyConfig,
+    entry: &DatasetEntry,
+    detector: &str,
+    stopping: &StoppingModel,
+    received_ns: Option<&[u64]>,
+) -> Result<ClosedLoopTrace, ClosedLoopError> {
     let scenario = &entry.scenario;
     let sim_error = |source| ClosedLoopError::Simulate {
         scenario: scenario.name.clone(),
@@ -390,11 +436,37 @@ pub fn run_closed_loop(
         let n = run.commanded.len();
         (run, vec![Level::Nominal; n])
     } else {
-        let mut rover = SupervisedRover::new(model, config, detector)?;
+        let mut rover = SupervisedRover::new(model, config, detector, received_ns)?;
         let run =
             simulate_closed_loop(scenario, entry.seed, &mut rover, stopping).map_err(sim_error)?;
         (run, rover.levels)
     };
+    if let Some(r) = received_ns
+        && r.len() != run.commanded.len()
+    {
+        return Err(ClosedLoopError::ReceiveTimes {
+            given: r.len(),
+            samples: run.commanded.len(),
+        });
+    }
+    let outcome = closed_loop_outcome(entry, detector, stopping, &run, &levels);
+    Ok(ClosedLoopTrace {
+        run,
+        levels,
+        outcome,
+    })
+}
+
+/// The outcome of a closed-loop `run` of `entry` under `detector`, with its level after each
+/// sample: tipped or not, the closest margin, the stops and what they cost.
+pub fn closed_loop_outcome(
+    entry: &DatasetEntry,
+    detector: &str,
+    stopping: &StoppingModel,
+    run: &ClosedLoopRun,
+    levels: &[Level],
+) -> Outcome {
+    let scenario = &entry.scenario;
     let truth = run.trial.truth().unwrap_or(&[]);
     let stamps = run.trial.stamps_ns();
     let dt_s = 1.0 / scenario.imu.rate_hz as f32;
@@ -402,7 +474,7 @@ pub fn run_closed_loop(
     let mut stops = 0;
     let mut slow_downs = 0;
     let mut previous = Level::Nominal;
-    for &level in &levels {
+    for &level in levels {
         if level == Level::EmergencyStop && previous != Level::EmergencyStop {
             stops += 1;
         }
@@ -422,7 +494,7 @@ pub fn run_closed_loop(
     let speed_at_stop = first_stop.map(|k| run.speed_mps[k]);
     let standstill = first_stop
         .and_then(|k| (k..run.speed_mps.len()).find(|&i| run.speed_mps[i] < STANDSTILL_MPS));
-    Ok(Outcome {
+    Outcome {
         scenario: scenario.name.clone(),
         seed: entry.seed,
         detector: detector.to_owned(),
@@ -443,7 +515,7 @@ pub fn run_closed_loop(
             .zip(standstill)
             .map(|(k, s)| run.distance_m[s] - run.distance_m[k]),
         lost_time_s: run.applied.iter().map(|a| (1.0 - a) * dt_s).sum(),
-    })
+    }
 }
 
 /// Summarises `outcomes` per detector in [`CLOSED_LOOP_DETECTORS`] order (detectors without

@@ -472,3 +472,79 @@ fn the_live_view_serves_a_running_supervisors_status_to_a_viewer_at_idle_priorit
     assert!(ok, "{out}");
     assert!(out.contains("monitor: forwarded"), "{out}");
 }
+
+/// Hardware in the loop on one host: the simulated rover is its own process (`tipguard
+/// simulate --closed-loop --hil`), publishing its IMU to the real supervisor over iceoryx2 and
+/// driven by the real `tipguard controller` through its motor bus. A tip-over scenario (the
+/// training seed, cut at 8 s: the stop comes at about 4 s) stays upright, the harness finds
+/// every level and applied speed equal to the in-process closed loop fed the supervisor's
+/// receive times, and the outcome equals the plain in-process closed loop's.
+#[test]
+fn the_rover_in_the_loop_with_the_real_supervisor_and_controller_stays_upright_as_in_process() {
+    let dir = TempDir::new("hil");
+    let prefix = tipguard_tests::prefix("hil");
+    let policy = dir.policy("policy.toml", &fixtures::shipped_policy(STALE_AFTER_MS));
+    let model = fixtures::shipped_model();
+    // A free loopback port for the motor bus (taken and given back).
+    let port = std::net::UdpSocket::bind("127.0.0.1:0")
+        .and_then(|s| s.local_addr())
+        .unwrap()
+        .port()
+        .to_string();
+    let _supervisor = supervise(&dir, &prefix, &policy, &["--budget-us", "1000000"]);
+    let controller = tipguard(
+        &dir,
+        &[
+            "controller",
+            "--prefix",
+            &prefix,
+            "--motor-bus",
+            &port,
+            "--deadline-ms",
+            "1000",
+        ],
+    );
+    controller.expect("listening on", WITHIN);
+    let closed_loop = |out: &str, hil: bool| {
+        let out = dir.path().join(out);
+        let mut args = vec![
+            "simulate",
+            "--scenario",
+            "tip_over_cross_slope",
+            "--seed",
+            "1",
+            "--max-seconds",
+            "8",
+            "--closed-loop",
+            "--model",
+            &model,
+            "--policy",
+            policy.to_str().unwrap(),
+            "--no-picture",
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        if hil {
+            args.extend(["--hil", &prefix, "--motor-bus", &port]);
+        }
+        let (ok, stdout, stderr) = tipguard(&dir, &args).finish(WITHIN);
+        assert!(ok, "simulate --closed-loop (hil {hil}): {stdout}\n{stderr}");
+        let json = std::fs::read_to_string(out.join("closed_loop.json")).unwrap();
+        let json: serde_json::Value = serde_json::from_str(&json).unwrap();
+        (stdout, json)
+    };
+    let (hil_out, hil) = closed_loop("hil", true);
+    assert!(hil_out.contains("stayed upright"), "{hil_out}");
+    assert!(
+        hil_out.contains(
+            "in-process closed loop at the supervisor's receive times: identical (800 samples"
+        ),
+        "{hil_out}"
+    );
+    assert_eq!(hil["hardware_in_the_loop"], true);
+    assert_eq!(hil["outcome"]["tipped"], false);
+    assert!(hil["outcome"]["stops"].as_u64() >= Some(1), "{hil}");
+    let (_, local) = closed_loop("in-process", false);
+    assert_eq!(local["hardware_in_the_loop"], false);
+    assert_eq!(hil["outcome"], local["outcome"]);
+}
