@@ -72,6 +72,9 @@ pub struct HilRover {
     pub unanswered: Vec<usize>,
     /// Samples that could not be published.
     pub publish_errors: usize,
+    /// The sample after which the supervisor first stopped on stale input (its own clock saw
+    /// no sample within the deadline: a stall of this host), if it did.
+    pub stale_stop_after: Option<u64>,
     /// The node behind the ports (dropped after them: fields drop in order).
     _endpoint: Endpoint,
 }
@@ -98,6 +101,7 @@ impl HilRover {
             received_ns: Vec::new(),
             unanswered: Vec::new(),
             publish_errors: 0,
+            stale_stop_after: None,
             _endpoint: endpoint,
         };
         let deadline = Instant::now() + START_TIMEOUT;
@@ -133,6 +137,9 @@ impl HilRover {
                 if k < self.received_ns.len() {
                     self.received_ns[k] = command.received_ns;
                 }
+            } else if command.kind == CommandKind::Deadline as u8 && !self.received_ns.is_empty()
+            {
+                self.stale_stop_after.get_or_insert(command.sample_seq);
             }
         }
     }

@@ -300,6 +300,14 @@ fn check_against_in_process(
             rover.unanswered.len()
         ));
     }
+    if let Some(k) = rover.stale_stop_after {
+        return differs(format!(
+            "the supervisor stopped on stale input after sample {k} (no sample within its stale \
+             deadline by its clock: this host stalled); the in-process loop has no stalls. A \
+             policy with a longer `sample_guard.stale_after_ms` keeps a loaded host's stalls \
+             out of the check"
+        ));
+    }
     if rover.publish_errors > 0 {
         return differs(format!(
             "{} samples could not be published",
