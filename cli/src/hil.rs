@@ -137,8 +137,7 @@ impl HilRover {
                 if k < self.received_ns.len() {
                     self.received_ns[k] = command.received_ns;
                 }
-            } else if command.kind == CommandKind::Deadline as u8 && !self.received_ns.is_empty()
-            {
+            } else if command.kind == CommandKind::Deadline as u8 && !self.received_ns.is_empty() {
                 self.stale_stop_after.get_or_insert(command.sample_seq);
             }
         }

@@ -576,24 +576,35 @@ impl Kernel for DecodeSteps<'_> {
     }
 }
 
-/// Vectors accumulated at once by [`matvec`]: 4 vectors x 2 chains = 8 independent FMA
-/// chains, enough to cover the FMA latency on two ports, and 8 of 16 or 32 registers.
-const BLOCK: usize = 4;
+/// Most vectors accumulated at once by [`matvec`]: 5 vectors x 2 chains = 10 independent FMA
+/// chains (enough to cover the FMA latency on two ports) and 12 of 16 (AVX2) or 32 (AVX-512)
+/// registers with the two broadcast inputs.
+const MAX_BLOCK: usize = 5;
 
 /// `y_out = y_in + A x` with `A` column-major, `y_out.len()` rows (a multiple of the
 /// vector width) by `x.len()` columns.
+///
+/// The row vectors are split into passes as even as [`MAX_BLOCK`] allows (10 AVX2 vectors of
+/// the paper model's 80 rows: 5 + 5, where blocks of 4 left 4 + 4 + 1 + 1; 5 AVX-512 vectors:
+/// one pass, where they left 4 + 1). A pass of one vector has two chains, which wait on the
+/// FMA latency: it cost about as much as a pass of four. A row's sum does not depend on the
+/// pass it is in, so the result is the same to the bit.
 #[inline(always)]
 fn matvec<S: Simd>(s: S, y_out: &mut [f32], y_in: &[f32], a: &[f32], x: &[f32]) {
-    let rows = y_out.len();
+    let vectors = y_out.len() / S::LANES;
+    let passes = vectors.div_ceil(MAX_BLOCK);
     let mut off = 0;
-    while off < rows {
-        if rows - off >= BLOCK * S::LANES {
-            matvec_block::<S, BLOCK>(s, y_out, y_in, a, x, off);
-            off += BLOCK * S::LANES;
-        } else {
-            matvec_block::<S, 1>(s, y_out, y_in, a, x, off);
-            off += S::LANES;
+    for p in 0..passes {
+        // Pass p takes its share of what is left: sizes differ by at most one.
+        let size = (vectors - off / S::LANES).div_ceil(passes - p);
+        match size {
+            5 => matvec_block::<S, 5>(s, y_out, y_in, a, x, off),
+            4 => matvec_block::<S, 4>(s, y_out, y_in, a, x, off),
+            3 => matvec_block::<S, 3>(s, y_out, y_in, a, x, off),
+            2 => matvec_block::<S, 2>(s, y_out, y_in, a, x, off),
+            _ => matvec_block::<S, 1>(s, y_out, y_in, a, x, off),
         }
+        off += size * S::LANES;
     }
 }
 
