@@ -39,6 +39,10 @@ pub fn run(
     let json = serde_json::to_string_pretty(&evaluation).unwrap_or_default();
     let path = args.out.join("closed_loop.json");
     write(&path, &json)?;
+    let leads_png = args.out.join("closed_loop_leads.png");
+    if !args.no_figures {
+        super::figures::episode_leads(&evaluation.leads, &leads_png)?;
+    }
     if args.json {
         println!("{json}");
     } else {
@@ -54,6 +58,9 @@ pub fn run(
         );
         print!("{}", table(&evaluation));
         println!("wrote {}", path.display());
+        if !args.no_figures {
+            println!("wrote {}", leads_png.display());
+        }
     }
     Ok(())
 }

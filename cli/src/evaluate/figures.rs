@@ -7,7 +7,7 @@
 use std::path::Path;
 
 use plotters::prelude::*;
-use tipguard_evaluate::{CURVE_DETECTORS, CurvePoint, Level, TickTrace};
+use tipguard_evaluate::{CURVE_DETECTORS, CurvePoint, EpisodeLead, Level, TickTrace};
 use tipguard_plot::{PlotError, ensure_font};
 use tipguard_policies::AXES;
 use tipguard_rover_sim::label_shade;
@@ -370,4 +370,112 @@ pub fn stop_curve(points: &[CurvePoint], png: &Path) -> Result<(), PlotError> {
         .draw()
         .map_err(|e| err(png, e))?;
     root.present().map_err(|e| err(png, e))
+}
+
+/// The closed loop's risk episodes: each stop's lead needed (actuation delay and braking at
+/// its speed) against the lead it had before the moment of most danger without a supervisor,
+/// one marker per episode and detector (filled: the rover stayed up; a cross: it tipped). Above
+/// the diagonal a stop had the lead it needed.
+pub fn episode_leads(leads: &[EpisodeLead], png: &Path) -> Result<(), PlotError> {
+    ensure_font()?;
+    let root = BitMapBackend::new(png, (1100, 700)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| err(png, e))?;
+    let root = root
+        .titled(
+            &format!(
+                "Closed loop: lead each stop had against the lead it needed ({} stops; cross: tipped)",
+                leads.len()
+            ),
+            ("sans-serif", 18),
+        )
+        .map_err(|e| err(png, e))?;
+    let needed_max = leads
+        .iter()
+        .map(|l| f64::from(l.required_lead_s))
+        .fold(0.5, f64::max)
+        * 1.1;
+    let (had_min, had_max) = leads.iter().fold((-0.5f64, 1.0f64), |(lo, hi), l| {
+        let had = f64::from(l.achieved_lead_s);
+        (lo.min(had), hi.max(had))
+    });
+    let mut chart = ChartBuilder::on(&root)
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(60)
+        .build_cartesian_2d(0.0..needed_max, had_min * 1.1..had_max * 1.1)
+        .map_err(|e| err(png, e))?;
+    chart
+        .configure_mesh()
+        .x_desc("lead needed, s (actuation delay + braking at the speed of the stop)")
+        .y_desc("lead had before the moment of most danger, s")
+        .label_style(("sans-serif", 14))
+        .draw()
+        .map_err(|e| err(png, e))?;
+    chart
+        .draw_series(LineSeries::new(
+            [(0.0, 0.0), (needed_max, needed_max)],
+            BLACK.mix(0.4),
+        ))
+        .map_err(|e| err(png, e))?
+        .label("had = needed")
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK.mix(0.4)));
+    let mut detectors: Vec<&str> = leads.iter().map(|l| l.detector.as_str()).collect();
+    detectors.dedup();
+    detectors.sort_unstable();
+    detectors.dedup();
+    for (i, detector) in detectors.iter().enumerate() {
+        let colour = Palette99::pick(i).to_rgba();
+        let mine: Vec<&EpisodeLead> = leads.iter().filter(|l| l.detector == *detector).collect();
+        chart
+            .draw_series(mine.iter().map(|l| {
+                let at = (f64::from(l.required_lead_s), f64::from(l.achieved_lead_s));
+                let marker: DynElement<_, _> = if l.tipped {
+                    Cross::new(at, 6, colour.stroke_width(2)).into_dyn()
+                } else {
+                    Circle::new(at, 5, colour.filled()).into_dyn()
+                };
+                marker
+            }))
+            .map_err(|e| err(png, e))?
+            .label(*detector)
+            .legend(move |(x, y)| Circle::new((x + 10, y), 5, colour.filled()));
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()
+        .map_err(|e| err(png, e))?;
+    root.present().map_err(|e| err(png, e))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_episode_lead_figure_draws_every_detectors_stops_and_an_empty_run() {
+        let dir = std::env::temp_dir().join(format!("tipguard-leads-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let lead = |detector: &str, needed: f32, had: f32, tipped: bool| EpisodeLead {
+            scenario: "tip_over_cross_slope".into(),
+            seed: 1001,
+            detector: detector.into(),
+            required_lead_s: needed,
+            achieved_lead_s: had,
+            tipped,
+        };
+        let leads = [
+            lead("tipguard", 0.3, 2.9, false),
+            lead("tipguard", 0.4, -0.2, true),
+            lead("oracle", 0.3, 3.1, false),
+        ];
+        for (name, leads) in [("some.png", &leads[..]), ("none.png", &[][..])] {
+            let png = dir.join(name);
+            episode_leads(leads, &png).unwrap();
+            let bytes = std::fs::read(&png).unwrap();
+            assert!(bytes.starts_with(b"\x89PNG"), "{name} is a PNG");
+        }
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 }
