@@ -66,6 +66,7 @@ pub mod limits {
 /// | `normalisation.mean` | `abs(x) <= 1e6` | raw units (m/s^2, rad/s); the policy's sensor ranges stop at 1e5 |
 /// | `normalisation.std` | `1e-6 <= x <= 1e6` | `1 / std` and `(x - mean) / std` stay normal, finite f32 for any in-range sample |
 /// | `thresholds.mse`, `thresholds.mae` | `1e-6 <= x <= 1e6` | normalised units; the residual ratio `error / threshold` stays finite and non-zero |
+/// | `imu_rate_hz` | `0.1 <= x <= 1e6` | the supervisor's `--imu-rate-hz` range |
 ///
 /// A weight or bias that is zero or subnormal is accepted: it becomes 0 or a tiny f32 and
 /// contributes nothing, and a trained weight may legitimately decay towards zero.
@@ -78,6 +79,8 @@ pub mod ranges {
     pub const STD: (f64, f64) = (1.0e-6, 1.0e6);
     /// Smallest and largest MSE or MAE threshold (normalised units).
     pub const THRESHOLD: (f64, f64) = (1.0e-6, 1.0e6);
+    /// Slowest and fastest IMU rate a model may say it was trained at (Hz).
+    pub const IMU_RATE_HZ: (f64, f64) = (0.1, 1.0e6);
 }
 
 /// How [`ModelFile::validate`] judges the values of one key.
@@ -93,6 +96,7 @@ const WEIGHT: Allowed = Allowed::Abs(ranges::WEIGHT_MAX_ABS, "abs(x) <= 1e4");
 const MEAN: Allowed = Allowed::Abs(ranges::MEAN_MAX_ABS, "abs(x) <= 1e6");
 const STD: Allowed = Allowed::Closed(ranges::STD, "1e-6 <= x <= 1e6");
 const THRESHOLD: Allowed = Allowed::Closed(ranges::THRESHOLD, "1e-6 <= x <= 1e6");
+const IMU_RATE: Allowed = Allowed::Closed(ranges::IMU_RATE_HZ, "0.1 <= x <= 1e6");
 
 impl Allowed {
     fn admits(self, x: f64) -> bool {
@@ -131,6 +135,21 @@ pub struct ModelFile {
     /// Per-axis detection thresholds in normalised units, when calibrated.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub thresholds: Option<Thresholds>,
+    /// The IMU rate of the training data (Hz): a window of `input_len` samples means this
+    /// much time, so the supervisor refuses to run the model at another rate. Absent in files
+    /// written before it existed (the supervisor then says it cannot check); `null` is
+    /// refused, so a file cannot switch the check off by a value.
+    #[serde(
+        default,
+        skip_serializing_if = "Option::is_none",
+        deserialize_with = "present_number"
+    )]
+    pub imu_rate_hz: Option<f64>,
+}
+
+/// An optional key that, when present, must be a number (not `null`).
+fn present_number<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<f64>, D::Error> {
+    f64::deserialize(d).map(Some)
 }
 
 /// Sizes of the autoencoder.
@@ -373,6 +392,9 @@ impl ModelFile {
         if let Some(t) = &self.thresholds {
             check_vector("thresholds.mse", &t.mse, f, THRESHOLD)?;
             check_vector("thresholds.mae", &t.mae, f, THRESHOLD)?;
+        }
+        if let Some(rate) = self.imu_rate_hz {
+            check_vector("imu_rate_hz", &[rate], 1, IMU_RATE)?;
         }
         Ok(())
     }

@@ -509,3 +509,41 @@ fn a_model_over_the_size_cap_is_refused() {
     );
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn the_imu_rate_a_model_was_trained_at_reads_back_and_an_impossible_one_is_named() {
+    let mut m = paper();
+    assert_eq!(m.imu_rate_hz, None, "the fixture predates the key");
+    m.imu_rate_hz = Some(100.0);
+    let back = ModelFile::from_json_str(&m.to_json_string()).unwrap();
+    assert_eq!(back.imu_rate_hz, Some(100.0));
+    for bad in [0.0, -100.0, 2.0e6] {
+        let mut v = paper_json();
+        v["imu_rate_hz"] = serde_json::json!(bad);
+        assert_eq!(
+            parse(&v),
+            Err(ModelError::OutOfRange {
+                field: "imu_rate_hz".into(),
+                index: 0,
+                value: bad,
+                allowed: "0.1 <= x <= 1e6",
+            }),
+            "{bad}"
+        );
+    }
+}
+
+#[test]
+fn a_null_imu_rate_is_refused_rather_than_read_as_not_stated() {
+    let mut v = paper_json();
+    v["imu_rate_hz"] = serde_json::Value::Null;
+    assert!(
+        matches!(parse(&v), Err(ModelError::Json { .. })),
+        "{:?}",
+        parse(&v)
+    );
+    // Absent is "not stated": accepted.
+    let mut v = paper_json();
+    v.as_object_mut().unwrap().remove("imu_rate_hz");
+    assert_eq!(parse(&v).unwrap().imu_rate_hz, None);
+}

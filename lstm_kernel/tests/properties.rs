@@ -52,6 +52,7 @@ fn model(hidden: usize, input_len: usize, output_len: usize, scale: f64, seed: u
         decoder,
         dense,
         thresholds: None,
+        imu_rate_hz: None,
     }
 }
 

@@ -97,6 +97,21 @@ pub enum InitError {
     /// complete, valid policy; the message names the file.
     #[error(transparent)]
     Policy(#[from] LoadPolicyError),
+    /// The model was trained at another IMU rate than the one given.
+    #[error(
+        "model {}: trained at an IMU rate of {trained_hz} Hz, but --imu-rate-hz is {given_hz}: \
+         its {{input_len}}-sample window would be another stretch of time; give the IMU's true \
+         rate, or train a model at it",
+        path.display()
+    )]
+    ImuRate {
+        /// The model file.
+        path: PathBuf,
+        /// The rate it was trained at, Hz.
+        trained_hz: f64,
+        /// The rate given, Hz.
+        given_hz: f64,
+    },
     /// Model and policy do not make a tick (mismatched model).
     #[error("model {path}: {source}")]
     Tick {
@@ -269,7 +284,39 @@ pub fn load_policy(path: Option<&std::path::Path>) -> Result<PolicyConfig, InitE
 /// # Errors
 /// [`InitError`] naming the file and what is wrong with it.
 pub fn load_tick(options: &Options) -> Result<Tick, InitError> {
-    load_tick_from(&options.model, options.policy.as_deref())
+    let model = ModelFile::load(&options.model)?;
+    check_imu_rate(&model, &options.model, options.imu_rate_hz)?;
+    build_tick(&model, &options.model, options.policy.as_deref())
+}
+
+/// The rate the model was trained at against the rate the supervisor is told the IMU runs at:
+/// a window of `input_len` samples is another stretch of time at another rate, and the
+/// thresholds were calibrated on the trained one. More than 1 % apart is refused. A model file
+/// written before it carried its rate cannot be checked: that is logged, and it runs.
+fn check_imu_rate(
+    model: &ModelFile,
+    path: &std::path::Path,
+    imu_rate_hz: f64,
+) -> Result<(), InitError> {
+    match model.imu_rate_hz {
+        Some(trained) if ((imu_rate_hz - trained) / trained).abs() > 0.01 => {
+            Err(InitError::ImuRate {
+                path: path.to_path_buf(),
+                trained_hz: trained,
+                given_hz: imu_rate_hz,
+            })
+        }
+        Some(_) => Ok(()),
+        None => {
+            tracing::warn!(
+                model = %path.display(),
+                imu_rate_hz,
+                "the model file does not say the IMU rate it was trained at: --imu-rate-hz \
+                 cannot be checked against it"
+            );
+            Ok(())
+        }
+    }
 }
 
 /// [`load_tick`] from a model file and a policy file (`None`: the defaults), as the supervisor
@@ -282,12 +329,19 @@ pub fn load_tick_from(
     model_path: &std::path::Path,
     policy: Option<&std::path::Path>,
 ) -> Result<Tick, InitError> {
-    let model = ModelFile::load(model_path)?;
+    build_tick(&ModelFile::load(model_path)?, model_path, policy)
+}
+
+fn build_tick(
+    model: &ModelFile,
+    model_path: &std::path::Path,
+    policy: Option<&std::path::Path>,
+) -> Result<Tick, InitError> {
     let config = load_policy(policy)?;
     if model.thresholds.is_some() {
         tracing::info!("using the model file's calibrated thresholds (they replace the policy's)");
     }
-    let tick = Tick::new(&model, &config).map_err(|source| InitError::Tick {
+    let tick = Tick::new(model, &config).map_err(|source| InitError::Tick {
         path: model_path.to_path_buf(),
         source,
     })?;
@@ -296,7 +350,7 @@ pub fn load_tick_from(
     tracing::info!(
         policy_hash = %format_args!("{:#018x}", tick.policy_hash()),
         "effective policy:\n{}",
-        tipguard_core::policy_for_model(&config, &model).to_toml_string()
+        tipguard_core::policy_for_model(&config, model).to_toml_string()
     );
     Ok(tick)
 }
@@ -563,6 +617,45 @@ mod tests {
                 ),
                 "rate {rate}"
             );
+        }
+    }
+
+    #[test]
+    fn a_model_trained_at_another_imu_rate_is_refused_naming_both_rates() {
+        let shipped =
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/paper_sim.json");
+        let mut options = Options::new(shipped.clone());
+        options.policy = Some(shipped.with_file_name("policy_sim.toml"));
+        // The shipped model says 100 Hz.
+        options.imu_rate_hz = 100.0;
+        assert!(load_tick(&options).is_ok());
+        // Within 1 %: the same rate, measured.
+        options.imu_rate_hz = 100.5;
+        assert!(load_tick(&options).is_ok());
+        for rate in [50.0, 1000.0] {
+            options.imu_rate_hz = rate;
+            let e = load_tick(&options).unwrap_err();
+            assert!(
+                matches!(e, InitError::ImuRate { trained_hz: 100.0, given_hz, .. } if given_hz == rate),
+                "{e}"
+            );
+            let text = e.to_string();
+            assert!(
+                text.contains("paper_sim.json") && text.contains("100 Hz"),
+                "{text}"
+            );
+        }
+    }
+
+    #[test]
+    fn a_model_file_that_does_not_say_its_rate_runs_at_any() {
+        let mut model = ModelFile::load(
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/paper_sim.json"),
+        )
+        .unwrap();
+        model.imu_rate_hz = None;
+        for rate in [10.0, 100.0, 10_000.0] {
+            assert!(check_imu_rate(&model, std::path::Path::new("m.json"), rate).is_ok());
         }
     }
 }

@@ -50,6 +50,18 @@ impl TempDir {
     pub fn golden_model(&self) -> PathBuf {
         self.write("model.json", &golden_model().to_json_string())
     }
+
+    /// Writes the shipped model as if trained at `imu_rate_hz` (the supervisor refuses a model
+    /// at another rate than its `--imu-rate-hz`): for tests that replay a 100 Hz trial
+    /// faster than real time. Returns its path.
+    pub fn shipped_model_at(&self, imu_rate_hz: f64) -> PathBuf {
+        let mut model = ModelFile::load(shipped_model()).unwrap();
+        model.imu_rate_hz = Some(imu_rate_hz);
+        self.write(
+            &format!("model-{imu_rate_hz}hz.json"),
+            &model.to_json_string(),
+        )
+    }
 }
 
 impl Drop for TempDir {

@@ -36,4 +36,4 @@ pub mod process;
 
 pub use commands::{CommandBits, Commands, offline_bits};
 pub use fixtures::{TempDir, prefix, root};
-pub use process::{Proc, bin, supervise, tipguard};
+pub use process::{Proc, bin, supervise, supervise_model, tipguard};

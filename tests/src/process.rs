@@ -40,12 +40,23 @@ pub fn tipguard(dir: &TempDir, args: &[&str]) -> Proc {
 /// `tipguard supervise` (the runner of `tipguard-supervisor`) with the shipped model, `policy`,
 /// the services of `prefix` and `extra` flags.
 pub fn supervise(dir: &TempDir, prefix: &str, policy: &Path, extra: &[&str]) -> Proc {
-    let model = shipped_model();
+    supervise_model(dir, Path::new(&shipped_model()), prefix, policy, extra)
+}
+
+/// [`supervise`] with another model file.
+pub fn supervise_model(
+    dir: &TempDir,
+    model: &Path,
+    prefix: &str,
+    policy: &Path,
+    extra: &[&str],
+) -> Proc {
+    let model = model.to_str().expect("a UTF-8 path");
     let policy = policy.to_str().expect("a UTF-8 path");
     let mut args = vec![
         "supervise",
         "--model",
-        &model,
+        model,
         "--policy",
         policy,
         "--prefix",

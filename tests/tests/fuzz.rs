@@ -727,6 +727,11 @@ fn check_model_in_documented_ranges(m: &ModelFile) -> Result<(), String> {
     }
     matrix("dense.weight", &m.dense.weight, f, h)?;
     vector("dense.bias", &m.dense.bias, f, &weight)?;
+    if let Some(rate) = m.imu_rate_hz
+        && !(rate.is_finite() && ranges::IMU_RATE_HZ.0 <= rate && rate <= ranges::IMU_RATE_HZ.1)
+    {
+        return Err(format!("accepted imu_rate_hz = {rate:e}"));
+    }
     if let Some(t) = &m.thresholds {
         vector("thresholds.mse", &t.mse, f, &threshold)?;
         vector("thresholds.mae", &t.mae, f, &threshold)?;
@@ -844,7 +849,7 @@ fn mutate_model(rng: &mut SplitMix64, doc: &mut Value) -> (String, Expect) {
             (what, expect)
         }
         3 => {
-            // Drop a key (only `thresholds` is optional).
+            // Drop a key (only `thresholds` and `imu_rate_hz` are optional).
             let Some((path, node)) = node_or_root(rng, doc) else {
                 return ("no node".to_owned(), Expect::Either);
             };
@@ -857,7 +862,7 @@ fn mutate_model(rng: &mut SplitMix64, doc: &mut Value) -> (String, Expect) {
                 .cloned()
                 .unwrap_or_default();
             object.remove(&key);
-            let optional = path.is_empty() && key == "thresholds";
+            let optional = path.is_empty() && (key == "thresholds" || key == "imu_rate_hz");
             (
                 format!("dropped {path}.{key}"),
                 if optional {
@@ -964,6 +969,8 @@ fn expected_for_number(path: &str, x: f64) -> Expect {
         x.abs() <= ranges::MEAN_MAX_ABS
     } else if path.starts_with("thresholds") {
         ranges::THRESHOLD.0 <= x && x <= ranges::THRESHOLD.1
+    } else if path == "imu_rate_hz" {
+        ranges::IMU_RATE_HZ.0 <= x && x <= ranges::IMU_RATE_HZ.1
     } else if path.starts_with("encoder")
         || path.starts_with("decoder")
         || path.starts_with("dense")

@@ -10,7 +10,7 @@ use tipguard_ipc::{CommandKind, SafetyCommand};
 use tipguard_lstm_kernel::ModelFile;
 use tipguard_policies::{Level, PolicyConfig};
 use tipguard_tests::fixtures;
-use tipguard_tests::{Commands, TempDir, supervise, tipguard};
+use tipguard_tests::{Commands, TempDir, supervise, supervise_model, tipguard};
 use tipguard_trials::{Events, Trial};
 
 const WITHIN: Duration = Duration::from_secs(120);
@@ -34,8 +34,9 @@ fn recording(
     record: &Path,
 ) -> (Commands, tipguard_tests::Proc) {
     let commands = Commands::new(prefix);
-    let supervisor = supervise(
+    let supervisor = supervise_model(
         dir,
+        &dir.shipped_model_at(1000.0),
         prefix,
         policy,
         &[
@@ -62,8 +63,9 @@ fn live_commands(
     let recorder = Commands::new(prefix);
     // A 4 s budget: this VM's stalls must not add overrun causes to what the trial does.
     // Replayed at ten times real time: 1 kHz on the wire.
-    let supervisor = supervise(
+    let supervisor = supervise_model(
         dir,
+        &dir.shipped_model_at(1000.0),
         prefix,
         &policy,
         &["--budget-us", "4000000", "--imu-rate-hz", "1000"],

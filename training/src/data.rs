@@ -162,6 +162,46 @@ impl Splits {
     }
 }
 
+/// The IMU rate of `files` (Hz), the model's `imu_rate_hz`: one over the median interval
+/// between samples over every trial. Trials whose own median interval is more than 1 % away
+/// from it are refused: windows of mixed rates would teach the model no one time scale.
+///
+/// # Errors
+/// [`DataError::MixedRates`] naming the first such trial; [`DataError::NoTrials`] for no
+/// intervals at all (impossible for loaded trials, which have at least two samples).
+pub fn imu_rate_hz(files: &[TrialFile]) -> Result<f64, DataError> {
+    let median = |mut d: Vec<u64>| -> Option<f64> {
+        if d.is_empty() {
+            return None;
+        }
+        let mid = d.len() / 2;
+        let (_, m, _) = d.select_nth_unstable(mid);
+        Some(*m as f64)
+    };
+    let intervals = |t: &Trial| -> Vec<u64> {
+        t.stamps_ns()
+            .windows(2)
+            .map(|w| w[1].saturating_sub(w[0]))
+            .collect()
+    };
+    let all: Vec<u64> = files.iter().flat_map(|f| intervals(&f.trial)).collect();
+    let Some(dt_ns) = median(all).filter(|&d| d > 0.0) else {
+        return Err(DataError::NoTrials { dirs: Vec::new() });
+    };
+    for f in files {
+        if let Some(own) = median(intervals(&f.trial))
+            && ((own - dt_ns) / dt_ns).abs() > 0.01
+        {
+            return Err(DataError::MixedRates {
+                path: f.path.clone(),
+                rate_hz: 1e9 / own,
+                others_hz: 1e9 / dt_ns,
+            });
+        }
+    }
+    Ok(1e9 / dt_ns)
+}
+
 /// Splits trials by trial. Files under `test/` go to test and files under `train/` to train
 /// or validation. Unassigned files are shuffled with the seed; when no file was under
 /// `test/`, `test_fraction` of them (at least one) become the test split. Then

@@ -24,6 +24,20 @@ pub enum DataError {
     /// A trial file could not be loaded (the error names file, line and column).
     #[error(transparent)]
     Load(#[from] LoadError),
+    /// A training trial's IMU rate differs from the others'.
+    #[error(
+        "{}: sampled at {rate_hz:.3} Hz, the other training trials at {others_hz:.3} Hz; a model \
+         learns one time scale: resample, or train on one rate",
+        path.display()
+    )]
+    MixedRates {
+        /// The trial file.
+        path: PathBuf,
+        /// Its rate (one over its median sample interval), Hz.
+        rate_hz: f64,
+        /// The training trials' rate, Hz.
+        others_hz: f64,
+    },
     /// A trial is shorter than one window (input plus output).
     #[error(
         "{}: {samples} samples, fewer than one window of input_len + output_len = {needed}",

@@ -212,6 +212,7 @@ impl<T: Real> Params<T> {
                 bias: v[l.dense_b.clone()].iter().map(|x| x.to_f64()).collect(),
             },
             thresholds: None,
+            imu_rate_hz: None,
         }
     }
 

@@ -9,7 +9,7 @@ use tipguard_trials::{IMU_AXES, Trial, WindowSpec};
 use crate::calibrate::{
     CalibrateError, ErrorDistributions, ThresholdRule, error_distributions, thresholds,
 };
-use crate::data::{Normaliser, Role, SplitConfig, Splits, WindowSet, load, split};
+use crate::data::{Normaliser, Role, SplitConfig, Splits, WindowSet, imu_rate_hz, load, split};
 use crate::error::{DataError, TrainError};
 use crate::metrics::{AxisErrors, R2, axis_errors, r2_score, r2_score_wide};
 use crate::train::{Progress, TrainConfig, Trained, predict, train};
@@ -136,6 +136,7 @@ pub fn run(job: &Job, progress: impl FnMut(Progress<'_>)) -> Result<Outcome, Job
     let t_train = t0.elapsed().as_secs_f64() - t_data;
 
     let mut model = trained.params.to_model(norm.normalisation.clone());
+    model.imu_rate_hz = Some(imu_rate_hz(&splits.train)?);
     let calibration =
         error_distributions(&model, &splits.train, job.calibration_step.max(1), true)?;
     model.thresholds = Some(thresholds(&calibration, job.thresholds)?);

@@ -6,7 +6,7 @@ mod common;
 use std::collections::HashSet;
 
 use tipguard_training::DataError;
-use tipguard_training::data::{Normaliser, SplitConfig, WindowSet, load, split};
+use tipguard_training::data::{Normaliser, SplitConfig, WindowSet, imu_rate_hz, load, split};
 use tipguard_trials::{AxisStats, Label, WindowSpec};
 
 const SPEC: WindowSpec = WindowSpec {
@@ -205,4 +205,35 @@ fn too_few_trials_or_none_are_errors() {
         load(&[missing]).unwrap_err(),
         DataError::ReadDir { .. }
     ));
+}
+
+#[test]
+fn the_imu_rate_is_the_trials_and_a_trial_at_another_rate_is_named() {
+    let d = common::temp_dir("rates");
+    common::write(&d, &common::trial("a", 50, 1, None));
+    common::write(&d, &common::trial("b", 50, 2, None));
+    let files = load(std::slice::from_ref(&d)).unwrap();
+    let rate = imu_rate_hz(&files).unwrap();
+    assert!((rate - 100.0).abs() < 1e-9, "{rate}");
+
+    // The same samples at 50 Hz beside them.
+    let slow = common::trial("slow", 50, 3, None);
+    let stamps = (0..50u64).map(|i| i * 20_000_000).collect();
+    let slow = tipguard_trials::Trial::new(
+        tipguard_trials::TrialMeta::named("slow"),
+        stamps,
+        slow.samples().to_vec(),
+        None,
+        None,
+    )
+    .unwrap();
+    let p = common::write(&d, &slow);
+    let files = load(&[d]).unwrap();
+    let e = imu_rate_hz(&files).unwrap_err();
+    assert!(
+        matches!(&e, DataError::MixedRates { path, rate_hz, others_hz }
+            if *path == p && (*rate_hz - 50.0).abs() < 1e-9 && (*others_hz - 100.0).abs() < 1e-9),
+        "{e}"
+    );
+    assert!(e.to_string().contains("slow.csv"), "{e}");
 }

@@ -103,9 +103,21 @@ pub fn run_case(setup: &Setup, case: &Case, index: usize) -> Result<CaseResult, 
         other.clone(),
     ];
     publisher_args.extend(fifo_args(setup.fifo));
+    // The supervisor refuses a model trained at another IMU rate than its `--imu-rate-hz`,
+    // which sizes its IMU queue; the benchmark measures latency at rates the 100 Hz model was
+    // not trained at, so the iceoryx2 supervisor gets a copy that says the case's rate (the
+    // UDP baseline runs at the model's own: it has no queue to size).
+    let model = match case.transport {
+        Transport::Iceoryx2 => model_at_rate(
+            &setup.model,
+            f64::from(case.rate_hz),
+            &dir.join("model.json"),
+        )?,
+        Transport::Udp => setup.model.clone(),
+    };
     let mut supervisor_args = vec![
         "--model".to_owned(),
-        setup.model.display().to_string(),
+        model.display().to_string(),
         "--policy".to_owned(),
         setup.policy.display().to_string(),
         "--cpu".to_owned(),
@@ -256,4 +268,22 @@ pub fn run_case(setup: &Setup, case: &Case, index: usize) -> Result<CaseResult, 
         recorded,
         viewed,
     })
+}
+
+/// Writes the model file at `model` to `out` with its `imu_rate_hz` set to `rate_hz`.
+fn model_at_rate(
+    model: &std::path::Path,
+    rate_hz: f64,
+    out: &std::path::Path,
+) -> Result<std::path::PathBuf, RunError> {
+    let file_error = |path: &std::path::Path| {
+        let path = path.to_owned();
+        move |source| RunError::File { path, source }
+    };
+    let text = std::fs::read_to_string(model).map_err(file_error(model))?;
+    let mut doc: serde_json::Value = serde_json::from_str(&text)
+        .map_err(|e| file_error(model)(std::io::Error::new(std::io::ErrorKind::InvalidData, e)))?;
+    doc["imu_rate_hz"] = serde_json::json!(rate_hz);
+    std::fs::write(out, doc.to_string()).map_err(file_error(out))?;
+    Ok(out.to_owned())
 }

@@ -36,7 +36,7 @@ use tipguard_trials::{Label, SplitMix64};
 use crate::calibrate::{
     CalibrateError, ThresholdRule, error_distributions, error_distributions_where, thresholds,
 };
-use crate::data::{SplitConfig, TrialFile};
+use crate::data::{SplitConfig, TrialFile, imu_rate_hz};
 use crate::error::DataError;
 use db::{Db, DbError, Origin, Slot, Status, TrialRow};
 use hyperband::Stage;
@@ -747,6 +747,7 @@ pub fn select(
             (Err(e), _) | (_, Err(e)) => return Err(e.into()),
         };
         model.thresholds = Some(th);
+        model.imu_rate_hz = Some(imu_rate_hz(&objective.splits.train)?);
         finalists.push(Finalist {
             row,
             model,
