@@ -419,26 +419,28 @@ pub fn episode_leads(leads: &[EpisodeLead], png: &Path) -> Result<(), PlotError>
         .map_err(|e| err(png, e))?
         .label("had = needed")
         .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK.mix(0.4)));
+    // The shipped detector is drawn last and largest: where another detector's stop is the
+    // same (the tilt guard alone often is), tipguard's still shows.
     let mut detectors: Vec<&str> = leads.iter().map(|l| l.detector.as_str()).collect();
-    detectors.dedup();
-    detectors.sort_unstable();
+    detectors.sort_unstable_by_key(|d| (*d == "tipguard", *d));
     detectors.dedup();
     for (i, detector) in detectors.iter().enumerate() {
         let colour = Palette99::pick(i).to_rgba();
+        let size = if *detector == "tipguard" { 8 } else { 5 };
         let mine: Vec<&EpisodeLead> = leads.iter().filter(|l| l.detector == *detector).collect();
         chart
             .draw_series(mine.iter().map(|l| {
                 let at = (f64::from(l.required_lead_s), f64::from(l.achieved_lead_s));
                 let marker: DynElement<_, _> = if l.tipped {
-                    Cross::new(at, 6, colour.stroke_width(2)).into_dyn()
+                    Cross::new(at, size + 1, colour.stroke_width(2)).into_dyn()
                 } else {
-                    Circle::new(at, 5, colour.filled()).into_dyn()
+                    Circle::new(at, size, colour.filled()).into_dyn()
                 };
                 marker
             }))
             .map_err(|e| err(png, e))?
             .label(*detector)
-            .legend(move |(x, y)| Circle::new((x + 10, y), 5, colour.filled()));
+            .legend(move |(x, y)| Circle::new((x + 10, y), size, colour.filled()));
     }
     chart
         .configure_series_labels()
