@@ -470,9 +470,14 @@ fn after_a_stall_no_sample_older_than_the_stale_deadline_is_judged_and_the_loss_
         200 => supervisor.signal(libc::SIGCONT),
         _ => {}
     });
-    commands.extend(controller.until(Duration::from_secs(30), |c| {
+    // The last sample's command may have come while the feed still drained (a fast host):
+    // wait for it only if it has not.
+    let answers_last = |c: &SafetyCommand| {
         c.kind() == Some(CommandKind::Sample) && c.sample_seq == samples[299].seq
-    }));
+    };
+    if !commands.iter().any(answers_last) {
+        commands.extend(controller.until(Duration::from_secs(30), answers_last));
+    }
     std::thread::sleep(Duration::from_millis(200));
     let status = statuses.receive_latest().unwrap().expect("a status");
     supervisor.signal(libc::SIGTERM);
@@ -545,11 +550,14 @@ fn a_killed_supervisor_leaves_a_black_box_readable_up_to_its_last_flush() {
     let (_imu_endpoint, imu) = imu_publisher(&prefix);
     controller.until(Duration::from_secs(30), |_| true);
     let samples = stream(300, false);
-    feed_real_time(&imu, &controller, &samples, |_| {});
+    let (_, fed) = feed_real_time(&imu, &controller, &samples, |_| {});
     let last = samples[299].seq;
-    controller.until(Duration::from_secs(30), |c| {
-        c.kind() == Some(CommandKind::Sample) && c.sample_seq == last
-    });
+    // As in the stall test: the last command may already be among those the feed drained.
+    let answers_last =
+        |c: &SafetyCommand| c.kind() == Some(CommandKind::Sample) && c.sample_seq == last;
+    if !fed.iter().any(answers_last) {
+        controller.until(Duration::from_secs(30), answers_last);
+    }
     // Five sync intervals: the last tick's records are written out before the kill.
     std::thread::sleep(Duration::from_millis(500));
     supervisor.signal(libc::SIGKILL);
