@@ -123,8 +123,9 @@ impl HilRover {
                 .set_read_timeout(Some(left.max(Duration::from_millis(1))));
             match self.bus.recv(&mut buf) {
                 Ok(n) if n == DATAGRAM_LEN => return MotorCommand::decode(&buf[..n]),
-                Ok(_) => continue,
-                Err(_) => continue,
+                // Another length is no motor datagram; a timeout or an interrupted read is
+                // judged by the deadline above.
+                _ => continue,
             }
         }
     }

@@ -95,6 +95,21 @@ fn feed(
     all
 }
 
+/// The commands after `seen` up to the one answering sample `seq`; none when `seen` (what a
+/// feed drained meanwhile) already holds it: on a fast host the answer can come before the
+/// feed's last drain.
+fn until_sample_answered(
+    controller: &Commands,
+    seen: &[SafetyCommand],
+    seq: u64,
+) -> Vec<SafetyCommand> {
+    let answers = |c: &SafetyCommand| c.kind() == Some(CommandKind::Sample) && c.sample_seq == seq;
+    if seen.iter().any(answers) {
+        return Vec::new();
+    }
+    controller.until(Duration::from_secs(30), answers)
+}
+
 /// Publishes `samples` at 100 Hz in real time, each stamped with the host clock at publish
 /// (a local driver), calling `before(i)` ahead of sample `i` (to stop or resume the
 /// supervisor mid-feed); returns the stamps and every command received meanwhile.
@@ -470,14 +485,11 @@ fn after_a_stall_no_sample_older_than_the_stale_deadline_is_judged_and_the_loss_
         200 => supervisor.signal(libc::SIGCONT),
         _ => {}
     });
-    // The last sample's command may have come while the feed still drained (a fast host):
-    // wait for it only if it has not.
-    let answers_last = |c: &SafetyCommand| {
-        c.kind() == Some(CommandKind::Sample) && c.sample_seq == samples[299].seq
-    };
-    if !commands.iter().any(answers_last) {
-        commands.extend(controller.until(Duration::from_secs(30), answers_last));
-    }
+    commands.extend(until_sample_answered(
+        &controller,
+        &commands,
+        samples[299].seq,
+    ));
     std::thread::sleep(Duration::from_millis(200));
     let status = statuses.receive_latest().unwrap().expect("a status");
     supervisor.signal(libc::SIGTERM);
@@ -551,13 +563,7 @@ fn a_killed_supervisor_leaves_a_black_box_readable_up_to_its_last_flush() {
     controller.until(Duration::from_secs(30), |_| true);
     let samples = stream(300, false);
     let (_, fed) = feed_real_time(&imu, &controller, &samples, |_| {});
-    let last = samples[299].seq;
-    // As in the stall test: the last command may already be among those the feed drained.
-    let answers_last =
-        |c: &SafetyCommand| c.kind() == Some(CommandKind::Sample) && c.sample_seq == last;
-    if !fed.iter().any(answers_last) {
-        controller.until(Duration::from_secs(30), answers_last);
-    }
+    until_sample_answered(&controller, &fed, samples[299].seq);
     // Five sync intervals: the last tick's records are written out before the kill.
     std::thread::sleep(Duration::from_millis(500));
     supervisor.signal(libc::SIGKILL);
