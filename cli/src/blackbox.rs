@@ -201,6 +201,11 @@ pub fn check(
             .filter(|p| p != "defaults")
             .map(PathBuf::from),
     };
+    // A recording made before the key existed ran without a profile.
+    let profile = key("profile")
+        .ok()
+        .filter(|p| p != "none")
+        .map(PathBuf::from);
     let reset_max_age_ns =
         key("reset_max_age_ns")?
             .parse()
@@ -208,7 +213,7 @@ pub fn check(
                 path: first.clone(),
                 key: "reset_max_age_ns",
             })?;
-    let tick = load_tick_from(&model, policy.as_deref())?;
+    let tick = load_tick_from(&model, policy.as_deref(), profile.as_deref())?;
     let messages = run_messages(&paths)?;
     Ok(tipguard_blackbox::reproduce(
         messages,

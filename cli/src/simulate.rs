@@ -67,8 +67,9 @@ pub struct Args {
     /// With --closed-loop: the policy in the loop (the supervisor's own under --hil).
     #[arg(long, default_value = "models/policy_sim.toml")]
     policy: PathBuf,
-    /// With --closed-loop: the rover profile whose stopping model the controller obeys; the
-    /// shipped AsguardIV-like one without it.
+    /// The rover profile (TOML): the simulator builds its rover and IMU rate from it, and with
+    /// --closed-loop the controller obeys its stopping model and the policy must agree with
+    /// its geometry; the shipped AsguardIV-like one (`profiles/asguard.toml`) without it.
     #[arg(long)]
     profile: Option<PathBuf>,
     /// With --closed-loop: end the scenario after this many seconds (a hardware-in-the-loop
@@ -129,6 +130,13 @@ pub enum SimulateCommandError {
     },
 }
 
+/// The profile's file as messages name it: the one given, or the shipped default's.
+fn profile_path(args: &Args) -> PathBuf {
+    args.profile
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("profiles/asguard.toml"))
+}
+
 /// Runs `tipguard simulate`.
 pub fn run(args: Args) -> Result<(), SimulateCommandError> {
     if args.list {
@@ -139,10 +147,17 @@ pub fn run(args: Args) -> Result<(), SimulateCommandError> {
     }
     // clap makes `out` required unless `--list`.
     let out = args.out.clone().unwrap_or_default();
-    if let Some(name) = args.dataset {
-        let Some(entries) = dataset(&name) else {
-            return Err(SimulateCommandError::UnknownDataset { name });
+    let profile = match &args.profile {
+        Some(path) => RoverProfile::load(path)?,
+        None => RoverProfile::asguard(),
+    };
+    if let Some(name) = &args.dataset {
+        let Some(mut entries) = dataset(name) else {
+            return Err(SimulateCommandError::UnknownDataset { name: name.clone() });
         };
+        for entry in &mut entries {
+            entry.scenario = entry.scenario.clone().with_rover(&profile);
+        }
         let bar = ProgressBar::new(entries.len() as u64);
         if !std::io::stderr().is_terminal() {
             bar.set_draw_target(ProgressDrawTarget::hidden());
@@ -169,9 +184,10 @@ pub fn run(args: Args) -> Result<(), SimulateCommandError> {
     }
     let name = args.scenario.clone().unwrap_or_default();
     let s = scenario(&name)
-        .ok_or_else(|| SimulateCommandError::UnknownScenario { name: name.clone() })?;
+        .ok_or_else(|| SimulateCommandError::UnknownScenario { name: name.clone() })?
+        .with_rover(&profile);
     if args.closed_loop {
-        return closed_loop(&args, s, &out);
+        return closed_loop(&args, s, &profile, &out);
     }
     let start = Instant::now();
     let trial = simulate(&s, args.seed)?;
@@ -188,16 +204,20 @@ pub fn run(args: Args) -> Result<(), SimulateCommandError> {
 
 /// `--closed-loop`: the scenario with tipguard in the loop, in process or (`--hil`) with the
 /// real supervisor and controller.
-fn closed_loop(args: &Args, mut s: Scenario, out: &Path) -> Result<(), SimulateCommandError> {
+fn closed_loop(
+    args: &Args,
+    mut s: Scenario,
+    profile: &RoverProfile,
+    out: &Path,
+) -> Result<(), SimulateCommandError> {
     if let Some(cut) = args.max_seconds {
         s.duration_s = s.duration_s.min(cut as f32);
     }
     let model = ModelFile::load(&args.model)?;
-    let config = tipguard_supervisor::runner::load_policy(Some(&args.policy))?;
-    let profile = match &args.profile {
-        Some(path) => RoverProfile::load(path)?,
-        None => RoverProfile::asguard(),
-    };
+    let config = tipguard_supervisor::runner::load_policy_with(
+        Some(&args.policy),
+        Some((profile, &profile_path(args))),
+    )?;
     let entry = DatasetEntry {
         scenario: s,
         seed: args.seed,
@@ -226,7 +246,7 @@ fn closed_loop(args: &Args, mut s: Scenario, out: &Path) -> Result<(), SimulateC
                     })?;
             let outcome =
                 closed_loop_outcome(&entry, SHIPPED, &profile.stopping, &run, &rover.levels);
-            let check = check_against_in_process(&model, &config, &entry, &profile, &rover, &run)?;
+            let check = check_against_in_process(&model, &config, &entry, profile, &rover, &run)?;
             (
                 ClosedLoopTrace {
                     run,

@@ -3,7 +3,7 @@
 //! scenario is dangerous), and stay upright with tipguard and with the oracle.
 
 use tipguard_evaluate::{
-    NO_SUPERVISOR, ORACLE, SHIPPED, episode_leads, run_closed_loop, summarise,
+    NO_SUPERVISOR, ORACLE, SHIPPED, TILT_GUARD_ALONE, episode_leads, run_closed_loop, summarise,
 };
 use tipguard_lstm_kernel::ModelFile;
 use tipguard_policies::PolicyConfig;
@@ -81,4 +81,60 @@ fn a_dynamic_familys_twin_is_normal_driving_in_the_closed_loop() {
     let summary = summarise(&[outcome]);
     assert_eq!(summary[0].risk_runs, 0, "{summary:?}");
     assert!(summary[0].normal_hours > 0.0, "{summary:?}");
+}
+
+/// Issue 18 item 1: an IMU turned on its mount (a quarter turn about z: the sensor's x points
+/// left). The simulator writes the IMU in the sensor frame. Told the mount by the profile, the
+/// tilt guard judges the body frame: with an ideal IMU it stops the rover at the very sample it
+/// does with an aligned one, and with the shipped noisy IMU the rover stays upright. A policy
+/// that says the IMU is aligned contradicts the profile and is refused; judged without the
+/// mount, the cross slope's roll reads as pitch against the larger fore-aft tip angle, and the
+/// stop comes late or not at all.
+#[test]
+fn a_turned_imu_stops_the_rover_as_an_aligned_one_once_the_profile_says_its_mount() {
+    let (model, shipped) = shipped();
+    let entry = closed_loop_dataset(1)
+        .into_iter()
+        .find(|e| e.scenario.name == "tip_over_cross_slope")
+        .unwrap();
+    let aligned = RoverProfile::asguard();
+    let mut turned = aligned.clone();
+    turned.rover.imu_rotation_rpy_deg = [0.0, 0.0, 90.0];
+    let run = |profile: &RoverProfile, config: &PolicyConfig, ideal: bool| {
+        let mut e = entry.clone();
+        e.scenario = e.scenario.with_rover(profile);
+        if ideal {
+            let imu = &mut e.scenario.imu;
+            imu.accel_noise_density = 0.0;
+            imu.gyro_noise_density = 0.0;
+            imu.accel_bias_random_walk = 0.0;
+            imu.gyro_bias_random_walk = 0.0;
+            imu.accel_turn_on_bias = 0.0;
+            imu.gyro_turn_on_bias = 0.0;
+        }
+        run_closed_loop(&model, config, &e, TILT_GUARD_ALONE, &profile.stopping).unwrap()
+    };
+    let conflict = turned.apply_to(&mut shipped.clone(), &[]).unwrap_err();
+    assert_eq!(conflict.key, "tilt.imu_rotation_rpy_deg");
+    let mut told = shipped.clone();
+    turned
+        .apply_to(&mut told, &["tilt.imu_rotation_rpy_deg".to_owned()])
+        .unwrap();
+    assert_eq!(told.tilt.imu_rotation_rpy_deg, [0.0, 0.0, 90.0]);
+
+    let base = run(&aligned, &shipped, true);
+    let with = run(&turned, &told, true);
+    let without = run(&turned, &shipped, true);
+    assert!(!base.tipped && !with.tipped, "{base:?}\n{with:?}");
+    let (b, w) = (base.first_stop_s.unwrap(), with.first_stop_s.unwrap());
+    assert!(
+        (b - w).abs() < 0.005,
+        "aligned {b} s, turned and told {w} s"
+    );
+    if let Some(late) = without.first_stop_s {
+        assert!(late > b + 0.1, "aligned {b} s, mount ignored {late} s");
+    }
+
+    let noisy = run(&turned, &told, false);
+    assert!(!noisy.tipped && noisy.stops >= 1, "{noisy:?}");
 }

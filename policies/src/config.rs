@@ -101,12 +101,13 @@ pub struct LoadedPolicy {
 /// The keys that describe the rover itself: the geometry the tilt and stability guards judge
 /// by. Their defaults are placeholders of AsguardIV's size class, so a supervisor that runs on
 /// them (no policy file, or one that leaves them to the defaults) must say so loudly.
-pub const GEOMETRY_KEYS: [&str; 5] = [
+pub const GEOMETRY_KEYS: [&str; 6] = [
     "tilt.track_m",
     "tilt.wheelbase_m",
     "tilt.com_height_m",
     "tilt.com_forward_m",
     "tilt.com_left_m",
+    "tilt.imu_rotation_rpy_deg",
 ];
 
 impl LoadedPolicy {
@@ -1154,7 +1155,8 @@ mod tests {
                 "tilt.wheelbase_m",
                 "tilt.com_height_m",
                 "tilt.com_forward_m",
-                "tilt.com_left_m"
+                "tilt.com_left_m",
+                "tilt.imu_rotation_rpy_deg"
             ]
         );
         assert!(
@@ -1234,7 +1236,7 @@ mod tests {
         assert_eq!(defaults.effective_hash(), expected);
         // Pinned: a change of key set or of the serialiser's formatting changes every hash
         // printed so far, which must be a deliberate change of this line.
-        assert_eq!(defaults.effective_hash(), 0x4f1d_99d8_91c3_e372);
+        assert_eq!(defaults.effective_hash(), 0x8cef_bc4d_ed14_8544);
         let from_file = PolicyConfig::from_toml_str(DEFAULT_FILE).unwrap();
         assert_eq!(from_file.effective_hash(), defaults.effective_hash());
         let mut changed = defaults.clone();

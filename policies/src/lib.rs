@@ -218,6 +218,7 @@
 //! | `tilt.com_height_m` | m | 0.25 | [1e-3, 100] | placeholder (*rover*): tip angles 45 deg sideways, 50.2 deg fore/aft |
 //! | `tilt.com_forward_m` | m | 0.0 | abs < wheelbase/2 | centred (*rover*) |
 //! | `tilt.com_left_m` | m | 0.0 | abs < track/2 | centred (*rover*) |
+//! | `tilt.imu_rotation_rpy_deg` | deg | 0, 0, 0 | each [-360, 360] | the IMU's mount: sensor frame in the body frame, body = Rz Ry Rx sensor; both physical guards turn each sample by it (*rover*) |
 //! | `tilt.filter_time_constant_ms` | ms | 200 | [1e-3, 60000] | rejects jolts shorter than ~100 ms |
 //! | `tilt.use_gyro` | bool | true | | follows real rotation without the low-pass lag |
 //! | `tilt.warning_margin_deg` | deg | 20 | (0, smallest tip angle] | |
@@ -256,6 +257,7 @@ mod config;
 mod debounce;
 mod detector;
 mod escalation;
+mod mount;
 mod policy;
 mod residual;
 mod sample_guard;
@@ -272,6 +274,7 @@ pub use config::{
 pub use debounce::{DebounceConfig, Debouncer, MAX_WINDOW_TICKS};
 pub use detector::Detector;
 pub use escalation::{Escalation, Request, ResetError};
+pub use mount::ImuMount;
 pub use policy::{Decision, ForecastShape, Policy, PolicyInput};
 pub use residual::{Residual, ResidualScorer, ScoreError, ScorerBuildError};
 pub use sample_guard::{SampleGuard, SampleVerdict};

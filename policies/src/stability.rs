@@ -26,6 +26,7 @@ use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 
 use crate::checks::{ConfigError, MIN_DURATION_MS, check_closed};
+use crate::mount::ImuMount;
 use crate::tilt::TiltConfig;
 use crate::tilt::{MarginBands, STANDARD_GRAVITY_MPS2, TipAngles};
 use crate::{Cause, Level};
@@ -152,6 +153,7 @@ struct TipAxis {
 pub struct StabilityGuard {
     enabled: bool,
     axes: [TipAxis; 4],
+    mount: ImuMount,
     mass_kg: f64,
     inertia: Matrix3<f64>,
     use_gyro: bool,
@@ -196,6 +198,7 @@ impl StabilityGuard {
         StabilityGuard {
             enabled: config.enabled,
             axes,
+            mount: ImuMount::from_rpy_deg(tilt.imu_rotation_rpy_deg),
             mass_kg: config.mass_kg,
             inertia: Matrix3::from_diagonal(&Vector3::from(config.inertia_kgm2)),
             use_gyro: config.use_gyro,
@@ -257,8 +260,8 @@ impl StabilityGuard {
         accel_mps2: [f32; 3],
         gyro_radps: [f32; 3],
     ) -> StabilityReading {
-        let f = Vector3::from(accel_mps2.map(f64::from));
-        let w = Vector3::from(gyro_radps.map(f64::from));
+        let f = self.mount.to_body(accel_mps2);
+        let w = self.mount.to_body(gyro_radps);
         let finite = f.iter().chain(w.iter()).all(|x| x.is_finite());
         if finite {
             let dt_ns = stamp_ns.saturating_sub(self.last_stamp_ns);

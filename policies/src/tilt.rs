@@ -4,6 +4,7 @@ use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
 use crate::checks::{ConfigError, MIN_DURATION_MS, MIN_POSITIVE, check_closed, out_of_range};
+use crate::mount::ImuMount;
 use crate::units::ms_to_ns;
 use crate::{Cause, Level};
 
@@ -38,6 +39,10 @@ pub struct TiltConfig {
     pub com_forward_m: f64,
     /// Centre of mass left of the centre line (m, + left).
     pub com_left_m: f64,
+    /// The IMU's mounting rotation: the sensor frame's orientation in the body frame as roll,
+    /// pitch, yaw (degrees; body = Rz Ry Rx sensor, [`ImuMount`]). The tilt and the stability
+    /// guard judge every sample in the body frame.
+    pub imu_rotation_rpy_deg: [f64; 3],
     /// Time constant of the gravity-direction filter (ms).
     pub filter_time_constant_ms: f64,
     /// Propagate the gravity direction with the gyro between accelerometer corrections
@@ -70,6 +75,7 @@ impl Default for TiltConfig {
             com_height_m: 0.25,
             com_forward_m: 0.0,
             com_left_m: 0.0,
+            imu_rotation_rpy_deg: [0.0; 3],
             filter_time_constant_ms: 200.0,
             use_gyro: true,
             warning_margin_deg: 20.0,
@@ -102,6 +108,9 @@ impl TiltConfig {
                 self.com_forward_m,
                 format!("|x| < tilt.wheelbase_m / 2 = {half_base}"),
             ));
+        }
+        for angle in self.imu_rotation_rpy_deg {
+            check_closed("tilt.imu_rotation_rpy_deg", angle, -360.0, 360.0)?;
         }
         check_closed(
             "tilt.filter_time_constant_ms",
@@ -327,6 +336,7 @@ impl TiltReading {
 pub struct TiltGuard {
     enabled: bool,
     tip: TipAngles,
+    mount: ImuMount,
     time_constant_s: f64,
     reinit_after_ns: u64,
     use_gyro: bool,
@@ -348,6 +358,7 @@ impl TiltGuard {
         TiltGuard {
             enabled: config.enabled,
             tip: TipAngles::from_config(config),
+            mount: ImuMount::from_rpy_deg(config.imu_rotation_rpy_deg),
             time_constant_s,
             reinit_after_ns: ms_to_ns(config.filter_time_constant_ms * REINIT_AFTER_TIME_CONSTANTS),
             use_gyro: config.use_gyro,
@@ -402,8 +413,8 @@ impl TiltGuard {
         accel_mps2: [f32; 3],
         gyro_radps: [f32; 3],
     ) -> TiltReading {
-        let f = Vector3::from(accel_mps2.map(f64::from));
-        let w = Vector3::from(gyro_radps.map(f64::from));
+        let f = self.mount.to_body(accel_mps2);
+        let w = self.mount.to_body(gyro_radps);
         let f_norm = f.norm();
         let finite = f.iter().chain(w.iter()).all(|x| x.is_finite());
         let measured = (finite && f_norm > 1.0e-6).then(|| f * (1.0 / f_norm));
@@ -541,6 +552,50 @@ mod tests {
         assert!((r.pitch_rad - 0.2).abs() < 1e-6, "{r:?}");
         // Nose down: gravity pulls toward +x, the accelerometer reads -x.
         assert!(at_rest(0.0, 0.2)[0] < 0.0);
+    }
+
+    /// A vector of the body frame as a sensor turned by `rpy_deg` on its mount reads it.
+    fn in_sensor_frame(rpy_deg: [f64; 3], body: [f32; 3]) -> [f32; 3] {
+        let [r, p, y] = rpy_deg.map(f64::to_radians);
+        let sensor = nalgebra::Rotation3::from_euler_angles(r, p, y).inverse()
+            * Vector3::from(body.map(f64::from));
+        [sensor.x as f32, sensor.y as f32, sensor.z as f32]
+    }
+
+    #[test]
+    fn a_turned_imu_is_judged_in_the_body_frame_once_its_mount_is_said() {
+        // A 30 deg roll seen by an IMU mounted a quarter turn about z and upside down: without
+        // the mount the guard would judge the tilt about the wrong axis (the fore-aft limit
+        // instead of the sideways one) or read the rover as upside down.
+        let mount = [180.0, 0.0, 90.0];
+        let turned = TiltConfig {
+            imu_rotation_rpy_deg: mount,
+            ..TiltConfig::default()
+        };
+        for (roll, pitch) in [(0.0, 0.0), (0.52, 0.0), (0.0, 0.6), (-0.3, 0.25)] {
+            let body = at_rest(roll, pitch);
+            let gyro_body = [0.02f32, -0.01, 0.03];
+            let mut aligned = TiltGuard::new(&TiltConfig::default());
+            let mut mounted = TiltGuard::new(&turned);
+            let mut blind = TiltGuard::new(&TiltConfig::default());
+            for i in 0..300 {
+                let stamp = i * PERIOD_NS;
+                let a = aligned.update(stamp, body, gyro_body);
+                let m = mounted.update(
+                    stamp,
+                    in_sensor_frame(mount, body),
+                    in_sensor_frame(mount, gyro_body),
+                );
+                let b = blind.update(stamp, in_sensor_frame(mount, body), [0.0; 3]);
+                assert_eq!(a.level, m.level, "roll {roll} pitch {pitch} sample {i}");
+                assert!((a.margin_rad - m.margin_rad).abs() < 1e-4, "{a:?} {m:?}");
+                assert!((a.roll_rad - m.roll_rad).abs() < 1e-4, "{a:?} {m:?}");
+                if i == 299 {
+                    // The mount matters: unturned, the sample reads as upside down.
+                    assert_eq!(b.level, Level::EmergencyStop, "{b:?}");
+                }
+            }
+        }
     }
 
     #[test]

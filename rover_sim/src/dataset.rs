@@ -244,6 +244,27 @@ pub fn closed_loop_dataset(seeds: u64) -> Vec<DatasetEntry> {
     out
 }
 
+/// The closed-loop dataset's training twin, for choosing a policy by outcome without looking
+/// at [`closed_loop_dataset`]: the training trials of [`default_dataset`] and
+/// [`dynamic_dataset`] (their terrain and seeds) that are risk runs (a scenario of
+/// [`RISK_SCENARIOS`], a dynamic near miss or tip-over) or normal driving, all in the train
+/// split. Slip trials are left out, as in the held-out set.
+pub fn closed_loop_train_dataset() -> Vec<DatasetEntry> {
+    let risk = |name: &str| {
+        RISK_SCENARIOS.contains(&name)
+            || (crate::dynamic::dynamic_scenario_names()
+                .iter()
+                .any(|n| n == name)
+                && !crate::dynamic::is_dynamic_twin(name))
+    };
+    default_dataset()
+        .into_iter()
+        .chain(dynamic_dataset())
+        .filter(|e| e.split == Split::Train)
+        .filter(|e| risk(&e.scenario.name) || crate::is_normal_driving(&e.scenario.name))
+        .collect()
+}
+
 /// The datasets by name: `default` ([`default_dataset`]), `normal` ([`normal_dataset`]
 /// with 5 seeds) and `dynamic` ([`dynamic_dataset`]).
 pub fn dataset(name: &str) -> Option<Vec<DatasetEntry>> {

@@ -112,7 +112,6 @@ mod dataset;
 mod dynamic;
 mod imu;
 mod plot;
-mod profile;
 mod rng;
 mod rover;
 mod scenario;
@@ -123,18 +122,16 @@ mod tilt;
 pub use catalogue::{NORMAL_DRIVING, SCENARIOS, is_normal_driving, scenario};
 pub use dataset::{
     DATASETS, DatasetEntry, DatasetError, HELD_OUT_SEED_BASE, ManifestEntry, NORMAL_SEED_BASE,
-    Progress, RISK_SCENARIOS, Split, TrialFilesError, closed_loop_dataset, dataset,
-    default_dataset, dynamic_dataset, dynamic_train_seeds, normal_dataset, write_dataset,
-    write_trial_files,
+    Progress, RISK_SCENARIOS, Split, TrialFilesError, closed_loop_dataset,
+    closed_loop_train_dataset, dataset, default_dataset, dynamic_dataset, dynamic_train_seeds,
+    normal_dataset, write_dataset, write_trial_files,
 };
 pub use dynamic::{
     DYNAMIC_FAMILIES, Variant, build as build_dynamic, dynamic_scenario_names, dynamic_variant,
 };
 pub use imu::{ImuConfig, ImuErrors, MountFilter};
 pub use plot::{PlotError, label_shade, plot_trial};
-pub use profile::{ASGUARD_TOML, HUSKY_TOML, ProfileError, RoverProfile, StoppingModel};
 pub use rng::Rng;
-pub use rover::RoverConfig;
 pub use scenario::{Drive, Scenario, Segment, Start, StartJitter};
 pub use sim::{
     AFTER_TIP_S, ClosedLoopRun, GRAVITY_MPS2, Governor, MERGE_GAP_S, OpenLoop,
@@ -143,3 +140,5 @@ pub use sim::{
 };
 pub use terrain::{Crater, FrictionPatch, Ramp, Rock, Terrain, TerrainSpec};
 pub use tilt::{TiltDirection, tilt_table_tip_angle};
+pub use tipguard_profile::RoverConfig;
+pub use tipguard_profile::{ASGUARD_TOML, HUSKY_TOML, ProfileError, RoverProfile, StoppingModel};

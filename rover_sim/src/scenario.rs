@@ -2,8 +2,8 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::RoverConfig;
 use crate::imu::ImuConfig;
-use crate::rover::RoverConfig;
 use crate::terrain::TerrainSpec;
 
 /// One leg of a scripted (manual) manoeuvre: hold a speed and a yaw rate for a while.
@@ -94,6 +94,14 @@ pub struct Scenario {
 }
 
 impl Scenario {
+    /// The same scenario driven by another rover: the profile's mechanics and IMU rate (the
+    /// physics rate must stay a multiple of it, which the simulation checks).
+    pub fn with_rover(mut self, profile: &crate::RoverProfile) -> Scenario {
+        self.rover = profile.rover.clone();
+        self.imu.rate_hz = profile.imu_rate_hz;
+        self
+    }
+
     /// A scenario with the default rover, IMU and physics rate, 1 s settling.
     pub fn new(
         name: &str,

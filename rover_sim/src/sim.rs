@@ -5,8 +5,8 @@ use tipguard_trials::{
     Events, GroundTruth, ImuVector, Label, TIPPED_TILT_RAD, Trial, TrialMeta, TrialSource,
 };
 
+use crate::StoppingModel;
 use crate::imu::{ImuErrors, MountFilter};
-use crate::profile::StoppingModel;
 use crate::rng::Rng;
 use crate::rover::{LEFT_WHEELS, RIGHT_WHEELS, Rover};
 use crate::scenario::{Drive, Scenario};
@@ -83,7 +83,7 @@ struct Record {
 /// drives the scenario's commands whatever happens ([`simulate_closed_loop`] with
 /// [`OpenLoop`]).
 pub fn simulate(scenario: &Scenario, seed: u64) -> Result<Trial, SimulateError> {
-    let stopping = crate::profile::RoverProfile::asguard().stopping;
+    let stopping = crate::RoverProfile::asguard().stopping;
     Ok(simulate_closed_loop(scenario, seed, &mut OpenLoop, &stopping)?.trial)
 }
 
@@ -232,6 +232,8 @@ pub fn simulate_closed_loop(
 
     let mut errors = ImuErrors::new(&scenario.imu, seed);
     let mount = Vector::from(cfg.imu_mount_m);
+    let imu_mount =
+        tipguard_policies::ImuMount::from_rpy_deg(cfg.imu_rotation_rpy_deg.map(f64::from));
     let r_eff = f64::from(cfg.rolling_radius_m());
     let mut driver = Driver::new(&scenario.drive);
     let speed_scale = 1.0 + scenario.speed_jitter * Rng::new(seed, "speed").range(-1.0, 1.0) as f32;
@@ -317,6 +319,10 @@ pub fn simulate_closed_loop(
                 time_s: i as f32 / imu_hz as f32,
             });
         }
+        // The sensor reports in its own frame, turned on its mount; its errors are its own axes'.
+        let [fx, fy, fz] = imu_mount.to_sensor([ideal[0], ideal[1], ideal[2]]);
+        let [wx, wy, wz] = imu_mount.to_sensor([ideal[3], ideal[4], ideal[5]]);
+        let ideal = [fx, fy, fz, wx, wy, wz];
         let (g, energy) = ground_truth(&world, &rover, cfg.wheel_radius_m);
         if tipped_at.is_none() && g.tilt_rad() >= TIPPED_TILT_RAD {
             tipped_at = Some(i);

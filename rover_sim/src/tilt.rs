@@ -2,7 +2,8 @@
 
 use rapier3d::prelude::*;
 
-use crate::rover::{GROUND_GROUP, ROVER_GROUP, Rover, RoverConfig};
+use crate::RoverConfig;
+use crate::rover::{GROUND_GROUP, ROVER_GROUP, Rover};
 use crate::sim::GRAVITY_MPS2;
 
 /// Which way the table tilts under the rover.

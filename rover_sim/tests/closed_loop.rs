@@ -80,3 +80,39 @@ fn a_slow_down_halves_the_speed() {
     let ratio = mean(&half.speed_mps) / mean(&full.speed_mps);
     assert!((0.4..0.6).contains(&ratio), "speed ratio {ratio}");
 }
+
+/// The closed loop's training twin shares no seed or terrain with the held-out closed-loop
+/// set: every entry is a training trial (seed below the held-out base), and it holds both
+/// risk runs and normal driving, no slip.
+#[test]
+fn the_closed_loop_training_set_is_training_trials_only() {
+    use tipguard_rover_sim::{
+        HELD_OUT_SEED_BASE, Split, closed_loop_dataset, closed_loop_train_dataset,
+        is_normal_driving,
+    };
+    let train = closed_loop_train_dataset();
+    assert!(
+        train
+            .iter()
+            .all(|e| e.split == Split::Train && e.seed < HELD_OUT_SEED_BASE)
+    );
+    let normal = train
+        .iter()
+        .filter(|e| is_normal_driving(&e.scenario.name))
+        .count();
+    assert!(
+        normal > 10 && train.len() - normal > 10,
+        "{normal} of {}",
+        train.len()
+    );
+    assert!(
+        train
+            .iter()
+            .all(|e| !e.scenario.name.contains("slip_loose"))
+    );
+    let held = closed_loop_dataset(1);
+    assert!(train.iter().all(|t| {
+        held.iter()
+            .all(|h| h.scenario != t.scenario || h.seed != t.seed)
+    }));
+}

@@ -24,6 +24,11 @@ pub struct LoopArgs {
     /// The policy file (TOML); default: the documented defaults.
     #[arg(long)]
     pub policy: Option<PathBuf>,
+    /// The rover profile (TOML, `profiles/`): the guards take the rover's geometry from it; a
+    /// policy whose geometry contradicts it, or an --imu-rate-hz other than its rate, is
+    /// refused.
+    #[arg(long)]
+    pub profile: Option<PathBuf>,
     /// Per-tick compute budget, microseconds (1 to 4,000,000: the status's 32-bit ns fields).
     #[arg(long, default_value_t = DEFAULT_BUDGET_NS / 1000, value_parser = budget_us)]
     pub budget_us: u64,
@@ -121,6 +126,7 @@ impl SupervisorArgs {
         let run = &self.run;
         let mut options = Options::new(run.model.clone());
         options.policy = run.policy.clone();
+        options.profile = run.profile.clone();
         options.services = services;
         options.budget_ns = run.budget_ns();
         options.heartbeat_ns = run.heartbeat_ns();

@@ -1,7 +1,7 @@
 //! The supervisor process's loop: init allocates, the loop receives, ticks and publishes.
 
 use std::collections::BTreeMap;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
@@ -13,7 +13,8 @@ use tipguard_ipc::{
     WakeMode, new_waitset,
 };
 use tipguard_lstm_kernel::{LoadModelError, ModelFile};
-use tipguard_policies::{LoadPolicyError, PolicyConfig};
+use tipguard_policies::{LoadPolicyError, LoadedPolicy, PolicyConfig};
+use tipguard_profile::{PROFILE_KEYS, ProfileConflict, ProfileError, RoverProfile};
 
 use tipguard_core::{
     DEFAULT_RESET_MAX_AGE_NS, Engine, Host, LogEvent, Outbox, ResetGate, Summary, Tick,
@@ -41,6 +42,9 @@ pub struct Options {
     pub model: PathBuf,
     /// The policy file (TOML); `None` runs the documented defaults.
     pub policy: Option<PathBuf>,
+    /// The rover profile (TOML): the guards take the rover's geometry from it, and a policy
+    /// or an IMU rate that contradicts it is refused. `None`: the policy's geometry alone.
+    pub profile: Option<PathBuf>,
     /// Service names.
     pub services: ServiceNames,
     /// Per-tick compute budget (ns), receive to publish.
@@ -72,6 +76,7 @@ impl Options {
         Options {
             model,
             policy: None,
+            profile: None,
             services: ServiceNames::default(),
             budget_ns: DEFAULT_BUDGET_NS,
             heartbeat_ns: DEFAULT_HEARTBEAT_NS,
@@ -109,6 +114,32 @@ pub enum InitError {
         path: PathBuf,
         /// The rate it was trained at, Hz.
         trained_hz: f64,
+        /// The rate given, Hz.
+        given_hz: f64,
+    },
+    /// The rover profile could not be read or is not a rover.
+    #[error(transparent)]
+    Profile(#[from] ProfileError),
+    /// The policy sets rover geometry the profile contradicts.
+    #[error("policy {policy} and rover profile {}: {source}", profile.display())]
+    ProfileConflict {
+        /// The policy file (`defaults` for none).
+        policy: String,
+        /// The profile file.
+        profile: PathBuf,
+        /// The key and both values (boxed: the error stays small).
+        source: Box<ProfileConflict>,
+    },
+    /// The rover profile's IMU rate is not the one given.
+    #[error(
+        "rover profile {}: its IMU runs at {profile_hz} Hz, but --imu-rate-hz is {given_hz}",
+        path.display()
+    )]
+    ProfileRate {
+        /// The profile file.
+        path: PathBuf,
+        /// The profile's rate, Hz.
+        profile_hz: f64,
         /// The rate given, Hz.
         given_hz: f64,
     },
@@ -184,6 +215,13 @@ fn recording_metadata(options: &Options, tick: &Tick) -> BTreeMap<String, String
             .map_or_else(|| "defaults".to_owned(), |p| p.display().to_string()),
     );
     meta.insert(
+        "profile".to_owned(),
+        options
+            .profile
+            .as_ref()
+            .map_or_else(|| "none".to_owned(), |p| p.display().to_string()),
+    );
+    meta.insert(
         "policy_hash".to_owned(),
         format!("{:#018x}", tick.policy_hash()),
     );
@@ -243,50 +281,118 @@ pub fn imu_queue_len(stale_after_ns: u64, rate_hz: f64) -> Result<usize, InitErr
 }
 
 /// Reads and validates a policy file; `None` gives the documented defaults. Every command that
-/// takes `--policy` loads it here, so they report a bad file alike.
+/// takes `--policy` loads it here, so they report a bad file alike. Without a rover profile the
+/// policy's own geometry is judged by ([`load_policy_for`] takes one).
 ///
 /// # Errors
 /// [`InitError::Policy`], naming the file.
-pub fn load_policy(path: Option<&std::path::Path>) -> Result<PolicyConfig, InitError> {
-    let Some(path) = path else {
-        tracing::warn!(
-            geometry = %tipguard_policies::GEOMETRY_KEYS.join(", "),
-            "no --policy: the tilt and stability guards judge by PLACEHOLDER rover geometry \
-             (the defaults of AsguardIV's size class); set [tilt] for this rover in a policy file"
-        );
-        return Ok(PolicyConfig::default());
+pub fn load_policy(path: Option<&Path>) -> Result<PolicyConfig, InitError> {
+    load_policy_with(path, None)
+}
+
+/// [`load_policy`] for a rover: with a `profile`, the geometry keys the policy leaves to their
+/// defaults (all of them without a policy file) take the profile's values, and a policy that
+/// sets one against the profile is refused ([`RoverProfile::apply_to`]). Returns the policy
+/// and the profile read.
+///
+/// # Errors
+/// [`InitError::Policy`] or [`InitError::Profile`] naming the file;
+/// [`InitError::ProfileConflict`] naming the key and both values.
+pub fn load_policy_for(
+    path: Option<&Path>,
+    profile: Option<&Path>,
+) -> Result<(PolicyConfig, Option<RoverProfile>), InitError> {
+    let rover = profile.map(RoverProfile::load).transpose()?;
+    let config = load_policy_with(path, rover.as_ref().zip(profile))?;
+    Ok((config, rover))
+}
+
+/// [`load_policy_for`] with a profile already read (`rover`: the profile and the file it is
+/// named by in messages), for a command whose default rover is a shipped one.
+///
+/// # Errors
+/// As [`load_policy_for`].
+pub fn load_policy_with(
+    path: Option<&Path>,
+    rover: Option<(&RoverProfile, &Path)>,
+) -> Result<PolicyConfig, InitError> {
+    let mut loaded = match path {
+        Some(path) => PolicyConfig::load(path)?,
+        None => LoadedPolicy {
+            config: PolicyConfig::default(),
+            defaulted: PROFILE_KEYS.map(String::from).to_vec(),
+            warnings: Vec::new(),
+        },
     };
-    let loaded = PolicyConfig::load(path)?;
-    let geometry = loaded.defaulted_geometry();
-    if !geometry.is_empty() {
-        tracing::warn!(
-            policy = %path.display(),
-            defaulted = %geometry.join(", "),
-            "the policy leaves rover geometry to its PLACEHOLDER defaults: the tilt and \
-             stability guards judge by a rover of AsguardIV's size class, not this one"
-        );
+    let named = path.map_or_else(|| "defaults".to_owned(), |p| p.display().to_string());
+    match rover {
+        Some((rover, profile_path)) => {
+            rover
+                .apply_to(&mut loaded.config, &loaded.defaulted)
+                .map_err(|source| InitError::ProfileConflict {
+                    policy: named.clone(),
+                    profile: profile_path.to_path_buf(),
+                    source: Box::new(source),
+                })?;
+            tracing::info!(
+                policy = %named,
+                profile = %profile_path.display(),
+                rover = %rover.name,
+                "the guards judge by the rover profile's geometry (the policy agrees with it)"
+            );
+        }
+        None => {
+            let geometry = loaded.defaulted_geometry();
+            if path.is_none() {
+                tracing::warn!(
+                    geometry = %tipguard_policies::GEOMETRY_KEYS.join(", "),
+                    "no --policy and no --profile: the tilt and stability guards judge by \
+                     PLACEHOLDER rover geometry (the defaults of AsguardIV's size class); give \
+                     the rover's --profile, or set [tilt] for this rover in a policy file"
+                );
+            } else if !geometry.is_empty() {
+                tracing::warn!(
+                    policy = %named,
+                    defaulted = %geometry.join(", "),
+                    "the policy leaves rover geometry to its PLACEHOLDER defaults and no \
+                     --profile gives it: the tilt and stability guards judge by a rover of \
+                     AsguardIV's size class, not this one"
+                );
+            }
+        }
     }
-    if !loaded.defaulted.is_empty() {
+    if path.is_some() && !loaded.defaulted.is_empty() {
         tracing::warn!(
-            policy = %path.display(),
+            policy = %named,
             defaulted = %loaded.defaulted.join(", "),
-            "the policy extends the defaults: these keys take their default"
+            "the policy extends the defaults: these keys take their default (or the profile's)"
         );
     }
     for warning in &loaded.warnings {
-        tracing::warn!(policy = %path.display(), "{warning}");
+        tracing::warn!(policy = %named, "{warning}");
     }
     Ok(loaded.config)
 }
 
-/// Loads and checks the model and the policy and builds the tick.
+/// Loads and checks the model, the policy and the rover profile, and builds the tick.
 ///
 /// # Errors
 /// [`InitError`] naming the file and what is wrong with it.
 pub fn load_tick(options: &Options) -> Result<Tick, InitError> {
     let model = ModelFile::load(&options.model)?;
     check_imu_rate(&model, &options.model, options.imu_rate_hz)?;
-    build_tick(&model, &options.model, options.policy.as_deref())
+    let (config, rover) = load_policy_for(options.policy.as_deref(), options.profile.as_deref())?;
+    if let (Some(rover), Some(path)) = (&rover, &options.profile) {
+        let profile_hz = f64::from(rover.imu_rate_hz);
+        if ((options.imu_rate_hz - profile_hz) / profile_hz).abs() > 0.01 {
+            return Err(InitError::ProfileRate {
+                path: path.clone(),
+                profile_hz,
+                given_hz: options.imu_rate_hz,
+            });
+        }
+    }
+    build_tick(&model, &options.model, &config)
 }
 
 /// The rate the model was trained at against the rate the supervisor is told the IMU runs at:
@@ -319,29 +425,31 @@ fn check_imu_rate(
     }
 }
 
-/// [`load_tick`] from a model file and a policy file (`None`: the defaults), as the supervisor
+/// [`load_tick`] from a model file, a policy file (`None`: the defaults) and a rover profile
+/// (`None`: none), as the supervisor
 /// loads them: for a tool that must build the very tick a run used (the black box's offline
 /// check).
 ///
 /// # Errors
 /// [`InitError`] naming the file and what is wrong with it.
 pub fn load_tick_from(
-    model_path: &std::path::Path,
-    policy: Option<&std::path::Path>,
+    model_path: &Path,
+    policy: Option<&Path>,
+    profile: Option<&Path>,
 ) -> Result<Tick, InitError> {
-    build_tick(&ModelFile::load(model_path)?, model_path, policy)
+    let (config, _) = load_policy_for(policy, profile)?;
+    build_tick(&ModelFile::load(model_path)?, model_path, &config)
 }
 
 fn build_tick(
     model: &ModelFile,
-    model_path: &std::path::Path,
-    policy: Option<&std::path::Path>,
+    model_path: &Path,
+    config: &PolicyConfig,
 ) -> Result<Tick, InitError> {
-    let config = load_policy(policy)?;
     if model.thresholds.is_some() {
         tracing::info!("using the model file's calibrated thresholds (they replace the policy's)");
     }
-    let tick = Tick::new(model, &config).map_err(|source| InitError::Tick {
+    let tick = Tick::new(model, config).map_err(|source| InitError::Tick {
         path: model_path.to_path_buf(),
         source,
     })?;
@@ -350,7 +458,7 @@ fn build_tick(
     tracing::info!(
         policy_hash = %format_args!("{:#018x}", tick.policy_hash()),
         "effective policy:\n{}",
-        tipguard_core::policy_for_model(&config, model).to_toml_string()
+        tipguard_core::policy_for_model(config, model).to_toml_string()
     );
     Ok(tick)
 }
@@ -645,6 +753,37 @@ mod tests {
                 "{text}"
             );
         }
+    }
+
+    #[test]
+    fn a_rover_profile_at_another_imu_rate_is_refused_naming_both_rates() {
+        let shipped =
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/paper_sim.json");
+        let mut options = Options::new(shipped.clone());
+        options.policy = Some(shipped.with_file_name("policy_sim.toml"));
+        options.profile = Some(shipped.with_file_name("../profiles/asguard.toml"));
+        assert!(load_tick(&options).is_ok());
+        let dir =
+            std::env::temp_dir().join(format!("tipguard-profile-rate-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let fast = dir.join("fast.toml");
+        let text = tipguard_profile::ASGUARD_TOML.replace("imu_rate_hz = 100", "imu_rate_hz = 200");
+        std::fs::write(&fast, text).unwrap();
+        options.profile = Some(fast);
+        let e = load_tick(&options).unwrap_err();
+        assert!(
+            matches!(
+                e,
+                InitError::ProfileRate {
+                    profile_hz: 200.0,
+                    given_hz: 100.0,
+                    ..
+                }
+            ),
+            "{e}"
+        );
+        assert!(e.to_string().contains("fast.toml"), "{e}");
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]

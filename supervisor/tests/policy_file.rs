@@ -1,7 +1,7 @@
 //! The supervisor's policy file is read through the bounded, regular-file-only loader.
 
 use tipguard_fileio::testing::{mkfifo, within_20_s};
-use tipguard_supervisor::runner::{InitError, load_policy};
+use tipguard_supervisor::runner::{InitError, load_policy, load_policy_for};
 
 /// Regression (red team, issue 12 item 8): a FIFO given as `--policy` hung `tipguard
 /// supervise` for ever (`read_to_string` waits for a writer). It is refused, naming the path.
@@ -79,4 +79,42 @@ fn a_supervisor_without_the_rovers_geometry_warns_that_it_is_a_placeholder() {
     });
     assert!(!out.contains("PLACEHOLDER"), "{out}");
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Issue 18 item 1: the guards take their geometry from the rover profile. A policy whose
+/// geometry is another rover's is refused, naming the key, both values and both files; a policy
+/// that agrees keeps its own figures; no policy at all takes the profile's geometry, and then
+/// nothing is a placeholder.
+#[test]
+fn the_rover_profile_gives_the_geometry_and_a_policy_for_another_rover_is_refused() {
+    let root = std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/.."));
+    let policy = root.join("models/policy_sim.toml");
+    let (asguard, husky) = (
+        root.join("profiles/asguard.toml"),
+        root.join("profiles/husky.toml"),
+    );
+    let error = load_policy_for(Some(&policy), Some(&husky)).unwrap_err();
+    assert!(
+        matches!(error, InitError::ProfileConflict { .. }),
+        "{error:?}"
+    );
+    let text = error.to_string();
+    for part in [
+        "policy_sim.toml",
+        "husky.toml",
+        "tilt.track_m",
+        "0.5",
+        "0.555",
+    ] {
+        assert!(text.contains(part), "{part} in: {text}");
+    }
+    let (config, rover) = load_policy_for(Some(&policy), Some(&asguard)).unwrap();
+    assert_eq!(config, load_policy(Some(&policy)).unwrap());
+    assert_eq!(rover.unwrap().name, "asguard");
+    let out = logged(|| {
+        let (config, _) = load_policy_for(None, Some(&husky)).unwrap();
+        assert_eq!(config.tilt.track_m, 0.555_f32 as f64);
+        assert_eq!(config.stability.mass_kg, 50.0);
+    });
+    assert!(!out.contains("PLACEHOLDER"), "{out}");
 }

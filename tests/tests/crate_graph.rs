@@ -111,7 +111,7 @@ fn graph() -> (Nodes, Names) {
 #[test]
 fn no_forbidden_dependency_edge() {
     let (nodes, names) = graph();
-    let rules: [(&str, &[&str]); 7] = [
+    let rules: [(&str, &[&str]); 8] = [
         (
             "tipguard-core",
             &["iceoryx2", "tipguard-ipc", "tipguard-supervisor"],
@@ -132,8 +132,14 @@ fn no_forbidden_dependency_edge() {
         ),
         // The live view subscribes; it is no part of the decision or the supervisor.
         ("tipguard-monitor", &["tipguard-supervisor"]),
-        // No async runtime or WebSocket server in the real-time process.
-        ("tipguard-supervisor", &["tokio", "foxglove"]),
+        // No async runtime, WebSocket server or physics engine in the real-time process: it
+        // reads the rover profile from the profile crate, not the simulator.
+        (
+            "tipguard-supervisor",
+            &["tokio", "foxglove", "tipguard-rover-sim", "rapier3d"],
+        ),
+        // The profile is read by the supervisor: it carries no simulator.
+        ("tipguard-profile", &["tipguard-rover-sim", "rapier3d"]),
     ];
     let mut broken = Vec::new();
     for (root, forbidden) in rules {

@@ -4,24 +4,33 @@
 use std::fmt::Write as _;
 use std::time::Instant;
 
+use std::path::PathBuf;
 use tipguard_evaluate::{CLOSED_LOOP_DETECTORS, ClosedLoopEvaluation, evaluate_closed_loop};
 use tipguard_lstm_kernel::ModelFile;
-use tipguard_policies::PolicyConfig;
-use tipguard_rover_sim::{RoverProfile, closed_loop_dataset};
+
+use tipguard_rover_sim::{RoverProfile, closed_loop_dataset, closed_loop_train_dataset};
+use tipguard_supervisor::runner::load_policy_with;
 
 use super::{Args, EvaluateCommandError, write};
 
 /// Runs the closed-loop evaluation of `args` (`--closed-loop` set).
-pub fn run(
-    args: &Args,
-    model: &ModelFile,
-    config: &PolicyConfig,
-) -> Result<(), EvaluateCommandError> {
-    let profile = match &args.profile {
-        Some(path) => RoverProfile::load(path)?,
-        None => RoverProfile::asguard(),
+pub fn run(args: &Args, model: &ModelFile) -> Result<(), EvaluateCommandError> {
+    let (profile, path) = match &args.profile {
+        Some(path) => (RoverProfile::load(path)?, path.clone()),
+        None => (
+            RoverProfile::asguard(),
+            PathBuf::from("profiles/asguard.toml"),
+        ),
     };
-    let entries = closed_loop_dataset(args.seeds);
+    let config = &load_policy_with(args.policy.as_deref(), Some((&profile, &path)))?;
+    let mut entries = if args.train_split {
+        closed_loop_train_dataset()
+    } else {
+        closed_loop_dataset(args.seeds)
+    };
+    for entry in &mut entries {
+        entry.scenario = entry.scenario.clone().with_rover(&profile);
+    }
     let start = Instant::now();
     let evaluation = evaluate_closed_loop(
         model,
@@ -47,9 +56,14 @@ pub fn run(
         println!("{json}");
     } else {
         println!(
-            "{} scenario runs x {} detectors in closed loop ({} profile: actuation delay {} s, \
-             braking {} m/s^2) in {seconds:.1} s on {} threads",
+            "{} scenario runs ({}) x {} detectors in closed loop ({} profile: actuation delay {} \
+             s, braking {} m/s^2) in {seconds:.1} s on {} threads",
             entries.len(),
+            if args.train_split {
+                "training split"
+            } else {
+                "held out"
+            },
             CLOSED_LOOP_DETECTORS.len(),
             profile.name,
             profile.stopping.actuation_delay_s,

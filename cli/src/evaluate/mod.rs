@@ -16,7 +16,7 @@ use tipguard_lstm_kernel::{LoadModelError, ModelFile};
 use tipguard_plot::PlotError;
 use tipguard_policies::AXES;
 use tipguard_policies::PolicyConfig;
-use tipguard_supervisor::runner::{InitError, load_policy};
+use tipguard_supervisor::runner::{InitError, load_policy, load_policy_for};
 use tipguard_trials::{Events, Label, LoadError, Trial, borealtc_files, csv_files};
 
 pub mod closed_loop;
@@ -76,11 +76,18 @@ pub struct Args {
     /// `closed_loop.json` in the output folder.
     #[arg(long, conflicts_with_all = ["data", "stop_curve"])]
     closed_loop: bool,
+    /// With --closed-loop: run the training split's terrain and seeds instead of the held-out
+    /// set (`closed_loop_train_dataset`: the default and dynamic datasets' training risk and
+    /// normal-driving trials), to choose a policy by outcome without seeing the held-out runs.
+    #[arg(long, requires = "closed_loop")]
+    train_split: bool,
     /// Seeds per scenario of the closed-loop dataset.
     #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u64).range(1..=50))]
     seeds: u64,
-    /// The rover profile (TOML) whose stopping model the closed loop obeys; the shipped
-    /// AsguardIV-like one (`profiles/asguard.toml`) without it.
+    /// The rover profile (TOML): the policy's geometry must agree with it (keys the policy
+    /// leaves out take its values); with --closed-loop the simulated rover is built from it
+    /// and obeys its stopping model, the shipped AsguardIV-like one (`profiles/asguard.toml`)
+    /// without it.
     #[arg(long)]
     profile: Option<PathBuf>,
 }
@@ -139,10 +146,13 @@ pub enum EvaluateCommandError {
 /// Runs `tipguard evaluate`.
 pub fn run(args: Args) -> Result<(), EvaluateCommandError> {
     let model = ModelFile::load(&args.model)?;
-    let mut config = load_policy(args.policy.as_deref())?;
     if args.closed_loop {
-        return closed_loop::run(&args, &model, &config);
+        return closed_loop::run(&args, &model);
     }
+    let mut config = match &args.profile {
+        Some(profile) => load_policy_for(args.policy.as_deref(), Some(profile))?.0,
+        None => load_policy(args.policy.as_deref())?,
+    };
     // The tick applies the model's thresholds itself; the figures need them too.
     config = tipguard_supervisor::policy_for_model(&config, &model);
     let trials = load_trials(&args.data)?;

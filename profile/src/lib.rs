@@ -2,13 +2,21 @@
 //! geometry and masses, the IMU's position and rate, and how it stops), so the simulator, the
 //! guards and the closed-loop evaluation read one description. `profiles/asguard.toml` is the
 //! simulator's default rover, `profiles/husky.toml` a Husky-like one for the BorealTC runs.
+//!
+//! A crate of its own, without the simulator's physics engine, so the supervisor can read a
+//! profile: [`RoverProfile::apply_to`] gives a policy the rover's geometry, or refuses one whose
+//! geometry contradicts it.
 
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-use crate::rover::RoverConfig;
+mod geometry;
+mod rover;
+
+pub use geometry::{PROFILE_KEYS, ProfileConflict};
+pub use rover::RoverConfig;
 
 /// Profile files are small; anything larger is not one.
 const PROFILE_CAP_BYTES: u64 = tipguard_fileio::MIB;
@@ -123,8 +131,9 @@ impl RoverProfile {
         let s = &self.stopping;
         let [cx, cy, cz] = r.chassis_size_m.map(f64::from);
         let [mx, my, mz] = r.imu_mount_m.map(f64::from);
+        let [rr, rp, ry] = r.imu_rotation_rpy_deg.map(f64::from);
         // (key, value, lowest, highest): every length and mass of a ground rover.
-        let checks: [(&'static str, f64, f64, f64, &'static str); 20] = [
+        let mut checks: Vec<(&'static str, f64, f64, f64, &'static str)> = vec![
             (
                 "imu_rate_hz",
                 f64::from(self.imu_rate_hz),
@@ -179,6 +188,27 @@ impl RoverProfile {
             ("rover.chassis_size_m[0]", cx, 0.01, 20.0, "[0.01, 20]"),
             ("rover.chassis_size_m[1]", cy, 0.01, 20.0, "[0.01, 20]"),
             ("rover.chassis_size_m[2]", cz, 0.01, 20.0, "[0.01, 20]"),
+            (
+                "rover.imu_rotation_rpy_deg[0]",
+                rr,
+                -360.0,
+                360.0,
+                "[-360, 360]",
+            ),
+            (
+                "rover.imu_rotation_rpy_deg[1]",
+                rp,
+                -360.0,
+                360.0,
+                "[-360, 360]",
+            ),
+            (
+                "rover.imu_rotation_rpy_deg[2]",
+                ry,
+                -360.0,
+                360.0,
+                "[-360, 360]",
+            ),
             ("rover.imu_mount_m[0]", mx, -10.0, 10.0, "[-10, 10]"),
             ("rover.imu_mount_m[1]", my, -10.0, 10.0, "[-10, 10]"),
             ("rover.imu_mount_m[2]", mz, -10.0, 10.0, "[-10, 10]"),
@@ -218,6 +248,24 @@ impl RoverProfile {
                 "[0.01, 100]",
             ),
         ];
+        // The centre of mass inside the wheel rectangle (a rover outside it is already tipping);
+        // checked after the lengths it is measured against.
+        let [ox, oy] = r.chassis_com_offset_m.map(f64::from);
+        let (half_base, half_track) = (f64::from(r.wheelbase_m) / 2.0, f64::from(r.track_m) / 2.0);
+        checks.push((
+            "rover.chassis_com_offset_m[0]",
+            ox,
+            -half_base,
+            half_base,
+            "[-wheelbase/2, wheelbase/2]",
+        ));
+        checks.push((
+            "rover.chassis_com_offset_m[1]",
+            oy,
+            -half_track,
+            half_track,
+            "[-track/2, track/2]",
+        ));
         for (key, value, lo, hi, range) in checks {
             // NaN fails both comparisons' negation: `!(lo <= v && v <= hi)`.
             if !(lo <= value && value <= hi) {
@@ -271,6 +319,16 @@ mod tests {
                 "stopping.actuation_delay_s",
             ),
             ("imu_rate_hz = 100", "imu_rate_hz = 0", "imu_rate_hz"),
+            (
+                "chassis_com_offset_m = [0.0, 0.0]",
+                "chassis_com_offset_m = [0.31, 0.0]",
+                "rover.chassis_com_offset_m[0]",
+            ),
+            (
+                "imu_rotation_rpy_deg = [0.0, 0.0, 0.0]",
+                "imu_rotation_rpy_deg = [0.0, 400.0, 0.0]",
+                "rover.imu_rotation_rpy_deg[1]",
+            ),
         ] {
             let text = ASGUARD_TOML.replace(from, to);
             assert_ne!(text, ASGUARD_TOML, "{from}");

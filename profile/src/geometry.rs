@@ -1,0 +1,229 @@
+//! The guards' geometry from the profile: the policy keys that describe the rover itself are
+//! filled from it where a policy leaves them to their defaults, and checked against it where a
+//! policy sets them, so one rover is described once and a policy written for another is refused.
+
+use thiserror::Error;
+use tipguard_policies::PolicyConfig;
+
+use crate::RoverProfile;
+
+/// The policy keys a rover profile determines, dotted as the policy file spells them: the tilt
+/// guard's geometry ([`tipguard_policies::GEOMETRY_KEYS`]) and the stability guard's masses.
+pub const PROFILE_KEYS: [&str; 8] = [
+    "tilt.track_m",
+    "tilt.wheelbase_m",
+    "tilt.com_height_m",
+    "tilt.com_forward_m",
+    "tilt.com_left_m",
+    "tilt.imu_rotation_rpy_deg",
+    "stability.mass_kg",
+    "stability.inertia_kgm2",
+];
+
+/// A policy sets a rover key that its profile contradicts.
+#[derive(Debug, Clone, PartialEq, Error)]
+#[error(
+    "the policy's `{key}` = {policy:?} contradicts the rover profile `{profile_name}`, which \
+     gives {profile:?} (accepted within {tolerance} {unit}): the policy describes another rover; \
+     set the key to the profile's value, or leave it out (`extends = \"defaults\"`) to take it \
+     from the profile"
+)]
+pub struct ProfileConflict {
+    /// The dotted policy key.
+    pub key: &'static str,
+    /// The policy's value (one element per array entry).
+    pub policy: Vec<f64>,
+    /// What the profile gives.
+    pub profile: Vec<f64>,
+    /// The largest difference accepted, per element.
+    pub tolerance: f64,
+    /// The tolerance's unit.
+    pub unit: &'static str,
+    /// The profile's name.
+    pub profile_name: String,
+}
+
+/// How far a policy's figure may be from the profile's and still describe the same rover: a
+/// policy file rounds (0.34 kg m^2 for 0.344), and a tape measure is good to a centimetre.
+/// Lengths: 1 cm or 2 %, whichever is larger; mass 2 %; the moments of inertia 5 % (the
+/// profile's are a formula's estimate, [`crate::RoverConfig::inertia_kgm2`]); the mount
+/// 0.5 deg.
+fn tolerance(key: &str, profile: f64) -> (f64, &'static str) {
+    match key {
+        "stability.mass_kg" => (0.02 * profile.abs(), "kg"),
+        "stability.inertia_kgm2" => (0.05 * profile.abs(), "kg m^2"),
+        "tilt.imu_rotation_rpy_deg" => (0.5, "deg"),
+        _ => ((0.02 * profile.abs()).max(0.01), "m"),
+    }
+}
+
+impl RoverProfile {
+    /// The profile's value of each of [`PROFILE_KEYS`], in that order.
+    pub fn policy_values(&self) -> [(&'static str, Vec<f64>); 8] {
+        let r = &self.rover;
+        let scalar = |x: f32| vec![f64::from(x)];
+        let values = [
+            scalar(r.track_m),
+            scalar(r.wheelbase_m),
+            scalar(r.com_height_m()),
+            scalar(r.com_forward_m()),
+            scalar(r.com_left_m()),
+            r.imu_rotation_rpy_deg.map(f64::from).to_vec(),
+            scalar(r.total_mass_kg()),
+            r.inertia_kgm2().map(f64::from).to_vec(),
+        ];
+        let mut keys = PROFILE_KEYS.into_iter();
+        values.map(|v| (keys.next().unwrap_or_default(), v))
+    }
+
+    /// Gives `config` this rover's geometry: each of [`PROFILE_KEYS`] named in `defaulted`
+    /// (the keys the policy left to their defaults, [`tipguard_policies::LoadedPolicy`]) takes
+    /// the profile's value; every other one must agree with it within its tolerance and keeps
+    /// the policy's own figure (the one it was tuned with). Init-time.
+    ///
+    /// # Errors
+    /// [`ProfileConflict`] for the first key the policy sets against the profile.
+    pub fn apply_to(
+        &self,
+        config: &mut PolicyConfig,
+        defaulted: &[String],
+    ) -> Result<(), ProfileConflict> {
+        for (key, profile) in self.policy_values() {
+            let slot = slot(config, key);
+            if defaulted.iter().any(|d| d == key) {
+                slot.copy_from_slice(&profile);
+                continue;
+            }
+            let off = slot.iter().zip(&profile).any(|(&p, &q)| {
+                let (tol, _) = tolerance(key, q);
+                let d = (p - q).abs();
+                d.is_nan() || d > tol
+            });
+            if off {
+                let (tolerance, unit) = tolerance(key, profile[0]);
+                return Err(ProfileConflict {
+                    key,
+                    policy: slot.to_vec(),
+                    profile,
+                    tolerance,
+                    unit,
+                    profile_name: self.name.clone(),
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The field of `config` a profile key names.
+fn slot<'a>(config: &'a mut PolicyConfig, key: &str) -> &'a mut [f64] {
+    let (tilt, stability) = (&mut config.tilt, &mut config.stability);
+    match key {
+        "tilt.track_m" => std::slice::from_mut(&mut tilt.track_m),
+        "tilt.wheelbase_m" => std::slice::from_mut(&mut tilt.wheelbase_m),
+        "tilt.com_height_m" => std::slice::from_mut(&mut tilt.com_height_m),
+        "tilt.com_forward_m" => std::slice::from_mut(&mut tilt.com_forward_m),
+        "tilt.com_left_m" => std::slice::from_mut(&mut tilt.com_left_m),
+        "tilt.imu_rotation_rpy_deg" => &mut tilt.imu_rotation_rpy_deg,
+        "stability.mass_kg" => std::slice::from_mut(&mut stability.mass_kg),
+        "stability.inertia_kgm2" => &mut stability.inertia_kgm2,
+        _ => unreachable!("PROFILE_KEYS names only the fields above"),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use tipguard_policies::GEOMETRY_KEYS;
+
+    fn shipped_policy() -> tipguard_policies::LoadedPolicy {
+        PolicyConfig::parse(include_str!("../../models/policy_sim.toml")).unwrap()
+    }
+
+    #[test]
+    fn the_profile_keys_are_policy_keys_and_cover_the_geometry() {
+        for key in GEOMETRY_KEYS {
+            assert!(PROFILE_KEYS.contains(&key), "{key}");
+        }
+        let mut config = PolicyConfig::default();
+        let all: Vec<String> = PROFILE_KEYS.map(String::from).to_vec();
+        RoverProfile::husky().apply_to(&mut config, &all).unwrap();
+        let text = config.to_toml_string();
+        let table: toml::Table = text.parse().unwrap();
+        for key in PROFILE_KEYS {
+            let (section, name) = key.split_once('.').unwrap();
+            assert!(table[section].get(name).is_some(), "{key}");
+        }
+    }
+
+    #[test]
+    fn the_shipped_policy_agrees_with_the_asguard_profile_and_keeps_its_figures() {
+        let loaded = shipped_policy();
+        let mut config = loaded.config.clone();
+        RoverProfile::asguard()
+            .apply_to(&mut config, &loaded.defaulted)
+            .unwrap();
+        assert_eq!(config, loaded.config);
+        let inertia = RoverProfile::asguard().rover.inertia_kgm2();
+        for (got, want) in inertia.iter().zip([0.344, 0.697, 0.922]) {
+            assert!((got - want).abs() < 1e-3, "{inertia:?}");
+        }
+    }
+
+    #[test]
+    fn a_policy_for_another_rover_is_refused_naming_the_key_and_both_values() {
+        let loaded = shipped_policy();
+        let mut config = loaded.config.clone();
+        let e = RoverProfile::husky()
+            .apply_to(&mut config, &loaded.defaulted)
+            .unwrap_err();
+        assert_eq!(e.key, "tilt.track_m");
+        let text = e.to_string();
+        assert!(
+            text.contains("0.5") && text.contains("0.555") && text.contains("husky"),
+            "{text}"
+        );
+        // One key off is enough, whichever it is.
+        for (key, set) in [
+            (
+                "tilt.com_height_m",
+                (|c: &mut PolicyConfig| c.tilt.com_height_m = 0.33) as fn(&mut PolicyConfig),
+            ),
+            ("tilt.imu_rotation_rpy_deg", |c| {
+                c.tilt.imu_rotation_rpy_deg[2] = 90.0
+            }),
+            ("stability.inertia_kgm2", |c| {
+                c.stability.inertia_kgm2[1] = 0.9
+            }),
+            ("stability.mass_kg", |c| c.stability.mass_kg = f64::NAN),
+        ] {
+            let mut config = loaded.config.clone();
+            set(&mut config);
+            let e = RoverProfile::asguard()
+                .apply_to(&mut config, &loaded.defaulted)
+                .unwrap_err();
+            assert_eq!(e.key, key);
+        }
+    }
+
+    #[test]
+    fn keys_the_policy_leaves_out_take_the_profile_values() {
+        let loaded =
+            PolicyConfig::parse("extends = \"defaults\"\n[tilt]\ntrack_m = 0.56\n").unwrap();
+        let mut config = loaded.config.clone();
+        RoverProfile::husky()
+            .apply_to(&mut config, &loaded.defaulted)
+            .unwrap();
+        let husky = RoverProfile::husky().rover;
+        // The policy's own track (within 1 cm of 0.555) stays; the rest is the Husky's.
+        assert_eq!(config.tilt.track_m, 0.56);
+        assert_eq!(config.tilt.wheelbase_m, f64::from(husky.wheelbase_m));
+        assert_eq!(config.tilt.com_height_m, f64::from(husky.com_height_m()));
+        assert_eq!(config.stability.mass_kg, 50.0);
+        assert_eq!(
+            config.stability.inertia_kgm2,
+            husky.inertia_kgm2().map(f64::from)
+        );
+        config.validate().unwrap();
+    }
+}
