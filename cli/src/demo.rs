@@ -34,6 +34,10 @@ pub struct Args {
     /// The policy file (shipped: the defaults with the simulated rover's geometry).
     #[arg(long, default_value = "models/policy_sim.toml")]
     policy: PathBuf,
+    /// The rover profile (shipped: the AsguardIV-like rover the trial was driven by): the
+    /// supervisor's guards take its geometry, and refuse a policy that contradicts it.
+    #[arg(long, default_value = "profiles/asguard.toml")]
+    profile: PathBuf,
     /// The trial to replay (shipped: a held-out near tip-over, the paper's trial 1).
     #[arg(long, default_value = "models/demo/near_tip_over_descent_s1001.csv")]
     trial: PathBuf,
@@ -152,8 +156,8 @@ impl Process {
     }
 }
 
-fn load_policy(path: &Path, model: &ModelFile) -> Result<PolicyConfig, DemoError> {
-    let mut config = tipguard_supervisor::runner::load_policy(Some(path))?;
+fn load_policy(path: &Path, profile: &Path, model: &ModelFile) -> Result<PolicyConfig, DemoError> {
+    let (mut config, _) = tipguard_supervisor::runner::load_policy_for(Some(path), Some(profile))?;
     // A rover's stale deadline (50 ms) is shorter than this virtual machine's stalls (10 to
     // 120 ms): the demo's supervisor gets 1 s, written to the policy file it is given.
     config.sample_guard.stale_after_ms = DEMO_STALE_AFTER_MS;
@@ -163,7 +167,7 @@ fn load_policy(path: &Path, model: &ModelFile) -> Result<PolicyConfig, DemoError
 /// Runs the demo.
 pub fn run(args: Args) -> Result<(), DemoError> {
     let model = ModelFile::load(&args.model)?;
-    let config = load_policy(&args.policy, &model)?;
+    let config = load_policy(&args.policy, &args.profile, &model)?;
     let trial = Trial::load_any(&args.trial)?;
     std::fs::create_dir_all(&args.out).map_err(|source| DemoError::Write {
         path: args.out.clone(),
@@ -175,9 +179,10 @@ pub fn run(args: Args) -> Result<(), DemoError> {
         source,
     })?;
     let prefix = format!("tipguard-demo-{}", std::process::id());
-    let (model_s, policy_s, trial_s) = (
+    let (model_s, policy_s, profile_s, trial_s) = (
         args.model.to_string_lossy().into_owned(),
         demo_policy.to_string_lossy().into_owned(),
+        args.profile.to_string_lossy().into_owned(),
         args.trial.to_string_lossy().into_owned(),
     );
     let speed = format!("{}", args.speed);
@@ -208,6 +213,8 @@ pub fn run(args: Args) -> Result<(), DemoError> {
             &model_s,
             "--policy",
             &policy_s,
+            "--profile",
+            &profile_s,
             "--prefix",
             &prefix,
             "--budget-us",
