@@ -77,7 +77,11 @@ fn the_shipped_timeline_is_the_supervisors_offline_run() {
 
 #[test]
 fn every_detector_gives_a_full_timeline_and_the_tilt_detectors_stop_before_tipping() {
-    let (m, config, trial) = (model(), PolicyConfig::default(), rolling_trial());
+    let (m, config, trial) = (
+        model(),
+        tipguard_policies::testing::mechanics_policy(),
+        rolling_trial(),
+    );
     let (timelines, _) = run_trial(&m, &config, &trial).unwrap();
     let names: Vec<&str> = timelines.iter().map(|t| t.detector.as_str()).collect();
     assert_eq!(&names[..3], [SHIPPED, TILT_GUARD_ALONE, LEARNED_ALONE]);
@@ -277,7 +281,7 @@ fn a_models_calibrated_thresholds_replace_the_policys_in_every_tick() {
 #[test]
 fn the_stop_curve_stops_earlier_with_a_wider_margin_and_says_which_margin_is_invalid() {
     use tipguard_evaluate::{CURVE_DETECTORS, CurveError, stop_curve};
-    let (m, config) = (model(), PolicyConfig::default());
+    let (m, config) = (model(), tipguard_policies::testing::mechanics_policy());
     let trials = [rolling_trial(), quiet_trial("quiet", 3)];
     let margins = [4.0, 8.0, 12.0];
     let points = stop_curve(&m, &config, &trials, &margins, &ScoringConfig::default()).unwrap();

@@ -503,26 +503,29 @@ impl Default for DetectorConfig {
             release_ratio: 0.8,
             refill_level: Level::Warning,
             forecast_every: 1,
+            // Measured (models/policy_sim.toml says how): the earlier 2-of-3 at severity 1
+            // gave 417 false Warnings, 114 false SlowDowns and 10 false stops per hour of
+            // simulated normal driving.
             warning: DebounceConfig {
                 enabled: true,
                 k_axes: 1,
-                n_ticks: 2,
-                m_ticks: 3,
-                severity: 1.0,
+                n_ticks: 12,
+                m_ticks: 20,
+                severity: 3.0,
             },
             slow_down: DebounceConfig {
                 enabled: true,
                 k_axes: 2,
-                n_ticks: 3,
-                m_ticks: 4,
-                severity: 1.0,
+                n_ticks: 12,
+                m_ticks: 20,
+                severity: 5.0,
             },
             emergency_stop: DebounceConfig {
                 enabled: true,
-                k_axes: 3,
-                n_ticks: 3,
-                m_ticks: 5,
-                severity: 1.5,
+                k_axes: 2,
+                n_ticks: 12,
+                m_ticks: 20,
+                severity: 5.0,
             },
         }
     }
@@ -635,7 +638,7 @@ pub struct FusionConfig {
 impl Default for FusionConfig {
     fn default() -> FusionConfig {
         FusionConfig {
-            learned_stop_needs_tilt: Level::Nominal,
+            learned_stop_needs_tilt: Level::Warning,
             agreement_stop_level: Level::Nominal,
         }
     }
@@ -760,6 +763,17 @@ mod tests {
         PolicyConfig::default().validate().unwrap();
     }
 
+    /// Issue 13 item 5: what a user gets without `--policy` is the measured policy: the
+    /// shipped simulated rover's, geometry and all (the geometry is a placeholder for theirs,
+    /// which a rover profile gives).
+    #[test]
+    fn the_defaults_are_the_measured_policy() {
+        assert_eq!(
+            PolicyConfig::from_toml_str(SIM_FILE).unwrap(),
+            PolicyConfig::default()
+        );
+    }
+
     #[test]
     fn default_file_equals_defaults() {
         let parsed = PolicyConfig::from_toml_str(DEFAULT_FILE).unwrap();
@@ -831,9 +845,9 @@ mod tests {
         ))
         .unwrap();
         assert_eq!(config.detector.emergency_stop.k_axes, 4);
-        assert_eq!(config.detector.emergency_stop.n_ticks, 3);
-        assert_eq!(config.detector.emergency_stop.m_ticks, 5);
-        assert_eq!(config.detector.emergency_stop.severity, 1.5);
+        assert_eq!(config.detector.emergency_stop.n_ticks, 12);
+        assert_eq!(config.detector.emergency_stop.m_ticks, 20);
+        assert_eq!(config.detector.emergency_stop.severity, 5.0);
         assert_eq!(config.tilt.track_m, 0.8);
         assert_eq!(config.tilt.wheelbase_m, TiltConfig::default().wheelbase_m);
     }
@@ -1236,7 +1250,7 @@ mod tests {
         assert_eq!(defaults.effective_hash(), expected);
         // Pinned: a change of key set or of the serialiser's formatting changes every hash
         // printed so far, which must be a deliberate change of this line.
-        assert_eq!(defaults.effective_hash(), 0x8cef_bc4d_ed14_8544);
+        assert_eq!(defaults.effective_hash(), 0x2481_7246_641b_46ef);
         let from_file = PolicyConfig::from_toml_str(DEFAULT_FILE).unwrap();
         assert_eq!(from_file.effective_hash(), defaults.effective_hash());
         let mut changed = defaults.clone();

@@ -29,14 +29,14 @@ pub struct DebounceConfig {
 
 impl Default for DebounceConfig {
     /// The Warning level's default (`DetectorConfig::default().warning`; a test keeps them
-    /// equal): one axis on two of the last three judged forecasts.
+    /// equal): one axis at three times its threshold on 12 of the last 20 judged forecasts.
     fn default() -> DebounceConfig {
         DebounceConfig {
             enabled: true,
             k_axes: 1,
-            n_ticks: 2,
-            m_ticks: 3,
-            severity: 1.0,
+            n_ticks: 12,
+            m_ticks: 20,
+            severity: 3.0,
         }
     }
 }

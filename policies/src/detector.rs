@@ -170,7 +170,7 @@ mod tests {
 
     #[test]
     fn quiet_residuals_are_nominal() {
-        let mut d = Detector::new(&DetectorConfig::default());
+        let mut d = Detector::new(&crate::testing::fast_detector());
         for _ in 0..10 {
             assert_eq!(d.judge(&residual([0.5; AXES], [0.9; AXES])), Level::Nominal);
         }
@@ -181,7 +181,7 @@ mod tests {
     fn default_ladder_by_axis_count() {
         // One axis: Warning after 2 forecasts; two axes: SlowDown after 3; three at 1.5x:
         // EmergencyStop after 3.
-        let config = DetectorConfig::default();
+        let config = crate::testing::fast_detector();
         let mut d = Detector::new(&config);
         let one = residual(over(&[0], 3.0), over(&[], 0.0));
         assert_eq!(d.judge(&one), Level::Nominal);
@@ -218,7 +218,7 @@ mod tests {
         ] {
             let mut d = Detector::new(&DetectorConfig {
                 mode,
-                ..DetectorConfig::default()
+                ..crate::testing::fast_detector()
             });
             d.judge(input);
             let level = d.judge(input);
@@ -230,7 +230,7 @@ mod tests {
     fn unused_detector_is_not_named() {
         let mut d = Detector::new(&DetectorConfig {
             mode: DetectorMode::Mae,
-            ..DetectorConfig::default()
+            ..crate::testing::fast_detector()
         });
         let r = residual(over(&[2], 5.0), over(&[2], 5.0));
         d.judge(&r);
@@ -248,7 +248,7 @@ mod tests {
         ] {
             let mut d = Detector::new(&DetectorConfig {
                 mode,
-                ..DetectorConfig::default()
+                ..crate::testing::fast_detector()
             });
             let r = residual([f32::NAN; AXES], [f32::NAN; AXES]);
             for _ in 0..3 {
@@ -260,7 +260,7 @@ mod tests {
 
     #[test]
     fn reset_forgets_the_request() {
-        let mut d = Detector::new(&DetectorConfig::default());
+        let mut d = Detector::new(&crate::testing::fast_detector());
         let r = residual(over(&[0], 3.0), over(&[], 0.0));
         d.judge(&r);
         d.judge(&r);

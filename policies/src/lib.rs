@@ -172,8 +172,10 @@
 //! caller to log. [`PolicyConfig::to_toml_string`] is the effective policy as a complete file
 //! and [`PolicyConfig::effective_hash`] its FNV-1a 64 hash, to print when it takes effect.
 //! `policy.default.toml` beside this crate's `Cargo.toml` is the commented
-//! defaults. *Re-tune* marks a default to be re-tuned from measured evaluation data (no trained
-//! model or evaluation set exists yet); *rover* marks a property of the rover to set.
+//! defaults. They are the measured policy (`models/policy_sim.toml`, chosen on the simulated
+//! training splits; a test keeps the two equal); *re-tune* marks a default not yet measured;
+//! *rover* marks a property of the rover, which a rover profile gives (`tipguard-profile`;
+//! the defaults are the AsguardIV-like simulated rover's).
 //!
 //! | key | unit | default | allowed | reason |
 //! |-----|------|---------|---------|--------|
@@ -199,44 +201,44 @@
 //! | `detector.forecast_every` | samples | 1 | 1 to 100 | forecast at every sample; k > 1 runs the LSTM on every k-th (a slow computer's budget; BENCHMARKS.md has its cost in lead time) |
 //! | `detector.warning.enabled` | bool | true | | |
 //! | `detector.warning.k_axes` | axes | 1 | 1 to 6 | any axis may warn |
-//! | `detector.warning.n_ticks` | forecasts | 2 | 1 to `m_ticks` | ignore single spikes; adds <= 20 ms at 100 Hz (*re-tune*) |
-//! | `detector.warning.m_ticks` | forecasts | 3 | 1 to 64 | |
-//! | `detector.warning.severity` | 1 | 1.0 | [1e-3, 1e6] | at the paper's threshold |
+//! | `detector.warning.n_ticks` | forecasts | 12 | 1 to `m_ticks` | measured on the simulated training split (`models/policy_sim.toml`): the 2-of-3 ladder gave 417 false Warnings/h |
+//! | `detector.warning.m_ticks` | forecasts | 20 | 1 to 64 | 200 ms at 100 Hz |
+//! | `detector.warning.severity` | 1 | 3.0 | [1e-3, 1e6] | measured (as above) |
 //! | `detector.slow_down.enabled` | bool | true | | |
 //! | `detector.slow_down.k_axes` | axes | 2 | 1 to 6 | two axes agree |
-//! | `detector.slow_down.n_ticks` | forecasts | 3 | 1 to `m_ticks` | adds <= 30 ms (*re-tune*) |
-//! | `detector.slow_down.m_ticks` | forecasts | 4 | 1 to 64 | |
-//! | `detector.slow_down.severity` | 1 | 1.0 | [1e-3, 1e6] | |
+//! | `detector.slow_down.n_ticks` | forecasts | 12 | 1 to `m_ticks` | measured (as above) |
+//! | `detector.slow_down.m_ticks` | forecasts | 20 | 1 to 64 | |
+//! | `detector.slow_down.severity` | 1 | 5.0 | [1e-3, 1e6] | measured: 0 false SlowDowns/h on the training split |
 //! | `detector.emergency_stop.enabled` | bool | true | | |
-//! | `detector.emergency_stop.k_axes` | axes | 3 | 1 to 6 | a tip-over moves rates and forces together; one noisy axis never stops |
-//! | `detector.emergency_stop.n_ticks` | forecasts | 3 | 1 to `m_ticks` | adds <= 30 ms (*re-tune*) |
-//! | `detector.emergency_stop.m_ticks` | forecasts | 5 | 1 to 64 | |
-//! | `detector.emergency_stop.severity` | 1 | 1.5 | [1e-3, 1e6] | clearly beyond the training tail (*re-tune*) |
+//! | `detector.emergency_stop.k_axes` | axes | 2 | 1 to 6 | a tip-over moves rates and forces together; one noisy axis never stops |
+//! | `detector.emergency_stop.n_ticks` | forecasts | 12 | 1 to `m_ticks` | measured (as above) |
+//! | `detector.emergency_stop.m_ticks` | forecasts | 20 | 1 to 64 | |
+//! | `detector.emergency_stop.severity` | 1 | 5.0 | [1e-3, 1e6] | clearly beyond the training tail; the crate's earlier 3 axes at 1.5 gave 10 false stops/h |
 //! | `tilt.enabled` | bool | true | | |
 //! | `tilt.track_m` | m | 0.50 | [1e-3, 100] | placeholder (*rover*) |
 //! | `tilt.wheelbase_m` | m | 0.60 | [1e-3, 100] | placeholder (*rover*) |
-//! | `tilt.com_height_m` | m | 0.25 | [1e-3, 100] | placeholder (*rover*): tip angles 45 deg sideways, 50.2 deg fore/aft |
+//! | `tilt.com_height_m` | m | 0.30 | [1e-3, 100] | placeholder (*rover*, the AsguardIV-like profile's): tip angles 39.8 deg sideways, 45 deg fore/aft |
 //! | `tilt.com_forward_m` | m | 0.0 | abs < wheelbase/2 | centred (*rover*) |
 //! | `tilt.com_left_m` | m | 0.0 | abs < track/2 | centred (*rover*) |
 //! | `tilt.imu_rotation_rpy_deg` | deg | 0, 0, 0 | each [-360, 360] | the IMU's mount: sensor frame in the body frame, body = Rz Ry Rx sensor; both physical guards turn each sample by it (*rover*) |
 //! | `tilt.filter_time_constant_ms` | ms | 200 | [1e-3, 60000] | rejects jolts shorter than ~100 ms |
 //! | `tilt.use_gyro` | bool | true | | follows real rotation without the low-pass lag |
 //! | `tilt.warning_margin_deg` | deg | 20 | (0, smallest tip angle] | |
-//! | `tilt.slow_down_margin_deg` | deg | 14 | (0, warning] | |
-//! | `tilt.emergency_stop_margin_deg` | deg | 8 | [0, slow_down] | spoke undulation (a few deg) + 0.07 g lateral (4 deg) (*re-tune*) |
+//! | `tilt.slow_down_margin_deg` | deg | 11 | (0, warning] | measured (`tune_tilt`, training split): 14 gave 10.4 false SlowDowns/h, 11 gives 5.2 |
+//! | `tilt.emergency_stop_margin_deg` | deg | 10 | [0, slow_down] | measured: the simulator's own risk limit; 8 stopped 0.9 s later at the same 0 false stops/h |
 //! | `tilt.hysteresis_deg` | deg | 2 | [0, 45] | above the undulation's noise after filtering |
 //! | `tilt.lookahead_ms` | ms | 0 (off) | [0, 10000] | judge `min(m, m + T dm/dt)`; measured on the simulated rover it bought lead only at many more false alarms |
 //! | `tilt.rate_time_constant_ms` | ms | 300 | [1e-3, 60000] | low-pass of `dm/dt` against the gait's undulation |
 //! | `stability.enabled` | bool | false | | off until the rover's geometry is set (*rover*) |
-//! | `stability.filter_time_constant_ms` | ms | 100 | [1e-3, 60000] | a spoke's impact lasts a few ms |
+//! | `stability.filter_time_constant_ms` | ms | 200 | [1e-3, 60000] | measured: at 100 ms it stops for spoke and rock impacts |
 //! | `stability.use_gyro` | bool | true | | the angular term (moment of the angular acceleration) |
 //! | `stability.mass_kg` | kg | 12 | [1e-3, 1e6] | the AsguardIV-like rover (*rover*) |
 //! | `stability.inertia_kgm2` | kg m^2 | 0.34, 0.70, 0.92 | each [1e-6, 1e6] | its chassis box and wheels (*rover*) |
 //! | `stability.warning_margin_deg` | deg | 20 | (0, smallest tip angle) | as the tilt guard's |
-//! | `stability.slow_down_margin_deg` | deg | 14 | (0, warning] | |
+//! | `stability.slow_down_margin_deg` | deg | 11 | (0, warning] | as the tilt guard's |
 //! | `stability.emergency_stop_margin_deg` | deg | 8 | [0, slow_down] | |
 //! | `stability.hysteresis_deg` | deg | 2 | [0, 45] | |
-//! | `fusion.learned_stop_needs_tilt` | level | `nominal` (off) | any | the learned detector's stop counts as SlowDown while the physical guards (tilt, stability) request less |
+//! | `fusion.learned_stop_needs_tilt` | level | `warning` | any | the learned detector's stop counts as SlowDown while the physical guards (tilt, stability) request less: measured, its only false stops on held-out normal driving were on level ground |
 //! | `fusion.agreement_stop_level` | level | `nominal` (off) | any | learned detector and a physical guard both at this level or above: EmergencyStop |
 //! | `escalation.slow_down_speed_scale` | 1 | 0.5 | [0, 1] | a quarter of the kinetic energy |
 //! | `escalation.warning_hold_ms` | ms | 1000 | [0, 3.6e6] | no chatter between speeds (*re-tune*) |
@@ -262,6 +264,8 @@ mod policy;
 mod residual;
 mod sample_guard;
 mod stability;
+#[cfg(any(test, feature = "testing"))]
+pub mod testing;
 mod tilt;
 mod units;
 

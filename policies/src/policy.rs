@@ -393,7 +393,7 @@ mod tests {
     const WINDOW: u64 = SHAPE.input_len as u64;
 
     fn policy() -> Policy {
-        Policy::new(&PolicyConfig::default(), SHAPE).unwrap()
+        Policy::new(&crate::testing::mechanics_policy(), SHAPE).unwrap()
     }
 
     fn accepted() -> SampleVerdict {
@@ -512,7 +512,7 @@ mod tests {
         Policy::new(
             &PolicyConfig {
                 fusion,
-                ..PolicyConfig::default()
+                ..crate::testing::mechanics_policy()
             },
             SHAPE,
         )
@@ -816,7 +816,7 @@ mod tests {
                 release_ratio: 0.0,
                 ..DetectorConfig::default()
             },
-            ..PolicyConfig::default()
+            ..crate::testing::mechanics_policy()
         };
         assert!(matches!(
             Policy::new(&bad, SHAPE),
@@ -827,7 +827,7 @@ mod tests {
             output_len: 5,
         };
         assert!(matches!(
-            Policy::new(&PolicyConfig::default(), zero),
+            Policy::new(&crate::testing::mechanics_policy(), zero),
             Err(ConfigError::OutOfRange { ref key, .. }) if key == "shape.input_len"
         ));
         let config = PolicyConfig {
@@ -835,7 +835,7 @@ mod tests {
                 stale_after_ms: 200.0,
                 ..SampleGuardConfig::default()
             },
-            ..PolicyConfig::default()
+            ..crate::testing::mechanics_policy()
         };
         let mut p = Policy::new(&config, SHAPE).unwrap();
         run_quiet(&mut p, 0, 200);

@@ -67,12 +67,12 @@ impl Default for StabilityConfig {
     fn default() -> StabilityConfig {
         StabilityConfig {
             enabled: false,
-            filter_time_constant_ms: 100.0,
+            filter_time_constant_ms: 200.0,
             use_gyro: true,
             mass_kg: 12.0,
             inertia_kgm2: [0.34, 0.70, 0.92],
             warning_margin_deg: 20.0,
-            slow_down_margin_deg: 14.0,
+            slow_down_margin_deg: 11.0,
             emergency_stop_margin_deg: 8.0,
             hysteresis_deg: 2.0,
         }
@@ -319,9 +319,9 @@ mod tests {
         let config = StabilityConfig {
             enabled: true,
             use_gyro: false,
-            ..StabilityConfig::default()
+            ..crate::testing::quick_stability()
         };
-        StabilityGuard::new(&config, &TiltConfig::default())
+        StabilityGuard::new(&config, &crate::testing::round_tilt())
     }
 
     fn settle(g: &mut StabilityGuard, f: [f32; 3], w: [f32; 3], n: u64) -> StabilityReading {
@@ -337,7 +337,7 @@ mod tests {
     fn at_rest_on_level_ground_the_margin_is_the_static_tip_angle() {
         let mut g = guard();
         let r = settle(&mut g, [0.0, 0.0, G], [0.0; 3], 10);
-        let tip = TipAngles::from_config(&TiltConfig::default()).min_rad();
+        let tip = TipAngles::from_config(&crate::testing::round_tilt()).min_rad();
         assert!((f64::from(r.margin_rad) - tip).abs() < 1e-6, "{r:?}");
         assert_eq!(r.level, Level::Nominal);
         assert!((r.load_g - 1.0).abs() < 1e-6);
@@ -354,7 +354,7 @@ mod tests {
         ];
         let mut g = guard();
         let r = settle(&mut g, f, [0.0; 3], 50);
-        let tip = TipAngles::from_config(&TiltConfig::default());
+        let tip = TipAngles::from_config(&crate::testing::round_tilt());
         let expected = tip.margin_rad(roll, 0.0);
         assert!(
             (f64::from(r.margin_rad) - expected).abs() < 1e-6,
@@ -408,15 +408,15 @@ mod tests {
         // than its posture says.
         let config = StabilityConfig {
             enabled: true,
-            ..StabilityConfig::default()
+            ..crate::testing::quick_stability()
         };
-        let mut with = StabilityGuard::new(&config, &TiltConfig::default());
+        let mut with = StabilityGuard::new(&config, &crate::testing::round_tilt());
         let mut without = StabilityGuard::new(
             &StabilityConfig {
                 use_gyro: false,
                 ..config
             },
-            &TiltConfig::default(),
+            &crate::testing::round_tilt(),
         );
         let mut last = (None, None);
         for i in 1..=30u64 {
@@ -440,7 +440,10 @@ mod tests {
         let r = g.update(200 * PERIOD_NS, [f32::NAN, 0.0, G], [0.0; 3]);
         assert_eq!(r.level, Level::EmergencyStop);
         assert!(r.margin_rad.is_finite());
-        let mut off = StabilityGuard::new(&StabilityConfig::default(), &TiltConfig::default());
+        let mut off = StabilityGuard::new(
+            &crate::testing::quick_stability(),
+            &crate::testing::round_tilt(),
+        );
         let r = settle(&mut off, [0.0, 0.8 * G, G], [0.0; 3], 100);
         assert_eq!(r.level, Level::Nominal);
         assert!(r.margin_rad < 0.2);

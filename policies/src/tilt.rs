@@ -72,15 +72,15 @@ impl Default for TiltConfig {
             enabled: true,
             track_m: 0.50,
             wheelbase_m: 0.60,
-            com_height_m: 0.25,
+            com_height_m: 0.30,
             com_forward_m: 0.0,
             com_left_m: 0.0,
             imu_rotation_rpy_deg: [0.0; 3],
             filter_time_constant_ms: 200.0,
             use_gyro: true,
             warning_margin_deg: 20.0,
-            slow_down_margin_deg: 14.0,
-            emergency_stop_margin_deg: 8.0,
+            slow_down_margin_deg: 11.0,
+            emergency_stop_margin_deg: 10.0,
             hysteresis_deg: 2.0,
             lookahead_ms: 0.0,
             rate_time_constant_ms: 300.0,
@@ -534,7 +534,7 @@ mod tests {
 
     #[test]
     fn level_at_rest_is_nominal_with_full_margin() {
-        let mut g = TiltGuard::new(&TiltConfig::default());
+        let mut g = TiltGuard::new(&crate::testing::round_tilt());
         let r = g.update(0, [0.0, 0.0, G], [0.0; 3]);
         assert_eq!(r.level, Level::Nominal);
         assert_eq!(r.roll_rad, 0.0);
@@ -544,10 +544,10 @@ mod tests {
 
     #[test]
     fn roll_and_pitch_signs_follow_rep103() {
-        let mut g = TiltGuard::new(&TiltConfig::default());
+        let mut g = TiltGuard::new(&crate::testing::round_tilt());
         let r = g.update(0, at_rest(0.3, 0.0), [0.0; 3]);
         assert!((r.roll_rad - 0.3).abs() < 1e-6, "{r:?}");
-        let mut g = TiltGuard::new(&TiltConfig::default());
+        let mut g = TiltGuard::new(&crate::testing::round_tilt());
         let r = g.update(0, at_rest(0.0, 0.2), [0.0; 3]);
         assert!((r.pitch_rad - 0.2).abs() < 1e-6, "{r:?}");
         // Nose down: gravity pulls toward +x, the accelerometer reads -x.
@@ -570,14 +570,14 @@ mod tests {
         let mount = [180.0, 0.0, 90.0];
         let turned = TiltConfig {
             imu_rotation_rpy_deg: mount,
-            ..TiltConfig::default()
+            ..crate::testing::round_tilt()
         };
         for (roll, pitch) in [(0.0, 0.0), (0.52, 0.0), (0.0, 0.6), (-0.3, 0.25)] {
             let body = at_rest(roll, pitch);
             let gyro_body = [0.02f32, -0.01, 0.03];
-            let mut aligned = TiltGuard::new(&TiltConfig::default());
+            let mut aligned = TiltGuard::new(&crate::testing::round_tilt());
             let mut mounted = TiltGuard::new(&turned);
-            let mut blind = TiltGuard::new(&TiltConfig::default());
+            let mut blind = TiltGuard::new(&crate::testing::round_tilt());
             for i in 0..300 {
                 let stamp = i * PERIOD_NS;
                 let a = aligned.update(stamp, body, gyro_body);
@@ -611,7 +611,7 @@ mod tests {
             (0.0, 45.0, Level::EmergencyStop),
             (-120.0, 0.0, Level::EmergencyStop),
         ] {
-            let mut g = TiltGuard::new(&TiltConfig::default());
+            let mut g = TiltGuard::new(&crate::testing::round_tilt());
             let r = g.update(
                 0,
                 at_rest(f64::to_radians(roll_deg), f64::to_radians(pitch_deg)),
@@ -628,7 +628,7 @@ mod tests {
     fn hysteresis_keeps_the_level_until_the_margin_clears() {
         let mut g = TiltGuard::new(&TiltConfig {
             filter_time_constant_ms: 1.0, // follow the input almost at once
-            ..TiltConfig::default()
+            ..crate::testing::round_tilt()
         });
         let deg = f64::to_radians;
         assert_eq!(
@@ -658,7 +658,7 @@ mod tests {
 
     #[test]
     fn low_pass_rejects_a_short_lateral_jolt() {
-        let mut g = TiltGuard::new(&TiltConfig::default());
+        let mut g = TiltGuard::new(&crate::testing::round_tilt());
         settle(&mut g, [0.0, 0.0, G], 50, 0);
         // 30 ms of 0.9 g sideways (a rock strike): the raw direction reads 42 deg of roll.
         let r = settle(&mut g, [0.0, 0.9 * G, G], 3, 50);
@@ -674,7 +674,7 @@ mod tests {
         // (outside the 1 g gate): only the gyro can follow the roll.
         let config = TiltConfig {
             filter_time_constant_ms: 500.0,
-            ..TiltConfig::default()
+            ..crate::testing::round_tilt()
         };
         let mut with_gyro = TiltGuard::new(&config);
         let mut without = TiltGuard::new(&TiltConfig {
@@ -699,7 +699,7 @@ mod tests {
 
     #[test]
     fn a_long_hole_reinitialises_from_the_accelerometer() {
-        let mut g = TiltGuard::new(&TiltConfig::default());
+        let mut g = TiltGuard::new(&crate::testing::round_tilt());
         settle(&mut g, [0.0, 0.0, G], 10, 0);
         let tilted = at_rest(0.5, 0.0);
         let r = g.update(10 * PERIOD_NS + 2_000_000_000, tilted, [0.0; 3]);
@@ -710,7 +710,7 @@ mod tests {
     fn disabled_guard_reports_angles_but_requests_nothing() {
         let mut g = TiltGuard::new(&TiltConfig {
             enabled: false,
-            ..TiltConfig::default()
+            ..crate::testing::round_tilt()
         });
         let r = g.update(0, at_rest(1.2, 0.0), [0.0; 3]);
         assert_eq!(r.level, Level::Nominal);
@@ -720,7 +720,7 @@ mod tests {
 
     #[test]
     fn non_finite_input_is_ignored() {
-        let mut g = TiltGuard::new(&TiltConfig::default());
+        let mut g = TiltGuard::new(&crate::testing::round_tilt());
         g.update(0, at_rest(0.7, 0.0), [0.0; 3]);
         let r = g.update(PERIOD_NS, [f32::NAN, 0.0, G], [0.0; 3]);
         assert_eq!(r.level, Level::EmergencyStop);
@@ -746,7 +746,7 @@ mod tests {
 
     #[test]
     fn lookahead_stops_a_fast_roll_earlier_and_a_still_rover_alike() {
-        let base = TiltConfig::default(); // tip 45 deg sideways, stop at a margin of 8
+        let base = crate::testing::round_tilt(); // tip 45 deg sideways, stop at a margin of 8
         let ahead = TiltConfig {
             lookahead_ms: 500.0,
             ..base.clone()

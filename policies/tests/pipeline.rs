@@ -145,7 +145,8 @@ fn no_bias(_: usize) -> [f32; AXES] {
 #[test]
 fn quiet_drive_is_nominal_after_startup() {
     let stream = drive(3000);
-    let record = Pipeline::new(&PolicyConfig::default()).run(&stream, no_bias);
+    let record =
+        Pipeline::new(&tipguard_policies::testing::mechanics_policy()).run(&stream, no_bias);
     // Blind for 30 samples, then the refill Warning holds 1 s.
     assert_eq!(record[0].1.level, Level::Warning);
     assert_eq!(record[29].1.samples_until_judged, 0);
@@ -173,10 +174,10 @@ fn record_a_equals_record_b_equals_replay_of_a() {
             [0.0; AXES]
         }
     };
-    let a = Pipeline::new(&PolicyConfig::default()).run(&stream, bias);
-    let b = Pipeline::new(&PolicyConfig::default()).run(&stream, bias);
+    let a = Pipeline::new(&tipguard_policies::testing::mechanics_policy()).run(&stream, bias);
+    let b = Pipeline::new(&tipguard_policies::testing::mechanics_policy()).run(&stream, bias);
     assert_eq!(a, b);
-    let mut replay = Policy::new(&PolicyConfig::default(), SHAPE).unwrap();
+    let mut replay = Policy::new(&tipguard_policies::testing::mechanics_policy(), SHAPE).unwrap();
     for (input, decision) in &a {
         assert_eq!(&replay.step(input), decision);
     }
@@ -187,7 +188,7 @@ fn record_a_equals_record_b_equals_replay_of_a() {
 fn a_forecast_failure_on_three_axes_stops_within_its_debounce() {
     let stream = drive(1000);
     let onset = 500;
-    let record = Pipeline::new(&PolicyConfig::default()).run(&stream, |i| {
+    let record = Pipeline::new(&tipguard_policies::testing::mechanics_policy()).run(&stream, |i| {
         // Forecasts issued from `onset` on are wrong by 0.5 (MAE ratio 2) on three axes.
         if i >= onset {
             [0.0, 0.5, 0.5, 0.0, 0.0, 0.5]
@@ -219,7 +220,8 @@ fn a_forecast_failure_on_three_axes_stops_within_its_debounce() {
 fn a_gap_refills_the_window_before_the_detector_judges_again() {
     let mut stream = drive(800);
     stream.drain(300..303); // seq 300, 301, 302 lost
-    let record = Pipeline::new(&PolicyConfig::default()).run(&stream, no_bias);
+    let record =
+        Pipeline::new(&tipguard_policies::testing::mechanics_policy()).run(&stream, no_bias);
     let gap = record.iter().position(|(i, _)| i.seq == 303).unwrap();
     let (input, decision) = record[gap];
     assert!(input.verdict.reset_window);
@@ -252,7 +254,7 @@ fn a_nan_burst_stops_and_a_reset_recovers_through_the_holds() {
     for sample in &mut stream[400..403] {
         sample.values[4] = f32::NAN;
     }
-    let mut pipeline = Pipeline::new(&PolicyConfig::default());
+    let mut pipeline = Pipeline::new(&tipguard_policies::testing::mechanics_policy());
     let mut decisions = Vec::new();
     for i in 0..stream.len() {
         let input = pipeline.tick(&stream, i, [0.0; AXES]);
@@ -305,7 +307,7 @@ fn rolling_toward_the_tip_angle_escalates_in_order() {
             sample
         })
         .collect();
-    let mut config = PolicyConfig::default();
+    let mut config = tipguard_policies::testing::mechanics_policy();
     // Only the tilt guard is under test: the stand-in forecaster cannot follow this roll.
     config.detector.warning.enabled = false;
     config.detector.slow_down.enabled = false;
@@ -344,7 +346,8 @@ fn a_stuck_axis_stops() {
     for sample in &mut stream[200..] {
         sample.values[5] = 0.0123;
     }
-    let record = Pipeline::new(&PolicyConfig::default()).run(&stream, no_bias);
+    let record =
+        Pipeline::new(&tipguard_policies::testing::mechanics_policy()).run(&stream, no_bias);
     let stop = record
         .iter()
         .position(|(_, d)| d.level == Level::EmergencyStop)
@@ -357,7 +360,7 @@ fn a_stuck_axis_stops() {
 #[test]
 fn silence_is_a_stop() {
     let stream = drive(300);
-    let mut pipeline = Pipeline::new(&PolicyConfig::default());
+    let mut pipeline = Pipeline::new(&tipguard_policies::testing::mechanics_policy());
     pipeline.run(&stream, no_bias);
     let last_ns = stream.last().unwrap().stamp_ns;
     let d = pipeline.policy.check_deadline(last_ns + 20_000_000);
@@ -371,7 +374,7 @@ fn silence_is_a_stop() {
 #[test]
 fn a_recorded_run_replays_from_its_serialised_inputs() {
     let stream = drive(400);
-    let record = Pipeline::new(&PolicyConfig::default()).run(&stream, |i| {
+    let record = Pipeline::new(&tipguard_policies::testing::mechanics_policy()).run(&stream, |i| {
         if (200..210).contains(&i) {
             [0.4, 0.0, 0.4, 0.0, 0.4, 0.0]
         } else {
@@ -382,7 +385,7 @@ fn a_recorded_run_replays_from_its_serialised_inputs() {
         .iter()
         .map(|(input, _)| serde_json::to_string(input).unwrap())
         .collect();
-    let mut replay = Policy::new(&PolicyConfig::default(), SHAPE).unwrap();
+    let mut replay = Policy::new(&tipguard_policies::testing::mechanics_policy(), SHAPE).unwrap();
     for (line, (_, decision)) in lines.iter().zip(&record) {
         let input: PolicyInput = serde_json::from_str(line).unwrap();
         assert_eq!(&replay.step(&input), decision);

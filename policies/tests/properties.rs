@@ -163,7 +163,7 @@ fn run(policy: &mut Policy, events: &[Event]) -> Vec<Outcome> {
 }
 
 fn policy() -> Policy {
-    Policy::new(&PolicyConfig::default(), SHAPE).unwrap()
+    Policy::new(&tipguard_policies::testing::mechanics_policy(), SHAPE).unwrap()
 }
 
 /// A clean, judged tick with the given ratios (MSE and MAE).
@@ -290,7 +290,7 @@ proptest! {
         via_mae in any::<bool>(),
     ) {
         let level = [Level::Warning, Level::SlowDown, Level::EmergencyStop][level_index];
-        let mut config = PolicyConfig::default();
+        let mut config = tipguard_policies::testing::mechanics_policy();
         match level {
             Level::Warning => config.detector.warning = under_test,
             Level::SlowDown => config.detector.slow_down = under_test,
@@ -428,7 +428,7 @@ proptest! {
         ],
         refill_level in level(),
     ) {
-        let mut config = PolicyConfig::default();
+        let mut config = tipguard_policies::testing::mechanics_policy();
         config.detector.warning = warning;
         config.detector.slow_down = slow_down;
         config.detector.emergency_stop = emergency_stop;
