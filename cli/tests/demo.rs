@@ -4,22 +4,30 @@
 
 use std::process::Command;
 
-#[test]
-fn the_demo_stops_the_rover_before_the_closest_approach_and_live_equals_offline() {
-    let dir = std::env::temp_dir().join(format!("tipguard-demo-test-{}", std::process::id()));
+/// Runs `tipguard demo --speed 10` from the repository root with `extra` arguments into a
+/// fresh folder named `name`; its standard output, after checking that it succeeded.
+fn demo(name: &str, extra: &[&str]) -> (String, std::path::PathBuf) {
+    let dir = std::env::temp_dir().join(format!("tipguard-{name}-{}", std::process::id()));
     let root = concat!(env!("CARGO_MANIFEST_DIR"), "/..");
     let out = Command::new(env!("CARGO_BIN_EXE_tipguard"))
         .current_dir(root)
         .args(["demo", "--speed", "10", "--out"])
         .arg(&dir)
+        .args(extra)
         .output()
         .unwrap();
-    let stdout = String::from_utf8_lossy(&out.stdout);
+    let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
     assert!(
         out.status.success(),
         "{stdout}\n{}",
         String::from_utf8_lossy(&out.stderr)
     );
+    (stdout, dir)
+}
+
+#[test]
+fn the_demo_stops_the_rover_before_the_closest_approach_and_live_equals_offline() {
+    let (stdout, dir) = demo("demo-test", &[]);
     assert!(stdout.contains("tip-over risk onset"), "{stdout}");
     let stop = stdout
         .lines()
@@ -52,20 +60,9 @@ fn the_demo_stops_the_rover_before_the_closest_approach_and_live_equals_offline(
 /// it, too late to have stopped the rover by itself.
 #[test]
 fn on_the_second_demo_trial_the_learned_detector_stops_first_and_in_time() {
-    let dir = std::env::temp_dir().join(format!("tipguard-demo2-test-{}", std::process::id()));
-    let root = concat!(env!("CARGO_MANIFEST_DIR"), "/..");
-    let out = Command::new(env!("CARGO_BIN_EXE_tipguard"))
-        .current_dir(root)
-        .args(["demo", "--speed", "10", "--out"])
-        .arg(&dir)
-        .args(["--trial", "models/demo/tip_over_slip_cross_slope_s1001.csv"])
-        .output()
-        .unwrap();
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(
-        out.status.success(),
-        "{stdout}\n{}",
-        String::from_utf8_lossy(&out.stderr)
+    let (stdout, dir) = demo(
+        "demo2-test",
+        &["--trial", "models/demo/tip_over_slip_cross_slope_s1001.csv"],
     );
     // Timeline lines: "   6.09  emergency_stop   ACCEL_Y|GYRO_Z|MSE|MAE".
     let timeline: Vec<(f64, &str, &str)> = stdout

@@ -3,22 +3,25 @@
 //! policy sets them, so one rover is described once and a policy written for another is refused.
 
 use thiserror::Error;
-use tipguard_policies::PolicyConfig;
+use tipguard_policies::{GEOMETRY_KEYS, PolicyConfig};
 
 use crate::RoverProfile;
 
 /// The policy keys a rover profile determines, dotted as the policy file spells them: the tilt
 /// guard's geometry ([`tipguard_policies::GEOMETRY_KEYS`]) and the stability guard's masses.
-pub const PROFILE_KEYS: [&str; 8] = [
-    "tilt.track_m",
-    "tilt.wheelbase_m",
-    "tilt.com_height_m",
-    "tilt.com_forward_m",
-    "tilt.com_left_m",
-    "tilt.imu_rotation_rpy_deg",
-    "stability.mass_kg",
-    "stability.inertia_kgm2",
-];
+pub const PROFILE_KEYS: [&str; 8] = {
+    let g = GEOMETRY_KEYS;
+    [
+        g[0],
+        g[1],
+        g[2],
+        g[3],
+        g[4],
+        g[5],
+        "stability.mass_kg",
+        "stability.inertia_kgm2",
+    ]
+};
 
 /// A policy sets a rover key that its profile contradicts.
 #[derive(Debug, Clone, PartialEq, Error)]
@@ -134,7 +137,6 @@ fn slot<'a>(config: &'a mut PolicyConfig, key: &str) -> &'a mut [f64] {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use tipguard_policies::GEOMETRY_KEYS;
 
     fn shipped_policy() -> tipguard_policies::LoadedPolicy {
         PolicyConfig::parse(include_str!("../../models/policy_sim.toml")).unwrap()
