@@ -13,7 +13,7 @@ use std::time::{Duration, Instant};
 
 use tipguard_ipc::{
     CommandKind, Endpoint, ImuSample, Level, NodeError, PublisherError, SafetyCommand,
-    ServiceNames, Subscriber, SubscriberError,
+    ServiceNames, Subscriber, SubscriberError, SupervisorStatus,
 };
 use tipguard_rover_sim::Governor;
 use tipguard_trials::{GroundTruth, ImuVector};
@@ -62,6 +62,7 @@ pub enum HilError {
 pub struct HilRover {
     imu: tipguard_ipc::Publisher<ImuSample>,
     commands: Subscriber<SafetyCommand>,
+    statuses: Subscriber<SupervisorStatus>,
     bus: UdpSocket,
     start: Instant,
     /// The level behind each sample's speed scale (EmergencyStop for an unanswered one).
@@ -72,6 +73,9 @@ pub struct HilRover {
     pub unanswered: Vec<usize>,
     /// Samples that could not be published.
     pub publish_errors: usize,
+    /// The effective policy hash in the supervisor's statuses (every one must agree), so the
+    /// check can tell that the supervisor ran the policy and profile it is compared with.
+    pub policy_hashes: Vec<u64>,
     /// The sample after which the supervisor first stopped on stale input (its own clock saw
     /// no sample within the deadline: a stall of this host), if it did.
     pub stale_stop_after: Option<u64>,
@@ -90,17 +94,20 @@ impl HilRover {
         let endpoint = Endpoint::new("tipguard-hil-rover", ServiceNames::with_prefix(prefix))?;
         let imu = endpoint.publisher::<ImuSample>()?;
         let commands = endpoint.subscriber::<SafetyCommand>()?;
+        let statuses = endpoint.subscriber::<SupervisorStatus>()?;
         let bus = UdpSocket::bind((Ipv4Addr::LOCALHOST, port))
             .map_err(|source| HilError::Bind { port, source })?;
         let mut rover = HilRover {
             imu,
             commands,
+            statuses,
             bus,
             start: Instant::now(),
             levels: Vec::new(),
             received_ns: Vec::new(),
             unanswered: Vec::new(),
             publish_errors: 0,
+            policy_hashes: Vec::new(),
             stale_stop_after: None,
             _endpoint: endpoint,
         };
@@ -130,8 +137,14 @@ impl HilRover {
         }
     }
 
-    /// Takes the supervisor's receive times out of the commands it published.
+    /// Takes the supervisor's receive times out of the commands it published, and the policy
+    /// hash out of its statuses.
     fn note_receive_times(&mut self) {
+        while let Ok(Some(status)) = self.statuses.receive() {
+            if !self.policy_hashes.contains(&status.policy_hash) {
+                self.policy_hashes.push(status.policy_hash);
+            }
+        }
         while let Ok(Some(command)) = self.commands.receive() {
             if command.kind == CommandKind::Sample as u8 {
                 let k = command.sample_seq as usize;

@@ -313,6 +313,18 @@ fn check_against_in_process(
     run: &ClosedLoopRun,
 ) -> Result<String, SimulateCommandError> {
     let differs = |what: String| Err(SimulateCommandError::HilDiffers(what));
+    // The supervisor must have run the very policy (with the profile's geometry) the check
+    // replays: equal levels on a harmless stretch would not show that.
+    let expected = tipguard_supervisor::Tick::new(model, config)
+        .map_err(|e| SimulateCommandError::HilDiffers(format!("the check's tick: {e}")))?
+        .policy_hash();
+    if rover.policy_hashes != [expected] {
+        return differs(format!(
+            "the supervisor's statuses give policy hash(es) {:x?}, the in-process check's is \
+             {expected:#x}: start the supervisor with the same --model, --policy and --profile",
+            rover.policy_hashes
+        ));
+    }
     if let Some(k) = rover.unanswered.first() {
         return differs(format!(
             "{} samples had no answer from the motors within 2 s (first: sample {k}); the rover \

@@ -552,11 +552,32 @@ mod tests {
         // Tilted to the tilt guard's Warning: the same anomaly stops.
         let d = run_with_tilt(&mut p, 210, 211, loud, Level::Warning);
         assert_eq!(d.level, Level::EmergencyStop);
-        // Without the rule (the default) it stops on level ground too.
+        // Without the rule (fusion off) it stops on level ground too.
         let mut p = policy();
         run_quiet(&mut p, 0, 200);
         let d = run_with_tilt(&mut p, 200, 210, loud, Level::Nominal);
         assert_eq!(d.level, Level::EmergencyStop);
+    }
+
+    /// What the shipped defaults (the measured policy) guarantee of the learned detector: two
+    /// axes at 5 times their thresholds for 12 of 20 forecasts stop the rover on a slope where
+    /// the tilt guard warns, and slow it on level ground; fewer forecasts do neither.
+    #[test]
+    fn the_measured_defaults_stop_a_learned_anomaly_on_a_slope_and_slow_it_on_level_ground() {
+        let loud = over(&[1, 5], 6.0);
+        let defaults = || Policy::new(&PolicyConfig::default(), SHAPE).unwrap();
+        for (tilt, expected) in [
+            (Level::Warning, Level::EmergencyStop),
+            (Level::Nominal, Level::SlowDown),
+        ] {
+            let mut p = defaults();
+            run_with_tilt(&mut p, 0, 200, [0.1; AXES], tilt);
+            let early = run_with_tilt(&mut p, 200, 211, loud, tilt);
+            assert!(early.level < expected, "after 11 forecasts: {early:?}");
+            let d = run_with_tilt(&mut p, 211, 212, loud, tilt);
+            assert_eq!(d.level, expected, "tilt at {tilt:?}: {d:?}");
+            assert!(d.cause.contains(Cause::ACCEL_Y | Cause::GYRO_Z), "{d:?}");
+        }
     }
 
     #[test]

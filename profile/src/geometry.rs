@@ -3,7 +3,7 @@
 //! policy sets them, so one rover is described once and a policy written for another is refused.
 
 use thiserror::Error;
-use tipguard_policies::{GEOMETRY_KEYS, PolicyConfig};
+use tipguard_policies::{GEOMETRY_KEYS, PolicyConfig, TipAngles};
 
 use crate::RoverProfile;
 
@@ -22,6 +22,9 @@ pub const PROFILE_KEYS: [&str; 8] = {
         "stability.inertia_kgm2",
     ]
 };
+
+/// How much larger than the profile's a tip angle of the policy's geometry may be, in degrees.
+pub const TIP_ANGLE_TOLERANCE_DEG: f64 = 0.5;
 
 /// A policy sets a rover key that its profile contradicts.
 #[derive(Debug, Clone, PartialEq, Error)]
@@ -97,13 +100,13 @@ impl RoverProfile {
                 slot.copy_from_slice(&profile);
                 continue;
             }
-            let off = slot.iter().zip(&profile).any(|(&p, &q)| {
+            let off = slot.iter().zip(&profile).find(|&(&p, &q)| {
                 let (tol, _) = tolerance(key, q);
                 let d = (p - q).abs();
                 d.is_nan() || d > tol
             });
-            if off {
-                let (tolerance, unit) = tolerance(key, profile[0]);
+            if let Some((_, &q)) = off {
+                let (tolerance, unit) = tolerance(key, q);
                 return Err(ProfileConflict {
                     key,
                     policy: slot.to_vec(),
@@ -113,6 +116,34 @@ impl RoverProfile {
                     profile_name: self.name.clone(),
                 });
             }
+        }
+        self.check_tip_angles(config)
+    }
+
+    /// Each key within its tolerance is not enough: a track a little wide, a centre of mass a
+    /// little low and a little off centre, each accepted alone, add up to a tip angle degrees
+    /// larger than the rover's, and the guard would stop that much too late. So the four tip
+    /// angles the tilt guard will judge by must not exceed the profile's by more than
+    /// [`TIP_ANGLE_TOLERANCE_DEG`] (a smaller one, more cautious, is the policy's to choose).
+    fn check_tip_angles(&self, config: &PolicyConfig) -> Result<(), ProfileConflict> {
+        let degrees = |t: TipAngles| {
+            [t.left_rad, t.right_rad, t.forward_rad, t.backward_rad].map(f64::to_degrees)
+        };
+        let policy = degrees(TipAngles::from_config(&config.tilt));
+        let profile = degrees(self.rover.tip_angles());
+        let optimistic = policy
+            .iter()
+            .zip(&profile)
+            .any(|(p, q)| p.is_nan() || p - q > TIP_ANGLE_TOLERANCE_DEG);
+        if optimistic {
+            return Err(ProfileConflict {
+                key: "tilt.track_m, tilt.wheelbase_m and tilt.com_* (the tip angles left, right, forward, backward)",
+                policy: policy.to_vec(),
+                profile: profile.to_vec(),
+                tolerance: TIP_ANGLE_TOLERANCE_DEG,
+                unit: "deg of tip angle above the rover's",
+                profile_name: self.name.clone(),
+            });
         }
         Ok(())
     }
@@ -182,7 +213,7 @@ mod tests {
         assert_eq!(e.key, "tilt.track_m");
         let text = e.to_string();
         assert!(
-            text.contains("0.5") && text.contains("0.555") && text.contains("husky"),
+            text.contains("[0.5]") && text.contains("[0.555") && text.contains("husky"),
             "{text}"
         );
         // One key off is enough, whichever it is.
@@ -206,6 +237,41 @@ mod tests {
                 .unwrap_err();
             assert_eq!(e.key, key);
         }
+    }
+
+    #[test]
+    fn small_errors_that_add_up_to_an_optimistic_tip_angle_are_refused() {
+        // Each within its own tolerance (track +9 mm, height -6 mm, centre 9 mm left): the
+        // right-hand tip angle would be 41.9 deg against the rover's 39.8.
+        let loaded = shipped_policy();
+        let mut config = loaded.config.clone();
+        config.tilt.track_m = 0.509;
+        config.tilt.com_height_m = 0.294;
+        config.tilt.com_left_m = 0.009;
+        let e = RoverProfile::asguard()
+            .apply_to(&mut config, &loaded.defaulted)
+            .unwrap_err();
+        assert!(e.key.contains("tip angles"), "{e}");
+        // A more cautious geometry (a narrower track: smaller tip angles) is the policy's to
+        // choose.
+        let mut config = loaded.config.clone();
+        config.tilt.track_m = 0.495;
+        RoverProfile::asguard()
+            .apply_to(&mut config, &loaded.defaulted)
+            .unwrap();
+    }
+
+    #[test]
+    fn the_message_gives_the_tolerance_of_the_element_that_is_off() {
+        let loaded = shipped_policy();
+        let mut config = loaded.config.clone();
+        config.stability.inertia_kgm2[2] = 2.0;
+        let e = RoverProfile::asguard()
+            .apply_to(&mut config, &loaded.defaulted)
+            .unwrap_err();
+        assert_eq!(e.key, "stability.inertia_kgm2");
+        // 5 % of the third moment (0.922), not of the first (0.344).
+        assert!((e.tolerance - 0.05 * 0.922).abs() < 1e-3, "{e}");
     }
 
     #[test]

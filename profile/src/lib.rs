@@ -15,7 +15,7 @@ use thiserror::Error;
 mod geometry;
 mod rover;
 
-pub use geometry::{PROFILE_KEYS, ProfileConflict};
+pub use geometry::{PROFILE_KEYS, ProfileConflict, TIP_ANGLE_TOLERANCE_DEG};
 pub use rover::RoverConfig;
 
 /// Profile files are small; anything larger is not one.

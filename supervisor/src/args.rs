@@ -235,8 +235,11 @@ mod tests {
             "7",
             "--policy",
             "p.toml",
+            "--profile",
+            "rover.toml",
         ])
         .unwrap();
+        assert_eq!(o.profile, Some(PathBuf::from("rover.toml")));
         assert_eq!(o.services.imu, "x/imu");
         assert_eq!(o.services.command, "rover2/command");
         assert_eq!((o.budget_ns, o.heartbeat_ns), (250_000, 5_000_000));

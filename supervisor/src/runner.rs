@@ -130,6 +130,17 @@ pub enum InitError {
         /// The key and both values (boxed: the error stays small).
         source: Box<ProfileConflict>,
     },
+    /// The policy with the profile's geometry is not one the guards can judge by (a tip angle
+    /// smaller than a margin, say).
+    #[error("policy {policy} with rover profile {}: {source}", profile.display())]
+    ProfileGeometry {
+        /// The policy file (`defaults` for none).
+        policy: String,
+        /// The profile file.
+        profile: PathBuf,
+        /// What is out of range.
+        source: tipguard_policies::ConfigError,
+    },
     /// The rover profile's IMU rate is not the one given.
     #[error(
         "rover profile {}: its IMU runs at {profile_hz} Hz, but --imu-rate-hz is {given_hz}",
@@ -334,6 +345,26 @@ pub fn load_policy_with(
                     profile: profile_path.to_path_buf(),
                     source: Box::new(source),
                 })?;
+            // The profile's figures pass its own ranges; the policy's rules (a tip angle
+            // above the warning margin, a centre of mass inside the wheels) are checked on
+            // the result here, so a profile no policy can guard is named as the cause.
+            loaded
+                .config
+                .validate()
+                .map_err(|source| InitError::ProfileGeometry {
+                    policy: named.clone(),
+                    profile: profile_path.to_path_buf(),
+                    source,
+                })?;
+            if loaded.config.tilt.imu_rotation_rpy_deg != [0.0; 3] {
+                tracing::warn!(
+                    profile = %profile_path.display(),
+                    mount_rpy_deg = ?loaded.config.tilt.imu_rotation_rpy_deg,
+                    "the IMU is turned on its mount: the tilt and stability guards judge the \
+                     body frame, but the learned detector judges the sensor frame as its model \
+                     was trained on; a model trained with another mount forecasts this one badly"
+                );
+            }
             tracing::info!(
                 policy = %named,
                 profile = %profile_path.display(),

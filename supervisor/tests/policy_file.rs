@@ -103,8 +103,8 @@ fn the_rover_profile_gives_the_geometry_and_a_policy_for_another_rover_is_refuse
         "policy_sim.toml",
         "husky.toml",
         "tilt.track_m",
-        "0.5",
-        "0.555",
+        "[0.5]",
+        "[0.555",
     ] {
         assert!(text.contains(part), "{part} in: {text}");
     }
@@ -117,4 +117,28 @@ fn the_rover_profile_gives_the_geometry_and_a_policy_for_another_rover_is_refuse
         assert_eq!(config.stability.mass_kg, 50.0);
     });
     assert!(!out.contains("PLACEHOLDER"), "{out}");
+}
+
+/// A profile whose rover no policy can guard (a centre of mass so high that the tip angle is
+/// below the warning margin) is refused at start, naming the profile, not the model.
+#[test]
+fn a_profile_the_policy_cannot_guard_is_refused_naming_it() {
+    let dir = std::env::temp_dir().join(format!("tipguard-profile-tall-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let tall = dir.join("tall.toml");
+    std::fs::write(
+        &tall,
+        tipguard_profile::ASGUARD_TOML.replace(
+            "chassis_com_over_hubs_m = 0.13333334",
+            "chassis_com_over_hubs_m = 2.0",
+        ),
+    )
+    .unwrap();
+    let error = load_policy_for(None, Some(&tall)).unwrap_err();
+    assert!(
+        matches!(error, InitError::ProfileGeometry { .. }),
+        "{error:?}"
+    );
+    assert!(error.to_string().contains("tall.toml"), "{error}");
+    let _ = std::fs::remove_dir_all(&dir);
 }

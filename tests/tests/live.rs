@@ -549,4 +549,42 @@ fn the_rover_in_the_loop_with_the_real_supervisor_and_controller_stays_upright_a
     let (_, local) = closed_loop("in-process", false);
     assert_eq!(local["hardware_in_the_loop"], false);
     assert_eq!(hil["outcome"], local["outcome"]);
+
+    // The check can tell another policy from the supervisor's before it compares a level: a
+    // loop against a supervisor that runs another policy (here one hysteresis apart) fails,
+    // naming both hashes.
+    let mut other = fixtures::shipped_policy(STALE_AFTER_MS);
+    other.tilt.hysteresis_deg = 2.5;
+    let other = dir.policy("other.toml", &other);
+    let out = dir.path().join("other");
+    let (ok, stdout, stderr) = tipguard(
+        &dir,
+        &[
+            "simulate",
+            "--scenario",
+            "tip_over_cross_slope",
+            "--seed",
+            "1",
+            "--max-seconds",
+            "2",
+            "--closed-loop",
+            "--model",
+            &model,
+            "--policy",
+            other.to_str().unwrap(),
+            "--no-picture",
+            "--hil",
+            &prefix,
+            "--motor-bus",
+            &port,
+            "--out",
+            out.to_str().unwrap(),
+        ],
+    )
+    .finish(WITHIN);
+    assert!(!ok, "{stdout}");
+    assert!(
+        stderr.contains("policy hash") && stderr.contains("--policy"),
+        "{stdout}\n{stderr}"
+    );
 }
