@@ -507,8 +507,9 @@ fn the_rover_in_the_loop_with_the_real_supervisor_and_controller_stays_upright_a
         ],
     );
     controller.expect("listening on", WITHIN);
-    let closed_loop = |out: &str, hil: bool| {
-        let out = dir.path().join(out);
+    // `simulate --closed-loop` of the first `seconds` of the scenario with `policy`, in the
+    // loop (`hil`) or in process: (succeeded, stdout, stderr).
+    let simulate = |out: &std::path::Path, hil: bool, policy: &std::path::Path, seconds: &str| {
         let mut args = vec![
             "simulate",
             "--scenario",
@@ -516,7 +517,7 @@ fn the_rover_in_the_loop_with_the_real_supervisor_and_controller_stays_upright_a
             "--seed",
             "1",
             "--max-seconds",
-            "8",
+            seconds,
             "--closed-loop",
             "--model",
             &model,
@@ -529,7 +530,11 @@ fn the_rover_in_the_loop_with_the_real_supervisor_and_controller_stays_upright_a
         if hil {
             args.extend(["--hil", &prefix, "--motor-bus", &port]);
         }
-        let (ok, stdout, stderr) = tipguard(&dir, &args).finish(WITHIN);
+        tipguard(&dir, &args).finish(WITHIN)
+    };
+    let closed_loop = |out: &str, hil: bool| {
+        let out = dir.path().join(out);
+        let (ok, stdout, stderr) = simulate(&out, hil, &policy, "8");
         assert!(ok, "simulate --closed-loop (hil {hil}): {stdout}\n{stderr}");
         let json = std::fs::read_to_string(out.join("closed_loop.json")).unwrap();
         let json: serde_json::Value = serde_json::from_str(&json).unwrap();
@@ -556,32 +561,7 @@ fn the_rover_in_the_loop_with_the_real_supervisor_and_controller_stays_upright_a
     let mut other = fixtures::shipped_policy(STALE_AFTER_MS);
     other.tilt.hysteresis_deg = 2.5;
     let other = dir.policy("other.toml", &other);
-    let out = dir.path().join("other");
-    let (ok, stdout, stderr) = tipguard(
-        &dir,
-        &[
-            "simulate",
-            "--scenario",
-            "tip_over_cross_slope",
-            "--seed",
-            "1",
-            "--max-seconds",
-            "2",
-            "--closed-loop",
-            "--model",
-            &model,
-            "--policy",
-            other.to_str().unwrap(),
-            "--no-picture",
-            "--hil",
-            &prefix,
-            "--motor-bus",
-            &port,
-            "--out",
-            out.to_str().unwrap(),
-        ],
-    )
-    .finish(WITHIN);
+    let (ok, stdout, stderr) = simulate(&dir.path().join("other"), true, &other, "2");
     assert!(!ok, "{stdout}");
     assert!(
         stderr.contains("policy hash") && stderr.contains("--policy"),
