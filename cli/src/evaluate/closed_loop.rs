@@ -5,7 +5,9 @@ use std::fmt::Write as _;
 use std::time::Instant;
 
 use std::path::PathBuf;
-use tipguard_evaluate::{CLOSED_LOOP_DETECTORS, ClosedLoopEvaluation, evaluate_closed_loop};
+use tipguard_evaluate::{
+    CLOSED_LOOP_DETECTORS, ClosedLoopEvaluation, NO_SUPERVISOR, ORACLE, evaluate_closed_loop,
+};
 use tipguard_lstm_kernel::ModelFile;
 
 use tipguard_rover_sim::{RoverProfile, closed_loop_dataset, closed_loop_train_dataset};
@@ -31,12 +33,13 @@ pub fn run(args: &Args, model: &ModelFile) -> Result<(), EvaluateCommandError> {
     for entry in &mut entries {
         entry.scenario = entry.scenario.clone().with_rover(&profile);
     }
+    let detectors = chosen_detectors(&args.detectors)?;
     let start = Instant::now();
     let evaluation = evaluate_closed_loop(
         model,
         config,
         &entries,
-        CLOSED_LOOP_DETECTORS,
+        &detectors,
         &profile.stopping,
         args.threads,
     )?;
@@ -64,7 +67,7 @@ pub fn run(args: &Args, model: &ModelFile) -> Result<(), EvaluateCommandError> {
             } else {
                 "held out"
             },
-            CLOSED_LOOP_DETECTORS.len(),
+            detectors.len(),
             profile.name,
             profile.stopping.actuation_delay_s,
             profile.stopping.braking_decel_mps2,
@@ -77,6 +80,27 @@ pub fn run(args: &Args, model: &ModelFile) -> Result<(), EvaluateCommandError> {
         }
     }
     Ok(())
+}
+
+/// The detectors of `--detectors` in report order, with `no_supervisor` and `oracle` always
+/// (all of them when none is named).
+fn chosen_detectors(named: &[String]) -> Result<Vec<&'static str>, EvaluateCommandError> {
+    if let Some(name) = named
+        .iter()
+        .find(|n| !CLOSED_LOOP_DETECTORS.contains(&n.as_str()))
+    {
+        return Err(EvaluateCommandError::UnknownDetector {
+            name: name.clone(),
+            known: CLOSED_LOOP_DETECTORS.join(", "),
+        });
+    }
+    Ok(CLOSED_LOOP_DETECTORS
+        .iter()
+        .copied()
+        .filter(|d| {
+            named.is_empty() || [NO_SUPERVISOR, ORACLE].contains(d) || named.iter().any(|n| n == d)
+        })
+        .collect())
 }
 
 /// One row per detector.
@@ -126,4 +150,24 @@ fn table(evaluation: &ClosedLoopEvaluation) -> String {
         );
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn chosen_detectors_keep_the_references_and_the_report_order() {
+        assert_eq!(chosen_detectors(&[]).unwrap(), CLOSED_LOOP_DETECTORS);
+        let named = ["oracle".to_owned(), "tipguard".to_owned()];
+        assert_eq!(
+            chosen_detectors(&named).unwrap(),
+            [NO_SUPERVISOR, "tipguard", ORACLE]
+        );
+        let e = chosen_detectors(&["tipgard".to_owned()]).unwrap_err();
+        assert!(
+            e.to_string().contains("\"tipgard\"") && e.to_string().contains("oracle"),
+            "{e}"
+        );
+    }
 }

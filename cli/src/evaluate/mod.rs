@@ -81,6 +81,12 @@ pub struct Args {
     /// normal-driving trials), to choose a policy by outcome without seeing the held-out runs.
     #[arg(long, requires = "closed_loop")]
     train_split: bool,
+    /// With --closed-loop: run only these detectors (comma-separated names of the report's
+    /// rows, `tipguard` for the policy given), besides `no_supervisor` and `oracle`, which
+    /// every report needs (they define the danger and what is preventable): a policy
+    /// candidate's run then takes a fraction of the whole table's time.
+    #[arg(long, requires = "closed_loop", value_delimiter = ',')]
+    detectors: Vec<String>,
     /// Seeds per scenario of the closed-loop dataset.
     #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u64).range(1..=50))]
     seeds: u64,
@@ -101,6 +107,14 @@ pub enum EvaluateCommandError {
     /// The policy file.
     #[error(transparent)]
     Policy(#[from] InitError),
+    /// `--detectors` names a detector the closed loop does not have.
+    #[error("--detectors: no closed-loop detector {name:?} (known: {known})")]
+    UnknownDetector {
+        /// The name given.
+        name: String,
+        /// The known names, comma-separated.
+        known: String,
+    },
     /// A data folder could not be listed.
     #[error("cannot list {path}: {source}")]
     List {
