@@ -130,13 +130,6 @@ pub enum SimulateCommandError {
     },
 }
 
-/// The profile's file as messages name it: the one given, or the shipped default's.
-fn profile_path(args: &Args) -> PathBuf {
-    args.profile
-        .clone()
-        .unwrap_or_else(|| PathBuf::from("profiles/asguard.toml"))
-}
-
 /// Runs `tipguard simulate`.
 pub fn run(args: Args) -> Result<(), SimulateCommandError> {
     if args.list {
@@ -147,10 +140,7 @@ pub fn run(args: Args) -> Result<(), SimulateCommandError> {
     }
     // clap makes `out` required unless `--list`.
     let out = args.out.clone().unwrap_or_default();
-    let profile = match &args.profile {
-        Some(path) => RoverProfile::load(path)?,
-        None => RoverProfile::asguard(),
-    };
+    let (profile, profile_path) = RoverProfile::load_or_shipped(args.profile.as_deref())?;
     if let Some(name) = &args.dataset {
         let Some(mut entries) = dataset(name) else {
             return Err(SimulateCommandError::UnknownDataset { name: name.clone() });
@@ -187,7 +177,7 @@ pub fn run(args: Args) -> Result<(), SimulateCommandError> {
         .ok_or_else(|| SimulateCommandError::UnknownScenario { name: name.clone() })?
         .with_rover(&profile);
     if args.closed_loop {
-        return closed_loop(&args, s, &profile, &out);
+        return closed_loop(&args, s, (&profile, &profile_path), &out);
     }
     let start = Instant::now();
     let trial = simulate(&s, args.seed)?;
@@ -207,7 +197,7 @@ pub fn run(args: Args) -> Result<(), SimulateCommandError> {
 fn closed_loop(
     args: &Args,
     mut s: Scenario,
-    profile: &RoverProfile,
+    (profile, profile_path): (&RoverProfile, &Path),
     out: &Path,
 ) -> Result<(), SimulateCommandError> {
     if let Some(cut) = args.max_seconds {
@@ -216,7 +206,7 @@ fn closed_loop(
     let model = ModelFile::load(&args.model)?;
     let config = tipguard_supervisor::runner::load_policy_with(
         Some(&args.policy),
-        Some((profile, &profile_path(args))),
+        Some((profile, profile_path)),
     )?;
     let entry = DatasetEntry {
         scenario: s,

@@ -21,6 +21,8 @@ pub use rover::RoverConfig;
 /// Profile files are small; anything larger is not one.
 const PROFILE_CAP_BYTES: u64 = tipguard_fileio::MIB;
 
+/// Where the shipped AsguardIV-like profile lives, from the repository root.
+const ASGUARD_PATH: &str = "profiles/asguard.toml";
 /// The shipped AsguardIV-like profile's text.
 pub const ASGUARD_TOML: &str = include_str!("../../profiles/asguard.toml");
 /// The shipped Husky-like profile's text.
@@ -92,8 +94,20 @@ impl RoverProfile {
     /// The shipped AsguardIV-like profile (the simulator's default rover).
     pub fn asguard() -> RoverProfile {
         // The shipped text is checked by this crate's tests; it cannot fail to parse.
-        RoverProfile::parse(ASGUARD_TOML, Path::new("profiles/asguard.toml"))
+        RoverProfile::parse(ASGUARD_TOML, Path::new(ASGUARD_PATH))
             .expect("the shipped asguard profile is valid")
+    }
+
+    /// The profile at `path`, or the shipped AsguardIV-like one without it (every command's
+    /// default rover), with the file messages name it by.
+    ///
+    /// # Errors
+    /// As [`RoverProfile::load`].
+    pub fn load_or_shipped(path: Option<&Path>) -> Result<(RoverProfile, PathBuf), ProfileError> {
+        match path {
+            Some(path) => Ok((RoverProfile::load(path)?, path.to_path_buf())),
+            None => Ok((RoverProfile::asguard(), PathBuf::from(ASGUARD_PATH))),
+        }
     }
 
     /// The shipped Husky-like profile.

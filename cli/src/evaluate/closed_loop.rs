@@ -4,7 +4,6 @@
 use std::fmt::Write as _;
 use std::time::Instant;
 
-use std::path::PathBuf;
 use tipguard_evaluate::{
     CLOSED_LOOP_DETECTORS, ClosedLoopEvaluation, NO_SUPERVISOR, ORACLE, evaluate_closed_loop,
 };
@@ -17,13 +16,7 @@ use super::{Args, EvaluateCommandError, write};
 
 /// Runs the closed-loop evaluation of `args` (`--closed-loop` set).
 pub fn run(args: &Args, model: &ModelFile) -> Result<(), EvaluateCommandError> {
-    let (profile, path) = match &args.profile {
-        Some(path) => (RoverProfile::load(path)?, path.clone()),
-        None => (
-            RoverProfile::asguard(),
-            PathBuf::from("profiles/asguard.toml"),
-        ),
-    };
+    let (profile, path) = RoverProfile::load_or_shipped(args.profile.as_deref())?;
     let config = &load_policy_with(args.policy.as_deref(), Some((&profile, &path)))?;
     let mut entries = if args.train_split {
         closed_loop_train_dataset()
