@@ -105,7 +105,7 @@ fn window(e: &DatasetEntry, stopping: &tipguard_rover_sim::StoppingModel) -> Res
     let pnr = ev.point_of_no_return.map(|o| s(o.stamp_ns));
     let onset = ev.risk_onsets.first().map(|o| s(o.stamp_ns));
     let mut saving = Vec::new();
-    // Latched stops from SCAN_S before the tip-over (earlier ones save every family here).
+    // Latched stops from SCAN_S before the tip-over; earlier ones are not tried.
     let mut t = (tipped - SCAN_S).max(0.5);
     while t < tipped {
         let mut g = StopAt {
