@@ -12,6 +12,22 @@ pub fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
 }
 
+/// The files of `dir` whose extension is `ext`, sorted (a test's fixed inputs: the shipped
+/// models, a fuzz corpus). Panics naming `dir` when it cannot be listed.
+pub fn files_with_extension(dir: &Path, ext: &str) -> Vec<PathBuf> {
+    let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
+        .unwrap_or_else(|e| panic!("{}: {e}", dir.display()))
+        .map(|entry| {
+            entry
+                .unwrap_or_else(|e| panic!("an entry of {}: {e}", dir.display()))
+                .path()
+        })
+        .filter(|path| path.extension().is_some_and(|e| e == ext))
+        .collect();
+    files.sort();
+    files
+}
+
 /// Service names apart from every other test's (tests run in parallel, in several binaries).
 pub fn prefix(test: &str) -> String {
     format!("tipguard-test-{}-{test}", std::process::id())

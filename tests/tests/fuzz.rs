@@ -2220,12 +2220,7 @@ fn fuzz_imu_samples_into_the_tick() {
 /// stale stop).
 fn corpus_imu_files() -> Vec<PathBuf> {
     let dir = corpus_dir("imu");
-    let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
-        .unwrap_or_else(|e| panic!("{}: {e}", dir.display()))
-        .map(|e| e.expect("a corpus entry").path())
-        .filter(|p| p.extension().is_some_and(|e| e == "csv"))
-        .collect();
-    files.sort();
+    let files = tipguard_tests::fixtures::files_with_extension(&dir, "csv");
     assert!(!files.is_empty(), "no IMU corpus in {}", dir.display());
     files
 }

@@ -4,17 +4,12 @@
 
 use tipguard_lstm_kernel::ModelFile;
 use tipguard_supervisor::runner::{Options, load_tick};
-use tipguard_tests::fixtures::root;
+use tipguard_tests::fixtures::{files_with_extension, root};
 
 #[test]
 fn every_shipped_model_starts_the_supervisor_with_the_shipped_policy() {
     let dir = root().join("models");
-    let mut models: Vec<_> = std::fs::read_dir(&dir)
-        .unwrap_or_else(|e| panic!("{}: {e}", dir.display()))
-        .map(|entry| entry.expect("a readable entry of models/").path())
-        .filter(|path| path.extension().is_some_and(|ext| ext == "json"))
-        .collect();
-    models.sort();
+    let models = files_with_extension(&dir, "json");
     assert!(
         models.len() >= 4,
         "expected the paper-architecture and tuned models for both datasets in {}, found {models:?}",
