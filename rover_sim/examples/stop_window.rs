@@ -15,26 +15,14 @@
 //! `cargo run --release -p tipguard-rover-sim --example stop_window [-- FAMILY...]`
 
 use tipguard_rover_sim::{
-    DatasetEntry, Governor, RoverProfile, Variant, closed_loop_train_dataset, dynamic_variant,
+    DatasetEntry, RoverProfile, StepAt, Variant, closed_loop_train_dataset, dynamic_variant,
     events, scenario, simulate, simulate_closed_loop,
 };
-use tipguard_trials::{GroundTruth, ImuVector};
 
 /// A difference on one axis larger than this is clear (m/s^2 or rad/s).
 const CLEAR: f32 = 0.2;
 /// How long before the open-loop tip-over the scan of stop times starts, s.
 const SCAN_S: f64 = 4.0;
-
-/// Full speed until `stop_s`, then a latched stop.
-struct StopAt {
-    stop_ns: u64,
-}
-
-impl Governor for StopAt {
-    fn on_sample(&mut self, _: usize, stamp_ns: u64, _: &ImuVector, _: &GroundTruth) -> f32 {
-        if stamp_ns >= self.stop_ns { 0.0 } else { 1.0 }
-    }
-}
 
 type Error = Box<dyn std::error::Error + Send + Sync>;
 
@@ -108,9 +96,7 @@ fn window(e: &DatasetEntry, stopping: &tipguard_rover_sim::StoppingModel) -> Res
     // Latched stops from SCAN_S before the tip-over; earlier ones are not tried.
     let mut t = (tipped - SCAN_S).max(0.5);
     while t < tipped {
-        let mut g = StopAt {
-            stop_ns: (t * 1e9) as u64,
-        };
+        let mut g = StepAt::at_seconds(t, 0.0);
         let run = simulate_closed_loop(&e.scenario, e.seed, &mut g, stopping)?;
         if events(&run.trial).tipped.is_none() {
             saving.push(t);

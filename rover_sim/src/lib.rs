@@ -136,7 +136,8 @@ pub use scenario::{Drive, Scenario, Segment, Start, StartJitter};
 pub use sim::{
     AFTER_TIP_S, ClosedLoopRun, GRAVITY_MPS2, Governor, MERGE_GAP_S, OpenLoop,
     RISK_CLEAR_MARGIN_RAD, RISK_MARGIN_RAD, SLIP_CLEAR_RATIO, SLIP_MAX_WINDOW_S, SLIP_RATIO_LIMIT,
-    SimulateError, energy_margin, events, label, simulate, simulate_closed_loop, stability_margin,
+    SimulateError, StepAt, energy_margin, events, label, simulate, simulate_closed_loop,
+    stability_margin,
 };
 pub use terrain::{Crater, FrictionPatch, Ramp, Rock, Terrain, TerrainSpec};
 pub use tilt::{TiltDirection, tilt_table_tip_angle};

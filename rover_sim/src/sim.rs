@@ -114,6 +114,37 @@ impl Governor for OpenLoop {
     }
 }
 
+/// A scripted command: full speed before the sample stamped `at_ns`, then `limit` from that
+/// sample on (a latched stop at 0). For probing the stopping model and when a stop still
+/// helps; it does not look at the IMU.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepAt {
+    /// Stamp of the first sample that commands `limit`, ns (the simulator's clock).
+    pub at_ns: u64,
+    /// The limit commanded from then on, a fraction of the scenario's speed in [0, 1].
+    pub limit: f32,
+}
+
+impl StepAt {
+    /// Full speed until `at_s` seconds, then `limit`.
+    pub fn at_seconds(at_s: f64, limit: f32) -> StepAt {
+        StepAt {
+            at_ns: (at_s * 1e9) as u64,
+            limit,
+        }
+    }
+}
+
+impl Governor for StepAt {
+    fn on_sample(&mut self, _: usize, stamp_ns: u64, _: &ImuVector, _: &GroundTruth) -> f32 {
+        if stamp_ns >= self.at_ns {
+            self.limit
+        } else {
+            1.0
+        }
+    }
+}
+
 /// A closed-loop trial and what the governor made the rover do.
 #[derive(Debug, Clone)]
 pub struct ClosedLoopRun {

@@ -2,25 +2,8 @@
 //! stop brakes at the profile's deceleration and holds, on a descent too.
 
 use tipguard_rover_sim::{
-    Governor, OpenLoop, RoverProfile, StoppingModel, scenario, simulate, simulate_closed_loop,
+    OpenLoop, RoverProfile, StepAt, StoppingModel, scenario, simulate, simulate_closed_loop,
 };
-use tipguard_trials::{GroundTruth, ImuVector};
-
-/// Commands full speed until `at_s`, then `limit`.
-struct StepAt {
-    at_s: f32,
-    limit: f32,
-}
-
-impl Governor for StepAt {
-    fn on_sample(&mut self, _: usize, stamp_ns: u64, _: &ImuVector, _: &GroundTruth) -> f32 {
-        if stamp_ns as f32 * 1e-9 >= self.at_s {
-            self.limit
-        } else {
-            1.0
-        }
-    }
-}
 
 fn index_at(t_s: f32) -> usize {
     (t_s * 100.0).round() as usize
@@ -44,7 +27,8 @@ fn a_stop_on_a_descent_brakes_within_the_stopping_model_and_holds() {
         braking_decel_mps2: 1.0,
     };
     let at_s = 8.0;
-    let run = simulate_closed_loop(&s, 1, &mut StepAt { at_s, limit: 0.0 }, &stopping).unwrap();
+    let run =
+        simulate_closed_loop(&s, 1, &mut StepAt::at_seconds(at_s.into(), 0.0), &stopping).unwrap();
     let k = index_at(at_s);
     let v0 = run.speed_mps[k];
     assert!(v0 > 0.1, "driving before the stop: {v0}");
@@ -65,16 +49,7 @@ fn a_slow_down_halves_the_speed() {
     let s = scenario("flat").unwrap();
     let stopping = RoverProfile::asguard().stopping;
     let full = simulate_closed_loop(&s, 1, &mut OpenLoop, &stopping).unwrap();
-    let half = simulate_closed_loop(
-        &s,
-        1,
-        &mut StepAt {
-            at_s: 5.0,
-            limit: 0.5,
-        },
-        &stopping,
-    )
-    .unwrap();
+    let half = simulate_closed_loop(&s, 1, &mut StepAt::at_seconds(5.0, 0.5), &stopping).unwrap();
     // Mean ground speed over 8 to 16 s (straight driving), well after the change.
     let mean = |v: &[f32]| v[index_at(8.0)..index_at(16.0)].iter().sum::<f32>() / 800.0;
     let ratio = mean(&half.speed_mps) / mean(&full.speed_mps);
