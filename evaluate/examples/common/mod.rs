@@ -25,8 +25,18 @@ impl Setup {
     /// once over every trial; `name` is the example's, for the usage line.
     pub fn from_args(name: &str) -> Result<Setup, Box<dyn std::error::Error>> {
         let args: Vec<String> = std::env::args().skip(1).collect();
-        let [model, policy, dirs @ ..] = &args[..] else {
-            return Err(format!("usage: {name} MODEL.json POLICY.toml DIR...").into());
+        Setup::load(name, "", &args)
+    }
+
+    /// [`Setup::from_args`] from `MODEL.json POLICY.toml DIR...` given as `args`; `usage` is
+    /// what the example's usage line puts before them.
+    pub fn load(
+        name: &str,
+        usage: &str,
+        args: &[String],
+    ) -> Result<Setup, Box<dyn std::error::Error>> {
+        let [model, policy, dirs @ ..] = args else {
+            return Err(format!("usage: {name} {usage}MODEL.json POLICY.toml DIR...").into());
         };
         let model = ModelFile::load(model)?;
         let base = tipguard_core::policy_for_model(
