@@ -200,7 +200,15 @@ fn gemv_block<T: Real, const W: usize>(z: &mut [T], a: &[T], w: &[T], g: usize, 
 #[inline(always)]
 fn gemv_acc<T: Real>(z: &mut [T], a: &[T], w: &[T], g: usize) {
     let mut c0 = 0;
-    while c0 + 16 <= g {
+    while c0 + 64 <= g {
+        gemv_block::<T, 64>(z, a, w, g, c0);
+        c0 += 64;
+    }
+    if c0 + 32 <= g {
+        gemv_block::<T, 32>(z, a, w, g, c0);
+        c0 += 32;
+    }
+    if c0 + 16 <= g {
         gemv_block::<T, 16>(z, a, w, g, c0);
         c0 += 16;
     }
@@ -261,7 +269,15 @@ fn outer_acc<T: Real>(
     for j in 0..n {
         let row = &mut gw[j * g..(j + 1) * g];
         let mut c0 = 0;
-        while c0 + 16 <= g {
+        while c0 + 64 <= g {
+            outer_block::<T, 64>(row, ins, stride, dzs, j, g, steps, c0);
+            c0 += 64;
+        }
+        if c0 + 32 <= g {
+            outer_block::<T, 32>(row, ins, stride, dzs, j, g, steps, c0);
+            c0 += 32;
+        }
+        if c0 + 16 <= g {
             outer_block::<T, 16>(row, ins, stride, dzs, j, g, steps, c0);
             c0 += 16;
         }
@@ -699,6 +715,51 @@ mod tests {
     use super::*;
     use crate::params::Params;
     use tipguard_lstm_kernel::Architecture;
+
+    /// The register-blocked products must add in the order a plain loop adds in (ascending
+    /// `j` for the matrix-vector product, descending `t` for the outer products), for every
+    /// width the blocks split into: training's bits, and so a resumed study's, depend on it.
+    #[test]
+    fn blocked_products_add_in_the_plain_loops_order() {
+        let mut rng = SplitMix64::new(4);
+        let mut draw =
+            |n: usize| -> Vec<f32> { (0..n).map(|_| rng.uniform(-1.5, 1.5) as f32).collect() };
+        for g in (1..=40).chain([64, 76, 100, 128, 244, 256]) {
+            let (n, steps) = (7, 5);
+            let (a, w, z0) = (draw(n), draw(n * g), draw(g));
+            let mut z = z0.clone();
+            gemv_acc(&mut z, &a, &w, g);
+            let mut want = z0.clone();
+            for (c, y) in want.iter_mut().enumerate() {
+                for j in 0..n {
+                    *y += a[j] * w[j * g + c];
+                }
+            }
+            assert!(
+                z.iter().zip(&want).all(|(x, y)| x.to_bits() == y.to_bits()),
+                "gemv_acc, {g} columns"
+            );
+
+            let stride = n + 2;
+            let (ins, dzs, gw0) = (draw(steps * stride), draw(steps * g), draw(n * g));
+            let mut gw = gw0.clone();
+            outer_acc(&mut gw, &ins, stride, &dzs, n, g, steps);
+            let mut want = gw0.clone();
+            for j in 0..n {
+                for c in 0..g {
+                    for t in (0..steps).rev() {
+                        want[j * g + c] += ins[t * stride + j] * dzs[t * g + c];
+                    }
+                }
+            }
+            assert!(
+                gw.iter()
+                    .zip(&want)
+                    .all(|(x, y)| x.to_bits() == y.to_bits()),
+                "outer_acc, {g} columns"
+            );
+        }
+    }
 
     /// The AVX2 build must give the portable build's bits (same operations, same order, no
     /// FMA contraction), or a model would depend on the CPU it was trained on.
