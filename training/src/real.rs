@@ -112,6 +112,58 @@ impl Real for f32 {
 mod tests {
     use super::*;
 
+    /// Training's activations must have the same bits on every CPU, or a trained model, and
+    /// a study resumed on another machine, would depend on the CPU it ran on: they are the
+    /// kernel's tanh with its scalar path's arithmetic (no fused multiply-add, a true
+    /// division), whichever path the kernel itself runs on this CPU.
+    #[test]
+    fn f32_activations_have_the_scalar_paths_bits_on_every_cpu() {
+        let xs: Vec<f32> = (-90_000..90_000).map(|i| i as f32 * 1e-4).collect();
+        let mut want = xs.clone();
+        tipguard_lstm_kernel::tanh_in_place(KernelPath::Scalar, &mut want);
+        let mut got = xs.clone();
+        f32::tanh_all(&mut got);
+        let differ = |a: &[f32], b: &[f32]| {
+            a.iter()
+                .zip(b)
+                .zip(&xs)
+                .filter(|((a, b), _)| a.to_bits() != b.to_bits())
+                .map(|(_, x)| *x)
+                .collect::<Vec<f32>>()
+        };
+        let bad = differ(&got, &want);
+        assert!(
+            bad.is_empty(),
+            "tanh differs from the scalar path's at {} of {} values, first at x = {:?}",
+            bad.len(),
+            xs.len(),
+            bad.first()
+        );
+        // The gates: sigmoid through the same tanh, on a vector of 4 gates of 45,000 units.
+        let mut gates = xs.clone();
+        f32::activate_gates(&mut gates, xs.len() / 4);
+        let mut want = xs.clone();
+        let h = xs.len() / 4;
+        for (k, x) in want.iter_mut().enumerate() {
+            if k / h != 2 {
+                *x *= 0.5;
+            }
+        }
+        tipguard_lstm_kernel::tanh_in_place(KernelPath::Scalar, &mut want);
+        for (k, x) in want.iter_mut().enumerate() {
+            if k / h != 2 {
+                *x = 0.5 * *x + 0.5;
+            }
+        }
+        let bad = differ(&gates, &want);
+        assert!(
+            bad.is_empty(),
+            "the gates differ from the scalar path's at {} values, first at x = {:?}",
+            bad.len(),
+            bad.first()
+        );
+    }
+
     #[test]
     fn f32_gates_match_the_exact_f64_gates() {
         let hidden = 5;
