@@ -27,5 +27,7 @@ pub use model::{
     Architecture, DenseWeights, GATES, LoadModelError, LstmWeights, MODEL_FORMAT, MODEL_MAX_BYTES,
     MODEL_VERSION, ModelError, ModelFile, Normalisation, Thresholds, limits, ranges,
 };
-pub use simd::{KernelPath, MAX_LANES, TANH_MAX_ABS_ERROR, sigmoid_in_place, tanh_in_place};
+pub use simd::{
+    KernelPath, MAX_LANES, TANH_MAX_ABS_ERROR, sigmoid_in_place, tanh_in_place, tanh_portable,
+};
 pub use tipguard_fileio::ReadFileError;

@@ -380,6 +380,17 @@ pub(crate) fn tanh<S: Simd>(s: S, x: S::V) -> S::V {
     s.mul(s.mul(p, x), s.recip(q))
 }
 
+/// The fast tanh of one value with the scalar path's arithmetic: no fused multiply-add, and
+/// a true division where the vector paths refine a reciprocal estimate. Multiplies, adds and
+/// divides round the same at every vector width, so a loop of it gives these bits on every
+/// CPU however the compiler vectorises it. Training uses it, so that a model does not depend
+/// on the CPU that trained it; the vector paths differ from it by a few ulps, within
+/// [`TANH_MAX_ABS_ERROR`] of the true tanh like it.
+#[inline(always)]
+pub fn tanh_portable(x: f32) -> f32 {
+    tanh(Scalar, x)
+}
+
 /// Applies the fast tanh in place with the given path, lane-wise; a tail shorter than the
 /// path's vector is done by the scalar code. For tests and for callers that want the
 /// kernel's exact activation.

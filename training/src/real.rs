@@ -2,15 +2,14 @@
 
 use std::fmt::Debug;
 use std::ops::{Add, AddAssign, Div, Mul, MulAssign, Neg, Sub, SubAssign};
-use std::sync::OnceLock;
-
-use tipguard_lstm_kernel::KernelPath;
+use tipguard_lstm_kernel::tanh_portable;
 
 /// A floating-point type the training code is generic over.
 ///
 /// `f32` is what trains: its activations are the supervisor kernel's own fast tanh (and the
 /// sigmoid built from it, within [`tipguard_lstm_kernel::TANH_MAX_ABS_ERROR`]), so training
-/// sees the non-linearity the deployed model runs. `f64` uses exact `tanh` and `exp` and is
+/// sees the non-linearity the deployed model runs, computed with the kernel's scalar
+/// arithmetic ([`tanh_portable`]) so that it has the same bits on every CPU. `f64` uses exact `tanh` and `exp` and is
 /// what the finite-difference and PyTorch gradient checks run in.
 pub trait Real:
     Copy
@@ -72,12 +71,6 @@ impl Real for f64 {
     }
 }
 
-/// The kernel path, detected once per process.
-fn path() -> KernelPath {
-    static PATH: OnceLock<KernelPath> = OnceLock::new();
-    *PATH.get_or_init(KernelPath::detect)
-}
-
 impl Real for f32 {
     const ZERO: f32 = 0.0;
     const ONE: f32 = 1.0;
@@ -90,27 +83,27 @@ impl Real for f32 {
     fn sqrt(self) -> f32 {
         f32::sqrt(self)
     }
+    // Inlined, so that the AVX2 build of the training loops (`bptt`) runs them 8 wide.
+    #[inline(always)]
     fn tanh_all(xs: &mut [f32]) {
-        tipguard_lstm_kernel::tanh_in_place(path(), xs);
+        xs.iter_mut().for_each(|x| *x = tanh_portable(*x));
     }
+    #[inline(always)]
     fn activate_gates(z: &mut [f32], hidden: usize) {
-        // sigmoid(x) = (tanh(x / 2) + 1) / 2, as the kernel computes it: one tanh pass over
-        // all four gates.
+        // sigmoid(x) = (tanh(x / 2) + 1) / 2, as the kernel computes it.
+        let sigmoid = |x: &mut f32| *x = 0.5 * tanh_portable(*x * 0.5) + 0.5;
         let (ifg, o) = z.split_at_mut(3 * hidden);
-        let (i_f, _) = ifg.split_at_mut(2 * hidden);
-        i_f.iter_mut().for_each(|x| *x *= 0.5);
-        o.iter_mut().for_each(|x| *x *= 0.5);
-        tipguard_lstm_kernel::tanh_in_place(path(), z);
-        let (ifg, o) = z.split_at_mut(3 * hidden);
-        let (i_f, _) = ifg.split_at_mut(2 * hidden);
-        i_f.iter_mut().for_each(|x| *x = 0.5 * *x + 0.5);
-        o.iter_mut().for_each(|x| *x = 0.5 * *x + 0.5);
+        let (i_f, g) = ifg.split_at_mut(2 * hidden);
+        i_f.iter_mut().for_each(sigmoid);
+        Self::tanh_all(g);
+        o.iter_mut().for_each(sigmoid);
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use tipguard_lstm_kernel::KernelPath;
 
     /// Training's activations must have the same bits on every CPU, or a trained model, and
     /// a study resumed on another machine, would depend on the CPU it ran on: they are the
