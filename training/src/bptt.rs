@@ -172,6 +172,41 @@ impl<T: Real> Workspace<T> {
     }
 }
 
+/// Runs `$body` over the columns `0..$g` in blocks of compile-time width `$w`, starting at
+/// `$c0`: as many of 64 as fit (eight AVX2 registers of accumulators, so eight independent
+/// chains of adds), then at most one each of 32, 16, 8 and 4, then single columns. No block
+/// needs masked loads, and each column's sum keeps its order whatever block it falls in.
+macro_rules! column_blocks {
+    ($g:expr, $w:ident, $c0:ident => $body:expr) => {{
+        let g = $g;
+        let mut $c0 = 0;
+        {
+            const $w: usize = 64;
+            while $c0 + $w <= g {
+                $body;
+                $c0 += $w;
+            }
+        }
+        column_blocks!(@once g, $w, $c0, $body, 32, 16, 8, 4);
+        {
+            const $w: usize = 1;
+            while $c0 < g {
+                $body;
+                $c0 += $w;
+            }
+        }
+    }};
+    (@once $g:ident, $w:ident, $c0:ident, $body:expr, $($width:literal),*) => {
+        $({
+            const $w: usize = $width;
+            if $c0 + $w <= $g {
+                $body;
+                $c0 += $w;
+            }
+        })*
+    };
+}
+
 #[inline(always)]
 fn axpy<T: Real>(y: &mut [T], a: T, x: &[T]) {
     for (y, &x) in y.iter_mut().zip(x) {
@@ -195,35 +230,11 @@ fn gemv_block<T: Real, const W: usize>(z: &mut [T], a: &[T], w: &[T], g: usize, 
 
 /// `z[c] += sum_j a[j] * w[j * g + c]` for every column `c < g`, the sum over `j` in
 /// ascending order (the order a sequence of axpys would add in, so the same bits), with a
-/// block of columns held in registers across `j` rather than reloaded per row. Blocks of
-/// 16, 8, 4 and 1 columns, all of compile-time width, so no block needs masked loads.
+/// block of columns held in registers across `j` rather than reloaded per row
+/// ([`column_blocks`]).
 #[inline(always)]
 fn gemv_acc<T: Real>(z: &mut [T], a: &[T], w: &[T], g: usize) {
-    let mut c0 = 0;
-    while c0 + 64 <= g {
-        gemv_block::<T, 64>(z, a, w, g, c0);
-        c0 += 64;
-    }
-    if c0 + 32 <= g {
-        gemv_block::<T, 32>(z, a, w, g, c0);
-        c0 += 32;
-    }
-    if c0 + 16 <= g {
-        gemv_block::<T, 16>(z, a, w, g, c0);
-        c0 += 16;
-    }
-    if c0 + 8 <= g {
-        gemv_block::<T, 8>(z, a, w, g, c0);
-        c0 += 8;
-    }
-    if c0 + 4 <= g {
-        gemv_block::<T, 4>(z, a, w, g, c0);
-        c0 += 4;
-    }
-    while c0 < g {
-        gemv_block::<T, 1>(z, a, w, g, c0);
-        c0 += 1;
-    }
+    column_blocks!(g, W, c0 => gemv_block::<T, W>(z, a, w, g, c0));
 }
 
 /// `gw[j * g + c0..][..W] += sum_t ins[t * stride + j] * dzs[t * g + c0..]`, `t` descending.
@@ -268,31 +279,7 @@ fn outer_acc<T: Real>(
 ) {
     for j in 0..n {
         let row = &mut gw[j * g..(j + 1) * g];
-        let mut c0 = 0;
-        while c0 + 64 <= g {
-            outer_block::<T, 64>(row, ins, stride, dzs, j, g, steps, c0);
-            c0 += 64;
-        }
-        if c0 + 32 <= g {
-            outer_block::<T, 32>(row, ins, stride, dzs, j, g, steps, c0);
-            c0 += 32;
-        }
-        if c0 + 16 <= g {
-            outer_block::<T, 16>(row, ins, stride, dzs, j, g, steps, c0);
-            c0 += 16;
-        }
-        if c0 + 8 <= g {
-            outer_block::<T, 8>(row, ins, stride, dzs, j, g, steps, c0);
-            c0 += 8;
-        }
-        if c0 + 4 <= g {
-            outer_block::<T, 4>(row, ins, stride, dzs, j, g, steps, c0);
-            c0 += 4;
-        }
-        while c0 < g {
-            outer_block::<T, 1>(row, ins, stride, dzs, j, g, steps, c0);
-            c0 += 1;
-        }
+        column_blocks!(g, W, c0 => outer_block::<T, W>(row, ins, stride, dzs, j, g, steps, c0));
     }
 }
 
