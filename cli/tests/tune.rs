@@ -1,12 +1,14 @@
 //! `tipguard tune` end to end on a small synthetic dataset: a study killed with SIGKILL in
 //! the middle and resumed ends with the same trials, the same chosen configuration and the
 //! same model file as one never interrupted; BOHB's model proposes once a budget has enough
-//! results; a study is never overwritten, nor resumed with other settings.
+//! results; a study is never overwritten, nor resumed with other settings or by another
+//! format's trainer.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
+use tipguard_training::tune::FORMAT;
 use tipguard_training::tune::db::{Db, Origin, Status, TrialRow};
 
 use tipguard_tests::{TempDir, fixtures::write_trial};
@@ -184,6 +186,23 @@ fn a_study_killed_with_sigkill_resumes_to_the_same_trials_and_model_as_an_uninte
         err.contains("its search_seed is 3, this run asks 5"),
         "{err}"
     );
+    // Nor one stored by an older trainer (format 2 trained with the CPU's own kernel path):
+    // its runs are not the ones this trainer would run.
+    let store = Db::open(&cut.join("study.sqlite")).unwrap();
+    store.set_meta("format", "tipguard-tune 2").unwrap();
+    let mut resume = args(dir.path(), &data, &cut);
+    resume.push("--resume".into());
+    let o = tipguard(&resume);
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains(&format!(
+            "its format is tipguard-tune 2, this run asks {FORMAT}"
+        )),
+        "{err}"
+    );
+    store.set_meta("format", FORMAT).unwrap();
+    drop(store);
 
     let mut resume = args(dir.path(), &data, &cut);
     resume.push("--resume".into());

@@ -199,9 +199,9 @@ pub enum Event<'a> {
 
 /// The store's format; a study of another format is not resumed. 2: HpBandSter's bracket
 /// sizes and integers of equal width (a study of format 1 would not replay). 3: the trainer's
-/// activations have the same bits on every CPU (`tipguard_lstm_kernel::tanh_portable`); a
-/// study of format 2 trained with the CPU's own kernel path, so its runs would not be the
-/// ones a resumed study trains.
+/// activations no longer follow the CPU's kernel path
+/// (`tipguard_lstm_kernel::tanh_portable`); a study of format 2 was trained with that path,
+/// so its runs are not the ones this trainer would run.
 pub const FORMAT: &str = "tipguard-tune 3";
 
 const META_KEYS: [&str; 8] = [
