@@ -13,6 +13,9 @@
 //!   [`Forecaster::forecast`] runs the recurrences. Neither allocates, locks or blocks. It
 //!   picks AVX-512, AVX2+FMA or scalar code once ([`KernelPath`]); its activations
 //!   are within [`TANH_MAX_ABS_ERROR`] of exact.
+//! - [`tanh_portable`]: the same fast tanh with the scalar path's arithmetic, which has the
+//!   same bits on every CPU: training's activations, so trained weights do not depend on the
+//!   CPU.
 //! - [`baseline`]: a naive f32 loop with libm activations, the benchmarks' baseline.
 
 mod forecaster;

@@ -26,7 +26,10 @@ fn main() {
         input_len: arg(1, 25),
         output_len: arg(2, 5),
     };
-    let (l, o) = (arch.input_len * 6, arch.output_len * 6);
+    let (l, o) = (
+        arch.input_len * arch.features,
+        arch.output_len * arch.features,
+    );
     let p = Params::<f32>::init(arch, 1);
     let n = 2000;
     let mut rng = SplitMix64::new(2);

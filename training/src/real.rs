@@ -9,8 +9,8 @@ use tipguard_lstm_kernel::tanh_portable;
 /// `f32` is what trains: its activations are the supervisor kernel's own fast tanh (and the
 /// sigmoid built from it, within [`tipguard_lstm_kernel::TANH_MAX_ABS_ERROR`]), so training
 /// sees the non-linearity the deployed model runs, computed with the kernel's scalar
-/// arithmetic ([`tanh_portable`]) so that it has the same bits on every CPU. `f64` uses exact `tanh` and `exp` and is
-/// what the finite-difference and PyTorch gradient checks run in.
+/// arithmetic ([`tanh_portable`]) so that it has the same bits on every CPU. `f64` uses exact
+/// `tanh` and `exp` and is what the finite-difference and PyTorch gradient checks run in.
 pub trait Real:
     Copy
     + Default
@@ -108,7 +108,10 @@ mod tests {
     /// Training's activations must have the same bits on every CPU, or a trained model, and
     /// a study resumed on another machine, would depend on the CPU it ran on: they are the
     /// kernel's tanh with its scalar path's arithmetic (no fused multiply-add, a true
-    /// division), whichever path the kernel itself runs on this CPU.
+    /// division), whichever path the kernel itself runs on this CPU. On a CPU whose kernel
+    /// path is the scalar one this compares it with itself; on AVX2 or AVX-512 it is the
+    /// check. (The AVX2 build of the training loops, where these are inlined, is compared
+    /// with this build by `bptt`'s `avx2_and_portable_builds_give_the_same_bits`.)
     #[test]
     fn f32_activations_have_the_scalar_paths_bits_on_every_cpu() {
         let xs: Vec<f32> = (-90_000..90_000).map(|i| i as f32 * 1e-4).collect();
@@ -119,7 +122,7 @@ mod tests {
         let differ = |a: &[f32], b: &[f32]| {
             a.iter()
                 .zip(b)
-                .zip(&xs)
+                .zip(xs.iter().cycle())
                 .filter(|((a, b), _)| a.to_bits() != b.to_bits())
                 .map(|(_, x)| *x)
                 .collect::<Vec<f32>>()
@@ -132,11 +135,13 @@ mod tests {
             xs.len(),
             bad.first()
         );
-        // The gates: sigmoid through the same tanh, on a vector of 4 gates of 45,000 units.
-        let mut gates = xs.clone();
-        f32::activate_gates(&mut gates, xs.len() / 4);
-        let mut want = xs.clone();
-        let h = xs.len() / 4;
+        // The gates: the same values in each of the four (i, f, g, o), so the sigmoids see
+        // the clamp too.
+        let h = xs.len();
+        let z: Vec<f32> = xs.iter().cycle().take(4 * h).copied().collect();
+        let mut gates = z.clone();
+        f32::activate_gates(&mut gates, h);
+        let mut want = z.clone();
         for (k, x) in want.iter_mut().enumerate() {
             if k / h != 2 {
                 *x *= 0.5;
