@@ -303,3 +303,75 @@ fn the_python_controller_obeys_and_stops_on_silence() {
     controller.expect("stopped by itself", Duration::from_secs(30));
     assert!(silent.elapsed() >= Duration::from_millis(900));
 }
+
+/// A refusal stops the Python controller for good, even when the refused command came in the
+/// same batch as a valid one before it (red team: it drove on at the valid command's speed,
+/// and a refused controller never stopped on silence either). The controller is paused with
+/// SIGSTOP while both are published, so it reads them in one batch.
+#[test]
+#[cfg_attr(
+    tipguard_no_python,
+    ignore = "needs python3 with iceoryx2==0.10.0 (pip install iceoryx2==0.10.0)"
+)]
+fn the_python_controller_stays_stopped_after_a_refusal_in_a_batch() {
+    require_python("the_python_controller_stays_stopped_after_a_refusal_in_a_batch");
+    let prefix = format!("tipguard-py-{}-refusal", std::process::id());
+    let endpoint = Endpoint::new("rust-supervisor", ServiceNames::with_prefix(&prefix)).unwrap();
+    let commands = endpoint.publisher::<SafetyCommand>().unwrap();
+    let controller = Proc::python(&[
+        "controller.py",
+        "--prefix",
+        &prefix,
+        "--deadline-ms",
+        "300",
+        "--max-seconds",
+        "60",
+    ]);
+    controller.expect("listening on", Duration::from_secs(30));
+    let nominal = |seq: u64| {
+        let mut c = SafetyCommand::stop(seq, 0, seq, CommandKind::Sample, Cause::TILT);
+        c.run_id = 0x7E57;
+        c.level = Level::Nominal.as_u8();
+        c.speed_scale = 1.0;
+        c
+    };
+    let mut seq = 10;
+    let start = Instant::now();
+    loop {
+        commands.publish(&nominal(seq)).unwrap();
+        seq += 1;
+        if let Ok(line) = controller.lines.recv_timeout(Duration::from_millis(10))
+            && line.contains("speed 0.50")
+        {
+            break;
+        }
+        assert!(start.elapsed() < Duration::from_secs(30), "never nominal");
+    }
+    let signal = |sig: &str| {
+        let pid = controller.child.id().to_string();
+        let ok = Command::new("kill").args([sig, &pid]).status().unwrap();
+        assert!(ok.success(), "kill {sig}");
+    };
+    signal("-STOP");
+    // Let the lines of the heartbeats before the pause arrive, then forget them.
+    std::thread::sleep(Duration::from_millis(100));
+    while controller.lines.try_recv().is_ok() {}
+    commands.publish(&nominal(seq + 5)).unwrap();
+    commands.publish(&nominal(seq)).unwrap();
+    signal("-CONT");
+    controller.expect("REFUSED", Duration::from_secs(30));
+    // Nothing may drive after the refusal: not the valid command of the same batch, not
+    // later ones; silence must not be needed to stop it.
+    let after = Instant::now();
+    let mut k = seq + 6;
+    while after.elapsed() < Duration::from_millis(800) {
+        commands.publish(&nominal(k)).unwrap();
+        k += 1;
+        if let Ok(line) = controller.lines.recv_timeout(Duration::from_millis(10)) {
+            assert!(
+                !line.contains("speed") || line.contains("speed 0.00"),
+                "drove after a refusal: {line}"
+            );
+        }
+    }
+}

@@ -46,7 +46,13 @@ def main() -> None:
         flush=True,
     )
     while True:
-        listener.timed_wait(period)
+        try:
+            listener.timed_wait(period)
+        except iox2.ListenerWaitError as e:
+            # A signal (SIGCONT after a pause, a terminal's SIGWINCH) cut the wait short: read
+            # what came, as after a timeout. Any other wait failure ends the controller.
+            if "InterruptSignal" not in str(e):
+                raise
         now = time.monotonic()
         latest = None
         while True:
