@@ -1,6 +1,7 @@
 //! Python peers through iceoryx2's Python bindings: the ctypes layout in `../wire/python/tipguard.py`
 //! equals the Rust one, a Python IMU publisher reaches a Rust subscriber, and the Python
-//! controller obeys Rust commands and stops on silence.
+//! controller obeys Rust commands, stops on silence, and refuses as `CommandGate` does: for
+//! good, even with a valid command in the same batch, and on run id 0.
 //!
 //! They need `python3` with `pip install iceoryx2==0.10.0` (CI installs it). Without it they
 //! are compiled `#[ignore]` (`ipc/build.rs` looks), so a newcomer's `cargo test --workspace`
@@ -304,6 +305,53 @@ fn the_python_controller_obeys_and_stops_on_silence() {
     assert!(silent.elapsed() >= Duration::from_millis(900));
 }
 
+/// The Python controller, started on `prefix` and listening.
+fn python_controller(prefix: &str, deadline_ms: &str) -> Proc {
+    let controller = Proc::python(&[
+        "controller.py",
+        "--prefix",
+        prefix,
+        "--deadline-ms",
+        deadline_ms,
+        "--max-seconds",
+        "60",
+    ]);
+    controller.expect("listening on", Duration::from_secs(30));
+    controller
+}
+
+/// A Nominal command at full speed, number `seq` of supervisor run `run_id`.
+fn nominal(seq: u64, run_id: u64) -> SafetyCommand {
+    let mut c = SafetyCommand::stop(seq, 0, seq, CommandKind::Sample, Cause::TILT);
+    c.run_id = run_id;
+    c.level = Level::Nominal.as_u8();
+    c.speed_scale = 1.0;
+    c
+}
+
+/// Publishes Nominal commands from `from` on for `for_ms`, and fails on any line of the
+/// controller's that drives.
+fn assert_never_drives(
+    controller: &Proc,
+    commands: &Publisher<SafetyCommand>,
+    from: u64,
+    run_id: u64,
+    for_ms: u64,
+) {
+    let start = Instant::now();
+    let mut seq = from;
+    while start.elapsed() < Duration::from_millis(for_ms) {
+        commands.publish(&nominal(seq, run_id)).unwrap();
+        seq += 1;
+        if let Ok(line) = controller.lines.recv_timeout(Duration::from_millis(10)) {
+            assert!(
+                !line.contains("speed") || line.contains("speed 0.00"),
+                "drove after a refusal: {line}"
+            );
+        }
+    }
+}
+
 /// A refusal stops the Python controller for good, even when the refused command came in the
 /// same batch as a valid one before it (red team: it drove on at the valid command's speed,
 /// and a refused controller never stopped on silence either). The controller is paused with
@@ -318,27 +366,12 @@ fn the_python_controller_stays_stopped_after_a_refusal_in_a_batch() {
     let prefix = format!("tipguard-py-{}-refusal", std::process::id());
     let endpoint = Endpoint::new("rust-supervisor", ServiceNames::with_prefix(&prefix)).unwrap();
     let commands = endpoint.publisher::<SafetyCommand>().unwrap();
-    let controller = Proc::python(&[
-        "controller.py",
-        "--prefix",
-        &prefix,
-        "--deadline-ms",
-        "300",
-        "--max-seconds",
-        "60",
-    ]);
-    controller.expect("listening on", Duration::from_secs(30));
-    let nominal = |seq: u64| {
-        let mut c = SafetyCommand::stop(seq, 0, seq, CommandKind::Sample, Cause::TILT);
-        c.run_id = 0x7E57;
-        c.level = Level::Nominal.as_u8();
-        c.speed_scale = 1.0;
-        c
-    };
+    let controller = python_controller(&prefix, "300");
+    let run = 0x7E57;
     let mut seq = 10;
     let start = Instant::now();
     loop {
-        commands.publish(&nominal(seq)).unwrap();
+        commands.publish(&nominal(seq, run)).unwrap();
         seq += 1;
         if let Ok(line) = controller.lines.recv_timeout(Duration::from_millis(10))
             && line.contains("speed 0.50")
@@ -356,22 +389,38 @@ fn the_python_controller_stays_stopped_after_a_refusal_in_a_batch() {
     // Let the lines of the heartbeats before the pause arrive, then forget them.
     std::thread::sleep(Duration::from_millis(100));
     while controller.lines.try_recv().is_ok() {}
-    commands.publish(&nominal(seq + 5)).unwrap();
-    commands.publish(&nominal(seq)).unwrap();
+    commands.publish(&nominal(seq + 5, run)).unwrap();
+    commands.publish(&nominal(seq, run)).unwrap();
     signal("-CONT");
     controller.expect("REFUSED", Duration::from_secs(30));
     // Nothing may drive after the refusal: not the valid command of the same batch, not
     // later ones; silence must not be needed to stop it.
-    let after = Instant::now();
-    let mut k = seq + 6;
-    while after.elapsed() < Duration::from_millis(800) {
-        commands.publish(&nominal(k)).unwrap();
-        k += 1;
+    assert_never_drives(&controller, &commands, seq + 6, run, 800);
+}
+
+/// Run id 0 is refused, as `CommandGate` refuses it: no supervisor sends it.
+#[test]
+#[cfg_attr(
+    tipguard_no_python,
+    ignore = "needs python3 with iceoryx2==0.10.0 (pip install iceoryx2==0.10.0)"
+)]
+fn the_python_controller_refuses_run_id_0() {
+    require_python("the_python_controller_refuses_run_id_0");
+    let prefix = format!("tipguard-py-{}-run0", std::process::id());
+    let endpoint = Endpoint::new("rust-supervisor", ServiceNames::with_prefix(&prefix)).unwrap();
+    let commands = endpoint.publisher::<SafetyCommand>().unwrap();
+    let controller = python_controller(&prefix, "300");
+    let start = Instant::now();
+    let line = loop {
+        commands.publish(&nominal(1, 0)).unwrap();
         if let Ok(line) = controller.lines.recv_timeout(Duration::from_millis(10)) {
-            assert!(
-                !line.contains("speed") || line.contains("speed 0.00"),
-                "drove after a refusal: {line}"
-            );
+            assert!(!line.contains("speed 0.50"), "obeyed run id 0: {line}");
+            if line.contains("REFUSED") {
+                break line;
+            }
         }
-    }
+        assert!(start.elapsed() < Duration::from_secs(30), "never refused");
+    };
+    assert!(line.contains("run id 0"), "{line}");
+    assert_never_drives(&controller, &commands, 2, 0x7E57, 500);
 }

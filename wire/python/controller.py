@@ -39,7 +39,7 @@ def main() -> None:
     start = time.monotonic()
     last_heard = None
     state = None  # (level, scale), "silence" or "refused"
-    pinned_run, last_seq, refused = None, -1, None
+    pinned_run, pinned_origin, last_seq, refused = None, None, -1, None
     print(
         f"controller.py: listening on {args.prefix}/command, deadline {args.deadline_ms:g} ms; "
         "stopped until commanded",
@@ -60,23 +60,36 @@ def main() -> None:
             if sample is None:
                 break
             c = sample.payload().contents
-            # Follow one supervisor run: a new run only from its fresh start (seq 0, awaiting
-            # input), a sequence that never goes back; anything else stops for good.
+            origin = sample.header.publisher_id.value
+            # CommandGate's rule (wire/src/gate.rs), in its order: follow one supervisor run
+            # from one publisher; a new run only from its fresh start (seq 0, awaiting input);
+            # a sequence that never goes back; anything else stops for good.
             if refused is None:
                 if c.version != tipguard.WIRE_VERSION:
                     refused = f"command of wire version {c.version}"
-                elif pinned_run is not None and c.run_id != pinned_run and not (
-                    c.seq == 0 and c.kind == 3
-                ):
-                    refused = f"run {c.run_id:#x} without a fresh start"
-                elif pinned_run == c.run_id and c.seq <= last_seq:
+                elif c.run_id == 0:
+                    refused = f"command #{c.seq} has run id 0"
+                elif pinned_run is None:
+                    pass
+                elif c.run_id == pinned_run and origin != pinned_origin:
+                    refused = f"command #{c.seq} from another publisher: a second command source"
+                elif c.run_id == pinned_run and c.seq <= last_seq:
                     refused = f"command #{c.seq} after #{last_seq}: the sequence went back"
-                else:
-                    pinned_run, last_seq = c.run_id, c.seq
+                elif c.run_id != pinned_run and not (c.seq == 0 and c.kind == 3):
+                    refused = f"run {c.run_id:#x} without a fresh start"
+                if refused is None:
+                    pinned_run, pinned_origin, last_seq = c.run_id, origin, c.seq
                     latest = (c.seq, c.sample_seq, c.level, c.speed_limit(), c.cause, c.kind)
                 if refused is not None:
-                    print(f"controller.py: REFUSED, stopped until restarted: {refused}", flush=True)
+                    print(
+                        f"controller.py: REFUSED, stopped until restarted: {refused}"
+                        " -> speed 0.00 m/s",
+                        flush=True,
+                    )
                     state = "refused"
+                    # Nothing of this batch drives, not even a valid command before the
+                    # refused one.
+                    latest = None
             sample.delete()
         if latest is not None:
             last_heard = now
