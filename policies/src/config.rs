@@ -480,6 +480,12 @@ pub struct DetectorConfig {
     pub release_ratio: f64,
     /// Level requested while the forecaster window refills and the detector cannot judge.
     pub refill_level: Level,
+    /// Longest the detector may stay blind, from the refill's start, before the window
+    /// refilling asks EmergencyStop (ms, 100 to 3.6e6): input that breaks the window again
+    /// and again (a NaN or a lost sample every few samples) must not leave the learned
+    /// detector blind for ever at `refill_level`. Must exceed one refill (`input_len +
+    /// output_len` samples, and `forecast_every` more), or every refill stops the rover.
+    pub max_blind_ms: f64,
     /// Forecast every this many accepted samples (1 to 100; 1: every sample): the forecaster
     /// still takes every sample, but the LSTM runs on every k-th, from the first full window
     /// on, so residuals (and the debounce's judged ticks) come k samples apart. For a computer
@@ -502,6 +508,8 @@ impl Default for DetectorConfig {
             mae_threshold: PAPER_MAE_THRESHOLD,
             release_ratio: 0.8,
             refill_level: Level::Warning,
+            // Nearly 7 refills of the paper's model at 100 Hz (300 ms each).
+            max_blind_ms: 2000.0,
             forecast_every: 1,
             // Measured (models/policy_sim.toml says how): the earlier 2-of-3 at severity 1
             // gave 417 false Warnings, 114 false SlowDowns and 10 false stops per hour of
@@ -566,6 +574,12 @@ impl DetectorConfig {
             1.0,
         )?;
         check_count("detector.forecast_every", self.forecast_every, 1, 100)?;
+        check_closed(
+            "detector.max_blind_ms",
+            self.max_blind_ms,
+            100.0,
+            MAX_DURATION_MS,
+        )?;
         self.warning.validate("warning")?;
         self.slow_down.validate("slow_down")?;
         self.emergency_stop.validate("emergency_stop")?;

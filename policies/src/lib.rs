@@ -104,7 +104,9 @@
 //!    blind until a forecast from a wholly new window completes
 //!    ([`ForecastShape::samples_to_judge`] accepted samples), requesting
 //!    `detector.refill_level` with `WINDOW_REFILLING` meanwhile.
-//!    [`Decision::samples_until_judged`] counts down.
+//!    [`Decision::samples_until_judged`] counts down. Blind for longer than
+//!    `detector.max_blind_ms` from the refill's start (input that breaks the window again
+//!    before it refills), `WINDOW_REFILLING` requests EmergencyStop.
 //! 7. **Tilt guard.** The gravity direction from low-pass filtered specific force (with
 //!    `use_gyro`, a complementary filter with the body rates) gives roll and pitch; their margin
 //!    to the static tip angles `atan((track/2 -+ com_left)/com_height)` sideways and
@@ -198,6 +200,7 @@
 //! | `detector.mae_threshold` | norm. units, 6 axes | 0.25 x6 | each [1e-6, 1e6] | the paper's (*re-tune*) |
 //! | `detector.release_ratio` | 1 | 0.8 | [1e-3, 1] | hysteresis against chatter at threshold |
 //! | `detector.refill_level` | level | `warning` | any | blind for 300 ms; the tilt guard still guards (*re-tune*) |
+//! | `detector.max_blind_ms` | ms | 2000 | 100 to 3.6e6 | red team: a NaN or lost sample every few samples kept the detector blind for ever; about 7 refills of the paper's model at 100 Hz, then EmergencyStop (`WINDOW_REFILLING`) |
 //! | `detector.forecast_every` | samples | 1 | 1 to 100 | forecast at every sample; k > 1 runs the LSTM on every k-th (a slow computer's budget; BENCHMARKS.md has its cost in lead time) |
 //! | `detector.warning.enabled` | bool | true | | |
 //! | `detector.warning.k_axes` | axes | 1 | 1 to 6 | any axis may warn |

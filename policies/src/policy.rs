@@ -104,6 +104,7 @@ pub struct Policy {
     stale_after_ns: u64,
     slow_down_speed_scale: f32,
     refill_level: Level,
+    max_blind_ns: u64,
     overrun: OverrunConfig,
     fusion: FusionConfig,
     detector: Detector,
@@ -116,6 +117,8 @@ pub struct Policy {
     overruns: u32,
 
     refilling: bool,
+    /// When the detector went blind (the first tick of the current refill).
+    blind_since_ns: Option<u64>,
     window_start_seq: Option<u64>,
     accepted_since_reset: usize,
 
@@ -149,6 +152,7 @@ impl Policy {
             stale_after_ns: ms_to_ns(config.sample_guard.stale_after_ms),
             slow_down_speed_scale: config.escalation.slow_down_speed_scale as f32,
             refill_level: config.detector.refill_level,
+            max_blind_ns: ms_to_ns(config.detector.max_blind_ms),
             overrun: config.overrun.clone(),
             fusion: config.fusion.clone(),
             detector: Detector::new(&config.detector),
@@ -159,6 +163,7 @@ impl Policy {
             stability_level: Level::Nominal,
             overruns: 0,
             refilling: true,
+            blind_since_ns: None,
             window_start_seq: None,
             accepted_since_reset: 0,
             epoch_ns: None,
@@ -223,6 +228,11 @@ impl Policy {
                     self.detector.judge(residual);
                 }
             }
+        }
+        if self.refilling {
+            self.blind_since_ns.get_or_insert(input.now_ns);
+        } else {
+            self.blind_since_ns = None;
         }
         self.guard_level = verdict.level;
         self.guard_faults = verdict.faults;
@@ -475,6 +485,41 @@ mod tests {
         assert!(!d.active.contains(Cause::WINDOW_REFILLING));
         assert_eq!(d.requested, Level::Nominal);
         assert!(!p.is_refilling());
+    }
+
+    /// Red team: input that breaks the window again before it refills (a lost sample or a
+    /// NaN every 20 samples) kept the learned detector blind for ever at the refill level,
+    /// Warning at full speed. Blind for longer than `detector.max_blind_ms` is a stop.
+    #[test]
+    fn a_detector_kept_blind_stops_the_rover() {
+        let mut p = policy();
+        let stop = (0..600u64).find_map(|seq| {
+            let mut input = tick(seq, [0.1; AXES]);
+            input.verdict.reset_window = seq % 20 == 0;
+            let d = p.step(&input);
+            (d.level == Level::EmergencyStop).then_some((seq, d))
+        });
+        let (seq, d) = stop.expect("never stopped while blind");
+        assert!(d.cause.contains(Cause::WINDOW_REFILLING), "{:?}", d.cause);
+        // Blind from sample 0 (0 ms); 2000 ms is the default limit, at 10 ms a sample.
+        assert_eq!(seq, 201);
+        // One refill, however often, is not blind too long: judged again, the clock restarts.
+        let mut p = policy();
+        for start in [0, 1000, 2000] {
+            let mut input = tick(start, [0.1; AXES]);
+            input.verdict.reset_window = true;
+            let mut d = p.step(&input);
+            for seq in start + 1..start + 1000 {
+                let mut input = tick(seq, [0.1; AXES]);
+                if seq < start + WINDOW + H {
+                    input.residual = None;
+                } else {
+                    input.residual = Some(residual(seq - H, [0.1; AXES]));
+                }
+                d = p.step(&input);
+            }
+            assert!(d.level < Level::EmergencyStop, "refill at {start}");
+        }
     }
 
     #[test]

@@ -121,6 +121,28 @@ fn one_nan_is_rejected_three_stop_the_rover() {
     assert!(stopped_by(&out[..at_index(&out, 303)], Cause::NON_FINITE));
 }
 
+/// Red team: one NaN every 20 samples never makes three in a row, but each breaks the
+/// window, which needs 30 samples to refill: the learned detector stayed blind for ever at
+/// Warning, full speed. Blind longer than `detector.max_blind_ms` (2 s) is a stop.
+#[test]
+fn a_window_broken_again_and_again_stops_the_rover() {
+    let (out, _) = run(&Faults {
+        nans: (0..25).map(|k| (100 + 20 * k, 1)).collect(),
+        ..Faults::default()
+    });
+    let first = out[..at_index(&out, 400)]
+        .iter()
+        .find(|o| o.decision.level == Level::EmergencyStop)
+        .expect("still driving blind at sample 400");
+    // The blind detector stops it, not the single NaNs.
+    assert!(
+        first.decision.cause.contains(Cause::WINDOW_REFILLING)
+            && !first.decision.cause.contains(Cause::NON_FINITE),
+        "{:?}",
+        first.decision.cause
+    );
+}
+
 fn at_index(out: &[Out], seq: u64) -> usize {
     out.iter().position(|o| o.seq == Some(seq)).unwrap()
 }
