@@ -301,7 +301,17 @@ impl Policy {
 
         offer(self.guard_level, self.guard_faults);
         if self.refilling {
-            offer(self.refill_level, Cause::WINDOW_REFILLING);
+            // Blind too long: the input keeps breaking the window; stop, as for any input
+            // that cannot be trusted.
+            let too_long = self
+                .blind_since_ns
+                .is_some_and(|since| now_ns.saturating_sub(since) > self.max_blind_ns);
+            let level = if too_long {
+                Level::EmergencyStop
+            } else {
+                self.refill_level
+            };
+            offer(level, Cause::WINDOW_REFILLING);
         }
         // The physical guards: the tilt guard and the dynamic stability guard. The learned
         // detector's fusion rules ask for either.
