@@ -153,7 +153,7 @@
 //! | 20  | `0x0010_0000` | `TIME_ORDER`       | time went back or duplicate sample (rejected)          |
 //! | 21  | `0x0020_0000` | `STALE_INPUT`      | no accepted sample within the stale deadline           |
 //! | 24  | `0x0100_0000` | `OVERRUN`          | consecutive tick overruns                              |
-//! | 25  | `0x0200_0000` | `WINDOW_REFILLING` | forecaster window refilling, detector blind            |
+//! | 25  | `0x0200_0000` | `WINDOW_REFILLING` | forecaster window refilling, detector blind (EmergencyStop after `detector.max_blind_ms`) |
 //!
 //! [`Decision::cause`] holds the flags that raised (or joined) the current level;
 //! [`Decision::active`] every flag raised on the tick, including those mapped to Nominal and

@@ -8,8 +8,8 @@
 //!
 //! | fault | `tipguard replay` flag | the supervisor |
 //! |---|---|---|
-//! | dropped sample(s) | `--drop-rate P`, `--drop-burst AT:LEN` | `SEQUENCE_GAP` (Warning), window refill |
-//! | NaN | `--nan AT[:LEN]` | sample rejected, `NON_FINITE`; 3 in a row: EmergencyStop |
+//! | dropped sample(s) | `--drop-rate P`, `--drop-burst AT:LEN` | `SEQUENCE_GAP` (Warning), window refill; the window broken again and again for `detector.max_blind_ms` (2 s): `WINDOW_REFILLING` EmergencyStop |
+//! | NaN | `--nan AT[:LEN]` | sample rejected, `NON_FINITE`; 3 in a row: EmergencyStop; single ones that keep the window from refilling for `detector.max_blind_ms`: `WINDOW_REFILLING` EmergencyStop |
 //! | stuck axis | `--stuck AXIS:AT:LEN` | `STUCK_AXIS` after 100 equal values: EmergencyStop |
 //! | spike | `--spike AXIS:AT:VALUE` | at full scale `SATURATED` (SlowDown); smaller: a residual |
 //! | delay | `--delay AT:MS` | past the stale deadline `STALE_INPUT` EmergencyStop; a time gap on resume |
