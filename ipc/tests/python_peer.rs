@@ -256,20 +256,11 @@ fn a_python_imu_publisher_reaches_a_rust_subscriber() {
     ignore = "needs python3 with iceoryx2==0.10.0 (pip install iceoryx2==0.10.0)"
 )]
 fn the_python_controller_obeys_and_stops_on_silence() {
-    require_python("the_python_controller_obeys_and_stops_on_silence");
-    let prefix = format!("tipguard-py-{}-controller", std::process::id());
-    let endpoint = Endpoint::new("rust-supervisor", ServiceNames::with_prefix(&prefix)).unwrap();
-    let commands = endpoint.publisher::<SafetyCommand>().unwrap();
-    let controller = Proc::python(&[
-        "controller.py",
-        "--prefix",
-        &prefix,
-        "--deadline-ms",
+    let (_endpoint, commands, controller) = python_controller(
+        "the_python_controller_obeys_and_stops_on_silence",
+        "controller",
         "1000",
-        "--max-seconds",
-        "60",
-    ]);
-    controller.expect("listening on", Duration::from_secs(30));
+    );
     let command = |seq: u64, level: Level, scale: f32| {
         let mut c = SafetyCommand::stop(seq, 0, seq, CommandKind::Sample, Cause::TILT);
         c.run_id = 0x7E57;
@@ -305,19 +296,29 @@ fn the_python_controller_obeys_and_stops_on_silence() {
     assert!(silent.elapsed() >= Duration::from_millis(900));
 }
 
-/// The Python controller, started on `prefix` and listening.
-fn python_controller(prefix: &str, deadline_ms: &str) -> Proc {
+/// For a test of the Python controller (it fails saying so without Python): a Rust command
+/// publisher on a prefix of its own, `tipguard-py-PID-NAME`, and the controller listening on
+/// it with `deadline_ms`. Bind the endpoint first, so it outlives the other two.
+fn python_controller(
+    test: &str,
+    name: &str,
+    deadline_ms: &str,
+) -> (Endpoint, Publisher<SafetyCommand>, Proc) {
+    require_python(test);
+    let prefix = format!("tipguard-py-{}-{name}", std::process::id());
+    let endpoint = Endpoint::new("rust-supervisor", ServiceNames::with_prefix(&prefix)).unwrap();
+    let commands = endpoint.publisher::<SafetyCommand>().unwrap();
     let controller = Proc::python(&[
         "controller.py",
         "--prefix",
-        prefix,
+        &prefix,
         "--deadline-ms",
         deadline_ms,
         "--max-seconds",
         "60",
     ]);
     controller.expect("listening on", Duration::from_secs(30));
-    controller
+    (endpoint, commands, controller)
 }
 
 /// A Nominal command at full speed, number `seq` of supervisor run `run_id`.
@@ -362,11 +363,11 @@ fn assert_never_drives(
     ignore = "needs python3 with iceoryx2==0.10.0 (pip install iceoryx2==0.10.0)"
 )]
 fn the_python_controller_stays_stopped_after_a_refusal_in_a_batch() {
-    require_python("the_python_controller_stays_stopped_after_a_refusal_in_a_batch");
-    let prefix = format!("tipguard-py-{}-refusal", std::process::id());
-    let endpoint = Endpoint::new("rust-supervisor", ServiceNames::with_prefix(&prefix)).unwrap();
-    let commands = endpoint.publisher::<SafetyCommand>().unwrap();
-    let controller = python_controller(&prefix, "300");
+    let (_endpoint, commands, controller) = python_controller(
+        "the_python_controller_stays_stopped_after_a_refusal_in_a_batch",
+        "refusal",
+        "300",
+    );
     let run = 0x7E57;
     let mut seq = 10;
     let start = Instant::now();
@@ -405,11 +406,8 @@ fn the_python_controller_stays_stopped_after_a_refusal_in_a_batch() {
     ignore = "needs python3 with iceoryx2==0.10.0 (pip install iceoryx2==0.10.0)"
 )]
 fn the_python_controller_refuses_run_id_0() {
-    require_python("the_python_controller_refuses_run_id_0");
-    let prefix = format!("tipguard-py-{}-run0", std::process::id());
-    let endpoint = Endpoint::new("rust-supervisor", ServiceNames::with_prefix(&prefix)).unwrap();
-    let commands = endpoint.publisher::<SafetyCommand>().unwrap();
-    let controller = python_controller(&prefix, "300");
+    let (_endpoint, commands, controller) =
+        python_controller("the_python_controller_refuses_run_id_0", "run0", "300");
     let start = Instant::now();
     let line = loop {
         commands.publish(&nominal(1, 0)).unwrap();
