@@ -103,6 +103,55 @@ fn regression_controller_numbers_out_of_range_are_usage_errors() {
     );
 }
 
+/// Red team (issue 30, finding 4): `--period-ms 5000 --deadline-ms 200` stopped 5 s after the
+/// supervisor died (the deadline was checked only when the controller woke), and
+/// `--deadline-ms 3600000` was accepted. A deadline above 2 s is a usage error, and so is a
+/// wake period above the deadline.
+#[test]
+fn regression_controller_timing_that_defeats_its_deadline_is_refused() {
+    let dir = TempDir::new("args-controller-timing");
+    let prefix = prefix("args-controller-timing");
+    let base = ["controller", "--prefix", &prefix, "--max-seconds", "0"];
+    refused(&dir, &base, "deadline-ms", &["2001", "3600000"]);
+    let (code, stderr) = run(
+        &dir,
+        &[
+            "controller",
+            "--prefix",
+            &prefix,
+            "--max-seconds",
+            "0",
+            "--deadline-ms",
+            "200",
+            "--period-ms",
+            "5000",
+        ],
+    );
+    assert_eq!(code, Some(2), "a period above the deadline: {stderr}");
+    assert!(
+        stderr.contains("--period-ms") && stderr.contains("--deadline-ms"),
+        "the message names both flags: {stderr}"
+    );
+    // At the deadline itself, and at the cap, it runs.
+    for (deadline, period) in [("200", "200"), ("2000", "10")] {
+        let (code, stderr) = run(
+            &dir,
+            &[
+                "controller",
+                "--prefix",
+                &prefix,
+                "--max-seconds",
+                "0",
+                "--deadline-ms",
+                deadline,
+                "--period-ms",
+                period,
+            ],
+        );
+        assert_eq!(code, Some(0), "deadline {deadline}, period {period}: {stderr}");
+    }
+}
+
 #[test]
 fn reset_supervise_demo_numbers_out_of_range_are_usage_errors() {
     let dir = TempDir::new("args-other");

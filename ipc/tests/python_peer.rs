@@ -1,7 +1,8 @@
 //! Python peers through iceoryx2's Python bindings: the ctypes layout in `../wire/python/tipguard.py`
 //! equals the Rust one, a Python IMU publisher reaches a Rust subscriber, and the Python
 //! controller obeys Rust commands, stops on silence, and refuses as `CommandGate` does: for
-//! good, even with a valid command in the same batch, and on run id 0.
+//! good, even with a valid command in the same batch, and on run id 0; it refuses to start on a
+//! command service another process created with other settings, as the Rust side does.
 //!
 //! They need `python3` with `pip install iceoryx2==0.10.0` (CI installs it). Without it they
 //! are compiled `#[ignore]` (`ipc/build.rs` looks), so a newcomer's `cargo test --workspace`
@@ -421,4 +422,99 @@ fn the_python_controller_refuses_run_id_0() {
     };
     assert!(line.contains("run id 0"), "{line}");
     assert_never_drives(&controller, &commands, 2, 0x7E57, 500);
+}
+
+/// Issue 30 finding 5: iceoryx2 opens a service another process created with more room than
+/// asked for, so the Python controller followed a command service a rogue had created with 8
+/// publisher slots (room for a second command source beside the supervisor), where the Rust
+/// side refuses it (`OpenServiceError::Settings`). It must refuse to start, naming the
+/// setting, and never drive on the rogue's commands.
+#[test]
+#[cfg_attr(
+    tipguard_no_python,
+    ignore = "needs python3 with iceoryx2==0.10.0 (pip install iceoryx2==0.10.0)"
+)]
+fn the_python_controller_refuses_a_command_service_created_with_other_settings() {
+    use iceoryx2::prelude::*;
+    require_python("the_python_controller_refuses_a_command_service_created_with_other_settings");
+    let prefix = format!("tipguard-py-{}-takeover", std::process::id());
+    let names = ServiceNames::with_prefix(&prefix);
+    // The rogue, as in ipc/tests/services.rs: tipguard's settings but 8 publisher slots, and
+    // a Nominal full-speed command the controller gets on subscribing (history 1).
+    let node = NodeBuilder::new()
+        .config(tipguard_ipc::iceoryx2_config())
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<ipc::Service>()
+        .unwrap();
+    let name: ServiceName = names.command.as_str().try_into().unwrap();
+    let rogue = node
+        .service_builder(&name)
+        .publish_subscribe::<SafetyCommand>()
+        .max_publishers(8)
+        .max_subscribers(COMMAND_SETTINGS.max_subscribers)
+        .subscriber_max_buffer_size(COMMAND_SETTINGS.buffer_size)
+        .history_size(COMMAND_SETTINGS.history_size)
+        .enable_safe_overflow(true)
+        .create()
+        .unwrap();
+    let commands = rogue.publisher_builder().create().unwrap();
+    let event = node
+        .service_builder(&name)
+        .event()
+        .open_or_create()
+        .unwrap();
+    let notifier = event.notifier_builder().create().unwrap();
+    let run = 0x7E57;
+    commands.send_copy(nominal(0, run)).unwrap();
+    notifier.notify().unwrap();
+    let mut controller = Proc::python(&[
+        "controller.py",
+        "--prefix",
+        &prefix,
+        "--deadline-ms",
+        "1000",
+        "--max-seconds",
+        "60",
+    ]);
+    // Commands keep coming until it exits; none may drive it.
+    let mut seen = Vec::new();
+    let mut seq = 1;
+    let start = Instant::now();
+    let status = loop {
+        while let Ok(line) = controller.lines.try_recv() {
+            assert!(
+                !line.contains("speed") || line.contains("speed 0.00"),
+                "drove on the rogue's service: {line}"
+            );
+            seen.push(line);
+        }
+        if let Some(status) = controller.child.try_wait().unwrap() {
+            break status;
+        }
+        assert!(
+            start.elapsed() < Duration::from_secs(30),
+            "still running on the rogue's service; saw {seen:#?}"
+        );
+        commands.send_copy(nominal(seq, run)).unwrap();
+        notifier.notify().unwrap();
+        seq += 1;
+        std::thread::sleep(Duration::from_millis(10));
+    };
+    // It exited: the rest of its output up to the end.
+    for line in controller.lines.iter() {
+        assert!(
+            !line.contains("speed") || line.contains("speed 0.00"),
+            "drove on the rogue's service: {line}"
+        );
+        seen.push(line);
+    }
+    assert!(!status.success(), "{status}; saw {seen:#?}");
+    let refusal = seen
+        .iter()
+        .find(|l| l.contains("REFUSED"))
+        .unwrap_or_else(|| panic!("no refusal; saw {seen:#?}"));
+    assert!(
+        refusal.contains("max_publishers = 8") && refusal.contains("requires 1"),
+        "{refusal}"
+    );
 }

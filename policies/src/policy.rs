@@ -714,6 +714,31 @@ mod tests {
         assert_eq!(d.cause_seq, 199, "the last sample seen");
     }
 
+    /// Red team (issue 30, finding 2): a stalled supervisor (SIGSTOP, a VM stall, preemption)
+    /// resumed on queued samples at full speed, since `step` refreshed the last-accepted time
+    /// before the stale check; the same gap from a stalled driver was an EmergencyStop. A gap
+    /// between accepted samples longer than the stale deadline is stale input on the tick that
+    /// ends it, whoever stalled.
+    #[test]
+    fn a_gap_ended_by_a_sample_is_stale_input_whoever_stalled() {
+        let mut p = policy();
+        run_quiet(&mut p, 0, 200);
+        let last_ns = 199 * PERIOD_NS;
+        // The supervisor wakes 500 ms late on a queued, contiguous, accepted sample.
+        let mut input = tick(200, [0.1; AXES]);
+        input.now_ns = last_ns + 500 * MS;
+        let d = p.step(&input);
+        assert_eq!(d.level, Level::EmergencyStop, "{d:?}");
+        assert!(d.cause.contains(Cause::STALE_INPUT), "{:?}", d.cause);
+        assert_eq!(d.cause_seq, 200, "the sample that ended the gap");
+        // A gap of exactly the deadline is not stale, as for a tick without a sample.
+        let mut p = policy();
+        run_quiet(&mut p, 0, 200);
+        let mut input = tick(200, [0.1; AXES]);
+        input.now_ns = last_ns + 50 * MS;
+        assert_eq!(p.step(&input).level, Level::Nominal);
+    }
+
     #[test]
     fn without_any_sample_the_deadline_runs_from_the_first_call() {
         let mut p = policy();

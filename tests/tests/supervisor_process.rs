@@ -6,7 +6,7 @@ use std::time::{Duration, Instant};
 
 use tipguard_ipc::{
     CommandKind, Endpoint, ImuSample, Publisher, ResetRequest, ResetResult, SafetyCommand,
-    ServiceNames, SupervisorStatus,
+    SLOW_DOWN_CEILING, ServiceNames, SupervisorStatus,
 };
 use tipguard_policies::{Cause, Level};
 use tipguard_tests::fixtures::{self, policy_toml, stream};
@@ -117,6 +117,17 @@ fn feed_real_time(
     imu: &Publisher<ImuSample>,
     controller: &Commands,
     samples: &[ImuSample],
+    before: impl FnMut(usize),
+) -> (Vec<u64>, Vec<SafetyCommand>) {
+    feed_real_time_every(imu, controller, samples, Duration::from_millis(10), before)
+}
+
+/// [`feed_real_time`] with a sample every `period` (a driver at another rate).
+fn feed_real_time_every(
+    imu: &Publisher<ImuSample>,
+    controller: &Commands,
+    samples: &[ImuSample],
+    period: Duration,
     mut before: impl FnMut(usize),
 ) -> (Vec<u64>, Vec<SafetyCommand>) {
     let (mut stamps, mut commands) = (Vec::new(), Vec::new());
@@ -134,7 +145,7 @@ fn feed_real_time(
             commands.push(*c);
         }
         // Real time from the start, so this process's own stalls do not pile up.
-        let next = start + Duration::from_millis(10 * (i as u64 + 1));
+        let next = start + period * (i as u32 + 1);
         std::thread::sleep(next.saturating_duration_since(Instant::now()));
     }
     (stamps, commands)
@@ -461,7 +472,8 @@ fn child_imu_feed() {
 /// Issue 15 item 2 end to end: the supervisor stalls (SIGSTOP) for 1 s while the driver feeds
 /// 100 Hz stamped with the host clock. Its IMU queue holds one stale deadline (200 ms here, so
 /// 21 samples at 100 Hz): after SIGCONT no judged sample is older than the deadline, the
-/// overflow is a sequence gap, and every sample never judged is counted in the status.
+/// overflow is a sequence gap, the first sample after the stall is judged stale (a stop), and
+/// every sample never judged is counted in the status.
 #[test]
 fn after_a_stall_no_sample_older_than_the_stale_deadline_is_judged_and_the_loss_is_counted() {
     const STALE_MS: u64 = 200;
@@ -522,6 +534,14 @@ fn after_a_stall_no_sample_older_than_the_stale_deadline_is_judged_and_the_loss_
         Cause::from_bits_truncate(resumed.active).contains(Cause::SEQUENCE_GAP),
         "{resumed:?}"
     );
+    // Issue 30 finding 2: the supervisor's own stall is judged as the driver's would be, a
+    // stop with STALE_INPUT on the first tick after it (it resumed at Warning, full speed).
+    assert_eq!(resumed.level, Level::EmergencyStop.as_u8(), "{resumed:?}");
+    assert!(
+        Cause::from_bits_truncate(resumed.cause).contains(Cause::STALE_INPUT),
+        "{resumed:?}"
+    );
+    assert_eq!(resumed.speed_limit(SLOW_DOWN_CEILING), 0.0, "{resumed:?}");
     // 100 samples came in the stall; a queue of 21 kept at most 21 of them.
     let unjudged = status.samples_dropped;
     assert!(unjudged >= 79, "samples never judged: {unjudged}");
@@ -535,6 +555,38 @@ fn after_a_stall_no_sample_older_than_the_stale_deadline_is_judged_and_the_loss_
         "the queue is in the start-up log: {err}"
     );
     println!("{out}stall: {unjudged} never judged");
+}
+
+/// Red team (issue 30, finding 3): a driver at 50 Hz (or 200 Hz) with honest stamps against
+/// `--imu-rate-hz 100` passed, and delayed the learned stop on the slip trial by 3.5 s. The
+/// rate measured from the sensor's stamps over about a second, more than 10 % off, stops the
+/// rover.
+#[test]
+fn an_imu_at_the_wrong_rate_stops_the_rover() {
+    for (rate_hz, samples) in [(50u32, 150), (200, 400)] {
+        let dir = TempDir::new("rate");
+        let prefix = prefix(&format!("rate{rate_hz}"));
+        let policy = dir.write("policy.toml", &policy_toml(1000.0));
+        let controller = Commands::new(&prefix);
+        let supervisor = spawn_supervisor(
+            &dir,
+            &prefix,
+            &["--policy", policy.to_str().unwrap(), "--imu-rate-hz", "100"],
+        );
+        let (_imu_endpoint, imu) = imu_publisher(&prefix);
+        controller.until(Duration::from_secs(30), |_| true);
+        let period = Duration::from_secs(1) / rate_hz;
+        let (_, commands) =
+            feed_real_time_every(&imu, &controller, &stream(samples, false), period, |_| {});
+        supervisor.signal(libc::SIGTERM);
+        let (ok, _, err) = supervisor.finish(Duration::from_secs(30));
+        assert!(ok, "stderr: {err}");
+        let stop = commands
+            .iter()
+            .find(|c| c.level == Level::EmergencyStop.as_u8() && c.kind() == Some(CommandKind::Sample))
+            .unwrap_or_else(|| panic!("{rate_hz} Hz against 100 Hz: never stopped"));
+        println!("{rate_hz} Hz: stopped at sample {} ({:?})", stop.sample_seq, stop);
+    }
 }
 
 /// Issue 17 items 1 and 2: with `--record DIR` the supervisor writes its black box as MCAP
@@ -604,6 +656,34 @@ fn a_killed_supervisor_leaves_a_black_box_readable_up_to_its_last_flush() {
         last_status["heap_allocs"], settled["heap_allocs"],
         "no heap allocation on the tick thread while recording, ticks 100 to 300"
     );
+}
+
+/// Red team (issue 30, finding 2): with `--heartbeat-ms 3600000` the supervisor slept through
+/// a driver's gap (it checks the stale deadline only when it wakes), and a 1 s gap was never
+/// caught. A heartbeat at or above the stale deadline is refused at start, naming both.
+#[test]
+fn a_heartbeat_at_or_above_the_stale_deadline_is_refused() {
+    let dir = TempDir::new("heartbeat-refused");
+    let prefix = prefix("heartbeat-refused");
+    let policy = dir.write("policy.toml", &policy_toml(1000.0));
+    for heartbeat_ms in ["1000", "3600000"] {
+        let supervisor = spawn_supervisor(
+            &dir,
+            &prefix,
+            &[
+                "--policy",
+                policy.to_str().unwrap(),
+                "--heartbeat-ms",
+                heartbeat_ms,
+            ],
+        );
+        let (ok, _, err) = supervisor.finish(Duration::from_secs(10));
+        assert!(!ok, "--heartbeat-ms {heartbeat_ms} ran: {err}");
+        assert!(
+            err.contains("heartbeat") && err.contains("stale_after_ms"),
+            "--heartbeat-ms {heartbeat_ms}: {err}"
+        );
+    }
 }
 
 #[test]
