@@ -187,6 +187,7 @@ pub fn run(
     let mut runner_options = runner::Options::new(options.model.clone());
     runner_options.policy = options.policy.clone();
     let mut tick = runner::load_tick(&runner_options)?;
+    runner::check_heartbeat(options.heartbeat_ns, tick.stale_after_ns())?;
 
     let socket_err = |what| move |source| UdpInitError::Socket { what, source };
     let imu = udp::bind_loopback(options.listen_port).map_err(socket_err("imu"))?;

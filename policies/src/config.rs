@@ -337,12 +337,18 @@ fn fill_defaults(file: &mut toml::Table, defaults: &toml::Table) {
 }
 
 /// `[sample_guard]`: what a sample must be to be fed to the detector, and how faults map to
-/// levels. Stale input is always an [`Level::EmergencyStop`] and is not configurable.
+/// levels. Stale input is always an [`Level::EmergencyStop`]; whether it latches is
+/// `stale_latches`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SampleGuardConfig {
-    /// No accepted sample for this long (ms, by the supervisor's clock) is stale input.
+    /// No accepted sample for this long (ms, by the supervisor's clock) is stale input,
+    /// whoever stalled (the driver, or the supervisor itself).
     pub stale_after_ms: f64,
+    /// Whether a stale-input stop latches (an operator reset releases it). False: a protective
+    /// stop, held until a clean window of accepted samples has followed the gap, then
+    /// SlowDown and the holds.
+    pub stale_latches: bool,
     /// Sensor stamps further apart than this (ms) are a gap even with contiguous sequence numbers.
     pub max_interval_ms: f64,
     /// Accelerometer full-scale range (m/s^2, symmetric).
@@ -374,6 +380,7 @@ impl Default for SampleGuardConfig {
     fn default() -> SampleGuardConfig {
         SampleGuardConfig {
             stale_after_ms: 50.0,
+            stale_latches: false,
             max_interval_ms: 25.0,
             accel_range_mps2: 156.9,
             gyro_range_radps: 34.9,
@@ -1264,7 +1271,7 @@ mod tests {
         assert_eq!(defaults.effective_hash(), expected);
         // Pinned: a change of key set or of the serialiser's formatting changes every hash
         // printed so far, which must be a deliberate change of this line.
-        assert_eq!(defaults.effective_hash(), 0xa34e_817a_b1e2_f641);
+        assert_eq!(defaults.effective_hash(), 0x6fd3_79f8_e196_285f);
         let from_file = PolicyConfig::from_toml_str(DEFAULT_FILE).unwrap();
         assert_eq!(from_file.effective_hash(), defaults.effective_hash());
         let mut changed = defaults.clone();

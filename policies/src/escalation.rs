@@ -38,10 +38,19 @@ pub enum ResetError {
 ///   level's hold time (`warning_hold_ms`, `slow_down_hold_ms`); each step restarts the hold.
 /// - EmergencyStop latches: no request lowers it. [`Escalation::reset`] releases it to SlowDown
 ///   (from where the holds apply) unless a source still requests EmergencyStop.
+/// - A *protective* stop does not latch: an EmergencyStop requested only for causes in the
+///   protective set (given at construction; the policy puts `STALE_INPUT` there unless
+///   `sample_guard.stale_latches`) steps down to SlowDown on the first tick its request falls
+///   below EmergencyStop, and the holds apply from there (IEC 60204-1 stop category 1: stop,
+///   resume once the cause has cleared). Any other stop cause joining it latches it.
 #[derive(Debug, Clone)]
 pub struct Escalation {
     /// Hold time per level (ns), indexed by `Level as usize`; EmergencyStop never times out.
     hold_ns: [u64; 4],
+    /// Causes whose EmergencyStop alone does not latch.
+    protective: Cause,
+    /// At EmergencyStop: whether it is latched (false for a protective stop).
+    latched: bool,
     level: Level,
     cause: Cause,
     cause_seq: u64,
@@ -50,8 +59,9 @@ pub struct Escalation {
 }
 
 impl Escalation {
-    /// An escalation at Nominal, from a validated configuration.
-    pub fn new(config: &EscalationConfig) -> Escalation {
+    /// An escalation at Nominal, from a validated configuration; an EmergencyStop requested
+    /// only for `protective` causes does not latch.
+    pub fn new(config: &EscalationConfig, protective: Cause) -> Escalation {
         Escalation {
             hold_ns: [
                 0,
@@ -59,6 +69,8 @@ impl Escalation {
                 ms_to_ns(config.slow_down_hold_ms),
                 u64::MAX,
             ],
+            protective,
+            latched: false,
             level: Level::Nominal,
             cause: Cause::NONE,
             cause_seq: 0,
@@ -84,10 +96,17 @@ impl Escalation {
         self.cause_seq
     }
 
-    /// True while EmergencyStop is latched.
+    /// True while EmergencyStop is latched (false at a protective stop).
     #[inline]
     pub fn is_latched(&self) -> bool {
-        self.level == Level::EmergencyStop
+        self.level == Level::EmergencyStop && self.latched
+    }
+
+    /// Whether an EmergencyStop for `cause` latches: any cause outside the protective set
+    /// (and a stop with no cause at all) does.
+    #[inline]
+    fn latches(&self, cause: Cause) -> bool {
+        cause.is_empty() || !cause.without(self.protective).is_empty()
     }
 
     /// Apply one tick's request at `now_ns`; `seq` is the sample of this tick (or the last one
@@ -96,15 +115,23 @@ impl Escalation {
     /// # Real-time
     /// Does not allocate, lock or block.
     pub fn update(&mut self, now_ns: u64, request: Request, seq: u64) -> Level {
+        let stop = request.level == Level::EmergencyStop;
         if request.level > self.level {
             self.level = request.level;
             self.cause = request.cause;
             self.cause_seq = seq;
             self.below_since_ns = None;
+            self.latched = stop && self.latches(request.cause);
         } else if request.level == self.level {
             self.cause |= request.cause;
             self.below_since_ns = None;
-        } else if !self.is_latched() {
+            self.latched |= stop && self.latches(request.cause);
+        } else if self.level == Level::EmergencyStop {
+            if !self.latched {
+                // A protective stop whose cause has cleared: to SlowDown, holds from there.
+                self.step_down(now_ns, request);
+            }
+        } else {
             let since = *self.below_since_ns.get_or_insert(now_ns);
             if now_ns.saturating_sub(since) >= self.hold_ns[self.level as usize] {
                 self.step_down(now_ns, request);
@@ -146,6 +173,7 @@ impl Escalation {
             });
         }
         self.level = Level::SlowDown;
+        self.latched = false;
         if request.level == Level::SlowDown {
             self.cause = request.cause;
             self.below_since_ns = None;
@@ -164,7 +192,7 @@ mod tests {
 
     fn escalation() -> Escalation {
         // Holds: Warning 1000 ms, SlowDown 2000 ms.
-        Escalation::new(&EscalationConfig::default())
+        Escalation::new(&EscalationConfig::default(), Cause::NONE)
     }
 
     fn req(level: Level, cause: Cause) -> Request {
@@ -286,13 +314,76 @@ mod tests {
 
     #[test]
     fn zero_holds_step_down_one_level_per_tick() {
-        let mut e = Escalation::new(&EscalationConfig {
-            warning_hold_ms: 0.0,
-            slow_down_hold_ms: 0.0,
-            ..EscalationConfig::default()
-        });
+        let mut e = Escalation::new(
+            &EscalationConfig {
+                warning_hold_ms: 0.0,
+                slow_down_hold_ms: 0.0,
+                ..EscalationConfig::default()
+            },
+            Cause::NONE,
+        );
         e.update(0, req(Level::SlowDown, Cause::TILT), 1);
         assert_eq!(e.update(1, NOMINAL, 2), Level::Warning);
         assert_eq!(e.update(2, NOMINAL, 3), Level::Nominal);
+    }
+
+    fn protective() -> Escalation {
+        Escalation::new(&EscalationConfig::default(), Cause::STALE_INPUT)
+    }
+
+    #[test]
+    fn a_protective_stop_clears_to_slow_down_when_its_cause_clears() {
+        let mut e = protective();
+        e.update(0, req(Level::EmergencyStop, Cause::STALE_INPUT), 1);
+        assert_eq!(e.level(), Level::EmergencyStop);
+        assert!(!e.is_latched());
+        // Held while requested, however long.
+        for t in 1..100 {
+            let level = e.update(
+                t * 100 * MS,
+                req(Level::EmergencyStop, Cause::STALE_INPUT),
+                2,
+            );
+            assert_eq!(level, Level::EmergencyStop);
+        }
+        // Not something to reset: there is no latch.
+        assert_eq!(
+            e.reset(10_000 * MS, NOMINAL),
+            Err(ResetError::NotLatched {
+                level: Level::EmergencyStop
+            })
+        );
+        // The first tick without the request: SlowDown, then the holds as for any SlowDown.
+        assert_eq!(e.update(10_001 * MS, NOMINAL, 3), Level::SlowDown);
+        assert_eq!(e.update(12_000 * MS, NOMINAL, 4), Level::SlowDown);
+        assert_eq!(e.update(12_001 * MS, NOMINAL, 5), Level::Warning);
+    }
+
+    #[test]
+    fn another_stop_cause_latches_a_protective_stop() {
+        // Joining while stopped.
+        let mut e = protective();
+        e.update(0, req(Level::EmergencyStop, Cause::STALE_INPUT), 1);
+        e.update(MS, req(Level::EmergencyStop, Cause::TILT), 2);
+        assert!(e.is_latched());
+        assert_eq!(e.update(2 * MS, NOMINAL, 3), Level::EmergencyStop);
+        // Together from the start.
+        let mut e = protective();
+        e.update(
+            0,
+            req(Level::EmergencyStop, Cause::STALE_INPUT | Cause::NON_FINITE),
+            1,
+        );
+        assert!(e.is_latched());
+        assert_eq!(e.update(MS, NOMINAL, 2), Level::EmergencyStop);
+        // A stop with no cause named latches (fail safe).
+        let mut e = protective();
+        e.update(0, req(Level::EmergencyStop, Cause::NONE), 1);
+        assert!(e.is_latched());
+        // And without the protective set, a stale stop latches as any other.
+        let mut e = escalation();
+        e.update(0, req(Level::EmergencyStop, Cause::STALE_INPUT), 1);
+        assert!(e.is_latched());
+        assert_eq!(e.update(MS, NOMINAL, 2), Level::EmergencyStop);
     }
 }

@@ -118,9 +118,15 @@
 //!    restart) resets the window; time going backwards or a duplicate is rejected (until
 //!    `resync_after` self-consistent samples in a row re-synchronise the guard). Each has its
 //!    own cause bit and configured level.
-//! 9. **Stale input.** No accepted sample for `sample_guard.stale_after_ms` (checked on every
-//!    step and by [`Policy::check_deadline`] when no sample arrives) is an EmergencyStop with
-//!    `STALE_INPUT`. Before any sample the deadline runs from the first call. A sample that is
+//! 9. **Stale input.** No accepted sample for `sample_guard.stale_after_ms` is an
+//!    EmergencyStop with `STALE_INPUT`, whoever stalled: [`Policy::check_deadline`] judges it
+//!    when no sample arrives (the driver stalled), and [`Policy::step`] judges the gap a sample
+//!    ends (the supervisor itself stalled and wakes on queued samples). The stop is held until
+//!    a clean window ([`ForecastShape::samples_to_judge`] accepted samples with no new gap)
+//!    has followed the gap. With `sample_guard.stale_latches` it latches (a reset is refused
+//!    until then); otherwise (the default) it is a protective stop that steps down to SlowDown
+//!    by itself when the clean window has passed. Another stop cause joining it latches it. Before any sample the deadline runs from the first
+//!    call. A sample that is
 //!    itself older than the deadline when received (a backlog after a stall: its delay beyond
 //!    the stream's least delay, which rises by at most 1000 ppm of host time) is dropped
 //!    unjudged ([`SampleVerdict::stale`]), counted, and the next judged sample is a gap.
@@ -183,6 +189,7 @@
 //! |-----|------|---------|---------|--------|
 //! | `allow_no_stop` | bool | false | | accept a policy that cannot stop for a tip-over (it then warns) |
 //! | `sample_guard.stale_after_ms` | ms | 50 | [1e-3, 3.6e6] | 5 periods at 100 Hz. A loaded 2-core VM may need 200 for end-to-end tests; keep 50 on the rover |
+//! | `sample_guard.stale_latches` | bool | false | | a stall is a protective stop held until a clean window follows it; a latch would make every transient stall an operator reset |
 //! | `sample_guard.max_interval_ms` | ms | 25 | [1e-3, 3.6e6] | 2.5 periods at 100 Hz: one sample lost inside the driver |
 //! | `sample_guard.accel_range_mps2` | m/s^2 | 156.9 | [1e-3, 1e5] | +-16 g full scale (*rover*: the IMU's setting) |
 //! | `sample_guard.gyro_range_radps` | rad/s | 34.9 | [1e-3, 1e4] | +-2000 deg/s full scale (*rover*) |

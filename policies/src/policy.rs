@@ -124,6 +124,10 @@ pub struct Policy {
 
     epoch_ns: Option<u64>,
     last_accepted_ns: Option<u64>,
+    /// Accepted samples since the last gap in accepted samples longer than the stale deadline,
+    /// while fewer than a clean window ([`ForecastShape::samples_to_judge`]); `None` when no
+    /// gap is being recovered from.
+    since_gap: Option<usize>,
     last_seq: u64,
 }
 
@@ -156,7 +160,14 @@ impl Policy {
             overrun: config.overrun.clone(),
             fusion: config.fusion.clone(),
             detector: Detector::new(&config.detector),
-            escalation: Escalation::new(&config.escalation),
+            escalation: Escalation::new(
+                &config.escalation,
+                if config.sample_guard.stale_latches {
+                    Cause::NONE
+                } else {
+                    Cause::STALE_INPUT
+                },
+            ),
             guard_level: Level::Nominal,
             guard_faults: Cause::NONE,
             tilt_level: Level::Nominal,
@@ -168,6 +179,7 @@ impl Policy {
             accepted_since_reset: 0,
             epoch_ns: None,
             last_accepted_ns: None,
+            since_gap: None,
             last_seq: 0,
         })
     }
@@ -212,6 +224,18 @@ impl Policy {
             self.detector.reset();
         }
         if verdict.accepted {
+            // A gap longer than the stale deadline is stale input whoever stalled: judged here
+            // before the refresh when a sample ends it (the supervisor stalled and wakes on
+            // queued samples), as `check_deadline` judges it when none comes (the driver did).
+            if self.stale(input.now_ns) {
+                self.since_gap = Some(0);
+            }
+            if let Some(clean) = &mut self.since_gap {
+                *clean += 1;
+                if *clean > self.shape.samples_to_judge() {
+                    self.since_gap = None;
+                }
+            }
             self.last_accepted_ns = Some(input.now_ns);
             self.window_start_seq.get_or_insert(input.seq);
             self.accepted_since_reset = self.accepted_since_reset.saturating_add(1);
@@ -358,7 +382,8 @@ impl Policy {
             Cause::NONE
         };
         offer(self.overrun.level(self.overruns), overrun_cause);
-        if self.stale(now_ns) {
+        // Stale now, or a gap not yet followed by a clean window.
+        if self.stale(now_ns) || self.since_gap.is_some() {
             offer(Level::EmergencyStop, Cause::STALE_INPUT);
         }
         (request, active)
@@ -777,9 +802,59 @@ mod tests {
         assert!(d.active.contains(Cause::TIME_ORDER));
     }
 
+    fn latching_stale_policy() -> Policy {
+        let mut config = crate::testing::mechanics_policy();
+        config.sample_guard.stale_latches = true;
+        Policy::new(&config, SHAPE).unwrap()
+    }
+
+    #[test]
+    fn a_protective_stale_stop_clears_by_itself_after_a_clean_window() {
+        let mut p = policy();
+        run_quiet(&mut p, 0, 200);
+        let last_ns = 199 * PERIOD_NS;
+        let d = p.check_deadline(last_ns + 100 * MS);
+        assert_eq!(
+            (d.level, d.cause),
+            (Level::EmergencyStop, Cause::STALE_INPUT)
+        );
+        // Nothing to reset: it is not latched.
+        assert_eq!(
+            p.reset(last_ns + 100 * MS),
+            Err(ResetError::NotLatched {
+                level: Level::EmergencyStop
+            })
+        );
+        // Samples come back after the gap: held for a clean window (30 samples) after the
+        // sample that ended the gap, then SlowDown.
+        let resumed = 210;
+        let clean = SHAPE.samples_to_judge() as u64;
+        for seq in resumed..=resumed + clean - 1 {
+            let mut input = tick(seq, [0.1; AXES]);
+            input.verdict.reset_window = seq == resumed;
+            assert_eq!(p.step(&input).level, Level::EmergencyStop, "sample {seq}");
+        }
+        let d = p.step(&tick(resumed + clean, [0.1; AXES]));
+        assert_eq!((d.level, d.speed_scale), (Level::SlowDown, 0.5));
+        // A second gap inside the clean window restarts it.
+        let mut p = policy();
+        run_quiet(&mut p, 0, 200);
+        let mut input = tick(200, [0.1; AXES]);
+        input.now_ns = last_ns + 100 * MS;
+        assert_eq!(p.step(&input).level, Level::EmergencyStop);
+        let mut input = tick(205, [0.1; AXES]);
+        input.now_ns = last_ns + 300 * MS;
+        p.step(&input);
+        for seq in 206..206 + clean - 1 {
+            let mut input = tick(seq, [0.1; AXES]);
+            input.now_ns = last_ns + 300 * MS + (seq - 205) * PERIOD_NS;
+            assert_eq!(p.step(&input).level, Level::EmergencyStop, "sample {seq}");
+        }
+    }
+
     #[test]
     fn reset_is_refused_while_stale_and_accepted_once_samples_flow() {
-        let mut p = policy();
+        let mut p = latching_stale_policy();
         run_quiet(&mut p, 0, 200);
         let stale_ns = 199 * PERIOD_NS + 100 * MS;
         p.check_deadline(stale_ns);
@@ -795,11 +870,23 @@ mod tests {
         input.verdict.faults = Cause::SEQUENCE_GAP;
         input.verdict.level = Level::Warning;
         assert_eq!(p.step(&input).level, Level::EmergencyStop);
-        let d = p.reset(210 * PERIOD_NS + MS).unwrap();
+        // Until a clean window has followed the gap, the stale cause persists.
+        assert_eq!(
+            p.reset(210 * PERIOD_NS + MS),
+            Err(ResetError::CausePersists {
+                cause: Cause::STALE_INPUT
+            })
+        );
+        let clean = SHAPE.samples_to_judge() as u64;
+        for seq in 211..=210 + clean {
+            assert_eq!(p.step(&tick(seq, [0.1; AXES])).level, Level::EmergencyStop);
+        }
+        let after_ns = (210 + clean) * PERIOD_NS + MS;
+        let d = p.reset(after_ns).unwrap();
         assert_eq!(d.level, Level::SlowDown);
         assert_eq!(d.speed_scale, 0.5);
         assert_eq!(
-            p.reset(210 * PERIOD_NS + MS),
+            p.reset(after_ns),
             Err(ResetError::NotLatched {
                 level: Level::SlowDown
             })

@@ -66,7 +66,10 @@ const PERIOD_NS: u64 = 10_000_000;
 #[test]
 fn the_policies_tick_does_not_allocate() {
     // Everything is built (and allocates) here, before the loop.
-    let config = PolicyConfig::default();
+    // A latching stale stop, so the reset path runs too (the default stale stop is
+    // protective and clears by itself).
+    let mut config = PolicyConfig::default();
+    config.sample_guard.stale_latches = true;
     let shape = ForecastShape::PAPER;
     let mut guard = SampleGuard::new(&config.sample_guard);
     let mut scorer = ResidualScorer::from_config(&config.detector, shape.output_len).unwrap();

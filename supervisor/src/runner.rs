@@ -185,6 +185,19 @@ pub enum InitError {
         /// The service's longest queue.
         max: usize,
     },
+    /// The heartbeat is at or above the stale deadline: a supervisor that wakes only at its
+    /// heartbeat would sleep through a gap it must judge.
+    #[error(
+        "--heartbeat-ms {heartbeat_ms} is at or above the policy's stale deadline \
+         (sample_guard.stale_after_ms = {stale_after_ms}): the supervisor would sleep through \
+         a gap; give a heartbeat below it (the default is 5 ms)"
+    )]
+    Heartbeat {
+        /// The heartbeat asked for (ms).
+        heartbeat_ms: f64,
+        /// The policy's stale deadline (ms).
+        stale_after_ms: f64,
+    },
     /// The black box asked for cannot be recorded (its directory or first file).
     #[error(transparent)]
     Record(#[from] RecordError),
@@ -263,6 +276,21 @@ fn recording_metadata(options: &Options, tick: &Tick) -> BTreeMap<String, String
             .to_string(),
     );
     meta
+}
+
+/// The heartbeat against the stale deadline: it must be below it, or a supervisor waiting for
+/// its heartbeat sleeps through the gap it must judge.
+///
+/// # Errors
+/// [`InitError::Heartbeat`] at or above the deadline.
+pub fn check_heartbeat(heartbeat_ns: u64, stale_after_ns: u64) -> Result<(), InitError> {
+    if heartbeat_ns >= stale_after_ns {
+        return Err(InitError::Heartbeat {
+            heartbeat_ms: heartbeat_ns as f64 * 1e-6,
+            stale_after_ms: stale_after_ns as f64 * 1e-6,
+        });
+    }
+    Ok(())
 }
 
 /// The IMU queue for a stale deadline at an IMU rate: the samples of one deadline and the
@@ -572,6 +600,7 @@ pub fn run(options: &Options, shutdown: &AtomicBool) -> Result<Summary, InitErro
         });
     }
     let mut tick = load_tick(options)?;
+    check_heartbeat(options.heartbeat_ns, tick.stale_after_ns())?;
     let imu_queue = imu_queue_len(tick.stale_after_ns(), options.imu_rate_hz)?;
 
     let cleaned = tipguard_ipc::cleanup_dead_nodes();
@@ -733,6 +762,19 @@ mod tests {
     use super::*;
 
     const MS: u64 = 1_000_000;
+
+    #[test]
+    fn a_heartbeat_must_be_below_the_stale_deadline() {
+        assert!(check_heartbeat(5 * MS, 50 * MS).is_ok());
+        assert!(check_heartbeat(50 * MS - 1, 50 * MS).is_ok());
+        for heartbeat in [50 * MS, 3_600_000 * MS] {
+            let text = check_heartbeat(heartbeat, 50 * MS).unwrap_err().to_string();
+            assert!(
+                text.contains("heartbeat") && text.contains("stale_after_ms = 50"),
+                "{text}"
+            );
+        }
+    }
 
     #[test]
     fn the_imu_queue_holds_one_stale_deadline_at_the_imu_rate() {

@@ -179,12 +179,29 @@ fn no_input_no_stop_and_stale_input_are_refused() {
         tick.reset(0, after(&tick, 0)),
         Err(ResetRefusal::NotLatched { level }) if level < Level::EmergencyStop
     ));
-    // Silence past the 50 ms deadline: stop #1, stale input; a reset then is refused for it,
-    // even one asked for at the deadline's own moment.
+    // Silence past the 50 ms deadline: stop #1, stale input. By default a protective stop,
+    // not latched: nothing to reset (it clears by itself after a clean window).
     assert!(
         matches!(tick.on_silence(after(&tick, 60 * MS)), Silence::Deadline(d) if d.level == Level::EmergencyStop)
     );
     assert_eq!(tick.stop_id(), 1);
+    assert_eq!(
+        tick.reset(1, after(&tick, 60 * MS)),
+        Err(ResetRefusal::NotLatched {
+            level: Level::EmergencyStop
+        })
+    );
+    // Latched (`sample_guard.stale_latches`): a reset is refused for it while it persists,
+    // even one asked for at the deadline's own moment.
+    let mut config = fixtures::policy(50.0);
+    config.sample_guard.stale_latches = true;
+    let mut tick = Tick::new(&fixtures::golden_model(), &config).unwrap();
+    for sample in &samples {
+        tick.on_sample(sample, sample.stamp_ns, 0, &mut NoClock);
+    }
+    assert!(
+        matches!(tick.on_silence(after(&tick, 60 * MS)), Silence::Deadline(d) if d.level == Level::EmergencyStop)
+    );
     assert_eq!(
         tick.reset(1, after(&tick, 60 * MS)),
         Err(ResetRefusal::CausePersists {

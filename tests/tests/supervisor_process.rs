@@ -5,8 +5,8 @@ use std::process::Command;
 use std::time::{Duration, Instant};
 
 use tipguard_ipc::{
-    CommandKind, Endpoint, ImuSample, Publisher, ResetRequest, ResetResult, SafetyCommand,
-    SLOW_DOWN_CEILING, ServiceNames, SupervisorStatus,
+    CommandKind, Endpoint, ImuSample, Publisher, ResetRequest, ResetResult, SLOW_DOWN_CEILING,
+    SafetyCommand, ServiceNames, SupervisorStatus,
 };
 use tipguard_policies::{Cause, Level};
 use tipguard_tests::fixtures::{self, policy_toml, stream};
@@ -583,9 +583,14 @@ fn an_imu_at_the_wrong_rate_stops_the_rover() {
         assert!(ok, "stderr: {err}");
         let stop = commands
             .iter()
-            .find(|c| c.level == Level::EmergencyStop.as_u8() && c.kind() == Some(CommandKind::Sample))
+            .find(|c| {
+                c.level == Level::EmergencyStop.as_u8() && c.kind() == Some(CommandKind::Sample)
+            })
             .unwrap_or_else(|| panic!("{rate_hz} Hz against 100 Hz: never stopped"));
-        println!("{rate_hz} Hz: stopped at sample {} ({:?})", stop.sample_seq, stop);
+        println!(
+            "{rate_hz} Hz: stopped at sample {} ({:?})",
+            stop.sample_seq, stop
+        );
     }
 }
 
