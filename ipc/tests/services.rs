@@ -108,6 +108,41 @@ fn every_wake_mode_wakes_on_a_sample_and_times_out_without() {
     }
 }
 
+/// Found while fixing issue 30 finding 4: in iceoryx2 0.10 a listener's `timed_wait` under
+/// 1 us (zero included) sets a socket timeout of zero, which means no timeout: it waits for the
+/// next notification, possibly for ever. A supervisor whose heartbeat had just fallen due (a
+/// zero wait) would then sleep through a driver's silence, and a controller through its
+/// deadline. A wait of zero, or of a nanosecond, returns at once in every mode.
+#[test]
+fn a_wait_of_zero_or_under_a_microsecond_returns_in_every_mode() {
+    for mode in [WakeMode::WaitSet, WakeMode::Listener, WakeMode::BusyPoll] {
+        for timeout in [
+            Duration::ZERO,
+            Duration::from_nanos(1),
+            Duration::from_nanos(999),
+        ] {
+            let (done, finished) = std::sync::mpsc::channel();
+            let worker = std::thread::spawn(move || {
+                let endpoint =
+                    Endpoint::new("ipc-test", names(&format!("zero-{}", mode.name()))).unwrap();
+                let subscriber = endpoint.subscriber::<ImuSample>().unwrap();
+                let waitset = new_waitset().unwrap();
+                let waiter = Waiter::new(mode, &subscriber, &waitset).unwrap();
+                let wake = waiter.wait(timeout).unwrap();
+                done.send(wake).unwrap();
+            });
+            // Generous for this VM's stalls; a hang never answers.
+            let wake = finished
+                .recv_timeout(Duration::from_secs(10))
+                .unwrap_or_else(|_| {
+                    panic!("{mode:?}: a wait of {timeout:?} did not return within 10 s")
+                });
+            assert_eq!(wake, Wake::TimedOut, "{mode:?} {timeout:?}");
+            worker.join().unwrap();
+        }
+    }
+}
+
 #[test]
 fn wake_mode_names_parse_back() {
     for name in WakeMode::NAMES {
