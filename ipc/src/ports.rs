@@ -477,7 +477,8 @@ impl<'a, T: Topic> Waiter<'a, T> {
         }
     }
 
-    /// Waits until a sample is announced, `timeout` passes or a signal arrives. Pending
+    /// Waits until a sample is announced, `timeout` passes or a signal arrives (a timeout of
+    /// zero polls, in every mode). Pending
     /// wake-up events are consumed on every return, a timeout included, so the caller must
     /// drain [`Subscriber::receive`] until it yields `None` after every wake-up (spurious
     /// wake-ups are possible too); a sample that is already announced returns at once.
@@ -518,6 +519,17 @@ impl<'a, T: Topic> Waiter<'a, T> {
                     _ if notified => Wake::Notified,
                     _ => Wake::TimedOut,
                 })
+            }
+            // iceoryx2 0.10 turns a timeout under 1 us into a socket timeout of zero, which
+            // means none: `timed_wait` would wait for the next notification, for ever if
+            // none comes. A wait that short is a poll.
+            Mode::Listener if timeout < Duration::from_micros(1) => {
+                match self.subscriber.listener.try_wait(|_| {}) {
+                    Ok(0) => Ok(Wake::TimedOut),
+                    Ok(_) => Ok(Wake::Notified),
+                    Err(ListenerWaitError::InterruptSignal) => Ok(Wake::Interrupted),
+                    Err(e) => Err(WaitError::Listener(e)),
+                }
             }
             Mode::Listener => match self.subscriber.listener.timed_wait(|_| {}, timeout) {
                 Ok(0) => Ok(Wake::TimedOut),
