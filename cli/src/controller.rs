@@ -25,14 +25,16 @@ pub struct Args {
     /// Service prefix: PREFIX/command (the supervisor's `--prefix`).
     #[arg(long, default_value = "tipguard")]
     prefix: String,
-    /// Stop by itself after this long without a command (ms). 50 ms suits a rover (five
-    /// supervisor heartbeats); this 2-core VM stalls for up to 120 ms, so tests use 1000.
-    #[arg(long, default_value_t = 200, value_parser = crate::flags::interval_ms)]
+    /// Stop by itself after this long without a command (ms), 1 to 2000 (`MAX_DEADLINE_MS`).
+    /// 50 ms suits a rover (five supervisor heartbeats); this 2-core VM stalls for up to
+    /// 120 ms, so tests use 1000.
+    #[arg(long, default_value_t = 200, value_parser = deadline_ms)]
     deadline_ms: u64,
     /// Drive speed at scale 1.0 (m/s).
     #[arg(long, default_value_t = 0.5, value_parser = crate::flags::speed_mps)]
     speed_mps: f64,
-    /// Drive update period (ms).
+    /// Drive update period (ms): the longest wait for a command, at most the deadline (a
+    /// wait also ends when the deadline falls due).
     #[arg(long, default_value_t = 10, value_parser = crate::flags::interval_ms)]
     period_ms: u64,
     /// Exit after this many seconds (default: run until killed).
@@ -47,9 +49,48 @@ pub struct Args {
     motor_bus: Option<u16>,
 }
 
+/// The longest deadline a controller accepts (ms): a drive permit of more than 2 s is not a
+/// deadline (at 0.5 m/s the rover drives a metre unsupervised). The C header and the Python
+/// controller (`wire/python/controller.py`, `MAX_DEADLINE_MS`) state the same cap.
+pub const MAX_DEADLINE_MS: u64 = 2000;
+
+fn deadline_ms(text: &str) -> Result<u64, String> {
+    crate::flags::interval_ms(text).and_then(|ms| {
+        if ms <= MAX_DEADLINE_MS {
+            Ok(ms)
+        } else {
+            Err(format!(
+                "{ms} is out of range: allowed 1 to {MAX_DEADLINE_MS} (a drive permit longer than \
+                 {MAX_DEADLINE_MS} ms is not a deadline)"
+            ))
+        }
+    })
+}
+
+impl Args {
+    /// The flags that clap cannot check one by one: a wake period above the deadline would
+    /// let the controller sleep past it.
+    ///
+    /// # Errors
+    /// A message naming both flags.
+    pub fn check(&self) -> Result<(), String> {
+        if self.period_ms > self.deadline_ms {
+            return Err(format!(
+                "--period-ms {} is above --deadline-ms {}: the controller would sleep past its \
+                 deadline; give a period at most the deadline",
+                self.period_ms, self.deadline_ms
+            ));
+        }
+        Ok(())
+    }
+}
+
 /// Why `tipguard controller` failed.
 #[derive(Debug, thiserror::Error)]
 pub enum ControllerCommandError {
+    /// The timing flags defeat the deadline (see [`Args::check`]).
+    #[error("{0}")]
+    Timing(String),
     /// `--wake` names no mode.
     #[error("--wake {0:?}: not one of waitset, listener, busy-poll")]
     WakeMode(String),
@@ -129,6 +170,22 @@ impl Drive {
     /// The current state.
     pub fn state(&self) -> DriveState {
         self.state
+    }
+
+    /// How long to wait for a command at `now_ns` (ns): `period_ns`, or less when the deadline
+    /// falls due sooner (just past it, so the wake-up finds the drive silent). A controller
+    /// that waits this long never drives past its deadline by more than its wake-up latency.
+    ///
+    /// # Real-time
+    /// Does not allocate, lock or block.
+    pub fn wait_ns(&self, now_ns: u64, period_ns: u64) -> u64 {
+        match self.last_heard_ns {
+            Some(heard) if self.state.scale > 0.0 => {
+                let due_ns = heard.saturating_add(self.deadline_ns).saturating_add(1);
+                period_ns.min(due_ns.saturating_sub(now_ns)).max(1)
+            }
+            _ => period_ns,
+        }
     }
 
     /// How long no command has been heard at `now_ns` (ns); `None` before the first.
@@ -226,6 +283,7 @@ fn describe(state: &DriveState) -> String {
 
 /// Runs `tipguard controller`.
 pub fn run(args: Args) -> Result<(), ControllerCommandError> {
+    args.check().map_err(ControllerCommandError::Timing)?;
     let wake = WakeMode::parse(&args.wake).ok_or(ControllerCommandError::WakeMode(args.wake))?;
     let endpoint = Endpoint::new(
         "tipguard-controller",
@@ -234,7 +292,7 @@ pub fn run(args: Args) -> Result<(), ControllerCommandError> {
     let commands = endpoint.subscriber::<SafetyCommand>()?;
     let waitset = new_waitset()?;
     let waiter = Waiter::new(wake, &commands, &waitset)?;
-    let period = Duration::from_millis(args.period_ms);
+    let period_ns = args.period_ms * 1_000_000;
     let mut drive = Drive::new(args.deadline_ms * 1_000_000);
     let start = Instant::now();
     let mut distance_m = 0.0f64;
@@ -267,7 +325,8 @@ pub fn run(args: Args) -> Result<(), ControllerCommandError> {
         args.speed_mps
     );
     loop {
-        let woke = waiter.wait(period);
+        let wait_ns = drive.wait_ns((Instant::now() - start).as_nanos() as u64, period_ns);
+        let woke = waiter.wait(Duration::from_nanos(wait_ns));
         let now = Instant::now();
         let now_ns = (now - start).as_nanos() as u64;
         distance_m += f64::from(drive.state().scale) * args.speed_mps * (now - last).as_secs_f64();
@@ -427,6 +486,24 @@ mod tests {
             .on_command(MS, &command(Level::EmergencyStop, 1.0), ORIGIN)
             .unwrap();
         assert_eq!(s.scale, 0.0);
+    }
+
+    /// Issue 30 finding 4: the controller woke only every period, so a period above the
+    /// deadline let it drive on past the deadline. It waits at most until the deadline.
+    #[test]
+    fn the_wait_for_a_command_ends_when_the_deadline_falls_due() {
+        let mut drive = Drive::new(200 * MS);
+        // Stopped (nothing heard yet): no deadline to keep, the whole period.
+        assert_eq!(drive.wait_ns(0, 5000 * MS), 5000 * MS);
+        drive.on_command(0, &command(Level::Nominal, 1.0), ORIGIN);
+        assert_eq!(drive.wait_ns(0, 5000 * MS), 200 * MS + 1);
+        assert_eq!(drive.wait_ns(150 * MS, 5000 * MS), 50 * MS + 1);
+        assert_eq!(drive.wait_ns(150 * MS, 10 * MS), 10 * MS);
+        // Woken just past the deadline: silent, stopped.
+        assert!(drive.on_tick(200 * MS + 1).is_some());
+        assert_eq!(drive.state().scale, 0.0);
+        // Stopped by silence: nothing to keep.
+        assert_eq!(drive.wait_ns(300 * MS, 5000 * MS), 5000 * MS);
     }
 
     #[test]

@@ -9,7 +9,7 @@
 //! | speed factor | [`speed_factor`] | 0 to 1e6 times real time (0: as fast as possible) | `replay --speed`, `demo --speed` |
 //! | probability | [`probability`] | 0 to 1 | `--drop-rate`, `--dropout`, `--validation-fraction`, `--test-fraction`, `--quantile` |
 //! | milliseconds | [`milliseconds`] | 0 to 60,000 ms | `replay --jitter-ms` |
-//! | interval | [`interval_ms`] | 1 to 3,600,000 ms (an hour), integer | `controller --deadline-ms`, `--period-ms` |
+//! | interval | [`interval_ms`] | 1 to 3,600,000 ms (an hour), integer | `controller --period-ms` (and `--deadline-ms`, capped at 2000 ms) |
 //! | speed | [`speed_mps`] | 0 to 100 m/s | `controller --speed-mps` |
 //! | learning rate | [`learning_rate`] | 1e-9 to 1 | `train --lr` |
 //! | threads | [`threads`] | 1 to 64 (`train`: 1 or 2, checked by the trainer) | `--threads` |

@@ -80,6 +80,13 @@ pub fn log_to_stderr(level: tracing_subscriber::filter::LevelFilter) {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    if let Command::Controller(args) = &cli.command
+        && let Err(message) = args.check()
+    {
+        <Cli as clap::CommandFactory>::command()
+            .error(clap::error::ErrorKind::ArgumentConflict, message)
+            .exit();
+    }
     // iceoryx2 logs through `tracing`: every command but the two long-running services (which
     // install their own, at INFO) shows its warnings and errors on stderr.
     if !matches!(cli.command, Command::Supervise(_) | Command::Monitor(_)) {

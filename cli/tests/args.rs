@@ -148,7 +148,11 @@ fn regression_controller_timing_that_defeats_its_deadline_is_refused() {
                 period,
             ],
         );
-        assert_eq!(code, Some(0), "deadline {deadline}, period {period}: {stderr}");
+        assert_eq!(
+            code,
+            Some(0),
+            "deadline {deadline}, period {period}: {stderr}"
+        );
     }
 }
 

@@ -85,6 +85,51 @@ impl Drop for Proc {
     }
 }
 
+/// Issue 30 finding 4, the Python mirror of `tipguard controller`'s rules: a deadline above
+/// 2000 ms (or NaN, which would never stop on silence) and a wake period above the deadline
+/// are usage errors (exit 2, naming the flag), before any service is opened.
+#[test]
+#[cfg_attr(
+    tipguard_no_python,
+    ignore = "needs python3 with iceoryx2==0.10.0 (pip install iceoryx2==0.10.0)"
+)]
+fn the_python_controller_refuses_timing_that_defeats_its_deadline() {
+    require_python("the_python_controller_refuses_timing_that_defeats_its_deadline");
+    let prefix = format!("tipguard-py-{}-timing", std::process::id());
+    for (flags, named) in [
+        (
+            ["--deadline-ms", "200", "--period-ms", "300"],
+            "--period-ms",
+        ),
+        (
+            ["--deadline-ms", "3600000", "--period-ms", "10"],
+            "--deadline-ms",
+        ),
+        (
+            ["--deadline-ms", "nan", "--period-ms", "10"],
+            "--deadline-ms",
+        ),
+        (
+            ["--deadline-ms", "200", "--period-ms", "nan"],
+            "--period-ms",
+        ),
+    ] {
+        let out = Command::new("python3")
+            .args(["controller.py", "--prefix", &prefix, "--max-seconds", "0"])
+            .args(flags)
+            .current_dir(python_dir())
+            .output()
+            .expect(NEEDS);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{flags:?}: {stderr}");
+        assert!(stderr.contains(named), "{flags:?} names {named}: {stderr}");
+        assert!(
+            !String::from_utf8_lossy(&out.stdout).contains("listening on"),
+            "{flags:?}: it started"
+        );
+    }
+}
+
 #[test]
 #[cfg_attr(
     tipguard_no_python,

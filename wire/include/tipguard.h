@@ -7,6 +7,16 @@
  * controller stops). A controller obeys tipguard_speed_limit() below, never speed_scale as is,
  * and pins its publisher: one run_id (a new one only with a fresh start: seq 0, kind
  * AWAITING_INPUT), a seq that never goes back, one iceoryx2 origin.
+ * A controller refuses to start (it never drives) on a command service whose settings differ
+ * from tipguard's, each of which must be exact (iceoryx2 opens a service created with more
+ * room than an opener asks for, 8 publisher slots say): max_publishers 1, max_subscribers 8,
+ * subscriber max buffer size 256, history size 1, safe overflow on (COMMAND_SETTINGS in
+ * ipc/src/services.rs, checked as check_settings in ipc/src/ports.rs does); iceoryx2 itself
+ * refuses another payload type name or size.
+ * It stops by itself when no command came within its deadline, and waits for a command at
+ * most until that deadline falls due, never a full wake period past it. Its wake period must
+ * not exceed its deadline, and the deadline must not exceed 2000 ms (MAX_DEADLINE_MS in
+ * cli/src/controller.rs and wire/python/controller.py).
  * Services (defaults): "tipguard/imu", "tipguard/command", "tipguard/status",
  * "tipguard/reset"; each name also carries an event service whose notification follows
  * every sample.

@@ -2,18 +2,26 @@
 
 Subscribes to PREFIX/command, scales a simulated drive by the commanded speed scale, stops on
 EmergencyStop, stops by itself when no command arrives within its deadline, and prints each
-transition.
+transition. Refuses to start (exit status 1) on a command service created with other settings
+than tipguard's, and (exit status 2) on a wake period above the deadline or a deadline above
+MAX_DEADLINE_MS (2000 ms).
 
     python3 wire/python/controller.py --prefix tipguard --deadline-ms 200
 """
 
 import argparse
 import math
+import sys
 import time
+from typing import NoReturn
 
 import iceoryx2 as iox2
 
 import tipguard
+
+# The longest deadline a controller accepts (ms): a silent supervisor must stop the drive within
+# 2 s. Mirrors MAX_DEADLINE_MS in cli/src/controller.rs.
+MAX_DEADLINE_MS = 2000
 
 
 def main() -> None:
@@ -24,6 +32,18 @@ def main() -> None:
     parser.add_argument("--period-ms", type=float, default=10.0)
     parser.add_argument("--max-seconds", type=float, default=None)
     args = parser.parse_args()
+    # Each check is written so that NaN fails it too: a NaN deadline would never stop on
+    # silence.
+    if not 0.0 < args.deadline_ms <= MAX_DEADLINE_MS:
+        parser.error(
+            f"--deadline-ms {args.deadline_ms:g}: must be above 0 and at most"
+            f" {MAX_DEADLINE_MS} ms (MAX_DEADLINE_MS)"
+        )
+    if not 0.0 < args.period_ms <= args.deadline_ms:
+        parser.error(
+            f"--period-ms {args.period_ms:g}: must be above 0 and at most the deadline"
+            f" ({args.deadline_ms:g} ms), or silence would be noticed a period late"
+        )
 
     iox2.set_log_level(iox2.LogLevel.Error)
     node = (
@@ -31,10 +51,25 @@ def main() -> None:
         .signal_handling_mode(iox2.SignalHandlingMode.Disabled)
         .create(iox2.ServiceType.Ipc)
     )
-    pubsub, event = tipguard.open_service(node, args.prefix, "command")
+    service = f"{args.prefix}/command"
+    try:
+        pubsub, event = tipguard.open_service(node, args.prefix, "command")
+    except iox2.PublishSubscribeOpenOrCreateError as e:
+        # Another payload type (or another tipguard version) there.
+        refuse_to_start(f"cannot open the publish-subscribe service {service!r}: {e}")
+    # iceoryx2 opens a service another process created with more room than asked for (8
+    # publisher slots, say: a second command source beside the supervisor). Refuse it as the
+    # Rust side does (OpenServiceError::Settings, ipc/src/error.rs), before subscribing.
+    mismatch = tipguard.settings_mismatch(pubsub, "command")
+    if mismatch is not None:
+        setting, expected, found = mismatch
+        refuse_to_start(
+            f"the service {service!r} was created with {setting} = {found}, tipguard requires"
+            f" {expected}: another process created it; stop it and remove the service before"
+            " starting"
+        )
     subscriber = pubsub.subscriber_builder().create()
     listener = event.listener_builder().create()
-    period = iox2.Duration.from_millis(int(args.period_ms))
 
     start = time.monotonic()
     last_heard = None
@@ -46,8 +81,16 @@ def main() -> None:
         flush=True,
     )
     while True:
+        wait_ms = args.period_ms
+        if refused is None and last_heard is not None and state != "silence":
+            # A deadline is pending: wake by it, never a full period past it (the same
+            # expression as the silence check below).
+            wait_ms = min(wait_ms, args.deadline_ms - (time.monotonic() - last_heard) * 1000.0)
+        # In whole microseconds, at least 1: iceoryx2 0.10's listener hands the timeout to
+        # SO_RCVTIMEO, where 0 (anything under 1 us) means wait for ever.
+        wait_us = max(math.ceil(wait_ms * 1000.0), 1)
         try:
-            listener.timed_wait(period)
+            listener.timed_wait(iox2.Duration.from_micros(wait_us))
         except iox2.ListenerWaitError as e:
             # A signal (SIGCONT after a pause, a terminal's SIGWINCH) cut the wait short: read
             # what came, as after a timeout. Any other wait failure ends the controller.
@@ -118,6 +161,12 @@ def main() -> None:
         if args.max_seconds is not None and now - start >= args.max_seconds:
             print("controller.py: exit", flush=True)
             return
+
+
+def refuse_to_start(reason: str) -> NoReturn:
+    """Prints why the controller will not run, and exits with status 1: it never drives."""
+    print(f"controller.py: REFUSED, not started: {reason} -> speed 0.00 m/s", flush=True)
+    sys.exit(1)
 
 
 if __name__ == "__main__":

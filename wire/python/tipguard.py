@@ -162,7 +162,8 @@ class ResetRequest(ctypes.Structure):
         return "TipguardResetRequestV2"
 
 
-# (max_publishers, max_subscribers, subscriber buffer, history): tipguard_ipc's *_SETTINGS.
+# (max_publishers, max_subscribers, subscriber buffer, history): tipguard_ipc's *_SETTINGS in
+# ipc/src/services.rs (ipc/tests/python_peer.rs checks these against them).
 SETTINGS = {
     "imu": (1, 8, 4096, 0),
     "command": (1, 8, 256, 1),
@@ -175,6 +176,9 @@ PAYLOADS = {
     "status": SupervisorStatus,
     "reset": ResetRequest,
 }
+# Every service drops a full queue's oldest sample: ipc/src/ports.rs opens each with
+# enable_safe_overflow(true) and refuses a service without (check_settings there).
+SAFE_OVERFLOW = True
 
 
 def open_service(node, prefix: str, topic: str):
@@ -188,11 +192,32 @@ def open_service(node, prefix: str, topic: str):
         .max_subscribers(max_sub)
         .subscriber_max_buffer_size(buffer)
         .history_size(history)
-        .enable_safe_overflow(True)
+        .enable_safe_overflow(SAFE_OVERFLOW)
         .open_or_create()
     )
     event = node.service_builder(name).event().open_or_create()
     return pubsub, event
+
+
+def settings_mismatch(pubsub, topic: str):
+    """The first setting of an opened `topic` service that differs from tipguard's, as
+    (setting, expected, found), or None: the checks of check_settings in ipc/src/ports.rs, in
+    its order and with its names. iceoryx2 takes an opener's settings as minimums, so a service
+    another process created with 8 command publisher slots opens without an error; a peer must
+    refuse it. (The payload's type name and size iceoryx2 checks itself when opening.)"""
+    max_pub, max_sub, buffer, history = SETTINGS[topic]
+    found = pubsub.static_config
+    pairs = [
+        ("max_publishers", max_pub, found.max_publishers),
+        ("max_subscribers", max_sub, found.max_subscribers),
+        ("buffer_size", buffer, found.subscriber_max_buffer_size),
+        ("history_size", history, found.history_size),
+        ("safe_overflow", int(SAFE_OVERFLOW), int(found.has_safe_overflow)),
+    ]
+    for setting, expected, have in pairs:
+        if expected != have:
+            return setting, expected, have
+    return None
 
 
 def layout() -> str:
