@@ -198,8 +198,12 @@ impl Tick {
             input_len: forecaster.input_len(),
             output_len: forecaster.output_len(),
         };
+        let mut guard = SampleGuard::new(&config.sample_guard);
+        if let Some(rate_hz) = model.imu_rate_hz {
+            guard.expect_rate_hz(rate_hz)?;
+        }
         Ok(Tick {
-            guard: SampleGuard::new(&config.sample_guard),
+            guard,
             scorer: ResidualScorer::from_config(&config.detector, shape.output_len)?,
             tilt: TiltGuard::new(&config.tilt),
             stability: config
@@ -238,6 +242,22 @@ impl Tick {
     /// [`PolicyConfig::effective_hash`]: what `SupervisorStatus::policy_hash` reports.
     pub fn policy_hash(&self) -> u64 {
         self.policy_hash
+    }
+
+    /// Checks the IMU's rate against `rate_hz` (init; the model's rate, when it has one, is
+    /// checked from construction): the supervisor's `--imu-rate-hz`, which it has already
+    /// compared with the model's.
+    ///
+    /// # Errors
+    /// [`TickBuildError::Policy`] when `sample_guard.max_interval_ms` does not follow from
+    /// the rate ([`SampleGuard::expect_rate_hz`]) or the rate is not positive and finite.
+    pub fn expect_imu_rate_hz(&mut self, rate_hz: f64) -> Result<(), TickBuildError> {
+        Ok(self.guard.expect_rate_hz(rate_hz)?)
+    }
+
+    /// The IMU rate the sample guard checks against (Hz), if any.
+    pub fn expected_imu_rate_hz(&self) -> Option<f64> {
+        self.guard.expected_rate_hz()
     }
 
     /// The stale deadline (ns).

@@ -351,6 +351,12 @@ pub struct SampleGuardConfig {
     pub stale_latches: bool,
     /// Sensor stamps further apart than this (ms) are a gap even with contiguous sequence numbers.
     pub max_interval_ms: f64,
+    /// The measured rate may be off the configured one by this fraction (dimensionless).
+    pub rate_tolerance: f64,
+    /// The rate is measured from the stamps over windows of this length (ms).
+    pub rate_window_ms: f64,
+    /// Level of a rate off the configured one (`IMU_RATE`).
+    pub rate_level: Level,
     /// Accelerometer full-scale range (m/s^2, symmetric).
     pub accel_range_mps2: f64,
     /// Gyroscope full-scale range (rad/s, symmetric).
@@ -382,6 +388,9 @@ impl Default for SampleGuardConfig {
             stale_after_ms: 50.0,
             stale_latches: false,
             max_interval_ms: 25.0,
+            rate_tolerance: 0.1,
+            rate_window_ms: 1000.0,
+            rate_level: Level::EmergencyStop,
             accel_range_mps2: 156.9,
             gyro_range_radps: 34.9,
             saturation_fraction: 0.99,
@@ -410,6 +419,18 @@ impl SampleGuardConfig {
             self.max_interval_ms,
             MIN_DURATION_MS,
             MAX_DURATION_MS,
+        )?;
+        check_closed(
+            "sample_guard.rate_tolerance",
+            self.rate_tolerance,
+            0.01,
+            1.0,
+        )?;
+        check_closed(
+            "sample_guard.rate_window_ms",
+            self.rate_window_ms,
+            100.0,
+            60_000.0,
         )?;
         check_closed(
             "sample_guard.accel_range_mps2",
@@ -1271,7 +1292,7 @@ mod tests {
         assert_eq!(defaults.effective_hash(), expected);
         // Pinned: a change of key set or of the serialiser's formatting changes every hash
         // printed so far, which must be a deliberate change of this line.
-        assert_eq!(defaults.effective_hash(), 0x6fd3_79f8_e196_285f);
+        assert_eq!(defaults.effective_hash(), 0x699a_3296_5377_f723);
         let from_file = PolicyConfig::from_toml_str(DEFAULT_FILE).unwrap();
         assert_eq!(from_file.effective_hash(), defaults.effective_hash());
         let mut changed = defaults.clone();

@@ -117,7 +117,11 @@
 //!    `saturation_fraction` of full scale are saturated; a sequence or time gap (or a sequence
 //!    restart) resets the window; time going backwards or a duplicate is rejected (until
 //!    `resync_after` self-consistent samples in a row re-synchronise the guard). Each has its
-//!    own cause bit and configured level.
+//!    own cause bit and configured level. **Rate:** given the IMU's configured rate
+//!    ([`SampleGuard::expect_rate_hz`]; the supervisor's `--imu-rate-hz`), the guard measures
+//!    the period from the sensor's stamps and sequence numbers over windows of
+//!    `rate_window_ms` (bursts from a FIFO and lost samples do not bias it); a window more
+//!    than `rate_tolerance` off is `IMU_RATE` at `rate_level` until a window within it.
 //! 9. **Stale input.** No accepted sample for `sample_guard.stale_after_ms` is an
 //!    EmergencyStop with `STALE_INPUT`, whoever stalled: [`Policy::check_deadline`] judges it
 //!    when no sample arrives (the driver stalled), and [`Policy::step`] judges the gap a sample
@@ -160,6 +164,7 @@
 //! | 21  | `0x0020_0000` | `STALE_INPUT`      | no accepted sample within the stale deadline           |
 //! | 24  | `0x0100_0000` | `OVERRUN`          | consecutive tick overruns                              |
 //! | 25  | `0x0200_0000` | `WINDOW_REFILLING` | forecaster window refilling, detector blind (EmergencyStop after `detector.max_blind_ms`) |
+//! | 26  | `0x0400_0000` | `IMU_RATE`         | the rate measured from the stamps is off the configured rate |
 //!
 //! [`Decision::cause`] holds the flags that raised (or joined) the current level;
 //! [`Decision::active`] every flag raised on the tick, including those mapped to Nominal and
@@ -191,6 +196,9 @@
 //! | `sample_guard.stale_after_ms` | ms | 50 | [1e-3, 3.6e6] | 5 periods at 100 Hz. A loaded 2-core VM may need 200 for end-to-end tests; keep 50 on the rover |
 //! | `sample_guard.stale_latches` | bool | false | | a stall is a protective stop held until a clean window follows it; a latch would make every transient stall an operator reset |
 //! | `sample_guard.max_interval_ms` | ms | 25 | [1e-3, 3.6e6] | 2.5 periods at 100 Hz: one sample lost inside the driver |
+//! | `sample_guard.rate_tolerance` | 1 | 0.1 | [0.01, 1] | 10 % off the configured rate: a driver at 50 or 200 Hz for 100 Hz, not clock drift (ppm) |
+//! | `sample_guard.rate_window_ms` | ms | 1000 | [100, 6e4] | about a second: long enough for a FIFO's bursts to average out |
+//! | `sample_guard.rate_level` | level | `emergency_stop` | any | the detector, the stale deadline and the gap check all assume the configured rate |
 //! | `sample_guard.accel_range_mps2` | m/s^2 | 156.9 | [1e-3, 1e5] | +-16 g full scale (*rover*: the IMU's setting) |
 //! | `sample_guard.gyro_range_radps` | rad/s | 34.9 | [1e-3, 1e4] | +-2000 deg/s full scale (*rover*) |
 //! | `sample_guard.saturation_fraction` | 1 | 0.99 | [1e-3, 1] | clipped values sit at full scale |
@@ -291,7 +299,7 @@ pub use escalation::{Escalation, Request, ResetError};
 pub use mount::ImuMount;
 pub use policy::{Decision, ForecastShape, Policy, PolicyInput};
 pub use residual::{Residual, ResidualScorer, ScoreError, ScorerBuildError};
-pub use sample_guard::{SampleGuard, SampleVerdict};
+pub use sample_guard::{MAX_INTERVAL_PERIODS, SampleGuard, SampleVerdict};
 pub use stability::{StabilityConfig, StabilityGuard, StabilityReading};
 pub use tilt::{STANDARD_GRAVITY_MPS2, TiltConfig, TiltGuard, TiltReading, TipAngles};
 pub use tipguard_fileio::ReadFileError;

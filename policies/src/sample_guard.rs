@@ -3,7 +3,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::units::ms_to_ns;
-use crate::{AXES, Cause, ImuSample, Level, SampleGuardConfig};
+use crate::{AXES, Cause, ConfigError, ImuSample, Level, SampleGuardConfig};
 
 /// What the guard decided about one sample.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -67,6 +67,11 @@ const DELAY_FLOOR_LEAK: u64 = 1_000;
 #[derive(Debug, Clone)]
 pub struct SampleGuard {
     max_interval_ns: u64,
+    /// The rate check, once the expected rate is known ([`SampleGuard::expect_rate_hz`]).
+    rate: Option<RateCheck>,
+    rate_tolerance: f64,
+    rate_window_ns: u64,
+    rate_level: Level,
     saturation_limit: [f32; AXES],
     non_finite_fault_count: u32,
     stuck_fault_count: u32,
@@ -111,6 +116,10 @@ impl SampleGuard {
         let gyro = (config.gyro_range_radps * config.saturation_fraction) as f32;
         SampleGuard {
             max_interval_ns: ms_to_ns(config.max_interval_ms),
+            rate: None,
+            rate_tolerance: config.rate_tolerance,
+            rate_window_ns: ms_to_ns(config.rate_window_ms),
+            rate_level: config.rate_level,
             saturation_limit: [accel, accel, accel, gyro, gyro, gyro],
             non_finite_fault_count: config.non_finite_fault_count,
             stuck_fault_count: config.stuck_fault_count,
@@ -134,6 +143,54 @@ impl SampleGuard {
             non_finite_run: 0,
             window_broken: true,
         }
+    }
+
+    /// Check the IMU's rate against `rate_hz` from here on (init: the supervisor's
+    /// `--imu-rate-hz`, or the model's rate). Without it the rate is not checked.
+    ///
+    /// `max_interval_ms` follows from the rate: it must lie within
+    /// [`MAX_INTERVAL_PERIODS`] periods (2.5, one lost sample, is the default's at 100 Hz),
+    /// or every sample would be a gap (below) or lost samples would pass unseen (above).
+    ///
+    /// # Errors
+    /// [`ConfigError::OutOfRange`] for a rate that is not positive and finite, or a
+    /// `sample_guard.max_interval_ms` outside those periods at this rate, naming the range in
+    /// ms; the guard is then unchanged.
+    pub fn expect_rate_hz(&mut self, rate_hz: f64) -> Result<(), ConfigError> {
+        if !(rate_hz.is_finite() && rate_hz > 0.0) {
+            return Err(ConfigError::OutOfRange {
+                key: "imu_rate_hz".to_owned(),
+                value: rate_hz,
+                allowed: "a positive, finite rate in Hz".to_owned(),
+            });
+        }
+        let period_ms = 1.0e3 / rate_hz;
+        let (lo, hi) = MAX_INTERVAL_PERIODS;
+        let interval_ms = self.max_interval_ns as f64 * 1.0e-6;
+        if !(lo * period_ms..=hi * period_ms).contains(&interval_ms) {
+            return Err(ConfigError::OutOfRange {
+                key: "sample_guard.max_interval_ms".to_owned(),
+                value: interval_ms,
+                allowed: format!(
+                    "{lo} to {hi} periods of the IMU at {rate_hz} Hz: {:.3} to {:.3} ms \
+                     (2.5 periods, {:.3} ms, flags one lost sample)",
+                    lo * period_ms,
+                    hi * period_ms,
+                    2.5 * period_ms
+                ),
+            });
+        }
+        self.rate = Some(RateCheck {
+            period_ns: 1.0e9 / rate_hz,
+            anchor: None,
+            fault: false,
+        });
+        Ok(())
+    }
+
+    /// The rate being checked against (Hz), if any.
+    pub fn expected_rate_hz(&self) -> Option<f64> {
+        self.rate.as_ref().map(|r| 1.0e9 / r.period_ns)
     }
 
     /// Non-finite samples in a row so far.
@@ -236,6 +293,13 @@ impl SampleGuard {
         self.non_finite_run = 0;
         verdict.accepted = true;
 
+        if let Some(rate) = &mut self.rate
+            && rate.measure(reading, resynced, self.rate_window_ns, self.rate_tolerance)
+        {
+            verdict.faults |= Cause::IMU_RATE;
+            verdict.level = verdict.level.max(self.rate_level);
+        }
+
         if let Some((last_seq, last_stamp)) = previous {
             let seq_gap = reading.seq != last_seq.wrapping_add(1);
             let time_gap = reading.stamp_ns.saturating_sub(last_stamp) > self.max_interval_ns;
@@ -275,6 +339,52 @@ impl SampleGuard {
     }
 }
 
+/// The range of `sample_guard.max_interval_ms` in periods of the IMU's rate: above 1.5 a
+/// sample on time is never a gap, up to 5 at most three lost samples in a row pass unseen.
+pub const MAX_INTERVAL_PERIODS: (f64, f64) = (1.5, 5.0);
+
+/// The IMU's rate measured from its stamps: the mean period over a window of about
+/// `rate_window_ms`, from the sequence numbers and stamps at the window's two ends (so lost
+/// samples and a FIFO's bursts do not bias it).
+#[derive(Debug, Clone)]
+struct RateCheck {
+    /// The expected period (ns).
+    period_ns: f64,
+    /// Sequence number and stamp where the current window began.
+    anchor: Option<(u64, u64)>,
+    /// The last window was off the rate.
+    fault: bool,
+}
+
+impl RateCheck {
+    /// Takes an accepted sample; whether the rate is faulted (from the end of a window off
+    /// the rate to the end of one within it). A sequence that goes back or a resync starts a
+    /// new window and keeps the fault as it was.
+    ///
+    /// # Real-time
+    /// Does not allocate, lock or block.
+    fn measure(
+        &mut self,
+        reading: &ImuSample,
+        resynced: bool,
+        window_ns: u64,
+        tolerance: f64,
+    ) -> bool {
+        match self.anchor {
+            Some((seq, stamp)) if !resynced && reading.seq > seq && reading.stamp_ns > stamp => {
+                let span_ns = reading.stamp_ns - stamp;
+                if span_ns >= window_ns {
+                    let measured_ns = span_ns as f64 / (reading.seq - seq) as f64;
+                    self.fault = (measured_ns / self.period_ns - 1.0).abs() > tolerance;
+                    self.anchor = Some((reading.seq, reading.stamp_ns));
+                }
+            }
+            _ => self.anchor = Some((reading.seq, reading.stamp_ns)),
+        }
+        self.fault
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -311,6 +421,125 @@ mod tests {
                 0.5 * wobble,
             ],
         }
+    }
+
+    /// A stream at `period_ns` from seq 0, checked against 100 Hz; the verdicts.
+    fn at_period(g: &mut SampleGuard, period_ns: u64, n: u64) -> Vec<SampleVerdict> {
+        (0..n)
+            .map(|seq| {
+                let mut r = reading(seq);
+                r.stamp_ns = 1_000_000_000 + seq * period_ns;
+                g.check_at_stamp(&r)
+            })
+            .collect()
+    }
+
+    fn rate_guard() -> SampleGuard {
+        let mut g = guard();
+        g.expect_rate_hz(100.0).unwrap();
+        g
+    }
+
+    #[test]
+    fn max_interval_ms_must_follow_from_the_rate() {
+        // 25 ms: 2.5 periods at 100 Hz, 1.25 at 50 Hz (every sample a gap), 10 at 400 Hz.
+        assert!(guard().expect_rate_hz(100.0).is_ok());
+        assert!(guard().expect_rate_hz(200.0).is_ok());
+        for rate in [50.0, 400.0] {
+            let mut g = guard();
+            let text = g.expect_rate_hz(rate).unwrap_err().to_string();
+            assert!(text.contains("sample_guard.max_interval_ms"), "{text}");
+            assert!(text.contains(&format!("{rate} Hz")), "{text}");
+            assert_eq!(g.expected_rate_hz(), None, "unchanged");
+        }
+        for rate in [0.0, -1.0, f64::NAN, f64::INFINITY] {
+            assert!(guard().expect_rate_hz(rate).is_err(), "{rate}");
+        }
+    }
+
+    /// Red team (issue 30, finding 3): a driver at 50 Hz (or 200 Hz) with honest stamps passed
+    /// against a configured 100 Hz. The rate measured from the stamps over about a second, more
+    /// than 10 % off, is `IMU_RATE` at `rate_level` (EmergencyStop by default).
+    #[test]
+    fn an_imu_at_another_rate_is_a_fault_after_about_a_second() {
+        for (period_ms, first_fault) in [(20u64, 50usize), (5, 200), (12, 84)] {
+            let verdicts = at_period(&mut rate_guard(), period_ms * 1_000_000, 400);
+            let fault = verdicts
+                .iter()
+                .position(|v| v.faults.contains(Cause::IMU_RATE))
+                .unwrap_or_else(|| panic!("{period_ms} ms: never faulted"));
+            // The first window closes at the first sample 1 s after the first one.
+            assert_eq!(fault, first_fault, "{period_ms} ms");
+            assert_eq!(verdicts[fault].level, Level::EmergencyStop);
+            assert!(
+                verdicts[fault].accepted,
+                "the sample itself is not rejected"
+            );
+            // And it stays faulted while the rate stays wrong.
+            assert!(
+                verdicts[fault..]
+                    .iter()
+                    .all(|v| v.faults.contains(Cause::IMU_RATE))
+            );
+        }
+    }
+
+    #[test]
+    fn the_rate_within_its_tolerance_passes_whatever_is_lost_or_bunched() {
+        // 100 Hz, 95 Hz and 109 Hz (within 10 %), and a long run.
+        for period_ns in [10_000_000, 10_526_316, 9_174_312] {
+            let verdicts = at_period(&mut rate_guard(), period_ns, 1000);
+            assert!(
+                verdicts.iter().all(|v| !v.faults.contains(Cause::IMU_RATE)),
+                "period {period_ns} ns"
+            );
+        }
+        // Lost samples: the sequence numbers say how many periods passed.
+        let mut g = rate_guard();
+        for seq in (0..600).filter(|seq| seq % 7 != 3) {
+            let v = g.check_at_stamp(&reading(seq));
+            assert!(!v.faults.contains(Cause::IMU_RATE), "seq {seq}");
+        }
+        // A FIFO's bursts: received late and in a bunch, but with the sensor's stamps.
+        let mut g = rate_guard();
+        for seq in 0..600u64 {
+            let r = reading(seq);
+            let received = r.stamp_ns + (seq % 10) * 1_000_000 + 30_000_000;
+            let received = received - received % 40_000_000;
+            let v = g.check(&r, received.max(r.stamp_ns));
+            assert!(!v.faults.contains(Cause::IMU_RATE), "seq {seq}");
+        }
+    }
+
+    #[test]
+    fn a_rate_fault_clears_after_a_window_at_the_rate_and_is_unchecked_without_a_rate() {
+        let mut g = rate_guard();
+        let mut stamp = 1_000_000_000;
+        let mut faulted_at = None;
+        let mut cleared_at = None;
+        for seq in 0..400u64 {
+            // 50 Hz for 2 s, then 100 Hz.
+            stamp += if seq < 100 { 20_000_000 } else { 10_000_000 };
+            let mut r = reading(seq);
+            r.stamp_ns = stamp;
+            let v = g.check_at_stamp(&r);
+            let faulted = v.faults.contains(Cause::IMU_RATE);
+            if faulted && faulted_at.is_none() {
+                faulted_at = Some(seq);
+            }
+            if !faulted && faulted_at.is_some() && cleared_at.is_none() {
+                cleared_at = Some(seq);
+            }
+        }
+        assert_eq!(faulted_at, Some(50));
+        // Windows close at samples 50 and 101 (1 s of stamps each, both mostly 50 Hz); the
+        // one from 101, wholly at 100 Hz, closes at 201 and clears it.
+        assert_eq!(cleared_at, Some(201));
+        // Without a configured rate nothing is measured.
+        let verdicts = at_period(&mut guard(), 20_000_000, 400);
+        assert!(verdicts.iter().all(|v| !v.faults.contains(Cause::IMU_RATE)));
+        assert_eq!(guard().expected_rate_hz(), None);
+        assert_eq!(rate_guard().expected_rate_hz(), Some(100.0));
     }
 
     #[test]

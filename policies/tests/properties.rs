@@ -210,10 +210,13 @@ fn debounce_config() -> impl Strategy<Value = DebounceConfig> {
 
 proptest! {
     #[test]
-    fn no_path_leaves_emergency_stop_without_a_reset(
+    fn no_path_leaves_a_latched_emergency_stop_without_a_reset(
         events in prop::collection::vec(event(false), 1..400)
     ) {
-        let mut p = policy();
+        // Every stop latches here, stale input's too.
+        let mut config = tipguard_policies::testing::mechanics_policy();
+        config.sample_guard.stale_latches = true;
+        let mut p = Policy::new(&config, SHAPE).unwrap();
         let mut stopped = false;
         for outcome in run(&mut p, &events) {
             let Outcome::Decision(d) = outcome else { unreachable!("no resets generated") };
@@ -222,6 +225,28 @@ proptest! {
                 prop_assert_eq!(d.speed_scale, 0.0);
             }
             stopped |= d.level == Level::EmergencyStop;
+        }
+    }
+
+    /// With the default protective stale stop, the only stop that ends without a reset is one
+    /// held for stale input alone, and it ends at SlowDown once stale input is no longer
+    /// requested.
+    #[test]
+    fn only_a_stop_for_stale_input_alone_ends_by_itself_and_then_at_slow_down(
+        events in prop::collection::vec(event(false), 1..400)
+    ) {
+        let mut p = policy();
+        let mut stop_cause = None;
+        for outcome in run(&mut p, &events) {
+            let Outcome::Decision(d) = outcome else { unreachable!("no resets generated") };
+            if let Some(cause) = stop_cause
+                && d.level < Level::EmergencyStop
+            {
+                prop_assert_eq!(cause, Cause::STALE_INPUT);
+                prop_assert_eq!(d.level, Level::SlowDown);
+                prop_assert!(!d.active.contains(Cause::STALE_INPUT), "{:?}", d);
+            }
+            stop_cause = (d.level == Level::EmergencyStop).then_some(d.cause);
         }
     }
 

@@ -451,7 +451,13 @@ pub fn load_tick(options: &Options) -> Result<Tick, InitError> {
             });
         }
     }
-    build_tick(&model, &options.model, &config)
+    let mut tick = build_tick(&model, &options.model, &config)?;
+    tick.expect_imu_rate_hz(options.imu_rate_hz)
+        .map_err(|source| InitError::Tick {
+            path: options.model.clone(),
+            source,
+        })?;
+    Ok(tick)
 }
 
 /// The rate the model was trained at against the rate the supervisor is told the IMU runs at:

@@ -587,6 +587,17 @@ fn an_imu_at_the_wrong_rate_stops_the_rover() {
                 c.level == Level::EmergencyStop.as_u8() && c.kind() == Some(CommandKind::Sample)
             })
             .unwrap_or_else(|| panic!("{rate_hz} Hz against 100 Hz: never stopped"));
+        assert_eq!(
+            Cause::from_bits_truncate(stop.cause),
+            Cause::IMU_RATE,
+            "{rate_hz} Hz: {stop:?}"
+        );
+        // After a second of stamps.
+        assert_eq!(
+            stop.sample_seq,
+            u64::from(rate_hz),
+            "{rate_hz} Hz: {stop:?}"
+        );
         println!(
             "{rate_hz} Hz: stopped at sample {} ({:?})",
             stop.sample_seq, stop

@@ -36,6 +36,7 @@ use crate::AXES;
 /// | 23  | `0x0080_0000`| `FOREIGN_SOURCE`    | a sample came from another publisher than the pinned IMU driver (rejected) |
 /// | 24  | `0x0100_0000`| `OVERRUN`           | the supervisor's ticks overran their budget in a row      |
 /// | 25  | `0x0200_0000`| `WINDOW_REFILLING`  | the forecaster window is refilling; the detector is blind|
+/// | 26  | `0x0400_0000`| `IMU_RATE`          | the rate measured from the stamps is off the configured one |
 ///
 /// The axis bits follow the order of the IMU sample (accel x, y, z, gyro x, y, z): bit `i` is
 /// axis `i`, see [`Cause::axis`].
@@ -114,12 +115,15 @@ impl Cause {
     pub const OVERRUN: Cause = Cause(1 << 24);
     /// The forecaster window is refilling and the detector does not judge (bit 25).
     pub const WINDOW_REFILLING: Cause = Cause(1 << 25);
+    /// The IMU's rate, measured from its stamps over about a second, is off the configured
+    /// rate by more than the tolerance.
+    pub const IMU_RATE: Cause = Cause(1 << 26);
 
     /// The six axis bits.
     pub const AXES_MASK: Cause = Cause(0x3F);
     /// The detector bits (`MSE | MAE`).
     pub const DETECTOR_MASK: Cause = Cause(Self::MSE.0 | Self::MAE.0);
-    /// The sample fault bits (bits 16 to 20, 22 and 23; stale input is the policy's own).
+    /// The sample fault bits (bits 16 to 20, 22, 23 and 26; stale input is the policy's own).
     pub const SAMPLE_FAULT_MASK: Cause = Cause(
         Self::NON_FINITE.0
             | Self::STUCK_AXIS.0
@@ -127,7 +131,8 @@ impl Cause {
             | Self::SEQUENCE_GAP.0
             | Self::TIME_ORDER.0
             | Self::STAMP_AHEAD.0
-            | Self::FOREIGN_SOURCE.0,
+            | Self::FOREIGN_SOURCE.0
+            | Self::IMU_RATE.0,
     );
     /// Every defined bit.
     pub const ALL: Cause = Cause(
@@ -142,7 +147,7 @@ impl Cause {
     );
 
     /// Every named flag with its name, in bit order (for display and documentation).
-    pub const NAMED: [(Cause, &'static str); 21] = [
+    pub const NAMED: [(Cause, &'static str); 22] = [
         (Self::ACCEL_X, "ACCEL_X"),
         (Self::ACCEL_Y, "ACCEL_Y"),
         (Self::ACCEL_Z, "ACCEL_Z"),
@@ -163,6 +168,7 @@ impl Cause {
         (Self::FOREIGN_SOURCE, "FOREIGN_SOURCE"),
         (Self::OVERRUN, "OVERRUN"),
         (Self::WINDOW_REFILLING, "WINDOW_REFILLING"),
+        (Self::IMU_RATE, "IMU_RATE"),
         // Kept last so `NAMED` covers the detector mask too in one lookup.
         (Self::DETECTOR_MASK, "DETECTOR"),
     ];
@@ -335,7 +341,7 @@ mod tests {
     #[test]
     fn bit_table_is_stable() {
         // Pins the wire format: change nothing here without changing the ipc layout docs.
-        let expected: [(Cause, u32); 20] = [
+        let expected: [(Cause, u32); 21] = [
             (Cause::ACCEL_X, 0x1),
             (Cause::ACCEL_Y, 0x2),
             (Cause::ACCEL_Z, 0x4),
@@ -356,6 +362,7 @@ mod tests {
             (Cause::FOREIGN_SOURCE, 0x80_0000),
             (Cause::OVERRUN, 0x100_0000),
             (Cause::WINDOW_REFILLING, 0x200_0000),
+            (Cause::IMU_RATE, 0x400_0000),
         ];
         let mut all = 0;
         for (flag, bits) in expected {
