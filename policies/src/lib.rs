@@ -299,7 +299,7 @@ pub use escalation::{Escalation, Request, ResetError};
 pub use mount::ImuMount;
 pub use policy::{Decision, ForecastShape, Policy, PolicyInput};
 pub use residual::{Residual, ResidualScorer, ScoreError, ScorerBuildError};
-pub use sample_guard::{MAX_INTERVAL_PERIODS, SampleGuard, SampleVerdict};
+pub use sample_guard::{MIN_INTERVAL_PERIODS, SampleGuard, SampleVerdict};
 pub use stability::{StabilityConfig, StabilityGuard, StabilityReading};
 pub use tilt::{STANDARD_GRAVITY_MPS2, TiltConfig, TiltGuard, TiltReading, TipAngles};
 pub use tipguard_fileio::ReadFileError;

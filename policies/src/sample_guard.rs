@@ -148,9 +148,9 @@ impl SampleGuard {
     /// Check the IMU's rate against `rate_hz` from here on (init: the supervisor's
     /// `--imu-rate-hz`, or the model's rate). Without it the rate is not checked.
     ///
-    /// `max_interval_ms` follows from the rate: it must lie within
-    /// [`MAX_INTERVAL_PERIODS`] periods (2.5, one lost sample, is the default's at 100 Hz),
-    /// or every sample would be a gap (below) or lost samples would pass unseen (above).
+    /// `max_interval_ms` follows from the rate: at least [`MIN_INTERVAL_PERIODS`] periods
+    /// (below, every sample on time would be a gap; 2.5, one lost sample, is the default's at
+    /// 100 Hz), and at most the stale deadline (a longer gap is stale input anyway).
     ///
     /// # Errors
     /// [`ConfigError::OutOfRange`] for a rate that is not positive and finite, or a
@@ -165,17 +165,17 @@ impl SampleGuard {
             });
         }
         let period_ms = 1.0e3 / rate_hz;
-        let (lo, hi) = MAX_INTERVAL_PERIODS;
+        let lo_ms = MIN_INTERVAL_PERIODS * period_ms;
+        let hi_ms = self.stale_after_ns as f64 * 1.0e-6;
         let interval_ms = self.max_interval_ns as f64 * 1.0e-6;
-        if !(lo * period_ms..=hi * period_ms).contains(&interval_ms) {
+        if !(lo_ms..=hi_ms.max(lo_ms)).contains(&interval_ms) {
             return Err(ConfigError::OutOfRange {
                 key: "sample_guard.max_interval_ms".to_owned(),
                 value: interval_ms,
                 allowed: format!(
-                    "{lo} to {hi} periods of the IMU at {rate_hz} Hz: {:.3} to {:.3} ms \
-                     (2.5 periods, {:.3} ms, flags one lost sample)",
-                    lo * period_ms,
-                    hi * period_ms,
+                    "{MIN_INTERVAL_PERIODS} periods of the IMU at {rate_hz} Hz ({lo_ms:.3} ms) \
+                     to the stale deadline ({hi_ms:.3} ms); 2.5 periods, {:.3} ms, flags one \
+                     lost sample",
                     2.5 * period_ms
                 ),
             });
@@ -339,9 +339,9 @@ impl SampleGuard {
     }
 }
 
-/// The range of `sample_guard.max_interval_ms` in periods of the IMU's rate: above 1.5 a
-/// sample on time is never a gap, up to 5 at most three lost samples in a row pass unseen.
-pub const MAX_INTERVAL_PERIODS: (f64, f64) = (1.5, 5.0);
+/// The least `sample_guard.max_interval_ms` in periods of the IMU's rate: from 1.5 a sample
+/// on time (give or take half a period of jitter) is never a gap.
+pub const MIN_INTERVAL_PERIODS: f64 = 1.5;
 
 /// The IMU's rate measured from its stamps: the mean period over a window of about
 /// `rate_window_ms`, from the sequence numbers and stamps at the window's two ends (so lost
@@ -442,10 +442,14 @@ mod tests {
 
     #[test]
     fn max_interval_ms_must_follow_from_the_rate() {
-        // 25 ms: 2.5 periods at 100 Hz, 1.25 at 50 Hz (every sample a gap), 10 at 400 Hz.
+        // 25 ms: 2.5 periods at 100 Hz, 10 at 400 Hz (within the 50 ms stale deadline), 1.25
+        // at 50 Hz (every sample a gap).
         assert!(guard().expect_rate_hz(100.0).is_ok());
-        assert!(guard().expect_rate_hz(200.0).is_ok());
-        for rate in [50.0, 400.0] {
+        assert!(guard().expect_rate_hz(400.0).is_ok());
+        let mut config = SampleGuardConfig::default();
+        config.max_interval_ms = 60.0;
+        assert!(SampleGuard::new(&config).expect_rate_hz(100.0).is_err(), "past the deadline");
+        for rate in [50.0, 30.0] {
             let mut g = guard();
             let text = g.expect_rate_hz(rate).unwrap_err().to_string();
             assert!(text.contains("sample_guard.max_interval_ms"), "{text}");
