@@ -375,6 +375,13 @@ impl Outbox for Collected {
     /// # Real-time
     /// Not on a real-time path (offline); log events are not compared.
     fn log(&mut self, _event: LogEvent) {}
+    /// No durable latch store in a reproduction: it starts as the recorded run did.
+    fn persist_latch(&mut self, _latch: &tipguard_core::LatchRecord) -> bool {
+        true
+    }
+    fn latch_store_failed(&self) -> bool {
+        false
+    }
 }
 
 /// Replays `messages` (a run's, in file order, from its first file) through a fresh loop

@@ -45,6 +45,13 @@ impl Outbox for BlackBox {
         self.0.write(&Record::Status(*status)).unwrap();
     }
     fn log(&mut self, _event: LogEvent) {}
+    /// No durable latch store in a test run starts afresh.
+    fn persist_latch(&mut self, _latch: &tipguard_core::LatchRecord) -> bool {
+        true
+    }
+    fn latch_store_failed(&self) -> bool {
+        false
+    }
 }
 
 /// A host clock the test sets before each call; every read moves it 1 us on, and by `jump`

@@ -81,6 +81,9 @@ pub enum DemoError {
     /// The PNG.
     #[error(transparent)]
     Plot(#[from] tipguard_plot::PlotError),
+    /// The demo rover's latch store.
+    #[error(transparent)]
+    Latch(#[from] tipguard_supervisor::latch::LatchError),
     /// The output folder.
     #[error("cannot write {path}: {source}")]
     Write {
@@ -206,6 +209,12 @@ pub fn run(args: Args) -> Result<(), DemoError> {
     // A budget of 250 ms (a rover's is 1 ms): this virtual machine stalls for up to 120 ms,
     // and an overrun changes a decision (OVERRUN), so the live run could no longer be
     // compared with the offline one.
+    // Each demo drives a new simulated rover: a fresh latch store of its own (a real rover
+    // keeps one store for good, and a latched stop in it holds across restarts).
+    let store = std::env::temp_dir().join(format!("{prefix}.latch"));
+    let _ = std::fs::remove_file(&store);
+    tipguard_supervisor::latch::LatchFile::new(&store).create_fresh()?;
+    let store_s = store.display().to_string();
     let supervisor = Process::start(
         "supervise",
         &[
@@ -219,6 +228,8 @@ pub fn run(args: Args) -> Result<(), DemoError> {
             &prefix,
             "--budget-us",
             "250000",
+            "--latch-store",
+            &store_s,
         ],
         &args.out,
     )?;

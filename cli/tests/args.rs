@@ -174,6 +174,8 @@ fn reset_supervise_demo_numbers_out_of_range_are_usage_errors() {
             "/nonexistent.json",
             "--prefix",
             &prefix,
+            "--latch-store",
+            "/nonexistent/latch",
         ],
         "budget-us",
         &["0", "18446744073709551615"],

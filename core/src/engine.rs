@@ -125,6 +125,36 @@ pub trait Outbox {
     fn log_dropped(&self) -> u64 {
         0
     }
+    /// Hands the latch's new state to the durable latch store, to be written off the loop's
+    /// thread after the command that made it (already sent); false when it could not be
+    /// queued (the engine offers it again with the next command). An outbox without a store
+    /// (evaluation, the closed loop, tests: each run starts afresh) says so in its doc.
+    ///
+    /// # Real-time
+    /// Must not allocate, lock or block.
+    fn persist_latch(&mut self, latch: &LatchRecord) -> bool;
+    /// Whether the durable latch store has failed a write (the rover is then stopped,
+    /// `LATCH_STORE`, until a write succeeds and an operator resets the stop).
+    ///
+    /// # Real-time
+    /// Must not allocate, lock or block.
+    fn latch_store_failed(&self) -> bool;
+}
+
+/// The latch as the durable store keeps it: written whenever the stop number or the latch
+/// changes, read at the next start ([`Tick::restore`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct LatchRecord {
+    /// The stop number ([`Tick::stop_id`]): stop numbers go on across runs.
+    pub stop_id: u64,
+    /// Whether that stop is latched now.
+    pub latched: bool,
+    /// Its cause (the command's), while latched.
+    pub cause: Cause,
+    /// The run that wrote it.
+    pub run_id: u64,
+    /// When (ns, the host's monotonic clock; the store adds the boot id it belongs to).
+    pub stamp_ns: u64,
 }
 
 /// What a run did, printed when it ends.
@@ -217,6 +247,8 @@ pub struct Engine<O: Outbox, H: Host> {
     dropping: bool,
     heap_base: u64,
     pool_base: u64,
+    /// The latch state the store was last handed: (stop number, latched).
+    persisted: (u64, bool),
 }
 
 impl<O: Outbox, H: Host> Engine<O, H> {
@@ -236,6 +268,7 @@ impl<O: Outbox, H: Host> Engine<O, H> {
             version: WIRE_VERSION,
             ..status
         };
+        let persisted = (tick.stop_id(), tick.is_latched());
         Engine {
             tick,
             outbox,
@@ -251,6 +284,7 @@ impl<O: Outbox, H: Host> Engine<O, H> {
             dropping: false,
             heap_base: 0,
             pool_base: 0,
+            persisted,
         }
     }
 
@@ -333,6 +367,7 @@ impl<O: Outbox, H: Host> Engine<O, H> {
         received_ns: u64,
         foreign: bool,
     ) -> bool {
+        self.check_store();
         let mut ns = [0; STAGES];
         ns[Stage::Receive as usize] = saturate_ns(received_ns.saturating_sub(start_ns));
         if self.tick.last_tick_ns().is_none() {
@@ -426,6 +461,7 @@ impl<O: Outbox, H: Host> Engine<O, H> {
     /// # Real-time
     /// Does not allocate (counted), lock or block.
     pub fn on_silence(&mut self, now_ns: u64) {
+        self.check_store();
         match self.tick.on_silence(now_ns) {
             Silence::AwaitingInput => {
                 let command =
@@ -461,6 +497,7 @@ impl<O: Outbox, H: Host> Engine<O, H> {
     /// # Real-time
     /// Does not allocate (beyond a pool-served loan), lock or block.
     pub fn on_reset(&mut self, request: &ResetRequest, now_ns: u64) {
+        self.check_store();
         let outcome = self
             .gate
             .admit(request, now_ns)
@@ -530,7 +567,33 @@ impl<O: Outbox, H: Host> Engine<O, H> {
         }
         self.outbox.send_command(&command);
         self.command_seq += 1;
+        // The stop is out first; then the store is told (it writes off this thread).
+        let latch = (self.tick.stop_id(), self.tick.is_latched());
+        if latch != self.persisted {
+            let record = LatchRecord {
+                stop_id: latch.0,
+                latched: latch.1,
+                cause: if latch.1 {
+                    Cause::from_bits_truncate(command.cause)
+                } else {
+                    Cause::NONE
+                },
+                run_id: command.run_id,
+                stamp_ns: command.stamp_ns,
+            };
+            if self.outbox.persist_latch(&record) {
+                self.persisted = latch;
+            }
+        }
         command
+    }
+
+    /// Tells the tick whether the latch store is failing, before a decision.
+    ///
+    /// # Real-time
+    /// Does not allocate, lock or block.
+    fn check_store(&mut self) {
+        self.tick.set_store_fault(self.outbox.latch_store_failed());
     }
 
     /// The host time the last sample was received (the tick's clock; 0 before the first).

@@ -25,7 +25,7 @@ pub mod engine;
 pub mod reset;
 mod tick;
 
-pub use engine::{Engine, Host, LogEvent, Outbox, Summary, command_for};
+pub use engine::{Engine, Host, LatchRecord, LogEvent, Outbox, Summary, command_for};
 pub use reset::{DEFAULT_RESET_MAX_AGE_NS, ResetGate, ResetRefusal};
 pub use tick::{
     NoClock, OfflineReset, OfflineRun, Silence, Stage, StageClock, Tick, TickBuildError,

@@ -175,6 +175,8 @@ pub struct Tick {
     last_now_ns: Option<u64>,
     last_decision: Option<Decision>,
     stops: u64,
+    /// At EmergencyStop now (restored from the latch store, or the last decision's level).
+    in_stop: bool,
     policy_hash: u64,
 }
 
@@ -222,6 +224,7 @@ impl Tick {
             last_now_ns: None,
             last_decision: None,
             stops: 0,
+            in_stop: false,
             policy_hash: config.effective_hash(),
         })
     }
@@ -250,8 +253,10 @@ impl Tick {
     ///
     /// # Errors
     /// [`TickBuildError::Policy`] when `sample_guard.max_interval_ms` does not follow from
-    /// the rate ([`SampleGuard::expect_rate_hz`]) or the rate is not positive and finite.
+    /// the rate ([`SampleGuard::check_interval_for_rate`]) or the rate is not positive and
+    /// finite.
     pub fn expect_imu_rate_hz(&mut self, rate_hz: f64) -> Result<(), TickBuildError> {
+        self.guard.check_interval_for_rate(rate_hz)?;
         Ok(self.guard.expect_rate_hz(rate_hz)?)
     }
 
@@ -305,15 +310,39 @@ impl Tick {
         self.stops
     }
 
+    /// Whether an EmergencyStop is latched now (a protective stop is not).
+    pub fn is_latched(&self) -> bool {
+        self.policy.is_latched()
+    }
+
+    /// Starts from the durable latch store's record (init, before the first tick): stop
+    /// numbers go on from `stop_id`, and when `latched` the tick starts latched at that stop,
+    /// for `cause`, which only an operator's reset of `stop_id` releases.
+    pub fn restore(&mut self, stop_id: u64, latched: bool, cause: Cause) {
+        self.stops = stop_id;
+        if latched {
+            self.policy.restore_latch(cause);
+            self.in_stop = true;
+        }
+    }
+
+    /// Tells the policy whether the durable latch store is failing (EmergencyStop
+    /// `LATCH_STORE` while it is).
+    ///
+    /// # Real-time
+    /// Does not allocate, lock or block.
+    pub fn set_store_fault(&mut self, failed: bool) {
+        self.policy.set_store_fault(failed);
+    }
+
     /// Counts a stop when a decision enters EmergencyStop.
     #[inline]
     fn record(&mut self, decision: Decision) {
-        let was_stopped = self
-            .last_decision
-            .is_some_and(|d| d.level == Level::EmergencyStop);
-        if decision.level == Level::EmergencyStop && !was_stopped {
+        let stopped = decision.level == Level::EmergencyStop;
+        if stopped && !self.in_stop {
             self.stops += 1;
         }
+        self.in_stop = stopped;
         self.last_decision = Some(decision);
     }
 
@@ -340,6 +369,7 @@ impl Tick {
             });
         }
         let decision = self.policy.reset(now_ns.max(last_now))?;
+        self.in_stop = false;
         self.last_decision = Some(decision);
         Ok(decision)
     }

@@ -3,7 +3,7 @@
 //! memory: every command stamped and numbered by the engine, the log line built from the very
 //! command sent, the stale deadline, a foreign sample, resets and the budget.
 
-use tipguard_core::{Engine, Host, LogEvent, Outbox, ResetGate, Tick};
+use tipguard_core::{Engine, Host, LatchRecord, LogEvent, Outbox, ResetGate, Tick};
 use tipguard_lstm_kernel::ModelFile;
 use tipguard_policies::{Cause, ImuSample, Level, PolicyConfig};
 use tipguard_wire::{
@@ -27,6 +27,9 @@ struct Recorder {
     commands: Vec<SafetyCommand>,
     statuses: Vec<SupervisorStatus>,
     log: Vec<LogEvent>,
+    latches: Vec<LatchRecord>,
+    /// What `latch_store_failed` answers.
+    store_failed: bool,
 }
 
 impl Outbox for Recorder {
@@ -38,6 +41,13 @@ impl Outbox for Recorder {
     }
     fn log(&mut self, event: LogEvent) {
         self.log.push(event);
+    }
+    fn persist_latch(&mut self, latch: &LatchRecord) -> bool {
+        self.latches.push(*latch);
+        true
+    }
+    fn latch_store_failed(&self) -> bool {
+        self.store_failed
     }
 }
 
@@ -305,4 +315,81 @@ fn a_backlog_older_than_the_stale_deadline_is_dropped_counted_and_flagged_as_a_g
         "the drop is logged once, naming the first sample"
     );
     assert_eq!((summary.samples_stale, summary.samples_unjudged), (25, 25));
+}
+
+/// Issue 30 item 1: the engine hands the durable store every change of the stop number or the
+/// latch, each after the command that made it was sent, with that command's run, stamp and
+/// cause; a stop restored from the store starts latched with its number and is not handed
+/// back; a failed store stops the rover with LATCH_STORE.
+#[test]
+fn every_latch_change_goes_to_the_store_after_its_command() {
+    let mut e = engine(1_000, u64::MAX);
+    feed(&mut e, 0, 100, 0.0);
+    feed(&mut e, 100, 160, 60.0);
+    let (_, out) = e.finish();
+    let stop = out
+        .commands
+        .iter()
+        .position(|c| c.level() == Level::EmergencyStop && c.kind() == Some(CommandKind::Sample))
+        .expect("the roll latches a stop");
+    let command = out.commands[stop];
+    assert_eq!(
+        out.latches,
+        [LatchRecord {
+            stop_id: 1,
+            latched: true,
+            cause: Cause::from_bits_truncate(command.cause),
+            run_id: RUN,
+            stamp_ns: command.stamp_ns,
+        }],
+        "one change, the stop, stored with its command's cause"
+    );
+
+    // Restored: latched from the first sample, stop 4 still, nothing handed back until the
+    // reset of stop 4 releases it.
+    let mut tick = Tick::new(&model(), &policy()).unwrap();
+    tick.restore(4, true, Cause::NON_FINITE);
+    let mut e = Engine::new(
+        tick,
+        Recorder::default(),
+        Clock {
+            now_ns: T0,
+            step_ns: 1_000,
+        },
+        ResetGate::new(RUN, 2_000 * MS),
+        u64::MAX,
+        SupervisorStatus::default(),
+    );
+    feed(&mut e, 0, 50, 0.0);
+    let at = T0 + 50 * 10 * MS;
+    e.on_reset(&ResetRequest::new(1, RUN, 4, at), at);
+    let (_, out) = e.finish();
+    let judged: Vec<&SafetyCommand> = out
+        .commands
+        .iter()
+        .filter(|c| c.kind() == Some(CommandKind::Sample))
+        .collect();
+    assert!(judged.iter().all(|c| c.level() == Level::EmergencyStop
+        && Cause::from_bits_truncate(c.cause) == Cause::NON_FINITE));
+    assert_eq!(out.statuses.last().unwrap().stop_id, 4);
+    assert_eq!(out.latches.len(), 1, "{:?}", out.latches);
+    assert_eq!(
+        (out.latches[0].stop_id, out.latches[0].latched),
+        (4, false),
+        "the release is stored"
+    );
+
+    // A failed store: EmergencyStop LATCH_STORE on the next decision.
+    let mut e = engine(1_000, u64::MAX);
+    feed(&mut e, 0, 50, 0.0);
+    e.outbox().store_failed = true;
+    feed(&mut e, 50, 51, 0.0);
+    let (_, out) = e.finish();
+    let last = out
+        .commands
+        .iter()
+        .rfind(|c| c.kind() == Some(CommandKind::Sample))
+        .unwrap();
+    assert_eq!(last.level(), Level::EmergencyStop);
+    assert!(Cause::from_bits_truncate(last.cause).contains(Cause::LATCH_STORE));
 }

@@ -221,6 +221,13 @@ impl Outbox for LastCommand {
     }
     fn send_status(&mut self, _: &SupervisorStatus) {}
     fn log(&mut self, _: tipguard_core::LogEvent) {}
+    /// No durable latch store in the closed loop: every simulated run starts afresh.
+    fn persist_latch(&mut self, _latch: &tipguard_core::LatchRecord) -> bool {
+        true
+    }
+    fn latch_store_failed(&self) -> bool {
+        false
+    }
 }
 
 /// The fraction of full speed a controller may drive at `level` (the ceiling of

@@ -102,6 +102,16 @@ impl Outbox for Sockets<'_> {
     fn log_dropped(&self) -> u64 {
         self.log.dropped()
     }
+
+    /// No durable latch store: a transport baseline for the latency benchmark, never a rover's
+    /// supervisor (it says so at start).
+    fn persist_latch(&mut self, _latch: &tipguard_supervisor::LatchRecord) -> bool {
+        true
+    }
+
+    fn latch_store_failed(&self) -> bool {
+        false
+    }
 }
 
 /// What the UDP loop did, beyond the runner's [`Summary`].

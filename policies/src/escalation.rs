@@ -102,6 +102,16 @@ impl Escalation {
         self.level == Level::EmergencyStop && self.latched
     }
 
+    /// Starts latched at EmergencyStop for `cause` (a stop restored from the durable latch
+    /// store at start), as if it had been raised at sample `seq`.
+    pub fn restore_latch(&mut self, cause: Cause, seq: u64) {
+        self.level = Level::EmergencyStop;
+        self.latched = true;
+        self.cause = cause;
+        self.cause_seq = seq;
+        self.below_since_ns = None;
+    }
+
     /// Whether an EmergencyStop for `cause` latches: any cause outside the protective set
     /// (and a stop with no cause at all) does.
     #[inline]

@@ -124,6 +124,9 @@ pub struct Policy {
 
     epoch_ns: Option<u64>,
     last_accepted_ns: Option<u64>,
+    /// The durable latch store failed (a write; set by the supervisor): EmergencyStop
+    /// `LATCH_STORE` while set.
+    store_fault: bool,
     /// Accepted samples since the last gap in accepted samples longer than the stale deadline,
     /// while fewer than a clean window ([`ForecastShape::samples_to_judge`]); `None` when no
     /// gap is being recovered from.
@@ -179,6 +182,7 @@ impl Policy {
             accepted_since_reset: 0,
             epoch_ns: None,
             last_accepted_ns: None,
+            store_fault: false,
             since_gap: None,
             last_seq: 0,
         })
@@ -197,6 +201,27 @@ impl Policy {
     /// The detector's state (debounce counts, votes), for status.
     pub fn detector(&self) -> &Detector {
         &self.detector
+    }
+
+    /// Whether an EmergencyStop is latched (a protective stop is not).
+    pub fn is_latched(&self) -> bool {
+        self.escalation.is_latched()
+    }
+
+    /// Starts latched at EmergencyStop for `cause`: a stop the durable latch store held when
+    /// the supervisor started (init, before the first tick). Only [`Policy::reset`] releases
+    /// it, as any latched stop.
+    pub fn restore_latch(&mut self, cause: Cause) {
+        self.escalation.restore_latch(cause, 0);
+    }
+
+    /// Whether the durable latch store is failing (the supervisor's writer reports it): while
+    /// set, EmergencyStop `LATCH_STORE`, and a reset is refused.
+    ///
+    /// # Real-time
+    /// Does not allocate, lock or block.
+    pub fn set_store_fault(&mut self, failed: bool) {
+        self.store_fault = failed;
     }
 
     /// Whether the detector is blind while its window refills.
@@ -382,6 +407,9 @@ impl Policy {
             Cause::NONE
         };
         offer(self.overrun.level(self.overruns), overrun_cause);
+        if self.store_fault {
+            offer(Level::EmergencyStop, Cause::LATCH_STORE);
+        }
         // Stale now, or a gap not yet followed by a clean window.
         if self.stale(now_ns) || self.since_gap.is_some() {
             offer(Level::EmergencyStop, Cause::STALE_INPUT);

@@ -145,25 +145,32 @@ impl SampleGuard {
         }
     }
 
-    /// Check the IMU's rate against `rate_hz` from here on (init: the supervisor's
-    /// `--imu-rate-hz`, or the model's rate). Without it the rate is not checked.
+    /// Check the IMU's rate against `rate_hz` from here on (init: the model's rate, then the
+    /// supervisor's `--imu-rate-hz`). Without it the rate is not checked.
     ///
-    /// `max_interval_ms` follows from the rate: at least [`MIN_INTERVAL_PERIODS`] periods
+    /// # Errors
+    /// [`ConfigError::OutOfRange`] for a rate that is not positive and finite; the guard is
+    /// then unchanged.
+    pub fn expect_rate_hz(&mut self, rate_hz: f64) -> Result<(), ConfigError> {
+        check_rate(rate_hz)?;
+        self.rate = Some(RateCheck {
+            period_ns: 1.0e9 / rate_hz,
+            anchor: None,
+            fault: false,
+        });
+        Ok(())
+    }
+
+    /// Whether `max_interval_ms` follows from the IMU's rate (checked where a deployment's
+    /// rate is given: the supervisor's start): at least [`MIN_INTERVAL_PERIODS`] periods
     /// (below, every sample on time would be a gap; 2.5, one lost sample, is the default's at
     /// 100 Hz), and at most the stale deadline (a longer gap is stale input anyway).
     ///
     /// # Errors
-    /// [`ConfigError::OutOfRange`] for a rate that is not positive and finite, or a
-    /// `sample_guard.max_interval_ms` outside those periods at this rate, naming the range in
-    /// ms; the guard is then unchanged.
-    pub fn expect_rate_hz(&mut self, rate_hz: f64) -> Result<(), ConfigError> {
-        if !(rate_hz.is_finite() && rate_hz > 0.0) {
-            return Err(ConfigError::OutOfRange {
-                key: "imu_rate_hz".to_owned(),
-                value: rate_hz,
-                allowed: "a positive, finite rate in Hz".to_owned(),
-            });
-        }
+    /// [`ConfigError::OutOfRange`] naming `sample_guard.max_interval_ms`, the rate and the
+    /// range in ms (or `imu_rate_hz` for a rate that is not positive and finite).
+    pub fn check_interval_for_rate(&self, rate_hz: f64) -> Result<(), ConfigError> {
+        check_rate(rate_hz)?;
         let period_ms = 1.0e3 / rate_hz;
         let lo_ms = MIN_INTERVAL_PERIODS * period_ms;
         let hi_ms = self.stale_after_ns as f64 * 1.0e-6;
@@ -180,11 +187,6 @@ impl SampleGuard {
                 ),
             });
         }
-        self.rate = Some(RateCheck {
-            period_ns: 1.0e9 / rate_hz,
-            anchor: None,
-            fault: false,
-        });
         Ok(())
     }
 
@@ -339,6 +341,18 @@ impl SampleGuard {
     }
 }
 
+fn check_rate(rate_hz: f64) -> Result<(), ConfigError> {
+    if rate_hz.is_finite() && rate_hz > 0.0 {
+        Ok(())
+    } else {
+        Err(ConfigError::OutOfRange {
+            key: "imu_rate_hz".to_owned(),
+            value: rate_hz,
+            allowed: "a positive, finite rate in Hz".to_owned(),
+        })
+    }
+}
+
 /// The least `sample_guard.max_interval_ms` in periods of the IMU's rate: from 1.5 a sample
 /// on time (give or take half a period of jitter) is never a gap.
 pub const MIN_INTERVAL_PERIODS: f64 = 1.5;
@@ -444,20 +458,31 @@ mod tests {
     fn max_interval_ms_must_follow_from_the_rate() {
         // 25 ms: 2.5 periods at 100 Hz, 10 at 400 Hz (within the 50 ms stale deadline), 1.25
         // at 50 Hz (every sample a gap).
-        assert!(guard().expect_rate_hz(100.0).is_ok());
-        assert!(guard().expect_rate_hz(400.0).is_ok());
-        let mut config = SampleGuardConfig::default();
-        config.max_interval_ms = 60.0;
-        assert!(SampleGuard::new(&config).expect_rate_hz(100.0).is_err(), "past the deadline");
+        assert!(guard().check_interval_for_rate(100.0).is_ok());
+        assert!(guard().check_interval_for_rate(400.0).is_ok());
+        let config = SampleGuardConfig {
+            max_interval_ms: 60.0,
+            ..SampleGuardConfig::default()
+        };
+        assert!(
+            SampleGuard::new(&config)
+                .check_interval_for_rate(100.0)
+                .is_err(),
+            "past the deadline"
+        );
         for rate in [50.0, 30.0] {
-            let mut g = guard();
-            let text = g.expect_rate_hz(rate).unwrap_err().to_string();
+            let text = guard()
+                .check_interval_for_rate(rate)
+                .unwrap_err()
+                .to_string();
             assert!(text.contains("sample_guard.max_interval_ms"), "{text}");
             assert!(text.contains(&format!("{rate} Hz")), "{text}");
-            assert_eq!(g.expected_rate_hz(), None, "unchanged");
         }
         for rate in [0.0, -1.0, f64::NAN, f64::INFINITY] {
-            assert!(guard().expect_rate_hz(rate).is_err(), "{rate}");
+            assert!(guard().check_interval_for_rate(rate).is_err(), "{rate}");
+            let mut g = guard();
+            assert!(g.expect_rate_hz(rate).is_err(), "{rate}");
+            assert_eq!(g.expected_rate_hz(), None, "unchanged");
         }
     }
 

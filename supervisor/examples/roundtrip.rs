@@ -48,8 +48,15 @@ fn main() {
             "extends = \"defaults\"\n[sample_guard]\nstale_after_ms = 5000.0\n",
         )
         .unwrap();
+        let store = std::env::temp_dir().join(format!("{prefix}.latch"));
+        let _ = std::fs::remove_file(&store);
+        tipguard_supervisor::latch::LatchFile::new(&store)
+            .create_fresh()
+            .unwrap();
         let mut child = Command::new(supervisor)
             .args(["--model", model, "--prefix", &prefix, "--wake", mode.name()])
+            .arg("--latch-store")
+            .arg(&store)
             .arg("--policy")
             .arg(&policy)
             .stdout(Stdio::null())

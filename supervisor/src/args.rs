@@ -90,6 +90,12 @@ pub struct SupervisorArgs {
     /// How the loop sleeps.
     #[arg(long, default_value = "waitset", value_parser = wake_mode)]
     pub wake: WakeMode,
+    /// The durable latch store, one file per rover (mode 0600, owned by this user; not per
+    /// --prefix): a latched EmergencyStop and the stop number survive a crash, a restart and
+    /// a power cut. Missing, unreadable or corrupt: the supervisor starts stopped
+    /// (LATCH_STORE) until the operator's reset, which rewrites it.
+    #[arg(long, value_name = "PATH")]
+    pub latch_store: PathBuf,
     /// Exit after this many sample ticks (tests, benchmarks).
     #[arg(long)]
     pub max_ticks: Option<u64>,
@@ -137,6 +143,7 @@ impl SupervisorArgs {
         options.fifo_priority = run.fifo;
         options.lock_memory = run.mlockall;
         options.max_ticks = self.max_ticks;
+        options.latch_store = Some(self.latch_store.clone());
         options.record = self.record.as_ref().map(|dir| RecorderConfig {
             dir: dir.clone(),
             max_file_bytes: self.record_max_mib << 20,
@@ -196,16 +203,24 @@ mod tests {
     }
 
     fn parse(extra: &[&str]) -> Result<Options, clap::Error> {
-        let argv = ["tipguard-supervisor", "--model", "m.json"]
-            .into_iter()
-            .chain(extra.iter().copied());
+        let argv = [
+            "tipguard-supervisor",
+            "--model",
+            "m.json",
+            "--latch-store",
+            "latch",
+        ]
+        .into_iter()
+        .chain(extra.iter().copied());
         Cli::try_parse_from(argv).map(|cli| cli.args.options())
     }
 
     #[test]
     fn the_defaults_are_the_runners() {
         let parsed = parse(&[]).unwrap();
-        let defaults = Options::new(PathBuf::from("m.json"));
+        let mut defaults = Options::new(PathBuf::from("m.json"));
+        // The one flag without a default: the rover's store.
+        defaults.latch_store = Some(PathBuf::from("latch"));
         assert_eq!(format!("{parsed:?}"), format!("{defaults:?}"));
     }
 
@@ -252,6 +267,7 @@ mod tests {
         );
         assert_eq!(o.max_ticks, Some(7));
         assert_eq!(o.policy, Some(PathBuf::from("p.toml")));
+        assert_eq!(o.latch_store, Some(PathBuf::from("latch")));
     }
 
     #[test]
@@ -275,8 +291,13 @@ mod tests {
             );
         }
         assert!(
-            Cli::try_parse_from(["tipguard-supervisor"]).is_err(),
+            Cli::try_parse_from(["tipguard-supervisor", "--latch-store", "l"]).is_err(),
             "--model is required"
+        );
+        let error = Cli::try_parse_from(["tipguard-supervisor", "--model", "m.json"]).unwrap_err();
+        assert!(
+            error.to_string().contains("--latch-store"),
+            "--latch-store is required: {error}"
         );
     }
 }

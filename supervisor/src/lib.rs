@@ -10,6 +10,9 @@
 //! - [`alloc::TickAllocator`] counts the tick thread's heap allocations (and serves
 //!   iceoryx2's per-loan boxes from a fixed pool); [`log`] keeps formatting off the tick
 //!   thread; [`rt`] pins, raises to SCHED_FIFO, locks memory and reads CLOCK_MONOTONIC.
+//! - [`latch`] is the durable latch store: a latched EmergencyStop and the stop number
+//!   survive a crash, a restart and a power cut (`--latch-store`), written off the tick
+//!   thread; a store that cannot be trusted starts the supervisor stopped.
 //! - [`faults`] is the pure, seeded fault plan of `tipguard replay` (drops, NaN, stuck axis,
 //!   spikes, delay, jitter, duplicates, reordering, stop, death) with the reaction each fault
 //!   gets (checked through the tick in `tests/faults.rs`).
@@ -24,15 +27,16 @@
 pub mod alloc;
 pub mod args;
 pub mod faults;
+pub mod latch;
 pub mod log;
 pub mod rt;
 pub mod runner;
 
 /// The decision core the process adapts (`tipguard-core`), re-exported for its users.
 pub use tipguard_core::{
-    Engine, Host, LogEvent, NoClock, OfflineReset, OfflineRun, Outbox, ResetGate, ResetRefusal,
-    Silence, Stage, StageClock, Summary, Tick, TickBuildError, TickOutput, policy_for_model,
-    run_offline, run_offline_with_resets, run_recorded,
+    Engine, Host, LatchRecord, LogEvent, NoClock, OfflineReset, OfflineRun, Outbox, ResetGate,
+    ResetRefusal, Silence, Stage, StageClock, Summary, Tick, TickBuildError, TickOutput,
+    policy_for_model, run_offline, run_offline_with_resets, run_recorded,
 };
 
 /// A nonzero id for a supervisor run from the wall clock and the process id: different at

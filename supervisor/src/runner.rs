@@ -13,15 +13,16 @@ use tipguard_ipc::{
     WakeMode, new_waitset,
 };
 use tipguard_lstm_kernel::{LoadModelError, ModelFile};
-use tipguard_policies::{LoadPolicyError, LoadedPolicy, PolicyConfig};
+use tipguard_policies::{Cause, LoadPolicyError, LoadedPolicy, PolicyConfig};
 use tipguard_profile::{PROFILE_KEYS, ProfileConflict, ProfileError, RoverProfile};
 
 use tipguard_core::{
-    DEFAULT_RESET_MAX_AGE_NS, Engine, Host, LogEvent, Outbox, ResetGate, Summary, Tick,
-    TickBuildError,
+    DEFAULT_RESET_MAX_AGE_NS, Engine, Host, LatchRecord, LogEvent, Outbox, ResetGate, Summary,
+    Tick, TickBuildError,
 };
 
 use crate::alloc;
+use crate::latch::{self, LatchFile, LatchSender, LatchWriter};
 use crate::log::{LogQueue, Logger, QUEUE_CAPACITY, SupervisorEvent};
 use crate::rt;
 
@@ -68,6 +69,8 @@ pub struct Options {
     pub imu_rate_hz: f64,
     /// Record the black box (MCAP) there, rotated and pruned as configured.
     pub record: Option<RecorderConfig>,
+    /// The durable latch store ([`crate::latch`]); required to run.
+    pub latch_store: Option<PathBuf>,
 }
 
 impl Options {
@@ -88,6 +91,7 @@ impl Options {
             reset_max_age_ns: DEFAULT_RESET_MAX_AGE_NS,
             imu_rate_hz: DEFAULT_IMU_RATE_HZ,
             record: None,
+            latch_store: None,
         }
     }
 }
@@ -190,7 +194,7 @@ pub enum InitError {
     #[error(
         "--heartbeat-ms {heartbeat_ms} is at or above the policy's stale deadline \
          (sample_guard.stale_after_ms = {stale_after_ms}): the supervisor would sleep through \
-         a gap; give a heartbeat below it (the default is 5 ms)"
+         a gap; give a heartbeat below it (the default is 10 ms)"
     )]
     Heartbeat {
         /// The heartbeat asked for (ms).
@@ -198,6 +202,14 @@ pub enum InitError {
         /// The policy's stale deadline (ms).
         stale_after_ms: f64,
     },
+    /// No latch store was given: a supervisor without one would forget its latch.
+    #[error(
+        "no latch store given (--latch-store PATH): a supervisor without one forgets its latch"
+    )]
+    NoLatchStore,
+    /// The latch store's writer thread could not be started.
+    #[error("cannot start the latch store's writer: {0}")]
+    LatchWriter(std::io::Error),
     /// The black box asked for cannot be recorded (its directory or first file).
     #[error(transparent)]
     Record(#[from] RecordError),
@@ -549,11 +561,13 @@ impl Host for ProcessHost {
     }
 }
 
-/// The supervisor process's outbox: the command and status publishers and the log queue.
+/// The supervisor process's outbox: the command and status publishers, the log queue and the
+/// latch store's writer.
 struct Publishers<'a> {
     commands: &'a Publisher<SafetyCommand>,
     statuses: &'a Publisher<SupervisorStatus>,
     log: LogQueue,
+    latch: LatchSender,
 }
 
 impl Outbox for Publishers<'_> {
@@ -590,6 +604,54 @@ impl Outbox for Publishers<'_> {
     fn log_dropped(&self) -> u64 {
         self.log.dropped()
     }
+
+    /// # Real-time
+    /// Does not allocate, lock or block (a bounded queue's try_send).
+    fn persist_latch(&mut self, latch: &LatchRecord) -> bool {
+        self.latch.try_send(latch)
+    }
+
+    /// # Real-time
+    /// Does not allocate, lock or block.
+    fn latch_store_failed(&self) -> bool {
+        self.latch.failed()
+    }
+}
+
+/// The latch store's record at start, into the tick: stop numbers go on from it, and a stop
+/// latched there starts latched. A store that cannot be trusted starts the tick latched for
+/// `LATCH_STORE` (stop 1): the operator's reset of that stop rewrites the store.
+fn restore_latch(tick: &mut Tick, store: &LatchFile) {
+    match store.load() {
+        Ok(stored) => {
+            let r = stored.record;
+            tick.restore(r.stop_id, r.latched, r.cause);
+            if r.latched {
+                tracing::warn!(
+                    store = %store.path().display(),
+                    stop_id = r.stop_id,
+                    cause = %r.cause,
+                    boot_id = %stored.boot_id,
+                    "starting latched: the stored EmergencyStop holds until the operator's \
+                     reset of stop {}",
+                    r.stop_id
+                );
+            } else {
+                tracing::info!(
+                    store = %store.path().display(),
+                    stop_id = r.stop_id,
+                    "latch store read: not latched"
+                );
+            }
+        }
+        Err(error) => {
+            tick.restore(1, true, Cause::LATCH_STORE);
+            tracing::error!(
+                "{error}: starting stopped (LATCH_STORE, stop 1) until the operator's reset, \
+                 which rewrites the store"
+            );
+        }
+    }
 }
 
 /// Runs the supervisor on the calling thread until `shutdown` is set (by a signal handler) or
@@ -608,6 +670,8 @@ pub fn run(options: &Options, shutdown: &AtomicBool) -> Result<Summary, InitErro
     let mut tick = load_tick(options)?;
     check_heartbeat(options.heartbeat_ns, tick.stale_after_ns())?;
     let imu_queue = imu_queue_len(tick.stale_after_ns(), options.imu_rate_hz)?;
+    let store = LatchFile::new(options.latch_store.clone().ok_or(InitError::NoLatchStore)?);
+    restore_latch(&mut tick, &store);
 
     let cleaned = tipguard_ipc::cleanup_dead_nodes();
     if cleaned > 0 {
@@ -631,6 +695,8 @@ pub fn run(options: &Options, shutdown: &AtomicBool) -> Result<Summary, InitErro
     // SCHED_FIFO (threads inherit both from their creator); it also keeps off the tick's CPU,
     // so the logger and the black box never preempt the tick.
     let (logger, log) = Logger::spawn_recording(log_queue_len(options), recorder, options.cpu);
+    let latch_writer =
+        LatchWriter::spawn(store, latch::boot_id()).map_err(InitError::LatchWriter)?;
     rt::apply_thread_options(options.cpu, options.fifo_priority, options.lock_memory);
 
     tick.warm_up();
@@ -666,6 +732,7 @@ pub fn run(options: &Options, shutdown: &AtomicBool) -> Result<Summary, InitErro
         commands: &commands,
         statuses: &statuses,
         log,
+        latch: latch_writer.sender(),
     };
     let mut state = Engine::new(tick, outbox, ProcessHost, gate, options.budget_ns, status);
     let heartbeat_ns = options.heartbeat_ns;
@@ -726,8 +793,11 @@ pub fn run(options: &Options, shutdown: &AtomicBool) -> Result<Summary, InitErro
         }
         poll_resets(&mut state, &resets);
     }
-    let (summary, _) = state.finish();
+    let (summary, outbox) = state.finish();
     alloc::untrack_this_thread();
+    drop(outbox);
+    // The last latch change is on disk before the process ends.
+    latch_writer.stop();
     logger.stop();
     Ok(summary)
 }

@@ -62,6 +62,18 @@ impl TempDir {
         self.write(name, &config.to_toml_string())
     }
 
+    /// A fresh durable latch store in this directory (`latch`: stop 0, not latched), made
+    /// once; the path to give `--latch-store`.
+    pub fn latch_store(&self) -> PathBuf {
+        let path = self.0.join("latch");
+        if !path.exists() {
+            tipguard_supervisor::latch::LatchFile::new(&path)
+                .create_fresh()
+                .unwrap();
+        }
+        path
+    }
+
     /// Writes the [`golden_model`] and returns its path.
     pub fn golden_model(&self) -> PathBuf {
         self.write("model.json", &golden_model().to_json_string())

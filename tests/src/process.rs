@@ -53,6 +53,7 @@ pub fn supervise_model(
 ) -> Proc {
     let model = model.to_str().expect("a UTF-8 path");
     let policy = policy.to_str().expect("a UTF-8 path");
+    let store = dir.latch_store();
     let mut args = vec![
         "supervise",
         "--model",
@@ -61,6 +62,8 @@ pub fn supervise_model(
         policy,
         "--prefix",
         prefix,
+        "--latch-store",
+        store.to_str().expect("a UTF-8 path"),
     ];
     args.extend_from_slice(extra);
     tipguard(dir, &args)

@@ -2819,7 +2819,10 @@ fn reset_host_ns(k: usize) -> u64 {
 #[test]
 fn fuzz_reset_requests_through_the_gate_and_the_tick() {
     let model = shipped_model();
-    let config = shipped_policy();
+    // A latching stale stop (the default is protective: it clears by itself, nothing to
+    // reset), so the resets below have a latched stop to release.
+    let mut config = shipped_policy();
+    config.sample_guard.stale_latches = true;
     let values = real_values();
     let mut tick = Tick::new(&model, &config).expect("the shipped model and policy build a Tick");
     let stream = honest_stream(&values, 200);

@@ -59,7 +59,12 @@ fn live_commands(
     samples: usize,
     policy: &PolicyConfig,
 ) -> Vec<SafetyCommand> {
-    let policy = dir.policy("policy.toml", policy);
+    // Ten times real time puts 1 kHz on the wire while the trial's stamps stay 100 Hz: to the
+    // rate check that is an IMU whose stamps and rate disagree (IMU_RATE). These tests are
+    // about the trial's decisions, so the fault is reported (in `active`) at Nominal.
+    let mut policy = policy.clone();
+    policy.sample_guard.rate_level = Level::Nominal;
+    let policy = dir.policy("policy.toml", &policy);
     let recorder = Commands::new(prefix);
     // A 4 s budget: this VM's stalls must not add overrun causes to what the trial does.
     // Replayed at ten times real time: 1 kHz on the wire.

@@ -9,6 +9,7 @@ use tipguard_ipc::{
     SafetyCommand, ServiceNames, SupervisorStatus,
 };
 use tipguard_policies::{Cause, Level};
+use tipguard_supervisor::latch::LatchFile;
 use tipguard_tests::fixtures::{self, policy_toml, stream};
 use tipguard_tests::{CommandBits, Commands, Proc, TempDir, bin, offline_bits};
 
@@ -21,7 +22,15 @@ fn prefix(test: &str) -> String {
 /// `tipguard-supervisor --model <golden> --prefix PREFIX ARGS` as a child process.
 fn spawn_supervisor(dir: &TempDir, prefix: &str, args: &[&str]) -> Proc {
     let model = dir.golden_model();
-    let mut all = vec!["--model", model.to_str().unwrap(), "--prefix", prefix];
+    let store = dir.latch_store();
+    let mut all = vec![
+        "--model",
+        model.to_str().unwrap(),
+        "--prefix",
+        prefix,
+        "--latch-store",
+        store.to_str().unwrap(),
+    ];
     all.extend_from_slice(args);
     Proc::spawn(&bin("tipguard-supervisor"), dir, &all)
 }
@@ -672,6 +681,197 @@ fn a_killed_supervisor_leaves_a_black_box_readable_up_to_its_last_flush() {
         last_status["heap_allocs"], settled["heap_allocs"],
         "no heap allocation on the tick thread while recording, ticks 100 to 300"
     );
+}
+
+/// Waits until the latch store at `store` reads `latched` (the writer thread writes it just
+/// after the command); the record.
+fn stored_latch(store: &std::path::Path, latched: bool) -> tipguard_core::LatchRecord {
+    let file = LatchFile::new(store);
+    let start = Instant::now();
+    loop {
+        if let Ok(stored) = file.load()
+            && stored.record.latched == latched
+        {
+            return stored.record;
+        }
+        assert!(
+            start.elapsed() < Duration::from_secs(10),
+            "the store never read latched = {latched}: {:?}",
+            file.load()
+        );
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+/// Sends an operator reset of `stop_id` to run `run_id` and returns the status answering it.
+fn reset_stop(prefix: &str, run_id: u64, stop_id: u64) -> SupervisorStatus {
+    let operator = Endpoint::new("test-operator", ServiceNames::with_prefix(prefix)).unwrap();
+    let statuses = operator.subscriber::<SupervisorStatus>().unwrap();
+    let resets = operator.publisher::<ResetRequest>().unwrap();
+    let request_id = 0x7e57_0001;
+    let start = Instant::now();
+    loop {
+        // Again until answered: the first request can come before the reset service is
+        // connected (iceoryx2 connects on the next receive).
+        let request = ResetRequest::new(
+            request_id,
+            run_id,
+            stop_id,
+            tipguard_supervisor::rt::monotonic_ns(),
+        );
+        resets.publish(&request).unwrap();
+        std::thread::sleep(Duration::from_millis(50));
+        while let Some(status) = statuses.receive().unwrap() {
+            if status.reset_request_id == request_id {
+                return *status;
+            }
+        }
+        assert!(
+            start.elapsed() < Duration::from_secs(30),
+            "reset never answered"
+        );
+    }
+}
+
+/// Red team (issue 30, finding 1): a latched NON_FINITE stop, kill -9 of the supervisor and a
+/// new one: the new run started afresh, and the controller followed it at full speed (3.37 m
+/// against 1.51 m). With the durable latch store the new run, on any prefix (the store is the
+/// rover's, not the prefix's), starts latched for the stored stop with its number, and only
+/// the operator's reset of that stop, naming the new run, releases it; the release is stored.
+#[test]
+fn a_latched_stop_survives_a_kill_and_a_restart() {
+    let dir = TempDir::new("latch-restart");
+    let policy = dir.write("policy.toml", &policy_toml(2000.0));
+    let policy = policy.to_str().unwrap();
+    let store = dir.latch_store();
+
+    let first = prefix("latch-first");
+    let controller = Commands::new(&first);
+    let supervisor = spawn_supervisor(&dir, &first, &["--policy", policy]);
+    let (_imu_endpoint, imu) = imu_publisher(&first);
+    controller.until(Duration::from_secs(30), |_| true);
+    let mut samples = stream(200, false);
+    for sample in &mut samples[100..105] {
+        sample.values = [f32::NAN; 6];
+    }
+    let commands = feed(&imu, &controller, &samples);
+    let stop = *commands
+        .iter()
+        .find(|c| c.level == Level::EmergencyStop.as_u8() && c.kind() == Some(CommandKind::Sample))
+        .expect("the NaN run latches a stop");
+    assert!(Cause::from_bits_truncate(stop.cause).contains(Cause::NON_FINITE));
+    let stored = stored_latch(&store, true);
+    assert_eq!(stored.cause, Cause::NON_FINITE, "{stored:?}");
+    assert_eq!(stored.run_id, stop.run_id);
+    supervisor.signal(libc::SIGKILL);
+    let _ = supervisor.finish(Duration::from_secs(30));
+
+    // Restarted on another prefix with the rover's store.
+    let second = prefix("latch-second");
+    let controller = Commands::new(&second);
+    let monitor = Endpoint::new("test-monitor", ServiceNames::with_prefix(&second)).unwrap();
+    let statuses = monitor.subscriber::<SupervisorStatus>().unwrap();
+    let supervisor = spawn_supervisor(&dir, &second, &["--policy", policy]);
+    let (_imu_endpoint, imu) = imu_publisher(&second);
+    controller.until(Duration::from_secs(30), |_| true);
+    let commands = feed(&imu, &controller, &stream(100, false));
+    let judged: Vec<&SafetyCommand> = commands
+        .iter()
+        .filter(|c| c.kind() == Some(CommandKind::Sample))
+        .collect();
+    assert_eq!(judged.len(), 100);
+    for c in &judged {
+        assert_eq!(c.level, Level::EmergencyStop.as_u8(), "{c:?}");
+        assert_eq!(c.speed_limit(SLOW_DOWN_CEILING), 0.0, "{c:?}");
+        assert_eq!(
+            Cause::from_bits_truncate(c.cause),
+            Cause::NON_FINITE,
+            "{c:?}"
+        );
+    }
+    let run_id = judged[0].run_id;
+    assert_ne!(run_id, stop.run_id, "a new run");
+    let status = settled(&statuses);
+    assert_eq!(status.stop_id, stored.stop_id, "the stop keeps its number");
+
+    // A reset of that stop naming the new run releases it, and the store says so.
+    let answer = reset_stop(&second, run_id, stored.stop_id);
+    assert_eq!(
+        answer.reset_result(),
+        Some(ResetResult::Accepted),
+        "{answer:?}"
+    );
+    let released = stored_latch(&store, false);
+    assert_eq!(released.stop_id, stored.stop_id);
+    supervisor.signal(libc::SIGTERM);
+    let (ok, _, err) = supervisor.finish(Duration::from_secs(30));
+    assert!(ok, "stderr: {err}");
+    assert!(err.contains("starting latched"), "the log says why: {err}");
+}
+
+/// Issue 30 item 1, the store's polarity: a store that is missing or corrupt starts the
+/// supervisor stopped with LATCH_STORE, saying which file and what is wrong; the operator's
+/// reset of that stop rewrites the store, and the next start reads it (no file is deleted).
+#[test]
+fn a_missing_or_corrupt_latch_store_starts_the_supervisor_stopped() {
+    let dir = TempDir::new("latch-missing");
+    let policy = dir.write("policy.toml", &policy_toml(2000.0));
+    let store = dir.path().join("rover.latch");
+    let store_s = store.to_str().unwrap().to_owned();
+    for damage in ["missing", "corrupt"] {
+        if damage == "corrupt" {
+            std::fs::write(&store, "tipguard latch store 1\nstop_id 7\n").unwrap();
+        }
+        let prefix = prefix(&format!("latch-{damage}"));
+        let controller = Commands::new(&prefix);
+        let model = dir.golden_model();
+        let supervisor = Proc::spawn(
+            &bin("tipguard-supervisor"),
+            &dir,
+            &[
+                "--model",
+                model.to_str().unwrap(),
+                "--prefix",
+                &prefix,
+                "--policy",
+                policy.to_str().unwrap(),
+                "--latch-store",
+                &store_s,
+            ],
+        );
+        let (_imu_endpoint, imu) = imu_publisher(&prefix);
+        controller.until(Duration::from_secs(30), |_| true);
+        let commands = feed(&imu, &controller, &stream(50, false));
+        let last = commands.last().unwrap();
+        assert_eq!(
+            last.level,
+            Level::EmergencyStop.as_u8(),
+            "{damage}: {last:?}"
+        );
+        assert_eq!(
+            Cause::from_bits_truncate(last.cause),
+            Cause::LATCH_STORE,
+            "{damage}"
+        );
+        let answer = reset_stop(&prefix, last.run_id, 1);
+        assert_eq!(
+            answer.reset_result(),
+            Some(ResetResult::Accepted),
+            "{damage}: {answer:?}"
+        );
+        assert_eq!(
+            stored_latch(&store, false).stop_id,
+            1,
+            "{damage}: rewritten"
+        );
+        supervisor.signal(libc::SIGTERM);
+        let (ok, _, err) = supervisor.finish(Duration::from_secs(30));
+        assert!(ok, "stderr: {err}");
+        assert!(
+            err.contains(&store_s) && err.contains("LATCH_STORE"),
+            "{damage}: {err}"
+        );
+    }
 }
 
 /// Red team (issue 30, finding 2): with `--heartbeat-ms 3600000` the supervisor slept through

@@ -37,6 +37,7 @@ use crate::AXES;
 /// | 24  | `0x0100_0000`| `OVERRUN`           | the supervisor's ticks overran their budget in a row      |
 /// | 25  | `0x0200_0000`| `WINDOW_REFILLING`  | the forecaster window is refilling; the detector is blind|
 /// | 26  | `0x0400_0000`| `IMU_RATE`          | the rate measured from the stamps is off the configured one |
+/// | 27  | `0x0800_0000`| `LATCH_STORE`       | the durable latch store is missing, unreadable, corrupt or failed a write |
 ///
 /// The axis bits follow the order of the IMU sample (accel x, y, z, gyro x, y, z): bit `i` is
 /// axis `i`, see [`Cause::axis`].
@@ -118,6 +119,9 @@ impl Cause {
     /// The IMU's rate, measured from its stamps over about a second, is off the configured
     /// rate by more than the tolerance.
     pub const IMU_RATE: Cause = Cause(1 << 26);
+    /// The durable latch store cannot be trusted: missing, unreadable, corrupt, with loose
+    /// permissions, or a write failed.
+    pub const LATCH_STORE: Cause = Cause(1 << 27);
 
     /// The six axis bits.
     pub const AXES_MASK: Cause = Cause(0x3F);
@@ -143,11 +147,12 @@ impl Cause {
             | Self::SAMPLE_FAULT_MASK.0
             | Self::STALE_INPUT.0
             | Self::OVERRUN.0
-            | Self::WINDOW_REFILLING.0,
+            | Self::WINDOW_REFILLING.0
+            | Self::LATCH_STORE.0,
     );
 
     /// Every named flag with its name, in bit order (for display and documentation).
-    pub const NAMED: [(Cause, &'static str); 22] = [
+    pub const NAMED: [(Cause, &'static str); 23] = [
         (Self::ACCEL_X, "ACCEL_X"),
         (Self::ACCEL_Y, "ACCEL_Y"),
         (Self::ACCEL_Z, "ACCEL_Z"),
@@ -169,6 +174,7 @@ impl Cause {
         (Self::OVERRUN, "OVERRUN"),
         (Self::WINDOW_REFILLING, "WINDOW_REFILLING"),
         (Self::IMU_RATE, "IMU_RATE"),
+        (Self::LATCH_STORE, "LATCH_STORE"),
         // Kept last so `NAMED` covers the detector mask too in one lookup.
         (Self::DETECTOR_MASK, "DETECTOR"),
     ];
@@ -341,7 +347,7 @@ mod tests {
     #[test]
     fn bit_table_is_stable() {
         // Pins the wire format: change nothing here without changing the ipc layout docs.
-        let expected: [(Cause, u32); 21] = [
+        let expected: [(Cause, u32); 22] = [
             (Cause::ACCEL_X, 0x1),
             (Cause::ACCEL_Y, 0x2),
             (Cause::ACCEL_Z, 0x4),
@@ -363,6 +369,7 @@ mod tests {
             (Cause::OVERRUN, 0x100_0000),
             (Cause::WINDOW_REFILLING, 0x200_0000),
             (Cause::IMU_RATE, 0x400_0000),
+            (Cause::LATCH_STORE, 0x800_0000),
         ];
         let mut all = 0;
         for (flag, bits) in expected {

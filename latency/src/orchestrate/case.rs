@@ -154,6 +154,13 @@ pub fn run_case(setup: &Setup, case: &Case, index: usize) -> Result<CaseResult, 
                 }
                 .to_owned(),
             ]);
+            // A fresh store per case: each case is a new rover at rest, not the last one's
+            // stop.
+            let store = dir.join("latch");
+            tipguard_supervisor::latch::LatchFile::new(&store)
+                .create_fresh()
+                .map_err(|e| RunError::Status(format!("latch store: {e}")))?;
+            supervisor_args.extend(["--latch-store".to_owned(), store.display().to_string()]);
             if case.record {
                 supervisor_args.extend([
                     "--record".to_owned(),

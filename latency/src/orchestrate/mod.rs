@@ -43,8 +43,9 @@ pub const BENCH_STALE_AFTER_MS: f64 = 400.0;
 /// The benchmark policy's largest sample interval (ms). The shipped 25 ms (2.5 periods at
 /// 100 Hz) makes a publisher stall a sequence gap, and a gap resets the forecaster's window:
 /// the next 25 ticks skip the forecast and are cheaper than steady state. At 1 and 10 kHz the
-/// shipped value is no problem (25 and 250 periods); the guard has no lower bound on intervals.
-pub const BENCH_MAX_INTERVAL_MS: f64 = 1000.0;
+/// shipped value is no problem (25 and 250 periods). It is the stale deadline itself: the
+/// most the supervisor accepts (a longer gap is stale input anyway).
+pub const BENCH_MAX_INTERVAL_MS: f64 = BENCH_STALE_AFTER_MS;
 
 /// One configuration.
 #[derive(Debug, Clone, Copy, PartialEq)]
