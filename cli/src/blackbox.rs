@@ -213,7 +213,26 @@ pub fn check(
                 path: first.clone(),
                 key: "reset_max_age_ns",
             })?;
-    let tick = load_tick_from(&model, policy.as_deref(), profile.as_deref())?;
+    let mut tick = load_tick_from(&model, policy.as_deref(), profile.as_deref())?;
+    // The IMU rate the run checked against, and the latch it started from (a recording from
+    // before these keys: none, and stop 0).
+    if let Some(rate) = key("imu_rate_hz").ok().and_then(|r| r.parse::<f64>().ok()) {
+        tick.expect_imu_rate_hz(rate)
+            .map_err(|source| InitError::Tick {
+                path: model.clone(),
+                source,
+            })?;
+    }
+    let latch_stop_id = key("latch_stop_id").ok().and_then(|v| v.parse().ok());
+    let latch_latched = key("latch_latched").ok().and_then(|v| v.parse().ok());
+    let latch_cause = key("latch_cause")
+        .ok()
+        .and_then(|v| u32::from_str_radix(v.trim_start_matches("0x"), 16).ok())
+        .and_then(tipguard_policies::Cause::from_bits);
+    if let (Some(stop_id), Some(latched), Some(cause)) = (latch_stop_id, latch_latched, latch_cause)
+    {
+        tick.restore(stop_id, latched, cause);
+    }
     let messages = run_messages(&paths)?;
     Ok(tipguard_blackbox::reproduce(
         messages,

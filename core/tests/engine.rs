@@ -30,11 +30,14 @@ struct Recorder {
     latches: Vec<LatchRecord>,
     /// What `latch_store_failed` answers.
     store_failed: bool,
+    /// `'c'` per command sent and `'l'` per latch record, in the order they came.
+    order: String,
 }
 
 impl Outbox for Recorder {
     fn send_command(&mut self, command: &SafetyCommand) {
         self.commands.push(*command);
+        self.order.push('c');
     }
     fn send_status(&mut self, status: &SupervisorStatus) {
         self.statuses.push(*status);
@@ -44,6 +47,7 @@ impl Outbox for Recorder {
     }
     fn persist_latch(&mut self, latch: &LatchRecord) -> bool {
         self.latches.push(*latch);
+        self.order.push('l');
         true
     }
     fn latch_store_failed(&self) -> bool {
@@ -344,6 +348,9 @@ fn every_latch_change_goes_to_the_store_after_its_command() {
         }],
         "one change, the stop, stored with its command's cause"
     );
+    // Handed over right after the stop's command, never before it.
+    let commands_before_latch = out.order.find('l').unwrap();
+    assert_eq!(commands_before_latch, stop + 1, "{}", out.order);
 
     // Restored: latched from the first sample, stop 4 still, nothing handed back until the
     // reset of stop 4 releases it.

@@ -37,8 +37,9 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
 
-use crossbeam_channel::{Receiver, Sender, TrySendError};
+use crossbeam_channel::{Receiver, Sender, TryRecvError, TrySendError};
 use tipguard_core::LatchRecord;
 use tipguard_policies::Cause;
 
@@ -415,7 +416,8 @@ impl LatchSender {
     /// Queues `record` for the writer; false when the queue is full (offer it again).
     ///
     /// # Real-time
-    /// Does not allocate, lock or block (a bounded queue's try_send).
+    /// Does not allocate, lock or block: a bounded queue's try_send, and the writer polls, so
+    /// there is no sleeping receiver to wake.
     pub fn try_send(&self, record: &LatchRecord) -> bool {
         match self.tx.try_send(*record) {
             Ok(()) => true,
@@ -437,7 +439,17 @@ impl LatchSender {
     }
 }
 
-/// The writer thread: takes records from the loop and writes each, off the tick thread.
+/// How often the writer polls the queue: polling (as the logger does) leaves a send no
+/// sleeping receiver to wake, so `try_send` takes no lock and makes no system call.
+const POLL: Duration = Duration::from_millis(5);
+/// How soon a failed write is tried again.
+const RETRY: Duration = Duration::from_millis(100);
+/// At shutdown, how long a record that cannot be written is still tried.
+const SHUTDOWN_RETRIES: Duration = Duration::from_secs(1);
+
+/// The writer thread: takes records from the loop and writes the newest, off the tick thread;
+/// a write that fails is tried again (every [`RETRY`]) until it succeeds or a newer record
+/// replaces it, and [`LatchSender::failed`] holds meanwhile.
 #[derive(Debug)]
 pub struct LatchWriter {
     sender: Option<LatchSender>,
@@ -445,17 +457,29 @@ pub struct LatchWriter {
 }
 
 impl LatchWriter {
-    /// Starts the writer for `file`; every record is stored with `boot_id`.
+    /// Starts the writer for `file`, off `avoid_cpu` (the tick's CPU, so the writer never
+    /// preempts the tick); every record is stored with `boot_id`.
     ///
     /// # Errors
     /// The OS error when the thread cannot be started.
-    pub fn spawn(file: LatchFile, boot_id: String) -> io::Result<LatchWriter> {
+    pub fn spawn(
+        file: LatchFile,
+        boot_id: String,
+        avoid_cpu: Option<usize>,
+    ) -> io::Result<LatchWriter> {
         let (tx, rx) = crossbeam_channel::bounded(QUEUE);
         let failed = Arc::new(AtomicBool::new(false));
         let flag = Arc::clone(&failed);
         let handle = std::thread::Builder::new()
             .name("tipguard-latch".to_owned())
-            .spawn(move || write_all(&file, &boot_id, &rx, &flag))?;
+            .spawn(move || {
+                if let Some(cpu) = avoid_cpu
+                    && let Err(error) = crate::rt::avoid_cpu(cpu)
+                {
+                    tracing::warn!(cpu, %error, "the latch writer could not leave the tick's CPU");
+                }
+                write_all(&file, &boot_id, &rx, &flag);
+            })?;
         Ok(LatchWriter {
             sender: Some(LatchSender { tx, failed }),
             handle: Some(handle),
@@ -467,7 +491,8 @@ impl LatchWriter {
         self.sender.clone().expect("the writer runs until stopped")
     }
 
-    /// Writes what is queued and stops (the loop has ended and dropped its senders).
+    /// Writes what is queued and stops (the loop has ended and dropped its senders); a record
+    /// that still cannot be written is given up after [`SHUTDOWN_RETRIES`], and said so.
     pub fn stop(mut self) {
         self.sender = None;
         if let Some(handle) = self.handle.take() {
@@ -477,31 +502,70 @@ impl LatchWriter {
 }
 
 fn write_all(file: &LatchFile, boot_id: &str, rx: &Receiver<LatchRecord>, failed: &AtomicBool) {
-    for record in rx {
-        // Only the newest record matters: skip to the last one queued.
-        let record = rx.try_iter().last().unwrap_or(record);
-        let latch = StoredLatch {
-            record,
-            boot_id: boot_id.to_owned(),
-        };
-        match file.write(&latch) {
-            Ok(()) => {
-                if failed.swap(false, Ordering::Relaxed) {
-                    tracing::warn!(store = %file.path().display(), "latch store written again");
+    let mut pending: Option<LatchRecord> = None;
+    let mut due = Instant::now();
+    let mut gone_at: Option<Instant> = None;
+    loop {
+        // Only the newest record matters.
+        loop {
+            match rx.try_recv() {
+                Ok(record) => {
+                    pending = Some(record);
+                    due = Instant::now();
                 }
-                tracing::info!(
-                    store = %file.path().display(),
-                    stop_id = record.stop_id,
-                    latched = record.latched,
-                    cause = %record.cause,
-                    "latch stored"
-                );
-            }
-            Err(error) => {
-                failed.store(true, Ordering::Relaxed);
-                tracing::error!("{error}: the rover stops (LATCH_STORE)");
+                Err(TryRecvError::Empty) => break,
+                Err(TryRecvError::Disconnected) => {
+                    gone_at.get_or_insert_with(Instant::now);
+                    break;
+                }
             }
         }
+        if let Some(record) = pending
+            && Instant::now() >= due
+        {
+            let latch = StoredLatch {
+                record,
+                boot_id: boot_id.to_owned(),
+            };
+            match file.write(&latch) {
+                Ok(()) => {
+                    pending = None;
+                    if failed.swap(false, Ordering::Relaxed) {
+                        tracing::warn!(store = %file.path().display(), "latch store written again");
+                    }
+                    tracing::info!(
+                        store = %file.path().display(),
+                        stop_id = record.stop_id,
+                        latched = record.latched,
+                        cause = %record.cause,
+                        "latch stored"
+                    );
+                }
+                Err(error) => {
+                    if !failed.swap(true, Ordering::Relaxed) {
+                        tracing::error!(
+                            "{error}: the rover stops (LATCH_STORE); trying again every {} ms",
+                            RETRY.as_millis()
+                        );
+                    }
+                    due = Instant::now() + RETRY;
+                }
+            }
+        }
+        if let Some(gone) = gone_at {
+            if pending.is_none() {
+                return;
+            }
+            if gone.elapsed() > SHUTDOWN_RETRIES {
+                tracing::error!(
+                    store = %file.path().display(),
+                    "the last latch change could not be stored before exit: the next start \
+                     reads the record before it"
+                );
+                return;
+            }
+        }
+        std::thread::sleep(POLL);
     }
 }
 
@@ -649,7 +713,7 @@ mod tests {
     fn the_writer_stores_the_newest_record_and_reports_a_failed_write() {
         let dir = dir();
         let file = LatchFile::new(dir.join("latch"));
-        let writer = LatchWriter::spawn(file.clone(), "b".to_owned()).unwrap();
+        let writer = LatchWriter::spawn(file.clone(), "b".to_owned(), None).unwrap();
         let sender = writer.sender();
         for stop_id in 1..=3 {
             assert!(sender.try_send(&latch(stop_id, true, Cause::TILT).record));
@@ -660,7 +724,7 @@ mod tests {
         assert!(!fs::exists(format!("{}.tmp", file.path().display())).unwrap());
         // A store in a directory that is gone: the write fails, and the loop is told.
         let gone = LatchFile::new(dir.join("missing-dir").join("latch"));
-        let writer = LatchWriter::spawn(gone, "b".to_owned()).unwrap();
+        let writer = LatchWriter::spawn(gone.clone(), "b".to_owned(), None).unwrap();
         let sender = writer.sender();
         assert!(sender.try_send(&latch(1, true, Cause::TILT).record));
         let start = std::time::Instant::now();
@@ -668,6 +732,15 @@ mod tests {
             std::thread::sleep(std::time::Duration::from_millis(1));
         }
         assert!(sender.failed(), "a failed write is reported");
+        // And tried again until it succeeds: the directory comes back.
+        fs::create_dir(dir.join("missing-dir")).unwrap();
+        let start = std::time::Instant::now();
+        while sender.failed() && start.elapsed() < std::time::Duration::from_secs(10) {
+            std::thread::sleep(std::time::Duration::from_millis(1));
+        }
+        assert!(!sender.failed(), "the retry succeeded");
+        assert_eq!(gone.load().unwrap().record.stop_id, 1);
+        assert!(gone.load().unwrap().record.latched);
         drop(sender);
         writer.stop();
     }

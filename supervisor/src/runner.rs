@@ -240,8 +240,19 @@ fn log_queue_len(options: &Options) -> usize {
 }
 
 /// What every black-box file says about the run besides its messages.
-fn recording_metadata(options: &Options, tick: &Tick) -> BTreeMap<String, String> {
+fn recording_metadata(
+    options: &Options,
+    tick: &Tick,
+    restored: LatchRecord,
+) -> BTreeMap<String, String> {
     let mut meta = BTreeMap::new();
+    // The latch the run started from (the offline check starts there too).
+    meta.insert("latch_stop_id".to_owned(), restored.stop_id.to_string());
+    meta.insert("latch_latched".to_owned(), restored.latched.to_string());
+    meta.insert(
+        "latch_cause".to_owned(),
+        format!("{:#010x}", restored.cause.bits()),
+    );
     meta.insert("model".to_owned(), options.model.display().to_string());
     meta.insert(
         "policy".to_owned(),
@@ -619,39 +630,65 @@ impl Outbox for Publishers<'_> {
 }
 
 /// The latch store's record at start, into the tick: stop numbers go on from it, and a stop
-/// latched there starts latched. A store that cannot be trusted starts the tick latched for
-/// `LATCH_STORE` (stop 1): the operator's reset of that stop rewrites the store.
-fn restore_latch(tick: &mut Tick, store: &LatchFile) {
-    match store.load() {
-        Ok(stored) => {
-            let r = stored.record;
-            tick.restore(r.stop_id, r.latched, r.cause);
-            if r.latched {
-                tracing::warn!(
-                    store = %store.path().display(),
-                    stop_id = r.stop_id,
-                    cause = %r.cause,
-                    boot_id = %stored.boot_id,
-                    "starting latched: the stored EmergencyStop holds until the operator's \
-                     reset of stop {}",
-                    r.stop_id
-                );
-            } else {
-                tracing::info!(
-                    store = %store.path().display(),
-                    stop_id = r.stop_id,
-                    "latch store read: not latched"
-                );
-            }
+/// latched there starts latched. The record is written back at once, so a store that can be
+/// read but not written is found now, not at the next stop. A store that cannot be trusted
+/// starts the tick latched for `LATCH_STORE` (stop 1, or the stored number when only the
+/// write failed): the operator's reset of that stop rewrites the store.
+fn restore_latch(tick: &mut Tick, store: &LatchFile) -> LatchRecord {
+    let applied = |tick: &mut Tick, stop_id: u64, latched: bool, cause: Cause| {
+        tick.restore(stop_id, latched, cause);
+        LatchRecord {
+            stop_id,
+            latched,
+            cause,
+            run_id: 0,
+            stamp_ns: 0,
         }
+    };
+    let stored = match store.load() {
+        Ok(stored) => stored,
         Err(error) => {
-            tick.restore(1, true, Cause::LATCH_STORE);
             tracing::error!(
                 "{error}: starting stopped (LATCH_STORE, stop 1) until the operator's reset, \
                  which rewrites the store"
             );
+            return applied(tick, 1, true, Cause::LATCH_STORE);
         }
+    };
+    let r = stored.record;
+    if let Err(error) = store.write(&stored) {
+        // Readable but not writable: the stored stop (or a new one after it) holds, with
+        // LATCH_STORE, until a write succeeds and the operator resets it.
+        let (stop_id, cause) = if r.latched {
+            (r.stop_id, r.cause | Cause::LATCH_STORE)
+        } else {
+            (r.stop_id + 1, Cause::LATCH_STORE)
+        };
+        tracing::error!(
+            "{error}: starting stopped ({cause}, stop {stop_id}) until the store can be \
+             written and the operator resets"
+        );
+        return applied(tick, stop_id, true, cause);
     }
+    let record = applied(tick, r.stop_id, r.latched, r.cause);
+    if r.latched {
+        tracing::warn!(
+            store = %store.path().display(),
+            stop_id = r.stop_id,
+            cause = %r.cause,
+            boot_id = %stored.boot_id,
+            "starting latched: the stored EmergencyStop holds until the operator's reset of \
+             stop {}",
+            r.stop_id
+        );
+    } else {
+        tracing::info!(
+            store = %store.path().display(),
+            stop_id = r.stop_id,
+            "latch store read: not latched"
+        );
+    }
+    record
 }
 
 /// Runs the supervisor on the calling thread until `shutdown` is set (by a signal handler) or
@@ -671,7 +708,7 @@ pub fn run(options: &Options, shutdown: &AtomicBool) -> Result<Summary, InitErro
     check_heartbeat(options.heartbeat_ns, tick.stale_after_ns())?;
     let imu_queue = imu_queue_len(tick.stale_after_ns(), options.imu_rate_hz)?;
     let store = LatchFile::new(options.latch_store.clone().ok_or(InitError::NoLatchStore)?);
-    restore_latch(&mut tick, &store);
+    let restored = restore_latch(&mut tick, &store);
 
     let cleaned = tipguard_ipc::cleanup_dead_nodes();
     if cleaned > 0 {
@@ -689,14 +726,16 @@ pub fn run(options: &Options, shutdown: &AtomicBool) -> Result<Summary, InitErro
     let recorder = options
         .record
         .clone()
-        .map(|config| Recorder::create(config, run_id, recording_metadata(options, &tick)))
+        .map(|config| {
+            Recorder::create(config, run_id, recording_metadata(options, &tick, restored))
+        })
         .transpose()?;
     // Before the RT options: the logger thread must not inherit the tick thread's CPU and
     // SCHED_FIFO (threads inherit both from their creator); it also keeps off the tick's CPU,
     // so the logger and the black box never preempt the tick.
     let (logger, log) = Logger::spawn_recording(log_queue_len(options), recorder, options.cpu);
     let latch_writer =
-        LatchWriter::spawn(store, latch::boot_id()).map_err(InitError::LatchWriter)?;
+        LatchWriter::spawn(store, latch::boot_id(), options.cpu).map_err(InitError::LatchWriter)?;
     rt::apply_thread_options(options.cpu, options.fifo_priority, options.lock_memory);
 
     tick.warm_up();

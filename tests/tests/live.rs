@@ -258,6 +258,20 @@ fn a_killed_supervisors_black_box_reproduces_its_decisions_offline_and_converts_
     let (trial, csv) = simulate(&dir, "near_tip_over_rock_descent", 1001);
     let policy = dir.policy("policy.toml", &fixtures::shipped_policy(STALE_AFTER_MS));
     let record = dir.path().join("black-box");
+    // A rover that has stopped three times before: its stop numbers go on from 3, and the
+    // offline check must start from the same stored latch (it started from 0).
+    tipguard_supervisor::latch::LatchFile::new(dir.latch_store())
+        .write(&tipguard_supervisor::latch::StoredLatch {
+            record: tipguard_supervisor::LatchRecord {
+                stop_id: 3,
+                latched: false,
+                cause: tipguard_policies::Cause::NONE,
+                run_id: 1,
+                stamp_ns: 1,
+            },
+            boot_id: "test".to_owned(),
+        })
+        .unwrap();
     let (recorder, supervisor) = recording(&dir, &prefix, &policy, &record);
     let replay = tipguard(
         &dir,
