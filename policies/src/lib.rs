@@ -120,8 +120,9 @@
 //!    own cause bit and configured level. **Rate:** given the IMU's configured rate
 //!    ([`SampleGuard::expect_rate_hz`]; the supervisor's `--imu-rate-hz`), the guard measures
 //!    the period from the sensor's stamps and sequence numbers over windows of
-//!    `rate_window_ms` (bursts from a FIFO and lost samples do not bias it); a window more
-//!    than `rate_tolerance` off is `IMU_RATE` at `rate_level` until a window within it.
+//!    `rate_window_ms` without a gap (bursts from a FIFO do not bias it; a gap starts a new
+//!    window); a window more than `rate_tolerance` off is `IMU_RATE` at `rate_level` until a
+//!    window within it.
 //! 9. **Stale input.** No accepted sample for `sample_guard.stale_after_ms` is an
 //!    EmergencyStop with `STALE_INPUT`, whoever stalled: [`Policy::check_deadline`] judges it
 //!    when no sample arrives (the driver stalled), and [`Policy::step`] judges the gap a sample

@@ -295,21 +295,24 @@ impl SampleGuard {
         self.non_finite_run = 0;
         verdict.accepted = true;
 
-        if let Some(rate) = &mut self.rate
-            && rate.measure(reading, resynced, self.rate_window_ns, self.rate_tolerance)
-        {
-            verdict.faults |= Cause::IMU_RATE;
-            verdict.level = verdict.level.max(self.rate_level);
-        }
-
+        let mut gap = resynced;
         if let Some((last_seq, last_stamp)) = previous {
             let seq_gap = reading.seq != last_seq.wrapping_add(1);
             let time_gap = reading.stamp_ns.saturating_sub(last_stamp) > self.max_interval_ns;
-            if resynced || seq_gap || time_gap {
+            gap |= seq_gap || time_gap;
+            if gap {
                 verdict.faults |= Cause::SEQUENCE_GAP;
                 verdict.level = verdict.level.max(self.sequence_gap_level);
                 self.window_broken = true;
             }
+        }
+        // A gap (lost samples, a stall with contiguous numbers) starts a new rate window: a
+        // window measures only a stream without gaps.
+        if let Some(rate) = &mut self.rate
+            && rate.measure(reading, gap, self.rate_window_ns, self.rate_tolerance)
+        {
+            verdict.faults |= Cause::IMU_RATE;
+            verdict.level = verdict.level.max(self.rate_level);
         }
         verdict.reset_window = self.window_broken;
         self.window_broken = false;
@@ -358,8 +361,9 @@ fn check_rate(rate_hz: f64) -> Result<(), ConfigError> {
 pub const MIN_INTERVAL_PERIODS: f64 = 1.5;
 
 /// The IMU's rate measured from its stamps: the mean period over a window of about
-/// `rate_window_ms`, from the sequence numbers and stamps at the window's two ends (so lost
-/// samples and a FIFO's bursts do not bias it).
+/// `rate_window_ms` without a gap, from the sequence numbers and stamps at the window's two
+/// ends (a FIFO's bursts, delivered late with the sensor's stamps, do not bias it; a gap
+/// starts a new window).
 #[derive(Debug, Clone)]
 struct RateCheck {
     /// The expected period (ns).
@@ -372,20 +376,14 @@ struct RateCheck {
 
 impl RateCheck {
     /// Takes an accepted sample; whether the rate is faulted (from the end of a window off
-    /// the rate to the end of one within it). A sequence that goes back or a resync starts a
-    /// new window and keeps the fault as it was.
+    /// the rate to the end of one within it). A gap (lost samples, a time gap, a resync)
+    /// starts a new window and keeps the fault as it was.
     ///
     /// # Real-time
     /// Does not allocate, lock or block.
-    fn measure(
-        &mut self,
-        reading: &ImuSample,
-        resynced: bool,
-        window_ns: u64,
-        tolerance: f64,
-    ) -> bool {
+    fn measure(&mut self, reading: &ImuSample, gap: bool, window_ns: u64, tolerance: f64) -> bool {
         match self.anchor {
-            Some((seq, stamp)) if !resynced && reading.seq > seq && reading.stamp_ns > stamp => {
+            Some((seq, stamp)) if !gap && reading.seq > seq && reading.stamp_ns > stamp => {
                 let span_ns = reading.stamp_ns - stamp;
                 if span_ns >= window_ns {
                     let measured_ns = span_ns as f64 / (reading.seq - seq) as f64;
@@ -523,7 +521,23 @@ mod tests {
                 "period {period_ns} ns"
             );
         }
-        // Lost samples: the sequence numbers say how many periods passed.
+        // A stall with contiguous numbers (a driver stopped 150 ms, its next sample stamped
+        // when it resumes), and lost samples: each gap starts a new window, so neither is
+        // taken for a slow rate.
+        for stall_at in [50u64, 150, 250] {
+            let mut g = rate_guard();
+            for seq in 0..600u64 {
+                let mut r = reading(seq);
+                if seq >= stall_at {
+                    r.stamp_ns += 150_000_000;
+                }
+                let v = g.check_at_stamp(&r);
+                assert!(
+                    !v.faults.contains(Cause::IMU_RATE),
+                    "stall at {stall_at}: seq {seq}"
+                );
+            }
+        }
         let mut g = rate_guard();
         for seq in (0..600).filter(|seq| seq % 7 != 3) {
             let v = g.check_at_stamp(&reading(seq));
