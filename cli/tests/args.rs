@@ -113,20 +113,12 @@ fn regression_controller_timing_that_defeats_its_deadline_is_refused() {
     let prefix = prefix("args-controller-timing");
     let base = ["controller", "--prefix", &prefix, "--max-seconds", "0"];
     refused(&dir, &base, "deadline-ms", &["2001", "3600000"]);
-    let (code, stderr) = run(
-        &dir,
-        &[
-            "controller",
-            "--prefix",
-            &prefix,
-            "--max-seconds",
-            "0",
-            "--deadline-ms",
-            "200",
-            "--period-ms",
-            "5000",
-        ],
-    );
+    let controller = |deadline: &str, period: &str| {
+        let mut args = base.to_vec();
+        args.extend(["--deadline-ms", deadline, "--period-ms", period]);
+        run(&dir, &args)
+    };
+    let (code, stderr) = controller("200", "5000");
     assert_eq!(code, Some(2), "a period above the deadline: {stderr}");
     assert!(
         stderr.contains("--period-ms") && stderr.contains("--deadline-ms"),
@@ -134,20 +126,7 @@ fn regression_controller_timing_that_defeats_its_deadline_is_refused() {
     );
     // At the deadline itself, and at the cap, it runs.
     for (deadline, period) in [("200", "200"), ("2000", "10")] {
-        let (code, stderr) = run(
-            &dir,
-            &[
-                "controller",
-                "--prefix",
-                &prefix,
-                "--max-seconds",
-                "0",
-                "--deadline-ms",
-                deadline,
-                "--period-ms",
-                period,
-            ],
-        );
+        let (code, stderr) = controller(deadline, period);
         assert_eq!(
             code,
             Some(0),

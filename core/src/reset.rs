@@ -45,7 +45,8 @@ pub enum ResetRefusal {
         /// The repeated id.
         request_id: u64,
     },
-    /// Addressed to another supervisor run (stop ids restart with every run).
+    /// Addressed to another supervisor run (a request is for one run; stop numbers go on
+    /// across runs through the latch store, run ids never repeat one).
     #[error("the request names supervisor run {asked:#018x}; this run is {current:#018x}")]
     OtherRun {
         /// The run named by the request.
@@ -67,8 +68,12 @@ pub enum ResetRefusal {
         /// How far ahead (ns).
         ahead_ns: u64,
     },
-    /// No IMU sample yet: the start-up stop is not latched and lifts by itself.
-    #[error("no IMU sample yet: the start-up stop lifts by itself when samples flow")]
+    /// No IMU sample yet: a reset is judged once samples flow (the start-up stop lifts by
+    /// itself then, unless the latch store held a latched stop).
+    #[error(
+        "no IMU sample yet: a reset is judged once samples flow (the start-up stop lifts by \
+         itself then, unless a stored stop is latched)"
+    )]
     AwaitingInput,
     /// The request acknowledges another stop than the current one.
     #[error("the request acknowledges stop #{asked}; the current stop is #{current}")]

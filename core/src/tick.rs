@@ -304,7 +304,8 @@ impl Tick {
         self.last_now_ns
     }
 
-    /// EmergencyStops latched so far: the id of the current stop while the level is
+    /// EmergencyStops entered so far (latched or protective), counted on from
+    /// [`Tick::restore`]'s number: the id of the current stop while the level is
     /// EmergencyStop, of the last one otherwise; 0 before the first. A reset must name it.
     pub fn stop_id(&self) -> u64 {
         self.stops

@@ -20,6 +20,8 @@ use std::time::{Duration, Instant};
 use tipguard_ipc::*;
 use tipguard_ipc::{Cause, Level};
 
+mod common;
+
 const NEEDS: &str = "needs python3 with iceoryx2==0.10.0 (pip install iceoryx2==0.10.0)";
 
 /// Fails the test with the reason when `python3` does not import iceoryx2 (the module went
@@ -486,22 +488,9 @@ fn the_python_controller_refuses_a_command_service_created_with_other_settings()
     let names = ServiceNames::with_prefix(&prefix);
     // The rogue, as in ipc/tests/services.rs: tipguard's settings but 8 publisher slots, and
     // a Nominal full-speed command the controller gets on subscribing (history 1).
-    let node = NodeBuilder::new()
-        .config(tipguard_ipc::iceoryx2_config())
-        .signal_handling_mode(SignalHandlingMode::Disabled)
-        .create::<ipc::Service>()
-        .unwrap();
+    let node = common::raw_node();
+    let rogue = common::rogue_command_service(&node, &names);
     let name: ServiceName = names.command.as_str().try_into().unwrap();
-    let rogue = node
-        .service_builder(&name)
-        .publish_subscribe::<SafetyCommand>()
-        .max_publishers(8)
-        .max_subscribers(COMMAND_SETTINGS.max_subscribers)
-        .subscriber_max_buffer_size(COMMAND_SETTINGS.buffer_size)
-        .history_size(COMMAND_SETTINGS.history_size)
-        .enable_safe_overflow(true)
-        .create()
-        .unwrap();
     let commands = rogue.publisher_builder().create().unwrap();
     let event = node
         .service_builder(&name)

@@ -5,6 +5,8 @@ use std::time::Duration;
 use tipguard_ipc::*;
 use tipguard_ipc::{Cause, Level};
 
+mod common;
+
 fn names(test: &str) -> ServiceNames {
     ServiceNames::with_prefix(&format!("tipguard-test-{}-{test}", std::process::id()))
 }
@@ -167,24 +169,9 @@ fn unknown_wire_values_fail_safe() {
 /// service whose creator chose other settings than tipguard's, naming the setting.
 #[test]
 fn a_command_service_created_with_other_settings_is_refused() {
-    use iceoryx2::prelude::*;
     let names = names("takeover");
-    let node = NodeBuilder::new()
-        .config(tipguard_ipc::iceoryx2_config())
-        .signal_handling_mode(SignalHandlingMode::Disabled)
-        .create::<ipc::Service>()
-        .unwrap();
-    let name: ServiceName = names.command.as_str().try_into().unwrap();
-    let _rogue = node
-        .service_builder(&name)
-        .publish_subscribe::<SafetyCommand>()
-        .max_publishers(8)
-        .max_subscribers(COMMAND_SETTINGS.max_subscribers)
-        .subscriber_max_buffer_size(COMMAND_SETTINGS.buffer_size)
-        .history_size(COMMAND_SETTINGS.history_size)
-        .enable_safe_overflow(true)
-        .create()
-        .unwrap();
+    let node = common::raw_node();
+    let _rogue = common::rogue_command_service(&node, &names);
     let endpoint = Endpoint::new("ipc-test", names).unwrap();
     match endpoint.publisher::<SafetyCommand>() {
         Err(PublisherError::Open(OpenServiceError::Settings {

@@ -137,7 +137,7 @@ typedef struct TipguardSupervisorStatus {
     uint8_t version;                           /* 251: TIPGUARD_WIRE_VERSION */
     uint8_t reserved[4];                       /* 252 */
     uint64_t run_id;                           /* 256: this supervisor run, nonzero */
-    uint64_t stop_id;                          /* 264: emergency stops latched so far */
+    uint64_t stop_id;                          /* 264: stop number, on across runs */
     uint64_t reset_request_id;                 /* 272: last reset request handled, 0 none */
     uint32_t reset_cause;                      /* 280: causes persisting (CAUSE_PERSISTS) */
     uint32_t resets_accepted;                  /* 284 */

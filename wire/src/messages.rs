@@ -310,9 +310,10 @@ pub struct SupervisorStatus {
     /// This supervisor run's identity: nonzero, different at every start (256). A
     /// [`ResetRequest`] must name it, so a request meant for an earlier run is refused.
     pub run_id: u64,
-    /// EmergencyStops latched since start (264): the id of the current stop while the level is
-    /// EmergencyStop (the last one's otherwise); 0 before the first. A [`ResetRequest`] must
-    /// name the stop it acknowledges, so it can never clear a later one.
+    /// The stop number (264): EmergencyStops entered (latched or protective), counted on
+    /// from the rover's latch store across runs; the id of the current stop while the level
+    /// is EmergencyStop (the last one's otherwise); 0 before the first. A [`ResetRequest`]
+    /// must name the stop it acknowledges, so it can never clear a later one.
     pub stop_id: u64,
     /// `request_id` of the last reset request handled, 0 before the first (272).
     pub reset_request_id: u64,
