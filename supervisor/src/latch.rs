@@ -247,6 +247,8 @@ impl LatchFile {
             .create(true)
             .truncate(true)
             .mode(0o600)
+            // A symlink planted at the temporary name is not followed.
+            .custom_flags(libc::O_NOFOLLOW)
             .open(&temporary)
             .map_err(failed(WriteStep::Created))?;
         after(WriteStep::Created);

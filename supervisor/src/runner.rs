@@ -189,12 +189,12 @@ pub enum InitError {
         /// The service's longest queue.
         max: usize,
     },
-    /// The heartbeat is at or above the stale deadline: a supervisor that wakes only at its
-    /// heartbeat would sleep through a gap it must judge.
+    /// The heartbeat is above half the stale deadline: a supervisor that wakes only at its
+    /// heartbeat would notice a silent driver up to a heartbeat after the deadline.
     #[error(
-        "--heartbeat-ms {heartbeat_ms} is at or above the policy's stale deadline \
-         (sample_guard.stale_after_ms = {stale_after_ms}): the supervisor would sleep through \
-         a gap; give a heartbeat below it (the default is 10 ms)"
+        "--heartbeat-ms {heartbeat_ms} is above half the policy's stale deadline \
+         (sample_guard.stale_after_ms = {stale_after_ms}): the supervisor would notice a \
+         silent driver up to a heartbeat late; give at most half of it (the default is 10 ms)"
     )]
     Heartbeat {
         /// The heartbeat asked for (ms).
@@ -301,13 +301,14 @@ fn recording_metadata(
     meta
 }
 
-/// The heartbeat against the stale deadline: it must be below it, or a supervisor waiting for
-/// its heartbeat sleeps through the gap it must judge.
+/// The heartbeat against the stale deadline: at most half of it, so a silent driver is
+/// noticed within one and a half deadlines (a supervisor waiting for a longer heartbeat sleeps
+/// through the gap it must judge).
 ///
 /// # Errors
-/// [`InitError::Heartbeat`] at or above the deadline.
+/// [`InitError::Heartbeat`] above half the deadline.
 pub fn check_heartbeat(heartbeat_ns: u64, stale_after_ns: u64) -> Result<(), InitError> {
-    if heartbeat_ns >= stale_after_ns {
+    if heartbeat_ns.saturating_mul(2) > stale_after_ns {
         return Err(InitError::Heartbeat {
             heartbeat_ms: heartbeat_ns as f64 * 1e-6,
             stale_after_ms: stale_after_ns as f64 * 1e-6,
@@ -881,8 +882,8 @@ mod tests {
     #[test]
     fn a_heartbeat_must_be_below_the_stale_deadline() {
         assert!(check_heartbeat(5 * MS, 50 * MS).is_ok());
-        assert!(check_heartbeat(50 * MS - 1, 50 * MS).is_ok());
-        for heartbeat in [50 * MS, 3_600_000 * MS] {
+        assert!(check_heartbeat(25 * MS, 50 * MS).is_ok());
+        for heartbeat in [25 * MS + 1, 50 * MS, 3_600_000 * MS] {
             let text = check_heartbeat(heartbeat, 50 * MS).unwrap_err().to_string();
             assert!(
                 text.contains("heartbeat") && text.contains("stale_after_ms = 50"),

@@ -876,7 +876,7 @@ fn a_missing_or_corrupt_latch_store_starts_the_supervisor_stopped() {
 
 /// Red team (issue 30, finding 2): with `--heartbeat-ms 3600000` the supervisor slept through
 /// a driver's gap (it checks the stale deadline only when it wakes), and a 1 s gap was never
-/// caught. A heartbeat at or above the stale deadline is refused at start, naming both.
+/// caught. A heartbeat above half the stale deadline is refused at start, naming both.
 #[test]
 fn a_heartbeat_at_or_above_the_stale_deadline_is_refused() {
     let dir = TempDir::new("heartbeat-refused");
