@@ -201,8 +201,10 @@ impl Tick {
             output_len: forecaster.output_len(),
         };
         let mut guard = SampleGuard::new(&config.sample_guard);
+        let mut policy = Policy::new(config, shape)?;
         if let Some(rate_hz) = model.imu_rate_hz {
             guard.expect_rate_hz(rate_hz)?;
+            policy.set_imu_period_ns((1.0e9 / rate_hz).round() as u64);
         }
         Ok(Tick {
             guard,
@@ -212,7 +214,7 @@ impl Tick {
                 .stability
                 .enabled
                 .then(|| StabilityGuard::new(&config.stability, &config.tilt)),
-            policy: Policy::new(config, shape)?,
+            policy,
             forecaster,
             stale_after_ns: (config.sample_guard.stale_after_ms * 1.0e6).round() as u64,
             mse_threshold: config.detector.mse_threshold.map(|x| x as f32),
@@ -257,7 +259,10 @@ impl Tick {
     /// finite.
     pub fn expect_imu_rate_hz(&mut self, rate_hz: f64) -> Result<(), TickBuildError> {
         self.guard.check_interval_for_rate(rate_hz)?;
-        Ok(self.guard.expect_rate_hz(rate_hz)?)
+        self.guard.expect_rate_hz(rate_hz)?;
+        self.policy
+            .set_imu_period_ns((1.0e9 / rate_hz).round() as u64);
+        Ok(())
     }
 
     /// The IMU rate the sample guard checks against (Hz), if any.

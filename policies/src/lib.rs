@@ -127,7 +127,8 @@
 //!    EmergencyStop with `STALE_INPUT`, whoever stalled: [`Policy::check_deadline`] judges it
 //!    when no sample arrives (the driver stalled), and [`Policy::step`] judges the gap a sample
 //!    ends (the supervisor itself stalled and wakes on queued samples). The stop is held until
-//!    a clean window ([`ForecastShape::samples_to_judge`] accepted samples with no new gap)
+//!    a clean window ([`ForecastShape::samples_to_judge`] accepted samples with no new gap,
+//!    and, with the IMU's period known ([`Policy::set_imu_period_ns`]), as long in host time)
 //!    has followed the gap. With `sample_guard.stale_latches` it latches (a reset is refused
 //!    until then); otherwise (the default) it is a protective stop that steps down to SlowDown
 //!    by itself when the clean window has passed. Another stop cause joining it latches it. Before any sample the deadline runs from the first

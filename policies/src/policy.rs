@@ -124,6 +124,10 @@ pub struct Policy {
 
     epoch_ns: Option<u64>,
     last_accepted_ns: Option<u64>,
+    /// The IMU's nominal period (ns), when known.
+    imu_period_ns: Option<u64>,
+    /// Host time of the sample that ended the last gap.
+    gap_end_ns: u64,
     /// The durable latch store failed (a write; set by the supervisor): EmergencyStop
     /// `LATCH_STORE` while set.
     store_fault: bool,
@@ -182,6 +186,8 @@ impl Policy {
             accepted_since_reset: 0,
             epoch_ns: None,
             last_accepted_ns: None,
+            imu_period_ns: None,
+            gap_end_ns: 0,
             store_fault: false,
             since_gap: None,
             last_seq: 0,
@@ -213,6 +219,12 @@ impl Policy {
     /// it, as any latched stop.
     pub fn restore_latch(&mut self, cause: Cause) {
         self.escalation.restore_latch(cause, 0);
+    }
+
+    /// The IMU's nominal period (init, when the rate is known): the clean window after a gap
+    /// then also lasts its length in host time.
+    pub fn set_imu_period_ns(&mut self, period_ns: u64) {
+        self.imu_period_ns = Some(period_ns);
     }
 
     /// Whether the durable latch store is failing (the supervisor's writer reports it): while
@@ -254,10 +266,18 @@ impl Policy {
             // queued samples), as `check_deadline` judges it when none comes (the driver did).
             if self.stale(input.now_ns) {
                 self.since_gap = Some(0);
+                self.gap_end_ns = input.now_ns;
             }
             if let Some(clean) = &mut self.since_gap {
                 *clean += 1;
-                if *clean > self.shape.samples_to_judge() {
+                let window = self.shape.samples_to_judge();
+                // With the period known the window also lasts its length in host time: a
+                // burst of freshly stamped samples after a stall does not end it at once.
+                let lasted = self.imu_period_ns.is_none_or(|period| {
+                    input.now_ns.saturating_sub(self.gap_end_ns)
+                        >= period.saturating_mul(window as u64)
+                });
+                if *clean > window && lasted {
                     self.since_gap = None;
                 }
             }
@@ -878,6 +898,41 @@ mod tests {
             input.now_ns = last_ns + 300 * MS + (seq - 205) * PERIOD_NS;
             assert_eq!(p.step(&input).level, Level::EmergencyStop, "sample {seq}");
         }
+    }
+
+    /// Red team (review of issue 30's fix): the clean window counted samples only, so a
+    /// driver that dumps its FIFO after a stall, stamping each sample as it reads it, ended
+    /// the protective stop in about a millisecond. With the IMU's period known, the clean
+    /// window also takes its length in host time (30 samples at 10 ms: 300 ms).
+    #[test]
+    fn a_burst_after_a_gap_does_not_end_the_protective_stop_before_its_time() {
+        let mut p = policy();
+        p.set_imu_period_ns(PERIOD_NS);
+        run_quiet(&mut p, 0, 200);
+        let gap_end_ns = 199 * PERIOD_NS + 500 * MS;
+        let clean = SHAPE.samples_to_judge() as u64;
+        // The gap's sample and 2 x 30 more, all within 2 ms of host time.
+        for (k, seq) in (200..=200 + 2 * clean).enumerate() {
+            let mut input = tick(seq, [0.1; AXES]);
+            input.now_ns = gap_end_ns + k as u64 * 30_000;
+            assert_eq!(p.step(&input).level, Level::EmergencyStop, "sample {seq}");
+        }
+        // Then samples at the rate: the stop ends once 300 ms of host time have passed.
+        let mut ended = None;
+        for seq in 200 + 2 * clean + 1..200 + 2 * clean + 60 {
+            let mut input = tick(seq, [0.1; AXES]);
+            input.now_ns = gap_end_ns + 2 * MS + (seq - 200 - 2 * clean) * PERIOD_NS;
+            if p.step(&input).level < Level::EmergencyStop {
+                ended = Some(input.now_ns - gap_end_ns);
+                break;
+            }
+        }
+        let ended = ended.expect("the stop ends");
+        assert!(
+            (clean * PERIOD_NS..clean * PERIOD_NS + 2 * PERIOD_NS).contains(&ended),
+            "ended {} ms after the gap",
+            ended / MS
+        );
     }
 
     #[test]
