@@ -200,21 +200,15 @@ impl Tick {
             input_len: forecaster.input_len(),
             output_len: forecaster.output_len(),
         };
-        let mut guard = SampleGuard::new(&config.sample_guard);
-        let mut policy = Policy::new(config, shape)?;
-        if let Some(rate_hz) = model.imu_rate_hz {
-            guard.expect_rate_hz(rate_hz)?;
-            policy.set_imu_period_ns((1.0e9 / rate_hz).round() as u64);
-        }
-        Ok(Tick {
-            guard,
+        let mut tick = Tick {
+            guard: SampleGuard::new(&config.sample_guard),
             scorer: ResidualScorer::from_config(&config.detector, shape.output_len)?,
             tilt: TiltGuard::new(&config.tilt),
             stability: config
                 .stability
                 .enabled
                 .then(|| StabilityGuard::new(&config.stability, &config.tilt)),
-            policy,
+            policy: Policy::new(config, shape)?,
             forecaster,
             stale_after_ns: (config.sample_guard.stale_after_ms * 1.0e6).round() as u64,
             mse_threshold: config.detector.mse_threshold.map(|x| x as f32),
@@ -228,7 +222,11 @@ impl Tick {
             stops: 0,
             in_stop: false,
             policy_hash: config.effective_hash(),
-        })
+        };
+        if let Some(rate_hz) = model.imu_rate_hz {
+            tick.set_imu_rate_hz(rate_hz)?;
+        }
+        Ok(tick)
     }
 
     /// Prepares the calling thread: faer allocates a per-thread scratch on its first product.
@@ -259,15 +257,16 @@ impl Tick {
     /// finite.
     pub fn expect_imu_rate_hz(&mut self, rate_hz: f64) -> Result<(), TickBuildError> {
         self.guard.check_interval_for_rate(rate_hz)?;
+        self.set_imu_rate_hz(rate_hz)
+    }
+
+    /// The one place the IMU's rate reaches the tick: the sample guard's rate check and the
+    /// policy's clean window after a gap.
+    fn set_imu_rate_hz(&mut self, rate_hz: f64) -> Result<(), TickBuildError> {
         self.guard.expect_rate_hz(rate_hz)?;
         self.policy
             .set_imu_period_ns((1.0e9 / rate_hz).round() as u64);
         Ok(())
-    }
-
-    /// The IMU rate the sample guard checks against (Hz), if any.
-    pub fn expected_imu_rate_hz(&self) -> Option<f64> {
-        self.guard.expected_rate_hz()
     }
 
     /// The stale deadline (ns).

@@ -103,12 +103,12 @@ impl Escalation {
     }
 
     /// Starts latched at EmergencyStop for `cause` (a stop restored from the durable latch
-    /// store at start), as if it had been raised at sample `seq`.
-    pub fn restore_latch(&mut self, cause: Cause, seq: u64) {
+    /// store at start, before any sample: its causing sample is 0).
+    pub fn restore_latch(&mut self, cause: Cause) {
         self.level = Level::EmergencyStop;
         self.latched = true;
         self.cause = cause;
-        self.cause_seq = seq;
+        self.cause_seq = 0;
         self.below_since_ns = None;
     }
 

@@ -218,7 +218,7 @@ impl Policy {
     /// the supervisor started (init, before the first tick). Only [`Policy::reset`] releases
     /// it, as any latched stop.
     pub fn restore_latch(&mut self, cause: Cause) {
-        self.escalation.restore_latch(cause, 0);
+        self.escalation.restore_latch(cause);
     }
 
     /// The IMU's nominal period (init, when the rate is known): the clean window after a gap
