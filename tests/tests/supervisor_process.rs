@@ -41,6 +41,19 @@ fn imu_publisher(prefix: &str) -> (Endpoint, Publisher<ImuSample>) {
     (endpoint, imu)
 }
 
+/// A supervisor with `args`, and the IMU publisher connected once its first command arrived.
+fn start(
+    dir: &TempDir,
+    prefix: &str,
+    controller: &Commands,
+    args: &[&str],
+) -> (Proc, (Endpoint, Publisher<ImuSample>)) {
+    let supervisor = spawn_supervisor(dir, prefix, args);
+    let imu = imu_publisher(prefix);
+    controller.until(Duration::from_secs(30), |_| true);
+    (supervisor, imu)
+}
+
 /// A supervisor that stops after `ticks` sample ticks (stale deadline 2 s, so a slow test
 /// feed is never stale), and the IMU publisher connected once its first command arrived.
 fn start_for_ticks(
@@ -50,19 +63,9 @@ fn start_for_ticks(
     ticks: u64,
 ) -> (Proc, (Endpoint, Publisher<ImuSample>)) {
     let policy = dir.write("policy.toml", &policy_toml(2000.0));
-    let supervisor = spawn_supervisor(
-        dir,
-        prefix,
-        &[
-            "--policy",
-            policy.to_str().unwrap(),
-            "--max-ticks",
-            &ticks.to_string(),
-        ],
-    );
-    let imu = imu_publisher(prefix);
-    controller.until(Duration::from_secs(30), |_| true);
-    (supervisor, imu)
+    let ticks = ticks.to_string();
+    let args = ["--policy", policy.to_str().unwrap(), "--max-ticks", &ticks];
+    start(dir, prefix, controller, &args)
 }
 
 /// The latest status once the loop has idled (heartbeats publish status too).
@@ -492,13 +495,8 @@ fn after_a_stall_no_sample_older_than_the_stale_deadline_is_judged_and_the_loss_
     let controller = Commands::new(&prefix);
     let monitor = Endpoint::new("test-monitor", ServiceNames::with_prefix(&prefix)).unwrap();
     let statuses = monitor.subscriber::<SupervisorStatus>().unwrap();
-    let supervisor = spawn_supervisor(
-        &dir,
-        &prefix,
-        &["--policy", policy.to_str().unwrap(), "--imu-rate-hz", "100"],
-    );
-    let (_imu_endpoint, imu) = imu_publisher(&prefix);
-    controller.until(Duration::from_secs(30), |_| true);
+    let args = ["--policy", policy.to_str().unwrap(), "--imu-rate-hz", "100"];
+    let (supervisor, (_imu_endpoint, imu)) = start(&dir, &prefix, &controller, &args);
 
     let samples = stream(300, false);
     let (stamps, mut commands) = feed_real_time(&imu, &controller, &samples, |i| match i {
@@ -577,13 +575,8 @@ fn an_imu_at_the_wrong_rate_stops_the_rover() {
         let prefix = prefix(&format!("rate{rate_hz}"));
         let policy = dir.write("policy.toml", &policy_toml(1000.0));
         let controller = Commands::new(&prefix);
-        let supervisor = spawn_supervisor(
-            &dir,
-            &prefix,
-            &["--policy", policy.to_str().unwrap(), "--imu-rate-hz", "100"],
-        );
-        let (_imu_endpoint, imu) = imu_publisher(&prefix);
-        controller.until(Duration::from_secs(30), |_| true);
+        let args = ["--policy", policy.to_str().unwrap(), "--imu-rate-hz", "100"];
+        let (supervisor, (_imu_endpoint, imu)) = start(&dir, &prefix, &controller, &args);
         let period = Duration::from_secs(1) / rate_hz;
         let (_, commands) =
             feed_real_time_every(&imu, &controller, &stream(samples, false), period, |_| {});
@@ -747,9 +740,8 @@ fn a_latched_stop_survives_a_kill_and_a_restart() {
 
     let first = prefix("latch-first");
     let controller = Commands::new(&first);
-    let supervisor = spawn_supervisor(&dir, &first, &["--policy", policy]);
-    let (_imu_endpoint, imu) = imu_publisher(&first);
-    controller.until(Duration::from_secs(30), |_| true);
+    let (supervisor, (_imu_endpoint, imu)) =
+        start(&dir, &first, &controller, &["--policy", policy]);
     let mut samples = stream(200, false);
     for sample in &mut samples[100..105] {
         sample.values = [f32::NAN; 6];
@@ -771,9 +763,8 @@ fn a_latched_stop_survives_a_kill_and_a_restart() {
     let controller = Commands::new(&second);
     let monitor = Endpoint::new("test-monitor", ServiceNames::with_prefix(&second)).unwrap();
     let statuses = monitor.subscriber::<SupervisorStatus>().unwrap();
-    let supervisor = spawn_supervisor(&dir, &second, &["--policy", policy]);
-    let (_imu_endpoint, imu) = imu_publisher(&second);
-    controller.until(Duration::from_secs(30), |_| true);
+    let (supervisor, (_imu_endpoint, imu)) =
+        start(&dir, &second, &controller, &["--policy", policy]);
     let commands = feed(&imu, &controller, &stream(100, false));
     let judged: Vec<&SafetyCommand> = commands
         .iter()
