@@ -1,20 +1,22 @@
 //! `tipguard controller`: an example motion controller. It subscribes to the supervisor's
-//! safety commands, follows one supervisor only ([`CommandGate`]: one run, one publisher
-//! origin, a rising sequence; anything else is a latched stop), drives at the command's
-//! [`SafetyCommand::speed_limit`] (never faster than its level allows), stops by itself when no
-//! command arrives within its deadline (a dead or silent supervisor), and prints each
-//! transition.
+//! safety commands and drives through the drive gate ([`Gate`], the `no_std` crate
+//! `tipguard-gate` a motor microcontroller runs too): it follows one supervisor only (one run,
+//! one publisher origin, a rising sequence; anything else is a latched stop), drives at the
+//! command's [`SafetyCommand::speed_limit`] (never faster than its level allows) and only
+//! while the last command's drive permit holds (at most its deadline from the command's stamp
+//! and receipt on the shared CLOCK_MONOTONIC): a dead, stalled or silent supervisor, lost or
+//! delayed commands all end in a stop. It prints each transition.
 //!
 //! The logic is [`Drive`], pure and with time passed in; `run` is the thin loop around it.
 
 use std::net::{Ipv4Addr, UdpSocket};
 use std::time::{Duration, Instant};
 
-use tipguard_ipc::{CommandGate, CommandRefusal};
 use tipguard_ipc::{
     CommandKind, Endpoint, NodeError, SLOW_DOWN_CEILING, SafetyCommand, ServiceNames,
-    SubscriberError, Waiter, WaiterError, Wake, WakeMode, new_waitset,
+    SubscriberError, Waiter, WaiterError, Wake, WakeMode, monotonic_ns, new_waitset,
 };
+use tipguard_ipc::{CommandRefusal, Gate, GateConfig};
 use tipguard_policies::{Cause, Level};
 
 use crate::motor_bus::{MotorCommand, OWN_STOP};
@@ -127,7 +129,8 @@ pub enum Reason {
         /// The command's kind.
         kind: Option<CommandKind>,
     },
-    /// No command within the deadline: stopped by itself.
+    /// No command within the deadline, or the last one's drive permit ended: stopped by
+    /// itself.
     Silence,
     /// A command the controller cannot trust (a second source, a run without a fresh start,
     /// a sequence going back, another wire version): stopped until restarted.
@@ -144,26 +147,25 @@ pub struct DriveState {
 }
 
 /// The controller's logic: the applied speed scale from the commands and their timing.
-/// Starts stopped; obeys every command; stops when none came within the deadline.
+/// Starts stopped; obeys every command through the [`Gate`]; stops when none came within the
+/// deadline or the last one's permit ended.
 #[derive(Debug, Clone)]
 pub struct Drive {
-    deadline_ns: u64,
     last_heard_ns: Option<u64>,
     state: DriveState,
-    gate: CommandGate,
+    gate: Gate,
 }
 
 impl Drive {
-    /// A stopped drive with a silence deadline (ns).
-    pub fn new(deadline_ns: u64) -> Drive {
+    /// A stopped drive behind a gate with `config` (its deadline, SlowDown ceiling and clock).
+    pub fn new(config: GateConfig) -> Drive {
         Drive {
-            deadline_ns,
             last_heard_ns: None,
             state: DriveState {
                 scale: 0.0,
                 reason: Reason::NoCommandYet,
             },
-            gate: CommandGate::new(),
+            gate: Gate::new(config),
         }
     }
 
@@ -172,17 +174,16 @@ impl Drive {
         self.state
     }
 
-    /// How long to wait for a command at `now_ns` (ns): `period_ns`, or less when the deadline
-    /// falls due sooner (just past it, so the wake-up finds the drive silent). A controller
-    /// that waits this long never drives past its deadline by more than its wake-up latency.
+    /// How long to wait for a command at `now_ns` (ns): `period_ns`, or less when the drive
+    /// permit ends sooner (then the wake-up finds it ended). A controller that waits this long
+    /// never drives past its permit by more than its wake-up latency.
     ///
     /// # Real-time
     /// Does not allocate, lock or block.
     pub fn wait_ns(&self, now_ns: u64, period_ns: u64) -> u64 {
-        match self.last_heard_ns {
-            Some(heard) if self.state.scale > 0.0 => {
-                let due_ns = heard.saturating_add(self.deadline_ns).saturating_add(1);
-                period_ns.min(due_ns.saturating_sub(now_ns)).max(1)
+        match self.gate.expires_ns(now_ns) {
+            Some(until_ns) if self.state.scale > 0.0 => {
+                period_ns.min(until_ns.saturating_sub(now_ns)).max(1)
             }
             _ => period_ns,
         }
@@ -194,9 +195,9 @@ impl Drive {
     }
 
     /// A command from publisher `origin` heard at `now_ns`; the new state if it changed. The
-    /// speed is the command's [`SafetyCommand::speed_limit`] (an unknown level or kind, NaN, a
-    /// scale above the level's ceiling: capped or a stop); a command the [`CommandGate`]
-    /// refuses stops the drive for good.
+    /// speed is what the gate grants: the command's [`SafetyCommand::speed_limit`] (an
+    /// unknown level or kind, NaN, a scale above the level's ceiling: capped or a stop) while
+    /// its permit holds; a command the gate refuses stops the drive for good.
     ///
     /// # Real-time
     /// Does not allocate, lock or block.
@@ -206,40 +207,50 @@ impl Drive {
         command: &SafetyCommand,
         origin: u128,
     ) -> Option<DriveState> {
-        if let Err(refusal) = self.gate.admit(command, origin) {
-            if self.state.reason == Reason::Refused(refusal) {
-                return None;
+        let granted = match self.gate.admit(&command.gate_view(), origin, now_ns) {
+            Ok(granted) => granted,
+            Err(refusal) => {
+                if self.state.reason == Reason::Refused(refusal) {
+                    return None;
+                }
+                return self.transition(DriveState {
+                    scale: 0.0,
+                    reason: Reason::Refused(refusal),
+                });
             }
-            return self.transition(DriveState {
-                scale: 0.0,
-                reason: Reason::Refused(refusal),
-            });
-        }
+        };
         self.last_heard_ns = Some(now_ns);
-        let level = command.level();
-        let scale = command.speed_limit(SLOW_DOWN_CEILING);
-        let next = DriveState {
-            scale,
-            reason: Reason::Commanded {
-                level,
+        let spent =
+            granted == 0.0 && command.speed_limit(self.gate.config().slow_down_ceiling()) > 0.0;
+        let reason = if spent {
+            // A go whose permit was spent before it arrived (a delayed queue): no licence.
+            Reason::Silence
+        } else {
+            Reason::Commanded {
+                level: command.level(),
                 cause: Cause::from_bits(command.cause).unwrap_or(Cause::ALL),
                 kind: command.kind(),
-            },
+            }
         };
-        self.transition(next)
+        self.transition(DriveState {
+            scale: granted,
+            reason,
+        })
     }
 
-    /// Time passes without a command; the new state if the deadline made it stop.
+    /// Time passes without a command; the new state if the drive stopped by itself: no
+    /// command within the deadline, or the last one's permit ended.
     ///
     /// # Real-time
     /// Does not allocate, lock or block.
     pub fn on_tick(&mut self, now_ns: u64) -> Option<DriveState> {
-        let silent = match self.last_heard_ns {
-            Some(heard) => now_ns.saturating_sub(heard) > self.deadline_ns,
-            None => false,
-        };
+        let deadline_ns = self.gate.config().deadline_ns();
+        let silent = self
+            .last_heard_ns
+            .is_some_and(|heard| now_ns.saturating_sub(heard) >= deadline_ns);
+        let expired = self.state.scale > 0.0 && self.gate.speed(now_ns) == 0.0;
         let refused = matches!(self.state.reason, Reason::Refused(_));
-        if silent && !refused && self.state.reason != Reason::Silence {
+        if (silent || expired) && !refused && self.state.reason != Reason::Silence {
             return self.transition(DriveState {
                 scale: 0.0,
                 reason: Reason::Silence,
@@ -263,7 +274,10 @@ impl Drive {
 fn describe(state: &DriveState) -> String {
     match state.reason {
         Reason::NoCommandYet => "no command yet".to_owned(),
-        Reason::Silence => "no command within the deadline: stopped by itself".to_owned(),
+        Reason::Silence => {
+            "no command within the deadline (or its drive permit ended): stopped by itself"
+                .to_owned()
+        }
         Reason::Refused(refusal) => {
             format!("REFUSED, stopped until restarted: {refusal}")
         }
@@ -293,7 +307,11 @@ pub fn run(args: Args) -> Result<(), ControllerCommandError> {
     let waitset = new_waitset()?;
     let waiter = Waiter::new(wake, &commands, &waitset)?;
     let period_ns = args.period_ms * 1_000_000;
-    let mut drive = Drive::new(args.deadline_ms * 1_000_000);
+    // The supervisor stamps with this host's CLOCK_MONOTONIC, the clock the gate reads: a
+    // command delayed in the queue grants only what is left of its permit.
+    let config = GateConfig::new(args.deadline_ms * 1_000_000, SLOW_DOWN_CEILING, true)
+        .map_err(|e| ControllerCommandError::Timing(e.to_string()))?;
+    let mut drive = Drive::new(config);
     let start = Instant::now();
     let mut distance_m = 0.0f64;
     let mut last = start;
@@ -325,16 +343,17 @@ pub fn run(args: Args) -> Result<(), ControllerCommandError> {
         args.speed_mps
     );
     loop {
-        let wait_ns = drive.wait_ns((Instant::now() - start).as_nanos() as u64, period_ns);
+        let wait_ns = drive.wait_ns(monotonic_ns(), period_ns);
         let woke = waiter.wait(Duration::from_nanos(wait_ns));
         let now = Instant::now();
-        let now_ns = (now - start).as_nanos() as u64;
+        let now_ns = monotonic_ns();
+        let since_start_ns = (now - start).as_nanos() as u64;
         distance_m += f64::from(drive.state().scale) * args.speed_mps * (now - last).as_secs_f64();
         last = now;
         let print = |state: &DriveState, at: String| {
             println!(
                 "t={:.3}s{at}: {} -> speed {:.2} m/s (scale {:.2}), {:.2} m driven",
-                now_ns as f64 * 1e-9,
+                since_start_ns as f64 * 1e-9,
                 describe(state),
                 f64::from(state.scale) * args.speed_mps,
                 state.scale,
@@ -406,14 +425,21 @@ mod tests {
         c.run_id = 0xBEEF;
         c.level = level.as_u8();
         c.speed_scale = scale;
+        // Long enough that the controller's deadline is what ends it.
+        c.permit_ns = u32::MAX;
         c
+    }
+
+    /// A drive whose gate keeps its own clock only (the commands here are stamped 0).
+    fn drive(deadline_ms: u64) -> Drive {
+        Drive::new(GateConfig::new(deadline_ms * MS, SLOW_DOWN_CEILING, false).unwrap())
     }
 
     /// Regression (red team, issue 12 case 4): a SlowDown with scale 1.0 drove at full speed,
     /// and a Shutdown with level Nominal was obeyed as nominal.
     #[test]
     fn a_speed_never_exceeds_its_levels_ceiling() {
-        let mut drive = Drive::new(50 * MS);
+        let mut drive = drive(50);
         let s = drive
             .on_command(0, &command(Level::SlowDown, 1.0), ORIGIN)
             .unwrap();
@@ -434,7 +460,7 @@ mod tests {
     /// flipped the controller between its Nominal commands and the supervisor's stop.
     #[test]
     fn a_second_command_source_stops_the_drive_for_good() {
-        let mut drive = Drive::new(50 * MS);
+        let mut drive = drive(50);
         drive.on_command(0, &command(Level::EmergencyStop, 0.0), ORIGIN);
         let s = drive
             .on_command(MS, &command(Level::Nominal, 1.0), ORIGIN + 1)
@@ -455,7 +481,7 @@ mod tests {
 
     #[test]
     fn starts_stopped_and_obeys_the_speed_scale() {
-        let mut drive = Drive::new(50 * MS);
+        let mut drive = drive(50);
         assert_eq!(drive.state().scale, 0.0);
         assert_eq!(
             drive
@@ -480,7 +506,7 @@ mod tests {
 
     #[test]
     fn an_emergency_stop_stops_whatever_the_scale_says() {
-        let mut drive = Drive::new(50 * MS);
+        let mut drive = drive(50);
         drive.on_command(0, &command(Level::Nominal, 1.0), ORIGIN);
         let s = drive
             .on_command(MS, &command(Level::EmergencyStop, 1.0), ORIGIN)
@@ -492,15 +518,15 @@ mod tests {
     /// deadline let it drive on past the deadline. It waits at most until the deadline.
     #[test]
     fn the_wait_for_a_command_ends_when_the_deadline_falls_due() {
-        let mut drive = Drive::new(200 * MS);
+        let mut drive = drive(200);
         // Stopped (nothing heard yet): no deadline to keep, the whole period.
         assert_eq!(drive.wait_ns(0, 5000 * MS), 5000 * MS);
         drive.on_command(0, &command(Level::Nominal, 1.0), ORIGIN);
-        assert_eq!(drive.wait_ns(0, 5000 * MS), 200 * MS + 1);
-        assert_eq!(drive.wait_ns(150 * MS, 5000 * MS), 50 * MS + 1);
+        assert_eq!(drive.wait_ns(0, 5000 * MS), 200 * MS);
+        assert_eq!(drive.wait_ns(150 * MS, 5000 * MS), 50 * MS);
         assert_eq!(drive.wait_ns(150 * MS, 10 * MS), 10 * MS);
-        // Woken just past the deadline: silent, stopped.
-        assert!(drive.on_tick(200 * MS + 1).is_some());
+        // Woken at the deadline: the permit ended, stopped.
+        assert!(drive.on_tick(200 * MS).is_some());
         assert_eq!(drive.state().scale, 0.0);
         // Stopped by silence: nothing to keep.
         assert_eq!(drive.wait_ns(300 * MS, 5000 * MS), 5000 * MS);
@@ -508,16 +534,16 @@ mod tests {
 
     #[test]
     fn silence_past_the_deadline_stops_once() {
-        let mut drive = Drive::new(50 * MS);
+        let mut drive = drive(50);
         drive.on_command(0, &command(Level::Nominal, 1.0), ORIGIN);
         assert_eq!(
-            drive.on_tick(50 * MS),
+            drive.on_tick(50 * MS - 1),
             None,
-            "at the deadline still driving"
+            "just before the deadline still driving"
         );
-        let s = drive.on_tick(50 * MS + 1).unwrap();
+        let s = drive.on_tick(50 * MS).unwrap();
         assert_eq!((s.scale, s.reason), (0.0, Reason::Silence));
-        assert_eq!(drive.silent_for_ns(50 * MS + 1), Some(50 * MS + 1));
+        assert_eq!(drive.silent_for_ns(50 * MS), Some(50 * MS));
         assert_eq!(drive.on_tick(60 * MS), None, "printed once");
         // A command again resumes.
         assert_eq!(
@@ -531,7 +557,7 @@ mod tests {
 
     #[test]
     fn bad_wire_values_fail_safe() {
-        let mut drive = Drive::new(50 * MS);
+        let mut drive = drive(50);
         let mut c = command(Level::Nominal, f32::NAN);
         assert_eq!(drive.on_command(0, &c, ORIGIN).unwrap().scale, 0.0);
         c = command(Level::Nominal, 7.0);
@@ -539,5 +565,31 @@ mod tests {
         c = command(Level::Nominal, 1.0);
         c.level = 42;
         assert_eq!(drive.on_command(2 * MS, &c, ORIGIN).unwrap().scale, 0.0);
+    }
+
+    /// Issue 30 item 5: the permit, not the wake-up, ends the motion. A command granting 20 ms
+    /// under a 200 ms deadline stops the drive at 20 ms, and the wait ends then.
+    #[test]
+    fn the_drive_stops_when_the_commands_permit_ends() {
+        let mut drive = drive(200);
+        let mut c = command(Level::Nominal, 1.0);
+        c.permit_ns = (20 * MS) as u32;
+        assert_eq!(drive.on_command(0, &c, ORIGIN).unwrap().scale, 1.0);
+        assert_eq!(drive.wait_ns(0, 5000 * MS), 20 * MS);
+        assert_eq!(drive.on_tick(19 * MS), None);
+        let s = drive.on_tick(20 * MS).unwrap();
+        assert_eq!((s.scale, s.reason), (0.0, Reason::Silence));
+    }
+
+    /// On the shared clock a command that waited in a queue past its permit is no licence.
+    #[test]
+    fn a_command_delayed_past_its_permit_does_not_drive() {
+        let config = GateConfig::new(200 * MS, SLOW_DOWN_CEILING, true).unwrap();
+        let mut drive = Drive::new(config);
+        let mut c = command(Level::Nominal, 1.0);
+        c.stamp_ns = 1000 * MS;
+        c.permit_ns = (50 * MS) as u32;
+        let s = drive.on_command(1060 * MS, &c, ORIGIN).unwrap();
+        assert_eq!((s.scale, s.reason), (0.0, Reason::Silence));
     }
 }

@@ -7,8 +7,8 @@
 
 use tipguard_policies::{Cause, Decision, Level};
 use tipguard_wire::{
-    CommandKind, ImuSample, ResetRequest, ResetResult, STAGES, SafetyCommand, SupervisorStatus,
-    WIRE_VERSION,
+    CommandKind, ImuSample, Interlock, LatchStoreState, ResetKind, ResetRequest, ResetResult,
+    STAGES, SafetyCommand, SupervisorStatus, WIRE_VERSION,
 };
 
 use crate::reset::{ResetGate, ResetRefusal};
@@ -249,6 +249,9 @@ pub struct Engine<O: Outbox, H: Host> {
     pool_base: u64,
     /// The latch state the store was last handed: (stop number, latched).
     persisted: (u64, bool),
+    /// The drive permit every command grants (ns): the stale deadline, the silence after
+    /// which the supervisor would stop the rover itself.
+    permit_ns: u32,
 }
 
 impl<O: Outbox, H: Host> Engine<O, H> {
@@ -269,6 +272,7 @@ impl<O: Outbox, H: Host> Engine<O, H> {
             ..status
         };
         let persisted = (tick.stop_id(), tick.is_latched());
+        let permit_ns = u32::try_from(tick.stale_after_ns()).unwrap_or(u32::MAX);
         Engine {
             tick,
             outbox,
@@ -285,6 +289,7 @@ impl<O: Outbox, H: Host> Engine<O, H> {
             heap_base: 0,
             pool_base: 0,
             persisted,
+            permit_ns,
         }
     }
 
@@ -498,10 +503,8 @@ impl<O: Outbox, H: Host> Engine<O, H> {
     /// Does not allocate (beyond a pool-served loan), lock or block.
     pub fn on_reset(&mut self, request: &ResetRequest, now_ns: u64) {
         self.check_store();
-        let outcome = self
-            .gate
-            .admit(request, now_ns)
-            .and_then(|()| self.tick.reset(request.stop_id, now_ns));
+        let admitted = self.gate.admit(request, now_ns);
+        let outcome = admitted.and_then(|kind| self.tick.request(kind, request.stop_id, now_ns));
         self.outbox.log(LogEvent::Reset {
             request_id: request.request_id,
             stop_id: request.stop_id,
@@ -510,7 +513,10 @@ impl<O: Outbox, H: Host> Engine<O, H> {
         self.status.reset_request_id = request.request_id;
         match outcome {
             Ok(decision) => {
-                self.status.reset_result = ResetResult::Accepted as u8;
+                self.status.reset_result = match admitted {
+                    Ok(ResetKind::Start) => ResetResult::Started,
+                    _ => ResetResult::Accepted,
+                } as u8;
                 self.status.reset_cause = 0;
                 self.status.resets_accepted = self.status.resets_accepted.saturating_add(1);
                 self.publish_decision(CommandKind::Reset, &decision);
@@ -536,7 +542,8 @@ impl<O: Outbox, H: Host> Engine<O, H> {
     }
 
     /// Fills the fields every command carries (sequence, stamp, run, the last sample and its
-    /// receive time, version), sends it, and logs a change of the level sent.
+    /// receive time, the drive permit, version), sends it, and logs a change of the level
+    /// sent.
     ///
     /// # Real-time
     /// Does not allocate (beyond a pool-served loan), lock or block.
@@ -547,6 +554,7 @@ impl<O: Outbox, H: Host> Engine<O, H> {
             run_id: self.gate.run_id(),
             sample_seq: self.last_sample_seq,
             received_ns: self.last_received_ns(),
+            permit_ns: self.permit_ns,
             version: WIRE_VERSION,
             ..command
         };
@@ -620,6 +628,16 @@ impl<O: Outbox, H: Host> Engine<O, H> {
         self.status.sample_seq = self.last_sample_seq;
         self.status.received_ns = self.last_received_ns();
         self.status.stop_id = self.tick.stop_id();
+        self.status.interlock = if self.tick.is_interlocked() {
+            Interlock::AwaitingStart
+        } else {
+            Interlock::None
+        } as u8;
+        self.status.latch_store = if self.outbox.latch_store_failed() {
+            LatchStoreState::Failed
+        } else {
+            LatchStoreState::Ok
+        } as u8;
         self.status.consecutive_overruns = self.consecutive_overruns;
         self.status.heap_allocs = self.host.heap_allocations() - self.heap_base;
         self.status.pool_allocs = self.host.pool_allocations() - self.pool_base;

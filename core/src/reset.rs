@@ -18,7 +18,7 @@
 
 use thiserror::Error;
 use tipguard_policies::{Cause, Level, ResetError};
-use tipguard_wire::{ResetRequest, ResetResult, WIRE_VERSION};
+use tipguard_wire::{ResetKind, ResetRequest, ResetResult, WIRE_VERSION};
 
 /// Default maximum age of a reset request (ns): 2 s. A person's reset is not in a hurry, and
 /// this VM's stalls (up to 120 ms) stay well inside it; a request older than this was not
@@ -95,6 +95,21 @@ pub enum ResetRefusal {
         /// The causes still requesting EmergencyStop.
         cause: Cause,
     },
+    /// A reset while the restart interlock holds: the operator's start comes first.
+    #[error(
+        "the restart interlock holds (the last run did not end cleanly): the operator's start \
+         (`tipguard reset --start`) releases it, not a reset"
+    )]
+    Interlocked,
+    /// A start without a restart interlock to lift.
+    #[error("there is no restart interlock to lift: a latched stop needs a reset, not a start")]
+    NotInterlocked,
+    /// A request kind this supervisor does not know.
+    #[error("request kind {kind}: this supervisor knows 1 (reset) and 2 (start)")]
+    UnknownKind {
+        /// The request's kind.
+        kind: u8,
+    },
 }
 
 impl ResetRefusal {
@@ -112,6 +127,9 @@ impl ResetRefusal {
             ResetRefusal::StaleStop { .. } => ResetResult::StaleStop,
             ResetRefusal::NotLatched { .. } => ResetResult::NotLatched,
             ResetRefusal::CausePersists { .. } => ResetResult::CausePersists,
+            ResetRefusal::Interlocked => ResetResult::Interlocked,
+            ResetRefusal::NotInterlocked => ResetResult::NotInterlocked,
+            ResetRefusal::UnknownKind { .. } => ResetResult::UnknownKind,
         }
     }
 
@@ -168,12 +186,16 @@ impl ResetGate {
     ///
     /// # Errors
     /// [`ResetRefusal::WrongVersion`], [`ResetRefusal::Invalid`], [`ResetRefusal::Duplicate`],
-    /// [`ResetRefusal::OtherRun`], [`ResetRefusal::Expired`] or
-    /// [`ResetRefusal::FromTheFuture`], checked in that order.
+    /// [`ResetRefusal::UnknownKind`], [`ResetRefusal::OtherRun`], [`ResetRefusal::Expired`]
+    /// or [`ResetRefusal::FromTheFuture`], checked in that order.
     ///
     /// # Real-time
     /// Does not allocate, lock or block.
-    pub fn admit(&mut self, request: &ResetRequest, now_ns: u64) -> Result<(), ResetRefusal> {
+    pub fn admit(
+        &mut self,
+        request: &ResetRequest,
+        now_ns: u64,
+    ) -> Result<ResetKind, ResetRefusal> {
         if request.version != WIRE_VERSION {
             return Err(ResetRefusal::WrongVersion {
                 found: request.version,
@@ -189,6 +211,9 @@ impl ResetGate {
             });
         }
         self.last_request_id = request.request_id;
+        let Some(kind) = request.kind() else {
+            return Err(ResetRefusal::UnknownKind { kind: request.kind });
+        };
         if request.run_id != self.run_id {
             return Err(ResetRefusal::OtherRun {
                 asked: request.run_id,
@@ -207,7 +232,7 @@ impl ResetGate {
                 max_age_ns: self.max_age_ns,
             });
         }
-        Ok(())
+        Ok(kind)
     }
 }
 
@@ -225,10 +250,13 @@ mod tests {
     #[test]
     fn a_fresh_request_for_this_run_is_admitted() {
         let mut gate = ResetGate::new(RUN, 2000 * MS);
-        assert_eq!(gate.admit(&request(1, 10 * MS), 10 * MS), Ok(()));
+        assert_eq!(
+            gate.admit(&request(1, 10 * MS), 10 * MS),
+            Ok(ResetKind::Reset)
+        );
         assert_eq!(
             gate.admit(&request(2, 10 * MS), 2010 * MS),
-            Ok(()),
+            Ok(ResetKind::Reset),
             "at the limit"
         );
     }
@@ -262,7 +290,7 @@ mod tests {
             })
         );
         assert_eq!(gate.admit(&request(0, 0), 0), Err(ResetRefusal::Invalid));
-        assert_eq!(gate.admit(&request(5, 0), 0), Ok(()));
+        assert_eq!(gate.admit(&request(5, 0), 0), Ok(ResetKind::Reset));
         assert_eq!(
             gate.admit(&request(5, 0), 0),
             Err(ResetRefusal::Duplicate { request_id: 5 })
@@ -290,7 +318,10 @@ mod tests {
                 expected: WIRE_VERSION
             })
         );
-        assert_eq!(gate.admit(&request(2, 10 * MS), 10 * MS), Ok(()));
+        assert_eq!(
+            gate.admit(&request(2, 10 * MS), 10 * MS),
+            Ok(ResetKind::Reset)
+        );
     }
 
     #[test]
@@ -312,5 +343,18 @@ mod tests {
             ResetResult::StaleStop
         );
         assert_eq!(ResetRefusal::AwaitingInput.cause(), Cause::NONE);
+    }
+
+    #[test]
+    fn a_request_of_an_unknown_kind_is_refused_and_a_start_is_admitted_as_one() {
+        let mut gate = ResetGate::new(RUN, 2000 * MS);
+        let mut r = request(1, 10 * MS);
+        r.kind = 0;
+        assert_eq!(
+            gate.admit(&r, 10 * MS),
+            Err(ResetRefusal::UnknownKind { kind: 0 })
+        );
+        let start = ResetRequest::of_kind(ResetKind::Start, 2, RUN, 1, 10 * MS);
+        assert_eq!(gate.admit(&start, 10 * MS), Ok(ResetKind::Start));
     }
 }

@@ -21,6 +21,7 @@ use tipguard_policies::{
 };
 
 use crate::reset::ResetRefusal;
+use tipguard_wire::ResetKind;
 
 /// The stages of a tick, in order; the index is the position in the status's stage timings.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -177,6 +178,9 @@ pub struct Tick {
     stops: u64,
     /// At EmergencyStop now (restored from the latch store, or the last decision's level).
     in_stop: bool,
+    /// The restart interlock holds: the latch carries `RESTART`, which only an operator's
+    /// start ([`Tick::start`]) releases.
+    interlocked: bool,
     policy_hash: u64,
 }
 
@@ -221,6 +225,7 @@ impl Tick {
             last_decision: None,
             stops: 0,
             in_stop: false,
+            interlocked: false,
             policy_hash: config.effective_hash(),
         };
         if let Some(rate_hz) = model.imu_rate_hz {
@@ -323,12 +328,35 @@ impl Tick {
     /// Starts from the durable latch store's record (init, before the first tick): stop
     /// numbers go on from `stop_id`, and when `latched` the tick starts latched at that stop,
     /// for `cause`, which only an operator's reset of `stop_id` releases.
+    ///
+    /// A latched cause that carries `RESTART` restores the restart interlock too (a clean
+    /// shutdown while it held does not lift it).
     pub fn restore(&mut self, stop_id: u64, latched: bool, cause: Cause) {
         self.stops = stop_id;
         if latched {
             self.policy.restore_latch(cause);
             self.in_stop = true;
+            self.interlocked = cause.contains(Cause::RESTART);
         }
+    }
+
+    /// Starts from the store's record of a run that did not end cleanly (a crash, kill,
+    /// watchdog or power cut): the restart interlock. The tick starts latched with
+    /// `RESTART`: at the stored stop (its cause kept) when it was latched, else at a new stop
+    /// after it, a stop the lost run may have commanded but not stored. Only the operator's
+    /// start ([`Tick::start`]) releases it.
+    pub fn restore_interlocked(&mut self, stop_id: u64, latched: bool, cause: Cause) {
+        let (stop_id, cause) = if latched {
+            (stop_id, cause | Cause::RESTART)
+        } else {
+            (stop_id + 1, Cause::RESTART)
+        };
+        self.restore(stop_id, true, cause);
+    }
+
+    /// Whether the restart interlock holds (the status's `interlock`).
+    pub fn is_interlocked(&self) -> bool {
+        self.interlocked
     }
 
     /// Tells the policy whether the durable latch store is failing (EmergencyStop
@@ -355,15 +383,63 @@ impl Tick {
     /// success the returned decision (SlowDown) is the last decision, so heartbeats repeat it.
     ///
     /// # Errors
-    /// [`ResetRefusal::AwaitingInput`] before the first sample; [`ResetRefusal::StaleStop`]
-    /// when `stop_id` is not [`Tick::stop_id`] (a request for an earlier stop never clears a
-    /// later one); [`ResetRefusal::NotLatched`] below EmergencyStop;
-    /// [`ResetRefusal::CausePersists`] while any source still requests EmergencyStop (stale
-    /// input included: past the stale deadline the reset is refused).
+    /// [`ResetRefusal::Interlocked`] while the restart interlock holds (a start comes
+    /// first); [`ResetRefusal::AwaitingInput`] before the first sample;
+    /// [`ResetRefusal::StaleStop`] when `stop_id` is not [`Tick::stop_id`] (a request for an
+    /// earlier stop never clears a later one); [`ResetRefusal::NotLatched`] below
+    /// EmergencyStop; [`ResetRefusal::CausePersists`] while any source still requests
+    /// EmergencyStop (stale input included: past the stale deadline the reset is refused).
     ///
     /// # Real-time
     /// Does not allocate, lock or block.
     pub fn reset(&mut self, stop_id: u64, now_ns: u64) -> Result<Decision, ResetRefusal> {
+        if self.interlocked {
+            return Err(ResetRefusal::Interlocked);
+        }
+        self.release(stop_id, now_ns)
+    }
+
+    /// The operator's start of stop `stop_id` at `now_ns` (host clock), the deliberate act
+    /// that lifts the restart interlock: the latch (`RESTART` and any stored cause with it) is
+    /// released as a reset releases it, to SlowDown.
+    ///
+    /// # Errors
+    /// [`ResetRefusal::NotInterlocked`] when no interlock holds (a start is not a reset);
+    /// then those of [`Tick::reset`] but `Interlocked`.
+    ///
+    /// # Real-time
+    /// Does not allocate, lock or block.
+    pub fn start(&mut self, stop_id: u64, now_ns: u64) -> Result<Decision, ResetRefusal> {
+        if !self.interlocked {
+            return Err(ResetRefusal::NotInterlocked);
+        }
+        let decision = self.release(stop_id, now_ns)?;
+        self.interlocked = false;
+        Ok(decision)
+    }
+
+    /// An operator's request of `kind` for stop `stop_id`: [`Tick::reset`] or
+    /// [`Tick::start`].
+    ///
+    /// # Errors
+    /// Those of the one called.
+    ///
+    /// # Real-time
+    /// Does not allocate, lock or block.
+    pub fn request(
+        &mut self,
+        kind: ResetKind,
+        stop_id: u64,
+        now_ns: u64,
+    ) -> Result<Decision, ResetRefusal> {
+        match kind {
+            ResetKind::Reset => self.reset(stop_id, now_ns),
+            ResetKind::Start => self.start(stop_id, now_ns),
+        }
+    }
+
+    /// The release both a reset and a start make.
+    fn release(&mut self, stop_id: u64, now_ns: u64) -> Result<Decision, ResetRefusal> {
         let Some(last_now) = self.last_now_ns else {
             return Err(ResetRefusal::AwaitingInput);
         };

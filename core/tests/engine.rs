@@ -130,6 +130,12 @@ fn every_command_is_numbered_stamped_and_names_its_run_sample_and_receive_time()
         assert_eq!(c.seq, k as u64);
         assert_eq!((c.run_id, c.version), (RUN, WIRE_VERSION));
         assert!(c.stamp_ns > T0, "stamped on the host clock");
+        // The drive permit is the stale deadline: the silence after which the supervisor
+        // would stop the rover itself.
+        assert_eq!(
+            u64::from(c.permit_ns),
+            (policy().sample_guard.stale_after_ms * 1e6).round() as u64
+        );
     }
     for (i, c) in out.commands[..50].iter().enumerate() {
         assert_eq!(c.kind(), Some(CommandKind::Sample));
@@ -399,4 +405,107 @@ fn every_latch_change_goes_to_the_store_after_its_command() {
         .unwrap();
     assert_eq!(last.level(), Level::EmergencyStop);
     assert!(Cause::from_bits_truncate(last.cause).contains(Cause::LATCH_STORE));
+}
+
+/// An engine over a tick the caller prepared (restored from a store).
+fn engine_with(tick: Tick) -> Engine<Recorder, Clock> {
+    Engine::new(
+        tick,
+        Recorder::default(),
+        Clock {
+            now_ns: T0,
+            step_ns: 1_000,
+        },
+        ResetGate::new(RUN, 2_000 * MS),
+        u64::MAX,
+        SupervisorStatus::default(),
+    )
+}
+
+/// Issue 30 item 1, the restart interlock: after a run that did not end cleanly the engine
+/// commands EmergencyStop with RESTART on a rover at rest, at a new stop; a reset is refused
+/// (`interlocked`), the operator's start of that stop releases it (`started`), and the
+/// status says the interlock while it holds.
+#[test]
+fn after_an_unclean_end_only_the_operators_start_releases_the_interlock() {
+    let mut tick = Tick::new(&model(), &policy()).unwrap();
+    // The store said: stop 4, not latched, and the run never ended cleanly.
+    tick.restore_interlocked(4, false, Cause::NONE);
+    assert!(tick.is_interlocked());
+    let mut e = engine_with(tick);
+    feed(&mut e, 0, 50, 0.0);
+    let at = T0 + 50 * 10 * MS;
+    e.on_reset(&ResetRequest::new(1, RUN, 5, at), at);
+    e.on_reset(
+        &ResetRequest::of_kind(tipguard_wire::ResetKind::Start, 2, RUN, 5, at),
+        at,
+    );
+    feed(&mut e, 50, 60, 0.0);
+    let (_, out) = e.finish();
+    let judged: Vec<&SafetyCommand> = out
+        .commands
+        .iter()
+        .filter(|c| c.kind() == Some(CommandKind::Sample))
+        .collect();
+    assert!(
+        judged[..50]
+            .iter()
+            .all(|c| c.level() == Level::EmergencyStop
+                && c.speed_limit(1.0) == 0.0
+                && Cause::from_bits_truncate(c.cause).contains(Cause::RESTART)),
+        "stopped with RESTART until the start"
+    );
+    assert!(
+        judged[50..]
+            .iter()
+            .all(|c| c.level() < Level::EmergencyStop),
+        "released by the start"
+    );
+    let answers: Vec<(u8, u8)> = out
+        .statuses
+        .iter()
+        .filter(|s| s.reset_request_id != 0)
+        .map(|s| (s.reset_result, s.interlock))
+        .collect();
+    assert_eq!(answers.first(), Some(&(ResetResult::Interlocked as u8, 1)));
+    assert!(
+        answers.contains(&(ResetResult::Started as u8, 0)),
+        "{answers:?}"
+    );
+    assert_eq!(out.statuses[0].interlock, 1);
+    assert_eq!(
+        out.statuses[0].stop_id, 5,
+        "a new stop after the stored one"
+    );
+}
+
+/// A start is not a reset: without an interlock it is refused, and a stored latched stop
+/// from a run that ended uncleanly keeps its number and its cause beside RESTART.
+#[test]
+fn a_start_without_an_interlock_is_refused_and_a_stored_stop_keeps_its_cause() {
+    let mut tick = Tick::new(&model(), &policy()).unwrap();
+    tick.restore(4, true, Cause::NON_FINITE);
+    let mut e = engine_with(tick);
+    feed(&mut e, 0, 50, 0.0);
+    let at = T0 + 50 * 10 * MS;
+    e.on_reset(
+        &ResetRequest::of_kind(tipguard_wire::ResetKind::Start, 1, RUN, 4, at),
+        at,
+    );
+    let (_, out) = e.finish();
+    let last = out.statuses.last().unwrap();
+    assert_eq!(last.reset_result, ResetResult::NotInterlocked as u8);
+    assert_eq!(last.level, Level::EmergencyStop.as_u8());
+
+    let mut tick = Tick::new(&model(), &policy()).unwrap();
+    tick.restore_interlocked(4, true, Cause::NON_FINITE);
+    assert_eq!(tick.stop_id(), 4);
+    let mut e = engine_with(tick);
+    feed(&mut e, 0, 1, 0.0);
+    let (_, out) = e.finish();
+    let cause = Cause::from_bits_truncate(out.commands[0].cause);
+    assert!(
+        cause.contains(Cause::NON_FINITE | Cause::RESTART),
+        "{cause}"
+    );
 }

@@ -3,8 +3,9 @@
 //!
 //! The shipped supervisor runs as the live process does: `tipguard_core::Engine` (the loop
 //! around the tick) publishes a `SafetyCommand` per sample into an in-process outbox, and a
-//! controller model admits it through the wire's `CommandGate` and drives at
-//! `SafetyCommand::speed_limit`, as `tipguard controller` does. The rover obeys after the
+//! controller model admits it through the drive gate (`tipguard_gate::Gate`, a 200 ms
+//! deadline on the supervisor's clock) and drives at the speed it grants, as
+//! `tipguard controller` does. The rover obeys after the
 //! profile's actuation delay, at its braking deceleration ([`tipguard_rover_sim::Governor`]).
 //! Every other detector (each source alone, the baselines) reads the same tick's output and
 //! commands the ceiling of its level; the oracle stops at the ground-truth risk onset and says
@@ -22,7 +23,7 @@ use tipguard_rover_sim::{
 };
 use tipguard_trials::{GroundTruth, ImuVector, TIPPED_TILT_RAD};
 use tipguard_wire::{
-    Cause, CommandGate, CommandKind, SLOW_DOWN_CEILING, SafetyCommand, SupervisorStatus,
+    Cause, CommandKind, Gate, GateConfig, SLOW_DOWN_CEILING, SafetyCommand, SupervisorStatus,
     WIRE_VERSION,
 };
 
@@ -248,7 +249,13 @@ fn level_limit(level: Level) -> f32 {
 struct SupervisorLoop {
     engine: Engine<LastCommand, SimHost>,
     clock: Rc<Cell<u64>>,
-    gate: CommandGate,
+    gate: Gate,
+}
+
+/// The controller model's gate: `tipguard controller`'s defaults (a 200 ms deadline, the
+/// default SlowDown ceiling, the supervisor's clock).
+fn controller_gate() -> GateConfig {
+    GateConfig::new(200_000_000, SLOW_DOWN_CEILING, true).expect("valid gate settings")
 }
 
 /// How a detector turns the IMU into a level.
@@ -306,7 +313,7 @@ impl<'a> SupervisedRover<'a> {
                 Judge::Supervisor(Box::new(SupervisorLoop {
                     engine,
                     clock,
-                    gate: CommandGate::new(),
+                    gate: Gate::new(controller_gate()),
                 }))
             }
             (None, "px4_tilt") => baseline(Box::new(TiltLimit::px4(stop_angle)))?,
@@ -359,10 +366,10 @@ impl Governor for SupervisedRover<'_> {
                     .outbox()
                     .0
                     .expect("a sample tick sends a command");
-                let limit = match run.gate.admit(&command, 1) {
-                    Ok(()) => command.speed_limit(SLOW_DOWN_CEILING),
-                    Err(_) => 0.0,
-                };
+                let limit = run
+                    .gate
+                    .admit(&command.gate_view(), 1, now_ns)
+                    .unwrap_or(0.0);
                 (command.level(), limit)
             }
             Judge::Baseline { detector, tick } => {

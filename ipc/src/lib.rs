@@ -58,7 +58,7 @@ pub use services::{
 };
 /// The messages are the wire contract's (`tipguard-wire`), re-exported for the adapters.
 pub use tipguard_wire::{
-    AXES, Cause, CommandGate, CommandKind, CommandRefusal, ImuSample, Level, NO_RESIDUAL,
-    ResetRequest, ResetResult, SLOW_DOWN_CEILING, STAGE_NAMES, STAGE_ORDER, STAGES, SafetyCommand,
-    SupervisorStatus, WIRE_VERSION,
+    AXES, Cause, CommandKind, CommandRefusal, Gate, GateConfig, ImuSample, Interlock,
+    LatchStoreState, Level, NO_RESIDUAL, ResetKind, ResetRequest, ResetResult, SLOW_DOWN_CEILING,
+    STAGE_NAMES, STAGE_ORDER, STAGES, SafetyCommand, StopProfile, SupervisorStatus, WIRE_VERSION,
 };

@@ -171,7 +171,7 @@ fn the_python_layout_equals_the_rust_layout() {
     check!(ImuSample, "TipguardImuSample", [seq, stamp_ns, values]);
     check!(
         SafetyCommand,
-        "TipguardSafetyCommandV2",
+        "TipguardSafetyCommandV3",
         [
             seq,
             stamp_ns,
@@ -182,15 +182,21 @@ fn the_python_layout_equals_the_rust_layout() {
             cause,
             active,
             speed_scale,
+            permit_ns,
+            source_id,
+            key_epoch,
             level,
             requested,
             kind,
-            version
+            version,
+            stop_profile,
+            reserved,
+            mac
         ]
     );
     check!(
         SupervisorStatus,
-        "TipguardSupervisorStatusV2",
+        "TipguardSupervisorStatusV3",
         [
             seq,
             stamp_ns,
@@ -221,6 +227,8 @@ fn the_python_layout_equals_the_rust_layout() {
             wake_mode,
             reset_result,
             version,
+            interlock,
+            latch_store,
             reserved,
             run_id,
             stop_id,
@@ -229,13 +237,21 @@ fn the_python_layout_equals_the_rust_layout() {
             resets_accepted,
             policy_hash,
             received_ns,
-            samples_dropped
+            samples_dropped,
+            model_hash,
+            profile_hash,
+            source_id,
+            key_epoch,
+            mac
         ]
     );
     check!(
         ResetRequest,
-        "TipguardResetRequestV2",
-        [request_id, run_id, stop_id, stamp_ns, version, reserved]
+        "TipguardResetRequestV3",
+        [
+            request_id, run_id, stop_id, stamp_ns, source_id, key_epoch, version, kind, reserved,
+            mac
+        ]
     );
     // The service settings too: a Python peer that opened a service with other limits would
     // be refused by the Rust side (OpenServiceError::Settings), or refuse it.
@@ -253,7 +269,7 @@ fn the_python_layout_equals_the_rust_layout() {
         ];
         assert_eq!(map[format!("settings.{topic}").as_str()], want, "{topic}");
     }
-    assert_eq!(map.len(), 4 + 3 + 13 + 38 + 6 + 4);
+    assert_eq!(map.len(), 4 + 3 + 19 + 45 + 10 + 4);
 }
 
 #[test]
@@ -314,7 +330,7 @@ fn the_python_controller_obeys_and_stops_on_silence() {
         c.run_id = 0x7E57;
         c.level = level.as_u8();
         c.speed_scale = scale;
-        c
+        granting_a_second(c)
     };
     let mut seq = 0;
     // Heartbeats until the controller reports each level (it may join after the first ones).
@@ -375,6 +391,14 @@ fn nominal(seq: u64, run_id: u64) -> SafetyCommand {
     c.run_id = run_id;
     c.level = Level::Nominal.as_u8();
     c.speed_scale = 1.0;
+    granting_a_second(c)
+}
+
+/// `c` stamped now on CLOCK_MONOTONIC (the clock the controller's gate shares) with a drive
+/// permit of a second, as long as these tests' deadline.
+fn granting_a_second(mut c: SafetyCommand) -> SafetyCommand {
+    c.stamp_ns = tipguard_ipc::monotonic_ns();
+    c.permit_ns = 1_000_000_000;
     c
 }
 

@@ -15,14 +15,15 @@ pub unsafe trait Wire: Copy {
     const SIZE: usize = core::mem::size_of::<Self>();
 }
 
-// The sizes of the documented layouts, field by field (no padding): 40 and 64 bytes.
+// The sizes of the documented layouts, field by field (no padding): 40 and 96 bytes.
 const _: () = assert!(core::mem::size_of::<ImuSample>() == 8 + 8 + 6 * 4);
-const _: () = assert!(core::mem::size_of::<SafetyCommand>() == 6 * 8 + 3 * 4 + 4);
+const _: () = assert!(core::mem::size_of::<SafetyCommand>() == 6 * 8 + 6 * 4 + 8 + 16);
 
 // SAFETY: repr(C), u64 seq, u64 stamp_ns, [f32; 6]: 40 bytes, no padding, any bits valid.
 unsafe impl Wire for ImuSample {}
-// SAFETY: repr(C), six u64, three 32-bit fields, four u8: 64 bytes, no padding; `level` and
-// `kind` are plain u8 (decoded with fallbacks), so any bits are valid.
+// SAFETY: repr(C), six u64, six 32-bit fields, eight u8 (the last three `reserved`), a
+// 16-byte MAC: 96 bytes, no padding; `level`, `kind` and `stop_profile` are plain u8 (decoded
+// with fallbacks), so any bits are valid.
 unsafe impl Wire for SafetyCommand {}
 // SAFETY: repr(C), only u64, f32, u32 and u8 fields and arrays; the layout has no implicit
 // padding (every gap is a named `reserved` field: include/tipguard.h gives each offset and

@@ -168,6 +168,7 @@
 //! | 25  | `0x0200_0000` | `WINDOW_REFILLING` | forecaster window refilling, detector blind (EmergencyStop after `detector.max_blind_ms`) |
 //! | 26  | `0x0400_0000` | `IMU_RATE`         | the rate measured from the stamps is off the configured rate |
 //! | 27  | `0x0800_0000` | `LATCH_STORE`      | the durable latch store cannot be trusted (set by the supervisor) |
+//! | 28  | `0x1000_0000` | `RESTART`          | the restart interlock: the last run did not end cleanly (set by the supervisor) |
 //!
 //! [`Decision::cause`] holds the flags that raised (or joined) the current level;
 //! [`Decision::active`] every flag raised on the tick, including those mapped to Nominal and

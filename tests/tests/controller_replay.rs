@@ -17,6 +17,10 @@ fn command(seq: u64, level: Level, scale: f32, cause: Cause) -> SafetyCommand {
     c.level = level.as_u8();
     c.requested = level.as_u8();
     c.speed_scale = scale;
+    // Stamped now on the clock the controller's gate shares, with a permit as long as its
+    // deadline: a stand-in supervisor grants motion as the real one does.
+    c.stamp_ns = tipguard_ipc::monotonic_ns();
+    c.permit_ns = 1_000_000_000;
     c
 }
 

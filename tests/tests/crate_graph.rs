@@ -1,7 +1,8 @@
 //! The crate graph the architecture promises (ARCHITECTURE.md), checked on the real one: a
 //! forbidden dependency edge, direct or through another crate, fails here.
 //!
-//! - `tipguard-wire`, the wire contract, depends on no tipguard crate (it is the bottom).
+//! - `tipguard-gate`, the drive gate a motor microcontroller runs, depends on nothing at all
+//!   (it is the bottom); `tipguard-wire`, the wire contract, on no tipguard crate but it.
 //! - `tipguard-core`, the pure decision core, links no IPC and no process adapter: not the
 //!   iceoryx2 runtime, not `tipguard-ipc`, not `tipguard-supervisor`; and it depends directly
 //!   on nothing but the wire, the kernel, the policies and thiserror (libc reaches it only
@@ -156,11 +157,17 @@ fn no_forbidden_dependency_edge() {
         if root == "tipguard-wire" {
             broken.extend(
                 deps.iter()
-                    .filter(|d| d.starts_with("tipguard-"))
+                    .filter(|d| d.starts_with("tipguard-") && *d != "tipguard-gate")
                     .map(|d| format!("{root} -> {d}")),
             );
         }
     }
+    // The gate builds for a microcontroller: not one dependency, normal or otherwise.
+    broken.extend(
+        closure(&nodes, &names, "tipguard-gate")
+            .into_iter()
+            .map(|d| format!("tipguard-gate -> {d}")),
+    );
     let core_id = names.iter().find(|(_, n)| *n == "tipguard-core").unwrap().0;
     let direct: BTreeSet<&str> = nodes[core_id]
         .iter()

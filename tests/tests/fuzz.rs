@@ -35,8 +35,8 @@ use tipguard_policies::{Cause, Decision, Level, PolicyConfig};
 use tipguard_training::rng::SplitMix64;
 use tipguard_trials::{FORMAT_TAG, Trial};
 use tipguard_wire::{
-    CommandGate, CommandKind, ImuSample, ResetRequest, SLOW_DOWN_CEILING, SafetyCommand,
-    WIRE_VERSION,
+    CommandKind, Gate, GateConfig, ImuSample, ResetKind, ResetRequest, SLOW_DOWN_CEILING,
+    SafetyCommand, WIRE_VERSION,
 };
 
 // ------------------------------------------------------------------------------------------
@@ -2521,9 +2521,10 @@ impl FuzzCase for CommandCase {
 /// above the ceiling of the level (1 for Nominal and Warning, the controller's clamped
 /// ceiling for SlowDown, 0 for EmergencyStop) nor above the message's scale, and 0 for
 /// another wire version, an unknown level or kind, a NaN scale, or a kind that is always a
-/// stop; `CommandGate` admits only this version with a nonzero run id, within a run only the
-/// pinned origin with a rising sequence, a new run only from its fresh start, and once it
-/// refuses it refuses everything after.
+/// stop; the drive gate admits only this version with a nonzero run id, within a run only the
+/// pinned origin with a rising sequence, a new run only from its fresh start, once it
+/// refuses it refuses everything after, and it never grants more than the command's
+/// `speed_limit`, nor anything under a zero permit.
 #[test]
 fn fuzz_safety_commands_through_the_gate() {
     fuzz(
@@ -2579,18 +2580,28 @@ fn check_speed_limit(c: &SafetyCommand, ceiling: f32) -> Result<(), String> {
 }
 
 fn check_commands(case: &CommandCase) -> Result<Outcome, String> {
-    let mut gate = CommandGate::new();
+    let config = GateConfig::new(200_000_000, SLOW_DOWN_CEILING, false).expect("valid gate");
+    let mut gate = Gate::new(config);
     let mut admitted: Option<(u64, u128, u64)> = None; // (run, origin, seq) last admitted
     let mut refused = false;
     let mut any_admitted = false;
     for (k, (c, origin)) in case.commands.iter().enumerate() {
         check_speed_limit(c, case.ceiling)?;
         check_speed_limit(c, SLOW_DOWN_CEILING)?;
-        let verdict = gate.admit(c, *origin);
+        let now_ns = k as u64 * 10_000_000;
+        let verdict = gate.admit(&c.gate_view(), *origin, now_ns);
         let at = format!(
             "command {k} (seq {}, run {:#x}, origin {origin:#x})",
             c.seq, c.run_id
         );
+        if let Ok(granted) = verdict {
+            let limit = c.speed_limit(SLOW_DOWN_CEILING);
+            if granted > limit || (c.permit_ns == 0 && granted != 0.0) {
+                return Err(format!(
+                    "{at}: granted {granted} above its limit {limit} or under a zero permit"
+                ));
+            }
+        }
         if refused && verdict.is_ok() {
             return Err(format!("{at}: admitted after the gate refused"));
         }
@@ -2634,7 +2645,7 @@ fn check_commands(case: &CommandCase) -> Result<Outcome, String> {
     })
 }
 
-/// A SafetyCommand from 64 bytes, field by field in the wire's little-endian layout.
+/// A SafetyCommand from 96 bytes, field by field in the wire's little-endian layout.
 fn command_from_bytes(b: &[u8]) -> SafetyCommand {
     let u64_at = |i: usize| u64::from_le_bytes(b[i..i + 8].try_into().expect("8 bytes"));
     let u32_at = |i: usize| u32::from_le_bytes(b[i..i + 4].try_into().expect("4 bytes"));
@@ -2648,10 +2659,16 @@ fn command_from_bytes(b: &[u8]) -> SafetyCommand {
         cause: u32_at(48),
         active: u32_at(52),
         speed_scale: f32::from_bits(u32_at(56)),
-        level: b[60],
-        requested: b[61],
-        kind: b[62],
-        version: b[63],
+        permit_ns: u32_at(60),
+        source_id: u32_at(64),
+        key_epoch: u32_at(68),
+        level: b[72],
+        requested: b[73],
+        kind: b[74],
+        version: b[75],
+        stop_profile: b[76],
+        reserved: b[77..80].try_into().expect("3 bytes"),
+        mac: b[80..96].try_into().expect("16 bytes"),
     }
 }
 
@@ -2686,6 +2703,7 @@ fn generate_commands(rng: &mut SplitMix64) -> CommandCase {
         };
         let mut c = SafetyCommand::stop(seq, seq.wrapping_mul(PERIOD_NS), seq, kind, Cause::NONE);
         c.run_id = run;
+        c.permit_ns = *pick(rng, &[50_000_000, 50_000_000, 0, u32::MAX]);
         if kind != CommandKind::AwaitingInput {
             c.level = level.as_u8();
             c.speed_scale = match level {
@@ -2699,7 +2717,7 @@ fn generate_commands(rng: &mut SplitMix64) -> CommandCase {
         if chance(rng, p) {
             let what = match rng.below(10) {
                 0 => {
-                    c = command_from_bytes(&bytes(rng, 64));
+                    c = command_from_bytes(&bytes(rng, 96));
                     "random bytes"
                 }
                 1 => {
@@ -2711,7 +2729,7 @@ fn generate_commands(rng: &mut SplitMix64) -> CommandCase {
                     "unknown kind"
                 }
                 3 => {
-                    c.version = *pick(rng, &[0, 1, 3, 255]);
+                    c.version = *pick(rng, &[0, 1, 2, 4, 255]);
                     "another version"
                 }
                 4 => {
@@ -2896,16 +2914,25 @@ fn check_resets(
         let valid = r.version == WIRE_VERSION
             && r.request_id != 0
             && r.request_id != last_handled
+            && r.kind().is_some()
             && r.run_id == RUN_ID
             && fresh;
         if r.version == WIRE_VERSION && r.request_id != 0 {
             last_handled = r.request_id;
         }
-        match (&admitted, valid) {
-            (Ok(()), false) => return Err(format!("{at}: admitted, but it must be refused")),
+        let kind = match (admitted, valid) {
+            (Ok(_), false) => return Err(format!("{at}: admitted, but it must be refused")),
             (Err(e), true) => return Err(format!("{at}: refused a valid request: {e}")),
             (Err(_), false) => continue,
-            (Ok(()), true) => {}
+            (Ok(kind), true) => kind,
+        };
+        if kind == ResetKind::Start {
+            // No restart interlock here: a start is never a reset.
+            let stop_before = tick.stop_id();
+            match tick.request(kind, r.stop_id, now) {
+                Err(ResetRefusal::NotInterlocked) if tick.stop_id() == stop_before => continue,
+                other => return Err(format!("{at}: a start without an interlock gave {other:?}")),
+            }
         }
         let level_before = tick.last_decision().map(|d| d.level);
         let stop_before = tick.stop_id();
@@ -2946,16 +2973,21 @@ fn check_resets(
     })
 }
 
-/// A ResetRequest from 40 bytes, field by field in the wire's little-endian layout.
+/// A ResetRequest from 64 bytes, field by field in the wire's little-endian layout.
 fn reset_from_bytes(b: &[u8]) -> ResetRequest {
     let u64_at = |i: usize| u64::from_le_bytes(b[i..i + 8].try_into().expect("8 bytes"));
+    let u32_at = |i: usize| u32::from_le_bytes(b[i..i + 4].try_into().expect("4 bytes"));
     ResetRequest {
         request_id: u64_at(0),
         run_id: u64_at(8),
         stop_id: u64_at(16),
         stamp_ns: u64_at(24),
-        version: b[32],
-        reserved: b[33..40].try_into().expect("7 bytes"),
+        source_id: u32_at(32),
+        key_epoch: u32_at(36),
+        version: b[40],
+        kind: b[41],
+        reserved: b[42..48].try_into().expect("6 bytes"),
+        mac: b[48..64].try_into().expect("16 bytes"),
     }
 }
 
@@ -2977,9 +3009,9 @@ fn generate_resets(rng: &mut SplitMix64) -> ResetCase {
         let mut r = ResetRequest::new(next_id, RUN_ID, 1, now - rng.below(1_000_000_000) as u64);
         next_id += 1;
         if chance(rng, p) {
-            let what = match rng.below(9) {
+            let what = match rng.below(10) {
                 0 => {
-                    r = reset_from_bytes(&bytes(rng, 40));
+                    r = reset_from_bytes(&bytes(rng, 64));
                     "random bytes"
                 }
                 1 => {
@@ -3010,12 +3042,16 @@ fn generate_resets(rng: &mut SplitMix64) -> ResetCase {
                     "at or past the maximum age"
                 }
                 6 => {
-                    r.version = *pick(rng, &[0, 1, 3, 255]);
+                    r.version = *pick(rng, &[0, 1, 2, 4, 255]);
                     "another version"
                 }
                 7 => {
-                    r.reserved = [0xff; 7];
+                    r.reserved = [0xff; 6];
                     "reserved bytes set"
+                }
+                8 => {
+                    r.kind = *pick(rng, &[0, 2, 3, 255]);
+                    "a start, or an unknown kind"
                 }
                 _ => {
                     r.stamp_ns = *pick(rng, &[0, u64::MAX, now]);

@@ -1,8 +1,9 @@
 """A tipguard motion controller in Python: the same behaviour as `tipguard controller`.
 
-Subscribes to PREFIX/command, scales a simulated drive by the commanded speed scale, stops on
-EmergencyStop, stops by itself when no command arrives within its deadline, and prints each
-transition. Refuses to start (exit status 1) on a command service created with other settings
+Subscribes to PREFIX/command and drives through the drive gate (tipguard_gate.Gate, the rules
+of the no_std Rust crate tipguard-gate): it follows one supervisor, drives at the command's
+speed limit only while its drive permit holds (at most the deadline from the command's stamp
+and receipt on CLOCK_MONOTONIC), stops on EmergencyStop, and prints each transition. Refuses to start (exit status 1) on a command service created with other settings
 than tipguard's, and (exit status 2) on a wake period above the deadline or a deadline above
 MAX_DEADLINE_MS (2000 ms).
 
@@ -18,6 +19,7 @@ from typing import NoReturn
 import iceoryx2 as iox2
 
 import tipguard
+import tipguard_gate
 
 # The longest deadline a controller accepts (ms): a silent supervisor must stop the drive within
 # 2 s. Mirrors MAX_DEADLINE_MS in cli/src/controller.rs.
@@ -72,20 +74,22 @@ def main() -> None:
     listener = event.listener_builder().create()
 
     start = time.monotonic()
+    # The supervisor stamps with this host's CLOCK_MONOTONIC, which time.monotonic_ns reads.
+    gate = tipguard.Gate(int(args.deadline_ms * 1e6), tipguard.SLOW_DOWN_CEILING, True)
     last_heard = None
     state = None  # (level, scale), "silence" or "refused"
-    pinned_run, pinned_origin, last_seq, refused = None, None, -1, None
     print(
         f"controller.py: listening on {args.prefix}/command, deadline {args.deadline_ms:g} ms; "
         "stopped until commanded",
         flush=True,
     )
     while True:
+        now_ns = time.monotonic_ns()
         wait_ms = args.period_ms
-        if refused is None and last_heard is not None and state != "silence":
-            # A deadline is pending: wake by it, never a full period past it (the same
-            # expression as the silence check below).
-            wait_ms = min(wait_ms, args.deadline_ms - (time.monotonic() - last_heard) * 1000.0)
+        expires = gate.expires_ns(now_ns)
+        if expires is not None:
+            # A permit is running: wake when it ends, never a full period past it.
+            wait_ms = min(wait_ms, (expires - now_ns) / 1e6)
         # In whole microseconds, at least 1: iceoryx2 0.10's listener hands the timeout to
         # SO_RCVTIMEO, where 0 (anything under 1 us) means wait for ever.
         wait_us = max(math.ceil(wait_ms * 1000.0), 1)
@@ -97,6 +101,7 @@ def main() -> None:
             if "InterruptSignal" not in str(e):
                 raise
         now = time.monotonic()
+        now_ns = time.monotonic_ns()
         latest = None
         while True:
             sample = subscriber.receive()
@@ -104,39 +109,25 @@ def main() -> None:
                 break
             c = sample.payload().contents
             origin = sample.header.publisher_id.value
-            # CommandGate's rule (wire/src/gate.rs), in its order: follow one supervisor run
-            # from one publisher; a new run only from its fresh start (seq 0, awaiting input);
-            # a sequence that never goes back; anything else stops for good.
-            if refused is None:
-                if c.version != tipguard.WIRE_VERSION:
-                    refused = f"command of wire version {c.version}"
-                elif c.run_id == 0:
-                    refused = f"command #{c.seq} has run id 0"
-                elif pinned_run is None:
-                    pass
-                elif c.run_id == pinned_run and origin != pinned_origin:
-                    refused = f"command #{c.seq} from another publisher: a second command source"
-                elif c.run_id == pinned_run and c.seq <= last_seq:
-                    refused = f"command #{c.seq} after #{last_seq}: the sequence went back"
-                elif c.run_id != pinned_run and not (c.seq == 0 and c.kind == 3):
-                    refused = f"run {c.run_id:#x} without a fresh start"
-                if refused is None:
-                    pinned_run, pinned_origin, last_seq = c.run_id, origin, c.seq
-                    latest = (c.seq, c.sample_seq, c.level, c.speed_limit(), c.cause, c.kind)
-                if refused is not None:
+            # Every queued command goes through the gate (a second source hides between two
+            # commands of the first); the last one admitted stands.
+            if gate.refused == tipguard_gate.REFUSED_NONE:
+                code = gate.admit(c, origin, now_ns)
+                if code == tipguard_gate.REFUSED_NONE:
+                    latest = (c.seq, c.sample_seq, c.level, c.kind, c.cause)
+                else:
                     print(
-                        f"controller.py: REFUSED, stopped until restarted: {refused}"
-                        " -> speed 0.00 m/s",
+                        "controller.py: REFUSED, stopped until restarted:"
+                        f" command #{c.seq}: {tipguard_gate.REFUSALS[code]} -> speed 0.00 m/s",
                         flush=True,
                     )
                     state = "refused"
-                    # Nothing of this batch drives, not even a valid command before the
-                    # refused one.
                     latest = None
             sample.delete()
         if latest is not None:
             last_heard = now
-            seq, sample_seq, level, scale, cause, kind = latest
+            seq, sample_seq, level, kind, cause = latest
+            scale = gate.speed(now_ns)
             if state != (level, scale):
                 state = (level, scale)
                 name = tipguard.LEVELS[level] if level < 4 else f"unknown level {level}"
@@ -146,16 +137,17 @@ def main() -> None:
                     f" cause 0x{cause:08x} -> speed {scale * args.speed_mps:.2f} m/s",
                     flush=True,
                 )
+        moving = isinstance(state, tuple) and state[1] > 0.0
+        silent = last_heard is not None and (now - last_heard) * 1000.0 >= args.deadline_ms
         if (
-            refused is None
+            state not in ("refused", "silence")
             and last_heard is not None
-            and (now - last_heard) * 1000.0 > args.deadline_ms
-            and state != "silence"
+            and (silent or (moving and gate.speed(now_ns) == 0.0))
         ):
             state = "silence"
             print(
-                f"t={now - start:.3f}s: no command within the deadline: stopped by itself"
-                " -> speed 0.00 m/s",
+                f"t={now - start:.3f}s: no command within the deadline (or its drive permit"
+                " ended): stopped by itself -> speed 0.00 m/s",
                 flush=True,
             )
         if args.max_seconds is not None and now - start >= args.max_seconds:

@@ -1,4 +1,4 @@
-"""tipguard's wire messages (version 2) for Python peers (iceoryx2's Python bindings, `pip
+"""tipguard's wire messages (version 3) for Python peers (iceoryx2's Python bindings, `pip
 install iceoryx2==0.10.0`). Mirrors wire/include/tipguard.h; ipc/tests/python_peer.rs checks
 the layout against the Rust types. Run `python3 tipguard.py` to print the layout."""
 
@@ -7,8 +7,10 @@ import sys
 
 import iceoryx2 as iox2
 
-WIRE_VERSION = 2
-SLOW_DOWN_CEILING = 0.5
+import tipguard_gate
+from tipguard_gate import SLOW_DOWN_CEILING, WIRE_VERSION, Gate  # noqa: F401 (re-exported)
+
+MAC_LEN = 16
 AXES = 6
 STAGES = 5
 LEVELS = ["nominal", "warning", "slow_down", "emergency_stop"]
@@ -32,7 +34,14 @@ RESET_RESULTS = [
     "invalid",
     "awaiting_input",
     "wrong_version",
+    "interlocked",
+    "not_interlocked",
+    "unknown_kind",
+    "started",
 ]
+REQUEST_RESET = 1
+REQUEST_START = 2
+INTERLOCK_NONE, INTERLOCK_AWAITING_START = 0, 1
 
 
 class ImuSample(ctypes.Structure):
@@ -50,8 +59,8 @@ class ImuSample(ctypes.Structure):
 
 
 class SafetyCommand(ctypes.Structure):
-    """64 bytes: the supervisor's command, every tick. Obey speed_limit(), never speed_scale
-    as it is."""
+    """96 bytes: the supervisor's command, every tick. Drive through tipguard_gate.Gate
+    (admit every command, drive at gate.speed(now)), never at speed_scale as it is."""
 
     _fields_ = [
         ("seq", ctypes.c_uint64),
@@ -63,39 +72,30 @@ class SafetyCommand(ctypes.Structure):
         ("cause", ctypes.c_uint32),
         ("active", ctypes.c_uint32),
         ("speed_scale", ctypes.c_float),
+        ("permit_ns", ctypes.c_uint32),
+        ("source_id", ctypes.c_uint32),
+        ("key_epoch", ctypes.c_uint32),
         ("level", ctypes.c_uint8),
         ("requested", ctypes.c_uint8),
         ("kind", ctypes.c_uint8),
         ("version", ctypes.c_uint8),
+        ("stop_profile", ctypes.c_uint8),
+        ("reserved", ctypes.c_uint8 * 3),
+        ("mac", ctypes.c_uint8 * MAC_LEN),
     ]
 
     @staticmethod
     def type_name() -> str:
-        return "TipguardSafetyCommandV2"
+        return "TipguardSafetyCommandV3"
 
     def speed_limit(self, slow_down_ceiling: float = SLOW_DOWN_CEILING) -> float:
-        """The fastest a controller may drive, in [0, 1]: the scale capped by the level's
-        ceiling; 0 for another version, an unknown level or kind, a stop kind, NaN. The same
-        rule as the Rust SafetyCommand::speed_limit and the C tipguard_speed_limit."""
-        if self.version != WIRE_VERSION or self.kind >= len(KINDS):
-            return 0.0
-        if self.kind in (2, 3, 4):  # deadline, awaiting input, shutdown
-            return 0.0
-        if self.level in (0, 1):
-            ceiling = 1.0
-        elif self.level == 2:
-            if not slow_down_ceiling >= 0.0:
-                return 0.0
-            ceiling = min(slow_down_ceiling, 1.0)
-        else:
-            return 0.0
-        if not self.speed_scale >= 0.0:
-            return 0.0
-        return min(self.speed_scale, ceiling)
+        """The fastest a controller may drive, in [0, 1] (tipguard_gate.speed_limit: the
+        same rule as the Rust and C gates); the permit is the gate's."""
+        return tipguard_gate.speed_limit(self, slow_down_ceiling)
 
 
 class SupervisorStatus(ctypes.Structure):
-    """312 bytes: the supervisor's status, every tick (and the answer to reset requests)."""
+    """352 bytes: the supervisor's status, every tick (and the answer to reset requests)."""
 
     _fields_ = [
         ("seq", ctypes.c_uint64),
@@ -127,7 +127,9 @@ class SupervisorStatus(ctypes.Structure):
         ("wake_mode", ctypes.c_uint8),
         ("reset_result", ctypes.c_uint8),
         ("version", ctypes.c_uint8),
-        ("reserved", ctypes.c_uint8 * 4),
+        ("interlock", ctypes.c_uint8),
+        ("latch_store", ctypes.c_uint8),
+        ("reserved", ctypes.c_uint8 * 2),
         ("run_id", ctypes.c_uint64),
         ("stop_id", ctypes.c_uint64),
         ("reset_request_id", ctypes.c_uint64),
@@ -136,16 +138,22 @@ class SupervisorStatus(ctypes.Structure):
         ("policy_hash", ctypes.c_uint64),
         ("received_ns", ctypes.c_uint64),
         ("samples_dropped", ctypes.c_uint64),
+        ("model_hash", ctypes.c_uint64),
+        ("profile_hash", ctypes.c_uint64),
+        ("source_id", ctypes.c_uint32),
+        ("key_epoch", ctypes.c_uint32),
+        ("mac", ctypes.c_uint8 * MAC_LEN),
     ]
 
     @staticmethod
     def type_name() -> str:
-        return "TipguardSupervisorStatusV2"
+        return "TipguardSupervisorStatusV3"
 
 
 class ResetRequest(ctypes.Structure):
-    """40 bytes: an operator's request to release a latched emergency stop; names the
-    supervisor run and the stop acknowledged (from the status), stamped with CLOCK_MONOTONIC
+    """64 bytes: an operator's request to release a latched emergency stop (kind
+    REQUEST_RESET) or to lift the restart interlock (REQUEST_START); names the supervisor run
+    and the stop acknowledged (from the status), stamped with CLOCK_MONOTONIC
     (time.clock_gettime_ns(time.CLOCK_MONOTONIC))."""
 
     _fields_ = [
@@ -153,13 +161,17 @@ class ResetRequest(ctypes.Structure):
         ("run_id", ctypes.c_uint64),
         ("stop_id", ctypes.c_uint64),
         ("stamp_ns", ctypes.c_uint64),
+        ("source_id", ctypes.c_uint32),
+        ("key_epoch", ctypes.c_uint32),
         ("version", ctypes.c_uint8),
-        ("reserved", ctypes.c_uint8 * 7),
+        ("kind", ctypes.c_uint8),
+        ("reserved", ctypes.c_uint8 * 6),
+        ("mac", ctypes.c_uint8 * MAC_LEN),
     ]
 
     @staticmethod
     def type_name() -> str:
-        return "TipguardResetRequestV2"
+        return "TipguardResetRequestV3"
 
 
 # (max_publishers, max_subscribers, subscriber buffer, history): tipguard_ipc's *_SETTINGS in

@@ -38,6 +38,7 @@ use crate::AXES;
 /// | 25  | `0x0200_0000`| `WINDOW_REFILLING`  | the forecaster window is refilling; the detector is blind|
 /// | 26  | `0x0400_0000`| `IMU_RATE`          | the rate measured from the stamps is off the configured one |
 /// | 27  | `0x0800_0000`| `LATCH_STORE`       | the durable latch store is missing, unreadable, corrupt or failed a write |
+/// | 28  | `0x1000_0000`| `RESTART`           | the restart interlock: the last run did not end cleanly; held until the operator's start |
 ///
 /// The axis bits follow the order of the IMU sample (accel x, y, z, gyro x, y, z): bit `i` is
 /// axis `i`, see [`Cause::axis`].
@@ -122,6 +123,10 @@ impl Cause {
     /// The durable latch store cannot be trusted: missing, unreadable, corrupt, with loose
     /// permissions, or a write failed.
     pub const LATCH_STORE: Cause = Cause(1 << 27);
+    /// The restart interlock: the supervisor's last run did not end cleanly (a crash, kill,
+    /// watchdog or power cut), so this one starts stopped until the operator's start
+    /// (bit 28).
+    pub const RESTART: Cause = Cause(1 << 28);
 
     /// The six axis bits.
     pub const AXES_MASK: Cause = Cause(0x3F);
@@ -148,11 +153,12 @@ impl Cause {
             | Self::STALE_INPUT.0
             | Self::OVERRUN.0
             | Self::WINDOW_REFILLING.0
-            | Self::LATCH_STORE.0,
+            | Self::LATCH_STORE.0
+            | Self::RESTART.0,
     );
 
     /// Every named flag with its name, in bit order (for display and documentation).
-    pub const NAMED: [(Cause, &'static str); 23] = [
+    pub const NAMED: [(Cause, &'static str); 24] = [
         (Self::ACCEL_X, "ACCEL_X"),
         (Self::ACCEL_Y, "ACCEL_Y"),
         (Self::ACCEL_Z, "ACCEL_Z"),
@@ -175,6 +181,7 @@ impl Cause {
         (Self::WINDOW_REFILLING, "WINDOW_REFILLING"),
         (Self::IMU_RATE, "IMU_RATE"),
         (Self::LATCH_STORE, "LATCH_STORE"),
+        (Self::RESTART, "RESTART"),
         // Kept last so `NAMED` covers the detector mask too in one lookup.
         (Self::DETECTOR_MASK, "DETECTOR"),
     ];
@@ -347,7 +354,7 @@ mod tests {
     #[test]
     fn bit_table_is_stable() {
         // Pins the wire format: change nothing here without changing the ipc layout docs.
-        let expected: [(Cause, u32); 22] = [
+        let expected: [(Cause, u32); 23] = [
             (Cause::ACCEL_X, 0x1),
             (Cause::ACCEL_Y, 0x2),
             (Cause::ACCEL_Z, 0x4),
@@ -370,6 +377,7 @@ mod tests {
             (Cause::WINDOW_REFILLING, 0x200_0000),
             (Cause::IMU_RATE, 0x400_0000),
             (Cause::LATCH_STORE, 0x800_0000),
+            (Cause::RESTART, 0x1000_0000),
         ];
         let mut all = 0;
         for (flag, bits) in expected {

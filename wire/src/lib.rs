@@ -12,15 +12,15 @@
 //!   against the Rust types by `tests/layout.rs`).
 //! - [`Level`] (the severity ladder) and [`Cause`] (the stable bit table of why) are stored
 //!   on the wire as a `u8` and a `u32`; the policies crate re-exports them.
-//! - [`CommandGate`] is the controller's half of the contract: it follows one supervisor
-//!   (run id, publisher origin, rising sequence) and refuses, latched, anything else;
+//! - [`Gate`] (the `no_std` crate `tipguard-gate`, re-exported) is the controller's half of
+//!   the contract: it follows one supervisor (run id, publisher origin, rising sequence),
+//!   refuses, latched, anything else, and grants motion only under an unexpired drive permit;
 //!   [`SafetyCommand::speed_limit`] caps a command's speed by its level.
 //! - [`AXES`] and [`AXIS_NAMES`]: the project-wide order of the six IMU axes.
 
 #![forbid(unsafe_code)]
 
 mod cause;
-mod gate;
 mod level;
 mod messages;
 
@@ -33,9 +33,12 @@ pub const AXIS_NAMES: [&str; AXES] = [
 ];
 
 pub use cause::{Cause, ReservedCauseBits};
-pub use gate::{CommandGate, CommandRefusal};
 pub use level::{InvalidLevel, Level};
 pub use messages::{
-    CommandKind, ImuSample, NO_RESIDUAL, ResetRequest, ResetResult, SLOW_DOWN_CEILING, STAGE_NAMES,
-    STAGE_ORDER, STAGES, SafetyCommand, SupervisorStatus, WIRE_VERSION,
+    CommandKind, ImuSample, Interlock, LatchStoreState, MAC_LEN, NO_RESIDUAL, ResetKind,
+    ResetRequest, ResetResult, SLOW_DOWN_CEILING, STAGE_NAMES, STAGE_ORDER, STAGES, SafetyCommand,
+    StopProfile, SupervisorStatus, WIRE_VERSION,
+};
+pub use tipguard_gate::{
+    self as gate, Gate, GateConfig, GateConfigError, MAX_DEADLINE_NS, Refusal as CommandRefusal,
 };

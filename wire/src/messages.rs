@@ -21,13 +21,23 @@ pub const STAGE_ORDER: [usize; STAGES] = [0, 1, 3, 4, 2];
 /// reset request, and checked by each receiver: a message of another version is refused (a
 /// controller stops). Version 2 added the run id and the receive time to [`SafetyCommand`],
 /// the policy hash and the stale-drop count to [`SupervisorStatus`], and the version fields
-/// themselves; the iceoryx2 type names carry it too (`...V2`), so a peer built against
-/// another layout cannot even connect. [`ImuSample`] is unchanged since version 1.
-pub const WIRE_VERSION: u8 = 2;
+/// themselves. Version 3 (issue 30) added the drive permit and the stop profile to
+/// [`SafetyCommand`], the request kind (reset or start) to [`ResetRequest`], the restart
+/// interlock, the latch store's state and the model and profile hashes to
+/// [`SupervisorStatus`], and to each of the three a black channel (`source_id`, `key_epoch`,
+/// `mac`: zero until issue 34's deployment gives keys). The iceoryx2 type names carry the
+/// version too (`...V3`), so a peer built against another layout cannot even connect.
+/// [`ImuSample`] is unchanged since version 1. The value is the drive gate's
+/// ([`tipguard_gate::WIRE_VERSION`]), which judges it.
+pub const WIRE_VERSION: u8 = tipguard_gate::WIRE_VERSION;
 
 /// Default speed ceiling of [`Level::SlowDown`] in [`SafetyCommand::speed_limit`]: a controller
 /// never drives faster than this on a SlowDown, whatever the message's scale says.
-pub const SLOW_DOWN_CEILING: f32 = 0.5;
+pub const SLOW_DOWN_CEILING: f32 = tipguard_gate::SLOW_DOWN_CEILING;
+
+/// Bytes of the message authentication code in each message's black channel (HMAC-SHA256
+/// truncated to 128 bits, issue 34; zero until keys are deployed).
+pub const MAC_LEN: usize = 16;
 
 /// `SupervisorStatus::residual_seq` when no residual was computed yet.
 pub const NO_RESIDUAL: u64 = u64::MAX;
@@ -112,8 +122,34 @@ impl CommandKind {
     }
 }
 
+/// How the drive carries out a stop, in [`SafetyCommand::stop_profile`]: the rover profile's
+/// choice (issue 31 chooses per family), never a command to drive on. Every profile ends at
+/// speed 0; an unknown value is carried out as [`StopProfile::BrakeAndHold`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[repr(u8)]
+pub enum StopProfile {
+    /// Brake at once and hold (the default, and all version 3 supervisors send so far).
+    BrakeAndHold = 0,
+    /// A controlled stop at the rover profile's deceleration (a hard brake on a slope can
+    /// itself slide or tip the rover).
+    Controlled = 1,
+    /// Crawl at most at the SlowDown ceiling down to a stop where the profile allows.
+    Crawl = 2,
+}
+
+impl StopProfile {
+    /// The profile of a wire value; an unknown one is [`StopProfile::BrakeAndHold`].
+    pub const fn from_u8(value: u8) -> StopProfile {
+        match value {
+            1 => StopProfile::Controlled,
+            2 => StopProfile::Crawl,
+            _ => StopProfile::BrakeAndHold,
+        }
+    }
+}
+
 /// The supervisor's command to the motion controllers, every tick (also its heartbeat):
-/// 64 bytes, alignment 8.
+/// 96 bytes, alignment 8.
 ///
 /// | offset | size | field         | type  | unit / meaning                                        |
 /// |--------|------|---------------|-------|-------------------------------------------------------|
@@ -126,16 +162,24 @@ impl CommandKind {
 /// | 48     | 4    | `cause`       | `u32` | cause bits of the level (`Cause`)                     |
 /// | 52     | 4    | `active`      | `u32` | every cause bit raised on the tick                    |
 /// | 56     | 4    | `speed_scale` | `f32` | 1.0, slow-down factor, 0.0                            |
-/// | 60     | 1    | `level`       | `u8`  | 0 Nominal, 1 Warning, 2 SlowDown, 3 EmergencyStop     |
-/// | 61     | 1    | `requested`   | `u8`  | level requested before holds and latch                |
-/// | 62     | 1    | `kind`        | `u8`  | [`CommandKind`]                                       |
-/// | 63     | 1    | `version`     | `u8`  | [`WIRE_VERSION`]                                      |
+/// | 60     | 4    | `permit_ns`   | `u32` | how long this command lets the drive move, ns         |
+/// | 64     | 4    | `source_id`   | `u32` | black channel: the sender's role id (0: no keys yet)  |
+/// | 68     | 4    | `key_epoch`   | `u32` | black channel: the key's epoch (0: no keys yet)       |
+/// | 72     | 1    | `level`       | `u8`  | 0 Nominal, 1 Warning, 2 SlowDown, 3 EmergencyStop     |
+/// | 73     | 1    | `requested`   | `u8`  | level requested before holds and latch                |
+/// | 74     | 1    | `kind`        | `u8`  | [`CommandKind`]                                       |
+/// | 75     | 1    | `version`     | `u8`  | [`WIRE_VERSION`]                                      |
+/// | 76     | 1    | `stop_profile`| `u8`  | [`StopProfile`]: how a stop is carried out            |
+/// | 77     | 3    | `reserved`    | `u8[3]` | 0                                                   |
+/// | 80     | 16   | `mac`         | `u8[16]` | black channel: MAC over bytes 0..80 (0: no keys yet) |
 ///
-/// A controller obeys [`SafetyCommand::speed_limit`], never `speed_scale` as it is, and pins
-/// the publisher: one run id (a new one only with a fresh start, `seq` 0), sequence numbers
-/// that never go back, one iceoryx2 origin.
+/// A controller obeys it through the drive gate ([`tipguard_gate::Gate`], fed by
+/// [`SafetyCommand::gate_view`]): one run id (a new one only with a fresh start, `seq` 0),
+/// sequence numbers that never go back, one iceoryx2 origin, the speed of
+/// [`SafetyCommand::speed_limit`] (never `speed_scale` as it is) and only while the command's
+/// permit holds.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, Serialize, Deserialize)]
-#[type_name("TipguardSafetyCommandV2")]
+#[type_name("TipguardSafetyCommandV3")]
 #[repr(C)]
 pub struct SafetyCommand {
     /// Command sequence number, +1 per command, 0 for a run's first; a controller sees lost
@@ -161,6 +205,16 @@ pub struct SafetyCommand {
     /// Speed scale for the drive: 1.0, the configured slow-down factor, 0.0. Obey
     /// [`SafetyCommand::speed_limit`], which caps it by the level.
     pub speed_scale: f32,
+    /// The drive permit (ns): how long after its stamp (and its receipt) this command lets
+    /// the drive move; the gate caps it by its own deadline and stops the drive when it ends
+    /// without a newer command. The supervisor grants its stale deadline
+    /// (`sample_guard.stale_after_ms`): the silence after which it would stop the rover
+    /// itself.
+    pub permit_ns: u32,
+    /// Black channel: the sender's configured role id; 0 until keys are deployed (issue 34).
+    pub source_id: u32,
+    /// Black channel: the epoch of the key the MAC is made with; 0 until keys are deployed.
+    pub key_epoch: u32,
     /// Commanded [`Level`] as its stable `u8`.
     pub level: u8,
     /// Level requested on the tick before holds and the latch.
@@ -169,6 +223,13 @@ pub struct SafetyCommand {
     pub kind: u8,
     /// [`WIRE_VERSION`].
     pub version: u8,
+    /// [`StopProfile`] as `u8`: how the drive carries out a stop (never a licence to move).
+    pub stop_profile: u8,
+    /// Zero.
+    pub reserved: [u8; 3],
+    /// Black channel: the message authentication code over every byte before it; zero until
+    /// keys are deployed (issue 34).
+    pub mac: [u8; MAC_LEN],
 }
 
 impl SafetyCommand {
@@ -185,10 +246,30 @@ impl SafetyCommand {
             cause: cause.bits(),
             active: cause.bits(),
             speed_scale: 0.0,
+            permit_ns: 0,
+            source_id: 0,
+            key_epoch: 0,
             level: Level::EmergencyStop.as_u8(),
             requested: Level::EmergencyStop.as_u8(),
             kind: kind as u8,
             version: WIRE_VERSION,
+            stop_profile: StopProfile::BrakeAndHold as u8,
+            reserved: [0; 3],
+            mac: [0; MAC_LEN],
+        }
+    }
+
+    /// The fields the drive gate judges ([`tipguard_gate::Gate::admit`]).
+    pub fn gate_view(&self) -> tipguard_gate::Command {
+        tipguard_gate::Command {
+            run_id: self.run_id,
+            seq: self.seq,
+            stamp_ns: self.stamp_ns,
+            permit_ns: self.permit_ns,
+            speed_scale: self.speed_scale,
+            level: self.level,
+            kind: self.kind,
+            version: self.version,
         }
     }
 
@@ -209,33 +290,13 @@ impl SafetyCommand {
     /// a kind that is always a stop (deadline, awaiting input, shutdown) with another level,
     /// a scale that is NaN. `slow_down_ceiling` is the controller's own (default
     /// [`SLOW_DOWN_CEILING`]); a message can lower a speed, never raise it past its level.
+    /// The drive gate's rule ([`tipguard_gate::speed_limit`]); the permit is the gate's.
     pub fn speed_limit(&self, slow_down_ceiling: f32) -> f32 {
-        if self.version != WIRE_VERSION {
-            return 0.0;
-        }
-        let (Some(level), Some(kind)) = (Level::from_u8(self.level), self.kind()) else {
-            return 0.0;
-        };
-        let always_stop = matches!(
-            kind,
-            CommandKind::Deadline | CommandKind::AwaitingInput | CommandKind::Shutdown
-        );
-        let ceiling = match level {
-            _ if always_stop => 0.0,
-            Level::Nominal | Level::Warning => 1.0,
-            // A NaN ceiling (a controller's bad setting) is no licence to drive.
-            Level::SlowDown if slow_down_ceiling.is_nan() => 0.0,
-            Level::SlowDown => slow_down_ceiling.clamp(0.0, 1.0),
-            Level::EmergencyStop => 0.0,
-        };
-        if self.speed_scale.is_nan() {
-            return 0.0;
-        }
-        self.speed_scale.clamp(0.0, 1.0).min(ceiling)
+        tipguard_gate::speed_limit(&self.gate_view(), slow_down_ceiling)
     }
 }
 
-/// What the supervisor reports every tick for monitors and logs: 312 bytes, alignment 8.
+/// What the supervisor reports every tick for monitors and logs: 352 bytes, alignment 8.
 /// Per-axis arrays are in the sample order ax, ay, az, gx, gy, gz; residual figures are in the
 /// model's normalised units. The offsets are in `include/tipguard.h`.
 ///
@@ -243,7 +304,7 @@ impl SafetyCommand {
 /// a request must name, and `reset_request_id`, `reset_result` and `reset_cause` the answer to
 /// the last request handled (a status is published at once after each one).
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, Serialize, Deserialize)]
-#[type_name("TipguardSupervisorStatusV2")]
+#[type_name("TipguardSupervisorStatusV3")]
 #[repr(C)]
 pub struct SupervisorStatus {
     /// Status sequence number, +1 per status (offset 0).
@@ -305,8 +366,13 @@ pub struct SupervisorStatus {
     pub reset_result: u8,
     /// [`WIRE_VERSION`] (251).
     pub version: u8,
-    /// Zero (252).
-    pub reserved: [u8; 4],
+    /// [`Interlock`] as `u8` (252): 1 while the restart interlock holds the rover stopped
+    /// until the operator's start.
+    pub interlock: u8,
+    /// [`LatchStoreState`] as `u8` (253): whether the durable latch store is written.
+    pub latch_store: u8,
+    /// Zero (254).
+    pub reserved: [u8; 2],
     /// This supervisor run's identity: nonzero, different at every start (256). A
     /// [`ResetRequest`] must name it, so a request meant for an earlier run is refused.
     pub run_id: u64,
@@ -333,6 +399,38 @@ pub struct SupervisorStatus {
     /// deadline (a backlog after a stall, dropped unjudged), plus the sequence numbers missing
     /// at forward gaps (lost when the stall-sized queue overflowed, or never sent).
     pub samples_dropped: u64,
+    /// Content hash of the model the supervisor runs (312); 0 until issue 30 item 8 computes
+    /// it.
+    pub model_hash: u64,
+    /// Content hash of the rover profile the supervisor runs (320); 0 without one.
+    pub profile_hash: u64,
+    /// Black channel: the sender's configured role id (328); 0 until keys are deployed.
+    pub source_id: u32,
+    /// Black channel: the key's epoch (332); 0 until keys are deployed.
+    pub key_epoch: u32,
+    /// Black channel: the MAC over bytes 0..336 (336); zero until keys are deployed.
+    pub mac: [u8; MAC_LEN],
+}
+
+/// The restart interlock's state, in [`SupervisorStatus::interlock`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[repr(u8)]
+pub enum Interlock {
+    /// No interlock: the run started after a clean shutdown, or the operator started it.
+    None = 0,
+    /// The last run did not end cleanly (a crash, kill, power cut): the rover stays stopped
+    /// (`RESTART`) until the operator's start ([`ResetKind::Start`]).
+    AwaitingStart = 1,
+}
+
+/// The durable latch store's state, in [`SupervisorStatus::latch_store`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[repr(u8)]
+pub enum LatchStoreState {
+    /// The store holds the current stop.
+    Ok = 0,
+    /// The store could not be read or written (`LATCH_STORE`).
+    Failed = 1,
 }
 
 impl Default for SupervisorStatus {
@@ -367,7 +465,9 @@ impl Default for SupervisorStatus {
             wake_mode: 0,
             reset_result: ResetResult::None as u8,
             version: WIRE_VERSION,
-            reserved: [0; 4],
+            interlock: Interlock::None as u8,
+            latch_store: LatchStoreState::Ok as u8,
+            reserved: [0; 2],
             run_id: 0,
             stop_id: 0,
             reset_request_id: 0,
@@ -376,6 +476,11 @@ impl Default for SupervisorStatus {
             policy_hash: 0,
             received_ns: 0,
             samples_dropped: 0,
+            model_hash: 0,
+            profile_hash: 0,
+            source_id: 0,
+            key_epoch: 0,
+            mac: [0; MAC_LEN],
         }
     }
 }
@@ -387,7 +492,8 @@ impl SupervisorStatus {
     }
 }
 
-/// An operator's request to release a latched EmergencyStop: 40 bytes, alignment 8.
+/// An operator's request to release a latched EmergencyStop ([`ResetKind::Reset`]) or to lift
+/// the restart interlock ([`ResetKind::Start`]): 64 bytes, alignment 8.
 ///
 /// | offset | size | field        | type  | unit / meaning                                          |
 /// |--------|------|--------------|-------|---------------------------------------------------------|
@@ -395,8 +501,17 @@ impl SupervisorStatus {
 /// | 8      | 8    | `run_id`     | `u64` | the supervisor run addressed (`SupervisorStatus::run_id`) |
 /// | 16     | 8    | `stop_id`    | `u64` | the stop acknowledged (`SupervisorStatus::stop_id`)     |
 /// | 24     | 8    | `stamp_ns`   | `u64` | the host's CLOCK_MONOTONIC when sent, ns                |
-/// | 32     | 1    | `version`    | `u8`  | [`WIRE_VERSION`]; another is refused                    |
-/// | 33     | 7    | `reserved`   | `u8[7]` | 0                                                     |
+/// | 32     | 4    | `source_id`  | `u32` | black channel: the sender's role id (0: no keys yet)    |
+/// | 36     | 4    | `key_epoch`  | `u32` | black channel: the key's epoch (0: no keys yet)         |
+/// | 40     | 1    | `version`    | `u8`  | [`WIRE_VERSION`]; another is refused                    |
+/// | 41     | 1    | `kind`       | `u8`  | [`ResetKind`]: 1 reset, 2 start; another is refused     |
+/// | 42     | 6    | `reserved`   | `u8[6]` | 0                                                     |
+/// | 48     | 16   | `mac`        | `u8[16]` | black channel: MAC over bytes 0..48 (0: no keys yet) |
+///
+/// A reset and a start are two acts: a start is refused unless the restart interlock holds
+/// ([`ResetResult::NotInterlocked`]), and a reset is refused while it holds
+/// ([`ResetResult::Interlocked`]): the operator first says the restarted supervisor may run,
+/// then releases any stop it restored.
 ///
 /// Why each field is there (a reset releases a stop, so every way a request could release the
 /// wrong one is closed):
@@ -419,7 +534,7 @@ impl SupervisorStatus {
 /// ([`ResetResult::CausePersists`], stale input included). An accepted reset releases the stop
 /// to SlowDown, from where the level steps down through the usual holds.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend, Serialize, Deserialize)]
-#[type_name("TipguardResetRequestV2")]
+#[type_name("TipguardResetRequestV3")]
 #[repr(C)]
 pub struct ResetRequest {
     /// Chosen by the requester, nonzero and unique per request (the CLI mixes its pid and
@@ -431,22 +546,72 @@ pub struct ResetRequest {
     pub stop_id: u64,
     /// The host's CLOCK_MONOTONIC when the request was sent (ns).
     pub stamp_ns: u64,
+    /// Black channel: the sender's configured role id; 0 until keys are deployed (issue 34).
+    pub source_id: u32,
+    /// Black channel: the key's epoch; 0 until keys are deployed.
+    pub key_epoch: u32,
     /// [`WIRE_VERSION`].
     pub version: u8,
+    /// [`ResetKind`] as `u8`.
+    pub kind: u8,
     /// Zero.
-    pub reserved: [u8; 7],
+    pub reserved: [u8; 6],
+    /// Black channel: the MAC over every byte before it; zero until keys are deployed.
+    pub mac: [u8; MAC_LEN],
 }
 
 impl ResetRequest {
-    /// A request of this wire version.
+    /// A reset ([`ResetKind::Reset`]) of this wire version.
     pub fn new(request_id: u64, run_id: u64, stop_id: u64, stamp_ns: u64) -> ResetRequest {
+        ResetRequest::of_kind(ResetKind::Reset, request_id, run_id, stop_id, stamp_ns)
+    }
+
+    /// A request of `kind` of this wire version.
+    pub fn of_kind(
+        kind: ResetKind,
+        request_id: u64,
+        run_id: u64,
+        stop_id: u64,
+        stamp_ns: u64,
+    ) -> ResetRequest {
         ResetRequest {
             request_id,
             run_id,
             stop_id,
             stamp_ns,
+            source_id: 0,
+            key_epoch: 0,
             version: WIRE_VERSION,
-            reserved: [0; 7],
+            kind: kind as u8,
+            reserved: [0; 6],
+            mac: [0; MAC_LEN],
+        }
+    }
+
+    /// The request's kind, `None` for an unknown wire value.
+    pub fn kind(&self) -> Option<ResetKind> {
+        ResetKind::from_u8(self.kind)
+    }
+}
+
+/// What a [`ResetRequest`] asks for, in [`ResetRequest::kind`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[repr(u8)]
+pub enum ResetKind {
+    /// Release the named latched EmergencyStop.
+    Reset = 1,
+    /// The deliberate start that lifts the restart interlock (the last run did not end
+    /// cleanly).
+    Start = 2,
+}
+
+impl ResetKind {
+    /// The kind of a wire value.
+    pub const fn from_u8(value: u8) -> Option<ResetKind> {
+        match value {
+            1 => Some(ResetKind::Reset),
+            2 => Some(ResetKind::Start),
+            _ => None,
         }
     }
 }
@@ -478,6 +643,14 @@ pub enum ResetResult {
     AwaitingInput = 9,
     /// Refused: the request is of another [`WIRE_VERSION`].
     WrongVersion = 10,
+    /// Refused: a reset while the restart interlock holds (start first).
+    Interlocked = 11,
+    /// Refused: a start without a restart interlock to lift.
+    NotInterlocked = 12,
+    /// Refused: an unknown request kind.
+    UnknownKind = 13,
+    /// Accepted: the start lifted the restart interlock.
+    Started = 14,
 }
 
 impl ResetResult {
@@ -495,6 +668,10 @@ impl ResetResult {
             8 => Some(ResetResult::Invalid),
             9 => Some(ResetResult::AwaitingInput),
             10 => Some(ResetResult::WrongVersion),
+            11 => Some(ResetResult::Interlocked),
+            12 => Some(ResetResult::NotInterlocked),
+            13 => Some(ResetResult::UnknownKind),
+            14 => Some(ResetResult::Started),
             _ => None,
         }
     }
@@ -513,6 +690,10 @@ impl ResetResult {
             ResetResult::Invalid => "invalid",
             ResetResult::AwaitingInput => "awaiting_input",
             ResetResult::WrongVersion => "wrong_version",
+            ResetResult::Interlocked => "interlocked",
+            ResetResult::NotInterlocked => "not_interlocked",
+            ResetResult::UnknownKind => "unknown_kind",
+            ResetResult::Started => "started",
         }
     }
 
@@ -534,6 +715,12 @@ impl ResetResult {
                 "refused: no IMU sample yet (that stop lifts by itself when samples flow)"
             }
             ResetResult::WrongVersion => "refused: the request is of another wire version",
+            ResetResult::Interlocked => {
+                "refused: the restart interlock holds; the operator's start comes first"
+            }
+            ResetResult::NotInterlocked => "refused: there is no restart interlock to lift",
+            ResetResult::UnknownKind => "refused: an unknown request kind",
+            ResetResult::Started => "accepted: the start lifted the restart interlock",
         }
     }
 }

@@ -78,10 +78,16 @@ fn safety_command_matches_the_header() {
             cause,
             active,
             speed_scale,
+            permit_ns,
+            source_id,
+            key_epoch,
             level,
             requested,
             kind,
-            version
+            version,
+            stop_profile,
+            reserved,
+            mac
         ]
     );
 }
@@ -121,6 +127,8 @@ fn supervisor_status_matches_the_header() {
             wake_mode,
             reset_result,
             version,
+            interlock,
+            latch_store,
             reserved,
             run_id,
             stop_id,
@@ -129,7 +137,12 @@ fn supervisor_status_matches_the_header() {
             resets_accepted,
             policy_hash,
             received_ns,
-            samples_dropped
+            samples_dropped,
+            model_hash,
+            profile_hash,
+            source_id,
+            key_epoch,
+            mac
         ]
     );
 }
@@ -139,7 +152,10 @@ fn reset_request_matches_the_header() {
     check!(
         ResetRequest,
         "TipguardResetRequest",
-        [request_id, run_id, stop_id, stamp_ns, version, reserved]
+        [
+            request_id, run_id, stop_id, stamp_ns, source_id, key_epoch, version, kind, reserved,
+            mac
+        ]
     );
 }
 
@@ -147,7 +163,7 @@ fn reset_request_matches_the_header() {
 fn messages_have_no_implicit_padding() {
     // Every byte is a named field: peers never read uninitialised padding.
     assert_eq!(size_of::<ImuSample>(), 8 + 8 + 6 * 4);
-    assert_eq!(size_of::<SafetyCommand>(), 6 * 8 + 3 * 4 + 4);
+    assert_eq!(size_of::<SafetyCommand>(), 6 * 8 + 6 * 4 + 4 + 1 + 3 + 16);
     assert_eq!(
         size_of::<SupervisorStatus>(),
         9 * 8
@@ -159,12 +175,17 @@ fn messages_have_no_implicit_padding() {
             + 2
             + 1
             + 1
-            + 4
+            + 1
+            + 1
+            + 2
             + 3 * 8
             + 2 * 4
             + 3 * 8
+            + 2 * 8
+            + 2 * 4
+            + 16
     );
-    assert_eq!(size_of::<ResetRequest>(), 4 * 8 + 1 + 7);
+    assert_eq!(size_of::<ResetRequest>(), 4 * 8 + 2 * 4 + 1 + 1 + 6 + 16);
 }
 
 #[test]
@@ -199,10 +220,68 @@ fn wire_codes_match_the_header() {
         let name = format!("TIPGUARD_RESET_{}", result.name().to_uppercase());
         assert_eq!(define(&name), code, "{name}");
     }
-    assert_eq!(ResetResult::from_u8(11), None);
+    assert_eq!(ResetResult::from_u8(15), None);
+    use tipguard_wire::{Interlock, LatchStoreState, ResetKind, StopProfile};
+    for (name, kind) in [("RESET", ResetKind::Reset), ("START", ResetKind::Start)] {
+        assert_eq!(
+            define(&format!("TIPGUARD_REQUEST_{name}")),
+            kind as u8,
+            "{name}"
+        );
+        assert_eq!(ResetKind::from_u8(kind as u8), Some(kind));
+    }
+    assert_eq!(ResetKind::from_u8(0), None);
+    for (name, profile) in [
+        ("BRAKE_AND_HOLD", StopProfile::BrakeAndHold),
+        ("CONTROLLED", StopProfile::Controlled),
+        ("CRAWL", StopProfile::Crawl),
+    ] {
+        assert_eq!(
+            define(&format!("TIPGUARD_STOP_{name}")),
+            profile as u8,
+            "{name}"
+        );
+        assert_eq!(StopProfile::from_u8(profile as u8), profile);
+    }
+    assert_eq!(define("TIPGUARD_INTERLOCK_NONE"), Interlock::None as u8);
+    assert_eq!(
+        define("TIPGUARD_INTERLOCK_AWAITING_START"),
+        Interlock::AwaitingStart as u8
+    );
+    assert_eq!(define("TIPGUARD_LATCH_STORE_OK"), LatchStoreState::Ok as u8);
+    assert_eq!(
+        define("TIPGUARD_LATCH_STORE_FAILED"),
+        LatchStoreState::Failed as u8
+    );
     assert_eq!(
         define("TIPGUARD_WIRE_VERSION"),
         tipguard_wire::WIRE_VERSION,
         "one wire version"
     );
+}
+
+#[test]
+fn the_gate_judges_by_the_wires_own_codes() {
+    // tipguard-gate owns the values it judges by; they are the wire's.
+    use tipguard_wire::{CommandKind, Level, gate};
+    assert_eq!(gate::WIRE_VERSION, tipguard_wire::WIRE_VERSION);
+    for (code, level) in [
+        (gate::level::NOMINAL, Level::Nominal),
+        (gate::level::WARNING, Level::Warning),
+        (gate::level::SLOW_DOWN, Level::SlowDown),
+        (gate::level::EMERGENCY_STOP, Level::EmergencyStop),
+    ] {
+        assert_eq!(code, level.as_u8());
+    }
+    for (code, kind) in [
+        (gate::kind::SAMPLE, CommandKind::Sample),
+        (gate::kind::HEARTBEAT, CommandKind::Heartbeat),
+        (gate::kind::DEADLINE, CommandKind::Deadline),
+        (gate::kind::AWAITING_INPUT, CommandKind::AwaitingInput),
+        (gate::kind::SHUTDOWN, CommandKind::Shutdown),
+        (gate::kind::RESET, CommandKind::Reset),
+    ] {
+        assert_eq!(code, kind as u8);
+    }
+    assert_eq!(CommandKind::from_u8(gate::kind::LAST + 1), None);
 }
