@@ -1,9 +1,11 @@
-//! `tipguard reset`: an operator's reset of a latched EmergencyStop. It reads the supervisor's
-//! status (its run id and current stop), sends one `ResetRequest` acknowledging that stop (or
-//! the stop given with `--stop-id`), waits a bounded time for the status that answers it, and
-//! prints the answer. Exit 0 when the stop was released; non-zero when the supervisor refused
-//! (the reason printed: the cause persists, no latched stop, another stop, ...) or did not
-//! answer in time.
+//! `tipguard reset`: an operator's reset of a latched EmergencyStop, or with `--start` the
+//! operator's start that lifts the restart interlock (the supervisor's last run did not end
+//! cleanly). It reads the supervisor's status (its run id and current stop), sends one
+//! `ResetRequest` of that kind acknowledging that stop (or the stop given with `--stop-id`),
+//! waits a bounded time for the status that answers it, and prints the answer. Exit 0 when
+//! the stop was released; non-zero when the supervisor refused (the reason printed: the cause
+//! persists, no latched stop, another stop, the interlock wants a start, ...) or did not answer
+//! in time.
 //!
 //! The safety checks are the supervisor's (`tipguard_supervisor::reset`); this command only
 //! names what the operator saw, so a request can never release a stop it did not see.
@@ -11,9 +13,9 @@
 use std::time::{Duration, Instant};
 
 use tipguard_ipc::{
-    Endpoint, NodeError, PublishError, PublisherError, ResetRequest, ResetResult, SafetyCommand,
-    ServiceNames, Subscriber, SubscriberError, SupervisorStatus, Topic, Waiter, WaiterError,
-    WakeMode, new_waitset,
+    Endpoint, Interlock, NodeError, PublishError, PublisherError, ResetKind, ResetRequest,
+    ResetResult, SafetyCommand, ServiceNames, Subscriber, SubscriberError, SupervisorStatus, Topic,
+    Waiter, WaiterError, WakeMode, new_waitset,
 };
 use tipguard_policies::{Cause, Level};
 use tipguard_supervisor::rt::monotonic_ns;
@@ -31,6 +33,11 @@ pub struct Args {
     /// Seconds to wait for the supervisor's status, and again for its answer.
     #[arg(long, default_value_t = 5.0, value_parser = crate::flags::timeout_s)]
     timeout_s: f64,
+    /// Send the operator's start instead of a reset: it lifts the restart interlock (status
+    /// `interlock` 1, cause RESTART: the last run did not end cleanly), and is refused
+    /// without one; a reset is refused while it holds.
+    #[arg(long)]
+    start: bool,
 }
 
 /// Why `tipguard reset` failed.
@@ -166,7 +173,18 @@ pub fn run(args: Args) -> Result<(), ResetCommandError> {
         ),
     }
 
-    let request = ResetRequest::new(request_id(), status.run_id, stop_id, monotonic_ns());
+    if status.interlock == Interlock::AwaitingStart as u8 && !args.start {
+        println!(
+            "the restart interlock holds (the last run did not end cleanly): a reset is \
+             refused; once the rover is safe to drive, send the start: tipguard reset --start"
+        );
+    }
+    let (kind, what) = if args.start {
+        (ResetKind::Start, "start")
+    } else {
+        (ResetKind::Reset, "reset")
+    };
+    let request = ResetRequest::of_kind(kind, request_id(), status.run_id, stop_id, monotonic_ns());
     requests
         .publish(&request)
         .map_err(|source| ResetCommandError::Publish {
@@ -174,7 +192,7 @@ pub fn run(args: Args) -> Result<(), ResetCommandError> {
             source,
         })?;
     println!(
-        "sent reset request {:#018x} acknowledging stop #{stop_id}",
+        "sent {what} request {:#018x} acknowledging stop #{stop_id}",
         request.request_id
     );
 
@@ -186,10 +204,10 @@ pub fn run(args: Args) -> Result<(), ResetCommandError> {
         timeout_s: args.timeout_s,
     })?;
     let result = answer.reset_result();
-    if result == Some(ResetResult::Accepted) {
+    if let Some(done @ (ResetResult::Accepted | ResetResult::Started)) = result {
         println!(
-            "reset of stop #{stop_id} {}; level now {}",
-            ResetResult::Accepted.describe(),
+            "{what} of stop #{stop_id} {}; level now {}",
+            done.describe(),
             Level::from_u8(answer.level).map_or("unknown", Level::name)
         );
         return Ok(());

@@ -17,18 +17,23 @@
 //! before its line):
 //!
 //! ```text
-//! tipguard latch store 1
+//! tipguard latch store 2
 //! stop_id 3
 //! latched 1
 //! cause 0x00010000
 //! run_id 0x5d1c0ffee0000001
 //! boot_id 1b8e0a5e-....
 //! stamp_ns 123456789
+//! ended 0
 //! checksum 0x0123456789abcdef
 //! ```
 //!
 //! `boot_id` (the kernel's, `/proc/sys/kernel/random/boot_id`) and `stamp_ns` (the host's
-//! monotonic clock) say when it was written on a rover without a real-time clock.
+//! monotonic clock) say when it was written on a rover without a real-time clock. `ended` is
+//! 1 only after the run that wrote it shut down cleanly: a running supervisor's store says 0,
+//! so a kill, crash, watchdog or power cut leaves 0 behind and the next start holds the
+//! restart interlock (`RESTART`) until the operator's start. Format 1 (without `ended`) is
+//! refused like any other unknown format: the rover starts stopped with `LATCH_STORE`.
 
 use std::fs::{self, File, OpenOptions};
 use std::io::{self, Write};
@@ -44,7 +49,7 @@ use tipguard_core::LatchRecord;
 use tipguard_policies::Cause;
 
 /// The first line of a store of this format.
-const HEADER: &str = "tipguard latch store 1";
+const HEADER: &str = "tipguard latch store 2";
 /// Records queued for the writer: latch changes are rare (a stop, a reset), so a queue this
 /// long never fills unless the disk hangs; a full queue is offered again with the next
 /// command.
@@ -59,6 +64,11 @@ pub struct StoredLatch {
     pub record: LatchRecord,
     /// The kernel's boot id when it was written.
     pub boot_id: String,
+    /// Whether the run that wrote it ended cleanly: its last command, the Shutdown stop, was
+    /// sent and its last latch change stored. A running supervisor's store says `false`, so
+    /// a kill, crash, watchdog or power cut leaves `false` behind, and the next start holds
+    /// the restart interlock.
+    pub ended: bool,
 }
 
 /// Why the store cannot be trusted. Each names the file.
@@ -290,6 +300,8 @@ impl LatchFile {
                 stamp_ns: 0,
             },
             boot_id: boot_id(),
+            // No run has used it: nothing ended uncleanly.
+            ended: true,
         })
     }
 }
@@ -325,13 +337,14 @@ fn fnv1a(bytes: &[u8]) -> u64 {
 fn format(latch: &StoredLatch) -> String {
     let r = &latch.record;
     let body = format!(
-        "{HEADER}\nstop_id {}\nlatched {}\ncause {:#010x}\nrun_id {:#018x}\nboot_id {}\nstamp_ns {}\n",
+        "{HEADER}\nstop_id {}\nlatched {}\ncause {:#010x}\nrun_id {:#018x}\nboot_id {}\nstamp_ns {}\nended {}\n",
         r.stop_id,
         u8::from(r.latched),
         r.cause.bits(),
         r.run_id,
         latch.boot_id,
-        r.stamp_ns
+        r.stamp_ns,
+        u8::from(latch.ended)
     );
     let checksum = fnv1a(body.as_bytes());
     format!("{body}checksum {checksum:#018x}\n")
@@ -345,7 +358,7 @@ fn parse(text: &str) -> Result<StoredLatch, (usize, String)> {
     let (body, tail) = text.split_at(body_end);
     let lines: Vec<&str> = body.lines().collect();
     let keys = [
-        "stop_id", "latched", "cause", "run_id", "boot_id", "stamp_ns",
+        "stop_id", "latched", "cause", "run_id", "boot_id", "stamp_ns", "ended",
     ];
     if lines.first() != Some(&HEADER) {
         return Err((1, format!("expected {HEADER:?}")));
@@ -369,7 +382,7 @@ fn parse(text: &str) -> Result<StoredLatch, (usize, String)> {
     if checksum != fnv1a(body.as_bytes()) {
         return Err((checksum_line, "the checksum does not match".to_owned()));
     }
-    let mut values = [""; 6];
+    let mut values = [""; 7];
     for (i, (line, key)) in lines[1..].iter().zip(keys).enumerate() {
         values[i] = line
             .strip_prefix(key)
@@ -391,6 +404,11 @@ fn parse(text: &str) -> Result<StoredLatch, (usize, String)> {
         "1" => true,
         other => return Err((3, format!("latched: {other:?} is not 0 or 1"))),
     };
+    let ended = match values[6] {
+        "0" => false,
+        "1" => true,
+        other => return Err((8, format!("ended: {other:?} is not 0 or 1"))),
+    };
     let cause_bits =
         u32::try_from(number(2, true)?).map_err(|_| (4, "cause: more than 32 bits".to_owned()))?;
     let cause =
@@ -404,6 +422,7 @@ fn parse(text: &str) -> Result<StoredLatch, (usize, String)> {
             stamp_ns: number(5, false)?,
         },
         boot_id: values[4].to_owned(),
+        ended,
     })
 }
 
@@ -456,11 +475,15 @@ const SHUTDOWN_RETRIES: Duration = Duration::from_secs(1);
 pub struct LatchWriter {
     sender: Option<LatchSender>,
     handle: Option<JoinHandle<()>>,
+    /// Set by [`LatchWriter::stop`] for a clean end: the writer's last write says `ended`.
+    clean: Arc<AtomicBool>,
 }
 
 impl LatchWriter {
     /// Starts the writer for `file`, off `avoid_cpu` (the tick's CPU, so the writer never
-    /// preempts the tick); every record is stored with `boot_id`.
+    /// preempts the tick); every record is stored with `boot_id` and `ended` false (the run
+    /// is running). `current` is the record the store holds now (the run's start), `None`
+    /// when the start could not write it.
     ///
     /// # Errors
     /// The OS error when the thread cannot be started.
@@ -468,10 +491,13 @@ impl LatchWriter {
         file: LatchFile,
         boot_id: String,
         avoid_cpu: Option<usize>,
+        current: Option<LatchRecord>,
     ) -> io::Result<LatchWriter> {
         let (tx, rx) = crossbeam_channel::bounded(QUEUE);
         let failed = Arc::new(AtomicBool::new(false));
         let flag = Arc::clone(&failed);
+        let clean = Arc::new(AtomicBool::new(false));
+        let ended = Arc::clone(&clean);
         let handle = std::thread::Builder::new()
             .name("tipguard-latch".to_owned())
             .spawn(move || {
@@ -480,11 +506,15 @@ impl LatchWriter {
                 {
                     tracing::warn!(cpu, %error, "the latch writer could not leave the tick's CPU");
                 }
-                write_all(&file, &boot_id, &rx, &flag);
+                let last = write_all(&file, &boot_id, &rx, &flag, current);
+                if ended.load(Ordering::Relaxed) {
+                    mark_ended(&file, &boot_id, last);
+                }
             })?;
         Ok(LatchWriter {
             sender: Some(LatchSender { tx, failed }),
             handle: Some(handle),
+            clean,
         })
     }
 
@@ -495,7 +525,12 @@ impl LatchWriter {
 
     /// Writes what is queued and stops (the loop has ended and dropped its senders); a record
     /// that still cannot be written is given up after [`SHUTDOWN_RETRIES`], and said so.
-    pub fn stop(mut self) {
+    /// With `clean` (the run ended with its Shutdown command) the last record is written once
+    /// more saying `ended`, so the next start is no restart after a fault; without it, or
+    /// when that write fails, the store keeps saying the run did not end cleanly and the next
+    /// start holds the restart interlock (fail safe).
+    pub fn stop(mut self, clean: bool) {
+        self.clean.store(clean, Ordering::Relaxed);
         self.sender = None;
         if let Some(handle) = self.handle.take() {
             let _ = handle.join();
@@ -503,7 +538,17 @@ impl LatchWriter {
     }
 }
 
-fn write_all(file: &LatchFile, boot_id: &str, rx: &Receiver<LatchRecord>, failed: &AtomicBool) {
+/// Stores the newest queued record until the loop has gone and nothing is pending; returns
+/// the last record stored (`current` when none was), `None` when the store's content is not
+/// known (the last change could not be stored).
+fn write_all(
+    file: &LatchFile,
+    boot_id: &str,
+    rx: &Receiver<LatchRecord>,
+    failed: &AtomicBool,
+    current: Option<LatchRecord>,
+) -> Option<LatchRecord> {
+    let mut last = current;
     let mut pending: Option<LatchRecord> = None;
     let mut due = Instant::now();
     let mut gone_at: Option<Instant> = None;
@@ -528,10 +573,12 @@ fn write_all(file: &LatchFile, boot_id: &str, rx: &Receiver<LatchRecord>, failed
             let latch = StoredLatch {
                 record,
                 boot_id: boot_id.to_owned(),
+                ended: false,
             };
             match file.write(&latch) {
                 Ok(()) => {
                     pending = None;
+                    last = Some(record);
                     if failed.swap(false, Ordering::Relaxed) {
                         tracing::warn!(store = %file.path().display(), "latch store written again");
                     }
@@ -556,18 +603,40 @@ fn write_all(file: &LatchFile, boot_id: &str, rx: &Receiver<LatchRecord>, failed
         }
         if let Some(gone) = gone_at {
             if pending.is_none() {
-                return;
+                return last;
             }
             if gone.elapsed() > SHUTDOWN_RETRIES {
                 tracing::error!(
                     store = %file.path().display(),
                     "the last latch change could not be stored before exit: the next start \
-                     reads the record before it"
+                     reads the record before it, and holds the restart interlock"
                 );
-                return;
+                return None;
             }
         }
         std::thread::sleep(POLL);
+    }
+}
+
+/// The clean end: `last` stored once more saying `ended`. Nothing to mark when the store's
+/// content is not known; a failed write leaves `ended` false (the next start is interlocked).
+fn mark_ended(file: &LatchFile, boot_id: &str, last: Option<LatchRecord>) {
+    let Some(record) = last else {
+        return;
+    };
+    let latch = StoredLatch {
+        record,
+        boot_id: boot_id.to_owned(),
+        ended: true,
+    };
+    match file.write(&latch) {
+        Ok(()) => {
+            tracing::info!(store = %file.path().display(), "latch store: the run ended cleanly")
+        }
+        Err(error) => tracing::error!(
+            "{error}: the store could not record the clean end, so the next start holds the \
+             restart interlock"
+        ),
     }
 }
 
@@ -596,6 +665,7 @@ mod tests {
                 stamp_ns: 123_456_789,
             },
             boot_id: "1b8e0a5e-0000-4000-8000-000000000001".to_owned(),
+            ended: false,
         }
     }
 
@@ -644,6 +714,7 @@ mod tests {
         corrupt("");
         corrupt("tipguard latch store 2\n");
         corrupt(&good.replacen("latched 1", "latched 2", 1));
+        corrupt(&good.replacen("ended 0", "ended 7", 1));
         // Open to others, or another owner's: refused before it is read.
         fs::write(&path, &good).unwrap();
         fs::set_permissions(&path, std::os::unix::fs::PermissionsExt::from_mode(0o644)).unwrap();
@@ -715,18 +786,22 @@ mod tests {
     fn the_writer_stores_the_newest_record_and_reports_a_failed_write() {
         let dir = dir();
         let file = LatchFile::new(dir.join("latch"));
-        let writer = LatchWriter::spawn(file.clone(), "b".to_owned(), None).unwrap();
+        let writer = LatchWriter::spawn(file.clone(), "b".to_owned(), None, None).unwrap();
         let sender = writer.sender();
         for stop_id in 1..=3 {
             assert!(sender.try_send(&latch(stop_id, true, Cause::TILT).record));
         }
         drop(sender);
-        writer.stop();
+        writer.stop(false);
         assert_eq!(file.load().unwrap().record.stop_id, 3);
+        assert!(
+            !file.load().unwrap().ended,
+            "a run that did not end cleanly"
+        );
         assert!(!fs::exists(format!("{}.tmp", file.path().display())).unwrap());
         // A store in a directory that is gone: the write fails, and the loop is told.
         let gone = LatchFile::new(dir.join("missing-dir").join("latch"));
-        let writer = LatchWriter::spawn(gone.clone(), "b".to_owned(), None).unwrap();
+        let writer = LatchWriter::spawn(gone.clone(), "b".to_owned(), None, None).unwrap();
         let sender = writer.sender();
         assert!(sender.try_send(&latch(1, true, Cause::TILT).record));
         let start = std::time::Instant::now();
@@ -744,6 +819,49 @@ mod tests {
         assert_eq!(gone.load().unwrap().record.stop_id, 1);
         assert!(gone.load().unwrap().record.latched);
         drop(sender);
-        writer.stop();
+        writer.stop(false);
+    }
+
+    /// Issue 30 item 1, the restart interlock: only a clean stop of the writer leaves
+    /// `ended` behind, with the last record; a writer stopped otherwise (and a store the
+    /// writer never wrote, its content unknown) keeps `ended` false.
+    #[test]
+    fn only_a_clean_end_is_stored_as_ended() {
+        let dir = dir();
+        let file = LatchFile::new(dir.join("latch"));
+        let start = latch(4, false, Cause::NONE);
+        file.write(&start).unwrap();
+        let writer =
+            LatchWriter::spawn(file.clone(), "b".to_owned(), None, Some(start.record)).unwrap();
+        writer.stop(true);
+        let stored = file.load().unwrap();
+        assert!(stored.ended);
+        assert_eq!(stored.record, start.record, "the last record, marked");
+
+        let writer =
+            LatchWriter::spawn(file.clone(), "b".to_owned(), None, Some(start.record)).unwrap();
+        let sender = writer.sender();
+        assert!(sender.try_send(&latch(5, true, Cause::TILT).record));
+        drop(sender);
+        writer.stop(true);
+        let stored = file.load().unwrap();
+        assert!(stored.ended);
+        assert_eq!((stored.record.stop_id, stored.record.latched), (5, true));
+
+        file.write(&start).unwrap();
+        let writer = LatchWriter::spawn(file.clone(), "b".to_owned(), None, None).unwrap();
+        writer.stop(true);
+        assert!(!file.load().unwrap().ended, "content unknown: not marked");
+    }
+
+    #[test]
+    fn a_store_of_the_first_format_is_refused_naming_its_header() {
+        let dir = dir();
+        let file = LatchFile::new(dir.join("latch"));
+        file.write(&latch(4, false, Cause::NONE)).unwrap();
+        let text = fs::read_to_string(file.path()).unwrap();
+        fs::write(file.path(), text.replace("store 2", "store 1")).unwrap();
+        let error = file.load().unwrap_err().to_string();
+        assert!(error.contains("tipguard latch store 2"), "{error}");
     }
 }

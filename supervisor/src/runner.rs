@@ -22,7 +22,7 @@ use tipguard_core::{
 };
 
 use crate::alloc;
-use crate::latch::{self, LatchFile, LatchSender, LatchWriter};
+use crate::latch::{self, LatchFile, LatchSender, LatchWriter, StoredLatch};
 use crate::log::{LogQueue, Logger, QUEUE_CAPACITY, SupervisorEvent};
 use crate::rt;
 
@@ -631,11 +631,15 @@ impl Outbox for Publishers<'_> {
 }
 
 /// The latch store's record at start, into the tick: stop numbers go on from it, and a stop
-/// latched there starts latched. The record is written back at once, so a store that can be
-/// read but not written is found now, not at the next stop. A store that cannot be trusted
-/// starts the tick latched for `LATCH_STORE` (stop 1, or the stored number when only the
-/// write failed): the operator's reset of that stop rewrites the store.
-fn restore_latch(tick: &mut Tick, store: &LatchFile) -> LatchRecord {
+/// latched there starts latched. A store whose run did not end cleanly (a kill, crash,
+/// watchdog or power cut: `ended` false) starts the restart interlock (`RESTART`, at the
+/// stored stop when it was latched, else a new one), which only the operator's start lifts.
+/// The tick's starting record is written back at once, saying the run is running, so a store
+/// that can be read but not written is found at start, and a crash of this run leaves the
+/// interlock behind. A store that cannot be trusted starts the tick latched for
+/// `LATCH_STORE` (stop 1, or the stored number when only the write failed). Returns the
+/// record the run starts from, and whether the store holds it.
+fn restore_latch(tick: &mut Tick, store: &LatchFile) -> (LatchRecord, bool) {
     let applied = |tick: &mut Tick, stop_id: u64, latched: bool, cause: Cause| {
         tick.restore(stop_id, latched, cause);
         LatchRecord {
@@ -653,43 +657,69 @@ fn restore_latch(tick: &mut Tick, store: &LatchFile) -> LatchRecord {
                 "{error}: starting stopped (LATCH_STORE, stop 1) until the operator's reset, \
                  which rewrites the store"
             );
-            return applied(tick, 1, true, Cause::LATCH_STORE);
+            return (applied(tick, 1, true, Cause::LATCH_STORE), false);
         }
     };
     let r = stored.record;
-    if let Err(error) = store.write(&stored) {
+    // After an unclean end: the interlock, at the stored stop or a new one after it.
+    let (stop_id, latched, cause) = match (stored.ended, r.latched) {
+        (true, _) => (r.stop_id, r.latched, r.cause),
+        (false, true) => (r.stop_id, true, r.cause | Cause::RESTART),
+        (false, false) => (r.stop_id + 1, true, Cause::RESTART),
+    };
+    let running = StoredLatch {
+        record: LatchRecord {
+            stop_id,
+            latched,
+            cause,
+            ..r
+        },
+        boot_id: stored.boot_id.clone(),
+        ended: false,
+    };
+    if let Err(error) = store.write(&running) {
         // Readable but not writable: the stored stop (or a new one after it) holds, with
         // LATCH_STORE, until a write succeeds and the operator resets it.
-        let (stop_id, cause) = if r.latched {
-            (r.stop_id, r.cause | Cause::LATCH_STORE)
+        let (stop_id, cause) = if latched {
+            (stop_id, cause | Cause::LATCH_STORE)
         } else {
-            (r.stop_id + 1, Cause::LATCH_STORE)
+            (stop_id + 1, Cause::LATCH_STORE)
         };
         tracing::error!(
             "{error}: starting stopped ({cause}, stop {stop_id}) until the store can be \
              written and the operator resets"
         );
-        return applied(tick, stop_id, true, cause);
+        return (applied(tick, stop_id, true, cause), false);
     }
-    let record = applied(tick, r.stop_id, r.latched, r.cause);
-    if r.latched {
+    applied(tick, stop_id, latched, cause);
+    if !stored.ended {
         tracing::warn!(
             store = %store.path().display(),
-            stop_id = r.stop_id,
-            cause = %r.cause,
+            stop_id,
+            cause = %cause,
+            last_run = format_args!("{:#018x}", r.run_id),
+            boot_id = %stored.boot_id,
+            "restart interlock: the last run did not end cleanly (a kill, crash, watchdog or \
+             power cut); the rover stays stopped until the operator's start of stop {stop_id} \
+             (`tipguard reset --start`)"
+        );
+    } else if latched {
+        tracing::warn!(
+            store = %store.path().display(),
+            stop_id,
+            cause = %cause,
             boot_id = %stored.boot_id,
             "starting latched: the stored EmergencyStop holds until the operator's reset of \
-             stop {}",
-            r.stop_id
+             stop {stop_id}"
         );
     } else {
         tracing::info!(
             store = %store.path().display(),
-            stop_id = r.stop_id,
-            "latch store read: not latched"
+            stop_id,
+            "latch store read: not latched, the last run ended cleanly"
         );
     }
-    record
+    (running.record, true)
 }
 
 /// Runs the supervisor on the calling thread until `shutdown` is set (by a signal handler) or
@@ -709,7 +739,7 @@ pub fn run(options: &Options, shutdown: &AtomicBool) -> Result<Summary, InitErro
     check_heartbeat(options.heartbeat_ns, tick.stale_after_ns())?;
     let imu_queue = imu_queue_len(tick.stale_after_ns(), options.imu_rate_hz)?;
     let store = LatchFile::new(options.latch_store.clone().ok_or(InitError::NoLatchStore)?);
-    let restored = restore_latch(&mut tick, &store);
+    let (restored, stored) = restore_latch(&mut tick, &store);
 
     let cleaned = tipguard_ipc::cleanup_dead_nodes();
     if cleaned > 0 {
@@ -735,8 +765,13 @@ pub fn run(options: &Options, shutdown: &AtomicBool) -> Result<Summary, InitErro
     // SCHED_FIFO (threads inherit both from their creator); it also keeps off the tick's CPU,
     // so the logger and the black box never preempt the tick.
     let (logger, log) = Logger::spawn_recording(log_queue_len(options), recorder, options.cpu);
-    let latch_writer =
-        LatchWriter::spawn(store, latch::boot_id(), options.cpu).map_err(InitError::LatchWriter)?;
+    let latch_writer = LatchWriter::spawn(
+        store,
+        latch::boot_id(),
+        options.cpu,
+        stored.then_some(restored),
+    )
+    .map_err(InitError::LatchWriter)?;
     rt::apply_thread_options(options.cpu, options.fifo_priority, options.lock_memory);
 
     tick.warm_up();
@@ -836,8 +871,9 @@ pub fn run(options: &Options, shutdown: &AtomicBool) -> Result<Summary, InitErro
     let (summary, outbox) = state.finish();
     alloc::untrack_this_thread();
     drop(outbox);
-    // The last latch change is on disk before the process ends.
-    latch_writer.stop();
+    // The last latch change is on disk before the process ends, and the store says this run
+    // ended cleanly: its Shutdown command went out (`finish`).
+    latch_writer.stop(true);
     logger.stop();
     Ok(summary)
 }

@@ -270,6 +270,7 @@ fn a_killed_supervisors_black_box_reproduces_its_decisions_offline_and_converts_
                 stamp_ns: 1,
             },
             boot_id: "test".to_owned(),
+            ended: true,
         })
         .unwrap();
     let (recorder, supervisor) = recording(&dir, &prefix, &policy, &record);

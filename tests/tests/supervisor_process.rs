@@ -5,8 +5,8 @@ use std::process::Command;
 use std::time::{Duration, Instant};
 
 use tipguard_ipc::{
-    CommandKind, Endpoint, ImuSample, Publisher, ResetRequest, ResetResult, SLOW_DOWN_CEILING,
-    SafetyCommand, ServiceNames, SupervisorStatus,
+    CommandKind, Endpoint, ImuSample, Interlock, Publisher, ResetKind, ResetRequest, ResetResult,
+    SLOW_DOWN_CEILING, SafetyCommand, ServiceNames, SupervisorStatus,
 };
 use tipguard_policies::{Cause, Level};
 use tipguard_supervisor::latch::LatchFile;
@@ -698,15 +698,27 @@ fn stored_latch(store: &std::path::Path, latched: bool) -> tipguard_core::LatchR
 
 /// Sends an operator reset of `stop_id` to run `run_id` and returns the status answering it.
 fn reset_stop(prefix: &str, run_id: u64, stop_id: u64) -> SupervisorStatus {
+    operator_request(prefix, ResetKind::Reset, 0x7e57_0001, run_id, stop_id)
+}
+
+/// Sends an operator request of `kind` (id `request_id`) for `stop_id` to run `run_id` and
+/// returns the status answering it.
+fn operator_request(
+    prefix: &str,
+    kind: ResetKind,
+    request_id: u64,
+    run_id: u64,
+    stop_id: u64,
+) -> SupervisorStatus {
     let operator = Endpoint::new("test-operator", ServiceNames::with_prefix(prefix)).unwrap();
     let statuses = operator.subscriber::<SupervisorStatus>().unwrap();
     let resets = operator.publisher::<ResetRequest>().unwrap();
-    let request_id = 0x7e57_0001;
     let start = Instant::now();
     loop {
         // Again until answered: the first request can come before the reset service is
         // connected (iceoryx2 connects on the next receive).
-        let request = ResetRequest::new(
+        let request = ResetRequest::of_kind(
+            kind,
             request_id,
             run_id,
             stop_id,
@@ -774,9 +786,10 @@ fn a_latched_stop_survives_a_kill_and_a_restart() {
     for c in &judged {
         assert_eq!(c.level, Level::EmergencyStop.as_u8(), "{c:?}");
         assert_eq!(c.speed_limit(SLOW_DOWN_CEILING), 0.0, "{c:?}");
+        // The stored cause, and RESTART beside it: the run was killed, not shut down.
         assert_eq!(
             Cause::from_bits_truncate(c.cause),
-            Cause::NON_FINITE,
+            Cause::NON_FINITE | Cause::RESTART,
             "{c:?}"
         );
     }
@@ -785,11 +798,24 @@ fn a_latched_stop_survives_a_kill_and_a_restart() {
     let status = settled(&statuses);
     assert_eq!(status.stop_id, stored.stop_id, "the stop keeps its number");
 
-    // A reset of that stop naming the new run releases it, and the store says so.
+    // The operator's start of that stop, naming the new run, releases it (a reset is refused
+    // while the interlock holds), and the store says so.
     let answer = reset_stop(&second, run_id, stored.stop_id);
     assert_eq!(
         answer.reset_result(),
-        Some(ResetResult::Accepted),
+        Some(ResetResult::Interlocked),
+        "{answer:?}"
+    );
+    let answer = operator_request(
+        &second,
+        ResetKind::Start,
+        0x7e57_0002,
+        run_id,
+        stored.stop_id,
+    );
+    assert_eq!(
+        answer.reset_result(),
+        Some(ResetResult::Started),
         "{answer:?}"
     );
     let released = stored_latch(&store, false);
@@ -797,7 +823,110 @@ fn a_latched_stop_survives_a_kill_and_a_restart() {
     supervisor.signal(libc::SIGTERM);
     let (ok, _, err) = supervisor.finish(Duration::from_secs(30));
     assert!(ok, "stderr: {err}");
-    assert!(err.contains("starting latched"), "the log says why: {err}");
+    assert!(err.contains("restart interlock"), "the log says why: {err}");
+}
+
+/// Issue 30 item 1, the restart interlock (red first): a supervisor killed (kill -9, a
+/// crash, a power cut) while the rover drove normally, restarted on the rover's store,
+/// resumed at full speed: nothing told it the last run had not ended cleanly, and a stop the
+/// lost run had commanded but not yet stored was gone with it. Now the store says whether
+/// the run that wrote it ended cleanly; after an unclean end the new run holds the rover
+/// stopped (RESTART, status `interlock` 1) at a new stop; a reset is refused, the operator's
+/// start of that stop releases it; and after a clean shutdown the next start drives.
+#[test]
+fn a_supervisor_killed_while_driving_restarts_stopped_until_the_operators_start() {
+    let dir = TempDir::new("interlock");
+    let policy = dir.write("policy.toml", &policy_toml(2000.0));
+    let policy = policy.to_str().unwrap();
+    let _store = dir.latch_store();
+    let driving = |commands: &[SafetyCommand]| {
+        commands
+            .iter()
+            .filter(|c| c.kind() == Some(CommandKind::Sample))
+            .last()
+            .is_some_and(|c| c.speed_limit(SLOW_DOWN_CEILING) > 0.0)
+    };
+
+    let first = prefix("interlock-first");
+    let controller = Commands::new(&first);
+    let (supervisor, (_imu_endpoint, imu)) =
+        start(&dir, &first, &controller, &["--policy", policy]);
+    assert!(
+        driving(&feed(&imu, &controller, &stream(200, false))),
+        "drives"
+    );
+    supervisor.signal(libc::SIGKILL);
+    let _ = supervisor.finish(Duration::from_secs(30));
+
+    let second = prefix("interlock-second");
+    let controller = Commands::new(&second);
+    let monitor = Endpoint::new("test-monitor", ServiceNames::with_prefix(&second)).unwrap();
+    let statuses = monitor.subscriber::<SupervisorStatus>().unwrap();
+    let (supervisor, (_imu_endpoint, imu)) =
+        start(&dir, &second, &controller, &["--policy", policy]);
+    let commands = feed(&imu, &controller, &stream(100, false));
+    let judged: Vec<&SafetyCommand> = commands
+        .iter()
+        .filter(|c| c.kind() == Some(CommandKind::Sample))
+        .collect();
+    for c in &judged {
+        assert_eq!(
+            c.speed_limit(SLOW_DOWN_CEILING),
+            0.0,
+            "drove after a kill: {c:?}"
+        );
+        assert!(
+            Cause::from_bits_truncate(c.cause).contains(Cause::RESTART),
+            "{c:?}"
+        );
+    }
+    let status = settled(&statuses);
+    assert_eq!(
+        status.interlock,
+        Interlock::AwaitingStart as u8,
+        "{status:?}"
+    );
+    let run_id = judged[0].run_id;
+    let answer = reset_stop(&second, run_id, status.stop_id);
+    assert_eq!(
+        answer.reset_result(),
+        Some(ResetResult::Interlocked),
+        "{answer:?}"
+    );
+    let answer = operator_request(
+        &second,
+        ResetKind::Start,
+        0x7e57_0002,
+        run_id,
+        status.stop_id,
+    );
+    assert_eq!(
+        answer.reset_result(),
+        Some(ResetResult::Started),
+        "{answer:?}"
+    );
+    assert_eq!(answer.interlock, Interlock::None as u8);
+    assert!(
+        driving(&feed(&imu, &controller, &stream(150, false))),
+        "drives after the start"
+    );
+    supervisor.signal(libc::SIGTERM);
+    let (ok, _, err) = supervisor.finish(Duration::from_secs(30));
+    assert!(ok, "stderr: {err}");
+    assert!(err.contains("restart interlock"), "the log says why: {err}");
+
+    // A clean shutdown: the next start is no restart after a fault.
+    let third = prefix("interlock-third");
+    let controller = Commands::new(&third);
+    let (supervisor, (_imu_endpoint, imu)) =
+        start(&dir, &third, &controller, &["--policy", policy]);
+    assert!(
+        driving(&feed(&imu, &controller, &stream(200, false))),
+        "drives after a clean shutdown"
+    );
+    supervisor.signal(libc::SIGTERM);
+    let (ok, _, err) = supervisor.finish(Duration::from_secs(30));
+    assert!(ok, "stderr: {err}");
 }
 
 /// Issue 30 item 1, the store's polarity: a store that is missing or corrupt starts the
