@@ -842,8 +842,7 @@ fn a_supervisor_killed_while_driving_restarts_stopped_until_the_operators_start(
     let driving = |commands: &[SafetyCommand]| {
         commands
             .iter()
-            .filter(|c| c.kind() == Some(CommandKind::Sample))
-            .last()
+            .rfind(|c| c.kind() == Some(CommandKind::Sample))
             .is_some_and(|c| c.speed_limit(SLOW_DOWN_CEILING) > 0.0)
     };
 
