@@ -229,9 +229,25 @@ pub fn check(
         .ok()
         .and_then(|v| u32::from_str_radix(v.trim_start_matches("0x"), 16).ok())
         .and_then(tipguard_policies::Cause::from_bits);
+    // A recording from before the restart interlock has no such key: it had none. A value
+    // that is not true or false is no recording of this tipguard.
+    let latch_interlock = match key("latch_interlock") {
+        Err(_) => false,
+        Ok(v) => v.parse().map_err(|_| BlackboxError::MissingKey {
+            path: first.clone(),
+            key: "latch_interlock",
+        })?,
+    };
     if let (Some(stop_id), Some(latched), Some(cause)) = (latch_stop_id, latch_latched, latch_cause)
     {
-        tick.restore(stop_id, latched, cause);
+        let from = tipguard_supervisor::LatchRecord {
+            stop_id,
+            latched,
+            cause,
+            run_id: 0,
+            stamp_ns: 0,
+        };
+        tipguard_supervisor::runner::restore_start(&mut tick, &from, latch_interlock);
     }
     let messages = run_messages(&paths)?;
     Ok(tipguard_blackbox::reproduce(

@@ -300,6 +300,11 @@ impl<O: Outbox, H: Host> Engine<O, H> {
         self.pool_base = self.host.pool_allocations();
     }
 
+    /// Whether the restart interlock holds.
+    pub fn is_interlocked(&self) -> bool {
+        self.tick.is_interlocked()
+    }
+
     /// Sample ticks so far.
     pub fn ticks(&self) -> u64 {
         self.status.ticks
@@ -513,13 +518,16 @@ impl<O: Outbox, H: Host> Engine<O, H> {
         self.status.reset_request_id = request.request_id;
         match outcome {
             Ok(decision) => {
-                self.status.reset_result = match admitted {
-                    Ok(ResetKind::Start) => ResetResult::Started,
-                    _ => ResetResult::Accepted,
-                } as u8;
                 self.status.reset_cause = 0;
                 self.status.resets_accepted = self.status.resets_accepted.saturating_add(1);
-                self.publish_decision(CommandKind::Reset, &decision);
+                if admitted == Ok(ResetKind::Start) {
+                    // The interlock is lifted; its protective stop clears on the next tick
+                    // (a latched stop stays): nothing new to command yet.
+                    self.status.reset_result = ResetResult::Started as u8;
+                } else {
+                    self.status.reset_result = ResetResult::Accepted as u8;
+                    self.publish_decision(CommandKind::Reset, &decision);
+                }
                 self.publish_status(&decision, now_ns);
             }
             Err(refusal) => {

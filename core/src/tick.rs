@@ -178,9 +178,6 @@ pub struct Tick {
     stops: u64,
     /// At EmergencyStop now (restored from the latch store, or the last decision's level).
     in_stop: bool,
-    /// The restart interlock holds: the latch carries `RESTART`, which only an operator's
-    /// start ([`Tick::start`]) releases.
-    interlocked: bool,
     policy_hash: u64,
 }
 
@@ -225,7 +222,6 @@ impl Tick {
             last_decision: None,
             stops: 0,
             in_stop: false,
-            interlocked: false,
             policy_hash: config.effective_hash(),
         };
         if let Some(rate_hz) = model.imu_rate_hz {
@@ -328,35 +324,33 @@ impl Tick {
     /// Starts from the durable latch store's record (init, before the first tick): stop
     /// numbers go on from `stop_id`, and when `latched` the tick starts latched at that stop,
     /// for `cause`, which only an operator's reset of `stop_id` releases.
-    ///
-    /// A latched cause that carries `RESTART` restores the restart interlock too (a clean
-    /// shutdown while it held does not lift it).
     pub fn restore(&mut self, stop_id: u64, latched: bool, cause: Cause) {
         self.stops = stop_id;
         if latched {
             self.policy.restore_latch(cause);
             self.in_stop = true;
-            self.interlocked = cause.contains(Cause::RESTART);
         }
     }
 
     /// Starts from the store's record of a run that did not end cleanly (a crash, kill,
-    /// watchdog or power cut): the restart interlock. The tick starts latched with
-    /// `RESTART`: at the stored stop (its cause kept) when it was latched, else at a new stop
-    /// after it, a stop the lost run may have commanded but not stored. Only the operator's
-    /// start ([`Tick::start`]) releases it.
+    /// watchdog or power cut), or of an interlock the operator had not lifted: the restart
+    /// interlock, a state of its own beside the latch. The tick commands EmergencyStop
+    /// `RESTART` until the operator's start ([`Tick::start`]); a stored latched stop is
+    /// restored as [`Tick::restore`] does and still needs its reset after the start. Without
+    /// one the interlock is a new stop after `stop_id` (a stop the lost run may have
+    /// commanded but not stored).
     pub fn restore_interlocked(&mut self, stop_id: u64, latched: bool, cause: Cause) {
-        let (stop_id, cause) = if latched {
-            (stop_id, cause | Cause::RESTART)
-        } else {
-            (stop_id + 1, Cause::RESTART)
-        };
-        self.restore(stop_id, true, cause);
+        self.restore(stop_id, latched, cause);
+        if !latched {
+            self.stops = stop_id + 1;
+            self.in_stop = true;
+        }
+        self.policy.set_interlock(true);
     }
 
     /// Whether the restart interlock holds (the status's `interlock`).
     pub fn is_interlocked(&self) -> bool {
-        self.interlocked
+        self.policy.is_interlocked()
     }
 
     /// Tells the policy whether the durable latch store is failing (EmergencyStop
@@ -393,29 +387,37 @@ impl Tick {
     /// # Real-time
     /// Does not allocate, lock or block.
     pub fn reset(&mut self, stop_id: u64, now_ns: u64) -> Result<Decision, ResetRefusal> {
-        if self.interlocked {
+        if self.is_interlocked() {
             return Err(ResetRefusal::Interlocked);
         }
-        self.release(stop_id, now_ns)
+        let last_now = self.check_request(stop_id)?;
+        let decision = self.policy.reset(now_ns.max(last_now))?;
+        self.in_stop = false;
+        self.last_decision = Some(decision);
+        Ok(decision)
     }
 
-    /// The operator's start of stop `stop_id` at `now_ns` (host clock), the deliberate act
-    /// that lifts the restart interlock: the latch (`RESTART` and any stored cause with it) is
-    /// released as a reset releases it, to SlowDown.
+    /// The operator's start of stop `stop_id` (the interlock's, the status's `stop_id`), the
+    /// deliberate act that lifts the restart interlock. It releases nothing else: the
+    /// interlock's stop is protective, so it clears by itself on the next tick when no other
+    /// source requests a stop, while a latched stop restored from the store stays latched
+    /// until its own reset. Returns the decision standing now (the next tick makes the new
+    /// one).
     ///
     /// # Errors
     /// [`ResetRefusal::NotInterlocked`] when no interlock holds (a start is not a reset);
-    /// then those of [`Tick::reset`] but `Interlocked`.
+    /// [`ResetRefusal::AwaitingInput`] before the first sample (the operator starts a rover
+    /// whose IMU is seen); [`ResetRefusal::StaleStop`] for another stop than the current one.
     ///
     /// # Real-time
     /// Does not allocate, lock or block.
-    pub fn start(&mut self, stop_id: u64, now_ns: u64) -> Result<Decision, ResetRefusal> {
-        if !self.interlocked {
+    pub fn start(&mut self, stop_id: u64, _now_ns: u64) -> Result<Decision, ResetRefusal> {
+        if !self.is_interlocked() {
             return Err(ResetRefusal::NotInterlocked);
         }
-        let decision = self.release(stop_id, now_ns)?;
-        self.interlocked = false;
-        Ok(decision)
+        self.check_request(stop_id)?;
+        self.policy.set_interlock(false);
+        self.last_decision.ok_or(ResetRefusal::AwaitingInput)
     }
 
     /// An operator's request of `kind` for stop `stop_id`: [`Tick::reset`] or
@@ -438,8 +440,9 @@ impl Tick {
         }
     }
 
-    /// The release both a reset and a start make.
-    fn release(&mut self, stop_id: u64, now_ns: u64) -> Result<Decision, ResetRefusal> {
+    /// The checks a reset and a start share: samples flow, and the request names the
+    /// current stop. Returns the host time of the last tick.
+    fn check_request(&self, stop_id: u64) -> Result<u64, ResetRefusal> {
         let Some(last_now) = self.last_now_ns else {
             return Err(ResetRefusal::AwaitingInput);
         };
@@ -449,10 +452,7 @@ impl Tick {
                 current: self.stops,
             });
         }
-        let decision = self.policy.reset(now_ns.max(last_now))?;
-        self.in_stop = false;
-        self.last_decision = Some(decision);
-        Ok(decision)
+        Ok(last_now)
     }
 
     /// One tick with a sample received at `received_ns` (host clock): the decision on it.

@@ -497,15 +497,56 @@ fn a_start_without_an_interlock_is_refused_and_a_stored_stop_keeps_its_cause() {
     assert_eq!(last.reset_result, ResetResult::NotInterlocked as u8);
     assert_eq!(last.level, Level::EmergencyStop.as_u8());
 
+    // Two states kept apart: the start lifts the interlock, the stored stop stays latched
+    // until its own reset.
     let mut tick = Tick::new(&model(), &policy()).unwrap();
     tick.restore_interlocked(4, true, Cause::NON_FINITE);
     assert_eq!(tick.stop_id(), 4);
     let mut e = engine_with(tick);
-    feed(&mut e, 0, 1, 0.0);
+    feed(&mut e, 0, 50, 0.0);
+    let at = T0 + 50 * 10 * MS;
+    e.on_reset(
+        &ResetRequest::of_kind(tipguard_wire::ResetKind::Start, 1, RUN, 4, at),
+        at,
+    );
+    feed(&mut e, 50, 60, 0.0);
+    let later = T0 + 60 * 10 * MS;
+    e.on_reset(&ResetRequest::new(2, RUN, 4, later), later);
+    feed(&mut e, 60, 70, 0.0);
     let (_, out) = e.finish();
     let cause = Cause::from_bits_truncate(out.commands[0].cause);
     assert!(
         cause.contains(Cause::NON_FINITE | Cause::RESTART),
         "{cause}"
+    );
+    let judged: Vec<&SafetyCommand> = out
+        .commands
+        .iter()
+        .filter(|c| c.kind() == Some(CommandKind::Sample))
+        .collect();
+    assert!(
+        judged[..60]
+            .iter()
+            .all(|c| c.level() == Level::EmergencyStop),
+        "latched through the start"
+    );
+    assert!(
+        judged[60..]
+            .iter()
+            .all(|c| c.level() < Level::EmergencyStop)
+    );
+    let answers: Vec<u8> = out
+        .statuses
+        .iter()
+        .filter(|s| s.reset_request_id != 0)
+        .map(|s| s.reset_result)
+        .collect();
+    assert!(
+        answers.contains(&(ResetResult::Started as u8)),
+        "{answers:?}"
+    );
+    assert!(
+        answers.contains(&(ResetResult::Accepted as u8)),
+        "{answers:?}"
     );
 }

@@ -131,6 +131,9 @@ pub struct Policy {
     /// The durable latch store failed (a write; set by the supervisor): EmergencyStop
     /// `LATCH_STORE` while set.
     store_fault: bool,
+    /// The restart interlock holds (set by the supervisor after a run that did not end
+    /// cleanly, lifted by the operator's start): EmergencyStop `RESTART` while set.
+    interlock: bool,
     /// Accepted samples since the last gap in accepted samples longer than the stale deadline,
     /// while fewer than a clean window ([`ForecastShape::samples_to_judge`]); `None` when no
     /// gap is being recovered from.
@@ -167,12 +170,14 @@ impl Policy {
             overrun: config.overrun.clone(),
             fusion: config.fusion.clone(),
             detector: Detector::new(&config.detector),
+            // The restart interlock never latches: its flag holds it, and the operator's
+            // start lifts it; a stale stop latches only when the policy says so.
             escalation: Escalation::new(
                 &config.escalation,
                 if config.sample_guard.stale_latches {
-                    Cause::NONE
+                    Cause::RESTART
                 } else {
-                    Cause::STALE_INPUT
+                    Cause::STALE_INPUT | Cause::RESTART
                 },
             ),
             guard_level: Level::Nominal,
@@ -189,6 +194,7 @@ impl Policy {
             imu_period_ns: None,
             gap_end_ns: 0,
             store_fault: false,
+            interlock: false,
             since_gap: None,
             last_seq: 0,
         })
@@ -234,6 +240,23 @@ impl Policy {
     /// Does not allocate, lock or block.
     pub fn set_store_fault(&mut self, failed: bool) {
         self.store_fault = failed;
+    }
+
+    /// Whether the restart interlock holds (the supervisor sets it at start after a run that
+    /// did not end cleanly, the operator's start clears it): while set, EmergencyStop
+    /// `RESTART`, a protective stop that is not latched (so lifting the interlock does not
+    /// release a latched stop, and needs no reset of its own), and a reset is refused (the
+    /// cause persists).
+    ///
+    /// # Real-time
+    /// Does not allocate, lock or block.
+    pub fn set_interlock(&mut self, on: bool) {
+        self.interlock = on;
+    }
+
+    /// Whether the restart interlock holds.
+    pub fn is_interlocked(&self) -> bool {
+        self.interlock
     }
 
     /// Whether the detector is blind while its window refills.
@@ -429,6 +452,9 @@ impl Policy {
         offer(self.overrun.level(self.overruns), overrun_cause);
         if self.store_fault {
             offer(Level::EmergencyStop, Cause::LATCH_STORE);
+        }
+        if self.interlock {
+            offer(Level::EmergencyStop, Cause::RESTART);
         }
         // Stale now, or a gap not yet followed by a clean window.
         if self.stale(now_ns) || self.since_gap.is_some() {

@@ -243,16 +243,19 @@ fn log_queue_len(options: &Options) -> usize {
 fn recording_metadata(
     options: &Options,
     tick: &Tick,
-    restored: LatchRecord,
+    restored: Restored,
 ) -> BTreeMap<String, String> {
     let mut meta = BTreeMap::new();
-    // The latch the run started from (the offline check starts there too).
-    meta.insert("latch_stop_id".to_owned(), restored.stop_id.to_string());
-    meta.insert("latch_latched".to_owned(), restored.latched.to_string());
+    // The latch the run started from (the offline check starts there too, through
+    // `restore_start`).
+    let from = restored.from;
+    meta.insert("latch_stop_id".to_owned(), from.stop_id.to_string());
+    meta.insert("latch_latched".to_owned(), from.latched.to_string());
     meta.insert(
         "latch_cause".to_owned(),
-        format!("{:#010x}", restored.cause.bits()),
+        format!("{:#010x}", from.cause.bits()),
     );
+    meta.insert("latch_interlock".to_owned(), restored.interlock.to_string());
     meta.insert("model".to_owned(), options.model.display().to_string());
     meta.insert(
         "policy".to_owned(),
@@ -630,25 +633,44 @@ impl Outbox for Publishers<'_> {
     }
 }
 
+/// Where a run started from: what the latch store said, and what it says now.
+#[derive(Debug, Clone, Copy)]
+struct Restored {
+    /// The tick's start as the store gave it (or the `LATCH_STORE` stop that replaced it): the
+    /// offline check restores the very same.
+    from: LatchRecord,
+    /// Whether the restart interlock holds from the start.
+    interlock: bool,
+    /// The record written back at start, saying the run is running; `None` when the write
+    /// failed (the store's content is then not known).
+    running: Option<LatchRecord>,
+}
+
+/// Starts `tick` from `from`, with the restart interlock when `interlock`: the one place the
+/// live run and the offline check (`tipguard blackbox --check`) restore a start.
+pub fn restore_start(tick: &mut Tick, from: &LatchRecord, interlock: bool) {
+    if interlock {
+        tick.restore_interlocked(from.stop_id, from.latched, from.cause);
+    } else {
+        tick.restore(from.stop_id, from.latched, from.cause);
+    }
+}
+
 /// The latch store's record at start, into the tick: stop numbers go on from it, and a stop
 /// latched there starts latched. A store whose run did not end cleanly (a kill, crash,
-/// watchdog or power cut: `ended` false) starts the restart interlock (`RESTART`, at the
-/// stored stop when it was latched, else a new one), which only the operator's start lifts.
-/// The tick's starting record is written back at once, saying the run is running, so a store
-/// that can be read but not written is found at start, and a crash of this run leaves the
-/// interlock behind. A store that cannot be trusted starts the tick latched for
-/// `LATCH_STORE` (stop 1, or the stored number when only the write failed). Returns the
-/// record the run starts from, and whether the store holds it.
-fn restore_latch(tick: &mut Tick, store: &LatchFile) -> (LatchRecord, bool) {
-    let applied = |tick: &mut Tick, stop_id: u64, latched: bool, cause: Cause| {
-        tick.restore(stop_id, latched, cause);
-        LatchRecord {
-            stop_id,
-            latched,
-            cause,
-            run_id: 0,
-            stamp_ns: 0,
-        }
+/// watchdog or power cut: `ended` false) starts the restart interlock (`RESTART`), which only
+/// the operator's start lifts; a stored latched stop still needs its reset after it. The
+/// tick's start is written back at once, saying the run is running, so a store that can be
+/// read but not written is found at start, and a crash of this run leaves the interlock
+/// behind. A store that cannot be trusted starts the tick latched for `LATCH_STORE` (stop 1,
+/// or the stored number when only the write failed).
+fn restore_latch(tick: &mut Tick, store: &LatchFile) -> Restored {
+    let record = |stop_id: u64, latched: bool, cause: Cause| LatchRecord {
+        stop_id,
+        latched,
+        cause,
+        run_id: 0,
+        stamp_ns: 0,
     };
     let stored = match store.load() {
         Ok(stored) => stored,
@@ -657,69 +679,89 @@ fn restore_latch(tick: &mut Tick, store: &LatchFile) -> (LatchRecord, bool) {
                 "{error}: starting stopped (LATCH_STORE, stop 1) until the operator's reset, \
                  which rewrites the store"
             );
-            return (applied(tick, 1, true, Cause::LATCH_STORE), false);
+            let from = record(1, true, Cause::LATCH_STORE);
+            restore_start(tick, &from, false);
+            return Restored {
+                from,
+                interlock: false,
+                running: None,
+            };
         }
     };
     let r = stored.record;
-    // After an unclean end: the interlock, at the stored stop or a new one after it.
-    let (stop_id, latched, cause) = match (stored.ended, r.latched) {
-        (true, _) => (r.stop_id, r.latched, r.cause),
-        (false, true) => (r.stop_id, true, r.cause | Cause::RESTART),
-        (false, false) => (r.stop_id + 1, true, Cause::RESTART),
+    let interlock = !stored.ended;
+    restore_start(tick, &r, interlock);
+    let running = LatchRecord {
+        stop_id: tick.stop_id(),
+        ..r
     };
-    let running = StoredLatch {
-        record: LatchRecord {
-            stop_id,
-            latched,
-            cause,
-            ..r
-        },
+    let write = store.write(&StoredLatch {
+        record: running,
         boot_id: stored.boot_id.clone(),
         ended: false,
-    };
-    if let Err(error) = store.write(&running) {
+    });
+    if let Err(error) = write {
         // Readable but not writable: the stored stop (or a new one after it) holds, with
         // LATCH_STORE, until a write succeeds and the operator resets it.
-        let (stop_id, cause) = if latched {
-            (stop_id, cause | Cause::LATCH_STORE)
+        let from = if r.latched {
+            record(r.stop_id, true, r.cause | Cause::LATCH_STORE)
         } else {
-            (stop_id + 1, Cause::LATCH_STORE)
+            record(r.stop_id + 1, true, Cause::LATCH_STORE)
         };
         tracing::error!(
-            "{error}: starting stopped ({cause}, stop {stop_id}) until the store can be \
-             written and the operator resets"
+            "{error}: starting stopped ({}, stop {}) until the store can be written and the \
+             operator resets",
+            from.cause,
+            from.stop_id
         );
-        return (applied(tick, stop_id, true, cause), false);
+        // Over the start from `r`: the same stop number or the next, latched now.
+        restore_start(tick, &from, interlock);
+        return Restored {
+            from,
+            interlock,
+            running: None,
+        };
     }
-    applied(tick, stop_id, latched, cause);
-    if !stored.ended {
+    if interlock {
         tracing::warn!(
             store = %store.path().display(),
-            stop_id,
-            cause = %cause,
+            stop_id = tick.stop_id(),
+            latched = r.latched,
+            cause = %r.cause,
             last_run = format_args!("{:#018x}", r.run_id),
             boot_id = %stored.boot_id,
             "restart interlock: the last run did not end cleanly (a kill, crash, watchdog or \
-             power cut); the rover stays stopped until the operator's start of stop {stop_id} \
-             (`tipguard reset --start`)"
+             power cut); the rover stays stopped (RESTART) until the operator's start of stop \
+             {} (`tipguard reset --start`){}",
+            tick.stop_id(),
+            if r.latched {
+                ", then the stored stop's reset"
+            } else {
+                ""
+            }
         );
-    } else if latched {
+    } else if r.latched {
         tracing::warn!(
             store = %store.path().display(),
-            stop_id,
-            cause = %cause,
+            stop_id = r.stop_id,
+            cause = %r.cause,
             boot_id = %stored.boot_id,
             "starting latched: the stored EmergencyStop holds until the operator's reset of \
-             stop {stop_id}"
+             stop {}",
+            r.stop_id
         );
     } else {
         tracing::info!(
             store = %store.path().display(),
-            stop_id,
+            stop_id = r.stop_id,
             "latch store read: not latched, the last run ended cleanly"
         );
     }
-    (running.record, true)
+    Restored {
+        from: r,
+        interlock,
+        running: Some(running),
+    }
 }
 
 /// Runs the supervisor on the calling thread until `shutdown` is set (by a signal handler) or
@@ -739,7 +781,7 @@ pub fn run(options: &Options, shutdown: &AtomicBool) -> Result<Summary, InitErro
     check_heartbeat(options.heartbeat_ns, tick.stale_after_ns())?;
     let imu_queue = imu_queue_len(tick.stale_after_ns(), options.imu_rate_hz)?;
     let store = LatchFile::new(options.latch_store.clone().ok_or(InitError::NoLatchStore)?);
-    let (restored, stored) = restore_latch(&mut tick, &store);
+    let restored = restore_latch(&mut tick, &store);
 
     let cleaned = tipguard_ipc::cleanup_dead_nodes();
     if cleaned > 0 {
@@ -765,13 +807,8 @@ pub fn run(options: &Options, shutdown: &AtomicBool) -> Result<Summary, InitErro
     // SCHED_FIFO (threads inherit both from their creator); it also keeps off the tick's CPU,
     // so the logger and the black box never preempt the tick.
     let (logger, log) = Logger::spawn_recording(log_queue_len(options), recorder, options.cpu);
-    let latch_writer = LatchWriter::spawn(
-        store,
-        latch::boot_id(),
-        options.cpu,
-        stored.then_some(restored),
-    )
-    .map_err(InitError::LatchWriter)?;
+    let latch_writer = LatchWriter::spawn(store, latch::boot_id(), options.cpu, restored.running)
+        .map_err(InitError::LatchWriter)?;
     rt::apply_thread_options(options.cpu, options.fifo_priority, options.lock_memory);
 
     tick.warm_up();
@@ -868,12 +905,14 @@ pub fn run(options: &Options, shutdown: &AtomicBool) -> Result<Summary, InitErro
         }
         poll_resets(&mut state, &resets);
     }
+    // An interlock the operator never lifted outlives a clean shutdown too.
+    let interlocked = state.is_interlocked();
     let (summary, outbox) = state.finish();
     alloc::untrack_this_thread();
     drop(outbox);
     // The last latch change is on disk before the process ends, and the store says this run
-    // ended cleanly: its Shutdown command went out (`finish`).
-    latch_writer.stop(true);
+    // ended cleanly (its Shutdown command went out, in `finish`), unless the interlock holds.
+    latch_writer.stop(!interlocked);
     logger.stop();
     Ok(summary)
 }

@@ -798,8 +798,8 @@ fn a_latched_stop_survives_a_kill_and_a_restart() {
     let status = settled(&statuses);
     assert_eq!(status.stop_id, stored.stop_id, "the stop keeps its number");
 
-    // The operator's start of that stop, naming the new run, releases it (a reset is refused
-    // while the interlock holds), and the store says so.
+    // The operator's start of that stop, naming the new run (a reset is refused while the
+    // interlock holds), then the stop's reset releases it, and the store says so.
     let answer = reset_stop(&second, run_id, stored.stop_id);
     assert_eq!(
         answer.reset_result(),
@@ -816,6 +816,28 @@ fn a_latched_stop_survives_a_kill_and_a_restart() {
     assert_eq!(
         answer.reset_result(),
         Some(ResetResult::Started),
+        "{answer:?}"
+    );
+    // Two acts, as machinery standards keep them: the start lifted the restart interlock,
+    // and the stop stays latched until its own reset.
+    assert_eq!(answer.level, Level::EmergencyStop.as_u8(), "still latched");
+    let after_start = feed(&imu, &controller, &stream(20, false));
+    assert!(
+        after_start
+            .iter()
+            .all(|c| c.speed_limit(SLOW_DOWN_CEILING) == 0.0),
+        "the start released no latched stop"
+    );
+    let answer = operator_request(
+        &second,
+        ResetKind::Reset,
+        0x7e57_0003,
+        run_id,
+        stored.stop_id,
+    );
+    assert_eq!(
+        answer.reset_result(),
+        Some(ResetResult::Accepted),
         "{answer:?}"
     );
     let released = stored_latch(&store, false);
@@ -892,6 +914,27 @@ fn a_supervisor_killed_while_driving_restarts_stopped_until_the_operators_start(
         Some(ResetResult::Interlocked),
         "{answer:?}"
     );
+    // A clean shutdown before the operator's start does not lift it either.
+    supervisor.signal(libc::SIGTERM);
+    let (ok, _, err) = supervisor.finish(Duration::from_secs(30));
+    assert!(ok, "stderr: {err}");
+    assert!(err.contains("restart interlock"), "the log says why: {err}");
+    let second = prefix("interlock-second-again");
+    let controller = Commands::new(&second);
+    let monitor = Endpoint::new("test-monitor", ServiceNames::with_prefix(&second)).unwrap();
+    let statuses = monitor.subscriber::<SupervisorStatus>().unwrap();
+    let (supervisor, (_imu_endpoint, imu)) =
+        start(&dir, &second, &controller, &["--policy", policy]);
+    let commands = feed(&imu, &controller, &stream(100, false));
+    assert!(
+        commands
+            .iter()
+            .all(|c| c.speed_limit(SLOW_DOWN_CEILING) == 0.0),
+        "an interlock not lifted outlives a clean shutdown"
+    );
+    let run_id = commands[0].run_id;
+    let status = settled(&statuses);
+    assert_eq!(status.interlock, Interlock::AwaitingStart as u8);
     let answer = operator_request(
         &second,
         ResetKind::Start,
@@ -912,7 +955,6 @@ fn a_supervisor_killed_while_driving_restarts_stopped_until_the_operators_start(
     supervisor.signal(libc::SIGTERM);
     let (ok, _, err) = supervisor.finish(Duration::from_secs(30));
     assert!(ok, "stderr: {err}");
-    assert!(err.contains("restart interlock"), "the log says why: {err}");
 
     // A clean shutdown: the next start is no restart after a fault.
     let third = prefix("interlock-third");
