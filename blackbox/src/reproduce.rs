@@ -423,6 +423,7 @@ pub fn reproduce(
         budget_ns: fixed.budget_ns,
         wake_mode: fixed.wake_mode,
         policy_hash: fixed.policy_hash,
+        model_hash: fixed.model_hash,
         ..SupervisorStatus::default()
     };
     let mut engine = Some(Engine::new(
@@ -514,8 +515,19 @@ pub fn reproduce(
     Ok(done)
 }
 
-/// The tick given must be the run's: its policy hash and thresholds are in every status.
+/// The tick given must be the run's: its model's seal (when both know it), policy hash and
+/// thresholds are in every status.
 fn check_config(tick: &Tick, recorded: &SupervisorStatus) -> Result<(), ReproduceError> {
+    if recorded.model_hash != 0
+        && tick.model_hash() != 0
+        && tick.model_hash() != recorded.model_hash
+    {
+        return Err(ReproduceError::NotTheRunsConfig {
+            what: "model seal",
+            recorded: format!("{:#018x}", recorded.model_hash),
+            given: format!("{:#018x}", tick.model_hash()),
+        });
+    }
     if tick.policy_hash() != recorded.policy_hash {
         return Err(ReproduceError::NotTheRunsConfig {
             what: "policy hash",

@@ -214,6 +214,12 @@ pub fn check(
                 key: "reset_max_age_ns",
             })?;
     let mut tick = load_tick_from(&model, policy.as_deref(), profile.as_deref())?;
+    // The model's seal, as the live run recorded it in every status.
+    tick.set_model_sha256(
+        tipguard_lstm_kernel::ModelFile::load(&model)
+            .map_err(InitError::Model)?
+            .content_sha256(),
+    );
     // The IMU rate the run checked against, and the latch it started from (a recording from
     // before these keys: none, and stop 0).
     if let Some(rate) = key("imu_rate_hz").ok().and_then(|r| r.parse::<f64>().ok()) {

@@ -22,6 +22,7 @@ mod demo;
 mod evaluate;
 mod flags;
 mod hil;
+mod model_hash;
 mod monitor;
 mod motor_bus;
 mod replay;
@@ -59,8 +60,11 @@ enum Command {
     /// Publish a trial's (or a black box's) IMU samples, real time or faster, with fault
     /// injection.
     Replay(replay::Args),
-    /// Ask the supervisor to release its latched emergency stop; prints its answer.
+    /// Ask the supervisor to release its latched emergency stop (or, with --start, to lift
+    /// the restart interlock); prints its answer.
     Reset(reset::Args),
+    /// A model file's seal (content SHA-256): print it and whether it holds, or write it.
+    ModelHash(model_hash::Args),
     /// Run the supervisor in this process (as the `tipguard-supervisor` binary does).
     Supervise(supervise::Args),
     /// Simulate a scenario of the rover catalogue, or the default dataset.
@@ -102,6 +106,7 @@ fn main() -> ExitCode {
         Command::Monitor(args) => monitor::run(args).map_err(|e| e.to_string()),
         Command::Replay(args) => replay::run(args).map_err(|e| e.to_string()),
         Command::Reset(args) => reset::run(args).map_err(|e| e.to_string()),
+        Command::ModelHash(args) => model_hash::run(args).map_err(|e| e.to_string()),
         Command::Simulate(args) => simulate::run(args).map_err(|e| e.to_string()),
         Command::Train(args) => train::run(args).map_err(|e| e.to_string()),
         Command::Tune(args) => tune::run(args).map_err(|e| e.to_string()),

@@ -179,6 +179,8 @@ pub struct Tick {
     /// At EmergencyStop now (restored from the latch store, or the last decision's level).
     in_stop: bool,
     policy_hash: u64,
+    /// The model's seal the supervisor checked (`content_sha256`), set at init.
+    model_sha256: Option<String>,
 }
 
 impl Tick {
@@ -223,6 +225,7 @@ impl Tick {
             stops: 0,
             in_stop: false,
             policy_hash: config.effective_hash(),
+            model_sha256: None,
         };
         if let Some(rate_hz) = model.imu_rate_hz {
             tick.set_imu_rate_hz(rate_hz)?;
@@ -246,6 +249,27 @@ impl Tick {
     /// [`PolicyConfig::effective_hash`]: what `SupervisorStatus::policy_hash` reports.
     pub fn policy_hash(&self) -> u64 {
         self.policy_hash
+    }
+
+    /// Records the model's seal the supervisor checked (init): its content SHA-256, 64 hex
+    /// digits.
+    pub fn set_model_sha256(&mut self, sha256: String) {
+        self.model_sha256 = Some(sha256);
+    }
+
+    /// The model's checked seal, when the supervisor checked one.
+    pub fn model_sha256(&self) -> Option<&str> {
+        self.model_sha256.as_deref()
+    }
+
+    /// The first 16 hex digits of the checked seal as a number (the status's `model_hash`);
+    /// 0 when unchecked.
+    pub fn model_hash(&self) -> u64 {
+        self.model_sha256
+            .as_deref()
+            .and_then(|h| h.get(..16))
+            .and_then(|h| u64::from_str_radix(h, 16).ok())
+            .unwrap_or(0)
     }
 
     /// Checks the IMU's rate against `rate_hz` (init; the model's rate, when it has one, is

@@ -226,6 +226,7 @@ pub fn run(
         mae_threshold,
         budget_ns: options.budget_ns as u32,
         policy_hash: tick.policy_hash(),
+        model_hash: tick.model_hash(),
         // The status's wake-mode codes are the runner's: 0 WaitSet (event), 2 busy poll.
         wake_mode: match options.wake {
             Wake::Event => 0,

@@ -28,7 +28,7 @@ pub mod reference;
 pub use forecaster::{BuildForecasterError, ForecastError, Forecaster, SampleLengthError};
 pub use model::{
     Architecture, DenseWeights, GATES, LoadModelError, LstmWeights, MODEL_FORMAT, MODEL_MAX_BYTES,
-    MODEL_VERSION, ModelError, ModelFile, Normalisation, Thresholds, limits, ranges,
+    MODEL_VERSION, ModelError, ModelFile, Normalisation, SealError, Thresholds, limits, ranges,
 };
 pub use simd::{
     KernelPath, MAX_LANES, TANH_MAX_ABS_ERROR, sigmoid_in_place, tanh_in_place, tanh_portable,

@@ -145,6 +145,12 @@ pub struct ModelFile {
         deserialize_with = "present_number"
     )]
     pub imu_rate_hz: Option<f64>,
+    /// The file's seal: SHA-256 of everything else in it ([`ModelFile::content_sha256`]), 64
+    /// lowercase hex digits, written by [`ModelFile::to_json_string`]. A changed weight,
+    /// threshold, size or rate no longer matches it ([`ModelFile::check_seal`]); the supervisor
+    /// refuses an unsealed or broken seal, and can be told which seal it must run.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub content_sha256: Option<String>,
 }
 
 /// An optional key that, when present, must be a number (not `null`).
@@ -285,6 +291,28 @@ pub enum ModelError {
     },
 }
 
+/// A model file's seal does not hold.
+#[derive(Debug, Clone, PartialEq, Eq, Error)]
+pub enum SealError {
+    /// No `content_sha256`: the file cannot show it is the one that was written.
+    #[error(
+        "it has no `content_sha256` seal (written by hand or by an old tipguard): check it, then \
+         seal it with `tipguard model-hash --seal FILE`"
+    )]
+    Unsealed,
+    /// The content is not the sealed one: changed after it was written.
+    #[error(
+        "its content does not match its seal: `content_sha256` says {sealed}, the content hashes \
+         to {content} (a weight, threshold, size or rate changed after the file was written)"
+    )]
+    Broken {
+        /// The file's `content_sha256`.
+        sealed: String,
+        /// What the content hashes to.
+        content: String,
+    },
+}
+
 /// Loading a model file from disk failed.
 #[derive(Debug, Error)]
 pub enum LoadModelError {
@@ -353,10 +381,57 @@ impl ModelFile {
         Ok(model)
     }
 
-    /// The model as pretty JSON, the form [`ModelFile::from_json_str`] reads.
+    /// The model as pretty JSON, the form [`ModelFile::from_json_str`] reads, sealed: its
+    /// `content_sha256` is the content's ([`ModelFile::content_sha256`]).
     pub fn to_json_string(&self) -> String {
+        let sealed = ModelFile {
+            content_sha256: Some(self.content_sha256()),
+            ..self.clone()
+        };
         // Serialising plain structs of numbers and strings cannot fail.
-        serde_json::to_string_pretty(self).unwrap_or_default()
+        serde_json::to_string_pretty(&sealed).unwrap_or_default()
+    }
+
+    /// SHA-256 of the model's content, as 64 lowercase hex digits: every key but the seal
+    /// (format, version, architecture, normalisation, weights, thresholds, IMU rate), in the
+    /// canonical compact JSON this build writes (fixed key order; every float in its shortest
+    /// round-trip form), so the same model has the same hash whoever wrote the file.
+    pub fn content_sha256(&self) -> String {
+        use sha2::{Digest, Sha256};
+        let content = ModelFile {
+            content_sha256: None,
+            ..self.clone()
+        };
+        // Serialising plain structs of numbers and strings cannot fail.
+        let bytes = serde_json::to_vec(&content).unwrap_or_default();
+        Sha256::digest(&bytes)
+            .iter()
+            .map(|b| format!("{b:02x}"))
+            .collect()
+    }
+
+    /// The first 16 hex digits of [`ModelFile::content_sha256`] as a number: the status's
+    /// `model_hash`.
+    pub fn content_hash64(&self) -> u64 {
+        u64::from_str_radix(&self.content_sha256()[..16], 16).unwrap_or(0)
+    }
+
+    /// Whether the file is the one that was written: its seal equals its content's hash.
+    ///
+    /// # Errors
+    /// [`SealError::Unsealed`] without a seal, [`SealError::Broken`] when it differs.
+    pub fn check_seal(&self) -> Result<(), SealError> {
+        let Some(sealed) = &self.content_sha256 else {
+            return Err(SealError::Unsealed);
+        };
+        let content = self.content_sha256();
+        if *sealed != content {
+            return Err(SealError::Broken {
+                sealed: sealed.clone(),
+                content,
+            });
+        }
+        Ok(())
     }
 
     /// Checks every invariant the forward passes rely on: format, version, sizes within

@@ -21,9 +21,51 @@ fn parse(v: &serde_json::Value) -> Result<ModelFile, ModelError> {
 }
 
 #[test]
-fn a_model_round_trips_through_json() {
+fn a_model_round_trips_through_json_sealed() {
     let m = paper();
-    assert_eq!(ModelFile::from_json_str(&m.to_json_string()).unwrap(), m);
+    let back = ModelFile::from_json_str(&m.to_json_string()).unwrap();
+    assert_eq!(
+        back.content_sha256.as_deref(),
+        Some(m.content_sha256().as_str())
+    );
+    assert_eq!(
+        ModelFile {
+            content_sha256: None,
+            ..back.clone()
+        },
+        m
+    );
+    // Written again, byte for byte the same file.
+    assert_eq!(back.to_json_string(), m.to_json_string());
+}
+
+/// Issue 30 item 8: the seal is the content's SHA-256; any change of a weight, threshold,
+/// size or rate breaks it, and a file without one says so.
+#[test]
+fn the_seal_holds_for_the_written_file_and_breaks_on_any_change() {
+    use tipguard_lstm_kernel::SealError;
+    let written = ModelFile::from_json_str(&paper().to_json_string()).unwrap();
+    assert_eq!(written.check_seal(), Ok(()));
+    assert_eq!(written.content_sha256().len(), 64);
+    assert_eq!(paper().check_seal(), Err(SealError::Unsealed));
+    let mut changed = written.clone();
+    changed.encoder.weight_ih[0][0] += 1e-7;
+    assert!(matches!(
+        changed.check_seal(),
+        Err(SealError::Broken { .. })
+    ));
+    let mut changed = written.clone();
+    changed.imu_rate_hz = Some(200.0);
+    assert!(matches!(
+        changed.check_seal(),
+        Err(SealError::Broken { .. })
+    ));
+    let mut changed = written;
+    changed.architecture.output_len = 1;
+    assert!(matches!(
+        changed.check_seal(),
+        Err(SealError::Broken { .. })
+    ));
 }
 
 #[test]

@@ -53,6 +53,7 @@ fn model(hidden: usize, input_len: usize, output_len: usize, scale: f64, seed: u
         dense,
         thresholds: None,
         imu_rate_hz: None,
+        content_sha256: None,
     }
 }
 

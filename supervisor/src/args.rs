@@ -96,6 +96,14 @@ pub struct SupervisorArgs {
     /// (LATCH_STORE) until the operator's reset, which rewrites it.
     #[arg(long, value_name = "PATH")]
     pub latch_store: PathBuf,
+    /// The model the deployment must run: its seal (`content_sha256`, 64 hex digits, as
+    /// `tipguard model-hash FILE` prints it); any other model is refused.
+    #[arg(long, value_name = "SHA256", value_parser = sha256_hex)]
+    pub expect_model_sha256: Option<String>,
+    /// Run a model without calibrated thresholds on the policy's thresholds (without it such a
+    /// model is refused: the policy's would stand in without a word).
+    #[arg(long)]
+    pub policy_thresholds: bool,
     /// Exit after this many sample ticks (tests, benchmarks).
     #[arg(long)]
     pub max_ticks: Option<u64>,
@@ -138,6 +146,8 @@ impl SupervisorArgs {
         options.heartbeat_ns = run.heartbeat_ns();
         options.reset_max_age_ns = self.reset_max_age_ms * 1_000_000;
         options.imu_rate_hz = self.imu_rate_hz;
+        options.expect_model_sha256 = self.expect_model_sha256.clone();
+        options.policy_thresholds = self.policy_thresholds;
         options.wake = self.wake;
         options.cpu = run.cpu;
         options.fifo_priority = run.fifo;
@@ -182,6 +192,16 @@ fn rate_hz(text: &str) -> Result<f64, String> {
             text.trim()
         )),
         Err(_) => Err(format!("{text:?} is not a number")),
+    }
+}
+
+fn sha256_hex(text: &str) -> Result<String, String> {
+    if text.len() == 64 && text.bytes().all(|b| b.is_ascii_hexdigit()) {
+        Ok(text.to_ascii_lowercase())
+    } else {
+        Err(format!(
+            "{text:?}: a model's seal is 64 hex digits (`tipguard model-hash FILE` prints it)"
+        ))
     }
 }
 

@@ -12,7 +12,7 @@ use tipguard_ipc::{
     ServiceNames, Subscriber, SubscriberError, SupervisorStatus, Waiter, WaiterError, Wake,
     WakeMode, new_waitset,
 };
-use tipguard_lstm_kernel::{LoadModelError, ModelFile};
+use tipguard_lstm_kernel::{LoadModelError, ModelFile, SealError};
 use tipguard_policies::{Cause, LoadPolicyError, LoadedPolicy, PolicyConfig};
 use tipguard_profile::{PROFILE_KEYS, ProfileConflict, ProfileError, RoverProfile};
 
@@ -71,6 +71,12 @@ pub struct Options {
     pub record: Option<RecorderConfig>,
     /// The durable latch store ([`crate::latch`]); required to run.
     pub latch_store: Option<PathBuf>,
+    /// The model's seal the deployment expects (`content_sha256`, 64 hex digits): another
+    /// model is refused. `None`: any model with an intact seal.
+    pub expect_model_sha256: Option<String>,
+    /// Run a model without calibrated thresholds on the policy's (a deliberate choice; without
+    /// it such a model is refused).
+    pub policy_thresholds: bool,
 }
 
 impl Options {
@@ -92,6 +98,8 @@ impl Options {
             imu_rate_hz: DEFAULT_IMU_RATE_HZ,
             record: None,
             latch_store: None,
+            expect_model_sha256: None,
+            policy_thresholds: false,
         }
     }
 }
@@ -120,6 +128,38 @@ pub enum InitError {
         trained_hz: f64,
         /// The rate given, Hz.
         given_hz: f64,
+    },
+    /// The model file's seal does not hold: changed after it was written, or never sealed.
+    #[error("model {}: {source}", path.display())]
+    ModelSeal {
+        /// The model file.
+        path: PathBuf,
+        /// What is wrong.
+        source: SealError,
+    },
+    /// The model is not the one the deployment names.
+    #[error(
+        "model {}: its seal is {found}, but this supervisor must run the model sealed \
+         {expected} (--expect-model-sha256): another model than the deployment's",
+        path.display()
+    )]
+    UnexpectedModel {
+        /// The model file.
+        path: PathBuf,
+        /// The seal expected.
+        expected: String,
+        /// The model's.
+        found: String,
+    },
+    /// The model has no calibrated thresholds and the policy's were not asked for.
+    #[error(
+        "model {} has no calibrated thresholds: the policy's would stand in for them; \
+         calibrate the model, or say the policy's are meant (--policy-thresholds)",
+        path.display()
+    )]
+    NoThresholds {
+        /// The model file.
+        path: PathBuf,
     },
     /// The rover profile could not be read or is not a rover.
     #[error(transparent)]
@@ -257,6 +297,9 @@ fn recording_metadata(
     );
     meta.insert("latch_interlock".to_owned(), restored.interlock.to_string());
     meta.insert("model".to_owned(), options.model.display().to_string());
+    if let Some(sha256) = tick.model_sha256() {
+        meta.insert("model_sha256".to_owned(), sha256.to_owned());
+    }
     meta.insert(
         "policy".to_owned(),
         options
@@ -466,6 +509,7 @@ pub fn load_policy_with(
 /// [`InitError`] naming the file and what is wrong with it.
 pub fn load_tick(options: &Options) -> Result<Tick, InitError> {
     let model = ModelFile::load(&options.model)?;
+    let sha256 = check_model(&model, options)?;
     check_imu_rate(&model, &options.model, options.imu_rate_hz)?;
     let (config, rover) = load_policy_for(options.policy.as_deref(), options.profile.as_deref())?;
     if let (Some(rover), Some(path)) = (&rover, &options.profile) {
@@ -479,12 +523,44 @@ pub fn load_tick(options: &Options) -> Result<Tick, InitError> {
         }
     }
     let mut tick = build_tick(&model, &options.model, &config)?;
+    tick.set_model_sha256(sha256);
     tick.expect_imu_rate_hz(options.imu_rate_hz)
         .map_err(|source| InitError::Tick {
             path: options.model.clone(),
             source,
         })?;
     Ok(tick)
+}
+
+/// The model is the one that was written (its seal holds), the one the deployment names (when
+/// it names one), and calibrated (unless the policy's thresholds are asked for). Returns its
+/// seal.
+fn check_model(model: &ModelFile, options: &Options) -> Result<String, InitError> {
+    let path = || options.model.clone();
+    model.check_seal().map_err(|source| InitError::ModelSeal {
+        path: path(),
+        source,
+    })?;
+    let found = model.content_sha256();
+    if let Some(expected) = &options.expect_model_sha256
+        && !expected.eq_ignore_ascii_case(&found)
+    {
+        return Err(InitError::UnexpectedModel {
+            path: path(),
+            expected: expected.clone(),
+            found,
+        });
+    }
+    if model.thresholds.is_none() && !options.policy_thresholds {
+        return Err(InitError::NoThresholds { path: path() });
+    }
+    tracing::info!(
+        model = %options.model.display(),
+        content_sha256 = %found,
+        expected = options.expect_model_sha256.is_some(),
+        "model sealed and intact"
+    );
+    Ok(found)
 }
 
 /// The rate the model was trained at against the rate the supervisor is told the IMU runs at:
@@ -838,6 +914,7 @@ pub fn run(options: &Options, shutdown: &AtomicBool) -> Result<Summary, InitErro
         budget_ns: options.budget_ns as u32,
         wake_mode: options.wake as u8,
         policy_hash: tick.policy_hash(),
+        model_hash: tick.model_hash(),
         ..SupervisorStatus::default()
     };
     let outbox = Publishers {
@@ -1047,6 +1124,86 @@ mod tests {
             "{e}"
         );
         assert!(e.to_string().contains("fast.toml"), "{e}");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    /// Red team (issue 30 finding 6): a model file changed after it was written (one weight,
+    /// as a bit flip or an edit would), and a model whose thresholds were removed (the policy's
+    /// took their place without a word), ran. Both are refused at start, naming the file.
+    #[test]
+    fn a_model_changed_after_it_was_written_or_without_thresholds_is_refused() {
+        let shipped =
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/paper_sim.json");
+        let dir = std::env::temp_dir().join(format!("tipguard-model-seal-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let mut options = Options::new(shipped.clone());
+        options.policy = Some(shipped.with_file_name("policy_sim.toml"));
+        assert!(load_tick(&options).is_ok(), "the shipped model runs");
+
+        // One weight changed in the text: the first digit after "weight_ih".
+        let text = std::fs::read_to_string(&shipped).unwrap();
+        let at = text.find("\"weight_ih\"").unwrap();
+        let digit = at
+            + text[at..]
+                .find(|c: char| c.is_ascii_digit() && c != '0')
+                .unwrap();
+        let mut changed = text.clone().into_bytes();
+        changed[digit] = if changed[digit] == b'9' {
+            b'8'
+        } else {
+            changed[digit] + 1
+        };
+        let edited = dir.join("edited.json");
+        std::fs::write(&edited, changed).unwrap();
+        options.model = edited;
+        let e = load_tick(&options).expect_err("a changed weight must be refused");
+        assert!(e.to_string().contains("edited.json"), "{e}");
+
+        // The thresholds removed, the file otherwise intact as a writer would leave it.
+        let mut model = ModelFile::load(&shipped).unwrap();
+        model.thresholds = None;
+        let bare = dir.join("bare.json");
+        std::fs::write(&bare, model.to_json_string()).unwrap();
+        options.model = bare;
+        let e = load_tick(&options).expect_err("a model without thresholds must be refused");
+        assert!(e.to_string().contains("bare.json"), "{e}");
+        assert!(matches!(e, InitError::NoThresholds { .. }), "{e}");
+        // Unless the policy's are meant, said by a flag.
+        options.policy_thresholds = true;
+        assert!(load_tick(&options).is_ok());
+        options.policy_thresholds = false;
+
+        // The architecture edited (output_len 5 to 1), the seal left as it was.
+        let edited_len = dir.join("len.json");
+        std::fs::write(
+            &edited_len,
+            text.replacen("\"output_len\": 5", "\"output_len\": 1", 1),
+        )
+        .unwrap();
+        options.model = edited_len;
+        let e = load_tick(&options).expect_err("an edited size must be refused");
+        assert!(
+            matches!(
+                e,
+                InitError::ModelSeal {
+                    source: SealError::Broken { .. },
+                    ..
+                }
+            ),
+            "{e}"
+        );
+
+        // The deployment names the model it must run: another (intact) one is refused.
+        options.model = shipped.clone();
+        let sealed = ModelFile::load(&shipped).unwrap().content_sha256();
+        options.expect_model_sha256 = Some(sealed.clone());
+        let tick = load_tick(&options).unwrap();
+        assert_eq!(tick.model_sha256(), Some(sealed.as_str()));
+        assert_ne!(tick.model_hash(), 0);
+        options.model = shipped.with_file_name("tuned_sim.json");
+        let e = load_tick(&options).expect_err("another model than the deployment's");
+        assert!(matches!(e, InitError::UnexpectedModel { .. }), "{e}");
+        assert!(e.to_string().contains("tuned_sim.json"), "{e}");
         let _ = std::fs::remove_dir_all(&dir);
     }
 

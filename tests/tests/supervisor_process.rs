@@ -19,11 +19,14 @@ fn prefix(test: &str) -> String {
     tipguard_tests::prefix(&format!("proc-{test}"))
 }
 
-/// `tipguard-supervisor --model <golden> --prefix PREFIX ARGS` as a child process.
+/// `tipguard-supervisor --model <golden> --prefix PREFIX ARGS` as a child process. The golden
+/// model carries no calibrated thresholds: the tests' policies give them
+/// (`--policy-thresholds`).
 fn spawn_supervisor(dir: &TempDir, prefix: &str, args: &[&str]) -> Proc {
     let model = dir.golden_model();
     let store = dir.latch_store();
     let mut all = vec![
+        "--policy-thresholds",
         "--model",
         model.to_str().unwrap(),
         "--prefix",
@@ -990,6 +993,7 @@ fn a_missing_or_corrupt_latch_store_starts_the_supervisor_stopped() {
             &bin("tipguard-supervisor"),
             &dir,
             &[
+                "--policy-thresholds",
                 "--model",
                 model.to_str().unwrap(),
                 "--prefix",

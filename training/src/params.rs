@@ -213,6 +213,7 @@ impl<T: Real> Params<T> {
             },
             thresholds: None,
             imu_rate_hz: None,
+            content_sha256: None,
         }
     }
 
