@@ -26,7 +26,7 @@ pub mod reset;
 mod tick;
 
 pub use engine::{Engine, Host, LatchRecord, LogEvent, Outbox, Summary, command_for};
-pub use reset::{DEFAULT_RESET_MAX_AGE_NS, ResetGate, ResetRefusal};
+pub use reset::{DEFAULT_RESET_MAX_AGE_NS, ResetGate, ResetRefusal, admit_kind};
 pub use tick::{
     NoClock, OfflineReset, OfflineRun, Silence, Stage, StageClock, Tick, TickBuildError,
     TickOutput, policy_for_model, run_offline, run_offline_with_resets, run_recorded,

@@ -151,8 +151,27 @@ impl From<ResetError> for ResetRefusal {
     }
 }
 
+/// Whether a request of `kind` may be judged while the restart interlock does (`true`) or
+/// does not hold: a start is for the interlock only and a reset is refused while it holds,
+/// so the two stay two acts ([`Tick::reset`](crate::Tick::reset),
+/// [`Tick::start`](crate::Tick::start)).
+///
+/// # Errors
+/// [`ResetRefusal::Interlocked`] for a reset while the interlock holds;
+/// [`ResetRefusal::NotInterlocked`] for a start without it.
+///
+/// # Real-time
+/// Does not allocate, lock or block.
+pub fn admit_kind(kind: ResetKind, interlocked: bool) -> Result<(), ResetRefusal> {
+    match (kind, interlocked) {
+        (ResetKind::Reset, true) => Err(ResetRefusal::Interlocked),
+        (ResetKind::Start, false) => Err(ResetRefusal::NotInterlocked),
+        _ => Ok(()),
+    }
+}
+
 /// The checks of the reset message itself, before the stop is looked at (step 1 above).
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq, Eq, Hash)]
 pub struct ResetGate {
     run_id: u64,
     max_age_ns: u64,

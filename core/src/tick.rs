@@ -20,7 +20,7 @@ use tipguard_policies::{
     StabilityGuard, StabilityReading, TiltGuard, TiltReading,
 };
 
-use crate::reset::ResetRefusal;
+use crate::reset::{ResetRefusal, admit_kind};
 use tipguard_wire::ResetKind;
 
 /// The stages of a tick, in order; the index is the position in the status's stage timings.
@@ -411,9 +411,7 @@ impl Tick {
     /// # Real-time
     /// Does not allocate, lock or block.
     pub fn reset(&mut self, stop_id: u64, now_ns: u64) -> Result<Decision, ResetRefusal> {
-        if self.is_interlocked() {
-            return Err(ResetRefusal::Interlocked);
-        }
+        admit_kind(ResetKind::Reset, self.is_interlocked())?;
         let last_now = self.check_request(stop_id)?;
         let decision = self.policy.reset(now_ns.max(last_now))?;
         self.in_stop = false;
@@ -436,9 +434,7 @@ impl Tick {
     /// # Real-time
     /// Does not allocate, lock or block.
     pub fn start(&mut self, stop_id: u64, _now_ns: u64) -> Result<Decision, ResetRefusal> {
-        if !self.is_interlocked() {
-            return Err(ResetRefusal::NotInterlocked);
-        }
+        admit_kind(ResetKind::Start, self.is_interlocked())?;
         self.check_request(stop_id)?;
         self.policy.set_interlock(false);
         self.last_decision.ok_or(ResetRefusal::AwaitingInput)

@@ -122,7 +122,7 @@ pub fn speed_limit(command: &Command, slow_down_ceiling: f32) -> f32 {
 
 /// Why a gate refused a command. Each one is a stop: the gate cannot tell which source to
 /// trust, so it trusts none until the controller is restarted.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Refusal {
     /// Another wire version.
     WrongVersion {
@@ -293,8 +293,20 @@ struct Permit {
     speed: f32,
 }
 
+/// [`Gate`]'s fields, floats as their bits.
+type GateKey = (
+    u64,
+    u32,
+    bool,
+    Option<(u64, u128)>,
+    u64,
+    Option<Refusal>,
+    Option<(u64, u64, u32)>,
+);
+
 /// The gate: follows one supervisor and lets the drive move only under an unexpired permit.
-/// See the crate docs for the rules.
+/// See the crate docs for the rules. Equal (and hashed) by every field, speeds and ceilings
+/// by their bits, so a model checker can tell its states apart.
 #[derive(Debug, Clone)]
 pub struct Gate {
     config: GateConfig,
@@ -305,6 +317,20 @@ pub struct Gate {
 }
 
 impl Gate {
+    /// Every field, floats as bits: the identity of the gate's state.
+    fn key(&self) -> GateKey {
+        (
+            self.config.deadline_ns,
+            self.config.slow_down_ceiling.to_bits(),
+            self.config.shared_clock,
+            self.pinned,
+            self.last_seq,
+            self.refused,
+            self.permit
+                .map(|p| (p.from_ns, p.until_ns, p.speed.to_bits())),
+        )
+    }
+
     /// A gate that follows no supervisor yet and grants no motion.
     pub const fn new(config: GateConfig) -> Gate {
         Gate {
@@ -430,5 +456,19 @@ impl Gate {
             });
         }
         Ok(())
+    }
+}
+
+impl PartialEq for Gate {
+    fn eq(&self, other: &Gate) -> bool {
+        self.key() == other.key()
+    }
+}
+
+impl Eq for Gate {}
+
+impl core::hash::Hash for Gate {
+    fn hash<H: core::hash::Hasher>(&self, state: &mut H) {
+        self.key().hash(state);
     }
 }

@@ -276,6 +276,12 @@ pub enum ModelError {
         /// The value found.
         value: f64,
     },
+    /// `content_sha256` is not 64 lowercase hex digits.
+    #[error("`content_sha256` is {found:?}, a seal is 64 lowercase hex digits")]
+    SealFormat {
+        /// The value found.
+        found: String,
+    },
     /// A number is finite but outside the range that keeps the f32 kernel meaningful
     /// (see [`ranges`]).
     #[error("`{field}[{index}]` is {value:e}, allowed {allowed}")]
@@ -438,6 +444,13 @@ impl ModelFile {
     /// [`limits`], every shape against the architecture, every number finite, `std` and
     /// inside its [`ranges`].
     pub fn validate(&self) -> Result<(), ModelError> {
+        if let Some(seal) = &self.content_sha256
+            && !(seal.len() == 64 && seal.bytes().all(|b| matches!(b, b'0'..=b'9' | b'a'..=b'f')))
+        {
+            return Err(ModelError::SealFormat {
+                found: seal.clone(),
+            });
+        }
         if self.format != MODEL_FORMAT {
             return Err(ModelError::Format {
                 found: self.format.clone(),

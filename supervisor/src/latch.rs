@@ -334,6 +334,34 @@ fn fnv1a(bytes: &[u8]) -> u64 {
     })
 }
 
+impl StoredLatch {
+    /// The store's text, exactly as [`LatchFile::write`] writes it (with its checksum).
+    pub fn to_text(&self) -> String {
+        format(self)
+    }
+
+    /// A store's text read back, as [`LatchFile::load`] reads it; the error is (line, what).
+    ///
+    /// # Errors
+    /// The first line that is not what the format says, and why.
+    pub fn from_text(text: &str) -> Result<StoredLatch, (usize, String)> {
+        parse(text)
+    }
+
+    /// Whether the next start holds the restart interlock: the run that wrote it did not end
+    /// cleanly ([`StoredLatch::ended`]).
+    pub fn restarts_interlocked(&self) -> bool {
+        !self.ended
+    }
+}
+
+/// What a run's last write says as it ends: `ended` only when it shut down cleanly and no
+/// restart interlock still holds (an interlock the operator never lifted outlives a clean
+/// shutdown).
+pub fn ends_cleanly(clean_shutdown: bool, interlocked: bool) -> bool {
+    clean_shutdown && !interlocked
+}
+
 fn format(latch: &StoredLatch) -> String {
     let r = &latch.record;
     let body = format!(

@@ -765,7 +765,7 @@ fn restore_latch(tick: &mut Tick, store: &LatchFile) -> Restored {
         }
     };
     let r = stored.record;
-    let interlock = !stored.ended;
+    let interlock = stored.restarts_interlocked();
     restore_start(tick, &r, interlock);
     let running = LatchRecord {
         stop_id: tick.stop_id(),
@@ -989,7 +989,7 @@ pub fn run(options: &Options, shutdown: &AtomicBool) -> Result<Summary, InitErro
     drop(outbox);
     // The last latch change is on disk before the process ends, and the store says this run
     // ended cleanly (its Shutdown command went out, in `finish`), unless the interlock holds.
-    latch_writer.stop(!interlocked);
+    latch_writer.stop(latch::ends_cleanly(true, interlocked));
     logger.stop();
     Ok(summary)
 }

@@ -849,7 +849,8 @@ fn mutate_model(rng: &mut SplitMix64, doc: &mut Value) -> (String, Expect) {
             (what, expect)
         }
         3 => {
-            // Drop a key (only `thresholds` and `imu_rate_hz` are optional).
+            // Drop a key (only `thresholds`, `imu_rate_hz` and `content_sha256` are optional
+            // in the file; the supervisor refuses an unsealed model, `runner.rs` tests that).
             let Some((path, node)) = node_or_root(rng, doc) else {
                 return ("no node".to_owned(), Expect::Either);
             };
@@ -862,7 +863,8 @@ fn mutate_model(rng: &mut SplitMix64, doc: &mut Value) -> (String, Expect) {
                 .cloned()
                 .unwrap_or_default();
             object.remove(&key);
-            let optional = path.is_empty() && (key == "thresholds" || key == "imu_rate_hz");
+            let optional = path.is_empty()
+                && (key == "thresholds" || key == "imu_rate_hz" || key == "content_sha256");
             (
                 format!("dropped {path}.{key}"),
                 if optional {
