@@ -1,8 +1,9 @@
 //! Python peers through iceoryx2's Python bindings: the ctypes layout in `../wire/python/tipguard.py`
 //! equals the Rust one, a Python IMU publisher reaches a Rust subscriber, and the Python
-//! controller obeys Rust commands, stops on silence, and refuses as `CommandGate` does: for
-//! good, even with a valid command in the same batch, and on run id 0; it refuses to start on a
-//! command service another process created with other settings, as the Rust side does.
+//! controller obeys Rust commands, stops on silence, and refuses as the drive gate
+//! (`tipguard_gate::Gate`) does: for good, even with a valid command in the same batch, and on
+//! run id 0; it refuses to start on a command service another process created with other
+//! settings, as the Rust side does.
 //!
 //! They need `python3` with `pip install iceoryx2==0.10.0` (CI installs it). Without it they
 //! are compiled `#[ignore]` (`ipc/build.rs` looks), so a newcomer's `cargo test --workspace`
@@ -471,7 +472,7 @@ fn the_python_controller_stays_stopped_after_a_refusal_in_a_batch() {
     assert_never_drives(&controller, &commands, seq + 6, run, 800);
 }
 
-/// Run id 0 is refused, as `CommandGate` refuses it: no supervisor sends it.
+/// Run id 0 is refused, as the drive gate refuses it: no supervisor sends it.
 #[test]
 #[cfg_attr(
     tipguard_no_python,

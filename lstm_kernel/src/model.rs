@@ -149,8 +149,18 @@ pub struct ModelFile {
     /// lowercase hex digits, written by [`ModelFile::to_json_string`]. A changed weight,
     /// threshold, size or rate no longer matches it ([`ModelFile::check_seal`]); the supervisor
     /// refuses an unsealed or broken seal, and can be told which seal it must run.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(
+        default,
+        skip_serializing_if = "Option::is_none",
+        deserialize_with = "present_string"
+    )]
     pub content_sha256: Option<String>,
+}
+
+/// An optional key that, when present, must be a string (not `null`: a seal cannot be
+/// switched off by a value).
+fn present_string<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<String>, D::Error> {
+    String::deserialize(d).map(Some)
 }
 
 /// An optional key that, when present, must be a number (not `null`).

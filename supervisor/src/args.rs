@@ -104,6 +104,10 @@ pub struct SupervisorArgs {
     /// model is refused: the policy's would stand in without a word).
     #[arg(long)]
     pub policy_thresholds: bool,
+    /// The effective policy the deployment must run: its hash as the supervisor prints it at
+    /// start (`policy_hash=0x...`, 16 hex digits); any other policy is refused.
+    #[arg(long, value_name = "HASH", value_parser = hash64_hex)]
+    pub expect_policy_hash: Option<u64>,
     /// Exit after this many sample ticks (tests, benchmarks).
     #[arg(long)]
     pub max_ticks: Option<u64>,
@@ -148,6 +152,7 @@ impl SupervisorArgs {
         options.imu_rate_hz = self.imu_rate_hz;
         options.expect_model_sha256 = self.expect_model_sha256.clone();
         options.policy_thresholds = self.policy_thresholds;
+        options.expect_policy_hash = self.expect_policy_hash;
         options.wake = self.wake;
         options.cpu = run.cpu;
         options.fifo_priority = run.fifo;
@@ -201,6 +206,17 @@ fn sha256_hex(text: &str) -> Result<String, String> {
     } else {
         Err(format!(
             "{text:?}: a model's seal is 64 hex digits (`tipguard model-hash FILE` prints it)"
+        ))
+    }
+}
+
+fn hash64_hex(text: &str) -> Result<u64, String> {
+    let digits = text.strip_prefix("0x").unwrap_or(text);
+    if digits.len() == 16 && digits.bytes().all(|b| b.is_ascii_hexdigit()) {
+        u64::from_str_radix(digits, 16).map_err(|e| e.to_string())
+    } else {
+        Err(format!(
+            "{text:?}: a policy hash is 16 hex digits, as the supervisor prints it at start"
         ))
     }
 }

@@ -77,6 +77,9 @@ pub struct Options {
     /// Run a model without calibrated thresholds on the policy's (a deliberate choice; without
     /// it such a model is refused).
     pub policy_thresholds: bool,
+    /// The effective policy's hash the deployment expects (thresholds from the model
+    /// included, as printed at start): another policy is refused. `None`: any valid one.
+    pub expect_policy_hash: Option<u64>,
 }
 
 impl Options {
@@ -100,6 +103,7 @@ impl Options {
             latch_store: None,
             expect_model_sha256: None,
             policy_thresholds: false,
+            expect_policy_hash: None,
         }
     }
 }
@@ -150,6 +154,20 @@ pub enum InitError {
         expected: String,
         /// The model's.
         found: String,
+    },
+    /// The effective policy is not the one the deployment names.
+    #[error(
+        "policy {policy}: the effective policy's hash is {found:#018x}, but this supervisor must \
+         run {expected:#018x} (--expect-policy-hash): another policy, profile or model \
+         thresholds than the deployment's"
+    )]
+    UnexpectedPolicy {
+        /// The policy file (`defaults` for none).
+        policy: String,
+        /// The hash expected.
+        expected: u64,
+        /// The effective policy's.
+        found: u64,
     },
     /// The model has no calibrated thresholds and the policy's were not asked for.
     #[error(
@@ -523,6 +541,18 @@ pub fn load_tick(options: &Options) -> Result<Tick, InitError> {
         }
     }
     let mut tick = build_tick(&model, &options.model, &config)?;
+    if let Some(expected) = options.expect_policy_hash
+        && tick.policy_hash() != expected
+    {
+        return Err(InitError::UnexpectedPolicy {
+            policy: options
+                .policy
+                .as_ref()
+                .map_or("defaults".to_owned(), |p| p.display().to_string()),
+            expected,
+            found: tick.policy_hash(),
+        });
+    }
     tick.set_model_sha256(sha256);
     tick.expect_imu_rate_hz(options.imu_rate_hz)
         .map_err(|source| InitError::Tick {
@@ -1204,6 +1234,16 @@ mod tests {
         let e = load_tick(&options).expect_err("another model than the deployment's");
         assert!(matches!(e, InitError::UnexpectedModel { .. }), "{e}");
         assert!(e.to_string().contains("tuned_sim.json"), "{e}");
+
+        // And the policy it must run: its effective hash.
+        options.model = shipped.clone();
+        options.expect_model_sha256 = None;
+        options.expect_policy_hash = Some(tick.policy_hash());
+        assert!(load_tick(&options).is_ok());
+        options.expect_policy_hash = Some(tick.policy_hash() ^ 1);
+        let e = load_tick(&options).expect_err("another policy than the deployment's");
+        assert!(matches!(e, InitError::UnexpectedPolicy { .. }), "{e}");
+        assert!(e.to_string().contains("policy_sim.toml"), "{e}");
         let _ = std::fs::remove_dir_all(&dir);
     }
 

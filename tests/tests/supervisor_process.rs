@@ -774,17 +774,9 @@ fn a_latched_stop_survives_a_kill_and_a_restart() {
     let _ = supervisor.finish(Duration::from_secs(30));
 
     // Restarted on another prefix with the rover's store.
-    let second = prefix("latch-second");
-    let controller = Commands::new(&second);
-    let monitor = Endpoint::new("test-monitor", ServiceNames::with_prefix(&second)).unwrap();
-    let statuses = monitor.subscriber::<SupervisorStatus>().unwrap();
-    let (supervisor, (_imu_endpoint, imu)) =
-        start(&dir, &second, &controller, &["--policy", policy]);
-    let commands = feed(&imu, &controller, &stream(100, false));
-    let judged: Vec<&SafetyCommand> = commands
-        .iter()
-        .filter(|c| c.kind() == Some(CommandKind::Sample))
-        .collect();
+    let run = StoreRun::start(&dir, "latch-second", policy);
+    let commands = run.feed(100);
+    let judged = judged(&commands);
     assert_eq!(judged.len(), 100);
     for c in &judged {
         assert_eq!(c.level, Level::EmergencyStop.as_u8(), "{c:?}");
@@ -798,19 +790,19 @@ fn a_latched_stop_survives_a_kill_and_a_restart() {
     }
     let run_id = judged[0].run_id;
     assert_ne!(run_id, stop.run_id, "a new run");
-    let status = settled(&statuses);
+    let status = settled(&run.statuses);
     assert_eq!(status.stop_id, stored.stop_id, "the stop keeps its number");
 
     // The operator's start of that stop, naming the new run (a reset is refused while the
     // interlock holds), then the stop's reset releases it, and the store says so.
-    let answer = reset_stop(&second, run_id, stored.stop_id);
+    let answer = reset_stop(&run.prefix, run_id, stored.stop_id);
     assert_eq!(
         answer.reset_result(),
         Some(ResetResult::Interlocked),
         "{answer:?}"
     );
     let answer = operator_request(
-        &second,
+        &run.prefix,
         ResetKind::Start,
         0x7e57_0002,
         run_id,
@@ -824,7 +816,7 @@ fn a_latched_stop_survives_a_kill_and_a_restart() {
     // Two acts, as machinery standards keep them: the start lifted the restart interlock,
     // and the stop stays latched until its own reset.
     assert_eq!(answer.level, Level::EmergencyStop.as_u8(), "still latched");
-    let after_start = feed(&imu, &controller, &stream(20, false));
+    let after_start = run.feed(20);
     assert!(
         after_start
             .iter()
@@ -832,7 +824,7 @@ fn a_latched_stop_survives_a_kill_and_a_restart() {
         "the start released no latched stop"
     );
     let answer = operator_request(
-        &second,
+        &run.prefix,
         ResetKind::Reset,
         0x7e57_0003,
         run_id,
@@ -845,9 +837,7 @@ fn a_latched_stop_survives_a_kill_and_a_restart() {
     );
     let released = stored_latch(&store, false);
     assert_eq!(released.stop_id, stored.stop_id);
-    supervisor.signal(libc::SIGTERM);
-    let (ok, _, err) = supervisor.finish(Duration::from_secs(30));
-    assert!(ok, "stderr: {err}");
+    let err = run.shut_down();
     assert!(err.contains("restart interlock"), "the log says why: {err}");
 }
 
@@ -871,28 +861,13 @@ fn a_supervisor_killed_while_driving_restarts_stopped_until_the_operators_start(
             .is_some_and(|c| c.speed_limit(SLOW_DOWN_CEILING) > 0.0)
     };
 
-    let first = prefix("interlock-first");
-    let controller = Commands::new(&first);
-    let (supervisor, (_imu_endpoint, imu)) =
-        start(&dir, &first, &controller, &["--policy", policy]);
-    assert!(
-        driving(&feed(&imu, &controller, &stream(200, false))),
-        "drives"
-    );
-    supervisor.signal(libc::SIGKILL);
-    let _ = supervisor.finish(Duration::from_secs(30));
+    let run = StoreRun::start(&dir, "interlock-first", policy);
+    assert!(driving(&run.feed(200)), "drives");
+    run.kill();
 
-    let second = prefix("interlock-second");
-    let controller = Commands::new(&second);
-    let monitor = Endpoint::new("test-monitor", ServiceNames::with_prefix(&second)).unwrap();
-    let statuses = monitor.subscriber::<SupervisorStatus>().unwrap();
-    let (supervisor, (_imu_endpoint, imu)) =
-        start(&dir, &second, &controller, &["--policy", policy]);
-    let commands = feed(&imu, &controller, &stream(100, false));
-    let judged: Vec<&SafetyCommand> = commands
-        .iter()
-        .filter(|c| c.kind() == Some(CommandKind::Sample))
-        .collect();
+    let run = StoreRun::start(&dir, "interlock-second", policy);
+    let commands = run.feed(100);
+    let judged = judged(&commands);
     for c in &judged {
         assert_eq!(
             c.speed_limit(SLOW_DOWN_CEILING),
@@ -904,45 +879,37 @@ fn a_supervisor_killed_while_driving_restarts_stopped_until_the_operators_start(
             "{c:?}"
         );
     }
-    let status = settled(&statuses);
+    let status = settled(&run.statuses);
     assert_eq!(
         status.interlock,
         Interlock::AwaitingStart as u8,
         "{status:?}"
     );
-    let run_id = judged[0].run_id;
-    let answer = reset_stop(&second, run_id, status.stop_id);
+    let answer = reset_stop(&run.prefix, judged[0].run_id, status.stop_id);
     assert_eq!(
         answer.reset_result(),
         Some(ResetResult::Interlocked),
         "{answer:?}"
     );
     // A clean shutdown before the operator's start does not lift it either.
-    supervisor.signal(libc::SIGTERM);
-    let (ok, _, err) = supervisor.finish(Duration::from_secs(30));
-    assert!(ok, "stderr: {err}");
+    let err = run.shut_down();
     assert!(err.contains("restart interlock"), "the log says why: {err}");
-    let second = prefix("interlock-second-again");
-    let controller = Commands::new(&second);
-    let monitor = Endpoint::new("test-monitor", ServiceNames::with_prefix(&second)).unwrap();
-    let statuses = monitor.subscriber::<SupervisorStatus>().unwrap();
-    let (supervisor, (_imu_endpoint, imu)) =
-        start(&dir, &second, &controller, &["--policy", policy]);
-    let commands = feed(&imu, &controller, &stream(100, false));
+
+    let run = StoreRun::start(&dir, "interlock-second-again", policy);
+    let commands = run.feed(100);
     assert!(
         commands
             .iter()
             .all(|c| c.speed_limit(SLOW_DOWN_CEILING) == 0.0),
         "an interlock not lifted outlives a clean shutdown"
     );
-    let run_id = commands[0].run_id;
-    let status = settled(&statuses);
+    let status = settled(&run.statuses);
     assert_eq!(status.interlock, Interlock::AwaitingStart as u8);
     let answer = operator_request(
-        &second,
+        &run.prefix,
         ResetKind::Start,
         0x7e57_0002,
-        run_id,
+        commands[0].run_id,
         status.stop_id,
     );
     assert_eq!(
@@ -951,26 +918,69 @@ fn a_supervisor_killed_while_driving_restarts_stopped_until_the_operators_start(
         "{answer:?}"
     );
     assert_eq!(answer.interlock, Interlock::None as u8);
-    assert!(
-        driving(&feed(&imu, &controller, &stream(150, false))),
-        "drives after the start"
-    );
-    supervisor.signal(libc::SIGTERM);
-    let (ok, _, err) = supervisor.finish(Duration::from_secs(30));
-    assert!(ok, "stderr: {err}");
+    assert!(driving(&run.feed(150)), "drives after the start");
+    run.shut_down();
 
     // A clean shutdown: the next start is no restart after a fault.
-    let third = prefix("interlock-third");
-    let controller = Commands::new(&third);
-    let (supervisor, (_imu_endpoint, imu)) =
-        start(&dir, &third, &controller, &["--policy", policy]);
-    assert!(
-        driving(&feed(&imu, &controller, &stream(200, false))),
-        "drives after a clean shutdown"
-    );
-    supervisor.signal(libc::SIGTERM);
-    let (ok, _, err) = supervisor.finish(Duration::from_secs(30));
-    assert!(ok, "stderr: {err}");
+    let run = StoreRun::start(&dir, "interlock-third", policy);
+    assert!(driving(&run.feed(200)), "drives after a clean shutdown");
+    run.shut_down();
+}
+
+/// A supervisor on a prefix of its own over the rover's latch store in `dir`, with the
+/// controller's view of its commands, a monitor of its status and its IMU feed.
+struct StoreRun {
+    supervisor: Proc,
+    prefix: String,
+    controller: Commands,
+    statuses: tipguard_ipc::Subscriber<SupervisorStatus>,
+    imu: Publisher<ImuSample>,
+    _endpoints: (Endpoint, Endpoint),
+}
+
+impl StoreRun {
+    fn start(dir: &TempDir, name: &str, policy: &str) -> StoreRun {
+        let prefix = prefix(name);
+        let controller = Commands::new(&prefix);
+        let monitor = Endpoint::new("test-monitor", ServiceNames::with_prefix(&prefix)).unwrap();
+        let statuses = monitor.subscriber::<SupervisorStatus>().unwrap();
+        let (supervisor, (imu_endpoint, imu)) =
+            start(dir, &prefix, &controller, &["--policy", policy]);
+        StoreRun {
+            supervisor,
+            prefix,
+            controller,
+            statuses,
+            imu,
+            _endpoints: (imu_endpoint, monitor),
+        }
+    }
+
+    /// Feeds `n` samples of normal driving; every command received.
+    fn feed(&self, n: u64) -> Vec<SafetyCommand> {
+        feed(&self.imu, &self.controller, &stream(n, false))
+    }
+
+    fn kill(self) {
+        self.supervisor.signal(libc::SIGKILL);
+        let _ = self.supervisor.finish(Duration::from_secs(30));
+    }
+
+    /// SIGTERM, a clean exit; its stderr.
+    fn shut_down(self) -> String {
+        self.supervisor.signal(libc::SIGTERM);
+        let (ok, _, err) = self.supervisor.finish(Duration::from_secs(30));
+        assert!(ok, "stderr: {err}");
+        err
+    }
+}
+
+/// The commands of sample ticks.
+fn judged(commands: &[SafetyCommand]) -> Vec<&SafetyCommand> {
+    commands
+        .iter()
+        .filter(|c| c.kind() == Some(CommandKind::Sample))
+        .collect()
 }
 
 /// Issue 30 item 1, the store's polarity: a store that is missing or corrupt starts the
