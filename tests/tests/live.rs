@@ -220,9 +220,12 @@ fn a_killed_supervisor_leaves_the_controller_stopped_within_its_deadline() {
     let stopped = controller.expect("stopped by itself", WITHIN);
     let waited = killed_at.elapsed();
     assert!(stopped.contains("-> speed 0.00"), "{stopped}");
-    // The controller's own clock: it stopped once the deadline had passed (it prints whole
-    // milliseconds, rounded down), and not much later (one drive period, plus this VM's
-    // stalls).
+    // The controller's own clock: it stopped once the last command's drive permit ended, and
+    // not much later (one drive period, plus this VM's stalls). It prints the silence since
+    // the command's receipt, in whole milliseconds rounded down; the permit runs from the
+    // command's stamp too (the gate shares the supervisor's clock), so it ends up to the
+    // command's delivery time before the receipt's deadline (3 ms in the run that showed it):
+    // 150 ms of slack below for a delivery this VM stalled.
     let silent_ms: u64 = stopped
         .split("(last command ")
         .nth(1)
@@ -230,7 +233,7 @@ fn a_killed_supervisor_leaves_the_controller_stopped_within_its_deadline() {
         .and_then(|ms| ms.parse().ok())
         .unwrap_or_else(|| panic!("no silence time in {stopped:?}"));
     assert!(
-        (DEADLINE_MS..DEADLINE_MS + 1000).contains(&silent_ms),
+        (DEADLINE_MS - 150..DEADLINE_MS + 1000).contains(&silent_ms),
         "stopped after {silent_ms} ms of silence: {stopped}"
     );
     assert!(waited < Duration::from_secs(30), "{waited:?}");
