@@ -181,6 +181,10 @@ pub struct Summary {
     pub samples_unjudged: u64,
     /// The level of the last command before the shutdown command.
     pub last_level: Level,
+    /// Whether the store was handed the run's last latch state (stop number and latch), after
+    /// the shutdown command: false when the writer's queue refused it (a writer stuck on a
+    /// slow disk), so the run must not be stored as ended cleanly over an older record.
+    pub latch_handed_over: bool,
 }
 
 impl std::fmt::Display for Summary {
@@ -330,6 +334,7 @@ impl<O: Outbox, H: Host> Engine<O, H> {
             samples_stale: self.tick.samples_stale(),
             samples_unjudged: self.tick.samples_unjudged(),
             last_level: self.last_level.unwrap_or(Level::EmergencyStop),
+            latch_handed_over: false,
         };
         let stop = SafetyCommand::stop(
             0,
@@ -338,7 +343,12 @@ impl<O: Outbox, H: Host> Engine<O, H> {
             CommandKind::Shutdown,
             Cause::NONE,
         );
+        // The last offer of a pending latch change to the store.
         self.publish_command(stop);
+        let summary = Summary {
+            latch_handed_over: self.persisted == (self.tick.stop_id(), self.tick.is_latched()),
+            ..summary
+        };
         (summary, self.outbox)
     }
 

@@ -30,6 +30,8 @@ struct Recorder {
     latches: Vec<LatchRecord>,
     /// What `latch_store_failed` answers.
     store_failed: bool,
+    /// The writer's queue is full: `persist_latch` refuses every record.
+    queue_full: bool,
     /// `'c'` per command sent and `'l'` per latch record, in the order they came.
     order: String,
 }
@@ -46,6 +48,9 @@ impl Outbox for Recorder {
         self.log.push(event);
     }
     fn persist_latch(&mut self, latch: &LatchRecord) -> bool {
+        if self.queue_full {
+            return false;
+        }
         self.latches.push(*latch);
         self.order.push('l');
         true
@@ -549,4 +554,32 @@ fn a_start_without_an_interlock_is_refused_and_a_stored_stop_keeps_its_cause() {
         answers.contains(&(ResetResult::Accepted as u8)),
         "{answers:?}"
     );
+}
+
+/// Red team (review of issue 30 item 1): a latch change the writer's queue refused (a writer
+/// stuck on a slow disk) was offered again with each command, the shutdown's the last; the run
+/// was then stored as ended cleanly over the older record, so the next start came up without
+/// the stop and without the interlock. The summary now says whether the last latch state was
+/// handed over, and the supervisor stores no clean end without it.
+#[test]
+fn a_latch_change_the_store_never_got_is_no_clean_end() {
+    let mut e = engine(1_000, u64::MAX);
+    feed(&mut e, 0, 100, 0.0);
+    e.outbox().queue_full = true;
+    feed(&mut e, 100, 160, 60.0);
+    let (summary, out) = e.finish();
+    assert!(
+        out.commands
+            .iter()
+            .any(|c| c.level() == Level::EmergencyStop && c.kind() == Some(CommandKind::Sample)),
+        "the roll latches a stop"
+    );
+    assert!(out.latches.is_empty(), "the queue refused it");
+    assert!(!summary.latch_handed_over);
+
+    let mut e = engine(1_000, u64::MAX);
+    feed(&mut e, 0, 100, 0.0);
+    feed(&mut e, 100, 160, 60.0);
+    let (summary, _) = e.finish();
+    assert!(summary.latch_handed_over, "a store that took every change");
 }

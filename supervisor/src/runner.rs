@@ -1018,8 +1018,16 @@ pub fn run(options: &Options, shutdown: &AtomicBool) -> Result<Summary, InitErro
     alloc::untrack_this_thread();
     drop(outbox);
     // The last latch change is on disk before the process ends, and the store says this run
-    // ended cleanly (its Shutdown command went out, in `finish`), unless the interlock holds.
-    latch_writer.stop(latch::ends_cleanly(true, interlocked));
+    // ended cleanly (its Shutdown command went out, in `finish`), unless the interlock holds
+    // or the writer never got the last latch state (its queue was full: a stuck disk), which
+    // must not be stored as a clean end over an older record.
+    if !summary.latch_handed_over {
+        tracing::error!(
+            "the last latch change never reached the store's writer: the run is not stored as \
+             ended cleanly, so the next start holds the restart interlock"
+        );
+    }
+    latch_writer.stop(latch::ends_cleanly(summary.latch_handed_over, interlocked));
     logger.stop();
     Ok(summary)
 }
