@@ -162,11 +162,126 @@ pub fn episode_leads(outcomes: &[Outcome]) -> Vec<EpisodeLead> {
         .collect()
 }
 
+/// A count out of a total, with its 95 % Wilson score interval (the interval a small count
+/// needs: 5 of 13 is 18 to 64 %, not "38 %").
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct Proportion {
+    /// How many.
+    pub count: usize,
+    /// Out of how many.
+    pub of: usize,
+    /// The interval's lower end, a fraction in [0, 1].
+    pub low: f64,
+    /// Its upper end.
+    pub high: f64,
+}
+
+impl Proportion {
+    /// `count` of `of`, with its 95 % Wilson interval ([0, 1] when `of` is 0: nothing known).
+    pub fn new(count: usize, of: usize) -> Proportion {
+        if of == 0 {
+            return Proportion {
+                count,
+                of,
+                low: 0.0,
+                high: 1.0,
+            };
+        }
+        let z = 1.959_963_984_540_054_f64;
+        let n = of as f64;
+        let p = count as f64 / n;
+        let centre = p + z * z / (2.0 * n);
+        let spread = z * (p * (1.0 - p) / n + z * z / (4.0 * n * n)).sqrt();
+        let denominator = 1.0 + z * z / n;
+        Proportion {
+            count,
+            of,
+            low: ((centre - spread) / denominator).max(0.0),
+            high: ((centre + spread) / denominator).min(1.0),
+        }
+    }
+}
+
+impl std::fmt::Display for Proportion {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{} of {} ({:.0} to {:.0} %)",
+            self.count,
+            self.of,
+            100.0 * self.low,
+            100.0 * self.high
+        )
+    }
+}
+
+/// One detector counted against what happens with no supervisor at all, run by run (the same
+/// scenario and seed): the figures a headline may claim (issue 31 item 1).
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct AgainstNoSupervisor {
+    /// The detector.
+    pub detector: String,
+    /// Of the risk runs that tip over with no supervisor, those this detector keeps upright.
+    pub kept: Proportion,
+    /// Of the risk runs that stay upright with no supervisor, those this detector's stops tip
+    /// over.
+    pub made_worse: Proportion,
+    /// Of the dynamic families' normal-driving twins, those it stops at least once.
+    pub twins_stopped: Proportion,
+    /// Of the other normal-driving runs, those it stops at least once.
+    pub normal_stopped: Proportion,
+}
+
+/// Each detector but [`NO_SUPERVISOR`] against it, in [`CLOSED_LOOP_DETECTORS`] order; a run
+/// without its `no_supervisor` counterpart is not counted. Empty without `no_supervisor` runs.
+pub fn against_no_supervisor(outcomes: &[Outcome]) -> Vec<AgainstNoSupervisor> {
+    let unsupervised = |o: &Outcome| {
+        outcomes
+            .iter()
+            .find(|u| u.detector == NO_SUPERVISOR && u.scenario == o.scenario && u.seed == o.seed)
+    };
+    CLOSED_LOOP_DETECTORS
+        .iter()
+        .filter(|&&name| name != NO_SUPERVISOR)
+        .filter_map(|&name| {
+            let mine: Vec<(&Outcome, &Outcome)> = outcomes
+                .iter()
+                .filter(|o| o.detector == name)
+                .filter_map(|o| unsupervised(o).map(|u| (o, u)))
+                .collect();
+            if mine.is_empty() {
+                return None;
+            }
+            let risk = || mine.iter().filter(|(o, _)| !o.normal);
+            let tips: Vec<_> = risk().filter(|(_, u)| u.tipped).collect();
+            let upright: Vec<_> = risk().filter(|(_, u)| !u.tipped).collect();
+            let twin = |o: &Outcome| tipguard_rover_sim::is_dynamic_twin(&o.scenario);
+            let twins: Vec<_> = mine.iter().filter(|(o, _)| o.normal && twin(o)).collect();
+            let plain: Vec<_> = mine.iter().filter(|(o, _)| o.normal && !twin(o)).collect();
+            let stopped = |runs: &[&(&Outcome, &Outcome)]| {
+                Proportion::new(runs.iter().filter(|(o, _)| o.stops > 0).count(), runs.len())
+            };
+            Some(AgainstNoSupervisor {
+                detector: name.to_owned(),
+                kept: Proportion::new(tips.iter().filter(|(o, _)| !o.tipped).count(), tips.len()),
+                made_worse: Proportion::new(
+                    upright.iter().filter(|(o, _)| o.tipped).count(),
+                    upright.len(),
+                ),
+                twins_stopped: stopped(&twins),
+                normal_stopped: stopped(&plain),
+            })
+        })
+        .collect()
+}
+
 /// The closed-loop evaluation: every outcome and one summary per detector.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct ClosedLoopEvaluation {
     /// One summary per detector, in [`CLOSED_LOOP_DETECTORS`] order.
     pub summaries: Vec<ClosedLoopSummary>,
+    /// Each detector against no supervisor at all, run by run (what a headline may claim).
+    pub against_no_supervisor: Vec<AgainstNoSupervisor>,
     /// Each risk episode's stop: lead needed against lead had.
     pub leads: Vec<EpisodeLead>,
     /// Every run.
@@ -623,6 +738,7 @@ pub fn evaluate_closed_loop(
         .collect::<Result<Vec<_>, _>>()?;
     Ok(ClosedLoopEvaluation {
         summaries: summarise(&outcomes),
+        against_no_supervisor: against_no_supervisor(&outcomes),
         leads: episode_leads(&outcomes),
         outcomes,
     })

@@ -44,9 +44,10 @@ pub use baselines::{
 };
 
 pub use closed_loop::{
-    CLOSED_LOOP_DETECTORS, ClosedLoopError, ClosedLoopEvaluation, ClosedLoopSummary,
-    ClosedLoopTrace, EpisodeLead, NO_SUPERVISOR, ORACLE, Outcome, closed_loop_outcome,
-    episode_leads, evaluate_closed_loop, run_closed_loop, run_closed_loop_traced, summarise,
+    AgainstNoSupervisor, CLOSED_LOOP_DETECTORS, ClosedLoopError, ClosedLoopEvaluation,
+    ClosedLoopSummary, ClosedLoopTrace, EpisodeLead, NO_SUPERVISOR, ORACLE, Outcome, Proportion,
+    against_no_supervisor, closed_loop_outcome, episode_leads, evaluate_closed_loop,
+    run_closed_loop, run_closed_loop_traced, summarise,
 };
 pub use curve::{CURVE_DETECTORS, CurveError, CurvePoint, retilt, stop_curve};
 pub use evaluation::{

@@ -138,3 +138,87 @@ fn a_turned_imu_stops_the_rover_as_an_aligned_one_once_the_profile_says_its_moun
     let noisy = run(&turned, &told, false);
     assert!(!noisy.tipped && noisy.stops >= 1, "{noisy:?}");
 }
+
+/// Issue 31 item 1: the headline counts against no supervisor, run by run. Synthetic outcomes
+/// of three detectors' runs: what each count takes and leaves out, and the Wilson interval
+/// of README's headline (5 of 13: 18 to 64 %).
+#[test]
+fn runs_are_counted_against_no_supervisor_with_wilson_intervals() {
+    use tipguard_evaluate::{Outcome, Proportion, against_no_supervisor};
+    let run =
+        |scenario: &str, seed: u64, detector: &str, normal: bool, tipped: bool, stops: u32| {
+            Outcome {
+                scenario: scenario.to_owned(),
+                seed,
+                detector: detector.to_owned(),
+                normal,
+                tipped,
+                min_margin_rad: 0.0,
+                danger_at_s: 0.0,
+                speed_at_stop_mps: None,
+                required_lead_s: None,
+                duration_s: 60.0,
+                stops,
+                slow_downs: 0,
+                first_stop_s: None,
+                stopping_time_s: None,
+                stopping_distance_m: None,
+                lost_time_s: 0.0,
+            }
+        };
+    let outcomes = vec![
+        // A tip-over unsupervised, kept upright; another not kept.
+        run(
+            "tip_over_slip_cross_slope",
+            1,
+            NO_SUPERVISOR,
+            false,
+            true,
+            0,
+        ),
+        run("tip_over_slip_cross_slope", 1, SHIPPED, false, false, 1),
+        run("tip_over_ridge_crest", 1, NO_SUPERVISOR, false, true, 0),
+        run("tip_over_ridge_crest", 1, SHIPPED, false, true, 1),
+        // A near miss upright unsupervised, tipped by the stop.
+        run(
+            "near_tip_over_boulder_cross_slope",
+            1,
+            NO_SUPERVISOR,
+            false,
+            false,
+            0,
+        ),
+        run(
+            "near_tip_over_boulder_cross_slope",
+            1,
+            SHIPPED,
+            false,
+            true,
+            1,
+        ),
+        // A dynamic twin stopped, a plain normal run not.
+        run("boulder_cross_slope", 1, NO_SUPERVISOR, true, false, 0),
+        run("boulder_cross_slope", 1, SHIPPED, true, false, 2),
+        run("normal_flat", 1, NO_SUPERVISOR, true, false, 0),
+        run("normal_flat", 1, SHIPPED, true, false, 0),
+        // A run without its unsupervised counterpart: not counted.
+        run("tip_over_crater_rim_drop", 9, SHIPPED, false, false, 1),
+    ];
+    let counted = against_no_supervisor(&outcomes);
+    assert_eq!(counted.len(), 1, "{counted:?}");
+    let a = &counted[0];
+    assert_eq!(a.detector, SHIPPED);
+    assert_eq!((a.kept.count, a.kept.of), (1, 2));
+    assert_eq!((a.made_worse.count, a.made_worse.of), (1, 1));
+    assert_eq!((a.twins_stopped.count, a.twins_stopped.of), (1, 1));
+    assert_eq!((a.normal_stopped.count, a.normal_stopped.of), (0, 1));
+    let headline = Proportion::new(5, 13);
+    assert_eq!(headline.to_string(), "5 of 13 (18 to 64 %)");
+    let none = Proportion::new(0, 22);
+    assert_eq!((none.low, (none.high * 100.0).round()), (0.0, 15.0));
+    assert_eq!(Proportion::new(0, 0).to_string(), "0 of 0 (0 to 100 %)");
+    assert!(
+        against_no_supervisor(&outcomes[1..2]).is_empty(),
+        "no unsupervised runs"
+    );
+}

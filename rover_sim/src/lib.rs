@@ -128,6 +128,7 @@ pub use dataset::{
 };
 pub use dynamic::{
     DYNAMIC_FAMILIES, Variant, build as build_dynamic, dynamic_scenario_names, dynamic_variant,
+    is_dynamic_twin,
 };
 pub use imu::{ImuConfig, ImuErrors, MountFilter};
 pub use plot::{PlotError, label_shade, plot_trial};

@@ -127,6 +127,28 @@ fn table(evaluation: &ClosedLoopEvaluation) -> String {
     }
     let _ = writeln!(
         out,
+        "\nagainst no supervisor, run by run (95 % Wilson intervals): of the risk runs that tip \
+         over unsupervised, kept upright; of those that stay upright unsupervised, tipped by \
+         the stops; runs stopped at least once"
+    );
+    let _ = writeln!(
+        out,
+        "{:<26} {:>26} {:>26} {:>26} {:>26}",
+        "detector", "kept", "made worse", "dynamic twins stopped", "plain normal stopped"
+    );
+    for a in &evaluation.against_no_supervisor {
+        let _ = writeln!(
+            out,
+            "{:<26} {:>26} {:>26} {:>26} {:>26}",
+            a.detector,
+            a.kept.to_string(),
+            a.made_worse.to_string(),
+            a.twins_stopped.to_string(),
+            a.normal_stopped.to_string()
+        );
+    }
+    let _ = writeln!(
+        out,
         "\nrisk episodes: lead needed by each stop (delay + braking at its speed) against the lead it \
          had before the moment of most danger without a supervisor"
     );
