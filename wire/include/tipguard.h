@@ -268,8 +268,8 @@ typedef struct TipguardSupervisorStatus {
     uint64_t policy_hash;                      /* 288: hash of the effective policy */
     uint64_t received_ns;                      /* 296: CLOCK_MONOTONIC when sample_seq arrived */
     uint64_t samples_dropped;                  /* 304: never judged: stale or missing */
-    uint64_t model_hash;                       /* 312: 0 until computed */
-    uint64_t profile_hash;                     /* 320: 0 without a profile */
+    uint64_t model_hash;                       /* 312: the model's seal, first 64 bits */
+    uint64_t profile_hash;                     /* 320: 0 for now */
     uint32_t source_id;                        /* 328: black channel, 0 until keys */
     uint32_t key_epoch;                        /* 332: black channel, 0 until keys */
     uint8_t mac[TIPGUARD_MAC_LEN];             /* 336: black channel, 0 until keys */

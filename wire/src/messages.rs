@@ -399,10 +399,12 @@ pub struct SupervisorStatus {
     /// deadline (a backlog after a stall, dropped unjudged), plus the sequence numbers missing
     /// at forward gaps (lost when the stall-sized queue overflowed, or never sent).
     pub samples_dropped: u64,
-    /// Content hash of the model the supervisor runs (312); 0 until issue 30 item 8 computes
-    /// it.
+    /// The model's seal (312): the first 64 bits of its `content_sha256`, as the supervisor
+    /// checked it at start; 0 from a peer that checked none.
     pub model_hash: u64,
-    /// Content hash of the rover profile the supervisor runs (320); 0 without one.
+    /// Content hash of the rover profile (320): 0 for now, also with a profile (where
+    /// expected hashes live is issue 34's deployment design; the effective policy's hash
+    /// already covers the profile's geometry).
     pub profile_hash: u64,
     /// Black channel: the sender's configured role id (328); 0 until keys are deployed.
     pub source_id: u32,
