@@ -323,7 +323,7 @@ impl<O: Outbox, H: Host> Engine<O, H> {
     /// controllers within their deadline; this says it at once) and returns the run's summary
     /// and the outbox.
     pub fn finish(mut self) -> (Summary, O) {
-        let summary = Summary {
+        let mut summary = Summary {
             ticks: self.status.ticks,
             commands: self.command_seq,
             heap_allocs: self.host.heap_allocations() - self.heap_base,
@@ -345,10 +345,7 @@ impl<O: Outbox, H: Host> Engine<O, H> {
         );
         // The last offer of a pending latch change to the store.
         self.publish_command(stop);
-        let summary = Summary {
-            latch_handed_over: self.persisted == (self.tick.stop_id(), self.tick.is_latched()),
-            ..summary
-        };
+        summary.latch_handed_over = self.persisted == (self.tick.stop_id(), self.tick.is_latched());
         (summary, self.outbox)
     }
 

@@ -433,7 +433,7 @@ impl Tick {
     ///
     /// # Real-time
     /// Does not allocate, lock or block.
-    pub fn start(&mut self, stop_id: u64, _now_ns: u64) -> Result<Decision, ResetRefusal> {
+    pub fn start(&mut self, stop_id: u64) -> Result<Decision, ResetRefusal> {
         admit_kind(ResetKind::Start, self.is_interlocked())?;
         self.check_request(stop_id)?;
         self.policy.set_interlock(false);
@@ -456,7 +456,7 @@ impl Tick {
     ) -> Result<Decision, ResetRefusal> {
         match kind {
             ResetKind::Reset => self.reset(stop_id, now_ns),
-            ResetKind::Start => self.start(stop_id, now_ns),
+            ResetKind::Start => self.start(stop_id),
         }
     }
 

@@ -88,7 +88,11 @@ fn policy() -> PolicyConfig {
 }
 
 fn engine(step_ns: u64, budget_ns: u64) -> Engine<Recorder, Clock> {
-    let tick = Tick::new(&model(), &policy()).unwrap();
+    engine_over(Tick::new(&model(), &policy()).unwrap(), step_ns, budget_ns)
+}
+
+/// An engine over a tick the caller prepared (restored from a store, say).
+fn engine_over(tick: Tick, step_ns: u64, budget_ns: u64) -> Engine<Recorder, Clock> {
     Engine::new(
         tick,
         Recorder::default(),
@@ -367,26 +371,12 @@ fn every_latch_change_goes_to_the_store_after_its_command() {
     // reset of stop 4 releases it.
     let mut tick = Tick::new(&model(), &policy()).unwrap();
     tick.restore(4, true, Cause::NON_FINITE);
-    let mut e = Engine::new(
-        tick,
-        Recorder::default(),
-        Clock {
-            now_ns: T0,
-            step_ns: 1_000,
-        },
-        ResetGate::new(RUN, 2_000 * MS),
-        u64::MAX,
-        SupervisorStatus::default(),
-    );
+    let mut e = engine_with(tick);
     feed(&mut e, 0, 50, 0.0);
     let at = T0 + 50 * 10 * MS;
     e.on_reset(&ResetRequest::new(1, RUN, 4, at), at);
     let (_, out) = e.finish();
-    let judged: Vec<&SafetyCommand> = out
-        .commands
-        .iter()
-        .filter(|c| c.kind() == Some(CommandKind::Sample))
-        .collect();
+    let judged = judged(&out);
     assert!(judged.iter().all(|c| c.level() == Level::EmergencyStop
         && Cause::from_bits_truncate(c.cause) == Cause::NON_FINITE));
     assert_eq!(out.statuses.last().unwrap().stop_id, 4);
@@ -412,19 +402,17 @@ fn every_latch_change_goes_to_the_store_after_its_command() {
     assert!(Cause::from_bits_truncate(last.cause).contains(Cause::LATCH_STORE));
 }
 
-/// An engine over a tick the caller prepared (restored from a store).
+/// The commands of sample ticks.
+fn judged(out: &Recorder) -> Vec<&SafetyCommand> {
+    out.commands
+        .iter()
+        .filter(|c| c.kind() == Some(CommandKind::Sample))
+        .collect()
+}
+
+/// An engine over a prepared tick, with the clock step and budget of the store tests.
 fn engine_with(tick: Tick) -> Engine<Recorder, Clock> {
-    Engine::new(
-        tick,
-        Recorder::default(),
-        Clock {
-            now_ns: T0,
-            step_ns: 1_000,
-        },
-        ResetGate::new(RUN, 2_000 * MS),
-        u64::MAX,
-        SupervisorStatus::default(),
-    )
+    engine_over(tick, 1_000, u64::MAX)
 }
 
 /// Issue 30 item 1, the restart interlock: after a run that did not end cleanly the engine
@@ -447,11 +435,7 @@ fn after_an_unclean_end_only_the_operators_start_releases_the_interlock() {
     );
     feed(&mut e, 50, 60, 0.0);
     let (_, out) = e.finish();
-    let judged: Vec<&SafetyCommand> = out
-        .commands
-        .iter()
-        .filter(|c| c.kind() == Some(CommandKind::Sample))
-        .collect();
+    let judged = judged(&out);
     assert!(
         judged[..50]
             .iter()
@@ -524,11 +508,7 @@ fn a_start_without_an_interlock_is_refused_and_a_stored_stop_keeps_its_cause() {
         cause.contains(Cause::NON_FINITE | Cause::RESTART),
         "{cause}"
     );
-    let judged: Vec<&SafetyCommand> = out
-        .commands
-        .iter()
-        .filter(|c| c.kind() == Some(CommandKind::Sample))
-        .collect();
+    let judged = judged(&out);
     assert!(
         judged[..60]
             .iter()

@@ -426,12 +426,6 @@ impl ModelFile {
             .collect()
     }
 
-    /// The first 16 hex digits of [`ModelFile::content_sha256`] as a number: the status's
-    /// `model_hash`.
-    pub fn content_hash64(&self) -> u64 {
-        u64::from_str_radix(&self.content_sha256()[..16], 16).unwrap_or(0)
-    }
-
     /// Whether the file is the one that was written: its seal equals its content's hash.
     ///
     /// # Errors

@@ -502,9 +502,11 @@ const SHUTDOWN_RETRIES: Duration = Duration::from_secs(1);
 #[derive(Debug)]
 pub struct LatchWriter {
     sender: Option<LatchSender>,
-    handle: Option<JoinHandle<()>>,
-    /// Set by [`LatchWriter::stop`] for a clean end: the writer's last write says `ended`.
-    clean: Arc<AtomicBool>,
+    /// The writer thread; it returns the last record it stored (`None`: not known).
+    handle: Option<JoinHandle<Option<LatchRecord>>>,
+    /// The store and boot id, for the clean end's mark ([`LatchWriter::stop`]).
+    file: LatchFile,
+    boot_id: String,
 }
 
 impl LatchWriter {
@@ -524,8 +526,7 @@ impl LatchWriter {
         let (tx, rx) = crossbeam_channel::bounded(QUEUE);
         let failed = Arc::new(AtomicBool::new(false));
         let flag = Arc::clone(&failed);
-        let clean = Arc::new(AtomicBool::new(false));
-        let ended = Arc::clone(&clean);
+        let (thread_file, thread_boot_id) = (file.clone(), boot_id.clone());
         let handle = std::thread::Builder::new()
             .name("tipguard-latch".to_owned())
             .spawn(move || {
@@ -534,15 +535,13 @@ impl LatchWriter {
                 {
                     tracing::warn!(cpu, %error, "the latch writer could not leave the tick's CPU");
                 }
-                let last = write_all(&file, &boot_id, &rx, &flag, current);
-                if ended.load(Ordering::Relaxed) {
-                    mark_ended(&file, &boot_id, last);
-                }
+                write_all(&thread_file, &thread_boot_id, &rx, &flag, current)
             })?;
         Ok(LatchWriter {
             sender: Some(LatchSender { tx, failed }),
             handle: Some(handle),
-            clean,
+            file,
+            boot_id,
         })
     }
 
@@ -558,10 +557,11 @@ impl LatchWriter {
     /// when that write fails, the store keeps saying the run did not end cleanly and the next
     /// start holds the restart interlock (fail safe).
     pub fn stop(mut self, clean: bool) {
-        self.clean.store(clean, Ordering::Relaxed);
         self.sender = None;
-        if let Some(handle) = self.handle.take() {
-            let _ = handle.join();
+        // A writer that panicked leaves the store's content unknown: nothing to mark.
+        let last = self.handle.take().and_then(|h| h.join().ok().flatten());
+        if clean {
+            mark_ended(&self.file, &self.boot_id, last);
         }
     }
 }
