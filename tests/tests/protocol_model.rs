@@ -3,8 +3,9 @@
 //! The model: one supervisor that starts, ticks, crashes (anywhere, also between a stop's
 //! command and its store write) and shuts down; the durable latch store; one controller's
 //! drive gate; a command channel that loses, duplicates, delays and reorders (up to two
-//! commands in flight); an environment that raises and clears a stop cause; an operator who
-//! resets and starts. Time advances in 20 ms steps (the permit, 50 ms, ends within three),
+//! commands in flight); an environment that raises and clears a stop cause, and that can keep
+//! the rover moving under a stop (its brakes fail, it slides: the IMU shows motion); an
+//! operator who resets and starts. Time advances in 20 ms steps (the permit, 50 ms, ends within three),
 //! one supervisor tick per step.
 //!
 //! It drives the real code where the protocol's safety lives: the drive gate
@@ -20,11 +21,15 @@
 //!   follows (P1);
 //! - after a latched stop or an unclean restart the drive's speed is 0 until the operator's
 //!   reset or start, except for what a command sent before that moment still grants (P2);
-//! - the drive never moves faster than the ceiling of the level that granted it (P3).
+//! - the drive never moves faster than the ceiling of the level that granted it (P3);
+//! - a stop the IMU showed ineffective (the rover still moving once its stopping time has
+//!   passed) holds until the operator's reset, given once the motion has ended; neither the
+//!   start nor the end of the motion releases it (P4).
 //!
 //! Each fix of issue 30 that the protocol rests on, reverted in the model (the restored latch
 //! forgotten, the interlock off, the permit as long as the controller's deadline, every end
-//! marked clean), is a counterexample the checker finds: those tests assert it does.
+//! marked clean, the stop-effectiveness alarm not latched, a reset admitted while the rover
+//! still moves), is a counterexample the checker finds: those tests assert it does.
 
 use stateright::{Checker, Model, Property};
 use tipguard_core::{ResetGate, admit_kind};
@@ -57,6 +62,10 @@ enum Revert {
     DeadlineAsPermit,
     /// Every end of a run is stored as clean (a crash too).
     EveryEndClean,
+    /// The stop-effectiveness alarm is raised but does not latch (item 6).
+    AlarmNotLatched,
+    /// A reset is admitted while the IMU still shows the rover moving under the stop.
+    ResetWhileMoving,
 }
 
 #[derive(Debug, Clone, PartialEq, Eq, Hash)]
@@ -68,6 +77,17 @@ struct InFlight {
     kind: u8,
     /// Ghost: sent while no stop awaited the operator.
     free: bool,
+    /// Ghost: sent while no stop shown ineffective stood.
+    sound: bool,
+}
+
+/// Ghost: what the command that granted the gate's motion was.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+struct Granted {
+    stamp_ns: u64,
+    level: u8,
+    free: bool,
+    sound: bool,
 }
 
 #[derive(Debug, Clone, PartialEq, Eq, Hash)]
@@ -82,6 +102,8 @@ struct Running {
     unwritten: bool,
     /// The time of the last tick: one per time step (the IMU's rate).
     ticked_ns: Option<u64>,
+    /// Consecutive ticks that published a stop (saturating at the stopping time).
+    stopped_ticks: u8,
 }
 
 #[derive(Debug, Clone, PartialEq, Eq, Hash)]
@@ -94,13 +116,17 @@ struct State {
     in_flight: Vec<InFlight>,
     gate: Gate,
     hazard: bool,
+    /// The IMU shows the rover moving (under a stop: its brakes fail, it slides).
+    moving: bool,
     /// How often the environment changed its mind (bounded).
     hazard_changes: u8,
     requests: u64,
     /// Ghost: a stop awaits the operator (a latched stop, an unclean restart).
     awaiting_operator: bool,
-    /// Ghost: the stamp, level and freedom of the command that granted the gate's motion.
-    granted: Option<(u64, u8, bool)>,
+    /// Ghost: the command that granted the gate's motion.
+    granted: Option<Granted>,
+    /// Ghost: a stop was shown ineffective and no reset after the motion ended released it.
+    ineffective: bool,
 }
 
 #[derive(Debug, Clone, PartialEq, Eq, Hash)]
@@ -115,6 +141,7 @@ enum Action {
     Duplicate(usize),
     Lose(usize),
     Hazard(bool),
+    Moving(bool),
     Operator(u8),
 }
 
@@ -161,6 +188,7 @@ impl Protocol {
             level,
             kind,
             free: !state.awaiting_operator,
+            sound: !state.ineffective,
         });
         s.next_seq += 1;
     }
@@ -190,10 +218,12 @@ impl Model for Protocol {
             in_flight: Vec::new(),
             gate: Gate::new(config),
             hazard: false,
+            moving: false,
             hazard_changes: 0,
             requests: 0,
             awaiting_operator: false,
             granted: None,
+            ineffective: false,
         }]
     }
 
@@ -224,6 +254,7 @@ impl Model for Protocol {
             }
         }
         actions.push(Action::Hazard(!state.hazard));
+        actions.push(Action::Moving(!state.moving));
     }
 
     fn next_state(&self, last: &State, action: Action) -> Option<State> {
@@ -251,6 +282,7 @@ impl Model for Protocol {
                     resets: ResetGate::new(run, RESET_MAX_AGE_NS),
                     unwritten: false,
                     ticked_ns: None,
+                    stopped_ticks: 0,
                 });
                 // Written back at once, saying the run is running.
                 self.write_store(&mut state, false);
@@ -268,7 +300,24 @@ impl Model for Protocol {
                     s.unwritten = true;
                     state.awaiting_operator = true;
                 }
+                // Stop effectiveness: still moving a stopping time (one step here) after the
+                // stop was published, with the stop still in force, raises the alarm, an
+                // EmergencyStop that latches.
+                if state.moving && s.stopped_ticks >= 1 && Protocol::stopped(s) {
+                    state.ineffective = true;
+                    state.awaiting_operator = true;
+                    if self.revert != Revert::AlarmNotLatched && !s.latched {
+                        s.latched = true;
+                        s.stop_id += 1;
+                        s.unwritten = true;
+                    }
+                }
                 let go = !Protocol::stopped(s) && !hazard;
+                s.stopped_ticks = if go {
+                    0
+                } else {
+                    s.stopped_ticks.saturating_add(1).min(1)
+                };
                 let level = if go {
                     level::NOMINAL
                 } else {
@@ -313,7 +362,14 @@ impl Model for Protocol {
                 };
                 // One publisher origin per run.
                 match state.gate.admit(&command, u128::from(c.run), state.now_ns) {
-                    Ok(_) => state.granted = Some((c.stamp_ns, c.level, c.free)),
+                    Ok(_) => {
+                        state.granted = Some(Granted {
+                            stamp_ns: c.stamp_ns,
+                            level: c.level,
+                            free: c.free,
+                            sound: c.sound,
+                        })
+                    }
                     Err(_) => state.granted = None,
                 }
             }
@@ -328,10 +384,15 @@ impl Model for Protocol {
                 state.hazard = on;
                 state.hazard_changes += 1;
             }
+            Action::Moving(on) => {
+                state.moving = on;
+                state.hazard_changes += 1;
+            }
             Action::Operator(k) => {
                 let kind = ResetKind::from_u8(k)?;
                 state.requests += 1;
                 let hazard = state.hazard;
+                let moving = state.moving;
                 let now = state.now_ns;
                 let s = state.supervisor.as_mut()?;
                 let request = ResetRequest::of_kind(kind, state.requests, s.run, s.stop_id, now);
@@ -340,12 +401,17 @@ impl Model for Protocol {
                 match kind {
                     ResetKind::Start => s.interlock = false,
                     ResetKind::Reset => {
-                        // The policy's reset: only a latched stop, only once its cause cleared.
-                        if !s.latched || hazard {
+                        // The policy's reset: only a latched stop, only once its cause cleared
+                        // (the alarm's cause is the motion under the stop).
+                        let alarm_persists = moving && self.revert != Revert::ResetWhileMoving;
+                        if !s.latched || hazard || alarm_persists {
                             return None;
                         }
                         s.latched = false;
                         s.unwritten = true;
+                        if !moving {
+                            state.ineffective = false;
+                        }
                     }
                 }
                 if !Protocol::stopped(s) {
@@ -361,7 +427,7 @@ impl Model for Protocol {
             Property::always("P1 moves only under an unexpired permit", |_, s: &State| {
                 s.gate.speed(s.now_ns) == 0.0
                     || s.granted
-                        .is_some_and(|(stamp, _, _)| s.now_ns < stamp + PERMIT_NS)
+                        .is_some_and(|g| s.now_ns < g.stamp_ns + PERMIT_NS)
             }),
             Property::always(
                 "P2 stopped after a latched stop or an unclean restart until the operator",
@@ -369,17 +435,22 @@ impl Model for Protocol {
                     // What a command sent before the stop grants runs out (P1 bounds it).
                     s.gate.speed(s.now_ns) == 0.0
                         || !s.awaiting_operator
-                        || s.granted.is_some_and(|(_, _, free)| free)
+                        || s.granted.is_some_and(|g| g.free)
                 },
             ),
             Property::always("P3 never above the level's ceiling", |_, s: &State| {
                 let speed = s.gate.speed(s.now_ns);
-                let ceiling = match s.granted {
-                    Some((_, level::NOMINAL | level::WARNING, _)) => 1.0,
-                    Some((_, level::SLOW_DOWN, _)) => SLOW_DOWN_CEILING,
+                let ceiling = match s.granted.map(|g| g.level) {
+                    Some(level::NOMINAL | level::WARNING) => 1.0,
+                    Some(level::SLOW_DOWN) => SLOW_DOWN_CEILING,
                     _ => 0.0,
                 };
                 speed <= ceiling
+            }),
+            Property::always(P4, |_, s: &State| {
+                s.gate.speed(s.now_ns) == 0.0
+                    || !s.ineffective
+                    || s.granted.is_some_and(|g| g.sound)
             }),
             // The model reaches what it must, or its properties would hold vacuously.
             Property::sometimes("the drive moves", |_, s: &State| {
@@ -388,6 +459,7 @@ impl Model for Protocol {
             Property::sometimes("an operator releases a stop", |_, s: &State| {
                 s.runs > 0 && !s.awaiting_operator && stored(&s.store).record.stop_id > 0
             }),
+            Property::sometimes("an ineffective stop is shown", |_, s: &State| s.ineffective),
         ];
         if let Some(only) = self.only {
             all.retain(|p| p.name == only);
@@ -419,6 +491,8 @@ fn the_stop_protocol_holds_in_every_reachable_state() {
     checker.assert_properties();
 }
 
+const P4: &str = "P4 an ineffective stop holds until the operator's reset after the motion";
+
 /// The red half: each fix reverted, the checker finds the counterexample.
 #[test]
 fn each_reverted_fix_is_a_counterexample() {
@@ -439,6 +513,8 @@ fn each_reverted_fix_is_a_counterexample() {
             Revert::DeadlineAsPermit,
             "P1 moves only under an unexpired permit",
         ),
+        (Revert::AlarmNotLatched, P4),
+        (Revert::ResetWhileMoving, P4),
     ] {
         let checker = check(revert, Some(property));
         let found = checker.discovery(property);
