@@ -234,13 +234,16 @@ fn closed_loop(
                         seed: entry.seed,
                         source,
                     })?;
+            // The motor bus carries levels, not causes: the run cannot say whether a stop was
+            // shown ineffective (`stop_ineffective_s` stays unknown, None).
             let outcome =
-                closed_loop_outcome(&entry, SHIPPED, &profile.stopping, &run, &rover.levels);
+                closed_loop_outcome(&entry, SHIPPED, &profile.stopping, &run, &rover.levels, &[]);
             let check = check_against_in_process(&model, &config, &entry, profile, &rover, &run)?;
             (
                 ClosedLoopTrace {
                     run,
                     levels: std::mem::take(&mut rover.levels),
+                    causes: Vec::new(),
                     outcome,
                 },
                 Some(check),

@@ -60,6 +60,15 @@ pub enum LogEvent {
         /// Cause bits of the new level.
         cause: Cause,
     },
+    /// The stop-effectiveness alarm: a stop the rover did not follow (the IMU still shows
+    /// motion once the stop has held its stopping time and margin). Logged once, when the
+    /// command first names `STOP_INEFFECTIVE`, whatever the level did.
+    StopIneffective {
+        /// The sample that showed it.
+        sample_seq: u64,
+        /// Every cause of the stop.
+        cause: Cause,
+    },
     /// A tick went over its compute budget.
     Overrun {
         /// The tick's sample.
@@ -256,6 +265,8 @@ pub struct Engine<O: Outbox, H: Host> {
     /// The drive permit every command grants (ns): the stale deadline, the silence after
     /// which the supervisor would stop the rover itself.
     permit_ns: u32,
+    /// The last command named `STOP_INEFFECTIVE` (its alarm is logged once).
+    alarmed: bool,
 }
 
 impl<O: Outbox, H: Host> Engine<O, H> {
@@ -294,6 +305,7 @@ impl<O: Outbox, H: Host> Engine<O, H> {
             pool_base: 0,
             persisted,
             permit_ns,
+            alarmed: false,
         }
     }
 
@@ -588,6 +600,14 @@ impl<O: Outbox, H: Host> Engine<O, H> {
             });
             self.last_level = Some(level);
         }
+        let alarm = Cause::from_bits_truncate(command.cause).contains(Cause::STOP_INEFFECTIVE);
+        if alarm && !self.alarmed {
+            self.outbox.log(LogEvent::StopIneffective {
+                sample_seq: self.last_sample_seq,
+                cause: Cause::from_bits_truncate(command.cause),
+            });
+        }
+        self.alarmed = alarm;
         self.outbox.send_command(&command);
         self.command_seq += 1;
         // The stop is out first; then the store is told (it writes off this thread).

@@ -15,9 +15,9 @@
 use thiserror::Error;
 use tipguard_lstm_kernel::{BuildForecasterError, Forecaster, ModelFile};
 use tipguard_policies::{
-    AXES, Cause, ConfigError, Decision, ForecastShape, ImuSample, Level, Policy, PolicyConfig,
-    PolicyInput, Residual, ResidualScorer, SampleGuard, SampleVerdict, ScorerBuildError,
-    StabilityGuard, StabilityReading, TiltGuard, TiltReading,
+    AXES, Cause, ConfigError, Decision, ForecastShape, ImuSample, Level, MotionGuard,
+    MotionReading, Policy, PolicyConfig, PolicyInput, Residual, ResidualScorer, SampleGuard,
+    SampleVerdict, ScorerBuildError, StabilityGuard, StabilityReading, TiltGuard, TiltReading,
 };
 
 use crate::reset::{ResetRefusal, admit_kind};
@@ -114,6 +114,9 @@ pub struct TickOutput {
     /// The dynamic stability guard's reading, if the guard is enabled and the sample was
     /// accepted.
     pub stability: Option<StabilityReading>,
+    /// The motion guard's reading (stop effectiveness), if the check is enabled and the
+    /// sample was accepted.
+    pub motion: Option<MotionReading>,
 }
 
 impl TickOutput {
@@ -126,6 +129,7 @@ impl TickOutput {
             residual: None,
             tilt: None,
             stability: None,
+            motion: None,
         }
     }
 }
@@ -161,6 +165,8 @@ pub struct Tick {
     /// Built only when the policy enables it: a disabled guard's readings reach no one, so
     /// the tick does not compute them.
     stability: Option<StabilityGuard>,
+    /// The stop check's motion guard, built only when the policy enables the check.
+    motion: Option<MotionGuard>,
     policy: Policy,
     stale_after_ns: u64,
     mse_threshold: [f32; AXES],
@@ -211,6 +217,10 @@ impl Tick {
                 .stability
                 .enabled
                 .then(|| StabilityGuard::new(&config.stability, &config.tilt)),
+            motion: config
+                .stop_check
+                .enabled
+                .then(|| MotionGuard::new(&config.stop_check)),
             policy: Policy::new(config, shape)?,
             forecaster,
             stale_after_ns: (config.sample_guard.stale_after_ms * 1.0e6).round() as u64,
@@ -524,7 +534,7 @@ impl Tick {
             self.pushed = 0;
         }
         let mut residual = None;
-        let (mut tilt, mut stability) = (None, None);
+        let (mut tilt, mut stability, mut motion) = (None, None, None);
         if verdict.accepted {
             // Only fails for a sample of the wrong length, impossible with AXES values and a
             // model checked to have AXES features.
@@ -538,6 +548,10 @@ impl Tick {
                 .stability
                 .as_mut()
                 .map(|guard| guard.update(stamp, accel, gyro));
+            motion = self
+                .motion
+                .as_mut()
+                .map(|guard| guard.update(stamp, accel, gyro));
             self.to_forecast = Some(*sample);
         }
         let decision = self.policy.step(&PolicyInput {
@@ -547,6 +561,7 @@ impl Tick {
             residual,
             tilt,
             stability,
+            motion,
             overruns,
         });
         clock.mark(Stage::Policy);
@@ -558,6 +573,7 @@ impl Tick {
             residual,
             tilt,
             stability,
+            motion,
         }
     }
 
@@ -625,6 +641,7 @@ impl Tick {
             residual: None,
             tilt: None,
             stability: None,
+            motion: None,
             overruns,
         });
         self.record(decision);

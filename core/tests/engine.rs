@@ -563,3 +563,54 @@ fn a_latch_change_the_store_never_got_is_no_clean_end() {
     let (summary, _) = e.finish();
     assert!(summary.latch_handed_over, "a store that took every change");
 }
+
+/// Issue 30 item 6 through the engine: a rover that keeps turning under the restart
+/// interlock's stop (0.5 rad/s of yaw: its drive does not hold it). Once the stop has held its
+/// stopping time and margin, every command names `STOP_INEFFECTIVE`, the alarm is logged once,
+/// and the operator's start no longer releases the rover: the alarm latched.
+#[test]
+fn a_rover_moving_under_a_stop_is_alarmed_once_and_held_past_the_start() {
+    let mut tick = Tick::new(&model(), &policy()).unwrap();
+    tick.restore_interlocked(4, false, Cause::NONE);
+    let mut e = engine_with(tick);
+    let judge = policy().stop_check.judge_after_ns() / (10 * MS);
+    let turning = |i: u64| {
+        let mut s = sample(i, 0.0);
+        s.values[5] += 0.5;
+        s
+    };
+    let n = judge + 50;
+    for i in 0..n {
+        let at = T0 + i * 10 * MS;
+        e.on_sample(&turning(i), at, at);
+    }
+    let at = T0 + n * 10 * MS;
+    e.on_reset(
+        &ResetRequest::of_kind(tipguard_wire::ResetKind::Start, 1, RUN, 5, at),
+        at,
+    );
+    feed(&mut e, n, n + 50, 0.0);
+    let (_, out) = e.finish();
+    let judged = judged(&out);
+    let first = judged
+        .iter()
+        .position(|c| Cause::from_bits_truncate(c.cause).contains(Cause::STOP_INEFFECTIVE))
+        .expect("the alarm");
+    assert!(
+        first as u64 >= judge && first as u64 <= judge + 20,
+        "alarm at sample {first}, judged from {judge}"
+    );
+    assert!(
+        judged[first..]
+            .iter()
+            .all(|c| c.level() == Level::EmergencyStop
+                && Cause::from_bits_truncate(c.cause).contains(Cause::STOP_INEFFECTIVE)),
+        "held, naming the alarm, past the operator's start"
+    );
+    let alarms = out
+        .log
+        .iter()
+        .filter(|l| matches!(l, LogEvent::StopIneffective { .. }))
+        .count();
+    assert_eq!(alarms, 1, "{:?}", out.log);
+}

@@ -94,6 +94,10 @@ pub struct Outcome {
     /// Driving time lost to slowing and stopping: the sum over samples of (1 - applied
     /// speed fraction), s.
     pub lost_time_s: f32,
+    /// When the stop-effectiveness alarm first named a stop the rover did not follow
+    /// (`STOP_INEFFECTIVE`), s; `None` also where the causes were not recorded (a
+    /// hardware-in-the-loop run: its motor bus carries levels only).
+    pub stop_ineffective_s: Option<f32>,
 }
 
 /// One detector's outcomes over a dataset.
@@ -391,6 +395,8 @@ enum Judge {
 struct SupervisedRover<'a> {
     judge: Judge,
     levels: Vec<Level>,
+    /// The causes of each command (none for a baseline or the oracle).
+    causes: Vec<Cause>,
     /// The host time each sample is received at; `None`: at its stamp ([`EPOCH_NS`] on).
     received_ns: Option<&'a [u64]>,
 }
@@ -444,6 +450,7 @@ impl<'a> SupervisedRover<'a> {
         Ok(SupervisedRover {
             judge,
             levels: Vec::new(),
+            causes: Vec::new(),
             received_ns,
         })
     }
@@ -472,6 +479,7 @@ impl Governor for SupervisedRover<'_> {
             stamp_ns,
             values: *sample,
         };
+        let mut cause = Cause::NONE;
         let (level, limit) = match &mut self.judge {
             Judge::Supervisor(run) => {
                 run.clock.set(now_ns);
@@ -485,6 +493,7 @@ impl Governor for SupervisedRover<'_> {
                     .gate
                     .admit(&command.gate_view(), 1, now_ns)
                     .unwrap_or(0.0);
+                cause = Cause::from_bits(command.cause).unwrap_or(Cause::ALL);
                 (command.level(), limit)
             }
             Judge::Baseline { detector, tick } => {
@@ -507,6 +516,7 @@ impl Governor for SupervisedRover<'_> {
             }
         };
         self.levels.push(level);
+        self.causes.push(cause);
         limit
     }
 }
@@ -534,6 +544,9 @@ pub struct ClosedLoopTrace {
     pub run: ClosedLoopRun,
     /// The detector's level after each sample.
     pub levels: Vec<Level>,
+    /// The causes of each command (none for a baseline or the oracle; empty where not
+    /// recorded).
+    pub causes: Vec<Cause>,
     /// What came of it.
     pub outcome: Outcome,
 }
@@ -559,16 +572,16 @@ pub fn run_closed_loop_traced(
         seed: entry.seed,
         source,
     };
-    let (run, levels) = if detector == NO_SUPERVISOR {
+    let (run, levels, causes) = if detector == NO_SUPERVISOR {
         let run = simulate_closed_loop(scenario, entry.seed, &mut OpenLoop, stopping)
             .map_err(sim_error)?;
         let n = run.commanded.len();
-        (run, vec![Level::Nominal; n])
+        (run, vec![Level::Nominal; n], vec![Cause::NONE; n])
     } else {
         let mut rover = SupervisedRover::new(model, config, detector, received_ns)?;
         let run =
             simulate_closed_loop(scenario, entry.seed, &mut rover, stopping).map_err(sim_error)?;
-        (run, rover.levels)
+        (run, rover.levels, rover.causes)
     };
     if let Some(r) = received_ns
         && r.len() != run.commanded.len()
@@ -578,22 +591,25 @@ pub fn run_closed_loop_traced(
             samples: run.commanded.len(),
         });
     }
-    let outcome = closed_loop_outcome(entry, detector, stopping, &run, &levels);
+    let outcome = closed_loop_outcome(entry, detector, stopping, &run, &levels, &causes);
     Ok(ClosedLoopTrace {
         run,
         levels,
+        causes,
         outcome,
     })
 }
 
-/// The outcome of a closed-loop `run` of `entry` under `detector`, with its level after each
-/// sample: tipped or not, the closest margin, the stops and what they cost.
+/// The outcome of a closed-loop `run` of `entry` under `detector`, with its level and causes
+/// after each sample: tipped or not, the closest margin, the stops and what they cost, and
+/// whether a stop was shown ineffective.
 pub fn closed_loop_outcome(
     entry: &DatasetEntry,
     detector: &str,
     stopping: &StoppingModel,
     run: &ClosedLoopRun,
     levels: &[Level],
+    causes: &[Cause],
 ) -> Outcome {
     let scenario = &entry.scenario;
     let truth = run.trial.truth().unwrap_or(&[]);
@@ -644,6 +660,10 @@ pub fn closed_loop_outcome(
             .zip(standstill)
             .map(|(k, s)| run.distance_m[s] - run.distance_m[k]),
         lost_time_s: run.applied.iter().map(|a| (1.0 - a) * dt_s).sum(),
+        stop_ineffective_s: causes
+            .iter()
+            .position(|c| c.contains(Cause::STOP_INEFFECTIVE))
+            .map(time_s),
     }
 }
 

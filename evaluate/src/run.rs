@@ -211,6 +211,7 @@ pub fn run_trial(
             residual: out.residual,
             tilt: out.tilt,
             stability,
+            motion: out.motion,
             overruns: 0,
         });
     }

@@ -164,6 +164,7 @@ fn runs_are_counted_against_no_supervisor_with_wilson_intervals() {
                 stopping_time_s: None,
                 stopping_distance_m: None,
                 lost_time_s: 0.0,
+                stop_ineffective_s: None,
             }
         };
     let outcomes = vec![
@@ -221,4 +222,46 @@ fn runs_are_counted_against_no_supervisor_with_wilson_intervals() {
         against_no_supervisor(&outcomes[1..2]).is_empty(),
         "no unsupervised runs"
     );
+}
+
+/// Issue 30 item 6: the stop-effectiveness alarm in the loop. The held-out cross-slope tip-over
+/// stopped by tipguard: with the profile's brakes the rover comes to rest and no alarm is
+/// raised; with brakes that do not follow the stop (a deceleration of 1 mm/s^2: the rover rolls
+/// on) the IMU's motion raises `STOP_INEFFECTIVE` once the stop has held its stopping time
+/// and margin, and the stop stays.
+#[test]
+fn a_stop_the_brakes_do_not_follow_raises_the_alarm_and_one_they_follow_does_not() {
+    use tipguard_policies::{Cause, Level};
+    use tipguard_rover_sim::StoppingModel;
+    let (model, config) = shipped();
+    let entry = closed_loop_dataset(1)
+        .into_iter()
+        .find(|e| e.scenario.name == "tip_over_cross_slope")
+        .unwrap();
+    let braking = RoverProfile::asguard().stopping;
+    let good = run_closed_loop(&model, &config, &entry, SHIPPED, &braking).unwrap();
+    assert_eq!(good.stops, 1, "{good:?}");
+    assert_eq!(good.stop_ineffective_s, None, "{good:?}");
+
+    let failed = StoppingModel {
+        braking_decel_mps2: 1.0e-3,
+        ..braking
+    };
+    let trace =
+        tipguard_evaluate::run_closed_loop_traced(&model, &config, &entry, SHIPPED, &failed, None)
+            .unwrap();
+    let o = &trace.outcome;
+    let (stop, alarm) = (o.first_stop_s.unwrap(), o.stop_ineffective_s);
+    let judged = (config.stop_check.stopping_time_ms + config.stop_check.margin_ms) * 1e-3;
+    let alarm = alarm.unwrap_or_else(|| panic!("no alarm after the stop at {stop} s: {o:?}"));
+    assert!(
+        alarm >= stop + judged as f32 && alarm < stop + judged as f32 + 0.2,
+        "stop at {stop} s, alarm at {alarm} s"
+    );
+    // From the alarm on, every command is the stop, naming it.
+    let k = (alarm * 100.0).round() as usize;
+    for (level, cause) in trace.levels[k..].iter().zip(&trace.causes[k..]) {
+        assert_eq!(*level, Level::EmergencyStop);
+        assert!(cause.contains(Cause::STOP_INEFFECTIVE), "{cause:?}");
+    }
 }

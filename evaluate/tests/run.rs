@@ -332,6 +332,7 @@ struct ForecastFirst {
     scorer: tipguard_policies::ResidualScorer,
     tilt: tipguard_policies::TiltGuard,
     stability: tipguard_policies::StabilityGuard,
+    motion: tipguard_policies::MotionGuard,
     policy: tipguard_policies::Policy,
     normalised: [f32; 6],
 }
@@ -353,6 +354,7 @@ impl ForecastFirst {
             .unwrap(),
             tilt: tipguard_policies::TiltGuard::new(&config.tilt),
             stability: tipguard_policies::StabilityGuard::new(&config.stability, &config.tilt),
+            motion: tipguard_policies::MotionGuard::new(&config.stop_check),
             policy: tipguard_policies::Policy::new(config, shape).unwrap(),
             forecaster,
             normalised: [0.0; 6],
@@ -372,7 +374,7 @@ impl ForecastFirst {
             self.forecaster.reset();
             self.scorer.reset();
         }
-        let (mut residual, mut tilt, mut stability) = (None, None, None);
+        let (mut residual, mut tilt, mut stability, mut motion) = (None, None, None, None);
         if verdict.accepted {
             self.forecaster.push(&sample.values).unwrap();
             self.forecaster
@@ -386,6 +388,7 @@ impl ForecastFirst {
             let (stamp, accel, gyro) = (sample.stamp_ns, sample.accel_mps2(), sample.gyro_radps());
             tilt = Some(self.tilt.update(stamp, accel, gyro));
             stability = Some(self.stability.update(stamp, accel, gyro));
+            motion = Some(self.motion.update(stamp, accel, gyro));
         }
         let decision = self.policy.step(&tipguard_policies::PolicyInput {
             now_ns,
@@ -394,6 +397,7 @@ impl ForecastFirst {
             residual,
             tilt,
             stability,
+            motion,
             overruns: 0,
         });
         (decision, residual)

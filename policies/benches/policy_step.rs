@@ -60,6 +60,7 @@ fn policy_input(seq: u64) -> PolicyInput {
             level: Level::Nominal,
         }),
         stability: None,
+        motion: None,
         overruns: 0,
     }
 }
@@ -293,6 +294,7 @@ fn bench_full_tick(c: &mut Criterion) {
                 residual,
                 tilt: reading_tilt,
                 stability: None,
+                motion: None,
                 overruns: 0,
             }))
         })

@@ -65,6 +65,8 @@ pub struct PolicyConfig {
     pub tilt: TiltConfig,
     /// Dynamic stability guard (`[stability]`; its geometry is `[tilt]`'s).
     pub stability: crate::StabilityConfig,
+    /// Whether a stop brings the rover to rest (`[stop_check]`).
+    pub stop_check: crate::StopCheckConfig,
     /// Escalation holds and speed scale (`[escalation]`).
     pub escalation: EscalationConfig,
     /// Tick overrun levels (`[overrun]`).
@@ -270,6 +272,7 @@ impl PolicyConfig {
         self.detector.validate()?;
         self.tilt.validate()?;
         self.stability.validate(&self.tilt)?;
+        self.stop_check.validate()?;
         self.escalation.validate()?;
         self.overrun.validate()?;
         Ok(())
@@ -1292,7 +1295,7 @@ mod tests {
         assert_eq!(defaults.effective_hash(), expected);
         // Pinned: a change of key set or of the serialiser's formatting changes every hash
         // printed so far, which must be a deliberate change of this line.
-        assert_eq!(defaults.effective_hash(), 0x699a_3296_5377_f723);
+        assert_eq!(defaults.effective_hash(), 0xe156_2759_7b78_287c);
         let from_file = PolicyConfig::from_toml_str(DEFAULT_FILE).unwrap();
         assert_eq!(from_file.effective_hash(), defaults.effective_hash());
         let mut changed = defaults.clone();

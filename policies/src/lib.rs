@@ -67,6 +67,7 @@
 //!         residual,
 //!         tilt: tilt_reading,
 //!         stability: None,
+//!         motion: None,
 //!         overruns: 0,
 //!     }));
 //! }
@@ -169,6 +170,7 @@
 //! | 26  | `0x0400_0000` | `IMU_RATE`         | the rate measured from the stamps is off the configured rate |
 //! | 27  | `0x0800_0000` | `LATCH_STORE`      | the durable latch store cannot be trusted (set by the supervisor) |
 //! | 28  | `0x1000_0000` | `RESTART`          | the restart interlock: the last run did not end cleanly (set by the supervisor) |
+//! | 29  | `0x2000_0000` | `STOP_INEFFECTIVE` | a stop that did not bring the rover to rest: the IMU still shows motion after the stopping time plus a margin |
 //!
 //! [`Decision::cause`] holds the flags that raised (or joined) the current level;
 //! [`Decision::active`] every flag raised on the tick, including those mapped to Nominal and
@@ -260,6 +262,13 @@
 //! | `stability.slow_down_margin_deg` | deg | 11 | (0, warning] | as the tilt guard's |
 //! | `stability.emergency_stop_margin_deg` | deg | 8 | [0, slow_down] | |
 //! | `stability.hysteresis_deg` | deg | 2 | [0, 45] | |
+//! | `stop_check.enabled` | bool | true | | a stop the IMU shows not followed is EmergencyStop `STOP_INEFFECTIVE`, latched |
+//! | `stop_check.stopping_time_ms` | ms | 550 | [0, 3.6e6] | the rover's stopping model: actuation delay + top speed / braking deceleration; the AsguardIV-like profile's (*rover*) |
+//! | `stop_check.margin_ms` | ms | 1000 | [0, 3.6e6] | measured (`stop_check` example, training split): added before motion is judged, for the settling and the score's decay; 500 ms named most stops that held (*re-tune*) |
+//! | `stop_check.gyro_rest_radps` | rad/s | 0.05 | [1e-3, 100] | 2.9 deg/s, above a MEMS gyro's bias (*re-tune*) |
+//! | `stop_check.accel_rest_mps2` | m/s^2 | 0.3 | [1e-3, 1000] | the specific force's departure from its slow mean: rolling over ground shakes more (*re-tune*) |
+//! | `stop_check.mean_time_constant_ms` | ms | 150 | [1e-3, 60000] | the slow mean: a tilt the stop left behind fades within the margin |
+//! | `stop_check.filter_time_constant_ms` | ms | 100 | [1e-3, 60000] | the motion score's low-pass: one knock is not motion |
 //! | `fusion.learned_stop_needs_tilt` | level | `warning` | any | the learned detector's stop counts as SlowDown while the physical guards (tilt, stability) request less: measured, its only false stops on held-out normal driving were on level ground |
 //! | `fusion.agreement_stop_level` | level | `nominal` (off) | any | learned detector and a physical guard both at this level or above: EmergencyStop |
 //! | `escalation.slow_down_speed_scale` | 1 | 0.5 | [0, 1] | a quarter of the kinetic energy |
@@ -286,6 +295,7 @@ mod policy;
 mod residual;
 mod sample_guard;
 mod stability;
+mod stop_check;
 #[cfg(any(test, feature = "testing"))]
 pub mod testing;
 mod tilt;
@@ -305,6 +315,7 @@ pub use policy::{Decision, ForecastShape, Policy, PolicyInput};
 pub use residual::{Residual, ResidualScorer, ScoreError, ScorerBuildError};
 pub use sample_guard::{MIN_INTERVAL_PERIODS, SampleGuard, SampleVerdict};
 pub use stability::{StabilityConfig, StabilityGuard, StabilityReading};
+pub use stop_check::{MotionGuard, MotionReading, StopCheckConfig};
 pub use tilt::{STANDARD_GRAVITY_MPS2, TiltConfig, TiltGuard, TiltReading, TipAngles};
 pub use tipguard_fileio::ReadFileError;
 /// The wire contract's axis order, level ladder and cause table (`tipguard-wire`), re-exported:

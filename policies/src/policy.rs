@@ -5,8 +5,9 @@ use serde::{Deserialize, Serialize};
 use crate::escalation::Request;
 use crate::units::ms_to_ns;
 use crate::{
-    AXES, Cause, ConfigError, Detector, Escalation, FusionConfig, Level, OverrunConfig,
-    PolicyConfig, ResetError, Residual, SampleVerdict, StabilityReading, TiltReading,
+    AXES, Cause, ConfigError, Detector, Escalation, FusionConfig, Level, MotionReading,
+    OverrunConfig, PolicyConfig, ResetError, Residual, SampleVerdict, StabilityReading,
+    TiltReading,
 };
 
 /// The forecaster's window and horizon, taken from the model file (the one source of truth for
@@ -64,6 +65,8 @@ pub struct PolicyInput {
     pub tilt: Option<TiltReading>,
     /// The dynamic stability guard's reading, if the sample was accepted.
     pub stability: Option<StabilityReading>,
+    /// The motion guard's reading (stop effectiveness), if the sample was accepted.
+    pub motion: Option<MotionReading>,
     /// Consecutive tick overruns as counted by the supervisor's budget accounting (0 when the
     /// last tick met its budget).
     pub overruns: u32,
@@ -139,6 +142,14 @@ pub struct Policy {
     /// gap is being recovered from.
     since_gap: Option<usize>,
     last_seq: u64,
+    /// The stop check is on (`stop_check.enabled`).
+    stop_check: bool,
+    /// How long a published EmergencyStop holds before motion is judged.
+    judge_motion_after_ns: u64,
+    /// Since when the published level has been EmergencyStop.
+    stopped_since_ns: Option<u64>,
+    /// The motion guard's last reading showed motion.
+    moving: bool,
 }
 
 impl Policy {
@@ -197,6 +208,10 @@ impl Policy {
             interlock: false,
             since_gap: None,
             last_seq: 0,
+            stop_check: config.stop_check.enabled,
+            judge_motion_after_ns: config.stop_check.judge_after_ns(),
+            stopped_since_ns: None,
+            moving: false,
         })
     }
 
@@ -312,6 +327,9 @@ impl Policy {
             }
             if let Some(stability) = &input.stability {
                 self.stability_level = stability.level;
+            }
+            if let Some(motion) = &input.motion {
+                self.moving = motion.moving();
             }
             if let (Some(residual), Some(start)) = (&input.residual, self.window_start_seq) {
                 let first_valid = start.saturating_add(self.shape.input_len as u64 - 1);
@@ -456,6 +474,14 @@ impl Policy {
         if self.interlock {
             offer(Level::EmergencyStop, Cause::RESTART);
         }
+        // Stop effectiveness: a stop that has held for the stopping time and its margin, and
+        // the rover still moves.
+        let judged = self
+            .stopped_since_ns
+            .is_some_and(|since| now_ns.saturating_sub(since) >= self.judge_motion_after_ns);
+        if self.stop_check && judged && self.moving {
+            offer(Level::EmergencyStop, Cause::STOP_INEFFECTIVE);
+        }
         // Stale now, or a gap not yet followed by a clean window.
         if self.stale(now_ns) || self.since_gap.is_some() {
             offer(Level::EmergencyStop, Cause::STALE_INPUT);
@@ -464,6 +490,12 @@ impl Policy {
     }
 
     fn decide(&mut self, now_ns: u64, seq: u64, reset_window: bool) -> Decision {
+        // The level published on the last tick is the stop in force.
+        if self.escalation.level() == Level::EmergencyStop {
+            self.stopped_since_ns.get_or_insert(now_ns);
+        } else {
+            self.stopped_since_ns = None;
+        }
         let (request, active) = self.request(now_ns);
         self.escalation.update(now_ns, request, seq);
         self.decision(request.level, active, reset_window)
@@ -556,6 +588,7 @@ mod tests {
             residual: (seq + 1 >= WINDOW + H).then(|| residual(seq - H, ratios)),
             tilt: Some(tilt(Level::Nominal)),
             stability: None,
+            motion: None,
             overruns: 0,
         }
     }
@@ -867,6 +900,7 @@ mod tests {
                 residual: None,
                 tilt: None,
                 stability: None,
+                motion: None,
                 overruns: 0,
             }));
         }
@@ -1000,6 +1034,108 @@ mod tests {
                 level: Level::SlowDown
             })
         );
+    }
+
+    /// Tick `seq` of [`tick`] with the tilt guard at `level` and a motion score.
+    fn moving_tick(seq: u64, level: Level, score: f32) -> PolicyInput {
+        PolicyInput {
+            tilt: Some(tilt(level)),
+            motion: Some(MotionReading { score }),
+            ..tick(seq, [0.1; AXES])
+        }
+    }
+
+    /// Ticks from the first after a tilt stop raised at tick 200 until `judged_ms` after it,
+    /// with the rover moving (score 2) or at rest (0.2): the judging tick's decision.
+    fn stop_then(p: &mut Policy, score: f32) -> Decision {
+        run_quiet(p, 0, 200);
+        assert_eq!(
+            p.step(&moving_tick(200, Level::EmergencyStop, score)).level,
+            Level::EmergencyStop
+        );
+        let judge = crate::StopCheckConfig::default().judge_after_ns() / PERIOD_NS;
+        // The stop is in force from the tick after it was published (201).
+        for seq in 201..201 + judge {
+            let d = p.step(&moving_tick(seq, Level::EmergencyStop, score));
+            assert!(
+                !d.active.contains(Cause::STOP_INEFFECTIVE),
+                "judged early at tick {seq}"
+            );
+        }
+        p.step(&moving_tick(201 + judge, Level::EmergencyStop, score))
+    }
+
+    #[test]
+    fn a_stop_the_rover_does_not_follow_is_stop_ineffective_until_a_reset_after_the_motion() {
+        let mut p = policy();
+        let d = stop_then(&mut p, 2.0);
+        assert_eq!(d.level, Level::EmergencyStop);
+        assert!(d.cause.contains(Cause::STOP_INEFFECTIVE), "{:?}", d.cause);
+        // The tilt clears; the rover still moves: the reset is refused, naming the alarm.
+        let mut seq = 202 + crate::StopCheckConfig::default().judge_after_ns() / PERIOD_NS;
+        p.step(&moving_tick(seq, Level::Nominal, 2.0));
+        assert_eq!(
+            p.reset(seq * PERIOD_NS),
+            Err(ResetError::CausePersists {
+                cause: Cause::STOP_INEFFECTIVE
+            })
+        );
+        // The motion ends: the stop holds (latched) until the operator's reset.
+        for _ in 0..300 {
+            seq += 1;
+            let d = p.step(&moving_tick(seq, Level::Nominal, 0.2));
+            assert_eq!(d.level, Level::EmergencyStop);
+            assert!(d.cause.contains(Cause::STOP_INEFFECTIVE));
+        }
+        assert_eq!(p.reset(seq * PERIOD_NS).unwrap().level, Level::SlowDown);
+    }
+
+    #[test]
+    fn a_stop_the_rover_follows_raises_no_alarm() {
+        let mut p = policy();
+        let d = stop_then(&mut p, 0.2);
+        assert_eq!(d.level, Level::EmergencyStop);
+        assert!(
+            !d.active.contains(Cause::STOP_INEFFECTIVE),
+            "{:?}",
+            d.active
+        );
+    }
+
+    #[test]
+    fn the_alarm_turns_a_stop_that_would_end_by_itself_into_a_latched_one() {
+        // The restart interlock's stop is lifted by the operator's start, not a reset; a rover
+        // that moves under it is latched by the alarm.
+        let mut p = policy();
+        p.set_interlock(true);
+        let judge = crate::StopCheckConfig::default().judge_after_ns() / PERIOD_NS;
+        let mut last = None;
+        for seq in 0..200 + judge {
+            last = Some(p.step(&moving_tick(seq, Level::Nominal, 2.0)));
+        }
+        assert!(last.unwrap().cause.contains(Cause::STOP_INEFFECTIVE));
+        p.set_interlock(false);
+        let mut seq = 200 + judge;
+        for _ in 0..400 {
+            seq += 1;
+            let d = p.step(&moving_tick(seq, Level::Nominal, 0.2));
+            assert_eq!(d.level, Level::EmergencyStop, "released at {seq}");
+        }
+        assert!(p.is_latched());
+    }
+
+    #[test]
+    fn with_the_check_off_motion_under_a_stop_raises_nothing() {
+        let config = PolicyConfig {
+            stop_check: crate::StopCheckConfig {
+                enabled: false,
+                ..crate::StopCheckConfig::default()
+            },
+            ..crate::testing::mechanics_policy()
+        };
+        let mut p = Policy::new(&config, SHAPE).unwrap();
+        let d = stop_then(&mut p, 2.0);
+        assert!(!d.active.contains(Cause::STOP_INEFFECTIVE));
     }
 
     #[test]

@@ -129,6 +129,7 @@ fn the_policies_tick_does_not_allocate() {
                 residual,
                 tilt: reading,
                 stability: None,
+                motion: None,
                 overruns: u32::from(seq % 100 == 0),
             });
             if seq % 500 == 0 {

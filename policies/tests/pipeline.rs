@@ -119,6 +119,7 @@ impl Pipeline {
             residual,
             tilt,
             stability: None,
+            motion: None,
             overruns: 0,
         }
     }

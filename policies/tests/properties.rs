@@ -146,6 +146,7 @@ fn run(policy: &mut Policy, events: &[Event]) -> Vec<Outcome> {
                     residual,
                     tilt,
                     stability: None,
+                    motion: None,
                     overruns: *overruns,
                 })));
             }
@@ -192,6 +193,7 @@ fn clean_tick(seq: u64, mse_ratio: [f32; AXES], mae_ratio: [f32; AXES]) -> Polic
             level: Level::Nominal,
         }),
         stability: None,
+        motion: None,
         overruns: 0,
     }
 }

@@ -8,8 +8,9 @@ use tipguard_policies::{GEOMETRY_KEYS, PolicyConfig, TipAngles};
 use crate::RoverProfile;
 
 /// The policy keys a rover profile determines, dotted as the policy file spells them: the tilt
-/// guard's geometry ([`tipguard_policies::GEOMETRY_KEYS`]) and the stability guard's masses.
-pub const PROFILE_KEYS: [&str; 8] = {
+/// guard's geometry ([`tipguard_policies::GEOMETRY_KEYS`]), the stability guard's masses and
+/// the stop check's stopping time.
+pub const PROFILE_KEYS: [&str; 9] = {
     let g = GEOMETRY_KEYS;
     [
         g[0],
@@ -20,6 +21,7 @@ pub const PROFILE_KEYS: [&str; 8] = {
         g[5],
         "stability.mass_kg",
         "stability.inertia_kgm2",
+        "stop_check.stopping_time_ms",
     ]
 };
 
@@ -53,9 +55,10 @@ pub struct ProfileConflict {
 /// policy file rounds (0.34 kg m^2 for 0.344), and a tape measure is good to a centimetre.
 /// Lengths: 1 cm or 2 %, whichever is larger; mass 2 %; the moments of inertia 5 % (the
 /// profile's are a formula's estimate, [`crate::RoverConfig::inertia_kgm2`]); the mount
-/// 0.5 deg.
+/// 0.5 deg; the stopping time 2 % or 10 ms.
 fn tolerance(key: &str, profile: f64) -> (f64, &'static str) {
     match key {
+        "stop_check.stopping_time_ms" => ((0.02 * profile.abs()).max(10.0), "ms"),
         "stability.mass_kg" => (0.02 * profile.abs(), "kg"),
         "stability.inertia_kgm2" => (0.05 * profile.abs(), "kg m^2"),
         "tilt.imu_rotation_rpy_deg" => (0.5, "deg"),
@@ -65,7 +68,7 @@ fn tolerance(key: &str, profile: f64) -> (f64, &'static str) {
 
 impl RoverProfile {
     /// The profile's value of each of [`PROFILE_KEYS`], in that order.
-    pub fn policy_values(&self) -> [(&'static str, Vec<f64>); 8] {
+    pub fn policy_values(&self) -> [(&'static str, Vec<f64>); 9] {
         let r = &self.rover;
         let scalar = |x: f32| vec![f64::from(x)];
         let values = [
@@ -77,6 +80,8 @@ impl RoverProfile {
             r.imu_rotation_rpy_deg.map(f64::from).to_vec(),
             scalar(r.total_mass_kg()),
             r.inertia_kgm2().map(f64::from).to_vec(),
+            // f32 seconds to ms, rounded to the microsecond (0.55 s is 550.000011920929 ms).
+            vec![(f64::from(self.stopping.stopping_time_s()) * 1.0e6).round() / 1.0e3],
         ];
         let mut keys = PROFILE_KEYS.into_iter();
         values.map(|v| (keys.next().unwrap_or_default(), v))
@@ -151,7 +156,11 @@ impl RoverProfile {
 
 /// The field of `config` a profile key names.
 fn slot<'a>(config: &'a mut PolicyConfig, key: &str) -> &'a mut [f64] {
-    let (tilt, stability) = (&mut config.tilt, &mut config.stability);
+    let (tilt, stability, stop) = (
+        &mut config.tilt,
+        &mut config.stability,
+        &mut config.stop_check,
+    );
     match key {
         "tilt.track_m" => std::slice::from_mut(&mut tilt.track_m),
         "tilt.wheelbase_m" => std::slice::from_mut(&mut tilt.wheelbase_m),
@@ -161,6 +170,7 @@ fn slot<'a>(config: &'a mut PolicyConfig, key: &str) -> &'a mut [f64] {
         "tilt.imu_rotation_rpy_deg" => &mut tilt.imu_rotation_rpy_deg,
         "stability.mass_kg" => std::slice::from_mut(&mut stability.mass_kg),
         "stability.inertia_kgm2" => &mut stability.inertia_kgm2,
+        "stop_check.stopping_time_ms" => std::slice::from_mut(&mut stop.stopping_time_ms),
         _ => unreachable!("PROFILE_KEYS names only the fields above"),
     }
 }
@@ -292,6 +302,21 @@ mod tests {
             config.stability.inertia_kgm2,
             husky.inertia_kgm2().map(f64::from)
         );
+        // The stop check waits for the Husky's stopping time: 0.1 s + 1.0 m/s / 2 m/s^2.
+        assert_eq!(config.stop_check.stopping_time_ms, 600.0);
         config.validate().unwrap();
+    }
+
+    #[test]
+    fn a_policy_with_another_rovers_stopping_time_is_refused() {
+        let loaded =
+            PolicyConfig::parse("extends = \"defaults\"\n[stop_check]\nstopping_time_ms = 550.0\n")
+                .unwrap();
+        let mut config = loaded.config.clone();
+        let err = RoverProfile::husky()
+            .apply_to(&mut config, &loaded.defaulted)
+            .unwrap_err();
+        assert_eq!(err.key, "stop_check.stopping_time_ms");
+        assert!(err.to_string().contains("600"), "{err}");
     }
 }

@@ -37,6 +37,9 @@ pub struct StoppingModel {
     /// Deceleration the drive achieves when told to slow or stop, in m/s^2; a stop brakes to
     /// standstill and holds.
     pub braking_decel_mps2: f32,
+    /// The fastest the rover drives, in m/s: with the two above, how long a stop takes at
+    /// worst ([`StoppingModel::stopping_time_s`]), which the stop check waits for.
+    pub top_speed_mps: f32,
 }
 
 impl StoppingModel {
@@ -45,6 +48,11 @@ impl StoppingModel {
     /// delay plus the braking time.
     pub fn required_lead_s(&self, speed_mps: f32, latency_s: f32) -> f32 {
         latency_s + self.actuation_delay_s + speed_mps.abs() / self.braking_decel_mps2
+    }
+
+    /// From a stop's command to rest at top speed: the actuation delay plus the braking time.
+    pub fn stopping_time_s(&self) -> f32 {
+        self.required_lead_s(self.top_speed_mps, 0.0)
     }
 }
 
@@ -261,6 +269,13 @@ impl RoverProfile {
                 100.0,
                 "[0.01, 100]",
             ),
+            (
+                "stopping.top_speed_mps",
+                s.top_speed_mps.into(),
+                0.01,
+                100.0,
+                "[0.01, 100]",
+            ),
         ];
         // The centre of mass inside the wheel rectangle (a rover outside it is already tipping);
         // checked after the lengths it is measured against.
@@ -359,8 +374,10 @@ mod tests {
         let s = StoppingModel {
             actuation_delay_s: 0.05,
             braking_decel_mps2: 1.0,
+            top_speed_mps: 0.5,
         };
         assert!((s.required_lead_s(0.3, 0.01) - 0.36).abs() < 1e-6);
+        assert!((s.stopping_time_s() - 0.55).abs() < 1e-6);
         assert!((s.required_lead_s(-0.3, 0.0) - 0.35).abs() < 1e-6);
     }
 }

@@ -25,6 +25,7 @@ fn a_stop_on_a_descent_brakes_within_the_stopping_model_and_holds() {
     let stopping = StoppingModel {
         actuation_delay_s: 0.1,
         braking_decel_mps2: 1.0,
+        top_speed_mps: 0.5,
     };
     let at_s = 8.0;
     let run =

@@ -298,6 +298,12 @@ fn write(event: &SupervisorEvent) {
                 tracing::info!(sample_seq, from = from.name(), to = to.name(), %cause, "level down");
             }
         }
+        LogEvent::StopIneffective { sample_seq, cause } => tracing::error!(
+            sample_seq,
+            %cause,
+            "stop ineffective: the IMU still shows the rover moving after its stopping time; \
+             the stop holds (latched) until the operator's reset, refused while it moves"
+        ),
         LogEvent::Overrun {
             sample_seq,
             tick_ns,

@@ -426,8 +426,7 @@ impl Model for Protocol {
         let mut all = vec![
             Property::always("P1 moves only under an unexpired permit", |_, s: &State| {
                 s.gate.speed(s.now_ns) == 0.0
-                    || s.granted
-                        .is_some_and(|g| s.now_ns < g.stamp_ns + PERMIT_NS)
+                    || s.granted.is_some_and(|g| s.now_ns < g.stamp_ns + PERMIT_NS)
             }),
             Property::always(
                 "P2 stopped after a latched stop or an unclean restart until the operator",

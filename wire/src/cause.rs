@@ -127,6 +127,9 @@ impl Cause {
     /// watchdog or power cut), so this one starts stopped until the operator's start
     /// (bit 28).
     pub const RESTART: Cause = Cause(1 << 28);
+    /// A stop that does not bring the rover to rest: the IMU still shows motion once the stop
+    /// has held for the rover's stopping time plus a margin (bit 29).
+    pub const STOP_INEFFECTIVE: Cause = Cause(1 << 29);
 
     /// The six axis bits.
     pub const AXES_MASK: Cause = Cause(0x3F);
@@ -154,11 +157,12 @@ impl Cause {
             | Self::OVERRUN.0
             | Self::WINDOW_REFILLING.0
             | Self::LATCH_STORE.0
-            | Self::RESTART.0,
+            | Self::RESTART.0
+            | Self::STOP_INEFFECTIVE.0,
     );
 
     /// Every named flag with its name, in bit order (for display and documentation).
-    pub const NAMED: [(Cause, &'static str); 24] = [
+    pub const NAMED: [(Cause, &'static str); 25] = [
         (Self::ACCEL_X, "ACCEL_X"),
         (Self::ACCEL_Y, "ACCEL_Y"),
         (Self::ACCEL_Z, "ACCEL_Z"),
@@ -182,6 +186,7 @@ impl Cause {
         (Self::IMU_RATE, "IMU_RATE"),
         (Self::LATCH_STORE, "LATCH_STORE"),
         (Self::RESTART, "RESTART"),
+        (Self::STOP_INEFFECTIVE, "STOP_INEFFECTIVE"),
         // Kept last so `NAMED` covers the detector mask too in one lookup.
         (Self::DETECTOR_MASK, "DETECTOR"),
     ];
@@ -354,7 +359,7 @@ mod tests {
     #[test]
     fn bit_table_is_stable() {
         // Pins the wire format: change nothing here without changing the ipc layout docs.
-        let expected: [(Cause, u32); 23] = [
+        let expected: [(Cause, u32); 24] = [
             (Cause::ACCEL_X, 0x1),
             (Cause::ACCEL_Y, 0x2),
             (Cause::ACCEL_Z, 0x4),
@@ -378,6 +383,7 @@ mod tests {
             (Cause::IMU_RATE, 0x400_0000),
             (Cause::LATCH_STORE, 0x800_0000),
             (Cause::RESTART, 0x1000_0000),
+            (Cause::STOP_INEFFECTIVE, 0x2000_0000),
         ];
         let mut all = 0;
         for (flag, bits) in expected {
