@@ -4,7 +4,7 @@
 # modes, 100 Hz / 1 kHz / 10 kHz, without and with a CPU hog. Builds the release binaries, runs
 # every configuration (about 5 minutes with the defaults: 24 runs of 10 s), prints the tables
 # and writes target/latency/{report.md,results.csv,latency.png}. Options go to the orchestrator
-# (`--help`); `--long 60` adds the 60 s no-loss runs at 10 kHz. See latency/README.md.
+# (`--help`); `--long 60` adds the 60 s no-loss runs at 10 kHz. See tools/latency/README.md.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 cargo build --release -p tipguard-latency -p tipguard-supervisor

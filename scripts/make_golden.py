@@ -22,11 +22,11 @@ What it does, for each size ("paper" F=6 H=19 in=25 out=5, "large" H=64 in=100 o
   * computes the forecast with PyTorch nn.LSTM / nn.Linear in float64, and asserts that the
     float64 numpy re-implementation below (`numpy_forward`) agrees to 1e-12.
 
-Also, for the training crate (training/tests/fixtures):
+Also, for the training crate (tools/training/tests/fixtures):
   * grad_<name>.json -- a gradient fixture: a model ("tiny" H=3 in=4 out=2, "odd" H=7 in=9 out=3;
     identity normalisation; small, so the committed files stay small), a few normalised input windows and targets, and PyTorch
     autograd's loss (MSE over every value) and its gradient with respect to every tensor, in
-    float64. The Rust BPTT must match it (training/tests/pytorch_gradient.rs).
+    float64. The Rust BPTT must match it (tools/training/tests/pytorch_gradient.rs).
   * r2_sklearn.json -- scikit-learn's r2_score on a few matrices (a constant column included),
     if scikit-learn is installed; skipped with a notice otherwise.
 
@@ -412,7 +412,7 @@ def build(name: str) -> tuple[str, str]:
 # ---------------------------------------------------------------------------------------------
 # Training fixtures
 
-GRAD_DIR = REPO_ROOT / "training" / "tests" / "fixtures"
+GRAD_DIR = REPO_ROOT / "tools" / "training" / "tests" / "fixtures"
 # name -> (hidden, input_len, output_len, windows, seed)
 GRAD_SIZES = {
     "tiny": (3, 4, 2, 3, 20240901),

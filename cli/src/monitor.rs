@@ -1,7 +1,7 @@
 //! `tipguard monitor`: the live view. Subscribes to the supervisor's status and commands (and
 //! with `--imu` the IMU) over iceoryx2 and serves them with the Foxglove WebSocket protocol
 //! ([`tipguard_monitor`]): in Foxglove, "Open connection", `ws://HOST:PORT`, then the layout
-//! `monitor/foxglove_layout.json`. A separate process with subscribers only: it cannot delay
+//! `tools/monitor/foxglove_layout.json`. A separate process with subscribers only: it cannot delay
 //! the supervisor, and a viewer cannot reach the command path. It runs under SCHED_IDLE (every
 //! thread, the WebSocket server's too), so on a busy computer it gets only the CPU time the
 //! supervisor, the controllers and everything else leave: the view may lag, the rover not.
@@ -59,7 +59,7 @@ pub fn run(args: Args) -> Result<(), MonitorError> {
     let forwarded = tipguard_monitor::run(&options, &SHUTDOWN, |port| {
         println!(
             "monitor: serving ws://{}:{port} (Foxglove: Open connection; layout \
-             monitor/foxglove_layout.json)",
+             tools/monitor/foxglove_layout.json)",
             args.host
         );
     })?;

@@ -508,7 +508,7 @@ impl<'a, T: Topic> Waiter<'a, T> {
                 // Consume pending events after every wait, a timed-out one too: in iceoryx2
                 // 0.10 a notification that lands while the WaitSet is returning can leave the
                 // listener's event pending but unreported, and the WaitSet then wakes only on
-                // its timeout, for good (found by the latency benchmark, latency/README.md).
+                // its timeout, for good (found by the latency benchmark, tools/latency/README.md).
                 // The caller drains the subscriber after every wake-up, so nothing consumed
                 // here is missed.
                 self.consume_events()?;
@@ -608,7 +608,7 @@ mod tests {
         stolen
     }
 
-    /// The regression test of the lost-wake-up fix (latency/README.md, "A lost-wake-up race in
+    /// The regression test of the lost-wake-up fix (tools/latency/README.md, "A lost-wake-up race in
     /// iceoryx2 0.10 events"). The race is made by hand: a notification's datagram is taken out
     /// of the socket while its state stays "notified", so every later notify sends nothing.
     /// The first wait then times out; because [`Waiter::wait`] consumes pending events after a

@@ -4,7 +4,7 @@
 //!
 //! # Channels
 //! The black box's topics, JSON with the same JSON Schemas ([`tipguard_blackbox::topic_schemas`]),
-//! so one Foxglove layout (`monitor/foxglove_layout.json`) serves the live view and a recording:
+//! so one Foxglove layout (`tools/monitor/foxglove_layout.json`) serves the live view and a recording:
 //! `/tipguard/status`, `/tipguard/command` and, with `imu`, `/tipguard/imu` (the sample with
 //! the monitor's receive time, `foreign` when another publisher than the first one sent it).
 //! Log times are the host's wall clock (Foxglove's time axis), from the stamps on the wire

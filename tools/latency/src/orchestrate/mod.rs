@@ -202,7 +202,7 @@ pub fn write_bench_policy(source: &Path, dest: &Path) -> Result<(), RunError> {
     let text = format!(
         "# The latency benchmark's policy, written by tipguard-latency: {} with\n\
          # sample_guard.stale_after_ms = {BENCH_STALE_AFTER_MS} and max_interval_ms = \
-         {BENCH_MAX_INTERVAL_MS}\n# (this VM stalls for up to 120 ms; see latency/README.md).\n{}",
+         {BENCH_MAX_INTERVAL_MS}\n# (this VM stalls for up to 120 ms; see tools/latency/README.md).\n{}",
         source.display(),
         config.to_toml_string()
     );
@@ -315,7 +315,7 @@ mod tests {
 
     #[test]
     fn the_bench_policy_is_the_shipped_one_with_the_vm_deadlines() {
-        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
         let dest =
             std::env::temp_dir().join(format!("tipguard-bench-policy-{}.toml", std::process::id()));
         write_bench_policy(&root.join("models/policy_sim.toml"), &dest).unwrap();

@@ -273,7 +273,7 @@ fn the_shipped_foxglove_layout_plots_only_served_fields() {
     assert!(checked > 10);
 }
 
-/// The minimal page (`monitor/view.html`) names every cause bit as the wire does.
+/// The minimal page (`tools/monitor/view.html`) names every cause bit as the wire does.
 #[test]
 fn the_minimal_pages_cause_table_is_the_wires() {
     let page = include_str!("../view.html");
@@ -297,7 +297,7 @@ fn the_minimal_pages_cause_table_is_the_wires() {
     );
 }
 
-/// The minimal page in a real browser, headless: Chromium opens `monitor/view.html` on a
+/// The minimal page in a real browser, headless: Chromium opens `tools/monitor/view.html` on a
 /// running monitor and shows the level, the active causes and the margin the supervisor
 /// published.
 /// Chromium is not part of CI's machine: `apt-get install chromium`, then

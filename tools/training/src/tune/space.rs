@@ -431,7 +431,7 @@ impl Space {
 mod tests {
     use super::*;
 
-    const PAPER: &str = include_str!("../../../models/tune_space.toml");
+    const PAPER: &str = include_str!("../../../../models/tune_space.toml");
 
     #[test]
     fn the_shipped_space_reads_and_round_trips_its_configurations() {

@@ -41,7 +41,7 @@ fn trials() -> Vec<Trial> {
 fn bench(c: &mut Criterion) {
     let path = concat!(
         env!("CARGO_MANIFEST_DIR"),
-        "/../lstm_kernel/tests/fixtures/golden_paper.json"
+        "/../../lstm_kernel/tests/fixtures/golden_paper.json"
     );
     let v: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(path).expect("fixture")).expect("json");

@@ -8,7 +8,7 @@ use std::process::Command;
 const ORCHESTRATOR: &str = env!("CARGO_BIN_EXE_tipguard-latency");
 
 fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
 }
 
 /// The rows of `results.csv` as header-keyed maps.

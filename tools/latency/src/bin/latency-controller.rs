@@ -154,7 +154,7 @@ fn run_iceoryx2(options: &Options, probe: &mut Probe) -> Result<Errors, String> 
             // consumes events only after a notified wake-up, so the state stays stuck.
             // Resetting it here before every sleep, and draining whatever arrived meanwhile,
             // keeps this probe's wake-ups intact. The supervisor's own Waiter has no such
-            // reset (see latency/README.md).
+            // reset (see tools/latency/README.md).
             let _ = commands.listener().try_wait(|_| {});
             if !commands.has_samples() {
                 break;

@@ -10,7 +10,7 @@ use tipguard_policies::PolicyConfig;
 use tipguard_rover_sim::{RoverProfile, closed_loop_dataset};
 
 fn shipped() -> (ModelFile, PolicyConfig) {
-    let root = concat!(env!("CARGO_MANIFEST_DIR"), "/../models/");
+    let root = concat!(env!("CARGO_MANIFEST_DIR"), "/../../models/");
     let model = ModelFile::load(format!("{root}paper_sim.json")).unwrap();
     let policy = PolicyConfig::load(format!("{root}policy_sim.toml")).unwrap();
     (model, policy.config)

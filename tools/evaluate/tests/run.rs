@@ -15,7 +15,7 @@ const DT_NS: u64 = 10_000_000;
 fn model() -> ModelFile {
     let path = concat!(
         env!("CARGO_MANIFEST_DIR"),
-        "/../lstm_kernel/tests/fixtures/golden_paper.json"
+        "/../../lstm_kernel/tests/fixtures/golden_paper.json"
     );
     let v: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
@@ -194,7 +194,7 @@ fn the_stability_guard_alone_stops_the_rolling_rover_and_is_off_in_the_shipped_p
 fn the_shipped_simulator_policy_parses_and_has_the_simulated_rovers_tip_angles() {
     let text = std::fs::read_to_string(concat!(
         env!("CARGO_MANIFEST_DIR"),
-        "/../models/policy_sim.toml"
+        "/../../models/policy_sim.toml"
     ))
     .unwrap();
     let config = PolicyConfig::from_toml_str(&text).unwrap();
@@ -410,7 +410,7 @@ impl ForecastFirst {
 /// held-out trial, with a NaN burst and a gap injected so the window resets too.
 #[test]
 fn the_decisions_are_those_of_forecasting_first_over_held_out_trials() {
-    let root = concat!(env!("CARGO_MANIFEST_DIR"), "/..");
+    let root = concat!(env!("CARGO_MANIFEST_DIR"), "/../..");
     let model = ModelFile::load(format!("{root}/models/paper_sim.json")).unwrap();
     let shipped = PolicyConfig::load(format!("{root}/models/policy_sim.toml"))
         .unwrap()

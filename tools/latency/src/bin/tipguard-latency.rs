@@ -1,6 +1,6 @@
 //! `tipguard-latency`: the end-to-end latency benchmark, every configuration in one command.
 //! Run it through `benches/latency.sh` (which builds the binaries first), from the repository
-//! root. See `latency/README.md`.
+//! root. See `tools/latency/README.md`.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
