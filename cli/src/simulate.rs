@@ -252,10 +252,22 @@ fn closed_loop(
     };
     let csv = write_trial_files(&trace.run.trial, out, !args.no_picture)?;
     let o = &trace.outcome;
+    // Whether this run tips without a supervisor and is stoppable, judged as the evaluation
+    // judges every run (the frozen stop window, on this profile's stopping model).
+    let window = tipguard_evaluate::stop_window(&entry, &profile.stopping).map_err(|source| {
+        tipguard_evaluate::ClosedLoopError::Simulate {
+            scenario: entry.scenario.name.clone(),
+            seed: entry.seed,
+            source,
+        }
+    })?;
     let json = serde_json::json!({
         "hardware_in_the_loop": args.hil.is_some(),
         "profile": profile.name,
         "outcome": o,
+        "tips_without_supervisor": window.tips_unsupervised,
+        "stoppable": window.stoppable,
+        "stop_window": window,
         "in_process_check": hil,
     });
     let path = out.join("closed_loop.json");
@@ -280,6 +292,30 @@ fn closed_loop(
             .map_or("none".to_owned(), |t| format!("{t:.2} s")),
         o.lost_time_s,
         o.duration_s
+    );
+    println!(
+        "without a supervisor it {}; {}",
+        if window.tips_unsupervised {
+            "tips over"
+        } else {
+            "stays upright"
+        },
+        match (window.tips_unsupervised, window.stoppable) {
+            (false, _) => "nothing to keep upright".to_owned(),
+            (true, true) => format!(
+                "stoppable: latched stops from {:.2} s keep it upright ({} tried)",
+                window.opens_at_s.unwrap_or(f32::NAN),
+                window.grid_stops
+            ),
+            (true, false) => format!(
+                "not stoppable: no latched stop after the window opens ({}) keeps it upright \
+                 ({} tried)",
+                window
+                    .opens_at_s
+                    .map_or("never".to_owned(), |t| format!("{t:.2} s")),
+                window.grid_stops
+            ),
+        }
     );
     if let Some(check) = &hil {
         println!("{check}");

@@ -133,18 +133,77 @@ fn table(evaluation: &ClosedLoopEvaluation) -> String {
     );
     let _ = writeln!(
         out,
-        "{:<26} {:>26} {:>26} {:>26} {:>26}",
-        "detector", "kept", "made worse", "dynamic twins stopped", "plain normal stopped"
+        "{:<26} {:>26} {:>26} {:>26} {:>26} {:>26}",
+        "detector",
+        "kept",
+        "kept of stoppable",
+        "made worse",
+        "dynamic twins stopped",
+        "plain normal stopped"
     );
     for a in &evaluation.against_no_supervisor {
         let _ = writeln!(
             out,
-            "{:<26} {:>26} {:>26} {:>26} {:>26}",
+            "{:<26} {:>26} {:>26} {:>26} {:>26} {:>26}",
             a.detector,
             a.kept.to_string(),
+            a.kept_of_stoppable.to_string(),
             a.made_worse.to_string(),
             a.twins_stopped.to_string(),
             a.normal_stopped.to_string()
+        );
+    }
+    let _ = writeln!(
+        out,
+        "\nthe stop window (frozen: tipguard_evaluate::stop_window): runs that tip over \
+         unsupervised, stoppable when a latched stop after the IMU first differs clearly from \
+         the twin's (or, without a twin, after the risk onset) keeps them upright"
+    );
+    let _ = writeln!(
+        out,
+        "{:<28} {:>5} {:>9} {:>9} {:>10} {:<30}",
+        "scenario", "seed", "opens s", "tips s", "stoppable", "saving stops s"
+    );
+    for w in evaluation
+        .stop_windows
+        .iter()
+        .filter(|w| w.tips_unsupervised)
+    {
+        let saving: Vec<String> = w
+            .saving_s
+            .iter()
+            .map(|[a, b]| format!("{a:.2}-{b:.2}"))
+            .collect();
+        let _ = writeln!(
+            out,
+            "{:<28} {:>5} {:>9} {:>9.2} {:>10} {:<30}",
+            w.scenario,
+            w.seed,
+            w.opens_at_s
+                .map_or("never".to_owned(), |t| format!("{t:.2}")),
+            w.tips_at_s.unwrap_or(f32::NAN),
+            w.stoppable,
+            if saving.is_empty() {
+                "none".to_owned()
+            } else {
+                saving.join(", ")
+            }
+        );
+    }
+    let _ = writeln!(out, "\nper family, of the runs that tip over unsupervised");
+    let _ = writeln!(
+        out,
+        "{:<26} {:<22} {:>26} {:>26}",
+        "detector", "family", "kept", "kept of stoppable"
+    );
+    for r in &evaluation.stoppable_by_family {
+        let _ = writeln!(
+            out,
+            "{:<26} {:<22} {:>26} {:>26}",
+            r.detector,
+            r.family,
+            r.kept.to_string(),
+            r.kept_of_stoppable.to_string()
         );
     }
     let _ = writeln!(

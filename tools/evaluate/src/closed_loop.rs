@@ -31,6 +31,7 @@ use crate::baselines::{Detector, DetectorInput, ErrorKind, FixedThresholds, Tilt
 use crate::run::{
     ALL_THREE, LEARNED_ALONE, SHIPPED, STABILITY_GUARD_ALONE, TILT_GUARD_ALONE, policy_variants,
 };
+use crate::stop_window::{StopWindow, stop_window};
 
 /// No supervisor: the rover drives the scenario whatever happens.
 pub const NO_SUPERVISOR: &str = "no_supervisor";
@@ -234,11 +235,84 @@ pub struct AgainstNoSupervisor {
     pub twins_stopped: Proportion,
     /// Of the other normal-driving runs, those it stops at least once.
     pub normal_stopped: Proportion,
+    /// Of the stoppable runs (crate::stop_window), those it keeps upright.
+    pub kept_of_stoppable: Proportion,
+}
+
+/// One detector on one family's runs that tip without a supervisor (a dynamic family, or
+/// `catalogue` for the catalogue's risk scenarios): how many, how many are stoppable, and how
+/// many of each it keeps upright.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct StoppableByFamily {
+    /// The detector.
+    pub detector: String,
+    /// The family.
+    pub family: String,
+    /// Of its runs that tip without a supervisor, those it keeps upright.
+    pub kept: Proportion,
+    /// Of its stoppable runs, those it keeps upright.
+    pub kept_of_stoppable: Proportion,
+}
+
+/// Each detector but [`NO_SUPERVISOR`], per family ([`StoppableByFamily`]), from the outcomes
+/// and the runs' stop windows (a run without its window is not counted).
+pub fn kept_of_stoppable(outcomes: &[Outcome], windows: &[StopWindow]) -> Vec<StoppableByFamily> {
+    let family = |w: &StopWindow| w.family.clone().unwrap_or_else(|| "catalogue".to_owned());
+    let mut families: Vec<String> = windows
+        .iter()
+        .filter(|w| w.tips_unsupervised)
+        .map(family)
+        .collect();
+    families.sort();
+    families.dedup();
+    let mut rows = Vec::new();
+    for &detector in CLOSED_LOOP_DETECTORS
+        .iter()
+        .filter(|&&d| d != NO_SUPERVISOR)
+    {
+        for f in &families {
+            let runs: Vec<(&Outcome, &StopWindow)> = outcomes
+                .iter()
+                .filter(|o| o.detector == detector)
+                .filter_map(|o| {
+                    let w = window_of(windows, o)?;
+                    (w.tips_unsupervised && family(w) == *f).then_some((o, w))
+                })
+                .collect();
+            if runs.is_empty() {
+                continue;
+            }
+            let kept = |only_stoppable: bool| {
+                let of: Vec<_> = runs
+                    .iter()
+                    .filter(|(_, w)| !only_stoppable || w.stoppable)
+                    .collect();
+                Proportion::new(of.iter().filter(|(o, _)| !o.tipped).count(), of.len())
+            };
+            rows.push(StoppableByFamily {
+                detector: detector.to_owned(),
+                family: f.clone(),
+                kept: kept(false),
+                kept_of_stoppable: kept(true),
+            });
+        }
+    }
+    rows
+}
+
+fn window_of<'a>(windows: &'a [StopWindow], o: &Outcome) -> Option<&'a StopWindow> {
+    windows
+        .iter()
+        .find(|w| w.scenario == o.scenario && w.seed == o.seed)
 }
 
 /// Each detector but [`NO_SUPERVISOR`] against it, in [`CLOSED_LOOP_DETECTORS`] order; a run
-/// without its `no_supervisor` counterpart is not counted. Empty without `no_supervisor` runs.
-pub fn against_no_supervisor(outcomes: &[Outcome]) -> Vec<AgainstNoSupervisor> {
+/// without its `no_supervisor` counterpart is not counted, nor a run without its stop window
+/// in `kept_of_stoppable`. Empty without `no_supervisor` runs.
+pub fn against_no_supervisor(
+    outcomes: &[Outcome],
+    windows: &[StopWindow],
+) -> Vec<AgainstNoSupervisor> {
     let unsupervised = |o: &Outcome| {
         outcomes
             .iter()
@@ -274,6 +348,16 @@ pub fn against_no_supervisor(outcomes: &[Outcome]) -> Vec<AgainstNoSupervisor> {
                 ),
                 twins_stopped: stopped(&twins),
                 normal_stopped: stopped(&plain),
+                kept_of_stoppable: {
+                    let stoppable: Vec<_> = tips
+                        .iter()
+                        .filter(|(o, _)| window_of(windows, o).is_some_and(|w| w.stoppable))
+                        .collect();
+                    Proportion::new(
+                        stoppable.iter().filter(|(o, _)| !o.tipped).count(),
+                        stoppable.len(),
+                    )
+                },
             })
         })
         .collect()
@@ -286,6 +370,11 @@ pub struct ClosedLoopEvaluation {
     pub summaries: Vec<ClosedLoopSummary>,
     /// Each detector against no supervisor at all, run by run (what a headline may claim).
     pub against_no_supervisor: Vec<AgainstNoSupervisor>,
+    /// Each detector per family, on the runs that tip without a supervisor and the stoppable.
+    pub stoppable_by_family: Vec<StoppableByFamily>,
+    /// The stop window of every risk run (crate::stop_window; a run that stays upright
+    /// without a supervisor is not scanned).
+    pub stop_windows: Vec<StopWindow>,
     /// Each risk episode's stop: lead needed against lead had.
     pub leads: Vec<EpisodeLead>,
     /// Every run.
@@ -729,37 +818,58 @@ pub fn evaluate_closed_loop(
     let jobs: Vec<(usize, &str)> = (0..entries.len())
         .flat_map(|e| detectors.iter().map(move |&d| (e, d)))
         .collect();
-    let threads = threads.clamp(1, jobs.len().max(1));
-    let mut results: Vec<Option<Result<Outcome, ClosedLoopError>>> =
-        (0..jobs.len()).map(|_| None).collect();
-    std::thread::scope(|scope| {
-        let chunks: Vec<_> = results
-            .chunks_mut(jobs.len().div_ceil(threads).max(1))
-            .enumerate()
-            .map(|(c, slots)| {
-                let start = c * jobs.len().div_ceil(threads).max(1);
-                let jobs = &jobs;
-                scope.spawn(move || {
-                    for (k, slot) in slots.iter_mut().enumerate() {
-                        let (e, d) = jobs[start + k];
-                        *slot = Some(run_closed_loop(model, config, &entries[e], d, stopping));
-                    }
-                })
-            })
-            .collect();
-        for c in chunks {
-            // A panicking run is a bug; let it surface.
-            c.join().expect("a closed-loop run panicked");
-        }
-    });
-    let outcomes = results
-        .into_iter()
-        .map(|r| r.expect("every job ran"))
-        .collect::<Result<Vec<_>, _>>()?;
+    let outcomes = parallel_map(&jobs, threads, |&(e, d)| {
+        run_closed_loop(model, config, &entries[e], d, stopping)
+    })
+    .into_iter()
+    .collect::<Result<Vec<_>, _>>()?;
+    // The stop window of every risk run (one open-loop run each; a scan only where it tips).
+    let risk: Vec<&DatasetEntry> = entries
+        .iter()
+        .filter(|e| !is_normal_driving(&e.scenario.name))
+        .collect();
+    let stop_windows = parallel_map(&risk, threads, |e| {
+        stop_window(e, stopping).map_err(|source| ClosedLoopError::Simulate {
+            scenario: e.scenario.name.clone(),
+            seed: e.seed,
+            source,
+        })
+    })
+    .into_iter()
+    .collect::<Result<Vec<_>, _>>()?;
     Ok(ClosedLoopEvaluation {
         summaries: summarise(&outcomes),
-        against_no_supervisor: against_no_supervisor(&outcomes),
+        against_no_supervisor: against_no_supervisor(&outcomes, &stop_windows),
+        stoppable_by_family: kept_of_stoppable(&outcomes, &stop_windows),
+        stop_windows,
         leads: episode_leads(&outcomes),
         outcomes,
     })
+}
+
+/// `f` of every item on `threads` threads, each taking the next item as it is free (the runs
+/// differ in cost by a hundredfold: a stop window scans), in the items' order.
+fn parallel_map<T: Sync, R: Send>(
+    items: &[T],
+    threads: usize,
+    f: impl Fn(&T) -> R + Sync,
+) -> Vec<R> {
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let done = std::sync::Mutex::new(Vec::with_capacity(items.len()));
+    std::thread::scope(|scope| {
+        for _ in 0..threads.clamp(1, items.len().max(1)) {
+            scope.spawn(|| {
+                loop {
+                    let k = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                    let Some(item) = items.get(k) else { break };
+                    let r = f(item);
+                    done.lock().expect("no run panics holding it").push((k, r));
+                }
+            });
+        }
+    });
+    // A panicking run is a bug: the scope has propagated it.
+    let mut done = done.into_inner().expect("no run panicked holding it");
+    done.sort_by_key(|(k, _)| *k);
+    done.into_iter().map(|(_, r)| r).collect()
 }

@@ -38,6 +38,7 @@ mod evaluation;
 mod metrics;
 mod r2;
 mod run;
+mod stop_window;
 
 pub use baselines::{
     Detector, DetectorInput, ErrorKind, FixedThresholds, Telemanom, TiltLimit, dynamic_threshold,
@@ -46,8 +47,8 @@ pub use baselines::{
 pub use closed_loop::{
     AgainstNoSupervisor, CLOSED_LOOP_DETECTORS, ClosedLoopError, ClosedLoopEvaluation,
     ClosedLoopSummary, ClosedLoopTrace, EpisodeLead, NO_SUPERVISOR, ORACLE, Outcome, Proportion,
-    against_no_supervisor, closed_loop_outcome, episode_leads, evaluate_closed_loop,
-    run_closed_loop, run_closed_loop_traced, summarise,
+    StoppableByFamily, against_no_supervisor, closed_loop_outcome, episode_leads,
+    evaluate_closed_loop, kept_of_stoppable, run_closed_loop, run_closed_loop_traced, summarise,
 };
 pub use curve::{CURVE_DETECTORS, CurveError, CurvePoint, retilt, stop_curve};
 pub use evaluation::{
@@ -62,6 +63,9 @@ pub use run::{
     ALL_THREE, DetectorTimeline, LEARNED_ALONE, LEARNED_AND_STABILITY, RunError, SHIPPED,
     STABILITY_GUARD_ALONE, TILT_AND_STABILITY, TILT_GUARD_ALONE, TickTrace, imu_readings,
     policy_variants, replay_policy, run_trial,
+};
+pub use stop_window::{
+    CLEAR_DIFFERENCE, COARSE_S, FINE_SPAN_S, GRID_S, REFINE_S, StopWindow, WindowOpens, stop_window,
 };
 pub use tipguard_policies::Level;
 pub use tipguard_trials::Events;

@@ -205,8 +205,48 @@ fn runs_are_counted_against_no_supervisor_with_wilson_intervals() {
         // A run without its unsupervised counterpart: not counted.
         run("tip_over_crater_rim_drop", 9, SHIPPED, false, false, 1),
     ];
-    let counted = against_no_supervisor(&outcomes);
+    // The slide is stoppable, the ridge crest not (synthetic windows).
+    let window = |scenario: &str, family: &str, stoppable: bool| tipguard_evaluate::StopWindow {
+        scenario: scenario.to_owned(),
+        seed: 1,
+        family: Some(family.to_owned()),
+        tips_unsupervised: true,
+        tips_at_s: Some(10.0),
+        opens: tipguard_evaluate::WindowOpens::Twin,
+        opens_at_s: Some(5.0),
+        saving_s: if stoppable {
+            vec![[6.0, 8.0]]
+        } else {
+            Vec::new()
+        },
+        stoppable,
+        grid_stops: 50,
+    };
+    let windows = vec![
+        window("tip_over_slip_cross_slope", "slip_cross_slope", true),
+        window("tip_over_ridge_crest", "ridge_crest", false),
+    ];
+    let counted = against_no_supervisor(&outcomes, &windows);
     assert_eq!(counted.len(), 1, "{counted:?}");
+    assert_eq!(
+        (
+            counted[0].kept_of_stoppable.count,
+            counted[0].kept_of_stoppable.of
+        ),
+        (1, 1)
+    );
+    let by_family = tipguard_evaluate::kept_of_stoppable(&outcomes, &windows);
+    let row = |f: &str| {
+        let r = by_family.iter().find(|r| r.family == f).unwrap();
+        (
+            r.kept.count,
+            r.kept.of,
+            r.kept_of_stoppable.count,
+            r.kept_of_stoppable.of,
+        )
+    };
+    assert_eq!(row("slip_cross_slope"), (1, 1, 1, 1));
+    assert_eq!(row("ridge_crest"), (0, 1, 0, 0));
     let a = &counted[0];
     assert_eq!(a.detector, SHIPPED);
     assert_eq!((a.kept.count, a.kept.of), (1, 2));
@@ -219,7 +259,7 @@ fn runs_are_counted_against_no_supervisor_with_wilson_intervals() {
     assert_eq!((none.low, (none.high * 100.0).round()), (0.0, 15.0));
     assert_eq!(Proportion::new(0, 0).to_string(), "0 of 0 (0 to 100 %)");
     assert!(
-        against_no_supervisor(&outcomes[1..2]).is_empty(),
+        against_no_supervisor(&outcomes[1..2], &windows).is_empty(),
         "no unsupervised runs"
     );
 }
@@ -264,4 +304,53 @@ fn a_stop_the_brakes_do_not_follow_raises_the_alarm_and_one_they_follow_does_not
         assert_eq!(*level, Level::EmergencyStop);
         assert!(cause.contains(Cause::STOP_INEFFECTIVE), "{cause:?}");
     }
+}
+
+/// Issue 31 item 2, the frozen stop window on a real run: a training-split boulder tip-over
+/// (seed 3) tips without a supervisor; its window opens where its IMU first differs clearly
+/// from its twin's; a stop at the first grid time after that still saves it, and the last
+/// saving stop is refined between two grid times, before the tip-over. A normal run is not
+/// scanned.
+#[test]
+fn the_stop_window_of_a_boulder_tip_over_opens_at_its_twin_and_saves_it() {
+    use tipguard_evaluate::{GRID_S, WindowOpens, stop_window};
+    let entries = tipguard_rover_sim::closed_loop_train_dataset();
+    let entry = entries
+        .iter()
+        .find(|e| e.scenario.name == "tip_over_boulder_cross_slope" && e.seed == 3)
+        .unwrap();
+    let stopping = RoverProfile::asguard().stopping;
+    let w = stop_window(entry, &stopping).unwrap();
+    assert!(w.tips_unsupervised, "{w:?}");
+    assert_eq!(
+        (w.opens, w.family.as_deref()),
+        (WindowOpens::Twin, Some("boulder_cross_slope"))
+    );
+    let (opens, tips) = (
+        f64::from(w.opens_at_s.unwrap()),
+        f64::from(w.tips_at_s.unwrap()),
+    );
+    assert!(opens < tips, "{w:?}");
+    assert!(w.stoppable, "{w:?}");
+    let first_grid = (opens / GRID_S - 1e-9).ceil() * GRID_S;
+    assert!(
+        (f64::from(w.saving_s[0][0]) - first_grid).abs() < 1e-4,
+        "a stop at the window's opening saves it: {w:?}"
+    );
+    let [_, last] = *w.saving_s.last().unwrap();
+    let last = f64::from(last);
+    assert!(last >= first_grid && last < tips, "{w:?}");
+    // Every grid time in the last 4 s was tried (the window is shorter than that).
+    assert_eq!(
+        w.grid_stops,
+        ((tips / GRID_S - 1e-9).ceil() - (opens / GRID_S - 1e-9).ceil()) as usize,
+        "{w:?}"
+    );
+
+    let normal = entries
+        .iter()
+        .find(|e| tipguard_rover_sim::is_normal_driving(&e.scenario.name))
+        .unwrap();
+    let n = stop_window(normal, &stopping).unwrap();
+    assert!(!n.tips_unsupervised && n.grid_stops == 0, "{n:?}");
 }
