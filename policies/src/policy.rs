@@ -150,6 +150,9 @@ pub struct Policy {
     stopped_since_ns: Option<u64>,
     /// The motion guard's last reading showed motion.
     moving: bool,
+    /// When that reading was taken (tick time): a stop is judged only on a reading taken
+    /// once it is due, never on one from before it (a dropout while driving).
+    motion_at_ns: Option<u64>,
 }
 
 impl Policy {
@@ -212,6 +215,7 @@ impl Policy {
             judge_motion_after_ns: config.stop_check.judge_after_ns(),
             stopped_since_ns: None,
             moving: false,
+            motion_at_ns: None,
         })
     }
 
@@ -330,6 +334,7 @@ impl Policy {
             }
             if let Some(motion) = &input.motion {
                 self.moving = motion.moving();
+                self.motion_at_ns = Some(input.now_ns);
             }
             if let (Some(residual), Some(start)) = (&input.residual, self.window_start_seq) {
                 let first_valid = start.saturating_add(self.shape.input_len as u64 - 1);
@@ -475,10 +480,11 @@ impl Policy {
             offer(Level::EmergencyStop, Cause::RESTART);
         }
         // Stop effectiveness: a stop that has held for the stopping time and its margin, and
-        // the rover still moves.
-        let judged = self
-            .stopped_since_ns
-            .is_some_and(|since| now_ns.saturating_sub(since) >= self.judge_motion_after_ns);
+        // a reading taken since then shows the rover still moving.
+        let judged = self.stopped_since_ns.is_some_and(|since| {
+            let due = since.saturating_add(self.judge_motion_after_ns);
+            now_ns >= due && self.motion_at_ns.is_some_and(|at| at >= due)
+        });
         if self.stop_check && judged && self.moving {
             offer(Level::EmergencyStop, Cause::STOP_INEFFECTIVE);
         }
@@ -1088,6 +1094,33 @@ mod tests {
             assert!(d.cause.contains(Cause::STOP_INEFFECTIVE));
         }
         assert_eq!(p.reset(seq * PERIOD_NS).unwrap().level, Level::SlowDown);
+    }
+
+    /// Review, red first: the rover drives (its motion score 2), then the IMU goes silent.
+    /// The stale stop (protective, not latched) was judged on the last reading from before
+    /// the silence, so every dropout while driving became a latched STOP_INEFFECTIVE with no
+    /// evidence. Only a reading taken once the stop is due to be judged counts.
+    #[test]
+    fn motion_seen_before_a_dropout_is_not_judged_against_the_stale_stop() {
+        let mut p = policy();
+        for seq in 0..200 {
+            p.step(&moving_tick(seq, Level::Nominal, 2.0));
+        }
+        let judge = crate::StopCheckConfig::default().judge_after_ns();
+        let stale = ms_to_ns(crate::SampleGuardConfig::default().stale_after_ms);
+        let mut now = 199 * PERIOD_NS;
+        let mut stopped = false;
+        while now < 199 * PERIOD_NS + stale + judge + 500 * MS {
+            now += PERIOD_NS;
+            let d = p.check_deadline(now);
+            stopped |= d.level == Level::EmergencyStop;
+            assert!(
+                !d.active.contains(Cause::STOP_INEFFECTIVE),
+                "judged on a reading from before the stop, at {now} ns"
+            );
+        }
+        assert!(stopped, "the silence stops the rover");
+        assert!(!p.is_latched(), "the stale stop stays protective");
     }
 
     #[test]

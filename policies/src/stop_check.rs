@@ -15,9 +15,11 @@
 //! The policy ([`crate::Policy`]) judges the score only while a stop is in force: once an
 //! EmergencyStop has been published for `stopping_time_ms` (the rover's stopping model:
 //! actuation delay plus top speed over braking deceleration, from its profile) plus
-//! `margin_ms`, a moving score requests EmergencyStop `STOP_INEFFECTIVE`. It latches (the
-//! operator must look at a rover that did not stop), and a reset is refused while the rover
-//! still moves.
+//! `margin_ms`, a moving score from a sample taken since then requests EmergencyStop
+//! `STOP_INEFFECTIVE` (a reading from before, the last one of a dropout, is never judged). It
+//! latches (the operator must look at a rover that did not stop), and once the stop is judged
+//! a reset is refused while the rover still moves; before that the rover may still be braking
+//! and a reset of the stop's own cause is the operator's call, as without the check.
 //!
 //! What it cannot see: a rover sliding at constant velocity without vibration or rotation on
 //! a smooth surface looks at rest to an accelerometer and a gyro alike.
@@ -156,8 +158,9 @@ impl MotionGuard {
     }
 
     /// One raw sample (m/s^2, rad/s; the sensor frame serves: only norms are used) at its
-    /// stamp. A non-finite sample leaves the guard as it was; a hole longer than five slow
-    /// time constants starts the mean afresh, with the score as it was.
+    /// stamp. A non-finite sample, or one stamped at or before the last, leaves the guard as
+    /// it was (the sample guard rejects the latter before the tick feeds it); a hole longer
+    /// than five slow time constants starts the mean afresh, with the score as it was.
     ///
     /// # Real-time
     /// Does not allocate, lock or block.
