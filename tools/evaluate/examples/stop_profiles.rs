@@ -1,0 +1,101 @@
+//! Issue 31 item 3, a first measurement of the stop itself: the shipped supervisor in the
+//! closed loop of the training runs (`closed_loop_train_dataset`, the split a choice may be
+//! made on), each run once with no supervisor and once with tipguard, under the profile's
+//! brake-and-hold stop (1 m/s^2) and under controlled stops at lower decelerations (IEC
+//! 60204-1 category 1: the drive brakes more gently to rest, then holds). Detection is the
+//! same in each; what changes is what a stop does to the rover. Counted against no supervisor
+//! run by run (`against_no_supervisor`, Wilson intervals).
+//!
+//! `cargo run --release -p tipguard-evaluate --example stop_profiles -- [THREADS]`
+//!
+//! A crawl (a low speed ceiling instead of a stop) needs the command to carry the profile
+//! (`SafetyCommand.stop_profile`) into the controller model, which is not built yet.
+
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use tipguard_evaluate::{NO_SUPERVISOR, Outcome, SHIPPED, against_no_supervisor, run_closed_loop};
+use tipguard_lstm_kernel::ModelFile;
+use tipguard_policies::PolicyConfig;
+use tipguard_rover_sim::{RoverProfile, StoppingModel, closed_loop_train_dataset};
+
+fn main() {
+    let threads: usize = std::env::args()
+        .nth(1)
+        .map_or(2, |t| t.parse().expect("THREADS is a number"));
+    let model = ModelFile::load("models/paper_sim.json").expect("run from the repository root");
+    let config = PolicyConfig::load("models/policy_sim.toml").unwrap().config;
+    let entries = closed_loop_train_dataset();
+    let profile = RoverProfile::asguard().stopping;
+    println!(
+        "{} training runs x 2 detectors per stop, {threads} threads",
+        entries.len()
+    );
+    for decel in [profile.braking_decel_mps2, 0.5, 0.25] {
+        let stopping = StoppingModel {
+            braking_decel_mps2: decel,
+            ..profile
+        };
+        let jobs: Vec<(usize, &str)> = (0..entries.len())
+            .flat_map(|e| [NO_SUPERVISOR, SHIPPED].map(|d| (e, d)))
+            .collect();
+        let next = AtomicUsize::new(0);
+        let outcomes = Mutex::new(Vec::<(usize, Outcome)>::new());
+        let start = std::time::Instant::now();
+        std::thread::scope(|s| {
+            for _ in 0..threads {
+                s.spawn(|| {
+                    loop {
+                        let k = next.fetch_add(1, Ordering::Relaxed);
+                        let Some(&(e, d)) = jobs.get(k) else { break };
+                        let o = run_closed_loop(&model, &config, &entries[e], d, &stopping)
+                            .expect("closed loop");
+                        outcomes.lock().unwrap().push((k, o));
+                    }
+                });
+            }
+        });
+        let mut outcomes = outcomes.into_inner().unwrap();
+        outcomes.sort_by_key(|(k, _)| *k);
+        let outcomes: Vec<Outcome> = outcomes.into_iter().map(|(_, o)| o).collect();
+        let a = against_no_supervisor(&outcomes, &[]);
+        let t = a
+            .iter()
+            .find(|a| a.detector == SHIPPED)
+            .expect("tipguard's counts");
+        let tipped_unsupervised = outcomes
+            .iter()
+            .filter(|o| o.detector == NO_SUPERVISOR && o.tipped)
+            .count();
+        println!(
+            "brake {decel} m/s^2 then hold: {tipped_unsupervised} tip unsupervised; kept {}; \
+             made worse {}; twins stopped {}; plain normal stopped {} ({:.0} s)",
+            t.kept,
+            t.made_worse,
+            t.twins_stopped,
+            t.normal_stopped,
+            start.elapsed().as_secs_f64()
+        );
+        for o in outcomes
+            .iter()
+            .filter(|o| o.detector == SHIPPED && !o.normal)
+        {
+            let u = outcomes
+                .iter()
+                .find(|u| {
+                    u.detector == NO_SUPERVISOR && u.scenario == o.scenario && u.seed == o.seed
+                })
+                .expect("its unsupervised run");
+            if u.tipped || o.tipped {
+                println!(
+                    "  {} s{}: unsupervised {}, tipguard {} (stop at {:?} s)",
+                    o.scenario,
+                    o.seed,
+                    if u.tipped { "tips" } else { "upright" },
+                    if o.tipped { "tips" } else { "upright" },
+                    o.first_stop_s
+                );
+            }
+        }
+    }
+}
