@@ -300,6 +300,44 @@ fn bench_full_tick(c: &mut Criterion) {
         })
     });
 
+    // The same with the stop check's motion guard, as the shipped tick runs it (issue 30
+    // item 6): its added cost per tick.
+    let mut guard = SampleGuard::new(&config.sample_guard);
+    let mut scorer = ResidualScorer::from_config(&config.detector, SHAPE.output_len).unwrap();
+    let mut tilt = TiltGuard::new(&config.tilt);
+    let mut motion = MotionGuard::new(&config.stop_check);
+    let mut policy = Policy::new(&config, SHAPE).unwrap();
+    let mut seq = 0u64;
+    group.bench_function("guard_scorer_tilt_motion_policy", |b| {
+        b.iter(|| {
+            let raw = reading(seq);
+            seq += 1;
+            let verdict = guard.check(black_box(&raw), raw.stamp_ns);
+            if verdict.reset_window {
+                scorer.reset();
+            }
+            let (mut residual, mut reading_tilt, mut reading_motion) = (None, None, None);
+            if verdict.accepted {
+                let mut x = raw.values;
+                x[2] -= G;
+                residual = scorer.push(raw.seq, &x, Some(&forecast)).unwrap();
+                let (accel, gyro) = (raw.accel_mps2(), raw.gyro_radps());
+                reading_tilt = Some(tilt.update(raw.stamp_ns, accel, gyro));
+                reading_motion = Some(motion.update(raw.stamp_ns, accel, gyro));
+            }
+            black_box(policy.step(&PolicyInput {
+                now_ns: raw.stamp_ns,
+                seq: raw.seq,
+                verdict,
+                residual,
+                tilt: reading_tilt,
+                stability: None,
+                motion: reading_motion,
+                overruns: 0,
+            }))
+        })
+    });
+
     let mut naive_scorer = NaiveScorer {
         output_len: SHAPE.output_len,
         pending: Vec::new(),
