@@ -277,20 +277,49 @@ pub fn run_case(setup: &Setup, case: &Case, index: usize) -> Result<CaseResult, 
     })
 }
 
-/// Writes the model file at `model` to `out` with its `imu_rate_hz` set to `rate_hz`.
+/// Writes the model file at `model` to `out` with its `imu_rate_hz` set to `rate_hz`, sealed
+/// anew (`ModelFile::to_json_string`): the supervisor refuses a model whose seal does not
+/// match its content, and the rate is content.
 fn model_at_rate(
     model: &std::path::Path,
     rate_hz: f64,
     out: &std::path::Path,
 ) -> Result<std::path::PathBuf, RunError> {
-    let file_error = |path: &std::path::Path| {
-        let path = path.to_owned();
-        move |source| RunError::File { path, source }
+    let invalid = |path: &std::path::Path, e: String| RunError::File {
+        path: path.to_owned(),
+        source: std::io::Error::new(std::io::ErrorKind::InvalidData, e),
     };
-    let text = std::fs::read_to_string(model).map_err(file_error(model))?;
-    let mut doc: serde_json::Value = serde_json::from_str(&text)
-        .map_err(|e| file_error(model)(std::io::Error::new(std::io::ErrorKind::InvalidData, e)))?;
-    doc["imu_rate_hz"] = serde_json::json!(rate_hz);
-    std::fs::write(out, doc.to_string()).map_err(file_error(out))?;
+    let mut file =
+        tipguard_lstm_kernel::ModelFile::load(model).map_err(|e| invalid(model, e.to_string()))?;
+    file.check_seal()
+        .map_err(|e| invalid(model, e.to_string()))?;
+    file.imu_rate_hz = Some(rate_hz);
+    std::fs::write(out, file.to_json_string()).map_err(|source| RunError::File {
+        path: out.to_owned(),
+        source,
+    })?;
     Ok(out.to_owned())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Found re-running the benchmark after issue 30's model seal: the copy of the model at
+    /// the case's rate kept the shipped model's seal, so every iceoryx2 case at 1 and 10 kHz
+    /// was refused by the supervisor ("its content does not match its seal"). The copy must be
+    /// a sealed model that says the case's rate.
+    #[test]
+    fn the_model_at_the_cases_rate_is_sealed_and_says_that_rate() {
+        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+        let out = std::env::temp_dir().join(format!(
+            "tipguard-latency-model-{}.json",
+            std::process::id()
+        ));
+        model_at_rate(&root.join("models/paper_sim.json"), 1000.0, &out).unwrap();
+        let model = tipguard_lstm_kernel::ModelFile::load(&out).unwrap();
+        let _ = std::fs::remove_file(&out);
+        assert_eq!(model.imu_rate_hz, Some(1000.0));
+        model.check_seal().unwrap();
+    }
 }
