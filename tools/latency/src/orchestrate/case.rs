@@ -53,10 +53,7 @@ fn read_recording(dir: &Path) -> Result<Recorded, RunError> {
 /// [`RunError`] naming the process that failed and its log.
 pub fn run_case(setup: &Setup, case: &Case, index: usize) -> Result<CaseResult, RunError> {
     let dir = setup.out.join(format!("{index:02}-{}", case.label()));
-    std::fs::create_dir_all(&dir).map_err(|source| RunError::File {
-        path: dir.clone(),
-        source,
-    })?;
+    fresh_dir(&dir)?;
     // A tool of the benchmark, started with its stderr in `ROLE.err` in the case's folder.
     let start = |tool: &str, role: &str, args: &[String]| {
         Proc::spawn(
@@ -277,6 +274,20 @@ pub fn run_case(setup: &Setup, case: &Case, index: usize) -> Result<CaseResult, 
     })
 }
 
+/// Empties (or makes) a case's own folder: a case starts from nothing of an earlier run (its
+/// latch store above all: the supervisor's store is never made over another, so a second run
+/// of the benchmark failed every iceoryx2 case).
+fn fresh_dir(dir: &std::path::Path) -> Result<(), RunError> {
+    let error = |source| RunError::File {
+        path: dir.to_owned(),
+        source,
+    };
+    if dir.exists() {
+        std::fs::remove_dir_all(dir).map_err(error)?;
+    }
+    std::fs::create_dir_all(dir).map_err(error)
+}
+
 /// Writes the model file at `model` to `out` with its `imu_rate_hz` set to `rate_hz`, sealed
 /// anew (`ModelFile::to_json_string`): the supervisor refuses a model whose seal does not
 /// match its content, and the rate is content.
@@ -309,6 +320,20 @@ mod tests {
     /// the case's rate kept the shipped model's seal, so every iceoryx2 case at 1 and 10 kHz
     /// was refused by the supervisor ("its content does not match its seal"). The copy must be
     /// a sealed model that says the case's rate.
+    /// Found re-running the benchmark: the second run found the first run's latch store in
+    /// each case's folder and refused to make one over it, failing every iceoryx2 case.
+    #[test]
+    fn a_case_starts_from_an_empty_folder() {
+        let dir =
+            std::env::temp_dir().join(format!("tipguard-latency-case-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        std::fs::write(dir.join("latch"), "an earlier run's store").unwrap();
+        fresh_dir(&dir).unwrap();
+        assert!(dir.is_dir());
+        assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 0);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
     #[test]
     fn the_model_at_the_cases_rate_is_sealed_and_says_that_rate() {
         let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
