@@ -256,59 +256,22 @@ fn bench_policy_step(c: &mut Criterion) {
     group.finish();
 }
 
-fn bench_full_tick(c: &mut Criterion) {
-    let config = PolicyConfig::default();
-    let mut group = c.benchmark_group("policies_tick");
-    group
-        .warm_up_time(Duration::from_secs(1))
-        .measurement_time(Duration::from_secs(3));
-    // A forecast that is off by a little, so the residuals are non-zero.
-    let forecast: Vec<f32> = (0..SHAPE.output_len * AXES)
-        .map(|i| (i % 7) as f32 * 0.01)
-        .collect();
-
+/// One tick of the rules' stages (guard, scorer, tilt guard, with `motion` the stop check's
+/// motion guard, then the policy), benchmarked as `name`.
+fn bench_tick(
+    group: &mut criterion::BenchmarkGroup<'_, criterion::measurement::WallTime>,
+    name: &str,
+    config: &PolicyConfig,
+    forecast: &[f32],
+    motion: bool,
+) {
     let mut guard = SampleGuard::new(&config.sample_guard);
     let mut scorer = ResidualScorer::from_config(&config.detector, SHAPE.output_len).unwrap();
     let mut tilt = TiltGuard::new(&config.tilt);
-    let mut policy = Policy::new(&config, SHAPE).unwrap();
+    let mut motion_guard = motion.then(|| MotionGuard::new(&config.stop_check));
+    let mut policy = Policy::new(config, SHAPE).unwrap();
     let mut seq = 0u64;
-    group.bench_function("guard_scorer_tilt_policy", |b| {
-        b.iter(|| {
-            let raw = reading(seq);
-            seq += 1;
-            let verdict = guard.check(black_box(&raw), raw.stamp_ns);
-            if verdict.reset_window {
-                scorer.reset();
-            }
-            let (mut residual, mut reading_tilt) = (None, None);
-            if verdict.accepted {
-                let mut x = raw.values;
-                x[2] -= G;
-                residual = scorer.push(raw.seq, &x, Some(&forecast)).unwrap();
-                reading_tilt = Some(tilt.update(raw.stamp_ns, raw.accel_mps2(), raw.gyro_radps()));
-            }
-            black_box(policy.step(&PolicyInput {
-                now_ns: raw.stamp_ns,
-                seq: raw.seq,
-                verdict,
-                residual,
-                tilt: reading_tilt,
-                stability: None,
-                motion: None,
-                overruns: 0,
-            }))
-        })
-    });
-
-    // The same with the stop check's motion guard, as the shipped tick runs it (issue 30
-    // item 6): its added cost per tick.
-    let mut guard = SampleGuard::new(&config.sample_guard);
-    let mut scorer = ResidualScorer::from_config(&config.detector, SHAPE.output_len).unwrap();
-    let mut tilt = TiltGuard::new(&config.tilt);
-    let mut motion = MotionGuard::new(&config.stop_check);
-    let mut policy = Policy::new(&config, SHAPE).unwrap();
-    let mut seq = 0u64;
-    group.bench_function("guard_scorer_tilt_motion_policy", |b| {
+    group.bench_function(name, |b| {
         b.iter(|| {
             let raw = reading(seq);
             seq += 1;
@@ -320,10 +283,12 @@ fn bench_full_tick(c: &mut Criterion) {
             if verdict.accepted {
                 let mut x = raw.values;
                 x[2] -= G;
-                residual = scorer.push(raw.seq, &x, Some(&forecast)).unwrap();
+                residual = scorer.push(raw.seq, &x, Some(forecast)).unwrap();
                 let (accel, gyro) = (raw.accel_mps2(), raw.gyro_radps());
                 reading_tilt = Some(tilt.update(raw.stamp_ns, accel, gyro));
-                reading_motion = Some(motion.update(raw.stamp_ns, accel, gyro));
+                reading_motion = motion_guard
+                    .as_mut()
+                    .map(|g| g.update(raw.stamp_ns, accel, gyro));
             }
             black_box(policy.step(&PolicyInput {
                 now_ns: raw.stamp_ns,
@@ -337,6 +302,35 @@ fn bench_full_tick(c: &mut Criterion) {
             }))
         })
     });
+}
+
+fn bench_full_tick(c: &mut Criterion) {
+    let config = PolicyConfig::default();
+    let mut group = c.benchmark_group("policies_tick");
+    group
+        .warm_up_time(Duration::from_secs(1))
+        .measurement_time(Duration::from_secs(3));
+    // A forecast that is off by a little, so the residuals are non-zero.
+    let forecast: Vec<f32> = (0..SHAPE.output_len * AXES)
+        .map(|i| (i % 7) as f32 * 0.01)
+        .collect();
+
+    bench_tick(
+        &mut group,
+        "guard_scorer_tilt_policy",
+        &config,
+        &forecast,
+        false,
+    );
+    // The same with the stop check's motion guard, as the shipped tick runs it (issue 30
+    // item 6): its added cost per tick.
+    bench_tick(
+        &mut group,
+        "guard_scorer_tilt_motion_policy",
+        &config,
+        &forecast,
+        true,
+    );
 
     let mut naive_scorer = NaiveScorer {
         output_len: SHAPE.output_len,

@@ -10,9 +10,7 @@
 //! first stop, every 50 ms, or `-- --borealtc FILE...` for the motion score on real driving
 //! (BorealTC's `time,wx,wy,wz,ax,ay,az` files: a Husky driving, never at rest for long).
 
-use std::sync::Mutex;
-
-use tipguard_evaluate::{Outcome, SHIPPED};
+use tipguard_evaluate::SHIPPED;
 use tipguard_lstm_kernel::ModelFile;
 use tipguard_policies::PolicyConfig;
 use tipguard_rover_sim::{RoverProfile, StoppingModel, closed_loop_train_dataset};
@@ -53,43 +51,27 @@ fn main() {
         if held_out { "held-out" } else { "training" }
     );
     for (name, stopping) in [("profile brakes", braking), ("failed brakes", failed)] {
-        let next = Mutex::new(0usize);
-        let outcomes = Mutex::new(Vec::<(Outcome, bool)>::new());
-        std::thread::scope(|s| {
-            for _ in 0..threads {
-                s.spawn(|| {
-                    loop {
-                        let i = {
-                            let mut n = next.lock().unwrap();
-                            *n += 1;
-                            *n - 1
-                        };
-                        let Some(entry) = entries.get(i) else { break };
-                        let t = tipguard_evaluate::run_closed_loop_traced(
-                            &model, &config, entry, SHIPPED, &stopping, None,
-                        )
-                        .expect("closed loop");
-                        // The ground truth: the stop did not hold, the rover moved after
-                        // the judging time of its first stop (5 cm or more along the ground,
-                        // or its tilt changed by 2 degrees or more: a slide, a creep, a tip).
-                        let truth = t.run.trial.truth().unwrap_or(&[]);
-                        // A rover that tipped over did not come to a safe rest either.
-                        let moved = t.outcome.tipped
-                            || t.outcome.first_stop_s.is_some_and(|stop| {
-                                let from = ((stop + judged_s) * 100.0).round() as usize;
-                                let d = &t.run.distance_m;
-                                let tilt = |k: usize| truth[k].tilt_rad().to_degrees();
-                                from < d.len()
-                                    && ((from..d.len()).any(|k| (d[k] - d[from]).abs() >= 0.05)
-                                        || (from..truth.len())
-                                            .any(|k| (tilt(k) - tilt(from)).abs() >= 2.0))
-                            });
-                        outcomes.lock().unwrap().push((t.outcome, moved));
-                    }
+        let outcomes = tipguard_evaluate::parallel_map(&entries, threads, |entry| {
+            let t = tipguard_evaluate::run_closed_loop_traced(
+                &model, &config, entry, SHIPPED, &stopping, None,
+            )
+            .expect("closed loop");
+            // The ground truth: the stop did not hold, the rover moved after the judging time
+            // of its first stop (5 cm or more along the ground, or its tilt changed by 2
+            // degrees or more: a slide, a creep, a tip). A rover that tipped over did not come
+            // to a safe rest either.
+            let truth = t.run.trial.truth().unwrap_or(&[]);
+            let moved = t.outcome.tipped
+                || t.outcome.first_stop_s.is_some_and(|stop| {
+                    let from = ((stop + judged_s) * 100.0).round() as usize;
+                    let d = &t.run.distance_m;
+                    let tilt = |k: usize| truth[k].tilt_rad().to_degrees();
+                    from < d.len()
+                        && ((from..d.len()).any(|k| (d[k] - d[from]).abs() >= 0.05)
+                            || (from..truth.len()).any(|k| (tilt(k) - tilt(from)).abs() >= 2.0))
                 });
-            }
+            (t.outcome, moved)
         });
-        let outcomes = outcomes.into_inner().unwrap();
         let stopped: Vec<_> = outcomes.iter().filter(|(o, _)| o.stops > 0).collect();
         let count = |alarm: bool, moved: bool| {
             stopped

@@ -11,9 +11,6 @@
 //! A crawl (a low speed ceiling instead of a stop) needs the command to carry the profile
 //! (`SafetyCommand.stop_profile`) into the controller model, which is not built yet.
 
-use std::sync::Mutex;
-use std::sync::atomic::{AtomicUsize, Ordering};
-
 use tipguard_evaluate::{NO_SUPERVISOR, Outcome, SHIPPED, against_no_supervisor, run_closed_loop};
 use tipguard_lstm_kernel::ModelFile;
 use tipguard_policies::PolicyConfig;
@@ -39,25 +36,10 @@ fn main() {
         let jobs: Vec<(usize, &str)> = (0..entries.len())
             .flat_map(|e| [NO_SUPERVISOR, SHIPPED].map(|d| (e, d)))
             .collect();
-        let next = AtomicUsize::new(0);
-        let outcomes = Mutex::new(Vec::<(usize, Outcome)>::new());
         let start = std::time::Instant::now();
-        std::thread::scope(|s| {
-            for _ in 0..threads {
-                s.spawn(|| {
-                    loop {
-                        let k = next.fetch_add(1, Ordering::Relaxed);
-                        let Some(&(e, d)) = jobs.get(k) else { break };
-                        let o = run_closed_loop(&model, &config, &entries[e], d, &stopping)
-                            .expect("closed loop");
-                        outcomes.lock().unwrap().push((k, o));
-                    }
-                });
-            }
+        let outcomes: Vec<Outcome> = tipguard_evaluate::parallel_map(&jobs, threads, |&(e, d)| {
+            run_closed_loop(&model, &config, &entries[e], d, &stopping).expect("closed loop")
         });
-        let mut outcomes = outcomes.into_inner().unwrap();
-        outcomes.sort_by_key(|(k, _)| *k);
-        let outcomes: Vec<Outcome> = outcomes.into_iter().map(|(_, o)| o).collect();
         let a = against_no_supervisor(&outcomes, &[]);
         let t = a
             .iter()

@@ -849,7 +849,7 @@ pub fn evaluate_closed_loop(
 
 /// `f` of every item on `threads` threads, each taking the next item as it is free (the runs
 /// differ in cost by a hundredfold: a stop window scans), in the items' order.
-fn parallel_map<T: Sync, R: Send>(
+pub fn parallel_map<T: Sync, R: Send>(
     items: &[T],
     threads: usize,
     f: impl Fn(&T) -> R + Sync,

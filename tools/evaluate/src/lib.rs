@@ -48,7 +48,8 @@ pub use closed_loop::{
     AgainstNoSupervisor, CLOSED_LOOP_DETECTORS, ClosedLoopError, ClosedLoopEvaluation,
     ClosedLoopSummary, ClosedLoopTrace, EpisodeLead, NO_SUPERVISOR, ORACLE, Outcome, Proportion,
     StoppableByFamily, against_no_supervisor, closed_loop_outcome, episode_leads,
-    evaluate_closed_loop, kept_of_stoppable, run_closed_loop, run_closed_loop_traced, summarise,
+    evaluate_closed_loop, kept_of_stoppable, parallel_map, run_closed_loop, run_closed_loop_traced,
+    summarise,
 };
 pub use curve::{CURVE_DETECTORS, CurveError, CurvePoint, retilt, stop_curve};
 pub use evaluation::{
