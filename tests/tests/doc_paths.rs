@@ -12,6 +12,16 @@ fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
 }
 
+/// Folders that hold build output, VCS data or caches: never repository paths, even where they
+/// exist (CI builds in the clone, so `target/` is there; a developer's may be elsewhere).
+const NOT_OURS: [&str; 4] = ["target", ".git", "node_modules", "__pycache__"];
+
+/// Whether a path whose first component is `first` names something of this repository: an
+/// entry of the top level or of the Markdown file's folder `dir`, and not build output.
+fn names_repository_entry(first: &str, top: &[String], dir: &Path) -> bool {
+    !NOT_OURS.contains(&first) && (top.iter().any(|t| t == first) || dir.join(first).exists())
+}
+
 /// Every `.md` file under `dir`, outside build output, VCS data and caches.
 fn markdown_files(dir: &Path, out: &mut Vec<PathBuf>) {
     let Ok(entries) = std::fs::read_dir(dir) else {
@@ -21,11 +31,7 @@ fn markdown_files(dir: &Path, out: &mut Vec<PathBuf>) {
         let path = entry.path();
         let name = entry.file_name().to_string_lossy().into_owned();
         if path.is_dir() {
-            if !matches!(
-                name.as_str(),
-                "target" | ".git" | "node_modules" | "__pycache__"
-            ) && !name.starts_with('.')
-            {
+            if !NOT_OURS.contains(&name.as_str()) && !name.starts_with('.') {
                 markdown_files(&path, out);
             }
         } else if name.ends_with(".md") {
@@ -81,8 +87,7 @@ fn every_repository_path_named_in_the_markdown_files_exists() {
         let dir = file.parent().unwrap();
         for path in tokens(&text).into_iter().filter_map(as_path) {
             let first = path.split('/').next().unwrap_or_default();
-            let ours = top.iter().any(|t| t == first) || dir.join(first).exists();
-            if !ours {
+            if !names_repository_entry(first, &top, dir) {
                 continue;
             }
             checked += 1;
@@ -115,6 +120,12 @@ fn the_scan_takes_repository_paths_and_leaves_the_rest() {
     assert_eq!(as_path("../shared/data/borealtc/*/*.csv"), None);
     assert_eq!(as_path("./config/iceoryx2.toml"), None);
     assert_eq!(as_path("/tmp/out"), None);
+    // Build output is not the repository's, even where a build put it at the top level (CI
+    // builds in its clone: stop 38 failed on `target/latency/report.md`).
+    let top = ["target".to_string(), "core".to_string()];
+    let dir = root();
+    assert!(!names_repository_entry("target", &top, &dir));
+    assert!(names_repository_entry("core", &top, &dir));
     assert_eq!(
         tokens("see `a/b.rs` and [x](c/d.md)"),
         vec!["a/b.rs", "c/d.md"]
