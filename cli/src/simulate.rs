@@ -1,4 +1,5 @@
-//! `tipguard simulate`: one scenario of the catalogue to a trial (CSV, JSON sidecar, PNG), or
+//! `tipguard simulate`: one scenario of the catalogue or a scenario file of your own
+//! (`--scenario-file`) to a trial (CSV, JSON sidecar, PNG), or
 //! a whole dataset (`default`: train and held-out trials; `normal`: held-out normal driving;
 //! `dynamic`: the dynamic tip-over families;
 //! with `manifest.json`) with a progress bar.
@@ -22,9 +23,18 @@ use crate::hil::{HilError, HilRover};
 /// Arguments of `tipguard simulate`.
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// A scenario of the catalogue (`--list` prints them).
-    #[arg(long, conflicts_with = "dataset", required_unless_present_any = ["dataset", "list"])]
+    /// A scenario of the catalogue (`--list` prints them; each is `scenarios/<name>.toml`).
+    #[arg(
+        long,
+        conflicts_with_all = ["dataset", "scenario_file"],
+        required_unless_present_any = ["dataset", "list", "scenario_file"]
+    )]
     scenario: Option<String>,
+    /// A scenario file of your own (TOML: terrain, start, drive, duration, hazard and the
+    /// rover profile; the format is the catalogue's, `scenarios/*.toml`). Its rover is the
+    /// file's, so `--profile` does not go with it.
+    #[arg(long, value_name = "FILE", conflicts_with_all = ["dataset", "profile"])]
+    scenario_file: Option<PathBuf>,
     /// The scenario's seed (the same seed gives the same bytes).
     #[arg(long, default_value_t = 1)]
     seed: u64,
@@ -81,6 +91,9 @@ pub struct Args {
 /// Why `tipguard simulate` failed.
 #[derive(Debug, thiserror::Error)]
 pub enum SimulateCommandError {
+    /// The scenario file cannot be used.
+    #[error(transparent)]
+    ScenarioFile(#[from] tipguard_rover_sim::ScenarioFileError),
     /// The scenario is not in the catalogue.
     #[error("unknown scenario {name:?}; the catalogue has: {}", SCENARIOS.join(", "))]
     UnknownScenario {
@@ -172,10 +185,19 @@ pub fn run(args: Args) -> Result<(), SimulateCommandError> {
         );
         return Ok(());
     }
-    let name = args.scenario.clone().unwrap_or_default();
-    let s = scenario(&name)
-        .ok_or_else(|| SimulateCommandError::UnknownScenario { name: name.clone() })?
-        .with_rover(&profile);
+    let (s, profile, profile_path) = match &args.scenario_file {
+        Some(file) => {
+            let f = Scenario::load_with_rover(file)?;
+            (f.scenario, f.profile, f.profile_path)
+        }
+        None => {
+            let name = args.scenario.clone().unwrap_or_default();
+            let s = scenario(&name)
+                .ok_or_else(|| SimulateCommandError::UnknownScenario { name: name.clone() })?
+                .with_rover(&profile);
+            (s, profile, profile_path)
+        }
+    };
     if args.closed_loop {
         return closed_loop(&args, s, (&profile, &profile_path), &out);
     }

@@ -40,6 +40,21 @@ pub struct StoppingModel {
     /// The fastest the rover drives, in m/s: with the two above, how long a stop takes at
     /// worst ([`StoppingModel::stopping_time_s`]), which the stop check waits for.
     pub top_speed_mps: f32,
+    /// A crawl instead of an immediate stop (`SafetyCommand.stop_profile` CRAWL), in the
+    /// simulator's controller model only: issue 31 item 3 measures it on the training split
+    /// before any profile may choose it, so it is not a profile key (`None`: brake and hold).
+    #[serde(skip)]
+    pub crawl: Option<Crawl>,
+}
+
+/// How a crawl stop is carried out: the drive keeps at most `scale` of the commanded speed for
+/// `for_s` after the stop's first command acts, then brakes to rest and holds.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Crawl {
+    /// The speed ceiling while crawling, a fraction of the commanded speed in [0, 1].
+    pub scale: f32,
+    /// How long the crawl lasts before brake and hold, in s.
+    pub for_s: f32,
 }
 
 impl StoppingModel {
@@ -375,6 +390,7 @@ mod tests {
             actuation_delay_s: 0.05,
             braking_decel_mps2: 1.0,
             top_speed_mps: 0.5,
+            crawl: None,
         };
         assert!((s.required_lead_s(0.3, 0.01) - 0.36).abs() < 1e-6);
         assert!((s.stopping_time_s() - 0.55).abs() < 1e-6);

@@ -2,19 +2,18 @@
 //! closed loop of the training runs (`closed_loop_train_dataset`, the split a choice may be
 //! made on), each run once with no supervisor and once with tipguard, under the profile's
 //! brake-and-hold stop (1 m/s^2) and under controlled stops at lower decelerations (IEC
-//! 60204-1 category 1: the drive brakes more gently to rest, then holds). Detection is the
-//! same in each; what changes is what a stop does to the rover. Counted against no supervisor
-//! run by run (`against_no_supervisor`, Wilson intervals).
+//! 60204-1 category 1: the drive brakes more gently to rest, then holds) and under crawls (the
+//! drive keeps a low ceiling of the commanded speed for a while, then brakes and holds:
+//! `SafetyCommand.stop_profile` CRAWL in the simulator's controller model, `Crawl`). Detection
+//! is the same in each; what changes is what a stop does to the rover. Counted against no
+//! supervisor run by run (`against_no_supervisor`, Wilson intervals).
 //!
 //! `cargo run --release -p tipguard-evaluate --example stop_profiles -- [THREADS]`
-//!
-//! A crawl (a low speed ceiling instead of a stop) needs the command to carry the profile
-//! (`SafetyCommand.stop_profile`) into the controller model, which is not built yet.
 
 use tipguard_evaluate::{NO_SUPERVISOR, Outcome, SHIPPED, against_no_supervisor, run_closed_loop};
 use tipguard_lstm_kernel::ModelFile;
 use tipguard_policies::PolicyConfig;
-use tipguard_rover_sim::{RoverProfile, StoppingModel, closed_loop_train_dataset};
+use tipguard_rover_sim::{Crawl, RoverProfile, StoppingModel, closed_loop_train_dataset};
 
 fn main() {
     let threads: usize = std::env::args()
@@ -25,21 +24,42 @@ fn main() {
     let entries = closed_loop_train_dataset();
     let profile = RoverProfile::asguard().stopping;
     println!(
-        "{} training runs x 2 detectors per stop, {threads} threads",
+        "{} training runs, once without a supervisor, then with tipguard per stop; {threads} threads",
         entries.len()
     );
-    for decel in [profile.braking_decel_mps2, 0.5, 0.25] {
-        let stopping = StoppingModel {
-            braking_decel_mps2: decel,
-            ..profile
-        };
-        let jobs: Vec<(usize, &str)> = (0..entries.len())
-            .flat_map(|e| [NO_SUPERVISOR, SHIPPED].map(|d| (e, d)))
-            .collect();
+    let entry_ids: Vec<usize> = (0..entries.len()).collect();
+    // Without a supervisor no stop is commanded: one run per entry serves every manoeuvre.
+    let unsupervised: Vec<Outcome> = tipguard_evaluate::parallel_map(&entry_ids, threads, |&e| {
+        run_closed_loop(&model, &config, &entries[e], NO_SUPERVISOR, &profile).expect("closed loop")
+    });
+    let brake = |decel: f32| StoppingModel {
+        braking_decel_mps2: decel,
+        ..profile
+    };
+    let crawl = |scale: f32, for_s: f32| StoppingModel {
+        crawl: Some(Crawl { scale, for_s }),
+        ..profile
+    };
+    let manoeuvres = [
+        (
+            format!("brake {} m/s^2 then hold", profile.braking_decel_mps2),
+            profile,
+        ),
+        ("brake 0.5 m/s^2 then hold".to_owned(), brake(0.5)),
+        ("brake 0.25 m/s^2 then hold".to_owned(), brake(0.25)),
+        ("crawl at 0.5 for 2 s".to_owned(), crawl(0.5, 2.0)),
+        ("crawl at 0.25 for 2 s".to_owned(), crawl(0.25, 2.0)),
+        ("crawl at 0.25 for 5 s".to_owned(), crawl(0.25, 5.0)),
+        ("crawl at 0.1 for 5 s".to_owned(), crawl(0.1, 5.0)),
+    ];
+    for (name, stopping) in &manoeuvres {
         let start = std::time::Instant::now();
-        let outcomes: Vec<Outcome> = tipguard_evaluate::parallel_map(&jobs, threads, |&(e, d)| {
-            run_closed_loop(&model, &config, &entries[e], d, &stopping).expect("closed loop")
-        });
+        let mut outcomes: Vec<Outcome> =
+            tipguard_evaluate::parallel_map(&entry_ids, threads, |&e| {
+                run_closed_loop(&model, &config, &entries[e], SHIPPED, stopping)
+                    .expect("closed loop")
+            });
+        outcomes.extend(unsupervised.iter().cloned());
         let a = against_no_supervisor(&outcomes, &[]);
         let t = a
             .iter()
@@ -50,7 +70,7 @@ fn main() {
             .filter(|o| o.detector == NO_SUPERVISOR && o.tipped)
             .count();
         println!(
-            "brake {decel} m/s^2 then hold: {tipped_unsupervised} tip unsupervised; kept {}; \
+            "{name}: {tipped_unsupervised} tip unsupervised; kept {}; \
              made worse {}; twins stopped {}; plain normal stopped {} ({:.0} s)",
             t.kept,
             t.made_worse,

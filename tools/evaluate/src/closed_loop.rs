@@ -19,7 +19,7 @@ use tipguard_lstm_kernel::ModelFile;
 use tipguard_policies::{ImuSample, Level, PolicyConfig, TipAngles};
 use tipguard_rover_sim::{
     ClosedLoopRun, DatasetEntry, Governor, OpenLoop, RISK_MARGIN_RAD, SimulateError, StoppingModel,
-    is_normal_driving, simulate_closed_loop,
+    simulate_closed_loop,
 };
 use tipguard_trials::{GroundTruth, ImuVector, TIPPED_TILT_RAD};
 use tipguard_wire::{
@@ -732,7 +732,7 @@ pub fn closed_loop_outcome(
         scenario: scenario.name.clone(),
         seed: entry.seed,
         detector: detector.to_owned(),
-        normal: is_normal_driving(&scenario.name),
+        normal: scenario.is_normal_driving(),
         tipped: truth.iter().any(|g| g.tilt_rad() >= TIPPED_TILT_RAD),
         min_margin_rad,
         danger_at_s: time_s(danger.min(stamps.len().saturating_sub(1))),
@@ -826,7 +826,7 @@ pub fn evaluate_closed_loop(
     // The stop window of every risk run (one open-loop run each; a scan only where it tips).
     let risk: Vec<&DatasetEntry> = entries
         .iter()
-        .filter(|e| !is_normal_driving(&e.scenario.name))
+        .filter(|e| !e.scenario.is_normal_driving())
         .collect();
     let stop_windows = parallel_map(&risk, threads, |e| {
         stop_window(e, stopping).map_err(|source| ClosedLoopError::Simulate {

@@ -6,10 +6,11 @@
 //! window opens, keeps it upright to the end of the run:
 //! - **the window opens** where its IMU first differs clearly from its twin's: the same
 //!   dynamic family and seed with the hazard at the twin's harmless size, on the run's own
-//!   terrain variant, by more than [`CLEAR_DIFFERENCE`] (0.2 m/s^2 or rad/s) on some axis, sample
-//!   by sample. Before it no causal detector can treat the run and its twin apart. A catalogue
-//!   scenario has no twin; its window opens at its ground-truth risk onset (the margin first
-//!   below `RISK_MARGIN_RAD`, the oracle's moment);
+//!   terrain variant and rover, by more than [`CLEAR_DIFFERENCE`] (0.2 m/s^2 or rad/s) on some
+//!   axis, sample by sample. Before it no causal detector can treat the run and its twin apart.
+//!   A scenario in no family, or in one without a twin in the catalogue (a user's own family),
+//!   has no twin; its window opens at its ground-truth risk onset (the margin first below
+//!   `RISK_MARGIN_RAD`, the oracle's moment);
 //! - **the grid**: latched stops at every [`GRID_S`] (0.1 s) over the last [`FINE_SPAN_S`]
 //!   (4 s) before the open-loop tip-over (exclusive), and before that, from the window's
 //!   opening (rounded up to the grid), every [`COARSE_S`] (0.5 s), refined to the 0.1 s grid
@@ -26,8 +27,8 @@
 //! answer.
 
 use tipguard_rover_sim::{
-    DatasetEntry, RISK_MARGIN_RAD, SimulateError, StepAt, StoppingModel, dynamic_variant, scenario,
-    simulate, simulate_closed_loop,
+    DatasetEntry, RISK_MARGIN_RAD, SimulateError, StepAt, StoppingModel, scenario, simulate,
+    simulate_closed_loop,
 };
 use tipguard_trials::{TIPPED_TILT_RAD, Trial};
 
@@ -100,7 +101,7 @@ pub fn stop_window(
     let open = simulate(s, entry.seed)?;
     let stamp_s = |trial: &Trial, i: usize| trial.stamps_ns()[i] as f64 * 1e-9;
     let tips_at = tip_index(&open).map(|i| stamp_s(&open, i));
-    let family = dynamic_variant(&s.name).map(|(f, _)| f.to_owned());
+    let family = s.family.clone();
     let mut window = StopWindow {
         scenario: s.name.clone(),
         seed: entry.seed,
@@ -116,12 +117,17 @@ pub fn stop_window(
     let Some(tips_at) = tips_at else {
         return Ok(window);
     };
-    let opens_at = match &family {
-        Some(f) => {
-            let mut twin = scenario(f).expect("every dynamic family has its twin");
-            // The twin on the run's own terrain variant: only the hazard's size differs.
+    // A family of the catalogue has its twin there; a user's family without one opens at
+    // the risk onset, as a run in no family does.
+    let twin = family.as_deref().and_then(scenario);
+    let opens_at = match twin {
+        Some(mut twin) => {
+            // The twin on the run's own terrain variant and rover: only the hazard's size
+            // differs.
             twin.terrain.bumps = s.terrain.bumps;
             twin.terrain.random_rocks = s.terrain.random_rocks;
+            twin.rover = s.rover.clone();
+            twin.imu = s.imu.clone();
             let twin = simulate(&twin, entry.seed)?;
             let at = open
                 .samples()

@@ -1,9 +1,34 @@
-//! Explores a dynamic family: simulates it at several severities and seeds and prints each
-//! outcome (tipped or not, the smallest margin, the risk onsets and point of no return).
+//! Explores a dynamic family: simulates its tip-over file (`scenarios/tip_over_FAMILY.toml`)
+//! at several severities and seeds and prints each outcome (tipped or not, the smallest
+//! margin, the risk onsets and point of no return).
 //!
 //! `cargo run -p tipguard-rover-sim --example sweep -- FAMILY SPEED SEV[,SEV..] SEED[,SEED..]`
 
-use tipguard_rover_sim::{build_dynamic, events, simulate};
+use tipguard_rover_sim::{Drive, Scenario, events, scenario, simulate};
+
+/// The family's scenario at `severity` and `speed_mps`: its feature's size set in the
+/// tip-over's file (what each family's severity means is in its files' descriptions).
+fn at_severity(family: &str, severity: f32, speed_mps: f32) -> Scenario {
+    let mut s = scenario(&format!("tip_over_{family}")).expect("a dynamic family");
+    let t = &mut s.terrain;
+    match family {
+        "boulder_cross_slope" | "rock_strike_descent" => t.rocks[0].protrusion_m = severity,
+        "crater_rim_drop" => t.craters[0].depth_m = severity,
+        // Ramps add their gradients: the second turns the 15 degree rise into the descent.
+        "ridge_crest" => {
+            t.ramps[1].angle_deg = -(15f32.to_radians().tan() + severity.to_radians().tan())
+                .atan()
+                .to_degrees()
+        }
+        "slip_cross_slope" if severity == 0.0 => t.rocks.clear(),
+        "slip_cross_slope" => t.rocks.iter_mut().for_each(|r| r.protrusion_m = severity),
+        other => panic!("no severity for family {other}"),
+    }
+    if let Drive::Script(segments) = &mut s.drive {
+        segments.iter_mut().for_each(|g| g.speed_mps = speed_mps);
+    }
+    s
+}
 
 fn list<T: std::str::FromStr>(s: Option<&String>, what: &str) -> Vec<T> {
     s.map(|s| s.split(',').filter_map(|x| x.parse().ok()).collect())
@@ -31,7 +56,7 @@ fn main() {
                 loop {
                     let k = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
                     let Some(&(sev, seed)) = jobs.get(k) else { break };
-                    let scenario = build_dynamic(&family, sev, speed).expect("unknown family");
+                    let scenario = at_severity(&family, sev, speed);
                     let trial = simulate(&scenario, seed).expect("simulate");
                     let truth = trial.truth().unwrap();
                     let (i_min, m_min) = truth

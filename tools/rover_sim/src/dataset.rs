@@ -261,7 +261,7 @@ pub fn closed_loop_train_dataset() -> Vec<DatasetEntry> {
         .into_iter()
         .chain(dynamic_dataset())
         .filter(|e| e.split == Split::Train)
-        .filter(|e| risk(&e.scenario.name) || crate::is_normal_driving(&e.scenario.name))
+        .filter(|e| risk(&e.scenario.name) || e.scenario.is_normal_driving())
         .collect()
 }
 

@@ -11,6 +11,7 @@ use crate::rng::Rng;
 /// standard deviations as sigma_d = density * sqrt(rate) and sigma_bias_step =
 /// random_walk * sqrt(1 / rate).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct ImuConfig {
     /// Output rate, in Hz (100, as in the paper).
     pub rate_hz: u32,

@@ -10,14 +10,15 @@
 //!   random bumps), rocks and boulders as sphere colliders, and friction patches applied per
 //!   contact through a rapier contact-modification hook.
 //! - [`Scenario`]: terrain, start, [`Drive`] (scripted [`Segment`]s or waypoint following),
-//!   duration, rover and [`ImuConfig`]. [`scenario`] looks one up by name in the catalogue
-//!   ([`SCENARIOS`]).
+//!   duration, [`Hazard`], rover and [`ImuConfig`]; a TOML file ([`Scenario::load`]), so a
+//!   rover team describes its own ground. [`scenario`] looks one up by name in the catalogue
+//!   ([`SCENARIOS`]), whose files are `scenarios/<name>.toml`.
 //! - The dynamic families ([`DYNAMIC_FAMILIES`], [`Variant`]): tip-overs that inertia drives
 //!   (a boulder under the uphill wheels on a cross slope, a crater rim under the downhill
 //!   wheels, a ridge crest at speed, a rock strike at speed on a descent, a slide on loose soil
 //!   into a curb), each a normal-driving twin, a near miss and a tip-over; their point of no
 //!   return comes from the [`energy_margin`] (the motion toward an edge) as well as the static
-//!   one. [`build_dynamic`] makes a family at any severity (the `sweep` example explores one).
+//!   one. The `sweep` example explores a family at other severities.
 //! - [`default_dataset`] and [`write_dataset`]: a paper-like dataset (60 trials, 301,533
 //!   samples, the dynamic families' first held-out seeds included; [`dynamic_dataset`] is the
 //!   families alone, 75 trials), train and held-out split, a `manifest.json` with every trial's events, on
@@ -115,6 +116,7 @@ mod plot;
 mod rng;
 mod rover;
 mod scenario;
+mod scenario_file;
 mod sim;
 mod terrain;
 mod tilt;
@@ -127,13 +129,13 @@ pub use dataset::{
     normal_dataset, write_dataset, write_trial_files,
 };
 pub use dynamic::{
-    DYNAMIC_FAMILIES, Variant, build as build_dynamic, dynamic_scenario_names, dynamic_variant,
-    is_dynamic_twin,
+    DYNAMIC_FAMILIES, Variant, dynamic_scenario_names, dynamic_variant, is_dynamic_twin,
 };
 pub use imu::{ImuConfig, ImuErrors, MountFilter};
 pub use plot::{PlotError, label_shade, plot_trial};
 pub use rng::Rng;
-pub use scenario::{Drive, Scenario, Segment, Start, StartJitter};
+pub use scenario::{Drive, Hazard, Scenario, Segment, Start, StartJitter};
+pub use scenario_file::{ScenarioFileError, ScenarioWithRover};
 pub use sim::{
     AFTER_TIP_S, ClosedLoopRun, GRAVITY_MPS2, Governor, MERGE_GAP_S, OpenLoop,
     RISK_CLEAR_MARGIN_RAD, RISK_MARGIN_RAD, SLIP_CLEAR_RATIO, SLIP_MAX_WINDOW_S, SLIP_RATIO_LIMIT,
@@ -143,4 +145,6 @@ pub use sim::{
 pub use terrain::{Crater, FrictionPatch, Ramp, Rock, Terrain, TerrainSpec};
 pub use tilt::{TiltDirection, tilt_table_tip_angle};
 pub use tipguard_profile::RoverConfig;
-pub use tipguard_profile::{ASGUARD_TOML, HUSKY_TOML, ProfileError, RoverProfile, StoppingModel};
+pub use tipguard_profile::{
+    ASGUARD_TOML, Crawl, HUSKY_TOML, ProfileError, RoverProfile, StoppingModel,
+};

@@ -8,6 +8,7 @@ use crate::terrain::TerrainSpec;
 
 /// One leg of a scripted (manual) manoeuvre: hold a speed and a yaw rate for a while.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Segment {
     /// How long, in s.
     pub duration_s: f32,
@@ -17,8 +18,9 @@ pub struct Segment {
     pub yaw_rate_radps: f32,
 }
 
-/// How the rover is driven.
+/// How the rover is driven (in a scenario file, `[drive]` with `script` or `waypoints`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
 pub enum Drive {
     /// Scripted manual manoeuvre; after the last segment the rover stands still.
     Script(Vec<Segment>),
@@ -46,6 +48,7 @@ pub struct Start {
 /// Seeded variation of the start, so that trials of one scenario differ by more than their
 /// bumps: the start moves by up to `position_m` in x and y and turns by up to `heading_deg`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct StartJitter {
     /// Largest offset along each of x and y, in m (0.1).
     pub position_m: f32,
@@ -62,6 +65,19 @@ impl Default for StartJitter {
     }
 }
 
+/// What a scenario is to the evaluation (a scenario file's `hazard`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Hazard {
+    /// Normal driving: every stop is a false one (a dynamic family's twin too).
+    Normal,
+    /// A run that may come close to tipping or tip: a near miss, a tip-over, a steep slope.
+    /// Whether it tips is measured (its run without a supervisor), never taken from the file.
+    Risk,
+    /// Wheel slip and sliding without a tip-over risk: neither normal driving nor a risk run.
+    Slip,
+}
+
 /// A complete description of one simulated trial; with a seed it fixes the trial exactly.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Scenario {
@@ -69,6 +85,11 @@ pub struct Scenario {
     pub name: String,
     /// One line for people.
     pub description: String,
+    /// What the run is to the evaluation.
+    pub hazard: Hazard,
+    /// The dynamic family the scenario belongs to (`ridge_crest`), if any: per-family tables
+    /// group its runs.
+    pub family: Option<String>,
     /// The ground.
     pub terrain: TerrainSpec,
     /// Start pose.
@@ -102,7 +123,13 @@ impl Scenario {
         self
     }
 
-    /// A scenario with the default rover, IMU and physics rate, 1 s settling.
+    /// Whether every stop in this scenario is a false one.
+    pub fn is_normal_driving(&self) -> bool {
+        self.hazard == Hazard::Normal
+    }
+
+    /// Normal driving with the default rover, IMU and physics rate, 1 s settling, in no
+    /// family (the catalogue's scenarios are files: [`crate::scenario`]).
     pub fn new(
         name: &str,
         description: &str,
@@ -114,6 +141,8 @@ impl Scenario {
         Scenario {
             name: name.to_owned(),
             description: description.to_owned(),
+            hazard: Hazard::Normal,
+            family: None,
             terrain,
             start,
             start_jitter: StartJitter::default(),

@@ -5,12 +5,12 @@ use tipguard_trials::{
     Events, GroundTruth, ImuVector, Label, TIPPED_TILT_RAD, Trial, TrialMeta, TrialSource,
 };
 
-use crate::StoppingModel;
 use crate::imu::{ImuErrors, MountFilter};
 use crate::rng::Rng;
 use crate::rover::{LEFT_WHEELS, RIGHT_WHEELS, Rover};
 use crate::scenario::{Drive, Scenario};
 use crate::terrain::{FrictionHooks, Terrain};
+use crate::{Crawl, StoppingModel};
 
 /// Standard gravity, in m/s^2: the one constant the guards judge by too
 /// ([`tipguard_policies::STANDARD_GRAVITY_MPS2`]).
@@ -171,6 +171,9 @@ struct Actuator {
     applied: f32,
     delay_s: f32,
     decel_mps2: f32,
+    crawl: Option<Crawl>,
+    /// While a crawl stop is under way: when it ends and the rover brakes to rest.
+    crawl_until_s: Option<f32>,
 }
 
 impl Actuator {
@@ -181,12 +184,31 @@ impl Actuator {
             applied: 1.0,
             delay_s: stopping.actuation_delay_s,
             decel_mps2: stopping.braking_decel_mps2,
+            crawl: stopping.crawl,
+            crawl_until_s: None,
         }
     }
 
+    /// `limit` is commanded at `t_s`. With a crawl, a stop (limit 0) is carried out as the
+    /// crawl's ceiling for its time from the stop's first command, then 0; any limit above 0
+    /// ends the crawl (a reset), so the next stop crawls again.
     fn command(&mut self, t_s: f32, limit: f32) {
-        self.pending
-            .push_back((t_s + self.delay_s, limit.clamp(0.0, 1.0)));
+        let limit = limit.clamp(0.0, 1.0);
+        let limit = match self.crawl {
+            Some(crawl) if limit == 0.0 => {
+                let until = *self.crawl_until_s.get_or_insert(t_s + crawl.for_s);
+                if t_s < until {
+                    crawl.scale.clamp(0.0, 1.0)
+                } else {
+                    0.0
+                }
+            }
+            _ => {
+                self.crawl_until_s = None;
+                limit
+            }
+        };
+        self.pending.push_back((t_s + self.delay_s, limit));
     }
 
     /// The scale to apply at `t_s` to a commanded speed of `speed_mps`, `dt` after the last.

@@ -10,6 +10,7 @@ use crate::rover::{GROUND_GROUP, ROVER_GROUP};
 /// A planar ramp: flat up to `start_m` along `azimuth_rad`, then rising at `angle_deg` for
 /// `length_m`, then a plateau; both edges are rounded over 1 m so no wheel meets a crease.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Ramp {
     /// Slope angle, in degrees (15 to 35 in the paper's trials).
     pub angle_deg: f32,
@@ -23,6 +24,7 @@ pub struct Ramp {
 
 /// A crater: a bowl of `depth_m` and `radius_m` with a raised rim.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Crater {
     /// Centre in the world x-y plane, in m.
     pub centre_m: [f32; 2],
@@ -38,6 +40,7 @@ pub struct Crater {
 
 /// A rock or boulder: a sphere sunk into the ground.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Rock {
     /// Position in the world x-y plane, in m.
     pub at_m: [f32; 2],
@@ -49,6 +52,7 @@ pub struct Rock {
 
 /// A disc of different ground friction (loose soil about 0.3 to 0.5, firm 0.8 to 1.0).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct FrictionPatch {
     /// Centre in the world x-y plane, in m.
     pub centre_m: [f32; 2],
@@ -58,30 +62,54 @@ pub struct FrictionPatch {
     pub friction: f32,
 }
 
-/// Everything that makes a terrain; with a seed it fixes the terrain completely.
+/// Everything that makes a terrain; with a seed it fixes the terrain completely. In a
+/// scenario file (`[terrain]`) only `size_m` is required; every other key defaults to
+/// [`TerrainSpec::flat`]'s value (none of that feature, firm ground).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct TerrainSpec {
     /// Side of the square terrain, centred on the origin, in m.
     pub size_m: f32,
     /// Heightfield cell size, in m (0.1).
+    #[serde(default = "default_cell_m")]
     pub cell_m: f32,
     /// Ramps, summed.
+    #[serde(default)]
     pub ramps: Vec<Ramp>,
     /// Craters, summed.
+    #[serde(default)]
     pub craters: Vec<Crater>,
     /// Random smooth bumps: (count per 100 m^2, height standard deviation in m, width in m).
+    #[serde(default = "no_bumps")]
     pub bumps: (f32, f32, f32),
     /// Random small rocks: (count per 100 m^2, largest radius in m).
+    #[serde(default)]
     pub random_rocks: (f32, f32),
     /// Rocks and boulders placed by hand.
+    #[serde(default)]
     pub rocks: Vec<Rock>,
     /// Friction outside every patch (firm ground, 0.9).
+    #[serde(default = "firm_ground")]
     pub base_friction: f32,
     /// Friction patches; the last one containing a point wins.
+    #[serde(default)]
     pub patches: Vec<FrictionPatch>,
     /// Random loose-soil patches: (count per 100 m^2, largest radius in m); each has a
     /// friction drawn from 0.3 to 0.5 and lies under the hand-placed patches.
+    #[serde(default)]
     pub random_patches: (f32, f32),
+}
+
+fn default_cell_m() -> f32 {
+    TerrainSpec::flat(1.0).cell_m
+}
+
+fn no_bumps() -> (f32, f32, f32) {
+    TerrainSpec::flat(1.0).bumps
+}
+
+fn firm_ground() -> f32 {
+    TerrainSpec::flat(1.0).base_friction
 }
 
 impl TerrainSpec {

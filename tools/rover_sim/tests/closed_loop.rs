@@ -26,6 +26,7 @@ fn a_stop_on_a_descent_brakes_within_the_stopping_model_and_holds() {
         actuation_delay_s: 0.1,
         braking_decel_mps2: 1.0,
         top_speed_mps: 0.5,
+        crawl: None,
     };
     let at_s = 8.0;
     let run =
@@ -43,6 +44,40 @@ fn a_stop_on_a_descent_brakes_within_the_stopping_model_and_holds() {
     let later = rest + index_at(10.0);
     let creep = run.distance_m[later] - run.distance_m[rest];
     assert!(creep < 0.05, "crept {creep} m");
+}
+
+/// Issue 31 item 3: a crawl stop keeps the crawl's ceiling for its time from the stop's
+/// first command, then brakes to rest and holds, as brake and hold does.
+#[test]
+fn a_crawl_stop_crawls_for_its_time_then_brakes_and_holds() {
+    let s = scenario("flat").unwrap();
+    let braking = RoverProfile::asguard().stopping;
+    let crawl = StoppingModel {
+        crawl: Some(tipguard_rover_sim::Crawl {
+            scale: 0.25,
+            for_s: 3.0,
+        }),
+        ..braking
+    };
+    let at_s = 5.0;
+    let run =
+        simulate_closed_loop(&s, 1, &mut StepAt::at_seconds(at_s.into(), 0.0), &crawl).unwrap();
+    let k = index_at(at_s);
+    let (delay, ramp) = (index_at(braking.actuation_delay_s), index_at(0.5));
+    assert_eq!(run.applied[k], 1.0, "not before the actuation delay");
+    // Crawling from the delay (and the ramp down to the ceiling) to the crawl's end.
+    for i in k + delay + ramp..k + delay + index_at(3.0) {
+        assert_eq!(run.applied[i], 0.25, "sample {i}");
+    }
+    // Then braked to rest, held: the same as brake and hold, only later.
+    let rest = k + delay + index_at(3.0) + ramp;
+    assert!(run.applied[rest..].iter().all(|&a| a == 0.0));
+    let later = rest + index_at(2.0);
+    assert!(run.speed_mps[later] < 0.02, "{} m/s", run.speed_mps[later]);
+    let held =
+        simulate_closed_loop(&s, 1, &mut StepAt::at_seconds(at_s.into(), 0.0), &braking).unwrap();
+    assert!(held.applied[k + delay + ramp] == 0.0);
+    assert!(run.distance_m[later] > held.distance_m[later] + 0.1);
 }
 
 #[test]
