@@ -8,12 +8,14 @@
 //! is the same in each; what changes is what a stop does to the rover. Counted against no
 //! supervisor run by run (`against_no_supervisor`, Wilson intervals).
 //!
-//! `cargo run --release -p tipguard-evaluate --example stop_profiles -- [THREADS]`
+//! `cargo run --release -p tipguard-evaluate --example stop_profiles -- [THREADS] [--only K,..] [--held-out]`
 
 use tipguard_evaluate::{NO_SUPERVISOR, Outcome, SHIPPED, against_no_supervisor, run_closed_loop};
 use tipguard_lstm_kernel::ModelFile;
 use tipguard_policies::PolicyConfig;
-use tipguard_rover_sim::{Crawl, RoverProfile, StoppingModel, closed_loop_train_dataset};
+use tipguard_rover_sim::{
+    Crawl, RoverProfile, StoppingModel, closed_loop_dataset, closed_loop_train_dataset,
+};
 
 fn main() {
     let threads: usize = std::env::args()
@@ -21,11 +23,19 @@ fn main() {
         .map_or(2, |t| t.parse().expect("THREADS is a number"));
     let model = ModelFile::load("models/paper_sim.json").expect("run from the repository root");
     let config = PolicyConfig::load("models/policy_sim.toml").unwrap().config;
-    let entries = closed_loop_train_dataset();
+    // The training runs, unless `--held-out` (the closed loop's held-out set with 2 seeds,
+    // once, for a choice made on the training runs).
+    let held_out = std::env::args().any(|a| a == "--held-out");
+    let entries = if held_out {
+        closed_loop_dataset(2)
+    } else {
+        closed_loop_train_dataset()
+    };
     let profile = RoverProfile::asguard().stopping;
     println!(
-        "{} training runs, once without a supervisor, then with tipguard per stop; {threads} threads",
-        entries.len()
+        "{} {} runs, once without a supervisor, then with tipguard per stop; {threads} threads",
+        entries.len(),
+        if held_out { "held-out" } else { "training" }
     );
     let entry_ids: Vec<usize> = (0..entries.len()).collect();
     // Without a supervisor no stop is commanded: one run per entry serves every manoeuvre.
@@ -51,7 +61,26 @@ fn main() {
         ("crawl at 0.25 for 2 s".to_owned(), crawl(0.25, 2.0)),
         ("crawl at 0.25 for 5 s".to_owned(), crawl(0.25, 5.0)),
         ("crawl at 0.1 for 5 s".to_owned(), crawl(0.1, 5.0)),
+        ("crawl at 0.5 for 1 s".to_owned(), crawl(0.5, 1.0)),
+        ("crawl at 0.5 for 3 s".to_owned(), crawl(0.5, 3.0)),
+        ("crawl at 0.5 for 5 s".to_owned(), crawl(0.5, 5.0)),
+        ("crawl at 0.75 for 2 s".to_owned(), crawl(0.75, 2.0)),
     ];
+    // `--only K,..`: the manoeuvres of those indices (all without it).
+    let only: Option<Vec<usize>> = std::env::args()
+        .skip_while(|a| a != "--only")
+        .nth(1)
+        .map(|l| {
+            l.split(',')
+                .map(|k| k.parse().expect("--only K,.."))
+                .collect()
+        });
+    let manoeuvres: Vec<_> = manoeuvres
+        .into_iter()
+        .enumerate()
+        .filter(|(k, _)| only.as_ref().is_none_or(|o| o.contains(k)))
+        .map(|(_, m)| m)
+        .collect();
     for (name, stopping) in &manoeuvres {
         let start = std::time::Instant::now();
         let mut outcomes: Vec<Outcome> =
