@@ -39,3 +39,23 @@ fn every_shipped_model_starts_the_supervisor_with_the_shipped_policy() {
         );
     }
 }
+
+/// Issue 31 item 7: the Husky-like rover's policy (`models/policy_husky.toml`, for the BorealTC
+/// models) is the Husky profile's rover: the supervisor starts with it and the Husky profile,
+/// and refuses it with the AsguardIV-like one, whose geometry it contradicts.
+#[test]
+fn the_husky_policy_starts_the_supervisor_with_the_husky_profile_only() {
+    for model in ["models/paper_borealtc.json", "models/tuned_borealtc.json"] {
+        let with = |profile: &str| Options {
+            policy: Some(root().join("models/policy_husky.toml")),
+            profile: Some(root().join(profile)),
+            imu_rate_hz: 100.0,
+            ..Options::new(root().join(model))
+        };
+        load_tick(&with("profiles/husky.toml")).unwrap_or_else(|e| panic!("{model}: {e}"));
+        let e = load_tick(&with("profiles/asguard.toml"))
+            .err()
+            .unwrap_or_else(|| panic!("{model}: the asguard profile was accepted"));
+        assert!(e.to_string().contains("contradicts the rover profile"), "{e}");
+    }
+}
