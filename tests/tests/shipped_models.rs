@@ -56,6 +56,9 @@ fn the_husky_policy_starts_the_supervisor_with_the_husky_profile_only() {
         let e = load_tick(&with("profiles/asguard.toml"))
             .err()
             .unwrap_or_else(|| panic!("{model}: the asguard profile was accepted"));
-        assert!(e.to_string().contains("contradicts the rover profile"), "{e}");
+        assert!(
+            e.to_string().contains("contradicts the rover profile"),
+            "{e}"
+        );
     }
 }
