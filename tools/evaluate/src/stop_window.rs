@@ -247,3 +247,82 @@ fn refine(
     }
     Ok(if saving_below { lo } else { hi })
 }
+
+impl StopWindow {
+    /// Issue 31 item 5: the label of each sample (stamped `stamps_ns`, the run's own clock)
+    /// for a source that learns when a stop saves the rover: `Some(true)` where a latched stop
+    /// then keeps the run upright and driving on does not (inside a saving range of a run that
+    /// tips without a supervisor), `Some(false)` where it does not (every sample of a run that
+    /// stays upright, and a tipping run's samples outside its saving ranges once its window is
+    /// open), `None` before the window opens, where the run cannot be told from its twin (or,
+    /// in no family, from harmless driving before its risk onset), and on every sample of a
+    /// tipping run whose window never opens.
+    pub fn labels(&self, stamps_ns: &[u64]) -> Vec<Option<bool>> {
+        let opens_at = match (self.tips_unsupervised, self.opens_at_s) {
+            (false, _) => return vec![Some(false); stamps_ns.len()],
+            (true, None) => return vec![None; stamps_ns.len()],
+            (true, Some(at)) => f64::from(at),
+        };
+        stamps_ns
+            .iter()
+            .map(|&ns| {
+                let t = ns as f64 * 1e-9;
+                let saves = self
+                    .saving_s
+                    .iter()
+                    .any(|&[a, b]| (f64::from(a)..=f64::from(b)).contains(&t));
+                (t >= opens_at || saves).then_some(saves)
+            })
+            .collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn window(tips: bool, opens_at_s: Option<f32>, saving_s: Vec<[f32; 2]>) -> StopWindow {
+        StopWindow {
+            scenario: "tip_over_x".into(),
+            seed: 1,
+            family: None,
+            tips_unsupervised: tips,
+            tips_at_s: tips.then_some(9.0),
+            opens: if opens_at_s.is_some() {
+                WindowOpens::RiskOnset
+            } else {
+                WindowOpens::Never
+            },
+            opens_at_s,
+            stoppable: !saving_s.is_empty(),
+            saving_s,
+            grid_stops: 0,
+        }
+    }
+
+    #[test]
+    fn a_sample_is_labelled_saving_only_inside_a_saving_range_of_a_run_that_tips() {
+        let stamps: Vec<u64> = (0..10).map(|s| s * 1_000_000_000).collect();
+        let w = window(true, Some(3.0), vec![[4.0, 5.5], [7.0, 7.0]]);
+        let labels = w.labels(&stamps);
+        let expect = [
+            None,
+            None,
+            None,
+            Some(false),
+            Some(true),
+            Some(true),
+            Some(false),
+            Some(true),
+            Some(false),
+            Some(false),
+        ];
+        assert_eq!(labels, expect);
+        // Upright without a supervisor: a stop never saves what needs no saving.
+        let upright = window(false, Some(3.0), vec![]);
+        assert!(upright.labels(&stamps).iter().all(|&l| l == Some(false)));
+        // Tipping, the window never open: nothing to learn from.
+        let never = window(true, None, vec![]);
+        assert!(never.labels(&stamps).iter().all(|&l| l.is_none()));
+    }
+}
