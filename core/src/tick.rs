@@ -13,7 +13,9 @@
 //! clock is its own receive time ([`run_offline`]).
 
 use thiserror::Error;
-use tipguard_lstm_kernel::{BuildForecasterError, Forecaster, ModelFile};
+use tipguard_lstm_kernel::{
+    BuildForecasterError, FixedForecaster, ForecastError, Forecaster, ModelFile,
+};
 use tipguard_policies::{
     AXES, Cause, ConfigError, Decision, ForecastShape, ImuSample, Level, MotionGuard,
     MotionReading, Policy, PolicyConfig, PolicyInput, Residual, ResidualScorer, SampleGuard,
@@ -159,7 +161,7 @@ pub enum Silence {
 #[derive(Debug, Clone)]
 pub struct Tick {
     guard: SampleGuard,
-    forecaster: Forecaster,
+    forecaster: FixedForecaster<AXES>,
     scorer: ResidualScorer<AXES>,
     tilt: TiltGuard,
     /// Built only when the policy enables it: a disabled guard's readings reach no one, so
@@ -179,6 +181,8 @@ pub struct Tick {
     forecast_every: u64,
     /// Samples pushed into the forecaster since its window was last reset.
     pushed: u64,
+    /// The scorer refused a forecast: the next judged sample resets the window.
+    window_broken: bool,
     last_now_ns: Option<u64>,
     last_decision: Option<Decision>,
     stops: u64,
@@ -204,10 +208,15 @@ impl Tick {
                 found,
             });
         }
-        let forecaster = Forecaster::new(model)?;
+        let forecaster = FixedForecaster::new(Forecaster::new(model)?).map_err(|e| {
+            TickBuildError::FeatureMismatch {
+                expected: AXES,
+                found: e.expected,
+            }
+        })?;
         let shape = ForecastShape {
-            input_len: forecaster.input_len(),
-            output_len: forecaster.output_len(),
+            input_len: forecaster.forecaster().input_len(),
+            output_len: forecaster.forecaster().output_len(),
         };
         let mut tick = Tick {
             guard: SampleGuard::new(&config.sample_guard),
@@ -230,6 +239,7 @@ impl Tick {
             to_forecast: None,
             forecast_every: u64::from(config.detector.forecast_every.max(1)),
             pushed: 0,
+            window_broken: false,
             last_now_ns: None,
             last_decision: None,
             stops: 0,
@@ -245,9 +255,12 @@ impl Tick {
 
     /// Prepares the calling thread: faer allocates a per-thread scratch on its first product.
     /// Call it on the thread that will tick, before the first tick.
-    pub fn warm_up(&mut self) {
-        // A valid model never fails its warm-up (construction ran one already).
-        let _ = self.forecaster.warm_up();
+    ///
+    /// # Errors
+    /// The forecaster's, which a model that built never gives (construction ran one
+    /// warm-up already): a caller refuses to start on it.
+    pub fn warm_up(&mut self) -> Result<(), ForecastError> {
+        self.forecaster.warm_up()
     }
 
     /// The forecaster's window and horizon.
@@ -329,7 +342,7 @@ impl Tick {
 
     /// The kernel path the forecaster chose (for the start-up log).
     pub fn kernel_path(&self) -> &'static str {
-        self.forecaster.path().name()
+        self.forecaster.forecaster().path().name()
     }
 
     /// The last decision, `None` before the first sample.
@@ -513,7 +526,7 @@ impl Tick {
         clock: &mut impl StageClock,
     ) -> TickOutput {
         let now_ns = self.tick_time(received_ns);
-        let verdict = self.guard.check(sample, now_ns);
+        let mut verdict = self.guard.check(sample, now_ns);
         if verdict.stale
             && let Some(decision) = self.last_decision
         {
@@ -526,6 +539,9 @@ impl Tick {
         }
         self.last_now_ns = Some(now_ns);
         self.forecast_pending();
+        // A forecast the scorer refused breaks the detector's window: rebuild it, and the
+        // policy counts the detector blind (`WINDOW_REFILLING`, a stop if it lasts).
+        verdict.reset_window |= std::mem::take(&mut self.window_broken);
         clock.mark(Stage::Guard);
 
         if verdict.reset_window {
@@ -536,10 +552,7 @@ impl Tick {
         let mut residual = None;
         let (mut tilt, mut stability, mut motion) = (None, None, None);
         if verdict.accepted {
-            // Only fails for a sample of the wrong length, impossible with AXES values and a
-            // model checked to have AXES features.
-            let _ = self
-                .forecaster
+            self.forecaster
                 .normalise(&sample.values, &mut self.normalised);
             residual = self.scorer.score(sample.seq, &self.normalised);
             let (stamp, accel, gyro) = (sample.stamp_ns, sample.accel_mps2(), sample.gyro_radps());
@@ -598,18 +611,17 @@ impl Tick {
         let Some(sample) = self.to_forecast.take() else {
             return;
         };
-        // Push only fails for a sample of the wrong length (impossible, as above); a forecast
-        // only before the window is full, when there is nothing to issue.
-        let _ = self.forecaster.push(&sample.values);
+        self.forecaster.push(&sample.values);
         self.pushed += 1;
-        let full_at = self.forecaster.input_len() as u64;
+        let full_at = self.forecaster.forecaster().input_len() as u64;
         if self.pushed < full_at || !(self.pushed - full_at).is_multiple_of(self.forecast_every) {
             return;
         }
         if let Ok(forecast) = self.forecaster.forecast() {
-            // The scorer's horizon is the forecaster's, and the sample is the one it scored
-            // last: issuing cannot fail.
-            let _ = self.scorer.issue(sample.seq, forecast);
+            // The scorer's horizon is the forecaster's (checked at construction) and the
+            // sample is the one it scored last, so the scorer takes it; were it refused, the
+            // residuals of the next horizon would be lost unseen, so the window is rebuilt.
+            self.window_broken |= self.scorer.issue(sample.seq, forecast).is_err();
         }
     }
 
@@ -772,5 +784,48 @@ pub fn run_offline_with_resets(
     OfflineRun {
         decisions,
         resets: outcomes,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use tipguard_policies::Cause;
+
+    fn at_rest(seq: u64) -> ImuSample {
+        ImuSample {
+            seq,
+            stamp_ns: 1_000_000_000 + seq * 10_000_000,
+            values: [0.0, 0.0, 9.81, 0.0, 0.0, 0.0],
+        }
+    }
+
+    /// A forecast the scorer refuses (impossible by construction today) must not leave the
+    /// detector silently without its next horizon: the window is rebuilt and the policy is
+    /// told the detector is blind.
+    #[test]
+    fn a_forecast_the_scorer_refused_rebuilds_the_window_and_says_so() {
+        let text = include_str!("../../lstm_kernel/tests/fixtures/golden_paper.json");
+        let doc: serde_json::Value = serde_json::from_str(text).unwrap();
+        let model = ModelFile::from_json_str(&doc["model"].to_string()).unwrap();
+        let mut tick = Tick::new(&model, &PolicyConfig::default()).unwrap();
+        let mut seq = 0;
+        let mut feed = |tick: &mut Tick| {
+            let sample = at_rest(seq);
+            seq += 1;
+            let out = tick.on_sample(&sample, sample.stamp_ns, 0, &mut NoClock);
+            tick.forecast_ahead(&mut NoClock);
+            out
+        };
+        for _ in 0..59 {
+            feed(&mut tick);
+        }
+        let out = feed(&mut tick);
+        assert!(!out.decision.active.contains(Cause::WINDOW_REFILLING));
+        tick.window_broken = true;
+        let out = feed(&mut tick);
+        assert!(out.decision.active.contains(Cause::WINDOW_REFILLING));
+        assert!(out.decision.reset_window);
+        assert!(!tick.window_broken);
     }
 }

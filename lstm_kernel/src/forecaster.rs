@@ -257,6 +257,15 @@ impl Forecaster {
     /// Does not allocate, lock or block: one `4H x F` matrix-vector product.
     pub fn push(&mut self, raw: &[f32]) -> Result<(), SampleLengthError> {
         self.check_sample(raw)?;
+        self.push_checked(raw);
+        Ok(())
+    }
+
+    /// [`Forecaster::push`] of a sample known to hold `features` values.
+    ///
+    /// # Real-time
+    /// Does not allocate, lock or block: one `4H x F` matrix-vector product.
+    fn push_checked(&mut self, raw: &[f32]) {
         let (w, s) = (&self.w, &mut self.s);
         let slot = if s.filled < w.input_len {
             s.filled += 1;
@@ -280,7 +289,6 @@ impl Forecaster {
             cols: &w.enc_ih,
             x: &s.x,
         });
-        Ok(())
     }
 
     /// Forecasts `output_len` samples from the current window; the result is row-major
@@ -359,6 +367,73 @@ impl Forecaster {
                 found: v.len(),
             })
         }
+    }
+}
+
+/// A [`Forecaster`] whose model is proved, once at construction, to take exactly `F` values
+/// per sample: [`FixedForecaster::push`] and [`FixedForecaster::normalise`] take `&[f32; F]`
+/// and have nothing left to refuse, so a caller on the tick has no error to drop.
+#[derive(Debug, Clone)]
+pub struct FixedForecaster<const F: usize> {
+    inner: Forecaster,
+}
+
+impl<const F: usize> FixedForecaster<F> {
+    /// Takes `forecaster` when its model has `F` features per sample.
+    ///
+    /// # Errors
+    /// [`SampleLengthError`] (the model's features expected, `F` found) otherwise.
+    pub fn new(forecaster: Forecaster) -> Result<FixedForecaster<F>, SampleLengthError> {
+        forecaster.check_sample(&[0.0; F])?;
+        Ok(FixedForecaster { inner: forecaster })
+    }
+
+    /// The forecaster inside, to read its shape and path.
+    pub fn forecaster(&self) -> &Forecaster {
+        &self.inner
+    }
+
+    /// As [`Forecaster::warm_up`].
+    ///
+    /// # Errors
+    /// As [`Forecaster::warm_up`]: never for a model that built.
+    pub fn warm_up(&mut self) -> Result<(), ForecastError> {
+        self.inner.warm_up()
+    }
+
+    /// As [`Forecaster::reset`].
+    ///
+    /// # Real-time
+    /// Does not allocate, lock or block.
+    pub fn reset(&mut self) {
+        self.inner.reset();
+    }
+
+    /// As [`Forecaster::normalise`], for a sample of `F` values.
+    ///
+    /// # Real-time
+    /// Does not allocate, lock or block.
+    pub fn normalise(&self, raw: &[f32; F], out: &mut [f32; F]) {
+        normalise_into(&self.inner.w, raw, out);
+    }
+
+    /// As [`Forecaster::push`], for a sample of `F` values.
+    ///
+    /// # Real-time
+    /// Does not allocate, lock or block: one `4H x F` matrix-vector product.
+    pub fn push(&mut self, raw: &[f32; F]) {
+        self.inner.push_checked(raw);
+    }
+
+    /// As [`Forecaster::forecast`].
+    ///
+    /// # Errors
+    /// As [`Forecaster::forecast`]: while the window fills or holds a non-finite sample.
+    ///
+    /// # Real-time
+    /// Does not allocate, lock or block.
+    pub fn forecast(&mut self) -> Result<&[f32], ForecastError> {
+        self.inner.forecast()
     }
 }
 

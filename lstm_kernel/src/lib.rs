@@ -25,7 +25,9 @@ mod simd;
 pub mod baseline;
 pub mod reference;
 
-pub use forecaster::{BuildForecasterError, ForecastError, Forecaster, SampleLengthError};
+pub use forecaster::{
+    BuildForecasterError, FixedForecaster, ForecastError, Forecaster, SampleLengthError,
+};
 pub use model::{
     Architecture, DenseWeights, GATES, LoadModelError, LstmWeights, MODEL_FORMAT, MODEL_MAX_BYTES,
     MODEL_VERSION, ModelError, ModelFile, Normalisation, SealError, Thresholds, limits, ranges,

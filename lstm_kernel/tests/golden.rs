@@ -3,7 +3,7 @@
 mod common;
 
 use tipguard_lstm_kernel::baseline::NaiveForecaster;
-use tipguard_lstm_kernel::{Forecaster, KernelPath, reference};
+use tipguard_lstm_kernel::{FixedForecaster, Forecaster, KernelPath, SampleLengthError, reference};
 
 /// The fast kernel's stated accuracy, normalised units: f32 weights and arithmetic plus the
 /// fast activations, over 10 to 100 encoder steps. Measured maxima: 3.0e-6 (the 64-unit
@@ -84,6 +84,39 @@ fn pushing_samples_one_by_one_gives_the_same_forecast_as_the_whole_window() {
             }
         }
     }
+}
+
+/// The fixed-width forecaster is the same kernel: its forecasts and normalised samples equal
+/// the plain one's bit for bit, and a model of another width is refused at construction.
+#[test]
+fn the_fixed_width_forecaster_is_the_same_kernel_and_refuses_another_width() {
+    let g = common::load("paper");
+    assert_eq!(g.model.architecture.features, 6);
+    let mut plain = Forecaster::new(&g.model).unwrap();
+    let mut fixed = FixedForecaster::<6>::new(Forecaster::new(&g.model).unwrap()).unwrap();
+    let stream: Vec<f32> = g.cases.iter().flat_map(|c| as_f32(&c.window)).collect();
+    for sample in stream.chunks_exact(6) {
+        let sample: &[f32; 6] = sample.try_into().unwrap();
+        let (mut a, mut b) = ([0.0f32; 6], [0.0f32; 6]);
+        plain.normalise(sample, &mut a).unwrap();
+        fixed.normalise(sample, &mut b);
+        assert_eq!(a, b);
+        plain.push(sample).unwrap();
+        fixed.push(sample);
+        match (plain.forecast(), fixed.forecast()) {
+            (Ok(a), Ok(b)) => assert_eq!(a, b),
+            (Err(a), Err(b)) => assert_eq!(a, b),
+            (a, b) => panic!("plain {a:?}, fixed {b:?}"),
+        }
+    }
+    let refused = FixedForecaster::<5>::new(Forecaster::new(&g.model).unwrap()).unwrap_err();
+    assert_eq!(
+        refused,
+        SampleLengthError {
+            expected: 6,
+            found: 5
+        }
+    );
 }
 
 #[test]

@@ -12,7 +12,7 @@ use tipguard_ipc::{
     ServiceNames, Subscriber, SubscriberError, SupervisorStatus, Waiter, WaiterError, Wake,
     WakeMode, new_waitset,
 };
-use tipguard_lstm_kernel::{LoadModelError, ModelFile, SealError};
+use tipguard_lstm_kernel::{ForecastError, LoadModelError, ModelFile, SealError};
 use tipguard_policies::{Cause, LoadPolicyError, LoadedPolicy, PolicyConfig};
 use tipguard_profile::{PROFILE_KEYS, ProfileConflict, ProfileError, RoverProfile};
 
@@ -140,6 +140,15 @@ pub enum InitError {
         path: PathBuf,
         /// What is wrong.
         source: SealError,
+    },
+    /// The forecaster failed its warm-up on the tick's thread (a model that built never
+    /// does: the supervisor does not start on a kernel it cannot trust).
+    #[error("model {}: the forecaster's warm-up on the tick thread failed: {source}", path.display())]
+    WarmUp {
+        /// The model file.
+        path: PathBuf,
+        /// What the forecaster said.
+        source: ForecastError,
     },
     /// The model is not the one the deployment names.
     #[error(
@@ -917,7 +926,10 @@ pub fn run(options: &Options, shutdown: &AtomicBool) -> Result<Summary, InitErro
         .map_err(InitError::LatchWriter)?;
     rt::apply_thread_options(options.cpu, options.fifo_priority, options.lock_memory);
 
-    tick.warm_up();
+    tick.warm_up().map_err(|source| InitError::WarmUp {
+        path: options.model.clone(),
+        source,
+    })?;
     let (mse_threshold, mae_threshold) = tick.thresholds();
     tracing::info!(
         model = %options.model.display(),

@@ -260,7 +260,7 @@ fn a_reset_at_a_time_before_the_first_sample_awaits_input() {
 fn resets_do_not_allocate() {
     let samples = tilt_stream(1300, &[(300, 700)]);
     let mut tick = tick();
-    tick.warm_up();
+    tick.warm_up().unwrap();
     for sample in &samples[..600] {
         tick.on_sample(sample, sample.stamp_ns, 0, &mut NoClock);
     }

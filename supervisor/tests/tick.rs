@@ -240,7 +240,7 @@ fn a_model_of_another_feature_count_is_refused() {
 fn the_tick_does_not_allocate_after_warm_up() {
     let samples = fixtures::stream(3000, true);
     let mut tick = tick();
-    tick.warm_up();
+    tick.warm_up().unwrap();
     alloc::track_this_thread();
     let (heap, pool) = (alloc::heap_allocations(), alloc::pool_allocations());
     for sample in &samples {

@@ -208,7 +208,10 @@ pub fn run(
     let (logger, log) = Logger::spawn();
     rt::apply_thread_options(options.cpu, options.fifo_priority, options.lock_memory);
 
-    tick.warm_up();
+    tick.warm_up().map_err(|source| InitError::WarmUp {
+        path: options.model.clone(),
+        source,
+    })?;
     let (mse_threshold, mae_threshold) = tick.thresholds();
     tracing::info!(
         model = %options.model.display(),
