@@ -7,7 +7,7 @@
 //! persists, no latched stop, another stop, the interlock wants a start, ...) or did not answer
 //! in time.
 //!
-//! The safety checks are the supervisor's (`tipguard_supervisor::reset`); this command only
+//! The safety checks are the supervisor's (`tipguard_core::reset`); this command only
 //! names what the operator saw, so a request can never release a stop it did not see.
 
 use std::time::{Duration, Instant};

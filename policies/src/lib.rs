@@ -165,6 +165,8 @@
 //! | 19  | `0x0008_0000` | `SEQUENCE_GAP`     | samples lost (sequence/time gap, restart)              |
 //! | 20  | `0x0010_0000` | `TIME_ORDER`       | time went back or duplicate sample (rejected)          |
 //! | 21  | `0x0020_0000` | `STALE_INPUT`      | no accepted sample within the stale deadline           |
+//! | 22  | `0x0040_0000` | `STAMP_AHEAD`      | a stamp ran ahead of the host clock's elapsed time (rejected) |
+//! | 23  | `0x0080_0000` | `FOREIGN_SOURCE`   | a sample from another publisher than the pinned IMU driver (set by the tick) |
 //! | 24  | `0x0100_0000` | `OVERRUN`          | consecutive tick overruns                              |
 //! | 25  | `0x0200_0000` | `WINDOW_REFILLING` | forecaster window refilling, detector blind (EmergencyStop after `detector.max_blind_ms`) |
 //! | 26  | `0x0400_0000` | `IMU_RATE`         | the rate measured from the stamps is off the configured rate |

@@ -39,6 +39,7 @@ use crate::AXES;
 /// | 26  | `0x0400_0000`| `IMU_RATE`          | the rate measured from the stamps is off the configured one |
 /// | 27  | `0x0800_0000`| `LATCH_STORE`       | the durable latch store is missing, unreadable, corrupt or failed a write |
 /// | 28  | `0x1000_0000`| `RESTART`           | the restart interlock: the last run did not end cleanly; held until the operator's start |
+/// | 29  | `0x2000_0000`| `STOP_INEFFECTIVE`  | the IMU still shows motion after a stop's stopping time plus a margin |
 ///
 /// The axis bits follow the order of the IMU sample (accel x, y, z, gyro x, y, z): bit `i` is
 /// axis `i`, see [`Cause::axis`].

@@ -14,7 +14,7 @@ use serde::{Deserialize, Serialize};
 /// | 0     | `Nominal`       | 1.0                                 |
 /// | 1     | `Warning`       | 1.0 (operators and logs are told)   |
 /// | 2     | `SlowDown`      | `escalation.slow_down_speed_scale`  |
-/// | 3     | `EmergencyStop` | 0.0, latched until an explicit reset|
+/// | 3     | `EmergencyStop` | 0.0; latched until an explicit reset, unless every cause is protective (a stall's `STALE_INPUT`, `RESTART`, no input yet): then held while the cause lasts |
 ///
 /// In TOML a level is written in snake case: `"nominal"`, `"warning"`, `"slow_down"`,
 /// `"emergency_stop"`.
@@ -31,7 +31,8 @@ pub enum Level {
     Warning = 1,
     /// Drive slower: the speed is scaled by the configured slow-down factor.
     SlowDown = 2,
-    /// Stop now and stay stopped until an explicit reset.
+    /// Stop now; stay stopped until an explicit reset, or, for a protective stop only (every
+    /// cause protective), until its cause ends.
     EmergencyStop = 3,
 }
 

@@ -98,11 +98,10 @@ struct Head {
 
 impl Head {
     fn score(&self, x: &[f64; 6]) -> f64 {
-        let mut z = self.w[6];
-        for k in 0..6 {
-            z += self.w[k] * (x[k] - self.mean[k]) / self.std[k];
-        }
-        z
+        let linear: f64 = (0..6)
+            .map(|k| self.w[k] * (x[k] - self.mean[k]) / self.std[k])
+            .sum();
+        self.w[6] + linear
     }
 
     /// Newton's method on the class-balanced log loss with a small ridge.
@@ -155,8 +154,8 @@ impl Head {
                 hess[a][a] += 1e-3;
             }
             let step = solve(hess, grad);
-            for a in 0..7 {
-                head.w[a] -= step[a];
+            for (w, s) in head.w.iter_mut().zip(step) {
+                *w -= s;
             }
         }
         head
@@ -173,8 +172,9 @@ fn solve(mut a: [[f64; 7]; 7], mut b: [f64; 7]) -> [f64; 7] {
         b.swap(c, p);
         for r in c + 1..7 {
             let f = a[r][c] / a[c][c];
-            for k in c..7 {
-                a[r][k] -= f * a[c][k];
+            let pivot = a[c];
+            for (v, p) in a[r][c..].iter_mut().zip(&pivot[c..]) {
+                *v -= f * p;
             }
             b[r] -= f * b[c];
         }
