@@ -15,6 +15,8 @@
 //!   iceoryx2 runtime, no `tipguard-ipc`, no `tipguard-supervisor`.
 //! - `tipguard-monitor` (the live view) does not link the supervisor, and the
 //!   supervisor links neither its WebSocket server nor tokio.
+//! - A plain `cargo build` (the workspace's `default-members`) builds the run-time path: no
+//!   tool under tools/, not the `tipguard` command, no rapier, SQLite or tokio.
 //!
 //! (`tipguard-wire` uses two of iceoryx2's building-block crates for its `ZeroCopySend`
 //! marker, not the iceoryx2 runtime: the orphan rule lets only the crate that defines a
@@ -199,4 +201,65 @@ fn the_check_sees_a_real_edge() {
             "supervisor -> {must} not seen: {deps:?}"
         );
     }
+}
+
+/// A plain `cargo build` builds what runs on the rover (the workspace's `default-members`):
+/// none of them is an offline tool or the command that links them, and none links the
+/// simulator's physics, the tuner's SQLite or the live view's tokio.
+#[test]
+fn a_plain_build_builds_the_run_time_path_and_no_tool() {
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".to_owned());
+    let out = Command::new(cargo)
+        .args(["metadata", "--format-version", "1", "--no-deps"])
+        .current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
+        .output()
+        .expect("cargo metadata runs");
+    assert!(out.status.success());
+    let meta: Value = serde_json::from_slice(&out.stdout).expect("cargo metadata prints JSON");
+    let ids: BTreeSet<&str> = meta["workspace_default_members"]
+        .as_array()
+        .expect("cargo metadata names the default members")
+        .iter()
+        .filter_map(Value::as_str)
+        .collect();
+    let defaults: Vec<String> = meta["packages"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|p| ids.contains(p["id"].as_str().unwrap()))
+        .map(|p| p["name"].as_str().unwrap().to_owned())
+        .collect();
+    assert!(
+        defaults.contains(&"tipguard-supervisor".to_owned()),
+        "{defaults:?}"
+    );
+    let (nodes, names) = graph();
+    let mut broken = Vec::new();
+    for member in &defaults {
+        if member == "tipguard-cli" || is_tool(member) {
+            broken.push(format!("{member} is a default member"));
+        }
+        for dep in closure(&nodes, &names, member) {
+            if is_tool(&dep) || ["rapier3d", "rusqlite", "tokio"].contains(&dep.as_str()) {
+                broken.push(format!("{member} -> {dep}"));
+            }
+        }
+    }
+    assert!(
+        broken.is_empty(),
+        "a plain cargo build builds tools: {broken:?}"
+    );
+}
+
+/// The crates under tools/.
+fn is_tool(name: &str) -> bool {
+    [
+        "tipguard-plot",
+        "tipguard-rover-sim",
+        "tipguard-training",
+        "tipguard-evaluate",
+        "tipguard-latency",
+        "tipguard-monitor",
+    ]
+    .contains(&name)
 }
