@@ -27,9 +27,7 @@ const RESET_MAX_AGE_NS: u64 = 2_000 * MS;
 use super::TempDir;
 
 fn model() -> ModelFile {
-    let text = include_str!("../../lstm_kernel/tests/fixtures/golden_paper.json");
-    let doc: serde_json::Value = serde_json::from_str(text).unwrap();
-    ModelFile::from_json_str(&doc["model"].to_string()).unwrap()
+    tipguard_lstm_kernel::testing::golden_model()
 }
 
 /// The supervisor's outbox, recording as its logger thread does (here in line); it keeps the

@@ -18,14 +18,8 @@ fn scratch(name: &str) -> PathBuf {
 
 /// The golden fixture's model (random weights, the paper's size) as a model file.
 fn model_file(dir: &std::path::Path) -> PathBuf {
-    let fixture = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../lstm_kernel/tests/fixtures/golden_paper.json"
-    );
-    let v: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(fixture).unwrap()).unwrap();
     let path = dir.join("model.json");
-    std::fs::write(&path, v["model"].to_string()).unwrap();
+    std::fs::write(&path, tipguard_lstm_kernel::testing::golden_model_json()).unwrap();
     path
 }
 

@@ -805,9 +805,7 @@ mod tests {
     /// told the detector is blind.
     #[test]
     fn a_forecast_the_scorer_refused_rebuilds_the_window_and_says_so() {
-        let text = include_str!("../../lstm_kernel/tests/fixtures/golden_paper.json");
-        let doc: serde_json::Value = serde_json::from_str(text).unwrap();
-        let model = ModelFile::from_json_str(&doc["model"].to_string()).unwrap();
+        let model = tipguard_lstm_kernel::testing::golden_model();
         let mut tick = Tick::new(&model, &PolicyConfig::default()).unwrap();
         let mut seq = 0;
         let mut feed = |tick: &mut Tick| {

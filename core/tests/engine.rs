@@ -16,9 +16,7 @@ const MS: u64 = 1_000_000;
 const T0: u64 = 5_000_000_000;
 
 fn model() -> ModelFile {
-    let text = include_str!("../../lstm_kernel/tests/fixtures/golden_paper.json");
-    let doc: serde_json::Value = serde_json::from_str(text).unwrap();
-    ModelFile::from_json_str(&doc["model"].to_string()).unwrap()
+    tipguard_lstm_kernel::testing::golden_model()
 }
 
 /// Everything the engine sent, in order.

@@ -36,3 +36,24 @@ pub use simd::{
     KernelPath, MAX_LANES, TANH_MAX_ABS_ERROR, sigmoid_in_place, tanh_in_place, tanh_portable,
 };
 pub use tipguard_fileio::ReadFileError;
+
+/// The golden test model for tests across the workspace (feature `testing`): one loader
+/// instead of a copy in each crate's tests.
+#[cfg(any(test, feature = "testing"))]
+pub mod testing {
+    use crate::ModelFile;
+
+    /// The golden fixture's model as JSON text: the paper's shape (19 units, 25 in, 5 out)
+    /// with random weights, untrained, unsealed.
+    pub fn golden_model_json() -> String {
+        let text = include_str!("../tests/fixtures/golden_paper.json");
+        let doc: serde_json::Value =
+            serde_json::from_str(text).expect("the golden fixture is JSON");
+        doc["model"].to_string()
+    }
+
+    /// The golden fixture's model.
+    pub fn golden_model() -> ModelFile {
+        ModelFile::from_json_str(&golden_model_json()).expect("the golden fixture's model is valid")
+    }
+}

@@ -100,9 +100,7 @@ impl Drop for TempDir {
 
 /// The paper-sized golden model of the kernel's tests (trained weights, 6 axes, 25 in, 5 out).
 pub fn golden_model() -> ModelFile {
-    let text = include_str!("../../lstm_kernel/tests/fixtures/golden_paper.json");
-    let doc: serde_json::Value = serde_json::from_str(text).unwrap();
-    ModelFile::from_json_str(&doc["model"].to_string()).unwrap()
+    tipguard_lstm_kernel::testing::golden_model()
 }
 
 /// The default policy with a stale deadline of `stale_after_ms` (process tests use >= 1 s:

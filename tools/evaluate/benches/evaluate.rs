@@ -9,7 +9,6 @@
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use tipguard_evaluate::{ScoringConfig, evaluate};
-use tipguard_lstm_kernel::ModelFile;
 use tipguard_policies::PolicyConfig;
 use tipguard_trials::{Trial, TrialMeta};
 
@@ -39,13 +38,7 @@ fn trials() -> Vec<Trial> {
 }
 
 fn bench(c: &mut Criterion) {
-    let path = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../../lstm_kernel/tests/fixtures/golden_paper.json"
-    );
-    let v: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(path).expect("fixture")).expect("json");
-    let model = ModelFile::from_json_str(&v["model"].to_string()).expect("model");
+    let model = tipguard_lstm_kernel::testing::golden_model();
     let config = PolicyConfig::default();
     let trials = trials();
     let scoring = ScoringConfig::default();

@@ -13,13 +13,7 @@ const G: f32 = 9.80665;
 const DT_NS: u64 = 10_000_000;
 
 fn model() -> ModelFile {
-    let path = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../../lstm_kernel/tests/fixtures/golden_paper.json"
-    );
-    let v: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
-    ModelFile::from_json_str(&v["model"].to_string()).unwrap()
+    tipguard_lstm_kernel::testing::golden_model()
 }
 
 /// 10 s level and at rest, then the rover rolls at 5 deg/s onto its side: gravity turns in
