@@ -1,7 +1,8 @@
 //! Issue 30 item 7: the stop protocol, model-checked with stateright in `cargo test`.
 //!
 //! The model: one supervisor that starts, ticks, crashes (anywhere, also between a stop's
-//! command and its store write) and shuts down; the durable latch store; one controller's
+//! command and its store write; the service manager's watchdog kill of a stalled supervisor,
+//! issue 34, is such a crash, followed by its restart) and shuts down; the durable latch store; one controller's
 //! drive gate; a command channel that loses, duplicates, delays and reorders (up to two
 //! commands in flight); an environment that raises and clears a stop cause, and that can keep
 //! the rover moving under a stop (its brakes fail, it slides: the IMU shows motion); an
