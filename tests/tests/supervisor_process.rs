@@ -1,6 +1,7 @@
 //! The supervisor as a real process over real shared memory. Deadlines here are generous (this
 //! VM stalls for up to 120 ms); time semantics are tested with time passed in (tests/tick.rs).
 
+use std::os::unix::net::UnixDatagram;
 use std::process::Command;
 use std::time::{Duration, Instant};
 
@@ -23,19 +24,21 @@ fn prefix(test: &str) -> String {
 /// model carries no calibrated thresholds: the tests' policies give them
 /// (`--policy-thresholds`).
 fn spawn_supervisor(dir: &TempDir, prefix: &str, args: &[&str]) -> Proc {
+    Proc::spawn_with(&mut supervisor_command(dir, prefix, args), dir)
+}
+
+/// The command [`spawn_supervisor`] runs, for a test that adds to its environment.
+fn supervisor_command(dir: &TempDir, prefix: &str, args: &[&str]) -> Command {
     let model = dir.golden_model();
     let store = dir.latch_store();
-    let mut all = vec![
-        "--policy-thresholds",
-        "--model",
-        model.to_str().unwrap(),
-        "--prefix",
-        prefix,
-        "--latch-store",
-        store.to_str().unwrap(),
-    ];
-    all.extend_from_slice(args);
-    Proc::spawn(&bin("tipguard-supervisor"), dir, &all)
+    let mut command = Command::new(bin("tipguard-supervisor"));
+    command
+        .args(["--policy-thresholds", "--model"])
+        .arg(&model)
+        .args(["--prefix", prefix, "--latch-store"])
+        .arg(&store)
+        .args(args);
+    command
 }
 
 fn imu_publisher(prefix: &str) -> (Endpoint, Publisher<ImuSample>) {
@@ -1089,4 +1092,132 @@ fn a_black_box_directory_that_cannot_be_made_refuses_the_start_naming_it() {
     assert!(!ok);
     assert!(err.contains("refusing to start"), "{err}");
     assert!(err.contains(target.to_str().unwrap()), "{err}");
+}
+
+/// The service manager's datagrams as they arrive on `socket`, for `within`.
+fn notifications(socket: &UnixDatagram, within: Duration) -> Vec<(Instant, String)> {
+    let start = Instant::now();
+    let mut got = Vec::new();
+    let mut buf = [0u8; 512];
+    while start.elapsed() < within {
+        if let Ok(n) = socket.recv(&mut buf) {
+            got.push((
+                Instant::now(),
+                String::from_utf8_lossy(&buf[..n]).into_owned(),
+            ));
+        }
+    }
+    got
+}
+
+fn pings(got: &[(Instant, String)]) -> Vec<Instant> {
+    got.iter()
+        .filter(|(_, m)| m.lines().any(|l| l == "WATCHDOG=1"))
+        .map(|(at, _)| *at)
+        .collect()
+}
+
+/// Issue 34 item 2: under a service manager's watchdog (`NOTIFY_SOCKET`, `WATCHDOG_USEC`; here
+/// a socket the test owns) the supervisor says READY=1 once it runs and pings WATCHDOG=1 from
+/// its loop at least every quarter of WATCHDOG_USEC (100 ms here), without a heap allocation;
+/// stopped (SIGSTOP) for 1.5 s it sends nothing, so the service manager would kill and restart
+/// it; continued, it pings again; a clean shutdown says STOPPING=1.
+#[test]
+fn a_stalled_supervisor_stops_its_watchdog_pings() {
+    let dir = TempDir::new("watchdog");
+    let prefix = prefix("watchdog");
+    let socket_path = dir.path().join("notify");
+    let socket = UnixDatagram::bind(&socket_path).unwrap();
+    socket
+        .set_read_timeout(Some(Duration::from_millis(20)))
+        .unwrap();
+    let status_endpoint =
+        Endpoint::new("test-monitor", ServiceNames::with_prefix(&prefix)).unwrap();
+    let statuses = status_endpoint.subscriber::<SupervisorStatus>().unwrap();
+    let policy = dir.write("policy.toml", &policy_toml(1000.0));
+    let mut command = supervisor_command(&dir, &prefix, &["--policy", policy.to_str().unwrap()]);
+    command
+        .env("NOTIFY_SOCKET", &socket_path)
+        .env("WATCHDOG_USEC", "400000");
+    let supervisor = Proc::spawn_with(&mut command, &dir);
+
+    let running = notifications(&socket, Duration::from_secs(3));
+    assert!(
+        running
+            .iter()
+            .any(|(_, m)| m.lines().any(|l| l == "READY=1")),
+        "no READY=1: {running:?}\nstderr: {}",
+        supervisor.stderr_text()
+    );
+    let before = settled(&statuses);
+    let running = notifications(&socket, Duration::from_secs(1));
+    let after = settled(&statuses);
+    let beats = pings(&running);
+    // At least every 100 ms, so 10 in the second; this VM stalls up to 120 ms at times.
+    assert!(
+        beats.len() >= 5,
+        "{} pings in 1 s: {running:?}",
+        beats.len()
+    );
+    assert_eq!(
+        after.heap_allocs, before.heap_allocs,
+        "the pings allocated on the tick thread"
+    );
+
+    supervisor.signal(libc::SIGSTOP);
+    // A ping already in flight may still arrive.
+    notifications(&socket, Duration::from_millis(100));
+    let stalled = notifications(&socket, Duration::from_millis(1500));
+    assert!(
+        pings(&stalled).is_empty(),
+        "a stopped supervisor pinged: {stalled:?}"
+    );
+    supervisor.signal(libc::SIGCONT);
+    let resumed = notifications(&socket, Duration::from_secs(1));
+    assert!(
+        pings(&resumed).len() >= 5,
+        "the pings did not resume: {resumed:?}"
+    );
+
+    supervisor.signal(libc::SIGTERM);
+    let (ok, _, err) = supervisor.finish(Duration::from_secs(30));
+    assert!(ok, "stderr: {err}");
+    let ending = notifications(&socket, Duration::from_millis(200));
+    assert!(
+        ending
+            .iter()
+            .any(|(_, m)| m.lines().any(|l| l == "STOPPING=1")),
+        "no STOPPING=1: {ending:?}"
+    );
+}
+
+/// A unit that asked for a watchdog never runs without one: a NOTIFY_SOCKET that cannot be
+/// reached, or a WATCHDOG_USEC that is not a positive number of microseconds, refuses the
+/// start naming the variable.
+#[test]
+fn an_unusable_notify_socket_refuses_the_start() {
+    let dir = TempDir::new("notify-refused");
+    let prefix = prefix("notify-refused");
+    let socket_path = dir.path().join("notify");
+    let _socket = UnixDatagram::bind(&socket_path).unwrap();
+    let missing = dir.path().join("no-such-socket");
+    let cases: [(&std::path::Path, &str, &str); 4] = [
+        (&missing, "400000", "NOTIFY_SOCKET"),
+        (&socket_path, "abc", "WATCHDOG_USEC"),
+        (&socket_path, "0", "WATCHDOG_USEC"),
+        (&socket_path, "-5", "WATCHDOG_USEC"),
+    ];
+    for (socket, usec, named) in cases {
+        let mut command = supervisor_command(&dir, &prefix, &[]);
+        command
+            .env("NOTIFY_SOCKET", socket)
+            .env("WATCHDOG_USEC", usec);
+        let supervisor = Proc::spawn_with(&mut command, &dir);
+        let (ok, _, err) = supervisor.finish(Duration::from_secs(30));
+        assert!(!ok, "{socket:?} {usec} ran: {err}");
+        assert!(
+            err.contains(named) && err.contains("refusing to start"),
+            "{socket:?} {usec}: {err}"
+        );
+    }
 }
