@@ -29,6 +29,7 @@ pub mod args;
 pub mod faults;
 pub mod latch;
 pub mod log;
+pub mod notify;
 pub mod rt;
 pub mod runner;
 

@@ -24,6 +24,7 @@ use tipguard_core::{
 use crate::alloc;
 use crate::latch::{self, LatchFile, LatchSender, LatchWriter, StoredLatch};
 use crate::log::{LogQueue, Logger, QUEUE_CAPACITY, SupervisorEvent};
+use crate::notify::{Notifier, NotifyError};
 use crate::rt;
 
 /// Default per-tick compute budget (ns): 1 ms, a tenth of the 100 Hz period.
@@ -277,6 +278,9 @@ pub enum InitError {
     /// The latch store's writer thread could not be started.
     #[error("cannot start the latch store's writer: {0}")]
     LatchWriter(std::io::Error),
+    /// The service manager's notification socket or watchdog cannot be used.
+    #[error(transparent)]
+    Notify(#[from] NotifyError),
     /// The black box asked for cannot be recorded (its directory or first file).
     #[error(transparent)]
     Record(#[from] RecordError),
@@ -892,6 +896,8 @@ pub fn run(options: &Options, shutdown: &AtomicBool) -> Result<Summary, InitErro
             budget_ns: options.budget_ns,
         });
     }
+    // A unit that asked for a watchdog never runs without one.
+    let mut notifier = Notifier::from_env()?;
     let mut tick = load_tick(options)?;
     check_heartbeat(options.heartbeat_ns, tick.stale_after_ns())?;
     let imu_queue = imu_queue_len(tick.stale_after_ns(), options.imu_rate_hz)?;
@@ -966,6 +972,16 @@ pub fn run(options: &Options, shutdown: &AtomicBool) -> Result<Summary, InitErro
         latch: latch_writer.sender(),
     };
     let mut state = Engine::new(tick, outbox, ProcessHost, gate, options.budget_ns, status);
+    if let Some(notifier) = notifier.as_mut() {
+        notifier.ready().map_err(|source| NotifyError::Socket {
+            path: std::env::var("NOTIFY_SOCKET").unwrap_or_default(),
+            source,
+        })?;
+        tracing::info!(
+            watchdog_ping_ms = notifier.ping_every_ns().map(|ns| ns / 1_000_000),
+            "told the service manager: ready"
+        );
+    }
     let heartbeat_ns = options.heartbeat_ns;
     let max_ticks = options.max_ticks.unwrap_or(u64::MAX);
 
@@ -1023,6 +1039,13 @@ pub fn run(options: &Options, shutdown: &AtomicBool) -> Result<Summary, InitErro
             last_publish_ns = now_ns;
         }
         poll_resets(&mut state, &resets);
+        // Only this loop pings: a stalled or hung loop stops the pings.
+        if let Some(notifier) = notifier.as_mut() {
+            notifier.pet(rt::monotonic_ns());
+        }
+    }
+    if let Some(notifier) = notifier.as_mut() {
+        notifier.stopping();
     }
     // An interlock the operator never lifted outlives a clean shutdown too.
     let interlocked = state.is_interlocked();
