@@ -246,7 +246,7 @@ pub fn check(
     };
     if let (Some(stop_id), Some(latched), Some(cause)) = (latch_stop_id, latch_latched, latch_cause)
     {
-        let from = tipguard_supervisor::LatchRecord {
+        let from = tipguard_core::LatchRecord {
             stop_id,
             latched,
             cause,

@@ -164,7 +164,7 @@ fn load_policy(path: &Path, profile: &Path, model: &ModelFile) -> Result<PolicyC
     // A rover's stale deadline (50 ms) is shorter than this virtual machine's stalls (10 to
     // 120 ms): the demo's supervisor gets 1 s, written to the policy file it is given.
     config.sample_guard.stale_after_ms = DEMO_STALE_AFTER_MS;
-    Ok(tipguard_supervisor::policy_for_model(&config, model))
+    Ok(tipguard_core::policy_for_model(&config, model))
 }
 
 /// Runs the demo.
@@ -318,15 +318,14 @@ pub fn run(args: Args) -> Result<(), DemoError> {
     let offline: Vec<Option<Level>> =
         match received_ns.iter().copied().collect::<Option<Vec<u64>>>() {
             Some(received_ns) => {
-                let mut tick =
-                    tipguard_supervisor::Tick::new(&model, &config).map_err(|source| {
-                        tipguard_evaluate::RunError::Tick {
-                            variant: tipguard_evaluate::SHIPPED,
-                            source,
-                        }
-                    })?;
+                let mut tick = tipguard_core::Tick::new(&model, &config).map_err(|source| {
+                    tipguard_evaluate::RunError::Tick {
+                        variant: tipguard_evaluate::SHIPPED,
+                        source,
+                    }
+                })?;
                 let samples = tipguard_evaluate::imu_readings(&trial);
-                tipguard_supervisor::run_recorded(&mut tick, &samples, &received_ns)
+                tipguard_core::run_recorded(&mut tick, &samples, &received_ns)
                     .iter()
                     .map(|d| Some(d.level))
                     .collect()

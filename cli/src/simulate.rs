@@ -366,7 +366,7 @@ fn check_against_in_process(
     let differs = |what: String| Err(SimulateCommandError::HilDiffers(what));
     // The supervisor must have run the very policy (with the profile's geometry) the check
     // replays: equal levels on a harmless stretch would not show that.
-    let expected = tipguard_supervisor::Tick::new(model, config)
+    let expected = tipguard_core::Tick::new(model, config)
         .map_err(|e| SimulateCommandError::HilDiffers(format!("the check's tick: {e}")))?
         .policy_hash();
     if rover.policy_hashes != [expected] {

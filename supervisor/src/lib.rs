@@ -33,13 +33,6 @@ pub mod notify;
 pub mod rt;
 pub mod runner;
 
-/// The decision core the process adapts (`tipguard-core`), re-exported for its users.
-pub use tipguard_core::{
-    Engine, Host, LatchRecord, LogEvent, NoClock, OfflineReset, OfflineRun, Outbox, ResetGate,
-    ResetRefusal, Silence, Stage, StageClock, Summary, Tick, TickBuildError, TickOutput,
-    policy_for_model, run_offline, run_offline_with_resets, run_recorded,
-};
-
 /// A nonzero id for a supervisor run from the wall clock and the process id: different at
 /// every start (two runs would need the same pid within the same nanosecond). Call it at
 /// init (it reads the clock once).

@@ -4,12 +4,10 @@
 
 use tipguard_tests::fixtures;
 
+use tipguard_core::ResetRefusal;
+use tipguard_core::{NoClock, OfflineReset, Silence, Tick, run_offline, run_offline_with_resets};
 use tipguard_policies::{Cause, Decision, ImuSample, Level};
-use tipguard_supervisor::ResetRefusal;
 use tipguard_supervisor::alloc::{self, TickAllocator};
-use tipguard_supervisor::{
-    NoClock, OfflineReset, Silence, Tick, run_offline, run_offline_with_resets,
-};
 
 #[global_allocator]
 static ALLOCATOR: TickAllocator = TickAllocator;

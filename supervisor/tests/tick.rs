@@ -2,9 +2,9 @@
 
 use tipguard_tests::fixtures;
 
+use tipguard_core::{NoClock, Silence, Stage, StageClock, Tick, TickBuildError, run_offline};
 use tipguard_policies::{Cause, Decision, ImuSample, Level};
 use tipguard_supervisor::alloc::{self, TickAllocator};
-use tipguard_supervisor::{NoClock, Silence, Stage, StageClock, Tick, TickBuildError, run_offline};
 
 #[global_allocator]
 static ALLOCATOR: TickAllocator = TickAllocator;

@@ -113,9 +113,8 @@ pub fn offline_bits(
     received_ns: &[u64],
     config: &PolicyConfig,
 ) -> Vec<CommandBits> {
-    let mut tick =
-        tipguard_supervisor::Tick::new(&crate::fixtures::golden_model(), config).unwrap();
-    let decisions = tipguard_supervisor::run_recorded(&mut tick, samples, received_ns);
+    let mut tick = tipguard_core::Tick::new(&crate::fixtures::golden_model(), config).unwrap();
+    let decisions = tipguard_core::run_recorded(&mut tick, samples, received_ns);
     samples
         .iter()
         .zip(&decisions)

@@ -265,7 +265,7 @@ fn a_killed_supervisors_black_box_reproduces_its_decisions_offline_and_converts_
     // offline check must start from the same stored latch (it started from 0).
     tipguard_supervisor::latch::LatchFile::new(dir.latch_store())
         .write(&tipguard_supervisor::latch::StoredLatch {
-            record: tipguard_supervisor::LatchRecord {
+            record: tipguard_core::LatchRecord {
                 stop_id: 3,
                 latched: false,
                 cause: tipguard_policies::Cause::NONE,

@@ -33,8 +33,7 @@
 //! still moves), is a counterexample the checker finds: those tests assert it does.
 
 use stateright::{Checker, Model, Property};
-use tipguard_core::{ResetGate, admit_kind};
-use tipguard_supervisor::LatchRecord;
+use tipguard_core::{LatchRecord, ResetGate, admit_kind};
 use tipguard_supervisor::latch::{StoredLatch, ends_cleanly};
 use tipguard_wire::gate::{Command, Gate, GateConfig, kind, level};
 use tipguard_wire::{Cause, ResetKind, ResetRequest, SLOW_DOWN_CEILING, WIRE_VERSION};

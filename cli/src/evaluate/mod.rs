@@ -168,7 +168,7 @@ pub fn run(args: Args) -> Result<(), EvaluateCommandError> {
         None => load_policy(args.policy.as_deref())?,
     };
     // The tick applies the model's thresholds itself; the figures need them too.
-    config = tipguard_supervisor::policy_for_model(&config, &model);
+    config = tipguard_core::policy_for_model(&config, &model);
     let trials = load_trials(&args.data)?;
     let scoring = ScoringConfig {
         pre_onset_s: args.pre_onset_s,

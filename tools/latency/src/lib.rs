@@ -1,7 +1,7 @@
 //! The end-to-end latency benchmark of tipguard: an IMU sample published -> the supervisor's
 //! tick -> the `SafetyCommand` it caused, received by a controller process; over iceoryx2
 //! shared memory (the real `tipguard-supervisor` binary) and, as the baseline, over UDP
-//! loopback sockets (the same `supervisor::Tick` behind a UDP loop, [`udp_supervisor`]).
+//! loopback sockets (the same `tipguard_core::Tick` behind a UDP loop, [`udp_supervisor`]).
 //!
 //! Processes (binaries of this package, driven by `tipguard-latency`, the orchestrator):
 //!

@@ -1,5 +1,5 @@
-//! The UDP baseline's supervisor: the very `supervisor::Tick` of `tipguard-supervisor`, loaded
-//! by the same `runner::load_tick`, stepped by the runner's own [`Engine`] (the same stage
+//! The UDP baseline's supervisor: the very `tipguard_core::Tick` that `tipguard-supervisor`
+//! runs, loaded by the same `runner::load_tick`, stepped by the runner's own [`Engine`] (the same stage
 //! clock, a command and a status every tick, heartbeats, the stale deadline, the budget, the
 //! counted allocations) with an [`Outbox`] of UDP sockets where the runner has iceoryx2
 //! publishers. Only the transport (the wait, the receive and the outbox) differs.
@@ -15,11 +15,11 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use thiserror::Error;
+use tipguard_core::{Engine, LogEvent, Outbox, ResetGate, Summary};
 use tipguard_ipc::{ImuSample, SafetyCommand, SupervisorStatus};
 use tipguard_supervisor::log::{LogQueue, Logger, SupervisorEvent};
 use tipguard_supervisor::rt;
 use tipguard_supervisor::runner::{self, InitError, ProcessHost};
-use tipguard_supervisor::{Engine, LogEvent, Outbox, ResetGate, Summary};
 
 use crate::Wake;
 use crate::udp::{self, RECV_BUFFER_BYTES, Recv};
@@ -105,7 +105,7 @@ impl Outbox for Sockets<'_> {
 
     /// No durable latch store: a transport baseline for the latency benchmark, never a rover's
     /// supervisor (it says so at start).
-    fn persist_latch(&mut self, _latch: &tipguard_supervisor::LatchRecord) -> bool {
+    fn persist_latch(&mut self, _latch: &tipguard_core::LatchRecord) -> bool {
         true
     }
 
