@@ -234,7 +234,7 @@ pub fn check(
     let latch_cause = key("latch_cause")
         .ok()
         .and_then(|v| u32::from_str_radix(v.trim_start_matches("0x"), 16).ok())
-        .and_then(tipguard_policies::Cause::from_bits);
+        .and_then(tipguard_wire::Cause::from_bits);
     // A recording from before the restart interlock has no such key: it had none. A value
     // that is not true or false is no recording of this tipguard.
     let latch_interlock = match key("latch_interlock") {

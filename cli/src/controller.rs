@@ -17,7 +17,7 @@ use tipguard_ipc::{
     SubscriberError, Waiter, WaiterError, Wake, WakeMode, monotonic_ns, new_waitset,
 };
 use tipguard_ipc::{CommandRefusal, Gate, GateConfig};
-use tipguard_policies::{Cause, Level};
+use tipguard_wire::{Cause, Level};
 
 use crate::motor_bus::{MotorCommand, OWN_STOP};
 

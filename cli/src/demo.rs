@@ -19,9 +19,10 @@ use tipguard_ipc::{
     CommandKind, Endpoint, NodeError, SafetyCommand, ServiceNames, SubscriberError,
 };
 use tipguard_lstm_kernel::{LoadModelError, ModelFile};
-use tipguard_policies::{Cause, Level, PolicyConfig};
+use tipguard_policies::PolicyConfig;
 use tipguard_supervisor::runner::InitError;
 use tipguard_trials::{Events, LoadError, Trial};
+use tipguard_wire::{Cause, Level};
 
 use crate::evaluate::figures;
 

@@ -19,9 +19,9 @@ use tipguard_ipc::{
     Endpoint, ImuSample, NodeError, PublishError, PublisherError, SafetyCommand, ServiceNames,
     SubscriberError,
 };
-use tipguard_policies::{AXES, AXIS_NAMES};
 use tipguard_supervisor::faults::{End, Faults, plan};
 use tipguard_trials::{LoadError, Trial};
+use tipguard_wire::{AXES, AXIS_NAMES};
 
 /// Arguments of `tipguard replay`.
 #[derive(Debug, clap::Args)]

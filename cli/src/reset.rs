@@ -17,8 +17,8 @@ use tipguard_ipc::{
     ResetResult, SafetyCommand, ServiceNames, Subscriber, SubscriberError, SupervisorStatus, Topic,
     Waiter, WaiterError, WakeMode, new_waitset,
 };
-use tipguard_policies::{Cause, Level};
 use tipguard_supervisor::rt::monotonic_ns;
+use tipguard_wire::{Cause, Level};
 
 /// Arguments of `tipguard reset`.
 #[derive(Debug, clap::Args)]

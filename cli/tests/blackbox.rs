@@ -8,7 +8,7 @@ use tipguard_tests::TempDir;
 const TIPGUARD: &str = env!("CARGO_BIN_EXE_tipguard");
 
 use tipguard_blackbox::{Record, Recorder, RecorderConfig};
-use tipguard_policies::ImuSample;
+use tipguard_wire::ImuSample;
 
 fn run(args: &[&str]) -> (bool, String, String) {
     let out = Command::new(TIPGUARD).args(args).output().unwrap();

@@ -5,7 +5,8 @@
 //! through an [`Outbox`] (iceoryx2 publishers in the supervisor, UDP sockets in the latency
 //! benchmark's baseline, a recorder in tests and the closed loop).
 
-use tipguard_policies::{Cause, Decision, Level};
+use tipguard_policies::Decision;
+use tipguard_wire::{Cause, Level};
 use tipguard_wire::{
     CommandKind, ImuSample, Interlock, LatchStoreState, ResetKind, ResetRequest, ResetResult,
     STAGES, SafetyCommand, SupervisorStatus, WIRE_VERSION,

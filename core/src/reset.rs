@@ -17,7 +17,8 @@
 //! [`ResetResult`], reported in the supervisor's status.
 
 use thiserror::Error;
-use tipguard_policies::{Cause, Level, ResetError};
+use tipguard_policies::ResetError;
+use tipguard_wire::{Cause, Level};
 use tipguard_wire::{ResetKind, ResetRequest, ResetResult, WIRE_VERSION};
 
 /// Default maximum age of a reset request (ns): 2 s. A person's reset is not in a hurry, and

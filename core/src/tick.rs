@@ -17,10 +17,11 @@ use tipguard_lstm_kernel::{
     BuildForecasterError, FixedForecaster, ForecastError, Forecaster, ModelFile,
 };
 use tipguard_policies::{
-    AXES, Cause, ConfigError, Decision, ForecastShape, ImuSample, Level, MotionGuard,
-    MotionReading, Policy, PolicyConfig, PolicyInput, Residual, ResidualScorer, SampleGuard,
-    SampleVerdict, ScorerBuildError, StabilityGuard, StabilityReading, TiltGuard, TiltReading,
+    ConfigError, Decision, ForecastShape, MotionGuard, MotionReading, Policy, PolicyConfig,
+    PolicyInput, Residual, ResidualScorer, SampleGuard, SampleVerdict, ScorerBuildError,
+    StabilityGuard, StabilityReading, TiltGuard, TiltReading,
 };
+use tipguard_wire::{AXES, Cause, ImuSample, Level};
 
 use crate::reset::{ResetRefusal, admit_kind};
 use tipguard_wire::ResetKind;
@@ -790,7 +791,7 @@ pub fn run_offline_with_resets(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use tipguard_policies::Cause;
+    use tipguard_wire::Cause;
 
     fn at_rest(seq: u64) -> ImuSample {
         ImuSample {

@@ -5,7 +5,8 @@
 
 use tipguard_core::{Engine, Host, LatchRecord, LogEvent, Outbox, ResetGate, Tick};
 use tipguard_lstm_kernel::ModelFile;
-use tipguard_policies::{Cause, ImuSample, Level, PolicyConfig};
+use tipguard_policies::PolicyConfig;
+use tipguard_wire::{Cause, ImuSample, Level};
 use tipguard_wire::{
     CommandKind, ResetRequest, ResetResult, SafetyCommand, SupervisorStatus, WIRE_VERSION,
 };

@@ -11,6 +11,7 @@ use std::time::Duration;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use tipguard_policies::*;
+use tipguard_wire::{AXES, AXIS_NAMES, ImuSample, Level};
 
 const PERIOD_NS: u64 = 10_000_000;
 const SHAPE: ForecastShape = ForecastShape::PAPER;

@@ -22,6 +22,7 @@
 //!
 //! ```
 //! use tipguard_policies::*;
+//! use tipguard_wire::{AXES, ImuSample, Level};
 //!
 //! let config = PolicyConfig::default();
 //! let shape = ForecastShape::PAPER; // from the model file
@@ -320,8 +321,6 @@ pub use stability::{StabilityConfig, StabilityGuard, StabilityReading};
 pub use stop_check::{MotionGuard, MotionReading, StopCheckConfig};
 pub use tilt::{STANDARD_GRAVITY_MPS2, TiltConfig, TiltGuard, TiltReading, TipAngles};
 pub use tipguard_fileio::ReadFileError;
-/// The wire contract's axis order, level ladder and cause table (`tipguard-wire`), re-exported:
-/// the policies decide in the wire's terms.
-pub use tipguard_wire::{
-    AXES, AXIS_NAMES, Cause, ImuSample, InvalidLevel, Level, ReservedCauseBits,
-};
+// The policies decide in the wire contract's terms (`tipguard-wire`): its axis order, level
+// ladder and cause table, imported from there by every user (one import path per type).
+use tipguard_wire::{AXES, Cause, ImuSample, Level};

@@ -6,6 +6,7 @@ use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 
 use tipguard_policies::*;
+use tipguard_wire::{AXES, ImuSample, Level};
 
 struct Counting;
 

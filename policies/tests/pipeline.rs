@@ -4,6 +4,7 @@
 //! that record A == record B == replay(A).
 
 use tipguard_policies::*;
+use tipguard_wire::{AXES, Cause, ImuSample, Level};
 
 const PERIOD_NS: u64 = 10_000_000;
 const G: f32 = 9.81;

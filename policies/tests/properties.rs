@@ -11,6 +11,7 @@
 
 use proptest::prelude::*;
 use tipguard_policies::*;
+use tipguard_wire::{AXES, Cause, ImuSample, Level};
 
 const PERIOD_NS: u64 = 10_000_000;
 const SHAPE: ForecastShape = ForecastShape::PAPER;

@@ -20,7 +20,7 @@
 //! | die | `--die-after N` | as stop; the dead node's resources are removed at the next start |
 
 use tipguard_ipc::ImuSample;
-use tipguard_policies::AXES;
+use tipguard_wire::AXES;
 
 /// The faults to inject, parsed.
 #[derive(Debug, Clone, Default, PartialEq)]

@@ -46,7 +46,7 @@ use std::time::{Duration, Instant};
 
 use crossbeam_channel::{Receiver, Sender, TryRecvError, TrySendError};
 use tipguard_core::LatchRecord;
-use tipguard_policies::Cause;
+use tipguard_wire::Cause;
 
 /// The first line of a store of this format.
 const HEADER: &str = "tipguard latch store 2";

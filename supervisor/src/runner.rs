@@ -13,8 +13,9 @@ use tipguard_ipc::{
     WakeMode, new_waitset,
 };
 use tipguard_lstm_kernel::{ForecastError, LoadModelError, ModelFile, SealError};
-use tipguard_policies::{Cause, LoadPolicyError, LoadedPolicy, PolicyConfig};
+use tipguard_policies::{LoadPolicyError, LoadedPolicy, PolicyConfig};
 use tipguard_profile::{PROFILE_KEYS, ProfileConflict, ProfileError, RoverProfile};
+use tipguard_wire::Cause;
 
 use tipguard_core::{
     DEFAULT_RESET_MAX_AGE_NS, Engine, Host, LatchRecord, LogEvent, Outbox, ResetGate, Summary,

@@ -6,8 +6,9 @@
 use tipguard_tests::fixtures;
 
 use tipguard_core::{NoClock, Silence, Tick};
-use tipguard_policies::{Cause, Decision, Level};
+use tipguard_policies::Decision;
 use tipguard_supervisor::faults::{End, Faults, plan};
+use tipguard_wire::{Cause, Level};
 
 const MS: u64 = 1_000_000;
 const HEARTBEAT_NS: u64 = 10 * MS;

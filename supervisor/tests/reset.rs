@@ -6,8 +6,9 @@ use tipguard_tests::fixtures;
 
 use tipguard_core::ResetRefusal;
 use tipguard_core::{NoClock, OfflineReset, Silence, Tick, run_offline, run_offline_with_resets};
-use tipguard_policies::{Cause, Decision, ImuSample, Level};
+use tipguard_policies::Decision;
 use tipguard_supervisor::alloc::{self, TickAllocator};
+use tipguard_wire::{Cause, ImuSample, Level};
 
 #[global_allocator]
 static ALLOCATOR: TickAllocator = TickAllocator;

@@ -3,8 +3,9 @@
 use tipguard_tests::fixtures;
 
 use tipguard_core::{NoClock, Silence, Stage, StageClock, Tick, TickBuildError, run_offline};
-use tipguard_policies::{Cause, Decision, ImuSample, Level};
+use tipguard_policies::Decision;
 use tipguard_supervisor::alloc::{self, TickAllocator};
+use tipguard_wire::{Cause, ImuSample, Level};
 
 #[global_allocator]
 static ALLOCATOR: TickAllocator = TickAllocator;
@@ -118,7 +119,7 @@ fn silence_awaits_input_then_repeats_then_stops_at_the_deadline() {
         other => panic!("expected the deadline, got {other:?}"),
     }
     // Latched: a new sample does not release it.
-    let next = tipguard_policies::ImuSample {
+    let next = tipguard_wire::ImuSample {
         seq: 300,
         stamp_ns: 300 * 10_000_000,
         ..samples[299]
@@ -136,7 +137,7 @@ fn a_stamp_going_back_is_rejected_and_the_host_clock_ticks_on() {
     let mut tick = tick();
     let samples = fixtures::stream(100, false);
     run_offline(&mut tick, &samples);
-    let back = tipguard_policies::ImuSample {
+    let back = tipguard_wire::ImuSample {
         seq: 100,
         stamp_ns: 5,
         ..samples[99]
@@ -157,7 +158,7 @@ fn a_sample_stamped_u64_max_cannot_stop_the_stale_deadline() {
     let samples = fixtures::stream(300, false);
     run_offline(&mut tick, &samples);
     let last_ns = samples[299].stamp_ns;
-    let forged = tipguard_policies::ImuSample {
+    let forged = tipguard_wire::ImuSample {
         seq: 300,
         stamp_ns: u64::MAX,
         ..samples[299]
@@ -194,7 +195,7 @@ fn a_stream_of_forged_stamps_is_stale_input() {
     let last_ns = samples[299].stamp_ns;
     let mut level = Level::Nominal;
     for i in 1..=10u64 {
-        let forged = tipguard_policies::ImuSample {
+        let forged = tipguard_wire::ImuSample {
             seq: 299 + i,
             stamp_ns: u64::MAX - 1000 + i,
             ..samples[299]

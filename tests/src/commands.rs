@@ -6,7 +6,8 @@ use std::time::{Duration, Instant};
 use tipguard_ipc::{
     Endpoint, IpcWaitSet, SafetyCommand, ServiceNames, Subscriber, Waiter, WakeMode, new_waitset,
 };
-use tipguard_policies::{Decision, ImuSample, PolicyConfig};
+use tipguard_policies::{Decision, PolicyConfig};
+use tipguard_wire::ImuSample;
 
 /// A command subscriber on the services of a prefix.
 pub struct Commands {

@@ -5,7 +5,8 @@
 use std::path::{Path, PathBuf};
 
 use tipguard_lstm_kernel::ModelFile;
-use tipguard_policies::{ImuSample, PolicyConfig};
+use tipguard_policies::PolicyConfig;
+use tipguard_wire::ImuSample;
 
 /// The workspace root (the shipped models are under it).
 pub fn root() -> PathBuf {

@@ -8,10 +8,11 @@ use std::time::{Duration, Instant};
 
 use tipguard_ipc::{CommandKind, SafetyCommand};
 use tipguard_lstm_kernel::ModelFile;
-use tipguard_policies::{Level, PolicyConfig};
+use tipguard_policies::PolicyConfig;
 use tipguard_tests::fixtures;
 use tipguard_tests::{Commands, TempDir, supervise, supervise_model, tipguard};
 use tipguard_trials::{Events, Trial};
+use tipguard_wire::Level;
 
 const WITHIN: Duration = Duration::from_secs(120);
 /// The stale deadline of these supervisors (ms): a rover keeps 50, this VM stalls for 120.
@@ -268,7 +269,7 @@ fn a_killed_supervisors_black_box_reproduces_its_decisions_offline_and_converts_
             record: tipguard_core::LatchRecord {
                 stop_id: 3,
                 latched: false,
-                cause: tipguard_policies::Cause::NONE,
+                cause: tipguard_wire::Cause::NONE,
                 run_id: 1,
                 stamp_ns: 1,
             },

@@ -10,9 +10,9 @@ use std::thread::JoinHandle;
 use std::time::Duration;
 
 use tipguard_ipc::{CommandKind, Endpoint, ImuSample, SafetyCommand, ServiceNames};
-use tipguard_policies::{Cause, Level};
 use tipguard_tests::fixtures;
 use tipguard_tests::{Commands, TempDir, supervise, tipguard};
+use tipguard_wire::{Cause, Level};
 
 const WITHIN: Duration = Duration::from_secs(60);
 

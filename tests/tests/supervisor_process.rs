@@ -9,10 +9,10 @@ use tipguard_ipc::{
     CommandKind, Endpoint, ImuSample, Interlock, Publisher, ResetKind, ResetRequest, ResetResult,
     SLOW_DOWN_CEILING, SafetyCommand, ServiceNames, SupervisorStatus,
 };
-use tipguard_policies::{Cause, Level};
 use tipguard_supervisor::latch::LatchFile;
 use tipguard_tests::fixtures::{self, policy_toml, stream};
 use tipguard_tests::{CommandBits, Commands, Proc, TempDir, bin, offline_bits};
+use tipguard_wire::{Cause, Level};
 
 const CHILD_ENV: &str = "TIPGUARD_TEST_CHILD_PREFIX";
 

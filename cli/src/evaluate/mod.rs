@@ -14,10 +14,10 @@ use tipguard_evaluate::{
 };
 use tipguard_lstm_kernel::{LoadModelError, ModelFile};
 use tipguard_plot::PlotError;
-use tipguard_policies::AXES;
 use tipguard_policies::PolicyConfig;
 use tipguard_supervisor::runner::{InitError, load_policy, load_policy_for};
 use tipguard_trials::{Events, Label, LoadError, Trial, borealtc_files, csv_files};
+use tipguard_wire::AXES;
 
 pub mod closed_loop;
 pub mod figures;

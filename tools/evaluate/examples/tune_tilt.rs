@@ -12,7 +12,8 @@
 //! held-out split with `tipguard evaluate`.
 
 use tipguard_evaluate::{replay_policy, retilt};
-use tipguard_policies::{FusionConfig, Level, TiltConfig};
+use tipguard_policies::{FusionConfig, TiltConfig};
+use tipguard_wire::Level;
 mod common;
 use common::Setup;
 

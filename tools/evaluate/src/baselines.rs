@@ -13,7 +13,8 @@
 
 use std::collections::VecDeque;
 
-use tipguard_policies::{AXES, Level, Residual, TiltReading};
+use tipguard_policies::{Residual, TiltReading};
+use tipguard_wire::{AXES, Level};
 
 /// What a detector sees of one tick.
 #[derive(Debug, Clone, Copy)]

@@ -16,7 +16,7 @@ use std::rc::Rc;
 use tipguard_core::{Engine, Host, NoClock, Outbox, ResetGate, Tick, TickBuildError};
 use tipguard_lstm_kernel::ModelFile;
 
-use tipguard_policies::{ImuSample, Level, PolicyConfig, TipAngles};
+use tipguard_policies::{PolicyConfig, TipAngles};
 use tipguard_rover_sim::{
     ClosedLoopRun, DatasetEntry, Governor, OpenLoop, RISK_MARGIN_RAD, SimulateError, StoppingModel,
     simulate_closed_loop,
@@ -26,6 +26,7 @@ use tipguard_wire::{
     Cause, CommandKind, Gate, GateConfig, SLOW_DOWN_CEILING, SafetyCommand, SupervisorStatus,
     WIRE_VERSION,
 };
+use tipguard_wire::{ImuSample, Level};
 
 use crate::baselines::{Detector, DetectorInput, ErrorKind, FixedThresholds, TiltLimit};
 use crate::run::{

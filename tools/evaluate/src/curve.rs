@@ -12,9 +12,10 @@ use serde::Serialize;
 use thiserror::Error;
 use tipguard_lstm_kernel::ModelFile;
 use tipguard_policies::{
-    ConfigError, FusionConfig, Level, PolicyConfig, PolicyInput, TiltConfig, TiltGuard, TipAngles,
+    ConfigError, FusionConfig, PolicyConfig, PolicyInput, TiltConfig, TiltGuard, TipAngles,
 };
 use tipguard_trials::{Events, Trial};
+use tipguard_wire::Level;
 
 use crate::baselines::{Detector, DetectorInput, TiltLimit};
 use crate::metrics::{EvaluateError, ScoringConfig, Summary, Timeline, score_trial};

@@ -68,5 +68,5 @@ pub use run::{
 pub use stop_window::{
     CLEAR_DIFFERENCE, COARSE_S, FINE_SPAN_S, GRID_S, REFINE_S, StopWindow, WindowOpens, stop_window,
 };
-pub use tipguard_policies::Level;
 pub use tipguard_trials::Events;
+pub use tipguard_wire::Level;

@@ -2,8 +2,8 @@
 
 use serde::Serialize;
 use thiserror::Error;
-use tipguard_policies::Level;
 use tipguard_trials::{Events, GroundTruth, Label};
+use tipguard_wire::Level;
 
 /// The levels that count as alarms, in order; arrays indexed by "alarm level" follow it.
 pub const ALARM_LEVELS: [Level; 3] = [Level::Warning, Level::SlowDown, Level::EmergencyStop];

@@ -10,8 +10,8 @@
 
 use serde::Serialize;
 use tipguard_lstm_kernel::ModelFile;
-use tipguard_policies::AXES;
 use tipguard_trials::Trial;
+use tipguard_wire::AXES;
 
 use crate::run::TickTrace;
 

@@ -6,11 +6,11 @@ use thiserror::Error;
 use tipguard_core::{NoClock, Tick, TickBuildError};
 use tipguard_lstm_kernel::ModelFile;
 use tipguard_policies::{
-    AXES, ConfigError, ForecastShape, FusionConfig, ImuSample, Level, Policy, PolicyConfig,
-    PolicyInput, Residual, StabilityConfig, StabilityGuard, StabilityReading, TiltReading,
-    TipAngles,
+    ConfigError, ForecastShape, FusionConfig, Policy, PolicyConfig, PolicyInput, Residual,
+    StabilityConfig, StabilityGuard, StabilityReading, TiltReading, TipAngles,
 };
 use tipguard_trials::Trial;
+use tipguard_wire::{AXES, ImuSample, Level};
 
 use crate::baselines::{Detector, DetectorInput, ErrorKind, FixedThresholds, Telemanom, TiltLimit};
 use crate::metrics::Timeline;

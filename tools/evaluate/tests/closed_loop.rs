@@ -271,8 +271,8 @@ fn runs_are_counted_against_no_supervisor_with_wilson_intervals() {
 /// and margin, and the stop stays.
 #[test]
 fn a_stop_the_brakes_do_not_follow_raises_the_alarm_and_one_they_follow_does_not() {
-    use tipguard_policies::{Cause, Level};
     use tipguard_rover_sim::StoppingModel;
+    use tipguard_wire::{Cause, Level};
     let (model, config) = shipped();
     let entry = closed_loop_dataset(1)
         .into_iter()

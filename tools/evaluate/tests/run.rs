@@ -6,8 +6,9 @@ use tipguard_evaluate::{
     policy_variants, run_trial, score_trial,
 };
 use tipguard_lstm_kernel::ModelFile;
-use tipguard_policies::{Level, PolicyConfig};
+use tipguard_policies::PolicyConfig;
 use tipguard_trials::{Events, Label, Trial, TrialMeta};
+use tipguard_wire::Level;
 
 const G: f32 = 9.80665;
 const DT_NS: u64 = 10_000_000;
@@ -357,7 +358,7 @@ impl ForecastFirst {
 
     fn step(
         &mut self,
-        sample: &tipguard_policies::ImuSample,
+        sample: &tipguard_wire::ImuSample,
     ) -> (
         tipguard_policies::Decision,
         Option<tipguard_policies::Residual>,

@@ -91,7 +91,7 @@ impl Probe {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use tipguard_policies::Cause;
+    use tipguard_wire::Cause;
 
     fn command(seq: u64, sample_seq: u64, kind: CommandKind) -> SafetyCommand {
         SafetyCommand::stop(seq, 0, sample_seq, kind, Cause::NONE)

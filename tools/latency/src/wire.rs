@@ -59,7 +59,7 @@ pub fn from_bytes<T: Wire>(bytes: &[u8]) -> Option<T> {
 mod tests {
     use super::*;
     use tipguard_ipc::CommandKind;
-    use tipguard_policies::Cause;
+    use tipguard_wire::Cause;
 
     #[test]
     fn every_message_reads_back_from_its_bytes() {

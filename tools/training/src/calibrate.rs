@@ -6,8 +6,9 @@
 //! number the running supervisor compares against it.
 
 use tipguard_lstm_kernel::{Forecaster, ModelFile, Thresholds};
-use tipguard_policies::{AXES, ResidualScorer};
+use tipguard_policies::ResidualScorer;
 use tipguard_trials::{IMU_AXES, Window, WindowSpec};
+use tipguard_wire::AXES;
 
 use crate::data::TrialFile;
 

@@ -3,8 +3,9 @@
 
 use tipguard_evaluate::{ScoringConfig, Summary, TickTrace, Timeline, run_trial, score_trial};
 use tipguard_lstm_kernel::ModelFile;
-use tipguard_policies::{Level, PolicyConfig};
+use tipguard_policies::PolicyConfig;
 use tipguard_trials::{Events, Trial, csv_files};
+use tipguard_wire::Level;
 
 /// The trials, their tick traces and events, and the policy they were run with.
 pub struct Setup {
