@@ -13,11 +13,12 @@ use std::net::{Ipv4Addr, UdpSocket};
 use std::time::{Duration, Instant};
 
 use tipguard_ipc::{
-    CommandKind, Endpoint, NodeError, SLOW_DOWN_CEILING, SafetyCommand, ServiceNames,
-    SubscriberError, Waiter, WaiterError, Wake, WakeMode, monotonic_ns, new_waitset,
+    Endpoint, NodeError, ServiceNames, SubscriberError, Waiter, WaiterError, Wake, WakeMode,
+    monotonic_ns, new_waitset,
 };
-use tipguard_ipc::{CommandRefusal, Gate, GateConfig};
 use tipguard_wire::{Cause, Level};
+use tipguard_wire::{CommandKind, SLOW_DOWN_CEILING, SafetyCommand};
+use tipguard_wire::{CommandRefusal, Gate, GateConfig};
 
 use crate::motor_bus::{MotorCommand, OWN_STOP};
 

@@ -15,14 +15,13 @@ use std::time::{Duration, Instant};
 use tipguard_evaluate::{
     ALARM_LEVELS, ReferenceKind, ScoringConfig, Timeline, run_trial, score_trial,
 };
-use tipguard_ipc::{
-    CommandKind, Endpoint, NodeError, SafetyCommand, ServiceNames, SubscriberError,
-};
+use tipguard_ipc::{Endpoint, NodeError, ServiceNames, SubscriberError};
 use tipguard_lstm_kernel::{LoadModelError, ModelFile};
 use tipguard_policies::PolicyConfig;
 use tipguard_supervisor::runner::InitError;
 use tipguard_trials::{Events, LoadError, Trial};
 use tipguard_wire::{Cause, Level};
+use tipguard_wire::{CommandKind, SafetyCommand};
 
 use crate::evaluate::figures;
 

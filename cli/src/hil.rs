@@ -12,11 +12,11 @@ use std::net::{Ipv4Addr, UdpSocket};
 use std::time::{Duration, Instant};
 
 use tipguard_ipc::{
-    CommandKind, Endpoint, ImuSample, Level, NodeError, PublisherError, SafetyCommand,
-    ServiceNames, Subscriber, SubscriberError, SupervisorStatus,
+    Endpoint, NodeError, PublisherError, ServiceNames, Subscriber, SubscriberError,
 };
 use tipguard_rover_sim::Governor;
 use tipguard_trials::{GroundTruth, ImuVector};
+use tipguard_wire::{CommandKind, ImuSample, Level, SafetyCommand, SupervisorStatus};
 
 use crate::motor_bus::{DATAGRAM_LEN, MotorCommand};
 

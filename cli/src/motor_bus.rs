@@ -9,7 +9,7 @@
 //! [`OWN_STOP`] when the controller stopped by itself: silence past its deadline), 2 zero
 //! bytes.
 
-use tipguard_ipc::{CommandKind, Level};
+use tipguard_wire::{CommandKind, Level};
 
 /// Bytes in a datagram.
 pub const DATAGRAM_LEN: usize = 24;

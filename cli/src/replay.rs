@@ -16,12 +16,12 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use tipguard_ipc::{
-    Endpoint, ImuSample, NodeError, PublishError, PublisherError, SafetyCommand, ServiceNames,
-    SubscriberError,
+    Endpoint, NodeError, PublishError, PublisherError, ServiceNames, SubscriberError,
 };
 use tipguard_supervisor::faults::{End, Faults, plan};
 use tipguard_trials::{LoadError, Trial};
 use tipguard_wire::{AXES, AXIS_NAMES};
+use tipguard_wire::{ImuSample, SafetyCommand};
 
 /// Arguments of `tipguard replay`.
 #[derive(Debug, clap::Args)]

@@ -13,12 +13,14 @@
 use std::time::{Duration, Instant};
 
 use tipguard_ipc::{
-    Endpoint, Interlock, NodeError, PublishError, PublisherError, ResetKind, ResetRequest,
-    ResetResult, SafetyCommand, ServiceNames, Subscriber, SubscriberError, SupervisorStatus, Topic,
-    Waiter, WaiterError, WakeMode, new_waitset,
+    Endpoint, NodeError, PublishError, PublisherError, ServiceNames, Subscriber, SubscriberError,
+    Topic, Waiter, WaiterError, WakeMode, new_waitset,
 };
 use tipguard_supervisor::rt::monotonic_ns;
 use tipguard_wire::{Cause, Level};
+use tipguard_wire::{
+    Interlock, ResetKind, ResetRequest, ResetResult, SafetyCommand, SupervisorStatus,
+};
 
 /// Arguments of `tipguard reset`.
 #[derive(Debug, clap::Args)]

@@ -22,6 +22,7 @@
 //! ```no_run
 //! use std::time::Duration;
 //! use tipguard_ipc::*;
+//! use tipguard_wire::ImuSample;
 //!
 //! let endpoint = Endpoint::new("example", ServiceNames::default())?;
 //! let imu = endpoint.subscriber::<ImuSample>()?;
@@ -55,10 +56,4 @@ pub use services::{
     COMMAND_SETTINGS, DEFAULT_COMMAND_SERVICE, DEFAULT_IMU_SERVICE, DEFAULT_RESET_SERVICE,
     DEFAULT_STATUS_SERVICE, IMU_SETTINGS, RESET_SETTINGS, STATUS_SETTINGS, ServiceNames,
     ServiceSettings,
-};
-/// The messages are the wire contract's (`tipguard-wire`), re-exported for the adapters.
-pub use tipguard_wire::{
-    AXES, Cause, CommandKind, CommandRefusal, Gate, GateConfig, ImuSample, Interlock,
-    LatchStoreState, Level, NO_RESIDUAL, ResetKind, ResetRequest, ResetResult, SLOW_DOWN_CEILING,
-    STAGE_NAMES, STAGE_ORDER, STAGES, SafetyCommand, StopProfile, SupervisorStatus, WIRE_VERSION,
 };

@@ -19,7 +19,9 @@ use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 use tipguard_ipc::*;
-use tipguard_ipc::{Cause, Level};
+use tipguard_wire::{
+    Cause, CommandKind, ImuSample, Level, ResetRequest, SafetyCommand, SupervisorStatus,
+};
 
 mod common;
 

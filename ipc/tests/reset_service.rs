@@ -2,6 +2,7 @@
 //! (a supervisor that starts late must never act on an old request), its publisher limit.
 
 use tipguard_ipc::*;
+use tipguard_wire::{ResetRequest, ResetResult, SupervisorStatus};
 
 fn names(test: &str) -> ServiceNames {
     ServiceNames::with_prefix(&format!("tipguard-test-{}-{test}", std::process::id()))

@@ -3,7 +3,7 @@
 use std::time::Duration;
 
 use tipguard_ipc::*;
-use tipguard_ipc::{Cause, Level};
+use tipguard_wire::{Cause, CommandKind, ImuSample, Level, ResetRequest, SafetyCommand};
 
 mod common;
 

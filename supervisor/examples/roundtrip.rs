@@ -12,10 +12,8 @@
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use tipguard_ipc::{
-    CommandKind, Endpoint, ImuSample, SafetyCommand, ServiceNames, SupervisorStatus, Waiter,
-    WakeMode, new_waitset,
-};
+use tipguard_ipc::{Endpoint, ServiceNames, Waiter, WakeMode, new_waitset};
+use tipguard_wire::{CommandKind, ImuSample, SafetyCommand, SupervisorStatus};
 
 fn percentile(sorted: &[u64], p: f64) -> f64 {
     sorted[((sorted.len() - 1) as f64 * p).round() as usize] as f64 / 1000.0
@@ -94,7 +92,7 @@ fn main() {
         let _ = std::fs::remove_file(&policy);
         tipguard_ipc::cleanup_dead_nodes();
         rtt.sort_unstable();
-        let stages: Vec<String> = tipguard_ipc::STAGE_NAMES
+        let stages: Vec<String> = tipguard_wire::STAGE_NAMES
             .iter()
             .zip(status.stage_ns)
             .map(|(name, ns)| format!("{name} {:.1}", f64::from(ns) / 1000.0))

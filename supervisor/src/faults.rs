@@ -19,8 +19,8 @@
 //! | stop mid-stream | `--stop-after N` | `STALE_INPUT` EmergencyStop after the deadline |
 //! | die | `--die-after N` | as stop; the dead node's resources are removed at the next start |
 
-use tipguard_ipc::ImuSample;
 use tipguard_wire::AXES;
+use tipguard_wire::ImuSample;
 
 /// The faults to inject, parsed.
 #[derive(Debug, Clone, Default, PartialEq)]

@@ -361,7 +361,7 @@ mod tests {
     use std::collections::BTreeMap;
 
     use tipguard_blackbox::{RecorderConfig, recover};
-    use tipguard_ipc::ImuSample;
+    use tipguard_wire::ImuSample;
 
     use super::*;
 

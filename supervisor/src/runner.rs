@@ -8,14 +8,14 @@ use std::time::Duration;
 use thiserror::Error;
 use tipguard_blackbox::{Record, RecordError, Recorder, RecorderConfig};
 use tipguard_ipc::{
-    Endpoint, ImuSample, NodeError, Publisher, PublisherError, ResetRequest, SafetyCommand,
-    ServiceNames, Subscriber, SubscriberError, SupervisorStatus, Waiter, WaiterError, Wake,
-    WakeMode, new_waitset,
+    Endpoint, NodeError, Publisher, PublisherError, ServiceNames, Subscriber, SubscriberError,
+    Waiter, WaiterError, Wake, WakeMode, new_waitset,
 };
 use tipguard_lstm_kernel::{ForecastError, LoadModelError, ModelFile, SealError};
 use tipguard_policies::{LoadPolicyError, LoadedPolicy, PolicyConfig};
 use tipguard_profile::{PROFILE_KEYS, ProfileConflict, ProfileError, RoverProfile};
 use tipguard_wire::Cause;
+use tipguard_wire::{ImuSample, ResetRequest, SafetyCommand, SupervisorStatus};
 
 use tipguard_core::{
     DEFAULT_RESET_MAX_AGE_NS, Engine, Host, LatchRecord, LogEvent, Outbox, ResetGate, Summary,
@@ -363,7 +363,7 @@ fn recording_metadata(
     );
     meta.insert(
         "wire_version".to_owned(),
-        tipguard_ipc::WIRE_VERSION.to_string(),
+        tipguard_wire::WIRE_VERSION.to_string(),
     );
     meta.insert(
         "started_monotonic_ns".to_owned(),
@@ -886,7 +886,7 @@ fn restore_latch(tick: &mut Tick, store: &LatchFile) -> Restored {
 
 /// Runs the supervisor on the calling thread until `shutdown` is set (by a signal handler) or
 /// `max_ticks` sample ticks have run; publishes a final EmergencyStop command with
-/// [`tipguard_ipc::CommandKind::Shutdown`].
+/// [`tipguard_wire::CommandKind::Shutdown`].
 ///
 /// # Errors
 /// [`InitError`] when it cannot start; after start it does not fail (a failed publish or

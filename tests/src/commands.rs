@@ -3,11 +3,10 @@
 
 use std::time::{Duration, Instant};
 
-use tipguard_ipc::{
-    Endpoint, IpcWaitSet, SafetyCommand, ServiceNames, Subscriber, Waiter, WakeMode, new_waitset,
-};
+use tipguard_ipc::{Endpoint, IpcWaitSet, ServiceNames, Subscriber, Waiter, WakeMode, new_waitset};
 use tipguard_policies::{Decision, PolicyConfig};
 use tipguard_wire::ImuSample;
+use tipguard_wire::SafetyCommand;
 
 /// A command subscriber on the services of a prefix.
 pub struct Commands {

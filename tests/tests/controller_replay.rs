@@ -7,9 +7,10 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU8, Ordering};
 use std::time::{Duration, Instant};
 
-use tipguard_ipc::{CommandKind, Endpoint, ImuSample, SafetyCommand, ServiceNames};
+use tipguard_ipc::{Endpoint, ServiceNames};
 use tipguard_tests::{TempDir, bin, prefix, tipguard};
 use tipguard_wire::{Cause, Level};
+use tipguard_wire::{CommandKind, ImuSample, SafetyCommand};
 
 fn command(seq: u64, level: Level, scale: f32, cause: Cause) -> SafetyCommand {
     let mut c = SafetyCommand::stop(seq, 0, seq, CommandKind::Sample, cause);

@@ -6,13 +6,13 @@
 use std::path::Path;
 use std::time::{Duration, Instant};
 
-use tipguard_ipc::{CommandKind, SafetyCommand};
 use tipguard_lstm_kernel::ModelFile;
 use tipguard_policies::PolicyConfig;
 use tipguard_tests::fixtures;
 use tipguard_tests::{Commands, TempDir, supervise, supervise_model, tipguard};
 use tipguard_trials::{Events, Trial};
 use tipguard_wire::Level;
+use tipguard_wire::{CommandKind, SafetyCommand};
 
 const WITHIN: Duration = Duration::from_secs(120);
 /// The stale deadline of these supervisors (ms): a rover keeps 50, this VM stalls for 120.

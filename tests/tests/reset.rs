@@ -9,10 +9,11 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::thread::JoinHandle;
 use std::time::Duration;
 
-use tipguard_ipc::{CommandKind, Endpoint, ImuSample, SafetyCommand, ServiceNames};
+use tipguard_ipc::{Endpoint, ServiceNames};
 use tipguard_tests::fixtures;
 use tipguard_tests::{Commands, TempDir, supervise, tipguard};
 use tipguard_wire::{Cause, Level};
+use tipguard_wire::{CommandKind, ImuSample, SafetyCommand};
 
 const WITHIN: Duration = Duration::from_secs(60);
 

@@ -5,14 +5,15 @@ use std::os::unix::net::UnixDatagram;
 use std::process::Command;
 use std::time::{Duration, Instant};
 
-use tipguard_ipc::{
-    CommandKind, Endpoint, ImuSample, Interlock, Publisher, ResetKind, ResetRequest, ResetResult,
-    SLOW_DOWN_CEILING, SafetyCommand, ServiceNames, SupervisorStatus,
-};
+use tipguard_ipc::{Endpoint, Publisher, ServiceNames};
 use tipguard_supervisor::latch::LatchFile;
 use tipguard_tests::fixtures::{self, policy_toml, stream};
 use tipguard_tests::{CommandBits, Commands, Proc, TempDir, bin, offline_bits};
 use tipguard_wire::{Cause, Level};
+use tipguard_wire::{
+    CommandKind, ImuSample, Interlock, ResetKind, ResetRequest, ResetResult, SLOW_DOWN_CEILING,
+    SafetyCommand, SupervisorStatus,
+};
 
 const CHILD_ENV: &str = "TIPGUARD_TEST_CHILD_PREFIX";
 

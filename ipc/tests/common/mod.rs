@@ -3,7 +3,8 @@
 
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory;
-use tipguard_ipc::{COMMAND_SETTINGS, SafetyCommand, ServiceNames};
+use tipguard_ipc::{COMMAND_SETTINGS, ServiceNames};
+use tipguard_wire::SafetyCommand;
 
 /// An iceoryx2 node as any process can make one, with tipguard's config.
 pub fn raw_node() -> Node<ipc::Service> {

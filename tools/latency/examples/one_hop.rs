@@ -13,10 +13,11 @@
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
-use tipguard_ipc::{Endpoint, ImuSample, ServiceNames, Waiter, WakeMode, new_waitset};
+use tipguard_ipc::{Endpoint, ServiceNames, Waiter, WakeMode, new_waitset};
 use tipguard_latency::clock::{monotonic_ns, set_timer_slack_ns, sleep_until_ns};
 use tipguard_latency::stats::new_histogram;
 use tipguard_supervisor::rt;
+use tipguard_wire::ImuSample;
 
 /// (p50, p99, count) of the hop and the p50 of the publisher's whole `publish` call (loan, send,
 /// notify), ns.

@@ -1,6 +1,6 @@
 //! The controller's side of the measurement: when the command caused by each sample arrived.
 
-use tipguard_ipc::{CommandKind, SafetyCommand};
+use tipguard_wire::{CommandKind, SafetyCommand};
 
 /// Receipt times per sample sequence number, and counts of every command seen. Sized at
 /// construction for the run's samples; [`Probe::record`] never allocates.

@@ -3,7 +3,7 @@
 
 use std::fmt::Write as _;
 
-use tipguard_ipc::{STAGE_NAMES, STAGE_ORDER, STAGES};
+use tipguard_wire::{STAGE_NAMES, STAGE_ORDER, STAGES};
 
 use crate::orchestrate::{Case, CaseResult, VIEWERS};
 use crate::stats::QUANTILES;
@@ -324,6 +324,52 @@ pub fn stage_table(results: &[CaseResult]) -> String {
     t
 }
 
+/// The rover's stale deadline (`sample_guard.stale_after_ms`, the shipped policies') and the
+/// example controller's default deadline (`tipguard controller --deadline-ms`), ns: what the
+/// tails are judged against.
+const STALE_DEADLINE_NS: u64 = 50_000_000;
+const CONTROLLER_DEADLINE_NS: u64 = 200_000_000;
+
+/// The tails (issue 32): end to end and the tick's compute time at p99.9, p99.99 and the
+/// maximum, and whether the worst end-to-end case stays inside the rover's stale deadline and
+/// the controller's deadline. The tick's maximum is the supervisor's own (the largest of its
+/// ticks, from its last status), its quantiles over the statuses seen.
+pub fn worst_case_table(results: &[CaseResult]) -> String {
+    let mut t = String::from(
+        "| transport | wake | rate | other CPU | samples | end to end p99.9 / p99.99 / max us | \
+         tick p99.9 / p99.99 / max us | max within 50 ms stale deadline | within 200 ms \
+         controller deadline |\n|---|---|---|---|---|---|---|---|---|\n",
+    );
+    for r in results {
+        let (c, l, s) = (&r.case, &r.latencies, &r.stages);
+        let tick_q = |q: f64| (!s.tick.is_empty()).then(|| s.tick.value_at_quantile(q));
+        let tick_max = s.last.map(|st| u64::from(st.tick_max_ns));
+        let within = |limit: u64| match l.max_ns() {
+            Some(max) if max <= limit => "yes",
+            Some(_) => "**no**",
+            None => "-",
+        };
+        let _ = writeln!(
+            t,
+            "| {} | {} | {} | {} | {} | {} / {} / {} | {} / {} / {} | {} | {} |",
+            c.transport.name(),
+            c.wake.name(),
+            rate(c.rate_hz),
+            load(c),
+            l.published,
+            opt_us(l.quantile_ns(0.999)),
+            opt_us(l.quantile_ns(0.9999)),
+            opt_us(l.max_ns()),
+            opt_us(tick_q(0.999)),
+            opt_us(tick_q(0.9999)),
+            opt_us(tick_max),
+            within(STALE_DEADLINE_NS),
+            within(CONTROLLER_DEADLINE_NS),
+        );
+    }
+    t
+}
+
 /// What each process counted: the publisher's schedule, the supervisor's ticks and
 /// allocations, the commands the controller missed.
 pub fn counters_table(results: &[CaseResult]) -> String {
@@ -535,6 +581,8 @@ pub fn report(results: &[CaseResult], machine: &Machine, command: &str) -> Strin
          Medians, iceoryx2 against UDP loopback in the same run:\n\n{}\n\
          The supervisor's tick by stage (us, p50 (p99) over the statuses seen; largest per stage \
          receive / guard / forecast / policy / publish):\n\n{}\n\
+         The tails (end to end and the tick), against the rover's stale deadline and the \
+         controller's:\n\n{}\n\
          Counters:\n\n{}\n{}{}Targets:\n\n{}",
         machine.cpu,
         machine.cpus,
@@ -543,6 +591,7 @@ pub fn report(results: &[CaseResult], machine: &Machine, command: &str) -> Strin
         latency_table(results),
         ratio_table(results),
         stage_table(results),
+        worst_case_table(results),
         counters_table(results),
         if results.iter().any(|r| r.case.record) {
             format!(
@@ -594,6 +643,16 @@ mod tests {
             recorded: None,
             viewed: None,
         }
+    }
+
+    #[test]
+    fn the_worst_case_is_judged_against_both_deadlines() {
+        let fast = result(Transport::Iceoryx2, Wake::BusyPoll, 10_000);
+        let late = result(Transport::Iceoryx2, Wake::BusyPoll, 60_000_000);
+        let table = worst_case_table(&[fast, late]);
+        let rows: Vec<&str> = table.lines().skip(2).collect();
+        assert!(rows[0].ends_with("| yes | yes |"), "{table}");
+        assert!(rows[1].ends_with("| **no** | yes |"), "{table}");
     }
 
     #[test]

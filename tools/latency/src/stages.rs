@@ -2,7 +2,7 @@
 //! (`SupervisorStatus::stage_ns`), the tick time, and its counters at the start and the end.
 
 use hdrhistogram::Histogram;
-use tipguard_ipc::{STAGES, SupervisorStatus};
+use tipguard_wire::{STAGES, SupervisorStatus};
 
 use crate::stats::new_histogram;
 

@@ -125,7 +125,7 @@ pub fn wait_readable(socket: &UdpSocket, timeout: Duration) -> io::Result<bool> 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use tipguard_ipc::ImuSample;
+    use tipguard_wire::ImuSample;
 
     #[test]
     fn a_message_crosses_the_loopback() {

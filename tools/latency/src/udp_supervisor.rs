@@ -16,10 +16,10 @@ use std::time::Duration;
 
 use thiserror::Error;
 use tipguard_core::{Engine, LogEvent, Outbox, ResetGate, Summary};
-use tipguard_ipc::{ImuSample, SafetyCommand, SupervisorStatus};
 use tipguard_supervisor::log::{LogQueue, Logger, SupervisorEvent};
 use tipguard_supervisor::rt;
 use tipguard_supervisor::runner::{self, InitError, ProcessHost};
+use tipguard_wire::{ImuSample, SafetyCommand, SupervisorStatus};
 
 use crate::Wake;
 use crate::udp::{self, RECV_BUFFER_BYTES, Recv};

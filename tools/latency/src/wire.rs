@@ -2,7 +2,7 @@
 //! documented in `wire/include/tipguard.h`), one message per datagram, host byte order. The
 //! same bytes iceoryx2 moves through shared memory, copied through the kernel instead.
 
-use tipguard_ipc::{ImuSample, SafetyCommand, SupervisorStatus};
+use tipguard_wire::{ImuSample, SafetyCommand, SupervisorStatus};
 
 /// A message that travels as its raw bytes.
 ///
@@ -58,8 +58,8 @@ pub fn from_bytes<T: Wire>(bytes: &[u8]) -> Option<T> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use tipguard_ipc::CommandKind;
     use tipguard_wire::Cause;
+    use tipguard_wire::CommandKind;
 
     #[test]
     fn every_message_reads_back_from_its_bytes() {

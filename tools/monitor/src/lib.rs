@@ -39,10 +39,8 @@ use std::time::{Duration, SystemTime, UNIX_EPOCH};
 use foxglove::{ChannelBuilder, Context, PartialMetadata, RawChannel, Schema, WebSocketServer};
 use thiserror::Error;
 use tipguard_blackbox::{Record, topic_schemas};
-use tipguard_ipc::{
-    Endpoint, ImuSample, NodeError, ReceiveError, SafetyCommand, ServiceNames, Subscriber,
-    SubscriberError, SupervisorStatus,
-};
+use tipguard_ipc::{Endpoint, NodeError, ReceiveError, ServiceNames, Subscriber, SubscriberError};
+use tipguard_wire::{ImuSample, SafetyCommand, SupervisorStatus};
 
 /// Where to serve and what.
 #[derive(Debug, Clone, PartialEq)]

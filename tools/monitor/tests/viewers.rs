@@ -11,11 +11,10 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use serde_json::Value;
-use tipguard_ipc::{
-    Endpoint, ImuSample, ResetRequest, SafetyCommand, ServiceNames, SupervisorStatus,
-};
+use tipguard_ipc::{Endpoint, ServiceNames};
 use tipguard_monitor::viewer::{Channel, Viewer};
 use tipguard_monitor::{MonitorOptions, run};
+use tipguard_wire::{ImuSample, ResetRequest, SafetyCommand, SupervisorStatus};
 
 const MESSAGES: u64 = 1000;
 
@@ -82,14 +81,14 @@ fn start(
 
 /// A command and a status of sample `i` at `now_ns`: a tilt stop at `margin_rad`.
 fn tilt_stop(i: u64, now_ns: u64, margin_rad: f32) -> (SafetyCommand, SupervisorStatus) {
-    let tilt = tipguard_ipc::Cause::TILT;
-    let mut command = SafetyCommand::stop(i, now_ns, 1, tipguard_ipc::CommandKind::Sample, tilt);
+    let tilt = tipguard_wire::Cause::TILT;
+    let mut command = SafetyCommand::stop(i, now_ns, 1, tipguard_wire::CommandKind::Sample, tilt);
     command.sample_seq = i;
     command.active = tilt.bits();
     let status = SupervisorStatus {
         seq: i,
         stamp_ns: now_ns,
-        level: tipguard_ipc::Level::EmergencyStop.as_u8(),
+        level: tipguard_wire::Level::EmergencyStop.as_u8(),
         active: tilt.bits(),
         stop_id: 1,
         tilt_margin_rad: margin_rad,

@@ -9,14 +9,13 @@ use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
-use tipguard_ipc::{
-    Endpoint, SafetyCommand, ServiceNames, Waiter, Wake as Woken, WakeMode, new_waitset,
-};
+use tipguard_ipc::{Endpoint, ServiceNames, Waiter, Wake as Woken, WakeMode, new_waitset};
 use tipguard_latency::clock::monotonic_ns;
 use tipguard_latency::probe::Probe;
 use tipguard_latency::udp::{self, RECV_BUFFER_BYTES, Recv};
 use tipguard_latency::{ArgError, Args, Transport, Wake, files};
 use tipguard_latency::{FIFO, enter_realtime, fifo_priority, run_tool};
+use tipguard_wire::SafetyCommand;
 
 static STOP: AtomicBool = AtomicBool::new(false);
 

@@ -8,11 +8,12 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, Ordering};
 
-use tipguard_ipc::{Endpoint, ImuSample, Publisher, ServiceNames};
+use tipguard_ipc::{Endpoint, Publisher, ServiceNames};
 use tipguard_latency::clock::{monotonic_ns, set_timer_slack_ns, sleep_until_ns};
 use tipguard_latency::pacer::Pacer;
 use tipguard_latency::{ArgError, Args, Transport, files, udp};
 use tipguard_latency::{FIFO, enter_realtime, fifo_priority, run_tool};
+use tipguard_wire::ImuSample;
 
 static STOP: AtomicBool = AtomicBool::new(false);
 

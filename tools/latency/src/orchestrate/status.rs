@@ -8,7 +8,8 @@ use std::sync::mpsc;
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use tipguard_ipc::{Endpoint, ServiceNames, SupervisorStatus};
+use tipguard_ipc::{Endpoint, ServiceNames};
+use tipguard_wire::SupervisorStatus;
 
 use super::RunError;
 use super::process::Proc;
