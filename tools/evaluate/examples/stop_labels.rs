@@ -5,15 +5,17 @@
 //!
 //! Every run of the closed loop's training set (`closed_loop_train_dataset`) is simulated open
 //! loop and fed through the shipped tick (with the dynamic stability guard's readings on);
-//! each sample gets six causal features: the tilt margin and its rate, the force-angle
+//! each sample gets six causal readings: the tilt margin and its rate, the force-angle
 //! stability margin and load, the learned detector's largest residual ratio (held between
-//! forecasts, log 1 + r) and the gyro norm. A logistic regression (Newton's method, classes
-//! weighted equally, standardised on its own training samples) is fit on every labelled
-//! sample, and once per dynamic family leaving that family's runs out (leave-one-family-out).
-//! Reported: the ranking quality (AUC) of each feature alone and of the fit, and, in open loop,
-//! what a latched stop at the head's first alarm would do: its threshold is the highest score
-//! on the training runs that stay upright (so no false alarm there by construction), and a
-//! tipping run counts as saved when its first alarm falls in a saving range.
+//! forecasts, log 1 + r) and the gyro norm; and, as memory, each reading's extreme over the
+//! last 0.5 s and its change over 0.3 s (18 features). A logistic regression (Newton's
+//! method, classes weighted equally, standardised on its own training samples) is fit on
+//! every labelled sample, and once per dynamic family leaving that family's runs out
+//! (leave-one-family-out). Reported: the ranking quality (AUC) of each feature alone and of
+//! the fit, and, in open loop, what a latched stop at the head's first alarm would do at the
+//! thresholds where 0, 1 or 2 of the upright training runs alarm (each run's peak score); a
+//! tipping run counts as saved when its first alarm falls in a saving range (an alarm before
+//! the window opens counts as not saved, and is counted apart).
 //!
 //! `cargo run --release -p tipguard-evaluate --example stop_labels -- [THREADS]`
 //!
@@ -26,7 +28,8 @@ use tipguard_policies::PolicyConfig;
 use tipguard_rover_sim::{DatasetEntry, RoverProfile, closed_loop_train_dataset, simulate};
 use tipguard_wire::ImuSample;
 
-const FEATURES: [&str; 6] = [
+/// The tick's six readings per sample.
+const BASE: [&str; 6] = [
     "tilt margin",
     "tilt margin rate",
     "stability margin",
@@ -34,13 +37,44 @@ const FEATURES: [&str; 6] = [
     "residual ratio",
     "gyro norm",
 ];
+/// Features per sample: the six readings, each one's extreme over the last 0.5 s (the
+/// minimum of a margin, the maximum of the rest), and each one's change over 0.3 s: memory
+/// the readings alone lack.
+const N: usize = 18;
+const MEMORY: usize = 50;
+const CHANGE: usize = 30;
+
+fn feature_name(k: usize) -> String {
+    match k / 6 {
+        0 => BASE[k].to_owned(),
+        1 => format!("{} extreme over 0.5 s", BASE[k % 6]),
+        _ => format!("{} change over 0.3 s", BASE[k % 6]),
+    }
+}
+
+/// The memory features of sample `i` from the readings so far (causal).
+fn with_memory(base: &[[f64; 6]], i: usize) -> [f64; N] {
+    let mut x = [0.0; N];
+    let from = i.saturating_sub(MEMORY - 1);
+    for k in 0..6 {
+        x[k] = base[i][k];
+        let window = base[from..=i].iter().map(|b| b[k]);
+        x[6 + k] = if k == 0 || k == 2 {
+            window.fold(f64::INFINITY, f64::min)
+        } else {
+            window.fold(f64::NEG_INFINITY, f64::max)
+        };
+        x[12 + k] = base[i][k] - base[i.saturating_sub(CHANGE)][k];
+    }
+    x
+}
 
 /// One run: its features and labels per sample, and its stop window.
 struct Run {
     family: Option<String>,
     window: StopWindow,
     stamps_s: Vec<f64>,
-    x: Vec<[f64; 6]>,
+    x: Vec<[f64; N]>,
     labels: Vec<Option<bool>>,
 }
 
@@ -50,7 +84,7 @@ fn features(model: &ModelFile, config: &PolicyConfig, entry: &DatasetEntry) -> R
     let trial = simulate(&entry.scenario, entry.seed).expect("simulate");
     let mut tick = Tick::new(model, config).expect("tick");
     let mut last = [0.0f64; 6];
-    let mut x = Vec::with_capacity(trial.len());
+    let mut base = Vec::with_capacity(trial.len());
     for (i, (&stamp_ns, values)) in trial.stamps_ns().iter().zip(trial.samples()).enumerate() {
         let imu = ImuSample {
             seq: i as u64,
@@ -78,8 +112,9 @@ fn features(model: &ModelFile, config: &PolicyConfig, entry: &DatasetEntry) -> R
         }
         let g = &values[3..6];
         last[5] = f64::from(g.iter().map(|v| v * v).sum::<f32>().sqrt());
-        x.push(last);
+        base.push(last);
     }
+    let x = (0..base.len()).map(|i| with_memory(&base, i)).collect();
     let labels = window.labels(trial.stamps_ns());
     Run {
         family: entry.scenario.family.clone(),
@@ -92,32 +127,33 @@ fn features(model: &ModelFile, config: &PolicyConfig, entry: &DatasetEntry) -> R
 
 /// A logistic regression on standardised features.
 struct Head {
-    mean: [f64; 6],
-    std: [f64; 6],
-    w: [f64; 7],
+    mean: [f64; N],
+    std: [f64; N],
+    /// Weights, the bias last.
+    w: Vec<f64>,
 }
 
 impl Head {
-    fn score(&self, x: &[f64; 6]) -> f64 {
-        let linear: f64 = (0..6)
+    fn score(&self, x: &[f64; N]) -> f64 {
+        let linear: f64 = (0..N)
             .map(|k| self.w[k] * (x[k] - self.mean[k]) / self.std[k])
             .sum();
-        self.w[6] + linear
+        self.w[N] + linear
     }
 
     /// Newton's method on the class-balanced log loss with a small ridge.
-    fn fit(samples: &[(&[f64; 6], bool)]) -> Head {
+    fn fit(samples: &[(&[f64; N], bool)]) -> Head {
         let n = samples.len() as f64;
-        let mut mean = [0.0; 6];
-        let mut std = [0.0; 6];
+        let mut mean = [0.0; N];
+        let mut std = [0.0; N];
         for (x, _) in samples {
-            for k in 0..6 {
-                mean[k] += x[k] / n;
+            for (m, v) in mean.iter_mut().zip(x.iter()) {
+                *m += v / n;
             }
         }
         for (x, _) in samples {
-            for k in 0..6 {
-                std[k] += (x[k] - mean[k]).powi(2) / n;
+            for ((s, v), m) in std.iter_mut().zip(x.iter()).zip(&mean) {
+                *s += (v - m).powi(2) / n;
             }
         }
         let std = std.map(|v: f64| v.sqrt().max(1e-9));
@@ -129,30 +165,30 @@ impl Head {
         let mut head = Head {
             mean,
             std,
-            w: [0.0; 7],
+            w: vec![0.0; N + 1],
         };
         for _ in 0..25 {
-            let mut grad = [0.0; 7];
-            let mut hess = [[0.0; 7]; 7];
+            let mut grad = vec![0.0; N + 1];
+            let mut hess = vec![vec![0.0; N + 1]; N + 1];
             for (x, y) in samples {
-                let mut v = [1.0; 7];
-                for k in 0..6 {
+                let mut v = [1.0; N + 1];
+                for k in 0..N {
                     v[k] = (x[k] - head.mean[k]) / head.std[k];
                 }
                 let p = 1.0 / (1.0 + (-head.score(x)).exp());
                 let weight = if *y { w_pos } else { w_neg };
                 let r = weight * (p - f64::from(u8::from(*y)));
                 let h = weight * p * (1.0 - p);
-                for a in 0..7 {
+                for (a, row) in hess.iter_mut().enumerate() {
                     grad[a] += r * v[a];
-                    for b in 0..7 {
-                        hess[a][b] += h * v[a] * v[b];
+                    for (b, cell) in row.iter_mut().enumerate() {
+                        *cell += h * v[a] * v[b];
                     }
                 }
             }
-            for a in 0..7 {
+            for (a, row) in hess.iter_mut().enumerate() {
                 grad[a] += 1e-3 * head.w[a];
-                hess[a][a] += 1e-3;
+                row[a] += 1e-3;
             }
             let step = solve(hess, grad);
             for (w, s) in head.w.iter_mut().zip(step) {
@@ -164,25 +200,26 @@ impl Head {
 }
 
 /// Solves `a x = b` (Gaussian elimination with partial pivoting; `a` is positive definite).
-fn solve(mut a: [[f64; 7]; 7], mut b: [f64; 7]) -> [f64; 7] {
-    for c in 0..7 {
-        let p = (c..7)
+fn solve(mut a: Vec<Vec<f64>>, mut b: Vec<f64>) -> Vec<f64> {
+    let n = b.len();
+    for c in 0..n {
+        let p = (c..n)
             .max_by(|&i, &j| a[i][c].abs().total_cmp(&a[j][c].abs()))
             .unwrap_or(c);
         a.swap(c, p);
         b.swap(c, p);
-        for r in c + 1..7 {
+        for r in c + 1..n {
             let f = a[r][c] / a[c][c];
-            let pivot = a[c];
+            let pivot = a[c].clone();
             for (v, p) in a[r][c..].iter_mut().zip(&pivot[c..]) {
                 *v -= f * p;
             }
             b[r] -= f * b[c];
         }
     }
-    let mut x = [0.0; 7];
-    for c in (0..7).rev() {
-        let s: f64 = (c + 1..7).map(|k| a[c][k] * x[k]).sum();
+    let mut x = vec![0.0; n];
+    for c in (0..n).rev() {
+        let s: f64 = (c + 1..n).map(|k| a[c][k] * x[k]).sum();
         x[c] = (b[c] - s) / a[c][c];
     }
     x
@@ -206,11 +243,31 @@ fn auc(scored: &mut [(f64, bool)]) -> f64 {
     (rank_sum - pos * (pos + 1.0) / 2.0) / (pos * neg)
 }
 
-/// Of `runs`, judged by `head` at threshold `thr`: (AUC over labelled samples, upright runs
-/// with an alarm, upright runs, tipping runs saved by a stop at the first alarm, tipping runs).
-fn judge(runs: &[&Run], head: &Head, thr: f64) -> (f64, usize, usize, usize, usize) {
+/// What a latched stop at the first alarm does to `runs`.
+struct Judged {
+    /// AUC over the labelled samples.
+    auc: f64,
+    /// Upright runs with an alarm, of `upright`.
+    false_alarms: usize,
+    upright: usize,
+    /// Tipping runs whose first alarm falls in a saving range, of `tipping`.
+    saved: usize,
+    /// Tipping runs whose first alarm came before their window opened (the IMU not yet
+    /// telling them from a harmless run: a stop there is a guess, counted as not saved).
+    early: usize,
+    tipping: usize,
+}
+
+fn judge(runs: &[&Run], head: &Head, thr: f64) -> Judged {
     let mut scored: Vec<(f64, bool)> = Vec::new();
-    let (mut false_alarms, mut upright, mut saved, mut tipping) = (0, 0, 0, 0);
+    let mut j = Judged {
+        auc: 0.0,
+        false_alarms: 0,
+        upright: 0,
+        saved: 0,
+        early: 0,
+        tipping: 0,
+    };
     for run in runs {
         for (x, l) in run.x.iter().zip(&run.labels) {
             if let Some(y) = l {
@@ -219,37 +276,55 @@ fn judge(runs: &[&Run], head: &Head, thr: f64) -> (f64, usize, usize, usize, usi
         }
         let first = run.x.iter().position(|x| head.score(x) > thr);
         if run.window.tips_unsupervised {
-            tipping += 1;
+            j.tipping += 1;
             if let Some(i) = first {
                 let t = run.stamps_s[i];
-                saved += usize::from(
+                j.saved += usize::from(
                     run.window
                         .saving_s
                         .iter()
                         .any(|&[a, b]| t >= f64::from(a) && t <= f64::from(b)),
                 );
+                j.early += usize::from(run.window.opens_at_s.is_some_and(|o| t < f64::from(o)));
             }
         } else {
-            upright += 1;
-            false_alarms += usize::from(first.is_some());
+            j.upright += 1;
+            j.false_alarms += usize::from(first.is_some());
         }
     }
-    (auc(&mut scored), false_alarms, upright, saved, tipping)
+    j.auc = auc(&mut scored);
+    j
 }
 
-fn fit_on(runs: &[&Run]) -> (Head, f64) {
-    let samples: Vec<(&[f64; 6], bool)> = runs
+/// The head fit on `runs`, and the thresholds at which 0, 1 and 2 of their upright runs
+/// alarm (each upright run's highest score, highest first).
+fn fit_on(runs: &[&Run]) -> (Head, [f64; 3]) {
+    let samples: Vec<(&[f64; N], bool)> = runs
         .iter()
         .flat_map(|r| r.x.iter().zip(&r.labels))
         .filter_map(|(x, l)| l.map(|y| (x, y)))
         .collect();
     let head = Head::fit(&samples);
-    let thr = runs
+    let mut peaks: Vec<f64> = runs
         .iter()
         .filter(|r| !r.window.tips_unsupervised)
-        .flat_map(|r| r.x.iter().map(|x| head.score(x)))
-        .fold(f64::NEG_INFINITY, f64::max);
-    (head, thr)
+        .map(|r| {
+            r.x.iter()
+                .map(|x| head.score(x))
+                .fold(f64::NEG_INFINITY, f64::max)
+        })
+        .collect();
+    peaks.sort_by(|a, b| b.total_cmp(a));
+    let at = |k: usize| peaks.get(k).copied().unwrap_or(f64::NEG_INFINITY);
+    (head, [at(0), at(1), at(2)])
+}
+
+fn print_judged(what: &str, j: &Judged) {
+    println!(
+        "{what}: {} of {} upright runs alarmed, {} of {} tipping runs saved ({} alarmed before \
+         their window opened)",
+        j.false_alarms, j.upright, j.saved, j.tipping, j.early
+    );
 }
 
 fn main() {
@@ -278,34 +353,47 @@ fn main() {
         labelled(|y| !y),
         start.elapsed().as_secs_f64()
     );
-    for (k, name) in FEATURES.iter().enumerate() {
+    for k in 0..N {
         let mut scored: Vec<(f64, bool)> = all
             .iter()
             .flat_map(|r| r.x.iter().zip(&r.labels))
             .filter_map(|(x, l)| l.map(|y| (x[k], y)))
             .collect();
         let a = auc(&mut scored);
-        println!("  {name} alone: AUC {:.3}", a.max(1.0 - a));
+        println!("  {} alone: AUC {:.3}", feature_name(k), a.max(1.0 - a));
     }
-    let (head, thr) = fit_on(&all);
-    let (a, fa, up, saved, tipping) = judge(&all, &head, thr);
+    let (head, thresholds) = fit_on(&all);
     println!(
-        "all training runs: AUC {a:.3}; first alarm at threshold {thr:.2}: {fa} of {up} \
-         upright runs alarmed, {saved} of {tipping} tipping runs saved"
+        "all training runs: AUC {:.3}",
+        judge(&all, &head, thresholds[0]).auc
     );
+    for (k, thr) in thresholds.iter().enumerate() {
+        print_judged(
+            &format!(
+                "  first alarm above the upright runs' peak number {}",
+                k + 1
+            ),
+            &judge(&all, &head, *thr),
+        );
+    }
     println!(
         "  weights (standardised; bias last): {:?}",
-        head.w.map(|w| (w * 100.0).round() / 100.0)
+        head.w
+            .iter()
+            .map(|w| (w * 100.0).round() / 100.0)
+            .collect::<Vec<_>>()
     );
     for family in tipguard_rover_sim::DYNAMIC_FAMILIES {
         let inside = |r: &&Run| r.family.as_deref() == Some(*family);
         let train: Vec<&Run> = all.iter().copied().filter(|r| !inside(r)).collect();
         let test: Vec<&Run> = all.iter().copied().filter(inside).collect();
-        let (head, thr) = fit_on(&train);
-        let (a, fa, up, saved, tipping) = judge(&test, &head, thr);
-        println!(
-            "left out {family}: AUC {a:.3}; {fa} of {up} upright runs alarmed, {saved} of \
-             {tipping} tipping runs saved"
+        let (head, thresholds) = fit_on(&train);
+        let j0 = judge(&test, &head, thresholds[0]);
+        println!("left out {family}: AUC {:.3}", j0.auc);
+        print_judged("  at the others' upright peak", &j0);
+        print_judged(
+            "  at the others' third upright peak",
+            &judge(&test, &head, thresholds[2]),
         );
     }
 }
