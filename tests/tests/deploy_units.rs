@@ -61,6 +61,17 @@ fn tool(name: &str) -> PathBuf {
     );
 }
 
+/// Runs `command`: whether it succeeded, and all it printed (stdout, then stderr).
+fn run(command: &mut Command) -> (bool, String) {
+    let out = command.output().expect("the tool runs");
+    let said = format!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    (out.status.success(), said)
+}
+
 #[test]
 fn systemd_verifies_every_unit_without_a_warning() {
     let dir = TempDir::new("units");
@@ -75,21 +86,12 @@ fn systemd_verifies_every_unit_without_a_warning() {
         );
         copies.push(dir.write(name, &copy));
     }
-    let out = Command::new(tool("systemd-analyze"))
-        .arg("verify")
-        .arg("--man=no")
-        .args(&copies)
-        .output()
-        .expect("systemd-analyze runs");
-    let said = format!(
-        "{}{}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let (ok, said) = run(Command::new(tool("systemd-analyze"))
+        .args(["verify", "--man=no"])
+        .args(&copies));
     assert!(
-        out.status.success() && said.trim().is_empty(),
-        "systemd-analyze verify: {}\n{said}",
-        out.status
+        ok && said.trim().is_empty(),
+        "systemd-analyze verify: {said}"
     );
 }
 
@@ -107,12 +109,9 @@ fn a_misspelt_key_is_caught() {
         )
         .replacen("WatchdogSec=", "WatchdogSecs=", 1);
     let path = dir.write("tipguard-supervisor.service", &copy);
-    let out = Command::new(tool("systemd-analyze"))
+    let (_, said) = run(Command::new(tool("systemd-analyze"))
         .args(["verify", "--man=no"])
-        .arg(&path)
-        .output()
-        .expect("systemd-analyze runs");
-    let said = String::from_utf8_lossy(&out.stderr);
+        .arg(&path));
     assert!(said.contains("WatchdogSecs"), "{said}");
 }
 
@@ -171,18 +170,11 @@ fn the_watchdog_is_below_the_controllers_deadline() {
 fn sysusers_creates_every_units_user() {
     let dir = TempDir::new("sysusers");
     let conf = root().join("deploy/sysusers.d/tipguard.conf");
-    let out = Command::new(tool("systemd-sysusers"))
+    let (ok, said) = run(Command::new(tool("systemd-sysusers"))
         .arg("--dry-run")
         .arg(format!("--root={}", dir.path().display()))
-        .arg(&conf)
-        .output()
-        .expect("systemd-sysusers runs");
-    let said = format!(
-        "{}{}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    assert!(out.status.success(), "{said}");
+        .arg(&conf));
+    assert!(ok, "{said}");
     let text = std::fs::read_to_string(&conf).unwrap();
     for name in UNITS {
         for user in values(&unit_text(name), "User") {
