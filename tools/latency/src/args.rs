@@ -1,4 +1,6 @@
-//! A small command-line reader shared by the benchmark's binaries (flags with values).
+//! A small command-line reader for the benchmark's internal binaries (the publisher, the
+//! controller and the hog the orchestrator spawns, flags with values); the orchestrator a
+//! person runs, `tipguard-latency`, parses with clap.
 
 use std::str::FromStr;
 

@@ -127,7 +127,7 @@ fn a_bad_command_line_is_refused_with_a_message() {
     assert_eq!(output.status.code(), Some(2));
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert!(
-        stderr.contains("--rates: \"fast\" is not rates in Hz"),
+        stderr.contains("invalid value 'fast' for '--rates <RATES>': a rate in Hz"),
         "{stderr}"
     );
     let output = Command::new(ORCHESTRATOR)

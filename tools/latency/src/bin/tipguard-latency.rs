@@ -6,165 +6,100 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
 
+use clap::{CommandFactory, Parser};
 use tipguard_latency::orchestrate::{self, Case, CaseResult, Setup};
 use tipguard_latency::report::{self, Machine, us};
-use tipguard_latency::{ArgError, Args, Transport, Wake, plot};
 use tipguard_latency::{FIFO, fifo_priority};
+use tipguard_latency::{Transport, Wake, plot};
 use tipguard_supervisor::rt;
 
-const USAGE: &str = "\
-tipguard-latency: IMU sample -> supervisor -> SafetyCommand end to end, over iceoryx2 and UDP.
-
-USAGE: tipguard-latency [OPTIONS]          (from the repository root; see benches/latency.sh)
-
-  --seconds S          length of each run (default 10)
-  --rates LIST         sample rates in Hz (default 100,1000,10000)
-  --transports LIST    iceoryx2,udp (default both)
-  --wakes LIST         event,busy-poll (default both)
-  --hog LIST           off,on: without and with a CPU hog on the other CPU (default both)
-  --record LIST        off,on: the supervisor without and with its black box (--record), iceoryx2
-                       runs only (default off); the report's recording table compares them
-  --view LIST          off,on: without and with the live view beside the supervisor (tipguard
-                       monitor --imu and 4 Foxglove-protocol viewers, on the other CPU), iceoryx2
-                       runs only (default off); the report's live-view table compares them
-  --long S             add 10 kHz iceoryx2 runs of S seconds (both wakes, idle): the no-loss check
-  --model FILE         model (default models/paper_sim.json)
-  --policy FILE        policy the benchmark's is derived from (default models/policy_sim.toml)
-  --out DIR            raw results, logs, report.md, results.csv, latency.png
-                       (default target/latency)
-  --supervisor-cpu N   CPU of the supervisor's tick thread (default 1)
-  --other-cpu N        CPU of the publisher, controller, hog and this process (default 0)
-  --fifo PRIO          SCHED_FIFO for the processes that sleep (default: SCHED_OTHER)
-  --drain-ms N         wait after the last sample before stopping (default 500)
-  -h, --help           this text";
-
+/// IMU sample -> supervisor -> SafetyCommand end to end, over iceoryx2 and UDP (from the
+/// repository root; see benches/latency.sh).
+#[derive(Debug, Parser)]
+#[command(name = "tipguard-latency")]
 struct Options {
+    /// Length of each run, s (0 to 3600).
+    #[arg(long, default_value_t = 10.0, value_parser = seconds)]
     seconds: f64,
+    /// Sample rates in Hz (1 to 100000), comma-separated.
+    #[arg(long, value_delimiter = ',', default_value = "100,1000,10000", value_parser = rate)]
     rates: Vec<u32>,
+    /// iceoryx2 and/or udp, comma-separated.
+    #[arg(long, value_delimiter = ',', default_value = "iceoryx2,udp", value_parser = transport)]
     transports: Vec<Transport>,
+    /// event and/or busy-poll, comma-separated.
+    #[arg(long, value_delimiter = ',', default_value = "event,busy-poll", value_parser = wake)]
     wakes: Vec<Wake>,
+    /// off,on: without and with a CPU hog on the other CPU.
+    #[arg(long = "hog", value_delimiter = ',', default_value = "off,on", value_parser = off_on)]
     hogs: Vec<bool>,
+    /// off,on: the supervisor without and with its black box (--record), iceoryx2 runs only;
+    /// the report's recording table compares them.
+    #[arg(long = "record", value_delimiter = ',', default_value = "off", value_parser = off_on)]
     records: Vec<bool>,
+    /// off,on: without and with the live view beside the supervisor (tipguard monitor --imu
+    /// and 4 Foxglove-protocol viewers, on the other CPU), iceoryx2 runs only; the report's
+    /// live-view table compares them.
+    #[arg(long = "view", value_delimiter = ',', default_value = "off", value_parser = off_on)]
     views: Vec<bool>,
+    /// Add 10 kHz iceoryx2 runs of S seconds (both wakes, idle): the no-loss check.
+    #[arg(long, value_name = "S", value_parser = seconds)]
     long: Option<f64>,
+    /// Model.
+    #[arg(long, default_value = "models/paper_sim.json")]
     model: PathBuf,
+    /// The policy the benchmark's is derived from.
+    #[arg(long, default_value = "models/policy_sim.toml")]
     policy: PathBuf,
+    /// Raw results, logs, report.md, results.csv, latency.png.
+    #[arg(long, default_value = "target/latency")]
     out: PathBuf,
+    /// CPU of the supervisor's tick thread.
+    #[arg(long, default_value_t = 1)]
     supervisor_cpu: usize,
+    /// CPU of the publisher, controller, hog and this process (not the supervisor's).
+    #[arg(long, default_value_t = 0)]
     other_cpu: usize,
+    /// SCHED_FIFO priority (1 to 99) for the processes that sleep (default: SCHED_OTHER).
+    #[arg(long, value_name = "PRIO", value_parser = fifo)]
     fifo: Option<i32>,
+    /// Wait after the last sample before stopping, ms.
+    #[arg(long, default_value_t = 500)]
     drain_ms: u64,
 }
 
-fn list<T>(
-    flag: &str,
-    value: &str,
-    expected: &'static str,
-    parse: impl Fn(&str) -> Option<T>,
-) -> Result<Vec<T>, ArgError> {
-    let items: Option<Vec<T>> = value.split(',').map(|s| parse(s.trim())).collect();
-    match items {
-        Some(v) if !v.is_empty() => Ok(v),
-        _ => Err(ArgError::Invalid {
-            flag: flag.to_owned(),
-            value: value.to_owned(),
-            expected,
-        }),
+fn seconds(text: &str) -> Result<f64, String> {
+    match text.parse::<f64>() {
+        Ok(v) if v > 0.0 && v <= 3600.0 => Ok(v),
+        _ => Err("a length in s within (0, 3600]".to_owned()),
     }
 }
 
-/// `off`, `on` or both, comma-separated.
-fn off_on(flag: &str, value: &str) -> Result<Vec<bool>, ArgError> {
-    list(flag, value, "off and/or on, comma-separated", |s| match s {
-        "off" => Some(false),
-        "on" => Some(true),
-        _ => None,
-    })
+fn rate(text: &str) -> Result<u32, String> {
+    text.parse()
+        .ok()
+        .filter(|r| (1..=100_000).contains(r))
+        .ok_or_else(|| "a rate in Hz from 1 to 100000".to_owned())
 }
 
-fn parse(mut args: Args) -> Result<Option<Options>, ArgError> {
-    let mut o = Options {
-        seconds: 10.0,
-        rates: vec![100, 1000, 10_000],
-        transports: vec![Transport::Iceoryx2, Transport::Udp],
-        wakes: vec![Wake::Event, Wake::BusyPoll],
-        hogs: vec![false, true],
-        records: vec![false],
-        views: vec![false],
-        long: None,
-        model: PathBuf::from("models/paper_sim.json"),
-        policy: PathBuf::from("models/policy_sim.toml"),
-        out: PathBuf::from("target/latency"),
-        supervisor_cpu: 1,
-        other_cpu: 0,
-        fifo: None,
-        drain_ms: 500,
-    };
-    let seconds = |flag: &str, v: f64| {
-        if v > 0.0 && v <= 3600.0 {
-            Ok(v)
-        } else {
-            Err(ArgError::Invalid {
-                flag: flag.to_owned(),
-                value: v.to_string(),
-                expected: "a length in s within (0, 3600]",
-            })
-        }
-    };
-    while let Some(arg) = args.next() {
-        match arg.as_str() {
-            "-h" | "--help" => return Ok(None),
-            "--seconds" => {
-                o.seconds = seconds("--seconds", args.parse("--seconds", "a length in s")?)?
-            }
-            "--long" => o.long = Some(seconds("--long", args.parse("--long", "a length in s")?)?),
-            "--rates" => {
-                o.rates = list(
-                    "--rates",
-                    &args.value("--rates")?,
-                    "rates in Hz (1 to 100000), comma-separated",
-                    |s| s.parse().ok().filter(|r| (1..=100_000).contains(r)),
-                )?
-            }
-            "--transports" => {
-                o.transports = list(
-                    "--transports",
-                    &args.value("--transports")?,
-                    "iceoryx2 and/or udp, comma-separated",
-                    Transport::parse,
-                )?
-            }
-            "--wakes" => {
-                o.wakes = list(
-                    "--wakes",
-                    &args.value("--wakes")?,
-                    "event and/or busy-poll, comma-separated",
-                    Wake::parse,
-                )?
-            }
-            "--hog" => o.hogs = off_on("--hog", &args.value("--hog")?)?,
-            "--record" => o.records = off_on("--record", &args.value("--record")?)?,
-            "--view" => o.views = off_on("--view", &args.value("--view")?)?,
-            "--model" => o.model = PathBuf::from(args.value("--model")?),
-            "--policy" => o.policy = PathBuf::from(args.value("--policy")?),
-            "--out" => o.out = PathBuf::from(args.value("--out")?),
-            "--supervisor-cpu" => {
-                o.supervisor_cpu = args.parse("--supervisor-cpu", "a CPU number")?
-            }
-            "--other-cpu" => o.other_cpu = args.parse("--other-cpu", "a CPU number")?,
-            "--fifo" => o.fifo = Some(args.value_with("--fifo", FIFO, fifo_priority)?),
-            "--drain-ms" => o.drain_ms = args.parse("--drain-ms", "a whole number of ms")?,
-            other => return Err(ArgError::Unknown(other.to_owned())),
-        }
+fn transport(text: &str) -> Result<Transport, String> {
+    Transport::parse(text).ok_or_else(|| "iceoryx2 or udp".to_owned())
+}
+
+fn wake(text: &str) -> Result<Wake, String> {
+    Wake::parse(text).ok_or_else(|| "event or busy-poll".to_owned())
+}
+
+fn off_on(text: &str) -> Result<bool, String> {
+    match text {
+        "off" => Ok(false),
+        "on" => Ok(true),
+        _ => Err("off or on".to_owned()),
     }
-    if o.supervisor_cpu == o.other_cpu {
-        return Err(ArgError::Invalid {
-            flag: "--other-cpu".into(),
-            value: o.other_cpu.to_string(),
-            expected: "a CPU other than --supervisor-cpu",
-        });
-    }
-    Ok(Some(o))
+}
+
+fn fifo(text: &str) -> Result<i32, String> {
+    fifo_priority(text).ok_or_else(|| FIFO.to_owned())
 }
 
 /// Every case, the transports and wake modes of one rate and load next to each other in time
@@ -230,17 +165,15 @@ fn one_line(r: &CaseResult) -> String {
 }
 
 fn main() -> ExitCode {
-    let options = match parse(Args::from_env()) {
-        Ok(Some(o)) => o,
-        Ok(None) => {
-            println!("{USAGE}");
-            return ExitCode::SUCCESS;
-        }
-        Err(e) => {
-            eprintln!("tipguard-latency: {e}\n\n{USAGE}");
-            return ExitCode::from(2);
-        }
-    };
+    let options = Options::parse();
+    if options.supervisor_cpu == options.other_cpu {
+        Options::command()
+            .error(
+                clap::error::ErrorKind::ArgumentConflict,
+                "--other-cpu must name a CPU other than --supervisor-cpu",
+            )
+            .exit();
+    }
     let bin_dir = match std::env::current_exe() {
         Ok(exe) => exe.parent().map(PathBuf::from).unwrap_or_default(),
         Err(e) => {
