@@ -1,10 +1,10 @@
 //! The tipguard supervisor process: the thin iceoryx2 and libc adapter around the pure
-//! decision core (`tipguard-core`, re-exported here: [`Tick`], [`Engine`], [`ResetGate`]).
+//! decision core (`tipguard_core`: its `Tick`, `Engine` and `ResetGate`, imported from there).
 //!
 //! - [`runner::run`] is the process: load and check model and policy ([`runner::InitError`]:
 //!   it refuses to start half-configured), allocate everything, then per IMU sample received
 //!   zero-copy: read CLOCK_MONOTONIC as the sample's receive time, hand both to the
-//!   [`Engine`] ([`runner::ProcessHost`] is its clock and allocation counters, the iceoryx2
+//!   core's `Engine` ([`runner::ProcessHost`] is its clock and allocation counters, the iceoryx2
 //!   publishers and the log queue its outbox). Without samples it calls the engine's silence
 //!   step (heartbeats, the stale deadline); it polls the reset service on every wake-up.
 //! - [`alloc::TickAllocator`] counts the tick thread's heap allocations (and serves

@@ -5,8 +5,10 @@
 //! The watchdog is a second stall detector beside the controllers' permit: the pings come only
 //! from the tick loop, so a stalled or hung loop stops them, and the service manager kills the
 //! process after `WatchdogSec=` and restarts it into the restart interlock. The supervisor
-//! pings at least every quarter of `WATCHDOG_USEC` (systemd's own advice is half; a quarter
-//! leaves room for a VM stall).
+//! pings at least every sixteenth of `WATCHDOG_USEC` (systemd's own advice is half): two pings
+//! are then at most a sixteenth plus one pass of the loop (a heartbeat) apart, so a host stall
+//! must last nearly the whole `WatchdogSec=` to kill a healthy supervisor. A watchdog shorter
+//! than four heartbeats refuses the start: a healthy loop could not keep it.
 //!
 //! Fail safe: without `NOTIFY_SOCKET` there is no service manager to tell and nothing is sent;
 //! with it, a socket that cannot be reached or a `WATCHDOG_USEC` that is not a positive number
@@ -37,6 +39,20 @@ pub enum NotifyError {
         /// The variable's value.
         value: String,
     },
+    /// `WATCHDOG_USEC` is too short for the loop's heartbeat.
+    #[error(
+        "WATCHDOG_USEC={watchdog_us}: shorter than four heartbeats ({heartbeat_us} us each): the \
+         loop wakes once a heartbeat when idle and could not keep it; give WatchdogSec= at least \
+         {min_ms} ms, or a shorter --heartbeat-ms"
+    )]
+    WatchdogTooShort {
+        /// The watchdog interval, us.
+        watchdog_us: u64,
+        /// The heartbeat, us.
+        heartbeat_us: u64,
+        /// The shortest watchdog the heartbeat allows, ms.
+        min_ms: u64,
+    },
     /// `WATCHDOG_PID` is not a process id.
     #[error("WATCHDOG_PID={value}: not a process id")]
     WatchdogPid {
@@ -49,6 +65,8 @@ pub enum NotifyError {
 #[derive(Debug)]
 pub struct Notifier {
     socket: UnixDatagram,
+    /// `WATCHDOG_USEC` in ns, when the service manager watches this process.
+    watchdog_ns: Option<u64>,
     /// The ping interval (ns), when the service manager watches this process.
     ping_every_ns: Option<u64>,
     last_ping_ns: Option<u64>,
@@ -119,12 +137,14 @@ impl Notifier {
         .map_err(socket_err)?;
         let socket = UnixDatagram::unbound().map_err(socket_err)?;
         socket.connect_addr(&addr).map_err(socket_err)?;
-        socket.set_nonblocking(true).map_err(socket_err)?;
         Ok(Notifier {
             socket,
+            watchdog_ns: interval_us
+                .filter(|_| ours)
+                .map(|us| us.saturating_mul(1000)),
             ping_every_ns: interval_us
                 .filter(|_| ours)
-                .map(|us| us.saturating_mul(1000) / 4),
+                .map(|us| us.saturating_mul(1000) / 16),
             last_ping_ns: None,
             missed: 0,
         })
@@ -135,17 +155,39 @@ impl Notifier {
         self.ping_every_ns
     }
 
+    /// Refuses a watchdog shorter than four heartbeats of the loop (`heartbeat_ns`).
+    ///
+    /// # Errors
+    /// [`NotifyError::WatchdogTooShort`].
+    pub fn check_heartbeat(&self, heartbeat_ns: u64) -> Result<(), NotifyError> {
+        match self.watchdog_ns {
+            Some(watchdog) if watchdog < heartbeat_ns.saturating_mul(4) => {
+                Err(NotifyError::WatchdogTooShort {
+                    watchdog_us: watchdog / 1000,
+                    heartbeat_us: heartbeat_ns / 1000,
+                    min_ms: heartbeat_ns.saturating_mul(4).div_ceil(1_000_000),
+                })
+            }
+            _ => Ok(()),
+        }
+    }
+
     /// Pings the service manager didn't take (its queue was full; never waited for).
     pub fn missed(&self) -> u64 {
         self.missed
     }
 
-    /// Says `READY=1`: the loop is about to run. Call once, after init.
+    /// Says `READY=1`: the loop is about to run. Call once, after init, before the first
+    /// [`Notifier::pet`]. It waits up to a second for a busy service manager to take it (as
+    /// `sd_notify` does), then the socket stops waiting for good.
     ///
     /// # Errors
-    /// The socket's: the service manager did not take it.
+    /// The socket's: the service manager did not take it within the second.
     pub fn ready(&mut self) -> io::Result<()> {
-        self.socket.send(b"READY=1").map(drop)
+        self.socket
+            .set_write_timeout(Some(std::time::Duration::from_secs(1)))?;
+        self.socket.send(b"READY=1")?;
+        self.socket.set_nonblocking(true)
     }
 
     /// Says `STOPPING=1`: a clean shutdown has begun. Best effort.
@@ -212,10 +254,10 @@ mod tests {
     }
 
     #[test]
-    fn pings_come_once_a_quarter_of_the_watchdog_interval() {
-        let dir = scratch("quarter");
+    fn pings_come_once_a_sixteenth_of_the_watchdog_interval() {
+        let dir = scratch("sixteenth");
         let (socket, path) = listener(&dir);
-        let mut n = Notifier::new(&path, Some("400000"), None, 7).unwrap();
+        let mut n = Notifier::new(&path, Some("1600000"), None, 7).unwrap();
         assert_eq!(n.ping_every_ns(), Some(100_000_000));
         n.ready().unwrap();
         assert_eq!(recv(&socket).as_deref(), Some("READY=1"));
@@ -250,6 +292,15 @@ mod tests {
             let e = Notifier::new(&path, Some(bad), None, 7).unwrap_err();
             assert!(e.to_string().starts_with("WATCHDOG_USEC="), "{e}");
         }
+        let short = Notifier::new(&path, Some("39999"), None, 7).unwrap();
+        let e = short.check_heartbeat(10_000_000).unwrap_err();
+        assert!(e.to_string().contains("at least 40 ms"), "{e}");
+        assert!(
+            Notifier::new(&path, Some("40000"), None, 7)
+                .unwrap()
+                .check_heartbeat(10_000_000)
+                .is_ok()
+        );
         let e = Notifier::new(&path, None, Some("x"), 7).unwrap_err();
         assert!(e.to_string().starts_with("WATCHDOG_PID=x"), "{e}");
         let missing = dir.join("missing").to_string_lossy().into_owned();

@@ -901,6 +901,9 @@ pub fn run(options: &Options, shutdown: &AtomicBool) -> Result<Summary, InitErro
     let mut notifier = Notifier::from_env()?;
     let mut tick = load_tick(options)?;
     check_heartbeat(options.heartbeat_ns, tick.stale_after_ns())?;
+    if let Some(notifier) = &notifier {
+        notifier.check_heartbeat(options.heartbeat_ns)?;
+    }
     let imu_queue = imu_queue_len(tick.stale_after_ns(), options.imu_rate_hz)?;
     let store = LatchFile::new(options.latch_store.clone().ok_or(InitError::NoLatchStore)?);
     let restored = restore_latch(&mut tick, &store);

@@ -6,7 +6,9 @@
 //!   build's binary (the installed path does not exist on a build machine).
 //! - Every `--flag` an `ExecStart=` passes is one its program's `--help` names.
 //! - The supervisor's `WatchdogSec=` is below the controller's `--deadline-ms`, so the watchdog
-//!   is a second stall detector, not a slower first one.
+//!   is a second stall detector, not a slower first one, and on (not 0, at least four
+//!   heartbeats); the unit is `Type=notify` with `NotifyAccess=main`, `Restart=on-failure`
+//!   and a crash-loop limit.
 //! - `systemd-sysusers --dry-run` accepts deploy/sysusers.d and creates every unit's `User=`.
 
 use std::path::{Path, PathBuf};
@@ -163,6 +165,31 @@ fn the_watchdog_is_below_the_controllers_deadline() {
     assert!(
         watchdog_ms < deadline_ms,
         "WatchdogSec={watchdog_ms} ms is not below --deadline-ms {deadline_ms}"
+    );
+    // 0 turns the watchdog off; below four 10 ms heartbeats the supervisor refuses to start.
+    assert!(
+        watchdog_ms >= 40.0,
+        "WatchdogSec={watchdog_ms} ms: off, or shorter than four heartbeats"
+    );
+}
+
+/// The settings the supervisor's liveness and restart rest on, which `verify` accepts in any
+/// form: the watchdog only works with `Type=notify` and the main process allowed to notify,
+/// and a crash or watchdog kill must restart it (into the interlock).
+#[test]
+fn the_supervisor_unit_is_notify_with_a_restart() {
+    let text = unit_text("tipguard-supervisor.service");
+    for (key, want) in [
+        ("Type", "notify"),
+        ("NotifyAccess", "main"),
+        ("Restart", "on-failure"),
+    ] {
+        assert_eq!(values(&text, key), [want], "{key}=");
+    }
+    let burst = values(&text, "StartLimitBurst");
+    assert!(
+        burst.len() == 1 && burst[0].parse::<u32>().is_ok_and(|b| b > 0),
+        "a crash-loop limit: {burst:?}"
     );
 }
 

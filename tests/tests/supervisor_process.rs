@@ -1193,8 +1193,8 @@ fn a_stalled_supervisor_stops_its_watchdog_pings() {
 }
 
 /// A unit that asked for a watchdog never runs without one: a NOTIFY_SOCKET that cannot be
-/// reached, or a WATCHDOG_USEC that is not a positive number of microseconds, refuses the
-/// start naming the variable.
+/// reached, a WATCHDOG_USEC that is not a positive number of microseconds, or one shorter than
+/// four heartbeats, refuses the start naming the variable.
 #[test]
 fn an_unusable_notify_socket_refuses_the_start() {
     let dir = TempDir::new("notify-refused");
@@ -1202,11 +1202,13 @@ fn an_unusable_notify_socket_refuses_the_start() {
     let socket_path = dir.path().join("notify");
     let _socket = UnixDatagram::bind(&socket_path).unwrap();
     let missing = dir.path().join("no-such-socket");
-    let cases: [(&std::path::Path, &str, &str); 4] = [
+    let cases: [(&std::path::Path, &str, &str); 5] = [
         (&missing, "400000", "NOTIFY_SOCKET"),
         (&socket_path, "abc", "WATCHDOG_USEC"),
         (&socket_path, "0", "WATCHDOG_USEC"),
         (&socket_path, "-5", "WATCHDOG_USEC"),
+        // Shorter than four 10 ms heartbeats: a healthy loop could not keep it.
+        (&socket_path, "30000", "shorter than four heartbeats"),
     ];
     for (socket, usec, named) in cases {
         let mut command = supervisor_command(&dir, &prefix, &[]);

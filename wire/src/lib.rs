@@ -11,7 +11,7 @@
 //!   header `include/tipguard.h` and the Python mirror `python/tipguard.py`, both checked
 //!   against the Rust types by `tests/layout.rs`).
 //! - [`Level`] (the severity ladder) and [`Cause`] (the stable bit table of why) are stored
-//!   on the wire as a `u8` and a `u32`; the policies crate re-exports them.
+//!   on the wire as a `u8` and a `u32`; every crate imports them from here.
 //! - [`Gate`] (the `no_std` crate `tipguard-gate`, re-exported) is the controller's half of
 //!   the contract: it follows one supervisor (run id, publisher origin, rising sequence),
 //!   refuses, latched, anything else, and grants motion only under an unexpired drive permit;
