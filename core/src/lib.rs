@@ -1,9 +1,12 @@
 //! tipguard's pure decision core: everything the supervisor decides, with time, clock and
 //! transport injected.
 //!
-//! - [`Tick`] is the whole per-sample pipeline: the policies' `SampleGuard` -> the LSTM
-//!   `Forecaster` -> `ResidualScorer` -> `TiltGuard` -> `Policy`, returning the `Decision` and
-//!   the figures for the status. Every call takes the host's monotonic time (a sample's
+//! - [`Tick`] is the whole per-sample pipeline, decide first and forecast after: the policies'
+//!   `SampleGuard` -> `ResidualScorer` (the residual of the forecast made earlier) ->
+//!   `TiltGuard`, and the `StabilityGuard` and the stop check's `MotionGuard` when enabled ->
+//!   `Policy`, returning the `Decision` and the figures for the status; once the command is
+//!   out, [`Tick::forecast_ahead`] pushes the sample into the LSTM `Forecaster` and forecasts
+//!   the next horizon. Every call takes the host's monotonic time (a sample's
 //!   receive time, a silent wake-up's time); a sample's stamp is data the guard checks, never
 //!   the clock. Offline evaluation, replay and the closed loop run the very same code
 //!   ([`run_offline`], [`run_recorded`]).

@@ -26,7 +26,9 @@ use tipguard_wire::{AXES, Cause, ImuSample, Level};
 use crate::reset::{ResetRefusal, admit_kind};
 use tipguard_wire::ResetKind;
 
-/// The stages of a tick, in order; the index is the position in the status's stage timings.
+/// The stages of a tick. The index is each stage's slot in the status's stage timings, not
+/// when it runs: a tick runs receive, guard, policy, publish, then the forecast (decide
+/// first); `STAGE_ORDER` gives the running order.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 #[repr(usize)]
 pub enum Stage {

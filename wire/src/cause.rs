@@ -26,6 +26,7 @@ use crate::AXES;
 /// | 8   | `0x0000_0100`| `MSE`               | a voting axis was over its MSE threshold                 |
 /// | 9   | `0x0000_0200`| `MAE`               | a voting axis was over its MAE threshold                 |
 /// | 12  | `0x0000_1000`| `TILT`              | the tilt guard's margin to the static tip angle is small |
+/// | 13  | `0x0000_2000`| `STABILITY`         | the dynamic stability guard's force-angle margin is small |
 /// | 16  | `0x0001_0000`| `NON_FINITE`        | a sample held NaN or Inf (rejected)                       |
 /// | 17  | `0x0002_0000`| `STUCK_AXIS`        | an axis repeated one value for too many samples           |
 /// | 18  | `0x0004_0000`| `SATURATED`         | a value was at the sensor's range                         |
