@@ -204,6 +204,8 @@ impl Tick {
     /// configuration is invalid.
     pub fn new(model: &ModelFile, config: &PolicyConfig) -> Result<Tick, TickBuildError> {
         let config = &policy_for_model(config, model);
+        // Before the forecaster checks the model's shape: a model of another width is named
+        // as such, not as weights of the wrong size.
         let found = model.architecture.features;
         if found != AXES {
             return Err(TickBuildError::FeatureMismatch {

@@ -67,8 +67,6 @@ pub struct Notifier {
     socket: UnixDatagram,
     /// `WATCHDOG_USEC` in ns, when the service manager watches this process.
     watchdog_ns: Option<u64>,
-    /// The ping interval (ns), when the service manager watches this process.
-    ping_every_ns: Option<u64>,
     last_ping_ns: Option<u64>,
     /// Pings the socket did not take (a full queue: never waited for).
     missed: u64,
@@ -142,9 +140,6 @@ impl Notifier {
             watchdog_ns: interval_us
                 .filter(|_| ours)
                 .map(|us| us.saturating_mul(1000)),
-            ping_every_ns: interval_us
-                .filter(|_| ours)
-                .map(|us| us.saturating_mul(1000) / 16),
             last_ping_ns: None,
             missed: 0,
         })
@@ -152,7 +147,7 @@ impl Notifier {
 
     /// The ping interval (ns), when a watchdog watches this process.
     pub fn ping_every_ns(&self) -> Option<u64> {
-        self.ping_every_ns
+        self.watchdog_ns.map(|ns| ns / 16)
     }
 
     /// Refuses a watchdog shorter than four heartbeats of the loop (`heartbeat_ns`).
@@ -206,7 +201,7 @@ impl Notifier {
     /// Does not allocate, lock or block: at most one non-blocking `send` of a 10-byte datagram;
     /// a full queue is counted, not waited for (the next pass tries again).
     pub fn pet(&mut self, now_ns: u64) {
-        let Some(every) = self.ping_every_ns else {
+        let Some(every) = self.ping_every_ns() else {
             return;
         };
         if self

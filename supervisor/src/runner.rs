@@ -1050,6 +1050,12 @@ pub fn run(options: &Options, shutdown: &AtomicBool) -> Result<Summary, InitErro
     }
     if let Some(notifier) = notifier.as_mut() {
         notifier.stopping();
+        if notifier.missed() > 0 {
+            tracing::warn!(
+                missed = notifier.missed(),
+                "the service manager's socket refused notifications (its queue was full)"
+            );
+        }
     }
     // An interlock the operator never lifted outlives a clean shutdown too.
     let interlocked = state.is_interlocked();

@@ -208,9 +208,9 @@ fn solve(mut a: Vec<Vec<f64>>, mut b: Vec<f64>) -> Vec<f64> {
             .unwrap_or(c);
         a.swap(c, p);
         b.swap(c, p);
+        let pivot = a[c].clone();
         for r in c + 1..n {
-            let f = a[r][c] / a[c][c];
-            let pivot = a[c].clone();
+            let f = a[r][c] / pivot[c];
             for (v, p) in a[r][c..].iter_mut().zip(&pivot[c..]) {
                 *v -= f * p;
             }
