@@ -86,6 +86,7 @@
 #define TIPGUARD_RESET_NOT_INTERLOCKED 12
 #define TIPGUARD_RESET_UNKNOWN_KIND 13
 #define TIPGUARD_RESET_STARTED 14
+#define TIPGUARD_RESET_UNAUTHENTICATED 15
 
 /* 40 bytes, alignment 8 */
 typedef struct TipguardImuSample {

@@ -38,6 +38,7 @@ RESET_RESULTS = [
     "not_interlocked",
     "unknown_kind",
     "started",
+    "unauthenticated",
 ]
 REQUEST_RESET = 1
 REQUEST_START = 2

@@ -20,6 +20,7 @@
 
 #![forbid(unsafe_code)]
 
+pub mod auth;
 mod cause;
 mod level;
 mod messages;

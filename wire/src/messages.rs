@@ -653,6 +653,9 @@ pub enum ResetResult {
     UnknownKind = 13,
     /// Accepted: the start lifted the restart interlock.
     Started = 14,
+    /// Refused: the request's black channel failed (unsigned, another role or key epoch, or a
+    /// MAC that does not match): not the operator's (issue 34). Nothing else was judged.
+    Unauthenticated = 15,
 }
 
 impl ResetResult {
@@ -674,6 +677,7 @@ impl ResetResult {
             12 => Some(ResetResult::NotInterlocked),
             13 => Some(ResetResult::UnknownKind),
             14 => Some(ResetResult::Started),
+            15 => Some(ResetResult::Unauthenticated),
             _ => None,
         }
     }
@@ -696,6 +700,7 @@ impl ResetResult {
             ResetResult::NotInterlocked => "not_interlocked",
             ResetResult::UnknownKind => "unknown_kind",
             ResetResult::Started => "started",
+            ResetResult::Unauthenticated => "unauthenticated",
         }
     }
 
@@ -723,6 +728,9 @@ impl ResetResult {
             ResetResult::NotInterlocked => "refused: there is no restart interlock to lift",
             ResetResult::UnknownKind => "refused: an unknown request kind",
             ResetResult::Started => "accepted: the start lifted the restart interlock",
+            ResetResult::Unauthenticated => {
+                "refused: the request's MAC failed (no key, another key, or forged)"
+            }
         }
     }
 }

@@ -220,7 +220,7 @@ fn wire_codes_match_the_header() {
         let name = format!("TIPGUARD_RESET_{}", result.name().to_uppercase());
         assert_eq!(define(&name), code, "{name}");
     }
-    assert_eq!(ResetResult::from_u8(15), None);
+    assert_eq!(ResetResult::from_u8(16), None);
     use tipguard_wire::{Interlock, LatchStoreState, ResetKind, StopProfile};
     for (name, kind) in [("RESET", ResetKind::Reset), ("START", ResetKind::Start)] {
         assert_eq!(
@@ -284,4 +284,67 @@ fn the_gate_judges_by_the_wires_own_codes() {
         assert_eq!(code, kind as u8);
     }
     assert_eq!(CommandKind::from_u8(gate::kind::LAST + 1), None);
+}
+
+/// The bytes a message lies in memory as (every byte a named field: no padding).
+fn memory_bytes<T: Copy>(message: &T) -> Vec<u8> {
+    // SAFETY: `T` is one of the `#[repr(C)]` wire messages, which have no padding
+    // (`messages_have_no_implicit_padding`), so every one of its `size_of::<T>()` bytes is
+    // initialised; the slice lives no longer than the borrow.
+    unsafe { std::slice::from_raw_parts((message as *const T).cast::<u8>(), size_of::<T>()) }
+        .to_vec()
+}
+
+#[test]
+fn the_bytes_the_mac_covers_are_the_bytes_in_shared_memory() {
+    // Issue 34's black channel: a C or Python peer computes the MAC over the struct as it lies
+    // in shared memory; `Authenticated::wire_bytes` must be those very bytes, field by field.
+    use tipguard_wire::auth::{Authenticated, KEY_LEN, MacKey, sign, source};
+    let key = MacKey::new(&[0x5a; KEY_LEN], 2).unwrap();
+    let mut command = SafetyCommand::stop(
+        1,
+        2,
+        3,
+        tipguard_wire::CommandKind::Heartbeat,
+        tipguard_wire::Cause::TILT,
+    );
+    command.run_id = 0x0102_0304_0506_0708;
+    command.received_ns = 0x1112_1314_1516_1718;
+    command.speed_scale = 0.37;
+    command.permit_ns = 50_000_000;
+    command.requested = 2;
+    command.stop_profile = 1;
+    command.reserved = [7, 8, 9];
+    sign(&mut command, &key, source::SUPERVISOR);
+    assert_eq!(command.wire_bytes().to_vec(), memory_bytes(&command));
+    assert_eq!(SafetyCommand::MAC_OFFSET, offset_of!(SafetyCommand, mac));
+
+    let mut status = SupervisorStatus::default();
+    let mut counter = 0u32;
+    let mut next = || {
+        counter += 1;
+        counter
+    };
+    status.seq = u64::from(next()) << 40 | 3;
+    status.mse = std::array::from_fn(|_| next() as f32 * 0.5);
+    status.mae_threshold = std::array::from_fn(|_| -(next() as f32));
+    status.stage_max_ns = std::array::from_fn(|_| next());
+    status.tilt_margin_rad = f32::NAN;
+    status.latch_store = 1;
+    status.reserved = [4, 5];
+    status.policy_hash = 0xdead_beef_0bad_f00d;
+    status.profile_hash = u64::MAX;
+    sign(&mut status, &key, source::SUPERVISOR);
+    assert_eq!(status.wire_bytes().to_vec(), memory_bytes(&status));
+    assert_eq!(
+        SupervisorStatus::MAC_OFFSET,
+        offset_of!(SupervisorStatus, mac)
+    );
+
+    let mut request =
+        ResetRequest::of_kind(tipguard_wire::ResetKind::Start, 11, 12, 13, 0x0a0b_0c0d);
+    request.reserved = [1, 2, 3, 4, 5, 6];
+    sign(&mut request, &key, source::OPERATOR);
+    assert_eq!(request.wire_bytes().to_vec(), memory_bytes(&request));
+    assert_eq!(ResetRequest::MAC_OFFSET, offset_of!(ResetRequest, mac));
 }
