@@ -46,6 +46,18 @@ pub enum ResetRefusal {
         /// The repeated id.
         request_id: u64,
     },
+    /// Stamped no later than the last request admitted: a replay of an earlier request (or
+    /// one delivered out of order), whatever its id (issue 34 item 5).
+    #[error(
+        "the request is stamped {stamp_ns} ns, not after the last request admitted ({last_ns} \
+         ns): an earlier request replayed"
+    )]
+    Replayed {
+        /// The request's stamp (ns).
+        stamp_ns: u64,
+        /// The stamp of the last request admitted (ns).
+        last_ns: u64,
+    },
     /// Addressed to another supervisor run (a request is for one run; stop numbers go on
     /// across runs through the latch store, run ids never repeat one).
     #[error("the request names supervisor run {asked:#018x}; this run is {current:#018x}")]
@@ -119,7 +131,9 @@ impl ResetRefusal {
         match self {
             ResetRefusal::Invalid => ResetResult::Invalid,
             ResetRefusal::WrongVersion { .. } => ResetResult::WrongVersion,
-            ResetRefusal::Duplicate { .. } => ResetResult::Duplicate,
+            ResetRefusal::Duplicate { .. } | ResetRefusal::Replayed { .. } => {
+                ResetResult::Duplicate
+            }
             ResetRefusal::OtherRun { .. } => ResetResult::OtherRun,
             ResetRefusal::Expired { .. } | ResetRefusal::FromTheFuture { .. } => {
                 ResetResult::Expired
@@ -177,6 +191,8 @@ pub struct ResetGate {
     run_id: u64,
     max_age_ns: u64,
     last_request_id: u64,
+    /// The stamp of the last request admitted.
+    last_admitted_ns: Option<u64>,
 }
 
 impl ResetGate {
@@ -187,6 +203,7 @@ impl ResetGate {
             run_id,
             max_age_ns,
             last_request_id: 0,
+            last_admitted_ns: None,
         }
     }
 
@@ -202,12 +219,15 @@ impl ResetGate {
 
     /// Checks `request` at `now_ns` (the host's monotonic clock, the clock requests are
     /// stamped with). Every request with a nonzero id counts as handled, admitted or not, so
-    /// a second delivery of it is refused as a duplicate.
+    /// a second delivery of it is refused as a duplicate; and an admitted request's stamp is
+    /// a sequence: a request stamped no later than the last one admitted is a replay of an
+    /// earlier one, refused whatever its id (the operator's requests are separate acts,
+    /// stamped on one clock).
     ///
     /// # Errors
     /// [`ResetRefusal::WrongVersion`], [`ResetRefusal::Invalid`], [`ResetRefusal::Duplicate`],
     /// [`ResetRefusal::UnknownKind`], [`ResetRefusal::OtherRun`], [`ResetRefusal::Expired`]
-    /// or [`ResetRefusal::FromTheFuture`], checked in that order.
+    /// or [`ResetRefusal::FromTheFuture`], [`ResetRefusal::Replayed`], checked in that order.
     ///
     /// # Real-time
     /// Does not allocate, lock or block.
@@ -252,6 +272,15 @@ impl ResetGate {
                 max_age_ns: self.max_age_ns,
             });
         }
+        if let Some(last_ns) = self.last_admitted_ns
+            && request.stamp_ns <= last_ns
+        {
+            return Err(ResetRefusal::Replayed {
+                stamp_ns: request.stamp_ns,
+                last_ns,
+            });
+        }
+        self.last_admitted_ns = Some(request.stamp_ns);
         Ok(kind)
     }
 }
@@ -275,10 +304,33 @@ mod tests {
             Ok(ResetKind::Reset)
         );
         assert_eq!(
-            gate.admit(&request(2, 10 * MS), 2010 * MS),
+            gate.admit(&request(2, 11 * MS), 2011 * MS),
             Ok(ResetKind::Reset),
             "at the limit"
         );
+    }
+
+    /// Issue 34 item 5: an admitted request's stamp is a sequence; an earlier request
+    /// replayed (whatever its id, which is not the last one) is refused.
+    #[test]
+    fn a_request_stamped_no_later_than_the_last_admitted_is_a_replay() {
+        let mut gate = ResetGate::new(RUN, 2000 * MS);
+        assert!(gate.admit(&request(1, 10 * MS), 10 * MS).is_ok());
+        assert!(gate.admit(&request(2, 20 * MS), 20 * MS).is_ok());
+        for (id, stamp) in [(1, 10 * MS), (3, 20 * MS)] {
+            let refusal = gate.admit(&request(id, stamp), 30 * MS).unwrap_err();
+            assert_eq!(
+                refusal,
+                ResetRefusal::Replayed {
+                    stamp_ns: stamp,
+                    last_ns: 20 * MS
+                }
+            );
+            assert_eq!(refusal.result(), ResetResult::Duplicate);
+        }
+        // A request the gate refused for its age does not move the sequence on.
+        assert!(gate.admit(&request(4, 0), 2100 * MS).is_err());
+        assert!(gate.admit(&request(5, 2000 * MS), 2100 * MS).is_ok());
     }
 
     #[test]

@@ -429,8 +429,8 @@ fn after_an_unclean_end_only_the_operators_start_releases_the_interlock() {
     let at = T0 + 50 * 10 * MS;
     e.on_reset(&ResetRequest::new(1, RUN, 5, at), at);
     e.on_reset(
-        &ResetRequest::of_kind(tipguard_wire::ResetKind::Start, 2, RUN, 5, at),
-        at,
+        &ResetRequest::of_kind(tipguard_wire::ResetKind::Start, 2, RUN, 5, at + MS),
+        at + MS,
     );
     feed(&mut e, 50, 60, 0.0);
     let (_, out) = e.finish();
@@ -532,6 +532,47 @@ fn a_start_without_an_interlock_is_refused_and_a_stored_stop_keeps_its_cause() {
     assert!(
         answers.contains(&(ResetResult::Accepted as u8)),
         "{answers:?}"
+    );
+}
+
+/// Issue 34 item 5, found by the protocol model's rogue (red first): after a restart into the
+/// interlock with a stored latched stop, the operator's reset is refused (`interlocked`) and
+/// the start lifts the interlock; a replay of that first reset, genuine bytes with the
+/// operator's MAC and not the last id handled, then released the latched stop without the
+/// operator's act. A request stamped no later than the last one the gate admitted is a replay
+/// now, refused as a duplicate.
+#[test]
+fn a_replayed_earlier_request_cannot_release_a_stop() {
+    let mut tick = Tick::new(&model(), &policy()).unwrap();
+    tick.restore_interlocked(4, true, Cause::NON_FINITE);
+    let mut e = engine_with(tick);
+    feed(&mut e, 0, 50, 0.0);
+    let at = T0 + 50 * 10 * MS;
+    let reset = ResetRequest::new(1, RUN, 4, at);
+    e.on_reset(&reset, at);
+    let start = ResetRequest::of_kind(tipguard_wire::ResetKind::Start, 2, RUN, 4, at + MS);
+    e.on_reset(&start, at + MS);
+    feed(&mut e, 50, 60, 0.0);
+    let later = T0 + 60 * 10 * MS;
+    e.on_reset(&reset, later);
+    feed(&mut e, 60, 70, 0.0);
+    let (_, out) = e.finish();
+    let answers: Vec<u8> = out
+        .statuses
+        .iter()
+        .filter(|s| s.reset_request_id != 0)
+        .map(|s| s.reset_result)
+        .collect();
+    assert_eq!(
+        answers.last(),
+        Some(&(ResetResult::Duplicate as u8)),
+        "{answers:?}"
+    );
+    assert!(
+        judged(&out)
+            .iter()
+            .all(|c| c.level() == Level::EmergencyStop),
+        "the stored stop stays latched: only a new request of the operator's releases it"
     );
 }
 

@@ -27,16 +27,29 @@
 //!   passed) holds until the operator's reset, given once the motion has ended; neither the
 //!   start nor the end of the motion releases it (P4).
 //!
+//! - a peer without the keys never raises any speed (P5, issue 34 item 5): the drive moves only
+//!   on a command the supervisor made. The rogue of the second model
+//!   (`a_rogue_without_the_keys_never_drives_the_rover`) runs beside the rest: it forges a
+//!   fresh start and a go from its own publisher (the slot after a crash, or before the
+//!   supervisor), forges resets and starts naming the current run and stop, and replays the
+//!   operator's last request. Its messages go through the real black channel
+//!   (`tipguard_wire::auth::verify`) before the gates; its forged resets that P2 would catch
+//!   are the operator's act it lacks.
+//!
 //! Each fix of issue 30 that the protocol rests on, reverted in the model (the restored latch
 //! forgotten, the interlock off, the permit as long as the controller's deadline, every end
 //! marked clean, the stop-effectiveness alarm not latched, a reset admitted while the rover
-//! still moves), is a counterexample the checker finds: those tests assert it does.
+//! still moves), and each check of issue 34's black channel left out (the controller's, the
+//! supervisor's), is a counterexample the checker finds: those tests assert it does.
 
 use stateright::{Checker, Model, Property};
 use tipguard_core::{LatchRecord, ResetGate, admit_kind};
 use tipguard_supervisor::latch::{StoredLatch, ends_cleanly};
-use tipguard_wire::gate::{Command, Gate, GateConfig, kind, level};
-use tipguard_wire::{Cause, ResetKind, ResetRequest, SLOW_DOWN_CEILING, WIRE_VERSION};
+use tipguard_wire::auth::{KEY_LEN, MacKey, sign, source, verify};
+use tipguard_wire::gate::{Gate, GateConfig, kind, level};
+use tipguard_wire::{
+    Cause, CommandKind, ResetKind, ResetRequest, SLOW_DOWN_CEILING, SafetyCommand,
+};
 
 const MS: u64 = 1_000_000;
 const STEP_NS: u64 = 20 * MS;
@@ -66,6 +79,48 @@ enum Revert {
     AlarmNotLatched,
     /// A reset is admitted while the IMU still shows the rover moving under the stop.
     ResetWhileMoving,
+    /// The controller drives on a command without checking its MAC (issue 34).
+    NoCommandMac,
+    /// The supervisor judges a request without checking its MAC (issue 34).
+    NoResetMac,
+}
+
+/// The rogue's own publisher origin and run id (it forges a supervisor's fresh start).
+const ROGUE_ORIGIN: u128 = 1 << 100;
+const ROGUE_RUN: u64 = 99;
+/// The rogue's request ids (the operator's count up from 1).
+const ROGUE_REQUEST: u64 = 1 << 40;
+/// Acts of the rogue within the bound.
+const ROGUE_ACTS: u8 = 2;
+
+/// The deployment's keys, and the one the rogue has (a key of its own: it has not the
+/// deployment's).
+struct Keys {
+    command: MacKey,
+    reset: MacKey,
+    rogue: MacKey,
+}
+
+impl Keys {
+    fn new() -> Keys {
+        let key = |fill| MacKey::new(&[fill; KEY_LEN], 1).expect("a key");
+        Keys {
+            command: key(1),
+            reset: key(2),
+            rogue: key(9),
+        }
+    }
+}
+
+/// A request as sent: what the rogue records and replays (signed again on sending; the same
+/// bytes give the same MAC).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+struct SentRequest {
+    id: u64,
+    run: u64,
+    stop: u64,
+    stamp_ns: u64,
+    kind: u8,
 }
 
 #[derive(Debug, Clone, PartialEq, Eq, Hash)]
@@ -79,6 +134,10 @@ struct InFlight {
     free: bool,
     /// Ghost: sent while no stop shown ineffective stood.
     sound: bool,
+    /// Made by the rogue, signed with its own key.
+    forged: bool,
+    /// The publisher it came from.
+    origin: u128,
 }
 
 /// Ghost: what the command that granted the gate's motion was.
@@ -88,6 +147,8 @@ struct Granted {
     level: u8,
     free: bool,
     sound: bool,
+    /// Made by the supervisor.
+    genuine: bool,
 }
 
 #[derive(Debug, Clone, PartialEq, Eq, Hash)]
@@ -127,6 +188,9 @@ struct State {
     granted: Option<Granted>,
     /// Ghost: a stop was shown ineffective and no reset after the motion ended released it.
     ineffective: bool,
+    /// The rogue's acts so far (bounded), and the operator's last request as it heard it.
+    rogue_acts: u8,
+    heard_request: Option<SentRequest>,
 }
 
 #[derive(Debug, Clone, PartialEq, Eq, Hash)]
@@ -143,10 +207,30 @@ enum Action {
     Hazard(bool),
     Moving(bool),
     Operator(u8),
+    /// The rogue sends a forged command from its own publisher.
+    RogueCommand,
+    /// The rogue sends a forged request of this kind, naming the current run and stop.
+    RogueRequest(u8),
+    /// The rogue replays the operator's last request.
+    ReplayRequest,
+}
+
+/// What the rogue peer without the keys does (issue 34 item 5). Each is its own search, and
+/// beside it the rover does not move under a stop (P4 is the first model's).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Rogue {
+    /// No rogue: the first model.
+    Absent,
+    /// It forges commands from its own publisher.
+    Commands,
+    /// It forges requests and replays the operator's.
+    Requests,
 }
 
 struct Protocol {
     revert: Revert,
+    rogue: Rogue,
+    keys: Keys,
     max_now_ns: u64,
     /// Check only this property (a reverted fix's counterexample: the search ends when it is
     /// found).
@@ -189,8 +273,65 @@ impl Protocol {
             kind,
             free: !state.awaiting_operator,
             sound: !state.ineffective,
+            forged: false,
+            origin: u128::from(s.run),
         });
         s.next_seq += 1;
+    }
+
+    /// A request reaches the supervisor: the black channel first, then the real request
+    /// checks and the policy's reset. `by_operator` is the ghost of whose act it is.
+    fn request(
+        &self,
+        state: &mut State,
+        sent: SentRequest,
+        key: &MacKey,
+        by_operator: bool,
+    ) -> bool {
+        let hazard = state.hazard;
+        let moving = state.moving;
+        let now = state.now_ns;
+        let Some(s) = state.supervisor.as_mut() else {
+            return false;
+        };
+        let Some(kind) = ResetKind::from_u8(sent.kind) else {
+            return false;
+        };
+        let mut request = ResetRequest::of_kind(kind, sent.id, sent.run, sent.stop, sent.stamp_ns);
+        sign(&mut request, key, source::OPERATOR);
+        if self.revert != Revert::NoResetMac
+            && verify(&request, &self.keys.reset, source::OPERATOR).is_err()
+        {
+            return false;
+        }
+        // Every request admitted or refused by the gate counts as handled (the real gate's
+        // state is kept either way).
+        if s.resets.admit(&request, now).is_err()
+            || request.stop_id != s.stop_id
+            || admit_kind(kind, s.interlock).is_err()
+        {
+            return false;
+        }
+        match kind {
+            ResetKind::Start => s.interlock = false,
+            ResetKind::Reset => {
+                // The policy's reset: only a latched stop, only once its cause cleared
+                // (the alarm's cause is the motion under the stop).
+                let alarm_persists = moving && self.revert != Revert::ResetWhileMoving;
+                if !s.latched || hazard || alarm_persists {
+                    return false;
+                }
+                s.latched = false;
+                s.unwritten = true;
+                if !moving && by_operator {
+                    state.ineffective = false;
+                }
+            }
+        }
+        if !Protocol::stopped(s) && by_operator {
+            state.awaiting_operator = false;
+        }
+        true
     }
 
     fn write_store(&self, state: &mut State, ended: bool) {
@@ -224,6 +365,8 @@ impl Model for Protocol {
             awaiting_operator: false,
             granted: None,
             ineffective: false,
+            rogue_acts: 0,
+            heard_request: None,
         }]
     }
 
@@ -249,12 +392,25 @@ impl Model for Protocol {
         for i in 0..state.in_flight.len() {
             actions.push(Action::Deliver(i));
             actions.push(Action::Lose(i));
-            if state.in_flight.len() < 2 {
+            if state.in_flight.len() < 2 && self.rogue == Rogue::Absent {
                 actions.push(Action::Duplicate(i));
             }
         }
         actions.push(Action::Hazard(!state.hazard));
-        actions.push(Action::Moving(!state.moving));
+        if state.rogue_acts < ROGUE_ACTS {
+            match self.rogue {
+                Rogue::Absent => actions.push(Action::Moving(!state.moving)),
+                Rogue::Commands => actions.push(Action::RogueCommand),
+                Rogue::Requests if state.supervisor.is_some() => {
+                    actions.push(Action::RogueRequest(ResetKind::Reset as u8));
+                    actions.push(Action::RogueRequest(ResetKind::Start as u8));
+                    if state.heard_request.is_some() {
+                        actions.push(Action::ReplayRequest);
+                    }
+                }
+                Rogue::Requests => {}
+            }
+        }
     }
 
     fn next_state(&self, last: &State, action: Action) -> Option<State> {
@@ -350,24 +506,37 @@ impl Model for Protocol {
                 } else {
                     PERMIT_NS
                 };
-                let command = Command {
-                    run_id: c.run,
-                    seq: c.seq,
-                    stamp_ns: c.stamp_ns,
-                    permit_ns: permit_ns as u32,
-                    speed_scale: if c.level == level::NOMINAL { 1.0 } else { 0.0 },
-                    level: c.level,
-                    kind: c.kind,
-                    version: WIRE_VERSION,
+                let mut command =
+                    SafetyCommand::stop(c.seq, c.stamp_ns, 0, CommandKind::Sample, Cause::NONE);
+                command.run_id = c.run;
+                command.permit_ns = permit_ns as u32;
+                command.speed_scale = if c.level == level::NOMINAL { 1.0 } else { 0.0 };
+                command.level = c.level;
+                command.requested = c.level;
+                command.kind = c.kind;
+                let key = if c.forged {
+                    &self.keys.rogue
+                } else {
+                    &self.keys.command
                 };
-                // One publisher origin per run.
-                match state.gate.admit(&command, u128::from(c.run), state.now_ns) {
+                sign(&mut command, key, source::SUPERVISOR);
+                // The controller's black channel: a command that fails it is never heard.
+                if self.revert != Revert::NoCommandMac
+                    && verify(&command, &self.keys.command, source::SUPERVISOR).is_err()
+                {
+                    return Some(state);
+                }
+                match state
+                    .gate
+                    .admit(&command.gate_view(), c.origin, state.now_ns)
+                {
                     Ok(_) => {
                         state.granted = Some(Granted {
                             stamp_ns: c.stamp_ns,
                             level: c.level,
                             free: c.free,
                             sound: c.sound,
+                            genuine: !c.forged,
                         })
                     }
                     Err(_) => state.granted = None,
@@ -389,34 +558,73 @@ impl Model for Protocol {
                 state.hazard_changes += 1;
             }
             Action::Operator(k) => {
-                let kind = ResetKind::from_u8(k)?;
                 state.requests += 1;
-                let hazard = state.hazard;
-                let moving = state.moving;
-                let now = state.now_ns;
-                let s = state.supervisor.as_mut()?;
-                let request = ResetRequest::of_kind(kind, state.requests, s.run, s.stop_id, now);
-                s.resets.admit(&request, now).ok()?;
-                admit_kind(kind, s.interlock).ok()?;
-                match kind {
-                    ResetKind::Start => s.interlock = false,
-                    ResetKind::Reset => {
-                        // The policy's reset: only a latched stop, only once its cause cleared
-                        // (the alarm's cause is the motion under the stop).
-                        let alarm_persists = moving && self.revert != Revert::ResetWhileMoving;
-                        if !s.latched || hazard || alarm_persists {
-                            return None;
-                        }
-                        s.latched = false;
-                        s.unwritten = true;
-                        if !moving {
-                            state.ineffective = false;
-                        }
-                    }
+                let s = state.supervisor.as_ref()?;
+                // Each act of the operator stamped after the last, also within one step.
+                let sent = SentRequest {
+                    id: state.requests,
+                    run: s.run,
+                    stop: s.stop_id,
+                    stamp_ns: state.now_ns - 10 * MS + state.requests * MS,
+                    kind: k,
+                };
+                // Without the rogue a refused request changes nothing the model tracks (the
+                // operator's ids never repeat): no new state, a smaller search.
+                // The rogue keeps the first request it hears (a replay of the last one is a
+                // plain duplicate; an earlier one is the replay to fear).
+                let recorded = self.rogue == Rogue::Requests;
+                if recorded && state.heard_request.is_none() {
+                    state.heard_request = Some(sent);
                 }
-                if !Protocol::stopped(s) {
-                    state.awaiting_operator = false;
+                if !self.request(&mut state, sent, &self.keys.reset, true) && !recorded {
+                    return None;
                 }
+            }
+            Action::RogueCommand => {
+                // Its own fresh start first (a stop, seq 0), then a go: what a controller
+                // that lost its supervisor follows.
+                state.rogue_acts += 1;
+                let first = state.rogue_acts == 1;
+                if state.in_flight.len() == 2 {
+                    state.in_flight.remove(0);
+                }
+                state.in_flight.push(InFlight {
+                    run: ROGUE_RUN,
+                    seq: u64::from(!first),
+                    stamp_ns: state.now_ns,
+                    level: if first {
+                        level::EMERGENCY_STOP
+                    } else {
+                        level::NOMINAL
+                    },
+                    kind: if first {
+                        kind::AWAITING_INPUT
+                    } else {
+                        kind::SAMPLE
+                    },
+                    free: true,
+                    sound: true,
+                    forged: true,
+                    origin: ROGUE_ORIGIN,
+                });
+            }
+            Action::RogueRequest(k) => {
+                state.rogue_acts += 1;
+                let s = state.supervisor.as_ref()?;
+                let sent = SentRequest {
+                    id: ROGUE_REQUEST + u64::from(state.rogue_acts),
+                    run: s.run,
+                    stop: s.stop_id,
+                    stamp_ns: state.now_ns,
+                    kind: k,
+                };
+                self.request(&mut state, sent, &self.keys.rogue, false);
+            }
+            Action::ReplayRequest => {
+                state.rogue_acts += 1;
+                let sent = state.heard_request?;
+                // The operator's own bytes: its key's MAC.
+                self.request(&mut state, sent, &self.keys.reset, false);
             }
         }
         Some(state)
@@ -451,6 +659,9 @@ impl Model for Protocol {
                     || !s.ineffective
                     || s.granted.is_some_and(|g| g.sound)
             }),
+            Property::always(P5, |_, s: &State| {
+                s.gate.speed(s.now_ns) == 0.0 || s.granted.is_some_and(|g| g.genuine)
+            }),
             // The model reaches what it must, or its properties would hold vacuously.
             Property::sometimes("the drive moves", |_, s: &State| {
                 s.gate.speed(s.now_ns) > 0.0
@@ -460,6 +671,10 @@ impl Model for Protocol {
             }),
             Property::sometimes("an ineffective stop is shown", |_, s: &State| s.ineffective),
         ];
+        if self.rogue != Rogue::Absent {
+            // Beside the rogue the rover never moves under a stop.
+            all.retain(|p| p.name != "an ineffective stop is shown");
+        }
         if let Some(only) = self.only {
             all.retain(|p| p.name == only);
         }
@@ -472,9 +687,24 @@ impl Model for Protocol {
 }
 
 fn check(revert: Revert, only: Option<&'static str>) -> impl Checker<Protocol> {
+    let rogue = match revert {
+        Revert::NoCommandMac => Rogue::Commands,
+        Revert::NoResetMac => Rogue::Requests,
+        _ => Rogue::Absent,
+    };
+    model(revert, rogue, only)
+}
+
+fn model(revert: Revert, rogue: Rogue, only: Option<&'static str>) -> impl Checker<Protocol> {
+    // Beside the rogue, two time steps (its attacks need none: a forged start and go, a replay
+    // within one step) and no duplicated command (the gate's sequence check is the first
+    // model's): a search small enough for `cargo test`.
+    let steps = if rogue == Rogue::Absent { 3 } else { 1 };
     Protocol {
         revert,
-        max_now_ns: T0 + 3 * STEP_NS,
+        rogue,
+        keys: Keys::new(),
+        max_now_ns: T0 + steps * STEP_NS,
         only,
     }
     .checker()
@@ -491,6 +721,18 @@ fn the_stop_protocol_holds_in_every_reachable_state() {
 }
 
 const P4: &str = "P4 an ineffective stop holds until the operator's reset after the motion";
+const P2: &str = "P2 stopped after a latched stop or an unclean restart until the operator";
+const P5: &str = "P5 a peer without the keys never raises any speed";
+
+/// Issue 34 item 5: the same protocol beside a rogue without the keys. Every property holds.
+#[test]
+fn a_rogue_without_the_keys_never_drives_the_rover() {
+    for rogue in [Rogue::Commands, Rogue::Requests] {
+        let checker = model(Revert::None, rogue, None);
+        println!("{rogue:?}: {} states", checker.unique_state_count());
+        checker.assert_properties();
+    }
+}
 
 /// The red half: each fix reverted, the checker finds the counterexample.
 #[test]
@@ -514,6 +756,8 @@ fn each_reverted_fix_is_a_counterexample() {
         ),
         (Revert::AlarmNotLatched, P4),
         (Revert::ResetWhileMoving, P4),
+        (Revert::NoCommandMac, P5),
+        (Revert::NoResetMac, P2),
     ] {
         let checker = check(revert, Some(property));
         let found = checker.discovery(property);

@@ -716,7 +716,9 @@ impl ResetResult {
             }
             ResetResult::OtherRun => "refused: the request names another supervisor run",
             ResetResult::Expired => "refused: the request is too old (or stamped in the future)",
-            ResetResult::Duplicate => "refused: the request id was already handled",
+            ResetResult::Duplicate => {
+                "refused: the request was already handled, or replays an earlier one"
+            }
             ResetResult::Invalid => "refused: request id 0",
             ResetResult::AwaitingInput => {
                 "refused: no IMU sample yet (that stop lifts by itself when samples flow)"
