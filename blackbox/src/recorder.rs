@@ -49,6 +49,9 @@ pub enum Record {
         request: ResetRequest,
         /// When the supervisor took it.
         received_ns: u64,
+        /// Its black channel failed (issue 34: refused `unauthenticated`, nothing judged); the
+        /// replay has no keys and needs to know.
+        forged: bool,
     },
 }
 
@@ -92,9 +95,11 @@ impl Record {
             Record::Reset {
                 request,
                 received_ns,
+                forged,
             } => serde_json::to_vec(&ResetJson {
                 request,
                 received_ns,
+                forged,
             }),
         }
     }
@@ -123,6 +128,7 @@ impl Record {
                 Record::Reset {
                     request: reset.request,
                     received_ns: reset.received_ns,
+                    forged: reset.forged,
                 }
             }
             _ => return Ok(None),
@@ -173,6 +179,9 @@ struct ResetJson {
     #[serde(flatten)]
     request: ResetRequest,
     received_ns: u64,
+    /// Absent in recordings made before the black channel: none was forged then.
+    #[serde(default)]
+    forged: bool,
 }
 
 /// A command's or status's JSON with every `null` (a float non-finite when written, an
@@ -618,6 +627,7 @@ fn examples() -> [(&'static str, Value); TOPICS.len()] {
     let reset = Record::Reset {
         request: ResetRequest::new(1, 1, 1, 0),
         received_ns: 0,
+        forged: false,
     };
     let command = Record::Command(SafetyCommand::stop(
         0,

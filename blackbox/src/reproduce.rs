@@ -39,9 +39,19 @@ use crate::reader::RawMessage;
 use crate::recorder::Record;
 
 /// Command fields only the live host knows.
-const COMMAND_HOST_FIELDS: [&str; 1] = ["stamp_ns"];
+/// The black channel (`source_id`, `key_epoch`, `mac`) is the transport's: the replay has no
+/// keys, and the MAC covers the live stamp.
+const COMMAND_HOST_FIELDS: [&str; 4] = ["stamp_ns", "source_id", "key_epoch", "mac"];
 /// Status fields only the live host knows.
-const STATUS_HOST_FIELDS: [&str; 4] = ["stage_ns", "stage_max_ns", "heap_allocs", "pool_allocs"];
+const STATUS_HOST_FIELDS: [&str; 7] = [
+    "stage_ns",
+    "stage_max_ns",
+    "heap_allocs",
+    "pool_allocs",
+    "source_id",
+    "key_epoch",
+    "mac",
+];
 
 /// What [`reproduce`] replayed, every output equal to the recorded one.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -167,6 +177,7 @@ enum Step {
     Reset {
         request: ResetRequest,
         received_ns: u64,
+        forged: bool,
         command: Option<SafetyCommand>,
         status: SupervisorStatus,
     },
@@ -302,6 +313,7 @@ impl<I: Iterator<Item = RawMessage>> Steps<I> {
             Record::Reset {
                 request,
                 received_ns,
+                forged,
             } => {
                 let command = self.command_of(CommandKind::Reset)?;
                 let Some(status) = self.status("the status answering a reset request")? else {
@@ -310,6 +322,7 @@ impl<I: Iterator<Item = RawMessage>> Steps<I> {
                 Step::Reset {
                     request,
                     received_ns,
+                    forged,
                     command,
                     status,
                 }
@@ -483,12 +496,17 @@ pub fn reproduce(
             Step::Reset {
                 request,
                 received_ns,
+                forged,
                 command,
                 status,
             } => {
                 done.resets += 1;
                 clock.set(*received_ns);
-                live.on_reset(request, *received_ns);
+                if *forged {
+                    live.on_forged_reset(request, *received_ns);
+                } else {
+                    live.on_reset(request, *received_ns);
+                }
                 (command.iter().copied().collect(), vec![*status])
             }
             Step::Shutdown(command) => {

@@ -77,6 +77,7 @@ fn what_is_recorded_reads_back_complete_with_the_wire_fields() {
     r.write(&Record::Reset {
         request,
         received_ns: 6_000 * MS + 5,
+        forged: false,
     })
     .unwrap();
     r.note_dropped(3, 6_001 * MS).unwrap();

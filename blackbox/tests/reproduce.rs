@@ -157,6 +157,7 @@ fn record_run(dir: &Path) -> PathBuf {
         .write(&Record::Reset {
             request,
             received_ns: at,
+            forged: false,
         })
         .unwrap();
     e.on_reset(&request, at);

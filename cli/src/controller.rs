@@ -16,6 +16,7 @@ use tipguard_ipc::{
     Endpoint, NodeError, ServiceNames, SubscriberError, Waiter, WaiterError, Wake, WakeMode,
     monotonic_ns, new_waitset,
 };
+use tipguard_wire::auth::{COMMAND_KEY_FILE, KeyError, MacKey, MacRefusal, source, verify};
 use tipguard_wire::{Cause, Level};
 use tipguard_wire::{CommandKind, SLOW_DOWN_CEILING, SafetyCommand};
 use tipguard_wire::{CommandRefusal, Gate, GateConfig};
@@ -50,6 +51,11 @@ pub struct Args {
     /// per stop of its own (`tipguard simulate --closed-loop --hil` is the rover there).
     #[arg(long, value_name = "PORT")]
     motor_bus: Option<u16>,
+    /// The black channel (issue 34): a directory with command.key (the supervisor's `--keys`
+    /// has the same key). A command whose MAC fails is never heard: the drive stops when its
+    /// permit runs out. Without it every command is taken unsigned.
+    #[arg(long, value_name = "DIR")]
+    keys: Option<std::path::PathBuf>,
 }
 
 /// The longest deadline a controller accepts (ms): a drive permit of more than 2 s is not a
@@ -106,6 +112,9 @@ pub enum ControllerCommandError {
     /// The wake-up could not be set up.
     #[error(transparent)]
     Waiter(#[from] WaiterError),
+    /// `--keys`: the command key is missing, open to every user or not a key.
+    #[error("--keys: {0}")]
+    Key(#[from] KeyError),
     /// The motor bus socket could not be set up.
     #[error("cannot set up the motor bus to 127.0.0.1:{port}: {source}")]
     MotorBus {
@@ -155,6 +164,11 @@ pub struct Drive {
     last_heard_ns: Option<u64>,
     state: DriveState,
     gate: Gate,
+    /// The command key (issue 34): `None` takes every command unsigned.
+    key: Option<MacKey>,
+    /// Commands whose black channel failed, and the last reason.
+    unauthenticated: u64,
+    last_refusal: Option<MacRefusal>,
 }
 
 impl Drive {
@@ -167,7 +181,23 @@ impl Drive {
                 reason: Reason::NoCommandYet,
             },
             gate: Gate::new(config),
+            key: None,
+            unauthenticated: 0,
+            last_refusal: None,
         }
+    }
+
+    /// A stopped drive that hears only commands signed under `key` by the supervisor.
+    pub fn with_key(config: GateConfig, key: MacKey) -> Drive {
+        Drive {
+            key: Some(key),
+            ..Drive::new(config)
+        }
+    }
+
+    /// Commands refused by the black channel so far, and why the last one was.
+    pub fn unauthenticated(&self) -> (u64, Option<MacRefusal>) {
+        (self.unauthenticated, self.last_refusal)
     }
 
     /// The current state.
@@ -208,6 +238,15 @@ impl Drive {
         command: &SafetyCommand,
         origin: u128,
     ) -> Option<DriveState> {
+        // The black channel first, on the copy: a command that fails it is never heard (no
+        // permit, no sign of life), so the drive stops when the last permit runs out.
+        if let Some(key) = &self.key
+            && let Err(refusal) = verify(command, key, source::SUPERVISOR)
+        {
+            self.unauthenticated += 1;
+            self.last_refusal = Some(refusal);
+            return None;
+        }
         let granted = match self.gate.admit(&command.gate_view(), origin, now_ns) {
             Ok(granted) => granted,
             Err(refusal) => {
@@ -312,7 +351,11 @@ pub fn run(args: Args) -> Result<(), ControllerCommandError> {
     // command delayed in the queue grants only what is left of its permit.
     let config = GateConfig::new(args.deadline_ms * 1_000_000, SLOW_DOWN_CEILING, true)
         .map_err(|e| ControllerCommandError::Timing(e.to_string()))?;
-    let mut drive = Drive::new(config);
+    let mut drive = match &args.keys {
+        Some(dir) => Drive::with_key(config, MacKey::load(&dir.join(COMMAND_KEY_FILE))?),
+        None => Drive::new(config),
+    };
+    let mut reported_refusals = 0u64;
     let start = Instant::now();
     let mut distance_m = 0.0f64;
     let mut last = start;
@@ -338,10 +381,16 @@ pub fn run(args: Args) -> Result<(), ControllerCommandError> {
         }
     };
     println!(
-        "controller: listening on {}, deadline {} ms, {} m/s at scale 1.0; stopped until commanded",
+        "controller: listening on {}, deadline {} ms, {} m/s at scale 1.0; stopped until \
+         commanded; black channel {}",
         commands.service(),
         args.deadline_ms,
-        args.speed_mps
+        args.speed_mps,
+        if args.keys.is_some() {
+            "on (only commands signed under the command key are heard)"
+        } else {
+            "off (no --keys: unsigned commands are taken)"
+        }
     );
     loop {
         let wait_ns = drive.wait_ns(monotonic_ns(), period_ns);
@@ -381,6 +430,18 @@ pub fn run(args: Args) -> Result<(), ControllerCommandError> {
                 kind: command.kind,
             });
         }
+        let (refused, why) = drive.unauthenticated();
+        if refused > reported_refusals {
+            // Once per wake-up at most: a flood of forgeries cannot flood the log.
+            println!(
+                "t={:.3}s: {} command(s) refused by the black channel, not heard ({} in all): {}",
+                since_start_ns as f64 * 1e-9,
+                refused - reported_refusals,
+                refused,
+                why.map_or(String::new(), |why| why.to_string())
+            );
+            reported_refusals = refused;
+        }
         if let Some(state) = drive.on_tick(now_ns) {
             let silent_ms = drive.silent_for_ns(now_ns).unwrap_or(0) / 1_000_000;
             print(&state, format!(" (last command {silent_ms} ms ago)"));
@@ -403,7 +464,11 @@ pub fn run(args: Args) -> Result<(), ControllerCommandError> {
                     bus_errors.get()
                 );
             }
-            println!("controller: exit after {:.2} m", distance_m);
+            println!(
+                "controller: exit after {:.2} m; {} command(s) refused by the black channel",
+                distance_m,
+                drive.unauthenticated().0
+            );
             return Ok(());
         }
     }
@@ -434,6 +499,59 @@ mod tests {
     /// A drive whose gate keeps its own clock only (the commands here are stamped 0).
     fn drive(deadline_ms: u64) -> Drive {
         Drive::new(GateConfig::new(deadline_ms * MS, SLOW_DOWN_CEILING, false).unwrap())
+    }
+
+    /// Issue 34: behind the black channel a forged command (another key), an unsigned one and
+    /// one signed for another role are never heard: no motion, no sign of life, the permit of
+    /// the last genuine command runs out; the genuine supervisor's commands drive.
+    #[test]
+    fn with_a_key_a_forged_or_unsigned_command_is_silence() {
+        use tipguard_wire::auth::{KEY_LEN, sign};
+        let key = MacKey::new(&[7; KEY_LEN], 1).unwrap();
+        let rogue = MacKey::new(&[8; KEY_LEN], 1).unwrap();
+        let config = GateConfig::new(50 * MS, SLOW_DOWN_CEILING, false).unwrap();
+        let mut drive = Drive::with_key(config, key.clone());
+        // The rogue's fresh start and go (what a keyless controller follows at once).
+        let mut start = command(Level::EmergencyStop, 0.0);
+        start.seq = 0;
+        start.kind = CommandKind::AwaitingInput as u8;
+        let mut go = command(Level::Nominal, 1.0);
+        go.seq = 1;
+        for (at, mut forged) in [(0, start), (MS, go)] {
+            sign(&mut forged, &rogue, source::SUPERVISOR);
+            assert_eq!(drive.on_command(at, &forged, ORIGIN), None);
+        }
+        assert_eq!(drive.on_command(2 * MS, &go, ORIGIN), None, "unsigned");
+        let mut other_role = go;
+        sign(&mut other_role, &key, source::OPERATOR);
+        assert_eq!(drive.on_command(3 * MS, &other_role, ORIGIN), None);
+        assert_eq!(drive.state().scale, 0.0);
+        assert_eq!(
+            drive.state().reason,
+            Reason::NoCommandYet,
+            "nothing was heard"
+        );
+        assert_eq!(
+            drive.unauthenticated(),
+            (
+                4,
+                Some(MacRefusal::WrongSource {
+                    expected: source::SUPERVISOR,
+                    found: source::OPERATOR
+                })
+            )
+        );
+        // The supervisor's own commands are heard and drive.
+        let (mut start, mut go) = (start, go);
+        sign(&mut start, &key, source::SUPERVISOR);
+        sign(&mut go, &key, source::SUPERVISOR);
+        drive.on_command(4 * MS, &start, ORIGIN);
+        assert_eq!(drive.on_command(5 * MS, &go, ORIGIN).unwrap().scale, 1.0);
+        // A forged go is not heard either: the last genuine go's permit ends the motion.
+        let mut forged_go = command(Level::Nominal, 1.0);
+        sign(&mut forged_go, &rogue, source::SUPERVISOR);
+        assert_eq!(drive.on_command(6 * MS, &forged_go, ORIGIN), None);
+        assert_eq!(drive.on_tick(5 * MS + 50 * MS).unwrap().scale, 0.0);
     }
 
     /// Regression (red team, issue 12 case 4): a SlowDown with scale 1.0 drove at full speed,

@@ -22,6 +22,7 @@ mod demo;
 mod evaluate;
 mod flags;
 mod hil;
+mod keys;
 mod model_hash;
 mod monitor;
 mod motor_bus;
@@ -65,6 +66,8 @@ enum Command {
     Reset(reset::Args),
     /// A model file's seal (content SHA-256): print it and whether it holds, or write it.
     ModelHash(model_hash::Args),
+    /// Write a deployment's black-channel keys (command, status, reset) into a directory.
+    Keys(keys::Args),
     /// Run the supervisor in this process (as the `tipguard-supervisor` binary does).
     Supervise(supervise::Args),
     /// Simulate a scenario of the rover catalogue, or the default dataset.
@@ -107,6 +110,7 @@ fn main() -> ExitCode {
         Command::Replay(args) => replay::run(args).map_err(|e| e.to_string()),
         Command::Reset(args) => reset::run(args).map_err(|e| e.to_string()),
         Command::ModelHash(args) => model_hash::run(args).map_err(|e| e.to_string()),
+        Command::Keys(args) => keys::run(args).map_err(|e| e.to_string()),
         Command::Simulate(args) => simulate::run(args).map_err(|e| e.to_string()),
         Command::Train(args) => train::run(args).map_err(|e| e.to_string()),
         Command::Tune(args) => tune::run(args).map_err(|e| e.to_string()),

@@ -17,6 +17,9 @@ use tipguard_ipc::{
     Topic, Waiter, WaiterError, WakeMode, new_waitset,
 };
 use tipguard_supervisor::rt::monotonic_ns;
+use tipguard_wire::auth::{
+    KeyError, MacKey, RESET_KEY_FILE, STATUS_KEY_FILE, sign, source, verify,
+};
 use tipguard_wire::{Cause, Level};
 use tipguard_wire::{
     Interlock, ResetKind, ResetRequest, ResetResult, SafetyCommand, SupervisorStatus,
@@ -40,6 +43,11 @@ pub struct Args {
     /// without one; a reset is refused while it holds.
     #[arg(long)]
     start: bool,
+    /// The black channel (issue 34): a directory with reset.key (signs the request) and
+    /// status.key (a status whose MAC fails is ignored), the supervisor's keys of the same
+    /// names. Without it the request goes unsigned, which a supervisor with `--keys` refuses.
+    #[arg(long, value_name = "DIR")]
+    keys: Option<std::path::PathBuf>,
 }
 
 /// Why `tipguard reset` failed.
@@ -57,6 +65,23 @@ pub enum ResetCommandError {
     /// The wake-up could not be set up.
     #[error(transparent)]
     Waiter(#[from] WaiterError),
+    /// `--keys`: a key is missing, open to every user or not a key.
+    #[error("--keys: {0}")]
+    Key(#[from] KeyError),
+    /// Statuses came, but none passed the black channel.
+    #[error(
+        "no authenticated supervisor status on {service:?} within {timeout_s} s ({ignored} \
+         ignored: their MAC failed under {STATUS_KEY_FILE}): another key, a supervisor without \
+         --keys, or a forger"
+    )]
+    NoAuthenticStatus {
+        /// The status service.
+        service: String,
+        /// How long it waited.
+        timeout_s: f64,
+        /// Statuses whose MAC failed.
+        ignored: u64,
+    },
     /// Sending the request failed.
     #[error("cannot send the reset request on {service:?}: {source}")]
     Publish {
@@ -147,18 +172,50 @@ pub fn run(args: Args) -> Result<(), ResetCommandError> {
     let statuses = endpoint.subscriber::<SupervisorStatus>()?;
     let commands = endpoint.subscriber::<SafetyCommand>()?;
     let requests = endpoint.publisher::<ResetRequest>()?;
+    let keys = match &args.keys {
+        Some(dir) => Some((
+            MacKey::load(&dir.join(RESET_KEY_FILE))?,
+            MacKey::load(&dir.join(STATUS_KEY_FILE))?,
+        )),
+        None => None,
+    };
+    // With keys, only a status the supervisor signed names the run and stop to acknowledge.
+    let ignored = std::cell::Cell::new(0u64);
+    let authentic = |s: &SupervisorStatus| {
+        let ok = keys
+            .as_ref()
+            .is_none_or(|(_, status_key)| verify(s, status_key, source::SUPERVISOR).is_ok());
+        if !ok {
+            ignored.set(ignored.get() + 1);
+        }
+        ok
+    };
 
-    let status =
-        wait_for(&statuses, timeout, |_| true)?.ok_or_else(|| ResetCommandError::NoSupervisor {
-            service: statuses.service().to_owned(),
-            timeout_s: args.timeout_s,
-        })?;
+    let status = wait_for(&statuses, timeout, authentic)?.ok_or_else(|| {
+        if ignored.get() > 0 {
+            ResetCommandError::NoAuthenticStatus {
+                service: statuses.service().to_owned(),
+                timeout_s: args.timeout_s,
+                ignored: ignored.get(),
+            }
+        } else {
+            ResetCommandError::NoSupervisor {
+                service: statuses.service().to_owned(),
+                timeout_s: args.timeout_s,
+            }
+        }
+    })?;
     // The last command, for the stop's cause: the supervisor commands before every status,
     // so it comes within the same bound (a late subscriber gets it on the next publish).
     let command = wait_for(&commands, timeout, |_| true)?;
     let command = commands.receive_latest().ok().flatten().or(command);
     // The freshest status: what the request acknowledges.
-    let status = statuses.receive_latest().ok().flatten().unwrap_or(status);
+    let status = statuses
+        .receive_latest()
+        .ok()
+        .flatten()
+        .filter(|s| authentic(s))
+        .unwrap_or(status);
     let level = Level::from_u8(status.level).map_or("unknown", Level::name);
     let stop_id = args.stop_id.unwrap_or(status.stop_id);
     match command {
@@ -186,7 +243,11 @@ pub fn run(args: Args) -> Result<(), ResetCommandError> {
     } else {
         (ResetKind::Reset, "reset")
     };
-    let request = ResetRequest::of_kind(kind, request_id(), status.run_id, stop_id, monotonic_ns());
+    let mut request =
+        ResetRequest::of_kind(kind, request_id(), status.run_id, stop_id, monotonic_ns());
+    if let Some((reset_key, _)) = &keys {
+        sign(&mut request, reset_key, source::OPERATOR);
+    }
     requests
         .publish(&request)
         .map_err(|source| ResetCommandError::Publish {
@@ -199,7 +260,7 @@ pub fn run(args: Args) -> Result<(), ResetCommandError> {
     );
 
     let answer = wait_for(&statuses, timeout, |s| {
-        s.run_id == request.run_id && s.reset_request_id == request.request_id
+        s.run_id == request.run_id && s.reset_request_id == request.request_id && authentic(s)
     })?
     .ok_or(ResetCommandError::NoAnswer {
         request_id: request.request_id,

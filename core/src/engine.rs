@@ -561,6 +561,29 @@ impl<O: Outbox, H: Host> Engine<O, H> {
         }
     }
 
+    /// A request whose black channel the receiver refused (issue 34: its MAC failed under
+    /// the reset key): answered `unauthenticated` in the status; the reset gate, the stop and
+    /// the latch are untouched, so a forged request can neither release a stop nor spend an
+    /// id or a stamp the operator's next request needs.
+    ///
+    /// # Real-time
+    /// Does not allocate (beyond a pool-served loan), lock or block.
+    pub fn on_forged_reset(&mut self, request: &ResetRequest, now_ns: u64) {
+        self.check_store();
+        self.outbox.log(LogEvent::Reset {
+            request_id: request.request_id,
+            stop_id: request.stop_id,
+            outcome: Err(ResetRefusal::Unauthenticated),
+        });
+        self.status.reset_request_id = request.request_id;
+        self.status.reset_result = ResetResult::Unauthenticated as u8;
+        self.status.reset_cause = 0;
+        match self.tick.last_decision() {
+            Some(decision) => self.publish_status(&decision, now_ns),
+            None => self.publish_status_raw(now_ns),
+        }
+    }
+
     /// Publishes the command for `decision` and logs a level change from the command sent.
     ///
     /// # Real-time

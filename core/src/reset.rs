@@ -117,6 +117,14 @@ pub enum ResetRefusal {
     /// A start without a restart interlock to lift.
     #[error("there is no restart interlock to lift: a latched stop needs a reset, not a start")]
     NotInterlocked,
+    /// The request's black channel failed (issue 34): unsigned, another role or key epoch,
+    /// or a MAC that does not match. Nothing else was judged, and the gate keeps no trace of
+    /// it.
+    #[error(
+        "the request's MAC failed (unsigned, another role or key epoch, or forged): not the \
+         operator's"
+    )]
+    Unauthenticated,
     /// A request kind this supervisor does not know.
     #[error("request kind {kind}: this supervisor knows 1 (reset) and 2 (start)")]
     UnknownKind {
@@ -145,6 +153,7 @@ impl ResetRefusal {
             ResetRefusal::Interlocked => ResetResult::Interlocked,
             ResetRefusal::NotInterlocked => ResetResult::NotInterlocked,
             ResetRefusal::UnknownKind { .. } => ResetResult::UnknownKind,
+            ResetRefusal::Unauthenticated => ResetResult::Unauthenticated,
         }
     }
 

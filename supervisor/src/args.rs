@@ -108,6 +108,12 @@ pub struct SupervisorArgs {
     /// start (`policy_hash=0x...`, 16 hex digits); any other policy is refused.
     #[arg(long, value_name = "HASH", value_parser = hash64_hex)]
     pub expect_policy_hash: Option<u64>,
+    /// The black channel (issue 34): a directory with command.key, status.key and reset.key
+    /// (`tipguard keys DIR` writes them; under systemd the unit's credentials, `%d`). Commands
+    /// and statuses are signed, and a reset or start request whose MAC fails is refused.
+    /// Without it nothing is signed and any process of this user can reset.
+    #[arg(long, value_name = "DIR")]
+    pub keys: Option<PathBuf>,
     /// Exit after this many sample ticks (tests, benchmarks).
     #[arg(long)]
     pub max_ticks: Option<u64>,
@@ -160,6 +166,7 @@ impl SupervisorArgs {
         options.lock_memory = run.mlockall;
         options.max_ticks = self.max_ticks;
         options.latch_store = Some(self.latch_store.clone());
+        options.keys = self.keys.clone();
         options.record = self.record.as_ref().map(|dir| RecorderConfig {
             dir: dir.clone(),
             max_file_bytes: self.record_max_mib << 20,

@@ -15,6 +15,9 @@ use tipguard_lstm_kernel::{ForecastError, LoadModelError, ModelFile, SealError};
 use tipguard_policies::{LoadPolicyError, LoadedPolicy, PolicyConfig};
 use tipguard_profile::{PROFILE_KEYS, ProfileConflict, ProfileError, RoverProfile};
 use tipguard_wire::Cause;
+use tipguard_wire::auth::{
+    COMMAND_KEY_FILE, KeyError, MacKey, RESET_KEY_FILE, STATUS_KEY_FILE, sign, source, verify,
+};
 use tipguard_wire::{ImuSample, ResetRequest, SafetyCommand, SupervisorStatus};
 
 use tipguard_core::{
@@ -82,6 +85,35 @@ pub struct Options {
     /// The effective policy's hash the deployment expects (thresholds from the model
     /// included, as printed at start): another policy is refused. `None`: any valid one.
     pub expect_policy_hash: Option<u64>,
+    /// The key directory (issue 34's black channel): commands and statuses are signed, and a
+    /// reset request whose MAC fails is refused. `None`: unsigned, and any process of the
+    /// user can reset.
+    pub keys: Option<PathBuf>,
+}
+
+/// The supervisor's keys, read once at start from `--keys DIR`.
+#[derive(Debug, Clone)]
+pub struct SupervisorKeys {
+    /// Signs every command ([`COMMAND_KEY_FILE`]).
+    pub command: MacKey,
+    /// Signs every status ([`STATUS_KEY_FILE`]).
+    pub status: MacKey,
+    /// Verifies every reset and start request ([`RESET_KEY_FILE`]).
+    pub reset: MacKey,
+}
+
+impl SupervisorKeys {
+    /// The three keys in `dir`; all three are required.
+    ///
+    /// # Errors
+    /// [`KeyError`] naming the file that is missing, open to every user or not a key.
+    pub fn load(dir: &Path) -> Result<SupervisorKeys, KeyError> {
+        Ok(SupervisorKeys {
+            command: MacKey::load(&dir.join(COMMAND_KEY_FILE))?,
+            status: MacKey::load(&dir.join(STATUS_KEY_FILE))?,
+            reset: MacKey::load(&dir.join(RESET_KEY_FILE))?,
+        })
+    }
 }
 
 impl Options {
@@ -106,6 +138,7 @@ impl Options {
             expect_model_sha256: None,
             policy_thresholds: false,
             expect_policy_hash: None,
+            keys: None,
         }
     }
 }
@@ -113,6 +146,10 @@ impl Options {
 /// The supervisor refused to start: it never runs half-configured.
 #[derive(Debug, Error)]
 pub enum InitError {
+    /// `--keys`: a key is missing, open to every user or not a key (the message names the
+    /// file): a deployment that asked for the black channel never runs without it.
+    #[error("--keys: {0}")]
+    Key(#[from] KeyError),
     /// The model file is missing or corrupt.
     #[error(transparent)]
     Model(#[from] LoadModelError),
@@ -703,12 +740,19 @@ struct Publishers<'a> {
     statuses: &'a Publisher<SupervisorStatus>,
     log: LogQueue,
     latch: LatchSender,
+    /// Signs what goes out (`--keys`); `None`: unsigned.
+    keys: Option<&'a SupervisorKeys>,
 }
 
 impl Outbox for Publishers<'_> {
     /// # Real-time
     /// Does not allocate (beyond iceoryx2's per-loan box, pool-served), lock or block.
     fn send_command(&mut self, command: &SafetyCommand) {
+        let mut command = *command;
+        if let Some(keys) = self.keys {
+            sign(&mut command, &keys.command, source::SUPERVISOR);
+        }
+        let command = &command;
         if let Err(error) = self.commands.publish(command) {
             self.log.try_send(SupervisorEvent::PublishFailed {
                 what: "command",
@@ -721,6 +765,11 @@ impl Outbox for Publishers<'_> {
     /// # Real-time
     /// Does not allocate (beyond iceoryx2's per-loan box, pool-served), lock or block.
     fn send_status(&mut self, status: &SupervisorStatus) {
+        let mut status = *status;
+        if let Some(keys) = self.keys {
+            sign(&mut status, &keys.status, source::SUPERVISOR);
+        }
+        let status = &status;
         if let Err(error) = self.statuses.publish(status) {
             self.log.try_send(SupervisorEvent::PublishFailed {
                 what: "status",
@@ -900,6 +949,11 @@ pub fn run(options: &Options, shutdown: &AtomicBool) -> Result<Summary, InitErro
     // A unit that asked for a watchdog never runs without one.
     let mut notifier = Notifier::from_env()?;
     let mut tick = load_tick(options)?;
+    let keys = options
+        .keys
+        .as_deref()
+        .map(SupervisorKeys::load)
+        .transpose()?;
     check_heartbeat(options.heartbeat_ns, tick.stale_after_ns())?;
     if let Some(notifier) = &notifier {
         notifier.check_heartbeat(options.heartbeat_ns)?;
@@ -956,6 +1010,11 @@ pub fn run(options: &Options, shutdown: &AtomicBool) -> Result<Summary, InitErro
         status = %options.services.status,
         reset = %options.services.reset,
         reset_max_age_ms = options.reset_max_age_ns / 1_000_000,
+        black_channel = if keys.is_some() {
+            "signed commands and statuses, verified requests"
+        } else {
+            "off (no --keys): unsigned, any process of this user can reset"
+        },
         "supervisor running"
     );
     let gate = ResetGate::new(run_id, options.reset_max_age_ns);
@@ -974,6 +1033,7 @@ pub fn run(options: &Options, shutdown: &AtomicBool) -> Result<Summary, InitErro
         statuses: &statuses,
         log,
         latch: latch_writer.sender(),
+        keys: keys.as_ref(),
     };
     let mut state = Engine::new(tick, outbox, ProcessHost, gate, options.budget_ns, status);
     if let Some(notifier) = notifier.as_mut() {
@@ -1087,14 +1147,24 @@ fn poll_resets(state: &mut Engine<Publishers<'_>, ProcessHost>, resets: &Subscri
     for _ in 0..RESETS_PER_WAKE {
         match resets.receive() {
             Ok(Some(sample)) => {
+                // Copied out of shared memory, then verified before any other field.
                 let request = *sample;
                 drop(sample);
                 let received_ns = rt::monotonic_ns();
+                let forged = state
+                    .outbox()
+                    .keys
+                    .is_some_and(|keys| verify(&request, &keys.reset, source::OPERATOR).is_err());
                 state.outbox().log.try_record(Record::Reset {
                     request,
                     received_ns,
+                    forged,
                 });
-                state.on_reset(&request, received_ns);
+                if forged {
+                    state.on_forged_reset(&request, received_ns);
+                } else {
+                    state.on_reset(&request, received_ns);
+                }
             }
             Ok(None) => break,
             Err(_) => {

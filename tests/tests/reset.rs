@@ -189,3 +189,71 @@ fn a_reset_without_a_supervisor_times_out_and_fails() {
     assert!(!ok);
     assert!(err.contains("no supervisor status"), "{err}");
 }
+
+/// Issue 34's black channel end to end: a supervisor with `--keys` signs every command and
+/// status and refuses a request whose MAC fails. A keyless `tipguard reset` (any process of
+/// the user), and one with a key directory of its own, are refused `unauthenticated` and leave
+/// the stop latched; the operator's, with the deployment's keys, releases it. Every command
+/// the test hears verifies under the command key.
+#[test]
+fn with_keys_a_forged_reset_is_refused_and_the_operators_is_accepted() {
+    use tipguard_wire::auth::{COMMAND_KEY_FILE, MacKey, source, verify};
+    let dir = TempDir::new("reset-keys");
+    let prefix = tipguard_tests::prefix("reset-keys");
+    let keys = dir.path().join("keys");
+    let rogue_keys = dir.path().join("rogue-keys");
+    for d in [&keys, &rogue_keys] {
+        let (ok, out, err) = tipguard(&dir, &["keys", d.to_str().unwrap()]).finish(WITHIN);
+        assert!(ok, "{out}\n{err}");
+    }
+    let command_key = MacKey::load(&keys.join(COMMAND_KEY_FILE)).unwrap();
+    let policy = dir.policy("policy.toml", &fixtures::warning_only_policy(2000.0));
+    let recorder = Commands::new(&prefix);
+    let keys_arg = keys.to_str().unwrap();
+    let supervisor = supervise(
+        &dir,
+        &prefix,
+        &policy,
+        &["--budget-us", "4000000", "--keys", keys_arg],
+    );
+    recorder.until(WITHIN, |_| true);
+    let feeder = Feeder::start(&prefix);
+    feeder.tilt(true);
+    recorder.until(WITHIN, |c| sample(c) && c.level() == Level::EmergencyStop);
+    feeder.tilt(false);
+    let latched = recorder.until(WITHIN, |c| {
+        sample(c) && c.requested < Level::EmergencyStop.as_u8()
+    });
+    assert!(latched.iter().all(|c| c.level() == Level::EmergencyStop));
+    assert!(
+        latched
+            .iter()
+            .all(|c| verify(c, &command_key, source::SUPERVISOR).is_ok()),
+        "every command is signed under the command key"
+    );
+
+    // Unsigned: refused. With another key directory: its status check ignores every status
+    // (their MAC fails), so it never even sends.
+    let (ok, out, err) = reset(&dir, &prefix, &[]);
+    assert!(!ok, "{out}");
+    assert!(
+        err.contains("refused: the request's MAC failed"),
+        "unsigned: {err}"
+    );
+    let (ok, out, err) = reset(&dir, &prefix, &["--keys", rogue_keys.to_str().unwrap()]);
+    assert!(!ok, "{out}");
+    assert!(err.contains("no authenticated supervisor status"), "{err}");
+    let still = recorder.until(WITHIN, sample);
+    assert_eq!(still.last().unwrap().level(), Level::EmergencyStop);
+
+    let (ok, out, err) = reset(&dir, &prefix, &["--keys", keys_arg]);
+    assert!(ok, "{out}\n{err}");
+    assert!(out.contains("reset of stop #1 accepted"), "{out}");
+    let released = recorder.until(WITHIN, |c| c.kind() == Some(CommandKind::Reset));
+    assert_eq!(released.last().unwrap().level(), Level::SlowDown);
+
+    drop(feeder);
+    supervisor.signal(libc::SIGTERM);
+    let (ok, out, err) = supervisor.finish(WITHIN);
+    assert!(ok, "clean exit on SIGTERM: {out}\n{err}");
+}

@@ -9,8 +9,8 @@
 //! `include/tipguard.h`). Those bytes include `source_id` and `key_epoch`, so a MAC binds the
 //! role and the key's epoch too. [`Authenticated::wire_bytes`] gives the exact bytes; a C peer
 //! computes HMAC-SHA256 over the first [`Authenticated::MAC_OFFSET`] bytes of the struct as it
-//! lies in shared memory, a Python peer does the same with `hmac` and `hashlib`
-//! (`python/tipguard_auth.py`).
+//! lies in shared memory, a Python peer the same with `hmac` and `hashlib`:
+//! `hmac.new(key, raw[:offset], "sha256").digest()[:16]`.
 //!
 //! # Who signs what (deploy/README.md, section 6)
 //! | message | signed by, `source_id` | key file | verified by |
