@@ -2896,6 +2896,7 @@ fn check_resets(
     let mut tick = latched.tick.clone();
     let mut gate = ResetGate::new(RUN_ID, DEFAULT_RESET_MAX_AGE_NS);
     let mut last_handled = 0;
+    let mut last_admitted_stamp: Option<u64> = None;
     let mut last_ns = 0;
     let mut last_accepted_ns = 0;
     let mut any_released = false;
@@ -2914,14 +2915,20 @@ fn check_resets(
         let at = format!("step {k}: {r:?} at {now}");
         let admitted = gate.admit(r, now);
         let fresh = r.stamp_ns <= now && now - r.stamp_ns <= DEFAULT_RESET_MAX_AGE_NS;
+        // Issue 34 item 5: an admitted request's stamp is a sequence (a replay of an earlier
+        // one is refused whatever its id).
         let valid = r.version == WIRE_VERSION
             && r.request_id != 0
             && r.request_id != last_handled
             && r.kind().is_some()
             && r.run_id == RUN_ID
-            && fresh;
+            && fresh
+            && last_admitted_stamp.is_none_or(|last| r.stamp_ns > last);
         if r.version == WIRE_VERSION && r.request_id != 0 {
             last_handled = r.request_id;
+        }
+        if valid {
+            last_admitted_stamp = Some(r.stamp_ns);
         }
         let kind = match (admitted, valid) {
             (Ok(_), false) => return Err(format!("{at}: admitted, but it must be refused")),
