@@ -363,6 +363,81 @@ fn the_python_controller_obeys_and_stops_on_silence() {
     assert!(silent.elapsed() >= Duration::from_millis(900));
 }
 
+/// Issue 34's black channel in the Python controller: with `--keys DIR` a command signed
+/// under another key, or unsigned, is never heard (it never drives on the rogue's fresh
+/// start and go), and the supervisor's signed commands drive.
+#[test]
+#[cfg_attr(
+    tipguard_no_python,
+    ignore = "needs python3 with iceoryx2==0.10.0 (pip install iceoryx2==0.10.0)"
+)]
+fn the_python_controller_with_keys_never_hears_a_forged_command() {
+    use std::os::unix::fs::PermissionsExt;
+    use tipguard_wire::auth::{COMMAND_KEY_FILE, KEY_LEN, MacKey, sign, source};
+    let test = "the_python_controller_with_keys_never_hears_a_forged_command";
+    require_python(test);
+    let dir = std::env::temp_dir().join(format!("tipguard-py-keys-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let key_bytes = [0x3c; KEY_LEN];
+    let path = dir.join(COMMAND_KEY_FILE);
+    std::fs::write(&path, MacKey::to_text(&key_bytes, 1)).unwrap();
+    std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o600)).unwrap();
+    let key = MacKey::new(&key_bytes, 1).unwrap();
+    let rogue = MacKey::new(&[0x3d; KEY_LEN], 1).unwrap();
+
+    let prefix = format!("tipguard-py-{}-keys", std::process::id());
+    let endpoint = Endpoint::new("rust-supervisor", ServiceNames::with_prefix(&prefix)).unwrap();
+    let commands = endpoint.publisher::<SafetyCommand>().unwrap();
+    let controller = Proc::python(&[
+        "controller.py",
+        "--prefix",
+        &prefix,
+        "--deadline-ms",
+        "300",
+        "--max-seconds",
+        "60",
+        "--keys",
+        dir.to_str().unwrap(),
+    ]);
+    controller.expect("black channel on", Duration::from_secs(30));
+    let run = 0x7E57;
+    let start = Instant::now();
+    let mut seq = 0;
+    let mut unheard = 0;
+    // The rogue's fresh start and go, signed under its own key, and unsigned: never heard.
+    while start.elapsed() < Duration::from_millis(500) || unheard == 0 {
+        let mut forged = nominal(seq, run);
+        if seq % 2 == 0 {
+            sign(&mut forged, &rogue, source::SUPERVISOR);
+        }
+        commands.publish(&forged).unwrap();
+        seq += 1;
+        if let Ok(line) = controller.lines.recv_timeout(Duration::from_millis(10)) {
+            assert!(!line.contains("speed 0.50"), "drove on a forgery: {line}");
+            unheard += usize::from(line.contains("refused by the black channel"));
+        }
+        assert!(
+            start.elapsed() < Duration::from_secs(30),
+            "no refusal printed"
+        );
+    }
+    // The supervisor's own commands drive.
+    let start = Instant::now();
+    loop {
+        let mut genuine = nominal(seq, run);
+        sign(&mut genuine, &key, source::SUPERVISOR);
+        commands.publish(&genuine).unwrap();
+        seq += 1;
+        if let Ok(line) = controller.lines.recv_timeout(Duration::from_millis(10))
+            && line.contains("speed 0.50")
+        {
+            break;
+        }
+        assert!(start.elapsed() < Duration::from_secs(30), "never drove");
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
 /// For a test of the Python controller (it fails saying so without Python): a Rust command
 /// publisher on a prefix of its own, `tipguard-py-PID-NAME`, and the controller listening on
 /// it with `deadline_ms`. Bind the endpoint first, so it outlives the other two.

@@ -10,8 +10,13 @@
  * origin), drives at tipguard_speed_limit(), never speed_scale as is, and only while the last
  * command's drive permit holds: min(permit_ns, deadline) from its receipt, and from its stamp
  * when the controller reads the supervisor's clock (one host's CLOCK_MONOTONIC).
- * The black channel (source_id, key_epoch, mac) is zero until issue 34's deployment gives
- * keys; a receiver does not check it yet.
+ * The black channel (source_id, key_epoch, mac; issue 34): with keys deployed, mac is
+ * HMAC-SHA256 under the role's 32-byte key, truncated to its first TIPGUARD_MAC_LEN bytes,
+ * over the struct's bytes before mac as they lie in shared memory (TIPGUARD_COMMAND_MAC_OFFSET
+ * and so on); key_epoch 0 means unsigned. source_id is TIPGUARD_SOURCE_SUPERVISOR on commands
+ * and statuses, TIPGUARD_SOURCE_OPERATOR on requests. Verify a copy taken out of shared memory
+ * before any other field (constant-time compare); a command that fails is never heard. The
+ * reference is wire/src/auth.rs; key files are one line EPOCH:HEX (tipguard keys DIR).
  * A controller refuses to start (it never drives) on a command service whose settings differ
  * from tipguard's, each of which must be exact (iceoryx2 opens a service created with more
  * room than an opener asks for, 8 publisher slots say): max_publishers 1, max_subscribers 8,
@@ -34,6 +39,11 @@
 
 #define TIPGUARD_WIRE_VERSION 3
 #define TIPGUARD_MAC_LEN 16
+#define TIPGUARD_SOURCE_SUPERVISOR 1
+#define TIPGUARD_SOURCE_OPERATOR 2
+#define TIPGUARD_COMMAND_MAC_OFFSET 80
+#define TIPGUARD_STATUS_MAC_OFFSET 336
+#define TIPGUARD_REQUEST_MAC_OFFSET 48
 /* The longest deadline a gate accepts (ns). */
 #define TIPGUARD_MAX_DEADLINE_NS 2000000000ull
 #define TIPGUARD_AXES 6

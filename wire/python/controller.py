@@ -19,6 +19,7 @@ from typing import NoReturn
 import iceoryx2 as iox2
 
 import tipguard
+import tipguard_auth
 import tipguard_gate
 
 # The longest deadline a controller accepts (ms): a silent supervisor must stop the drive within
@@ -33,6 +34,12 @@ def main() -> None:
     parser.add_argument("--speed-mps", type=float, default=0.5)
     parser.add_argument("--period-ms", type=float, default=10.0)
     parser.add_argument("--max-seconds", type=float, default=None)
+    parser.add_argument(
+        "--keys",
+        default=None,
+        help="the black channel (issue 34): a directory with command.key; a command whose MAC"
+        " fails is never heard (the drive stops when its permit runs out)",
+    )
     args = parser.parse_args()
     # Each check is written so that NaN fails it too: a NaN deadline would never stop on
     # silence.
@@ -46,6 +53,14 @@ def main() -> None:
             f"--period-ms {args.period_ms:g}: must be above 0 and at most the deadline"
             f" ({args.deadline_ms:g} ms), or silence would be noticed a period late"
         )
+
+    key = None
+    if args.keys is not None:
+        try:
+            key = tipguard_auth.load_key(f"{args.keys}/command.key")
+        except (OSError, tipguard_auth.BadKey) as e:
+            refuse_to_start(f"--keys: {e}")
+    unheard = 0
 
     iox2.set_log_level(iox2.LogLevel.Error)
     node = (
@@ -80,7 +95,8 @@ def main() -> None:
     state = None  # (level, scale), "silence" or "refused"
     print(
         f"controller.py: listening on {args.prefix}/command, deadline {args.deadline_ms:g} ms; "
-        "stopped until commanded",
+        "stopped until commanded; black channel "
+        + ("on" if key is not None else "off (no --keys: unsigned commands are taken)"),
         flush=True,
     )
     while True:
@@ -107,8 +123,23 @@ def main() -> None:
             sample = subscriber.receive()
             if sample is None:
                 break
-            c = sample.payload().contents
+            # A copy out of shared memory: verified, then judged, from the copy alone.
+            c = tipguard.SafetyCommand.from_buffer_copy(bytes(sample.payload().contents))
             origin = sample.header.publisher_id.value
+            sample.delete()
+            if key is not None:
+                why = tipguard_auth.verify_bytes(
+                    bytes(c), "command", key, tipguard_auth.SOURCE_SUPERVISOR
+                )
+                if why is not None:
+                    # Never heard: no permit, no sign of life.
+                    unheard += 1
+                    print(
+                        f"controller.py: command refused by the black channel, not heard"
+                        f" ({why}; {unheard} in all)",
+                        flush=True,
+                    )
+                    continue
             # Every queued command goes through the gate (a second source hides between two
             # commands of the first); the last one admitted stands.
             if gate.refused == tipguard_gate.REFUSED_NONE:
@@ -123,7 +154,6 @@ def main() -> None:
                     )
                     state = "refused"
                     latest = None
-            sample.delete()
         if latest is not None:
             last_heard = now
             seq, sample_seq, level, kind, cause = latest

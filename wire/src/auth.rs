@@ -370,6 +370,21 @@ impl<const N: usize> Writer<N> {
     }
 }
 
+/// The black channel's accessors: every message names its fields alike.
+macro_rules! black_channel_fields {
+    () => {
+        fn black_channel(&self) -> (u32, u32, [u8; MAC_LEN]) {
+            (self.source_id, self.key_epoch, self.mac)
+        }
+
+        fn set_black_channel(&mut self, source_id: u32, key_epoch: u32, mac: [u8; MAC_LEN]) {
+            self.source_id = source_id;
+            self.key_epoch = key_epoch;
+            self.mac = mac;
+        }
+    };
+}
+
 impl Authenticated for SafetyCommand {
     const MAC_OFFSET: usize = 80;
     type Bytes = [u8; 96];
@@ -400,15 +415,7 @@ impl Authenticated for SafetyCommand {
             .done()
     }
 
-    fn black_channel(&self) -> (u32, u32, [u8; MAC_LEN]) {
-        (self.source_id, self.key_epoch, self.mac)
-    }
-
-    fn set_black_channel(&mut self, source_id: u32, key_epoch: u32, mac: [u8; MAC_LEN]) {
-        self.source_id = source_id;
-        self.key_epoch = key_epoch;
-        self.mac = mac;
-    }
+    black_channel_fields!();
 }
 
 impl Authenticated for SupervisorStatus {
@@ -465,15 +472,7 @@ impl Authenticated for SupervisorStatus {
             .done()
     }
 
-    fn black_channel(&self) -> (u32, u32, [u8; MAC_LEN]) {
-        (self.source_id, self.key_epoch, self.mac)
-    }
-
-    fn set_black_channel(&mut self, source_id: u32, key_epoch: u32, mac: [u8; MAC_LEN]) {
-        self.source_id = source_id;
-        self.key_epoch = key_epoch;
-        self.mac = mac;
-    }
+    black_channel_fields!();
 }
 
 impl Authenticated for ResetRequest {
@@ -494,15 +493,7 @@ impl Authenticated for ResetRequest {
             .done()
     }
 
-    fn black_channel(&self) -> (u32, u32, [u8; MAC_LEN]) {
-        (self.source_id, self.key_epoch, self.mac)
-    }
-
-    fn set_black_channel(&mut self, source_id: u32, key_epoch: u32, mac: [u8; MAC_LEN]) {
-        self.source_id = source_id;
-        self.key_epoch = key_epoch;
-        self.mac = mac;
-    }
+    black_channel_fields!();
 }
 
 #[cfg(test)]

@@ -347,4 +347,34 @@ fn the_bytes_the_mac_covers_are_the_bytes_in_shared_memory() {
     sign(&mut request, &key, source::OPERATOR);
     assert_eq!(request.wire_bytes().to_vec(), memory_bytes(&request));
     assert_eq!(ResetRequest::MAC_OFFSET, offset_of!(ResetRequest, mac));
+
+    // The header's constants of the black channel are the Rust ones.
+    let header = include_str!("../include/tipguard.h");
+    let define = |name: &str| -> usize {
+        let line = header
+            .lines()
+            .find(|l| l.split_whitespace().nth(1) == Some(name))
+            .unwrap_or_else(|| panic!("#define {name} not in the header"));
+        line.split_whitespace().nth(2).unwrap().parse().unwrap()
+    };
+    assert_eq!(
+        define("TIPGUARD_COMMAND_MAC_OFFSET"),
+        SafetyCommand::MAC_OFFSET
+    );
+    assert_eq!(
+        define("TIPGUARD_STATUS_MAC_OFFSET"),
+        SupervisorStatus::MAC_OFFSET
+    );
+    assert_eq!(
+        define("TIPGUARD_REQUEST_MAC_OFFSET"),
+        ResetRequest::MAC_OFFSET
+    );
+    assert_eq!(
+        define("TIPGUARD_SOURCE_SUPERVISOR"),
+        source::SUPERVISOR as usize
+    );
+    assert_eq!(
+        define("TIPGUARD_SOURCE_OPERATOR"),
+        source::OPERATOR as usize
+    );
 }
