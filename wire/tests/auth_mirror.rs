@@ -54,9 +54,11 @@ fn the_python_black_channel_signs_and_verifies_as_the_rust_one() {
     let mut command = SafetyCommand::stop(9, 123_456, 8, CommandKind::Sample, Cause::TILT);
     command.run_id = 0xfeed_beef;
     command.speed_scale = 0.5;
-    let mut status = SupervisorStatus::default();
-    status.stop_id = 4;
-    status.mse = [0.25, f32::NAN, 1.0, 2.0, -0.0, 1e-30];
+    let status = SupervisorStatus {
+        stop_id: 4,
+        mse: [0.25, f32::NAN, 1.0, 2.0, -0.0, 1e-30],
+        ..SupervisorStatus::default()
+    };
     let request = ResetRequest::of_kind(ResetKind::Start, 77, 0xfeed_beef, 4, 999);
 
     let mut cases = Vec::new();
