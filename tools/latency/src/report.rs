@@ -219,6 +219,35 @@ pub fn recording_table(results: &[CaseResult]) -> String {
     t
 }
 
+/// The black channel's cost (issue 34: at most 1 us on the end-to-end median): each run
+/// with signed commands, statuses and a verifying probe beside the same configuration
+/// unsigned.
+pub fn keys_table(results: &[CaseResult]) -> String {
+    let mut t = format!(
+        "| wake | rate | other CPU | s | {BESIDE_HEADER} |\n|---|---|---|---|---|---|---|---|\n"
+    );
+    for with in results.iter().filter(|r| r.case.keys) {
+        let without = results.iter().find(|r| {
+            r.case
+                == Case {
+                    keys: false,
+                    ..with.case
+                }
+        });
+        let c = &with.case;
+        let _ = writeln!(
+            t,
+            "| {} | {} | {} | {} | {} |",
+            c.wake.name(),
+            rate(c.rate_hz),
+            load(c),
+            c.seconds,
+            beside(without, with),
+        );
+    }
+    t
+}
+
 /// The live view's cost: each run with the monitor and its viewers beside the same
 /// configuration without (the target: the supervisor's latency unchanged beyond noise), and
 /// what was served: the messages the monitor forwarded and the least any viewer received.
@@ -583,7 +612,7 @@ pub fn report(results: &[CaseResult], machine: &Machine, command: &str) -> Strin
          receive / guard / forecast / policy / publish):\n\n{}\n\
          The tails (end to end and the tick), against the rover's stale deadline and the \
          controller's:\n\n{}\n\
-         Counters:\n\n{}\n{}{}Targets:\n\n{}",
+         Counters:\n\n{}\n{}{}{}Targets:\n\n{}",
         machine.cpu,
         machine.cpus,
         machine.memory_gib,
@@ -597,6 +626,15 @@ pub fn report(results: &[CaseResult], machine: &Machine, command: &str) -> Strin
             format!(
                 "The black box's cost (the same configuration without and with `--record`):\n\n{}\n",
                 recording_table(results)
+            )
+        } else {
+            String::new()
+        },
+        if results.iter().any(|r| r.case.keys) {
+            format!(
+                "The black channel's cost (the same configuration unsigned and with `--keys`, \
+                 the probe verifying every command before its receipt):\n\n{}\n",
+                keys_table(results)
             )
         } else {
             String::new()
@@ -633,6 +671,7 @@ mod tests {
                 seconds: 0.1,
                 record: false,
                 view: false,
+                keys: false,
             },
             latencies: Latencies::from_stamps(&stamps, &receipts, 1_000_000),
             stages: StageStats::default(),

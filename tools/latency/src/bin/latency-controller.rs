@@ -16,6 +16,7 @@ use tipguard_latency::udp::{self, RECV_BUFFER_BYTES, Recv};
 use tipguard_latency::{ArgError, Args, Transport, Wake, files};
 use tipguard_latency::{FIFO, enter_realtime, fifo_priority, run_tool};
 use tipguard_wire::SafetyCommand;
+use tipguard_wire::auth::{COMMAND_KEY_FILE, MacKey, source, verify};
 
 static STOP: AtomicBool = AtomicBool::new(false);
 
@@ -43,12 +44,15 @@ struct Options {
     receipts: PathBuf,
     cpu: Option<usize>,
     fifo: Option<i32>,
+    /// The key directory (`--keys DIR`): every command is verified under its command key
+    /// before its receipt.
+    keys: Option<PathBuf>,
 }
 
 fn parse(mut args: Args) -> Result<Options, ArgError> {
     let (mut transport, mut prefix, mut wake, mut samples, mut receipts) =
         (None, None, None, None, None);
-    let (mut cpu, mut fifo) = (None, None);
+    let (mut cpu, mut fifo, mut keys) = (None, None, None);
     while let Some(arg) = args.next() {
         match arg.as_str() {
             "--transport" => {
@@ -63,6 +67,7 @@ fn parse(mut args: Args) -> Result<Options, ArgError> {
             "--receipts" => receipts = Some(PathBuf::from(args.value("--receipts")?)),
             "--cpu" => cpu = Some(args.parse("--cpu", "a CPU number")?),
             "--fifo" => fifo = Some(args.value_with("--fifo", FIFO, fifo_priority)?),
+            "--keys" => keys = Some(PathBuf::from(args.value("--keys")?)),
             other => return Err(ArgError::Unknown(other.to_owned())),
         }
     }
@@ -78,6 +83,7 @@ fn parse(mut args: Args) -> Result<Options, ArgError> {
         receipts: receipts.ok_or(ArgError::Required("--receipts"))?,
         cpu,
         fifo,
+        keys,
     })
 }
 
@@ -107,6 +113,12 @@ fn run_iceoryx2(options: &Options, probe: &mut Probe) -> Result<Errors, String> 
     let commands = endpoint
         .subscriber::<SafetyCommand>()
         .map_err(|e| e.to_string())?;
+    let key = options
+        .keys
+        .as_ref()
+        .map(|dir| MacKey::load(&dir.join(COMMAND_KEY_FILE)))
+        .transpose()
+        .map_err(|e| format!("--keys: {e}"))?;
     let waitset = new_waitset().map_err(|e| e.to_string())?;
     let mode = match options.wake {
         Wake::Event => WakeMode::WaitSet,
@@ -131,7 +143,16 @@ fn run_iceoryx2(options: &Options, probe: &mut Probe) -> Result<Errors, String> 
             let mut failed = false;
             loop {
                 match commands.receive() {
-                    Ok(Some(command)) => {
+                    Ok(Some(sample)) => {
+                        // As a controller does: a copy, verified before it is acted on.
+                        let command = *sample;
+                        drop(sample);
+                        if let Some(key) = &key
+                            && verify(&command, key, source::SUPERVISOR).is_err()
+                        {
+                            errors.malformed += 1;
+                            continue;
+                        }
                         let now = monotonic_ns();
                         probe.record(&command, now);
                     }

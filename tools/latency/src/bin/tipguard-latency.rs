@@ -42,6 +42,11 @@ struct Options {
     /// live-view table compares them.
     #[arg(long = "view", value_delimiter = ',', default_value = "off", value_parser = off_on)]
     views: Vec<bool>,
+    /// off,on: unsigned, and with the black channel (the supervisor's --keys; the probe
+    /// verifies each command before its receipt), iceoryx2 runs only; the report's black
+    /// channel table compares them.
+    #[arg(long = "keys", value_delimiter = ',', default_value = "off", value_parser = off_on)]
+    keys: Vec<bool>,
     /// Add 10 kHz iceoryx2 runs of S seconds (both wakes, idle): the no-loss check.
     #[arg(long, value_name = "S", value_parser = seconds)]
     long: Option<f64>,
@@ -112,19 +117,22 @@ fn cases(o: &Options) -> Vec<Case> {
                 for &transport in &o.transports {
                     for &record in &o.records {
                         for &view in &o.views {
-                            // The UDP baseline has no recorder and no live view.
-                            if (record || view) && transport != Transport::Iceoryx2 {
-                                continue;
+                            for &keys in &o.keys {
+                                // The UDP baseline has no recorder, live view or keys.
+                                if (record || view || keys) && transport != Transport::Iceoryx2 {
+                                    continue;
+                                }
+                                out.push(Case {
+                                    transport,
+                                    wake,
+                                    rate_hz,
+                                    hog,
+                                    seconds: o.seconds,
+                                    record,
+                                    view,
+                                    keys,
+                                });
                             }
-                            out.push(Case {
-                                transport,
-                                wake,
-                                rate_hz,
-                                hog,
-                                seconds: o.seconds,
-                                record,
-                                view,
-                            });
                         }
                     }
                 }
@@ -141,6 +149,7 @@ fn cases(o: &Options) -> Vec<Case> {
                 seconds,
                 record: false,
                 view: false,
+                keys: false,
             });
         }
     }

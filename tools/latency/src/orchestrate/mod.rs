@@ -64,6 +64,9 @@ pub struct Case {
     /// The live view runs beside the supervisor (`tipguard monitor --imu` with [`VIEWERS`]
     /// viewers; iceoryx2 only).
     pub view: bool,
+    /// The black channel (issue 34): the supervisor signs with `--keys` and the probe
+    /// verifies every command before it stamps its receipt (iceoryx2 only).
+    pub keys: bool,
     /// Length of the run (s).
     pub seconds: f64,
 }
@@ -80,17 +83,19 @@ impl Case {
     }
 
     /// A short name for files and logs: `iceoryx2-busy-poll-10000hz-hog-10s`, with `-record`
-    /// when the black box records and `-view` when the live view runs.
+    /// when the black box records, `-view` when the live view runs and `-keys` when the
+    /// messages are signed.
     pub fn label(&self) -> String {
         format!(
-            "{}-{}-{}hz-{}-{}s{}{}",
+            "{}-{}-{}hz-{}-{}s{}{}{}",
             self.transport.name(),
             self.wake.name(),
             self.rate_hz,
             if self.hog { "hog" } else { "idle" },
             self.seconds,
             if self.record { "-record" } else { "" },
-            if self.view { "-view" } else { "" }
+            if self.view { "-view" } else { "" },
+            if self.keys { "-keys" } else { "" }
         )
     }
 }
@@ -307,6 +312,7 @@ mod tests {
             seconds: 2.5,
             record: false,
             view: false,
+            keys: false,
         };
         assert_eq!(case.samples(), 25_000);
         assert_eq!(case.period_ns(), 100_000);
