@@ -193,6 +193,21 @@ fn the_supervisor_unit_is_notify_with_a_restart() {
     );
 }
 
+/// The STPA row "process: controller restart" (ISO 14118, unexpected start-up): a controller
+/// that crashed and was restarted by the service manager followed the running supervisor and
+/// drove again on its next go, with nobody's act. Its unit must not restart it by itself: a
+/// crashed controller stays stopped until the operator starts it (`systemctl start`), and that
+/// start is the deliberate act. (The supervisor restarts itself into its own interlock.)
+#[test]
+fn a_crashed_controller_is_not_restarted_without_the_operator() {
+    let text = unit_text("tipguard-controller.service");
+    let restart = values(&text, "Restart");
+    assert!(
+        restart.is_empty() || restart == ["no"],
+        "the controller unit restarts by itself: Restart={restart:?}"
+    );
+}
+
 #[test]
 fn sysusers_creates_every_units_user() {
     let dir = TempDir::new("sysusers");
