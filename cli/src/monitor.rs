@@ -33,6 +33,11 @@ pub struct Args {
     /// Messages queued per viewer before a slow viewer loses the oldest.
     #[arg(long, default_value_t = 1024, value_parser = clap::value_parser!(u64).range(1..=1_000_000))]
     backlog: u64,
+    /// The black channel (issue 34): a directory with status.key; a status whose MAC fails
+    /// is not served (counted). Commands are served as received: the monitor holds no command
+    /// key (a key verifies and forges alike).
+    #[arg(long, value_name = "DIR")]
+    keys: Option<std::path::PathBuf>,
 }
 
 /// Serves until SIGINT or SIGTERM; prints what it forwarded.
@@ -54,6 +59,7 @@ pub fn run(args: Args) -> Result<(), MonitorError> {
         port: args.port,
         imu: args.imu,
         backlog: args.backlog as usize,
+        keys: args.keys.clone(),
         ..MonitorOptions::new(ServiceNames::with_prefix(&args.prefix))
     };
     let forwarded = tipguard_monitor::run(&options, &SHUTDOWN, |port| {
@@ -64,8 +70,9 @@ pub fn run(args: Args) -> Result<(), MonitorError> {
         );
     })?;
     println!(
-        "monitor: forwarded {} statuses, {} commands, {} IMU samples",
-        forwarded.statuses, forwarded.commands, forwarded.imu
+        "monitor: forwarded {} statuses, {} commands, {} IMU samples; {} statuses not served \
+         (their MAC failed)",
+        forwarded.statuses, forwarded.commands, forwarded.imu, forwarded.unauthenticated
     );
     Ok(())
 }

@@ -40,6 +40,7 @@ use foxglove::{ChannelBuilder, Context, PartialMetadata, RawChannel, Schema, Web
 use thiserror::Error;
 use tipguard_blackbox::{Record, topic_schemas};
 use tipguard_ipc::{Endpoint, NodeError, ReceiveError, ServiceNames, Subscriber, SubscriberError};
+use tipguard_wire::auth::{MacKey, STATUS_KEY_FILE, source, verify};
 use tipguard_wire::{ImuSample, SafetyCommand, SupervisorStatus};
 
 /// Where to serve and what.
@@ -56,6 +57,9 @@ pub struct MonitorOptions {
     pub imu: bool,
     /// Messages queued per viewer before the oldest are dropped.
     pub backlog: usize,
+    /// The key directory (issue 34): statuses are verified under its status key, and one
+    /// whose MAC fails is not served but counted. `None`: statuses served unverified.
+    pub keys: Option<std::path::PathBuf>,
 }
 
 impl MonitorOptions {
@@ -67,6 +71,7 @@ impl MonitorOptions {
             port: 8765,
             imu: false,
             backlog: 1024,
+            keys: None,
         }
     }
 }
@@ -83,6 +88,9 @@ pub enum MonitorError {
     /// Receiving failed.
     #[error(transparent)]
     Receive(#[from] ReceiveError),
+    /// `--keys`: the status key is missing, open to every user or not a key.
+    #[error("--keys: {0}")]
+    Key(#[from] tipguard_wire::auth::KeyError),
     /// The WebSocket server could not start (the port taken, the address invalid).
     #[error("the Foxglove WebSocket server on {host}:{port}: {message}")]
     Server {
@@ -104,6 +112,8 @@ pub struct Forwarded {
     pub commands: u64,
     /// IMU samples.
     pub imu: u64,
+    /// Statuses not served: their MAC failed under the status key (issue 34).
+    pub unauthenticated: u64,
 }
 
 /// One served topic.
@@ -160,6 +170,11 @@ pub fn run(
     let command_channel = serve("/tipguard/command")?;
     let imu_channel = options.imu.then(|| serve("/tipguard/imu")).transpose()?;
 
+    let status_key = options
+        .keys
+        .as_ref()
+        .map(|dir| MacKey::load(&dir.join(STATUS_KEY_FILE)))
+        .transpose()?;
     let endpoint = Endpoint::new("tipguard-monitor", options.services.clone())?;
     let statuses = endpoint.subscriber::<SupervisorStatus>()?;
     let commands = endpoint.subscriber::<SafetyCommand>()?;
@@ -191,6 +206,13 @@ pub fn run(
     while !shutdown.load(Ordering::Relaxed) {
         let mut any = false;
         any |= drain(&statuses, |s: &SupervisorStatus| {
+            // A status a viewer trusts is the supervisor's: one whose MAC fails is not served.
+            if let Some(key) = &status_key
+                && verify(s, key, source::SUPERVISOR).is_err()
+            {
+                forwarded.unauthenticated += 1;
+                return;
+            }
             forwarded.statuses += 1;
             status_channel.log(Record::Status(*s), offset.wall(s.stamp_ns));
         })?;

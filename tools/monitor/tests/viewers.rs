@@ -273,6 +273,82 @@ fn the_shipped_foxglove_layout_plots_only_served_fields() {
 }
 
 /// The minimal page (`tools/monitor/view.html`) names every cause bit as the wire does.
+/// Issue 34: with `--keys`, a viewer sees only the supervisor's statuses: a forged one (signed
+/// under another key) and an unsigned one are not served, and counted.
+#[test]
+fn with_keys_only_the_supervisors_signed_statuses_are_served() {
+    use std::os::unix::fs::PermissionsExt;
+    use tipguard_wire::auth::{KEY_LEN, MacKey, STATUS_KEY_FILE, sign, source};
+    let prefix = format!("tipguard-test-monitor-keys-{}", std::process::id());
+    let names = ServiceNames::with_prefix(&prefix);
+    let dir = std::env::temp_dir().join(format!("{prefix}-keys"));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join(STATUS_KEY_FILE);
+    std::fs::write(&path, MacKey::to_text(&[0x21; KEY_LEN], 1)).unwrap();
+    std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o600)).unwrap();
+    let key = MacKey::new(&[0x21; KEY_LEN], 1).unwrap();
+    let rogue = MacKey::new(&[0x22; KEY_LEN], 1).unwrap();
+    let options = MonitorOptions {
+        port: 0,
+        imu: true,
+        keys: Some(dir.clone()),
+        ..MonitorOptions::new(names.clone())
+    };
+    let (port, shutdown, monitor) = start(options);
+    let mut viewer = connect(port);
+    let channels = subscribe_all(&mut viewer);
+    let supervisor = Endpoint::new("test-supervisor", names).unwrap();
+    let statuses = supervisor.publisher::<SupervisorStatus>().unwrap();
+    let now = tipguard_ipc::monotonic_ns();
+    // Genuine statuses have stop 1; forged and unsigned ones claim stop 99.
+    let mut sent_genuine = 0;
+    let start = Instant::now();
+    let mut got = BTreeMap::new();
+    while got
+        .get("/tipguard/status")
+        .is_none_or(|v: &Vec<(u64, Value)>| v.len() < 20)
+    {
+        assert!(start.elapsed() < Duration::from_secs(30), "{got:?}");
+        for i in 0..30u64 {
+            let (_, mut status) = tilt_stop(i, now + i, 0.1);
+            match i % 3 {
+                0 => {
+                    sign(&mut status, &key, source::SUPERVISOR);
+                    sent_genuine += 1;
+                }
+                1 => {
+                    status.stop_id = 99;
+                    sign(&mut status, &rogue, source::SUPERVISOR);
+                }
+                _ => status.stop_id = 99,
+            }
+            statuses.publish(&status).unwrap();
+        }
+        let more = receive(
+            &mut viewer,
+            &channels,
+            |g| g.get("/tipguard/status").is_some_and(|v| v.len() >= 10),
+            Duration::from_millis(500),
+        );
+        for (topic, messages) in more {
+            got.entry(topic).or_insert_with(Vec::new).extend(messages);
+        }
+    }
+    let served = &got["/tipguard/status"];
+    assert!(
+        served.iter().all(|(_, s)| s["stop_id"] == 1),
+        "a forged or unsigned status was served"
+    );
+    shutdown.store(true, Ordering::Relaxed);
+    let forwarded = monitor.join().unwrap();
+    assert!(forwarded.statuses <= sent_genuine);
+    assert!(
+        forwarded.unauthenticated >= 2 * forwarded.statuses - 2,
+        "{forwarded:?}"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
 #[test]
 fn the_minimal_pages_cause_table_is_the_wires() {
     let page = include_str!("../view.html");
