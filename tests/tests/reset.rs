@@ -210,11 +210,19 @@ fn with_keys_a_forged_reset_is_refused_and_the_operators_is_accepted() {
     let policy = dir.policy("policy.toml", &fixtures::warning_only_policy(2000.0));
     let recorder = Commands::new(&prefix);
     let keys_arg = keys.to_str().unwrap();
+    let record = dir.path().join("black-box");
     let supervisor = supervise(
         &dir,
         &prefix,
         &policy,
-        &["--budget-us", "4000000", "--keys", keys_arg],
+        &[
+            "--budget-us",
+            "4000000",
+            "--keys",
+            keys_arg,
+            "--record",
+            record.to_str().unwrap(),
+        ],
     );
     recorder.until(WITHIN, |_| true);
     let feeder = Feeder::start(&prefix);
@@ -256,4 +264,16 @@ fn with_keys_a_forged_reset_is_refused_and_the_operators_is_accepted() {
     supervisor.signal(libc::SIGTERM);
     let (ok, out, err) = supervisor.finish(WITHIN);
     assert!(ok, "clean exit on SIGTERM: {out}\n{err}");
+
+    // The black box of a keyed run, forged request included, replays bit for bit offline
+    // (without the keys: the black channel is the transport's, and a forged request is
+    // recorded as such).
+    let files: Vec<String> = std::fs::read_dir(&record)
+        .unwrap()
+        .map(|e| e.unwrap().path().to_str().unwrap().to_owned())
+        .collect();
+    let mut args = vec!["blackbox", "--check"];
+    args.extend(files.iter().map(String::as_str));
+    let (ok, out, err) = tipguard(&dir, &args).finish(WITHIN);
+    assert!(ok && out.contains("reproduced bit for bit"), "{out}\n{err}");
 }
