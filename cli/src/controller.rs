@@ -58,6 +58,10 @@ pub struct Args {
     keys: Option<std::path::PathBuf>,
 }
 
+/// Commands taken from the queue per wake-up at most: the command service's subscriber
+/// buffer (`COMMAND_SETTINGS` in ipc/src/services.rs).
+const COMMANDS_PER_WAKE: usize = 256;
+
 /// The longest deadline a controller accepts (ms): a drive permit of more than 2 s is not a
 /// deadline (at 0.5 m/s the rover drives a metre unsupervised). The C header and the Python
 /// controller (`wire/python/controller.py`, `MAX_DEADLINE_MS`) state the same cap.
@@ -145,6 +149,10 @@ pub enum Reason {
     /// A command the controller cannot trust (a second source, a run without a fresh start,
     /// a sequence going back, another wire version): stopped until restarted.
     Refused(CommandRefusal),
+    /// A signed command reached a controller without `--keys`: the deployment signs, this
+    /// controller cannot tell the supervisor from a forger (issue 34). Stopped until restarted
+    /// with the command key.
+    SignedWithoutKey,
 }
 
 /// The drive's state after a transition.
@@ -238,14 +246,28 @@ impl Drive {
         command: &SafetyCommand,
         origin: u128,
     ) -> Option<DriveState> {
+        if self.state.reason == Reason::SignedWithoutKey {
+            return None;
+        }
         // The black channel first, on the copy: a command that fails it is never heard (no
         // permit, no sign of life), so the drive stops when the last permit runs out.
-        if let Some(key) = &self.key
-            && let Err(refusal) = verify(command, key, source::SUPERVISOR)
-        {
-            self.unauthenticated += 1;
-            self.last_refusal = Some(refusal);
-            return None;
+        match &self.key {
+            Some(key) => {
+                if let Err(refusal) = verify(command, key, source::SUPERVISOR) {
+                    self.unauthenticated += 1;
+                    self.last_refusal = Some(refusal);
+                    return None;
+                }
+            }
+            // Fail safe: a keyless controller in a signing deployment (started without
+            // --keys by mistake) would follow any forger; it stops instead.
+            None if command.key_epoch != 0 => {
+                return self.transition(DriveState {
+                    scale: 0.0,
+                    reason: Reason::SignedWithoutKey,
+                });
+            }
+            None => {}
         }
         let granted = match self.gate.admit(&command.gate_view(), origin, now_ns) {
             Ok(granted) => granted,
@@ -289,7 +311,10 @@ impl Drive {
             .last_heard_ns
             .is_some_and(|heard| now_ns.saturating_sub(heard) >= deadline_ns);
         let expired = self.state.scale > 0.0 && self.gate.speed(now_ns) == 0.0;
-        let refused = matches!(self.state.reason, Reason::Refused(_));
+        let refused = matches!(
+            self.state.reason,
+            Reason::Refused(_) | Reason::SignedWithoutKey
+        );
         if (silent || expired) && !refused && self.state.reason != Reason::Silence {
             return self.transition(DriveState {
                 scale: 0.0,
@@ -321,6 +346,10 @@ fn describe(state: &DriveState) -> String {
         Reason::Refused(refusal) => {
             format!("REFUSED, stopped until restarted: {refusal}")
         }
+        Reason::SignedWithoutKey => "REFUSED, stopped until restarted: a signed command, and \
+             this controller has no --keys to verify it (the deployment signs; give it the \
+             command key)"
+            .to_owned(),
         Reason::Commanded { level, cause, kind } => {
             let kind = kind.map_or("unknown", |k| match k {
                 CommandKind::Sample => "sample",
@@ -411,16 +440,25 @@ pub fn run(args: Args) -> Result<(), ControllerCommandError> {
             );
         };
         // Every queued command goes through the gate (a second source hides between two
-        // commands of the first); the last one stands.
-        while let Ok(Some(sample)) = commands.receive() {
+        // commands of the first); the last one stands. At most a full queue per wake-up: a
+        // flood (of forgeries, say) cannot keep the loop from its permit check below.
+        for _ in 0..COMMANDS_PER_WAKE {
+            let Ok(Some(sample)) = commands.receive() else {
+                break;
+            };
             let command = *sample;
             let origin = sample.origin().value();
             drop(sample);
+            let unheard_before = drive.unauthenticated().0;
             if let Some(state) = drive.on_command(now_ns, &command, origin) {
                 print(
                     &state,
                     format!(" command #{} sample #{}", command.seq, command.sample_seq),
                 );
+            }
+            if drive.unauthenticated().0 != unheard_before {
+                // Never heard: nothing of it reaches the motors.
+                continue;
             }
             tell_motors(MotorCommand {
                 sample_seq: command.sample_seq,
@@ -552,6 +590,33 @@ mod tests {
         sign(&mut forged_go, &rogue, source::SUPERVISOR);
         assert_eq!(drive.on_command(6 * MS, &forged_go, ORIGIN), None);
         assert_eq!(drive.on_tick(5 * MS + 50 * MS).unwrap().scale, 0.0);
+    }
+
+    /// Red team of issue 34: a controller started without `--keys` in a deployment that signs
+    /// followed any forger. A signed command now stops it for good: it cannot verify it.
+    #[test]
+    fn without_a_key_a_signed_command_stops_the_drive_for_good() {
+        use tipguard_wire::auth::{KEY_LEN, sign};
+        let key = MacKey::new(&[7; KEY_LEN], 1).unwrap();
+        let mut drive = drive(50);
+        assert_eq!(
+            drive
+                .on_command(0, &command(Level::Nominal, 1.0), ORIGIN)
+                .unwrap()
+                .scale,
+            1.0,
+            "unsigned commands drive a keyless controller"
+        );
+        let mut signed = command(Level::Nominal, 1.0);
+        sign(&mut signed, &key, source::SUPERVISOR);
+        let state = drive.on_command(MS, &signed, ORIGIN).unwrap();
+        assert_eq!((state.scale, state.reason), (0.0, Reason::SignedWithoutKey));
+        assert_eq!(
+            drive.on_command(2 * MS, &command(Level::Nominal, 1.0), ORIGIN),
+            None
+        );
+        assert_eq!(drive.state().scale, 0.0);
+        assert_eq!(drive.on_tick(100 * MS), None, "stays refused, not silent");
     }
 
     /// Regression (red team, issue 12 case 4): a SlowDown with scale 1.0 drove at full speed,

@@ -154,8 +154,10 @@ fn wait_for<T: Topic>(
     loop {
         // A failed receive is like no message: the deadline still ends the wait.
         while let Ok(Some(message)) = subscriber.receive() {
+            // A copy out of shared memory first: it is checked (its MAC too) and used as one.
+            let message = *message;
             if done(&message) {
-                return Ok(Some(*message));
+                return Ok(Some(message));
             }
         }
         let Some(left) = timeout.checked_sub(start.elapsed()) else {

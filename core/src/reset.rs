@@ -3,10 +3,14 @@
 //!
 //! A reset is handled in two pure steps, both with time passed in:
 //!
+//! 0. The receiver checks the black channel first (`tipguard_wire::auth`, with keys deployed):
+//!    a request whose MAC fails is refused ([`ResetRefusal::Unauthenticated`]) and never
+//!    reaches the gate.
 //! 1. [`ResetGate::admit`] checks the message itself: a nonzero request id, not the one handled
-//!    last (a duplicate delivery), addressed to this supervisor run, and fresh (no older than
-//!    the maximum age by the host's monotonic clock, not stamped after it). This is what keeps
-//!    a recorded or delayed request from acting later.
+//!    last (a duplicate delivery) nor one refused as stamped in the future, addressed to this
+//!    supervisor run, fresh (no older than the maximum age by the host's monotonic clock, not
+//!    stamped after it), and stamped after the last request admitted (an earlier request
+//!    replayed). This is what keeps a recorded or delayed request from acting later.
 //! 2. [`Tick::reset`](crate::Tick::reset) checks the stop: samples have arrived, the request
 //!    acknowledges the current stop (its `stop_id`), and the policy agrees
 //!    ([`Policy::reset`](tipguard_policies::Policy::reset): only a latched EmergencyStop,
@@ -202,6 +206,9 @@ pub struct ResetGate {
     last_request_id: u64,
     /// The stamp of the last request admitted.
     last_admitted_ns: Option<u64>,
+    /// The last request refused as stamped in the future: its id is never admitted later,
+    /// when the clock has caught up with its stamp (a replay after other requests).
+    future_refused_id: Option<u64>,
 }
 
 impl ResetGate {
@@ -213,6 +220,7 @@ impl ResetGate {
             max_age_ns,
             last_request_id: 0,
             last_admitted_ns: None,
+            future_refused_id: None,
         }
     }
 
@@ -254,7 +262,9 @@ impl ResetGate {
         if request.request_id == 0 {
             return Err(ResetRefusal::Invalid);
         }
-        if request.request_id == self.last_request_id {
+        if request.request_id == self.last_request_id
+            || self.future_refused_id == Some(request.request_id)
+        {
             return Err(ResetRefusal::Duplicate {
                 request_id: request.request_id,
             });
@@ -270,6 +280,7 @@ impl ResetGate {
             });
         }
         if request.stamp_ns > now_ns {
+            self.future_refused_id = Some(request.request_id);
             return Err(ResetRefusal::FromTheFuture {
                 ahead_ns: request.stamp_ns - now_ns,
             });
@@ -340,6 +351,27 @@ mod tests {
         // A request the gate refused for its age does not move the sequence on.
         assert!(gate.admit(&request(4, 0), 2100 * MS).is_err());
         assert!(gate.admit(&request(5, 2000 * MS), 2100 * MS).is_ok());
+    }
+
+    /// Red team of issue 34: a request refused as stamped in the future was admitted when
+    /// replayed after another request, once the clock had caught up with its stamp.
+    #[test]
+    fn a_request_refused_from_the_future_is_never_admitted_later() {
+        let mut gate = ResetGate::new(RUN, 2000 * MS);
+        assert!(gate.admit(&request(1, 10 * MS), 10 * MS).is_ok());
+        let ahead = request(2, 500 * MS);
+        assert!(matches!(
+            gate.admit(&ahead, 20 * MS),
+            Err(ResetRefusal::FromTheFuture { .. })
+        ));
+        // Another request moves the last id on; the clock passes the early stamp.
+        assert!(gate.admit(&request(1, 10 * MS), 30 * MS).is_err());
+        assert_eq!(
+            gate.admit(&ahead, 600 * MS),
+            Err(ResetRefusal::Duplicate { request_id: 2 })
+        );
+        // The operator's next request is judged as usual.
+        assert!(gate.admit(&request(3, 700 * MS), 700 * MS).is_ok());
     }
 
     #[test]

@@ -373,7 +373,7 @@ fn the_python_controller_obeys_and_stops_on_silence() {
 )]
 fn the_python_controller_with_keys_never_hears_a_forged_command() {
     use std::os::unix::fs::PermissionsExt;
-    use tipguard_wire::auth::{COMMAND_KEY_FILE, KEY_LEN, MacKey, sign, source};
+    use tipguard_wire::auth::{COMMAND_KEY_FILE, KEY_LEN, MacKey, sign, source, this_boot_id};
     let test = "the_python_controller_with_keys_never_hears_a_forged_command";
     require_python(test);
     let dir = std::env::temp_dir().join(format!("tipguard-py-keys-{}", std::process::id()));
@@ -382,8 +382,11 @@ fn the_python_controller_with_keys_never_hears_a_forged_command() {
     let path = dir.join(COMMAND_KEY_FILE);
     std::fs::write(&path, MacKey::to_text(&key_bytes, 1)).unwrap();
     std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o600)).unwrap();
-    let key = MacKey::new(&key_bytes, 1).unwrap();
-    let rogue = MacKey::new(&[0x3d; KEY_LEN], 1).unwrap();
+    // The controller verifies under this boot's key; the role key itself is a forgery too.
+    let boot = this_boot_id().unwrap();
+    let key = MacKey::new(&key_bytes, 1).unwrap().for_boot(&boot);
+    let role_key = MacKey::new(&key_bytes, 1).unwrap();
+    let rogue = MacKey::new(&[0x3d; KEY_LEN], 1).unwrap().for_boot(&boot);
 
     let prefix = format!("tipguard-py-{}-keys", std::process::id());
     let endpoint = Endpoint::new("rust-supervisor", ServiceNames::with_prefix(&prefix)).unwrap();
@@ -407,8 +410,11 @@ fn the_python_controller_with_keys_never_hears_a_forged_command() {
     // The rogue's fresh start and go, signed under its own key, and unsigned: never heard.
     while start.elapsed() < Duration::from_millis(500) || unheard == 0 {
         let mut forged = nominal(seq, run);
-        if seq % 2 == 0 {
-            sign(&mut forged, &rogue, source::SUPERVISOR);
+        match seq % 3 {
+            0 => sign(&mut forged, &rogue, source::SUPERVISOR),
+            // Signed under the role key, not this boot's: as a command of another boot.
+            1 => sign(&mut forged, &role_key, source::SUPERVISOR),
+            _ => {}
         }
         commands.publish(&forged).unwrap();
         seq += 1;
@@ -436,6 +442,43 @@ fn the_python_controller_with_keys_never_hears_a_forged_command() {
         assert!(start.elapsed() < Duration::from_secs(30), "never drove");
     }
     std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// A Python controller without `--keys` in a deployment that signs cannot tell the supervisor
+/// from a forger: a signed command stops it for good (red team of issue 34).
+#[test]
+#[cfg_attr(
+    tipguard_no_python,
+    ignore = "needs python3 with iceoryx2==0.10.0 (pip install iceoryx2==0.10.0)"
+)]
+fn the_python_controller_without_keys_refuses_a_signed_command() {
+    use tipguard_wire::auth::{KEY_LEN, MacKey, sign, source};
+    let (_endpoint, commands, controller) = python_controller(
+        "the_python_controller_without_keys_refuses_a_signed_command",
+        "nokeys",
+        "300",
+    );
+    let key = MacKey::new(&[0x44; KEY_LEN], 1).unwrap();
+    let start = Instant::now();
+    let mut seq = 0;
+    let line = loop {
+        let mut c = nominal(seq, 0x7E57);
+        sign(&mut c, &key, source::SUPERVISOR);
+        commands.publish(&c).unwrap();
+        seq += 1;
+        if let Ok(line) = controller.lines.recv_timeout(Duration::from_millis(10)) {
+            assert!(
+                !line.contains("speed 0.50"),
+                "drove on a signed command: {line}"
+            );
+            if line.contains("REFUSED") {
+                break line;
+            }
+        }
+        assert!(start.elapsed() < Duration::from_secs(30), "never refused");
+    };
+    assert!(line.contains("no --keys"), "{line}");
+    assert_never_drives(&controller, &commands, seq, 0x7E57, 500);
 }
 
 /// For a test of the Python controller (it fails saying so without Python): a Rust command

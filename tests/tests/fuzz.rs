@@ -2897,6 +2897,7 @@ fn check_resets(
     let mut gate = ResetGate::new(RUN_ID, DEFAULT_RESET_MAX_AGE_NS);
     let mut last_handled = 0;
     let mut last_admitted_stamp: Option<u64> = None;
+    let mut future_refused: Option<u64> = None;
     let mut last_ns = 0;
     let mut last_accepted_ns = 0;
     let mut any_released = false;
@@ -2917,13 +2918,19 @@ fn check_resets(
         let fresh = r.stamp_ns <= now && now - r.stamp_ns <= DEFAULT_RESET_MAX_AGE_NS;
         // Issue 34 item 5: an admitted request's stamp is a sequence (a replay of an earlier
         // one is refused whatever its id).
-        let valid = r.version == WIRE_VERSION
+        // And an id once refused as stamped in the future is never admitted later.
+        let known = r.version == WIRE_VERSION
             && r.request_id != 0
             && r.request_id != last_handled
+            && future_refused != Some(r.request_id);
+        let valid = known
             && r.kind().is_some()
             && r.run_id == RUN_ID
             && fresh
             && last_admitted_stamp.is_none_or(|last| r.stamp_ns > last);
+        if known && r.kind().is_some() && r.run_id == RUN_ID && r.stamp_ns > now {
+            future_refused = Some(r.request_id);
+        }
         if r.version == WIRE_VERSION && r.request_id != 0 {
             last_handled = r.request_id;
         }

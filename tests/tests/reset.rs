@@ -254,6 +254,49 @@ fn with_keys_a_forged_reset_is_refused_and_the_operators_is_accepted() {
     let still = recorder.until(WITHIN, sample);
     assert_eq!(still.last().unwrap().level(), Level::EmergencyStop);
 
+    // A request made by hand, naming the current run and stop, signed under another key:
+    // the supervisor's own check refuses it (`unauthenticated`), and the stop stays.
+    {
+        use tipguard_wire::auth::{RESET_KEY_FILE, sign};
+        use tipguard_wire::{ResetKind, ResetRequest, ResetResult, SupervisorStatus};
+        let endpoint = Endpoint::new("test-rogue", ServiceNames::with_prefix(&prefix)).unwrap();
+        let statuses = endpoint.subscriber::<SupervisorStatus>().unwrap();
+        let requests = endpoint.publisher::<ResetRequest>().unwrap();
+        let rogue_key = MacKey::load(&rogue_keys.join(RESET_KEY_FILE)).unwrap();
+        let deadline = std::time::Instant::now() + WITHIN;
+        let status = loop {
+            if let Some(s) = statuses.receive().unwrap() {
+                break *s;
+            }
+            assert!(std::time::Instant::now() < deadline, "no status");
+            std::thread::sleep(Duration::from_millis(5));
+        };
+        let mut forged = ResetRequest::of_kind(
+            ResetKind::Reset,
+            0x0bad_f00d,
+            status.run_id,
+            status.stop_id,
+            tipguard_ipc::monotonic_ns(),
+        );
+        sign(&mut forged, &rogue_key, source::OPERATOR);
+        requests.publish(&forged).unwrap();
+        let answer = loop {
+            if let Some(s) = statuses.receive().unwrap()
+                && s.reset_request_id == forged.request_id
+            {
+                break *s;
+            }
+            assert!(std::time::Instant::now() < deadline, "no answer");
+            std::thread::sleep(Duration::from_millis(1));
+        };
+        assert_eq!(
+            answer.reset_result(),
+            Some(ResetResult::Unauthenticated),
+            "{answer:?}"
+        );
+        assert_eq!(answer.level, Level::EmergencyStop.as_u8());
+    }
+
     let (ok, out, err) = reset(&dir, &prefix, &["--keys", keys_arg]);
     assert!(ok, "{out}\n{err}");
     assert!(out.contains("reset of stop #1 accepted"), "{out}");

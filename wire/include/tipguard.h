@@ -88,7 +88,7 @@
 #define TIPGUARD_RESET_STALE_STOP 4
 #define TIPGUARD_RESET_OTHER_RUN 5
 #define TIPGUARD_RESET_EXPIRED 6
-#define TIPGUARD_RESET_DUPLICATE 7
+#define TIPGUARD_RESET_DUPLICATE 7 /* also: an earlier request replayed (its stamp not after the last admitted) */
 #define TIPGUARD_RESET_INVALID 8
 #define TIPGUARD_RESET_AWAITING_INPUT 9
 #define TIPGUARD_RESET_WRONG_VERSION 10

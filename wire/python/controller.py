@@ -25,6 +25,8 @@ import tipguard_gate
 # The longest deadline a controller accepts (ms): a silent supervisor must stop the drive within
 # 2 s. Mirrors MAX_DEADLINE_MS in cli/src/controller.rs.
 MAX_DEADLINE_MS = 2000
+# Commands taken per wake-up at most: the command service's subscriber buffer.
+COMMANDS_PER_WAKE = 256
 
 
 def main() -> None:
@@ -61,6 +63,8 @@ def main() -> None:
         except (OSError, tipguard_auth.BadKey) as e:
             refuse_to_start(f"--keys: {e}")
     unheard = 0
+    last_why = None
+    signed_without_key = False
 
     iox2.set_log_level(iox2.LogLevel.Error)
     node = (
@@ -119,7 +123,9 @@ def main() -> None:
         now = time.monotonic()
         now_ns = time.monotonic_ns()
         latest = None
-        while True:
+        unheard_now = 0
+        # At most a full queue per wake-up: a flood cannot keep the loop from its permit check.
+        for _ in range(COMMANDS_PER_WAKE):
             sample = subscriber.receive()
             if sample is None:
                 break
@@ -134,12 +140,23 @@ def main() -> None:
                 if why is not None:
                     # Never heard: no permit, no sign of life.
                     unheard += 1
+                    unheard_now += 1
+                    last_why = why
+                    continue
+            elif c.key_epoch != 0 or signed_without_key:
+                # Fail safe: the deployment signs and this controller cannot verify: stopped
+                # until restarted with the command key.
+                if not signed_without_key:
                     print(
-                        f"controller.py: command refused by the black channel, not heard"
-                        f" ({why}; {unheard} in all)",
+                        "controller.py: REFUSED, stopped until restarted: a signed command, and"
+                        " no --keys to verify it -> speed 0.00 m/s",
                         flush=True,
                     )
-                    continue
+                signed_without_key = True
+                gate.permit = None
+                state = "refused"
+                latest = None
+                continue
             # Every queued command goes through the gate (a second source hides between two
             # commands of the first); the last one admitted stands.
             if gate.refused == tipguard_gate.REFUSED_NONE:
@@ -154,6 +171,13 @@ def main() -> None:
                     )
                     state = "refused"
                     latest = None
+        if unheard_now:
+            # Once per wake-up at most: a flood of forgeries cannot flood the log.
+            print(
+                f"controller.py: {unheard_now} command(s) refused by the black channel, not heard"
+                f" ({last_why}; {unheard} in all)",
+                flush=True,
+            )
         if latest is not None:
             last_heard = now
             seq, sample_seq, level, kind, cause = latest

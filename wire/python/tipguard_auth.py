@@ -3,11 +3,13 @@ truncated to 16 bytes over every byte of a message before its `mac` field, in th
 wire layout (the bytes in shared memory; wire/src/auth.rs is the reference, and
 wire/tests/auth_mirror.rs checks this file against it).
 
-    key = load_key("/run/credentials/tipguard-controller.service/command.key")
+    key = load_key("/run/credentials/tipguard-controller.service/command.key")  # this boot's
     refusal = verify_bytes(bytes(command), "command", key, SOURCE_SUPERVISOR)
     if refusal is not None: ...   # never heard: do not pass it to the gate
 
-A receiver verifies its copy of a message before it reads any other field."""
+A receiver verifies its copy of a message before it reads any other field. Every process
+signs and verifies under the boot's key, HMAC-SHA256(role key, "tipguard-boot-key-v1:" +
+boot id), so that a message recorded in an earlier boot (CLOCK_MONOTONIC starts again) fails."""
 
 import hashlib
 import hmac
@@ -19,6 +21,8 @@ MAC_LEN = 16
 KEY_LEN = 32
 SOURCE_SUPERVISOR = 1
 SOURCE_OPERATOR = 2
+BOOT_ID_FILE = "/proc/sys/kernel/random/boot_id"
+BOOT_KEY_LABEL = b"tipguard-boot-key-v1:"
 
 # message kind -> (size, offset of source_id, offset of mac); key_epoch follows source_id.
 LAYOUTS = {
@@ -37,23 +41,35 @@ def parse_key(text):
     epoch, sep, digits = text.strip().partition(":")
     if not sep:
         raise BadKey("a key is one line EPOCH:HEX: no colon")
-    if not epoch.isdigit() or int(epoch) == 0 or int(epoch) >= 2**32:
+    if not epoch or any(c not in "0123456789" for c in epoch) or not 0 < int(epoch) < 2**32:
         raise BadKey(f"epoch {epoch!r} is not a decimal from 1 to 2^32-1")
     if len(digits) != 2 * KEY_LEN or any(c not in "0123456789abcdefABCDEF" for c in digits):
         raise BadKey(f"the key is not {2 * KEY_LEN} hex digits")
     return int(epoch), bytes.fromhex(digits)
 
 
+def for_boot(key, boot_id):
+    """The boot's key (epoch, bytes) of a role key."""
+    derived = hmac.new(key[1], BOOT_KEY_LABEL + boot_id.encode("ascii"), hashlib.sha256)
+    return key[0], derived.digest()
+
+
 def load_key(path):
-    """(epoch, key bytes) from a key file; one any user may read is refused."""
-    mode = stat.S_IMODE(os.stat(path).st_mode)
-    if mode & 0o007:
-        raise BadKey(f"key file {path} has mode {mode:04o}, readable by every user")
-    with open(path, encoding="ascii") as f:
-        try:
-            return parse_key(f.read())
-        except BadKey as e:
-            raise BadKey(f"key file {path}: {e}") from None
+    """This boot's key (epoch, bytes) of the role key in a key file; a file any user may read,
+    or one that is not a key, is refused (BadKey, naming the file)."""
+    try:
+        mode = stat.S_IMODE(os.stat(path).st_mode)
+        if mode & 0o007:
+            raise BadKey(f"key file {path} has mode {mode:04o}, readable by every user")
+        with open(path, encoding="ascii") as f:
+            key = parse_key(f.read())
+        with open(BOOT_ID_FILE, encoding="ascii") as f:
+            boot_id = f.read().strip()
+    except (OSError, ValueError) as e:  # UnicodeDecodeError is a ValueError; BadKey too
+        raise BadKey(f"key file {path}: {e}") from None
+    if not boot_id:
+        raise BadKey(f"{BOOT_ID_FILE} is empty: the boot's key cannot be derived")
+    return for_boot(key, boot_id)
 
 
 def tag(key, covered):
@@ -97,6 +113,10 @@ if __name__ == "__main__":
     for line in sys.stdin:
         kind, key_hex, epoch, source, raw_hex = line.split()
         key = (int(epoch), bytes.fromhex(key_hex))
+        if kind == "boot":
+            # `boot KEYHEX EPOCH - BOOTID`: the derived key.
+            print("derived", for_boot(key, raw_hex)[1].hex())
+            continue
         raw = bytes.fromhex(raw_hex)
         verdict = verify_bytes(raw, kind, key, int(source)) or "ok"
         signed = sign_bytes(raw, kind, key, int(source)).hex()

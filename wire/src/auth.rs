@@ -23,9 +23,18 @@
 //! other field ([`verify`]). What it does with a refusal is its role's: a controller treats
 //! the command as never heard (silence: its permit runs out and it stops), the supervisor
 //! refuses the request ([`ResetResult::Unauthenticated`](crate::ResetResult::Unauthenticated)).
-//! Replays of a genuine message are refused by what the message already carries: a command's
-//! run, rising sequence and stamp (the drive gate), a request's age, id, run and stop (the
-//! supervisor's reset gate).
+//! Replays of a genuine message of this boot are refused by what the message already carries:
+//! a command's run, rising sequence and stamp (the drive gate, on the shared clock), a
+//! request's age, id, run, stop and a stamp after the last one admitted (the supervisor's
+//! reset gate); a message of an earlier boot fails its MAC (below).
+//!
+//! # One key per boot
+//! CLOCK_MONOTONIC starts again at every boot, so a command recorded in an earlier boot can
+//! carry a stamp that is "now" in this one. Every process therefore signs and verifies under
+//! the boot's key, derived from the role's key and the kernel's boot id:
+//! `HMAC-SHA256(key, "tipguard-boot-key-v1:" + boot_id)` (32 bytes), where `boot_id` is
+//! `/proc/sys/kernel/random/boot_id` without its newline ([`MacKey::load`] does it; a peer
+//! derives the same). A message of another boot fails its MAC.
 //!
 //! Keys never travel in a message, an environment variable or a log: a process reads its key
 //! files once at start ([`MacKey::load`]); [`MacKey`]'s `Debug` shows the epoch only.
@@ -92,6 +101,10 @@ pub enum KeyError {
         /// What is wrong with the text.
         problem: String,
     },
+    /// The kernel's boot id (`/proc/sys/kernel/random/boot_id`) could not be read: the boot's
+    /// key cannot be derived.
+    #[error("cannot read the boot id ({BOOT_ID_FILE}) the boot's key is derived from: {0}")]
+    BootId(String),
     /// The key file could not be read.
     #[error("cannot read key file {}: {source}", path.display())]
     Read {
@@ -148,9 +161,13 @@ impl MacKey {
             .trim()
             .split_once(':')
             .ok_or_else(|| format("no colon"))?;
+        // Digits only (`u32::from_str` would take a sign): the Python mirror reads the same.
         let epoch: u32 = epoch
-            .parse()
-            .map_err(|_| format(&format!("epoch {epoch:?} is not a decimal u32")))?;
+            .bytes()
+            .all(|b| b.is_ascii_digit())
+            .then(|| epoch.parse().ok())
+            .flatten()
+            .ok_or_else(|| format(&format!("epoch {epoch:?} is not a decimal u32")))?;
         if hex.len() != 2 * KEY_LEN {
             return Err(format(&format!(
                 "{} hex digits, not {}",
@@ -169,11 +186,22 @@ impl MacKey {
         MacKey::new(&bytes, epoch)
     }
 
-    /// The key in file `path` (see [`MacKey::parse`]); a file any user may read is refused.
+    /// This boot's key of the role key in file `path` (see [`MacKey::parse`] and "One key per
+    /// boot" above): what every process signs and verifies with. A file any user may read is
+    /// refused.
     ///
     /// # Errors
-    /// [`KeyError::Read`], [`KeyError::OpenToOthers`], [`KeyError::File`].
+    /// [`KeyError::Read`], [`KeyError::OpenToOthers`], [`KeyError::File`],
+    /// [`KeyError::BootId`].
     pub fn load(path: &Path) -> Result<MacKey, KeyError> {
+        Ok(MacKey::load_role_key(path)?.for_boot(&this_boot_id()?))
+    }
+
+    /// The role key in file `path` as written, not derived for a boot (tests, tools).
+    ///
+    /// # Errors
+    /// As [`MacKey::load`], without [`KeyError::BootId`].
+    pub fn load_role_key(path: &Path) -> Result<MacKey, KeyError> {
         let read = |source| KeyError::Read {
             path: path.to_owned(),
             source,
@@ -207,6 +235,15 @@ impl MacKey {
         self.epoch
     }
 
+    /// The key of boot `boot_id` derived from this role key (same epoch).
+    pub fn for_boot(&self, boot_id: &str) -> MacKey {
+        let mut mac = self.keyed.clone();
+        mac.update(BOOT_KEY_LABEL);
+        mac.update(boot_id.as_bytes());
+        let derived: [u8; KEY_LEN] = mac.finalize().into_bytes().into();
+        MacKey::new(&derived, self.epoch).expect("the epoch of a key is never 0")
+    }
+
     /// The truncated HMAC of `bytes`.
     ///
     /// # Real-time
@@ -229,6 +266,26 @@ impl MacKey {
         mac.update(bytes);
         mac.verify_truncated_left(tag).is_ok()
     }
+}
+
+/// Where the kernel says which boot this is.
+pub const BOOT_ID_FILE: &str = "/proc/sys/kernel/random/boot_id";
+
+/// What the boot's key is derived over, before the boot id.
+const BOOT_KEY_LABEL: &[u8] = b"tipguard-boot-key-v1:";
+
+/// This boot's id ([`BOOT_ID_FILE`], trimmed).
+///
+/// # Errors
+/// [`KeyError::BootId`]: unreadable or empty.
+pub fn this_boot_id() -> Result<String, KeyError> {
+    let text =
+        std::fs::read_to_string(BOOT_ID_FILE).map_err(|e| KeyError::BootId(e.to_string()))?;
+    let id = text.trim();
+    if id.is_empty() {
+        return Err(KeyError::BootId("it is empty".to_owned()));
+    }
+    Ok(id.to_owned())
 }
 
 /// A message with a black channel: `source_id`, `key_epoch` and `mac`, the MAC last.
@@ -535,7 +592,7 @@ mod tests {
         sign(&mut c, &k, source::SUPERVISOR);
         assert_eq!((c.source_id, c.key_epoch), (source::SUPERVISOR, 3));
         assert_eq!(verify(&c, &k, source::SUPERVISOR), Ok(()));
-        // Every byte the MAC covers matters: flip each one in turn.
+        // A byte of each kind of field the MAC covers matters (seq, run id, scale, level).
         let bytes = c.wire_bytes();
         for at in 0..SafetyCommand::MAC_OFFSET {
             let mut changed = c;
@@ -620,6 +677,7 @@ mod tests {
             ("00ff", "no colon"),
             ("x:00", "epoch \"x\""),
             ("1:00", "2 hex digits, not 64"),
+            (&format!("+1:{}", "0".repeat(64)), "epoch \"+1\""),
             (&format!("1:+{}", "0".repeat(63)), "digit 0 is not hex"),
             (&format!("0:{}", "0".repeat(64)), "epoch 0 is reserved"),
         ] {
@@ -642,6 +700,18 @@ mod tests {
         assert!(error.contains("mode 0644"), "{error}");
         std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o600)).unwrap();
         assert_eq!(MacKey::load(&path).unwrap().epoch(), 1);
+        // The loaded key is this boot's, not the role key itself.
+        let role = MacKey::load_role_key(&path).unwrap();
+        let boot = this_boot_id().unwrap();
+        assert_eq!(
+            MacKey::load(&path).unwrap().tag(b"x"),
+            role.for_boot(&boot).tag(b"x")
+        );
+        assert_ne!(role.tag(b"x"), role.for_boot(&boot).tag(b"x"));
+        assert_ne!(
+            role.for_boot(&boot).tag(b"x"),
+            role.for_boot("another-boot").tag(b"x")
+        );
         let missing = MacKey::load(&dir.join("none.key")).unwrap_err().to_string();
         assert!(missing.contains("none.key"), "{missing}");
         std::fs::remove_dir_all(&dir).unwrap();

@@ -528,8 +528,13 @@ impl SupervisorStatus {
 ///   replayed later cannot release even the stop it named. All processes on one host read the
 ///   same CLOCK_MONOTONIC.
 /// - `request_id`: the answer names it (`SupervisorStatus::reset_request_id`), and the
-///   supervisor refuses the id it handled last ([`ResetResult::Duplicate`]); 0 is refused
-///   ([`ResetResult::Invalid`]).
+///   supervisor refuses the id it handled last, and one it refused as stamped in the future
+///   ([`ResetResult::Duplicate`]); 0 is refused ([`ResetResult::Invalid`]).
+/// - `stamp_ns` again: the stamps of admitted requests rise, so a request stamped no later
+///   than the last one admitted (an earlier request replayed, whatever its id) is refused
+///   ([`ResetResult::Duplicate`]).
+/// - `source_id`, `key_epoch`, `mac`: with keys deployed, a request whose MAC fails is refused
+///   before anything else is judged ([`ResetResult::Unauthenticated`]; `tipguard_wire::auth`).
 ///
 /// Then the policy decides: only a latched EmergencyStop is released
 /// ([`ResetResult::NotLatched`]), and only when no source still requests EmergencyStop
@@ -637,7 +642,9 @@ pub enum ResetResult {
     OtherRun = 5,
     /// Refused: the request is older than the maximum age, or stamped in the future.
     Expired = 6,
-    /// Refused: the same request id as the last request handled (a duplicate delivery).
+    /// Refused: the same request id as the last request handled (a duplicate delivery), an id
+    /// refused before as stamped in the future, or a stamp no later than the last request
+    /// admitted (an earlier request replayed).
     Duplicate = 7,
     /// Refused: request id 0.
     Invalid = 8,

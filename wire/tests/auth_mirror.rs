@@ -90,7 +90,7 @@ fn the_python_black_channel_signs_and_verifies_as_the_rust_one() {
     );
     cases.push(case("command", epoch_other, &key, source::SUPERVISOR));
 
-    let input: String = cases
+    let mut input: String = cases
         .iter()
         .map(|c| {
             format!(
@@ -102,6 +102,9 @@ fn the_python_black_channel_signs_and_verifies_as_the_rust_one() {
             )
         })
         .collect();
+    // The boot's key: the mirror derives the very key the Rust side signs with.
+    let boot = "0b3f5a2e-1c4d-4e5f-8a9b-0c1d2e3f4a5b";
+    input.push_str(&format!("boot {} 3 - {boot}\n", hex(&key_bytes)));
     let script = concat!(env!("CARGO_MANIFEST_DIR"), "/python/tipguard_auth.py");
     let mut child = Command::new("python3")
         .arg(script)
@@ -127,7 +130,14 @@ fn the_python_black_channel_signs_and_verifies_as_the_rust_one() {
         .lines()
         .map(str::to_owned)
         .collect();
-    assert_eq!(answers.len(), cases.len());
+    assert_eq!(answers.len(), cases.len() + 1);
+    // The derived key signs what Rust's boot key signs.
+    let derived_hex = answers[cases.len()].strip_prefix("derived ").unwrap();
+    let derived: Vec<u8> = (0..KEY_LEN)
+        .map(|i| u8::from_str_radix(&derived_hex[2 * i..2 * i + 2], 16).unwrap())
+        .collect();
+    let derived = MacKey::new(&derived.try_into().unwrap(), 3).unwrap();
+    assert_eq!(derived.tag(b"probe"), key.for_boot(boot).tag(b"probe"));
     let mut verdicts = std::collections::BTreeSet::new();
     for (c, answer) in cases.iter().zip(&answers) {
         let (verdict, signed) = answer.split_once(' ').unwrap();

@@ -278,7 +278,7 @@ fn the_shipped_foxglove_layout_plots_only_served_fields() {
 #[test]
 fn with_keys_only_the_supervisors_signed_statuses_are_served() {
     use std::os::unix::fs::PermissionsExt;
-    use tipguard_wire::auth::{KEY_LEN, MacKey, STATUS_KEY_FILE, sign, source};
+    use tipguard_wire::auth::{KEY_LEN, MacKey, STATUS_KEY_FILE, sign, source, this_boot_id};
     let prefix = format!("tipguard-test-monitor-keys-{}", std::process::id());
     let names = ServiceNames::with_prefix(&prefix);
     let dir = std::env::temp_dir().join(format!("{prefix}-keys"));
@@ -286,8 +286,9 @@ fn with_keys_only_the_supervisors_signed_statuses_are_served() {
     let path = dir.join(STATUS_KEY_FILE);
     std::fs::write(&path, MacKey::to_text(&[0x21; KEY_LEN], 1)).unwrap();
     std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o600)).unwrap();
-    let key = MacKey::new(&[0x21; KEY_LEN], 1).unwrap();
-    let rogue = MacKey::new(&[0x22; KEY_LEN], 1).unwrap();
+    let boot = this_boot_id().unwrap();
+    let key = MacKey::new(&[0x21; KEY_LEN], 1).unwrap().for_boot(&boot);
+    let rogue = MacKey::new(&[0x22; KEY_LEN], 1).unwrap().for_boot(&boot);
     let options = MonitorOptions {
         port: 0,
         imu: true,
