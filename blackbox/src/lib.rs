@@ -12,10 +12,14 @@
 //! | `/tipguard/status` | every `SupervisorStatus` (residuals, thresholds, tilt, margins, stage times, reset answers) | its stamp |
 //! | `/tipguard/reset` | every operator `ResetRequest` taken, with its receive time | receive time |
 //! | `/tipguard/blackbox` | the recorder's own: records dropped because the queue was full | when seen |
+//! | `/tipguard/clock` | a [`ClockAnchor`]: CLOCK_MONOTONIC and CLOCK_REALTIME read together, and whether the wall clock is synchronised; first in every file, again when the wall clock steps and every 10 s | its wall-clock time |
 //!
-//! Times are the supervisor host's CLOCK_MONOTONIC (ns), the clock of every stamp on the
-//! wire; each file's `tipguard` metadata record gives the wall clock at the recorder's start
-//! beside it.
+//! Log and publish times are wall-clock time (ns since the Unix epoch, issue 35): the record's
+//! monotonic time converted by the latest anchor, so Foxglove and any MCAP tool show the real
+//! date, and a file stays readable across an NTP or GPS step (a new anchor) and on a board
+//! that booted in 1970 (its anchors say `synchronised: false`). Every stamp inside a payload
+//! stays the supervisor host's CLOCK_MONOTONIC, the clock of every stamp on the wire: the
+//! replay and the bit-exact check use those, never the log times.
 //!
 //! # Crash safety
 //! Chunks are uncompressed and CRC'd (MCAP's chunk CRC32). Every [`SYNC_INTERVAL`] the
@@ -34,17 +38,21 @@ mod schema;
 
 pub use convert::{ConvertError, ReadTrial, TRUTH_TOPIC, read_imu, read_trial, write_trial};
 pub use reader::{Messages, RawMessage, Recovered, metadata, recover};
-pub use recorder::{Record, RecordError, Recorder, RecorderConfig, SYNC_INTERVAL, topic_schemas};
+pub use recorder::{
+    ClockAnchor, ClockSource, Record, RecordError, Recorder, RecorderConfig, SYNC_INTERVAL,
+    topic_schemas,
+};
 pub use reproduce::{ReproduceError, Reproduction, reproduce};
 pub use schema::schema_of;
 
 /// The topics, in the order of [`Record::topic_index`].
-pub const TOPICS: [&str; 5] = [
+pub const TOPICS: [&str; 6] = [
     "/tipguard/imu",
     "/tipguard/command",
     "/tipguard/status",
     "/tipguard/reset",
     "/tipguard/blackbox",
+    "/tipguard/clock",
 ];
 
 /// The file names this crate writes: `tipguard-<unix seconds>-<run id>-<index>.mcap`.

@@ -202,6 +202,47 @@ fn nulls_to_infinity(data: &[u8]) -> serde_json::Result<Vec<u8>> {
     serde_json::to_vec(&value)
 }
 
+/// One reading of the host's clocks, taken back to back: what turns the monotonic times the
+/// supervisor works in into wall-clock times a person (and Foxglove, and ROS 2 tools) reads.
+/// Written on `/tipguard/clock` at each file's start, when the wall clock moved against the
+/// monotonic one (an NTP or GPS step, more than [`ANCHOR_STEP_NS`]), and every
+/// [`ANCHOR_INTERVAL`]; a file stays readable across a step and on a board that booted in 1970.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ClockAnchor {
+    /// CLOCK_MONOTONIC, ns (the clock of every stamp in the payloads).
+    pub monotonic_ns: u64,
+    /// CLOCK_REALTIME, ns since the Unix epoch (the clock of `log_time` and `publish_time`).
+    pub realtime_ns: u64,
+    /// Whether the kernel says the wall clock is synchronised (adjtimex: not `STA_UNSYNC`);
+    /// `false` also when it cannot say.
+    pub synchronised: bool,
+    /// The kernel's maximum error of the wall clock (adjtimex `maxerror`), us; -1 unknown.
+    pub max_error_us: i64,
+}
+
+impl ClockAnchor {
+    /// `monotonic_ns` in wall-clock time by this anchor (ns since the Unix epoch; 0 before it).
+    pub fn wall_ns(&self, monotonic_ns: u64) -> u64 {
+        let wall =
+            i128::from(monotonic_ns) + i128::from(self.realtime_ns) - i128::from(self.monotonic_ns);
+        u64::try_from(wall.max(0)).unwrap_or(u64::MAX)
+    }
+
+    /// How far the wall clock moved against the monotonic one from `other` to `self` (ns).
+    fn step_ns(&self, other: &ClockAnchor) -> u64 {
+        let offset = |a: &ClockAnchor| i128::from(a.realtime_ns) - i128::from(a.monotonic_ns);
+        u64::try_from((offset(self) - offset(other)).unsigned_abs()).unwrap_or(u64::MAX)
+    }
+}
+
+/// Reads the host's clocks now (the supervisor's `rt::clock_anchor`; a test's own).
+pub type ClockSource = fn() -> ClockAnchor;
+
+/// A wall-clock move against the monotonic clock beyond which a new anchor is written: 1 ms.
+pub const ANCHOR_STEP_NS: u64 = 1_000_000;
+/// An anchor at least this often, stepped or not.
+pub const ANCHOR_INTERVAL: Duration = Duration::from_secs(10);
+
 /// The recorder's own message on `/tipguard/blackbox`.
 #[derive(Debug, Clone, Copy, Serialize)]
 struct RecorderNote {
@@ -283,6 +324,10 @@ pub struct Recorder {
     segment: Option<Segment>,
     index: u32,
     last_sync: Instant,
+    clock: ClockSource,
+    /// The anchor the log times are converted with, and when it was last written.
+    anchor: ClockAnchor,
+    anchor_written: Instant,
     dropped_written: u64,
     written: u64,
     /// `written` at the last flush or sync.
@@ -300,6 +345,7 @@ impl Recorder {
         config: RecorderConfig,
         run_id: u64,
         metadata: BTreeMap<String, String>,
+        clock: ClockSource,
     ) -> Result<Recorder, RecordError> {
         std::fs::create_dir_all(&config.dir).map_err(|source| RecordError::Io {
             path: config.dir.clone(),
@@ -312,6 +358,9 @@ impl Recorder {
             segment: None,
             index: 0,
             last_sync: Instant::now(),
+            clock,
+            anchor: clock(),
+            anchor_written: Instant::now(),
             dropped_written: 0,
             written: 0,
             flushed: 0,
@@ -400,6 +449,13 @@ impl Recorder {
     /// [`RecordError`] naming the file.
     pub fn sync(&mut self) -> Result<(), RecordError> {
         self.last_sync = Instant::now();
+        let now = (self.clock)();
+        if now.step_ns(&self.anchor) > ANCHOR_STEP_NS
+            || self.anchor_written.elapsed() >= ANCHOR_INTERVAL
+        {
+            self.anchor = now;
+            self.write_anchor()?;
+        }
         self.flushed = self.written;
         let Some(segment) = self.segment.as_mut() else {
             return Ok(());
@@ -444,7 +500,25 @@ impl Recorder {
             .map_or_else(|| self.config.dir.clone(), |s| s.path.clone())
     }
 
-    fn write_raw(&mut self, topic: usize, log_time: u64, data: &[u8]) -> Result<(), RecordError> {
+    /// Writes the current anchor on `/tipguard/clock`.
+    fn write_anchor(&mut self) -> Result<(), RecordError> {
+        self.anchor_written = Instant::now();
+        let data = serde_json::to_vec(&self.anchor).map_err(|source| RecordError::Encode {
+            path: self.path(),
+            source,
+        })?;
+        self.write_raw(5, self.anchor.monotonic_ns, &data)
+    }
+
+    /// Writes one message; `monotonic_ns` is the record's time on the host's monotonic clock,
+    /// written as wall-clock time by the current anchor.
+    fn write_raw(
+        &mut self,
+        topic: usize,
+        monotonic_ns: u64,
+        data: &[u8],
+    ) -> Result<(), RecordError> {
+        let log_time = self.anchor.wall_ns(monotonic_ns);
         let Some(segment) = self.segment.as_mut() else {
             return Ok(());
         };
@@ -503,7 +577,10 @@ impl Recorder {
         metadata.insert("file_opened_unix_s".to_owned(), unix_s.to_string());
         metadata.insert(
             "time_base".to_owned(),
-            "log times are the supervisor host's CLOCK_MONOTONIC, ns".to_owned(),
+            "log_time and publish_time: wall-clock time (CLOCK_REALTIME, ns since the Unix \
+             epoch), the record's monotonic time converted by the latest /tipguard/clock anchor; \
+             every stamp in a payload: the supervisor host's CLOCK_MONOTONIC, ns"
+                .to_owned(),
         );
         writer
             .write_metadata(&mcap::records::Metadata {
@@ -511,8 +588,24 @@ impl Recorder {
                 metadata,
             })
             .map_err(mcap)?;
-        // The schemas and channels open the first chunk: write it now, so that a crash before
-        // the first sync still leaves a file whose later chunks can be read.
+        // Each file's first message is its clock anchor: the file is read on its own.
+        self.anchor = (self.clock)();
+        let anchor = serde_json::to_vec(&self.anchor).map_err(|source| RecordError::Encode {
+            path: path.clone(),
+            source,
+        })?;
+        let header = MessageHeader {
+            channel_id: channels[5],
+            sequence: 1,
+            log_time: self.anchor.realtime_ns,
+            publish_time: self.anchor.realtime_ns,
+        };
+        writer
+            .write_to_known_channel(&header, &anchor)
+            .map_err(mcap)?;
+        self.anchor_written = Instant::now();
+        // The schemas, channels and anchor open the first chunk: write it now, so that a crash
+        // before the first sync still leaves a file whose later chunks can be read.
         writer.flush().map_err(mcap)?;
         self.segment = Some(Segment {
             writer,
@@ -520,8 +613,11 @@ impl Recorder {
             path: path.clone(),
             opened: Instant::now(),
             channels,
-            sequence: 0,
+            sequence: 1,
         });
+        // The anchor is written and already out (flushed above).
+        self.written += 1;
+        self.flushed = self.written;
         self.files.push(path);
         self.prune()
     }
@@ -651,6 +747,16 @@ fn examples() -> [(&'static str, Value); TOPICS.len()] {
         (
             "tipguard.BlackBox",
             serde_json::to_value(RecorderNote { records_dropped: 0 }).unwrap_or(Value::Null),
+        ),
+        (
+            "tipguard.ClockAnchor",
+            serde_json::to_value(ClockAnchor {
+                monotonic_ns: 0,
+                realtime_ns: 0,
+                synchronised: false,
+                max_error_us: 0,
+            })
+            .unwrap_or(Value::Null),
         ),
     ]
 }

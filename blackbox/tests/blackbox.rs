@@ -11,7 +11,22 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-use tipguard_blackbox::{Record, Recorder, RecorderConfig, TOPICS, recover, schema_of};
+use tipguard_blackbox::{
+    ClockAnchor, Record, Recorder, RecorderConfig, TOPICS, recover, schema_of,
+};
+
+/// The tests' host clocks: monotonic 0 is 2026-12-24 00:00:00 UTC, a synchronised wall clock.
+pub fn test_clock() -> ClockAnchor {
+    ClockAnchor {
+        monotonic_ns: 0,
+        realtime_ns: TEST_EPOCH_NS,
+        synchronised: true,
+        max_error_us: 16,
+    }
+}
+
+/// 2026-12-24 00:00:00 UTC, ns since the Unix epoch.
+pub const TEST_EPOCH_NS: u64 = 1_766_534_400_000_000_000;
 use tipguard_wire::{Cause, CommandKind, ImuSample, ResetRequest, SafetyCommand, SupervisorStatus};
 
 /// A directory of its own per test, removed at the end (shared by the modules).
@@ -61,7 +76,13 @@ fn tick(i: u64) -> [Record; 3] {
 fn recorder(dir: &Path) -> Recorder {
     let mut meta = BTreeMap::new();
     meta.insert("model".to_owned(), "models/paper_sim.json".to_owned());
-    Recorder::create(RecorderConfig::new(dir.to_path_buf()), 0xfeed, meta).unwrap()
+    Recorder::create(
+        RecorderConfig::new(dir.to_path_buf()),
+        0xfeed,
+        meta,
+        test_clock,
+    )
+    .unwrap()
 }
 
 #[test]
@@ -159,7 +180,8 @@ fn a_file_cut_anywhere_reads_back_every_whole_chunk_before_the_cut() {
     let files = r.finish().unwrap();
     let bytes = std::fs::read(&files[0]).unwrap();
     let whole = recover(&files[0]).unwrap().total();
-    assert_eq!(whole, 360);
+    // 360 records and the file's clock anchor.
+    assert_eq!(whole, 361);
 
     let cut_path = dir.0.join("cut.mcap");
     // Deterministic cut points over the whole file, and right at and around each boundary.
@@ -209,7 +231,7 @@ fn files_rotate_by_size_and_only_the_newest_are_kept() {
     let mut config = RecorderConfig::new(dir.0.clone());
     config.max_file_bytes = 16 * 1024;
     config.keep_files = 3;
-    let mut r = Recorder::create(config, 0xbeef, BTreeMap::new()).unwrap();
+    let mut r = Recorder::create(config, 0xbeef, BTreeMap::new(), test_clock).unwrap();
     for i in 0..400 {
         for record in tick(i) {
             r.write(&record).unwrap();
@@ -238,7 +260,7 @@ fn rotation_by_age_starts_a_new_file() {
     let dir = TempDir::new("age");
     let mut config = RecorderConfig::new(dir.0.clone());
     config.max_file_age = Duration::from_millis(1);
-    let mut r = Recorder::create(config, 0xabc, BTreeMap::new()).unwrap();
+    let mut r = Recorder::create(config, 0xabc, BTreeMap::new(), test_clock).unwrap();
     for record in tick(0) {
         r.write(&record).unwrap();
     }
@@ -249,8 +271,9 @@ fn rotation_by_age_starts_a_new_file() {
     }
     let files = r.finish().unwrap();
     assert_eq!(files.len(), 2);
-    assert_eq!(recover(&files[0]).unwrap().total(), 3);
-    assert_eq!(recover(&files[1]).unwrap().total(), 3);
+    // Three records and each file's own clock anchor.
+    assert_eq!(recover(&files[0]).unwrap().total(), 4);
+    assert_eq!(recover(&files[1]).unwrap().total(), 4);
 }
 
 #[test]
@@ -259,6 +282,7 @@ fn a_directory_that_cannot_be_created_is_an_error_naming_it() {
         RecorderConfig::new(PathBuf::from("/proc/tipguard-no/such")),
         1,
         BTreeMap::new(),
+        test_clock,
     )
     .err()
     .expect("refused");
@@ -282,7 +306,7 @@ fn sync_if_due_writes_the_open_chunk_once_the_interval_has_passed() {
     std::thread::sleep(tipguard_blackbox::SYNC_INTERVAL);
     r.sync_if_due().unwrap();
     let open = recover(&path).unwrap();
-    assert_eq!(open.total(), 3, "{}", open.describe());
+    assert_eq!(open.total(), 4, "{}", open.describe());
     assert!(!open.complete, "the file is still open: no footer yet");
     drop(r);
 }
@@ -300,12 +324,12 @@ fn flush_writes_the_open_chunk_out_at_once_and_only_when_there_is_something_new(
     }
     assert_eq!(
         recover(&path).unwrap().total(),
-        0,
-        "still in the open chunk"
+        1,
+        "only the clock anchor, written with the file's start; the rest is in the open chunk"
     );
     r.flush().unwrap();
     let open = recover(&path).unwrap();
-    assert_eq!(open.total(), 3, "{}", open.describe());
+    assert_eq!(open.total(), 4, "{}", open.describe());
     assert!(!open.complete, "the file is still open: no footer yet");
     let len = std::fs::metadata(&path).unwrap().len();
     r.flush().unwrap();
@@ -315,4 +339,101 @@ fn flush_writes_the_open_chunk_out_at_once_and_only_when_there_is_something_new(
         "no empty chunk"
     );
     drop(r);
+}
+
+/// The step the stepping clock below applies once armed (an NTP or GPS correction): +1 h.
+const STEP_NS: u64 = 3_600_000_000_000;
+static STEPPED: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+/// A host whose wall clock reads the test's epoch at monotonic 0, one hour later once
+/// [`STEPPED`] is set.
+fn stepping_clock() -> ClockAnchor {
+    let step = if STEPPED.load(std::sync::atomic::Ordering::SeqCst) {
+        STEP_NS
+    } else {
+        0
+    };
+    ClockAnchor {
+        realtime_ns: TEST_EPOCH_NS + step,
+        ..test_clock()
+    }
+}
+
+/// Issue 35, the black box in wall-clock time: the official mcap Python reader (PyPI `mcap`,
+/// which nobody here wrote) reads every message's log time as the host's wall clock, the file
+/// starts with its clock anchor, and a step of the wall clock (an NTP or GPS correction) is
+/// written as a new anchor, the log times after it moved by the step while the payloads keep
+/// their monotonic stamps. Needs python3 with `mcap` (`.ci/run` installs it); without it the
+/// test fails naming it.
+#[test]
+fn the_official_mcap_reader_reads_wall_clock_log_times_and_the_anchors() {
+    let dir = TempDir::new("wallclock");
+    let mut r = Recorder::create(
+        RecorderConfig::new(dir.0.clone()),
+        0xc10c,
+        BTreeMap::new(),
+        stepping_clock,
+    )
+    .unwrap();
+    for record in tick(0) {
+        r.write(&record).unwrap();
+    }
+    STEPPED.store(true, std::sync::atomic::Ordering::SeqCst);
+    r.sync().unwrap();
+    for record in tick(1) {
+        r.write(&record).unwrap();
+    }
+    let files = r.finish().unwrap();
+    let script = r#"
+import json, sys
+from mcap.reader import make_reader
+with open(sys.argv[1], "rb") as f:
+    for schema, channel, message in make_reader(f).iter_messages(log_time_order=False):
+        payload = json.loads(message.data)
+        if channel.topic in ("/tipguard/imu", "/tipguard/reset"):
+            stamp = payload["received_ns"]  # what came in: its receipt
+        else:
+            stamp = payload.get("stamp_ns", payload.get("monotonic_ns"))
+        print(channel.topic, message.log_time, message.publish_time, stamp,
+              payload.get("realtime_ns", "-"))
+"#;
+    let out = std::process::Command::new("python3")
+        .args(["-c", script, files[0].to_str().unwrap()])
+        .output()
+        .expect("python3 runs");
+    assert!(
+        out.status.success(),
+        "the mcap reader (pip install mcap; .ci/run installs it): {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let lines: Vec<Vec<String>> = String::from_utf8(out.stdout)
+        .unwrap()
+        .lines()
+        .map(|l| l.split_whitespace().map(str::to_owned).collect())
+        .collect();
+    // The anchor first, then tick 0's three records, the step's anchor, tick 1's three.
+    let topics: Vec<&str> = lines.iter().map(|l| l[0].as_str()).collect();
+    assert_eq!(topics[0], "/tipguard/clock", "{topics:?}");
+    assert_eq!(topics[4], "/tipguard/clock", "{topics:?}");
+    assert_eq!(lines.len(), 8, "{topics:?}");
+    let num = |l: &Vec<String>, i: usize| l[i].parse::<u64>().unwrap();
+    for (k, line) in lines.iter().enumerate() {
+        assert_eq!(
+            num(line, 1),
+            num(line, 2),
+            "publish time is the log time: {line:?}"
+        );
+        let step = if k >= 4 { STEP_NS } else { 0 };
+        let monotonic = num(line, 3);
+        assert_eq!(
+            num(line, 1),
+            TEST_EPOCH_NS + step + monotonic,
+            "log time = the anchor's wall clock at the payload's monotonic stamp: {line:?}"
+        );
+    }
+    assert_eq!(
+        num(&lines[4], 4),
+        TEST_EPOCH_NS + STEP_NS,
+        "the step's anchor"
+    );
 }

@@ -8,7 +8,7 @@ use tipguard_blackbox::{Record, Recorder, RecorderConfig, read_imu, read_trial, 
 use tipguard_trials::{GroundTruth, Label, Trial, TrialMeta};
 use tipguard_wire::ImuSample;
 
-use super::TempDir;
+use super::{TempDir, test_clock};
 
 fn trial(n: usize, labelled: bool) -> Trial {
     let stamps: Vec<u64> = (0..n as u64).map(|i| 1_000 + i * 10_000_000).collect();
@@ -69,7 +69,13 @@ fn a_labelled_trial_survives_mcap_and_back_exactly() {
 #[test]
 fn a_recording_reads_back_as_the_drivers_samples_counting_what_a_trial_cannot_hold() {
     let dir = TempDir::new("cv-recording");
-    let mut r = Recorder::create(RecorderConfig::new(dir.0.clone()), 9, BTreeMap::new()).unwrap();
+    let mut r = Recorder::create(
+        RecorderConfig::new(dir.0.clone()),
+        9,
+        BTreeMap::new(),
+        test_clock,
+    )
+    .unwrap();
     let mut sent = Vec::new();
     for i in 0..100u64 {
         let mut sample = ImuSample::new(i, i * 10_000_000, [0.0, 0.1, 9.8], [0.0; 3]);

@@ -24,7 +24,7 @@ const T0: u64 = 5_000 * MS;
 const BUDGET_NS: u64 = 200_000;
 const RESET_MAX_AGE_NS: u64 = 2_000 * MS;
 
-use super::TempDir;
+use super::{TempDir, test_clock};
 
 fn model() -> ModelFile {
     tipguard_lstm_kernel::testing::golden_model()
@@ -81,8 +81,13 @@ fn sample(seq: u64, stamp_ns: u64, roll_deg: f32) -> ImuSample {
 
 /// Records one run in `dir` and returns its file.
 fn record_run(dir: &Path) -> PathBuf {
-    let recorder =
-        Recorder::create(RecorderConfig::new(dir.to_path_buf()), RUN, BTreeMap::new()).unwrap();
+    let recorder = Recorder::create(
+        RecorderConfig::new(dir.to_path_buf()),
+        RUN,
+        BTreeMap::new(),
+        test_clock,
+    )
+    .unwrap();
     let now = Rc::new(Cell::new(T0 - 200 * MS));
     let jump = Rc::new(Cell::new(0));
     let status = SupervisorStatus {

@@ -19,6 +19,16 @@ fn run(args: &[&str]) -> (bool, String, String) {
     )
 }
 
+/// The test's host clocks: monotonic 0 is 2026-12-24 00:00:00 UTC.
+fn test_clock() -> tipguard_blackbox::ClockAnchor {
+    tipguard_blackbox::ClockAnchor {
+        monotonic_ns: 0,
+        realtime_ns: 1_766_534_400_000_000_000,
+        synchronised: true,
+        max_error_us: 16,
+    }
+}
+
 #[test]
 fn it_says_what_a_file_holds_and_what_a_cut_cost_it() {
     let dir = TempDir::new("blackbox-cli");
@@ -26,6 +36,7 @@ fn it_says_what_a_file_holds_and_what_a_cut_cost_it() {
         RecorderConfig::new(dir.path().to_path_buf()),
         7,
         BTreeMap::new(),
+        test_clock,
     )
     .unwrap();
     let mut first_chunk_end = 0;
@@ -47,7 +58,7 @@ fn it_says_what_a_file_holds_and_what_a_cut_cost_it() {
     let (ok, out, err) = run(&["blackbox", file.to_str().unwrap()]);
     assert!(ok, "{err}");
     assert!(
-        out.contains("40 messages (/tipguard/imu 40); complete"),
+        out.contains("41 messages (/tipguard/clock 1, /tipguard/imu 40); complete"),
         "{out}"
     );
 
@@ -57,7 +68,10 @@ fn it_says_what_a_file_holds_and_what_a_cut_cost_it() {
     std::fs::write(&cut, &bytes[..first_chunk_end + 100]).unwrap();
     let (ok, out, err) = run(&["blackbox", cut.to_str().unwrap()]);
     assert!(ok, "{err}");
-    assert!(out.contains("20 messages (/tipguard/imu 20)"), "{out}");
+    assert!(
+        out.contains("21 messages (/tipguard/clock 1, /tipguard/imu 20)"),
+        "{out}"
+    );
     assert!(out.contains("what follows it is lost"), "{out}");
 
     let (ok, _, err) = run(&["blackbox", "/nonexistent/run.mcap"]);

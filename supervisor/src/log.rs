@@ -389,8 +389,13 @@ mod tests {
     fn records_that_find_the_queue_full_are_dropped_counted_and_the_count_recorded() {
         let dir = std::env::temp_dir().join(format!("tipguard-log-drop-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
-        let recorder =
-            Recorder::create(RecorderConfig::new(dir.clone()), 1, BTreeMap::new()).unwrap();
+        let recorder = Recorder::create(
+            RecorderConfig::new(dir.clone()),
+            1,
+            BTreeMap::new(),
+            crate::rt::clock_anchor,
+        )
+        .unwrap();
         let (logger, mut queue) = Logger::spawn_recording(4, Some(recorder), None);
         // Faster than any drain: 1000 records into a queue of 4.
         for i in 0..1000 {

@@ -178,6 +178,53 @@ pub fn hint(error: &io::Error) -> &'static str {
 /// requests are stamped with (`ResetRequest::stamp_ns`); the one reader is `tipguard_ipc`'s.
 pub use tipguard_ipc::monotonic_ns;
 
+/// The host's clocks read back to back, for the black box's wall-clock times: CLOCK_MONOTONIC,
+/// CLOCK_REALTIME, and the kernel's word on whether the wall clock is synchronised
+/// (`adjtimex`, read only). A [`tipguard_blackbox::ClockSource`].
+///
+/// # Real-time
+/// Not on the tick thread: the logger thread reads it at each black-box sync (three system
+/// calls or vDSO reads, no allocation).
+pub fn clock_anchor() -> tipguard_blackbox::ClockAnchor {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    let monotonic_ns = monotonic_ns();
+    // SAFETY: clock_gettime writes one timespec through a valid pointer; CLOCK_REALTIME always
+    // exists on Linux.
+    let ok = unsafe { libc::clock_gettime(libc::CLOCK_REALTIME, &mut ts) } == 0;
+    let realtime_ns = if ok {
+        u64::try_from(ts.tv_sec)
+            .unwrap_or(0)
+            .saturating_mul(1_000_000_000)
+            .saturating_add(u64::try_from(ts.tv_nsec).unwrap_or(0))
+    } else {
+        0
+    };
+    // SAFETY: all-zero bytes are a valid `timex` (integers only); with `modes` 0 adjtimex only
+    // reads the kernel's clock state into it, through a valid pointer.
+    let mut tx: libc::timex = unsafe { std::mem::zeroed() };
+    // SAFETY: as above: a valid, exclusive pointer to a `timex` that lives across the call.
+    let state = unsafe { libc::adjtimex(&mut tx) };
+    // `c_long`: 64 bits here, 32 on a 32-bit board, so the conversion is not useless there.
+    #[allow(clippy::useless_conversion)]
+    let (synchronised, max_error_us) = if state < 0 {
+        (false, -1)
+    } else {
+        (
+            state != libc::TIME_ERROR && tx.status & libc::STA_UNSYNC == 0,
+            i64::from(tx.maxerror),
+        )
+    };
+    tipguard_blackbox::ClockAnchor {
+        monotonic_ns,
+        realtime_ns,
+        synchronised,
+        max_error_us,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -251,5 +298,18 @@ mod tests {
         })
         .join()
         .unwrap();
+    }
+
+    #[test]
+    fn a_clock_anchor_reads_both_clocks_together() {
+        let before = monotonic_ns();
+        let anchor = clock_anchor();
+        let after = monotonic_ns();
+        assert!(before <= anchor.monotonic_ns && anchor.monotonic_ns <= after);
+        let wall = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .unwrap()
+            .as_nanos() as u64;
+        assert!(anchor.realtime_ns <= wall && wall - anchor.realtime_ns < 1_000_000_000);
     }
 }

@@ -979,7 +979,12 @@ pub fn run(options: &Options, shutdown: &AtomicBool) -> Result<Summary, InitErro
         .record
         .clone()
         .map(|config| {
-            Recorder::create(config, run_id, recording_metadata(options, &tick, restored))
+            Recorder::create(
+                config,
+                run_id,
+                recording_metadata(options, &tick, restored),
+                rt::clock_anchor,
+            )
         })
         .transpose()?;
     // Before the RT options: the logger thread must not inherit the tick thread's CPU and

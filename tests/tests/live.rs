@@ -398,7 +398,8 @@ fn a_killed_supervisors_black_box_loses_at_most_the_last_100_ms() {
         });
         // Spread over more than one 20 ms drain and one 80 ms sync: 300 to 411 ms in.
         std::thread::sleep(Duration::from_millis(300 + kill * 37 % 111));
-        let killed_ns = tipguard_ipc::monotonic_ns();
+        // The black box's log times are wall-clock time (issue 35): the kill's too.
+        let killed_ns = tipguard_supervisor::rt::clock_anchor().realtime_ns;
         supervisor.signal(libc::SIGKILL);
         let (ok, _, _) = supervisor.finish(WITHIN);
         assert!(!ok, "killed");
