@@ -375,7 +375,6 @@ fn the_python_controller_with_keys_never_hears_a_forged_command() {
     use std::os::unix::fs::PermissionsExt;
     use tipguard_wire::auth::{COMMAND_KEY_FILE, KEY_LEN, MacKey, sign, source, this_boot_id};
     let test = "the_python_controller_with_keys_never_hears_a_forged_command";
-    require_python(test);
     let dir = std::env::temp_dir().join(format!("tipguard-py-keys-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let key_bytes = [0x3c; KEY_LEN];
@@ -388,21 +387,8 @@ fn the_python_controller_with_keys_never_hears_a_forged_command() {
     let role_key = MacKey::new(&key_bytes, 1).unwrap();
     let rogue = MacKey::new(&[0x3d; KEY_LEN], 1).unwrap().for_boot(&boot);
 
-    let prefix = format!("tipguard-py-{}-keys", std::process::id());
-    let endpoint = Endpoint::new("rust-supervisor", ServiceNames::with_prefix(&prefix)).unwrap();
-    let commands = endpoint.publisher::<SafetyCommand>().unwrap();
-    let controller = Proc::python(&[
-        "controller.py",
-        "--prefix",
-        &prefix,
-        "--deadline-ms",
-        "300",
-        "--max-seconds",
-        "60",
-        "--keys",
-        dir.to_str().unwrap(),
-    ]);
-    controller.expect("black channel on", Duration::from_secs(30));
+    let (_endpoint, commands, controller) =
+        python_controller_with(test, "keys", "300", &["--keys", dir.to_str().unwrap()]);
     let run = 0x7E57;
     let start = Instant::now();
     let mut seq = 0;
@@ -489,11 +475,21 @@ fn python_controller(
     name: &str,
     deadline_ms: &str,
 ) -> (Endpoint, Publisher<SafetyCommand>, Proc) {
+    python_controller_with(test, name, deadline_ms, &[])
+}
+
+/// [`python_controller`] with `extra` flags.
+fn python_controller_with(
+    test: &str,
+    name: &str,
+    deadline_ms: &str,
+    extra: &[&str],
+) -> (Endpoint, Publisher<SafetyCommand>, Proc) {
     require_python(test);
     let prefix = format!("tipguard-py-{}-{name}", std::process::id());
     let endpoint = Endpoint::new("rust-supervisor", ServiceNames::with_prefix(&prefix)).unwrap();
     let commands = endpoint.publisher::<SafetyCommand>().unwrap();
-    let controller = Proc::python(&[
+    let mut args = vec![
         "controller.py",
         "--prefix",
         &prefix,
@@ -501,7 +497,9 @@ fn python_controller(
         deadline_ms,
         "--max-seconds",
         "60",
-    ]);
+    ];
+    args.extend_from_slice(extra);
+    let controller = Proc::python(&args);
     controller.expect("listening on", Duration::from_secs(30));
     (endpoint, commands, controller)
 }

@@ -40,6 +40,19 @@ fn header_struct(name: &str) -> (HashMap<String, usize>, usize, usize) {
     (fields, size, align)
 }
 
+/// The value of `#define NAME VALUE` in the header.
+fn header_define<T: std::str::FromStr>(name: &str) -> T {
+    let header = include_str!("../include/tipguard.h");
+    let line = header
+        .lines()
+        .find(|l| l.split_whitespace().nth(1) == Some(name))
+        .unwrap_or_else(|| panic!("#define {name} not in the header"));
+    let value = line.split_whitespace().nth(2).unwrap();
+    value
+        .parse()
+        .unwrap_or_else(|_| panic!("#define {name} {value}: not a number"))
+}
+
 macro_rules! check {
     ($ty:ty, $cname:literal, [$($field:ident),* $(,)?]) => {{
         let (fields, size, align) = header_struct($cname);
@@ -191,14 +204,7 @@ fn messages_have_no_implicit_padding() {
 #[test]
 fn wire_codes_match_the_header() {
     // The C defines of the enums equal the Rust discriminants, both ways.
-    let header = include_str!("../include/tipguard.h");
-    let define = |name: &str| -> u8 {
-        let line = header
-            .lines()
-            .find(|l| l.split_whitespace().nth(1) == Some(name))
-            .unwrap_or_else(|| panic!("#define {name} not in the header"));
-        line.split_whitespace().nth(2).unwrap().parse().unwrap()
-    };
+    let define = header_define::<u8>;
     use tipguard_wire::{CommandKind, ResetResult};
     for (name, kind) in [
         ("SAMPLE", CommandKind::Sample),
@@ -349,14 +355,7 @@ fn the_bytes_the_mac_covers_are_the_bytes_in_shared_memory() {
     assert_eq!(ResetRequest::MAC_OFFSET, offset_of!(ResetRequest, mac));
 
     // The header's constants of the black channel are the Rust ones.
-    let header = include_str!("../include/tipguard.h");
-    let define = |name: &str| -> usize {
-        let line = header
-            .lines()
-            .find(|l| l.split_whitespace().nth(1) == Some(name))
-            .unwrap_or_else(|| panic!("#define {name} not in the header"));
-        line.split_whitespace().nth(2).unwrap().parse().unwrap()
-    };
+    let define = header_define::<usize>;
     assert_eq!(
         define("TIPGUARD_COMMAND_MAC_OFFSET"),
         SafetyCommand::MAC_OFFSET
