@@ -12,6 +12,7 @@
 //! | `/tipguard/status` | every `SupervisorStatus` (residuals, thresholds, tilt, margins, stage times, reset answers) | its stamp |
 //! | `/tipguard/reset` | every operator `ResetRequest` taken, with its receive time | receive time |
 //! | `/tipguard/blackbox` | the recorder's own: records dropped because the queue was full | when seen |
+//! | `/tipguard/imu/data` | every IMU sample taken again, as ROS 2's `sensor_msgs/msg/Imu` (CDR, `ros2msg` schema; [`ros2`]) | receive time |
 //! | `/tipguard/clock` | a [`ClockAnchor`]: CLOCK_MONOTONIC and CLOCK_REALTIME read together, and whether the wall clock is synchronised; first in every file, again when the wall clock steps and every 10 s | its wall-clock time |
 //!
 //! Log and publish times are wall-clock time (ns since the Unix epoch, issue 35): the record's
@@ -34,6 +35,7 @@ mod convert;
 mod reader;
 mod recorder;
 mod reproduce;
+pub mod ros2;
 mod schema;
 
 pub use convert::{ConvertError, ReadTrial, TRUTH_TOPIC, read_imu, read_trial, write_trial};

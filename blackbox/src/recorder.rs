@@ -313,6 +313,8 @@ struct Segment {
     path: PathBuf,
     opened: Instant,
     channels: [u16; TOPICS.len()],
+    /// The ROS 2 IMU channel ([`crate::ros2::ROS_IMU_TOPIC`]).
+    ros_imu: u16,
     sequence: u32,
 }
 
@@ -389,7 +391,19 @@ impl Recorder {
             path: self.path(),
             source,
         })?;
-        self.write_raw(record.topic_index(), record.log_time(), &data)
+        self.write_raw(record.topic_index(), record.log_time(), &data)?;
+        if let Record::Imu {
+            sample,
+            received_ns,
+            ..
+        } = record
+        {
+            // The same sample for ROS 2 tools, stamped with its sensor time on the wall clock.
+            let cdr = crate::ros2::imu_cdr(sample, self.anchor.wall_ns(sample.stamp_ns));
+            let channel = self.segment.as_ref().map_or(0, |s| s.ros_imu);
+            self.write_on(channel, *received_ns, &cdr)?;
+        }
+        Ok(())
     }
 
     /// Records the count of records dropped before they reached the recorder, when it grew.
@@ -518,13 +532,24 @@ impl Recorder {
         monotonic_ns: u64,
         data: &[u8],
     ) -> Result<(), RecordError> {
+        let channel = self.segment.as_ref().map_or(0, |s| s.channels[topic]);
+        self.write_on(channel, monotonic_ns, data)
+    }
+
+    /// Writes one message on `channel_id`, at `monotonic_ns` as wall-clock time.
+    fn write_on(
+        &mut self,
+        channel_id: u16,
+        monotonic_ns: u64,
+        data: &[u8],
+    ) -> Result<(), RecordError> {
         let log_time = self.anchor.wall_ns(monotonic_ns);
         let Some(segment) = self.segment.as_mut() else {
             return Ok(());
         };
         segment.sequence = segment.sequence.wrapping_add(1);
         let header = MessageHeader {
-            channel_id: segment.channels[topic],
+            channel_id,
             sequence: segment.sequence,
             log_time,
             publish_time: log_time,
@@ -571,6 +596,21 @@ impl Recorder {
         {
             *channel = add_json_channel(&mut writer, topic, title, &example, &path)?;
         }
+        let ros_schema = writer
+            .add_schema(
+                crate::ros2::IMU_SCHEMA_NAME,
+                "ros2msg",
+                crate::ros2::IMU_MSG_DEFINITION.as_bytes(),
+            )
+            .map_err(mcap)?;
+        let ros_imu = writer
+            .add_channel(
+                ros_schema,
+                crate::ros2::ROS_IMU_TOPIC,
+                "cdr",
+                &BTreeMap::new(),
+            )
+            .map_err(mcap)?;
         let mut metadata = self.metadata.clone();
         metadata.insert("run_id".to_owned(), format!("{:016x}", self.run_id));
         metadata.insert("file_index".to_owned(), (self.index - 1).to_string());
@@ -613,6 +653,7 @@ impl Recorder {
             path: path.clone(),
             opened: Instant::now(),
             channels,
+            ros_imu,
             sequence: 1,
         });
         // The anchor is written and already out (flushed above).

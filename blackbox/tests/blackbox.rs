@@ -180,8 +180,8 @@ fn a_file_cut_anywhere_reads_back_every_whole_chunk_before_the_cut() {
     let files = r.finish().unwrap();
     let bytes = std::fs::read(&files[0]).unwrap();
     let whole = recover(&files[0]).unwrap().total();
-    // 360 records and the file's clock anchor.
-    assert_eq!(whole, 361);
+    // 360 records, each IMU sample again for ROS 2 (120), and the file's clock anchor.
+    assert_eq!(whole, 481);
 
     let cut_path = dir.0.join("cut.mcap");
     // Deterministic cut points over the whole file, and right at and around each boundary.
@@ -271,9 +271,9 @@ fn rotation_by_age_starts_a_new_file() {
     }
     let files = r.finish().unwrap();
     assert_eq!(files.len(), 2);
-    // Three records and each file's own clock anchor.
-    assert_eq!(recover(&files[0]).unwrap().total(), 4);
-    assert_eq!(recover(&files[1]).unwrap().total(), 4);
+    // Three records, the sample again for ROS 2, and each file's own clock anchor.
+    assert_eq!(recover(&files[0]).unwrap().total(), 5);
+    assert_eq!(recover(&files[1]).unwrap().total(), 5);
 }
 
 #[test]
@@ -306,7 +306,7 @@ fn sync_if_due_writes_the_open_chunk_once_the_interval_has_passed() {
     std::thread::sleep(tipguard_blackbox::SYNC_INTERVAL);
     r.sync_if_due().unwrap();
     let open = recover(&path).unwrap();
-    assert_eq!(open.total(), 4, "{}", open.describe());
+    assert_eq!(open.total(), 5, "{}", open.describe());
     assert!(!open.complete, "the file is still open: no footer yet");
     drop(r);
 }
@@ -329,7 +329,7 @@ fn flush_writes_the_open_chunk_out_at_once_and_only_when_there_is_something_new(
     );
     r.flush().unwrap();
     let open = recover(&path).unwrap();
-    assert_eq!(open.total(), 4, "{}", open.describe());
+    assert_eq!(open.total(), 5, "{}", open.describe());
     assert!(!open.complete, "the file is still open: no footer yet");
     let len = std::fs::metadata(&path).unwrap().len();
     r.flush().unwrap();
@@ -389,6 +389,8 @@ import json, sys
 from mcap.reader import make_reader
 with open(sys.argv[1], "rb") as f:
     for schema, channel, message in make_reader(f).iter_messages(log_time_order=False):
+        if channel.message_encoding != "json":
+            continue  # the ROS 2 IMU channel (CDR): its own test
         payload = json.loads(message.data)
         if channel.topic in ("/tipguard/imu", "/tipguard/reset"):
             stamp = payload["received_ns"]  # what came in: its receipt
@@ -436,4 +438,82 @@ with open(sys.argv[1], "rb") as f:
         TEST_EPOCH_NS + STEP_NS,
         "the step's anchor"
     );
+}
+
+/// Issue 35, the IMU for ROS 2: every recorded sample is also a `sensor_msgs/msg/Imu` on
+/// `/tipguard/imu/data` (CDR, `ros2msg` schema), and a reader nobody here wrote, the rosbags
+/// package (PyPI), deserialises every one of them with ROS 2 Humble's own type: the values are
+/// the JSON channel's, the stamp its sensor time on the wall clock. Needs python3 with `mcap`
+/// and `rosbags` (`.ci/run` installs both); without them the test fails naming them.
+#[test]
+fn rosbags_reads_every_imu_sample_as_a_ros_2_imu_message() {
+    let dir = TempDir::new("ros2imu");
+    let mut r = Recorder::create(
+        RecorderConfig::new(dir.0.clone()),
+        0x2052,
+        BTreeMap::new(),
+        test_clock,
+    )
+    .unwrap();
+    for i in 0..25 {
+        for record in tick(i) {
+            r.write(&record).unwrap();
+        }
+    }
+    let files = r.finish().unwrap();
+    let script = r#"
+import json, sys
+from mcap.reader import make_reader
+from rosbags.typesys import Stores, get_typestore
+store = get_typestore(Stores.ROS2_HUMBLE)
+json_imu, ros_imu = [], []
+with open(sys.argv[1], "rb") as f:
+    for schema, channel, message in make_reader(f).iter_messages(log_time_order=False):
+        if channel.topic == "/tipguard/imu":
+            json_imu.append(json.loads(message.data))
+        elif channel.topic == "/tipguard/imu/data":
+            assert channel.message_encoding == "cdr", channel.message_encoding
+            assert schema.encoding == "ros2msg" and schema.name == "sensor_msgs/msg/Imu"
+            m = store.deserialize_cdr(message.data, "sensor_msgs/msg/Imu")
+            ros_imu.append((m, message.log_time))
+assert len(ros_imu) == len(json_imu) == 25, (len(ros_imu), len(json_imu))
+import struct
+f32 = lambda x: struct.unpack("<f", struct.pack("<f", x))[0]  # the sample's own precision
+for j, (m, log_time) in zip(json_imu, ros_imu):
+    v = [f32(x) for x in j["values"]]
+    a, g = m.linear_acceleration, m.angular_velocity
+    assert [a.x, a.y, a.z] == v[:3], (m, v)  # widened exactly from the sample's f32
+    assert [g.x, g.y, g.z] == v[3:], (m, v)
+    assert m.header.frame_id == "imu_link"
+    assert m.orientation_covariance[0] == -1.0
+    stamp = m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
+    print(stamp, j["stamp_ns"], log_time, j["received_ns"])
+"#;
+    let out = std::process::Command::new("python3")
+        .args(["-c", script, files[0].to_str().unwrap()])
+        .output()
+        .expect("python3 runs");
+    assert!(
+        out.status.success(),
+        "rosbags and the mcap reader (pip install mcap rosbags; .ci/run installs them): {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let lines = String::from_utf8(out.stdout).unwrap();
+    assert_eq!(lines.lines().count(), 25);
+    for line in lines.lines() {
+        let n: Vec<u64> = line
+            .split_whitespace()
+            .map(|x| x.parse().unwrap())
+            .collect();
+        assert_eq!(
+            n[0],
+            TEST_EPOCH_NS + n[1],
+            "header stamp: the sensor stamp, wall clock"
+        );
+        assert_eq!(
+            n[2],
+            TEST_EPOCH_NS + n[3],
+            "log time: the receipt, wall clock"
+        );
+    }
 }

@@ -58,7 +58,9 @@ fn it_says_what_a_file_holds_and_what_a_cut_cost_it() {
     let (ok, out, err) = run(&["blackbox", file.to_str().unwrap()]);
     assert!(ok, "{err}");
     assert!(
-        out.contains("41 messages (/tipguard/clock 1, /tipguard/imu 40); complete"),
+        out.contains(
+            "81 messages (/tipguard/clock 1, /tipguard/imu 40, /tipguard/imu/data 40); complete"
+        ),
         "{out}"
     );
 
@@ -69,7 +71,7 @@ fn it_says_what_a_file_holds_and_what_a_cut_cost_it() {
     let (ok, out, err) = run(&["blackbox", cut.to_str().unwrap()]);
     assert!(ok, "{err}");
     assert!(
-        out.contains("21 messages (/tipguard/clock 1, /tipguard/imu 20)"),
+        out.contains("41 messages (/tipguard/clock 1, /tipguard/imu 20, /tipguard/imu/data 20)"),
         "{out}"
     );
     assert!(out.contains("what follows it is lost"), "{out}");
