@@ -137,9 +137,35 @@ fn scan(path: &Path) -> Result<Scanned, ConvertError> {
         truth: BTreeMap::new(),
         stopped: None,
     };
+    // A ROS 2 bag's `sensor_msgs/msg/Imu` (one topic), read when the file has no tipguard IMU.
+    let mut ros: Vec<ImuSample> = Vec::new();
+    let mut ros_topic: Option<String> = None;
     let mut messages = Messages::open(path)?;
     for message in messages.by_ref() {
-        if message.topic == TRUTH_TOPIC {
+        if message.encoding == "cdr" && message.schema == crate::ros2::IMU_SCHEMA_NAME {
+            match &ros_topic {
+                Some(topic) if *topic != message.topic => {
+                    return Err(parse(format!(
+                        "two sensor_msgs/msg/Imu topics ({topic} and {}): give a file with one",
+                        message.topic
+                    )));
+                }
+                Some(_) => {}
+                None => ros_topic = Some(message.topic.clone()),
+            }
+            let (stamp_ns, values) = crate::ros2::imu_from_cdr(&message.data).map_err(|e| {
+                parse(format!(
+                    "{} message {} (sensor_msgs/msg/Imu): {e}",
+                    message.topic,
+                    ros.len()
+                ))
+            })?;
+            ros.push(ImuSample {
+                seq: ros.len() as u64,
+                stamp_ns,
+                values,
+            });
+        } else if message.topic == TRUTH_TOPIC {
             let t: TruthJson = serde_json::from_slice(&message.data)
                 .map_err(|e| parse(format!("a {TRUTH_TOPIC} message: {e}")))?;
             out.truth.insert(t.stamp_ns, t);
@@ -152,6 +178,9 @@ fn scan(path: &Path) -> Result<Scanned, ConvertError> {
         }
     }
     out.stopped = messages.stopped().map(str::to_owned);
+    if out.imu.is_empty() && out.foreign == 0 {
+        out.imu = ros;
+    }
     Ok(out)
 }
 

@@ -70,9 +70,13 @@ impl Recovered {
 pub struct RawMessage {
     /// Its topic.
     pub topic: String,
-    /// Its log time (ns, the supervisor host's CLOCK_MONOTONIC).
+    /// Its channel's schema name (`sensor_msgs/msg/Imu`, `tipguard.ImuSample`, ...).
+    pub schema: String,
+    /// Its channel's message encoding (`json` for tipguard's own, `cdr` for ROS 2's).
+    pub encoding: String,
+    /// Its log time (ns since the Unix epoch in a tipguard black box; a ROS 2 bag's receipt).
     pub log_time: u64,
-    /// Its payload (JSON).
+    /// Its payload (JSON, or CDR).
     pub data: Vec<u8>,
 }
 
@@ -140,6 +144,13 @@ impl Iterator for Messages {
         match self.inner.next()? {
             Ok(message) => Some(RawMessage {
                 topic: message.channel.topic.clone(),
+                schema: message
+                    .channel
+                    .schema
+                    .as_ref()
+                    .map(|s| s.name.clone())
+                    .unwrap_or_default(),
+                encoding: message.channel.message_encoding.clone(),
                 log_time: message.log_time,
                 data: message.data.into_owned(),
             }),

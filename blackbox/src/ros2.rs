@@ -111,6 +111,78 @@ pub fn imu_cdr(sample: &ImuSample, stamp_wall_ns: u64) -> Vec<u8> {
     cdr.bytes
 }
 
+/// A CDR reader over one message, with the alignment [`imu_cdr`] writes.
+struct CdrReader<'a> {
+    bytes: &'a [u8],
+    at: usize,
+}
+
+impl CdrReader<'_> {
+    fn take(&mut self, align: usize, n: usize) -> Result<&[u8], String> {
+        while !(self.at - 4).is_multiple_of(align) {
+            self.at += 1;
+        }
+        let field = self
+            .bytes
+            .get(self.at..self.at + n)
+            .ok_or_else(|| format!("ends at byte {} of {} bytes", self.at, self.bytes.len()))?;
+        self.at += n;
+        Ok(field)
+    }
+
+    fn u32(&mut self) -> Result<u32, String> {
+        Ok(u32::from_le_bytes(
+            self.take(4, 4)?.try_into().unwrap_or_default(),
+        ))
+    }
+
+    fn f64s<const N: usize>(&mut self) -> Result<[f64; N], String> {
+        let mut out = [0.0; N];
+        for v in &mut out {
+            *v = f64::from_le_bytes(self.take(8, 8)?.try_into().unwrap_or_default());
+        }
+        Ok(out)
+    }
+}
+
+/// A CDR-encoded `sensor_msgs/msg/Imu` (any ROS 2 writer's): its header stamp (ns since the
+/// epoch of the writer's clock) and the sample's values in tipguard's axis order (ax, ay, az,
+/// gx, gy, gz), rounded to `f32`.
+///
+/// # Errors
+/// What is wrong with the bytes: another encapsulation (big-endian CDR, XCDR2), too short, a
+/// negative stamp, a frame id that is not a string.
+pub fn imu_from_cdr(data: &[u8]) -> Result<(u64, [f32; 6]), String> {
+    match data.get(..2) {
+        Some([0x00, 0x01]) => {}
+        Some(other) => {
+            return Err(format!(
+                "encapsulation {other:02x?}: only little-endian CDR (00 01) is read"
+            ));
+        }
+        None => return Err("shorter than its encapsulation header".to_owned()),
+    }
+    let mut r = CdrReader { bytes: data, at: 4 };
+    let sec = r.u32()? as i32;
+    let nanosec = r.u32()?;
+    if sec < 0 || nanosec >= 1_000_000_000 {
+        return Err(format!("header stamp {sec} s {nanosec} ns is not a time"));
+    }
+    let frame_len = r.u32()? as usize;
+    let frame = r.take(1, frame_len)?;
+    if frame.last() != Some(&0) {
+        return Err("header.frame_id is not a NUL-terminated string".to_owned());
+    }
+    let _orientation: [f64; 4] = r.f64s()?;
+    let _orientation_covariance: [f64; 9] = r.f64s()?;
+    let [gx, gy, gz] = r.f64s::<3>()?;
+    let _gyro_covariance: [f64; 9] = r.f64s()?;
+    let [ax, ay, az] = r.f64s::<3>()?;
+    let _accel_covariance: [f64; 9] = r.f64s()?;
+    let stamp_ns = u64::try_from(sec).unwrap_or(0) * 1_000_000_000 + u64::from(nanosec);
+    Ok((stamp_ns, [ax, ay, az, gx, gy, gz].map(|v| v as f32)))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -130,5 +202,19 @@ mod tests {
         assert_eq!(f(4), -1.0, "orientation unknown");
         assert_eq!([f(13), f(14), f(15)], [0.25, 0.5, 0.75]);
         assert_eq!([f(25), f(26), f(27)], [1.0, 2.0, 9.5]);
+        assert_eq!(
+            imu_from_cdr(&bytes),
+            Ok((1_766_534_400_123_456_789, [1.0, 2.0, 9.5, 0.25, 0.5, 0.75]))
+        );
+        for cut in [0, 3, 20, bytes.len() - 1] {
+            assert!(imu_from_cdr(&bytes[..cut]).is_err(), "cut at {cut}");
+        }
+        let mut big_endian = bytes.clone();
+        big_endian[1] = 0x00;
+        assert!(
+            imu_from_cdr(&big_endian)
+                .unwrap_err()
+                .contains("little-endian")
+        );
     }
 }

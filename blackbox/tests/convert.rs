@@ -133,3 +133,58 @@ fn a_recording_reads_back_as_the_drivers_samples_counting_what_a_trial_cannot_ho
     );
     assert!(read.trial.labels().is_none());
 }
+
+/// Issue 35: a ROS 2 bag is training data. A bag written by a tool nobody here wrote (rosbags'
+/// rosbag2 writer, MCAP storage, ROS 2 Humble's `sensor_msgs/msg/Imu`) reads back as the
+/// samples it holds, in tipguard's axis order at the sample's precision, stamped with their
+/// header times, and converts to a trial. Needs python3 with `rosbags` (`.ci/run` installs it).
+#[test]
+fn a_ros_2_bags_imu_topic_reads_back_as_a_trial() {
+    let dir = TempDir::new("rosbag");
+    let bag = dir.0.join("bag");
+    let script = r#"
+import sys
+import numpy as np
+from pathlib import Path
+from rosbags.rosbag2 import Writer, StoragePlugin
+from rosbags.typesys import Stores, get_typestore
+ts = get_typestore(Stores.ROS2_HUMBLE)
+T = ts.types
+with Writer(Path(sys.argv[1]), version=8, storage_plugin=StoragePlugin.MCAP) as w:
+    imu = w.add_connection("/imu/data", "sensor_msgs/msg/Imu", typestore=ts)
+    for i in range(50):
+        t = 1_700_000_000_000_000_000 + i * 10_000_000
+        v = lambda a, b, c: T["geometry_msgs/msg/Vector3"](x=a, y=b, z=c)
+        m = T["sensor_msgs/msg/Imu"](
+            header=T["std_msgs/msg/Header"](
+                stamp=T["builtin_interfaces/msg/Time"](sec=t // 10**9, nanosec=t % 10**9),
+                frame_id="imu"),
+            orientation=T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0),
+            orientation_covariance=np.zeros(9),
+            angular_velocity=v(0.01 * i, -0.02, 0.5),
+            angular_velocity_covariance=np.zeros(9),
+            linear_acceleration=v(0.1, -0.2 * i, 9.81),
+            linear_acceleration_covariance=np.zeros(9))
+        w.write(imu, t, ts.serialize_cdr(m, "sensor_msgs/msg/Imu"))
+"#;
+    let out = std::process::Command::new("python3")
+        .args(["-c", script, bag.to_str().unwrap()])
+        .output()
+        .expect("python3 runs");
+    assert!(
+        out.status.success(),
+        "rosbags (pip install rosbags; .ci/run installs it): {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let file = bag.join("bag.mcap");
+    let (imu, foreign) = read_imu(&file).unwrap();
+    assert_eq!((imu.len(), foreign), (50, 0));
+    for (i, s) in imu.iter().enumerate() {
+        let i64_ = i as u64;
+        assert_eq!(s.stamp_ns, 1_700_000_000_000_000_000 + i64_ * 10_000_000);
+        let want = [0.1, -0.2 * i as f64, 9.81, 0.01 * i as f64, -0.02, 0.5].map(|v| v as f32);
+        assert_eq!(s.values, want, "sample {i}");
+    }
+    let read = read_trial(&file).unwrap();
+    assert_eq!(read.trial.len(), 50, "{}", read.describe());
+}

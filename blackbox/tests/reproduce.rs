@@ -292,6 +292,8 @@ fn a_lost_record_or_a_recorder_drop_is_no_reproduction() {
         300,
         RawMessage {
             topic: "/tipguard/blackbox".to_owned(),
+            schema: "tipguard.BlackBox".to_owned(),
+            encoding: "json".to_owned(),
             log_time: T0,
             data: br#"{"records_dropped":2}"#.to_vec(),
         },

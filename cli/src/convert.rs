@@ -11,7 +11,9 @@ use tipguard_trials::{LoadError, Trial, WriteError};
 /// Arguments of `tipguard convert`.
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// The trial to read: `.csv` (project or BorealTC) or `.mcap`.
+    /// The trial to read: `.csv` (project or BorealTC) or `.mcap`: a black box, a converted
+    /// trial, or a ROS 2 bag's MCAP file with one `sensor_msgs/msg/Imu` topic (its header
+    /// stamps become the trial's).
     input: PathBuf,
     /// The file to write: `.mcap` for a CSV input, `.csv` (and its `.json` sidecar) for an
     /// MCAP input. An existing MCAP file is not overwritten.
