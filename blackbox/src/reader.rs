@@ -24,6 +24,8 @@ pub struct Recovered {
     pub payloads: BTreeMap<String, Vec<String>>,
     /// The largest log time read (ns), 0 for none.
     pub last_log_time: u64,
+    /// The smallest log time read (ns), 0 for none.
+    pub first_log_time: u64,
     /// Whether the file ended as a finished MCAP does (footer and closing magic). `false`
     /// after a crash: the last chunk (at most one sync interval) is lost.
     pub complete: bool,
@@ -33,6 +35,36 @@ pub struct Recovered {
 }
 
 impl Recovered {
+    /// When the file was recorded, for a person: its first and last log times as UTC dates,
+    /// and what the clock anchors say of the wall clock. `None` without an anchor (a file of
+    /// an older tipguard, whose log times were monotonic).
+    pub fn when(&self) -> Option<String> {
+        let anchors: Vec<crate::ClockAnchor> = self
+            .payloads
+            .get(crate::TOPICS[5])?
+            .iter()
+            .filter_map(|p| serde_json::from_str(p).ok())
+            .collect();
+        if anchors.is_empty() {
+            return None;
+        }
+        let unsynced = anchors.iter().filter(|a| !a.synchronised).count();
+        let clock = if unsynced == 0 {
+            "the wall clock synchronised at every anchor".to_owned()
+        } else {
+            format!(
+                "the wall clock NOT synchronised at {unsynced} of {} anchors: the dates may be \
+                 wrong (the payloads' monotonic stamps are not)",
+                anchors.len()
+            )
+        };
+        Some(format!(
+            "recorded {} to {} UTC; {clock}",
+            utc(self.first_log_time),
+            utc(self.last_log_time)
+        ))
+    }
+
     /// Messages read on all topics.
     pub fn total(&self) -> u64 {
         self.messages.values().sum()
@@ -220,6 +252,11 @@ pub fn recover(path: &Path) -> Result<Recovered, RecordError> {
     for message in messages.by_ref() {
         *out.messages.entry(message.topic.clone()).or_insert(0) += 1;
         out.last_log_time = out.last_log_time.max(message.log_time);
+        out.first_log_time = if out.first_log_time == 0 {
+            message.log_time
+        } else {
+            out.first_log_time.min(message.log_time)
+        };
         out.payloads
             .entry(message.topic)
             .or_default()
@@ -230,6 +267,43 @@ pub fn recover(path: &Path) -> Result<Recovered, RecordError> {
         out.complete = ends_like_a_finished_file(path);
     }
     Ok(out)
+}
+
+/// `ns` since the Unix epoch as `YYYY-MM-DD hh:mm:ss.mmm` (UTC; the proleptic Gregorian
+/// calendar, days from civil by H. Hinnant's algorithm).
+fn utc(ns: u64) -> String {
+    let secs = ns / 1_000_000_000;
+    let ms = (ns / 1_000_000) % 1000;
+    let days = (secs / 86_400) as i64;
+    let rem = secs % 86_400;
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z.rem_euclid(146_097);
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let day = doy - (153 * mp + 2) / 5 + 1;
+    let month = if mp < 10 { mp + 3 } else { mp - 9 };
+    let year = yoe + era * 400 + i64::from(month <= 2);
+    format!(
+        "{year:04}-{month:02}-{day:02} {:02}:{:02}:{:02}.{ms:03}",
+        rem / 3600,
+        rem % 3600 / 60,
+        rem % 60
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::utc;
+
+    #[test]
+    fn utc_dates_are_the_calendars() {
+        assert_eq!(utc(0), "1970-01-01 00:00:00.000");
+        assert_eq!(utc(1_798_070_400_000_000_000), "2026-12-24 00:00:00.000");
+        assert_eq!(utc(951_782_400_123_000_000), "2000-02-29 00:00:00.123");
+        assert_eq!(utc(4_107_542_399_999_000_000), "2100-02-28 23:59:59.999");
+    }
 }
 
 /// The closing magic of a finished MCAP file is its last 8 bytes.

@@ -26,7 +26,7 @@ pub fn test_clock() -> ClockAnchor {
 }
 
 /// 2026-12-24 00:00:00 UTC, ns since the Unix epoch.
-pub const TEST_EPOCH_NS: u64 = 1_766_534_400_000_000_000;
+pub const TEST_EPOCH_NS: u64 = 1_798_070_400_000_000_000;
 use tipguard_wire::{Cause, CommandKind, ImuSample, ResetRequest, SafetyCommand, SupervisorStatus};
 
 /// A directory of its own per test, removed at the end (shared by the modules).

@@ -107,6 +107,9 @@ pub fn run(args: Args) -> Result<(), BlackboxError> {
     for path in &args.files {
         let recovered = tipguard_blackbox::recover(path)?;
         println!("{}", recovered.describe());
+        if let Some(when) = recovered.when() {
+            println!("  {when}");
+        }
     }
     Ok(())
 }

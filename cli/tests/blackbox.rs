@@ -23,7 +23,7 @@ fn run(args: &[&str]) -> (bool, String, String) {
 fn test_clock() -> tipguard_blackbox::ClockAnchor {
     tipguard_blackbox::ClockAnchor {
         monotonic_ns: 0,
-        realtime_ns: 1_766_534_400_000_000_000,
+        realtime_ns: 1_798_070_400_000_000_000,
         synchronised: true,
         max_error_us: 16,
     }
@@ -60,6 +60,14 @@ fn it_says_what_a_file_holds_and_what_a_cut_cost_it() {
     assert!(
         out.contains(
             "81 messages (/tipguard/clock 1, /tipguard/imu 40, /tipguard/imu/data 40); complete"
+        ),
+        "{out}"
+    );
+    // The test's clock: monotonic 0 is 2026-12-24 00:00:00 UTC; samples from 0 to 390 ms.
+    assert!(
+        out.contains(
+            "recorded 2026-12-24 00:00:00.000 to 2026-12-24 00:00:00.390 UTC; the wall clock \
+             synchronised at every anchor"
         ),
         "{out}"
     );
