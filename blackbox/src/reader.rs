@@ -293,6 +293,18 @@ fn utc(ns: u64) -> String {
     )
 }
 
+/// The closing magic of a finished MCAP file is its last 8 bytes.
+fn ends_like_a_finished_file(path: &Path) -> bool {
+    use std::io::{Read, Seek, SeekFrom};
+    let Ok(mut file) = std::fs::File::open(path) else {
+        return false;
+    };
+    let mut tail = [0u8; 8];
+    file.seek(SeekFrom::End(-8)).is_ok()
+        && file.read_exact(&mut tail).is_ok()
+        && tail[..] == *mcap::MAGIC
+}
+
 #[cfg(test)]
 mod tests {
     use super::utc;
@@ -304,16 +316,4 @@ mod tests {
         assert_eq!(utc(951_782_400_123_000_000), "2000-02-29 00:00:00.123");
         assert_eq!(utc(4_107_542_399_999_000_000), "2100-02-28 23:59:59.999");
     }
-}
-
-/// The closing magic of a finished MCAP file is its last 8 bytes.
-fn ends_like_a_finished_file(path: &Path) -> bool {
-    use std::io::{Read, Seek, SeekFrom};
-    let Ok(mut file) = std::fs::File::open(path) else {
-        return false;
-    };
-    let mut tail = [0u8; 8];
-    file.seek(SeekFrom::End(-8)).is_ok()
-        && file.read_exact(&mut tail).is_ok()
-        && tail[..] == *mcap::MAGIC
 }
