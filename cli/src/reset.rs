@@ -134,6 +134,9 @@ fn cause_text(cause: Cause) -> String {
     }
 }
 
+/// Statuses whose MAC failed, none authentic, after which `tipguard reset --keys` stops waiting.
+const STATUSES_BEFORE_GIVING_UP: u64 = 50;
+
 /// A request id no other request shares: this process's id and the host clock, mixed.
 fn request_id() -> u64 {
     let mut z = monotonic_ns() ^ (u64::from(std::process::id()) << 32);
@@ -142,11 +145,13 @@ fn request_id() -> u64 {
     (z ^ (z >> 31)).max(1)
 }
 
-/// Receives from `subscriber` until `done` takes a message or `timeout` passes; the message.
+/// Receives from `subscriber` until `done` takes a message, or `timeout` passes or `give_up`
+/// says so; the message.
 fn wait_for<T: Topic>(
     subscriber: &Subscriber<T>,
     timeout: Duration,
     mut done: impl FnMut(&T) -> bool,
+    give_up: impl Fn() -> bool,
 ) -> Result<Option<T>, ResetCommandError> {
     let waitset = new_waitset()?;
     let waiter = Waiter::new(WakeMode::Listener, subscriber, &waitset)?;
@@ -160,7 +165,7 @@ fn wait_for<T: Topic>(
                 return Ok(Some(message));
             }
         }
-        let Some(left) = timeout.checked_sub(start.elapsed()) else {
+        let Some(left) = timeout.checked_sub(start.elapsed()).filter(|_| !give_up()) else {
             return Ok(None);
         };
         let _ = waiter.wait(left.min(Duration::from_millis(50)));
@@ -193,7 +198,12 @@ pub fn run(args: Args) -> Result<(), ResetCommandError> {
         ok
     };
 
-    let status = wait_for(&statuses, timeout, authentic)?.ok_or_else(|| {
+    // Statuses that keep failing their MAC say enough: another key, or no keys at the
+    // supervisor (it publishes one at least every heartbeat; 50 is half a second at 100 Hz).
+    let status = wait_for(&statuses, timeout, authentic, || {
+        ignored.get() >= STATUSES_BEFORE_GIVING_UP
+    })?
+    .ok_or_else(|| {
         if ignored.get() > 0 {
             ResetCommandError::NoAuthenticStatus {
                 service: statuses.service().to_owned(),
@@ -209,7 +219,7 @@ pub fn run(args: Args) -> Result<(), ResetCommandError> {
     })?;
     // The last command, for the stop's cause: the supervisor commands before every status,
     // so it comes within the same bound (a late subscriber gets it on the next publish).
-    let command = wait_for(&commands, timeout, |_| true)?;
+    let command = wait_for(&commands, timeout, |_| true, || false)?;
     let command = commands.receive_latest().ok().flatten().or(command);
     // The freshest status: what the request acknowledges.
     let status = statuses
@@ -261,9 +271,12 @@ pub fn run(args: Args) -> Result<(), ResetCommandError> {
         request.request_id
     );
 
-    let answer = wait_for(&statuses, timeout, |s| {
-        s.run_id == request.run_id && s.reset_request_id == request.request_id && authentic(s)
-    })?
+    let answer = wait_for(
+        &statuses,
+        timeout,
+        |s| s.run_id == request.run_id && s.reset_request_id == request.request_id && authentic(s),
+        || false,
+    )?
     .ok_or(ResetCommandError::NoAnswer {
         request_id: request.request_id,
         timeout_s: args.timeout_s,
