@@ -425,6 +425,17 @@ impl Recorder {
         self.write_raw(4, at_ns, &data)
     }
 
+    /// Closes the open chunk and writes it to the kernel, whatever was written.
+    fn flush_open_chunk(&mut self) -> Result<(), RecordError> {
+        let Some(segment) = self.segment.as_mut() else {
+            return Ok(());
+        };
+        segment.writer.flush().map_err(|source| RecordError::Mcap {
+            path: segment.path.clone(),
+            source,
+        })
+    }
+
     /// Closes the open chunk and writes it to the kernel, when anything was written since the
     /// last flush: from here on a kill -9 of the process cannot lose it (a power cut still can,
     /// until [`Recorder::sync_if_due`]).
@@ -436,13 +447,7 @@ impl Recorder {
             return Ok(());
         }
         self.flushed = self.written;
-        let Some(segment) = self.segment.as_mut() else {
-            return Ok(());
-        };
-        segment.writer.flush().map_err(|source| RecordError::Mcap {
-            path: segment.path.clone(),
-            source,
-        })
+        self.flush_open_chunk()
     }
 
     /// Every [`SYNC_INTERVAL`]: closes the open chunk, writes it and `fdatasync`s the file;
@@ -628,25 +633,6 @@ impl Recorder {
                 metadata,
             })
             .map_err(mcap)?;
-        // Each file's first message is its clock anchor: the file is read on its own.
-        self.anchor = (self.clock)();
-        let anchor = serde_json::to_vec(&self.anchor).map_err(|source| RecordError::Encode {
-            path: path.clone(),
-            source,
-        })?;
-        let header = MessageHeader {
-            channel_id: channels[5],
-            sequence: 1,
-            log_time: self.anchor.realtime_ns,
-            publish_time: self.anchor.realtime_ns,
-        };
-        writer
-            .write_to_known_channel(&header, &anchor)
-            .map_err(mcap)?;
-        self.anchor_written = Instant::now();
-        // The schemas, channels and anchor open the first chunk: write it now, so that a crash
-        // before the first sync still leaves a file whose later chunks can be read.
-        writer.flush().map_err(mcap)?;
         self.segment = Some(Segment {
             writer,
             file: sync_handle,
@@ -654,12 +640,16 @@ impl Recorder {
             opened: Instant::now(),
             channels,
             ros_imu,
-            sequence: 1,
+            sequence: 0,
         });
-        // The anchor is written and already out (flushed above).
-        self.written += 1;
-        self.flushed = self.written;
         self.files.push(path);
+        // Each file's first message is its clock anchor: the file is read on its own. The
+        // schemas, channels and anchor open the first chunk: it is written out now, so that a
+        // crash before the first sync still leaves a file whose later chunks can be read.
+        self.anchor = (self.clock)();
+        self.write_anchor()?;
+        self.flushed = self.written;
+        self.flush_open_chunk()?;
         self.prune()
     }
 

@@ -27,6 +27,21 @@ pub fn test_clock() -> ClockAnchor {
 
 /// 2026-12-24 00:00:00 UTC, ns since the Unix epoch.
 pub const TEST_EPOCH_NS: u64 = 1_798_070_400_000_000_000;
+
+/// Runs the Python `script` on `arg` and returns what it printed; fails the test with its
+/// error and what it `needs` (the packages `.ci/run` installs) when it does not succeed.
+pub fn python(script: &str, arg: &Path, needs: &str) -> String {
+    let out = std::process::Command::new("python3")
+        .args(["-c", script, arg.to_str().unwrap()])
+        .output()
+        .expect("python3 runs");
+    assert!(
+        out.status.success(),
+        "{needs}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8(out.stdout).unwrap()
+}
 use tipguard_wire::{Cause, CommandKind, ImuSample, ResetRequest, SafetyCommand, SupervisorStatus};
 
 /// A directory of its own per test, removed at the end (shared by the modules).
@@ -399,20 +414,14 @@ with open(sys.argv[1], "rb") as f:
         print(channel.topic, message.log_time, message.publish_time, stamp,
               payload.get("realtime_ns", "-"))
 "#;
-    let out = std::process::Command::new("python3")
-        .args(["-c", script, files[0].to_str().unwrap()])
-        .output()
-        .expect("python3 runs");
-    assert!(
-        out.status.success(),
-        "the mcap reader (pip install mcap; .ci/run installs it): {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let lines: Vec<Vec<String>> = String::from_utf8(out.stdout)
-        .unwrap()
-        .lines()
-        .map(|l| l.split_whitespace().map(str::to_owned).collect())
-        .collect();
+    let lines: Vec<Vec<String>> = python(
+        script,
+        &files[0],
+        "the mcap reader (pip install mcap; .ci/run installs it)",
+    )
+    .lines()
+    .map(|l| l.split_whitespace().map(str::to_owned).collect())
+    .collect();
     // The anchor first, then tick 0's three records, the step's anchor, tick 1's three.
     let topics: Vec<&str> = lines.iter().map(|l| l[0].as_str()).collect();
     assert_eq!(topics[0], "/tipguard/clock", "{topics:?}");
@@ -489,16 +498,11 @@ for j, (m, log_time) in zip(json_imu, ros_imu):
     stamp = m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
     print(stamp, j["stamp_ns"], log_time, j["received_ns"])
 "#;
-    let out = std::process::Command::new("python3")
-        .args(["-c", script, files[0].to_str().unwrap()])
-        .output()
-        .expect("python3 runs");
-    assert!(
-        out.status.success(),
-        "rosbags and the mcap reader (pip install mcap rosbags; .ci/run installs them): {}",
-        String::from_utf8_lossy(&out.stderr)
+    let lines = python(
+        script,
+        &files[0],
+        "rosbags and the mcap reader (pip install mcap rosbags; .ci/run installs them)",
     );
-    let lines = String::from_utf8(out.stdout).unwrap();
     assert_eq!(lines.lines().count(), 25);
     for line in lines.lines() {
         let n: Vec<u64> = line

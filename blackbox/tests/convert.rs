@@ -8,7 +8,7 @@ use tipguard_blackbox::{Record, Recorder, RecorderConfig, read_imu, read_trial, 
 use tipguard_trials::{GroundTruth, Label, Trial, TrialMeta};
 use tipguard_wire::ImuSample;
 
-use super::{TempDir, test_clock};
+use super::{TempDir, python, test_clock};
 
 fn trial(n: usize, labelled: bool) -> Trial {
     let stamps: Vec<u64> = (0..n as u64).map(|i| 1_000 + i * 10_000_000).collect();
@@ -167,14 +167,10 @@ with Writer(Path(sys.argv[1]), version=8, storage_plugin=StoragePlugin.MCAP) as 
             linear_acceleration_covariance=np.zeros(9))
         w.write(imu, t, ts.serialize_cdr(m, "sensor_msgs/msg/Imu"))
 "#;
-    let out = std::process::Command::new("python3")
-        .args(["-c", script, bag.to_str().unwrap()])
-        .output()
-        .expect("python3 runs");
-    assert!(
-        out.status.success(),
-        "rosbags (pip install rosbags; .ci/run installs it): {}",
-        String::from_utf8_lossy(&out.stderr)
+    python(
+        script,
+        &bag,
+        "rosbags (pip install rosbags; .ci/run installs it)",
     );
     let file = bag.join("bag.mcap");
     let (imu, foreign) = read_imu(&file).unwrap();

@@ -527,8 +527,33 @@ impl<O: Outbox, H: Host> Engine<O, H> {
     /// # Real-time
     /// Does not allocate (beyond a pool-served loan), lock or block.
     pub fn on_reset(&mut self, request: &ResetRequest, now_ns: u64) {
-        self.check_store();
         let admitted = self.gate.admit(request, now_ns);
+        self.answer(request, admitted, now_ns);
+    }
+
+    /// A request whose black channel the receiver refused (issue 34: its MAC failed under
+    /// the reset key): answered `unauthenticated` in the status; the reset gate, the stop and
+    /// the latch are untouched, so a forged request can neither release a stop nor spend an
+    /// id or a stamp the operator's next request needs.
+    ///
+    /// # Real-time
+    /// Does not allocate (beyond a pool-served loan), lock or block.
+    pub fn on_forged_reset(&mut self, request: &ResetRequest, now_ns: u64) {
+        self.answer(request, Err(ResetRefusal::Unauthenticated), now_ns);
+    }
+
+    /// Judges a request the reset gate `admitted` (or refused) against the stop, and answers
+    /// it: logged, the status published, a release commanded.
+    ///
+    /// # Real-time
+    /// Does not allocate (beyond a pool-served loan), lock or block.
+    fn answer(
+        &mut self,
+        request: &ResetRequest,
+        admitted: Result<ResetKind, ResetRefusal>,
+        now_ns: u64,
+    ) {
+        self.check_store();
         let outcome = admitted.and_then(|kind| self.tick.request(kind, request.stop_id, now_ns));
         self.outbox.log(LogEvent::Reset {
             request_id: request.request_id,
@@ -558,29 +583,6 @@ impl<O: Outbox, H: Host> Engine<O, H> {
                     None => self.publish_status_raw(now_ns),
                 }
             }
-        }
-    }
-
-    /// A request whose black channel the receiver refused (issue 34: its MAC failed under
-    /// the reset key): answered `unauthenticated` in the status; the reset gate, the stop and
-    /// the latch are untouched, so a forged request can neither release a stop nor spend an
-    /// id or a stamp the operator's next request needs.
-    ///
-    /// # Real-time
-    /// Does not allocate (beyond a pool-served loan), lock or block.
-    pub fn on_forged_reset(&mut self, request: &ResetRequest, now_ns: u64) {
-        self.check_store();
-        self.outbox.log(LogEvent::Reset {
-            request_id: request.request_id,
-            stop_id: request.stop_id,
-            outcome: Err(ResetRefusal::Unauthenticated),
-        });
-        self.status.reset_request_id = request.request_id;
-        self.status.reset_result = ResetResult::Unauthenticated as u8;
-        self.status.reset_cause = 0;
-        match self.tick.last_decision() {
-            Some(decision) => self.publish_status(&decision, now_ns),
-            None => self.publish_status_raw(now_ns),
         }
     }
 

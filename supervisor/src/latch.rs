@@ -321,10 +321,9 @@ fn effective_uid() -> u32 {
 
 /// The kernel's boot id, or "unknown" where the kernel does not say.
 pub fn boot_id() -> String {
-    fs::read_to_string("/proc/sys/kernel/random/boot_id")
-        .map(|s| s.trim().to_owned())
+    tipguard_wire::auth::this_boot_id()
         .ok()
-        .filter(|s| !s.is_empty() && s.chars().all(|c| c.is_ascii_hexdigit() || c == '-'))
+        .filter(|s| s.chars().all(|c| c.is_ascii_hexdigit() || c == '-'))
         .unwrap_or_else(|| "unknown".to_owned())
 }
 

@@ -125,6 +125,15 @@ pub enum KeyError {
         /// Its permission bits.
         mode: u32,
     },
+    /// A key file or its directory could not be written (an existing key is never
+    /// overwritten: `File exists`).
+    #[error("cannot write {}: {source}", path.display())]
+    Write {
+        /// The file or directory.
+        path: PathBuf,
+        /// The OS error.
+        source: std::io::Error,
+    },
     /// The key file's text is not a key.
     #[error("key file {}: {source}", path.display())]
     File {
@@ -266,6 +275,53 @@ impl MacKey {
         mac.update(bytes);
         mac.verify_truncated_left(tag).is_ok()
     }
+}
+
+/// Writes a deployment's three keys ([`COMMAND_KEY_FILE`], [`STATUS_KEY_FILE`],
+/// [`RESET_KEY_FILE`]) into `dir`: 32 random bytes each from the kernel (`/dev/urandom`), as
+/// [`MacKey::to_text`] lines of `epoch`, mode 0600 in a directory created 0700. An existing key
+/// is never overwritten: a new key is a new epoch in a new directory. The files written.
+///
+/// # Errors
+/// [`KeyError::Read`] (the random source), [`KeyError::Write`] naming the file.
+#[cfg(unix)]
+pub fn write_new_keys(dir: &Path, epoch: u32) -> Result<[PathBuf; 3], KeyError> {
+    use std::io::{Read, Write};
+    use std::os::unix::fs::{DirBuilderExt, OpenOptionsExt};
+    let write = |path: &Path| {
+        let path = path.to_owned();
+        move |source| KeyError::Write { path, source }
+    };
+    std::fs::DirBuilder::new()
+        .recursive(true)
+        .mode(0o700)
+        .create(dir)
+        .map_err(write(dir))?;
+    let random = Path::new("/dev/urandom");
+    let mut source = std::fs::File::open(random).map_err(|source| KeyError::Read {
+        path: random.to_owned(),
+        source,
+    })?;
+    let files = [COMMAND_KEY_FILE, STATUS_KEY_FILE, RESET_KEY_FILE].map(|name| dir.join(name));
+    for path in &files {
+        let mut bytes = [0u8; KEY_LEN];
+        source
+            .read_exact(&mut bytes)
+            .map_err(|source| KeyError::Read {
+                path: random.to_owned(),
+                source,
+            })?;
+        let mut file = std::fs::OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .mode(0o600)
+            .open(path)
+            .map_err(write(path))?;
+        file.write_all(MacKey::to_text(&bytes, epoch).as_bytes())
+            .and_then(|()| file.sync_all())
+            .map_err(write(path))?;
+    }
+    Ok(files)
 }
 
 /// Where the kernel says which boot this is.

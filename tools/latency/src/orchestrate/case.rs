@@ -24,34 +24,6 @@ const STOP_TIMEOUT: Duration = Duration::from_secs(15);
 
 /// Reads back every black-box file in `dir`, streaming (a 10-minute run is millions of
 /// messages).
-/// The case's keys in `dir` (written once: the controller and the supervisor read the same),
-/// random from the kernel, 0600.
-fn write_keys(dir: &Path) -> Result<std::path::PathBuf, RunError> {
-    use std::io::Read;
-    use std::os::unix::fs::OpenOptionsExt;
-    use tipguard_wire::auth::{COMMAND_KEY_FILE, KEY_LEN, MacKey, RESET_KEY_FILE, STATUS_KEY_FILE};
-    let fail = |e: std::io::Error| RunError::Status(format!("keys in {}: {e}", dir.display()));
-    if dir.join(RESET_KEY_FILE).exists() {
-        return Ok(dir.to_owned());
-    }
-    std::fs::create_dir_all(dir).map_err(fail)?;
-    let mut random = std::fs::File::open("/dev/urandom").map_err(fail)?;
-    for name in [COMMAND_KEY_FILE, STATUS_KEY_FILE, RESET_KEY_FILE] {
-        let mut bytes = [0u8; KEY_LEN];
-        random.read_exact(&mut bytes).map_err(fail)?;
-        let mut file = std::fs::OpenOptions::new()
-            .write(true)
-            .create(true)
-            .truncate(true)
-            .mode(0o600)
-            .open(dir.join(name))
-            .map_err(fail)?;
-        std::io::Write::write_all(&mut file, MacKey::to_text(&bytes, 1).as_bytes())
-            .map_err(fail)?;
-    }
-    Ok(dir.to_owned())
-}
-
 fn read_recording(dir: &Path) -> Result<Recorded, RunError> {
     let io = |source| RunError::File {
         path: dir.to_owned(),
@@ -156,14 +128,23 @@ pub fn run_case(setup: &Setup, case: &Case, index: usize) -> Result<CaseResult, 
         (true, Transport::Iceoryx2) => Some(LiveView::start(&prefix)?),
         _ => None,
     };
+    // One set of keys per case, read by the supervisor and the probe alike.
+    let keys = case
+        .keys
+        .then(|| {
+            let keys = dir.join("keys");
+            tipguard_wire::auth::write_new_keys(&keys, 1)
+                .map(|_| keys)
+                .map_err(|e| RunError::Status(format!("keys: {e}")))
+        })
+        .transpose()?;
     let transport = case.transport;
     let (statuses, mut controller, mut supervisor, mut publisher, supervisor_what) = match transport
     {
         Transport::Iceoryx2 => {
             let statuses = StatusMonitor::iceoryx2(&prefix)?;
             controller_args.extend(["--prefix".to_owned(), prefix.clone()]);
-            if case.keys {
-                let keys = write_keys(&dir.join("keys"))?;
+            if let Some(keys) = &keys {
                 controller_args.extend(["--keys".to_owned(), keys.display().to_string()]);
             }
             let mut controller = start("latency-controller", "controller", &controller_args)?;
@@ -190,8 +171,7 @@ pub fn run_case(setup: &Setup, case: &Case, index: usize) -> Result<CaseResult, 
                 .create_fresh()
                 .map_err(|e| RunError::Status(format!("latch store: {e}")))?;
             supervisor_args.extend(["--latch-store".to_owned(), store.display().to_string()]);
-            if case.keys {
-                let keys = write_keys(&dir.join("keys"))?;
+            if let Some(keys) = &keys {
                 supervisor_args.extend(["--keys".to_owned(), keys.display().to_string()]);
             }
             if case.record {
