@@ -21,6 +21,7 @@ mod convert;
 mod demo;
 mod evaluate;
 mod flags;
+mod geometry;
 mod hil;
 mod keys;
 mod model_hash;
@@ -68,6 +69,9 @@ enum Command {
     ModelHash(model_hash::Args),
     /// Write a deployment's black-channel keys (command, status, reset) into a directory.
     Keys(keys::Args),
+    /// The rover's tip angles and centre of mass from tilt-table tests recorded by its IMU,
+    /// and the profile that makes the tilt guard judge by them.
+    Geometry(geometry::Args),
     /// Run the supervisor in this process (as the `tipguard-supervisor` binary does).
     Supervise(supervise::Args),
     /// Simulate a scenario of the rover catalogue, or the default dataset.
@@ -111,6 +115,7 @@ fn main() -> ExitCode {
         Command::Reset(args) => reset::run(args).map_err(|e| e.to_string()),
         Command::ModelHash(args) => model_hash::run(args).map_err(|e| e.to_string()),
         Command::Keys(args) => keys::run(args).map_err(|e| e.to_string()),
+        Command::Geometry(args) => geometry::run(args).map_err(|e| e.to_string()),
         Command::Simulate(args) => simulate::run(args).map_err(|e| e.to_string()),
         Command::Train(args) => train::run(args).map_err(|e| e.to_string()),
         Command::Tune(args) => tune::run(args).map_err(|e| e.to_string()),

@@ -26,10 +26,16 @@ pub struct Args {
     /// A scenario of the catalogue (`--list` prints them; each is `scenarios/<name>.toml`).
     #[arg(
         long,
-        conflicts_with_all = ["dataset", "scenario_file"],
-        required_unless_present_any = ["dataset", "list", "scenario_file"]
+        conflicts_with_all = ["dataset", "scenario_file", "tilt_test"],
+        required_unless_present_any = ["dataset", "list", "scenario_file", "tilt_test"]
     )]
     scenario: Option<String>,
+    /// Tilt-table tests instead of a drive: the profile's rover, braked on a table that tilts
+    /// slowly until it tips, once toward each side (left, right, forward, backward), its IMU
+    /// recording: `tilt_left.csv` and the others in `--out`, what `tipguard geometry` reads
+    /// (deploy/GEOMETRY.md). Each file's notes give the physics' own tip angle.
+    #[arg(long, conflicts_with_all = ["dataset", "scenario_file", "closed_loop"])]
+    tilt_test: bool,
     /// A scenario file of your own (TOML: terrain, start, drive, duration, hazard and the
     /// rover profile; the format is the catalogue's, `scenarios/*.toml`). Its rover is the
     /// file's, so `--profile` does not go with it.
@@ -154,6 +160,9 @@ pub fn run(args: Args) -> Result<(), SimulateCommandError> {
     // clap makes `out` required unless `--list`.
     let out = args.out.clone().unwrap_or_default();
     let (profile, profile_path) = RoverProfile::load_or_shipped(args.profile.as_deref())?;
+    if args.tilt_test {
+        return tilt_tests(&profile, args.seed, &out);
+    }
     if let Some(name) = &args.dataset {
         let Some(mut entries) = dataset(name) else {
             return Err(SimulateCommandError::UnknownDataset { name: name.clone() });
@@ -211,6 +220,32 @@ pub fn run(args: Args) -> Result<(), SimulateCommandError> {
         trial.duration_ns() as f64 / 1e9,
         start.elapsed().as_secs_f64()
     );
+    Ok(())
+}
+
+/// `--tilt-test`: one simulated tilt-table test toward each side, as `tilt_<side>.csv`.
+fn tilt_tests(profile: &RoverProfile, seed: u64, out: &Path) -> Result<(), SimulateCommandError> {
+    let imu = tipguard_rover_sim::ImuConfig {
+        rate_hz: profile.imu_rate_hz,
+        ..Default::default()
+    };
+    std::fs::create_dir_all(out).map_err(|source| SimulateCommandError::Write {
+        path: out.to_owned(),
+        source,
+    })?;
+    for side in tipguard_rover_sim::TipDirection::ALL {
+        let start = Instant::now();
+        let test = tipguard_rover_sim::tilt_test(&profile.rover, &imu, side, seed)?;
+        let csv = out.join(format!("tilt_{side}.csv"));
+        test.trial.write(&csv).map_err(TrialFilesError::from)?;
+        println!(
+            "wrote {} ({} samples; tips {side} at {:.2} deg in the physics) in {:.1} s",
+            csv.display(),
+            test.trial.len(),
+            test.true_tip_rad.to_degrees(),
+            start.elapsed().as_secs_f64()
+        );
+    }
     Ok(())
 }
 

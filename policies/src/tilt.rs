@@ -43,6 +43,11 @@ pub struct TiltConfig {
     /// pitch, yaw (degrees; body = Rz Ry Rx sensor, [`ImuMount`]). The tilt and the stability
     /// guard judge every sample in the body frame.
     pub imu_rotation_rpy_deg: [f64; 3],
+    /// How uncertain the tip angles are (degrees, at least 0): each tip angle the guard judges
+    /// by is the geometry's less this much. A geometry measured on a tilt table (`tipguard
+    /// geometry`) gives its two-standard-deviation uncertainty here; 0 judges by the geometry
+    /// as written.
+    pub tip_angle_uncertainty_deg: f64,
     /// Time constant of the gravity-direction filter (ms).
     pub filter_time_constant_ms: f64,
     /// Propagate the gravity direction with the gyro between accelerometer corrections
@@ -76,6 +81,7 @@ impl Default for TiltConfig {
             com_forward_m: 0.0,
             com_left_m: 0.0,
             imu_rotation_rpy_deg: [0.0; 3],
+            tip_angle_uncertainty_deg: 0.0,
             filter_time_constant_ms: 200.0,
             use_gyro: true,
             warning_margin_deg: 20.0,
@@ -112,6 +118,12 @@ impl TiltConfig {
         for angle in self.imu_rotation_rpy_deg {
             check_closed("tilt.imu_rotation_rpy_deg", angle, -360.0, 360.0)?;
         }
+        check_closed(
+            "tilt.tip_angle_uncertainty_deg",
+            self.tip_angle_uncertainty_deg,
+            0.0,
+            20.0,
+        )?;
         check_closed(
             "tilt.filter_time_constant_ms",
             self.filter_time_constant_ms,
@@ -176,7 +188,8 @@ impl TipAngles {
         }
     }
 
-    /// Tip angles of the `[tilt]` geometry.
+    /// Tip angles of the `[tilt]` geometry, each less `tip_angle_uncertainty_deg`: the angles
+    /// the guard judges by.
     pub fn from_config(config: &TiltConfig) -> TipAngles {
         TipAngles::new(
             config.track_m,
@@ -185,6 +198,17 @@ impl TipAngles {
             config.com_forward_m,
             config.com_left_m,
         )
+        .less(config.tip_angle_uncertainty_deg.to_radians())
+    }
+
+    /// Each angle less `rad`: the lower bound of angles known to within `rad`.
+    pub fn less(self, rad: f64) -> TipAngles {
+        TipAngles {
+            left_rad: self.left_rad - rad,
+            right_rad: self.right_rad - rad,
+            forward_rad: self.forward_rad - rad,
+            backward_rad: self.backward_rad - rad,
+        }
     }
 
     /// The smallest of the four (rad).

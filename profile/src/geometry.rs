@@ -8,9 +8,9 @@ use tipguard_policies::{GEOMETRY_KEYS, PolicyConfig, TipAngles};
 use crate::RoverProfile;
 
 /// The policy keys a rover profile determines, dotted as the policy file spells them: the tilt
-/// guard's geometry ([`tipguard_policies::GEOMETRY_KEYS`]), the stability guard's masses and
-/// the stop check's stopping time.
-pub const PROFILE_KEYS: [&str; 9] = {
+/// guard's geometry ([`tipguard_policies::GEOMETRY_KEYS`]) and the uncertainty of its tip
+/// angles, the stability guard's masses and the stop check's stopping time.
+pub const PROFILE_KEYS: [&str; 10] = {
     let g = GEOMETRY_KEYS;
     [
         g[0],
@@ -19,6 +19,7 @@ pub const PROFILE_KEYS: [&str; 9] = {
         g[3],
         g[4],
         g[5],
+        "tilt.tip_angle_uncertainty_deg",
         "stability.mass_kg",
         "stability.inertia_kgm2",
         "stop_check.stopping_time_ms",
@@ -62,22 +63,25 @@ fn tolerance(key: &str, profile: f64) -> (f64, &'static str) {
         "stability.mass_kg" => (0.02 * profile.abs(), "kg"),
         "stability.inertia_kgm2" => (0.05 * profile.abs(), "kg m^2"),
         "tilt.imu_rotation_rpy_deg" => (0.5, "deg"),
+        "tilt.tip_angle_uncertainty_deg" => (0.01, "deg"),
         _ => ((0.02 * profile.abs()).max(0.01), "m"),
     }
 }
 
 impl RoverProfile {
     /// The profile's value of each of [`PROFILE_KEYS`], in that order.
-    pub fn policy_values(&self) -> [(&'static str, Vec<f64>); 9] {
+    pub fn policy_values(&self) -> [(&'static str, Vec<f64>); 10] {
         let r = &self.rover;
         let scalar = |x: f32| vec![f64::from(x)];
+        let [height, forward, left] = self.guard_com_m();
         let values = [
             scalar(r.track_m),
             scalar(r.wheelbase_m),
-            scalar(r.com_height_m()),
-            scalar(r.com_forward_m()),
-            scalar(r.com_left_m()),
+            vec![height],
+            vec![forward],
+            vec![left],
             r.imu_rotation_rpy_deg.map(f64::from).to_vec(),
+            vec![self.tip_angle_uncertainty_deg()],
             scalar(r.total_mass_kg()),
             r.inertia_kgm2().map(f64::from).to_vec(),
             // f32 seconds to ms, rounded to the microsecond (0.55 s is 550.000011920929 ms).
@@ -107,7 +111,13 @@ impl RoverProfile {
             }
             let off = slot.iter().zip(&profile).find(|&(&p, &q)| {
                 let (tol, _) = tolerance(key, q);
-                let d = (p - q).abs();
+                // A policy more cautious than the measurement (a larger uncertainty) still
+                // describes this rover.
+                let d = if key == "tilt.tip_angle_uncertainty_deg" {
+                    q - p
+                } else {
+                    (p - q).abs()
+                };
                 d.is_nan() || d > tol
             });
             if let Some((_, &q)) = off {
@@ -135,7 +145,7 @@ impl RoverProfile {
             [t.left_rad, t.right_rad, t.forward_rad, t.backward_rad].map(f64::to_degrees)
         };
         let policy = degrees(TipAngles::from_config(&config.tilt));
-        let profile = degrees(self.rover.tip_angles());
+        let profile = degrees(self.guard_tip_angles());
         let optimistic = policy
             .iter()
             .zip(&profile)
@@ -168,6 +178,9 @@ fn slot<'a>(config: &'a mut PolicyConfig, key: &str) -> &'a mut [f64] {
         "tilt.com_forward_m" => std::slice::from_mut(&mut tilt.com_forward_m),
         "tilt.com_left_m" => std::slice::from_mut(&mut tilt.com_left_m),
         "tilt.imu_rotation_rpy_deg" => &mut tilt.imu_rotation_rpy_deg,
+        "tilt.tip_angle_uncertainty_deg" => {
+            std::slice::from_mut(&mut tilt.tip_angle_uncertainty_deg)
+        }
         "stability.mass_kg" => std::slice::from_mut(&mut stability.mass_kg),
         "stability.inertia_kgm2" => &mut stability.inertia_kgm2,
         "stop_check.stopping_time_ms" => std::slice::from_mut(&mut stop.stopping_time_ms),
@@ -305,6 +318,87 @@ mod tests {
         // The stop check waits for the Husky's stopping time: 0.1 s + 1.0 m/s / 2 m/s^2.
         assert_eq!(config.stop_check.stopping_time_ms, 600.0);
         config.validate().unwrap();
+    }
+
+    /// The shipped AsguardIV-like profile with a tilt-table measurement.
+    fn measured_asguard() -> RoverProfile {
+        let text = format!(
+            "{}\n[measured_geometry]\ncom_height_m = 0.29\ncom_forward_m = 0.01\n\
+             com_left_m = -0.02\ntip_angle_uncertainty_deg = 0.6\nsource = \"test\"\n",
+            crate::ASGUARD_TOML
+        );
+        RoverProfile::parse(&text, std::path::Path::new("measured.toml")).unwrap()
+    }
+
+    #[test]
+    fn a_measured_geometry_is_what_the_guard_judges_by_less_its_uncertainty() {
+        let profile = measured_asguard();
+        let loaded = PolicyConfig::parse("extends = \"defaults\"\n").unwrap();
+        let mut config = loaded.config.clone();
+        profile.apply_to(&mut config, &loaded.defaulted).unwrap();
+        assert_eq!(config.tilt.com_height_m, 0.29);
+        assert_eq!(config.tilt.com_forward_m, 0.01);
+        assert_eq!(config.tilt.com_left_m, -0.02);
+        assert_eq!(config.tilt.tip_angle_uncertainty_deg, 0.6);
+        let judged = TipAngles::from_config(&config.tilt);
+        let measured = TipAngles::new(0.5, 0.6, 0.29, 0.01, -0.02);
+        let less = 0.6f64.to_radians();
+        // (The profile's lengths are f32: 0.6 m is 0.6000000238 m.)
+        assert!((judged.left_rad - (measured.left_rad - less)).abs() < 1e-6);
+        assert!((judged.backward_rad - (measured.backward_rad - less)).abs() < 1e-6);
+        assert_eq!(judged, profile.guard_tip_angles());
+        // The rover section's masses (0.30 m high, centred) no longer decide the guard's angles.
+        assert_ne!(profile.guard_tip_angles(), profile.rover.tip_angles());
+    }
+
+    #[test]
+    fn a_policy_less_cautious_than_the_measurement_is_refused_and_a_more_cautious_one_kept() {
+        let profile = measured_asguard();
+        let geometry = "extends = \"defaults\"\n[tilt]\ncom_height_m = 0.29\n\
+                        com_forward_m = 0.01\ncom_left_m = -0.02\n";
+        for (uncertainty, accepted) in [(0.0, false), (0.5, false), (0.6, true), (1.5, true)] {
+            let text = format!("{geometry}tip_angle_uncertainty_deg = {uncertainty}\n");
+            let loaded = PolicyConfig::parse(&text).unwrap();
+            let mut config = loaded.config.clone();
+            let result = profile.apply_to(&mut config, &loaded.defaulted);
+            assert_eq!(result.is_ok(), accepted, "{uncertainty}: {result:?}");
+            if let Err(e) = result {
+                assert_eq!(e.key, "tilt.tip_angle_uncertainty_deg");
+            }
+        }
+    }
+
+    #[test]
+    fn a_measured_geometry_outside_the_rover_is_refused_by_name() {
+        for (from, to, key) in [
+            (
+                "com_left_m = -0.02",
+                "com_left_m = -0.3",
+                "measured_geometry.com_left_m",
+            ),
+            (
+                "tip_angle_uncertainty_deg = 0.6",
+                "tip_angle_uncertainty_deg = -1.0",
+                "measured_geometry.tip_angle_uncertainty_deg",
+            ),
+            (
+                "com_height_m = 0.29",
+                "com_height_m = nan",
+                "measured_geometry.com_height_m",
+            ),
+        ] {
+            let text = format!(
+                "{}\n[measured_geometry]\ncom_height_m = 0.29\ncom_forward_m = 0.01\n\
+                 com_left_m = -0.02\ntip_angle_uncertainty_deg = 0.6\nsource = \"test\"\n",
+                crate::ASGUARD_TOML
+            )
+            .replace(from, to);
+            let e = RoverProfile::parse(&text, std::path::Path::new("m.toml")).unwrap_err();
+            assert!(
+                matches!(e, crate::ProfileError::Range { key: k, .. } if k == key),
+                "{e}"
+            );
+        }
     }
 
     #[test]

@@ -13,9 +13,11 @@ use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 mod geometry;
+pub mod measure;
 mod rover;
 
 pub use geometry::{PROFILE_KEYS, ProfileConflict, TIP_ANGLE_TOLERANCE_DEG};
+pub use measure::{MeasuredGeometry, TipDirection};
 pub use rover::RoverConfig;
 
 /// Profile files are small; anything larger is not one.
@@ -83,6 +85,11 @@ pub struct RoverProfile {
     pub rover: RoverConfig,
     /// How it stops.
     pub stopping: StoppingModel,
+    /// The centre of mass measured on a tilt table (`tipguard geometry`), if it has been: the
+    /// tilt guard judges by it, and by its uncertainty, instead of by the centre of mass the
+    /// `[rover]` masses imply (the simulator still builds the rover from those).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub measured_geometry: Option<MeasuredGeometry>,
 }
 
 /// A profile could not be read or is not a usable rover.
@@ -161,6 +168,39 @@ impl RoverProfile {
         })?;
         profile.validate(path)?;
         Ok(profile)
+    }
+
+    /// The centre of mass the tilt guard judges by, height, forward and left, in m: the
+    /// measured one if the profile has it, else the one the `[rover]` masses imply.
+    pub fn guard_com_m(&self) -> [f64; 3] {
+        match &self.measured_geometry {
+            Some(m) => [m.com_height_m, m.com_forward_m, m.com_left_m],
+            None => {
+                let r = &self.rover;
+                [r.com_height_m(), r.com_forward_m(), r.com_left_m()].map(f64::from)
+            }
+        }
+    }
+
+    /// How uncertain the tip angles are, in degrees (the measured geometry's; 0 without one).
+    pub fn tip_angle_uncertainty_deg(&self) -> f64 {
+        self.measured_geometry
+            .as_ref()
+            .map_or(0.0, |m| m.tip_angle_uncertainty_deg)
+    }
+
+    /// The tip angles the tilt guard judges by: those of [`RoverProfile::guard_com_m`], each
+    /// less [`RoverProfile::tip_angle_uncertainty_deg`].
+    pub fn guard_tip_angles(&self) -> tipguard_policies::TipAngles {
+        let [h, x, y] = self.guard_com_m();
+        tipguard_policies::TipAngles::new(
+            f64::from(self.rover.track_m),
+            f64::from(self.rover.wheelbase_m),
+            h,
+            x,
+            y,
+        )
+        .less(self.tip_angle_uncertainty_deg().to_radians())
     }
 
     fn validate(&self, path: &Path) -> Result<(), ProfileError> {
@@ -296,6 +336,38 @@ impl RoverProfile {
         // checked after the lengths it is measured against.
         let [ox, oy] = r.chassis_com_offset_m.map(f64::from);
         let (half_base, half_track) = (f64::from(r.wheelbase_m) / 2.0, f64::from(r.track_m) / 2.0);
+        if let Some(m) = &self.measured_geometry {
+            checks.extend([
+                (
+                    "measured_geometry.com_height_m",
+                    m.com_height_m,
+                    0.01,
+                    10.0,
+                    "[0.01, 10]",
+                ),
+                (
+                    "measured_geometry.com_forward_m",
+                    m.com_forward_m,
+                    -half_base,
+                    half_base,
+                    "[-wheelbase/2, wheelbase/2]",
+                ),
+                (
+                    "measured_geometry.com_left_m",
+                    m.com_left_m,
+                    -half_track,
+                    half_track,
+                    "[-track/2, track/2]",
+                ),
+                (
+                    "measured_geometry.tip_angle_uncertainty_deg",
+                    m.tip_angle_uncertainty_deg,
+                    0.0,
+                    20.0,
+                    "[0, 20]",
+                ),
+            ]);
+        }
         checks.push((
             "rover.chassis_com_offset_m[0]",
             ox,

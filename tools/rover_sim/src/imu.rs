@@ -1,9 +1,12 @@
 //! IMU synthesis: specific force and body rates at the mount, averaged over each output
 //! interval, with white noise, bias random walk and saturation.
 
+use rapier3d::prelude::*;
 use serde::{Deserialize, Serialize};
+use tipguard_policies::ImuMount;
 use tipguard_trials::ImuVector;
 
+use crate::RoverConfig;
 use crate::rng::Rng;
 
 /// Error model of the IMU. Defaults are of a tactical-grade MEMS IMU (the class of an
@@ -154,6 +157,96 @@ impl ImuErrors {
             out[k] = v.clamp(-range, range);
         }
         out
+    }
+}
+
+/// The IMU on the chassis, step by step: the specific force and body rates at its mount after
+/// every physics step, through the mount's low-pass, averaged over each output interval, then
+/// turned into the sensor's frame and given its errors. The one IMU model of every simulation
+/// (a drive, the tilt table).
+#[derive(Debug, Clone)]
+pub(crate) struct ImuSynth {
+    chassis: RigidBodyHandle,
+    mount: Vector,
+    sensor: ImuMount,
+    filter: MountFilter,
+    errors: ImuErrors,
+    v_prev: Vector,
+    acc: [f64; 6],
+    steps: usize,
+}
+
+impl ImuSynth {
+    /// An IMU on `chassis` as `cfg` mounts it, its filter in steady state at the current
+    /// state of `world`, its errors drawn from `seed`.
+    pub(crate) fn new(
+        world: &PhysicsWorld,
+        chassis: RigidBodyHandle,
+        cfg: &RoverConfig,
+        imu: &ImuConfig,
+        physics_hz: u32,
+        seed: u64,
+    ) -> ImuSynth {
+        let mount = Vector::from(cfg.imu_mount_m);
+        let body = &world.bodies[chassis];
+        let inv = body.rotation().inverse();
+        let f0 = inv * -world.gravity;
+        let w0 = inv * body.angvel();
+        ImuSynth {
+            chassis,
+            mount,
+            sensor: ImuMount::from_rpy_deg(cfg.imu_rotation_rpy_deg.map(f64::from)),
+            filter: MountFilter::new(
+                imu.mount_cutoff_hz,
+                physics_hz as f32,
+                [f0.x, f0.y, f0.z, w0.x, w0.y, w0.z].map(f64::from),
+            ),
+            errors: ImuErrors::new(imu, seed),
+            v_prev: Self::velocity(world, chassis, mount),
+            acc: [0.0; 6],
+            steps: 0,
+        }
+    }
+
+    fn velocity(world: &PhysicsWorld, chassis: RigidBodyHandle, mount: Vector) -> Vector {
+        let b = &world.bodies[chassis];
+        b.velocity_at_point(b.position().transform_point(mount))
+    }
+
+    /// Takes in the physics step of length `dt` that `world` has just made.
+    pub(crate) fn after_step(&mut self, world: &PhysicsWorld, dt: f32) {
+        let chassis = &world.bodies[self.chassis];
+        let inv = chassis.rotation().inverse();
+        let v = Self::velocity(world, self.chassis, self.mount);
+        let a = (v - self.v_prev) / dt;
+        self.v_prev = v;
+        let f_body = inv * (a - world.gravity);
+        let w_body = inv * chassis.angvel();
+        let mounted = self
+            .filter
+            .apply([f_body.x, f_body.y, f_body.z, w_body.x, w_body.y, w_body.z].map(f64::from));
+        for (a, m) in self.acc.iter_mut().zip(mounted) {
+            *a += m;
+        }
+        self.steps += 1;
+    }
+
+    /// The ideal sample of the steps taken in since the last one (`[fx, fy, fz, wx, wy, wz]`,
+    /// body frame, their mean), and starts the next.
+    pub(crate) fn take_ideal(&mut self) -> [f64; 6] {
+        let n = self.steps as f64;
+        let ideal = self.acc.map(|x| x / n);
+        self.acc = [0.0; 6];
+        self.steps = 0;
+        ideal
+    }
+
+    /// What the sensor reports for `ideal`: in its own frame, turned on its mount, with its
+    /// errors on its own axes.
+    pub(crate) fn measure(&mut self, ideal: [f64; 6]) -> ImuVector {
+        let [fx, fy, fz] = self.sensor.to_sensor([ideal[0], ideal[1], ideal[2]]);
+        let [wx, wy, wz] = self.sensor.to_sensor([ideal[3], ideal[4], ideal[5]]);
+        self.errors.measure([fx, fy, fz, wx, wy, wz])
     }
 }
 

@@ -143,8 +143,8 @@ pub use sim::{
     stability_margin,
 };
 pub use terrain::{Crater, FrictionPatch, Ramp, Rock, Terrain, TerrainSpec};
-pub use tilt::{TiltDirection, tilt_table_tip_angle};
-pub use tipguard_profile::RoverConfig;
+pub use tilt::{TiltDirection, TiltTest, tilt_table_tip_angle, tilt_test};
 pub use tipguard_profile::{
     ASGUARD_TOML, Crawl, HUSKY_TOML, ProfileError, RoverProfile, StoppingModel,
 };
+pub use tipguard_profile::{RoverConfig, TipDirection};

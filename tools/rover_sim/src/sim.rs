@@ -5,7 +5,7 @@ use tipguard_trials::{
     Events, GroundTruth, ImuVector, Label, TIPPED_TILT_RAD, Trial, TrialMeta, TrialSource,
 };
 
-use crate::imu::{ImuErrors, MountFilter};
+use crate::imu::ImuSynth;
 use crate::rng::Rng;
 use crate::rover::{LEFT_WHEELS, RIGHT_WHEELS, Rover};
 use crate::scenario::{Drive, Scenario};
@@ -283,10 +283,14 @@ pub fn simulate_closed_loop(
         world.step_with_events(&hooks, &());
     }
 
-    let mut errors = ImuErrors::new(&scenario.imu, seed);
-    let mount = Vector::from(cfg.imu_mount_m);
-    let imu_mount =
-        tipguard_policies::ImuMount::from_rpy_deg(cfg.imu_rotation_rpy_deg.map(f64::from));
+    let mut imu = ImuSynth::new(
+        &world,
+        rover.chassis,
+        cfg,
+        &scenario.imu,
+        scenario.physics_hz,
+        seed,
+    );
     let r_eff = f64::from(cfg.rolling_radius_m());
     let mut driver = Driver::new(&scenario.drive);
     let speed_scale = 1.0 + scenario.speed_jitter * Rng::new(seed, "speed").range(-1.0, 1.0) as f32;
@@ -298,22 +302,6 @@ pub fn simulate_closed_loop(
         wheel_travel_m: Vec::with_capacity(n_samples),
         body_travel_m: Vec::with_capacity(n_samples),
     };
-    let imu_velocity = |world: &PhysicsWorld| {
-        let b = &world.bodies[rover.chassis];
-        b.velocity_at_point(b.position().transform_point(mount))
-    };
-    let mut v_prev = imu_velocity(&world);
-    let mut mount_filter = {
-        let chassis = &world.bodies[rover.chassis];
-        let inv = chassis.rotation().inverse();
-        let f0 = inv * -world.gravity;
-        let w0 = inv * chassis.angvel();
-        MountFilter::new(
-            scenario.imu.mount_cutoff_hz,
-            scenario.physics_hz as f32,
-            [f0.x, f0.y, f0.z, w0.x, w0.y, w0.z].map(f64::from),
-        )
-    };
     let (mut wheel_travel, mut body_travel) = (0.0f64, 0.0f64);
     let mut actuator = Actuator::new(stopping);
     let mut commanded = Vec::with_capacity(n_samples);
@@ -324,7 +312,6 @@ pub fn simulate_closed_loop(
     let mut tipped_at: Option<usize> = None;
     let sample_ns = 1_000_000_000 / u64::from(imu_hz);
     for i in 0..n_samples {
-        let mut acc = [0.0f64; 6];
         for s in 0..substeps {
             let t = (i * substeps + s) as f32 * dt;
             let (v_cmd, w_cmd) = driver.command(t, &world.bodies[rover.chassis]);
@@ -339,18 +326,8 @@ pub fn simulate_closed_loop(
 
             world.step_with_events(&hooks, &());
 
+            imu.after_step(&world, dt);
             let chassis = &world.bodies[rover.chassis];
-            let inv = chassis.rotation().inverse();
-            let v = imu_velocity(&world);
-            let a = (v - v_prev) / dt;
-            v_prev = v;
-            let f_body = inv * (a - world.gravity);
-            let w_body = inv * chassis.angvel();
-            let mounted = mount_filter
-                .apply([f_body.x, f_body.y, f_body.z, w_body.x, w_body.y, w_body.z].map(f64::from));
-            for (a, m) in acc.iter_mut().zip(mounted) {
-                *a += m;
-            }
             let axle = chassis.rotation() * Vector::Y;
             let spin: f32 = rover
                 .wheels
@@ -366,22 +343,18 @@ pub fn simulate_closed_loop(
             body_travel += db * dw.signum();
             travelled_m += f64::from(chassis.linvel().length() * dt);
         }
-        let ideal = acc.map(|x| x / substeps as f64);
+        let ideal = imu.take_ideal();
         if ideal.iter().any(|x| !x.is_finite()) {
             return Err(SimulateError::Diverged {
                 time_s: i as f32 / imu_hz as f32,
             });
         }
-        // The sensor reports in its own frame, turned on its mount; its errors are its own axes'.
-        let [fx, fy, fz] = imu_mount.to_sensor([ideal[0], ideal[1], ideal[2]]);
-        let [wx, wy, wz] = imu_mount.to_sensor([ideal[3], ideal[4], ideal[5]]);
-        let ideal = [fx, fy, fz, wx, wy, wz];
         let (g, energy) = ground_truth(&world, &rover, cfg.wheel_radius_m);
         if tipped_at.is_none() && g.tilt_rad() >= TIPPED_TILT_RAD {
             tipped_at = Some(i);
         }
         let stamp_ns = i as u64 * sample_ns;
-        let measured = errors.measure(ideal);
+        let measured = imu.measure(ideal);
         let limit = governor.on_sample(i, stamp_ns, &measured, &g);
         actuator.command((i * substeps) as f32 * dt + substeps as f32 * dt, limit);
         commanded.push(limit);
