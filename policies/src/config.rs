@@ -1295,7 +1295,8 @@ mod tests {
         assert_eq!(defaults.effective_hash(), expected);
         // Pinned: a change of key set or of the serialiser's formatting changes every hash
         // printed so far, which must be a deliberate change of this line.
-        assert_eq!(defaults.effective_hash(), 0xe156_2759_7b78_287c);
+        // (Changed deliberately with `tilt.tip_angle_uncertainty_deg`, issue 35.)
+        assert_eq!(defaults.effective_hash(), 0xf8ce_b55e_5c6b_f67e);
         let from_file = PolicyConfig::from_toml_str(DEFAULT_FILE).unwrap();
         assert_eq!(from_file.effective_hash(), defaults.effective_hash());
         let mut changed = defaults.clone();

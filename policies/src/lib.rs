@@ -248,6 +248,7 @@
 //! | `tilt.com_forward_m` | m | 0.0 | abs < wheelbase/2 | centred (*rover*) |
 //! | `tilt.com_left_m` | m | 0.0 | abs < track/2 | centred (*rover*) |
 //! | `tilt.imu_rotation_rpy_deg` | deg | 0, 0, 0 | each [-360, 360] | the IMU's mount: sensor frame in the body frame, body = Rz Ry Rx sensor; both physical guards turn each sample by it (*rover*) |
+//! | `tilt.tip_angle_uncertainty_deg` | deg | 0 | [0, 20] | each tip angle is judged less this: a tilt-table measurement's two-sigma uncertainty (`tipguard geometry`; *rover*) |
 //! | `tilt.filter_time_constant_ms` | ms | 200 | [1e-3, 60000] | rejects jolts shorter than ~100 ms |
 //! | `tilt.use_gyro` | bool | true | | follows real rotation without the low-pass lag |
 //! | `tilt.warning_margin_deg` | deg | 20 | (0, smallest tip angle] | |
