@@ -11,7 +11,7 @@ use mcap::WriteOptions;
 use mcap::records::MessageHeader;
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
-use tipguard_trials::{GroundTruth, ImuVector, Label, Trial, TrialError, TrialMeta};
+use tipguard_trials::{GroundTruth, ImuVector, Label, LoadError, Trial, TrialError, TrialMeta};
 use tipguard_wire::ImuSample;
 
 use crate::TOPICS;
@@ -49,6 +49,45 @@ pub enum ConvertError {
     },
 }
 
+/// Why a recording could not be read as a trial.
+#[derive(Debug, Error)]
+pub enum RecordingError {
+    /// A CSV trial (the project's or BorealTC's) could not be loaded.
+    #[error(transparent)]
+    Csv(#[from] LoadError),
+    /// An MCAP file could not be read.
+    #[error(transparent)]
+    Mcap(#[from] ConvertError),
+}
+
+/// Whether `path` names an MCAP file (by its extension).
+pub fn is_mcap(path: &Path) -> bool {
+    path.extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("mcap"))
+}
+
+/// Any recording as a trial, told by its extension: an MCAP file (a black box, a converted
+/// trial, a ROS 2 bag's one `sensor_msgs/msg/Imu` topic) through [`read_trial`], with what
+/// was left out counted; anything else a CSV trial, the project's or BorealTC's
+/// (`Trial::load_any`), with nothing left out. What training, evaluation and the geometry
+/// measurement read.
+///
+/// # Errors
+/// [`RecordingError`] naming the file.
+pub fn read_recording(path: &Path) -> Result<ReadTrial, RecordingError> {
+    if is_mcap(path) {
+        return Ok(read_trial(path)?);
+    }
+    Ok(ReadTrial {
+        trial: Trial::load_any(path)?,
+        foreign: 0,
+        non_finite: 0,
+        out_of_order: 0,
+        no_truth: 0,
+        stopped: None,
+    })
+}
+
 /// One sample's labels and ground truth on [`TRUTH_TOPIC`].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 struct TruthJson {
@@ -80,6 +119,12 @@ pub struct ReadTrial {
 }
 
 impl ReadTrial {
+    /// Whether every sample of the file is in the trial and the file was read to its end.
+    pub fn is_whole(&self) -> bool {
+        self.foreign + self.non_finite + self.out_of_order + self.no_truth == 0
+            && self.stopped.is_none()
+    }
+
     /// One line for a person: what was kept and what was left out.
     pub fn describe(&self) -> String {
         let mut text = format!("{} samples", self.trial.len());

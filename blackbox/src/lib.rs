@@ -38,7 +38,10 @@ mod reproduce;
 pub mod ros2;
 mod schema;
 
-pub use convert::{ConvertError, ReadTrial, TRUTH_TOPIC, read_imu, read_trial, write_trial};
+pub use convert::{
+    ConvertError, ReadTrial, RecordingError, TRUTH_TOPIC, is_mcap, read_imu, read_recording,
+    read_trial, write_trial,
+};
 pub use reader::{Messages, RawMessage, Recovered, metadata, recover};
 pub use recorder::{
     ClockAnchor, ClockSource, Record, RecordError, Recorder, RecorderConfig, SYNC_INTERVAL,

@@ -5,7 +5,7 @@
 
 use std::path::{Path, PathBuf};
 
-use tipguard_blackbox::ConvertError;
+use tipguard_blackbox::{ConvertError, is_mcap};
 use tipguard_trials::{LoadError, Trial, WriteError};
 
 /// Arguments of `tipguard convert`.
@@ -44,12 +44,6 @@ pub enum ConvertCommandError {
         /// The output.
         output: PathBuf,
     },
-}
-
-/// Whether `path` names an MCAP file (by its extension).
-pub fn is_mcap(path: &Path) -> bool {
-    path.extension()
-        .is_some_and(|e| e.eq_ignore_ascii_case("mcap"))
 }
 
 fn is_csv(path: &Path) -> bool {

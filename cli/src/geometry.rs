@@ -7,9 +7,7 @@ use std::path::{Path, PathBuf};
 use tipguard_policies::ImuMount;
 use tipguard_profile::measure::{GeometryFit, LiftAngle, MeasureError, fit_geometry, lift_angle};
 use tipguard_profile::{ProfileError, RoverProfile, TipDirection};
-use tipguard_trials::{LoadError, Trial};
-
-use crate::convert::is_mcap;
+use tipguard_trials::Trial;
 
 /// Arguments of `tipguard geometry`.
 #[derive(Debug, clap::Args)]
@@ -46,12 +44,9 @@ pub enum GeometryCommandError {
     /// The profile cannot be used.
     #[error(transparent)]
     Profile(#[from] ProfileError),
-    /// A CSV recording could not be read.
+    /// A recording could not be read.
     #[error(transparent)]
-    Load(#[from] LoadError),
-    /// An MCAP recording could not be read.
-    #[error(transparent)]
-    Mcap(#[from] tipguard_blackbox::ConvertError),
+    Recording(#[from] tipguard_blackbox::RecordingError),
     /// A recording is not a usable tilt test, or the tests give no geometry.
     #[error(transparent)]
     Measure(#[from] MeasureError),
@@ -128,13 +123,13 @@ pub fn run(args: Args) -> Result<(), GeometryCommandError> {
 }
 
 /// A recording as a trial: CSV (the project's or BorealTC's) or MCAP (a black box, a converted
-/// trial, a ROS 2 bag).
+/// trial, a ROS 2 bag); what it left out is said.
 fn load(path: &Path) -> Result<Trial, GeometryCommandError> {
-    if is_mcap(path) {
-        Ok(tipguard_blackbox::read_trial(path)?.trial)
-    } else {
-        Ok(Trial::load_any(path)?)
+    let read = tipguard_blackbox::read_recording(path)?;
+    if !read.is_whole() {
+        println!("{}: {}", path.display(), read.describe());
     }
+    Ok(read.trial)
 }
 
 fn file_names(paths: &[PathBuf]) -> String {

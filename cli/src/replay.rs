@@ -226,7 +226,7 @@ fn faults_from_args(args: &Args) -> Result<Faults, ReplayCommandError> {
 /// # Errors
 /// The file cannot be loaded; the error names it.
 fn load_samples(path: &Path) -> Result<(Vec<u64>, Vec<[f32; AXES]>), ReplayCommandError> {
-    if crate::convert::is_mcap(path) {
+    if tipguard_blackbox::is_mcap(path) {
         let (imu, foreign) = tipguard_blackbox::read_imu(path)?;
         if foreign > 0 {
             println!(

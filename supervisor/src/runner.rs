@@ -532,10 +532,23 @@ pub fn load_policy_with(
                      was trained on; a model trained with another mount forecasts this one badly"
                 );
             }
+            let tip = tipguard_policies::TipAngles::from_config(&loaded.config.tilt);
+            let tip_deg = [
+                tip.left_rad,
+                tip.right_rad,
+                tip.forward_rad,
+                tip.backward_rad,
+            ]
+            .map(|a| (a.to_degrees() * 100.0).round() / 100.0);
             tracing::info!(
                 policy = %named,
                 profile = %profile_path.display(),
                 rover = %rover.name,
+                tip_angles_left_right_forward_backward_deg = ?tip_deg,
+                measured = %rover
+                    .measured_geometry
+                    .as_ref()
+                    .map_or("no (the [rover] masses' centre of mass)", |m| m.source.as_str()),
                 "the guards judge by the rover profile's geometry (the policy agrees with it)"
             );
         }

@@ -16,7 +16,7 @@ use tipguard_lstm_kernel::{LoadModelError, ModelFile};
 use tipguard_plot::PlotError;
 use tipguard_policies::PolicyConfig;
 use tipguard_supervisor::runner::{InitError, load_policy, load_policy_for};
-use tipguard_trials::{Events, Label, LoadError, Trial, borealtc_files, csv_files};
+use tipguard_trials::{Events, Label, Trial, borealtc_files, csv_files};
 use tipguard_wire::AXES;
 
 pub mod closed_loop;
@@ -38,8 +38,10 @@ pub struct Args {
     /// carries them, replace the policy's.
     #[arg(long)]
     policy: Option<PathBuf>,
-    /// Trial CSV files or folders: a folder of trials (a dataset split such as
-    /// `dataset/test`), or a BorealTC root (terrain sub-folders of IMU files).
+    /// Trial files or folders: CSV trials and MCAP recordings (black boxes, ROS 2 bags with one
+    /// `sensor_msgs/msg/Imu` topic), a folder of them (a dataset split such as
+    /// `dataset/test`, a black-box folder), or a BorealTC root (terrain sub-folders of IMU
+    /// files).
     #[arg(long, required_unless_present = "closed_loop", num_args = 1..)]
     data: Vec<PathBuf>,
     /// Output folder for `summary.json` and `report.html`.
@@ -125,9 +127,9 @@ pub enum EvaluateCommandError {
     },
     /// A trial could not be loaded.
     #[error(transparent)]
-    Trial(#[from] LoadError),
+    Trial(#[from] tipguard_blackbox::RecordingError),
     /// No trial was found.
-    #[error("no trial CSV found in {0:?}")]
+    #[error("no trial file (CSV, or MCAP) found in {0:?}")]
     NoTrials(Vec<PathBuf>),
     /// The evaluation failed.
     #[error(transparent)]
@@ -311,8 +313,8 @@ pub(crate) fn write(path: &Path, text: &str) -> Result<(), EvaluateCommandError>
     })
 }
 
-/// Trials from files and folders; a folder whose sub-folders hold the CSVs is read as a
-/// BorealTC root.
+/// Trials from files and folders: CSV trials and MCAP recordings (black boxes, ROS 2 bags);
+/// a folder whose sub-folders hold the CSVs is read as a BorealTC root.
 fn load_trials(paths: &[PathBuf]) -> Result<Vec<Trial>, EvaluateCommandError> {
     let mut files = Vec::new();
     for path in paths {
@@ -323,7 +325,8 @@ fn load_trials(paths: &[PathBuf]) -> Result<Vec<Trial>, EvaluateCommandError> {
                     source,
                 })
             };
-            let direct = list(csv_files(path))?;
+            let mut direct = list(csv_files(path))?;
+            direct.extend(list(mcap_files(path))?);
             files.extend(if direct.is_empty() {
                 list(borealtc_files(path))?
             } else {
@@ -336,10 +339,28 @@ fn load_trials(paths: &[PathBuf]) -> Result<Vec<Trial>, EvaluateCommandError> {
     if files.is_empty() {
         return Err(EvaluateCommandError::NoTrials(paths.to_vec()));
     }
-    Ok(files
-        .iter()
-        .map(Trial::load_any)
-        .collect::<Result<_, _>>()?)
+    let mut trials = Vec::with_capacity(files.len());
+    for path in &files {
+        let read = tipguard_blackbox::read_recording(path)?;
+        if !read.is_whole() {
+            println!("note: {}: {}", path.display(), read.describe());
+        }
+        trials.push(read.trial);
+    }
+    Ok(trials)
+}
+
+/// The MCAP files directly in `dir`, sorted.
+fn mcap_files(dir: &Path) -> std::io::Result<Vec<PathBuf>> {
+    let mut out = Vec::new();
+    for entry in std::fs::read_dir(dir)? {
+        let path = entry?.path();
+        if path.is_file() && tipguard_blackbox::is_mcap(&path) {
+            out.push(path);
+        }
+    }
+    out.sort();
+    Ok(out)
 }
 
 fn fmt_s(v: Option<f64>) -> String {

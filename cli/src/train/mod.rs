@@ -16,9 +16,10 @@ pub(crate) mod report;
 /// Arguments of `tipguard train`.
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// Trial CSV files or folders. A folder with `train/` and `test/` sub-folders (the
-    /// simulator's dataset layout) keeps that split; other folders are searched for CSVs
-    /// and split by trial with the seed.
+    /// Trial files or folders: CSV trials (the project's, BorealTC's) and MCAP recordings (a
+    /// supervisor's black box, a converted trial, a ROS 2 bag with one `sensor_msgs/msg/Imu`
+    /// topic). A folder with `train/` and `test/` sub-folders (the simulator's dataset layout)
+    /// keeps that split; other folders are searched for both and split by trial with the seed.
     #[arg(long, required = true, num_args = 1..)]
     data: Vec<PathBuf>,
     /// The model file to write (JSON, thresholds included).
@@ -254,6 +255,12 @@ fn print_summary(args: &Args, o: &Outcome) {
         wv.len(),
         wt.len()
     );
+    let files = o.splits.train.iter().chain(&o.splits.validation);
+    for f in files.chain(&o.splits.test) {
+        if let Some(note) = &f.left_out {
+            println!("note: {}: {note}", f.path.display());
+        }
+    }
     let per_epoch: f64 =
         t.history.iter().map(|e| e.train_seconds).sum::<f64>() / t.history.len() as f64;
     println!(

@@ -34,20 +34,24 @@ impl Role {
 /// A loaded trial and where it came from.
 #[derive(Debug, Clone)]
 pub struct TrialFile {
-    /// The CSV file.
+    /// The file: a CSV trial, or an MCAP recording (a black box, a ROS 2 bag).
     pub path: PathBuf,
     /// Its contents.
     pub trial: Trial,
     /// The split its folder asked for: files under a `train/` or `test/` folder of a
     /// dataset (the simulator's layout) keep that split.
     pub hint: Option<Role>,
+    /// What reading an MCAP recording left out of the trial (samples of another publisher,
+    /// non-finite or out of order; a crash's cut), for a person; `None` when nothing was.
+    pub left_out: Option<String>,
 }
 
-/// Every trial CSV under the given paths, with the split its folder names.
+/// Every trial file under the given paths, with the split its folder names.
 ///
-/// A path may be a CSV file, or a folder: a folder with `train/` or `test/` sub-folders is a
-/// dataset whose files keep those splits; any other folder is searched recursively for
-/// `*.csv`. Sorted by path, so the order does not depend on the file system.
+/// A path may be a file (a CSV trial, or an MCAP recording: a black box, a converted trial, a
+/// ROS 2 bag), or a folder: a folder with `train/` or `test/` sub-folders is a dataset whose
+/// files keep those splits; any other folder is searched recursively for `*.csv` and
+/// `*.mcap`. Sorted by path, so the order does not depend on the file system.
 pub fn discover(paths: &[PathBuf]) -> Result<Vec<(PathBuf, Option<Role>)>, DataError> {
     let mut out = Vec::new();
     for p in paths {
@@ -99,7 +103,7 @@ fn csv_files(dir: &Path) -> Result<Vec<PathBuf>, DataError> {
             let p = e.path();
             if p.is_dir() {
                 stack.push(p);
-            } else if p.extension().is_some_and(|x| x == "csv") {
+            } else if p.extension().is_some_and(|x| x == "csv") || tipguard_blackbox::is_mcap(&p) {
                 out.push(p);
             }
         }
@@ -107,13 +111,20 @@ fn csv_files(dir: &Path) -> Result<Vec<PathBuf>, DataError> {
     Ok(out)
 }
 
-/// Loads every discovered file (project format or BorealTC layout, told by the header).
+/// Loads every discovered file: a CSV trial (project format or BorealTC layout, told by the
+/// header) or an MCAP recording ([`tipguard_blackbox::read_recording`]).
 pub fn load(paths: &[PathBuf]) -> Result<Vec<TrialFile>, DataError> {
     discover(paths)?
         .into_iter()
         .map(|(path, hint)| {
-            let trial = Trial::load_any(&path)?;
-            Ok(TrialFile { path, trial, hint })
+            let read = tipguard_blackbox::read_recording(&path)?;
+            let left_out = (!read.is_whole()).then(|| read.describe());
+            Ok(TrialFile {
+                path,
+                trial: read.trial,
+                hint,
+                left_out,
+            })
         })
         .collect()
 }

@@ -2,7 +2,7 @@
 
 use std::path::PathBuf;
 
-use tipguard_trials::LoadError;
+use tipguard_blackbox::RecordingError;
 
 /// Why the training data could not be prepared.
 #[derive(Debug, thiserror::Error)]
@@ -15,15 +15,16 @@ pub enum DataError {
         /// The operating system's reason.
         source: std::io::Error,
     },
-    /// The given folders hold no trial CSV file.
-    #[error("no trial CSV files found under {dirs:?}")]
+    /// The given folders hold no trial file.
+    #[error("no trial files (CSV, or MCAP: a black box or a ROS 2 bag) found under {dirs:?}")]
     NoTrials {
         /// The folders searched.
         dirs: Vec<PathBuf>,
     },
-    /// A trial file could not be loaded (the error names file, line and column).
+    /// A trial file could not be loaded (the error names the file, and the line and column of
+    /// a CSV).
     #[error(transparent)]
-    Load(#[from] LoadError),
+    Load(#[from] RecordingError),
     /// A training trial's IMU rate differs from the others'.
     #[error(
         "{}: sampled at {rate_hz:.3} Hz, the other training trials at {others_hz:.3} Hz; a model \
