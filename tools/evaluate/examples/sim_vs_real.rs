@@ -198,7 +198,9 @@ fn load(path: &str) -> (ModelFile, PolicyConfig) {
         "models/policy_sim.toml"
     };
     // The tick takes the model file's calibrated thresholds, as the supervisor runs it.
-    let config = PolicyConfig::load(root.join(policy_path)).expect("policy").config;
+    let config = PolicyConfig::load(root.join(policy_path))
+        .expect("policy")
+        .config;
     (model, config)
 }
 
@@ -221,8 +223,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .map(Trial::load_any)
         .collect::<Result<_, _>>()?;
     let sets = [
-        measure("simulated AsguardIV-like", simulated(&RoverProfile::asguard(), threads)),
-        measure("simulated Husky-like", simulated(&RoverProfile::husky(), threads)),
+        measure(
+            "simulated AsguardIV-like",
+            simulated(&RoverProfile::asguard(), threads),
+        ),
+        measure(
+            "simulated Husky-like",
+            simulated(&RoverProfile::husky(), threads),
+        ),
         measure("BorealTC Husky (real)", real),
     ];
     for s in &sets {
@@ -255,12 +263,30 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let (sim_model, sim_config) = load("models/paper_sim.json");
     let (real_model, real_config) = load("models/paper_borealtc.json");
     for (label, model, config, set) in [
-        ("paper_sim on simulated AsguardIV-like", &sim_model, &sim_config, &sets[0]),
+        (
+            "paper_sim on simulated AsguardIV-like",
+            &sim_model,
+            &sim_config,
+            &sets[0],
+        ),
         ("paper_sim on BorealTC", &sim_model, &sim_config, &sets[2]),
-        ("paper_borealtc on BorealTC", &real_model, &real_config, &sets[2]),
-        ("paper_borealtc on simulated Husky-like", &real_model, &real_config, &sets[1]),
+        (
+            "paper_borealtc on BorealTC",
+            &real_model,
+            &real_config,
+            &sets[2],
+        ),
+        (
+            "paper_borealtc on simulated Husky-like",
+            &real_model,
+            &real_config,
+            &sets[1],
+        ),
     ] {
-        println!("  {label}: {}", quantiles(scores(model, config, &set.trials, threads)));
+        println!(
+            "  {label}: {}",
+            quantiles(scores(model, config, &set.trials, threads))
+        );
     }
     draw(Path::new(png), &sets)?;
     println!("\nfigure: {png}; {:.0} s", start.elapsed().as_secs_f64());
@@ -275,7 +301,11 @@ fn draw(png: &Path, sets: &[Set]) -> Result<(), Box<dyn std::error::Error>> {
         "IMU spectra on normal driving: simulated rovers against BorealTC's Husky (Welch, 2.56 s Hann segments)",
         ("sans-serif", 22),
     )?;
-    let colours = [RGBColor(31, 119, 180), RGBColor(255, 127, 14), RGBColor(44, 160, 44)];
+    let colours = [
+        RGBColor(31, 119, 180),
+        RGBColor(255, 127, 14),
+        RGBColor(44, 160, 44),
+    ];
     for (axis, panel) in root.split_evenly((3, 2)).iter().enumerate() {
         // Row by row: ax gx / ay gy / az gz.
         let axis = [0, 3, 1, 4, 2, 5][axis];
@@ -286,7 +316,11 @@ fn draw(png: &Path, sets: &[Set]) -> Result<(), Box<dyn std::error::Error>> {
             .collect();
         let lo = all.iter().copied().fold(f64::MAX, f64::min).max(1e-12);
         let hi = all.iter().copied().fold(f64::MIN, f64::max);
-        let unit = if axis < 3 { "(m/s^2)^2/Hz" } else { "(rad/s)^2/Hz" };
+        let unit = if axis < 3 {
+            "(m/s^2)^2/Hz"
+        } else {
+            "(rad/s)^2/Hz"
+        };
         let mut chart = ChartBuilder::on(panel)
             .margin(8)
             .caption(IMU_AXIS_NAMES[axis], ("sans-serif", 18))

@@ -237,3 +237,27 @@ fn the_imu_rate_is_the_trials_and_a_trial_at_another_rate_is_named() {
     );
     assert!(e.to_string().contains("slow.csv"), "{e}");
 }
+
+#[test]
+fn mcap_recordings_are_training_data_beside_csv_trials() {
+    // A black box is read as the convert command reads it: here a trial written to MCAP (the
+    // reader is the same for a supervisor's black box and a ROS 2 bag's Imu topic, whose own
+    // tests are blackbox's).
+    let d = common::temp_dir("mcap");
+    let csv = common::trial("csv", 40, 1, None);
+    common::write(&d, &csv);
+    let recorded = common::trial("recorded", 50, 2, None);
+    let mcap = d.join("drive").join("recorded.mcap");
+    std::fs::create_dir_all(mcap.parent().unwrap()).unwrap();
+    tipguard_blackbox::write_trial(&recorded, &mcap).unwrap();
+    let files = load(std::slice::from_ref(&d)).unwrap();
+    assert_eq!(files.len(), 2);
+    let from_mcap = files.iter().find(|f| f.path == mcap).unwrap();
+    assert_eq!(from_mcap.trial.samples(), recorded.samples());
+    assert_eq!(from_mcap.trial.stamps_ns(), recorded.stamps_ns());
+    assert_eq!(from_mcap.left_out, None);
+    // A damaged MCAP file is refused naming it.
+    std::fs::write(d.join("broken.mcap"), b"not an mcap file").unwrap();
+    let e = load(std::slice::from_ref(&d)).unwrap_err();
+    assert!(e.to_string().contains("broken.mcap"), "{e}");
+}
