@@ -1,4 +1,7 @@
-//! The policy configuration: TOML through serde, validated once at construction.
+//! The policy configuration: TOML through serde, validated once at construction. Each guard's
+//! section is configured beside its type (`TiltConfig` in `tilt.rs`, `DetectorConfig` in
+//! `detector.rs`, ...); this module holds the whole file, its loading and checks, and the
+//! policy's own sections (`[fusion]`, `[overrun]`).
 //!
 //! Every key, its unit, its default and the reason for the default are listed in the crate docs
 //! (the table there is the reference); `policy.default.toml` beside the crate's `Cargo.toml` is
@@ -6,18 +9,9 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::checks::{
-    ConfigError, MAX_DURATION_MS, MIN_DURATION_MS, MIN_POSITIVE, MIN_THRESHOLD, check_closed,
-    check_count, out_of_range,
-};
-use crate::debounce::DebounceConfig;
+use crate::checks::{ConfigError, out_of_range};
 use crate::tilt::TiltConfig;
-use crate::{AXES, Level};
-
-/// The paper's MSE thresholds per axis (accel x, y, z, gyro x, y, z), normalised units squared.
-pub const PAPER_MSE_THRESHOLD: [f64; AXES] = [0.04, 0.04, 0.04, 0.02, 0.05, 0.04];
-/// The paper's MAE thresholds per axis, normalised units.
-pub const PAPER_MAE_THRESHOLD: [f64; AXES] = [0.25; AXES];
+use crate::{DetectorConfig, EscalationConfig, Level, SampleGuardConfig};
 
 /// The largest policy file [`PolicyConfig::load`] reads: 1 MiB (the commented defaults are
 /// under 10 kB).
@@ -339,331 +333,6 @@ fn fill_defaults(file: &mut toml::Table, defaults: &toml::Table) {
     }
 }
 
-/// `[sample_guard]`: what a sample must be to be fed to the detector, and how faults map to
-/// levels. Stale input is always an [`Level::EmergencyStop`]; whether it latches is
-/// `stale_latches`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct SampleGuardConfig {
-    /// No accepted sample for this long (ms, by the supervisor's clock) is stale input,
-    /// whoever stalled (the driver, or the supervisor itself).
-    pub stale_after_ms: f64,
-    /// Whether a stale-input stop latches (an operator reset releases it). False: a protective
-    /// stop, held until a clean window of accepted samples has followed the gap, then
-    /// SlowDown and the holds.
-    pub stale_latches: bool,
-    /// Sensor stamps further apart than this (ms) are a gap even with contiguous sequence numbers.
-    pub max_interval_ms: f64,
-    /// The measured rate may be off the configured one by this fraction (dimensionless).
-    pub rate_tolerance: f64,
-    /// The rate is measured from the stamps over windows of this length (ms).
-    pub rate_window_ms: f64,
-    /// Level of a rate off the configured one (`IMU_RATE`).
-    pub rate_level: Level,
-    /// Accelerometer full-scale range (m/s^2, symmetric).
-    pub accel_range_mps2: f64,
-    /// Gyroscope full-scale range (rad/s, symmetric).
-    pub gyro_range_radps: f64,
-    /// A value at or beyond this fraction of full scale is saturated (dimensionless).
-    pub saturation_fraction: f64,
-    /// Non-finite samples in a row that make a fault (samples).
-    pub non_finite_fault_count: u32,
-    /// Level of the non-finite fault.
-    pub non_finite_level: Level,
-    /// Identical consecutive values on one axis that make it stuck (samples).
-    pub stuck_fault_count: u32,
-    /// Level of a stuck axis.
-    pub stuck_level: Level,
-    /// Level of a saturated sample.
-    pub saturated_level: Level,
-    /// Level of a sequence gap (the window refill adds `detector.refill_level`).
-    pub sequence_gap_level: Level,
-    /// Level of a sample rejected for going back in time or duplicating one.
-    pub time_order_level: Level,
-    /// Time-order rejections in a row, consistent among themselves, after which the guard
-    /// resynchronises to them (samples).
-    pub resync_after: u32,
-}
-
-impl Default for SampleGuardConfig {
-    fn default() -> SampleGuardConfig {
-        SampleGuardConfig {
-            stale_after_ms: 50.0,
-            stale_latches: false,
-            max_interval_ms: 25.0,
-            rate_tolerance: 0.1,
-            rate_window_ms: 1000.0,
-            rate_level: Level::EmergencyStop,
-            accel_range_mps2: 156.9,
-            gyro_range_radps: 34.9,
-            saturation_fraction: 0.99,
-            non_finite_fault_count: 3,
-            non_finite_level: Level::EmergencyStop,
-            stuck_fault_count: 100,
-            stuck_level: Level::EmergencyStop,
-            saturated_level: Level::SlowDown,
-            sequence_gap_level: Level::Warning,
-            time_order_level: Level::Warning,
-            resync_after: 10,
-        }
-    }
-}
-
-impl SampleGuardConfig {
-    fn validate(&self) -> Result<(), ConfigError> {
-        check_closed(
-            "sample_guard.stale_after_ms",
-            self.stale_after_ms,
-            MIN_DURATION_MS,
-            MAX_DURATION_MS,
-        )?;
-        check_closed(
-            "sample_guard.max_interval_ms",
-            self.max_interval_ms,
-            MIN_DURATION_MS,
-            MAX_DURATION_MS,
-        )?;
-        check_closed(
-            "sample_guard.rate_tolerance",
-            self.rate_tolerance,
-            0.01,
-            1.0,
-        )?;
-        check_closed(
-            "sample_guard.rate_window_ms",
-            self.rate_window_ms,
-            100.0,
-            60_000.0,
-        )?;
-        check_closed(
-            "sample_guard.accel_range_mps2",
-            self.accel_range_mps2,
-            MIN_POSITIVE,
-            1.0e5,
-        )?;
-        check_closed(
-            "sample_guard.gyro_range_radps",
-            self.gyro_range_radps,
-            MIN_POSITIVE,
-            1.0e4,
-        )?;
-        check_closed(
-            "sample_guard.saturation_fraction",
-            self.saturation_fraction,
-            MIN_POSITIVE,
-            1.0,
-        )?;
-        check_count(
-            "sample_guard.non_finite_fault_count",
-            self.non_finite_fault_count,
-            1,
-            1_000_000,
-        )?;
-        check_count("sample_guard.resync_after", self.resync_after, 2, 1_000_000)?;
-        check_count(
-            "sample_guard.stuck_fault_count",
-            self.stuck_fault_count,
-            2,
-            1_000_000,
-        )?;
-        Ok(())
-    }
-}
-
-/// How the per-axis MSE and MAE ratios combine into the one ratio an axis votes with.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum DetectorMode {
-    /// MSE ratio only (the paper: catches abrupt motion and slip).
-    Mse,
-    /// MAE ratio only (the paper: fewer minor motions, still every tip-over risk).
-    Mae,
-    /// The larger of the two: an axis votes when either detector fires (the default).
-    Either,
-    /// The smaller of the two: an axis votes only when both fire.
-    Both,
-}
-
-impl DetectorMode {
-    /// The name used in TOML.
-    pub const fn name(self) -> &'static str {
-        match self {
-            DetectorMode::Mse => "mse",
-            DetectorMode::Mae => "mae",
-            DetectorMode::Either => "either",
-            DetectorMode::Both => "both",
-        }
-    }
-}
-
-/// `[detector]`: thresholds, how the detectors combine, hysteresis, and the level while blind.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct DetectorConfig {
-    /// How MSE and MAE ratios combine per axis.
-    pub mode: DetectorMode,
-    /// MSE threshold per axis (normalised units squared; accel x, y, z, gyro x, y, z).
-    pub mse_threshold: [f64; AXES],
-    /// MAE threshold per axis (normalised units).
-    pub mae_threshold: [f64; AXES],
-    /// While a level is requested its axes keep voting down to `severity * release_ratio`
-    /// (dimensionless, 1e-3 <= x <= 1; 1 is no hysteresis).
-    pub release_ratio: f64,
-    /// Level requested while the forecaster window refills and the detector cannot judge.
-    pub refill_level: Level,
-    /// Longest the detector may stay blind, from the refill's start, before the window
-    /// refilling asks EmergencyStop (ms, 100 to 3.6e6): input that breaks the window again
-    /// and again (a NaN or a lost sample every few samples) must not leave the learned
-    /// detector blind for ever at `refill_level`. Must exceed one refill (`input_len +
-    /// output_len` samples, and `forecast_every` more), or every refill stops the rover.
-    pub max_blind_ms: f64,
-    /// Forecast every this many accepted samples (1 to 100; 1: every sample): the forecaster
-    /// still takes every sample, but the LSTM runs on every k-th, from the first full window
-    /// on, so residuals (and the debounce's judged ticks) come k samples apart. For a computer
-    /// that cannot forecast within its budget at every sample; the paper windows its data
-    /// with a step of 10.
-    pub forecast_every: u32,
-    /// Debounce of the Warning level.
-    pub warning: DebounceConfig,
-    /// Debounce of the SlowDown level.
-    pub slow_down: DebounceConfig,
-    /// Debounce of the EmergencyStop level.
-    pub emergency_stop: DebounceConfig,
-}
-
-impl Default for DetectorConfig {
-    fn default() -> DetectorConfig {
-        DetectorConfig {
-            mode: DetectorMode::Either,
-            mse_threshold: PAPER_MSE_THRESHOLD,
-            mae_threshold: PAPER_MAE_THRESHOLD,
-            release_ratio: 0.8,
-            refill_level: Level::Warning,
-            // Nearly 7 refills of the paper's model at 100 Hz (300 ms each).
-            max_blind_ms: 2000.0,
-            forecast_every: 1,
-            // Measured (models/policy_sim.toml says how): the earlier 2-of-3 at severity 1
-            // gave 417 false Warnings, 114 false SlowDowns and 10 false stops per hour of
-            // simulated normal driving.
-            warning: DebounceConfig {
-                enabled: true,
-                k_axes: 1,
-                n_ticks: 12,
-                m_ticks: 20,
-                severity: 3.0,
-            },
-            slow_down: DebounceConfig {
-                enabled: true,
-                k_axes: 2,
-                n_ticks: 12,
-                m_ticks: 20,
-                severity: 5.0,
-            },
-            emergency_stop: DebounceConfig {
-                enabled: true,
-                k_axes: 2,
-                n_ticks: 12,
-                m_ticks: 20,
-                severity: 5.0,
-            },
-        }
-    }
-}
-
-impl DetectorConfig {
-    /// The debounce of `level` (`None` for `Nominal`).
-    pub fn debounce(&self, level: Level) -> Option<&DebounceConfig> {
-        match level {
-            Level::Nominal => None,
-            Level::Warning => Some(&self.warning),
-            Level::SlowDown => Some(&self.slow_down),
-            Level::EmergencyStop => Some(&self.emergency_stop),
-        }
-    }
-
-    fn validate(&self) -> Result<(), ConfigError> {
-        for (axis, value) in self.mse_threshold.iter().enumerate() {
-            check_closed(
-                &format!("detector.mse_threshold[{axis}]"),
-                *value,
-                MIN_THRESHOLD,
-                1.0e6,
-            )?;
-        }
-        for (axis, value) in self.mae_threshold.iter().enumerate() {
-            check_closed(
-                &format!("detector.mae_threshold[{axis}]"),
-                *value,
-                MIN_THRESHOLD,
-                1.0e6,
-            )?;
-        }
-        check_closed(
-            "detector.release_ratio",
-            self.release_ratio,
-            MIN_POSITIVE,
-            1.0,
-        )?;
-        check_count("detector.forecast_every", self.forecast_every, 1, 100)?;
-        check_closed(
-            "detector.max_blind_ms",
-            self.max_blind_ms,
-            100.0,
-            MAX_DURATION_MS,
-        )?;
-        self.warning.validate("warning")?;
-        self.slow_down.validate("slow_down")?;
-        self.emergency_stop.validate("emergency_stop")?;
-        Ok(())
-    }
-}
-
-/// `[escalation]`: how long a level holds before it steps down, and the slow-down speed.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct EscalationConfig {
-    /// Speed scale commanded at SlowDown (dimensionless, 0 to 1).
-    pub slow_down_speed_scale: f64,
-    /// Time the request must stay below Warning before Warning steps down to Nominal (ms).
-    pub warning_hold_ms: f64,
-    /// Time the request must stay below SlowDown before SlowDown steps down to Warning (ms).
-    pub slow_down_hold_ms: f64,
-}
-
-impl Default for EscalationConfig {
-    fn default() -> EscalationConfig {
-        EscalationConfig {
-            slow_down_speed_scale: 0.5,
-            warning_hold_ms: 1000.0,
-            slow_down_hold_ms: 2000.0,
-        }
-    }
-}
-
-impl EscalationConfig {
-    fn validate(&self) -> Result<(), ConfigError> {
-        check_closed(
-            "escalation.slow_down_speed_scale",
-            self.slow_down_speed_scale,
-            0.0,
-            1.0,
-        )?;
-        check_closed(
-            "escalation.warning_hold_ms",
-            self.warning_hold_ms,
-            0.0,
-            MAX_DURATION_MS,
-        )?;
-        check_closed(
-            "escalation.slow_down_hold_ms",
-            self.slow_down_hold_ms,
-            0.0,
-            MAX_DURATION_MS,
-        )?;
-        Ok(())
-    }
-}
-
 /// `[fusion]`: how the learned detector's and the tilt guard's requests combine, beyond
 /// the highest of the two. The defaults change nothing: each source requests on its own.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
@@ -731,7 +400,7 @@ impl OverrunConfig {
         }
     }
 
-    fn validate(&self) -> Result<(), ConfigError> {
+    pub(crate) fn validate(&self) -> Result<(), ConfigError> {
         // Enabled thresholds must not decrease with severity, or a milder level would never show.
         let mut previous: Option<(&str, u32)> = None;
         for (key, after) in [
@@ -760,6 +429,7 @@ impl OverrunConfig {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::DebounceConfig;
     use crate::units::ms_to_ns;
 
     #[test]

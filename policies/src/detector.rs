@@ -1,7 +1,10 @@
 //! The learned detector's decision: residual ratios to a requested level, debounced per level.
 
+use serde::{Deserialize, Serialize};
+
+use crate::checks::{MAX_DURATION_MS, MIN_POSITIVE, MIN_THRESHOLD, check_closed, check_count};
 use crate::debounce::{VOTE_MAE, VOTE_MSE, VoteMask};
-use crate::{AXES, Cause, Debouncer, DetectorConfig, DetectorMode, Level, Residual};
+use crate::{AXES, Cause, ConfigError, DebounceConfig, Debouncer, Level, Residual};
 
 /// Turns each judged forecast's residual ratios into a requested level, with one
 /// [`Debouncer`] per level (Warning, SlowDown, EmergencyStop). The requested level is the most
@@ -142,6 +145,159 @@ impl Detector {
             }
         }
         self.requested
+    }
+}
+
+/// The paper's MSE thresholds per axis (accel x, y, z, gyro x, y, z), normalised units squared.
+pub const PAPER_MSE_THRESHOLD: [f64; AXES] = [0.04, 0.04, 0.04, 0.02, 0.05, 0.04];
+/// The paper's MAE thresholds per axis, normalised units.
+pub const PAPER_MAE_THRESHOLD: [f64; AXES] = [0.25; AXES];
+
+/// How the per-axis MSE and MAE ratios combine into the one ratio an axis votes with.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DetectorMode {
+    /// MSE ratio only (the paper: catches abrupt motion and slip).
+    Mse,
+    /// MAE ratio only (the paper: fewer minor motions, still every tip-over risk).
+    Mae,
+    /// The larger of the two: an axis votes when either detector fires (the default).
+    Either,
+    /// The smaller of the two: an axis votes only when both fire.
+    Both,
+}
+
+impl DetectorMode {
+    /// The name used in TOML.
+    pub const fn name(self) -> &'static str {
+        match self {
+            DetectorMode::Mse => "mse",
+            DetectorMode::Mae => "mae",
+            DetectorMode::Either => "either",
+            DetectorMode::Both => "both",
+        }
+    }
+}
+
+/// `[detector]`: thresholds, how the detectors combine, hysteresis, and the level while blind.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DetectorConfig {
+    /// How MSE and MAE ratios combine per axis.
+    pub mode: DetectorMode,
+    /// MSE threshold per axis (normalised units squared; accel x, y, z, gyro x, y, z).
+    pub mse_threshold: [f64; AXES],
+    /// MAE threshold per axis (normalised units).
+    pub mae_threshold: [f64; AXES],
+    /// While a level is requested its axes keep voting down to `severity * release_ratio`
+    /// (dimensionless, 1e-3 <= x <= 1; 1 is no hysteresis).
+    pub release_ratio: f64,
+    /// Level requested while the forecaster window refills and the detector cannot judge.
+    pub refill_level: Level,
+    /// Longest the detector may stay blind, from the refill's start, before the window
+    /// refilling asks EmergencyStop (ms, 100 to 3.6e6): input that breaks the window again
+    /// and again (a NaN or a lost sample every few samples) must not leave the learned
+    /// detector blind for ever at `refill_level`. Must exceed one refill (`input_len +
+    /// output_len` samples, and `forecast_every` more), or every refill stops the rover.
+    pub max_blind_ms: f64,
+    /// Forecast every this many accepted samples (1 to 100; 1: every sample): the forecaster
+    /// still takes every sample, but the LSTM runs on every k-th, from the first full window
+    /// on, so residuals (and the debounce's judged ticks) come k samples apart. For a computer
+    /// that cannot forecast within its budget at every sample; the paper windows its data
+    /// with a step of 10.
+    pub forecast_every: u32,
+    /// Debounce of the Warning level.
+    pub warning: DebounceConfig,
+    /// Debounce of the SlowDown level.
+    pub slow_down: DebounceConfig,
+    /// Debounce of the EmergencyStop level.
+    pub emergency_stop: DebounceConfig,
+}
+
+impl Default for DetectorConfig {
+    fn default() -> DetectorConfig {
+        DetectorConfig {
+            mode: DetectorMode::Either,
+            mse_threshold: PAPER_MSE_THRESHOLD,
+            mae_threshold: PAPER_MAE_THRESHOLD,
+            release_ratio: 0.8,
+            refill_level: Level::Warning,
+            // Nearly 7 refills of the paper's model at 100 Hz (300 ms each).
+            max_blind_ms: 2000.0,
+            forecast_every: 1,
+            // Measured (models/policy_sim.toml says how): the earlier 2-of-3 at severity 1
+            // gave 417 false Warnings, 114 false SlowDowns and 10 false stops per hour of
+            // simulated normal driving.
+            warning: DebounceConfig {
+                enabled: true,
+                k_axes: 1,
+                n_ticks: 12,
+                m_ticks: 20,
+                severity: 3.0,
+            },
+            slow_down: DebounceConfig {
+                enabled: true,
+                k_axes: 2,
+                n_ticks: 12,
+                m_ticks: 20,
+                severity: 5.0,
+            },
+            emergency_stop: DebounceConfig {
+                enabled: true,
+                k_axes: 2,
+                n_ticks: 12,
+                m_ticks: 20,
+                severity: 5.0,
+            },
+        }
+    }
+}
+
+impl DetectorConfig {
+    /// The debounce of `level` (`None` for `Nominal`).
+    pub fn debounce(&self, level: Level) -> Option<&DebounceConfig> {
+        match level {
+            Level::Nominal => None,
+            Level::Warning => Some(&self.warning),
+            Level::SlowDown => Some(&self.slow_down),
+            Level::EmergencyStop => Some(&self.emergency_stop),
+        }
+    }
+
+    pub(crate) fn validate(&self) -> Result<(), ConfigError> {
+        for (axis, value) in self.mse_threshold.iter().enumerate() {
+            check_closed(
+                &format!("detector.mse_threshold[{axis}]"),
+                *value,
+                MIN_THRESHOLD,
+                1.0e6,
+            )?;
+        }
+        for (axis, value) in self.mae_threshold.iter().enumerate() {
+            check_closed(
+                &format!("detector.mae_threshold[{axis}]"),
+                *value,
+                MIN_THRESHOLD,
+                1.0e6,
+            )?;
+        }
+        check_closed(
+            "detector.release_ratio",
+            self.release_ratio,
+            MIN_POSITIVE,
+            1.0,
+        )?;
+        check_count("detector.forecast_every", self.forecast_every, 1, 100)?;
+        check_closed(
+            "detector.max_blind_ms",
+            self.max_blind_ms,
+            100.0,
+            MAX_DURATION_MS,
+        )?;
+        self.warning.validate("warning")?;
+        self.slow_down.validate("slow_down")?;
+        self.emergency_stop.validate("emergency_stop")?;
+        Ok(())
     }
 }
 

@@ -1,7 +1,10 @@
 //! Escalation: immediate up, one level at a time down after a hold, EmergencyStop latched.
 
+use serde::{Deserialize, Serialize};
+
+use crate::checks::{MAX_DURATION_MS, check_closed};
 use crate::units::ms_to_ns;
-use crate::{Cause, EscalationConfig, Level};
+use crate::{Cause, ConfigError, Level};
 
 /// A level requested on one tick and the causes of the sources that requested it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -190,6 +193,52 @@ impl Escalation {
         } else {
             self.below_since_ns = Some(now_ns);
         }
+        Ok(())
+    }
+}
+
+/// `[escalation]`: how long a level holds before it steps down, and the slow-down speed.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EscalationConfig {
+    /// Speed scale commanded at SlowDown (dimensionless, 0 to 1).
+    pub slow_down_speed_scale: f64,
+    /// Time the request must stay below Warning before Warning steps down to Nominal (ms).
+    pub warning_hold_ms: f64,
+    /// Time the request must stay below SlowDown before SlowDown steps down to Warning (ms).
+    pub slow_down_hold_ms: f64,
+}
+
+impl Default for EscalationConfig {
+    fn default() -> EscalationConfig {
+        EscalationConfig {
+            slow_down_speed_scale: 0.5,
+            warning_hold_ms: 1000.0,
+            slow_down_hold_ms: 2000.0,
+        }
+    }
+}
+
+impl EscalationConfig {
+    pub(crate) fn validate(&self) -> Result<(), ConfigError> {
+        check_closed(
+            "escalation.slow_down_speed_scale",
+            self.slow_down_speed_scale,
+            0.0,
+            1.0,
+        )?;
+        check_closed(
+            "escalation.warning_hold_ms",
+            self.warning_hold_ms,
+            0.0,
+            MAX_DURATION_MS,
+        )?;
+        check_closed(
+            "escalation.slow_down_hold_ms",
+            self.slow_down_hold_ms,
+            0.0,
+            MAX_DURATION_MS,
+        )?;
         Ok(())
     }
 }

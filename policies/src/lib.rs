@@ -307,17 +307,18 @@ mod units;
 
 pub use checks::ConfigError;
 pub use config::{
-    DetectorConfig, DetectorMode, EXTENDS_DEFAULTS, EXTENDS_KEY, EscalationConfig, FusionConfig,
-    GEOMETRY_KEYS, LoadPolicyError, LoadedPolicy, OverrunConfig, PAPER_MAE_THRESHOLD,
-    PAPER_MSE_THRESHOLD, POLICY_MAX_BYTES, PolicyConfig, PolicyWarning, SampleGuardConfig,
+    EXTENDS_DEFAULTS, EXTENDS_KEY, FusionConfig, GEOMETRY_KEYS, LoadPolicyError, LoadedPolicy,
+    OverrunConfig, POLICY_MAX_BYTES, PolicyConfig, PolicyWarning,
 };
 pub use debounce::{DebounceConfig, Debouncer, MAX_WINDOW_TICKS};
-pub use detector::Detector;
-pub use escalation::{Escalation, Request, ResetError};
+pub use detector::{
+    Detector, DetectorConfig, DetectorMode, PAPER_MAE_THRESHOLD, PAPER_MSE_THRESHOLD,
+};
+pub use escalation::{Escalation, EscalationConfig, Request, ResetError};
 pub use mount::ImuMount;
 pub use policy::{Decision, ForecastShape, Policy, PolicyInput};
 pub use residual::{Residual, ResidualScorer, ScoreError, ScorerBuildError};
-pub use sample_guard::{MIN_INTERVAL_PERIODS, SampleGuard, SampleVerdict};
+pub use sample_guard::{MIN_INTERVAL_PERIODS, SampleGuard, SampleGuardConfig, SampleVerdict};
 pub use stability::{StabilityConfig, StabilityGuard, StabilityReading};
 pub use stop_check::{MotionGuard, MotionReading, StopCheckConfig};
 pub use tilt::{STANDARD_GRAVITY_MPS2, TiltConfig, TiltGuard, TiltReading, TipAngles};

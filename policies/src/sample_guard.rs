@@ -2,8 +2,9 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::checks::{MAX_DURATION_MS, MIN_DURATION_MS, MIN_POSITIVE, check_closed, check_count};
 use crate::units::ms_to_ns;
-use crate::{AXES, Cause, ConfigError, ImuSample, Level, SampleGuardConfig};
+use crate::{AXES, Cause, ConfigError, ImuSample, Level};
 
 /// What the guard decided about one sample.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -394,6 +395,137 @@ impl RateCheck {
             _ => self.anchor = Some((reading.seq, reading.stamp_ns)),
         }
         self.fault
+    }
+}
+
+/// `[sample_guard]`: what a sample must be to be fed to the detector, and how faults map to
+/// levels. Stale input is always an [`Level::EmergencyStop`]; whether it latches is
+/// `stale_latches`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SampleGuardConfig {
+    /// No accepted sample for this long (ms, by the supervisor's clock) is stale input,
+    /// whoever stalled (the driver, or the supervisor itself).
+    pub stale_after_ms: f64,
+    /// Whether a stale-input stop latches (an operator reset releases it). False: a protective
+    /// stop, held until a clean window of accepted samples has followed the gap, then
+    /// SlowDown and the holds.
+    pub stale_latches: bool,
+    /// Sensor stamps further apart than this (ms) are a gap even with contiguous sequence numbers.
+    pub max_interval_ms: f64,
+    /// The measured rate may be off the configured one by this fraction (dimensionless).
+    pub rate_tolerance: f64,
+    /// The rate is measured from the stamps over windows of this length (ms).
+    pub rate_window_ms: f64,
+    /// Level of a rate off the configured one (`IMU_RATE`).
+    pub rate_level: Level,
+    /// Accelerometer full-scale range (m/s^2, symmetric).
+    pub accel_range_mps2: f64,
+    /// Gyroscope full-scale range (rad/s, symmetric).
+    pub gyro_range_radps: f64,
+    /// A value at or beyond this fraction of full scale is saturated (dimensionless).
+    pub saturation_fraction: f64,
+    /// Non-finite samples in a row that make a fault (samples).
+    pub non_finite_fault_count: u32,
+    /// Level of the non-finite fault.
+    pub non_finite_level: Level,
+    /// Identical consecutive values on one axis that make it stuck (samples).
+    pub stuck_fault_count: u32,
+    /// Level of a stuck axis.
+    pub stuck_level: Level,
+    /// Level of a saturated sample.
+    pub saturated_level: Level,
+    /// Level of a sequence gap (the window refill adds `detector.refill_level`).
+    pub sequence_gap_level: Level,
+    /// Level of a sample rejected for going back in time or duplicating one.
+    pub time_order_level: Level,
+    /// Time-order rejections in a row, consistent among themselves, after which the guard
+    /// resynchronises to them (samples).
+    pub resync_after: u32,
+}
+
+impl Default for SampleGuardConfig {
+    fn default() -> SampleGuardConfig {
+        SampleGuardConfig {
+            stale_after_ms: 50.0,
+            stale_latches: false,
+            max_interval_ms: 25.0,
+            rate_tolerance: 0.1,
+            rate_window_ms: 1000.0,
+            rate_level: Level::EmergencyStop,
+            accel_range_mps2: 156.9,
+            gyro_range_radps: 34.9,
+            saturation_fraction: 0.99,
+            non_finite_fault_count: 3,
+            non_finite_level: Level::EmergencyStop,
+            stuck_fault_count: 100,
+            stuck_level: Level::EmergencyStop,
+            saturated_level: Level::SlowDown,
+            sequence_gap_level: Level::Warning,
+            time_order_level: Level::Warning,
+            resync_after: 10,
+        }
+    }
+}
+
+impl SampleGuardConfig {
+    pub(crate) fn validate(&self) -> Result<(), ConfigError> {
+        check_closed(
+            "sample_guard.stale_after_ms",
+            self.stale_after_ms,
+            MIN_DURATION_MS,
+            MAX_DURATION_MS,
+        )?;
+        check_closed(
+            "sample_guard.max_interval_ms",
+            self.max_interval_ms,
+            MIN_DURATION_MS,
+            MAX_DURATION_MS,
+        )?;
+        check_closed(
+            "sample_guard.rate_tolerance",
+            self.rate_tolerance,
+            0.01,
+            1.0,
+        )?;
+        check_closed(
+            "sample_guard.rate_window_ms",
+            self.rate_window_ms,
+            100.0,
+            60_000.0,
+        )?;
+        check_closed(
+            "sample_guard.accel_range_mps2",
+            self.accel_range_mps2,
+            MIN_POSITIVE,
+            1.0e5,
+        )?;
+        check_closed(
+            "sample_guard.gyro_range_radps",
+            self.gyro_range_radps,
+            MIN_POSITIVE,
+            1.0e4,
+        )?;
+        check_closed(
+            "sample_guard.saturation_fraction",
+            self.saturation_fraction,
+            MIN_POSITIVE,
+            1.0,
+        )?;
+        check_count(
+            "sample_guard.non_finite_fault_count",
+            self.non_finite_fault_count,
+            1,
+            1_000_000,
+        )?;
+        check_count("sample_guard.resync_after", self.resync_after, 2, 1_000_000)?;
+        check_count(
+            "sample_guard.stuck_fault_count",
+            self.stuck_fault_count,
+            2,
+            1_000_000,
+        )?;
+        Ok(())
     }
 }
 

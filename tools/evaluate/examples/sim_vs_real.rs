@@ -250,9 +250,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         print!(" {lo} to {hi} Hz |");
     }
     println!("\n|---|---|{}", "---|".repeat(BANDS.len()));
-    for axis in 0..6 {
+    for (axis, axis_name) in IMU_AXIS_NAMES.iter().enumerate() {
         for s in &sets {
-            print!("| {} | {} |", IMU_AXIS_NAMES[axis], s.name);
+            print!("| {axis_name} | {} |", s.name);
             for b in BANDS {
                 print!(" {:.4} |", band_rms(&s.psd[axis], s.rate_hz, b));
             }
