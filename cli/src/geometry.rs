@@ -19,10 +19,10 @@ pub struct Args {
     #[arg(required = true, value_name = "RECORDING")]
     recordings: Vec<PathBuf>,
     /// The rover's profile: its track and wheelbase (measured with a tape), the IMU's
-    /// mounting, and the centre of mass it gives now, to compare; the shipped AsguardIV-like
-    /// one without it.
-    #[arg(long)]
-    profile: Option<PathBuf>,
+    /// mounting, and the centre of mass it gives now, to compare (required: a geometry fitted
+    /// for another rover's track would be wrong for this one).
+    #[arg(long, required = true)]
+    profile: PathBuf,
     /// The accelerometer's turn-on bias, one standard deviation, in m/s^2 (its datasheet's
     /// bias repeatability): it moves every tilt reading between power-ups by bias / g rad, so
     /// it is part of each tip angle's uncertainty. The default is the simulator's IMU's.
@@ -50,8 +50,16 @@ pub enum GeometryCommandError {
     /// A recording is not a usable tilt test, or the tests give no geometry.
     #[error(transparent)]
     Measure(#[from] MeasureError),
+    /// A recording with samples left out.
+    #[error("{}: {what}: a tilt test must be whole; record it again", path.display())]
+    NotWhole {
+        /// The file.
+        path: PathBuf,
+        /// What was left out.
+        what: String,
+    },
     /// The output exists already.
-    #[error("{} exists: choose another --profile-out (nothing was written)", path.display())]
+    #[error("{} exists: choose another output file (nothing was written)", path.display())]
     Exists {
         /// The file.
         path: PathBuf,
@@ -71,7 +79,12 @@ pub enum GeometryCommandError {
 /// # Errors
 /// [`GeometryCommandError`] naming the file and what it lacks.
 pub fn run(args: Args) -> Result<(), GeometryCommandError> {
-    let (profile, _) = RoverProfile::load_or_shipped(args.profile.as_deref())?;
+    for out in [&args.profile_out, &args.json].into_iter().flatten() {
+        if out.exists() {
+            return Err(GeometryCommandError::Exists { path: out.clone() });
+        }
+    }
+    let profile = RoverProfile::load(&args.profile)?;
     let r = &profile.rover;
     let mount = ImuMount::from_rpy_deg(r.imu_rotation_rpy_deg.map(f64::from));
     let mut lifts = Vec::with_capacity(args.recordings.len());
@@ -100,20 +113,25 @@ pub fn run(args: Args) -> Result<(), GeometryCommandError> {
         lifts.len(),
         file_names(&args.recordings)
     );
+    // The profile's f32 lengths as written (0.6, not 0.6000000238418579).
+    let written = |x: f32| x.to_string().parse::<f64>().unwrap_or(f64::from(x));
     let fit = fit_geometry(
         &lifts,
-        f64::from(r.track_m),
-        f64::from(r.wheelbase_m),
-        [f64::from(r.com_forward_m()), f64::from(r.com_left_m())],
+        written(r.track_m),
+        written(r.wheelbase_m),
+        profile.guard_com_m(),
         source,
     )?;
-    let measured = rounded(&fit);
+    let measured = tipguard_profile::MeasuredGeometry {
+        imu_rotation_rpy_deg: r.imu_rotation_rpy_deg.map(f64::from),
+        ..rounded(&fit)
+    };
     report(&profile, &fit, &measured);
     if let Some(out) = &args.json {
         write_json(out, &lifts, &fit)?;
     }
     if let Some(out) = &args.profile_out {
-        write_profile(args.profile.as_deref(), out, &measured)?;
+        write_profile(&args.profile, out, &measured)?;
         println!(
             "wrote {}: the profile with [measured_geometry]",
             out.display()
@@ -123,11 +141,16 @@ pub fn run(args: Args) -> Result<(), GeometryCommandError> {
 }
 
 /// A recording as a trial: CSV (the project's or BorealTC's) or MCAP (a black box, a converted
-/// trial, a ROS 2 bag); what it left out is said.
+/// trial, a ROS 2 bag). One with samples left out (non-finite, out of order, from another
+/// publisher, or cut by a crash) is refused: a tilt test is short, and a gap in it could hide
+/// the lift.
 fn load(path: &Path) -> Result<Trial, GeometryCommandError> {
     let read = tipguard_blackbox::read_recording(path)?;
     if !read.is_whole() {
-        println!("{}: {}", path.display(), read.describe());
+        return Err(GeometryCommandError::NotWhole {
+            path: path.to_owned(),
+            what: read.describe(),
+        });
     }
     Ok(read.trial)
 }
@@ -179,7 +202,10 @@ fn report(
                 p.com_height_m.0, p.com_height_m.1, p.offset_m.0, p.offset_m.1
             );
         } else {
-            println!("{label}: not tested (the profile's {offset} offset is kept)");
+            println!(
+                "{label}: not tested (the profile's {offset} offset is kept, and the centre of \
+                 mass is taken no lower than the profile's, so these angles do not grow)"
+            );
         }
     };
     pair("left and right", fit.sideways, "left");
@@ -247,36 +273,48 @@ fn write_json(
 ) -> Result<(), GeometryCommandError> {
     let value = serde_json::json!({ "tests": lifts, "fit": fit });
     let text = serde_json::to_string_pretty(&value).unwrap_or_default() + "\n";
-    std::fs::write(out, text).map_err(|source| GeometryCommandError::Write {
-        path: out.to_owned(),
-        source,
-    })
+    write_new(out, &text)
 }
 
-/// The profile's text (the file's, or the shipped AsguardIV-like one's without one) with its
-/// `[measured_geometry]` table replaced by `measured`'s, checked by parsing it, written to a
-/// new file.
+/// Writes `text` to a file that must not exist yet (never overwrites, even one made since the
+/// check at the start).
+fn write_new(out: &Path, text: &str) -> Result<(), GeometryCommandError> {
+    use std::io::Write;
+    let fail = |source| GeometryCommandError::Write {
+        path: out.to_owned(),
+        source,
+    };
+    let mut file = std::fs::OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .open(out)
+        .map_err(|e| {
+            if e.kind() == std::io::ErrorKind::AlreadyExists {
+                GeometryCommandError::Exists {
+                    path: out.to_owned(),
+                }
+            } else {
+                fail(e)
+            }
+        })?;
+    file.write_all(text.as_bytes()).map_err(fail)
+}
+
+/// The profile's text with its `[measured_geometry]` table replaced by `measured`'s, checked
+/// by parsing it, written to a new file.
 fn write_profile(
-    profile: Option<&Path>,
+    profile: &Path,
     out: &Path,
     measured: &tipguard_profile::MeasuredGeometry,
 ) -> Result<(), GeometryCommandError> {
-    if out.exists() {
-        return Err(GeometryCommandError::Exists {
-            path: out.to_owned(),
-        });
-    }
-    let text = match profile {
-        Some(path) => tipguard_fileio::read_to_string(path, tipguard_fileio::MIB)
-            .map_err(ProfileError::from)?,
-        None => tipguard_profile::ASGUARD_TOML.to_owned(),
-    };
+    let text = tipguard_fileio::read_to_string(profile, tipguard_fileio::MIB)
+        .map_err(ProfileError::from)?;
     let mut kept = String::with_capacity(text.len() + 512);
     let mut skipping = false;
     for line in text.lines() {
-        let header = line.trim_start().starts_with('[');
-        if header {
-            skipping = line.trim() == "[measured_geometry]";
+        let code = line.split('#').next().unwrap_or_default().trim();
+        if code.starts_with('[') {
+            skipping = code == "[measured_geometry]";
         }
         if !skipping {
             kept.push_str(line);
@@ -291,8 +329,5 @@ fn write_profile(
         kept.trim_end()
     );
     RoverProfile::parse(&with, out)?;
-    std::fs::write(out, with).map_err(|source| GeometryCommandError::Write {
-        path: out.to_owned(),
-        source,
-    })
+    write_new(out, &with)
 }

@@ -103,7 +103,7 @@ fn a_folder_without_trials_is_an_error() {
         .unwrap();
     assert!(!out.status.success());
     assert!(
-        String::from_utf8_lossy(&out.stderr).contains("no trial CSV found"),
+        String::from_utf8_lossy(&out.stderr).contains("no trial file (CSV, or MCAP) found"),
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );

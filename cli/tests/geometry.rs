@@ -123,17 +123,29 @@ fn a_recording_that_is_no_tilt_test_or_an_unpaired_side_is_refused_by_name() {
         &[&drive],
     ));
     let csv = drive.join("flat_s1.csv");
-    let out = tipguard(&["geometry"], &[&csv]);
+    let rover = tipguard_tests::root().join("profiles/asguard.toml");
+    let out = tipguard(&["geometry", "--profile"], &[&rover, &csv]);
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("flat_s1.csv"), "{err}");
     let tests = dir.path().join("tests");
     ok(&tipguard(&["simulate", "--tilt-test", "--out"], &[&tests]));
-    let out = tipguard(&["geometry"], &[&tests.join("tilt_left.csv")]);
+    let out = tipguard(
+        &["geometry", "--profile"],
+        &[&rover, &tests.join("tilt_left.csv")],
+    );
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(
         err.contains("a tilt test toward left needs one toward right too"),
         "{err}"
+    );
+    // Without the rover's profile there is no track to fit for: refused.
+    let out = tipguard(&["geometry"], &[&tests.join("tilt_left.csv")]);
+    assert!(!out.status.success());
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("--profile"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
     );
 }

@@ -153,6 +153,9 @@ struct TipAxis {
 pub struct StabilityGuard {
     enabled: bool,
     axes: [TipAxis; 4],
+    /// The tip angles' uncertainty (rad, `tilt.tip_angle_uncertainty_deg`): every axis's
+    /// angle is judged less it, as the tilt guard judges each tip angle.
+    uncertainty_rad: f64,
     mount: ImuMount,
     mass_kg: f64,
     inertia: Matrix3<f64>,
@@ -198,6 +201,7 @@ impl StabilityGuard {
         StabilityGuard {
             enabled: config.enabled,
             axes,
+            uncertainty_rad: tilt.tip_angle_uncertainty_deg.to_radians(),
             mount: ImuMount::from_rpy_deg(tilt.imu_rotation_rpy_deg),
             mass_kg: config.mass_kg,
             inertia: Matrix3::from_diagonal(&Vector3::from(config.inertia_kgm2)),
@@ -243,7 +247,7 @@ impl StabilityGuard {
             // Signed angle from the normal to the force about the axis: positive while the
             // force line passes inside the polygon.
             let cross = a.normal.cross(&f_star).dot(&a.axis);
-            let theta = (-cross).atan2(a.normal.dot(&f_star));
+            let theta = (-cross).atan2(a.normal.dot(&f_star)) - self.uncertainty_rad;
             margin = margin.min(theta * (magnitude / weight).min(1.0));
         }
         margin
@@ -341,6 +345,34 @@ mod tests {
         assert!((f64::from(r.margin_rad) - tip).abs() < 1e-6, "{r:?}");
         assert_eq!(r.level, Level::Nominal);
         assert!((r.load_g - 1.0).abs() < 1e-6);
+    }
+
+    #[test]
+    fn the_tip_angles_uncertainty_shrinks_the_margin_as_it_does_the_tilt_guards() {
+        // A measured geometry's uncertainty: both physical guards judge by the tip angles less
+        // it, at rest on a slope alike.
+        let tilt = TiltConfig {
+            tip_angle_uncertainty_deg: 1.5,
+            ..crate::testing::round_tilt()
+        };
+        let config = StabilityConfig {
+            enabled: true,
+            use_gyro: false,
+            ..crate::testing::quick_stability()
+        };
+        let mut g = StabilityGuard::new(&config, &tilt);
+        let roll = 30f64.to_radians();
+        let f = [
+            0.0,
+            (roll.sin() * f64::from(G)) as f32,
+            (roll.cos() * f64::from(G)) as f32,
+        ];
+        let r = settle(&mut g, f, [0.0; 3], 50);
+        let expected = TipAngles::from_config(&tilt).margin_rad(roll, 0.0);
+        assert!(
+            (f64::from(r.margin_rad) - expected).abs() < 1e-6,
+            "{r:?} vs {expected}"
+        );
     }
 
     #[test]

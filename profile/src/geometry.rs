@@ -28,6 +28,9 @@ pub const PROFILE_KEYS: [&str; 10] = {
 
 /// How much larger than the profile's a tip angle of the policy's geometry may be, in degrees.
 pub const TIP_ANGLE_TOLERANCE_DEG: f64 = 0.5;
+/// The same for a profile with a measured geometry, whose uncertainty is already taken off
+/// each angle: only rounding (a policy file's lengths beside the profile's f32 ones).
+pub const MEASURED_TIP_ANGLE_TOLERANCE_DEG: f64 = 1e-4;
 
 /// A policy sets a rover key that its profile contradicts.
 #[derive(Debug, Clone, PartialEq, Error)]
@@ -139,23 +142,31 @@ impl RoverProfile {
     /// little low and a little off centre, each accepted alone, add up to a tip angle degrees
     /// larger than the rover's, and the guard would stop that much too late. So the four tip
     /// angles the tilt guard will judge by must not exceed the profile's by more than
-    /// [`TIP_ANGLE_TOLERANCE_DEG`] (a smaller one, more cautious, is the policy's to choose).
+    /// [`TIP_ANGLE_TOLERANCE_DEG`], or [`MEASURED_TIP_ANGLE_TOLERANCE_DEG`] for a measured
+    /// geometry (a smaller one, more cautious, is the policy's to choose).
     fn check_tip_angles(&self, config: &PolicyConfig) -> Result<(), ProfileConflict> {
         let degrees = |t: TipAngles| {
             [t.left_rad, t.right_rad, t.forward_rad, t.backward_rad].map(f64::to_degrees)
         };
         let policy = degrees(TipAngles::from_config(&config.tilt));
         let profile = degrees(self.guard_tip_angles());
+        // A typed-in geometry is a tape measure's, good to a centimetre: half a degree of
+        // slack. A measured one already gives its uncertainty, taken off every angle: none.
+        let slack = if self.measured_geometry.is_some() {
+            MEASURED_TIP_ANGLE_TOLERANCE_DEG
+        } else {
+            TIP_ANGLE_TOLERANCE_DEG
+        };
         let optimistic = policy
             .iter()
             .zip(&profile)
-            .any(|(p, q)| p.is_nan() || p - q > TIP_ANGLE_TOLERANCE_DEG);
+            .any(|(p, q)| p.is_nan() || p - q > slack);
         if optimistic {
             return Err(ProfileConflict {
                 key: "tilt.track_m, tilt.wheelbase_m and tilt.com_* (the tip angles left, right, forward, backward)",
                 policy: policy.to_vec(),
                 profile: profile.to_vec(),
-                tolerance: TIP_ANGLE_TOLERANCE_DEG,
+                tolerance: slack,
                 unit: "deg of tip angle above the rover's",
                 profile_name: self.name.clone(),
             });
@@ -324,7 +335,8 @@ mod tests {
     fn measured_asguard() -> RoverProfile {
         let text = format!(
             "{}\n[measured_geometry]\ncom_height_m = 0.29\ncom_forward_m = 0.01\n\
-             com_left_m = -0.02\ntip_angle_uncertainty_deg = 0.6\nsource = \"test\"\n",
+             com_left_m = -0.02\ntip_angle_uncertainty_deg = 0.6\nsource = \"test\"\n\
+             track_m = 0.5\nwheelbase_m = 0.6\nimu_rotation_rpy_deg = [0.0, 0.0, 0.0]\n",
             crate::ASGUARD_TOML
         );
         RoverProfile::parse(&text, std::path::Path::new("measured.toml")).unwrap()
@@ -369,6 +381,54 @@ mod tests {
     }
 
     #[test]
+    fn with_a_measured_geometry_no_policy_judges_by_larger_angles_than_measured() {
+        // Each key within its tolerance (1 cm of height) used to be accepted when the tip
+        // angles rose by less than 0.5 deg: enough to spend the measurement's uncertainty.
+        let profile = measured_asguard();
+        let text = "extends = \"defaults\"\n[tilt]\ncom_height_m = 0.285\n\
+                    com_forward_m = 0.01\ncom_left_m = -0.02\ntip_angle_uncertainty_deg = 0.6\n";
+        let loaded = PolicyConfig::parse(text).unwrap();
+        let mut config = loaded.config.clone();
+        let e = profile
+            .apply_to(&mut config, &loaded.defaulted)
+            .unwrap_err();
+        assert!(e.key.contains("tip angles"), "{e}");
+        // A more cautious one (a higher centre of mass) is still the policy's to choose.
+        let text = text.replace("0.285", "0.295");
+        let loaded = PolicyConfig::parse(&text).unwrap();
+        let mut config = loaded.config.clone();
+        profile.apply_to(&mut config, &loaded.defaulted).unwrap();
+    }
+
+    #[test]
+    fn a_measured_geometry_is_refused_once_the_rover_it_was_measured_on_changes() {
+        // Re-taping the track after the measurement moves every sideways angle the measured
+        // centre of mass gives (0.50 to 0.52 m: about 1 deg): measure again.
+        for (from, to) in [
+            ("track_m = 0.50", "track_m = 0.52"),
+            ("wheelbase_m = 0.60", "wheelbase_m = 0.62"),
+            (
+                "imu_rotation_rpy_deg = [0.0, 0.0, 0.0]",
+                "imu_rotation_rpy_deg = [0.0, 0.0, 10.0]",
+            ),
+        ] {
+            let base = format!(
+                "{}\n[measured_geometry]\ncom_height_m = 0.29\ncom_forward_m = 0.01\n\
+                 com_left_m = -0.02\ntip_angle_uncertainty_deg = 0.6\nsource = \"test\"\n\
+                 track_m = 0.5\nwheelbase_m = 0.6\nimu_rotation_rpy_deg = [0.0, 0.0, 0.0]\n",
+                crate::ASGUARD_TOML
+            );
+            let changed = base.replacen(from, to, 1);
+            assert_ne!(changed, base, "{from}");
+            let result = RoverProfile::parse(&changed, std::path::Path::new("m.toml"));
+            assert!(
+                matches!(result, Err(crate::ProfileError::MeasuredOnAnother { .. })),
+                "{from}: {result:?}"
+            );
+        }
+    }
+
+    #[test]
     fn a_measured_geometry_outside_the_rover_is_refused_by_name() {
         for (from, to, key) in [
             (
@@ -389,7 +449,8 @@ mod tests {
         ] {
             let text = format!(
                 "{}\n[measured_geometry]\ncom_height_m = 0.29\ncom_forward_m = 0.01\n\
-                 com_left_m = -0.02\ntip_angle_uncertainty_deg = 0.6\nsource = \"test\"\n",
+                 com_left_m = -0.02\ntip_angle_uncertainty_deg = 0.6\nsource = \"test\"\n\
+                 track_m = 0.5\nwheelbase_m = 0.6\nimu_rotation_rpy_deg = [0.0, 0.0, 0.0]\n",
                 crate::ASGUARD_TOML
             )
             .replace(from, to);

@@ -16,7 +16,9 @@ mod geometry;
 pub mod measure;
 mod rover;
 
-pub use geometry::{PROFILE_KEYS, ProfileConflict, TIP_ANGLE_TOLERANCE_DEG};
+pub use geometry::{
+    MEASURED_TIP_ANGLE_TOLERANCE_DEG, PROFILE_KEYS, ProfileConflict, TIP_ANGLE_TOLERANCE_DEG,
+};
 pub use measure::{MeasuredGeometry, TipDirection};
 pub use rover::RoverConfig;
 
@@ -73,7 +75,8 @@ impl StoppingModel {
     }
 }
 
-/// One rover: its name, mechanics, IMU rate and stopping model.
+/// One rover: its name, mechanics, IMU rate and stopping model, and its centre of mass as
+/// measured on a tilt table where it has been.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RoverProfile {
@@ -105,6 +108,23 @@ pub enum ProfileError {
         path: PathBuf,
         /// The TOML parser's reason, with the line.
         message: String,
+    },
+    /// The measured geometry was measured on another rover than the profile now describes.
+    #[error(
+        "{}: [measured_geometry] was measured with `{key}` = {measured:?}, but the profile now \
+         gives {rover:?}: the measured centre of mass does not hold for it; measure again \
+         (`tipguard geometry`) or remove [measured_geometry]",
+        path.display()
+    )]
+    MeasuredOnAnother {
+        /// The file (`<text>` for a string).
+        path: PathBuf,
+        /// The rover key that changed.
+        key: &'static str,
+        /// Its value at the measurement.
+        measured: Vec<f64>,
+        /// Its value now.
+        rover: Vec<f64>,
     },
     /// A value is outside the range that makes a physical rover.
     #[error("{}: `{key}` = {value} is outside {range}", path.display())]
@@ -382,6 +402,33 @@ impl RoverProfile {
             half_track,
             "[-track/2, track/2]",
         ));
+        if let Some(m) = &self.measured_geometry {
+            let same = |a: f64, b: f64| (a - b).abs() <= 1e-6 * b.abs().max(1.0);
+            let rover_mount = r.imu_rotation_rpy_deg.map(f64::from);
+            let tied: [(&'static str, Vec<f64>, Vec<f64>); 3] = [
+                ("rover.track_m", vec![m.track_m], vec![f64::from(r.track_m)]),
+                (
+                    "rover.wheelbase_m",
+                    vec![m.wheelbase_m],
+                    vec![f64::from(r.wheelbase_m)],
+                ),
+                (
+                    "rover.imu_rotation_rpy_deg",
+                    m.imu_rotation_rpy_deg.to_vec(),
+                    rover_mount.to_vec(),
+                ),
+            ];
+            for (key, measured, rover) in tied {
+                if measured.iter().zip(&rover).any(|(&a, &b)| !same(a, b)) {
+                    return Err(ProfileError::MeasuredOnAnother {
+                        path: path.to_owned(),
+                        key,
+                        measured,
+                        rover,
+                    });
+                }
+            }
+        }
         for (key, value, lo, hi, range) in checks {
             // NaN fails both comparisons' negation: `!(lo <= v && v <= hi)`.
             if !(lo <= value && value <= hi) {

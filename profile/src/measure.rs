@@ -1,4 +1,5 @@
-//! The rover's tip angles and centre of mass measured on a tilt table, from the IMU alone.
+//! The rover's tip angles and centre of mass measured on a tilt table, from the rover's own IMU
+//! recordings (and its track and wheelbase, measured with a tape).
 //!
 //! The test (deploy/GEOMETRY.md gives the procedure): the rover stands braked on a table that
 //! tilts slowly (at most 1 deg/s near the tip angle) until the wheels on the high side lift
@@ -135,8 +136,8 @@ pub enum MeasureError {
     /// The lift came at a tilt no rover tips at.
     #[error(
         "{name}: the lift came at {tilt_deg:.1} deg toward {direction}: a tilt test tips \
-         between {MIN_TIP_DEG} and {MAX_TIP_DEG} deg (was the rover level on the table when \
-         the recording began?)"
+         between {MIN_TIP_DEG} and {MAX_TIP_DEG} deg (is the profile's IMU mounting, \
+         `imu_rotation_rpy_deg`, right?)"
     )]
     ImplausibleAngle {
         /// The recording.
@@ -160,6 +161,25 @@ pub enum MeasureError {
     /// No tests at all.
     #[error("no tilt tests: give at least a left and a right one, or a forward and a backward one")]
     NoTests,
+    /// More than one fall in one recording.
+    #[error(
+        "{name}: more than one fall (the rover turned fast twice, {first_s:.1} s and {second_s:.1} \
+         s in): record each tilt test on its own, from the level table to one fall"
+    )]
+    TwoFalls {
+        /// The recording.
+        name: String,
+        /// The earlier fast turn, s from the first sample.
+        first_s: f64,
+        /// The later one.
+        second_s: f64,
+    },
+    /// An accelerometer bias that is not a standard deviation.
+    #[error("an accelerometer bias of {value} m/s^2: it must be a finite number, at least 0")]
+    Bias {
+        /// What was given.
+        value: f64,
+    },
 }
 
 /// The least the table may turn, in deg/s, before the lift: a table that stands still gives no
@@ -221,6 +241,11 @@ pub fn lift_angle(
     mount: &ImuMount,
     accel_bias_mps2: f64,
 ) -> Result<LiftAngle, MeasureError> {
+    if !(accel_bias_mps2.is_finite() && accel_bias_mps2 >= 0.0) {
+        return Err(MeasureError::Bias {
+            value: accel_bias_mps2,
+        });
+    }
     let n = samples.len().min(stamps_ns.len());
     let seconds = match (stamps_ns.first(), stamps_ns.get(n.wrapping_sub(1))) {
         (Some(&a), Some(&b)) if n > 1 => b.saturating_sub(a) as f64 * 1e-9,
@@ -305,13 +330,39 @@ pub fn lift_angle(
     while lift > base_end && rate(lift) - table > noise {
         lift -= 1;
     }
+    // One fall a recording: a turn about either axis at half the fall's rate or more, before
+    // it (and more than 0.5 s before its start) or more than 2 s after its fastest moment (a
+    // caught rover's swing), is another fall or a table tilted by hand, not a tilt test.
+    let fall_rate = rate(peak).abs();
+    let quiet_from = index_at(t[first_fast] - 0.5);
+    let quiet_after = index_at(t[peak] + 2.0);
+    if let Some(other) = (0..quiet_from)
+        .chain(quiet_after..n)
+        .find(|&i| rates[i][0].abs().max(rates[i][1].abs()) >= 0.5 * fall_rate)
+    {
+        let (a, b) = if other < peak {
+            (t[other], t[peak])
+        } else {
+            (t[peak], t[other])
+        };
+        return Err(MeasureError::TwoFalls {
+            name: name.to_owned(),
+            first_s: a,
+            second_s: b,
+        });
+    }
     // The lift lies between the last sample that turned with the table and the first that
     // turned clearly faster (a rover's tyres and contacts give a little before it tips): the
     // middle of the two, the tilt there carried from the 2 s before them along the table's
     // rate, with the interval as a uniform uncertainty.
     let line_start = index_at(t[lift] - LINE_S).min(lift.saturating_sub(2));
+    // The tilt is carried along the rate the gyro measured over those 2 s, not the table's
+    // rate judged earlier: a table that slowed (an operator easing off, a winch under load)
+    // would otherwise read high.
+    let mut near: Vec<f64> = (line_start..=lift).map(rate).collect();
+    let near_rate = median(&mut near);
     let at = 0.5 * (t[lift] + t[first_fast]);
-    let (angle, line_sigma) = ramp_at(&t[line_start..=lift], line_start, at, table, &toward);
+    let (angle, line_sigma) = ramp_at(&t[line_start..=lift], line_start, at, near_rate, &toward);
     let tilt_deg = angle.to_degrees();
     if !(MIN_TIP_DEG..=MAX_TIP_DEG).contains(&tilt_deg) {
         return Err(MeasureError::ImplausibleAngle {
@@ -320,8 +371,8 @@ pub fn lift_angle(
             tilt_deg,
         });
     }
-    let timing = table * (t[first_fast] - t[lift]).max(dt) / 12f64.sqrt();
-    let bias = accel_bias_mps2.abs() / tipguard_policies::STANDARD_GRAVITY_MPS2;
+    let timing = near_rate * (t[first_fast] - t[lift]).max(dt) / 12f64.sqrt();
+    let bias = accel_bias_mps2 / tipguard_policies::STANDARD_GRAVITY_MPS2;
     Ok(LiftAngle {
         name: name.to_owned(),
         direction,
@@ -369,8 +420,8 @@ fn ramp_at(t: &[f64], first: usize, at: f64, rate: f64, y: &impl Fn(usize) -> f6
     (mean, (var / effective).sqrt())
 }
 
-/// One side's tip angle from all its tests: their mean weighted by their uncertainties, with
-/// the larger of the propagated uncertainty and the tests' own scatter.
+/// One side's tip angle from all its tests: their mean, with the larger of the least certain
+/// test's uncertainty and the tests' spread (their standard deviation).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct SideAngle {
     /// The side.
@@ -422,8 +473,15 @@ pub struct MeasuredGeometry {
     /// How uncertain the tip angles of this geometry are, in degrees: two standard
     /// uncertainties of the least certain side.
     pub tip_angle_uncertainty_deg: f64,
-    /// Where the figures come from: the tests, the command and the date.
+    /// Where the figures come from: the tests and the command.
     pub source: String,
+    /// The track the centre of mass was fitted for, in m: the profile's `rover.track_m` at
+    /// the measurement. A profile whose track has changed since is refused: measure again.
+    pub track_m: f64,
+    /// The wheelbase it was fitted for, in m (`rover.wheelbase_m` then).
+    pub wheelbase_m: f64,
+    /// The IMU's mounting the tilt was read with (`rover.imu_rotation_rpy_deg` then), deg.
+    pub imu_rotation_rpy_deg: [f64; 3],
 }
 
 impl MeasuredGeometry {
@@ -444,8 +502,9 @@ impl MeasuredGeometry {
 /// tape): each pair of opposite sides gives a height and an offset; the guard judges by the
 /// higher of the two heights (the smaller tip angles: with one height for both pairs, the
 /// formula then gives the other pair angles below those measured, never above), each pair's
-/// offset, and an axis without a pair keeps `unmeasured` (the profile's offsets, forward and
-/// left). The uncertainty is two standard uncertainties of the least certain side.
+/// offset; an axis without a pair keeps `typed`'s offset (the profile's centre of mass: height,
+/// forward, left) and the height is at least `typed`'s, so that axis's angles never exceed
+/// the profile's. The uncertainty is two standard uncertainties of the least certain side.
 ///
 /// # Errors
 /// [`MeasureError::NoTests`] without tests; [`MeasureError::Unpaired`] for a side tested
@@ -454,9 +513,10 @@ pub fn fit_geometry(
     lifts: &[LiftAngle],
     track_m: f64,
     wheelbase_m: f64,
-    unmeasured: [f64; 2],
+    typed: [f64; 3],
     source: String,
 ) -> Result<GeometryFit, MeasureError> {
+    let unmeasured = [typed[1], typed[2]];
     let sides: Vec<SideAngle> = TipDirection::ALL
         .iter()
         .filter_map(|&d| side_angle(d, lifts))
@@ -475,10 +535,20 @@ pub fn fit_geometry(
     let sideways = pair(TipDirection::Left, TipDirection::Right, track_m)?;
     let fore_aft = pair(TipDirection::Forward, TipDirection::Backward, wheelbase_m)?;
     let heights = [sideways, fore_aft].into_iter().flatten();
-    let Some(com_height_m) = heights.map(|p| p.com_height_m.0).reduce(f64::max) else {
+    let Some(measured_height) = heights.map(|p| p.com_height_m.0).reduce(f64::max) else {
         return Err(MeasureError::NoTests);
     };
+    // An axis without its pair is judged by no test: its angles must not grow from the other
+    // pair's height, so the height is at least the profile's there.
+    let com_height_m = if sideways.is_none() || fore_aft.is_none() {
+        measured_height.max(typed[0])
+    } else {
+        measured_height
+    };
     let sigma = sides.iter().map(|s| s.sigma_rad).fold(0.0, f64::max);
+    if !sigma.is_finite() {
+        return Err(MeasureError::NoTests);
+    }
     // Rounded up to a hundredth of a degree, so the file's figure is never less than the fit's.
     let uncertainty_deg = (2.0 * sigma.to_degrees() * 100.0).ceil() / 100.0;
     Ok(GeometryFit {
@@ -488,6 +558,9 @@ pub fn fit_geometry(
             com_left_m: sideways.map_or(unmeasured[1], |p| p.offset_m.0),
             tip_angle_uncertainty_deg: uncertainty_deg,
             source,
+            track_m,
+            wheelbase_m,
+            imu_rotation_rpy_deg: [0.0; 3],
         },
         sides,
         sideways,
@@ -500,29 +573,21 @@ fn side_angle(direction: TipDirection, lifts: &[LiftAngle]) -> Option<SideAngle>
     if of.is_empty() {
         return None;
     }
-    let weights: Vec<f64> = of
-        .iter()
-        .map(|l| 1.0 / l.sigma_rad.max(1e-6).powi(2))
-        .collect();
-    let total: f64 = weights.iter().sum();
-    let mean = of
-        .iter()
-        .zip(&weights)
-        .map(|(l, w)| l.angle_rad * w)
-        .sum::<f64>()
-        / total;
-    let propagated = total.sqrt().recip();
     let k = of.len() as f64;
-    let scatter = if of.len() > 1 {
-        let var = of.iter().map(|l| (l.angle_rad - mean).powi(2)).sum::<f64>() / (k - 1.0);
-        (var / k).sqrt()
+    let mean = of.iter().map(|l| l.angle_rad).sum::<f64>() / k;
+    let own = of.iter().map(|l| l.sigma_rad).fold(0.0, f64::max);
+    // The tests' spread is the rover's own variation from one test to the next (its contacts,
+    // its tyres, the IMU's turn-on bias): the guard must hold for the next test, so the side's
+    // uncertainty is that spread itself, not the spread of the mean.
+    let spread = if of.len() > 1 {
+        (of.iter().map(|l| (l.angle_rad - mean).powi(2)).sum::<f64>() / (k - 1.0)).sqrt()
     } else {
         0.0
     };
     Some(SideAngle {
         direction,
         angle_rad: mean,
-        sigma_rad: propagated.max(scatter),
+        sigma_rad: own.max(spread),
         tests: of.len(),
     })
 }
@@ -590,6 +655,37 @@ mod tests {
             samples.push(s.map(|x| x as f32));
         }
         (stamps, samples)
+    }
+
+    /// A recording toward `side` from per-sample turn rates (deg/s, 100 Hz).
+    fn from_rates(side: TipDirection, rates: &[f64]) -> (Vec<u64>, Vec<[f32; 6]>) {
+        let (axis, sign) = side.axis_sign();
+        let mut tilt = 0.0f64;
+        let (mut stamps, mut samples) = (Vec::new(), Vec::new());
+        for (i, &rate) in rates.iter().enumerate() {
+            tilt += rate * 0.01;
+            let (a, w) = (tilt.to_radians() * sign, rate.to_radians() * sign);
+            let s = if axis == 0 {
+                [0.0, G * a.sin(), G * a.cos(), w, 0.0, 0.0]
+            } else {
+                [-G * a.sin(), 0.0, G * a.cos(), 0.0, w, 0.0]
+            };
+            stamps.push(i as u64 * NS);
+            samples.push(s.map(|x| x as f32));
+        }
+        (stamps, samples)
+    }
+
+    /// `n` samples at `rate` deg/s.
+    fn steady(rate: f64, n: usize) -> Vec<f64> {
+        vec![rate; n]
+    }
+
+    /// A fall: the rate doubling every 0.1 s from `from`, 1.5 s.
+    fn fall(from: f64) -> Vec<f64> {
+        (1..=150)
+            .map(|k| from * 2f64.powf(k as f64 / 10.0))
+            .collect()
     }
 
     fn level() -> ImuMount {
@@ -698,7 +794,7 @@ mod tests {
             .iter()
             .map(|&d| exact(d, &truth, 0.1))
             .collect();
-        let fit = fit_geometry(&lifts, 0.5, 0.6, [0.0, 0.0], "test".into()).unwrap();
+        let fit = fit_geometry(&lifts, 0.5, 0.6, [0.3, 0.0, 0.0], "test".into()).unwrap();
         let m = &fit.measured;
         assert!((m.com_height_m - 0.28).abs() < 1e-9);
         assert!((m.com_forward_m - 0.03).abs() < 1e-9);
@@ -722,7 +818,7 @@ mod tests {
             exact(TipDirection::Forward, &fore, 0.1),
             exact(TipDirection::Backward, &fore, 0.1),
         ];
-        let fit = fit_geometry(&lifts, 0.5, 0.6, [0.0, 0.0], "test".into()).unwrap();
+        let fit = fit_geometry(&lifts, 0.5, 0.6, [0.3, 0.0, 0.0], "test".into()).unwrap();
         assert!((fit.measured.com_height_m - 0.30).abs() < 1e-9);
         // Every angle the guard judges by is at most the measured one.
         let judged = fit.measured.tip_angles(0.5, 0.6);
@@ -743,7 +839,7 @@ mod tests {
             exact(TipDirection::Right, &truth, 0.1),
             exact(TipDirection::Forward, &truth, 0.1),
         ];
-        let e = fit_geometry(&lifts, 0.5, 0.6, [0.0, 0.0], String::new()).unwrap_err();
+        let e = fit_geometry(&lifts, 0.5, 0.6, [0.3, 0.0, 0.0], String::new()).unwrap_err();
         assert_eq!(
             e,
             MeasureError::Unpaired {
@@ -752,11 +848,11 @@ mod tests {
             }
         );
         assert_eq!(
-            fit_geometry(&[], 0.5, 0.6, [0.0, 0.0], String::new()).unwrap_err(),
+            fit_geometry(&[], 0.5, 0.6, [0.3, 0.0, 0.0], String::new()).unwrap_err(),
             MeasureError::NoTests
         );
         // One pair: the other axis keeps the profile's offset.
-        let fit = fit_geometry(&lifts[..2], 0.5, 0.6, [0.011, 0.0], String::new()).unwrap();
+        let fit = fit_geometry(&lifts[..2], 0.5, 0.6, [0.3, 0.011, 0.0], String::new()).unwrap();
         assert_eq!(fit.measured.com_forward_m, 0.011);
         assert!(fit.fore_aft.is_none());
     }
@@ -773,8 +869,71 @@ mod tests {
         b.angle_rad += 0.5f64.to_radians();
         let side = side_angle(TipDirection::Left, &[a.clone(), b.clone()]).unwrap();
         assert!((side.angle_rad - 0.5 * (a.angle_rad + b.angle_rad)).abs() < 1e-12);
-        // Two tests 1 deg apart: a standard error of 0.5 deg, not the 0.007 each claims.
-        assert!((side.sigma_rad.to_degrees() - 0.5).abs() < 1e-9);
+        // Two tests 1 deg apart: the rover's own spread between tests, 0.71 deg (their
+        // standard deviation), not the 0.007 each claims nor the 0.5 of their mean: the guard
+        // must hold for the next test too.
+        assert!((side.sigma_rad.to_degrees() - 0.5f64.sqrt()).abs() < 1e-9);
         assert_eq!(side.tests, 2);
+    }
+
+    #[test]
+    fn a_table_that_slows_before_the_lift_is_read_at_its_last_rate_not_high() {
+        // 0.5 deg/s to 39.7 deg, then 0.1 deg/s for 3 s to 40 deg, where it tips: the tilt
+        // carried at the earlier 0.5 deg/s would read about 0.5 deg high.
+        let mut rates = steady(0.0, 200);
+        rates.extend(steady(0.5, (39.7 / 0.5 * 100.0) as usize));
+        rates.extend(steady(0.1, 300));
+        rates.extend(fall(0.1));
+        let (t, s) = from_rates(TipDirection::Right, &rates);
+        let lift = lift_angle("slowing", &t, &s, &level(), 0.0).unwrap();
+        let err = lift.angle_rad.to_degrees() - 40.0;
+        assert!(err.abs() < 0.05, "{err} deg off");
+    }
+
+    #[test]
+    fn a_recording_with_two_falls_is_refused() {
+        let mut rates = steady(0.0, 200);
+        rates.extend(steady(0.5, 7600)); // to 38 deg
+        rates.extend(fall(0.5)); // the first fall, caught
+        rates.extend(steady(0.0, 200));
+        rates.extend(steady(0.5, 1200));
+        rates.extend(fall(0.5)); // and a second one
+        let (t, s) = from_rates(TipDirection::Right, &rates);
+        let result = lift_angle("twice", &t, &s, &level(), 0.0);
+        assert!(
+            matches!(result, Err(MeasureError::TwoFalls { .. })),
+            "{result:?}"
+        );
+    }
+
+    #[test]
+    fn a_bias_that_is_not_a_number_is_refused() {
+        let (t, s) = recording(TipDirection::Right, 40.0, 0.5);
+        for bias in [f64::NAN, -0.1, f64::INFINITY] {
+            let result = lift_angle("bias", &t, &s, &level(), bias);
+            assert!(
+                matches!(result, Err(MeasureError::Bias { .. })),
+                "{bias}: {result:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn one_pair_never_raises_the_untested_axis_above_the_profiles_angles() {
+        // Sideways tests say the centre of mass is lower than the profile's 0.30 m: the
+        // untested fore-aft angles must not grow from it.
+        let measured = TipAngles::new(0.5, 0.6, 0.27, 0.0, 0.0);
+        let lifts = [
+            exact(TipDirection::Left, &measured, 0.1),
+            exact(TipDirection::Right, &measured, 0.1),
+        ];
+        let typed = [0.30, 0.0, 0.0];
+        let fit = fit_geometry(&lifts, 0.5, 0.6, typed, String::new()).unwrap();
+        let judged = fit.measured.tip_angles(0.5, 0.6);
+        let formula = TipAngles::new(0.5, 0.6, 0.30, 0.0, 0.0);
+        assert!(judged.forward_rad <= formula.forward_rad + 1e-12);
+        assert!(judged.backward_rad <= formula.backward_rad + 1e-12);
+        // The tested pair is judged at most as measured.
+        assert!(judged.left_rad <= measured.left_rad + 1e-12);
     }
 }

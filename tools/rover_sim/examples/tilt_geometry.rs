@@ -42,7 +42,7 @@ fn main() {
         &lifts,
         f64::from(cfg.track_m),
         f64::from(cfg.wheelbase_m),
-        [f64::from(cfg.com_forward_m()), f64::from(cfg.com_left_m())],
+        [cfg.com_height_m(), cfg.com_forward_m(), cfg.com_left_m()].map(f64::from),
         "example".into(),
     )
     .unwrap_or_else(|e| panic!("{e}"));

@@ -55,9 +55,9 @@ fn the_measured_tip_angles_are_the_physics_within_their_uncertainty_and_never_ab
         }
         let track = f64::from(cfg.track_m);
         let base = f64::from(cfg.wheelbase_m);
-        let unmeasured = [0.0, 0.0];
-        let fit = fit_geometry(&lifts, track, base, unmeasured, String::new()).unwrap();
-        let physics = fit_geometry(&truths, track, base, unmeasured, String::new()).unwrap();
+        let typed = [f64::from(cfg.com_height_m()), 0.0, 0.0];
+        let fit = fit_geometry(&lifts, track, base, typed, String::new()).unwrap();
+        let physics = fit_geometry(&truths, track, base, typed, String::new()).unwrap();
         let (m, p) = (&fit.measured, &physics.measured);
         // The centre of mass the physics' own tip angles imply, to within 1.5 cm high and
         // 1 cm off centre, and on the right side of the centre.
