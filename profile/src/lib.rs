@@ -122,9 +122,9 @@ pub enum ProfileError {
         /// The rover key that changed.
         key: &'static str,
         /// Its value at the measurement.
-        measured: Vec<f64>,
+        measured: Box<[f64]>,
         /// Its value now.
-        rover: Vec<f64>,
+        rover: Box<[f64]>,
     },
     /// A value is outside the range that makes a physical rover.
     #[error("{}: `{key}` = {value} is outside {range}", path.display())]
@@ -423,8 +423,8 @@ impl RoverProfile {
                     return Err(ProfileError::MeasuredOnAnother {
                         path: path.to_owned(),
                         key,
-                        measured,
-                        rover,
+                        measured: measured.into(),
+                        rover: rover.into(),
                     });
                 }
             }
