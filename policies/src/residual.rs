@@ -29,6 +29,22 @@ pub struct Residual<const F: usize = AXES> {
     pub mae_ratio: [f32; F],
 }
 
+impl<const F: usize> Residual<F> {
+    /// The largest finite MSE or MAE ratio over the axes (0 when none is finite): the
+    /// learned detector's score of this forecast, 1 at its threshold.
+    ///
+    /// # Real-time
+    /// Does not allocate, lock or block.
+    pub fn largest_ratio(&self) -> f32 {
+        self.mse_ratio
+            .iter()
+            .chain(&self.mae_ratio)
+            .copied()
+            .filter(|v| v.is_finite())
+            .fold(0.0f32, f32::max)
+    }
+}
+
 /// Why a [`ResidualScorer`] cannot be built.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ScorerBuildError {

@@ -331,15 +331,19 @@ mod tests {
         config.validate().unwrap();
     }
 
-    /// The shipped AsguardIV-like profile with a tilt-table measurement.
-    fn measured_asguard() -> RoverProfile {
-        let text = format!(
+    /// The shipped AsguardIV-like profile's text with a tilt-table measurement.
+    fn measured_text() -> String {
+        format!(
             "{}\n[measured_geometry]\ncom_height_m = 0.29\ncom_forward_m = 0.01\n\
              com_left_m = -0.02\ntip_angle_uncertainty_deg = 0.6\nsource = \"test\"\n\
              track_m = 0.5\nwheelbase_m = 0.6\nimu_rotation_rpy_deg = [0.0, 0.0, 0.0]\n",
             crate::ASGUARD_TOML
-        );
-        RoverProfile::parse(&text, std::path::Path::new("measured.toml")).unwrap()
+        )
+    }
+
+    /// The profile of [`measured_text`].
+    fn measured_asguard() -> RoverProfile {
+        RoverProfile::parse(&measured_text(), std::path::Path::new("measured.toml")).unwrap()
     }
 
     #[test]
@@ -412,12 +416,7 @@ mod tests {
                 "imu_rotation_rpy_deg = [0.0, 0.0, 10.0]",
             ),
         ] {
-            let base = format!(
-                "{}\n[measured_geometry]\ncom_height_m = 0.29\ncom_forward_m = 0.01\n\
-                 com_left_m = -0.02\ntip_angle_uncertainty_deg = 0.6\nsource = \"test\"\n\
-                 track_m = 0.5\nwheelbase_m = 0.6\nimu_rotation_rpy_deg = [0.0, 0.0, 0.0]\n",
-                crate::ASGUARD_TOML
-            );
+            let base = measured_text();
             let changed = base.replacen(from, to, 1);
             assert_ne!(changed, base, "{from}");
             let result = RoverProfile::parse(&changed, std::path::Path::new("m.toml"));
@@ -447,13 +446,7 @@ mod tests {
                 "measured_geometry.com_height_m",
             ),
         ] {
-            let text = format!(
-                "{}\n[measured_geometry]\ncom_height_m = 0.29\ncom_forward_m = 0.01\n\
-                 com_left_m = -0.02\ntip_angle_uncertainty_deg = 0.6\nsource = \"test\"\n\
-                 track_m = 0.5\nwheelbase_m = 0.6\nimu_rotation_rpy_deg = [0.0, 0.0, 0.0]\n",
-                crate::ASGUARD_TOML
-            )
-            .replace(from, to);
+            let text = measured_text().replace(from, to);
             let e = RoverProfile::parse(&text, std::path::Path::new("m.toml")).unwrap_err();
             assert!(
                 matches!(e, crate::ProfileError::Range { key: k, .. } if k == key),

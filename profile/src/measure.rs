@@ -627,37 +627,17 @@ mod tests {
     /// A quiet tilt test toward `side` at 100 Hz: level for 2 s, the table at `rate_deg_s`
     /// until the tilt reaches `tip_deg`, then a fall whose rate doubles every 0.1 s, 1.5 s.
     fn recording(side: TipDirection, tip_deg: f64, rate_deg_s: f64) -> (Vec<u64>, Vec<[f32; 6]>) {
-        let (axis, sign) = side.axis_sign();
-        let mut tilt = 0.0f64;
-        let (mut stamps, mut samples) = (Vec::new(), Vec::new());
-        let mut falling = 0usize;
-        for i in 0.. {
-            let rate = if i < 200 {
-                0.0
-            } else if tilt < tip_deg {
-                rate_deg_s
-            } else {
-                falling += 1;
-                rate_deg_s * 2f64.powf(falling as f64 / 10.0)
-            };
-            if falling > 150 {
-                break;
-            }
-            tilt += rate * 0.01;
-            let (a, w) = (tilt.to_radians() * sign, rate.to_radians() * sign);
-            // Roll a: f = g (0, sin a, cos a); pitch a: f = g (-sin a, 0, cos a).
-            let s = if axis == 0 {
-                [0.0, G * a.sin(), G * a.cos(), w, 0.0, 0.0]
-            } else {
-                [-G * a.sin(), 0.0, G * a.cos(), 0.0, w, 0.0]
-            };
-            stamps.push(i as u64 * NS);
-            samples.push(s.map(|x| x as f32));
-        }
-        (stamps, samples)
+        let mut rates = steady(0.0, 200);
+        rates.extend(steady(
+            rate_deg_s,
+            (tip_deg / (rate_deg_s * 0.01)).ceil() as usize,
+        ));
+        rates.extend(fall(rate_deg_s));
+        from_rates(side, &rates)
     }
 
-    /// A recording toward `side` from per-sample turn rates (deg/s, 100 Hz).
+    /// A recording toward `side` from per-sample turn rates (deg/s, 100 Hz): roll a gives
+    /// f = g (0, sin a, cos a), pitch a gives f = g (-sin a, 0, cos a).
     fn from_rates(side: TipDirection, rates: &[f64]) -> (Vec<u64>, Vec<[f32; 6]>) {
         let (axis, sign) = side.axis_sign();
         let mut tilt = 0.0f64;

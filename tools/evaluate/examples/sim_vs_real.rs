@@ -144,14 +144,7 @@ fn scores(model: &ModelFile, config: &PolicyConfig, trials: &[Trial], threads: u
             };
             let o = tick.on_sample(&imu, 1_000_000_000 + stamp_ns, 0, &mut NoClock);
             if let Some(r) = o.residual {
-                let ratio = r
-                    .mse_ratio
-                    .iter()
-                    .chain(&r.mae_ratio)
-                    .copied()
-                    .filter(|v| v.is_finite())
-                    .fold(0.0f32, f32::max);
-                out.push(f64::from(ratio));
+                out.push(f64::from(r.largest_ratio()));
             }
         }
         out

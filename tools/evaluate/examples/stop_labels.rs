@@ -101,14 +101,7 @@ fn features(model: &ModelFile, config: &PolicyConfig, entry: &DatasetEntry) -> R
             last[3] = f64::from(s.load_g);
         }
         if let Some(r) = out.residual {
-            let ratio = r
-                .mse_ratio
-                .iter()
-                .chain(&r.mae_ratio)
-                .copied()
-                .filter(|v| v.is_finite())
-                .fold(0.0f32, f32::max);
-            last[4] = f64::from(ratio).ln_1p();
+            last[4] = f64::from(r.largest_ratio()).ln_1p();
         }
         let g = &values[3..6];
         last[5] = f64::from(g.iter().map(|v| v * v).sum::<f32>().sqrt());
