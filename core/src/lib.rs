@@ -1,5 +1,5 @@
-//! tipguard's pure decision core: everything the supervisor decides, with time, clock and
-//! transport injected.
+//! tipguard's tick: everything the supervisor decides, the policies' rules run in their order,
+//! with time, clock and transport injected.
 //!
 //! - [`Tick`] is the whole per-sample pipeline, decide first and forecast after: the policies'
 //!   `SampleGuard` -> `ResidualScorer` (the residual of the forecast made earlier) ->

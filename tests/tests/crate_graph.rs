@@ -3,7 +3,7 @@
 //!
 //! - `tipguard-gate`, the drive gate a motor microcontroller runs, depends on nothing at all
 //!   (it is the bottom); `tipguard-wire`, the wire contract, on no tipguard crate but it.
-//! - `tipguard-core`, the pure decision core, links no IPC and no process adapter: not the
+//! - `tipguard-core`, the tick, links no IPC and no process adapter: not the
 //!   iceoryx2 runtime, not `tipguard-ipc`, not `tipguard-supervisor`; and it depends directly
 //!   on nothing but the wire, the kernel, the policies and thiserror (libc reaches it only
 //!   inside faer's CPU detection and fileio's init-time reads).
