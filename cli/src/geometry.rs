@@ -5,7 +5,9 @@
 use std::path::{Path, PathBuf};
 
 use tipguard_policies::ImuMount;
-use tipguard_profile::measure::{GeometryFit, LiftAngle, MeasureError, fit_geometry, lift_angle};
+use tipguard_profile::measure::{
+    GeometryFit, LiftAngle, MeasureError, TypedRover, fit_geometry, lift_angle,
+};
 use tipguard_profile::{ProfileError, RoverProfile, TipDirection};
 use tipguard_trials::Trial;
 
@@ -113,19 +115,8 @@ pub fn run(args: Args) -> Result<(), GeometryCommandError> {
         lifts.len(),
         file_names(&args.recordings)
     );
-    // The profile's f32 lengths as written (0.6, not 0.6000000238418579).
-    let written = |x: f32| x.to_string().parse::<f64>().unwrap_or(f64::from(x));
-    let fit = fit_geometry(
-        &lifts,
-        written(r.track_m),
-        written(r.wheelbase_m),
-        profile.guard_com_m(),
-        source,
-    )?;
-    let measured = tipguard_profile::MeasuredGeometry {
-        imu_rotation_rpy_deg: r.imu_rotation_rpy_deg.map(f64::from),
-        ..rounded(&fit)
-    };
+    let fit = fit_geometry(&lifts, &TypedRover::of(&profile), source)?;
+    let measured = rounded(&fit);
     report(&profile, &fit, &measured);
     if let Some(out) = &args.json {
         write_json(out, &lifts, &fit)?;

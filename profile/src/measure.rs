@@ -498,25 +498,53 @@ impl MeasuredGeometry {
     }
 }
 
-/// The geometry from tilt tests, for a rover of `track_m` and `wheelbase_m` (measured with a
+/// The rover a fit is made for: what its profile says before the measurement.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TypedRover {
+    /// The track, measured with a tape, in m.
+    pub track_m: f64,
+    /// The wheelbase, measured with a tape, in m.
+    pub wheelbase_m: f64,
+    /// The centre of mass the profile gives (height, forward, left), in m.
+    pub com_m: [f64; 3],
+    /// The IMU's mounting the tilt is read with, deg.
+    pub imu_rotation_rpy_deg: [f64; 3],
+}
+
+impl TypedRover {
+    /// What `profile` says: its lengths as written (0.6, not the f32's 0.6000000238418579),
+    /// the centre of mass the guard judges by now ([`crate::RoverProfile::guard_com_m`]) and the
+    /// IMU's mounting.
+    pub fn of(profile: &crate::RoverProfile) -> TypedRover {
+        let r = &profile.rover;
+        let written = |x: f32| x.to_string().parse::<f64>().unwrap_or(f64::from(x));
+        TypedRover {
+            track_m: written(r.track_m),
+            wheelbase_m: written(r.wheelbase_m),
+            com_m: profile.guard_com_m(),
+            imu_rotation_rpy_deg: r.imu_rotation_rpy_deg.map(f64::from),
+        }
+    }
+}
+
+/// The geometry from tilt tests, for the rover `typed` (its track and wheelbase measured with a
 /// tape): each pair of opposite sides gives a height and an offset; the guard judges by the
 /// higher of the two heights (the smaller tip angles: with one height for both pairs, the
 /// formula then gives the other pair angles below those measured, never above), each pair's
-/// offset; an axis without a pair keeps `typed`'s offset (the profile's centre of mass: height,
-/// forward, left) and the height is at least `typed`'s, so that axis's angles never exceed
-/// the profile's. The uncertainty is two standard uncertainties of the least certain side.
+/// offset; an axis without a pair keeps `typed`'s offset and the height is at least `typed`'s,
+/// so that axis's angles never exceed the profile's. The uncertainty is two standard
+/// uncertainties of the least certain side.
 ///
 /// # Errors
 /// [`MeasureError::NoTests`] without tests; [`MeasureError::Unpaired`] for a side tested
 /// without its opposite.
 pub fn fit_geometry(
     lifts: &[LiftAngle],
-    track_m: f64,
-    wheelbase_m: f64,
-    typed: [f64; 3],
+    typed: &TypedRover,
     source: String,
 ) -> Result<GeometryFit, MeasureError> {
-    let unmeasured = [typed[1], typed[2]];
+    let (track_m, wheelbase_m) = (typed.track_m, typed.wheelbase_m);
+    let [typed_height, typed_forward, typed_left] = typed.com_m;
     let sides: Vec<SideAngle> = TipDirection::ALL
         .iter()
         .filter_map(|&d| side_angle(d, lifts))
@@ -541,7 +569,7 @@ pub fn fit_geometry(
     // An axis without its pair is judged by no test: its angles must not grow from the other
     // pair's height, so the height is at least the profile's there.
     let com_height_m = if sideways.is_none() || fore_aft.is_none() {
-        measured_height.max(typed[0])
+        measured_height.max(typed_height)
     } else {
         measured_height
     };
@@ -554,13 +582,13 @@ pub fn fit_geometry(
     Ok(GeometryFit {
         measured: MeasuredGeometry {
             com_height_m,
-            com_forward_m: fore_aft.map_or(unmeasured[0], |p| p.offset_m.0),
-            com_left_m: sideways.map_or(unmeasured[1], |p| p.offset_m.0),
+            com_forward_m: fore_aft.map_or(typed_forward, |p| p.offset_m.0),
+            com_left_m: sideways.map_or(typed_left, |p| p.offset_m.0),
             tip_angle_uncertainty_deg: uncertainty_deg,
             source,
             track_m,
             wheelbase_m,
-            imu_rotation_rpy_deg: [0.0; 3],
+            imu_rotation_rpy_deg: typed.imu_rotation_rpy_deg,
         },
         sides,
         sideways,
@@ -666,6 +694,16 @@ mod tests {
         (1..=150)
             .map(|k| from * 2f64.powf(k as f64 / 10.0))
             .collect()
+    }
+
+    /// The rover of a fit: track 0.5 m, wheelbase 0.6 m, the centre of mass `com`.
+    fn rover(com: [f64; 3]) -> TypedRover {
+        TypedRover {
+            track_m: 0.5,
+            wheelbase_m: 0.6,
+            com_m: com,
+            imu_rotation_rpy_deg: [0.0; 3],
+        }
     }
 
     fn level() -> ImuMount {
@@ -774,7 +812,7 @@ mod tests {
             .iter()
             .map(|&d| exact(d, &truth, 0.1))
             .collect();
-        let fit = fit_geometry(&lifts, 0.5, 0.6, [0.3, 0.0, 0.0], "test".into()).unwrap();
+        let fit = fit_geometry(&lifts, &rover([0.3, 0.0, 0.0]), "test".into()).unwrap();
         let m = &fit.measured;
         assert!((m.com_height_m - 0.28).abs() < 1e-9);
         assert!((m.com_forward_m - 0.03).abs() < 1e-9);
@@ -798,7 +836,7 @@ mod tests {
             exact(TipDirection::Forward, &fore, 0.1),
             exact(TipDirection::Backward, &fore, 0.1),
         ];
-        let fit = fit_geometry(&lifts, 0.5, 0.6, [0.3, 0.0, 0.0], "test".into()).unwrap();
+        let fit = fit_geometry(&lifts, &rover([0.3, 0.0, 0.0]), "test".into()).unwrap();
         assert!((fit.measured.com_height_m - 0.30).abs() < 1e-9);
         // Every angle the guard judges by is at most the measured one.
         let judged = fit.measured.tip_angles(0.5, 0.6);
@@ -819,7 +857,7 @@ mod tests {
             exact(TipDirection::Right, &truth, 0.1),
             exact(TipDirection::Forward, &truth, 0.1),
         ];
-        let e = fit_geometry(&lifts, 0.5, 0.6, [0.3, 0.0, 0.0], String::new()).unwrap_err();
+        let e = fit_geometry(&lifts, &rover([0.3, 0.0, 0.0]), String::new()).unwrap_err();
         assert_eq!(
             e,
             MeasureError::Unpaired {
@@ -828,11 +866,11 @@ mod tests {
             }
         );
         assert_eq!(
-            fit_geometry(&[], 0.5, 0.6, [0.3, 0.0, 0.0], String::new()).unwrap_err(),
+            fit_geometry(&[], &rover([0.3, 0.0, 0.0]), String::new()).unwrap_err(),
             MeasureError::NoTests
         );
         // One pair: the other axis keeps the profile's offset.
-        let fit = fit_geometry(&lifts[..2], 0.5, 0.6, [0.3, 0.011, 0.0], String::new()).unwrap();
+        let fit = fit_geometry(&lifts[..2], &rover([0.3, 0.011, 0.0]), String::new()).unwrap();
         assert_eq!(fit.measured.com_forward_m, 0.011);
         assert!(fit.fore_aft.is_none());
     }
@@ -908,7 +946,7 @@ mod tests {
             exact(TipDirection::Right, &measured, 0.1),
         ];
         let typed = [0.30, 0.0, 0.0];
-        let fit = fit_geometry(&lifts, 0.5, 0.6, typed, String::new()).unwrap();
+        let fit = fit_geometry(&lifts, &rover(typed), String::new()).unwrap();
         let judged = fit.measured.tip_angles(0.5, 0.6);
         let formula = TipAngles::new(0.5, 0.6, 0.30, 0.0, 0.0);
         assert!(judged.forward_rad <= formula.forward_rad + 1e-12);

@@ -5,8 +5,9 @@
 //!
 //! Needs `python3` (`.ci/run` makes sure of it); without it the test fails and names it.
 
-use std::io::Write;
-use std::process::{Command, Stdio};
+mod common;
+
+use std::path::Path;
 
 use tipguard_wire::auth::{Authenticated, KEY_LEN, MacKey, MacRefusal, sign, source, verify};
 use tipguard_wire::{Cause, CommandKind, ResetKind, ResetRequest, SafetyCommand, SupervisorStatus};
@@ -106,30 +107,8 @@ fn the_python_black_channel_signs_and_verifies_as_the_rust_one() {
     let boot = "0b3f5a2e-1c4d-4e5f-8a9b-0c1d2e3f4a5b";
     input.push_str(&format!("boot {} 3 - {boot}\n", hex(&key_bytes)));
     let script = concat!(env!("CARGO_MANIFEST_DIR"), "/python/tipguard_auth.py");
-    let mut child = Command::new("python3")
-        .arg(script)
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("python3 runs the mirror (.ci/run installs it)");
-    child
-        .stdin
-        .take()
-        .unwrap()
-        .write_all(input.as_bytes())
-        .unwrap();
-    let out = child.wait_with_output().unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let answers: Vec<String> = String::from_utf8(out.stdout)
-        .unwrap()
-        .lines()
-        .map(str::to_owned)
-        .collect();
+    let out = common::run(Path::new("python3"), &[Path::new(script)], &input);
+    let answers: Vec<String> = out.lines().map(str::to_owned).collect();
     assert_eq!(answers.len(), cases.len() + 1);
     // The derived key signs what Rust's boot key signs.
     let derived_hex = answers[cases.len()].strip_prefix("derived ").unwrap();

@@ -7,9 +7,12 @@
 //! Needs a C compiler (`cc`) and `python3`; `.ci/run` makes sure of both. Without either the
 //! test fails and names what is missing: a mirror that is not checked is not a mirror.
 
-use std::io::Write;
+mod common;
+
 use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
+use std::process::Command;
+
+use common::run;
 
 use tipguard_wire::gate::{Command as GateCommand, Gate, GateConfig};
 
@@ -136,25 +139,6 @@ fn refusal_code(refusal: tipguard_wire::CommandRefusal) -> u8 {
         SequenceBack { .. } => 4,
         NoRun { .. } => 5,
     }
-}
-
-fn run(program: &Path, args: &[&Path], input: &str) -> String {
-    let mut child = Command::new(program)
-        .args(args)
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::inherit())
-        .spawn()
-        .unwrap_or_else(|e| panic!("cannot run {}: {e}", program.display()));
-    child
-        .stdin
-        .take()
-        .unwrap()
-        .write_all(input.as_bytes())
-        .unwrap();
-    let output = child.wait_with_output().unwrap();
-    assert!(output.status.success(), "{} failed", program.display());
-    String::from_utf8(output.stdout).unwrap()
 }
 
 fn c_driver() -> PathBuf {

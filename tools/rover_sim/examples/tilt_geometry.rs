@@ -3,7 +3,7 @@
 //!
 //! `cargo run --release -p tipguard-rover-sim --example tilt_geometry -- [PROFILE] [SEED]`
 
-use tipguard_profile::measure::{fit_geometry, lift_angle};
+use tipguard_profile::measure::{TypedRover, fit_geometry, lift_angle};
 use tipguard_rover_sim::{ImuConfig, RoverProfile, TipDirection, tilt_test};
 
 fn main() {
@@ -38,14 +38,8 @@ fn main() {
         );
         lifts.push(lift);
     }
-    let fit = fit_geometry(
-        &lifts,
-        f64::from(cfg.track_m),
-        f64::from(cfg.wheelbase_m),
-        [cfg.com_height_m(), cfg.com_forward_m(), cfg.com_left_m()].map(f64::from),
-        "example".into(),
-    )
-    .unwrap_or_else(|e| panic!("{e}"));
+    let fit = fit_geometry(&lifts, &TypedRover::of(&profile), "example".into())
+        .unwrap_or_else(|e| panic!("{e}"));
     println!(
         "profile's masses: height {:.4} m, forward {:+.4} m, left {:+.4} m",
         cfg.com_height_m(),

@@ -2,7 +2,7 @@
 //! whose centre of mass is known, their IMU recordings measured as a rover team's would be.
 
 use tipguard_policies::ImuMount;
-use tipguard_profile::measure::{LiftAngle, fit_geometry, lift_angle};
+use tipguard_profile::measure::{LiftAngle, TypedRover, fit_geometry, lift_angle};
 use tipguard_rover_sim::{ImuConfig, RoverConfig, RoverProfile, TipDirection, tilt_test};
 
 /// The shipped AsguardIV-like rover with its chassis's centre of mass 4 cm ahead and 3 cm
@@ -55,9 +55,14 @@ fn the_measured_tip_angles_are_the_physics_within_their_uncertainty_and_never_ab
         }
         let track = f64::from(cfg.track_m);
         let base = f64::from(cfg.wheelbase_m);
-        let typed = [f64::from(cfg.com_height_m()), 0.0, 0.0];
-        let fit = fit_geometry(&lifts, track, base, typed, String::new()).unwrap();
-        let physics = fit_geometry(&truths, track, base, typed, String::new()).unwrap();
+        let typed = TypedRover {
+            track_m: track,
+            wheelbase_m: base,
+            com_m: [f64::from(cfg.com_height_m()), 0.0, 0.0],
+            imu_rotation_rpy_deg: [0.0; 3],
+        };
+        let fit = fit_geometry(&lifts, &typed, String::new()).unwrap();
+        let physics = fit_geometry(&truths, &typed, String::new()).unwrap();
         let (m, p) = (&fit.measured, &physics.measured);
         // The centre of mass the physics' own tip angles imply, to within 1.5 cm high and
         // 1 cm off centre, and on the right side of the centre.
