@@ -18,6 +18,43 @@
 //!   duplicate); [`Tick::reset`] then releases the latched stop it names, if the policy
 //!   agrees.
 //!
+//! # One tick
+//!
+//! ```
+//! use tipguard_core::{NoClock, Silence, Tick};
+//! use tipguard_policies::PolicyConfig;
+//! use tipguard_wire::{ImuSample, Level};
+//!
+//! // The golden test model has the paper's shape but never learned this motion: here its
+//! // detector may only warn, and the guards and the stale deadline decide the stops.
+//! let model = tipguard_lstm_kernel::testing::golden_model();
+//! let mut config = PolicyConfig::default();
+//! config.detector.slow_down.enabled = false;
+//! config.detector.emergency_stop.enabled = false;
+//! let mut tick = Tick::new(&model, &config).unwrap();
+//! tick.warm_up().unwrap(); // on the thread that will tick
+//! let mut last = None;
+//! for seq in 0..300u64 {
+//!     let received_ns = 1_000_000_000 + seq * 10_000_000; // the host's monotonic clock
+//!     let wobble = (seq % 5) as f32 * 1e-3;
+//!     let accel = [wobble, -wobble, 9.81 + wobble];
+//!     let sample = ImuSample::new(seq, received_ns, accel, [0.5 * wobble, wobble, -wobble]);
+//!     // Decide: the guards and the residual of the forecast made 5 samples ago.
+//!     let out = tick.on_sample(&sample, received_ns, 0, &mut NoClock);
+//!     // ... publish `out.decision` as the command; then forecast the next horizon.
+//!     tick.forecast_ahead(&mut NoClock);
+//!     last = Some(out);
+//! }
+//! let out = last.unwrap();
+//! assert!(out.residual.is_some());
+//! assert!(out.decision.level < Level::SlowDown);
+//! // No sample for longer than the stale deadline (50 ms) is a stop.
+//! let Silence::Deadline(stop) = tick.on_silence(out.now_ns + 60_000_000) else {
+//!     panic!("past the deadline")
+//! };
+//! assert_eq!(stop.level, Level::EmergencyStop);
+//! ```
+//!
 //! What this crate may touch is in its Cargo.toml: the wire contract, the kernel and the
 //! policies. No IPC, no clock reads (clippy's `disallowed-methods` in `clippy.toml` refuses
 //! `Instant::now` and `SystemTime::now` here), no files, no threads, no unsafe.

@@ -1,9 +1,9 @@
-//! Pure, deterministic safety policies for the tipguard supervisor: they turn IMU samples and
-//! forecast residuals into a commanded [`Level`], a speed scale and a [`Cause`].
+//! tipguard's rules, pure and deterministic: they turn IMU samples and forecast residuals into
+//! a commanded [`Level`], a speed scale and a [`Cause`].
 //!
-//! No IPC, no clock, no files (but the init-time loader [`PolicyConfig::load`]): time is passed in as `u64` nanoseconds, and the output is a
-//! function of the input sequence alone, so the supervisor, offline evaluation and replay run
-//! the very same code and agree bit for bit. Everything is allocated at construction; every
+//! No IPC, no clock, no files (but the init-time loader [`PolicyConfig::load`]): time is passed
+//! in as `u64` nanoseconds, and the output is a function of the input sequence alone, so the
+//! supervisor, offline evaluation and replay run the very same code and agree bit for bit. Everything is allocated at construction; every
 //! per-tick function says so in a `# Real-time` section (does not allocate, lock or block).
 //!
 //! # The parts and how they fit
@@ -18,66 +18,50 @@
 //!   guards' requests, overruns and stale input, escalated by [`Escalation`] into a
 //!   [`Decision`].
 //!
-//! One supervisor tick, with a stand-in forecaster (the real one is the LSTM kernel):
+//! The tick that runs these in their order on every sample (decide first: the sample guard,
+//! the residual of a forecast made earlier, the guards, the policy; the next forecast after
+//! the command is out) is `tipguard_core::Tick`, with its example. The rules alone, on a rover
+//! rolled past its tip margin with no forecast yet:
 //!
 //! ```
 //! use tipguard_policies::*;
-//! use tipguard_wire::{AXES, ImuSample, Level};
+//! use tipguard_wire::{Cause, ImuSample, Level};
 //!
 //! let config = PolicyConfig::default();
-//! let shape = ForecastShape::PAPER; // from the model file
 //! let mut guard = SampleGuard::new(&config.sample_guard);
-//! let mut scorer = ResidualScorer::from_config(&config.detector, shape.output_len).unwrap();
 //! let mut tilt = TiltGuard::new(&config.tilt);
-//! let mut policy = Policy::new(&config, shape).unwrap();
-//! // Stand-in forecaster: "the next samples equal the last one", once the window is full.
-//! let mut filled = 0;
-//! let mut forecast = vec![0.0f32; shape.output_len * AXES];
-//!
+//! let mut policy = Policy::new(&config, ForecastShape::PAPER).unwrap();
+//! let roll = 60f32.to_radians(); // beyond every tip angle of the defaults
 //! let mut decision = None;
-//! for seq in 0..200u64 {
+//! for seq in 0..50u64 {
 //!     let now_ns = seq * 10_000_000;
-//!     let wobble = (seq % 5) as f32 * 1e-3;
-//!     let raw = ImuSample {
-//!         seq,
-//!         stamp_ns: now_ns,
-//!         values: [wobble, -wobble, 9.81 + wobble, 0.5 * wobble, wobble, -0.5 * wobble],
-//!     };
+//!     let wobble = (seq % 5) as f32 * 1e-3; // a live sensor: no axis stuck
+//!     let accel = [wobble, 9.81 * roll.sin(), 9.81 * roll.cos()];
+//!     let raw = ImuSample::new(seq, now_ns, accel, [wobble, -wobble, 0.5 * wobble]);
 //!     let verdict = guard.check(&raw, now_ns);
-//!     if verdict.reset_window {
-//!         filled = 0; // forecaster.reset()
-//!         scorer.reset();
-//!     }
-//!     let (mut residual, mut tilt_reading) = (None, None);
-//!     if verdict.accepted {
-//!         let normalised = raw.values.map(|v| v / 10.0); // (v - mean) / std from the model file
-//!         filled += 1;
-//!         let issued = (filled >= shape.input_len).then(|| {
-//!             for row in forecast.chunks_exact_mut(AXES) {
-//!                 row.copy_from_slice(&normalised);
-//!             }
-//!             &forecast[..]
-//!         });
-//!         residual = scorer.push(seq, &normalised, issued).unwrap();
-//!         tilt_reading = Some(tilt.update(raw.stamp_ns, raw.accel_mps2(), raw.gyro_radps()));
-//!     }
+//!     let reading = verdict
+//!         .accepted
+//!         .then(|| tilt.update(raw.stamp_ns, raw.accel_mps2(), raw.gyro_radps()));
 //!     decision = Some(policy.step(&PolicyInput {
 //!         now_ns,
 //!         seq,
 //!         verdict,
-//!         residual,
-//!         tilt: tilt_reading,
+//!         residual: None, // the learned detector's window is still filling
+//!         tilt: reading,
 //!         stability: None,
 //!         motion: None,
 //!         overruns: 0,
 //!     }));
 //! }
 //! let decision = decision.unwrap();
-//! // The window refilled after 30 samples, Warning (refill) held 1 s, then Nominal.
-//! assert_eq!(decision.level, Level::Nominal);
-//! assert_eq!(decision.speed_scale, 1.0);
-//! // With no sample for longer than the stale deadline (50 ms), the policy stops the rover.
-//! assert_eq!(policy.check_deadline(199 * 10_000_000 + 60_000_000).level, Level::EmergencyStop);
+//! assert_eq!(decision.level, Level::EmergencyStop);
+//! assert!(decision.cause.contains(Cause::TILT));
+//! assert_eq!(decision.speed_scale, 0.0);
+//! // The stop latches: a reset is refused while the tilt guard still asks for it.
+//! assert!(matches!(
+//!     policy.reset(50 * 10_000_000),
+//!     Err(ResetError::CausePersists { .. })
+//! ));
 //! ```
 //!
 //! # Behaviour

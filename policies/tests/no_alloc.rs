@@ -2,65 +2,12 @@
 //! and every per-tick call of the policies (sample guard, residual scorer, tilt guard, policy
 //! step, deadline check, reset, and their error paths) runs with the counter armed.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
-
+use tipguard_lstm_kernel::testing::{CountingAllocator, counted};
 use tipguard_policies::*;
 use tipguard_wire::{AXES, ImuSample, Level};
 
-struct Counting;
-
-thread_local! {
-    /// Allocations on this thread while armed (`None` = not counting).
-    static COUNT: Cell<Option<u64>> = const { Cell::new(None) };
-}
-
-fn note_allocation() {
-    // `try_with`: the thread-local may be gone while a thread shuts down.
-    let _ = COUNT.try_with(|count| {
-        if let Some(n) = count.get() {
-            count.set(Some(n + 1));
-        }
-    });
-}
-
-// SAFETY: every call is forwarded unchanged to the system allocator; the counter only reads
-// and writes a const-initialised thread-local `Cell`, which does not allocate.
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        note_allocation();
-        // SAFETY: the caller upholds `GlobalAlloc::alloc`'s contract, passed on as is.
-        unsafe { System.alloc(layout) }
-    }
-
-    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
-        note_allocation();
-        // SAFETY: as for `alloc`.
-        unsafe { System.alloc_zeroed(layout) }
-    }
-
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        note_allocation();
-        // SAFETY: as for `alloc`; `ptr` came from this allocator, i.e. from `System`.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: `ptr` came from this allocator, i.e. from `System`, with this layout.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
-
 #[global_allocator]
-static ALLOCATOR: Counting = Counting;
-
-/// Run `f` and return its result with the allocations it made on this thread.
-fn counted<T>(f: impl FnOnce() -> T) -> (T, u64) {
-    COUNT.with(|c| c.set(Some(0)));
-    let result = f();
-    let n = COUNT.with(|c| c.replace(None)).unwrap_or(0);
-    (result, n)
-}
+static ALLOCATOR: CountingAllocator = CountingAllocator;
 
 const PERIOD_NS: u64 = 10_000_000;
 

@@ -3,7 +3,7 @@
 //! clock (send time = arrival time, a heartbeat every 10 ms without samples), so the time
 //! semantics are exact and nothing depends on this VM's stalls.
 
-use tipguard_tests::fixtures;
+use tipguard_policies::testing::{event_stream, warning_detector_policy};
 
 use tipguard_core::{NoClock, Silence, Tick};
 use tipguard_policies::Decision;
@@ -21,11 +21,15 @@ struct Out {
 }
 
 fn run(faults: &Faults) -> (Vec<Out>, End) {
-    let samples = fixtures::stream(600, false);
+    let samples = event_stream(600, false);
     let stamps: Vec<u64> = samples.iter().map(|s| s.stamp_ns).collect();
     let values: Vec<[f32; 6]> = samples.iter().map(|s| s.values).collect();
     let plan = plan(&stamps, &values, faults, 1.0);
-    let mut tick = Tick::new(&fixtures::golden_model(), &fixtures::policy(50.0)).unwrap();
+    let mut tick = Tick::new(
+        &tipguard_lstm_kernel::testing::golden_model(),
+        &warning_detector_policy(50.0),
+    )
+    .unwrap();
     let mut out = Vec::new();
     let mut last_arrival: Option<u64> = None;
     let silence = |tick: &mut Tick, out: &mut Vec<Out>, from: u64, until: u64| {

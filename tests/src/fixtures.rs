@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 
 use tipguard_lstm_kernel::ModelFile;
 use tipguard_policies::PolicyConfig;
-use tipguard_wire::ImuSample;
+use tipguard_policies::testing::noise;
 
 /// The workspace root (the shipped models are under it).
 pub fn root() -> PathBuf {
@@ -104,65 +104,6 @@ pub fn golden_model() -> ModelFile {
     tipguard_lstm_kernel::testing::golden_model()
 }
 
-/// The default policy with a stale deadline of `stale_after_ms` (process tests use >= 1 s:
-/// this VM stalls for up to 120 ms), and a detector that only warns: the golden test model
-/// has the paper's shape but was not trained on this motion, so its residuals are large
-/// everywhere; the tilt guard, the sample guard and the stale deadline decide the stops.
-pub fn policy_toml(stale_after_ms: f64) -> String {
-    format!(
-        "extends = \"defaults\"\n[sample_guard]\nstale_after_ms = {stale_after_ms:.1}\n\
-         [detector.slow_down]\nenabled = false\n\
-         [detector.emergency_stop]\nenabled = false\n"
-    )
-}
-
-/// [`policy_toml`], parsed.
-pub fn policy(stale_after_ms: f64) -> PolicyConfig {
-    PolicyConfig::from_toml_str(&policy_toml(stale_after_ms)).unwrap()
-}
-
-/// A deterministic 100 Hz stream: level rover at rest with LSB-sized noise, and with
-/// `events` a NaN sample at 400, a lost sample at 700 and a roll from 0 to 50 degrees
-/// (beyond the 45 degree static tip angle) between 1000 and 1150, held after.
-pub fn stream(n: u64, events: bool) -> Vec<ImuSample> {
-    let mut noise = noise(0x2545_F491_4F6C_DD1D, 0.02);
-    let mut out = Vec::new();
-    let mut seq = 0u64;
-    for i in 0..n {
-        if events && i == 700 {
-            seq += 1; // one sample lost
-        }
-        let mut values = [
-            noise(),
-            noise(),
-            9.81 + noise(),
-            noise() * 0.1,
-            noise() * 0.1,
-            noise() * 0.1,
-        ];
-        if events && i >= 1000 {
-            let max_rad = 50f32.to_radians();
-            let rate_radps = max_rad / 1.5;
-            let roll = (rate_radps * (i - 1000) as f32 * 0.01).min(max_rad);
-            values[1] += 9.81 * roll.sin();
-            values[2] += 9.81 * roll.cos() - 9.81;
-            if i < 1150 {
-                values[3] += rate_radps;
-            }
-        }
-        if events && i == 400 {
-            values[4] = f32::NAN;
-        }
-        out.push(ImuSample {
-            seq,
-            stamp_ns: seq * 10_000_000,
-            values,
-        });
-        seq += 1;
-    }
-    out
-}
-
 /// The shipped simulated-rover policy with a stale deadline this VM can keep (its stalls
 /// reach 120 ms; a rover keeps 50 ms), as the demo runs it.
 pub fn shipped_policy(stale_after_ms: f64) -> PolicyConfig {
@@ -189,17 +130,6 @@ pub fn shipped_model() -> String {
         .join("models/paper_sim.json")
         .to_string_lossy()
         .into_owned()
-}
-
-/// A deterministic xorshift noise source, `amplitude` peak to peak.
-pub fn noise(seed: u64, amplitude: f32) -> impl FnMut() -> f32 {
-    let mut state = seed | 1;
-    move || {
-        state ^= state << 13;
-        state ^= state >> 7;
-        state ^= state << 17;
-        ((state >> 40) as f32 / (1u64 << 24) as f32 - 0.5) * amplitude
-    }
 }
 
 /// A trial CSV of a level rover at rest with sensor noise on every axis (no axis stuck),

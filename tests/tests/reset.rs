@@ -35,8 +35,8 @@ impl Feeder {
                 let endpoint =
                     Endpoint::new("test-imu", ServiceNames::with_prefix(&prefix)).unwrap();
                 let imu = endpoint.publisher::<ImuSample>().unwrap();
-                let mut accel = fixtures::noise(0x2545_F491_4F6C_DD1D, 0.02);
-                let mut gyro = fixtures::noise(0x9E37_79B9_7F4A_7C15, 0.002);
+                let mut accel = tipguard_policies::testing::noise(0x2545_F491_4F6C_DD1D, 0.02);
+                let mut gyro = tipguard_policies::testing::noise(0x9E37_79B9_7F4A_7C15, 0.002);
                 let step_deg = 50.0f32 / 150.0;
                 let mut roll_deg = 0.0f32;
                 for seq in 0u64.. {

@@ -1,13 +1,15 @@
 //! The supervisor as a real process over real shared memory. Deadlines here are generous (this
-//! VM stalls for up to 120 ms); time semantics are tested with time passed in (tests/tick.rs).
+//! VM stalls for up to 120 ms); time semantics are tested with time passed in (core/tests/tick.rs).
 
 use std::os::unix::net::UnixDatagram;
 use std::process::Command;
 use std::time::{Duration, Instant};
 
 use tipguard_ipc::{Endpoint, Publisher, ServiceNames};
+use tipguard_policies::testing::{
+    event_stream as stream, warning_detector_policy, warning_detector_policy_toml as policy_toml,
+};
 use tipguard_supervisor::latch::LatchFile;
-use tipguard_tests::fixtures::{self, policy_toml, stream};
 use tipguard_tests::{CommandBits, Commands, Proc, TempDir, bin, offline_bits};
 use tipguard_wire::{Cause, Level};
 use tipguard_wire::{
@@ -204,7 +206,7 @@ fn a_live_run_commands_what_an_offline_run_decides_bit_for_bit() {
         received_ns.windows(2).all(|w| w[0] <= w[1]),
         "the host clock never goes back"
     );
-    let offline = offline_bits(&samples, &received_ns, &fixtures::policy(2000.0));
+    let offline = offline_bits(&samples, &received_ns, &warning_detector_policy(2000.0));
     assert_eq!(live.len(), offline.len());
     for (i, (l, o)) in live.iter().zip(&offline).enumerate() {
         assert_eq!(l, o, "tick {i}");

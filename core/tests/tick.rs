@@ -1,30 +1,41 @@
 //! The pure tick: determinism, time semantics and allocation, all with time passed in.
 
-use tipguard_tests::fixtures;
-
 use tipguard_core::{NoClock, Silence, Stage, StageClock, Tick, TickBuildError, run_offline};
+use tipguard_lstm_kernel::testing::{CountingAllocator, counted, golden_model};
 use tipguard_policies::Decision;
-use tipguard_supervisor::alloc::{self, TickAllocator};
+use tipguard_policies::testing::{event_stream, warning_detector_policy};
 use tipguard_wire::{Cause, ImuSample, Level};
 
 #[global_allocator]
-static ALLOCATOR: TickAllocator = TickAllocator;
+static ALLOCATOR: CountingAllocator = CountingAllocator;
 
 fn tick() -> Tick {
-    Tick::new(&fixtures::golden_model(), &fixtures::policy(50.0)).unwrap()
+    Tick::new(&golden_model(), &warning_detector_policy(50.0)).unwrap()
 }
 
-fn bits(samples: &[ImuSample], decisions: &[Decision]) -> Vec<tipguard_tests::CommandBits> {
+/// Each decision's fields as the wire carries them (the speed scale's bits, not its value: -0
+/// and 0, or two NaNs, are not the same command).
+fn bits(samples: &[ImuSample], decisions: &[Decision]) -> Vec<(u64, u8, u32, u32, u64, u32, u8)> {
     samples
         .iter()
         .zip(decisions)
-        .map(|(s, d)| tipguard_tests::CommandBits::of_decision(s.seq, d))
+        .map(|(s, d)| {
+            (
+                s.seq,
+                d.level.as_u8(),
+                d.speed_scale.to_bits(),
+                d.cause.bits(),
+                d.cause_seq,
+                d.active.bits(),
+                d.requested.as_u8(),
+            )
+        })
         .collect()
 }
 
 #[test]
 fn the_event_stream_is_not_trivial() {
-    let decisions = run_offline(&mut tick(), &fixtures::stream(1500, true));
+    let decisions = run_offline(&mut tick(), &event_stream(1500, true));
     let levels: Vec<Level> = decisions.iter().map(|d| d.level).collect();
     assert_eq!(levels[0], Level::Warning, "the window refills first");
     assert!(
@@ -47,7 +58,7 @@ fn the_event_stream_is_not_trivial() {
 
 #[test]
 fn record_a_equals_record_b_equals_replay_of_a() {
-    let samples = fixtures::stream(1500, true);
+    let samples = event_stream(1500, true);
     let a = run_offline(&mut tick(), &samples);
     let b = run_offline(&mut tick(), &samples);
     assert_eq!(a, b);
@@ -85,7 +96,7 @@ fn a_stage_clock_observes_but_never_changes_a_decision() {
             self.0.push(stage);
         }
     }
-    let samples = fixtures::stream(300, true);
+    let samples = event_stream(300, true);
     let (mut plain, mut timed) = (tick(), tick());
     let mut clock = Counting(Vec::new());
     for sample in &samples {
@@ -105,7 +116,7 @@ fn a_stage_clock_observes_but_never_changes_a_decision() {
 fn silence_awaits_input_then_repeats_then_stops_at_the_deadline() {
     let mut tick = tick();
     assert_eq!(tick.on_silence(1_000_000_000), Silence::AwaitingInput);
-    let samples = fixtures::stream(300, false);
+    let samples = event_stream(300, false);
     let last = run_offline(&mut tick, &samples).pop().unwrap();
     assert!(last.level < Level::EmergencyStop);
     // Up to the 50 ms deadline the decision repeats, the policy is not stepped.
@@ -135,7 +146,7 @@ fn silence_awaits_input_then_repeats_then_stops_at_the_deadline() {
 #[test]
 fn a_stamp_going_back_is_rejected_and_the_host_clock_ticks_on() {
     let mut tick = tick();
-    let samples = fixtures::stream(100, false);
+    let samples = event_stream(100, false);
     run_offline(&mut tick, &samples);
     let back = tipguard_wire::ImuSample {
         seq: 100,
@@ -155,7 +166,7 @@ fn a_stamp_going_back_is_rejected_and_the_host_clock_ticks_on() {
 #[test]
 fn a_sample_stamped_u64_max_cannot_stop_the_stale_deadline() {
     let mut tick = tick();
-    let samples = fixtures::stream(300, false);
+    let samples = event_stream(300, false);
     run_offline(&mut tick, &samples);
     let last_ns = samples[299].stamp_ns;
     let forged = tipguard_wire::ImuSample {
@@ -190,7 +201,7 @@ fn a_sample_stamped_u64_max_cannot_stop_the_stale_deadline() {
 #[test]
 fn a_stream_of_forged_stamps_is_stale_input() {
     let mut tick = tick();
-    let samples = fixtures::stream(300, false);
+    let samples = event_stream(300, false);
     run_offline(&mut tick, &samples);
     let last_ns = samples[299].stamp_ns;
     let mut level = Level::Nominal;
@@ -215,7 +226,7 @@ fn a_stream_of_forged_stamps_is_stale_input() {
 #[test]
 fn overruns_fed_in_raise_the_level() {
     let mut tick = tick();
-    let samples = fixtures::stream(300, false);
+    let samples = event_stream(300, false);
     run_offline(&mut tick, &samples[..299]);
     let d = tick
         .on_sample(&samples[299], samples[299].stamp_ns, 5, &mut NoClock)
@@ -226,10 +237,10 @@ fn overruns_fed_in_raise_the_level() {
 
 #[test]
 fn a_model_of_another_feature_count_is_refused() {
-    let mut model = fixtures::golden_model();
+    let mut model = golden_model();
     model.architecture.features = 3;
     assert!(matches!(
-        Tick::new(&model, &fixtures::policy(50.0)),
+        Tick::new(&model, &warning_detector_policy(50.0)),
         Err(TickBuildError::FeatureMismatch {
             expected: 6,
             found: 3
@@ -239,21 +250,20 @@ fn a_model_of_another_feature_count_is_refused() {
 
 #[test]
 fn the_tick_does_not_allocate_after_warm_up() {
-    let samples = fixtures::stream(3000, true);
+    let samples = event_stream(3000, true);
     let mut tick = tick();
     tick.warm_up().unwrap();
-    alloc::track_this_thread();
-    let (heap, pool) = (alloc::heap_allocations(), alloc::pool_allocations());
-    for sample in &samples {
-        let out = tick.on_sample(sample, sample.stamp_ns, 0, &mut NoClock);
-        core::hint::black_box(out);
-    }
-    let last_ns = samples[2999].stamp_ns;
-    for since in [1_000_000u64, 60_000_000] {
-        core::hint::black_box(tick.on_silence(last_ns + since));
-    }
-    assert_eq!(alloc::heap_allocations() - heap, 0);
-    assert_eq!(alloc::pool_allocations() - pool, 0);
+    let ((), allocations) = counted(|| {
+        for sample in &samples {
+            let out = tick.on_sample(sample, sample.stamp_ns, 0, &mut NoClock);
+            core::hint::black_box(out);
+        }
+        let last_ns = samples[2999].stamp_ns;
+        for since in [1_000_000u64, 60_000_000] {
+            core::hint::black_box(tick.on_silence(last_ns + since));
+        }
+    });
+    assert_eq!(allocations, 0);
 }
 
 /// Issue 15 item 4: `detector.forecast_every = k` runs the LSTM on every k-th sample from the
@@ -262,11 +272,11 @@ fn the_tick_does_not_allocate_after_warm_up() {
 /// same sample, and the gap at sample 700 restarts the cadence at the new full window.
 #[test]
 fn a_forecast_cadence_skips_forecasts_and_never_changes_one() {
-    let samples = fixtures::stream(1500, true);
-    let mut every = fixtures::policy(50.0);
+    let samples = event_stream(1500, true);
+    let mut every = warning_detector_policy(50.0);
     every.detector.forecast_every = 5;
     let mut each = tick();
-    let mut fifth = Tick::new(&fixtures::golden_model(), &every).unwrap();
+    let mut fifth = Tick::new(&golden_model(), &every).unwrap();
     let (mut all, mut some) = (Vec::new(), Vec::new());
     for s in &samples {
         all.extend(each.on_sample(s, s.stamp_ns, 0, &mut NoClock).residual);
@@ -310,7 +320,7 @@ fn a_forecast_cadence_skips_forecasts_and_never_changes_one() {
 fn silence_after_a_rejected_sample_stops_at_the_deadline_from_the_last_accepted_one() {
     const MS: u64 = 1_000_000;
     let mut tick = tick();
-    let samples = fixtures::stream(300, false);
+    let samples = event_stream(300, false);
     run_offline(&mut tick, &samples[..299]);
     let last_accepted_ns = samples[298].stamp_ns;
     let mut broken = samples[299];

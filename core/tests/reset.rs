@@ -2,22 +2,21 @@
 //! stop's cause persists, accepted once it clears (to SlowDown, then the holds), never clears
 //! a later stop than the one it names, and allocates nothing.
 
-use tipguard_tests::fixtures;
-
 use tipguard_core::ResetRefusal;
 use tipguard_core::{NoClock, OfflineReset, Silence, Tick, run_offline, run_offline_with_resets};
+use tipguard_lstm_kernel::testing::{CountingAllocator, counted, golden_model};
 use tipguard_policies::Decision;
-use tipguard_supervisor::alloc::{self, TickAllocator};
+use tipguard_policies::testing::{event_stream, warning_detector_policy};
 use tipguard_wire::{Cause, ImuSample, Level};
 
 #[global_allocator]
-static ALLOCATOR: TickAllocator = TickAllocator;
+static ALLOCATOR: CountingAllocator = CountingAllocator;
 
 const MS: u64 = 1_000_000;
 const PERIOD_NS: u64 = 10 * MS;
 
 fn tick() -> Tick {
-    Tick::new(&fixtures::golden_model(), &fixtures::policy(50.0)).unwrap()
+    Tick::new(&golden_model(), &warning_detector_policy(50.0)).unwrap()
 }
 
 /// Roll (deg) of the rover at sample `i`: level, then `tilts` episodes, each a 1.5 s roll from
@@ -40,10 +39,10 @@ fn roll_deg(i: u64, tilts: &[(u64, u64)]) -> (f32, f32) {
     (0.0, 0.0)
 }
 
-/// A 100 Hz stream of `n` samples at rest with LSB-sized noise (as `fixtures::stream`), rolled
+/// A 100 Hz stream of `n` samples at rest with LSB-sized noise (as `event_stream`), rolled
 /// over and back in each of the `tilts` episodes (start of the roll, start of the roll back).
 fn tilt_stream(n: u64, tilts: &[(u64, u64)]) -> Vec<ImuSample> {
-    fixtures::stream(n, false)
+    event_stream(n, false)
         .into_iter()
         .map(|mut s| {
             let (roll, rate_degps) = roll_deg(s.seq, tilts);
@@ -192,9 +191,9 @@ fn no_input_no_stop_and_stale_input_are_refused() {
     );
     // Latched (`sample_guard.stale_latches`): a reset is refused for it while it persists,
     // even one asked for at the deadline's own moment.
-    let mut config = fixtures::policy(50.0);
+    let mut config = warning_detector_policy(50.0);
     config.sample_guard.stale_latches = true;
-    let mut tick = Tick::new(&fixtures::golden_model(), &config).unwrap();
+    let mut tick = Tick::new(&golden_model(), &config).unwrap();
     for sample in &samples {
         tick.on_sample(sample, sample.stamp_ns, 0, &mut NoClock);
     }
@@ -263,15 +262,19 @@ fn resets_do_not_allocate() {
     for sample in &samples[..600] {
         tick.on_sample(sample, sample.stamp_ns, 0, &mut NoClock);
     }
-    alloc::track_this_thread();
-    let (heap, pool) = (alloc::heap_allocations(), alloc::pool_allocations());
-    let _ = core::hint::black_box(tick.reset(tick.stop_id(), after(&tick, MS))); // refused: tilted
-    for sample in &samples[600..] {
-        core::hint::black_box(tick.on_sample(sample, sample.stamp_ns, 0, &mut NoClock));
-    }
-    let _ = core::hint::black_box(tick.reset(tick.stop_id() + 1, after(&tick, MS))); // refused: another stop
-    let _ = core::hint::black_box(tick.reset(tick.stop_id(), after(&tick, MS))); // accepted
-    assert_eq!(alloc::heap_allocations() - heap, 0);
-    assert_eq!(alloc::pool_allocations() - pool, 0);
-    alloc::untrack_this_thread();
+    let (results, allocations) = counted(|| {
+        let tilted = tick.reset(tick.stop_id(), after(&tick, MS));
+        for sample in &samples[600..] {
+            core::hint::black_box(tick.on_sample(sample, sample.stamp_ns, 0, &mut NoClock));
+        }
+        let another = tick.reset(tick.stop_id() + 1, after(&tick, MS));
+        let accepted = tick.reset(tick.stop_id(), after(&tick, MS));
+        [tilted.is_ok(), another.is_ok(), accepted.is_ok()]
+    });
+    assert_eq!(allocations, 0);
+    assert_eq!(
+        results,
+        [false, false, true],
+        "refused while tilted, refused for another stop, accepted"
+    );
 }
