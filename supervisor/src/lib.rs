@@ -1,5 +1,5 @@
-//! The tipguard supervisor process: the thin iceoryx2 and libc adapter around the pure
-//! decision core (`tipguard_core`: its `Tick`, `Engine` and `ResetGate`, imported from there).
+//! The tipguard supervisor process: the thin iceoryx2 and libc adapter around the tick
+//! (`tipguard_core`: its `Tick`, `Engine` and `ResetGate`, imported from there).
 //!
 //! - [`runner::run`] is the process: load and check model and policy ([`runner::InitError`]:
 //!   it refuses to start half-configured), allocate everything, then per IMU sample received
