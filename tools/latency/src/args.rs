@@ -1,126 +1,59 @@
-//! A small command-line reader for the benchmark's internal binaries (the publisher, the
-//! controller and the hog the orchestrator spawns, flags with values); the orchestrator a
-//! person runs, `tipguard-latency`, parses with clap.
+//! The command lines of the benchmark's binaries, all on clap: the value readers they share
+//! (each error says what the flag wants) and [`run_tool`], the `main` of the internal binaries
+//! the orchestrator spawns (the publisher, the controller and the hog).
 
-use std::str::FromStr;
+use crate::{Transport, Wake};
 
-use thiserror::Error;
-
-/// A bad command line; the message names the flag and what it wants.
-#[derive(Debug, Clone, PartialEq, Eq, Error)]
-pub enum ArgError {
-    /// A flag without its value.
-    #[error("{flag} needs a value")]
-    MissingValue {
-        /// The flag.
-        flag: String,
-    },
-    /// A value that does not parse.
-    #[error("{flag}: {value:?} is not {expected}")]
-    Invalid {
-        /// The flag.
-        flag: String,
-        /// The value given.
-        value: String,
-        /// What it must be.
-        expected: &'static str,
-    },
-    /// An argument nobody knows.
-    #[error("unknown argument {0:?}")]
-    Unknown(String),
-    /// A required flag was not given.
-    #[error("{0} is required")]
-    Required(&'static str),
-}
-
-/// What `--fifo` wants, for [`Args::value_with`] with [`fifo_priority`].
+/// What `--fifo` wants.
 pub const FIFO: &str = "a priority (1 to 99)";
 
-/// A SCHED_FIFO priority, 1 to 99.
-pub fn fifo_priority(text: &str) -> Option<i32> {
-    text.parse().ok().filter(|p| (1..=99).contains(p))
+/// A SCHED_FIFO priority, 1 to 99 (`--fifo`).
+///
+/// # Errors
+/// [`FIFO`], what the flag wants.
+pub fn fifo(text: &str) -> Result<i32, String> {
+    text.parse()
+        .ok()
+        .filter(|p| (1..=99).contains(p))
+        .ok_or_else(|| FIFO.to_owned())
 }
 
-/// The arguments left to read.
-#[derive(Debug, Clone)]
-pub struct Args {
-    items: std::vec::IntoIter<String>,
-}
-
-impl Args {
-    /// The process's arguments without the program name.
-    pub fn from_env() -> Args {
-        Args::new(std::env::args().skip(1).collect())
-    }
-
-    /// These arguments.
-    pub fn new(items: Vec<String>) -> Args {
-        Args {
-            items: items.into_iter(),
-        }
-    }
-
-    /// The next argument (a flag, normally).
-    #[allow(clippy::should_implement_trait)] // a reader with typed accessors, not an iterator
-    pub fn next(&mut self) -> Option<String> {
-        self.items.next()
-    }
-
-    /// The value after `flag`.
-    ///
-    /// # Errors
-    /// [`ArgError::MissingValue`].
-    pub fn value(&mut self, flag: &str) -> Result<String, ArgError> {
-        self.items.next().ok_or_else(|| ArgError::MissingValue {
-            flag: flag.to_owned(),
-        })
-    }
-
-    /// The value after `flag`, read by `read` (`None`: not one); `expected` describes it for
-    /// the error.
-    ///
-    /// # Errors
-    /// [`ArgError::MissingValue`] or [`ArgError::Invalid`].
-    pub fn value_with<T>(
-        &mut self,
-        flag: &str,
-        expected: &'static str,
-        read: impl Fn(&str) -> Option<T>,
-    ) -> Result<T, ArgError> {
-        let value = self.value(flag)?;
-        read(&value).ok_or_else(|| ArgError::Invalid {
-            flag: flag.to_owned(),
-            value,
-            expected,
-        })
-    }
-
-    /// The value after `flag`, parsed; `expected` describes it for the error.
-    ///
-    /// # Errors
-    /// [`ArgError::MissingValue`] or [`ArgError::Invalid`].
-    pub fn parse<T: FromStr>(&mut self, flag: &str, expected: &'static str) -> Result<T, ArgError> {
-        self.value_with(flag, expected, |v| v.parse().ok())
+/// A length of time within (0, 3600] s (`--seconds`).
+///
+/// # Errors
+/// What the flag wants.
+pub fn seconds(text: &str) -> Result<f64, String> {
+    match text.parse::<f64>() {
+        Ok(v) if v > 0.0 && v <= 3600.0 => Ok(v),
+        _ => Err("a length in s within (0, 3600]".to_owned()),
     }
 }
 
-/// The `main` of a benchmark tool: parse the command line (a bad one prints the error and
-/// `usage`, exit 2), make SIGINT and SIGTERM set `stop`, run, and exit 0 or print the error
-/// (exit 1). Every message starts with the tool's `name`.
-pub fn run_tool<O, E: std::fmt::Display>(
+/// `iceoryx2` or `udp` (`--transport`).
+///
+/// # Errors
+/// What the flag wants.
+pub fn transport(text: &str) -> Result<Transport, String> {
+    Transport::parse(text).ok_or_else(|| "iceoryx2 or udp".to_owned())
+}
+
+/// `event` or `busy-poll` (`--wake`).
+///
+/// # Errors
+/// What the flag wants.
+pub fn wake(text: &str) -> Result<Wake, String> {
+    Wake::parse(text).ok_or_else(|| "event or busy-poll".to_owned())
+}
+
+/// The `main` of a benchmark tool: parse the command line with clap (a bad one prints clap's
+/// error and usage, exit 2), make SIGINT and SIGTERM set `stop`, run, and exit 0 or print the
+/// error (exit 1), starting with the tool's `name`.
+pub fn run_tool<O: clap::Parser, E: std::fmt::Display>(
     name: &str,
-    usage: &str,
-    parse: impl FnOnce(Args) -> Result<O, ArgError>,
     stop: &'static std::sync::atomic::AtomicBool,
     run: impl FnOnce(&O) -> Result<(), E>,
 ) -> std::process::ExitCode {
-    let options = match parse(Args::from_env()) {
-        Ok(o) => o,
-        Err(e) => {
-            eprintln!("{name}: {e}\n\n{usage}");
-            return std::process::ExitCode::from(2);
-        }
-    };
+    let options = O::parse();
     tipguard_supervisor::rt::stop_on_signals(stop);
     match run(&options) {
         Ok(()) => std::process::ExitCode::SUCCESS,
@@ -136,23 +69,14 @@ mod tests {
     use super::*;
 
     #[test]
-    fn values_parse_and_bad_ones_name_their_flag() {
-        let mut a = Args::new(vec![
-            "--rate".into(),
-            "100".into(),
-            "--cpu".into(),
-            "x".into(),
-        ]);
-        assert_eq!(a.next().as_deref(), Some("--rate"));
-        assert_eq!(a.parse::<u32>("--rate", "a number"), Ok(100));
-        assert_eq!(a.next().as_deref(), Some("--cpu"));
-        let e = a.parse::<usize>("--cpu", "a CPU number").unwrap_err();
-        assert_eq!(e.to_string(), "--cpu: \"x\" is not a CPU number");
-        assert_eq!(
-            a.value("--model"),
-            Err(ArgError::MissingValue {
-                flag: "--model".into()
-            })
-        );
+    fn values_parse_and_bad_ones_say_what_the_flag_wants() {
+        assert_eq!(fifo("80"), Ok(80));
+        assert_eq!(fifo("0").unwrap_err(), FIFO);
+        assert_eq!(fifo("x").unwrap_err(), FIFO);
+        assert_eq!(seconds("2.5"), Ok(2.5));
+        assert!(seconds("0").is_err() && seconds("3601").is_err() && seconds("NaN").is_err());
+        assert_eq!(transport("udp"), Ok(Transport::Udp));
+        assert_eq!(wake("busy-poll"), Ok(Wake::BusyPoll));
+        assert_eq!(wake("poll").unwrap_err(), "event or busy-poll");
     }
 }

@@ -32,8 +32,7 @@ pub mod udp;
 pub mod udp_supervisor;
 pub mod wire;
 
-mod args;
-pub use args::{ArgError, Args, FIFO, fifo_priority, run_tool};
+pub mod args;
 
 /// How the processes under test wait for their input.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]

@@ -10,11 +10,11 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use tipguard_ipc::{Endpoint, ServiceNames, Waiter, Wake as Woken, WakeMode, new_waitset};
+use tipguard_latency::args::{fifo, run_tool, transport, wake};
 use tipguard_latency::clock::monotonic_ns;
 use tipguard_latency::probe::Probe;
 use tipguard_latency::udp::{self, RECV_BUFFER_BYTES, Recv};
-use tipguard_latency::{ArgError, Args, Transport, Wake, files};
-use tipguard_latency::{FIFO, enter_realtime, fifo_priority, run_tool};
+use tipguard_latency::{Transport, Wake, enter_realtime, files};
 use tipguard_wire::SafetyCommand;
 use tipguard_wire::auth::{COMMAND_KEY_FILE, MacKey, source, verify};
 
@@ -27,64 +27,37 @@ const SPIN: Duration = Duration::from_millis(10);
 /// wake-up, not a command that came as the timeout fell.
 const SLEEP: Duration = Duration::from_millis(100);
 
-const USAGE: &str = "\
-latency-controller: the controller (probe) of the latency benchmark.
-
-USAGE: latency-controller --transport iceoryx2|udp [--prefix NAME] --wake event|busy-poll
-                          --samples N --receipts FILE [--cpu N] [--fifo PRIO]
-
-Prints `ready` (UDP: `ready port=PORT`, its bound loopback port) once subscribed; on SIGTERM or
-SIGINT writes the receipts and prints a summary line (key=value).";
-
+/// The controller (probe) of the latency benchmark. Prints `ready` (UDP: `ready port=PORT`,
+/// its bound loopback port) once subscribed; on SIGTERM or SIGINT writes the receipts and
+/// prints a summary line (key=value).
+#[derive(clap::Parser)]
+#[command(name = "latency-controller")]
 struct Options {
+    /// Where the commands come from.
+    #[arg(long, value_name = "iceoryx2|udp", value_parser = transport)]
     transport: Transport,
+    /// The iceoryx2 service prefix.
+    #[arg(long, value_name = "NAME", required_if_eq("transport", "iceoryx2"))]
     prefix: Option<String>,
+    /// How to wait for a command.
+    #[arg(long, value_name = "event|busy-poll", value_parser = wake)]
     wake: Wake,
+    /// Samples of the run (the receipts' length).
+    #[arg(long, value_name = "N")]
     samples: usize,
+    /// Where the receipts go (u64 per sample, 0 = none).
+    #[arg(long, value_name = "FILE")]
     receipts: PathBuf,
+    /// The CPU to pin to.
+    #[arg(long, value_name = "N")]
     cpu: Option<usize>,
+    /// SCHED_FIFO priority (1 to 99).
+    #[arg(long, value_name = "PRIO", value_parser = fifo)]
     fifo: Option<i32>,
-    /// The key directory (`--keys DIR`): every command is verified under its command key
-    /// before its receipt.
+    /// The key directory: every command is verified under its command key before its
+    /// receipt.
+    #[arg(long, value_name = "DIR")]
     keys: Option<PathBuf>,
-}
-
-fn parse(mut args: Args) -> Result<Options, ArgError> {
-    let (mut transport, mut prefix, mut wake, mut samples, mut receipts) =
-        (None, None, None, None, None);
-    let (mut cpu, mut fifo, mut keys) = (None, None, None);
-    while let Some(arg) = args.next() {
-        match arg.as_str() {
-            "--transport" => {
-                transport =
-                    Some(args.value_with("--transport", "iceoryx2 or udp", Transport::parse)?)
-            }
-            "--prefix" => prefix = Some(args.value("--prefix")?),
-            "--wake" => {
-                wake = Some(args.value_with("--wake", "event or busy-poll", Wake::parse)?)
-            }
-            "--samples" => samples = Some(args.parse("--samples", "a sample count")?),
-            "--receipts" => receipts = Some(PathBuf::from(args.value("--receipts")?)),
-            "--cpu" => cpu = Some(args.parse("--cpu", "a CPU number")?),
-            "--fifo" => fifo = Some(args.value_with("--fifo", FIFO, fifo_priority)?),
-            "--keys" => keys = Some(PathBuf::from(args.value("--keys")?)),
-            other => return Err(ArgError::Unknown(other.to_owned())),
-        }
-    }
-    let transport = transport.ok_or(ArgError::Required("--transport"))?;
-    if transport == Transport::Iceoryx2 && prefix.is_none() {
-        return Err(ArgError::Required("--prefix"));
-    }
-    Ok(Options {
-        transport,
-        prefix,
-        wake: wake.ok_or(ArgError::Required("--wake"))?,
-        samples: samples.ok_or(ArgError::Required("--samples"))?,
-        receipts: receipts.ok_or(ArgError::Required("--receipts"))?,
-        cpu,
-        fifo,
-        keys,
-    })
 }
 
 fn ready(line: &str) -> Result<(), String> {
@@ -247,5 +220,5 @@ fn run(options: &Options) -> Result<(), String> {
 }
 
 fn main() -> ExitCode {
-    run_tool("latency-controller", USAGE, parse, &STOP, run)
+    run_tool("latency-controller", &STOP, run)
 }

@@ -4,44 +4,27 @@
 use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, Ordering};
 
+use clap::Parser;
+use tipguard_latency::args::seconds;
 use tipguard_latency::clock::monotonic_ns;
-use tipguard_latency::{ArgError, Args};
 use tipguard_supervisor::rt;
 
 static STOP: AtomicBool = AtomicBool::new(false);
 
-/// The longest a hog may run (s): it is bounded even if nobody stops it.
-const MAX_SECONDS: f64 = 3600.0;
-
-const USAGE: &str = "\
-latency-hog: spins on one CPU for a bounded time.
-
-USAGE: latency-hog --seconds S [--cpu N]     (S at most 3600)";
+/// Spins on one CPU for a bounded time (at most 3600 s), or until SIGTERM.
+#[derive(clap::Parser)]
+#[command(name = "latency-hog")]
+struct Options {
+    /// How long to spin (s, within (0, 3600]).
+    #[arg(long, value_name = "S", value_parser = seconds)]
+    seconds: f64,
+    /// The CPU to pin to.
+    #[arg(long, value_name = "N")]
+    cpu: Option<usize>,
+}
 
 fn main() -> ExitCode {
-    let mut args = Args::from_env();
-    let (mut seconds, mut cpu) = (None, None);
-    let parsed: Result<(), ArgError> = (|| {
-        while let Some(arg) = args.next() {
-            match arg.as_str() {
-                "--seconds" => seconds = Some(args.parse::<f64>("--seconds", "a time in s")?),
-                "--cpu" => cpu = Some(args.parse::<usize>("--cpu", "a CPU number")?),
-                other => return Err(ArgError::Unknown(other.to_owned())),
-            }
-        }
-        Ok(())
-    })();
-    let seconds = match (parsed, seconds) {
-        (Err(e), _) => {
-            eprintln!("latency-hog: {e}\n\n{USAGE}");
-            return ExitCode::from(2);
-        }
-        (Ok(()), Some(s)) if s > 0.0 && s <= MAX_SECONDS => s,
-        (Ok(()), _) => {
-            eprintln!("latency-hog: --seconds must be within (0, {MAX_SECONDS}]\n\n{USAGE}");
-            return ExitCode::from(2);
-        }
-    };
+    let Options { seconds, cpu } = Options::parse();
     if let Some(cpu) = cpu
         && let Err(e) = rt::pin_to_cpu(cpu)
     {

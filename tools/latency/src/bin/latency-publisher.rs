@@ -9,78 +9,43 @@ use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use tipguard_ipc::{Endpoint, Publisher, ServiceNames};
+use tipguard_latency::args::{fifo, run_tool, transport};
 use tipguard_latency::clock::{monotonic_ns, set_timer_slack_ns, sleep_until_ns};
 use tipguard_latency::pacer::Pacer;
-use tipguard_latency::{ArgError, Args, Transport, files, udp};
-use tipguard_latency::{FIFO, enter_realtime, fifo_priority, run_tool};
+use tipguard_latency::{Transport, enter_realtime, files, udp};
 use tipguard_wire::ImuSample;
 
 static STOP: AtomicBool = AtomicBool::new(false);
 
-const USAGE: &str = "\
-latency-publisher: the IMU of the latency benchmark.
-
-USAGE: latency-publisher --transport iceoryx2|udp (--prefix NAME | --port PORT)
-                         --rate HZ --samples N --stamps FILE [--cpu N] [--fifo PRIO]
-
-Prints `ready` once its publisher exists, waits for a `go` line on stdin, publishes, writes the
-stamps and prints a summary line (key=value).";
-
+/// The IMU of the latency benchmark. Prints `ready` once its publisher exists, waits for a
+/// `go` line on stdin, publishes, writes the stamps and prints a summary line (key=value).
+#[derive(clap::Parser)]
+#[command(name = "latency-publisher")]
 struct Options {
+    /// Where the samples go.
+    #[arg(long, value_name = "iceoryx2|udp", value_parser = transport)]
     transport: Transport,
+    /// The iceoryx2 service prefix.
+    #[arg(long, value_name = "NAME", required_if_eq("transport", "iceoryx2"))]
     prefix: Option<String>,
+    /// The supervisor's UDP port on loopback.
+    #[arg(long, required_if_eq("transport", "udp"))]
     port: Option<u16>,
+    /// Samples a second.
+    #[arg(long = "rate", value_name = "HZ", value_parser = clap::value_parser!(u32).range(1..=1_000_000))]
     rate_hz: u32,
+    /// Samples to publish.
+    #[arg(long, value_name = "N")]
     samples: usize,
+    /// Where the stamps go (u64 per sample).
+    #[arg(long, value_name = "FILE")]
     stamps: PathBuf,
+    /// The CPU to pin to.
+    #[arg(long, value_name = "N")]
     cpu: Option<usize>,
+    /// SCHED_FIFO priority (1 to 99).
+    #[arg(long, value_name = "PRIO", value_parser = fifo)]
     fifo: Option<i32>,
-}
-
-fn parse(mut args: Args) -> Result<Options, ArgError> {
-    let (mut transport, mut prefix, mut port, mut rate, mut samples, mut stamps) =
-        (None, None, None, None, None, None);
-    let (mut cpu, mut fifo) = (None, None);
-    while let Some(arg) = args.next() {
-        match arg.as_str() {
-            "--transport" => {
-                transport =
-                    Some(args.value_with("--transport", "iceoryx2 or udp", Transport::parse)?)
-            }
-            "--prefix" => prefix = Some(args.value("--prefix")?),
-            "--port" => port = Some(args.parse("--port", "a port number")?),
-            "--rate" => rate = Some(args.parse("--rate", "a rate in Hz (1 to 1000000)")?),
-            "--samples" => samples = Some(args.parse("--samples", "a sample count")?),
-            "--stamps" => stamps = Some(PathBuf::from(args.value("--stamps")?)),
-            "--cpu" => cpu = Some(args.parse("--cpu", "a CPU number")?),
-            "--fifo" => fifo = Some(args.value_with("--fifo", FIFO, fifo_priority)?),
-            other => return Err(ArgError::Unknown(other.to_owned())),
-        }
-    }
-    let rate_hz: u32 = rate.ok_or(ArgError::Required("--rate"))?;
-    if !(1..=1_000_000).contains(&rate_hz) {
-        return Err(ArgError::Invalid {
-            flag: "--rate".into(),
-            value: rate_hz.to_string(),
-            expected: "a rate in Hz (1 to 1000000)",
-        });
-    }
-    let transport = transport.ok_or(ArgError::Required("--transport"))?;
-    match transport {
-        Transport::Iceoryx2 if prefix.is_none() => return Err(ArgError::Required("--prefix")),
-        Transport::Udp if port.is_none() => return Err(ArgError::Required("--port")),
-        _ => {}
-    }
-    Ok(Options {
-        transport,
-        prefix,
-        port,
-        rate_hz,
-        samples: samples.ok_or(ArgError::Required("--samples"))?,
-        stamps: stamps.ok_or(ArgError::Required("--stamps"))?,
-        cpu,
-        fifo,
-    })
 }
 
 /// Where the samples go.
@@ -206,5 +171,5 @@ fn run(options: &Options) -> Result<(), String> {
 }
 
 fn main() -> ExitCode {
-    run_tool("latency-publisher", USAGE, parse, &STOP, run)
+    run_tool("latency-publisher", &STOP, run)
 }

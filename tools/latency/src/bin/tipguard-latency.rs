@@ -7,9 +7,9 @@ use std::process::ExitCode;
 use std::time::Duration;
 
 use clap::{CommandFactory, Parser};
+use tipguard_latency::args::{fifo, seconds, transport, wake};
 use tipguard_latency::orchestrate::{self, Case, CaseResult, Setup};
 use tipguard_latency::report::{self, Machine, us};
-use tipguard_latency::{FIFO, fifo_priority};
 use tipguard_latency::{Transport, Wake, plot};
 use tipguard_supervisor::rt;
 
@@ -73,26 +73,11 @@ struct Options {
     drain_ms: u64,
 }
 
-fn seconds(text: &str) -> Result<f64, String> {
-    match text.parse::<f64>() {
-        Ok(v) if v > 0.0 && v <= 3600.0 => Ok(v),
-        _ => Err("a length in s within (0, 3600]".to_owned()),
-    }
-}
-
 fn rate(text: &str) -> Result<u32, String> {
     text.parse()
         .ok()
         .filter(|r| (1..=100_000).contains(r))
         .ok_or_else(|| "a rate in Hz from 1 to 100000".to_owned())
-}
-
-fn transport(text: &str) -> Result<Transport, String> {
-    Transport::parse(text).ok_or_else(|| "iceoryx2 or udp".to_owned())
-}
-
-fn wake(text: &str) -> Result<Wake, String> {
-    Wake::parse(text).ok_or_else(|| "event or busy-poll".to_owned())
 }
 
 fn off_on(text: &str) -> Result<bool, String> {
@@ -101,10 +86,6 @@ fn off_on(text: &str) -> Result<bool, String> {
         "on" => Ok(true),
         _ => Err("off or on".to_owned()),
     }
-}
-
-fn fifo(text: &str) -> Result<i32, String> {
-    fifo_priority(text).ok_or_else(|| FIFO.to_owned())
 }
 
 /// Every case, the transports and wake modes of one rate and load next to each other in time
