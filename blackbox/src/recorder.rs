@@ -205,8 +205,8 @@ fn nulls_to_infinity(data: &[u8]) -> serde_json::Result<Vec<u8>> {
 /// One reading of the host's clocks, taken back to back: what turns the monotonic times the
 /// supervisor works in into wall-clock times a person (and Foxglove, and ROS 2 tools) reads.
 /// Written on `/tipguard/clock` at each file's start, when the wall clock moved against the
-/// monotonic one (an NTP or GPS step, more than [`ANCHOR_STEP_NS`]), and every
-/// [`ANCHOR_INTERVAL`]; a file stays readable across a step and on a board that booted in 1970.
+/// monotonic one (an NTP or GPS step, more than `ANCHOR_STEP_NS`), and every
+/// `ANCHOR_INTERVAL`; a file stays readable across a step and on a board that booted in 1970.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub struct ClockAnchor {
     /// CLOCK_MONOTONIC, ns (the clock of every stamp in the payloads).

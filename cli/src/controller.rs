@@ -12,6 +12,7 @@
 use std::net::{Ipv4Addr, UdpSocket};
 use std::time::{Duration, Instant};
 
+use tipguard_gate::{Gate, GateConfig, Refusal as CommandRefusal};
 use tipguard_ipc::{
     Endpoint, NodeError, ServiceNames, SubscriberError, Waiter, WaiterError, Wake, WakeMode,
     monotonic_ns, new_waitset,
@@ -19,7 +20,6 @@ use tipguard_ipc::{
 use tipguard_wire::auth::{COMMAND_KEY_FILE, KeyError, MacKey, MacRefusal, source, verify};
 use tipguard_wire::{Cause, Level};
 use tipguard_wire::{CommandKind, SLOW_DOWN_CEILING, SafetyCommand};
-use tipguard_wire::{CommandRefusal, Gate, GateConfig};
 
 use crate::motor_bus::{MotorCommand, OWN_STOP};
 

@@ -12,10 +12,11 @@ use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use tipguard_evaluate::{ClosedLoopTrace, SHIPPED, closed_loop_outcome, run_closed_loop_traced};
 use tipguard_lstm_kernel::ModelFile;
 use tipguard_policies::PolicyConfig;
+use tipguard_profile::RoverProfile;
 use tipguard_rover_sim::{
-    ClosedLoopRun, DATASETS, DatasetEntry, DatasetError, RoverProfile, SCENARIOS, Scenario,
-    SimulateError, Split, TrialFilesError, dataset, scenario, simulate, simulate_closed_loop,
-    write_dataset, write_trial_files,
+    ClosedLoopRun, DATASETS, DatasetEntry, DatasetError, SCENARIOS, Scenario, SimulateError, Split,
+    TrialFilesError, dataset, scenario, simulate, simulate_closed_loop, write_dataset,
+    write_trial_files,
 };
 
 use crate::hil::{HilError, HilRover};
@@ -129,7 +130,7 @@ pub enum SimulateCommandError {
     Policy(#[from] tipguard_supervisor::runner::InitError),
     /// The profile cannot be used.
     #[error(transparent)]
-    Profile(#[from] tipguard_rover_sim::ProfileError),
+    Profile(#[from] tipguard_profile::ProfileError),
     /// The closed loop failed.
     #[error(transparent)]
     ClosedLoop(#[from] tipguard_evaluate::ClosedLoopError),
@@ -233,7 +234,7 @@ fn tilt_tests(profile: &RoverProfile, seed: u64, out: &Path) -> Result<(), Simul
         path: out.to_owned(),
         source,
     })?;
-    for side in tipguard_rover_sim::TipDirection::ALL {
+    for side in tipguard_profile::TipDirection::ALL {
         let start = Instant::now();
         let test = tipguard_rover_sim::tilt_test(&profile.rover, &imu, side, seed)?;
         let csv = out.join(format!("tilt_{side}.csv"));

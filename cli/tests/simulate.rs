@@ -92,7 +92,7 @@ fn a_scenario_driven_by_the_husky_profile_is_the_husky() {
         String::from_utf8_lossy(&out.stderr)
     );
     let trial = tipguard_trials::Trial::load(dir.join("flat_s3.csv")).unwrap();
-    let husky = tipguard_rover_sim::RoverProfile::husky();
+    let husky = tipguard_profile::RoverProfile::husky();
     let direct = tipguard_rover_sim::simulate(
         &tipguard_rover_sim::scenario("flat")
             .unwrap()

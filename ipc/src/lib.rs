@@ -1,6 +1,6 @@
 //! tipguard's shared-memory messages, service names and iceoryx2 wiring.
 //!
-//! - [`ImuSample`], [`SafetyCommand`], [`SupervisorStatus`] and [`ResetRequest`] are
+//! - [`ImuSample`](tipguard_wire::ImuSample), [`SafetyCommand`](tipguard_wire::SafetyCommand), [`SupervisorStatus`](tipguard_wire::SupervisorStatus) and [`ResetRequest`](tipguard_wire::ResetRequest) are
 //!   `#[repr(C)]` [`ZeroCopySend`](iceoryx2::prelude::ZeroCopySend) messages with a documented
 //!   byte layout (each type's docs, and the C header `include/tipguard.h`, checked by
 //!   `tests/layout.rs`), so C, C++ and Python peers can join through iceoryx2's bindings. Their
@@ -9,11 +9,11 @@
 //! - [`ServiceNames`] holds the four service names (defaults `tipguard/imu`,
 //!   `tipguard/command`, `tipguard/status`, `tipguard/reset`); [`Topic::SETTINGS`] the
 //!   resources every process opens them with. The command service allows exactly one
-//!   publisher: a second [`Endpoint::publisher`] of [`SafetyCommand`] fails with
+//!   publisher: a second [`Endpoint::publisher`] of [`SafetyCommand`](tipguard_wire::SafetyCommand) fails with
 //!   [`PublisherError::AlreadyPublished`].
-//! - An operator releases a latched EmergencyStop with a [`ResetRequest`] naming the
-//!   supervisor run and the stop it acknowledges; the answer ([`ResetResult`]) comes back in
-//!   the [`SupervisorStatus`].
+//! - An operator releases a latched EmergencyStop with a [`ResetRequest`](tipguard_wire::ResetRequest) naming the
+//!   supervisor run and the stop it acknowledges; the answer ([`ResetResult`](tipguard_wire::ResetResult)) comes back in
+//!   the [`SupervisorStatus`](tipguard_wire::SupervisorStatus).
 //! - [`Endpoint`] is a process's node; it makes [`Publisher`]s (which notify the service's
 //!   event after each send) and [`Subscriber`]s (which receive zero-copy).
 //! - [`Waiter`] sleeps until a sample arrives: an iceoryx2 WaitSet on the event by default,

@@ -35,7 +35,6 @@ pub use model::{
 pub use simd::{
     KernelPath, MAX_LANES, TANH_MAX_ABS_ERROR, sigmoid_in_place, tanh_in_place, tanh_portable,
 };
-pub use tipguard_fileio::ReadFileError;
 
 /// Test support for tests across the workspace (feature `testing`): the golden test model (one
 /// loader instead of a copy in each crate's tests) and the counting allocator every

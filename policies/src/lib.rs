@@ -306,7 +306,6 @@ pub use sample_guard::{MIN_INTERVAL_PERIODS, SampleGuard, SampleGuardConfig, Sam
 pub use stability::{StabilityConfig, StabilityGuard, StabilityReading};
 pub use stop_check::{MotionGuard, MotionReading, StopCheckConfig};
 pub use tilt::{STANDARD_GRAVITY_MPS2, TiltConfig, TiltGuard, TiltReading, TipAngles};
-pub use tipguard_fileio::ReadFileError;
 // The policies decide in the wire contract's terms (`tipguard-wire`): its axis order, level
 // ladder and cause table, imported from there by every user (one import path per type).
 use tipguard_wire::{AXES, Cause, ImuSample, Level};

@@ -2,10 +2,9 @@
 
 use std::path::Path;
 
+use tipguard_fileio::ReadFileError;
 use tipguard_fileio::testing::{TempDir, mkfifo, within_20_s};
-use tipguard_policies::{
-    ConfigError, LoadPolicyError, POLICY_MAX_BYTES, PolicyConfig, ReadFileError,
-};
+use tipguard_policies::{ConfigError, LoadPolicyError, POLICY_MAX_BYTES, PolicyConfig};
 
 #[test]
 fn the_shipped_policies_load_complete() {

@@ -496,7 +496,7 @@ const RETRY: Duration = Duration::from_millis(100);
 const SHUTDOWN_RETRIES: Duration = Duration::from_secs(1);
 
 /// The writer thread: takes records from the loop and writes the newest, off the tick thread;
-/// a write that fails is tried again (every [`RETRY`]) until it succeeds or a newer record
+/// a write that fails is tried again (every `RETRY`) until it succeeds or a newer record
 /// replaces it, and [`LatchSender::failed`] holds meanwhile.
 #[derive(Debug)]
 pub struct LatchWriter {
@@ -550,7 +550,7 @@ impl LatchWriter {
     }
 
     /// Writes what is queued and stops (the loop has ended and dropped its senders); a record
-    /// that still cannot be written is given up after [`SHUTDOWN_RETRIES`], and said so.
+    /// that still cannot be written is given up after `SHUTDOWN_RETRIES`, and said so.
     /// With `clean` (the run ended with its Shutdown command) the last record is written once
     /// more saying `ended`, so the next start is no restart after a fault; without it, or
     /// when that write fails, the store keeps saying the run did not end cleanly and the next

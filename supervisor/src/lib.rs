@@ -19,7 +19,7 @@
 //!
 //! # Time
 //! The tick runs on CLOCK_MONOTONIC: each sample's receive time is an input of the tick, and
-//! every command carries it (`SafetyCommand::received_ns`), so [`run_recorded`] replays a
+//! every command carries it (`SafetyCommand::received_ns`), so [`run_recorded`](tipguard_core::run_recorded) replays a
 //! live run bit for bit. Before the first sample the process commands a non-latched
 //! EmergencyStop (`CommandKind::AwaitingInput`): starting the supervisor before the IMU is
 //! not a fault.

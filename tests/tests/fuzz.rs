@@ -30,14 +30,14 @@ use tipguard_core::{
     command_for,
 };
 use tipguard_fileio::testing::TempDir;
+use tipguard_gate::{Gate, GateConfig};
 use tipguard_lstm_kernel::{GATES, ModelFile, limits, ranges};
 use tipguard_policies::{Decision, PolicyConfig};
-use tipguard_training::rng::SplitMix64;
+use tipguard_trials::SplitMix64;
 use tipguard_trials::{FORMAT_TAG, Trial};
 use tipguard_wire::{Cause, Level};
 use tipguard_wire::{
-    CommandKind, Gate, GateConfig, ImuSample, ResetKind, ResetRequest, SLOW_DOWN_CEILING,
-    SafetyCommand, WIRE_VERSION,
+    CommandKind, ImuSample, ResetKind, ResetRequest, SLOW_DOWN_CEILING, SafetyCommand, WIRE_VERSION,
 };
 
 // ------------------------------------------------------------------------------------------

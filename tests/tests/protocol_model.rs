@@ -44,9 +44,9 @@
 
 use stateright::{Checker, Model, Property};
 use tipguard_core::{LatchRecord, ResetGate, admit_kind};
+use tipguard_gate::{Gate, GateConfig, kind, level};
 use tipguard_supervisor::latch::{StoredLatch, ends_cleanly};
 use tipguard_wire::auth::{KEY_LEN, MacKey, sign, source, verify};
-use tipguard_wire::gate::{Gate, GateConfig, kind, level};
 use tipguard_wire::{
     Cause, CommandKind, ResetKind, ResetRequest, SLOW_DOWN_CEILING, SafetyCommand,
 };

@@ -7,7 +7,7 @@
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-use tipguard_rover_sim::RoverProfile;
+use tipguard_profile::RoverProfile;
 use tipguard_tests::fixtures::files_with_extension;
 use tipguard_tests::{Commands, Proc, TempDir, supervise, supervise_model, tipguard};
 use tipguard_wire::{CommandKind, SafetyCommand};

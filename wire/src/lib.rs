@@ -12,9 +12,10 @@
 //!   against the Rust types by `tests/layout.rs`).
 //! - [`Level`] (the severity ladder) and [`Cause`] (the stable bit table of why) are stored
 //!   on the wire as a `u8` and a `u32`; every crate imports them from here.
-//! - [`Gate`] (the `no_std` crate `tipguard-gate`, re-exported) is the controller's half of
-//!   the contract: it follows one supervisor (run id, publisher origin, rising sequence),
-//!   refuses, latched, anything else, and grants motion only under an unexpired drive permit;
+//! - [`tipguard_gate::Gate`] (the `no_std` crate `tipguard-gate`, imported from there) is the
+//!   controller's half of the contract: it follows one supervisor (run id, publisher origin,
+//!   rising sequence), refuses, latched, anything else, and grants motion only under an
+//!   unexpired drive permit;
 //!   [`SafetyCommand::speed_limit`] caps a command's speed by its level.
 //! - [`AXES`] and [`AXIS_NAMES`]: the project-wide order of the six IMU axes.
 
@@ -39,7 +40,4 @@ pub use messages::{
     CommandKind, ImuSample, Interlock, LatchStoreState, MAC_LEN, NO_RESIDUAL, ResetKind,
     ResetRequest, ResetResult, SLOW_DOWN_CEILING, STAGE_NAMES, STAGE_ORDER, STAGES, SafetyCommand,
     StopProfile, SupervisorStatus, WIRE_VERSION,
-};
-pub use tipguard_gate::{
-    self as gate, Gate, GateConfig, GateConfigError, MAX_DEADLINE_NS, Refusal as CommandRefusal,
 };

@@ -14,7 +14,7 @@ use std::process::Command;
 
 use common::run;
 
-use tipguard_wire::gate::{Command as GateCommand, Gate, GateConfig};
+use tipguard_gate::{Command as GateCommand, Gate, GateConfig};
 
 const MS: u64 = 1_000_000;
 
@@ -130,8 +130,8 @@ fn script(seed: u64) -> (String, String) {
     (lines, answers)
 }
 
-fn refusal_code(refusal: tipguard_wire::CommandRefusal) -> u8 {
-    use tipguard_wire::CommandRefusal::*;
+fn refusal_code(refusal: tipguard_gate::Refusal) -> u8 {
+    use tipguard_gate::Refusal::*;
     match refusal {
         WrongVersion { .. } => 1,
         ForeignOrigin { .. } => 2,

@@ -269,7 +269,8 @@ fn wire_codes_match_the_header() {
 #[test]
 fn the_gate_judges_by_the_wires_own_codes() {
     // tipguard-gate owns the values it judges by; they are the wire's.
-    use tipguard_wire::{CommandKind, Level, gate};
+    use tipguard_gate as gate;
+    use tipguard_wire::{CommandKind, Level};
     assert_eq!(gate::WIRE_VERSION, tipguard_wire::WIRE_VERSION);
     for (code, level) in [
         (gate::level::NOMINAL, Level::Nominal),

@@ -9,7 +9,8 @@ use tipguard_evaluate::{
 };
 use tipguard_lstm_kernel::ModelFile;
 
-use tipguard_rover_sim::{RoverProfile, closed_loop_dataset, closed_loop_train_dataset};
+use tipguard_profile::RoverProfile;
+use tipguard_rover_sim::{closed_loop_dataset, closed_loop_train_dataset};
 use tipguard_supervisor::runner::load_policy_with;
 
 use super::{Args, EvaluateCommandError, write};

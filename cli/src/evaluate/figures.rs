@@ -7,11 +7,12 @@
 use std::path::Path;
 
 use plotters::prelude::*;
-use tipguard_evaluate::{CURVE_DETECTORS, CurvePoint, EpisodeLead, Level, TickTrace};
+use tipguard_evaluate::{CURVE_DETECTORS, CurvePoint, EpisodeLead, TickTrace};
 use tipguard_plot::{PlotError, ensure_font};
 use tipguard_rover_sim::label_shade;
 use tipguard_trials::{Events, IMU_AXIS_NAMES, Trial};
 use tipguard_wire::AXES;
+use tipguard_wire::Level;
 
 /// Which forecast error a figure shows.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -145,7 +145,7 @@ pub enum EvaluateCommandError {
     Plot(#[from] PlotError),
     /// The rover profile.
     #[error(transparent)]
-    Profile(#[from] tipguard_rover_sim::ProfileError),
+    Profile(#[from] tipguard_profile::ProfileError),
     /// The closed-loop evaluation failed.
     #[error(transparent)]
     ClosedLoop(#[from] tipguard_evaluate::ClosedLoopError),

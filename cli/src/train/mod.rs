@@ -108,7 +108,7 @@ pub enum TrainCommandError {
     },
     /// A figure could not be drawn.
     #[error(transparent)]
-    Report(#[from] report::ReportError),
+    Report(#[from] tipguard_plot::PlotError),
 }
 
 fn write(path: &Path, text: &str) -> Result<(), TrainCommandError> {

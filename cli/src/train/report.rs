@@ -14,10 +14,10 @@ const TRACE_SAMPLES: usize = 2000;
 const BINS: usize = 60;
 
 /// Why a figure could not be drawn: the project's one figure error.
-pub use tipguard_plot::PlotError as ReportError;
+use tipguard_plot::PlotError;
 
 /// The project's one font loader (`TIPGUARD_FONT`, then the usual system paths).
-pub(crate) fn font() -> Result<(), ReportError> {
+pub(crate) fn font() -> Result<(), PlotError> {
     tipguard_plot::ensure_font()
 }
 
@@ -25,15 +25,15 @@ pub(crate) fn font() -> Result<(), ReportError> {
 pub(crate) type DrawResult<T> = Result<T, Box<dyn std::error::Error>>;
 
 /// A figure's drawing result, its error naming the PNG.
-pub(crate) fn wrap(path: PathBuf, r: DrawResult<()>) -> Result<(), ReportError> {
-    r.map_err(|e| ReportError::Draw {
+pub(crate) fn wrap(path: PathBuf, r: DrawResult<()>) -> Result<(), PlotError> {
+    r.map_err(|e| PlotError::Draw {
         path,
         message: e.to_string(),
     })
 }
 
 /// Draws the three figures into `dir`.
-pub fn draw(dir: &Path, o: &Outcome, plot_trial: Option<&str>) -> Result<(), ReportError> {
+pub fn draw(dir: &Path, o: &Outcome, plot_trial: Option<&str>) -> Result<(), PlotError> {
     font()?;
     let p = dir.join("loss.png");
     wrap(p.clone(), loss(&p, o))?;

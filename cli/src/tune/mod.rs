@@ -105,7 +105,7 @@ pub enum TuneCommandError {
     },
     /// A figure could not be drawn.
     #[error(transparent)]
-    Report(#[from] crate::train::report::ReportError),
+    Report(#[from] tipguard_plot::PlotError),
 }
 
 fn io(path: &Path) -> impl FnOnce(std::io::Error) -> TuneCommandError + '_ {

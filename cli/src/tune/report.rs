@@ -12,7 +12,8 @@ use tipguard_training::tune::db::{Status, TrialRow};
 use tipguard_training::tune::space::Space;
 use tipguard_training::tune::{Finalist, Study, hyperband};
 
-use crate::train::report::{DrawResult, ReportError, font, wrap};
+use crate::train::report::{DrawResult, font, wrap};
+use tipguard_plot::PlotError;
 
 /// Rows of the best-configurations table.
 const BEST_ROWS: usize = 10;
@@ -215,7 +216,7 @@ pub fn draw(
     space: &Space,
     rows: &[TrialRow],
     others: &[(String, Vec<TrialRow>)],
-) -> Result<(), ReportError> {
+) -> Result<(), PlotError> {
     font()?;
     let p = dir.join("loss_by_budget.png");
     wrap(p.clone(), loss_by_budget(&p, space, rows))?;

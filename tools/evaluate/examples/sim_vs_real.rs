@@ -26,7 +26,8 @@ use tipguard_core::{NoClock, Tick};
 use tipguard_evaluate::parallel_map;
 use tipguard_lstm_kernel::ModelFile;
 use tipguard_policies::PolicyConfig;
-use tipguard_rover_sim::{RoverProfile, normal_dataset, simulate};
+use tipguard_profile::RoverProfile;
+use tipguard_rover_sim::{normal_dataset, simulate};
 use tipguard_trials::{IMU_AXIS_NAMES, Trial, borealtc_files};
 use tipguard_wire::ImuSample;
 

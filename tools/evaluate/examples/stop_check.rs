@@ -13,7 +13,8 @@
 use tipguard_evaluate::SHIPPED;
 use tipguard_lstm_kernel::ModelFile;
 use tipguard_policies::PolicyConfig;
-use tipguard_rover_sim::{RoverProfile, StoppingModel, closed_loop_train_dataset};
+use tipguard_profile::{RoverProfile, StoppingModel};
+use tipguard_rover_sim::closed_loop_train_dataset;
 
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();

@@ -25,7 +25,8 @@ use tipguard_core::{NoClock, Tick};
 use tipguard_evaluate::{StopWindow, parallel_map, stop_window};
 use tipguard_lstm_kernel::ModelFile;
 use tipguard_policies::PolicyConfig;
-use tipguard_rover_sim::{DatasetEntry, RoverProfile, closed_loop_train_dataset, simulate};
+use tipguard_profile::RoverProfile;
+use tipguard_rover_sim::{DatasetEntry, closed_loop_train_dataset, simulate};
 use tipguard_wire::ImuSample;
 
 /// The tick's six readings per sample.

@@ -13,9 +13,8 @@
 use tipguard_evaluate::{NO_SUPERVISOR, Outcome, SHIPPED, against_no_supervisor, run_closed_loop};
 use tipguard_lstm_kernel::ModelFile;
 use tipguard_policies::PolicyConfig;
-use tipguard_rover_sim::{
-    Crawl, RoverProfile, StoppingModel, closed_loop_dataset, closed_loop_train_dataset,
-};
+use tipguard_profile::{Crawl, RoverProfile, StoppingModel};
+use tipguard_rover_sim::{closed_loop_dataset, closed_loop_train_dataset};
 
 fn main() {
     let threads: usize = std::env::args()

@@ -8,7 +8,8 @@
 //! `cargo run --release -p tipguard-evaluate --example stop_window_lengths -- [THREADS]`
 
 use tipguard_evaluate::{parallel_map, stop_window};
-use tipguard_rover_sim::{RoverProfile, closed_loop_train_dataset};
+use tipguard_profile::RoverProfile;
+use tipguard_rover_sim::closed_loop_train_dataset;
 
 fn main() {
     let threads = std::env::args()

@@ -16,15 +16,16 @@ use std::rc::Rc;
 use tipguard_core::{Engine, Host, NoClock, Outbox, ResetGate, Tick, TickBuildError};
 use tipguard_lstm_kernel::ModelFile;
 
+use tipguard_gate::{Gate, GateConfig};
 use tipguard_policies::{PolicyConfig, TipAngles};
+use tipguard_profile::StoppingModel;
 use tipguard_rover_sim::{
-    ClosedLoopRun, DatasetEntry, Governor, OpenLoop, RISK_MARGIN_RAD, SimulateError, StoppingModel,
+    ClosedLoopRun, DatasetEntry, Governor, OpenLoop, RISK_MARGIN_RAD, SimulateError,
     simulate_closed_loop,
 };
 use tipguard_trials::{GroundTruth, ImuVector, TIPPED_TILT_RAD};
 use tipguard_wire::{
-    Cause, CommandKind, Gate, GateConfig, SLOW_DOWN_CEILING, SafetyCommand, SupervisorStatus,
-    WIRE_VERSION,
+    Cause, CommandKind, SLOW_DOWN_CEILING, SafetyCommand, SupervisorStatus, WIRE_VERSION,
 };
 use tipguard_wire::{ImuSample, Level};
 

@@ -1,7 +1,7 @@
 //! Detection metrics for tipguard, and the baseline detectors they compare against.
 //!
-//! A detector run over a trial gives a [`Timeline`]: the commanded [`Level`] after each
-//! sample. [`score_trial`] sets it against the trial's ground-truth [`Events`]:
+//! A detector run over a trial gives a [`Timeline`]: the commanded [`Level`](tipguard_wire::Level) after each
+//! sample. [`score_trial`] sets it against the trial's ground-truth [`Events`](tipguard_trials::Events):
 //!
 //! - **Risk episodes.** Each risk onset starts an episode that lasts while the labels stay
 //!   `tip_over_risk` or `tipped_over`. Its *reference moment* is the point of no return when
@@ -68,5 +68,3 @@ pub use run::{
 pub use stop_window::{
     CLEAR_DIFFERENCE, COARSE_S, FINE_SPAN_S, GRID_S, REFINE_S, StopWindow, WindowOpens, stop_window,
 };
-pub use tipguard_trials::Events;
-pub use tipguard_wire::Level;

@@ -26,9 +26,9 @@
 //! [`REFINE_S`] (0.01 s), for the reported ranges only: whether a run is stoppable is the grid's
 //! answer.
 
+use tipguard_profile::StoppingModel;
 use tipguard_rover_sim::{
-    DatasetEntry, RISK_MARGIN_RAD, SimulateError, StepAt, StoppingModel, scenario, simulate,
-    simulate_closed_loop,
+    DatasetEntry, RISK_MARGIN_RAD, SimulateError, StepAt, scenario, simulate, simulate_closed_loop,
 };
 use tipguard_trials::{TIPPED_TILT_RAD, Trial};
 

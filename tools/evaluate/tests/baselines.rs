@@ -1,10 +1,10 @@
 //! The baseline detectors on hand-made inputs.
 
 use tipguard_evaluate::{
-    Detector, DetectorInput, ErrorKind, FixedThresholds, Level, Telemanom, TiltLimit,
-    dynamic_threshold,
+    Detector, DetectorInput, ErrorKind, FixedThresholds, Telemanom, TiltLimit, dynamic_threshold,
 };
 use tipguard_policies::{Residual, TiltReading};
+use tipguard_wire::Level;
 
 const MS: u64 = 1_000_000;
 

@@ -7,7 +7,8 @@ use tipguard_evaluate::{
 };
 use tipguard_lstm_kernel::ModelFile;
 use tipguard_policies::PolicyConfig;
-use tipguard_rover_sim::{RoverProfile, closed_loop_dataset};
+use tipguard_profile::RoverProfile;
+use tipguard_rover_sim::closed_loop_dataset;
 
 fn shipped() -> (ModelFile, PolicyConfig) {
     let root = concat!(env!("CARGO_MANIFEST_DIR"), "/../../models/");
@@ -271,7 +272,7 @@ fn runs_are_counted_against_no_supervisor_with_wilson_intervals() {
 /// and margin, and the stop stays.
 #[test]
 fn a_stop_the_brakes_do_not_follow_raises_the_alarm_and_one_they_follow_does_not() {
-    use tipguard_rover_sim::StoppingModel;
+    use tipguard_profile::StoppingModel;
     use tipguard_wire::{Cause, Level};
     let (model, config) = shipped();
     let entry = closed_loop_dataset(1)

@@ -1,10 +1,9 @@
 //! The metrics on small hand-made trials, with every expected figure worked out by hand.
 //! Samples are 100 ms apart (stamps i * 0.1 s), so index and time convert by eye.
 
-use tipguard_evaluate::{
-    Level, ReferenceKind, ScoringConfig, Summary, Timeline, TrialScore, score_trial,
-};
+use tipguard_evaluate::{ReferenceKind, ScoringConfig, Summary, Timeline, TrialScore, score_trial};
 use tipguard_trials::{Events, GroundTruth, Label, TIPPED_TILT_RAD};
+use tipguard_wire::Level;
 
 use Label::{Normal as N, Slip as S, TipOverRisk as R, TippedOver as T};
 use Level::{EmergencyStop as E, Nominal as O, SlowDown as D, Warning as W};

@@ -179,7 +179,7 @@ fn wait(
 
 /// Runs the UDP supervisor on the calling thread until `shutdown` is set; `ready` is called
 /// with the bound IMU port once everything is set up, before the loop. Publishes a final
-/// EmergencyStop with [`CommandKind::Shutdown`], as the runner does.
+/// EmergencyStop with [`CommandKind::Shutdown`](tipguard_wire::CommandKind::Shutdown), as the runner does.
 ///
 /// # Errors
 /// [`UdpInitError`] when it cannot start; after start it does not fail.

@@ -14,9 +14,11 @@
 //!
 //! `cargo run --release -p tipguard-rover-sim --example stop_window [-- FAMILY...]`
 
+use tipguard_profile::RoverProfile;
+
 use tipguard_rover_sim::{
-    DatasetEntry, RoverProfile, StepAt, Variant, closed_loop_train_dataset, dynamic_variant,
-    events, scenario, simulate, simulate_closed_loop,
+    DatasetEntry, StepAt, Variant, closed_loop_train_dataset, dynamic_variant, events, scenario,
+    simulate, simulate_closed_loop,
 };
 
 /// A difference on one axis larger than this is clear (m/s^2 or rad/s).
@@ -63,7 +65,7 @@ fn main() -> Result<(), Error> {
     Ok(())
 }
 
-fn window(e: &DatasetEntry, stopping: &tipguard_rover_sim::StoppingModel) -> Result<String, Error> {
+fn window(e: &DatasetEntry, stopping: &tipguard_profile::StoppingModel) -> Result<String, Error> {
     let (family, _) = dynamic_variant(&e.scenario.name).ok_or("not a dynamic scenario")?;
     let mut twin_scenario = scenario(family).ok_or("a family without a twin")?;
     // The twin on the entry's own terrain variant: only the hazard's size differs.

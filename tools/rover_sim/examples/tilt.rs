@@ -2,7 +2,9 @@
 //!
 //! `cargo run --release -p tipguard-rover-sim --example tilt`
 
-use tipguard_rover_sim::{RoverConfig, TiltDirection, tilt_table_tip_angle};
+use tipguard_profile::RoverConfig;
+
+use tipguard_rover_sim::{TiltDirection, tilt_table_tip_angle};
 
 fn main() {
     let cfg = RoverConfig::default();

@@ -4,7 +4,8 @@
 //! `cargo run --release -p tipguard-rover-sim --example tilt_geometry -- [PROFILE] [SEED]`
 
 use tipguard_profile::measure::{TypedRover, fit_geometry, lift_angle};
-use tipguard_rover_sim::{ImuConfig, RoverProfile, TipDirection, tilt_test};
+use tipguard_profile::{RoverProfile, TipDirection};
+use tipguard_rover_sim::{ImuConfig, tilt_test};
 
 fn main() {
     let mut args = std::env::args().skip(1);

@@ -451,7 +451,7 @@ pub enum TrialFilesError {
     Write(#[from] WriteError),
     /// The picture could not be drawn.
     #[error(transparent)]
-    Plot(#[from] crate::plot::PlotError),
+    Plot(#[from] tipguard_plot::PlotError),
 }
 
 /// Writes a trial as `<dir>/<name>.csv`, `<dir>/<name>.json` and, if `picture`,

@@ -6,8 +6,8 @@ use serde::{Deserialize, Serialize};
 use tipguard_policies::ImuMount;
 use tipguard_trials::ImuVector;
 
-use crate::RoverConfig;
 use crate::rng::Rng;
+use tipguard_profile::RoverConfig;
 
 /// Error model of the IMU. Defaults are of a tactical-grade MEMS IMU (the class of an
 /// ADIS16495 or an STIM300), with the continuous-time densities turned into per-sample

@@ -2,7 +2,7 @@
 //! with ground truth the paper's real logs never had.
 //!
 //! # Overview
-//! - [`RoverConfig`]: geometry, masses and drive limits (defaults: AsguardIV / Coyote III
+//! - [`RoverConfig`](tipguard_profile::RoverConfig) (crate `tipguard-profile`): geometry, masses and drive limits (defaults: AsguardIV / Coyote III
 //!   class, 12 kg, 1.0 x 0.6 m footprint, four rimless 5-spoke wheels of 0.2 m, skid
 //!   steering). Its docs tabulate the centre-of-mass height, track, wheelbase and the static
 //!   tip angles they give; [`tilt_table_tip_angle`] measures them in simulation.
@@ -132,7 +132,7 @@ pub use dynamic::{
     DYNAMIC_FAMILIES, Variant, dynamic_scenario_names, dynamic_variant, is_dynamic_twin,
 };
 pub use imu::{ImuConfig, ImuErrors, MountFilter};
-pub use plot::{PlotError, label_shade, plot_trial};
+pub use plot::{label_shade, plot_trial};
 pub use rng::Rng;
 pub use scenario::{Drive, Hazard, Scenario, Segment, Start, StartJitter};
 pub use scenario_file::{ScenarioFileError, ScenarioWithRover};
@@ -144,7 +144,3 @@ pub use sim::{
 };
 pub use terrain::{Crater, FrictionPatch, Ramp, Rock, Terrain, TerrainSpec};
 pub use tilt::{TiltDirection, TiltTest, tilt_table_tip_angle, tilt_test};
-pub use tipguard_profile::{
-    ASGUARD_TOML, Crawl, HUSKY_TOML, ProfileError, RoverProfile, StoppingModel,
-};
-pub use tipguard_profile::{RoverConfig, TipDirection};

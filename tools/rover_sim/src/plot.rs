@@ -4,7 +4,7 @@
 use std::path::Path;
 
 use plotters::prelude::*;
-pub use tipguard_plot::PlotError;
+use tipguard_plot::PlotError;
 use tipguard_plot::ensure_font;
 use tipguard_trials::{Events, IMU_AXIS_NAMES, Label, Trial};
 

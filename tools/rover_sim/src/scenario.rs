@@ -2,9 +2,9 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::RoverConfig;
 use crate::imu::ImuConfig;
 use crate::terrain::TerrainSpec;
+use tipguard_profile::RoverConfig;
 
 /// One leg of a scripted (manual) manoeuvre: hold a speed and a yaw rate for a while.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -117,7 +117,7 @@ pub struct Scenario {
 impl Scenario {
     /// The same scenario driven by another rover: the profile's mechanics and IMU rate (the
     /// physics rate must stay a multiple of it, which the simulation checks).
-    pub fn with_rover(mut self, profile: &crate::RoverProfile) -> Scenario {
+    pub fn with_rover(mut self, profile: &tipguard_profile::RoverProfile) -> Scenario {
         self.rover = profile.rover.clone();
         self.imu.rate_hz = profile.imu_rate_hz;
         self

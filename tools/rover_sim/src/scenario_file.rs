@@ -41,7 +41,7 @@ use thiserror::Error;
 use crate::imu::ImuConfig;
 use crate::scenario::{Drive, Hazard, Scenario, Start, StartJitter};
 use crate::terrain::TerrainSpec;
-use crate::{ProfileError, RoverProfile};
+use tipguard_profile::{ProfileError, RoverProfile};
 
 /// Scenario files are small; anything larger is not one.
 const SCENARIO_CAP_BYTES: u64 = tipguard_fileio::MIB;

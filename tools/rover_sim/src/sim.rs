@@ -10,7 +10,7 @@ use crate::rng::Rng;
 use crate::rover::{LEFT_WHEELS, RIGHT_WHEELS, Rover};
 use crate::scenario::{Drive, Scenario};
 use crate::terrain::{FrictionHooks, Terrain};
-use crate::{Crawl, StoppingModel};
+use tipguard_profile::{Crawl, StoppingModel};
 
 /// Standard gravity, in m/s^2: the one constant the guards judge by too
 /// ([`tipguard_policies::STANDARD_GRAVITY_MPS2`]).
@@ -83,7 +83,7 @@ struct Record {
 /// drives the scenario's commands whatever happens ([`simulate_closed_loop`] with
 /// [`OpenLoop`]).
 pub fn simulate(scenario: &Scenario, seed: u64) -> Result<Trial, SimulateError> {
-    let stopping = crate::RoverProfile::asguard().stopping;
+    let stopping = tipguard_profile::RoverProfile::asguard().stopping;
     Ok(simulate_closed_loop(scenario, seed, &mut OpenLoop, &stopping)?.trial)
 }
 

@@ -4,10 +4,11 @@ use rapier3d::prelude::*;
 use tipguard_profile::TipDirection;
 use tipguard_trials::{Trial, TrialMeta, TrialSource};
 
+use crate::ImuConfig;
 use crate::imu::ImuSynth;
 use crate::rover::{GROUND_GROUP, ROVER_GROUP, Rover};
 use crate::sim::{GRAVITY_MPS2, SimulateError};
-use crate::{ImuConfig, RoverConfig};
+use tipguard_profile::RoverConfig;
 
 /// Which way the table tilts under the rover.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

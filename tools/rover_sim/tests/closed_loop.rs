@@ -1,9 +1,9 @@
 //! The closed loop's controller model: a commanded limit acts after the actuation delay, a
 //! stop brakes at the profile's deceleration and holds, on a descent too.
 
-use tipguard_rover_sim::{
-    OpenLoop, RoverProfile, StepAt, StoppingModel, scenario, simulate, simulate_closed_loop,
-};
+use tipguard_profile::{RoverProfile, StoppingModel};
+
+use tipguard_rover_sim::{OpenLoop, StepAt, scenario, simulate, simulate_closed_loop};
 
 fn index_at(t_s: f32) -> usize {
     (t_s * 100.0).round() as usize
@@ -53,7 +53,7 @@ fn a_crawl_stop_crawls_for_its_time_then_brakes_and_holds() {
     let s = scenario("flat").unwrap();
     let braking = RoverProfile::asguard().stopping;
     let crawl = StoppingModel {
-        crawl: Some(tipguard_rover_sim::Crawl {
+        crawl: Some(tipguard_profile::Crawl {
             scale: 0.25,
             for_s: 3.0,
         }),

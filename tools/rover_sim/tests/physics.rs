@@ -2,9 +2,11 @@
 //!
 //! Simulations here are short (a few seconds of wall time each in the dev profile).
 
+use tipguard_profile::RoverConfig;
+
 use tipguard_rover_sim::{
-    Drive, RoverConfig, SCENARIOS, Scenario, Segment, Start, TerrainSpec, TiltDirection, events,
-    scenario, simulate, tilt_table_tip_angle,
+    Drive, SCENARIOS, Scenario, Segment, Start, TerrainSpec, TiltDirection, events, scenario,
+    simulate, tilt_table_tip_angle,
 };
 use tipguard_trials::{AZ, GY, Label, Trial};
 

@@ -3,8 +3,10 @@
 
 use std::path::{Path, PathBuf};
 
+use tipguard_profile::RoverProfile;
+
 use tipguard_rover_sim::{
-    Drive, Hazard, RoverProfile, SCENARIOS, Scenario, ScenarioFileError, Variant, dynamic_variant,
+    Drive, Hazard, SCENARIOS, Scenario, ScenarioFileError, Variant, dynamic_variant,
     is_normal_driving, scenario,
 };
 
@@ -120,7 +122,7 @@ fn a_file_names_its_rover_by_profile_and_the_imu_runs_at_its_rate() {
     // A profile file beside the scenario file.
     let dir = std::env::temp_dir().join(format!("tipguard-scenario-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
-    std::fs::write(dir.join("mine.toml"), tipguard_rover_sim::HUSKY_TOML).unwrap();
+    std::fs::write(dir.join("mine.toml"), tipguard_profile::HUSKY_TOML).unwrap();
     let mine = MINIMAL.replace(r#"rover = "asguard""#, r#"rover = "mine.toml""#);
     std::fs::write(dir.join("s.toml"), &mine).unwrap();
     let s = Scenario::load(dir.join("s.toml")).unwrap();

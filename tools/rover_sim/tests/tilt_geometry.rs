@@ -3,7 +3,8 @@
 
 use tipguard_policies::ImuMount;
 use tipguard_profile::measure::{LiftAngle, TypedRover, fit_geometry, lift_angle};
-use tipguard_rover_sim::{ImuConfig, RoverConfig, RoverProfile, TipDirection, tilt_test};
+use tipguard_profile::{RoverConfig, RoverProfile, TipDirection};
+use tipguard_rover_sim::{ImuConfig, tilt_test};
 
 /// The shipped AsguardIV-like rover with its chassis's centre of mass 4 cm ahead and 3 cm
 /// right of the hubs' centre (3.0 and 2.25 cm for the whole rover), and the default one.

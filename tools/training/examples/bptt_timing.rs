@@ -9,7 +9,7 @@ use std::time::Instant;
 use tipguard_lstm_kernel::Architecture;
 use tipguard_training::Params;
 use tipguard_training::bptt::{Transposed, Workspace, backward, forward};
-use tipguard_training::rng::SplitMix64;
+use tipguard_trials::SplitMix64;
 
 fn main() {
     let args: Vec<usize> = std::env::args()

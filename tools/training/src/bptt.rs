@@ -26,7 +26,7 @@ use std::sync::OnceLock;
 
 use crate::params::Layout;
 use crate::real::Real;
-use crate::rng::SplitMix64;
+use tipguard_trials::SplitMix64;
 
 /// Dropout masks of one window: `0` for a dropped unit, `1 / (1 - p)` for a kept one
 /// (inverted dropout, as PyTorch's `nn.Dropout` in training mode).
@@ -59,7 +59,7 @@ impl<T: Real> Masks<T> {
 }
 
 /// The weights the backward pass multiplies transposed (`dh = W^T dz`), laid out `4H` rows
-/// of `H` so that product is a register-blocked [`gemv_acc`] like the forward ones.
+/// of `H` so that product is a register-blocked `gemv_acc` like the forward ones.
 /// Rebuild it ([`Transposed::update`]) whenever the parameters change. Rows are padded with
 /// zeros to a multiple of 8 values, so the product runs in whole register blocks.
 #[derive(Debug, Clone)]

@@ -7,7 +7,7 @@ use tipguard_lstm_kernel::Normalisation;
 use tipguard_trials::{AxisStats, IMU_AXES, IMU_AXIS_NAMES, Label, Trial, WindowSpec};
 
 use crate::error::DataError;
-use crate::rng::SplitMix64;
+use tipguard_trials::SplitMix64;
 
 /// The part of the data a trial serves.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]

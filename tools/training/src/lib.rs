@@ -38,11 +38,6 @@ pub mod metrics;
 pub mod params;
 pub mod pipeline;
 mod real;
-/// The project's seeded generator (`tipguard_trials::SplitMix64`), re-exported where training
-/// code has always found it.
-pub mod rng {
-    pub use tipguard_trials::SplitMix64;
-}
 pub mod train;
 pub mod tune;
 

@@ -14,7 +14,7 @@ use tipguard_lstm_kernel::{
 };
 
 use crate::real::Real;
-use crate::rng::SplitMix64;
+use tipguard_trials::SplitMix64;
 
 /// Where each tensor lives in the flat parameter vector.
 #[derive(Debug, Clone, PartialEq, Eq)]

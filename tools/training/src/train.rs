@@ -21,7 +21,7 @@ use crate::error::TrainError;
 use crate::metrics::{R2, r2_score};
 use crate::params::{Layout, Params};
 use crate::real::Real;
-use crate::rng::SplitMix64;
+use tipguard_trials::SplitMix64;
 
 /// Parts each batch is split into; the reduction order of the gradient. Two, for the two
 /// cores this project runs on; the result does not depend on how many threads share them.

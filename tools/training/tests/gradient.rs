@@ -4,9 +4,9 @@
 use tipguard_lstm_kernel::Architecture;
 use tipguard_training::bptt::{Masks, Transposed, Workspace, backward, forward, sum_squared_error};
 use tipguard_training::data::{Origin, WindowSet};
-use tipguard_training::rng::SplitMix64;
 use tipguard_training::train::loss_and_gradient;
 use tipguard_training::{Layout, Params};
+use tipguard_trials::SplitMix64;
 use tipguard_trials::WindowSpec;
 
 fn windows(arch: Architecture, n: usize, seed: u64) -> WindowSet {

@@ -8,9 +8,9 @@
 //! supervisor before publisher (the publisher needs its port). The publisher starts sending
 //! only when every process is up (a `go` line on its stdin).
 //!
-//! By concern: [`process`] (a child's lifecycle: start, its lines, stop, reap), [`status`]
-//! (the supervisor's statuses taken on a thread of this process), [`case`] (one configuration
-//! run end to end), [`view`] (the live view and its viewers beside a run). This file holds what they share: the configuration, the setup, the results
+//! By concern: `process` (a child's lifecycle: start, its lines, stop, reap), `status`
+//! (the supervisor's statuses taken on a thread of this process), `case` (one configuration
+//! run end to end), `view` (the live view and its viewers beside a run). This file holds what they share: the configuration, the setup, the results
 //! and the errors.
 
 mod case;
