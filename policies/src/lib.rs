@@ -14,6 +14,9 @@
 //!   [`Residual`] (per-axis MSE, MAE and their ratios to thresholds) when one completes.
 //! - [`TiltGuard`] estimates the gravity direction and compares roll and pitch with the static
 //!   [`TipAngles`] of the rover, independently of the learned model.
+//! - [`StabilityGuard`] (when enabled) judges the net force's angle to the wheels' support
+//!   polygon, so it sees sideways loads and lost contact; [`MotionGuard`] (the stop check)
+//!   sees a rover that moves while it should be held.
 //! - [`Policy`] fuses them: [`Detector`] (one [`Debouncer`] per level) for the residuals, the
 //!   guards' requests, overruns and stale input, escalated by [`Escalation`] into a
 //!   [`Decision`].
