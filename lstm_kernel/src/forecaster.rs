@@ -705,7 +705,9 @@ fn matvec_block<S: Simd, const B: usize>(
     let mut col = off;
     for p in &mut pairs {
         let (x0, x1) = (s.splat(p[0]), s.splat(p[1]));
-        let (c0, c1) = (&a[col..], &a[col + rows..]);
+        // Each column's block sliced to its exact length once: the loads below then need no
+        // bounds check of their own (v * l + l <= B * l is known at compile time).
+        let (c0, c1) = (&a[col..col + B * l], &a[col + rows..col + rows + B * l]);
         for v in 0..B {
             even[v] = s.mul_add(s.load(&c0[v * l..]), x0, even[v]);
             odd[v] = s.mul_add(s.load(&c1[v * l..]), x1, odd[v]);
@@ -714,8 +716,9 @@ fn matvec_block<S: Simd, const B: usize>(
     }
     if let [last] = pairs.remainder() {
         let x0 = s.splat(*last);
+        let c0 = &a[col..col + B * l];
         for (v, acc) in even.iter_mut().enumerate() {
-            *acc = s.mul_add(s.load(&a[col + v * l..]), x0, *acc);
+            *acc = s.mul_add(s.load(&c0[v * l..]), x0, *acc);
         }
     }
     for v in 0..B {
