@@ -656,6 +656,11 @@ impl Kernel for DecodeSteps<'_> {
 /// registers with the two broadcast inputs.
 const MAX_BLOCK: usize = 5;
 
+/// [`MAX_BLOCK`] with AVX-512's 32 registers: 8 vectors x 2 chains, 18 registers with the
+/// broadcasts. Halves the passes (and the broadcasts of `x`) of a model of 32 units or more:
+/// 128 units, input 100, 296 -> 254 us a tick on the AMD EPYC AVX-512 VM.
+const MAX_BLOCK_AVX512: usize = 8;
+
 /// `y_out = y_in + A x` with `A` column-major, `y_out.len()` rows (a multiple of the
 /// vector width) by `x.len()` columns.
 ///
@@ -667,12 +672,20 @@ const MAX_BLOCK: usize = 5;
 #[inline(always)]
 fn matvec<S: Simd>(s: S, y_out: &mut [f32], y_in: &[f32], a: &[f32], x: &[f32]) {
     let vectors = y_out.len() / S::LANES;
-    let passes = vectors.div_ceil(MAX_BLOCK);
+    let max_block = if S::LANES >= 16 {
+        MAX_BLOCK_AVX512
+    } else {
+        MAX_BLOCK
+    };
+    let passes = vectors.div_ceil(max_block);
     let mut off = 0;
     for p in 0..passes {
         // Pass p takes its share of what is left: sizes differ by at most one.
         let size = (vectors - off / S::LANES).div_ceil(passes - p);
         match size {
+            8 => matvec_block::<S, 8>(s, y_out, y_in, a, x, off),
+            7 => matvec_block::<S, 7>(s, y_out, y_in, a, x, off),
+            6 => matvec_block::<S, 6>(s, y_out, y_in, a, x, off),
             5 => matvec_block::<S, 5>(s, y_out, y_in, a, x, off),
             4 => matvec_block::<S, 4>(s, y_out, y_in, a, x, off),
             3 => matvec_block::<S, 3>(s, y_out, y_in, a, x, off),
@@ -730,25 +743,27 @@ fn matvec_block<S: Simd, const B: usize>(
 #[inline(always)]
 fn lstm_cell<S: Simd>(s: S, w: &Weights, gates: &mut [f32], c: &mut [f32], h: &mut [f32]) {
     let l = S::LANES;
-    for off in (0..w.rows).step_by(l) {
-        let z = s.load(&gates[off..]);
-        let act = s.mul_add(
-            s.load(&w.act_scale[off..]),
-            tanh(s, z),
-            s.load(&w.act_shift[off..]),
-        );
-        s.store(&mut gates[off..], act);
+    // Exact-length chunks: the loads and stores need no bounds check of their own.
+    let rows = w.rows;
+    for ((z, scale), shift) in gates[..rows]
+        .chunks_exact_mut(l)
+        .zip(w.act_scale[..rows].chunks_exact(l))
+        .zip(w.act_shift[..rows].chunks_exact(l))
+    {
+        let act = s.mul_add(s.load(scale), tanh(s, s.load(z)), s.load(shift));
+        s.store(z, act);
     }
     // Lanes past `hidden` compute on neighbouring gates' values: finite, and never read
     // back as state (every consumer reads `h[..hidden]`).
     let hid = w.hidden;
     for u in (0..round_up(hid, l)).step_by(l) {
-        let i = s.load(&gates[u..]);
-        let f = s.load(&gates[hid + u..]);
-        let g = s.load(&gates[2 * hid + u..]);
-        let o = s.load(&gates[3 * hid + u..]);
-        let c_new = s.mul_add(f, s.load(&c[u..]), s.mul(i, g));
-        s.store(&mut c[u..], c_new);
-        s.store(&mut h[u..], s.mul(o, tanh(s, c_new)));
+        let i = s.load(&gates[u..u + l]);
+        let f = s.load(&gates[hid + u..hid + u + l]);
+        let g = s.load(&gates[2 * hid + u..2 * hid + u + l]);
+        let o = s.load(&gates[3 * hid + u..3 * hid + u + l]);
+        let (c, h) = (&mut c[u..u + l], &mut h[u..u + l]);
+        let c_new = s.mul_add(f, s.load(c), s.mul(i, g));
+        s.store(c, c_new);
+        s.store(h, s.mul(o, tanh(s, c_new)));
     }
 }
