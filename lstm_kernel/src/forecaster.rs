@@ -657,8 +657,9 @@ impl Kernel for DecodeSteps<'_> {
 const MAX_BLOCK: usize = 5;
 
 /// [`MAX_BLOCK`] with AVX-512's 32 registers: 8 vectors x 2 chains, 18 registers with the
-/// broadcasts. Halves the passes (and the broadcasts of `x`) of a model of 32 units or more:
-/// 128 units, input 100, 296 -> 254 us a tick on the AMD EPYC AVX-512 VM.
+/// broadcasts. Halves the passes (and the broadcasts of `x`) of a model of 32 units or more;
+/// measured together with the bounds-check removal (the kernel-size run of 2026-12-24), not
+/// apart: 1.2 to 1.4x at 64 units, no change at 128.
 const MAX_BLOCK_AVX512: usize = 8;
 
 /// `y_out = y_in + A x` with `A` column-major, `y_out.len()` rows (a multiple of the
