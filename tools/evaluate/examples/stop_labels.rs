@@ -72,6 +72,8 @@ fn with_memory(base: &[[f64; 6]], i: usize) -> [f64; N] {
 
 /// One run: its features and labels per sample, and its stop window.
 struct Run {
+    /// The scenario and seed, as `simulate --scenario S --seed N` names them.
+    name: String,
     family: Option<String>,
     window: StopWindow,
     stamps_s: Vec<f64>,
@@ -111,6 +113,7 @@ fn features(model: &ModelFile, config: &PolicyConfig, entry: &DatasetEntry) -> R
     let x = (0..base.len()).map(|i| with_memory(&base, i)).collect();
     let labels = window.labels(trial.stamps_ns());
     Run {
+        name: format!("{} seed {}", entry.scenario.name, entry.seed),
         family: entry.scenario.family.clone(),
         window,
         stamps_s: trial.stamps_ns().iter().map(|&n| n as f64 * 1e-9).collect(),
@@ -313,6 +316,69 @@ fn fit_on(runs: &[&Run]) -> (Head, [f64; 3]) {
     (head, [at(0), at(1), at(2)])
 }
 
+/// The six readings of a sample, rounded, for a line of text.
+fn readings(x: &[f64; N]) -> String {
+    (0..6)
+        .map(|k| format!("{} {:.2}", BASE[k], x[k]))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// Why the first alarm saves none: the upright runs whose peak score sets the threshold (the
+/// top five, with the time and readings of the peak), and each tipping run's best score inside
+/// its saving ranges against that threshold.
+fn explain(runs: &[&Run], head: &Head) {
+    let best = |r: &Run, keep: &dyn Fn(usize) -> bool| {
+        (0..r.x.len())
+            .filter(|&i| keep(i))
+            .map(|i| (head.score(&r.x[i]), i))
+            .fold((f64::NEG_INFINITY, 0), |a, b| if b.0 > a.0 { b } else { a })
+    };
+    let mut upright: Vec<(f64, usize, &Run)> = runs
+        .iter()
+        .filter(|r| !r.window.tips_unsupervised)
+        .map(|r| {
+            let (score, i) = best(r, &|_| true);
+            (score, i, *r)
+        })
+        .collect();
+    upright.sort_by(|a, b| b.0.total_cmp(&a.0));
+    let threshold = upright.first().map_or(f64::INFINITY, |u| u.0);
+    println!("  the upright runs that set the threshold (peak score, at, readings there):");
+    for (score, i, r) in upright.iter().take(5) {
+        println!(
+            "    {}: {score:.2} at {:.2} s; {}",
+            r.name,
+            r.stamps_s[*i],
+            readings(&r.x[*i])
+        );
+    }
+    println!(
+        "  the tipping runs' best score inside their saving ranges (threshold {threshold:.2}):"
+    );
+    for r in runs.iter().filter(|r| r.window.tips_unsupervised) {
+        let saving = |i: usize| {
+            let t = r.stamps_s[i];
+            r.window
+                .saving_s
+                .iter()
+                .any(|&[a, b]| t >= f64::from(a) && t <= f64::from(b))
+        };
+        let (score, i) = best(r, &saving);
+        if score.is_finite() {
+            println!(
+                "    {}: {score:.2} at {:.2} s ({:+.2} to the threshold); {}",
+                r.name,
+                r.stamps_s[i],
+                score - threshold,
+                readings(&r.x[i])
+            );
+        } else {
+            println!("    {}: no saving range", r.name);
+        }
+    }
+}
+
 fn print_judged(what: &str, j: &Judged) {
     println!(
         "{what}: {} of {} upright runs alarmed, {} of {} tipping runs saved ({} alarmed before \
@@ -370,6 +436,7 @@ fn main() {
             &judge(&all, &head, *thr),
         );
     }
+    explain(&all, &head);
     println!(
         "  weights (standardised; bias last): {:?}",
         head.w
