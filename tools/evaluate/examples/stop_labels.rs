@@ -444,6 +444,30 @@ fn main() {
             .map(|w| (w * 100.0).round() / 100.0)
             .collect::<Vec<_>>()
     );
+    // The slides' twins read the same as the tipping slides inside their saving ranges (see
+    // `explain`): without the slides (their tip-overs, twins and the slip scenario), refit,
+    // and judge the rest at their own upright peaks.
+    let no_slides: Vec<&Run> = all
+        .iter()
+        .copied()
+        .filter(|r| !r.name.contains("slip"))
+        .collect();
+    let (head_ns, thresholds_ns) = fit_on(&no_slides);
+    println!(
+        "without the slides ({} runs): AUC {:.3}",
+        no_slides.len(),
+        judge(&no_slides, &head_ns, thresholds_ns[0]).auc
+    );
+    for (k, thr) in thresholds_ns.iter().enumerate() {
+        print_judged(
+            &format!(
+                "  first alarm above the upright runs' peak number {}",
+                k + 1
+            ),
+            &judge(&no_slides, &head_ns, *thr),
+        );
+    }
+    explain(&no_slides, &head_ns);
     for family in tipguard_rover_sim::DYNAMIC_FAMILIES {
         let inside = |r: &&Run| r.family.as_deref() == Some(*family);
         let train: Vec<&Run> = all.iter().copied().filter(|r| !inside(r)).collect();
