@@ -656,12 +656,6 @@ impl Kernel for DecodeSteps<'_> {
 /// registers with the two broadcast inputs.
 const MAX_BLOCK: usize = 5;
 
-/// [`MAX_BLOCK`] with AVX-512's 32 registers: 8 vectors x 2 chains, 18 registers with the
-/// broadcasts. Halves the passes (and the broadcasts of `x`) of a model of 32 units or more;
-/// measured together with the bounds-check removal (the kernel-size run of 2026-12-24), not
-/// apart: 1.2 to 1.4x at 64 units, no change at 128.
-const MAX_BLOCK_AVX512: usize = 8;
-
 /// `y_out = y_in + A x` with `A` column-major, `y_out.len()` rows (a multiple of the
 /// vector width) by `x.len()` columns.
 ///
@@ -673,20 +667,12 @@ const MAX_BLOCK_AVX512: usize = 8;
 #[inline(always)]
 fn matvec<S: Simd>(s: S, y_out: &mut [f32], y_in: &[f32], a: &[f32], x: &[f32]) {
     let vectors = y_out.len() / S::LANES;
-    let max_block = if S::LANES >= 16 {
-        MAX_BLOCK_AVX512
-    } else {
-        MAX_BLOCK
-    };
-    let passes = vectors.div_ceil(max_block);
+    let passes = vectors.div_ceil(MAX_BLOCK);
     let mut off = 0;
     for p in 0..passes {
         // Pass p takes its share of what is left: sizes differ by at most one.
         let size = (vectors - off / S::LANES).div_ceil(passes - p);
         match size {
-            8 => matvec_block::<S, 8>(s, y_out, y_in, a, x, off),
-            7 => matvec_block::<S, 7>(s, y_out, y_in, a, x, off),
-            6 => matvec_block::<S, 6>(s, y_out, y_in, a, x, off),
             5 => matvec_block::<S, 5>(s, y_out, y_in, a, x, off),
             4 => matvec_block::<S, 4>(s, y_out, y_in, a, x, off),
             3 => matvec_block::<S, 3>(s, y_out, y_in, a, x, off),
