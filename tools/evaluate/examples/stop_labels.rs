@@ -379,6 +379,24 @@ fn explain(runs: &[&Run], head: &Head) {
     }
 }
 
+/// The head fit on `runs`, its AUC, its first alarm at the thresholds where 0, 1 and 2 of
+/// their upright runs alarm, and why ([`explain`]); returns the head.
+fn fit_and_report(what: &str, runs: &[&Run]) -> Head {
+    let (head, thresholds) = fit_on(runs);
+    println!("{what}: AUC {:.3}", judge(runs, &head, thresholds[0]).auc);
+    for (k, thr) in thresholds.iter().enumerate() {
+        print_judged(
+            &format!(
+                "  first alarm above the upright runs' peak number {}",
+                k + 1
+            ),
+            &judge(runs, &head, *thr),
+        );
+    }
+    explain(runs, &head);
+    head
+}
+
 fn print_judged(what: &str, j: &Judged) {
     println!(
         "{what}: {} of {} upright runs alarmed, {} of {} tipping runs saved ({} alarmed before \
@@ -422,21 +440,7 @@ fn main() {
         let a = auc(&mut scored);
         println!("  {} alone: AUC {:.3}", feature_name(k), a.max(1.0 - a));
     }
-    let (head, thresholds) = fit_on(&all);
-    println!(
-        "all training runs: AUC {:.3}",
-        judge(&all, &head, thresholds[0]).auc
-    );
-    for (k, thr) in thresholds.iter().enumerate() {
-        print_judged(
-            &format!(
-                "  first alarm above the upright runs' peak number {}",
-                k + 1
-            ),
-            &judge(&all, &head, *thr),
-        );
-    }
-    explain(&all, &head);
+    let head = fit_and_report("all training runs", &all);
     println!(
         "  weights (standardised; bias last): {:?}",
         head.w
@@ -452,22 +456,10 @@ fn main() {
         .copied()
         .filter(|r| !r.name.contains("slip"))
         .collect();
-    let (head_ns, thresholds_ns) = fit_on(&no_slides);
-    println!(
-        "without the slides ({} runs): AUC {:.3}",
-        no_slides.len(),
-        judge(&no_slides, &head_ns, thresholds_ns[0]).auc
+    fit_and_report(
+        &format!("without the slides ({} runs)", no_slides.len()),
+        &no_slides,
     );
-    for (k, thr) in thresholds_ns.iter().enumerate() {
-        print_judged(
-            &format!(
-                "  first alarm above the upright runs' peak number {}",
-                k + 1
-            ),
-            &judge(&no_slides, &head_ns, *thr),
-        );
-    }
-    explain(&no_slides, &head_ns);
     for family in tipguard_rover_sim::DYNAMIC_FAMILIES {
         let inside = |r: &&Run| r.family.as_deref() == Some(*family);
         let train: Vec<&Run> = all.iter().copied().filter(|r| !inside(r)).collect();
