@@ -17,7 +17,12 @@
 //! tipping run counts as saved when its first alarm falls in a saving range (an alarm before
 //! the window opens counts as not saved, and is counted apart).
 //!
-//! `cargo run --release -p tipguard-evaluate --example stop_labels -- [THREADS]`
+//! With `--imu`, each sample also gets the IMU window's own features (issue 31's next
+//! question: does the raw IMU carry what the six readings lack?): per axis, the sample, its
+//! means over 0.1 s and 0.5 s, its extremes and spread over 0.5 s, and its 0.5 s mean's change
+//! from the 0.5 s before ([`imu_window`], 42 more features, 60 in all).
+//!
+//! `cargo run --release -p tipguard-evaluate --example stop_labels -- [THREADS] [--imu]`
 //!
 //! No held-out run is looked at: this chooses nothing yet.
 
@@ -44,8 +49,28 @@ const BASE: [&str; 6] = [
 const N: usize = 18;
 const MEMORY: usize = 50;
 const CHANGE: usize = 30;
+/// The short mean of the IMU window's features, samples.
+const SHORT: usize = 10;
+/// The IMU window's features per sample ([`imu_window`]).
+const IMU_N: usize = 42;
+const AXES: [&str; 6] = [
+    "accel x", "accel y", "accel z", "gyro x", "gyro y", "gyro z",
+];
+const IMU_STATS: [&str; 7] = [
+    "now",
+    "mean 0.1 s",
+    "mean 0.5 s",
+    "min 0.5 s",
+    "max 0.5 s",
+    "std 0.5 s",
+    "0.5 s mean change",
+];
 
 fn feature_name(k: usize) -> String {
+    if k >= N {
+        let k = k - N;
+        return format!("{} {}", AXES[k / 7], IMU_STATS[k % 7]);
+    }
     match k / 6 {
         0 => BASE[k].to_owned(),
         1 => format!("{} extreme over 0.5 s", BASE[k % 6]),
@@ -54,8 +79,8 @@ fn feature_name(k: usize) -> String {
 }
 
 /// The memory features of sample `i` from the readings so far (causal).
-fn with_memory(base: &[[f64; 6]], i: usize) -> [f64; N] {
-    let mut x = [0.0; N];
+fn with_memory(base: &[[f64; 6]], i: usize) -> Vec<f64> {
+    let mut x = vec![0.0; N];
     let from = i.saturating_sub(MEMORY - 1);
     for k in 0..6 {
         x[k] = base[i][k];
@@ -70,6 +95,35 @@ fn with_memory(base: &[[f64; 6]], i: usize) -> [f64; N] {
     x
 }
 
+/// The IMU window's features of sample `i` (with `--imu`; causal), per axis: the sample, its
+/// mean over the last 0.1 s and 0.5 s, its minimum, maximum and standard deviation over the
+/// last 0.5 s, and the change of the 0.5 s mean from the 0.5 s before: [`IMU_N`] in all.
+fn imu_window(samples: &[[f32; 6]], i: usize) -> Vec<f64> {
+    let span =
+        |from: usize, to: usize, k: usize| samples[from..=to].iter().map(move |s| f64::from(s[k]));
+    let mean =
+        |from: usize, to: usize, k: usize| span(from, to, k).sum::<f64>() / (to + 1 - from) as f64;
+    let short = i.saturating_sub(SHORT - 1);
+    let from = i.saturating_sub(MEMORY - 1);
+    let before_to = from.saturating_sub(1);
+    let before_from = before_to.saturating_sub(MEMORY - 1);
+    let mut x = Vec::with_capacity(IMU_N);
+    for k in 0..6 {
+        let m = mean(from, i, k);
+        let var = span(from, i, k).map(|v| (v - m).powi(2)).sum::<f64>() / (i + 1 - from) as f64;
+        x.extend([
+            f64::from(samples[i][k]),
+            mean(short, i, k),
+            m,
+            span(from, i, k).fold(f64::INFINITY, f64::min),
+            span(from, i, k).fold(f64::NEG_INFINITY, f64::max),
+            var.sqrt(),
+            m - mean(before_from, before_to, k),
+        ]);
+    }
+    x
+}
+
 /// One run: its features and labels per sample, and its stop window.
 struct Run {
     /// The scenario and seed, as `simulate --scenario S --seed N` names them.
@@ -77,11 +131,22 @@ struct Run {
     family: Option<String>,
     window: StopWindow,
     stamps_s: Vec<f64>,
-    x: Vec<[f64; N]>,
+    x: Vec<Vec<f64>>,
     labels: Vec<Option<bool>>,
 }
 
-fn features(model: &ModelFile, config: &PolicyConfig, entry: &DatasetEntry) -> Run {
+impl Run {
+    /// A latched stop at sample `i` keeps the run upright (`i` is in a saving range).
+    fn saves(&self, i: usize) -> bool {
+        let t = self.stamps_s[i];
+        self.window
+            .saving_s
+            .iter()
+            .any(|&[a, b]| t >= f64::from(a) && t <= f64::from(b))
+    }
+}
+
+fn features(model: &ModelFile, config: &PolicyConfig, entry: &DatasetEntry, imu: bool) -> Run {
     let profile = RoverProfile::asguard().stopping;
     let window = stop_window(entry, &profile).expect("stop window");
     let trial = simulate(&entry.scenario, entry.seed).expect("simulate");
@@ -110,7 +175,15 @@ fn features(model: &ModelFile, config: &PolicyConfig, entry: &DatasetEntry) -> R
         last[5] = f64::from(g.iter().map(|v| v * v).sum::<f32>().sqrt());
         base.push(last);
     }
-    let x = (0..base.len()).map(|i| with_memory(&base, i)).collect();
+    let x = (0..base.len())
+        .map(|i| {
+            let mut x = with_memory(&base, i);
+            if imu {
+                x.extend(imu_window(trial.samples(), i));
+            }
+            x
+        })
+        .collect();
     let labels = window.labels(trial.stamps_ns());
     Run {
         name: format!("{} seed {}", entry.scenario.name, entry.seed),
@@ -124,25 +197,27 @@ fn features(model: &ModelFile, config: &PolicyConfig, entry: &DatasetEntry) -> R
 
 /// A logistic regression on standardised features.
 struct Head {
-    mean: [f64; N],
-    std: [f64; N],
+    mean: Vec<f64>,
+    std: Vec<f64>,
     /// Weights, the bias last.
     w: Vec<f64>,
 }
 
 impl Head {
-    fn score(&self, x: &[f64; N]) -> f64 {
-        let linear: f64 = (0..N)
+    fn score(&self, x: &[f64]) -> f64 {
+        let n = self.mean.len();
+        let linear: f64 = (0..n)
             .map(|k| self.w[k] * (x[k] - self.mean[k]) / self.std[k])
             .sum();
-        self.w[N] + linear
+        self.w[n] + linear
     }
 
-    /// Newton's method on the class-balanced log loss with a small ridge.
-    fn fit(samples: &[(&[f64; N], bool)]) -> Head {
+    /// Newton's method on the class-balanced log loss with the given ridge.
+    fn fit(samples: &[(&[f64], bool)], ridge: f64) -> Head {
+        let d = samples[0].0.len();
         let n = samples.len() as f64;
-        let mut mean = [0.0; N];
-        let mut std = [0.0; N];
+        let mut mean = vec![0.0; d];
+        let mut std = vec![0.0; d];
         for (x, _) in samples {
             for (m, v) in mean.iter_mut().zip(x.iter()) {
                 *m += v / n;
@@ -153,7 +228,7 @@ impl Head {
                 *s += (v - m).powi(2) / n;
             }
         }
-        let std = std.map(|v: f64| v.sqrt().max(1e-9));
+        let std = std.into_iter().map(|v: f64| v.sqrt().max(1e-9)).collect();
         let positives = samples.iter().filter(|(_, y)| *y).count() as f64;
         let (w_pos, w_neg) = (
             0.5 * n / positives.max(1.0),
@@ -162,14 +237,14 @@ impl Head {
         let mut head = Head {
             mean,
             std,
-            w: vec![0.0; N + 1],
+            w: vec![0.0; d + 1],
         };
+        let mut v = vec![1.0; d + 1];
         for _ in 0..25 {
-            let mut grad = vec![0.0; N + 1];
-            let mut hess = vec![vec![0.0; N + 1]; N + 1];
+            let mut grad = vec![0.0; d + 1];
+            let mut hess = vec![vec![0.0; d + 1]; d + 1];
             for (x, y) in samples {
-                let mut v = [1.0; N + 1];
-                for k in 0..N {
+                for k in 0..d {
                     v[k] = (x[k] - head.mean[k]) / head.std[k];
                 }
                 let p = 1.0 / (1.0 + (-head.score(x)).exp());
@@ -178,18 +253,27 @@ impl Head {
                 let h = weight * p * (1.0 - p);
                 for (a, row) in hess.iter_mut().enumerate() {
                     grad[a] += r * v[a];
-                    for (b, cell) in row.iter_mut().enumerate() {
-                        *cell += h * v[a] * v[b];
+                    let hv = h * v[a];
+                    // The lower triangle; mirrored below.
+                    for (cell, vb) in row[..=a].iter_mut().zip(&v) {
+                        *cell += hv * vb;
                     }
                 }
             }
-            for (a, row) in hess.iter_mut().enumerate() {
-                grad[a] += 1e-3 * head.w[a];
-                row[a] += 1e-3;
+            for a in 0..=d {
+                for b in 0..a {
+                    hess[b][a] = hess[a][b];
+                }
+                grad[a] += ridge * head.w[a];
+                hess[a][a] += ridge;
             }
             let step = solve(hess, grad);
+            let size = step.iter().map(|s| s.abs()).fold(0.0, f64::max);
             for (w, s) in head.w.iter_mut().zip(step) {
                 *w -= s;
+            }
+            if size < 1e-6 {
+                break;
             }
         }
         head
@@ -276,12 +360,7 @@ fn judge(runs: &[&Run], head: &Head, thr: f64) -> Judged {
             j.tipping += 1;
             if let Some(i) = first {
                 let t = run.stamps_s[i];
-                j.saved += usize::from(
-                    run.window
-                        .saving_s
-                        .iter()
-                        .any(|&[a, b]| t >= f64::from(a) && t <= f64::from(b)),
-                );
+                j.saved += usize::from(run.saves(i));
                 j.early += usize::from(run.window.opens_at_s.is_some_and(|o| t < f64::from(o)));
             }
         } else {
@@ -293,15 +372,67 @@ fn judge(runs: &[&Run], head: &Head, thr: f64) -> Judged {
     j
 }
 
+/// How the head is fit.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Fit {
+    /// On every labelled sample, classes weighted equally.
+    PerSample,
+    /// For the first alarm (`--first-alarm`): starting from the per-sample fit, refit
+    /// [`ROUNDS`] times on each tipping run's [`TOP_SAVING`] highest-scoring samples inside its
+    /// saving ranges against each upright run's [`TOP_UPRIGHT`] highest-scoring samples (the
+    /// ones that set the threshold), with a ridge of 1 (a few hundred samples): the criterion
+    /// the first alarm is judged by, a tipping run's best saving moment above every upright
+    /// run's worst.
+    FirstAlarm,
+}
+const ROUNDS: usize = 10;
+const TOP_SAVING: usize = 5;
+const TOP_UPRIGHT: usize = 20;
+
+/// The `k` highest-scoring of `run`'s samples that `keep` admits.
+fn top<'a>(head: &Head, run: &'a Run, k: usize, keep: impl Fn(usize) -> bool) -> Vec<&'a [f64]> {
+    let mut scored: Vec<(f64, usize)> = (0..run.x.len())
+        .filter(|&i| keep(i))
+        .map(|i| (head.score(&run.x[i]), i))
+        .collect();
+    scored.sort_by(|a, b| b.0.total_cmp(&a.0));
+    scored
+        .iter()
+        .take(k)
+        .map(|&(_, i)| run.x[i].as_slice())
+        .collect()
+}
+
 /// The head fit on `runs`, and the thresholds at which 0, 1 and 2 of their upright runs
 /// alarm (each upright run's highest score, highest first).
-fn fit_on(runs: &[&Run]) -> (Head, [f64; 3]) {
-    let samples: Vec<(&[f64; N], bool)> = runs
+fn fit_on(runs: &[&Run], fit: Fit) -> (Head, [f64; 3]) {
+    let samples: Vec<(&[f64], bool)> = runs
         .iter()
         .flat_map(|r| r.x.iter().zip(&r.labels))
-        .filter_map(|(x, l)| l.map(|y| (x, y)))
+        .filter_map(|(x, l)| l.map(|y| (x.as_slice(), y)))
         .collect();
-    let head = Head::fit(&samples);
+    let mut head = Head::fit(&samples, 1e-3);
+    if fit == Fit::FirstAlarm {
+        for _ in 0..ROUNDS {
+            let mut set: Vec<(&[f64], bool)> = Vec::new();
+            for r in runs {
+                if r.window.tips_unsupervised {
+                    set.extend(
+                        top(&head, r, TOP_SAVING, |i| r.saves(i))
+                            .into_iter()
+                            .map(|x| (x, true)),
+                    );
+                } else {
+                    set.extend(
+                        top(&head, r, TOP_UPRIGHT, |_| true)
+                            .into_iter()
+                            .map(|x| (x, false)),
+                    );
+                }
+            }
+            head = Head::fit(&set, 1.0);
+        }
+    }
     let mut peaks: Vec<f64> = runs
         .iter()
         .filter(|r| !r.window.tips_unsupervised)
@@ -317,7 +448,7 @@ fn fit_on(runs: &[&Run]) -> (Head, [f64; 3]) {
 }
 
 /// The six readings of a sample, rounded, for a line of text.
-fn readings(x: &[f64; N]) -> String {
+fn readings(x: &[f64]) -> String {
     (0..6)
         .map(|k| format!("{} {:.2}", BASE[k], x[k]))
         .collect::<Vec<_>>()
@@ -357,14 +488,7 @@ fn explain(runs: &[&Run], head: &Head) {
         "  the tipping runs' best score inside their saving ranges (threshold {threshold:.2}):"
     );
     for r in runs.iter().filter(|r| r.window.tips_unsupervised) {
-        let saving = |i: usize| {
-            let t = r.stamps_s[i];
-            r.window
-                .saving_s
-                .iter()
-                .any(|&[a, b]| t >= f64::from(a) && t <= f64::from(b))
-        };
-        let (score, i) = best(r, &saving);
+        let (score, i) = best(r, &|i| r.saves(i));
         if score.is_finite() {
             println!(
                 "    {}: {score:.2} at {:.2} s ({:+.2} to the threshold); {}",
@@ -381,8 +505,8 @@ fn explain(runs: &[&Run], head: &Head) {
 
 /// The head fit on `runs`, its AUC, its first alarm at the thresholds where 0, 1 and 2 of
 /// their upright runs alarm, and why ([`explain`]); returns the head.
-fn fit_and_report(what: &str, runs: &[&Run]) -> Head {
-    let (head, thresholds) = fit_on(runs);
+fn fit_and_report(what: &str, runs: &[&Run], fit: Fit) -> Head {
+    let (head, thresholds) = fit_on(runs, fit);
     println!("{what}: AUC {:.3}", judge(runs, &head, thresholds[0]).auc);
     for (k, thr) in thresholds.iter().enumerate() {
         print_judged(
@@ -406,8 +530,16 @@ fn print_judged(what: &str, j: &Judged) {
 }
 
 fn main() {
-    let threads: usize = std::env::args()
-        .nth(1)
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let imu = args.iter().any(|a| a == "--imu");
+    let fit = if args.iter().any(|a| a == "--first-alarm") {
+        Fit::FirstAlarm
+    } else {
+        Fit::PerSample
+    };
+    let threads: usize = args
+        .iter()
+        .find(|a| !a.starts_with("--"))
         .map_or(2, |t| t.parse().expect("THREADS is a number"));
     let model = ModelFile::load("models/paper_sim.json").expect("run from the repository root");
     let mut config = PolicyConfig::load("models/policy_sim.toml").unwrap().config;
@@ -415,7 +547,7 @@ fn main() {
     config.stability.enabled = true;
     let entries = closed_loop_train_dataset();
     let start = std::time::Instant::now();
-    let runs: Vec<Run> = parallel_map(&entries, threads, |e| features(&model, &config, e));
+    let runs: Vec<Run> = parallel_map(&entries, threads, |e| features(&model, &config, e, imu));
     let all: Vec<&Run> = runs.iter().collect();
     let labelled = |pred: fn(bool) -> bool| {
         all.iter()
@@ -431,7 +563,7 @@ fn main() {
         labelled(|y| !y),
         start.elapsed().as_secs_f64()
     );
-    for k in 0..N {
+    for k in 0..all[0].x[0].len() {
         let mut scored: Vec<(f64, bool)> = all
             .iter()
             .flat_map(|r| r.x.iter().zip(&r.labels))
@@ -440,7 +572,7 @@ fn main() {
         let a = auc(&mut scored);
         println!("  {} alone: AUC {:.3}", feature_name(k), a.max(1.0 - a));
     }
-    let head = fit_and_report("all training runs", &all);
+    let head = fit_and_report("all training runs", &all, fit);
     println!(
         "  weights (standardised; bias last): {:?}",
         head.w
@@ -459,12 +591,13 @@ fn main() {
     fit_and_report(
         &format!("without the slides ({} runs)", no_slides.len()),
         &no_slides,
+        fit,
     );
     for family in tipguard_rover_sim::DYNAMIC_FAMILIES {
         let inside = |r: &&Run| r.family.as_deref() == Some(*family);
         let train: Vec<&Run> = all.iter().copied().filter(|r| !inside(r)).collect();
         let test: Vec<&Run> = all.iter().copied().filter(inside).collect();
-        let (head, thresholds) = fit_on(&train);
+        let (head, thresholds) = fit_on(&train, fit);
         let j0 = judge(&test, &head, thresholds[0]);
         println!("left out {family}: AUC {:.3}", j0.auc);
         print_judged("  at the others' upright peak", &j0);
