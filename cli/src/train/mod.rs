@@ -8,7 +8,7 @@ use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use tipguard_training::calibrate::ThresholdRule;
 use tipguard_training::data::SplitConfig;
 use tipguard_training::pipeline::{Job, JobError, Outcome, prepare, run as run_job};
-use tipguard_training::{Params, Progress, TrainConfig};
+use tipguard_training::{Params, Pass, Progress, TrainConfig};
 use tipguard_trials::WindowSpec;
 
 pub(crate) mod report;
@@ -64,6 +64,10 @@ pub struct Args {
     /// Threads, 1 or 2 (the model does not depend on it).
     #[arg(long, default_value_t = 2, value_parser = crate::flags::threads)]
     threads: usize,
+    /// How windows go through the network: `batched` (8 at a time) or `window` (one at a
+    /// time, the reference). The model is the same bit for bit; for timing the two.
+    #[arg(long, value_enum, default_value_t = PassArg::Batched)]
+    pass: PassArg,
     /// Share of training trials held out for early stopping.
     #[arg(long, default_value_t = 0.15, value_parser = crate::flags::probability)]
     validation_fraction: f64,
@@ -90,6 +94,15 @@ pub struct Args {
     /// No progress bar.
     #[arg(long)]
     quiet: bool,
+}
+
+/// `--pass`: the training passes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum PassArg {
+    /// Up to 8 windows at a time, matrix-matrix products.
+    Batched,
+    /// One window at a time, the reference.
+    Window,
 }
 
 /// Why `tipguard train` failed.
@@ -141,6 +154,10 @@ fn job(a: &Args) -> Job {
             patience: a.patience,
             seed: a.seed,
             threads: a.threads,
+            pass: match a.pass {
+                PassArg::Batched => Pass::Batched,
+                PassArg::Window => Pass::WindowAtATime,
+            },
             ..TrainConfig::default()
         },
         split: SplitConfig {

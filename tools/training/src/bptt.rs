@@ -64,10 +64,10 @@ impl<T: Real> Masks<T> {
 /// zeros to a multiple of 8 values, so the product runs in whole register blocks.
 #[derive(Debug, Clone)]
 pub struct Transposed<T> {
-    stride: usize,
-    enc_wh: Vec<T>,
-    dec_wh: Vec<T>,
-    dec_wx: Vec<T>,
+    pub(crate) stride: usize,
+    pub(crate) enc_wh: Vec<T>,
+    pub(crate) dec_wh: Vec<T>,
+    pub(crate) dec_wx: Vec<T>,
 }
 
 impl<T: Real> Transposed<T> {
@@ -106,7 +106,7 @@ impl<T: Real> Transposed<T> {
 }
 
 /// `h` rounded up to a multiple of 8 (the padded length of `W^T dz` products).
-fn padded(h: usize) -> usize {
+pub(crate) fn padded(h: usize) -> usize {
     h.div_ceil(8) * 8
 }
 
@@ -264,11 +264,50 @@ fn outer_block<T: Real, const W: usize>(
     row[c0..c0 + W].copy_from_slice(&acc);
 }
 
+/// `gw[(j0 + r) * g + c0..][..W] += sum_t ins[t * stride + j0 + r] * dzs[t * g + c0..]` for
+/// `r < J`, `t` descending: `J` gradient rows at once, so `J` times as many independent
+/// chains of adds as one row has, each element's sum in the same order.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)] // one tile of `outer_acc`, its indices spelt out
+fn outer_tile<T: Real, const J: usize, const W: usize>(
+    gw: &mut [T],
+    ins: &[T],
+    stride: usize,
+    dzs: &[T],
+    j0: usize,
+    g: usize,
+    steps: usize,
+    c0: usize,
+) {
+    let mut acc = [[T::ZERO; W]; J];
+    for (r, acc) in acc.iter_mut().enumerate() {
+        acc.copy_from_slice(&gw[(j0 + r) * g + c0..(j0 + r) * g + c0 + W]);
+    }
+    for t in (0..steps).rev() {
+        let d: &[T; W] = dzs[t * g + c0..t * g + c0 + W]
+            .try_into()
+            .expect("W values");
+        let a: &[T; J] = ins[t * stride + j0..t * stride + j0 + J]
+            .try_into()
+            .expect("J values");
+        for r in 0..J {
+            for k in 0..W {
+                acc[r][k] += a[r] * d[k];
+            }
+        }
+    }
+    for (r, acc) in acc.iter().enumerate() {
+        gw[(j0 + r) * g + c0..(j0 + r) * g + c0 + W].copy_from_slice(acc);
+    }
+}
+
 /// Weight gradient of a whole sequence at once: `gw[j * g + c] += sum_t ins[t * stride + j] *
 /// dzs[t * g + c]` for `j < n`, `c < g`, the sum over steps `t` from the last to the
-/// first (the order backpropagation visits them), a block of a gradient row in registers.
+/// first (the order backpropagation visits them). Rows go four at a time in tiles of 16, 8
+/// and 4 columns (eight, four or two registers of accumulators; four rows keep the narrow
+/// tiles' chains of adds independent), then column blocks of a single row.
 #[inline(always)]
-fn outer_acc<T: Real>(
+pub(crate) fn outer_acc<T: Real>(
     gw: &mut [T],
     ins: &[T],
     stride: usize,
@@ -277,7 +316,29 @@ fn outer_acc<T: Real>(
     g: usize,
     steps: usize,
 ) {
-    for j in 0..n {
+    const J: usize = 4;
+    let mut j = 0;
+    while j + J <= n {
+        let mut c0 = 0;
+        while c0 + 16 <= g {
+            outer_tile::<T, J, 16>(gw, ins, stride, dzs, j, g, steps, c0);
+            c0 += 16;
+        }
+        if c0 + 8 <= g {
+            outer_tile::<T, J, 8>(gw, ins, stride, dzs, j, g, steps, c0);
+            c0 += 8;
+        }
+        if c0 + 4 <= g {
+            outer_tile::<T, J, 4>(gw, ins, stride, dzs, j, g, steps, c0);
+            c0 += 4;
+        }
+        while c0 < g {
+            outer_tile::<T, J, 1>(gw, ins, stride, dzs, j, g, steps, c0);
+            c0 += 1;
+        }
+        j += J;
+    }
+    for j in j..n {
         let row = &mut gw[j * g..(j + 1) * g];
         column_blocks!(g, W, c0 => outer_block::<T, W>(row, ins, stride, dzs, j, g, steps, c0));
     }
@@ -323,7 +384,7 @@ fn cell_step<T: Real>(
 }
 
 /// True when this CPU runs the AVX2 build of the loops (detected once).
-fn use_avx2() -> bool {
+pub(crate) fn use_avx2() -> bool {
     #[cfg(target_arch = "x86_64")]
     {
         static AVX2: OnceLock<bool> = OnceLock::new();

@@ -9,7 +9,9 @@
 //!   normal driving ([`data::WindowSet`]: input length, output length, step).
 //! - [`bptt`]: forward pass with stored activations and backpropagation through time
 //!   through encoder, repeat, decoder and dense layer, for one window, with optional
-//!   dropout masks.
+//!   dropout masks: the reference.
+//! - [`batched`]: the same passes over up to [`batched::LANES`] windows at once, as
+//!   matrix-matrix products, with the reference's bits; what training and validation run.
 //! - [`train()`]: Adam, mini-batches of 16, MSE loss, validation every epoch, early
 //!   stopping with the best epoch restored; each batch split into [`PARTS`] fixed parts on
 //!   up to two threads and the gradients added in part order, so the result is the same
@@ -29,6 +31,7 @@
 //! fixture made by `scripts/make_golden.py`).
 
 pub mod adam;
+pub mod batched;
 pub mod bptt;
 pub mod calibrate;
 pub mod data;
@@ -44,4 +47,4 @@ pub mod tune;
 pub use error::{DataError, TrainError};
 pub use params::{Layout, Params};
 pub use real::Real;
-pub use train::{EpochStats, PARTS, Progress, TrainConfig, Trained, train};
+pub use train::{EpochStats, PARTS, Pass, Progress, TrainConfig, Trained, train};

@@ -15,6 +15,7 @@ use std::time::Instant;
 use tipguard_lstm_kernel::Architecture;
 
 use crate::adam::Adam;
+use crate::batched::{self, BatchWorkspace, LANES};
 use crate::bptt::{Masks, Transposed, Workspace, backward, forward, sum_squared_error};
 use crate::data::WindowSet;
 use crate::error::TrainError;
@@ -49,6 +50,20 @@ pub struct TrainConfig {
     pub seed: u64,
     /// Worker threads, 1 to [`PARTS`] (the result does not depend on it).
     pub threads: usize,
+    /// How each part's windows go through the network (the result does not depend on it).
+    pub pass: Pass,
+}
+
+/// How a part's windows go through forward and backward passes. Both give the same bits
+/// ([`crate::batched`]'s contract, tested); the window-at-a-time pass stays as the
+/// reference the batched one is checked and timed against.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Pass {
+    /// Up to [`LANES`] windows a pass, matrix-matrix products ([`crate::batched`]).
+    #[default]
+    Batched,
+    /// One window at a time, matrix-vector products ([`crate::bptt`]).
+    WindowAtATime,
 }
 
 impl Default for TrainConfig {
@@ -63,6 +78,7 @@ impl Default for TrainConfig {
             min_rel_improvement: 1e-3,
             seed: 1,
             threads: PARTS,
+            pass: Pass::Batched,
         }
     }
 }
@@ -155,9 +171,12 @@ pub struct Trained<T> {
 }
 
 struct Part<T> {
-    ws: Workspace<T>,
+    ws: BatchWorkspace<T>,
+    /// The window-at-a-time pass's buffers ([`Pass::WindowAtATime`]).
+    ref_ws: Workspace<T>,
     grad: Vec<T>,
-    masks: Masks<T>,
+    /// One set of dropout masks per window of a batched pass.
+    masks: Vec<Masks<T>>,
     sse: f64,
 }
 
@@ -219,25 +238,60 @@ fn compute_part<T: Real>(
     part.sse = 0.0;
     let lo = (p * per_part).min(batch.len());
     let hi = ((p + 1) * per_part).min(batch.len());
-    for (k, &w) in batch[lo..hi].iter().enumerate() {
+    if cfg.pass == Pass::WindowAtATime {
+        for (k, &w) in batch[lo..hi].iter().enumerate() {
+            let masks = if cfg.dropout > 0.0 {
+                let pos = (spec.start + lo + k) as u64;
+                let mut r = SplitMix64::stream(cfg.seed, spec.epoch as u64, pos);
+                part.masks[0].redraw(cfg.dropout, &mut r);
+                Some(&part.masks[0])
+            } else {
+                None
+            };
+            forward(layout, params, train.input(w), masks, &mut part.ref_ws);
+            part.sse += backward(
+                layout,
+                params,
+                train.target(w),
+                scale,
+                masks,
+                wt,
+                &mut part.ref_ws,
+                &mut part.grad,
+            );
+        }
+        return;
+    }
+    // Up to `LANES` windows a pass, in order: the same bits as one window at a time
+    // (`batched`'s contract).
+    for (ci, chunk) in batch[lo..hi].chunks(LANES).enumerate() {
+        let n = chunk.len();
         let masks = if cfg.dropout > 0.0 {
-            let pos = (spec.start + lo + k) as u64;
-            let mut r = SplitMix64::stream(cfg.seed, spec.epoch as u64, pos);
-            part.masks.redraw(cfg.dropout, &mut r);
-            Some(&part.masks)
+            for (k, m) in part.masks[..n].iter_mut().enumerate() {
+                let pos = (spec.start + lo + ci * LANES + k) as u64;
+                let mut r = SplitMix64::stream(cfg.seed, spec.epoch as u64, pos);
+                m.redraw(cfg.dropout, &mut r);
+            }
+            Some(&part.masks[..n])
         } else {
             None
         };
-        forward(layout, params, train.input(w), masks, &mut part.ws);
-        part.sse += backward(
+        let (mut inputs, mut targets): ([&[f32]; LANES], [&[f32]; LANES]) =
+            ([&[]; LANES], [&[]; LANES]);
+        for (k, &w) in chunk.iter().enumerate() {
+            (inputs[k], targets[k]) = (train.input(w), train.target(w));
+        }
+        batched::forward(layout, params, &inputs[..n], masks, &mut part.ws);
+        batched::backward(
             layout,
             params,
-            train.target(w),
+            &targets[..n],
             scale,
             masks,
             wt,
             &mut part.ws,
             &mut part.grad,
+            &mut part.sse,
         );
     }
 }
@@ -311,9 +365,10 @@ pub fn train<T: Real>(
         parts: (0..PARTS)
             .map(|_| {
                 Mutex::new(Part {
-                    ws: Workspace::new(&layout),
+                    ws: BatchWorkspace::new(&layout),
+                    ref_ws: Workspace::new(&layout),
                     grad: vec![T::ZERO; n_params],
-                    masks: Masks::new(&layout),
+                    masks: vec![Masks::new(&layout); LANES],
                     sse: 0.0,
                 })
             })
@@ -421,7 +476,7 @@ pub fn train<T: Real>(
                 });
                 break 'epochs;
             }
-            let pred = predict(&params, validation, cfg.threads);
+            let pred = predict_with(&params, validation, cfg.threads, cfg.pass);
             let val_loss = mse(&validation.targets, &pred);
             let val_r2 = r2_score(&validation.targets, &pred, validation.features).overall;
             let improved = best
@@ -481,23 +536,47 @@ pub fn mse(y_true: &[f32], y_pred: &[f32]) -> f64 {
 /// Forecasts of every window of `set` with the training forward pass (no dropout),
 /// `len x output_len x F` row-major, normalised units; `threads` (1 or 2) share the work.
 pub fn predict<T: Real>(params: &Params<T>, set: &WindowSet, threads: usize) -> Vec<f32> {
+    predict_with(params, set, threads, Pass::Batched)
+}
+
+/// [`predict`] with the given pass (the same bits either way).
+fn predict_with<T: Real>(
+    params: &Params<T>,
+    set: &WindowSet,
+    threads: usize,
+    pass: Pass,
+) -> Vec<f32> {
     let layout = &params.layout;
     let size = set.target_size();
     let mut out = vec![0.0f32; set.len() * size];
     let per = set.len().div_ceil(PARTS).max(1);
     let mut chunks: Vec<(usize, &mut [f32])> = out.chunks_mut(per * size).enumerate().collect();
     let job = |(c, chunk): &mut (usize, &mut [f32])| {
-        let mut ws = Workspace::<T>::new(layout);
-        for (k, y) in chunk.chunks_exact_mut(size).enumerate() {
-            forward(
-                layout,
-                &params.values,
-                set.input(*c * per + k),
-                None,
-                &mut ws,
-            );
-            for (d, s) in y.iter_mut().zip(ws.output()) {
-                *d = s.to_f64() as f32;
+        let first = *c * per;
+        if pass == Pass::WindowAtATime {
+            let mut ws = Workspace::<T>::new(layout);
+            for (k, y) in chunk.chunks_exact_mut(size).enumerate() {
+                forward(layout, &params.values, set.input(first + k), None, &mut ws);
+                for (d, s) in y.iter_mut().zip(ws.output()) {
+                    *d = s.to_f64() as f32;
+                }
+            }
+            return;
+        }
+        let mut ws = BatchWorkspace::<T>::new(layout);
+        let mut y = vec![T::ZERO; size];
+        for (k0, dst) in chunk.chunks_mut(LANES * size).enumerate() {
+            let n = dst.len() / size;
+            let mut inputs: [&[f32]; LANES] = [&[]; LANES];
+            for (k, input) in inputs[..n].iter_mut().enumerate() {
+                *input = set.input(first + k0 * LANES + k);
+            }
+            batched::forward(layout, &params.values, &inputs[..n], None, &mut ws);
+            for (k, out) in dst.chunks_exact_mut(size).enumerate() {
+                ws.output_into(k, &mut y);
+                for (d, s) in out.iter_mut().zip(&y) {
+                    *d = s.to_f64() as f32;
+                }
             }
         }
     };

@@ -9,7 +9,7 @@ use tipguard_training::calibrate::{PAPER_MAE, PAPER_MSE, ThresholdRule, quantile
 use tipguard_training::data::{Normaliser, WindowSet, load};
 use tipguard_training::pipeline::{Job, kernel_predict, run};
 use tipguard_training::train::{evaluate_r2, predict};
-use tipguard_training::{TrainConfig, TrainError, Trained, train};
+use tipguard_training::{Pass, TrainConfig, TrainError, Trained, train};
 use tipguard_trials::WindowSpec;
 
 const SPEC: WindowSpec = WindowSpec {
@@ -233,4 +233,46 @@ fn the_papers_threshold_table_is_an_option() {
     let th = o.model.thresholds.unwrap();
     assert_eq!(th.mse, PAPER_MSE.to_vec());
     assert_eq!(th.mae, PAPER_MAE.to_vec());
+}
+
+/// Training with the batched passes must give the model the window-at-a-time passes give,
+/// bit for bit, with and without dropout, on one thread and two: the batched trainer is a
+/// faster way to the same parameters, and a study resumed across the change sees the same
+/// trials. Batches of 19 split into parts of 10 and 9 windows, so each part runs a full
+/// pass of 8 and a partial one.
+#[test]
+fn batched_and_window_at_a_time_training_give_the_same_model() {
+    let (t, v) = windows("batched");
+    for (dropout, threads) in [(0.0, 2), (0.2, 1), (0.2, 2)] {
+        let cfg = |pass| TrainConfig {
+            batch_size: 19,
+            dropout,
+            pass,
+            ..tiny(7, threads)
+        };
+        let a = fit(&cfg(Pass::Batched), &t, &v);
+        let b = fit(&cfg(Pass::WindowAtATime), &t, &v);
+        let differ = a
+            .params
+            .values
+            .iter()
+            .zip(&b.params.values)
+            .filter(|(x, y)| x.to_bits() != y.to_bits())
+            .count();
+        assert_eq!(
+            differ, 0,
+            "dropout {dropout}, {threads} threads: {differ} parameters differ"
+        );
+        let losses = |t: &Trained<f32>| {
+            t.history
+                .iter()
+                .map(|e| [e.train_loss, e.val_loss, e.val_r2].map(f64::to_bits))
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(
+            losses(&a),
+            losses(&b),
+            "dropout {dropout}, {threads} threads"
+        );
+    }
 }
