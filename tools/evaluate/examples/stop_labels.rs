@@ -138,11 +138,15 @@ struct Run {
 impl Run {
     /// A latched stop at sample `i` keeps the run upright (`i` is in a saving range).
     fn saves(&self, i: usize) -> bool {
-        let t = self.stamps_s[i];
+        self.window.saves_at(self.stamps_s[i])
+    }
+
+    /// Sample `i` comes before the run's window opens (where its IMU cannot yet be told from
+    /// its twin's), or the window never opens.
+    fn before_open(&self, i: usize) -> bool {
         self.window
-            .saving_s
-            .iter()
-            .any(|&[a, b]| t >= f64::from(a) && t <= f64::from(b))
+            .opens_at_s
+            .is_none_or(|o| self.stamps_s[i] < f64::from(o))
     }
 }
 
@@ -359,9 +363,10 @@ fn judge(runs: &[&Run], head: &Head, thr: f64) -> Judged {
         if run.window.tips_unsupervised {
             j.tipping += 1;
             if let Some(i) = first {
-                let t = run.stamps_s[i];
-                j.saved += usize::from(run.saves(i));
-                j.early += usize::from(run.window.opens_at_s.is_some_and(|o| t < f64::from(o)));
+                // An alarm before the window opens is a guess, not saved (counted apart).
+                let early = run.before_open(i);
+                j.saved += usize::from(run.saves(i) && !early);
+                j.early += usize::from(early);
             }
         } else {
             j.upright += 1;

@@ -249,6 +249,14 @@ fn refine(
 }
 
 impl StopWindow {
+    /// A latched stop at `t_s` (s, the run's own clock) keeps the run upright: `t_s` lies in
+    /// one of its saving ranges, edges included.
+    pub fn saves_at(&self, t_s: f64) -> bool {
+        self.saving_s
+            .iter()
+            .any(|&[a, b]| (f64::from(a)..=f64::from(b)).contains(&t_s))
+    }
+
     /// Issue 31 item 5: the label of each sample (stamped `stamps_ns`, the run's own clock)
     /// for a source that learns when a stop saves the rover: `Some(true)` where a latched stop
     /// then keeps the run upright and driving on does not (inside a saving range of a run that
@@ -267,10 +275,7 @@ impl StopWindow {
             .iter()
             .map(|&ns| {
                 let t = ns as f64 * 1e-9;
-                let saves = self
-                    .saving_s
-                    .iter()
-                    .any(|&[a, b]| (f64::from(a)..=f64::from(b)).contains(&t));
+                let saves = self.saves_at(t);
                 (t >= opens_at || saves).then_some(saves)
             })
             .collect()
