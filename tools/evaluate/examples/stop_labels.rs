@@ -108,11 +108,11 @@ fn imu_window(samples: &[[f32; 6]], i: usize) -> Vec<f64> {
     let before_to = from.saturating_sub(1);
     let before_from = before_to.saturating_sub(MEMORY - 1);
     let mut x = Vec::with_capacity(IMU_N);
-    for k in 0..6 {
+    for (k, now) in samples[i].iter().enumerate() {
         let m = mean(from, i, k);
         let var = span(from, i, k).map(|v| (v - m).powi(2)).sum::<f64>() / (i + 1 - from) as f64;
         x.extend([
-            f64::from(samples[i][k]),
+            f64::from(*now),
             mean(short, i, k),
             m,
             span(from, i, k).fold(f64::INFINITY, f64::min),
@@ -264,9 +264,11 @@ impl Head {
                     }
                 }
             }
+            // Mirror the lower triangle: row a's first a cells into column a.
             for a in 0..=d {
-                for b in 0..a {
-                    hess[b][a] = hess[a][b];
+                let (upper, lower) = hess.split_at_mut(a);
+                for (b, row) in upper.iter_mut().enumerate() {
+                    row[a] = lower[0][b];
                 }
                 grad[a] += ridge * head.w[a];
                 hess[a][a] += ridge;
