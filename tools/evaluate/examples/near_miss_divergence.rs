@@ -18,7 +18,7 @@
 //!
 //! No held-out run is looked at: this chooses nothing.
 
-use tipguard_evaluate::{CLEAR_DIFFERENCE, parallel_map, stop_window};
+use tipguard_evaluate::{first_clear_difference, parallel_map, stop_window};
 use tipguard_profile::RoverProfile;
 use tipguard_rover_sim::{DYNAMIC_FAMILIES, closed_loop_train_dataset, scenario, simulate};
 
@@ -50,16 +50,7 @@ fn main() {
         near.imu = s.imu.clone();
         let near = simulate(&near, e.seed).expect("simulate the near miss");
         let own = simulate(s, e.seed).expect("simulate");
-        let differs = own
-            .samples()
-            .iter()
-            .zip(near.samples())
-            .position(|(a, b)| {
-                a.iter()
-                    .zip(b)
-                    .any(|(x, y)| (x - y).abs() > CLEAR_DIFFERENCE)
-            })
-            .map(|i| own.stamps_ns()[i] as f64 * 1e-9);
+        let differs = first_clear_difference(&own, &near).map(|i| own.stamps_ns()[i] as f64 * 1e-9);
         (format!("{} seed {}", s.name, e.seed), window, differs)
     });
     let (mut tipping, mut separable, mut not_separable, mut unstoppable) = (0, 0, 0, 0);

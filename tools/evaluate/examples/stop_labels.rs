@@ -136,17 +136,15 @@ struct Run {
 }
 
 impl Run {
-    /// A latched stop at sample `i` keeps the run upright (`i` is in a saving range).
+    /// A latched stop at sample `i` keeps the run upright ([`StopWindow::saves_at`]).
     fn saves(&self, i: usize) -> bool {
         self.window.saves_at(self.stamps_s[i])
     }
 
-    /// Sample `i` comes before the run's window opens (where its IMU cannot yet be told from
-    /// its twin's), or the window never opens.
-    fn before_open(&self, i: usize) -> bool {
-        self.window
-            .opens_at_s
-            .is_none_or(|o| self.stamps_s[i] < f64::from(o))
+    /// The run's window is open at sample `i` ([`StopWindow::open_at`]): before, its IMU
+    /// cannot yet be told from its twin's.
+    fn open(&self, i: usize) -> bool {
+        self.window.open_at(self.stamps_s[i])
     }
 }
 
@@ -366,7 +364,7 @@ fn judge(runs: &[&Run], head: &Head, thr: f64) -> Judged {
             j.tipping += 1;
             if let Some(i) = first {
                 // An alarm before the window opens is a guess, not saved (counted apart).
-                let early = run.before_open(i);
+                let early = !run.open(i);
                 j.saved += usize::from(run.saves(i) && !early);
                 j.early += usize::from(early);
             }

@@ -52,16 +52,15 @@ impl Run {
         self.window.tips_unsupervised
     }
 
+    /// A latched stop at sample `i` keeps the run upright ([`StopWindow::saves_at`]).
     fn saves(&self, i: usize) -> bool {
         self.window.saves_at(self.stamps_s[i])
     }
 
-    /// Sample `i` comes before the run's window opens (where its IMU cannot yet be told from
-    /// its twin's), or the window never opens.
-    fn before_open(&self, i: usize) -> bool {
-        self.window
-            .opens_at_s
-            .is_none_or(|o| self.stamps_s[i] < f64::from(o))
+    /// The run's window is open at sample `i` ([`StopWindow::open_at`]): before, its IMU
+    /// cannot yet be told from its twin's.
+    fn open(&self, i: usize) -> bool {
+        self.window.open_at(self.stamps_s[i])
     }
 }
 
@@ -177,7 +176,7 @@ fn judge(
             if run.tips() {
                 tipping += 1;
                 if let Some(i) = first {
-                    let early = run.before_open(i);
+                    let early = !run.open(i);
                     saved += usize::from(run.saves(i) && !early);
                     early_n += usize::from(early);
                 }
@@ -248,7 +247,7 @@ fn main() {
             let Some(d) = d else { continue };
             // A saving moment before the window opens reads as its twin's (by the window's
             // definition): no detector can act on it, so it is no reference.
-            let saving = run.tips() && run.saves(i) && !run.before_open(i);
+            let saving = run.tips() && run.saves(i) && run.open(i);
             if saving || (!run.tips() && i % 5 == 0) {
                 refs.push(Reference {
                     run: r,
@@ -293,7 +292,7 @@ fn main() {
     for (r, s) in all.iter().zip(&scored).filter(|(r, _)| runs[**r].tips()) {
         let run = &runs[*r];
         let best = (0..s.len())
-            .filter(|&i| run.saves(i) && !run.before_open(i))
+            .filter(|&i| run.saves(i) && run.open(i))
             .filter_map(|i| s[i])
             .fold(f64::NEG_INFINITY, f64::max);
         println!(

@@ -66,5 +66,6 @@ pub use run::{
     policy_variants, replay_policy, run_trial,
 };
 pub use stop_window::{
-    CLEAR_DIFFERENCE, COARSE_S, FINE_SPAN_S, GRID_S, REFINE_S, StopWindow, WindowOpens, stop_window,
+    CLEAR_DIFFERENCE, COARSE_S, FINE_SPAN_S, GRID_S, REFINE_S, StopWindow, WindowOpens,
+    first_clear_difference, stop_window,
 };

@@ -81,6 +81,16 @@ pub struct StopWindow {
     pub grid_stops: usize,
 }
 
+/// The first sample at which `a` and `b` differ clearly: by more than [`CLEAR_DIFFERENCE`] on
+/// some axis, sample by sample (the window's rule for a run against its twin).
+pub fn first_clear_difference(a: &Trial, b: &Trial) -> Option<usize> {
+    a.samples().iter().zip(b.samples()).position(|(a, b)| {
+        a.iter()
+            .zip(b)
+            .any(|(x, y)| (x - y).abs() > CLEAR_DIFFERENCE)
+    })
+}
+
 fn tip_index(trial: &Trial) -> Option<usize> {
     trial
         .truth()?
@@ -129,16 +139,7 @@ pub fn stop_window(
             twin.rover = s.rover.clone();
             twin.imu = s.imu.clone();
             let twin = simulate(&twin, entry.seed)?;
-            let at = open
-                .samples()
-                .iter()
-                .zip(twin.samples())
-                .position(|(a, b)| {
-                    a.iter()
-                        .zip(b)
-                        .any(|(x, y)| (x - y).abs() > CLEAR_DIFFERENCE)
-                })
-                .map(|i| stamp_s(&open, i));
+            let at = first_clear_difference(&open, &twin).map(|i| stamp_s(&open, i));
             window.opens = if at.is_some() {
                 WindowOpens::Twin
             } else {
@@ -255,6 +256,11 @@ impl StopWindow {
         self.saving_s
             .iter()
             .any(|&[a, b]| (f64::from(a)..=f64::from(b)).contains(&t_s))
+    }
+
+    /// The window is open at `t_s` (s, the run's own clock): it opened then or before.
+    pub fn open_at(&self, t_s: f64) -> bool {
+        self.opens_at_s.is_some_and(|o| t_s >= f64::from(o))
     }
 
     /// Issue 31 item 5: the label of each sample (stamped `stamps_ns`, the run's own clock)
