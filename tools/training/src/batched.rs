@@ -4,8 +4,8 @@
 //! Every activation is stored lane-minor (`row * LANES + lane`, one window a lane), so each
 //! gate product becomes a matrix-matrix product (`4H x n` weights times `n x LANES`
 //! activations) held in registers as blocks of 8 gate rows by the 8 lanes: eight independent
-//! chains of adds where the window-at-a-time pass has one per column block, and each weight
-//! loaded once for eight windows.
+//! chains of adds in every block (the window-at-a-time pass's narrow column blocks have one or
+//! two), and each weight loaded once for eight windows.
 //!
 //! **The same bits as [`crate::bptt`], window by window.** Every value of a lane is computed
 //! with the same operations in the same order as the window-at-a-time pass computes it for
