@@ -100,11 +100,6 @@ impl<T: Real> BatchWorkspace<T> {
         }
     }
 
-    /// Windows in the last forward pass.
-    pub fn windows(&self) -> usize {
-        self.n
-    }
-
     /// Copies the forecast of window `lane` of the last forward pass (`output_len x F`,
     /// normalised units) into `dst`.
     pub fn output_into(&self, lane: usize, dst: &mut [T]) {
@@ -427,11 +422,14 @@ fn backward_impl<T: Real>(
     let g = 4 * h;
     let n = ws.n;
     let two_scale = scale + scale;
+    // Each window's summed squared error (f64, in its values' order) and output gradient.
     for (b, target) in targets.iter().enumerate() {
         let mut s = 0.0;
         for (k, t) in target.iter().enumerate() {
-            let e = ws.out[k * L + b].to_f64() - f64::from(*t);
+            let y = ws.out[k * L + b];
+            let e = y.to_f64() - f64::from(*t);
             s += e * e;
+            ws.dy[k * L + b] = two_scale * (y - T::from_f64(f64::from(*t)));
         }
         *sse += s;
     }
@@ -439,11 +437,6 @@ fn backward_impl<T: Real>(
     for j in 0..h {
         for k in 0..f {
             ws.dense_wt[k * h + j] = dense_w[j * f + k];
-        }
-    }
-    for (b, target) in targets.iter().enumerate() {
-        for (k, t) in target.iter().enumerate() {
-            ws.dy[k * L + b] = two_scale * (ws.out[k * L + b] - T::from_f64(f64::from(*t)));
         }
     }
 

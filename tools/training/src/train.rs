@@ -238,37 +238,17 @@ fn compute_part<T: Real>(
     part.sse = 0.0;
     let lo = (p * per_part).min(batch.len());
     let hi = ((p + 1) * per_part).min(batch.len());
-    if cfg.pass == Pass::WindowAtATime {
-        for (k, &w) in batch[lo..hi].iter().enumerate() {
-            let masks = if cfg.dropout > 0.0 {
-                let pos = (spec.start + lo + k) as u64;
-                let mut r = SplitMix64::stream(cfg.seed, spec.epoch as u64, pos);
-                part.masks[0].redraw(cfg.dropout, &mut r);
-                Some(&part.masks[0])
-            } else {
-                None
-            };
-            forward(layout, params, train.input(w), masks, &mut part.ref_ws);
-            part.sse += backward(
-                layout,
-                params,
-                train.target(w),
-                scale,
-                masks,
-                wt,
-                &mut part.ref_ws,
-                &mut part.grad,
-            );
-        }
-        return;
-    }
-    // Up to `LANES` windows a pass, in order: the same bits as one window at a time
-    // (`batched`'s contract).
-    for (ci, chunk) in batch[lo..hi].chunks(LANES).enumerate() {
+    // Windows in order, up to `LANES` a pass (one for the reference): the same bits either
+    // way (`batched`'s contract). Each window's dropout masks come from its position.
+    let per_pass = match cfg.pass {
+        Pass::Batched => LANES,
+        Pass::WindowAtATime => 1,
+    };
+    for (ci, chunk) in batch[lo..hi].chunks(per_pass).enumerate() {
         let n = chunk.len();
         let masks = if cfg.dropout > 0.0 {
             for (k, m) in part.masks[..n].iter_mut().enumerate() {
-                let pos = (spec.start + lo + ci * LANES + k) as u64;
+                let pos = (spec.start + lo + ci * per_pass + k) as u64;
                 let mut r = SplitMix64::stream(cfg.seed, spec.epoch as u64, pos);
                 m.redraw(cfg.dropout, &mut r);
             }
@@ -276,6 +256,22 @@ fn compute_part<T: Real>(
         } else {
             None
         };
+        if cfg.pass == Pass::WindowAtATime {
+            let w = chunk[0];
+            let m = masks.map(|m| &m[0]);
+            forward(layout, params, train.input(w), m, &mut part.ref_ws);
+            part.sse += backward(
+                layout,
+                params,
+                train.target(w),
+                scale,
+                m,
+                wt,
+                &mut part.ref_ws,
+                &mut part.grad,
+            );
+            continue;
+        }
         let (mut inputs, mut targets): ([&[f32]; LANES], [&[f32]; LANES]) =
             ([&[]; LANES], [&[]; LANES]);
         for (k, &w) in chunk.iter().enumerate() {
