@@ -22,7 +22,11 @@
 //! means over 0.1 s and 0.5 s, its extremes and spread over 0.5 s, and its 0.5 s mean's change
 //! from the 0.5 s before ([`imu_window`], 42 more features, 60 in all).
 //!
-//! `cargo run --release -p tipguard-evaluate --example stop_labels -- [THREADS] [--imu]`
+//! With `--dump PATH` it also writes every sample (run, family, whether it tips without a
+//! supervisor, time, label, whether a stop there saves, whether the window is open, and the
+//! features) to a CSV file, for a model fitted outside it (`scripts/recurrent_head.py`).
+//!
+//! `cargo run --release -p tipguard-evaluate --example stop_labels -- [THREADS] [--imu] [--first-alarm] [--dump PATH]`
 //!
 //! No held-out run is looked at: this chooses nothing yet.
 
@@ -554,6 +558,11 @@ fn main() {
     let start = std::time::Instant::now();
     let runs: Vec<Run> = parallel_map(&entries, threads, |e| features(&model, &config, e, imu));
     let all: Vec<&Run> = runs.iter().collect();
+    // `--dump PATH`: every sample's features, label, and whether a stop there saves and the
+    // window is open, as CSV, for a model fitted outside this example.
+    if let Some(path) = args.iter().skip_while(|a| *a != "--dump").nth(1) {
+        dump(path, &all).expect("--dump PATH is writable");
+    }
     let labelled = |pred: fn(bool) -> bool| {
         all.iter()
             .flat_map(|r| &r.labels)
@@ -611,4 +620,40 @@ fn main() {
             &judge(&test, &head, thresholds[2]),
         );
     }
+}
+
+/// Writes every sample of `runs` to `path` (`--dump`).
+fn dump(path: &str, runs: &[&Run]) -> std::io::Result<()> {
+    use std::io::Write;
+    let mut out = std::io::BufWriter::new(std::fs::File::create(path)?);
+    let width = runs.first().map_or(0, |r| r.x.first().map_or(0, Vec::len));
+    write!(out, "run,family,tips,t,label,saves,open")?;
+    for k in 0..width {
+        write!(out, ",{}", feature_name(k).replace(' ', "_"))?;
+    }
+    writeln!(out)?;
+    for r in runs {
+        for (i, x) in r.x.iter().enumerate() {
+            let label = match r.labels[i] {
+                None => -1,
+                Some(false) => 0,
+                Some(true) => 1,
+            };
+            write!(
+                out,
+                "{},{},{},{:.3},{label},{},{}",
+                r.name,
+                r.family.as_deref().unwrap_or("catalogue"),
+                u8::from(r.window.tips_unsupervised),
+                r.stamps_s[i],
+                u8::from(r.saves(i)),
+                u8::from(r.open(i))
+            )?;
+            for v in x {
+                write!(out, ",{v:.6}")?;
+            }
+            writeln!(out)?;
+        }
+    }
+    out.flush()
 }

@@ -118,4 +118,13 @@ pub enum TrainError {
         /// The loss.
         loss: f64,
     },
+    /// A run cannot go on from this checkpoint: another configuration, or fewer epochs than
+    /// it already ran.
+    #[error("cannot go on from the checkpoint ({checkpoint}) with {asked}")]
+    Checkpoint {
+        /// The checkpoint's configuration and epochs.
+        checkpoint: String,
+        /// What was asked.
+        asked: String,
+    },
 }

@@ -47,4 +47,6 @@ pub mod tune;
 pub use error::{DataError, TrainError};
 pub use params::{Layout, Params};
 pub use real::Real;
-pub use train::{EpochStats, PARTS, Pass, Progress, TrainConfig, Trained, train};
+pub use train::{
+    Checkpoint, EpochStats, PARTS, Pass, Progress, TrainConfig, Trained, train, train_on,
+};

@@ -168,6 +168,33 @@ pub struct Trained<T> {
     pub stopped_early: bool,
     /// Wall time of the whole run, s.
     pub seconds: f64,
+    /// Where the run stopped, to go on from with a larger `max_epochs` ([`train_on`]); `None`
+    /// when early stopping ended it (a larger budget stops at the same epoch) or it diverged.
+    pub checkpoint: Option<Checkpoint<T>>,
+}
+
+/// The whole state of a training run after its last epoch: the parameters, Adam's moments
+/// and step count, the best epoch so far and the epochs since it, the history. The epoch's
+/// shuffle and dropout masks come from streams keyed by the epoch, so nothing else carries
+/// over: going on from here to `max_epochs` gives the bits a run of `max_epochs` from the
+/// start gives (tested).
+#[derive(Debug, Clone)]
+pub struct Checkpoint<T> {
+    /// The configuration it was trained with (`max_epochs` and `threads` may differ when it
+    /// goes on; nothing else may).
+    cfg: TrainConfig,
+    values: Vec<T>,
+    adam: Adam<T>,
+    best: (f64, usize, Vec<T>),
+    since_best: usize,
+    history: Vec<EpochStats>,
+}
+
+impl<T> Checkpoint<T> {
+    /// Epochs run so far.
+    pub fn epochs(&self) -> usize {
+        self.history.len()
+    }
 }
 
 struct Part<T> {
@@ -326,6 +353,46 @@ pub fn train<T: Real>(
     train: &WindowSet,
     validation: &WindowSet,
     init: Option<Params<T>>,
+    progress: impl FnMut(Progress<'_>),
+) -> Result<Trained<T>, TrainError> {
+    run(cfg, train, validation, init, None, progress)
+}
+
+/// Goes on with a run from `from` (a [`Trained::checkpoint`]) up to `cfg.max_epochs`, on the
+/// same windows: the same bits as [`train`] for `cfg.max_epochs` from the start, for the
+/// epochs after the checkpoint's only. A budget hyperband promotes a configuration to costs
+/// the added epochs, not the whole run again.
+///
+/// # Errors
+/// As [`train`], and [`TrainError::Checkpoint`] when `cfg` differs from the checkpoint's but
+/// for `max_epochs` and `threads`, or `max_epochs` is below the epochs already run.
+pub fn train_on<T: Real>(
+    cfg: &TrainConfig,
+    train: &WindowSet,
+    validation: &WindowSet,
+    from: Checkpoint<T>,
+    progress: impl FnMut(Progress<'_>),
+) -> Result<Trained<T>, TrainError> {
+    let same = TrainConfig {
+        max_epochs: cfg.max_epochs,
+        threads: cfg.threads,
+        ..from.cfg.clone()
+    };
+    if same != *cfg || cfg.max_epochs < from.epochs() {
+        return Err(TrainError::Checkpoint {
+            checkpoint: format!("{:?} after {} epochs", from.cfg, from.epochs()),
+            asked: format!("{cfg:?}"),
+        });
+    }
+    run(cfg, train, validation, None, Some(from), progress)
+}
+
+fn run<T: Real>(
+    cfg: &TrainConfig,
+    train: &WindowSet,
+    validation: &WindowSet,
+    init: Option<Params<T>>,
+    from: Option<Checkpoint<T>>,
     mut progress: impl FnMut(Progress<'_>),
 ) -> Result<Trained<T>, TrainError> {
     cfg.check()?;
@@ -382,6 +449,24 @@ pub fn train<T: Real>(
     let mut since_best = 0;
     let mut stopped_early = false;
     let mut diverged = None;
+    if let Some(from) = from {
+        if from.values.len() != n_params {
+            return Err(TrainError::Checkpoint {
+                checkpoint: format!("{} parameters", from.values.len()),
+                asked: format!("{n_params} parameters"),
+            });
+        }
+        params.values.copy_from_slice(&from.values);
+        *shared.params.write().expect("no thread panicked") =
+            (from.values.clone(), Transposed::new(&layout, &from.values));
+        adam = from.adam;
+        best = Some(from.best);
+        since_best = from.since_best;
+        history = from.history;
+        // A run of the larger budget would have stopped after the checkpoint's last epoch.
+        stopped_early = since_best >= cfg.patience && history.len() < cfg.max_epochs;
+    }
+    let first_epoch = history.len() + 1;
 
     std::thread::scope(|scope| {
         // The worker (thread 1) computes the parts p with p % threads == 1, the caller's
@@ -409,7 +494,8 @@ pub fn train<T: Real>(
             });
         }
         let mut job = 0;
-        'epochs: for epoch in 1..=cfg.max_epochs {
+        let last_epoch = if stopped_early { 0 } else { cfg.max_epochs };
+        'epochs: for epoch in first_epoch..=last_epoch {
             let te = Instant::now();
             {
                 // Stream (epoch, MAX) shuffles; (epoch, position) draws one window's masks.
@@ -505,14 +591,23 @@ pub fn train<T: Real>(
     if let Some(e) = diverged {
         return Err(e);
     }
-    let (_, best_epoch, values) = best.expect("at least one epoch ran");
-    params.values = values;
+    let (best_loss, best_epoch, best_values) = best.expect("at least one epoch ran");
+    let checkpoint = (!stopped_early).then(|| Checkpoint {
+        cfg: cfg.clone(),
+        values: params.values.clone(),
+        adam,
+        best: (best_loss, best_epoch, best_values.clone()),
+        since_best,
+        history: history.clone(),
+    });
+    params.values = best_values;
     Ok(Trained {
         params,
         history,
         best_epoch,
         stopped_early,
         seconds: t0.elapsed().as_secs_f64(),
+        checkpoint,
     })
 }
 

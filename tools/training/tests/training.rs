@@ -9,7 +9,7 @@ use tipguard_training::calibrate::{PAPER_MAE, PAPER_MSE, ThresholdRule, quantile
 use tipguard_training::data::{Normaliser, WindowSet, load};
 use tipguard_training::pipeline::{Job, kernel_predict, run};
 use tipguard_training::train::{evaluate_r2, predict};
-use tipguard_training::{Pass, TrainConfig, TrainError, Trained, train};
+use tipguard_training::{Pass, TrainConfig, TrainError, Trained, train, train_on};
 use tipguard_trials::WindowSpec;
 
 const SPEC: WindowSpec = WindowSpec {
@@ -274,5 +274,83 @@ fn batched_and_window_at_a_time_training_give_the_same_model() {
             losses(&b),
             "dropout {dropout}, {threads} threads"
         );
+    }
+}
+
+/// The bits of a run: every parameter kept, and every epoch's losses.
+fn run_bits(t: &Trained<f32>) -> (Vec<u32>, Vec<[u64; 3]>, usize, bool) {
+    (
+        t.params.values.iter().map(|x| x.to_bits()).collect(),
+        t.history
+            .iter()
+            .map(|e| [e.train_loss, e.val_loss, e.val_r2].map(f64::to_bits))
+            .collect(),
+        t.best_epoch,
+        t.stopped_early,
+    )
+}
+
+/// Issue 32: hyperband promotes a configuration to a larger budget; going on from where its
+/// smaller budget stopped must give the bits of the larger budget run from the start, so a
+/// study that reuses the work chooses exactly what one that trains again chooses. With and
+/// without dropout, one thread and two, and with a patience that ends the longer run right
+/// after the checkpoint's last epoch (the run of the smaller budget cannot stop early at its
+/// own last epoch; the longer one can).
+#[test]
+fn going_on_from_a_checkpoint_gives_the_bits_of_the_longer_run() {
+    let (t, v) = windows("checkpoint");
+    // The last case counts no improvement under 90 %: its best stays epoch 1, so the short
+    // run ends at epoch 3 with patience 2 used up, and the long run stops right there.
+    let cases = [
+        (0.0, 2, 10, 0.0),
+        (0.2, 1, 10, 0.0),
+        (0.2, 2, 1, 0.0),
+        (0.0, 1, 2, 0.9),
+    ];
+    let mut at_the_edge = 0;
+    for (dropout, threads, patience, min_rel_improvement) in cases {
+        let cfg = |max_epochs| TrainConfig {
+            max_epochs,
+            dropout,
+            patience,
+            min_rel_improvement,
+            ..tiny(11, threads)
+        };
+        let whole = fit(&cfg(7), &t, &v);
+        let short = fit(&cfg(3), &t, &v);
+        let case = format!("dropout {dropout}, {threads} threads, patience {patience}");
+        let Some(checkpoint) = short.checkpoint.clone() else {
+            // Early stopping ended the short run: the long one stops at the same epoch.
+            assert!(short.stopped_early, "{case}");
+            assert_eq!(run_bits(&short), run_bits(&whole), "{case}");
+            continue;
+        };
+        assert_eq!(checkpoint.epochs(), 3, "{case}");
+        let mut longer = cfg(7);
+        longer.threads = 3 - threads;
+        let went_on = train_on::<f32>(&longer, &t, &v, checkpoint, |_| {}).unwrap();
+        assert_eq!(run_bits(&went_on), run_bits(&whole), "{case}");
+        at_the_edge += usize::from(whole.stopped_early && whole.history.len() == 3);
+    }
+    assert_eq!(at_the_edge, 1, "one case stops right after the checkpoint");
+    // Another configuration, or fewer epochs than it ran, cannot go on from it.
+    let short = fit(&tiny(11, 1), &t, &v);
+    let other = TrainConfig {
+        learning_rate: 2e-3,
+        ..tiny(11, 1)
+    };
+    let fewer = TrainConfig {
+        max_epochs: 2,
+        ..tiny(11, 1)
+    };
+    for asked in [other, fewer] {
+        let cp = short
+            .checkpoint
+            .clone()
+            .expect("4 epochs, patience 10: not stopped early");
+        assert!(matches!(
+            train_on::<f32>(&asked, &t, &v, cp, |_| {}),
+            Err(TrainError::Checkpoint { .. })
+        ));
     }
 }

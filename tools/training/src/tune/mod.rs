@@ -372,6 +372,7 @@ pub fn run(
     let mut results: Vec<TrialRow> = Vec::new();
     let mut next_config = 0;
     for it in 0..study.iterations {
+        objective.forget_runs();
         let stages = study.method.bracket(&space, it);
         let mut rng = SplitMix64::stream(study.search_seed, it as u64, 0x7475_6e65);
         let model = match study.method {

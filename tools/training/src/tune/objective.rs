@@ -6,6 +6,12 @@
 //! Validation windows are cut every [`VALIDATION_STEP`] samples whatever step the
 //! configuration trains with, so configurations that differ in step are judged on the same
 //! windows.
+//!
+//! A configuration hyperband promotes to a larger budget goes on from where its smaller
+//! budget stopped ([`crate::train_on`]), or, if early stopping ended that run, keeps its
+//! result (a larger budget stops at the same epoch): the same bits as training it again from
+//! the start (`going_on_from_a_checkpoint_gives_the_bits_of_the_longer_run`), for the added
+//! epochs only.
 
 use std::collections::HashMap;
 use std::path::PathBuf;
@@ -16,7 +22,7 @@ use tipguard_trials::WindowSpec;
 
 use crate::data::{Normaliser, Role, SplitConfig, Splits, WindowSet, load, split};
 use crate::error::{DataError, TrainError};
-use crate::train::{TrainConfig, train};
+use crate::train::{Checkpoint, TrainConfig, Trained, train, train_on};
 
 use super::space::Config;
 
@@ -34,6 +40,21 @@ pub struct Objective {
     /// Seed of every run's initial weights, shuffles and dropout masks.
     pub seed: u64,
     cache: Mutex<HashMap<(Role, WindowSpec), Arc<WindowSet>>>,
+    /// Each configuration's latest run, by [`run_key`], to go on from.
+    runs: Mutex<HashMap<String, LastRun>>,
+}
+
+/// Where a configuration's latest run ended.
+enum LastRun {
+    /// Early stopping ended it: a larger budget gives this outcome.
+    Stopped(Outcome),
+    /// It ran its whole budget: a larger one goes on from here.
+    Ran(Box<Checkpoint<f32>>),
+}
+
+/// A configuration's key among the runs kept (every field, floats to the bit).
+fn run_key(config: &Config) -> String {
+    format!("{config:?}")
 }
 
 /// What one trial gave.
@@ -70,6 +91,7 @@ impl Objective {
             patience,
             seed,
             cache: Mutex::new(HashMap::new()),
+            runs: Mutex::new(HashMap::new()),
         })
     }
 
@@ -97,8 +119,15 @@ impl Objective {
         Ok(set)
     }
 
+    /// Forgets the runs kept to go on from (a new hyperband iteration promotes only its own
+    /// configurations).
+    pub fn forget_runs(&self) {
+        self.runs.lock().expect("no trial panicked").clear();
+    }
+
     /// Trains `config` for `epochs` on `threads` threads (1 or 2; the result does not
-    /// depend on it).
+    /// depend on it). A configuration run before for fewer epochs goes on from there (see
+    /// the module docs); its `train_seconds` are then the added epochs' only.
     pub fn run(
         &self,
         config: &Config,
@@ -128,16 +157,48 @@ impl Objective {
             threads,
             ..TrainConfig::default()
         };
-        let trained = train::<f32>(&cfg, &train_set, &val_set, None, |_| {})?;
+        let key = run_key(config);
+        let last = self.runs.lock().expect("no trial panicked").remove(&key);
+        let trained = match last {
+            Some(LastRun::Stopped(outcome)) => {
+                let outcome = Outcome {
+                    train_seconds: 0.0,
+                    ..outcome
+                };
+                self.keep(key, LastRun::Stopped(outcome.clone()));
+                return Ok(outcome);
+            }
+            Some(LastRun::Ran(from)) if from.epochs() <= epochs => {
+                train_on::<f32>(&cfg, &train_set, &val_set, *from, |_| {})?
+            }
+            _ => train::<f32>(&cfg, &train_set, &val_set, None, |_| {})?,
+        };
+        let outcome = self.outcome(&trained);
+        let last = match trained.checkpoint {
+            Some(checkpoint) => LastRun::Ran(Box::new(checkpoint)),
+            None => LastRun::Stopped(outcome.clone()),
+        };
+        self.keep(key, last);
+        Ok(outcome)
+    }
+
+    fn keep(&self, key: String, last: LastRun) {
+        self.runs
+            .lock()
+            .expect("no trial panicked")
+            .insert(key, last);
+    }
+
+    fn outcome(&self, trained: &Trained<f32>) -> Outcome {
         let best = &trained.history[trained.best_epoch - 1];
-        Ok(Outcome {
+        Outcome {
             val_loss: best.val_loss,
             val_r2: best.val_r2,
             epochs_run: trained.history.len(),
             best_epoch: trained.best_epoch,
             train_seconds: trained.seconds,
             model: trained.params.to_model(self.norm.normalisation.clone()),
-        })
+        }
     }
 }
 
