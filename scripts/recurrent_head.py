@@ -11,7 +11,9 @@ stop there saves, whether the window is open, and the features). The head reads,
 the tick's six readings and the six raw IMU axes (12 inputs, standardised on the runs it is
 fitted on), through a one-layer LSTM of H units and a linear output: a logit per sample,
 causal. It is fitted on every labelled sample (binary cross-entropy, the two classes weighted
-equally, Adam, whole runs as sequences), and judged the way `stop_labels` judges its heads:
+equally, Adam on mini-batches of 64 pieces: each run cut into pieces of 10 s, each with the
+3 s before it as context that the loss does not count) and scores each run whole, from its
+start. It is judged the way `stop_labels` judges its heads:
 a latched stop at the first sample whose score passes the highest score of any upright run
 in the fitted set (no false alarm on them by construction), a tipping run saved when that
 sample lies in a saving range with the window open. Left out per dynamic family: fitted
@@ -80,24 +82,56 @@ def batch(runs, mean, std):
     return torch.from_numpy(x), torch.from_numpy(y), torch.from_numpy(m)
 
 
-def fit(runs, hidden, epochs, seed):
+def chunks(runs, mean, std, length, warmup):
+    """Each run cut into pieces of `warmup + length` samples that overlap by `warmup`: the
+    loss counts a piece's last `length` samples, after `warmup` samples of context."""
+    xs, ys, ms = [], [], []
+    for r in runs:
+        x = (r["x"] - mean) / std
+        n = len(x)
+        for end in range(length, n + length, length):
+            end = min(end, n)
+            start = max(0, end - length - warmup)
+            k = end - start
+            xi = np.zeros((length + warmup, x.shape[1]), dtype=np.float32)
+            yi = np.zeros(length + warmup, dtype=np.float32)
+            mi = np.zeros(length + warmup, dtype=np.float32)
+            xi[:k] = x[start:end]
+            yi[:k] = r["label"][start:end] == 1
+            counted = r["label"][start:end] >= 0
+            counted[: max(0, k - length)] = False
+            mi[:k] = counted
+            xs.append(xi)
+            ys.append(yi)
+            ms.append(mi)
+    return torch.from_numpy(np.stack(xs)), torch.from_numpy(np.stack(ys)), torch.from_numpy(np.stack(ms))
+
+
+def fit(runs, hidden, epochs, seed, length=1000, warmup=300, batch_size=64):
     torch.manual_seed(seed)
+    rng = np.random.default_rng(seed)
     allx = np.concatenate([r["x"] for r in runs])
     mean, std = allx.mean(0), allx.std(0) + 1e-6
-    x, y, m = batch(runs, mean, std)
+    x, y, m = chunks(runs, mean, std, length, warmup)
     pos = float((y * m).sum())
     neg = float(((1 - y) * m).sum())
-    weight = m * torch.where(y > 0, 0.5 / pos, 0.5 / neg)
+    weight = m * torch.where(y > 0, 0.5 / pos, 0.5 / neg) * len(x)
     head = Head(x.shape[2], hidden)
     opt = torch.optim.Adam(head.parameters(), lr=3e-3)
-    for _ in range(epochs):
-        opt.zero_grad()
-        logits = head(x)
-        loss = (torch.nn.functional.binary_cross_entropy_with_logits(logits, y, reduction="none") * weight).sum()
-        loss.backward()
-        torch.nn.utils.clip_grad_norm_(head.parameters(), 1.0)
-        opt.step()
-    return head, mean, std, float(loss)
+    for epoch in range(epochs):
+        total = 0.0
+        for b in np.array_split(rng.permutation(len(x)), max(1, len(x) // batch_size)):
+            b = torch.from_numpy(b)
+            opt.zero_grad()
+            logits = head(x[b])
+            loss = (torch.nn.functional.binary_cross_entropy_with_logits(logits, y[b], reduction="none") * weight[b]).sum() / len(b)
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(head.parameters(), 1.0)
+            opt.step()
+            total += float(loss.detach()) * len(b) / len(x)
+        if (epoch + 1) % 10 == 0:
+            print(f"    epoch {epoch + 1}: loss {total:.4f}", flush=True)
+    return head, mean, std, total
 
 
 def scores(head, mean, std, runs):
@@ -153,7 +187,7 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("dump")
     ap.add_argument("--hidden", type=int, default=16)
-    ap.add_argument("--epochs", type=int, default=300)
+    ap.add_argument("--epochs", type=int, default=30)
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--threads", type=int, default=2)
     a = ap.parse_args()

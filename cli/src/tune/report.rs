@@ -57,8 +57,10 @@ pub fn markdown(
         s,
         "Seed {}, {} iterations, budgets {:?} epochs (eta {:.3}), patience {}. \
          {configs} configurations, {} training runs ({done} finished, {failed} failed), \
-         {at_full} at the full budget; {epochs} epochs trained in {:.0} s of training, \
-         {:.0} s of study wall time ({:.2} epochs per second of wall time).\n",
+         {at_full} at the full budget; {epochs} epochs of the schedule (a promoted run counts \
+         the epochs it went on from, or kept when early stopping had ended them) in {:.0} s \
+         of training, {:.0} s of study wall time ({:.2} epochs of the schedule per second of \
+         wall time).\n",
         study.seed,
         study.iterations,
         hyperband::budgets(&space.budget)

@@ -169,7 +169,7 @@ pub struct Trained<T> {
     /// Wall time of the whole run, s.
     pub seconds: f64,
     /// Where the run stopped, to go on from with a larger `max_epochs` ([`train_on`]); `None`
-    /// when early stopping ended it (a larger budget stops at the same epoch) or it diverged.
+    /// when early stopping ended it (a larger budget stops at the same epoch).
     pub checkpoint: Option<Checkpoint<T>>,
 }
 
@@ -183,6 +183,8 @@ pub struct Checkpoint<T> {
     /// The configuration it was trained with (`max_epochs` and `threads` may differ when it
     /// goes on; nothing else may).
     cfg: TrainConfig,
+    /// The windows' and the network's shape.
+    arch: Architecture,
     values: Vec<T>,
     adam: Adam<T>,
     best: (f64, usize, Vec<T>),
@@ -359,9 +361,10 @@ pub fn train<T: Real>(
 }
 
 /// Goes on with a run from `from` (a [`Trained::checkpoint`]) up to `cfg.max_epochs`, on the
-/// same windows: the same bits as [`train`] for `cfg.max_epochs` from the start, for the
-/// epochs after the checkpoint's only. A budget hyperband promotes a configuration to costs
-/// the added epochs, not the whole run again.
+/// same windows: the same bits as [`train`] for `cfg.max_epochs` from the start (parameters,
+/// history, best epoch, whether it stopped early), at the cost of the added epochs only: a
+/// budget hyperband promotes a configuration to costs those, not the whole run again.
+/// `progress` hears the added epochs, and [`Trained::seconds`] counts them alone.
 ///
 /// # Errors
 /// As [`train`], and [`TrainError::Checkpoint`] when `cfg` differs from the checkpoint's but
@@ -450,10 +453,11 @@ fn run<T: Real>(
     let mut stopped_early = false;
     let mut diverged = None;
     if let Some(from) = from {
-        if from.values.len() != n_params {
+        // The windows' shape too: the parameter count does not depend on the window lengths.
+        if from.arch != arch || from.values.len() != n_params {
             return Err(TrainError::Checkpoint {
-                checkpoint: format!("{} parameters", from.values.len()),
-                asked: format!("{n_params} parameters"),
+                checkpoint: format!("{:?}", from.arch),
+                asked: format!("{arch:?}"),
             });
         }
         params.values.copy_from_slice(&from.values);
@@ -594,6 +598,7 @@ fn run<T: Real>(
     let (best_loss, best_epoch, best_values) = best.expect("at least one epoch ran");
     let checkpoint = (!stopped_early).then(|| Checkpoint {
         cfg: cfg.clone(),
+        arch,
         values: params.values.clone(),
         adam,
         best: (best_loss, best_epoch, best_values.clone()),

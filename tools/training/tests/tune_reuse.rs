@@ -46,11 +46,17 @@ fn a_promoted_trial_gives_the_outcome_of_one_trained_from_the_start() {
             learning_rate,
         };
         let reused = load(patience);
-        let budgets = [1, 3, 12];
+        let budgets = [1, 3, 5, 12];
         let promoted: Vec<Outcome> = budgets
             .iter()
             .map(|&epochs| reused.run(&config, epochs, 2).unwrap())
             .collect();
+        if patience == 1 {
+            // Early stopping ended the 5-epoch run (going on from the 3-epoch one): the
+            // 12-epoch one keeps its outcome.
+            let ran: Vec<usize> = promoted.iter().map(|o| o.epochs_run).collect();
+            assert!(ran[2] < 5 && ran[3] == ran[2], "{ran:?}");
+        }
         for (&epochs, o) in budgets.iter().zip(&promoted) {
             let fresh = load(patience).run(&config, epochs, 1).unwrap();
             assert_eq!(

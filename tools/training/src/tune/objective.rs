@@ -119,15 +119,16 @@ impl Objective {
         Ok(set)
     }
 
-    /// Forgets the runs kept to go on from (a new hyperband iteration promotes only its own
-    /// configurations).
+    /// Forgets the runs kept to go on from: a new hyperband iteration promotes only its own
+    /// configurations, so the kept runs would only hold memory.
     pub fn forget_runs(&self) {
         self.runs.lock().expect("no trial panicked").clear();
     }
 
     /// Trains `config` for `epochs` on `threads` threads (1 or 2; the result does not
-    /// depend on it). A configuration run before for fewer epochs goes on from there (see
-    /// the module docs); its `train_seconds` are then the added epochs' only.
+    /// depend on it). A configuration whose last run ran fewer epochs goes on from there,
+    /// or keeps that run's result when early stopping ended it (see the module docs); its
+    /// `train_seconds` are then the added epochs' only, while `epochs_run` counts them all.
     pub fn run(
         &self,
         config: &Config,
@@ -160,7 +161,8 @@ impl Objective {
         let key = run_key(config);
         let last = self.runs.lock().expect("no trial panicked").remove(&key);
         let trained = match last {
-            Some(LastRun::Stopped(outcome)) => {
+            // Early stopping ended it after `epochs_run`: any budget from there stops alike.
+            Some(LastRun::Stopped(outcome)) if outcome.epochs_run <= epochs => {
                 let outcome = Outcome {
                     train_seconds: 0.0,
                     ..outcome
