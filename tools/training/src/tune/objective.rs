@@ -47,7 +47,7 @@ pub struct Objective {
 /// Where a configuration's latest run ended.
 enum LastRun {
     /// Early stopping ended it: a larger budget gives this outcome.
-    Stopped(Outcome),
+    Stopped(Box<Outcome>),
     /// It ran its whole budget: a larger one goes on from here.
     Ran(Box<Checkpoint<f32>>),
 }
@@ -165,9 +165,9 @@ impl Objective {
             Some(LastRun::Stopped(outcome)) if outcome.epochs_run <= epochs => {
                 let outcome = Outcome {
                     train_seconds: 0.0,
-                    ..outcome
+                    ..*outcome
                 };
-                self.keep(key, LastRun::Stopped(outcome.clone()));
+                self.keep(key, LastRun::Stopped(Box::new(outcome.clone())));
                 return Ok(outcome);
             }
             Some(LastRun::Ran(from)) if from.epochs() <= epochs => {
@@ -178,7 +178,7 @@ impl Objective {
         let outcome = self.outcome(&trained);
         let last = match trained.checkpoint {
             Some(checkpoint) => LastRun::Ran(Box::new(checkpoint)),
-            None => LastRun::Stopped(outcome.clone()),
+            None => LastRun::Stopped(Box::new(outcome.clone())),
         };
         self.keep(key, last);
         Ok(outcome)
