@@ -83,3 +83,26 @@ fn a_promoted_trial_gives_the_outcome_of_one_trained_from_the_start() {
         "both an early-stopped and a whole-budget run were promoted: {kinds:?}"
     );
 }
+
+/// A trial asks before every epoch how many threads it may train on (the last trial of a
+/// stage takes the core the others freed); whatever the answers, the outcome is the one a
+/// trial on one thread gives.
+#[test]
+fn a_trial_that_changes_its_thread_count_between_epochs_gives_the_same_outcome() {
+    let data = common::dataset("tune-threads", 4, 1, 900);
+    let load =
+        || Objective::load(std::slice::from_ref(&data), &SplitConfig::default(), 10, 5).unwrap();
+    let config = Config {
+        hidden: 4,
+        input_len: 10,
+        output_len: 2,
+        step: 4,
+        dropout: 0.2,
+        learning_rate: 2e-3,
+    };
+    let asked = std::sync::atomic::AtomicUsize::new(0);
+    let alternating = || 1 + asked.fetch_add(1, std::sync::atomic::Ordering::SeqCst) % 2;
+    let changing = load().run_with(&config, 6, &alternating).unwrap();
+    assert_eq!(asked.into_inner(), 6, "asked once an epoch");
+    assert_eq!(bits(&changing), bits(&load().run(&config, 6, 1).unwrap()));
+}

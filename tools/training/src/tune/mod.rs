@@ -506,11 +506,15 @@ fn run_stage(
         }
     }
     let workers = jobs.clamp(1, todo.len().max(1));
-    // A trial alone on two cores trains on both (the result does not depend on it).
-    let threads = if workers == 1 && jobs >= crate::PARTS {
-        crate::PARTS
-    } else {
-        1
+    // A trial alone on two cores trains on both (the result does not depend on it); it
+    // asks before every epoch, so the last trial of a stage takes the core the others freed.
+    let idle = AtomicUsize::new(0);
+    let threads = || {
+        if jobs >= crate::PARTS && idle.load(Ordering::SeqCst) + 1 >= workers {
+            crate::PARTS
+        } else {
+            1
+        }
     };
     let next = AtomicUsize::new(0);
     let abort = AtomicBool::new(false);
@@ -520,15 +524,17 @@ fn run_stage(
         for _ in 0..workers {
             let tx = tx.clone();
             let (next, abort, todo, pending) = (&next, &abort, &todo, &pending);
+            let (idle, threads) = (&idle, &threads);
             scope.spawn(move || {
                 loop {
                     let n = next.fetch_add(1, Ordering::SeqCst);
                     if n >= todo.len() || abort.load(Ordering::SeqCst) {
+                        idle.fetch_add(1, Ordering::SeqCst);
                         return;
                     }
                     let p = &pending[todo[n]];
                     let _ = tx.send(Msg::Started(todo[n], clock()));
-                    let r = objective.run(&p.config, p.epochs, threads);
+                    let r = objective.run_with(&p.config, p.epochs, threads);
                     let _ = tx.send(Msg::Done(todo[n], Box::new(r), clock()));
                 }
             });

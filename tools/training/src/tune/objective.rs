@@ -135,6 +135,19 @@ impl Objective {
         epochs: usize,
         threads: usize,
     ) -> Result<Outcome, TrialError> {
+        self.run_with(config, epochs, &|| threads)
+    }
+
+    /// [`Objective::run`], asking `threads` before every epoch how many threads to train
+    /// on (1 or 2), so a trial left alone in its stage takes the core the others freed. The
+    /// answers do not change the result: the run goes on from its checkpoint after every
+    /// epoch, and a run gives the same bits on one thread or two (both tested).
+    pub fn run_with(
+        &self,
+        config: &Config,
+        epochs: usize,
+        threads: &dyn Fn() -> usize,
+    ) -> Result<Outcome, TrialError> {
         let spec = WindowSpec {
             input_len: config.input_len,
             output_len: config.output_len,
@@ -155,12 +168,12 @@ impl Objective {
             dropout: config.dropout,
             patience: self.patience,
             seed: self.seed,
-            threads,
+            threads: 1,
             ..TrainConfig::default()
         };
         let key = run_key(config);
         let last = self.runs.lock().expect("no trial panicked").remove(&key);
-        let trained = match last {
+        let mut from = match last {
             // Early stopping ended it after `epochs_run`: any budget from there stops alike.
             Some(LastRun::Stopped(outcome)) if outcome.epochs_run <= epochs => {
                 let outcome = Outcome {
@@ -170,12 +183,31 @@ impl Objective {
                 self.keep(key, LastRun::Stopped(Box::new(outcome.clone())));
                 return Ok(outcome);
             }
-            Some(LastRun::Ran(from)) if from.epochs() <= epochs => {
-                train_on::<f32>(&cfg, &train_set, &val_set, *from, |_| {})?
-            }
-            _ => train::<f32>(&cfg, &train_set, &val_set, None, |_| {})?,
+            Some(LastRun::Ran(from)) if from.epochs() <= epochs => Some(*from),
+            _ => None,
         };
-        let outcome = self.outcome(&trained);
+        // One epoch at a time, each on the threads it may have then.
+        let t0 = std::time::Instant::now();
+        let trained = loop {
+            let done = from.as_ref().map_or(0, Checkpoint::epochs);
+            let step = TrainConfig {
+                max_epochs: (done + 1).min(epochs),
+                threads: threads().clamp(1, crate::PARTS),
+                ..cfg.clone()
+            };
+            let t = match from.take() {
+                Some(from) => train_on::<f32>(&step, &train_set, &val_set, from, |_| {})?,
+                None => train::<f32>(&step, &train_set, &val_set, None, |_| {})?,
+            };
+            if step.max_epochs == epochs || t.checkpoint.is_none() {
+                break t;
+            }
+            from = t.checkpoint;
+        };
+        let outcome = Outcome {
+            train_seconds: t0.elapsed().as_secs_f64(),
+            ..self.outcome(&trained)
+        };
         let last = match trained.checkpoint {
             Some(checkpoint) => LastRun::Ran(Box::new(checkpoint)),
             None => LastRun::Stopped(Box::new(outcome.clone())),
