@@ -192,7 +192,7 @@ impl Objective {
             let done = from.as_ref().map_or(0, Checkpoint::epochs);
             let step = TrainConfig {
                 max_epochs: (done + 1).min(epochs),
-                threads: threads().clamp(1, crate::PARTS),
+                threads: threads(),
                 ..cfg.clone()
             };
             let t = match from.take() {
