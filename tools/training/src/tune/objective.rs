@@ -11,7 +11,9 @@
 //! budget stopped ([`crate::train_on`]), or, if early stopping ended that run, keeps its
 //! result (a larger budget stops at the same epoch): the same bits as training it again from
 //! the start (`going_on_from_a_checkpoint_gives_the_bits_of_the_longer_run`), for the added
-//! epochs only.
+//! epochs only. A trial trains one epoch at a time the same way, asking before each how
+//! many threads it may use ([`Objective::run_with`]): the last trial of a stage takes the
+//! core the others freed.
 
 use std::collections::HashMap;
 use std::path::PathBuf;
