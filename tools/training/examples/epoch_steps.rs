@@ -28,7 +28,14 @@ fn main() {
         step: config.step,
     };
     // Patience above the budget: every round trains all its epochs.
-    let objective = || Objective::load(&[data.clone()], &SplitConfig::default(), epochs + 1, 1);
+    let objective = || {
+        Objective::load(
+            std::slice::from_ref(&data),
+            &SplitConfig::default(),
+            epochs + 1,
+            1,
+        )
+    };
     let o = objective().expect("the dataset loads");
     let train_set = o.windows(Role::Train, spec).expect("training windows");
     let val_set = o
