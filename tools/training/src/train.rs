@@ -174,7 +174,7 @@ pub struct Trained<T> {
 }
 
 /// The whole state of a training run after its last epoch: the parameters, Adam's moments
-/// and step count, the best epoch so far and the epochs since it, the history. The epoch's
+/// and step count, the best epoch so far, the history (the epochs since the best follow). The epoch's
 /// shuffle and dropout masks come from streams keyed by the epoch, so nothing else carries
 /// over: going on from here to `max_epochs` gives the bits a run of `max_epochs` from the
 /// start gives (tested).
@@ -188,7 +188,6 @@ pub struct Checkpoint<T> {
     values: Vec<T>,
     adam: Adam<T>,
     best: (f64, usize, Vec<T>),
-    since_best: usize,
     history: Vec<EpochStats>,
 }
 
@@ -418,6 +417,16 @@ fn run<T: Real>(
         }
         None => Params::init(arch, cfg.seed),
     };
+    if let Some(from) = &from {
+        // The windows' shape too: the parameter count does not depend on the window lengths.
+        if from.arch != arch {
+            return Err(TrainError::Checkpoint {
+                checkpoint: format!("{:?}", from.arch),
+                asked: format!("{arch:?}"),
+            });
+        }
+        params.values.copy_from_slice(&from.values);
+    }
     let layout = params.layout.clone();
     let n_params = layout.len;
     let mut adam = Adam::<T>::new(n_params, cfg.learning_rate);
@@ -453,19 +462,10 @@ fn run<T: Real>(
     let mut stopped_early = false;
     let mut diverged = None;
     if let Some(from) = from {
-        // The windows' shape too: the parameter count does not depend on the window lengths.
-        if from.arch != arch || from.values.len() != n_params {
-            return Err(TrainError::Checkpoint {
-                checkpoint: format!("{:?}", from.arch),
-                asked: format!("{arch:?}"),
-            });
-        }
-        params.values.copy_from_slice(&from.values);
-        *shared.params.write().expect("no thread panicked") =
-            (from.values.clone(), Transposed::new(&layout, &from.values));
         adam = from.adam;
+        // The best epoch is the last that improved: every epoch since counted against it.
+        since_best = from.history.len() - from.best.1;
         best = Some(from.best);
-        since_best = from.since_best;
         history = from.history;
         // A run of the larger budget would have stopped after the checkpoint's last epoch.
         stopped_early = since_best >= cfg.patience && history.len() < cfg.max_epochs;
@@ -602,7 +602,6 @@ fn run<T: Real>(
         values: params.values.clone(),
         adam,
         best: (best_loss, best_epoch, best_values.clone()),
-        since_best,
         history: history.clone(),
     });
     params.values = best_values;
