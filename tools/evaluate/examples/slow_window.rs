@@ -15,10 +15,9 @@
 //!
 //! `cargo run --release -p tipguard-evaluate --example slow_window -- [THREADS] [SCALE,..]`
 
-use tipguard_evaluate::{GRID_S, StopWindow, parallel_map, stop_window};
+use tipguard_evaluate::{StopWindow, parallel_map, stop_window, upright_from};
 use tipguard_profile::RoverProfile;
-use tipguard_rover_sim::{StepAt, closed_loop_train_dataset, simulate_closed_loop};
-use tipguard_trials::TIPPED_TILT_RAD;
+use tipguard_rover_sim::closed_loop_train_dataset;
 
 fn main() {
     let mut args = std::env::args().skip(1);
@@ -51,28 +50,11 @@ fn main() {
         .flat_map(|&i| scales.iter().map(move |&s| (i, s)))
         .collect();
     let scans: Vec<Vec<(f64, bool)>> = parallel_map(&jobs, threads, |&(i, scale)| {
-        let w = &windows[i];
-        let (Some(opens), Some(tips)) = (w.opens_at_s, w.tips_at_s) else {
-            return Vec::new();
-        };
-        let first = (f64::from(opens) / GRID_S - 1e-9).ceil() as i64;
-        let end = (f64::from(tips) / GRID_S - 1e-9).ceil() as i64;
-        (first..end)
-            .map(|k| {
-                let t = k as f64 * GRID_S;
-                let run = simulate_closed_loop(
-                    &entries[i].scenario,
-                    entries[i].seed,
-                    &mut StepAt::at_seconds(t, scale),
-                    &stopping,
-                )
-                .expect("closed loop");
-                let upright = run
-                    .trial
-                    .truth()
-                    .expect("simulated runs carry ground truth")
-                    .iter()
-                    .all(|g| g.tilt_rad() < TIPPED_TILT_RAD);
+        windows[i]
+            .grid_s()
+            .into_iter()
+            .map(|t| {
+                let upright = upright_from(&entries[i], t, scale, &stopping).expect("closed loop");
                 (t, upright)
             })
             .collect()

@@ -67,5 +67,5 @@ pub use run::{
 };
 pub use stop_window::{
     CLEAR_DIFFERENCE, COARSE_S, FINE_SPAN_S, GRID_S, REFINE_S, StopWindow, WindowOpens,
-    first_clear_difference, stop_window,
+    first_clear_difference, stop_window, upright_from,
 };

@@ -167,13 +167,10 @@ pub fn stop_window(
     let Some(opens_at) = opens_at else {
         return Ok(window);
     };
-    let saves = |t: f64| -> Result<bool, SimulateError> {
-        let run = simulate_closed_loop(s, entry.seed, &mut StepAt::at_seconds(t, 0.0), stopping)?;
-        Ok(tip_index(&run.trial).is_none())
-    };
+    let saves = |t: f64| upright_from(entry, t, 0.0, stopping);
     // Grid times as integer steps of GRID_S, so that coarse and fine points coincide.
-    let first = (opens_at / GRID_S - 1e-9).ceil() as i64;
-    let end = (tips_at / GRID_S - 1e-9).ceil() as i64; // exclusive
+    let grid = grid_steps(opens_at, tips_at);
+    let (first, end) = (grid.start, grid.end);
     let fine_from = first.max(((tips_at - FINE_SPAN_S) / GRID_S).floor() as i64);
     let coarse = (COARSE_S / GRID_S).round() as i64;
     let mut tried: Vec<(i64, bool)> = Vec::new();
@@ -229,6 +226,29 @@ pub fn stop_window(
     Ok(window)
 }
 
+/// Whether `entry` stays upright to its end when driven at full speed and, from `at_s` (s,
+/// the run's own clock) on, at `limit` of it (0: a latched stop), under `stopping`.
+///
+/// # Errors
+/// The simulator's.
+pub fn upright_from(
+    entry: &DatasetEntry,
+    at_s: f64,
+    limit: f32,
+    stopping: &StoppingModel,
+) -> Result<bool, SimulateError> {
+    let mut governor = StepAt::at_seconds(at_s, limit);
+    let run = simulate_closed_loop(&entry.scenario, entry.seed, &mut governor, stopping)?;
+    Ok(tip_index(&run.trial).is_none())
+}
+
+/// The grid's steps (times `k * GRID_S`) from the window's opening (rounded up) to the
+/// open-loop tip-over (exclusive).
+fn grid_steps(opens_at_s: f64, tips_at_s: f64) -> std::ops::Range<i64> {
+    let step = |t: f64| (t / GRID_S - 1e-9).ceil() as i64;
+    step(opens_at_s)..step(tips_at_s)
+}
+
 /// Between `lo` and `hi` whose outcomes differ, the saving edge to [`REFINE_S`]: with
 /// `saving_below` the last saving time (`lo` saves, `hi` does not), else the first (`hi`
 /// saves). Bisection assumes one change between them; more would show as an edge that moves.
@@ -250,6 +270,17 @@ fn refine(
 }
 
 impl StopWindow {
+    /// Every time of the 0.1 s grid ([`GRID_S`]) from the window's opening to the open-loop
+    /// tip-over (exclusive); none when the run does not tip or its window never opens.
+    pub fn grid_s(&self) -> Vec<f64> {
+        match (self.opens_at_s, self.tips_at_s) {
+            (Some(o), Some(t)) => grid_steps(f64::from(o), f64::from(t))
+                .map(|k| k as f64 * GRID_S)
+                .collect(),
+            _ => Vec::new(),
+        }
+    }
+
     /// A latched stop at `t_s` (s, the run's own clock) keeps the run upright: `t_s` lies in
     /// one of its saving ranges, edges included.
     pub fn saves_at(&self, t_s: f64) -> bool {
