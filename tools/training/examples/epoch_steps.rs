@@ -36,17 +36,20 @@ fn main() {
             1,
         )
     };
-    let o = objective().expect("the dataset loads");
-    let train_set = o.windows(Role::Train, spec).expect("training windows");
-    let val_set = o
-        .windows(
-            Role::Validation,
-            WindowSpec {
-                step: VALIDATION_STEP,
-                ..spec
-            },
+    // An objective's training and validation windows, cut (and cached in it) as a trial's.
+    let windows = |o: &Objective| {
+        let validation = WindowSpec {
+            step: VALIDATION_STEP,
+            ..spec
+        };
+        (
+            o.windows(Role::Train, spec).expect("training windows"),
+            o.windows(Role::Validation, validation)
+                .expect("validation windows"),
         )
-        .expect("validation windows");
+    };
+    let o = objective().expect("the dataset loads");
+    let (train_set, val_set) = windows(&o);
     let cfg = TrainConfig {
         hidden: config.hidden,
         max_epochs: epochs,
@@ -68,19 +71,10 @@ fn main() {
         times[0].push(t.elapsed().as_secs_f64());
         let best = whole.history[whole.best_epoch - 1].val_loss;
         for (k, threads) in [(1, 1), (2, 2)] {
-            // A fresh objective: no kept run to go on from.
-            // Its windows cut before the clock starts, as `o`'s were.
+            // A fresh objective (no kept run to go on from), its windows cut before the clock
+            // starts, as `o`'s were.
             let fresh = objective().expect("the dataset loads");
-            fresh.windows(Role::Train, spec).expect("training windows");
-            fresh
-                .windows(
-                    Role::Validation,
-                    WindowSpec {
-                        step: VALIDATION_STEP,
-                        ..spec
-                    },
-                )
-                .expect("validation windows");
+            windows(&fresh);
             let t = Instant::now();
             let stepped = fresh
                 .run_with(&config, epochs, &|| threads)
