@@ -194,7 +194,12 @@ impl Debouncer {
             }
         }
         let counts = (mask & VOTE_AXES).count_ones() >= self.k_axes;
-        self.head = (self.head + 1) % self.m_ticks as usize;
+        // head < m_ticks always: a compare, not a division.
+        self.head = if self.head + 1 >= self.m_ticks as usize {
+            0
+        } else {
+            self.head + 1
+        };
         self.votes[self.head] = if counts { mask } else { 0 };
         self.history = ((self.history << 1) | u64::from(counts)) & self.window_mask;
         self.requested = self.enabled && self.history.count_ones() >= self.n_ticks;

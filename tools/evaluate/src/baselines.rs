@@ -192,6 +192,8 @@ pub struct Telemanom {
     refit_every: usize,
     smoothed: [f32; AXES],
     history: VecDeque<[f32; AXES]>,
+    /// One axis's errors for a refit, kept between refits.
+    errors: Vec<f32>,
     thresholds: [f32; AXES],
     since_refit: usize,
     flagged: bool,
@@ -216,6 +218,7 @@ impl Telemanom {
             refit_every: refit_every.max(1),
             smoothed: [0.0; AXES],
             history: VecDeque::with_capacity(window),
+            errors: Vec::with_capacity(window),
             thresholds: [f32::INFINITY; AXES],
             since_refit: 0,
             flagged: false,
@@ -224,8 +227,9 @@ impl Telemanom {
 
     fn refit(&mut self) {
         for axis in 0..AXES {
-            let errors: Vec<f32> = self.history.iter().map(|e| e[axis]).collect();
-            self.thresholds[axis] = dynamic_threshold(&errors);
+            self.errors.clear();
+            self.errors.extend(self.history.iter().map(|e| e[axis]));
+            self.thresholds[axis] = dynamic_threshold(&self.errors);
         }
     }
 }
@@ -256,8 +260,20 @@ pub fn dynamic_threshold(errors: &[f32]) -> f32 {
     // starts[j]: runs of errors at or above epsilon[j].
     let mut starts = [0usize; Z];
     let mut previous = 0;
+    // Bucket 0 (below every candidate) holds nearly every error: its sums stay in registers,
+    // in the same order, so the result is the same to the bit; the others go through memory.
+    // (A NaN error would fall in bucket 0 too, as `partition_point` puts it, though its NaN
+    // standard deviation returns above.)
+    let (mut count0, mut sum0, mut sum20) = (0usize, 0f64, 0f64);
     for &e in errors {
         let e = e as f64;
+        if e.is_nan() || e < epsilon[0] {
+            count0 += 1;
+            sum0 += e;
+            sum20 += e * e;
+            previous = 0;
+            continue;
+        }
         let b = epsilon.partition_point(|&t| t <= e);
         count[b] += 1;
         sum[b] += e;
@@ -267,6 +283,7 @@ pub fn dynamic_threshold(errors: &[f32]) -> f32 {
         }
         previous = b;
     }
+    (count[0], sum[0], sum2[0]) = (count0, sum0, sum20);
     let mut best = (f64::NEG_INFINITY, epsilon[0]);
     let (mut n_below, mut sum_below, mut sum2_below) = (0usize, 0f64, 0f64);
     for j in 0..Z {
