@@ -9,7 +9,7 @@ use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use tipguard_training::tune::FORMAT;
-use tipguard_training::tune::db::{Db, Origin, Status, TrialRow};
+use tipguard_training::tune::db::{Db, Origin, Slot, Status, TrialRow};
 
 use tipguard_tests::{TempDir, fixtures::write_trial};
 
@@ -78,8 +78,17 @@ fn decided(rows: &[TrialRow]) -> Vec<String> {
         .iter()
         .map(|r| {
             format!(
-                "{:?} {} {:?} {:?} {:?} {:?} {:?} {:?}",
-                r.slot, r.epochs, r.config, r.origin, r.status, r.val_loss, r.epochs_run, r.vector
+                "{:?} {} {:?} {:?} {:?} {:?} {:?} {:?} {:?} {:?}",
+                r.slot,
+                r.epochs,
+                r.config,
+                r.origin,
+                r.status,
+                r.val_loss,
+                r.val_r2,
+                r.epochs_run,
+                r.best_epoch,
+                r.vector
             )
         })
         .collect();
@@ -160,6 +169,21 @@ fn a_study_killed_with_sigkill_resumes_to_the_same_trials_and_model_as_an_uninte
         "{finished} trials finished before the kill"
     );
     assert!(!cut.join("model.json").exists());
+    // Each trial of the killed iteration that finished left its end in the store (saved
+    // before the trial's row is finished), for its next stage to go on from after the
+    // resume; earlier iterations' saved runs are gone (no later stage needs them).
+    let last = killed.iter().map(|r| r.slot.iteration).max().unwrap();
+    let store = Db::open_existing(&db).unwrap();
+    for r in killed.iter().filter(|r| r.status == Status::Done) {
+        let saved = store.saved_run(r.slot.iteration, r.slot.config_id).unwrap();
+        assert_eq!(
+            saved.is_some_and(|b| !b.is_empty()),
+            r.slot.iteration == last,
+            "the saved run of {:?} (the last iteration is {last})",
+            r.slot
+        );
+    }
+    drop(store);
 
     // Not without --resume, and not with other settings.
     let o = tipguard(&args(dir.path(), &data, &cut));
@@ -204,12 +228,51 @@ fn a_study_killed_with_sigkill_resumes_to_the_same_trials_and_model_as_an_uninte
     store.set_meta("format", FORMAT).unwrap();
     drop(store);
 
+    // Resumed, saying what it does (no --quiet).
     let mut resume = args(dir.path(), &data, &cut);
+    resume.retain(|a| a != "--quiet");
     resume.push("--resume".into());
     let o = tipguard(&resume);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let said = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{said}");
     let resumed = trials(&cut);
     assert_eq!(decided(&resumed), decided(&reference));
+    // Each promotion of the killed iteration whose earlier stage had finished before the
+    // kill (and that had not run itself) went on from that stage's saved run: training it
+    // again from the start would give the same bits, so only the resume's words show it.
+    let done = |slot: Slot| {
+        killed
+            .iter()
+            .any(|r| r.slot == slot && r.status == Status::Done)
+    };
+    let promoted: Vec<Slot> = reference
+        .iter()
+        .filter(|r| r.slot.iteration == last && r.origin == Origin::Promoted)
+        .map(|r| r.slot)
+        .filter(|&s| {
+            !done(s)
+                && done(Slot {
+                    stage: s.stage - 1,
+                    ..s
+                })
+        })
+        .collect();
+    if promoted.is_empty() {
+        // The kill's moment decides it (about one run in three here); the objective's own
+        // tests (tools/training/tests/tune_reuse.rs) check the restore every time.
+        eprintln!(
+            "note: no promotion of iteration {last} had its earlier stage finished before the \
+             kill; the resume's saved-run lines were not checked this run"
+        );
+    }
+    for s in &promoted {
+        let line = format!(
+            "iteration {} stage {} config {:3}  goes on from its saved run",
+            s.iteration, s.stage, s.config_id
+        );
+        assert!(said.contains(&line), "{line} missing from:\n{said}");
+    }
+    assert!(!said.contains("trains from the start"), "{said}");
     assert_eq!(
         std::fs::read_to_string(cut.join("model.json")).unwrap(),
         std::fs::read_to_string(whole.join("model.json")).unwrap(),

@@ -196,6 +196,19 @@ pub fn run(args: Args) -> Result<(), TuneCommandError> {
             }
         }
         Event::Started(_) => {}
+        Event::Restored { slot, from } => say(
+            &bar,
+            match from {
+                Ok(epochs) => format!(
+                    "iteration {} stage {} config {:3}  goes on from its saved run after {epochs} epochs",
+                    slot.iteration, slot.stage, slot.config_id
+                ),
+                Err(why) => format!(
+                    "iteration {} stage {} config {:3}  trains from the start: {why}",
+                    slot.iteration, slot.stage, slot.config_id
+                ),
+            },
+        ),
         Event::Finished { row, replayed } => {
             bar.inc(1);
             if row.status == Status::Done && row.epochs >= full {

@@ -77,7 +77,7 @@ fn main() {
             windows(&fresh);
             let t = Instant::now();
             let stepped = fresh
-                .run_with(&config, epochs, &|| threads)
+                .run_with(&config, epochs, &|| threads, None)
                 .expect("trains");
             times[k].push(t.elapsed().as_secs_f64());
             assert_eq!(

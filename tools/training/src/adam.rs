@@ -1,10 +1,12 @@
 //! Adam (Kingma and Ba 2015) exactly as `torch.optim.Adam` applies it (no weight decay,
 //! no amsgrad): bias corrections folded into the step size and the denominator.
 
+use serde::{Deserialize, Serialize};
+
 use crate::real::Real;
 
 /// Adam's state and hyperparameters.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Adam<T> {
     /// Learning rate (PyTorch and Keras default 1e-3).
     pub lr: f64,
@@ -14,8 +16,10 @@ pub struct Adam<T> {
     pub beta2: f64,
     /// Denominator guard (PyTorch 1e-8; Keras 1e-7).
     pub eps: f64,
-    m: Vec<T>,
-    v: Vec<T>,
+    /// First moments (a stored state is checked against the network).
+    pub(crate) m: Vec<T>,
+    /// Second moments.
+    pub(crate) v: Vec<T>,
     t: u32,
 }
 

@@ -127,4 +127,11 @@ pub enum TrainError {
         /// What was asked.
         asked: String,
     },
+    /// Stored bytes (a checkpoint, or a tuning trial's saved run) that are not what this
+    /// trainer wrote, or whose parts do not fit together.
+    #[error("{what}")]
+    CheckpointBytes {
+        /// What does not fit.
+        what: String,
+    },
 }

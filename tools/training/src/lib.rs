@@ -41,6 +41,7 @@ pub mod metrics;
 pub mod params;
 pub mod pipeline;
 mod real;
+mod stored;
 pub mod train;
 pub mod tune;
 

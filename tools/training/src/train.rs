@@ -12,6 +12,8 @@ use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::{Mutex, RwLock};
 use std::time::Instant;
 
+use serde::{Deserialize, Serialize};
+
 use tipguard_lstm_kernel::Architecture;
 
 use crate::adam::Adam;
@@ -22,6 +24,7 @@ use crate::error::TrainError;
 use crate::metrics::{R2, r2_score};
 use crate::params::{Layout, Params};
 use crate::real::Real;
+use crate::stored;
 use tipguard_trials::SplitMix64;
 
 /// Parts each batch is split into; the reduction order of the gradient. Two, for the two
@@ -29,7 +32,7 @@ use tipguard_trials::SplitMix64;
 pub const PARTS: usize = 2;
 
 /// Hyperparameters of one training run (the paper's are the defaults where it gives them).
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TrainConfig {
     /// LSTM hidden units, H (paper's best: 19).
     pub hidden: usize,
@@ -57,7 +60,7 @@ pub struct TrainConfig {
 /// How a part's windows go through forward and backward passes. Both give the same bits
 /// ([`crate::batched`]'s contract, tested); the window-at-a-time pass stays as the
 /// reference the batched one is checked and timed against.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 pub enum Pass {
     /// Up to [`LANES`] windows a pass, matrix-matrix products ([`crate::batched`]).
     #[default]
@@ -119,7 +122,7 @@ impl TrainConfig {
 }
 
 /// What one epoch gave.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct EpochStats {
     /// 1-based.
     pub epoch: usize,
@@ -178,7 +181,7 @@ pub struct Trained<T> {
 /// shuffle and dropout masks come from streams keyed by the epoch, so nothing else carries
 /// over: going on from here to `max_epochs` gives the bits a run of `max_epochs` from the
 /// start gives (tested).
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Checkpoint<T> {
     /// The configuration it was trained with (`max_epochs` and `threads` may differ when it
     /// goes on; nothing else may).
@@ -191,10 +194,156 @@ pub struct Checkpoint<T> {
     history: Vec<EpochStats>,
 }
 
-impl<T> Checkpoint<T> {
+impl<T: Real> Checkpoint<T> {
     /// Epochs run so far.
     pub fn epochs(&self) -> usize {
         self.history.len()
+    }
+
+    /// Whether a run of `cfg` on `windows` training windows of `arch` may go on from here:
+    /// the same configuration but for `max_epochs` and `threads`, the same windows' and
+    /// network's shape, no fewer epochs than already run, and Adam's step count that of
+    /// the epochs run over that many windows.
+    ///
+    /// # Errors
+    /// [`TrainError::Checkpoint`], naming both.
+    pub fn check_goes_on(
+        &self,
+        cfg: &TrainConfig,
+        arch: Architecture,
+        windows: usize,
+    ) -> Result<(), TrainError> {
+        let same = TrainConfig {
+            max_epochs: cfg.max_epochs,
+            threads: cfg.threads,
+            ..self.cfg.clone()
+        };
+        let steps =
+            (self.epochs() as u64).checked_mul(windows.div_ceil(cfg.batch_size.max(1)) as u64);
+        if same != *cfg
+            || cfg.max_epochs < self.epochs()
+            || self.arch != arch
+            || steps != Some(u64::from(self.adam.steps()))
+        {
+            return Err(TrainError::Checkpoint {
+                checkpoint: format!(
+                    "{:?} on {:?} after {} epochs, {} Adam steps",
+                    self.cfg,
+                    self.arch,
+                    self.epochs(),
+                    self.adam.steps()
+                ),
+                asked: format!("{cfg:?} on {arch:?}, {windows} training windows"),
+            });
+        }
+        Ok(())
+    }
+}
+
+/// The first bytes of a stored checkpoint: the format's name and version. Another version is
+/// refused, never read as this one.
+const CHECKPOINT_MAGIC: &[u8; 8] = b"tgckpt02";
+
+/// The largest size of any dimension a stored checkpoint may give its network: with every
+/// size at most this, the layout's products and sums cannot overflow.
+const MAX_STORED_SIZE: usize = 1 << 16;
+
+impl Checkpoint<f32> {
+    /// The checkpoint as bytes to store, every float to the bit (`crate::stored`: a format
+    /// tag, a hash, postcard). [`Checkpoint::from_bytes`] gives it back, and a run going on
+    /// from either gives the same bits.
+    pub fn to_bytes(&self) -> Vec<u8> {
+        stored::seal(CHECKPOINT_MAGIC, self)
+    }
+
+    /// A checkpoint from [`Checkpoint::to_bytes`]'s bytes, checked so that a run going on
+    /// from it cannot index out of bounds, overflow, or start from values no run of its
+    /// configuration holds: the tag and hash; the configuration; the network's sizes; the
+    /// parameters, Adam's moments and the best parameters against the network, all finite;
+    /// Adam's settings those its configuration gives; the history's epochs, finite; and the
+    /// best epoch within them, with its loss. [`Checkpoint::check_goes_on`] then compares
+    /// it with the run asked for.
+    ///
+    /// # Errors
+    /// [`TrainError::CheckpointBytes`], saying what does not fit.
+    pub fn from_bytes(bytes: &[u8]) -> Result<Checkpoint<f32>, TrainError> {
+        let bad = |what: String| TrainError::CheckpointBytes { what };
+        let cp: Checkpoint<f32> = stored::unseal(CHECKPOINT_MAGIC, bytes)
+            .map_err(|e| bad(format!("the stored checkpoint {e}")))?;
+        cp.check_consistent()
+            .map_err(|e| bad(format!("the stored checkpoint is refused: {e}")))?;
+        Ok(cp)
+    }
+
+    /// [`Checkpoint::from_bytes`]'s checks of a decoded checkpoint.
+    fn check_consistent(&self) -> Result<(), String> {
+        self.cfg
+            .check()
+            .map_err(|e| format!("its configuration is refused: {e}"))?;
+        let a = self.arch;
+        let sizes = [a.features, a.hidden, a.input_len, a.output_len];
+        if sizes.iter().any(|&s| s == 0 || s > MAX_STORED_SIZE) {
+            return Err(format!("its network's sizes {a:?} are out of range"));
+        }
+        if self.cfg.hidden != a.hidden {
+            return Err(format!(
+                "its configuration has {} hidden units, its network {}",
+                self.cfg.hidden, a.hidden
+            ));
+        }
+        let n = Layout::new(a).len;
+        let vectors = [
+            ("parameters", self.values.as_slice()),
+            ("Adam's first moments", self.adam.m.as_slice()),
+            ("Adam's second moments", self.adam.v.as_slice()),
+            ("best parameters", self.best.2.as_slice()),
+        ];
+        for (what, values) in vectors {
+            if values.len() != n {
+                return Err(format!(
+                    "its {what} number {}, where its network has {n} parameters",
+                    values.len()
+                ));
+            }
+            if let Some(i) = values.iter().position(|x| !x.is_finite()) {
+                return Err(format!("its {what} hold {} at {i}", values[i]));
+            }
+        }
+        let expected = Adam::<f32>::new(0, self.cfg.learning_rate);
+        let settings = |a: &Adam<f32>| [a.lr, a.beta1, a.beta2, a.eps].map(f64::to_bits);
+        if settings(&self.adam) != settings(&expected) {
+            return Err(format!(
+                "its Adam settings (lr {}, betas {} and {}, eps {}) are not its configuration's",
+                self.adam.lr, self.adam.beta1, self.adam.beta2, self.adam.eps
+            ));
+        }
+        for (i, e) in self.history.iter().enumerate() {
+            if e.epoch != i + 1 {
+                return Err(format!("history entry {} is epoch {}", i + 1, e.epoch));
+            }
+            let numbers = [
+                e.train_loss,
+                e.val_loss,
+                e.val_r2,
+                e.train_seconds,
+                e.seconds,
+            ];
+            if numbers.iter().any(|x| !x.is_finite()) {
+                return Err(format!("epoch {} of its history is not finite", e.epoch));
+            }
+        }
+        let (best_loss, best_epoch) = (self.best.0, self.best.1);
+        let kept = best_epoch
+            .checked_sub(1)
+            .and_then(|i| self.history.get(i))
+            .ok_or_else(|| format!("best epoch {best_epoch} of {} epochs run", self.epochs()))?;
+        if kept.val_loss.to_bits() != best_loss.to_bits() {
+            return Err(format!(
+                "its best loss {best_loss} is not epoch {best_epoch}'s {}",
+                kept.val_loss
+            ));
+        }
+        Ok(())
     }
 }
 
@@ -375,17 +524,6 @@ pub fn train_on<T: Real>(
     from: Checkpoint<T>,
     progress: impl FnMut(Progress<'_>),
 ) -> Result<Trained<T>, TrainError> {
-    let same = TrainConfig {
-        max_epochs: cfg.max_epochs,
-        threads: cfg.threads,
-        ..from.cfg.clone()
-    };
-    if same != *cfg || cfg.max_epochs < from.epochs() {
-        return Err(TrainError::Checkpoint {
-            checkpoint: format!("{:?} after {} epochs", from.cfg, from.epochs()),
-            asked: format!("{cfg:?}"),
-        });
-    }
     run(cfg, train, validation, None, Some(from), progress)
 }
 
@@ -419,12 +557,7 @@ fn run<T: Real>(
     };
     if let Some(from) = &from {
         // The windows' shape too: the parameter count does not depend on the window lengths.
-        if from.arch != arch {
-            return Err(TrainError::Checkpoint {
-                checkpoint: format!("{:?}", from.arch),
-                asked: format!("{arch:?}"),
-            });
-        }
+        from.check_goes_on(cfg, arch, train.len())?;
         params.values.copy_from_slice(&from.values);
     }
     let layout = params.layout.clone();
@@ -737,4 +870,110 @@ pub fn loss<T: Real>(params: &Params<T>, set: &WindowSet, windows: &[usize]) -> 
 /// R^2 of a model on a window set, with the training forward pass.
 pub fn evaluate_r2<T: Real>(params: &Params<T>, set: &WindowSet, threads: usize) -> R2 {
     r2_score(&set.targets, &predict(params, set, threads), set.features)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A checkpoint of one epoch whose parts fit together (no training needed to build it).
+    fn sound() -> Checkpoint<f32> {
+        let arch = Architecture {
+            features: 6,
+            hidden: 2,
+            input_len: 3,
+            output_len: 1,
+        };
+        let cfg = TrainConfig {
+            hidden: 2,
+            ..TrainConfig::default()
+        };
+        let n = Layout::new(arch).len;
+        let values = vec![0.25f32; n];
+        let epoch = EpochStats {
+            epoch: 1,
+            train_loss: 0.5,
+            val_loss: 0.4,
+            val_r2: 0.6,
+            train_seconds: 0.1,
+            seconds: 0.2,
+            best: true,
+        };
+        Checkpoint {
+            adam: Adam::new(n, cfg.learning_rate),
+            cfg,
+            arch,
+            best: (0.4, 1, values.clone()),
+            values,
+            history: vec![epoch],
+        }
+    }
+
+    /// Every check of `from_bytes` refuses the part it checks, with its reason, re-encoded
+    /// with a valid hash (so the hash alone would not catch it); the sound one reads back.
+    #[test]
+    fn a_stored_checkpoint_whose_parts_do_not_fit_is_refused_naming_the_part() {
+        let back = Checkpoint::from_bytes(&sound().to_bytes()).unwrap();
+        assert_eq!(back.to_bytes(), sound().to_bytes());
+        type Break = fn(&mut Checkpoint<f32>);
+        let cases: [(&str, Break, &str); 13] = [
+            (
+                "no epochs",
+                |c| c.cfg.max_epochs = 0,
+                "configuration is refused",
+            ),
+            (
+                "huge features",
+                |c| c.arch.features = usize::MAX,
+                "out of range",
+            ),
+            ("other hidden", |c| c.arch.hidden = 3, "hidden units"),
+            (
+                "short values",
+                |c| {
+                    c.values.pop();
+                },
+                "parameters number",
+            ),
+            ("long moments", |c| c.adam.m.push(0.0), "first moments"),
+            (
+                "NaN moment",
+                |c| c.adam.v[3] = f32::NAN,
+                "second moments hold NaN",
+            ),
+            (
+                "infinite best",
+                |c| c.best.2[0] = f32::INFINITY,
+                "best parameters hold inf",
+            ),
+            ("other Adam", |c| c.adam.beta1 = 0.8, "Adam settings"),
+            (
+                "renumbered",
+                |c| c.history[0].epoch = 2,
+                "history entry 1 is epoch 2",
+            ),
+            (
+                "NaN history",
+                |c| c.history[0].val_r2 = f64::NAN,
+                "not finite",
+            ),
+            ("best epoch 0", |c| c.best.1 = 0, "best epoch 0 of 1"),
+            ("best epoch 2", |c| c.best.1 = 2, "best epoch 2 of 1"),
+            ("other best loss", |c| c.best.0 = 0.3, "best loss 0.3"),
+        ];
+        for (what, break_it, says) in cases {
+            let mut c = sound();
+            break_it(&mut c);
+            let e = Checkpoint::from_bytes(&c.to_bytes())
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains(says), "{what}: {e}");
+        }
+        // A byte changed after encoding: the hash.
+        let mut bytes = sound().to_bytes();
+        let last = bytes.len() - 1;
+        bytes[last] ^= 4;
+        let e = Checkpoint::from_bytes(&bytes).unwrap_err().to_string();
+        assert!(e.contains("does not match its hash"), "{e}");
+    }
 }

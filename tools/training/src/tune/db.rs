@@ -24,9 +24,15 @@
 //!   error TEXT,                  -- why a failed run failed
 //!   model TEXT,                  -- the trained model file (JSON) of a full-budget run
 //!   UNIQUE (iteration, stage, config_id));
+//! -- Where each configuration's latest run in an iteration is (its checkpoint, or its
+//! -- early-stopped outcome: `Objective::restore`'s bytes), saved every so often while it
+//! -- trains and when it ends; an iteration's rows go once the next iteration starts.
+//! CREATE TABLE runs (
+//!   iteration INTEGER NOT NULL, config_id INTEGER NOT NULL, epochs INTEGER NOT NULL,
+//!   data BLOB NOT NULL, PRIMARY KEY (iteration, config_id));
 //! ```
 //! A finished trial is one committed transaction: kill -9 loses only the rows still
-//! `running`, which a resumed study runs again.
+//! `running`, which a resumed study runs again, going on from their saved run.
 
 use std::path::{Path, PathBuf};
 
@@ -203,6 +209,12 @@ CREATE TABLE IF NOT EXISTS trials (
   error TEXT,
   model TEXT,
   UNIQUE (iteration, stage, config_id));
+CREATE TABLE IF NOT EXISTS runs (
+  iteration INTEGER NOT NULL,
+  config_id INTEGER NOT NULL,
+  epochs INTEGER NOT NULL,
+  data BLOB NOT NULL,
+  PRIMARY KEY (iteration, config_id));
 ";
 
 const COLUMNS: &str = "id, iteration, stage, config_id, epochs, config, vector, origin, status, \
@@ -447,6 +459,53 @@ impl Db {
             });
         }
         Ok(out)
+    }
+
+    /// Stores where configuration `config_id`'s latest run in `iteration` is, after
+    /// `epochs` (replacing the one stored before).
+    pub fn save_run(
+        &self,
+        iteration: usize,
+        config_id: usize,
+        epochs: usize,
+        data: &[u8],
+    ) -> Result<(), DbError> {
+        self.conn
+            .execute(
+                "INSERT OR REPLACE INTO runs (iteration, config_id, epochs, data) \
+                 VALUES (?1, ?2, ?3, ?4)",
+                params![iteration as i64, config_id as i64, epochs as i64, data],
+            )
+            .map(|_| ())
+            .map_err(|e| self.err(e))
+    }
+
+    /// The run [`Db::save_run`] stored last for `config_id` in `iteration`.
+    pub fn saved_run(
+        &self,
+        iteration: usize,
+        config_id: usize,
+    ) -> Result<Option<Vec<u8>>, DbError> {
+        self.conn
+            .query_row(
+                "SELECT data FROM runs WHERE iteration = ?1 AND config_id = ?2",
+                params![iteration as i64, config_id as i64],
+                |r| r.get::<_, Vec<u8>>(0),
+            )
+            .optional()
+            .map_err(|e| self.err(e))
+    }
+
+    /// Drops the runs of iterations before `iteration`: only an iteration's own stages go
+    /// on from them.
+    pub fn forget_runs_before(&self, iteration: usize) -> Result<(), DbError> {
+        self.conn
+            .execute(
+                "DELETE FROM runs WHERE iteration < ?1",
+                params![iteration as i64],
+            )
+            .map(|_| ())
+            .map_err(|e| self.err(e))
     }
 
     /// The model file stored with a full-budget trial.

@@ -195,7 +195,21 @@ pub enum Event<'a> {
         /// True when read from the store instead of run.
         replayed: bool,
     },
+    /// A resumed trial found its configuration's saved run in the store: it goes on from
+    /// the epochs given, or, when the saved run is refused (the reason given), trains from
+    /// the start, to the same bits.
+    Restored {
+        /// The trial about to run.
+        slot: Slot,
+        /// Epochs the saved run had trained, or why it was refused.
+        from: Result<usize, String>,
+    },
 }
+
+/// Least time between two saves of a running trial's checkpoint in the store (a save comes
+/// at the end of an epoch): a kill loses at most this much of each running trial, and the
+/// epoch it was in (a save of a 460 KB run took 4 ms median: tools/training/BENCHMARKS.md).
+pub const SAVE_EVERY: std::time::Duration = std::time::Duration::from_secs(30);
 
 /// The store's format; a study of another format is not resumed. 2: HpBandSter's bracket
 /// sizes and integers of equal width (a study of format 1 would not replay). 3: the trainer's
@@ -373,6 +387,7 @@ pub fn run(
     let mut next_config = 0;
     for it in 0..study.iterations {
         objective.forget_runs();
+        db.forget_runs_before(it)?;
         let stages = study.method.bracket(&space, it);
         let mut rng = SplitMix64::stream(study.search_seed, it as u64, 0x7475_6e65);
         let model = match study.method {
@@ -431,6 +446,8 @@ pub fn run(
             results.extend(rows);
         }
     }
+    // Every iteration ran: no stage goes on from a saved run any more.
+    db.forget_runs_before(study.iterations)?;
     // A study resumed with fewer iterations is the shorter study: its trials only.
     Ok(db
         .trials()?
@@ -455,6 +472,8 @@ enum Msg {
         Box<Result<objective::Outcome, objective::TrialError>>,
         f64,
     ),
+    /// Where a running or finished trial is: epochs trained, bytes to store.
+    Saved(usize, usize, Vec<u8>),
 }
 
 /// Runs one stage's trials, reusing those the store holds, `jobs` at a time.
@@ -505,6 +524,19 @@ fn run_stage(
             None => todo.push(i),
         }
     }
+    // A trial a killed session left, or the next stage of one, goes on from its saved run.
+    for &i in &todo {
+        let p = &pending[i];
+        if objective.holds(&p.config) {
+            continue;
+        }
+        if let Some(bytes) = db.saved_run(p.slot.iteration, p.slot.config_id)? {
+            let from = objective
+                .restore(&p.config, p.epochs, &bytes)
+                .map_err(|e| e.to_string());
+            on(Event::Restored { slot: p.slot, from });
+        }
+    }
     let workers = jobs.clamp(1, todo.len().max(1));
     // A trial alone on two cores trains on both (the result does not depend on it); it
     // asks before every epoch, so the last trial of a stage takes the core the others freed.
@@ -534,7 +566,14 @@ fn run_stage(
                     }
                     let p = &pending[todo[n]];
                     let _ = tx.send(Msg::Started(todo[n], clock()));
-                    let r = objective.run_with(&p.config, p.epochs, threads);
+                    let save = |epochs, bytes| {
+                        let _ = tx.send(Msg::Saved(todo[n], epochs, bytes));
+                    };
+                    let saving = objective::Saving {
+                        every: SAVE_EVERY,
+                        save: &save,
+                    };
+                    let r = objective.run_with(&p.config, p.epochs, threads, Some(&saving));
                     let _ = tx.send(Msg::Done(todo[n], Box::new(r), clock()));
                 }
             });
@@ -567,6 +606,10 @@ fn run_stage(
                             };
                             on(Event::Started(&row));
                         })
+                }
+                Msg::Saved(i, epochs, bytes) => {
+                    let slot = pending[i].slot;
+                    db.save_run(slot.iteration, slot.config_id, epochs, &bytes)
                 }
                 Msg::Done(i, r, at) => {
                     let p = &pending[i];
