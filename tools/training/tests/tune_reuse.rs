@@ -227,8 +227,20 @@ fn a_trial_restored_from_its_saved_bytes_gives_the_outcome_of_one_uninterrupted_
                 "{case}, from save {k} after {trained} epochs: {asked} epochs asked"
             );
         }
-        // The end, promoted to a larger budget after a resume.
+        // Killed after its end was saved and before its result was stored, the resumed
+        // trial trains nothing more and reports the whole run's training time, not the
+        // seconds since its resume.
         let (_, end) = saved.last().unwrap();
+        let resumed = load(patience);
+        resumed.restore(&config, epochs, end).unwrap();
+        let again = resumed.run_with(&config, epochs, &|| 1, None).unwrap();
+        assert!(
+            again.train_seconds >= whole.train_seconds,
+            "{case}: {} s reported after the resume, {} s trained",
+            again.train_seconds,
+            whole.train_seconds
+        );
+        // The end, promoted to a larger budget after a resume.
         let resumed = load(patience);
         resumed.restore(&config, larger, end).unwrap();
         assert_eq!(
@@ -252,6 +264,8 @@ type Refusal<'a> = (&'a str, Config, usize, u64, usize, &'a [u8], &'a str);
 #[test]
 fn a_saved_run_that_does_not_fit_is_refused_and_the_trial_trains_from_the_start() {
     let data = common::dataset("tune-refused", 4, 1, 900);
+    // The same trials, each 20 samples shorter: other data, the same configurations.
+    let other = common::dataset("tune-refused-other", 4, 1, 880);
     // (patience, learning rate, budget): a budget that runs out, and one early stopping ends.
     for (patience, learning_rate, budget) in [(10, 2e-3, 2), (1, 5e-2, 12)] {
         let load = |patience, seed| objective(&data, patience, seed);
@@ -389,6 +403,18 @@ fn a_saved_run_that_does_not_fit_is_refused_and_the_trial_trains_from_the_start(
             assert!(e.contains(says), "{kind}, {what}: {e}");
             assert!(!objective.holds(&c), "{kind}, {what}: nothing put back");
         }
+        // A run of the same configuration on other data (the study's data fingerprint
+        // guards this too; the objective does not lean on it).
+        let elsewhere = objective(&other, patience, 5);
+        let e = elsewhere
+            .restore(&config, budget, &bytes)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("other data"), "{kind}, other data: {e}");
+        assert!(
+            !elsewhere.holds(&config),
+            "{kind}, other data: nothing put back"
+        );
         // Every shorter prefix is refused too, without a panic.
         for len in (0..bytes.len()).step_by(37) {
             let refused = load(patience, 5).restore(&config, budget, &bytes[..len]);

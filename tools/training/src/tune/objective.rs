@@ -27,7 +27,7 @@ use std::time::{Duration, Instant};
 
 use serde::{Deserialize, Serialize};
 
-use tipguard_lstm_kernel::ModelFile;
+use tipguard_lstm_kernel::{Architecture, ModelFile};
 use tipguard_trials::WindowSpec;
 
 use crate::data::{Normaliser, Role, SplitConfig, Splits, WindowSet, load, split};
@@ -53,6 +53,9 @@ pub struct Objective {
     cache: Mutex<HashMap<(Role, WindowSpec), Arc<WindowSet>>>,
     /// Each configuration's latest run, by [`run_key`], to go on from.
     runs: Mutex<HashMap<String, LastRun>>,
+    /// The seconds a trial put back by [`Objective::restore`] had trained before its kill,
+    /// by [`run_key`]: its next run of the same budget counts them.
+    trained_before: Mutex<HashMap<String, (usize, f64)>>,
 }
 
 /// Where a configuration's latest run ended.
@@ -79,50 +82,128 @@ pub struct Saving<'a> {
 }
 
 /// The first bytes of a stored run: the format's name and version.
-const RUN_MAGIC: &[u8; 8] = b"tgrun002";
+const RUN_MAGIC: &[u8; 8] = b"tgrun003";
 
-/// A [`LastRun`] as stored, with what it was a run of: the configuration's [`run_key`] and
-/// the objective's patience and seed.
+/// A [`LastRun`] as stored, with what it was a run of: the configuration's [`run_key`], the
+/// objective's patience and seed, and the windows it trained and was validated on; and the
+/// trial it was saved by: its budget and the seconds it had trained, so a trial resumed
+/// after a kill reports all of its training time.
 #[derive(Serialize, Deserialize)]
 struct StoredRun {
     key: String,
     patience: usize,
     seed: u64,
+    train_windows: usize,
+    val_windows: usize,
+    budget: usize,
+    seconds: f64,
     end: StoredEnd,
 }
 
 /// Where the run ended: the checkpoint as [`Checkpoint::to_bytes`] writes it, or the
-/// early-stopped outcome with its model file as JSON (sealed).
+/// early-stopped outcome.
 #[derive(Serialize, Deserialize)]
 enum StoredEnd {
-    Stopped {
-        val_loss: f64,
-        val_r2: f64,
-        epochs_run: usize,
-        best_epoch: usize,
-        model: String,
-    },
+    Stopped(StoredStop),
     Ran(Vec<u8>),
 }
 
+/// An early-stopped outcome as stored, its model file as JSON (sealed).
+#[derive(Serialize, Deserialize)]
+struct StoredStop {
+    val_loss: f64,
+    val_r2: f64,
+    epochs_run: usize,
+    best_epoch: usize,
+    model: String,
+}
+
+impl StoredStop {
+    /// The outcome this holds, for a run of `key` on `arch` with `patience`, for a trial of
+    /// `budget` epochs; or why it is not one (the numbers are checked before the model is
+    /// read).
+    fn outcome(
+        self,
+        key: &str,
+        arch: Architecture,
+        patience: usize,
+        budget: usize,
+    ) -> Result<Outcome, TrialError> {
+        let bad = |what: String| TrialError::Train(TrainError::CheckpointBytes { what });
+        // Early stopping ends a run `patience` epochs after its best.
+        if self.best_epoch == 0 || self.best_epoch.checked_add(patience) != Some(self.epochs_run) {
+            return Err(bad(format!(
+                "the saved run stopped after {} epochs, its best at {}: not patience {patience} \
+                 after it",
+                self.epochs_run, self.best_epoch
+            )));
+        }
+        if !self.val_loss.is_finite() || !self.val_r2.is_finite() {
+            return Err(bad(format!(
+                "the saved run's loss {} or R^2 {} is not finite",
+                self.val_loss, self.val_r2
+            )));
+        }
+        let other = |checkpoint: String, asked: String| {
+            TrialError::Train(TrainError::Checkpoint { checkpoint, asked })
+        };
+        if self.epochs_run > budget {
+            return Err(other(
+                format!("a run stopped early after {} epochs", self.epochs_run),
+                format!("{key} for {budget} epochs"),
+            ));
+        }
+        let model = ModelFile::from_json_str(&self.model)
+            .map_err(|e| bad(format!("the saved run's model does not read: {e}")))?;
+        model
+            .check_seal()
+            .map_err(|e| bad(format!("the saved run's model: {e}")))?;
+        if model.architecture != arch {
+            return Err(other(
+                format!("a run stopped early on {:?}", model.architecture),
+                format!("{key} on {arch:?}"),
+            ));
+        }
+        Ok(Outcome {
+            val_loss: self.val_loss,
+            val_r2: self.val_r2,
+            epochs_run: self.epochs_run,
+            best_epoch: self.best_epoch,
+            train_seconds: 0.0,
+            model,
+        })
+    }
+}
+
 impl Objective {
-    /// `last`, a run of the configuration keyed `key`, as bytes to store
-    /// (`crate::stored`).
-    fn run_bytes(&self, key: &str, last: &LastRun) -> Vec<u8> {
+    /// `last`, a run of the configuration keyed `key` on `sets` (training, validation), as
+    /// bytes to store (`crate::stored`), saved by a trial of `budget` epochs after `seconds`
+    /// of training.
+    fn run_bytes(
+        &self,
+        key: &str,
+        sets: (&WindowSet, &WindowSet),
+        (budget, seconds): (usize, f64),
+        last: &LastRun,
+    ) -> Vec<u8> {
         let end = match last {
-            LastRun::Stopped(o) => StoredEnd::Stopped {
+            LastRun::Stopped(o) => StoredEnd::Stopped(StoredStop {
                 val_loss: o.val_loss,
                 val_r2: o.val_r2,
                 epochs_run: o.epochs_run,
                 best_epoch: o.best_epoch,
                 model: o.model.to_json_string(),
-            },
+            }),
             LastRun::Ran(cp) => StoredEnd::Ran(cp.to_bytes()),
         };
         let stored = StoredRun {
             key: key.to_owned(),
             patience: self.patience,
             seed: self.seed,
+            train_windows: sets.0.len(),
+            val_windows: sets.1.len(),
+            budget,
+            seconds,
             end,
         };
         stored::seal(RUN_MAGIC, &stored)
@@ -164,6 +245,7 @@ impl Objective {
             seed,
             cache: Mutex::new(HashMap::new()),
             runs: Mutex::new(HashMap::new()),
+            trained_before: Mutex::new(HashMap::new()),
         })
     }
 
@@ -195,6 +277,10 @@ impl Objective {
     /// configurations, so the kept runs would only hold memory.
     pub fn forget_runs(&self) {
         self.runs.lock().expect("no trial panicked").clear();
+        self.trained_before
+            .lock()
+            .expect("no trial panicked")
+            .clear();
     }
 
     /// Trains `config` for `epochs` on `threads` threads (1 or 2; the result does not
@@ -225,17 +311,29 @@ impl Objective {
         let (train_set, val_set) = self.sets(config)?;
         let cfg = self.train_config(config, epochs);
         let key = run_key(config);
+        let sets = (&*train_set, &*val_set);
         let last = self.runs.lock().expect("no trial panicked").remove(&key);
+        // This trial's own training before a kill, when it was put back from its saved run.
+        let before = match self
+            .trained_before
+            .lock()
+            .expect("no trial panicked")
+            .remove(&key)
+        {
+            Some((budget, seconds)) if budget == epochs => seconds,
+            _ => 0.0,
+        };
         let mut from = match last {
             // Early stopping ended it after `epochs_run`: any budget from there stops alike.
             Some(LastRun::Stopped(outcome)) if outcome.epochs_run <= epochs => {
                 let outcome = Outcome {
-                    train_seconds: 0.0,
+                    train_seconds: before,
                     ..*outcome
                 };
                 let last = LastRun::Stopped(Box::new(outcome.clone()));
                 if let Some(saving) = saving {
-                    (saving.save)(outcome.epochs_run, self.run_bytes(&key, &last));
+                    let bytes = self.run_bytes(&key, sets, (epochs, before), &last);
+                    (saving.save)(outcome.epochs_run, bytes);
                 }
                 self.keep(key, last);
                 return Ok(outcome);
@@ -265,16 +363,18 @@ impl Objective {
             {
                 // A copy of the checkpoint's fields, once a save is due; the next epoch
                 // takes the checkpoint itself.
+                let seconds = before + t0.elapsed().as_secs_f64();
+                let last = LastRun::Ran(Box::new(cp.clone()));
                 (saving.save)(
                     cp.epochs(),
-                    self.run_bytes(&key, &LastRun::Ran(Box::new(cp.clone()))),
+                    self.run_bytes(&key, sets, (epochs, seconds), &last),
                 );
                 saved = Instant::now();
             }
             from = t.checkpoint;
         };
         let outcome = Outcome {
-            train_seconds: t0.elapsed().as_secs_f64(),
+            train_seconds: before + t0.elapsed().as_secs_f64(),
             ..self.outcome(&trained)
         };
         let last = match trained.checkpoint {
@@ -282,7 +382,8 @@ impl Objective {
             None => LastRun::Stopped(Box::new(outcome.clone())),
         };
         if let Some(saving) = saving {
-            (saving.save)(outcome.epochs_run, self.run_bytes(&key, &last));
+            let bytes = self.run_bytes(&key, sets, (epochs, outcome.train_seconds), &last);
+            (saving.save)(outcome.epochs_run, bytes);
         }
         self.keep(key, last);
         Ok(outcome)
@@ -304,9 +405,10 @@ impl Objective {
     /// [`TrainError::CheckpointBytes`] for bytes that
     /// are not a stored run (another format, a hash that does not match, shapes or values
     /// that do not fit), and [`TrainError::Checkpoint`] for
-    /// a run of another configuration or objective (patience, seed, windows) or of more
-    /// epochs than `budget`; nothing is put back then, so the trial trains from the start,
-    /// to the same bits.
+    /// a run of another configuration or objective (patience, seed, training or validation
+    /// windows) or of more epochs than `budget`; nothing is put back then, so the trial
+    /// trains from the start, to the same bits. Bytes this trial saved itself (of the same
+    /// `budget`) also give back the seconds it had trained: its outcome counts them.
     pub fn restore(
         &self,
         config: &Config,
@@ -329,8 +431,27 @@ impl Objective {
                 format!("{key} (patience {}, seed {})", self.patience, self.seed),
             ));
         }
-        let (train_set, _) = self.sets(config)?;
-        let arch = tipguard_lstm_kernel::Architecture {
+        let (train_set, val_set) = self.sets(config)?;
+        if (stored.train_windows, stored.val_windows) != (train_set.len(), val_set.len()) {
+            return Err(other(
+                format!(
+                    "a run on {} training and {} validation windows",
+                    stored.train_windows, stored.val_windows
+                ),
+                format!(
+                    "{key} on {} and {} (other data)",
+                    train_set.len(),
+                    val_set.len()
+                ),
+            ));
+        }
+        if !(stored.seconds.is_finite() && stored.seconds >= 0.0) {
+            return Err(bad(format!(
+                "the saved run's {} seconds of training are not a time",
+                stored.seconds
+            )));
+        }
+        let arch = Architecture {
             features: train_set.features,
             hidden: config.hidden,
             input_len: config.input_len,
@@ -343,54 +464,20 @@ impl Objective {
                 cp.check_goes_on(&self.train_config(config, budget), arch, train_set.len())?;
                 (LastRun::Ran(Box::new(cp)), epochs)
             }
-            StoredEnd::Stopped {
-                val_loss,
-                val_r2,
-                epochs_run,
-                best_epoch,
-                model,
-            } => {
-                let model = ModelFile::from_json_str(&model)
-                    .map_err(|e| bad(format!("the saved run's model does not read: {e}")))?;
-                model
-                    .check_seal()
-                    .map_err(|e| bad(format!("the saved run's model: {e}")))?;
-                if model.architecture != arch {
-                    return Err(other(
-                        format!("a run stopped early on {:?}", model.architecture),
-                        format!("{key} on {arch:?}"),
-                    ));
-                }
-                // Early stopping ends a run `patience` epochs after its best.
-                if best_epoch == 0 || epochs_run != best_epoch + self.patience {
-                    return Err(bad(format!(
-                        "the saved run stopped after {epochs_run} epochs, its best at {best_epoch}: \
-                         not patience {} after it",
-                        self.patience
-                    )));
-                }
-                if !val_loss.is_finite() || !val_r2.is_finite() {
-                    return Err(bad(format!(
-                        "the saved run's loss {val_loss} or R^2 {val_r2} is not finite"
-                    )));
-                }
-                if epochs_run > budget {
-                    return Err(other(
-                        format!("a run stopped early after {epochs_run} epochs"),
-                        format!("{key} for {budget} epochs"),
-                    ));
-                }
-                let outcome = Outcome {
-                    val_loss,
-                    val_r2,
-                    epochs_run,
-                    best_epoch,
-                    train_seconds: 0.0,
-                    model,
-                };
-                (LastRun::Stopped(Box::new(outcome)), epochs_run)
+            StoredEnd::Stopped(stop) => {
+                let outcome = stop.outcome(&key, arch, self.patience, budget)?;
+                let epochs = outcome.epochs_run;
+                (LastRun::Stopped(Box::new(outcome)), epochs)
             }
         };
+        // Saved by this trial itself (not by the smaller budget it was promoted from): its
+        // next run counts the seconds it had trained.
+        if stored.budget == budget {
+            self.trained_before
+                .lock()
+                .expect("no trial panicked")
+                .insert(key.clone(), (budget, stored.seconds));
+        }
         self.keep(key, last);
         Ok(epochs)
     }
@@ -456,4 +543,51 @@ pub enum TrialError {
     /// Training failed (diverged, or a hyperparameter training refuses).
     #[error(transparent)]
     Train(#[from] TrainError),
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn stop(epochs_run: usize, best_epoch: usize) -> StoredStop {
+        StoredStop {
+            val_loss: 0.5,
+            val_r2: 0.5,
+            epochs_run,
+            best_epoch,
+            model: String::new(),
+        }
+    }
+
+    const ARCH: Architecture = Architecture {
+        features: 6,
+        hidden: 4,
+        input_len: 10,
+        output_len: 2,
+    };
+
+    /// A stored early stop's epoch counts are checked without overflow: a best epoch near
+    /// the largest count (bytes whose hash was made to match; FNV-1a finds damage, it does
+    /// not authenticate) is refused with the reason, never a panic nor a sum that wraps
+    /// around to a count that fits.
+    #[test]
+    fn a_stored_stop_with_epoch_counts_near_the_largest_is_refused_without_overflow() {
+        for (run, best) in [
+            (4, usize::MAX),
+            (usize::MAX, usize::MAX),
+            (0, usize::MAX - 1),
+        ] {
+            let e = stop(run, best)
+                .outcome("k", ARCH, 2, 10)
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains("not patience 2 after it"), "{run}, {best}: {e}");
+        }
+        // Counts that fit pass on to the model, which is checked last (empty here).
+        let e = stop(7, 5)
+            .outcome("k", ARCH, 2, 10)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("model does not read"), "{e}");
+    }
 }
