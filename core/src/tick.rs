@@ -14,7 +14,8 @@
 
 use thiserror::Error;
 use tipguard_lstm_kernel::{
-    BuildForecasterError, FixedForecaster, ForecastError, Forecaster, ModelFile,
+    BuildForecasterError, EncoderSchedule, FixedForecaster, ForecastError, Forecaster, KernelPath,
+    ModelFile,
 };
 use tipguard_policies::{
     ConfigError, Decision, ForecastShape, MotionGuard, MotionReading, Policy, PolicyConfig,
@@ -213,12 +214,19 @@ impl Tick {
                 found,
             });
         }
-        let forecaster = FixedForecaster::new(Forecaster::new(model)?).map_err(|e| {
-            TickBuildError::FeatureMismatch {
+        // Every window in flight runs the whole encoder at each push; with a forecast only
+        // every k-th push, the steps run at the forecast instead.
+        let schedule = if config.detector.forecast_every > 1 {
+            EncoderSchedule::AtForecast
+        } else {
+            EncoderSchedule::for_hidden(model.architecture.hidden)
+        };
+        let forecaster = Forecaster::with_schedule(model, KernelPath::detect(), schedule)?;
+        let forecaster =
+            FixedForecaster::new(forecaster).map_err(|e| TickBuildError::FeatureMismatch {
                 expected: AXES,
                 found: e.expected,
-            }
-        })?;
+            })?;
         let shape = ForecastShape {
             input_len: forecaster.forecaster().input_len(),
             output_len: forecaster.forecaster().output_len(),

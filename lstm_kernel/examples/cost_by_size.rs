@@ -14,25 +14,18 @@
 //! With HIDDEN, only the models of that width (for a profiler: `perf stat` on one size).
 //!
 //! ```text
-//! cargo run --release -p tipguard-lstm-kernel --example cost_by_size -- ITERATIONS in-flight
+//! cargo run --release -p tipguard-lstm-kernel --example cost_by_size -- ITERATIONS schedules
 //! ```
 //!
-//! prints instead what one tick's encoder would cost with every window in flight (a design
-//! noticed in issue 32, not built): at 100 Hz each forecast's window starts one sample after
-//! the last one's, so `input_len` windows could each advance one step a tick on the new
-//! sample. The tick's recurrent products are then one product of `W_hh` (4H x H) with the
-//! H x `input_len` hidden states, reading the weights once a tick instead of once a step.
-//! Timed: that product alone (faer, one thread) and with every window's gates and cell
-//! update (the kernel's tanh on the CPU's path, over every gate at once), beside today's tick.
+//! prints instead both encoder schedules' ticks (`EncoderSchedule`: the window's steps at the
+//! forecast, or every window in flight), size by size on the default path.
 //!
 //! Each row is the median over 7 batches of each batch's median tick (the VMs stall a vCPU
 //! for 10 to 120 ms several times a second: a median of medians, not a mean).
 
 use std::time::Instant;
 
-use faer::linalg::matmul::matmul;
-use faer::{Accum, MatMut, MatRef, Par};
-use tipguard_lstm_kernel::{Forecaster, KernelPath, ModelFile, tanh_in_place};
+use tipguard_lstm_kernel::{EncoderSchedule, Forecaster, KernelPath, ModelFile};
 
 const FEATURES: usize = 6;
 const BATCHES: usize = 7;
@@ -160,8 +153,8 @@ fn run() -> Result<(), String> {
         .nth(1)
         .map_or(Ok(2_000), |s| s.parse())
         .map_err(|e| format!("ITERATIONS: {e}"))?;
-    if std::env::args().nth(2).as_deref() == Some("in-flight") {
-        return in_flight(iterations);
+    if std::env::args().nth(2).as_deref() == Some("schedules") {
+        return schedules(iterations);
     }
     let only: Option<usize> = std::env::args()
         .nth(2)
@@ -209,123 +202,41 @@ fn run() -> Result<(), String> {
     Ok(())
 }
 
-/// The in-flight encoder's tick beside today's tick (see the module docs), for the widths
-/// from the paper model's to the large fixture's, input 100.
-fn in_flight(iterations: usize) -> Result<(), String> {
-    println!("{iterations} ticks a batch, median of {BATCHES} batch medians; input 100");
+/// Both encoder schedules' ticks, paired size by size on the default path, for the sizes
+/// about the schedule's threshold and the large fixture's.
+fn schedules(iterations: usize) -> Result<(), String> {
+    println!("{iterations} ticks a batch, median of {BATCHES} batch medians; default path");
     println!();
-    println!(
-        "| hidden | out | today's tick, default path (us) | of it, 100 encoder steps (us) | in flight: product (us) | in flight: product and cells (us) |"
-    );
+    println!("| hidden | in | out | steps at the forecast (us) | in flight (us) | ratio |");
     println!("|---|---|---|---|---|---|");
-    for (hidden, output_len) in [(19, 5), (32, 5), (48, 5), (64, 5), (64, 25)] {
-        let today = |input_len| -> Result<f64, String> {
-            let mut f = Forecaster::new(&model(hidden, input_len, output_len)?)
+    let shapes = [
+        (19, 25, 5),
+        (32, 100, 5),
+        (48, 100, 5),
+        (56, 100, 5),
+        (61, 50, 5),
+        (64, 25, 5),
+        (64, 100, 5),
+        (64, 100, 25),
+        (96, 100, 5),
+        (128, 100, 5),
+    ];
+    for (hidden, input_len, output_len) in shapes {
+        let model = model(hidden, input_len, output_len)?;
+        let tick = |schedule| -> Result<f64, String> {
+            let mut f = Forecaster::with_schedule(&model, KernelPath::detect(), schedule)
                 .map_err(|e| e.to_string())?;
             f.warm_up().map_err(|e| e.to_string())?;
             tick_ns(&mut f, iterations)
         };
-        let (long, short) = (today(100)?, today(50)?);
-        // 50 more encoder steps is the difference; 100 steps are twice that.
-        let encoder = 2.0 * (long - short);
-        let (product, step) = in_flight_ns(hidden, 100, iterations);
+        let steps = tick(EncoderSchedule::AtForecast)?;
+        let flight = tick(EncoderSchedule::InFlight)?;
         println!(
-            "| {hidden} | {output_len} | {:.2} | {:.2} | {:.2} | {:.2} |",
-            long / 1e3,
-            encoder / 1e3,
-            product / 1e3,
-            step / 1e3
+            "| {hidden} | {input_len} | {output_len} | {:.2} | {:.2} | {:.2} |",
+            steps / 1e3,
+            flight / 1e3,
+            flight / steps
         );
     }
     Ok(())
-}
-
-/// Medians (ns) of one tick's in-flight encoder work for `hidden` units and `windows`
-/// windows in flight: the recurrent product alone, and the product with every window's
-/// gates and cell update.
-fn in_flight_ns(hidden: usize, windows: usize, iterations: usize) -> (f64, f64) {
-    let rows = 4 * hidden;
-    let mut noise = Noise(0x5851_f42d_4c95_7f2d);
-    let bound = 1.0 / (hidden as f64).sqrt();
-    let w: Vec<f32> = (0..rows * hidden)
-        .map(|_| (noise.next() * bound) as f32)
-        .collect();
-    let projection: Vec<f32> = (0..rows).map(|_| (noise.next() * bound) as f32).collect();
-    let mut h: Vec<f32> = (0..hidden * windows)
-        .map(|_| (noise.next() * 0.5) as f32)
-        .collect();
-    let mut c = vec![0.0f32; hidden * windows];
-    let mut gates = vec![0.0f32; rows * windows];
-    let mut tc = vec![0.0f32; hidden * windows];
-    // x / 2 on the sigmoid rows (input, forget, output), as the kernel folds it in.
-    let half: Vec<f32> = (0..rows)
-        .map(|r| if r / hidden == 2 { 1.0 } else { 0.5 })
-        .collect();
-    let path = KernelPath::detect();
-    let product = |gates: &mut [f32], h: &[f32]| {
-        matmul(
-            MatMut::from_column_major_slice_mut(gates, rows, windows),
-            Accum::Replace,
-            MatRef::from_column_major_slice(&w, rows, hidden),
-            MatRef::from_column_major_slice(h, hidden, windows),
-            1.0f32,
-            Par::Seq,
-        );
-    };
-    let mut time = |with_cells: bool| {
-        let mut medians = Vec::with_capacity(BATCHES);
-        let mut ticks = vec![0.0f64; iterations];
-        for _ in 0..BATCHES {
-            for tick in &mut ticks {
-                let start = Instant::now();
-                product(&mut gates, &h);
-                if with_cells {
-                    // As the kernel does a step: the new sample's projection added, the
-                    // sigmoid rows halved, one pass of the path's tanh over every gate of
-                    // every window, the cell update, and the path's tanh of the cells.
-                    for g in gates.chunks_exact_mut(rows) {
-                        for ((z, &p), &a) in g.iter_mut().zip(&projection).zip(&half) {
-                            *z = (*z + p) * a;
-                        }
-                    }
-                    tanh_in_place(path, &mut gates);
-                    for ((g, c), t) in gates
-                        .chunks_exact(rows)
-                        .zip(c.chunks_exact_mut(hidden))
-                        .zip(tc.chunks_exact_mut(hidden))
-                    {
-                        let (gi, rest) = g.split_at(hidden);
-                        let (gf, rest) = rest.split_at(hidden);
-                        let (gg, _) = rest.split_at(hidden);
-                        for k in 0..hidden {
-                            let (i, f) = (0.5 * gi[k] + 0.5, 0.5 * gf[k] + 0.5);
-                            c[k] = f * c[k] + i * gg[k];
-                            t[k] = c[k];
-                        }
-                    }
-                    tanh_in_place(path, &mut tc);
-                    for ((g, h), t) in gates
-                        .chunks_exact(rows)
-                        .zip(h.chunks_exact_mut(hidden))
-                        .zip(tc.chunks_exact(hidden))
-                    {
-                        let go = &g[3 * hidden..];
-                        for k in 0..hidden {
-                            h[k] = (0.5 * go[k] + 0.5) * t[k];
-                        }
-                    }
-                }
-                *tick = start.elapsed().as_nanos() as f64;
-            }
-            medians.push(median(&mut ticks));
-        }
-        median(&mut medians)
-    };
-    let product_only = time(false);
-    let with_cells = time(true);
-    assert!(
-        h.iter().all(|v| v.is_finite()),
-        "the in-flight states stay finite"
-    );
-    (product_only, with_cells)
 }

@@ -17,6 +17,18 @@
 //!   over all decoder steps at once.
 //! - **SIMD chosen once.** AVX-512, AVX2+FMA or scalar, picked at construction
 //!   ([`Forecaster::path`] says which); the same tests run every path.
+//! - **Every window in flight, for large models** ([`EncoderSchedule::InFlight`]). At 100 Hz
+//!   each forecast's window starts one sample after the last one's, so the encoder can keep
+//!   `input_len` windows in flight and advance every one of them by one step at each
+//!   [`Forecaster::push`]: the same multiply-adds a tick as running the window's steps in
+//!   [`Forecaster::forecast`], as one product of `W_hh` with the `H x input_len` hidden
+//!   states, so the recurrent weights are read once a tick instead of once a step. From 56
+//!   units (49 KiB of recurrent weights, more than a core's L1 here) a tick costs 0.33 to
+//!   0.61 of the steps at the forecast; at 19 to 48 units, where the weights stay in L1, the
+//!   two are within the VM's spread (`benches/runs/2026-12-25-amd-epyc-zen5-schedules.md`).
+//!   The two sum the recurrent products in different orders, so their forecasts differ in
+//!   the low bits (within 2e-6, tested); the schedule is chosen by the model's size, never by
+//!   timing.
 //!
 //! # Errors are results, not NaNs
 //! A forecast is refused (never computed from a half-filled window) until `input_len`
@@ -80,6 +92,34 @@ pub enum ForecastError {
     },
 }
 
+/// When the encoder's recurrence runs (see the module docs).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum EncoderSchedule {
+    /// [`Forecaster::forecast`] runs its window's `input_len` steps, reading the recurrent
+    /// weights once a step; [`Forecaster::push`] only projects the new sample.
+    AtForecast,
+    /// [`Forecaster::push`] advances every window in flight by one step, in one product;
+    /// [`Forecaster::forecast`] runs only the decoder. A push then costs the whole encoder
+    /// even when not every push is forecast (`detector.forecast_every` above 1).
+    InFlight,
+}
+
+impl EncoderSchedule {
+    /// Units from which [`EncoderSchedule::InFlight`] is chosen: measured faster at 56, 61,
+    /// 64, 96 and 128 units in every round, within the spread at 19 to 48; 49 to 55 not
+    /// measured. Below it the steps stay at the forecast, as before the schedule existed.
+    pub const IN_FLIGHT_FROM_HIDDEN: usize = 56;
+
+    /// The faster schedule for a model of `hidden` units, forecast at every push.
+    pub fn for_hidden(hidden: usize) -> EncoderSchedule {
+        if hidden >= EncoderSchedule::IN_FLIGHT_FROM_HIDDEN {
+            EncoderSchedule::InFlight
+        } else {
+            EncoderSchedule::AtForecast
+        }
+    }
+}
+
 /// The model's weights, rearranged for the kernel (f32, padded, gate-scaled).
 #[derive(Clone)]
 struct Weights {
@@ -136,6 +176,19 @@ struct State {
     out: Vec<f32>,
     /// A window handed to `forecast_window`, normalised, column-major `F x input_len`.
     window_norm: Vec<f32>,
+    /// [`EncoderSchedule::InFlight`] only (empty otherwise): every window's gates, a column
+    /// of `flight_stride` each, and its hidden and cell state, a column of
+    /// `round_up(H, MAX_LANES)` each; `input_len` columns.
+    flight_gates: AlignedBuf,
+    flight_h: AlignedBuf,
+    flight_c: AlignedBuf,
+    flight_stride: usize,
+    /// The column of the window the next push starts.
+    flight_next: usize,
+    /// Pushes since the windows in flight were last emptied (reset, `forecast_window`),
+    /// up to `input_len`: at `input_len` the window that just took its last sample is the
+    /// current window, and its last hidden state is in `h_enc`.
+    flight_pushes: usize,
 }
 
 /// The allocation-free f32 forecaster. Build it once from a model; then per tick
@@ -145,12 +198,14 @@ pub struct Forecaster {
     w: Weights,
     s: State,
     backend: Backend,
+    schedule: EncoderSchedule,
 }
 
 impl std::fmt::Debug for Forecaster {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("Forecaster")
             .field("path", &self.backend.path())
+            .field("schedule", &self.schedule)
             .field("features", &self.w.features)
             .field("hidden", &self.w.hidden)
             .field("input_len", &self.w.input_len)
@@ -166,16 +221,32 @@ impl Forecaster {
         Forecaster::with_path(model, KernelPath::detect())
     }
 
-    /// Builds a forecaster on a given path (tests and benchmarks compare paths).
+    /// Builds a forecaster on a given path (tests and benchmarks compare paths), with the
+    /// encoder schedule of the model's size ([`EncoderSchedule::for_hidden`]).
     pub fn with_path(
         model: &ModelFile,
         path: KernelPath,
     ) -> Result<Forecaster, BuildForecasterError> {
+        let schedule = EncoderSchedule::for_hidden(model.architecture.hidden);
+        Forecaster::with_schedule(model, path, schedule)
+    }
+
+    /// Builds a forecaster on a given path and encoder schedule.
+    pub fn with_schedule(
+        model: &ModelFile,
+        path: KernelPath,
+        schedule: EncoderSchedule,
+    ) -> Result<Forecaster, BuildForecasterError> {
         model.validate()?;
         let backend = Backend::new(path).ok_or(BuildForecasterError::PathUnsupported(path))?;
         let w = Weights::new(model);
-        let s = State::new(&w);
-        let mut f = Forecaster { w, s, backend };
+        let s = State::new(&w, schedule);
+        let mut f = Forecaster {
+            w,
+            s,
+            backend,
+            schedule,
+        };
         f.warm_up().map_err(|_| BuildForecasterError::WarmUp)?;
         Ok(f)
     }
@@ -196,6 +267,14 @@ impl Forecaster {
             .take(self.w.input_len * self.w.features)
             .collect();
         self.forecast_window(&mean)?;
+        if self.schedule == EncoderSchedule::InFlight {
+            // The windows in flight run their own product: warm it too.
+            self.reset();
+            for sample in mean.chunks_exact(self.w.features) {
+                self.push_checked(sample);
+            }
+            self.forecast()?;
+        }
         self.reset();
         Ok(())
     }
@@ -203,6 +282,11 @@ impl Forecaster {
     /// The kernel path chosen at construction.
     pub fn path(&self) -> KernelPath {
         self.backend.path()
+    }
+
+    /// The encoder schedule chosen at construction.
+    pub fn schedule(&self) -> EncoderSchedule {
+        self.schedule
     }
 
     /// Features per sample.
@@ -234,6 +318,7 @@ impl Forecaster {
         self.s.head = 0;
         self.s.filled = 0;
         self.s.dirty = 0;
+        self.s.flight_pushes = 0;
     }
 
     /// Writes `raw` (sensor units) in the model's normalised units into `out`.
@@ -254,7 +339,9 @@ impl Forecaster {
     /// the sample stream) but marks the window unusable until it has slid out.
     ///
     /// # Real-time
-    /// Does not allocate, lock or block: one `4H x F` matrix-vector product.
+    /// Does not allocate, lock or block: one `4H x F` matrix-vector product; with
+    /// [`EncoderSchedule::InFlight`] also one step of every window in flight (one `4H x H`
+    /// by `H x input_len` product and `input_len` cell updates).
     pub fn push(&mut self, raw: &[f32]) -> Result<(), SampleLengthError> {
         self.check_sample(raw)?;
         self.push_checked(raw);
@@ -264,7 +351,7 @@ impl Forecaster {
     /// [`Forecaster::push`] of a sample known to hold `features` values.
     ///
     /// # Real-time
-    /// Does not allocate, lock or block: one `4H x F` matrix-vector product.
+    /// Does not allocate, lock or block: as [`Forecaster::push`].
     fn push_checked(&mut self, raw: &[f32]) {
         let (w, s) = (&self.w, &mut self.s);
         let slot = if s.filled < w.input_len {
@@ -289,6 +376,49 @@ impl Forecaster {
             cols: &w.enc_ih,
             x: &s.x,
         });
+        if self.schedule == EncoderSchedule::InFlight {
+            self.advance_in_flight(slot);
+        }
+    }
+
+    /// Every window in flight takes the sample whose projection is in ring slot `slot`: the
+    /// window it starts from a zero state, the others one step on; then the window that took
+    /// its `input_len`-th sample leaves its last hidden state in `h_enc`.
+    ///
+    /// # Real-time
+    /// Does not allocate, lock or block (faer's scratch is warmed up at construction).
+    fn advance_in_flight(&mut self, slot: usize) {
+        let (w, s) = (&self.w, &mut self.s);
+        let (rows, hidden, windows) = (w.rows, w.hidden, w.input_len);
+        let (stride, state) = (s.flight_stride, round_up(hidden, MAX_LANES));
+        let start = s.flight_next;
+        s.flight_h[start * state..(start + 1) * state].fill(0.0);
+        s.flight_c[start * state..(start + 1) * state].fill(0.0);
+        let proj = &s.ring[slot * rows..(slot + 1) * rows];
+        for column in s.flight_gates.chunks_exact_mut(stride) {
+            column[..rows].copy_from_slice(proj);
+        }
+        matmul(
+            MatMut::from_column_major_slice_with_stride_mut(
+                &mut s.flight_gates,
+                rows,
+                windows,
+                stride,
+            ),
+            Accum::Add,
+            MatRef::from_column_major_slice(&w.enc_hh, rows, hidden),
+            MatRef::from_column_major_slice_with_stride(&s.flight_h, hidden, windows, state),
+            1.0f32,
+            Par::Seq,
+        );
+        self.backend.run(CellsInFlight { w, s: &mut *s });
+        s.flight_next = if start + 1 == windows { 0 } else { start + 1 };
+        s.flight_pushes = (s.flight_pushes + 1).min(windows);
+        if s.flight_pushes == windows {
+            // The window started `input_len - 1` pushes ago, in the column after `start`.
+            let done = s.flight_next * state;
+            s.h_enc.copy_from_slice(&s.flight_h[done..done + hidden]);
+        }
     }
 
     /// Forecasts `output_len` samples from the current window; the result is row-major
@@ -310,7 +440,11 @@ impl Forecaster {
             });
         }
         let (w, s) = (&self.w, &mut self.s);
-        self.backend.run(Encode { w, s: &mut *s });
+        // In flight, the current window's encoder ran at the pushes; after a
+        // `forecast_window` (or before `input_len` pushes) its steps run here.
+        if self.schedule == EncoderSchedule::AtForecast || s.flight_pushes < w.input_len {
+            self.backend.run(Encode { w, s: &mut *s });
+        }
         // The decoder's input is the same vector at every step: project it once.
         affine(&mut s.dec_proj, &w.dec_bias, &w.dec_ih, &s.h_enc, 1);
         self.backend.run(DecodeSteps { w, s: &mut *s });
@@ -337,6 +471,9 @@ impl Forecaster {
         }
         s.head = 0;
         s.filled = w.input_len;
+        // The windows in flight are not this window's: its steps run in `forecast`, and the
+        // next `input_len` pushes fill the flight again.
+        s.flight_pushes = 0;
         // Pushed samples: the k-th oldest leaves the window after k + 1 more pushes.
         s.dirty = window
             .chunks_exact(w.features)
@@ -522,8 +659,14 @@ fn lstm_columns(
 }
 
 impl State {
-    fn new(w: &Weights) -> State {
+    fn new(w: &Weights, schedule: EncoderSchedule) -> State {
         let padded_hidden = round_up(w.hidden, MAX_LANES);
+        // A gate column as `gates` below is one, rounded to whole vectors.
+        let stride = round_up(w.rows.max(3 * w.hidden + padded_hidden), MAX_LANES);
+        let columns = match schedule {
+            EncoderSchedule::InFlight => w.input_len,
+            EncoderSchedule::AtForecast => 0,
+        };
         State {
             ring: AlignedBuf::zeroed(w.rows * w.input_len),
             head: 0,
@@ -540,6 +683,12 @@ impl State {
             dec_h: vec![0.0; w.hidden * w.output_len],
             out: vec![0.0; w.features * w.output_len],
             window_norm: vec![0.0; w.features * w.input_len],
+            flight_gates: AlignedBuf::zeroed(stride * columns),
+            flight_h: AlignedBuf::zeroed(padded_hidden * columns),
+            flight_c: AlignedBuf::zeroed(padded_hidden * columns),
+            flight_stride: stride,
+            flight_next: 0,
+            flight_pushes: 0,
         }
     }
 }
@@ -617,6 +766,29 @@ impl Kernel for Encode<'_> {
             lstm_cell(simd, w, &mut s.gates, &mut s.c, &mut s.h);
         }
         s.h_enc.copy_from_slice(&s.h[..w.hidden]);
+    }
+}
+
+/// The cell update of every window in flight, on its column of gates (already the
+/// projection plus the recurrent product) and of state.
+struct CellsInFlight<'a> {
+    w: &'a Weights,
+    s: &'a mut State,
+}
+
+impl Kernel for CellsInFlight<'_> {
+    #[inline(always)]
+    fn run<S: Simd>(self, simd: S) {
+        let (w, s) = (self.w, self.s);
+        let state = round_up(w.hidden, MAX_LANES);
+        for ((gates, c), h) in s
+            .flight_gates
+            .chunks_exact_mut(s.flight_stride)
+            .zip(s.flight_c.chunks_exact_mut(state))
+            .zip(s.flight_h.chunks_exact_mut(state))
+        {
+            lstm_cell(simd, w, gates, c, h);
+        }
     }
 }
 

@@ -26,7 +26,8 @@ pub mod baseline;
 pub mod reference;
 
 pub use forecaster::{
-    BuildForecasterError, FixedForecaster, ForecastError, Forecaster, SampleLengthError,
+    BuildForecasterError, EncoderSchedule, FixedForecaster, ForecastError, Forecaster,
+    SampleLengthError,
 };
 pub use model::{
     Architecture, DenseWeights, GATES, LoadModelError, LstmWeights, MODEL_FORMAT, MODEL_MAX_BYTES,

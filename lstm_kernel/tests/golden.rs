@@ -3,7 +3,10 @@
 mod common;
 
 use tipguard_lstm_kernel::baseline::NaiveForecaster;
-use tipguard_lstm_kernel::{FixedForecaster, Forecaster, KernelPath, SampleLengthError, reference};
+use tipguard_lstm_kernel::{
+    EncoderSchedule, FixedForecaster, ForecastError, Forecaster, KernelPath, SampleLengthError,
+    reference,
+};
 
 /// The fast kernel's stated accuracy, normalised units: f32 weights and arithmetic plus the
 /// fast activations, over 10 to 100 encoder steps. Measured maxima: 3.0e-6 (the 64-unit
@@ -84,6 +87,116 @@ fn pushing_samples_one_by_one_gives_the_same_forecast_as_the_whole_window() {
             }
         }
     }
+}
+
+/// Every window in flight (the encoder advanced at each push) forecasts what running the
+/// window's steps at the forecast does, on every fixture and path: PyTorch's forecasts when
+/// each case's window is pushed sample by sample, and the other schedule's, within the two
+/// summation orders, at every push of a stream that holds a non-finite sample, a reset and a
+/// `forecast_window` (after which the flight refills); the same refusals at the same pushes.
+#[test]
+fn every_window_in_flight_forecasts_what_the_steps_at_the_forecast_do() {
+    for g in common::all() {
+        let a = g.model.architecture;
+        for path in supported_paths() {
+            let build = |schedule| Forecaster::with_schedule(&g.model, path, schedule).unwrap();
+            let (mut flight, mut steps) = (
+                build(EncoderSchedule::InFlight),
+                build(EncoderSchedule::AtForecast),
+            );
+            assert_eq!(flight.schedule(), EncoderSchedule::InFlight);
+            for (k, case) in g.cases.iter().enumerate() {
+                flight.reset();
+                for sample in as_f32(&case.window).chunks_exact(a.features) {
+                    flight.push(sample).unwrap();
+                }
+                let got = flight.forecast().unwrap();
+                let err = common::max_abs_diff(got.iter().map(|&x| x as f64), &case.forecast);
+                assert!(
+                    err <= FAST_TOLERANCE,
+                    "{} {path} case {k}: max error {err:e} against PyTorch",
+                    g.name
+                );
+            }
+            flight.reset();
+            let mut stream: Vec<f32> = g.cases.iter().flat_map(|c| as_f32(&c.window)).collect();
+            let n = stream.len() / a.features;
+            let bad = n / 3;
+            stream[bad * a.features + 1] = f32::NAN;
+            let (reset_at, window_at) = (n / 2, 2 * n / 3);
+            let mut compared = 0;
+            for (i, sample) in stream.chunks_exact(a.features).enumerate() {
+                if i == reset_at {
+                    flight.reset();
+                    steps.reset();
+                }
+                flight.push(sample).unwrap();
+                steps.push(sample).unwrap();
+                if i == window_at {
+                    // Another window than the stream's: the pushes after it slide over it,
+                    // and the windows in flight, started on the stream, must not be used.
+                    let other = as_f32(&g.cases[0].window);
+                    let x = flight.forecast_window(&other).unwrap().to_vec();
+                    let y = steps.forecast_window(&other).unwrap();
+                    assert_eq!(x, y, "{} {path}: forecast_window runs the steps", g.name);
+                }
+                match (flight.forecast(), steps.forecast()) {
+                    (Ok(x), Ok(y)) => {
+                        let err = x
+                            .iter()
+                            .zip(y)
+                            .map(|(p, q)| (p - q).abs())
+                            .fold(0.0f32, f32::max);
+                        assert!(err <= 2e-6, "{} {path} at push {i}: {err:e}", g.name);
+                        compared += 1;
+                    }
+                    (Err(x), Err(y)) => assert_eq!(x, y, "{} {path} at push {i}", g.name),
+                    (x, y) => panic!(
+                        "{} {path} at push {i}: in flight {:?}, at the forecast {:?}",
+                        g.name,
+                        x.map(|_| ()),
+                        y.map(|_| ())
+                    ),
+                }
+            }
+            let refused = matches!(
+                Forecaster::with_schedule(&g.model, path, EncoderSchedule::InFlight)
+                    .unwrap()
+                    .forecast(),
+                Err(ForecastError::WindowFilling { .. })
+            );
+            assert!(refused, "{} {path}: an empty window is refused", g.name);
+            assert!(compared > 0, "{} {path}: some forecasts compared", g.name);
+        }
+    }
+}
+
+/// The schedule follows the model's size: in flight from
+/// [`EncoderSchedule::IN_FLIGHT_FROM_HIDDEN`] units.
+#[test]
+fn the_schedule_is_chosen_by_the_models_size() {
+    for g in common::all() {
+        let hidden = g.model.architecture.hidden;
+        let f = Forecaster::new(&g.model).unwrap();
+        assert_eq!(
+            f.schedule(),
+            EncoderSchedule::for_hidden(hidden),
+            "{}",
+            g.name
+        );
+        assert_eq!(
+            f.schedule() == EncoderSchedule::InFlight,
+            hidden >= EncoderSchedule::IN_FLIGHT_FROM_HIDDEN,
+            "{}",
+            g.name
+        );
+    }
+    let large = common::load("large");
+    assert_eq!(
+        Forecaster::new(&large.model).unwrap().schedule(),
+        EncoderSchedule::InFlight,
+        "the 64-unit fixture runs in flight"
+    );
 }
 
 /// The fixed-width forecaster is the same kernel: its forecasts and normalised samples equal

@@ -4,7 +4,7 @@
 mod common;
 
 use tipguard_lstm_kernel::testing::{CountingAllocator, counted};
-use tipguard_lstm_kernel::{Forecaster, KernelPath};
+use tipguard_lstm_kernel::{EncoderSchedule, Forecaster, KernelPath};
 
 #[global_allocator]
 static GLOBAL: CountingAllocator = CountingAllocator;
@@ -33,6 +33,40 @@ fn a_hundred_thousand_ticks_allocate_nothing_on_every_path() {
             allocations, 0,
             "{path}: {allocations} allocations in 100,000 ticks"
         );
+    }
+}
+
+/// Every window in flight (the large fixture's schedule) allocates nothing either, on every
+/// path, built on one thread and run on another (faer's product of the flight included).
+#[test]
+fn every_window_in_flight_allocates_nothing_on_every_path() {
+    let g = common::load("large");
+    let window: Vec<f32> = g.cases[0].window.iter().map(|&x| x as f32).collect();
+    let input_len = g.model.architecture.input_len;
+    for path in KernelPath::ALL.into_iter().filter(|p| p.is_supported()) {
+        let mut f = Forecaster::with_schedule(&g.model, path, EncoderSchedule::InFlight).unwrap();
+        let window = window.clone();
+        let allocations = std::thread::spawn(move || {
+            f.warm_up().unwrap();
+            let (sink, allocations) = counted(|| {
+                let mut sink = 0.0f32;
+                for (n, sample) in window.chunks_exact(6).cycle().take(3_000).enumerate() {
+                    f.push(sample).unwrap();
+                    if n + 1 >= input_len {
+                        sink += f.forecast().unwrap()[0];
+                    }
+                    if n % 1_000 == 0 {
+                        sink += f.forecast_window(&window).unwrap()[0];
+                    }
+                }
+                sink
+            });
+            assert!(sink.is_finite());
+            allocations
+        })
+        .join()
+        .unwrap();
+        assert_eq!(allocations, 0, "{path}: {allocations} allocations");
     }
 }
 
