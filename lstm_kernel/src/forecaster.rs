@@ -23,7 +23,7 @@
 //!   [`Forecaster::push`]: the same multiply-adds a tick as running the window's steps in
 //!   [`Forecaster::forecast`], as one product of `W_hh` with the `H x input_len` hidden
 //!   states, so the recurrent weights are read once a tick instead of once a step. From 56
-//!   units (49 KiB of recurrent weights, more than a core's L1 here) a tick costs 0.33 to
+//!   units (49 KiB of recurrent weights, more than a core's L1 here) a tick costs 0.32 to
 //!   0.61 of the steps at the forecast; at 19 to 48 units, where the weights stay in L1, the
 //!   two are within the VM's spread (`benches/runs/2026-12-25-amd-epyc-zen5-schedules.md`).
 //!   The two sum the recurrent products in different orders, so their forecasts differ in
