@@ -358,6 +358,12 @@ impl Tick {
         self.forecaster.forecaster().path().name()
     }
 
+    /// The encoder schedule the forecaster runs: the model's size's, but the steps at the
+    /// forecast with `detector.forecast_every` above 1.
+    pub fn encoder_schedule(&self) -> EncoderSchedule {
+        self.forecaster.forecaster().schedule()
+    }
+
     /// The last decision, `None` before the first sample.
     pub fn last_decision(&self) -> Option<Decision> {
         self.last_decision

@@ -2,6 +2,7 @@
 
 use tipguard_core::{NoClock, Silence, Stage, StageClock, Tick, TickBuildError, run_offline};
 use tipguard_lstm_kernel::testing::{CountingAllocator, counted, golden_model};
+use tipguard_lstm_kernel::{EncoderSchedule, ModelFile};
 use tipguard_policies::Decision;
 use tipguard_policies::testing::{event_stream, warning_detector_policy};
 use tipguard_wire::{Cause, ImuSample, Level};
@@ -270,6 +271,23 @@ fn the_tick_does_not_allocate_after_warm_up() {
 /// first full window on. It skips forecasts and never changes one: every residual the k = 5
 /// tick completes is bit for bit the k = 1 tick's residual of the forecast issued at the
 /// same sample, and the gap at sample 700 restarts the cadence at the new full window.
+/// With a forecast cadence above 1 the tick keeps the encoder's steps at the forecast: with
+/// every window in flight, each push would pay the whole encoder for a forecast made on one
+/// push in k. At a forecast every push, a model of 56 units or more runs in flight.
+#[test]
+fn a_forecast_cadence_keeps_the_encoders_steps_at_the_forecast() {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../models/tuned_borealtc.json");
+    let large = ModelFile::load(path).unwrap();
+    assert!(large.architecture.hidden >= EncoderSchedule::IN_FLIGHT_FROM_HIDDEN);
+    let mut config = warning_detector_policy(50.0);
+    let every = Tick::new(&large, &config).unwrap();
+    assert_eq!(every.encoder_schedule(), EncoderSchedule::InFlight);
+    config.detector.forecast_every = 5;
+    let fifth = Tick::new(&large, &config).unwrap();
+    assert_eq!(fifth.encoder_schedule(), EncoderSchedule::AtForecast);
+    assert_eq!(tick().encoder_schedule(), EncoderSchedule::AtForecast);
+}
+
 #[test]
 fn a_forecast_cadence_skips_forecasts_and_never_changes_one() {
     let samples = event_stream(1500, true);

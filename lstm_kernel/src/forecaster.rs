@@ -426,7 +426,9 @@ impl Forecaster {
     ///
     /// # Real-time
     /// Does not allocate, lock or block. About `4H (H (input_len + output_len) + H) +
-    /// F H output_len` multiply-adds (45 k for the paper's model).
+    /// F H output_len` multiply-adds (45 k for the paper's model); with
+    /// [`EncoderSchedule::InFlight`] the encoder's `4H H input_len` of them ran at the pushes
+    /// (but after a `forecast_window`, until `input_len` pushes have refilled the flight).
     pub fn forecast(&mut self) -> Result<&[f32], ForecastError> {
         if self.s.filled < self.w.input_len {
             return Err(ForecastError::WindowFilling {
@@ -557,7 +559,8 @@ impl<const F: usize> FixedForecaster<F> {
     /// As [`Forecaster::push`], for a sample of `F` values.
     ///
     /// # Real-time
-    /// Does not allocate, lock or block: one `4H x F` matrix-vector product.
+    /// Does not allocate, lock or block: as [`Forecaster::push`] (with
+    /// [`EncoderSchedule::InFlight`], the whole encoder's multiply-adds).
     pub fn push(&mut self, raw: &[f32; F]) {
         self.inner.push_checked(raw);
     }

@@ -4,8 +4,8 @@ mod common;
 
 use tipguard_lstm_kernel::baseline::NaiveForecaster;
 use tipguard_lstm_kernel::{
-    EncoderSchedule, FixedForecaster, ForecastError, Forecaster, KernelPath, SampleLengthError,
-    reference,
+    EncoderSchedule, FixedForecaster, ForecastError, Forecaster, KernelPath, ModelFile,
+    SampleLengthError, reference,
 };
 
 /// The fast kernel's stated accuracy, normalised units: f32 weights and arithmetic plus the
@@ -171,32 +171,34 @@ fn every_window_in_flight_forecasts_what_the_steps_at_the_forecast_do() {
     }
 }
 
-/// The schedule follows the model's size: in flight from
-/// [`EncoderSchedule::IN_FLIGHT_FROM_HIDDEN`] units.
+/// The schedule follows the model's size: in flight from 56 units, the measured threshold
+/// (`benches/runs/2026-12-25-amd-epyc-zen5-schedules.md`); of the shipped models only the
+/// 61-unit `tuned_borealtc` runs in flight, so the paper's models keep their forecasts to
+/// the bit.
 #[test]
 fn the_schedule_is_chosen_by_the_models_size() {
+    assert_eq!(EncoderSchedule::for_hidden(55), EncoderSchedule::AtForecast);
+    assert_eq!(EncoderSchedule::for_hidden(56), EncoderSchedule::InFlight);
     for g in common::all() {
-        let hidden = g.model.architecture.hidden;
+        let expected = if g.name == "large" {
+            EncoderSchedule::InFlight
+        } else {
+            EncoderSchedule::AtForecast
+        };
         let f = Forecaster::new(&g.model).unwrap();
-        assert_eq!(
-            f.schedule(),
-            EncoderSchedule::for_hidden(hidden),
-            "{}",
-            g.name
-        );
-        assert_eq!(
-            f.schedule() == EncoderSchedule::InFlight,
-            hidden >= EncoderSchedule::IN_FLIGHT_FROM_HIDDEN,
-            "{}",
-            g.name
-        );
+        assert_eq!(f.schedule(), expected, "the {} fixture", g.name);
     }
-    let large = common::load("large");
-    assert_eq!(
-        Forecaster::new(&large.model).unwrap().schedule(),
-        EncoderSchedule::InFlight,
-        "the 64-unit fixture runs in flight"
-    );
+    let models = concat!(env!("CARGO_MANIFEST_DIR"), "/../models");
+    for (file, expected) in [
+        ("paper_sim.json", EncoderSchedule::AtForecast),
+        ("paper_borealtc.json", EncoderSchedule::AtForecast),
+        ("tuned_sim.json", EncoderSchedule::AtForecast),
+        ("tuned_borealtc.json", EncoderSchedule::InFlight),
+    ] {
+        let model = ModelFile::load(format!("{models}/{file}")).unwrap();
+        let f = Forecaster::new(&model).unwrap();
+        assert_eq!(f.schedule(), expected, "models/{file}");
+    }
 }
 
 /// The fixed-width forecaster is the same kernel: its forecasts and normalised samples equal
